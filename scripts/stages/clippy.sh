@@ -1,0 +1,1 @@
+stage_clippy() { cargo clippy --workspace --all-targets --locked -- -D warnings; }

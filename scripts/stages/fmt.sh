@@ -1,0 +1,1 @@
+stage_fmt() { cargo fmt --all -- --check; }

@@ -1,0 +1,1 @@
+stage_test() { cargo test --workspace --locked; }
