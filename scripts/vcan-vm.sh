@@ -1,0 +1,132 @@
+#!/usr/bin/env bash
+# Runs one program inside a throwaway qemu VM with Debian's own kernel, `vcan0` and `vcan1`
+# (CAN FD MTU), and returns the program's exit status. The host kernel has no AF_CAN; this VM
+# has. Usable as cargo's runner:
+#   CARGO_TARGET_X86_64_UNKNOWN_LINUX_MUSL_RUNNER=scripts/vcan-vm.sh cargo test --target ...
+# The program must be static (musl) or have its `ldd` libraries reachable at their host paths.
+#
+# Environment:
+#   VCAN_VM_CACHE  kernel cache folder (default: $HOME/.cache/shaketable-vcan-vm)
+#   VCAN_VM_OUT    folder for console.log, program.log, candump.log (default: target/vcan-vm)
+#   VCAN_VM_FILES  space-separated host files copied into the VM's /data (configs, DBC)
+#   VCAN_VM_ENV    space-separated NAME=VALUE pairs exported to the program
+#   VCAN_VM_SMP    guest CPUs (default 2: the test and its drive emulation run side by side)
+#   VCAN_VM_TIMEOUT seconds before the VM is killed (default 300)
+# Facts behind the choices: shared/vcan-vm.md (TCG, PVH vmlinux, plain .ko modules, reboot -f).
+set -euo pipefail
+
+die() { echo "vcan-vm: $*" >&2; exit 2; }
+[ "$#" -ge 1 ] || die "usage: $0 PROGRAM [ARGS...]"
+prog=$(readlink -f "$1"); shift
+[ -x "$prog" ] || die "not an executable: $prog"
+
+here=$(cd "$(dirname "$0")/.." && pwd)
+cache=${VCAN_VM_CACHE:-$HOME/.cache/shaketable-vcan-vm}
+out=${VCAN_VM_OUT:-$here/target/vcan-vm}
+smp=${VCAN_VM_SMP:-2}
+vm_timeout=${VCAN_VM_TIMEOUT:-300}
+mkdir -p "$cache" "$out"
+
+for tool in qemu-system-x86_64 busybox xz dpkg-deb apt-get cpio; do
+  command -v "$tool" >/dev/null || [ "$tool" = cpio ] || die "missing $tool (scripts/stages/canbus.sh installs it)"
+done
+busybox_bin=$(command -v busybox)
+
+# --- kernel: resolved through the meta package, downloaded (never installed), cached -------
+kernel_ready() { [ -f "$cache/vmlinux" ] && [ -f "$cache/kver" ] && [ -d "$cache/modules" ]; }
+if ! kernel_ready; then
+  pkg=$(apt-cache depends linux-image-amd64 2>/dev/null | awk '/Depends: linux-image-[0-9]/{print $2; exit}')
+  [ -n "$pkg" ] || die "cannot resolve linux-image-amd64 (run apt-get update)"
+  work=$(mktemp -d)
+  (cd "$work" && apt-get download "$pkg" >/dev/null 2>&1) || die "apt-get download $pkg failed"
+  dpkg-deb -x "$work"/*.deb "$work/x"
+  kver=$(ls "$work/x/lib/modules")
+  # The PVH-bootable ELF sits xz-compressed inside the bzImage; booting it directly saves ~3 s.
+  vmlinuz="$work/x/boot/vmlinuz-$kver"
+  off=$(LC_ALL=C grep -obUaP -m1 '\xfd7zXZ\x00' "$vmlinuz" | head -1 | cut -d: -f1 || true)
+  if [ -n "$off" ] && { tail -c +"$((off + 1))" "$vmlinuz" || true; } | xz -dc --single-stream >"$cache/vmlinux.tmp" 2>/dev/null; then
+    mv "$cache/vmlinux.tmp" "$cache/vmlinux"
+  else
+    cp "$vmlinuz" "$cache/vmlinux"
+  fi
+  rm -rf "$cache/modules"; mkdir -p "$cache/modules"
+  mdir="$work/x/lib/modules/$kver/kernel"
+  for m in net/can/can.ko net/can/can-raw.ko drivers/net/can/dev/can-dev.ko drivers/net/can/vcan.ko; do
+    [ -f "$mdir/$m" ] || die "module $m not in $pkg"
+    cp "$mdir/$m" "$cache/modules/"
+  done
+  echo "$kver" >"$cache/kver"
+  rm -rf "$work"
+fi
+
+# --- initramfs ------------------------------------------------------------------------------
+root=$(mktemp -d)
+trap 'rm -rf "$root"' EXIT
+mkdir -p "$root"/{bin,sbin,proc,sys,dev,tmp,data,lib/modules,usr/bin}
+cp "$busybox_bin" "$root/bin/busybox"
+for a in sh mount insmod ip sleep cat echo stty sync reboot ls mkdir; do ln -s busybox "$root/bin/$a"; done
+cp "$cache"/modules/*.ko "$root/lib/modules/"
+cp "$prog" "$root/bin/program"
+# A dynamically linked program brings its libraries along at their host paths.
+if ldd "$prog" >/dev/null 2>&1; then
+  for lib in $(ldd "$prog" | grep -o '/[^ ]*'); do
+    mkdir -p "$root$(dirname "$lib")"; cp -L "$lib" "$root$lib"
+  done
+fi
+candump_bin=$(command -v candump || true)
+if [ -n "$candump_bin" ]; then
+  cp "$candump_bin" "$root/usr/bin/candump"
+  for lib in $(ldd "$candump_bin" | grep -o '/[^ ]*'); do
+    mkdir -p "$root$(dirname "$lib")"; cp -L "$lib" "$root$lib"
+  done
+fi
+for f in ${VCAN_VM_FILES:-}; do cp "$f" "$root/data/"; done
+{
+  printf 'export PATH=/bin:/usr/bin\n'
+  for kv in ${VCAN_VM_ENV:-}; do printf 'export %q\n' "$kv"; done
+  printf 'set --'; for a in "$@"; do printf ' %q' "$a"; done; printf '\n'
+} >"$root/env.sh"
+cat >"$root/init" <<'EOF'
+#!/bin/sh
+mount -t proc proc /proc; mount -t sysfs sys /sys; mount -t devtmpfs dev /dev
+for m in can can-raw can-dev vcan; do insmod /lib/modules/$m.ko || echo "VCAN-VM: insmod $m failed"; done
+ip link set lo up
+for i in 0 1; do ip link add dev vcan$i type vcan && ip link set vcan$i mtu 72 && ip link set up vcan$i; done
+stty -F /dev/ttyS1 raw -echo; stty -F /dev/ttyS2 raw -echo
+. /env.sh
+cd /data
+if [ -x /usr/bin/candump ]; then candump -L any >/dev/ttyS2 2>&1 & cpid=$!; fi
+sleep 0.2
+/bin/program "$@" >/dev/ttyS1 2>&1
+rc=$?
+sleep 0.5
+[ -n "$cpid" ] && kill $cpid
+sync; sleep 1
+echo "VCAN-VM-EXIT=$rc"
+sleep 0.3
+reboot -f
+EOF
+chmod +x "$root/init"
+(cd "$root" && find . | busybox cpio -o -H newc 2>/dev/null) >"$out/initrd.cpio"
+
+accel=tcg
+if [ -e /sys/module/kvm_intel ] || [ -e /sys/module/kvm_amd ]; then [ -w /dev/kvm ] && accel=kvm:tcg; fi
+mem=$(( 256 + $(stat -c %s "$out/initrd.cpio") / 1048576 * 2 ))
+: >"$out/console.log"; : >"$out/program.log"; : >"$out/candump.log"
+t0=$(date +%s.%N)
+timeout "$vm_timeout" qemu-system-x86_64 -nodefaults -display none -no-reboot -machine pc \
+  -accel "$accel" -cpu max -m "${mem}M" -smp "$smp" \
+  -kernel "$cache/vmlinux" -initrd "$out/initrd.cpio" \
+  -append 'console=ttyS0 quiet loglevel=3 panic=-1 rdinit=/init' \
+  -serial "file:$out/console.log" -serial "file:$out/program.log" -serial "file:$out/candump.log" \
+  </dev/null || echo "vcan-vm: qemu ended with status $? (timeout ${vm_timeout}s?)" >&2
+t1=$(date +%s.%N)
+cat "$out/program.log"
+rc=$(tr -d '\r' <"$out/console.log" | sed -n 's/^VCAN-VM-EXIT=\([0-9]*\)$/\1/p' | tail -1)
+echo "vcan-vm: VM run took $(awk "BEGIN{printf \"%.1f\", $t1 - $t0}") s; candump log: $out/candump.log ($(wc -l <"$out/candump.log") lines)" >&2
+if [ -z "$rc" ]; then
+  echo "vcan-vm: no exit marker; console:" >&2
+  tr -d '\r' <"$out/console.log" | tail -20 >&2
+  exit 3
+fi
+exit "$rc"
