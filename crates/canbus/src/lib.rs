@@ -1,0 +1,15 @@
+//! shaketable-canbus: the CAN drive link of the shaking table.
+#![doc = include_str!("../README.md")]
+
+pub mod budget;
+pub mod config;
+pub mod cob;
+pub mod error;
+pub mod frame;
+pub mod node;
+pub mod profile;
+
+pub use embedded_can;
+pub use error::{DecodeError, EncodeError};
+pub use frame::CanFrame;
+pub use node::{Actuator, NodeId, NodeRole};
