@@ -1,0 +1,79 @@
+//! The `shaketable` binary: command-line entry point of the controller.
+
+use clap::{Parser, Subcommand};
+use shaketable_kinematics::config::TableConfig;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+mod cmd;
+
+/// Control core of a 6-DOF hydraulic bell-crank shaking table.
+#[derive(Parser, Debug)]
+#[command(name = "shaketable", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Print the table TOML in use (the embedded reference table unless --table is given).
+    Geometry {
+        /// Table TOML; default: the embedded reference table.
+        #[arg(long)]
+        table: Option<PathBuf>,
+    },
+    /// Validate the configuration files without moving anything; exit status 0 or 1.
+    Check {
+        /// Table TOML; default: the embedded reference table.
+        #[arg(long)]
+        table: Option<PathBuf>,
+    },
+    /// Table 1 (extreme reach per axis and the limit that ends it) beside the paper's values,
+    /// and the Fig. 6 condition-number maps.
+    Workspace {
+        /// Table TOML; default: the embedded reference table.
+        #[arg(long)]
+        table: Option<PathBuf>,
+        /// Print Table 1 as JSON: {"x": {"min", "max", "min_limited_by", "max_limited_by"}, …}.
+        #[arg(long)]
+        json: bool,
+        /// Write the Fig. 6 maps as CSV files into this directory.
+        #[arg(long, value_name = "DIR")]
+        maps: Option<PathBuf>,
+        /// Grid points per side of each Fig. 6 map.
+        #[arg(long, default_value_t = 41)]
+        grid: usize,
+    },
+}
+
+fn load_table(path: Option<&PathBuf>) -> Result<TableConfig, String> {
+    match path {
+        Some(p) => TableConfig::from_path(p).map_err(|e| e.to_string()),
+        None => Ok(TableConfig::reference()),
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::Geometry { table } => load_table(table.as_ref()).map(|t| {
+            print!("{}", t.to_toml());
+        }),
+        Command::Check { table } => load_table(table.as_ref()).and_then(|t| cmd::check(&t)),
+        Command::Workspace {
+            table,
+            json,
+            maps,
+            grid,
+        } => load_table(table.as_ref())
+            .and_then(|t| cmd::workspace(&t, *json, maps.as_deref(), *grid)),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("shaketable: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,276 @@
+//! Workspace (§2.5): per-axis extreme reach from home (Table 1) with the limit that ends each
+//! side, and condition-number maps (Fig. 6), by discretised sweeps (rayon with `parallel`).
+
+use crate::limits::Violation;
+use crate::{Pose, Real, Table, Vector6};
+use std::string::String;
+use std::vec::Vec;
+
+/// The six pose coordinates by name, in pose order.
+pub const AXES: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
+
+/// The paper's Table 1: [min, max] per axis, m and rad.
+pub const PAPER_TABLE_1: [[Real; 2]; 6] = [
+    [-0.250, 0.250],
+    [-0.250, 0.250],
+    [-0.500, 0.500],
+    [
+        -5.0 * core::f64::consts::PI / 180.0,
+        5.0 * core::f64::consts::PI / 180.0,
+    ],
+    [
+        -5.0 * core::f64::consts::PI / 180.0,
+        5.0 * core::f64::consts::PI / 180.0,
+    ],
+    [
+        -10.0 * core::f64::consts::PI / 180.0,
+        10.0 * core::f64::consts::PI / 180.0,
+    ],
+];
+
+/// Sweep resolution and search extent.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SweepOptions {
+    /// Grid step along translations, m.
+    pub step_translation: Real,
+    /// Grid step along rotations, rad.
+    pub step_rotation: Real,
+    /// Largest offset searched along translations, m.
+    pub extent_translation: Real,
+    /// Largest offset searched along rotations, rad.
+    pub extent_rotation: Real,
+    /// Bisection tolerance of the boundary, in the axis unit.
+    pub tolerance: Real,
+}
+
+impl Default for SweepOptions {
+    fn default() -> Self {
+        Self {
+            step_translation: 0.002,
+            step_rotation: 0.0005,
+            extent_translation: 1.0,
+            extent_rotation: 0.6,
+            tolerance: 1e-7,
+        }
+    }
+}
+
+/// One side of one axis.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Reach {
+    /// Offset from home at the boundary, m or rad (the last feasible point).
+    pub value: Real,
+    /// The limit just beyond it (`stroke:S2`, …), or `none` when the search extent ended
+    /// the sweep.
+    pub limited_by: String,
+}
+
+/// Extreme reach of one axis.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AxisReach {
+    /// Axis name.
+    pub axis: &'static str,
+    /// Negative side.
+    pub min: Reach,
+    /// Positive side.
+    pub max: Reach,
+}
+
+fn offset_pose(table: &Table, axis: usize, value: Real) -> Pose {
+    let mut d = Vector6::zeros();
+    d[axis] = value;
+    table.home().offset(&d)
+}
+
+/// Feasibility along one axis at a set of offsets (parallel with `parallel`).
+pub fn feasibility_along(
+    table: &Table,
+    axis: usize,
+    offsets: &[Real],
+) -> Vec<Result<(), Violation>> {
+    let f = |v: &Real| table.check_pose(&offset_pose(table, axis, *v)).map(|_| ());
+    #[cfg(feature = "parallel")]
+    {
+        use rayon::prelude::*;
+        offsets.par_iter().map(f).collect()
+    }
+    #[cfg(not(feature = "parallel"))]
+    {
+        offsets.iter().map(f).collect()
+    }
+}
+
+/// Reach of one side: march a grid outward from home, then bisect the last step.
+pub fn reach_side(table: &Table, axis: usize, sign: Real, opts: &SweepOptions) -> Reach {
+    let (step, extent) = if axis < 3 {
+        (opts.step_translation, opts.extent_translation)
+    } else {
+        (opts.step_rotation, opts.extent_rotation)
+    };
+    let n = (extent / step).ceil() as usize;
+    let offsets: Vec<Real> = (1..=n).map(|k| sign * step * k as Real).collect();
+    let feas = feasibility_along(table, axis, &offsets);
+    let first_bad = feas.iter().position(Result::is_err);
+    let Some(k) = first_bad else {
+        return Reach {
+            value: sign * step * n as Real,
+            limited_by: String::from("none"),
+        };
+    };
+    let (mut good, mut bad) = (if k == 0 { 0.0 } else { offsets[k - 1] }, offsets[k]);
+    let mut violation = feas[k].err();
+    while (bad - good).abs() > opts.tolerance {
+        let mid = 0.5 * (good + bad);
+        match table.check_pose(&offset_pose(table, axis, mid)) {
+            Ok(_) => good = mid,
+            Err(v) => {
+                bad = mid;
+                violation = Some(v);
+            }
+        }
+    }
+    Reach {
+        value: good,
+        limited_by: violation
+            .map_or_else(|| String::from("none"), |v| std::format!("{}", v.label())),
+    }
+}
+
+/// Table 1: the twelve reaches.
+pub fn table1(table: &Table, opts: &SweepOptions) -> [AxisReach; 6] {
+    core::array::from_fn(|axis| AxisReach {
+        axis: AXES[axis],
+        min: reach_side(table, axis, -1.0, opts),
+        max: reach_side(table, axis, 1.0, opts),
+    })
+}
+
+/// A λ map over two pose coordinates with the others fixed.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ConditionMap {
+    /// Names of the swept coordinates.
+    pub axes: [&'static str; 2],
+    /// Grid values of the first coordinate (offsets from home).
+    pub u: Vec<Real>,
+    /// Grid values of the second coordinate.
+    pub v: Vec<Real>,
+    /// λ at (u[i], v[j]) stored row-major [j][i]... as `values[j * u.len() + i]`; NaN where
+    /// the pose is infeasible.
+    pub values: Vec<Real>,
+    /// The fixed offsets of the other coordinates.
+    pub fixed: Vector6,
+}
+
+impl ConditionMap {
+    /// Largest λ over the feasible points.
+    pub fn max_feasible(&self) -> Real {
+        self.values
+            .iter()
+            .copied()
+            .filter(|v| v.is_finite())
+            .fold(Real::NAN, Real::max)
+    }
+
+    /// Number of feasible points.
+    pub fn feasible_count(&self) -> usize {
+        self.values.iter().filter(|v| v.is_finite()).count()
+    }
+
+    /// CSV with header `<u>,<v>,lambda` (units m or rad), one row per grid point.
+    pub fn to_csv(&self) -> String {
+        use std::fmt::Write;
+        let mut s = std::format!("{},{},lambda\n", self.axes[0], self.axes[1]);
+        for (j, v) in self.v.iter().enumerate() {
+            for (i, u) in self.u.iter().enumerate() {
+                let l = self.values[j * self.u.len() + i];
+                let _ = writeln!(s, "{u},{v},{l}");
+            }
+        }
+        s
+    }
+}
+
+/// λ of the paper's J over a grid of (axis_u, axis_v) offsets, other coordinates at `fixed`.
+pub fn condition_map(
+    table: &Table,
+    axes: [usize; 2],
+    range_u: [Real; 2],
+    range_v: [Real; 2],
+    n: usize,
+    fixed: Vector6,
+) -> ConditionMap {
+    let n = n.max(2);
+    let grid = |r: [Real; 2]| -> Vec<Real> {
+        (0..n)
+            .map(|k| r[0] + (r[1] - r[0]) * k as Real / (n - 1) as Real)
+            .collect()
+    };
+    let u = grid(range_u);
+    let v = grid(range_v);
+    let points: Vec<(Real, Real)> = v
+        .iter()
+        .flat_map(|vv| u.iter().map(move |uu| (*uu, *vv)))
+        .collect();
+    let f = |&(a, b): &(Real, Real)| {
+        let mut d = fixed;
+        d[axes[0]] = a;
+        d[axes[1]] = b;
+        match table.check_pose(&table.home().offset(&d)) {
+            Ok(legs) => table.condition_number(&legs),
+            Err(_) => Real::NAN,
+        }
+    };
+    #[cfg(feature = "parallel")]
+    let values: Vec<Real> = {
+        use rayon::prelude::*;
+        points.par_iter().map(f).collect()
+    };
+    #[cfg(not(feature = "parallel"))]
+    let values: Vec<Real> = points.iter().map(f).collect();
+    ConditionMap {
+        axes: [AXES[axes[0]], AXES[axes[1]]],
+        u,
+        v,
+        values,
+        fixed,
+    }
+}
+
+/// Fig. 6 (left): λ over x, y at heave z = +200 mm from home, ±`half` m.
+pub fn position_map(table: &Table, half: Real, n: usize) -> ConditionMap {
+    let mut fixed = Vector6::zeros();
+    fixed[2] = 0.2;
+    condition_map(table, [0, 1], [-half, half], [-half, half], n, fixed)
+}
+
+/// Fig. 6 (right): λ over roll, pitch at yaw γ = 3°, ±`half` rad.
+pub fn orientation_map(table: &Table, half: Real, n: usize) -> ConditionMap {
+    let mut fixed = Vector6::zeros();
+    fixed[5] = 3.0_f64.to_radians();
+    condition_map(table, [3, 4], [-half, half], [-half, half], n, fixed)
+}
+
+/// Checks every pose of a grid and counts the feasible ones: the per-pose cost of the sweep
+/// (benchmarked) and the discretised workspace volume of §2.5.
+pub fn sweep_box(table: &Table, lo: &Vector6, hi: &Vector6, n: usize) -> (usize, usize) {
+    let n = n.max(2);
+    let total = n.pow(6);
+    let point = |idx: usize| -> bool {
+        let mut d = Vector6::zeros();
+        let mut k = idx;
+        for a in 0..6 {
+            let i = k % n;
+            k /= n;
+            d[a] = lo[a] + (hi[a] - lo[a]) * i as Real / (n - 1) as Real;
+        }
+        table.check_pose(&table.home().offset(&d)).is_ok()
+    };
+    #[cfg(feature = "parallel")]
+    let feasible = {
+        use rayon::prelude::*;
+        (0..total).into_par_iter().filter(|i| point(*i)).count()
+    };
+    #[cfg(not(feature = "parallel"))]
+    let feasible = (0..total).filter(|i| point(*i)).count();
+    (feasible, total)
+}
