@@ -58,7 +58,8 @@ impl WireFrame {
             WireFrame::Classic(n) => f64::from(classic_frame_bits(n)) / f64::from(nominal_bps),
             WireFrame::Fd(n) => {
                 let b = fd_frame_bits(n);
-                f64::from(b.nominal) / f64::from(nominal_bps) + f64::from(b.data) / f64::from(data_bps)
+                f64::from(b.nominal) / f64::from(nominal_bps)
+                    + f64::from(b.data) / f64::from(data_bps)
             }
         }
     }

@@ -99,10 +99,18 @@ impl CobIdOverrides {
             }
         };
         set(&mut c.emcy, self.emcy);
-        for (slot, o) in c.tpdo.iter_mut().zip([self.tpdo1, self.tpdo2, self.tpdo3, self.tpdo4]) {
+        for (slot, o) in c
+            .tpdo
+            .iter_mut()
+            .zip([self.tpdo1, self.tpdo2, self.tpdo3, self.tpdo4])
+        {
             set(slot, o);
         }
-        for (slot, o) in c.rpdo.iter_mut().zip([self.rpdo1, self.rpdo2, self.rpdo3, self.rpdo4]) {
+        for (slot, o) in c
+            .rpdo
+            .iter_mut()
+            .zip([self.rpdo1, self.rpdo2, self.rpdo3, self.rpdo4])
+        {
             set(slot, o);
         }
         set(&mut c.sdo_tx, self.sdo_tx);
@@ -182,7 +190,11 @@ impl fmt::Display for ConfigError {
 
 impl std::error::Error for ConfigError {}
 
-fn err(field: impl Into<String>, value: impl fmt::Display, message: impl Into<String>) -> ConfigError {
+fn err(
+    field: impl Into<String>,
+    value: impl fmt::Display,
+    message: impl Into<String>,
+) -> ConfigError {
     ConfigError {
         field: field.into(),
         value: value.to_string(),
@@ -268,7 +280,13 @@ impl NetworkPlan {
 
     /// The cyclic message set of one bus.
     pub fn cyclic_frames(&self, bus: &BusPlan) -> Vec<CyclicFrame> {
-        cyclic_frames(self.mode, self.sync_cob_id, self.heartbeat_period_ms, self.rate_hz, bus)
+        cyclic_frames(
+            self.mode,
+            self.sync_cob_id,
+            self.heartbeat_period_ms,
+            self.rate_hz,
+            bus,
+        )
     }
 
     /// Worst-case load of every bus.
@@ -280,9 +298,21 @@ impl NetworkPlan {
     }
 }
 
-fn cyclic_frames(mode: CommandMode, sync: u16, hb_ms: u16, rate_hz: f64, bus: &BusPlan) -> Vec<CyclicFrame> {
+fn cyclic_frames(
+    mode: CommandMode,
+    sync: u16,
+    hb_ms: u16,
+    rate_hz: f64,
+    bus: &BusPlan,
+) -> Vec<CyclicFrame> {
     let fd = bus.is_fd();
-    let pdo = |n: usize| if fd { WireFrame::Fd(n) } else { WireFrame::Classic(n) };
+    let pdo = |n: usize| {
+        if fd {
+            WireFrame::Fd(n)
+        } else {
+            WireFrame::Classic(n)
+        }
+    };
     let mut v = vec![CyclicFrame {
         label: "SYNC".into(),
         cob_id: sync,
@@ -292,7 +322,7 @@ fn cyclic_frames(mode: CommandMode, sync: u16, hb_ms: u16, rate_hz: f64, bus: &B
     let hb_per_cycle = 1000.0 / (f64::from(hb_ms.max(1)) * rate_hz);
     v.push(CyclicFrame {
         label: "master heartbeat".into(),
-        cob_id: 0x700,
+        cob_id: 0x700 + u16::from(crate::codec::MASTER_NODE_ID),
         wire: WireFrame::Classic(1),
         per_cycle: hb_per_cycle,
     });
@@ -308,20 +338,45 @@ fn cyclic_frames(mode: CommandMode, sync: u16, hb_ms: u16, rate_hz: f64, bus: &B
         match n.role {
             NodeRole::Drive(_) => {
                 match (mode, fd) {
-                    (CommandMode::Spool, _) => push("RPDO1", n.cobs.rpdo[0], pdo(len::DRIVE_COMMAND_SPOOL), 1.0),
-                    (CommandMode::PositionForce, true) => {
-                        push("RPDO1", n.cobs.rpdo[0], pdo(len::DRIVE_COMMAND_POSFORCE_FD), 1.0)
+                    (CommandMode::Spool, _) => {
+                        push("RPDO1", n.cobs.rpdo[0], pdo(len::DRIVE_COMMAND_SPOOL), 1.0)
                     }
+                    (CommandMode::PositionForce, true) => push(
+                        "RPDO1",
+                        n.cobs.rpdo[0],
+                        pdo(len::DRIVE_COMMAND_POSFORCE_FD),
+                        1.0,
+                    ),
                     (CommandMode::PositionForce, false) => {
-                        push("RPDO1", n.cobs.rpdo[0], pdo(len::DRIVE_COMMAND_POSFORCE_CLASSIC), 1.0);
-                        push("RPDO2", n.cobs.rpdo[1], pdo(len::DRIVE_COMMAND_FORCE_CLASSIC), 1.0);
+                        push(
+                            "RPDO1",
+                            n.cobs.rpdo[0],
+                            pdo(len::DRIVE_COMMAND_POSFORCE_CLASSIC),
+                            1.0,
+                        );
+                        push(
+                            "RPDO2",
+                            n.cobs.rpdo[1],
+                            pdo(len::DRIVE_COMMAND_FORCE_CLASSIC),
+                            1.0,
+                        );
                     }
                 }
                 if fd {
                     push("TPDO1", n.cobs.tpdo[0], pdo(len::DRIVE_FEEDBACK_FD), 1.0);
                 } else {
-                    push("TPDO1", n.cobs.tpdo[0], pdo(len::DRIVE_FEEDBACK_CLASSIC), 1.0);
-                    push("TPDO2", n.cobs.tpdo[1], pdo(len::DRIVE_PRESSURE_CLASSIC), 1.0);
+                    push(
+                        "TPDO1",
+                        n.cobs.tpdo[0],
+                        pdo(len::DRIVE_FEEDBACK_CLASSIC),
+                        1.0,
+                    );
+                    push(
+                        "TPDO2",
+                        n.cobs.tpdo[1],
+                        pdo(len::DRIVE_PRESSURE_CLASSIC),
+                        1.0,
+                    );
                 }
             }
             NodeRole::SensorIo => {
@@ -329,7 +384,12 @@ fn cyclic_frames(mode: CommandMode, sync: u16, hb_ms: u16, rate_hz: f64, bus: &B
                 push("TPDO1", n.cobs.tpdo[0], pdo(len::SENSOR_FEEDBACK), 1.0);
             }
         }
-        push("heartbeat", n.cobs.heartbeat, WireFrame::Classic(1), hb_per_cycle);
+        push(
+            "heartbeat",
+            n.cobs.heartbeat,
+            WireFrame::Classic(1),
+            hb_per_cycle,
+        );
     }
     v
 }
@@ -409,11 +469,24 @@ fn rate(bps: u32) -> String {
 
 impl fmt::Display for LoadReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        writeln!(f, "CAN bus load at {} Hz (worst case, bit stuffing included)", self.rate_hz)?;
+        writeln!(
+            f,
+            "CAN bus load at {} Hz (worst case, bit stuffing included)",
+            self.rate_hz
+        )?;
         writeln!(
             f,
             "{:<6} {:<8} {:<7} {:<9} {:<20} {:>7} {:>9} {:>7} {:>6} {:>9}  ok",
-            "bus", "iface", "kind", "bitrate", "nodes", "frames", "us/cycle", "load", "limit", "max rate"
+            "bus",
+            "iface",
+            "kind",
+            "bitrate",
+            "nodes",
+            "frames",
+            "us/cycle",
+            "load",
+            "limit",
+            "max rate"
         )?;
         for b in &self.buses {
             let kind = match b.kind {
@@ -456,10 +529,7 @@ impl CanConfig {
         if !rate_hz.is_finite() || rate_hz <= 0.0 || rate_hz > 10_000.0 {
             return Err(err("loop.rate_hz", rate_hz, "must be in (0, 10000] Hz"));
         }
-        check_cob(
-            "can.sync_cob_id",
-            self.sync_cob_id,
-        )?;
+        check_cob("can.sync_cob_id", self.sync_cob_id)?;
         if self.heartbeat_period_ms == 0 {
             return Err(err("can.heartbeat_period_ms", 0, "must be at least 1 ms"));
         }
@@ -467,7 +537,10 @@ impl CanConfig {
             return Err(err(
                 "can.heartbeat_timeout_ms",
                 self.heartbeat_timeout_ms,
-                format!("must exceed can.heartbeat_period_ms ({})", self.heartbeat_period_ms),
+                format!(
+                    "must exceed can.heartbeat_period_ms ({})",
+                    self.heartbeat_period_ms
+                ),
             ));
         }
         if self.buses.is_empty() {
@@ -480,31 +553,66 @@ impl CanConfig {
                 return Err(err(format!("{at}.name"), "\"\"", "must not be empty"));
             }
             if buses.iter().any(|o| o.config.name == b.name) {
-                return Err(err(format!("{at}.name"), &b.name, "bus names must be unique"));
+                return Err(err(
+                    format!("{at}.name"),
+                    &b.name,
+                    "bus names must be unique",
+                ));
             }
             if buses.iter().any(|o| o.config.interface == b.interface) {
-                return Err(err(format!("{at}.interface"), &b.interface, "another bus uses this interface"));
+                return Err(err(
+                    format!("{at}.interface"),
+                    &b.interface,
+                    "another bus uses this interface",
+                ));
             }
             if b.interface.is_empty() || b.interface.len() > 15 {
-                return Err(err(format!("{at}.interface"), &b.interface, "must be 1..=15 characters (IFNAMSIZ)"));
+                return Err(err(
+                    format!("{at}.interface"),
+                    &b.interface,
+                    "must be 1..=15 characters (IFNAMSIZ)",
+                ));
             }
             if b.bitrate < 10_000 || b.bitrate > 1_000_000 {
-                return Err(err(format!("{at}.bitrate"), b.bitrate, "nominal bit rate must be 10 kbit/s ..= 1 Mbit/s"));
+                return Err(err(
+                    format!("{at}.bitrate"),
+                    b.bitrate,
+                    "nominal bit rate must be 10 kbit/s ..= 1 Mbit/s",
+                ));
             }
             match (b.kind, b.data_bitrate) {
                 (BusKind::Classic, Some(d)) => {
-                    return Err(err(format!("{at}.data_bitrate"), d, "only CAN FD buses have a data bit rate; remove it or set kind = \"fd\""))
+                    return Err(err(
+                        format!("{at}.data_bitrate"),
+                        d,
+                        "only CAN FD buses have a data bit rate; remove it or set kind = \"fd\"",
+                    ))
                 }
                 (BusKind::Fd, None) => {
-                    return Err(err(format!("{at}.data_bitrate"), "(missing)", "a CAN FD bus needs a data bit rate, e.g. 5000000"))
+                    return Err(err(
+                        format!("{at}.data_bitrate"),
+                        "(missing)",
+                        "a CAN FD bus needs a data bit rate, e.g. 5000000",
+                    ))
                 }
                 (BusKind::Fd, Some(d)) if d < b.bitrate || d > 8_000_000 => {
-                    return Err(err(format!("{at}.data_bitrate"), d, format!("must be between the nominal bit rate ({}) and 8 Mbit/s", b.bitrate)))
+                    return Err(err(
+                        format!("{at}.data_bitrate"),
+                        d,
+                        format!(
+                            "must be between the nominal bit rate ({}) and 8 Mbit/s",
+                            b.bitrate
+                        ),
+                    ))
                 }
                 _ => {}
             }
             if !(b.load_limit_percent > 0.0 && b.load_limit_percent <= 100.0) {
-                return Err(err(format!("{at}.load_limit_percent"), b.load_limit_percent, "must be in (0, 100]"));
+                return Err(err(
+                    format!("{at}.load_limit_percent"),
+                    b.load_limit_percent,
+                    "must be in (0, 100]",
+                ));
             }
             buses.push(BusPlan {
                 index: i,
@@ -522,23 +630,36 @@ impl CanConfig {
                         err(format!("{at}.name"), &n.name, "a drive must be named S1, S2, S3, T1, T2 or T3 (or set kind = \"sensor_io\")")
                     })?;
                     if let Some(j) = seen_actuators[a.index()] {
-                        return Err(err(format!("{at}.name"), &n.name, format!("actuator {a} already has a drive (can.node[{j}])")));
+                        return Err(err(
+                            format!("{at}.name"),
+                            &n.name,
+                            format!("actuator {a} already has a drive (can.node[{j}])"),
+                        ));
                     }
                     seen_actuators[a.index()] = Some(i);
                     NodeRole::Drive(a)
                 }
                 NodeKind::SensorIo => {
                     if let Some(j) = sensor {
-                        return Err(err(format!("{at}.kind"), "\"sensor_io\"", format!("only one sensor/I/O node is supported (can.node[{j}] is one)")));
+                        return Err(err(
+                            format!("{at}.kind"),
+                            "\"sensor_io\"",
+                            format!("only one sensor/I/O node is supported (can.node[{j}] is one)"),
+                        ));
                     }
                     if n.name.is_empty() || Actuator::from_name(&n.name).is_some() {
-                        return Err(err(format!("{at}.name"), &n.name, "the sensor/I/O node needs a non-actuator name, e.g. \"IO\""));
+                        return Err(err(
+                            format!("{at}.name"),
+                            &n.name,
+                            "the sensor/I/O node needs a non-actuator name, e.g. \"IO\"",
+                        ));
                     }
                     sensor = Some(i);
                     NodeRole::SensorIo
                 }
             };
-            let id = NodeId::new(n.node_id).ok_or_else(|| err(format!("{at}.node_id"), n.node_id, "must be 1..=127"))?;
+            let id = NodeId::new(n.node_id)
+                .ok_or_else(|| err(format!("{at}.node_id"), n.node_id, "must be 1..=127"))?;
             let bus = buses
                 .iter_mut()
                 .find(|b| b.config.name == n.bus)
@@ -546,17 +667,31 @@ impl CanConfig {
                     err(
                         format!("{at}.bus"),
                         &n.bus,
-                        format!("no such bus; configured: {}", self.buses.iter().map(|b| b.name.as_str()).collect::<Vec<_>>().join(", ")),
+                        format!(
+                            "no such bus; configured: {}",
+                            self.buses
+                                .iter()
+                                .map(|b| b.name.as_str())
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        ),
                     )
                 })?;
             if let Some(o) = bus.nodes.iter().find(|o| o.id == id) {
-                return Err(err(format!("{at}.node_id"), n.node_id, format!("node {} on bus {} already has this id", o.name, n.bus)));
+                return Err(err(
+                    format!("{at}.node_id"),
+                    n.node_id,
+                    format!("node {} on bus {} already has this id", o.name, n.bus),
+                ));
             }
             if role == NodeRole::SensorIo && bus.config.kind == BusKind::Classic {
                 return Err(err(
                     format!("{at}.bus"),
                     &n.bus,
-                    format!("the sensor/I/O node sends a {}-byte TPDO and needs a CAN FD bus", len::SENSOR_FEEDBACK),
+                    format!(
+                        "the sensor/I/O node sends a {}-byte TPDO and needs a CAN FD bus",
+                        len::SENSOR_FEEDBACK
+                    ),
                 ));
             }
             let cobs = n.cob_id.apply(NodeCobIds::predefined(id));
@@ -570,8 +705,15 @@ impl CanConfig {
                 cobs,
             });
         }
-        if let Some(missing) = Actuator::ALL.into_iter().find(|a| seen_actuators[a.index()].is_none()) {
-            return Err(err("can.node", format!("(no {missing})"), format!("every actuator needs a drive node; {missing} has none")));
+        if let Some(missing) = Actuator::ALL
+            .into_iter()
+            .find(|a| seen_actuators[a.index()].is_none())
+        {
+            return Err(err(
+                "can.node",
+                format!("(no {missing})"),
+                format!("every actuator needs a drive node; {missing} has none"),
+            ));
         }
         for b in &mut buses {
             b.nodes.sort_by_key(|n| n.role);
@@ -599,7 +741,11 @@ impl CanConfig {
 
 fn check_cob(field: &str, c: u16) -> Result<(), ConfigError> {
     if c == NMT || c > 0x7FF {
-        Err(err(field, format!("0x{c:03X}"), "a COB-ID must be 0x001..=0x7FF (0x000 is NMT)"))
+        Err(err(
+            field,
+            format!("0x{c:03X}"),
+            "a COB-ID must be 0x001..=0x7FF (0x000 is NMT)",
+        ))
     } else {
         Ok(())
     }
@@ -608,13 +754,17 @@ fn check_cob(field: &str, c: u16) -> Result<(), ConfigError> {
 fn check_collisions(plan: &NetworkPlan, b: &BusPlan) -> Result<(), ConfigError> {
     let mut used: BTreeMap<u16, String> = BTreeMap::new();
     used.insert(plan.sync_cob_id, "can.sync_cob_id".into());
-    used.insert(0x700, "master heartbeat".into());
+    used.insert(0x700 + u16::from(crate::codec::MASTER_NODE_ID), "master heartbeat (node id 127)".into());
     for n in &b.nodes {
         let idx = plan_index(plan, &n.name);
         for (name, c) in n.cobs.all() {
             let here = format!("can.node[{idx}].cob_id.{name}");
             if let Some(other) = used.insert(c, here.clone()) {
-                return Err(err(here, format!("0x{c:03X}"), format!("collides with {other} on bus {}", b.config.name)));
+                return Err(err(
+                    here,
+                    format!("0x{c:03X}"),
+                    format!("collides with {other} on bus {}", b.config.name),
+                ));
             }
         }
     }
@@ -655,7 +805,11 @@ fn over_budget(plan: &NetworkPlan, b: &BusPlan, l: &BusLoad) -> ConfigError {
         fd.config.kind = BusKind::Fd;
         fd.config.data_bitrate = Some(5_000_000);
         let fdl = bus_load(plan, &fd);
-        hint.push_str(&format!("; as CAN FD at {}/5M it would be {:.1} %", rate(b.config.bitrate), fdl.load_percent));
+        hint.push_str(&format!(
+            "; as CAN FD at {}/5M it would be {:.1} %",
+            rate(b.config.bitrate),
+            fdl.load_percent
+        ));
     }
     err(format!("can.bus[{}]", b.index), &b.config.name, hint)
 }
@@ -674,24 +828,48 @@ pub struct CanDeployment {
 /// Reads the CAN-relevant part of a deployment TOML and leaves other top-level sections to
 /// their owners (the controller's full struct is the strict one).
 pub fn parse_deployment(text: &str) -> Result<CanDeployment, ConfigError> {
-    let table: toml::Table = text.parse().map_err(|e: toml::de::Error| err("(file)", "…", e.to_string()))?;
+    let table: toml::Table = text
+        .parse()
+        .map_err(|e: toml::de::Error| err("(file)", "…", e.to_string()))?;
     let schema_version = match table.get("schema_version") {
         Some(toml::Value::Integer(1)) => 1,
-        Some(v) => return Err(err("schema_version", v, "this build reads schema_version = 1")),
+        Some(v) => {
+            return Err(err(
+                "schema_version",
+                v,
+                "this build reads schema_version = 1",
+            ))
+        }
         None => return Err(err("schema_version", "(missing)", "set schema_version = 1")),
     };
     let rate_hz = match table.get("loop").and_then(|l| l.get("rate_hz")) {
         Some(toml::Value::Integer(i)) => *i as f64,
         Some(toml::Value::Float(f)) => *f,
         Some(v) => return Err(err("loop.rate_hz", v, "must be a number")),
-        None => return Err(err("loop.rate_hz", "(missing)", "set [loop] rate_hz, e.g. 1000")),
+        None => {
+            return Err(err(
+                "loop.rate_hz",
+                "(missing)",
+                "set [loop] rate_hz, e.g. 1000",
+            ))
+        }
     };
     let can = match table.get("can") {
         Some(toml::Value::Table(t)) => CanConfig::from_table(t)?,
         Some(v) => return Err(err("can", v.type_str(), "must be a table")),
-        None => return Err(err("can", "(missing)", "the deployment needs a [can] section")),
+        None => {
+            return Err(err(
+                "can",
+                "(missing)",
+                "the deployment needs a [can] section",
+            ))
+        }
     };
-    Ok(CanDeployment { schema_version, rate_hz, can })
+    Ok(CanDeployment {
+        schema_version,
+        rate_hz,
+        can,
+    })
 }
 
 /// Parses and validates a deployment's CAN part and returns its per-bus load table: what

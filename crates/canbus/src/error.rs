@@ -90,7 +90,10 @@ impl fmt::Display for DecodeError {
                 if expected_fd { "CAN FD" } else { "classic CAN" }
             ),
             DecodeError::OutOfRange { node, field, value } => {
-                write!(f, "node {node}, field {field}: value {value} is out of range")
+                write!(
+                    f,
+                    "node {node}, field {field}: value {value} is out of range"
+                )
             }
             DecodeError::Reserved { node, field, value } => write!(
                 f,

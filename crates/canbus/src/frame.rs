@@ -66,6 +66,21 @@ impl CanFrame {
         Some(f)
     }
 
+    /// A classic frame from a COB-ID known to be valid; the id is masked to 11 bits and the
+    /// data cut to 8 bytes, so this cannot fail (the service frames use it).
+    pub(crate) fn classic_masked(id: u16, data: &[u8]) -> CanFrame {
+        let n = data.len().min(8);
+        let mut f = CanFrame {
+            id: id & 0x7FF,
+            len: n as u8,
+            fd: false,
+            brs: false,
+            data: [0; MAX_FD_LEN],
+        };
+        f.data[..n].copy_from_slice(&data[..n]);
+        f
+    }
+
     /// Classic if it fits 8 bytes and `fd` is false, else CAN FD.
     pub fn new_for_bus(id: u16, data: &[u8], fd: bool) -> Option<CanFrame> {
         if fd {

@@ -2,8 +2,8 @@
 #![doc = include_str!("../README.md")]
 
 pub mod budget;
-pub mod config;
 pub mod cob;
+pub mod config;
 pub mod error;
 pub mod frame;
 pub mod node;
@@ -13,3 +13,8 @@ pub use embedded_can;
 pub use error::{DecodeError, EncodeError};
 pub use frame::CanFrame;
 pub use node::{Actuator, NodeId, NodeRole};
+pub mod clock;
+pub mod codec;
+pub mod od;
+pub mod sdo;
+pub mod transport;

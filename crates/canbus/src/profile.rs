@@ -388,8 +388,18 @@ impl DriveCommand {
         position_m: f64,
         force_n: f64,
     ) -> Result<DriveCommand, EncodeError> {
-        let position = counts(node, "position_setpoint", position_m / POSITION_M_PER_COUNT, POSITION_LIMIT)?;
-        let force = counts(node, "force_feedforward", force_n / FORCE_N_PER_COUNT, FORCE_LIMIT)?;
+        let position = counts(
+            node,
+            "position_setpoint",
+            position_m / POSITION_M_PER_COUNT,
+            POSITION_LIMIT,
+        )?;
+        let force = counts(
+            node,
+            "force_feedforward",
+            force_n / FORCE_N_PER_COUNT,
+            FORCE_LIMIT,
+        )?;
         Ok(DriveCommand {
             control,
             seq,
@@ -454,7 +464,11 @@ impl SensorFeedback {
     pub fn pose_si(&self) -> [f64; 6] {
         let mut out = [0.0; 6];
         for (i, v) in self.pose.iter().enumerate() {
-            let scale = if i < 3 { TRANSLATION_M_PER_COUNT } else { ROTATION_RAD_PER_COUNT };
+            let scale = if i < 3 {
+                TRANSLATION_M_PER_COUNT
+            } else {
+                ROTATION_RAD_PER_COUNT
+            };
             out[i] = f64::from(*v) * scale;
         }
         out
@@ -508,7 +522,12 @@ fn i32_at(b: &[u8], at: usize) -> i32 {
     i32::from_le_bytes([b[at], b[at + 1], b[at + 2], b[at + 3]])
 }
 
-fn need(node: NodeRole, message: MessageKind, b: &[u8], expected: usize) -> Result<(), DecodeError> {
+fn need(
+    node: NodeRole,
+    message: MessageKind,
+    b: &[u8],
+    expected: usize,
+) -> Result<(), DecodeError> {
     if b.len() == expected {
         Ok(())
     } else {
@@ -527,7 +546,11 @@ fn zero(node: NodeRole, field: &'static str, b: &[u8]) -> Result<(), DecodeError
         v = (v << 8) | u32::from(*x);
     }
     if b.iter().any(|x| *x != 0) {
-        Err(DecodeError::Reserved { node, field, value: v })
+        Err(DecodeError::Reserved {
+            node,
+            field,
+            value: v,
+        })
     } else {
         Ok(())
     }
@@ -535,7 +558,11 @@ fn zero(node: NodeRole, field: &'static str, b: &[u8]) -> Result<(), DecodeError
 
 fn range_i(node: NodeRole, field: &'static str, v: i64, limit: i64) -> Result<(), DecodeError> {
     if v.abs() > limit {
-        Err(DecodeError::OutOfRange { node, field, value: v })
+        Err(DecodeError::OutOfRange {
+            node,
+            field,
+            value: v,
+        })
     } else {
         Ok(())
     }
@@ -553,9 +580,18 @@ fn control_word(node: NodeRole, bits: u16) -> Result<ControlWord, DecodeError> {
     Ok(ControlWord(bits))
 }
 
-fn check_range_err(node: NodeRole, field: &'static str, v: i64, limit: i64) -> Result<(), EncodeError> {
+fn check_range_err(
+    node: NodeRole,
+    field: &'static str,
+    v: i64,
+    limit: i64,
+) -> Result<(), EncodeError> {
     if v.abs() > limit {
-        Err(EncodeError::OutOfRange { node, field, value: v as f64 })
+        Err(EncodeError::OutOfRange {
+            node,
+            field,
+            value: v as f64,
+        })
     } else {
         Ok(())
     }
@@ -588,8 +624,18 @@ pub fn encode_drive_command(
             Ok((len::DRIVE_COMMAND_SPOOL, 0))
         }
         Setpoint::PositionForce { position, force } => {
-            check_range_err(node, "position_setpoint", i64::from(position), i64::from(POSITION_LIMIT))?;
-            check_range_err(node, "force_feedforward", i64::from(force), i64::from(FORCE_LIMIT))?;
+            check_range_err(
+                node,
+                "position_setpoint",
+                i64::from(position),
+                i64::from(POSITION_LIMIT),
+            )?;
+            check_range_err(
+                node,
+                "force_feedforward",
+                i64::from(force),
+                i64::from(FORCE_LIMIT),
+            )?;
             rpdo1[4..8].copy_from_slice(&position.to_le_bytes());
             if fd {
                 rpdo1[8..12].copy_from_slice(&force.to_le_bytes());
@@ -598,7 +644,10 @@ pub fn encode_drive_command(
                 rpdo2[..8].fill(0);
                 rpdo2[0] = cmd.seq;
                 rpdo2[2..6].copy_from_slice(&force.to_le_bytes());
-                Ok((len::DRIVE_COMMAND_POSFORCE_CLASSIC, len::DRIVE_COMMAND_FORCE_CLASSIC))
+                Ok((
+                    len::DRIVE_COMMAND_POSFORCE_CLASSIC,
+                    len::DRIVE_COMMAND_FORCE_CLASSIC,
+                ))
             }
         }
     }
@@ -631,21 +680,45 @@ pub fn decode_drive_command(
         }
         CommandMode::PositionForce => {
             let position = i32_at(b, 4);
-            range_i(node, "position_setpoint", i64::from(position), i64::from(POSITION_LIMIT))?;
+            range_i(
+                node,
+                "position_setpoint",
+                i64::from(position),
+                i64::from(POSITION_LIMIT),
+            )?;
             let force = if fd { i32_at(b, 8) } else { 0 };
-            range_i(node, "force_feedforward", i64::from(force), i64::from(FORCE_LIMIT))?;
+            range_i(
+                node,
+                "force_feedforward",
+                i64::from(force),
+                i64::from(FORCE_LIMIT),
+            )?;
             Setpoint::PositionForce { position, force }
         }
     };
-    Ok(DriveCommand { control, seq, setpoint })
+    Ok(DriveCommand {
+        control,
+        seq,
+        setpoint,
+    })
 }
 
 /// Decodes drive RPDO2 (classic position/force mode): `(seq, force)`.
 pub fn decode_drive_force(node: NodeRole, b: &[u8]) -> Result<(u8, i32), DecodeError> {
-    need(node, MessageKind::DriveCommandForce, b, len::DRIVE_COMMAND_FORCE_CLASSIC)?;
+    need(
+        node,
+        MessageKind::DriveCommandForce,
+        b,
+        len::DRIVE_COMMAND_FORCE_CLASSIC,
+    )?;
     zero(node, "reserved", &b[1..2])?;
     let force = i32_at(b, 2);
-    range_i(node, "force_feedforward", i64::from(force), i64::from(FORCE_LIMIT))?;
+    range_i(
+        node,
+        "force_feedforward",
+        i64::from(force),
+        i64::from(FORCE_LIMIT),
+    )?;
     Ok((b[0], force))
 }
 
@@ -658,17 +731,40 @@ pub fn encode_drive_feedback(
     tpdo1: &mut [u8; 64],
     tpdo2: &mut [u8; 64],
 ) -> Result<(usize, usize), EncodeError> {
-    check_range_err(node, "position", i64::from(fb.position), i64::from(POSITION_LIMIT))?;
-    check_range_err(node, "pressure_a", i64::from(fb.pressure_a), i64::from(PRESSURE_LIMIT))?;
-    check_range_err(node, "pressure_b", i64::from(fb.pressure_b), i64::from(PRESSURE_LIMIT))?;
+    check_range_err(
+        node,
+        "position",
+        i64::from(fb.position),
+        i64::from(POSITION_LIMIT),
+    )?;
+    check_range_err(
+        node,
+        "pressure_a",
+        i64::from(fb.pressure_a),
+        i64::from(PRESSURE_LIMIT),
+    )?;
+    check_range_err(
+        node,
+        "pressure_b",
+        i64::from(fb.pressure_b),
+        i64::from(PRESSURE_LIMIT),
+    )?;
     if fb.faults.0 & !FaultBits::DEFINED != 0 {
-        return Err(EncodeError::OutOfRange { node, field: "faults", value: f64::from(fb.faults.0) });
+        return Err(EncodeError::OutOfRange {
+            node,
+            field: "faults",
+            value: f64::from(fb.faults.0),
+        });
     }
     tpdo1[..16].fill(0);
     tpdo1[0..2].copy_from_slice(&fb.status.bits().to_le_bytes());
     tpdo1[2] = fb.seq;
     tpdo1[4..8].copy_from_slice(&fb.position.to_le_bytes());
-    let (tail, at) = if fd { (&mut *tpdo1, 8) } else { (&mut *tpdo2, 2) };
+    let (tail, at) = if fd {
+        (&mut *tpdo1, 8)
+    } else {
+        (&mut *tpdo2, 2)
+    };
     if !fd {
         tail[..8].fill(0);
         tail[0] = fb.seq;
@@ -701,35 +797,71 @@ fn pressures_faults(node: NodeRole, b: &[u8]) -> Result<(u16, u16, FaultBits), D
 
 /// Decodes drive TPDO1. On classic CAN pressures and faults come in TPDO2
 /// ([`decode_drive_pressure`]) and are zero here.
-pub fn decode_drive_feedback(node: NodeRole, fd: bool, b: &[u8]) -> Result<DriveFeedback, DecodeError> {
-    let expected = if fd { len::DRIVE_FEEDBACK_FD } else { len::DRIVE_FEEDBACK_CLASSIC };
+pub fn decode_drive_feedback(
+    node: NodeRole,
+    fd: bool,
+    b: &[u8],
+) -> Result<DriveFeedback, DecodeError> {
+    let expected = if fd {
+        len::DRIVE_FEEDBACK_FD
+    } else {
+        len::DRIVE_FEEDBACK_CLASSIC
+    };
     need(node, MessageKind::DriveFeedback, b, expected)?;
     let status = StatusWord::from_bits(node, u16_at(b, 0))?;
     let seq = b[2];
     zero(node, "reserved", &b[3..4])?;
     let position = i32_at(b, 4);
-    range_i(node, "position", i64::from(position), i64::from(POSITION_LIMIT))?;
+    range_i(
+        node,
+        "position",
+        i64::from(position),
+        i64::from(POSITION_LIMIT),
+    )?;
     let (pressure_a, pressure_b, faults) = if fd {
         zero(node, "reserved", &b[14..16])?;
         pressures_faults(node, &b[8..14])?
     } else {
         (0, 0, FaultBits(0))
     };
-    Ok(DriveFeedback { status, seq, position, pressure_a, pressure_b, faults })
+    Ok(DriveFeedback {
+        status,
+        seq,
+        position,
+        pressure_a,
+        pressure_b,
+        faults,
+    })
 }
 
 /// Decodes drive TPDO2 (classic): `(seq, pressure_a, pressure_b, faults)`.
-pub fn decode_drive_pressure(node: NodeRole, b: &[u8]) -> Result<(u8, u16, u16, FaultBits), DecodeError> {
-    need(node, MessageKind::DriveFeedbackPressure, b, len::DRIVE_PRESSURE_CLASSIC)?;
+pub fn decode_drive_pressure(
+    node: NodeRole,
+    b: &[u8],
+) -> Result<(u8, u16, u16, FaultBits), DecodeError> {
+    need(
+        node,
+        MessageKind::DriveFeedbackPressure,
+        b,
+        len::DRIVE_PRESSURE_CLASSIC,
+    )?;
     zero(node, "reserved", &b[1..2])?;
     let (pa, pb, f) = pressures_faults(node, &b[2..8])?;
     Ok((b[0], pa, pb, f))
 }
 
 /// Encodes sensor feedback (32 bytes, CAN FD). Allocation-free.
-pub fn encode_sensor_feedback(node: NodeRole, s: &SensorFeedback, out: &mut [u8; 64]) -> Result<usize, EncodeError> {
+pub fn encode_sensor_feedback(
+    node: NodeRole,
+    s: &SensorFeedback,
+    out: &mut [u8; 64],
+) -> Result<usize, EncodeError> {
     if s.inputs.0 & !IoInputs::DEFINED != 0 {
-        return Err(EncodeError::OutOfRange { node, field: "inputs", value: f64::from(s.inputs.0) });
+        return Err(EncodeError::OutOfRange {
+            node,
+            field: "inputs",
+            value: f64::from(s.inputs.0),
+        });
     }
     out[..32].fill(0);
     out[0] = s.seq;
@@ -748,14 +880,25 @@ pub fn encode_sensor_feedback(node: NodeRole, s: &SensorFeedback, out: &mut [u8;
 /// Field names of the acceleration components.
 pub const ACCEL_FIELDS: [&str; 3] = ["accel_x", "accel_y", "accel_z"];
 /// Field names of the pose components.
-pub const POSE_FIELDS: [&str; 6] = ["pose_x", "pose_y", "pose_z", "pose_roll", "pose_pitch", "pose_yaw"];
+pub const POSE_FIELDS: [&str; 6] = [
+    "pose_x",
+    "pose_y",
+    "pose_z",
+    "pose_roll",
+    "pose_pitch",
+    "pose_yaw",
+];
 
 /// Decodes sensor feedback.
 pub fn decode_sensor_feedback(node: NodeRole, b: &[u8]) -> Result<SensorFeedback, DecodeError> {
     need(node, MessageKind::SensorFeedback, b, len::SENSOR_FEEDBACK)?;
     let inputs = b[1];
     if inputs & !IoInputs::DEFINED != 0 {
-        return Err(DecodeError::Reserved { node, field: "inputs", value: u32::from(inputs & !IoInputs::DEFINED) });
+        return Err(DecodeError::Reserved {
+            node,
+            field: "inputs",
+            value: u32::from(inputs & !IoInputs::DEFINED),
+        });
     }
     let mut accel = [0i16; 3];
     for (i, a) in accel.iter_mut().enumerate() {
@@ -767,13 +910,26 @@ pub fn decode_sensor_feedback(node: NodeRole, b: &[u8]) -> Result<SensorFeedback
         *p = i32_at(b, 8 + 4 * i);
         range_i(node, POSE_FIELDS[i], i64::from(*p), i64::from(POSE_LIMIT))?;
     }
-    Ok(SensorFeedback { seq: b[0], inputs: IoInputs(inputs), accel, pose })
+    Ok(SensorFeedback {
+        seq: b[0],
+        inputs: IoInputs(inputs),
+        accel,
+        pose,
+    })
 }
 
 /// Encodes the I/O command (2 bytes). Allocation-free.
-pub fn encode_io_command(node: NodeRole, c: &IoCommand, out: &mut [u8; 64]) -> Result<usize, EncodeError> {
+pub fn encode_io_command(
+    node: NodeRole,
+    c: &IoCommand,
+    out: &mut [u8; 64],
+) -> Result<usize, EncodeError> {
     if c.outputs.0 & !IoOutputs::DEFINED != 0 {
-        return Err(EncodeError::OutOfRange { node, field: "outputs", value: f64::from(c.outputs.0) });
+        return Err(EncodeError::OutOfRange {
+            node,
+            field: "outputs",
+            value: f64::from(c.outputs.0),
+        });
     }
     out[0] = c.seq;
     out[1] = c.outputs.0;
@@ -784,20 +940,37 @@ pub fn encode_io_command(node: NodeRole, c: &IoCommand, out: &mut [u8; 64]) -> R
 pub fn decode_io_command(node: NodeRole, b: &[u8]) -> Result<IoCommand, DecodeError> {
     need(node, MessageKind::IoCommand, b, len::IO_COMMAND)?;
     if b[1] & !IoOutputs::DEFINED != 0 {
-        return Err(DecodeError::Reserved { node, field: "outputs", value: u32::from(b[1] & !IoOutputs::DEFINED) });
+        return Err(DecodeError::Reserved {
+            node,
+            field: "outputs",
+            value: u32::from(b[1] & !IoOutputs::DEFINED),
+        });
     }
-    Ok(IoCommand { seq: b[0], outputs: IoOutputs(b[1]) })
+    Ok(IoCommand {
+        seq: b[0],
+        outputs: IoOutputs(b[1]),
+    })
 }
 
 /// Sequence check: `got` must be ahead of `last` by 1..=127 (mod 256). Returns how many
 /// frames were skipped (0 = none). Equal or behind → [`DecodeError::StaleSequence`].
-pub fn check_sequence(node: NodeRole, message: MessageKind, last: Option<u8>, got: u8) -> Result<u8, DecodeError> {
+pub fn check_sequence(
+    node: NodeRole,
+    message: MessageKind,
+    last: Option<u8>,
+    got: u8,
+) -> Result<u8, DecodeError> {
     match last {
         None => Ok(0),
         Some(last) => {
             let ahead = got.wrapping_sub(last);
             if ahead == 0 || ahead > 127 {
-                Err(DecodeError::StaleSequence { node, message, last, got })
+                Err(DecodeError::StaleSequence {
+                    node,
+                    message,
+                    last,
+                    got,
+                })
             } else {
                 Ok(ahead - 1)
             }

@@ -25,28 +25,71 @@ fn with(find: &str, replace: &str) -> String {
 #[test]
 fn six_drives_on_one_classic_bus_are_rejected_with_what_would_fit() {
     let text = DEFAULT
-        .replace("kind = \"fd\"\nbitrate = 1_000_000\ndata_bitrate = 5_000_000", "kind = \"classic\"\nbitrate = 1_000_000")
+        .replace(
+            "kind = \"fd\"\nbitrate = 1_000_000\ndata_bitrate = 5_000_000",
+            "kind = \"classic\"\nbitrate = 1_000_000",
+        )
         .replace("bus = \"can1\"", "bus = \"can0\"");
-    let text = text.replacen("[[can.node]]\nname = \"IO\"\nkind = \"sensor_io\"\nnode_id = 16\nbus = \"can0\"\n", "", 1);
+    let text = text.replacen(
+        "[[can.node]]\nname = \"IO\"\nkind = \"sensor_io\"\nnode_id = 16\nbus = \"can0\"\n",
+        "",
+        1,
+    );
     let e = check_deployment(&text).unwrap_err();
     let msg = e.to_string();
-    assert!(msg.starts_with("can.bus[0] = can0: worst-case load"), "{msg}");
+    assert!(
+        msg.starts_with("can.bus[0] = can0: worst-case load"),
+        "{msg}"
+    );
     assert!(msg.contains("at most") && msg.contains("CAN FD"), "{msg}");
 }
 
 #[test]
 fn bad_fields_are_named() {
     let cases = [
-        (with("node_id = 2\n", "node_id = 0\n"), "can.node[1].node_id = 0"),
-        (with("node_id = 2\n", "node_id = 1\n"), "can.node[1].node_id = 1"),
-        (with("name = \"S2\"", "name = \"S7\""), "can.node[1].name = S7"),
-        (with("bus = \"can1\"", "bus = \"can9\""), "can.node[3].bus = can9"),
+        (
+            with("node_id = 2\n", "node_id = 0\n"),
+            "can.node[1].node_id = 0",
+        ),
+        (
+            with("node_id = 2\n", "node_id = 1\n"),
+            "can.node[1].node_id = 1",
+        ),
+        (
+            with("name = \"S2\"", "name = \"S7\""),
+            "can.node[1].name = S7",
+        ),
+        (
+            with("bus = \"can1\"", "bus = \"can9\""),
+            "can.node[3].bus = can9",
+        ),
         (with("rate_hz = 1000", "rate_hz = -5"), "loop.rate_hz = -5"),
-        (with("load_limit_percent = 80", "load_limit_percent = 180"), "can.bus[0].load_limit_percent = 180"),
-        (with("data_bitrate = 5_000_000", "data_bitrate = 50_000_000"), "can.bus[0].data_bitrate = 50000000"),
-        (with("bus = \"can0\"\n\n[[can.node]]\nname = \"S2\"", "bus = \"can0\"\ncob_id = { tpdo1 = 0x182 }\n\n[[can.node]]\nname = \"S2\""), "collides"),
-        (with("schema_version = 1", "schema_version = 2"), "schema_version = 2"),
-        (with("name = \"IO\"\nkind = \"sensor_io\"", "name = \"S1\"\nkind = \"sensor_io\""), "can.node[6].name = S1"),
+        (
+            with("load_limit_percent = 80", "load_limit_percent = 180"),
+            "can.bus[0].load_limit_percent = 180",
+        ),
+        (
+            with("data_bitrate = 5_000_000", "data_bitrate = 50_000_000"),
+            "can.bus[0].data_bitrate = 50000000",
+        ),
+        (
+            with(
+                "bus = \"can0\"\n\n[[can.node]]\nname = \"S2\"",
+                "bus = \"can0\"\ncob_id = { tpdo1 = 0x182 }\n\n[[can.node]]\nname = \"S2\"",
+            ),
+            "collides",
+        ),
+        (
+            with("schema_version = 1", "schema_version = 2"),
+            "schema_version = 2",
+        ),
+        (
+            with(
+                "name = \"IO\"\nkind = \"sensor_io\"",
+                "name = \"S1\"\nkind = \"sensor_io\"",
+            ),
+            "can.node[6].name = S1",
+        ),
     ];
     for (text, want) in cases {
         let e = check_deployment(&text).unwrap_err().to_string();
@@ -56,7 +99,10 @@ fn bad_fields_are_named() {
 
 #[test]
 fn unknown_can_keys_are_rejected() {
-    let text = with("command_mode = \"spool\"", "command_mode = \"spool\"\nbogus = 1");
+    let text = with(
+        "command_mode = \"spool\"",
+        "command_mode = \"spool\"\nbogus = 1",
+    );
     let e = parse_deployment(&text).unwrap_err().to_string();
     assert!(e.contains("bogus"), "{e}");
     let text = with("command_mode = \"spool\"", "command_mode = \"torque\"");
@@ -70,15 +116,27 @@ fn sensor_node_needs_fd() {
         "name = \"can1\"\ninterface = \"can1\"\nkind = \"classic\"\nbitrate = 1_000_000",
         1,
     );
-    let e = check_deployment(&text.replace("rate_hz = 1000", "rate_hz = 200")).unwrap_err().to_string();
-    assert!(e.contains("can.node[6].bus = can1") && e.contains("CAN FD"), "{e}");
+    let e = check_deployment(&text.replace("rate_hz = 1000", "rate_hz = 200"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("can.node[6].bus = can1") && e.contains("CAN FD"),
+        "{e}"
+    );
 }
 
 #[test]
 fn classic_drives_fit_at_lower_rates() {
     let text = DEFAULT
-        .replace("kind = \"fd\"\nbitrate = 1_000_000\ndata_bitrate = 5_000_000", "kind = \"classic\"\nbitrate = 1_000_000")
-        .replacen("[[can.node]]\nname = \"IO\"\nkind = \"sensor_io\"\nnode_id = 16\nbus = \"can1\"\n", "", 1)
+        .replace(
+            "kind = \"fd\"\nbitrate = 1_000_000\ndata_bitrate = 5_000_000",
+            "kind = \"classic\"\nbitrate = 1_000_000",
+        )
+        .replacen(
+            "[[can.node]]\nname = \"IO\"\nkind = \"sensor_io\"\nnode_id = 16\nbus = \"can1\"\n",
+            "",
+            1,
+        )
         .replace("rate_hz = 1000", "rate_hz = 500");
     let (_, report) = check_deployment(&text).unwrap();
     println!("{report}");

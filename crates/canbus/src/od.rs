@@ -1,0 +1,197 @@
+//! Object dictionary layout shared by the device side and commissioning: identity, PDO
+//! communication and mapping objects, and the profile objects the PDOs map.
+
+use crate::node::NodeRole;
+use crate::profile::CommandMode;
+use crate::sdo::ObjAddr;
+
+/// Device type (0x1000) of a valve drive: CiA 408 profile.
+pub const DEVICE_TYPE_DRIVE: u32 = 0x0000_0198;
+/// Device type of the sensor/I/O node: CiA 401-style generic I/O.
+pub const DEVICE_TYPE_SENSOR_IO: u32 = 0x0000_0191;
+/// Vendor id the emulated devices report (0x1018:01).
+pub const VENDOR_ID: u32 = 0x0053_5442;
+/// Product code of the emulated drive (0x1018:02).
+pub const PRODUCT_DRIVE: u32 = 0x0000_0408;
+/// Product code of the emulated sensor/I/O node.
+pub const PRODUCT_SENSOR_IO: u32 = 0x0000_0401;
+/// Control mode object (0x6043:00): 1 = spool setpoint, 9 = position + force feed-forward.
+pub const CONTROL_MODE: ObjAddr = ObjAddr { index: 0x6043, sub: 0 };
+
+/// Control mode code of a command mode.
+pub const fn control_mode_code(m: CommandMode) -> u32 {
+    match m {
+        CommandMode::Spool => 1,
+        CommandMode::PositionForce => 9,
+    }
+}
+
+/// A mapping entry: `index << 16 | sub << 8 | bits`.
+pub const fn map(index: u16, sub: u8, bits: u8) -> u32 {
+    ((index as u32) << 16) | ((sub as u32) << 8) | bits as u32
+}
+
+/// Receive or transmit PDO.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PdoDir {
+    /// Master → node.
+    Rx,
+    /// Node → master.
+    Tx,
+}
+
+/// One PDO: which (0-based), direction, and its mapping.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PdoSpec {
+    /// Direction.
+    pub dir: PdoDir,
+    /// 0 = PDO1.
+    pub num: u8,
+    /// Mapping entries.
+    pub entries: &'static [u32],
+}
+
+impl PdoSpec {
+    /// Communication parameter index (0x1400+n / 0x1800+n).
+    pub const fn comm_index(&self) -> u16 {
+        match self.dir {
+            PdoDir::Rx => 0x1400 + self.num as u16,
+            PdoDir::Tx => 0x1800 + self.num as u16,
+        }
+    }
+    /// Mapping parameter index (0x1600+n / 0x1A00+n).
+    pub const fn map_index(&self) -> u16 {
+        match self.dir {
+            PdoDir::Rx => 0x1600 + self.num as u16,
+            PdoDir::Tx => 0x1A00 + self.num as u16,
+        }
+    }
+    /// Mapped bytes.
+    pub fn bytes(&self) -> usize {
+        self.entries.iter().map(|e| (e & 0xFF) as usize).sum::<usize>() / 8
+    }
+}
+
+/// RPDO sequence counter (master's).
+pub const SEQ_RX: u32 = map(0x2001, 1, 8);
+/// TPDO sequence counter (node's).
+pub const SEQ_TX: u32 = map(0x2001, 2, 8);
+const DUMMY8: u32 = map(0x0005, 0, 8);
+const DUMMY16: u32 = map(0x0006, 0, 16);
+const CONTROL_WORD: u32 = map(0x6040, 0, 16);
+const STATUS_WORD: u32 = map(0x6041, 0, 16);
+const SPOOL_SETPOINT: u32 = map(0x6300, 1, 16);
+const POSITION_SETPOINT: u32 = map(0x6380, 1, 32);
+const FORCE_FEEDFORWARD: u32 = map(0x6390, 1, 32);
+const POSITION_ACTUAL: u32 = map(0x6381, 1, 32);
+const PRESSURE_A: u32 = map(0x6382, 1, 16);
+const PRESSURE_B: u32 = map(0x6382, 2, 16);
+const FAULT_BITS: u32 = map(0x2002, 0, 16);
+
+static DRIVE_RPDO_SPOOL: [u32; 5] = [CONTROL_WORD, SEQ_RX, DUMMY8, SPOOL_SETPOINT, DUMMY16];
+static DRIVE_RPDO_PF_FD: [u32; 5] = [CONTROL_WORD, SEQ_RX, DUMMY8, POSITION_SETPOINT, FORCE_FEEDFORWARD];
+static DRIVE_RPDO_PF_CLASSIC: [u32; 4] = [CONTROL_WORD, SEQ_RX, DUMMY8, POSITION_SETPOINT];
+static DRIVE_RPDO2_PF_CLASSIC: [u32; 3] = [SEQ_RX, DUMMY8, FORCE_FEEDFORWARD];
+static DRIVE_TPDO_FD: [u32; 8] = [STATUS_WORD, SEQ_TX, DUMMY8, POSITION_ACTUAL, PRESSURE_A, PRESSURE_B, FAULT_BITS, DUMMY16];
+static DRIVE_TPDO1_CLASSIC: [u32; 4] = [STATUS_WORD, SEQ_TX, DUMMY8, POSITION_ACTUAL];
+static DRIVE_TPDO2_CLASSIC: [u32; 5] = [SEQ_TX, DUMMY8, PRESSURE_A, PRESSURE_B, FAULT_BITS];
+static SENSOR_TPDO: [u32; 11] = [
+    SEQ_TX,
+    map(0x6000, 1, 8),
+    map(0x2100, 1, 16),
+    map(0x2100, 2, 16),
+    map(0x2100, 3, 16),
+    map(0x2101, 1, 32),
+    map(0x2101, 2, 32),
+    map(0x2101, 3, 32),
+    map(0x2101, 4, 32),
+    map(0x2101, 5, 32),
+    map(0x2101, 6, 32),
+];
+static SENSOR_RPDO: [u32; 2] = [SEQ_RX, map(0x6200, 1, 8)];
+
+/// The PDOs a node runs for this mode and bus kind (at most 4).
+pub fn pdo_set(role: NodeRole, mode: CommandMode, fd: bool) -> ([Option<PdoSpec>; 4], usize) {
+    let rx = |num, entries| Some(PdoSpec { dir: PdoDir::Rx, num, entries });
+    let tx = |num, entries| Some(PdoSpec { dir: PdoDir::Tx, num, entries });
+    let v: [Option<PdoSpec>; 4] = match (role, mode, fd) {
+        (NodeRole::Drive(_), CommandMode::Spool, true) => [rx(0, &DRIVE_RPDO_SPOOL[..]), tx(0, &DRIVE_TPDO_FD[..]), None, None],
+        (NodeRole::Drive(_), CommandMode::Spool, false) => {
+            [rx(0, &DRIVE_RPDO_SPOOL[..]), tx(0, &DRIVE_TPDO1_CLASSIC[..]), tx(1, &DRIVE_TPDO2_CLASSIC[..]), None]
+        }
+        (NodeRole::Drive(_), CommandMode::PositionForce, true) => {
+            [rx(0, &DRIVE_RPDO_PF_FD[..]), tx(0, &DRIVE_TPDO_FD[..]), None, None]
+        }
+        (NodeRole::Drive(_), CommandMode::PositionForce, false) => [
+            rx(0, &DRIVE_RPDO_PF_CLASSIC[..]),
+            rx(1, &DRIVE_RPDO2_PF_CLASSIC[..]),
+            tx(0, &DRIVE_TPDO1_CLASSIC[..]),
+            tx(1, &DRIVE_TPDO2_CLASSIC[..]),
+        ],
+        (NodeRole::SensorIo, _, _) => [rx(0, &SENSOR_RPDO[..]), tx(0, &SENSOR_TPDO[..]), None, None],
+    };
+    let n = v.iter().filter(|p| p.is_some()).count();
+    (v, n)
+}
+
+/// Access rights of an object.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Access {
+    /// Read only.
+    Ro,
+    /// Read/write.
+    Rw,
+}
+
+/// One object dictionary entry of the device side.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct OdEntry {
+    /// Address.
+    pub addr: ObjAddr,
+    /// Value.
+    pub value: u32,
+    /// Size in bytes (1, 2, 4).
+    pub size: u8,
+    /// Access.
+    pub access: Access,
+}
+
+const fn e(index: u16, sub: u8, value: u32, size: u8, access: Access) -> OdEntry {
+    OdEntry { addr: ObjAddr { index, sub }, value, size, access }
+}
+
+/// The object dictionary of a node after reset. PDOs start disabled (COB-ID bit 31 set,
+/// no mapping): commissioning configures them.
+pub fn default_od(role: NodeRole, node_id: u8, serial: u32) -> Vec<OdEntry> {
+    let (dtype, product) = match role {
+        NodeRole::Drive(_) => (DEVICE_TYPE_DRIVE, PRODUCT_DRIVE),
+        NodeRole::SensorIo => (DEVICE_TYPE_SENSOR_IO, PRODUCT_SENSOR_IO),
+    };
+    let mut v = vec![
+        e(0x1000, 0, dtype, 4, Access::Ro),
+        e(0x1001, 0, 0, 1, Access::Ro),
+        e(0x1016, 1, 0, 4, Access::Rw),
+        e(0x1017, 0, 0, 2, Access::Rw),
+        e(0x1018, 1, VENDOR_ID, 4, Access::Ro),
+        e(0x1018, 2, product, 4, Access::Ro),
+        e(0x1018, 3, 0x0001_0000, 4, Access::Ro),
+        e(0x1018, 4, serial, 4, Access::Ro),
+    ];
+    let id = u32::from(node_id);
+    for n in 0..4u16 {
+        v.push(e(0x1400 + n, 1, 0x8000_0000 | (0x200 + 0x100 * u32::from(n) + id), 4, Access::Rw));
+        v.push(e(0x1400 + n, 2, 0xFF, 1, Access::Rw));
+        v.push(e(0x1800 + n, 1, 0x8000_0000 | (0x180 + 0x100 * u32::from(n) + id), 4, Access::Rw));
+        v.push(e(0x1800 + n, 2, 0xFF, 1, Access::Rw));
+        for base in [0x1600u16, 0x1A00] {
+            v.push(e(base + n, 0, 0, 1, Access::Rw));
+            for s in 1..=11u8 {
+                v.push(e(base + n, s, 0, 4, Access::Rw));
+            }
+        }
+    }
+    if let NodeRole::Drive(_) = role {
+        v.push(e(CONTROL_MODE.index, CONTROL_MODE.sub, 1, 1, Access::Rw));
+    }
+    v
+}
