@@ -4,6 +4,8 @@
 pub mod budget;
 pub mod cob;
 pub mod config;
+pub mod device;
+pub mod master;
 pub mod error;
 pub mod frame;
 pub mod node;

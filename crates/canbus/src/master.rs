@@ -1,0 +1,730 @@
+//! Master side (the controller): NMT master, SYNC producer, heartbeat producer and consumer,
+//! cyclic PDO exchange with bookkeeping of misses, stale frames and state changes, and SDO
+//! commissioning outside the cycle. [`Network`] runs several buses at once, one transport each.
+//!
+//! Real-time contract: `start_cycle`, `on_frame`, `poll`, `finish_cycle`, the setters and
+//! getters are real-time safe (no allocation, no lock, no panic). `new`, `nmt` and
+//! `commission` are not: they allocate and wait.
+
+use crate::clock::Nanos;
+use crate::codec::{master_heartbeat_frame, nmt_frame, sync_frame, BusCodec, Decoded, Emcy, NmtCommand, NmtState, MASTER_NODE_ID};
+use crate::config::{BusPlan, NetworkPlan, NodePlan};
+use crate::error::DecodeError;
+use crate::frame::CanFrame;
+use crate::node::{Actuator, NodeRole};
+use crate::od::{self, PdoDir};
+use crate::profile::{
+    self, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState, DriveTarget, IoCommand, IoOutputs,
+    SensorFeedback, Setpoint,
+};
+use crate::sdo::{self, ObjAddr, SdoError, SdoResponse};
+use crate::transport::{BusState, Received, Transport, TransportError, TransportErrorKind};
+
+/// Something the cycle noticed; read them with [`BusMaster::pop_event`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MasterEvent {
+    /// A node sent a boot-up message: it reset and must be commissioned again.
+    BootUp(NodeRole),
+    /// A node's heartbeat did not arrive within the timeout.
+    HeartbeatLost(NodeRole),
+    /// A node's heartbeat is back.
+    HeartbeatBack(NodeRole),
+    /// A node reports an emergency.
+    Emcy(NodeRole, Emcy),
+    /// A drive changed state.
+    DriveState {
+        /// Which drive.
+        actuator: Actuator,
+        /// Previous state (None before the first feedback).
+        from: Option<DriveState>,
+        /// New state.
+        to: DriveState,
+    },
+    /// A frame was rejected.
+    Decode(DecodeError),
+    /// The bus state changed.
+    Bus(BusState),
+}
+
+const EVENTS: usize = 64;
+
+/// Fixed-capacity event ring; overflow drops the newest and is counted.
+#[derive(Debug, Clone)]
+struct EventRing {
+    buf: [Option<MasterEvent>; EVENTS],
+    head: usize,
+    len: usize,
+    dropped: u64,
+}
+
+impl EventRing {
+    fn new() -> Self {
+        EventRing { buf: [None; EVENTS], head: 0, len: 0, dropped: 0 }
+    }
+    fn push(&mut self, e: MasterEvent) {
+        if self.len == EVENTS {
+            self.dropped += 1;
+            return;
+        }
+        self.buf[(self.head + self.len) % EVENTS] = Some(e);
+        self.len += 1;
+    }
+    fn pop(&mut self) -> Option<MasterEvent> {
+        if self.len == 0 {
+            return None;
+        }
+        let e = self.buf[self.head].take();
+        self.head = (self.head + 1) % EVENTS;
+        self.len -= 1;
+        e
+    }
+}
+
+/// Per-node bookkeeping.
+#[derive(Debug, Clone)]
+struct Slot {
+    plan: NodePlan,
+    nmt: Option<NmtState>,
+    last_hb: Option<Nanos>,
+    hb_lost: bool,
+    needs_commissioning: bool,
+    target: DriveTarget,
+    setpoint: Setpoint,
+    reset: bool,
+    drive: Option<DriveFeedback>,
+    state: Option<DriveState>,
+    sensor: Option<SensorFeedback>,
+    fresh: bool,
+    fresh2: bool,
+    missed: u64,
+}
+
+/// Counters of one bus.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct MasterStats {
+    /// Cycles run.
+    pub cycles: u64,
+    /// Cycles in which at least one node's feedback was missing.
+    pub incomplete_cycles: u64,
+    /// Feedback frames missing, all nodes.
+    pub missed_frames: u64,
+    /// Frames rejected by the decoder (stale ones included).
+    pub decode_errors: u64,
+    /// Stale or repeated frames.
+    pub stale: u64,
+    /// Sends that failed (TX queue full counted here too).
+    pub tx_errors: u64,
+    /// Events dropped because the ring was full.
+    pub events_dropped: u64,
+}
+
+/// What one cycle produced.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct CycleReport {
+    /// Bit `i` set: node `i` of the bus sent no (complete) feedback this cycle.
+    pub missing: u16,
+    /// Latest feedback arrival after the SYNC was sent, ns (round trip of the slowest node).
+    pub rtt_max_ns: u64,
+    /// Earliest feedback arrival after the SYNC, ns.
+    pub rtt_min_ns: u64,
+}
+
+/// Identity object 0x1018 of a node.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Identity {
+    /// Vendor id.
+    pub vendor: u32,
+    /// Product code.
+    pub product: u32,
+    /// Revision.
+    pub revision: u32,
+    /// Serial number.
+    pub serial: u32,
+}
+
+/// Master of one bus.
+#[derive(Debug, Clone)]
+pub struct BusMaster {
+    bus: usize,
+    fd: bool,
+    mode: CommandMode,
+    codec: BusCodec,
+    slots: Vec<Slot>,
+    sync_cob: u16,
+    seq: u8,
+    hb_period_ns: u64,
+    hb_timeout_ns: u64,
+    next_hb: Nanos,
+    sync_at: Nanos,
+    report: CycleReport,
+    bus_state: BusState,
+    io_outputs: IoOutputs,
+    events: EventRing,
+    stats: MasterStats,
+}
+
+impl BusMaster {
+    /// The master of bus `bus` of a validated plan. Not real-time safe.
+    pub fn new(net: &NetworkPlan, bus: &BusPlan) -> BusMaster {
+        let slots = bus
+            .nodes
+            .iter()
+            .map(|n| Slot {
+                plan: n.clone(),
+                nmt: None,
+                last_hb: None,
+                hb_lost: false,
+                needs_commissioning: true,
+                target: DriveTarget::Init,
+                setpoint: match net.mode {
+                    CommandMode::Spool => Setpoint::Spool(0),
+                    CommandMode::PositionForce => Setpoint::PositionForce { position: 0, force: 0 },
+                },
+                reset: false,
+                drive: None,
+                state: None,
+                sensor: None,
+                fresh: false,
+                fresh2: false,
+                missed: 0,
+            })
+            .collect();
+        BusMaster {
+            bus: bus.index,
+            fd: bus.is_fd(),
+            mode: net.mode,
+            codec: BusCodec::new(bus, net.mode, net.sync_cob_id),
+            slots,
+            sync_cob: net.sync_cob_id,
+            seq: 0,
+            hb_period_ns: u64::from(net.heartbeat_period_ms) * 1_000_000,
+            hb_timeout_ns: u64::from(net.heartbeat_timeout_ms) * 1_000_000,
+            next_hb: 0,
+            sync_at: 0,
+            report: CycleReport::default(),
+            bus_state: BusState::ErrorActive,
+            io_outputs: IoOutputs(0),
+            events: EventRing::new(),
+            stats: MasterStats::default(),
+        }
+    }
+
+    /// Index of this bus in the deployment.
+    pub fn bus_index(&self) -> usize {
+        self.bus
+    }
+
+    /// COB-IDs this master receives (for kernel filters).
+    pub fn accepted_cob_ids(&self) -> Vec<u16> {
+        let mut v = Vec::new();
+        for s in &self.slots {
+            let c = s.plan.cobs;
+            v.extend([c.emcy, c.heartbeat, c.sdo_tx, c.tpdo[0], c.tpdo[1]]);
+        }
+        v
+    }
+
+    /// Nodes on this bus, in order.
+    pub fn nodes(&self) -> impl Iterator<Item = &NodePlan> {
+        self.slots.iter().map(|s| &s.plan)
+    }
+
+    fn slot(&self, role: NodeRole) -> Option<&Slot> {
+        self.slots.iter().find(|s| s.plan.role == role)
+    }
+
+    fn slot_mut(&mut self, role: NodeRole) -> Option<&mut Slot> {
+        self.slots.iter_mut().find(|s| s.plan.role == role)
+    }
+
+    /// Sets a drive's target state and setpoint for the next cycles; false if not on this bus.
+    pub fn set_drive(&mut self, a: Actuator, target: DriveTarget, setpoint: Setpoint) -> bool {
+        match self.slot_mut(NodeRole::Drive(a)) {
+            Some(s) => {
+                s.target = target;
+                s.setpoint = setpoint;
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// Asks a drive to reset its fault (the R bit goes high for one cycle).
+    pub fn reset_fault(&mut self, a: Actuator) {
+        if let Some(s) = self.slot_mut(NodeRole::Drive(a)) {
+            s.reset = true;
+        }
+    }
+
+    /// Sets the sensor/I/O node's outputs.
+    pub fn set_io_outputs(&mut self, o: IoOutputs) {
+        self.io_outputs = o;
+    }
+
+    /// Latest feedback of a drive.
+    pub fn feedback(&self, a: Actuator) -> Option<DriveFeedback> {
+        self.slot(NodeRole::Drive(a)).and_then(|s| s.drive)
+    }
+
+    /// Latest state of a drive.
+    pub fn drive_state(&self, a: Actuator) -> Option<DriveState> {
+        self.slot(NodeRole::Drive(a)).and_then(|s| s.state)
+    }
+
+    /// Latest sensor feedback.
+    pub fn sensor(&self) -> Option<SensorFeedback> {
+        self.slot(NodeRole::SensorIo).and_then(|s| s.sensor)
+    }
+
+    /// Latest NMT state a node reported.
+    pub fn nmt_state(&self, role: NodeRole) -> Option<NmtState> {
+        self.slot(role).and_then(|s| s.nmt)
+    }
+
+    /// Nodes that reset (boot-up seen) or were never configured.
+    pub fn needs_commissioning(&self) -> impl Iterator<Item = NodeRole> + '_ {
+        self.slots.iter().filter(|s| s.needs_commissioning).map(|s| s.plan.role)
+    }
+
+    /// Missed feedback frames of a node.
+    pub fn missed(&self, role: NodeRole) -> u64 {
+        self.slot(role).map(|s| s.missed).unwrap_or(0)
+    }
+
+    /// Counters.
+    pub fn stats(&self) -> MasterStats {
+        MasterStats { events_dropped: self.events.dropped, ..self.stats }
+    }
+
+    /// Next event.
+    pub fn pop_event(&mut self) -> Option<MasterEvent> {
+        self.events.pop()
+    }
+
+    fn send<T: Transport>(&mut self, t: &mut T, f: &CanFrame) -> Result<(), TransportError> {
+        match t.send(f) {
+            Ok(()) => Ok(()),
+            Err(e) if e.kind == TransportErrorKind::TxQueueFull => {
+                self.stats.tx_errors += 1;
+                Ok(())
+            }
+            Err(e) => {
+                self.stats.tx_errors += 1;
+                Err(e)
+            }
+        }
+    }
+
+    /// Sends the master heartbeat when due, SYNC, then every RPDO. Real-time safe.
+    pub fn start_cycle<T: Transport>(&mut self, t: &mut T, now: Nanos) -> Result<(), TransportError> {
+        let st = t.bus_state();
+        if st != self.bus_state {
+            self.bus_state = st;
+            self.events.push(MasterEvent::Bus(st));
+        }
+        for s in &mut self.slots {
+            s.fresh = false;
+            s.fresh2 = false;
+        }
+        self.report = CycleReport { missing: 0, rtt_max_ns: 0, rtt_min_ns: u64::MAX };
+        if now >= self.next_hb {
+            self.send(t, &master_heartbeat_frame(NmtState::Operational))?;
+            self.next_hb = now + self.hb_period_ns;
+        }
+        self.sync_at = t.now();
+        self.send(t, &sync_frame(self.sync_cob))?;
+        self.seq = self.seq.wrapping_add(1);
+        let (fd, seq) = (self.fd, self.seq);
+        for i in 0..self.slots.len() {
+            if self.slots[i].nmt != Some(NmtState::Operational) || self.slots[i].needs_commissioning {
+                continue;
+            }
+            let s = &mut self.slots[i];
+            let role = s.plan.role;
+            let cobs = s.plan.cobs;
+            let mut b1 = [0u8; 64];
+            let mut b2 = [0u8; 64];
+            let (l1, l2) = match role {
+                NodeRole::Drive(_) => {
+                    let mut cw = ControlWord::for_target(s.target);
+                    if s.reset {
+                        cw.0 |= ControlWord::RESET_FAULT;
+                        s.reset = false;
+                    }
+                    let cmd = DriveCommand { control: cw, seq, setpoint: s.setpoint };
+                    match profile::encode_drive_command(role, &cmd, fd, &mut b1, &mut b2) {
+                        Ok(l) => l,
+                        Err(_) => continue,
+                    }
+                }
+                NodeRole::SensorIo => {
+                    match profile::encode_io_command(role, &IoCommand { seq, outputs: self.io_outputs }, &mut b1) {
+                        Ok(l) => (l, 0),
+                        Err(_) => continue,
+                    }
+                }
+            };
+            if let Some(f) = CanFrame::new_for_bus(cobs.rpdo[0], &b1[..l1], fd) {
+                self.send(t, &f)?;
+            }
+            if l2 > 0 {
+                if let Some(f) = CanFrame::new_for_bus(cobs.rpdo[1], &b2[..l2], fd) {
+                    self.send(t, &f)?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn expects_feedback(&self, s: &Slot) -> bool {
+        s.nmt == Some(NmtState::Operational) && !s.needs_commissioning && !s.hb_lost
+    }
+
+    fn complete_slot(&self, s: &Slot) -> bool {
+        let two = !self.fd && matches!(s.plan.role, NodeRole::Drive(_));
+        s.fresh && (!two || s.fresh2)
+    }
+
+    /// True when every node that should answer this cycle has.
+    pub fn cycle_complete(&self) -> bool {
+        self.slots.iter().all(|s| !self.expects_feedback(s) || self.complete_slot(s))
+    }
+
+    /// Handles one received frame. Real-time safe.
+    pub fn on_frame(&mut self, r: &Received) {
+        let d = match self.codec.decode(&r.frame) {
+            Ok(d) => d,
+            Err(e) => {
+                self.stats.decode_errors += 1;
+                if matches!(e, DecodeError::StaleSequence { .. }) {
+                    self.stats.stale += 1;
+                }
+                self.events.push(MasterEvent::Decode(e));
+                return;
+            }
+        };
+        let rtt = r.at.saturating_sub(self.sync_at);
+        match d {
+            Decoded::Heartbeat { node, state } => {
+                let hb_lost;
+                if let Some(s) = self.slot_mut(node) {
+                    s.last_hb = Some(r.at);
+                    s.nmt = Some(state);
+                    hb_lost = s.hb_lost;
+                    s.hb_lost = false;
+                    if state == NmtState::BootUp {
+                        s.needs_commissioning = true;
+                        s.drive = None;
+                        s.state = None;
+                    }
+                } else {
+                    return;
+                }
+                if state == NmtState::BootUp {
+                    self.codec.reset_sequence(node);
+                    self.events.push(MasterEvent::BootUp(node));
+                } else if hb_lost {
+                    self.events.push(MasterEvent::HeartbeatBack(node));
+                }
+            }
+            Decoded::Emcy { node, emcy } => self.events.push(MasterEvent::Emcy(node, emcy)),
+            Decoded::DriveFeedback { actuator, feedback } => {
+                self.note_rtt(rtt);
+                let mut change = None;
+                let fd = self.fd;
+                if let Some(s) = self.slot_mut(NodeRole::Drive(actuator)) {
+                    // On classic CAN pressures and faults come in TPDO2; keep the last ones.
+                    s.drive = Some(match (fd, s.drive) {
+                        (false, Some(p)) => DriveFeedback { pressure_a: p.pressure_a, pressure_b: p.pressure_b, faults: p.faults, ..feedback },
+                        _ => feedback,
+                    });
+                    s.fresh = true;
+                    if s.state != Some(feedback.status.state) {
+                        change = Some((s.state, feedback.status.state));
+                        s.state = Some(feedback.status.state);
+                    }
+                }
+                if let Some((from, to)) = change {
+                    self.events.push(MasterEvent::DriveState { actuator, from, to });
+                }
+            }
+            Decoded::DrivePressure { actuator, pressure_a, pressure_b, faults, .. } => {
+                if let Some(s) = self.slot_mut(NodeRole::Drive(actuator)) {
+                    if let Some(fb) = &mut s.drive {
+                        fb.pressure_a = pressure_a;
+                        fb.pressure_b = pressure_b;
+                        fb.faults = faults;
+                    }
+                    s.fresh2 = true;
+                }
+            }
+            Decoded::SensorFeedback(sf) => {
+                self.note_rtt(rtt);
+                if let Some(s) = self.slot_mut(NodeRole::SensorIo) {
+                    s.sensor = Some(sf);
+                    s.fresh = true;
+                }
+            }
+            _ => {}
+        }
+    }
+
+    fn note_rtt(&mut self, rtt: u64) {
+        self.report.rtt_max_ns = self.report.rtt_max_ns.max(rtt);
+        self.report.rtt_min_ns = self.report.rtt_min_ns.min(rtt);
+    }
+
+    /// Receives until the cycle is complete or `deadline`. Real-time safe.
+    pub fn poll<T: Transport>(&mut self, t: &mut T, deadline: Nanos) -> Result<(), TransportError> {
+        while !self.cycle_complete() {
+            match t.recv(deadline)? {
+                Some(r) => self.on_frame(&r),
+                None => break,
+            }
+        }
+        // Drain whatever else is already there (heartbeats, EMCY) without waiting.
+        while let Some(r) = t.try_recv()? {
+            self.on_frame(&r);
+        }
+        Ok(())
+    }
+
+    /// Closes the cycle: counts missing feedback, checks heartbeat timeouts. Real-time safe.
+    pub fn finish_cycle(&mut self, now: Nanos) -> CycleReport {
+        self.stats.cycles += 1;
+        let mut missing = 0u16;
+        let timeout = self.hb_timeout_ns;
+        let fd = self.fd;
+        let mut lost: [Option<NodeRole>; 16] = [None; 16];
+        for (i, s) in self.slots.iter_mut().enumerate() {
+            let expects = s.nmt == Some(NmtState::Operational) && !s.needs_commissioning && !s.hb_lost;
+            let two = !fd && matches!(s.plan.role, NodeRole::Drive(_));
+            if expects && !(s.fresh && (!two || s.fresh2)) {
+                missing |= 1 << i.min(15);
+                s.missed += 1;
+                self.stats.missed_frames += 1;
+            }
+            if let Some(t) = s.last_hb {
+                if !s.hb_lost && now.saturating_sub(t) > timeout {
+                    s.hb_lost = true;
+                    if let Some(slot) = lost.get_mut(i) {
+                        *slot = Some(s.plan.role);
+                    }
+                }
+            }
+        }
+        for role in lost.into_iter().flatten() {
+            // A node that was away long enough wraps its counter; start its sequence afresh.
+            self.codec.reset_sequence(role);
+            self.events.push(MasterEvent::HeartbeatLost(role));
+        }
+        if missing != 0 {
+            self.stats.incomplete_cycles += 1;
+        }
+        self.report.missing = missing;
+        if self.report.rtt_min_ns == u64::MAX {
+            self.report.rtt_min_ns = 0;
+        }
+        self.report
+    }
+
+    /// Sends an NMT command to one node (`Some`) or all (`None`). Not part of the cycle.
+    pub fn nmt<T: Transport>(&mut self, t: &mut T, cmd: NmtCommand, node: Option<NodeRole>) -> Result<(), TransportError> {
+        let target = match node {
+            Some(r) => match self.slot(r) {
+                Some(s) => s.plan.id.get(),
+                None => return Ok(()),
+            },
+            None => 0,
+        };
+        t.send(&nmt_frame(cmd, target))?;
+        // The node's next heartbeat confirms it; until then the master assumes the command took.
+        let assumed = match cmd {
+            NmtCommand::Start => Some(NmtState::Operational),
+            NmtCommand::Stop => Some(NmtState::Stopped),
+            NmtCommand::EnterPreOperational => Some(NmtState::PreOperational),
+            NmtCommand::ResetNode | NmtCommand::ResetCommunication => None,
+        };
+        for s in &mut self.slots {
+            if node.is_none_or(|r| r == s.plan.role) {
+                if let Some(a) = assumed {
+                    s.nmt = Some(a);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Commissions one node over SDO: reads its identity, writes and reads back the PDO
+    /// mapping and communication parameters, the control mode and heartbeat times. Not
+    /// real-time safe; never call it inside the cycle. `pump` runs between waits (the tests'
+    /// in-memory devices answer from it; pass `&mut || {}` with real devices).
+    pub fn commission<T: Transport>(
+        &mut self,
+        t: &mut T,
+        role: NodeRole,
+        timeout_ns: u64,
+        hb_period_ms: u16,
+        hb_timeout_ms: u16,
+        pump: &mut dyn FnMut(),
+    ) -> Result<Identity, SdoError> {
+        let Some(s) = self.slot(role) else {
+            return Err(SdoError::Transport { node: role, kind: TransportErrorKind::Os(19) });
+        };
+        let plan = s.plan.clone();
+        let mut c = SdoClient { node: role, rx: plan.cobs.sdo_rx, tx: plan.cobs.sdo_tx, timeout_ns };
+        let mut id = [0u32; 4];
+        for (i, v) in id.iter_mut().enumerate() {
+            *v = c.read(t, ObjAddr { index: 0x1018, sub: i as u8 + 1 }, pump, self)?;
+        }
+        if let NodeRole::Drive(_) = role {
+            c.write_check(t, od::CONTROL_MODE, od::control_mode_code(self.mode), 1, pump, self)?;
+        }
+        let (set, _) = od::pdo_set(role, self.mode, self.fd);
+        for spec in set.iter().flatten() {
+            let cob = match spec.dir {
+                PdoDir::Rx => plan.cobs.rpdo[usize::from(spec.num)],
+                PdoDir::Tx => plan.cobs.tpdo[usize::from(spec.num)],
+            };
+            let comm = |sub| ObjAddr { index: spec.comm_index(), sub };
+            let mapa = |sub| ObjAddr { index: spec.map_index(), sub };
+            c.write(t, comm(1), 0x8000_0000 | u32::from(cob), 4, pump, self)?;
+            c.write_check(t, comm(2), 1, 1, pump, self)?;
+            c.write(t, mapa(0), 0, 1, pump, self)?;
+            for (i, e) in spec.entries.iter().enumerate() {
+                c.write_check(t, mapa(i as u8 + 1), *e, 4, pump, self)?;
+            }
+            c.write_check(t, mapa(0), spec.entries.len() as u32, 1, pump, self)?;
+            c.write_check(t, comm(1), u32::from(cob), 4, pump, self)?;
+        }
+        c.write_check(t, ObjAddr { index: 0x1016, sub: 1 }, (u32::from(MASTER_NODE_ID) << 16) | u32::from(hb_timeout_ms), 4, pump, self)?;
+        c.write_check(t, ObjAddr { index: 0x1017, sub: 0 }, u32::from(hb_period_ms), 2, pump, self)?;
+        if let Some(s) = self.slot_mut(role) {
+            s.needs_commissioning = false;
+        }
+        self.codec.reset_sequence(role);
+        Ok(Identity { vendor: id[0], product: id[1], revision: id[2], serial: id[3] })
+    }
+}
+
+struct SdoClient {
+    node: NodeRole,
+    rx: u16,
+    tx: u16,
+    timeout_ns: u64,
+}
+
+impl SdoClient {
+    fn transfer<T: Transport>(&mut self, t: &mut T, req: CanFrame, a: ObjAddr, pump: &mut dyn FnMut(), m: &mut BusMaster) -> Result<SdoResponse, SdoError> {
+        let node = self.node;
+        t.send(&req).map_err(|e| SdoError::Transport { node, kind: e.kind })?;
+        let deadline = t.now() + self.timeout_ns;
+        loop {
+            pump();
+            let step = (t.now() + 1_000_000).min(deadline);
+            match t.recv(step).map_err(|e| SdoError::Transport { node, kind: e.kind })? {
+                Some(r) if r.frame.cob_id() == self.tx => {
+                    if let Ok(d) = <[u8; 8]>::try_from(r.frame.payload()) {
+                        if let Some(resp) = sdo::parse_response(&d) {
+                            let at = match resp {
+                                SdoResponse::Uploaded { addr, .. } | SdoResponse::Downloaded(addr) | SdoResponse::Abort { addr, .. } => addr,
+                            };
+                            if at == a {
+                                return Ok(resp);
+                            }
+                        }
+                    }
+                }
+                // Heartbeats and the like keep the master's books while commissioning runs.
+                Some(r) => m.on_frame(&r),
+                None if t.now() >= deadline => return Err(SdoError::Timeout { node, addr: a }),
+                None => {}
+            }
+        }
+    }
+
+    fn read<T: Transport>(&mut self, t: &mut T, a: ObjAddr, pump: &mut dyn FnMut(), m: &mut BusMaster) -> Result<u32, SdoError> {
+        match self.transfer(t, sdo::upload_request(self.rx, a), a, pump, m)? {
+            SdoResponse::Uploaded { value, .. } => Ok(value),
+            SdoResponse::Abort { code, .. } => Err(SdoError::Abort { node: self.node, addr: a, code }),
+            SdoResponse::Downloaded(_) => Err(SdoError::Abort { node: self.node, addr: a, code: sdo::abort::UNKNOWN_COMMAND }),
+        }
+    }
+
+    fn write<T: Transport>(&mut self, t: &mut T, a: ObjAddr, v: u32, size: u8, pump: &mut dyn FnMut(), m: &mut BusMaster) -> Result<(), SdoError> {
+        match self.transfer(t, sdo::download_request(self.rx, a, v, size), a, pump, m)? {
+            SdoResponse::Downloaded(_) => Ok(()),
+            SdoResponse::Abort { code, .. } => Err(SdoError::Abort { node: self.node, addr: a, code }),
+            SdoResponse::Uploaded { .. } => Err(SdoError::Abort { node: self.node, addr: a, code: sdo::abort::UNKNOWN_COMMAND }),
+        }
+    }
+
+    fn write_check<T: Transport>(&mut self, t: &mut T, a: ObjAddr, v: u32, size: u8, pump: &mut dyn FnMut(), m: &mut BusMaster) -> Result<(), SdoError> {
+        self.write(t, a, v, size, pump, m)?;
+        let got = self.read(t, a, pump, m)?;
+        if got != v {
+            return Err(SdoError::Mismatch { node: self.node, addr: a, expected: v, got });
+        }
+        Ok(())
+    }
+}
+
+/// Several buses at once, each with its own master and transport.
+#[derive(Debug)]
+pub struct Network<T: Transport> {
+    /// Masters and transports, in bus order.
+    pub buses: Vec<(BusMaster, T)>,
+}
+
+impl<T: Transport> Network<T> {
+    /// Pairs each bus of `plan` with its transport (in order). Not real-time safe.
+    pub fn new(plan: &NetworkPlan, transports: Vec<T>) -> Network<T> {
+        Network { buses: plan.buses.iter().map(|b| BusMaster::new(plan, b)).zip(transports).collect() }
+    }
+
+    /// The master that has this actuator's drive.
+    pub fn master_of(&mut self, a: Actuator) -> Option<&mut BusMaster> {
+        self.buses.iter_mut().map(|(m, _)| m).find(|m| m.slot(NodeRole::Drive(a)).is_some())
+    }
+
+    /// One cycle on every bus: SYNC + RPDOs everywhere, then feedback until all buses are
+    /// complete or `deadline`, then the books. Real-time safe given a real-time transport;
+    /// `pump` runs between waits (in-memory devices), pass `&mut || {}` otherwise.
+    pub fn cycle(&mut self, deadline: Nanos, pump: &mut dyn FnMut(), reports: &mut [CycleReport]) -> Result<(), TransportError> {
+        for (m, t) in &mut self.buses {
+            let now = t.now();
+            m.start_cycle(t, now)?;
+        }
+        loop {
+            pump();
+            let mut progress = false;
+            for (m, t) in &mut self.buses {
+                while let Some(r) = t.try_recv()? {
+                    m.on_frame(&r);
+                    progress = true;
+                }
+            }
+            if self.buses.iter().all(|(m, _)| m.cycle_complete()) {
+                break;
+            }
+            let Some((m, t)) = self.buses.iter_mut().find(|(m, _)| !m.cycle_complete()) else { break };
+            let now = t.now();
+            if now >= deadline {
+                break;
+            }
+            if !progress {
+                if let Some(r) = t.recv((now + 50_000).min(deadline))? {
+                    m.on_frame(&r);
+                }
+            }
+        }
+        for (i, (m, t)) in self.buses.iter_mut().enumerate() {
+            let now = t.now();
+            let r = m.finish_cycle(now);
+            if let Some(slot) = reports.get_mut(i) {
+                *slot = r;
+            }
+        }
+        Ok(())
+    }
+}
