@@ -1,0 +1,272 @@
+"""The Rust extension module behind :mod:`shaketable` (the user docstrings live here).
+
+Conventions shared by every function:
+
+* A pose ``x`` is ``[x, y, z, roll, pitch, yaw]`` of the platform centre of mass P in the
+  base frame, m and rad, ``R = Rz(yaw) Ry(pitch) Rx(roll)`` (paper eq. 3). ``xd``, ``xdd``
+  are its first and second time derivatives, coordinate by coordinate.
+* Every per-actuator array is in the order ``S1, S2, S3, T1, T2, T3`` (index 0..5).
+* An argument is one row, shape ``(6,)``, or a batch, shape ``(N, 6)``, of float64, C- or
+  F-ordered. NumPy arrays of another dtype raise ``TypeError``; other sequences are
+  converted with ``numpy.asarray(..., dtype=float64)``; a wrong shape raises ``ValueError``.
+  Each message names the argument.
+* One row returns its result or raises a :class:`ShakeTableError`. A batch returns
+  ``(values, status)``: ``values`` has NaN in the rows that failed, ``status`` is an int32
+  array of :class:`shaketable.Status` codes (0 = OK). Batches release the GIL and run in
+  parallel (rayon, one thread per core; ``RAYON_NUM_THREADS`` sets the count).
+"""
+
+from os import PathLike
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__version__: str
+
+#: Batch status names and codes; :class:`shaketable.Status` mirrors them.
+STATUS_CODES: dict[str, int]
+
+Array = NDArray[np.float64]
+StatusArray = NDArray[np.int32]
+
+class ShakeTableError(Exception):
+    """Root of every error the shaketable kernels raise."""
+
+class UnreachablePose(ShakeTableError):
+    """The table cannot attain a pose.
+
+    Attributes:
+        actuator: the first actuator, ``"S1"`` .. ``"T3"``, that cannot.
+        margin: how far outside its limit it is, m (stroke, rod reach) or rad (crank angle);
+            NaN for a degenerate pose.
+        kind: ``"stroke"``, ``"crank_angle"``, ``"rod_reach"``, ``"degenerate"`` or
+            ``"non_finite"``.
+    """
+
+    actuator: str
+    margin: float
+    kind: str
+
+class GeometryError(ShakeTableError):
+    """A table file that cannot be used.
+
+    Attributes:
+        field: dotted path of the offending field (``bell_crank[2].rod_length``), or ``""``
+            when the file did not parse.
+    """
+
+    field: str
+
+class NotConverged(ShakeTableError):
+    """Forward kinematics stopped without meeting its tolerance.
+
+    Attributes:
+        iterations: Newton steps taken.
+        residual: final max |IK(x) - lengths|, m (NaN when the Jacobian became singular).
+    """
+
+    iterations: int
+    residual: float
+
+class SingularPose(ShakeTableError):
+    """The mechanism is singular at the state (crank dead centre, locked U joint, dependent
+    leg lines), so the quantity asked for is not determined.
+
+    Attributes:
+        actuator: the leg to blame, or ``None`` for a platform singularity.
+    """
+
+    actuator: str | None
+
+class Payload:
+    """A rigid payload bolted to the platform.
+
+    Args:
+        mass: kg (>= 0).
+        com: centre of mass in the platform frame, relative to P, m.
+        inertia: 3x3 inertia about its own centre of mass in platform axes, kg m^2.
+    """
+
+    def __init__(
+        self, mass: float, com: ArrayLike = (0.0, 0.0, 0.0), inertia: ArrayLike | None = None
+    ) -> None: ...
+    @staticmethod
+    def point_mass(mass: float, com: ArrayLike) -> Payload:
+        """A point mass at ``com`` (platform frame, relative to P)."""
+    @staticmethod
+    def solid_box(mass: float, size: ArrayLike, com: ArrayLike = (0.0, 0.0, 0.0)) -> Payload:
+        """A solid box with edge lengths ``size`` along the platform axes, centred at ``com``."""
+    @property
+    def mass(self) -> float: ...
+    @property
+    def com(self) -> Array: ...
+    @property
+    def inertia(self) -> Array: ...
+
+class Table:
+    """The table model: geometry, joint limits and the inertia of all 19 bodies.
+
+    Immutable and picklable (a table pickles as its TOML text), so ``multiprocessing``,
+    Dask and Ray can fan work out over copies.
+    """
+
+    @staticmethod
+    def reference() -> Table:
+        """The reference table shipped with the project (``configs/reference-table.toml``)."""
+    @staticmethod
+    def from_toml(path: str | PathLike[str]) -> Table:
+        """Reads and validates a table TOML file.
+
+        Raises:
+            GeometryError: the file cannot be read, parsed or validated; ``.field`` names
+                the field.
+        """
+    @staticmethod
+    def from_toml_str(text: str) -> Table:
+        """Parses and validates table TOML text (see :meth:`from_toml`)."""
+    def to_toml(self) -> str:
+        """The table as TOML text; ``Table.from_toml_str(t.to_toml()) == t``."""
+    @property
+    def name(self) -> str:
+        """The table's name from its file."""
+    @property
+    def home(self) -> Array:
+        """Home pose, shape (6,)."""
+    @property
+    def actuators(self) -> list[str]:
+        """Actuator names in array order: ``["S1", "S2", "S3", "T1", "T2", "T3"]``."""
+    def __eq__(self, other: object) -> bool: ...
+    def ik(self, x: ArrayLike) -> Array | tuple[Array, StatusArray]:
+        """Inverse kinematics (eq. 4-7): the actuator lengths between joint centres, m.
+
+        Straight lengths from eq. 5, the crank angle from the rod constraint (eq. 6), the
+        bell-crank cylinder lengths from eq. 7; stroke and crank-angle limits applied
+        (joint tilt and collisions are the workspace's business, see
+        :meth:`workspace_reach`).
+
+        Args:
+            x: pose (6,) or poses (N, 6).
+
+        Returns:
+            lengths (6,); or ``(lengths (N, 6), status (N,))`` with status
+            ``STROKE``, ``CRANK_ANGLE``, ``ROD_REACH``, ``DEGENERATE`` or ``NON_FINITE``
+            for rows that fail.
+
+        Raises:
+            UnreachablePose: (one pose) an actuator cannot attain it.
+            ValueError: (one pose) ``x`` is not finite.
+        """
+    def crank_angles(self, x: ArrayLike) -> Array | tuple[Array, StatusArray]:
+        """Crank angles of T1..T3, rad, shape (3,) or ``((N, 3), status)``; as :meth:`ik`."""
+    def jacobian(
+        self, x: ArrayLike, frame: Literal["pose", "twist"] = "pose"
+    ) -> Array | tuple[Array, StatusArray]:
+        """The Jacobian at pose(s) ``x``, shape (6, 6) or ``((N, 6, 6), status)``.
+
+        Args:
+            x: pose (6,) or poses (N, 6).
+            frame: ``"pose"`` (default) for the paper's J (eq. 17): actuator rates from pose
+                coordinate rates, ``l' = J x'``. ``"twist"`` for J_twist: actuator rates from
+                the platform twist ``[v_P; w]`` (both in the base frame), with
+                ``J = J_twist J_m`` (eq. 9).
+
+        Raises:
+            UnreachablePose: (one pose) as :meth:`ik`.
+            ValueError: ``frame`` is neither, or ``x`` has a bad shape.
+        """
+    def condition_number(self, x: ArrayLike) -> float | tuple[Array, StatusArray]:
+        """Condition number ``lambda = ||J|| ||J^-1||`` (2-norm, eq. 18) of the paper's J, SI
+        units; a float, or ``((N,), status)``. Infinite at a singular pose."""
+    def fk(
+        self,
+        lengths: ArrayLike,
+        guess: ArrayLike | None = None,
+        *,
+        tolerance: float = 1e-12,
+        max_iterations: int = 30,
+    ) -> Array | tuple[Array, StatusArray]:
+        """Forward kinematics: the pose whose actuator lengths are ``lengths``.
+
+        Newton-Raphson on the analytic Jacobian with backtracking, from ``guess``.
+
+        Args:
+            lengths: (6,) or (N, 6) actuator lengths, m.
+            guess: starting pose, (6,) for every row or (N, 6) one per row; home when None.
+            tolerance: converged when max |IK(x) - lengths| <= tolerance, m.
+            max_iterations: Newton steps allowed.
+
+        Returns:
+            pose (6,); or ``(poses (N, 6), status (N,))`` with ``NOT_CONVERGED``,
+            ``SINGULAR``, ``NON_FINITE`` or an IK code for rows that fail.
+
+        Raises:
+            NotConverged: (one row) with ``.iterations`` and ``.residual``.
+            UnreachablePose: (one row) an iterate left the region where IK is defined.
+        """
+    def inverse_dynamics(
+        self,
+        x: ArrayLike,
+        xd: ArrayLike,
+        xdd: ArrayLike,
+        payload: Payload | None = None,
+    ) -> Array | tuple[Array, StatusArray]:
+        """Inverse dynamics (paper §3, Newton-Euler per leg): the six actuator forces, N,
+        that produce pose accelerations ``xdd`` at pose ``x`` and pose rates ``xd``, with
+        gravity, all 19 bodies' inertia and ``payload``. A positive force extends the
+        actuator.
+
+        Args:
+            x, xd, xdd: (6,) each, or (N, 6) each (same shape).
+            payload: rigid payload on the platform, or None.
+
+        Returns:
+            forces (6,); or ``(forces (N, 6), status (N,))`` with an IK code, ``SINGULAR``
+            or ``NON_FINITE`` for rows that fail.
+
+        Raises:
+            UnreachablePose: (one row) the pose is not attainable.
+            SingularPose: (one row) the mechanism is singular there.
+        """
+    def forward_dynamics(
+        self,
+        x: ArrayLike,
+        xd: ArrayLike,
+        forces: ArrayLike,
+        payload: Payload | None = None,
+    ) -> Array | tuple[Array, StatusArray]:
+        """Forward dynamics: the pose accelerations ``xdd`` the actuator ``forces`` (N,
+        positive extends) produce at pose ``x`` and pose rates ``xd``; the inverse of
+        :meth:`inverse_dynamics`. Shapes, returns and errors as there."""
+    def workspace_reach(
+        self,
+        *,
+        step_translation: float = 0.002,
+        step_rotation: float = 0.0005,
+        tolerance: float = 1e-7,
+    ) -> tuple[Array, list[tuple[str, str]]]:
+        """Table 1: the extreme reach from home along each pose coordinate (§2.5), with full
+        feasibility (strokes, crank angles, joint tilt, collisions).
+
+        Returns:
+            ``(reach, limited_by)``: ``reach`` (6, 2) is ``[min, max]`` offset from home per
+            axis x, y, z, roll, pitch, yaw, m and rad; ``limited_by[i]`` names the limit
+            just beyond each side, e.g. ``("stroke:S1", "stroke:S1")`` or
+            ``"collision:S1-T2"``.
+        """
+    def condition_map(
+        self,
+        kind: Literal["position", "orientation"],
+        n: int = 41,
+        half: float | None = None,
+    ) -> tuple[Array, Array, Array]:
+        """Fig. 6: the condition number over an n x n grid of offsets from home.
+
+        ``"position"``: x and y in ``[-half, half]`` m (default 0.25) at heave z = +200 mm.
+        ``"orientation"``: roll and pitch in ``[-half, half]`` rad (default 5 deg) at yaw
+        3 deg.
+
+        Returns:
+            ``(u, v, values)``: the grid axes (n,) and ``values`` (n, n) with
+            ``values[j, i]`` at ``(u[i], v[j])``; NaN where the pose is infeasible.
+        """

@@ -1,0 +1,19 @@
+//! The `shaketable._shaketable` extension module: the Rust kernels behind the Python package.
+//!
+//! Nothing is computed here: every function forwards to `shaketable-kinematics` (and
+//! `shaketable-dynamics`), adding only argument validation, batching over NumPy rows with
+//! rayon (the GIL released) and the conversion of Rust errors into the exception tree.
+
+mod arrays;
+mod errors;
+mod table;
+
+use pyo3::prelude::*;
+
+#[pymodule]
+fn _shaketable(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add_class::<table::PyTable>()?;
+    errors::register(m)?;
+    Ok(())
+}
