@@ -1,0 +1,1 @@
+//! Hydraulic actuator model (placeholder while the rigid-body part lands).

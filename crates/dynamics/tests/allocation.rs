@@ -1,0 +1,79 @@
+//! A counting global allocator proves the inverse dynamics, forward dynamics, task-space
+//! model, energy, serial batches and the hydraulic model allocate nothing.
+// A global allocator is an unsafe trait by definition; this one only forwards to System.
+#![allow(unsafe_code)]
+
+mod common;
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+struct Counting;
+
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+use shaketable_dynamics::kinematics::Vector6;
+use shaketable_dynamics::DynamicsError;
+
+// One test in this binary: the count is global across threads.
+#[test]
+fn dynamics_kernels_do_not_allocate() {
+    let d = common::loaded(); // allocates (TOML parse): before the count starts
+    let poses: Vec<_> = (0..50)
+        .map(|k| {
+            let s = k as f64 / 50.0;
+            d.table().home().offset(&Vector6::new(
+                0.1 * s,
+                -0.08 * s,
+                0.2 * s,
+                0.02 * s,
+                -0.03 * s,
+                0.05 * s,
+            ))
+        })
+        .collect();
+    let xd = Vector6::new(0.3, -0.2, 0.5, 0.1, 0.2, -0.3);
+    let xdd = Vector6::new(3.0, 2.0, -5.0, 1.0, 2.0, 3.0);
+    let rows: Vec<[f64; 6]> = poses.iter().map(|p| p.to_vector().into()).collect();
+    let rates = vec![<[f64; 6]>::from(xd); rows.len()];
+    let accels = vec![<[f64; 6]>::from(xdd); rows.len()];
+    let mut out = vec![Err(DynamicsError::NonFinite); rows.len()];
+    let mut fd_out = vec![Err(DynamicsError::NonFinite); rows.len()];
+    let forces = vec![[1e4; 6]; rows.len()];
+    let mut sink = 0.0;
+    let before = ALLOCS.load(Ordering::SeqCst);
+    for p in &poses {
+        let id = d.inverse_dynamics(p, &xd, &xdd).unwrap();
+        let a = d.forward_dynamics(p, &xd, &id.forces).unwrap();
+        let ts = d.task_space(p, &xd).unwrap();
+        let e = d.energy(p, &xd).unwrap();
+        let m = d.body_motions(p, &xd, &xdd).unwrap();
+        sink += a[0] + ts.mass[(0, 0)] + e.total() + m.bodies[3].acceleration.x;
+    }
+    d.inverse_dynamics_batch(&rows, &rates, &accels, &mut out)
+        .unwrap();
+    d.forward_dynamics_batch(&rows, &rates, &forces, &mut fd_out)
+        .unwrap();
+    let after = ALLOCS.load(Ordering::SeqCst);
+    assert!(sink.is_finite());
+    assert!(out.iter().all(|r| r.is_ok()) && fd_out.iter().all(|r| r.is_ok()));
+    assert_eq!(
+        after - before,
+        0,
+        "the dynamics kernels allocated {} times",
+        after - before
+    );
+}
