@@ -24,7 +24,9 @@ pub struct MonotonicClock {
 impl MonotonicClock {
     /// Starts at zero now.
     pub fn new() -> MonotonicClock {
-        MonotonicClock { origin: Instant::now() }
+        MonotonicClock {
+            origin: Instant::now(),
+        }
     }
 }
 

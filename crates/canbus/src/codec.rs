@@ -9,8 +9,8 @@ use crate::error::DecodeError;
 use crate::frame::CanFrame;
 use crate::node::{Actuator, NodeId, NodeRole};
 use crate::profile::{
-    self, check_sequence, CommandMode, DriveCommand, DriveFeedback, FaultBits, IoCommand, MessageKind,
-    SensorFeedback,
+    self, check_sequence, CommandMode, DriveCommand, DriveFeedback, FaultBits, IoCommand,
+    MessageKind, SensorFeedback,
 };
 
 /// Most nodes on one bus (six drives and the sensor/I/O node fit with room to spare).
@@ -215,7 +215,10 @@ pub struct BusCodec {
 
 impl core::fmt::Debug for BusCodec {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.debug_struct("BusCodec").field("fd", &self.fd).field("mode", &self.mode).finish_non_exhaustive()
+        f.debug_struct("BusCodec")
+            .field("fd", &self.fd)
+            .field("mode", &self.mode)
+            .finish_non_exhaustive()
     }
 }
 
@@ -241,7 +244,11 @@ impl BusCodec {
             let node = i as u8;
             let mut add = |cob: u16, kind: MessageKind| {
                 if c.n_entries < c.entries.len() && usize::from(cob) < c.table.len() {
-                    c.entries[c.n_entries] = Some(Entry { node, role: n.role, kind });
+                    c.entries[c.n_entries] = Some(Entry {
+                        node,
+                        role: n.role,
+                        kind,
+                    });
                     c.n_entries += 1;
                     c.table[usize::from(cob)] = c.n_entries as u8;
                 }
@@ -326,23 +333,35 @@ impl BusCodec {
         if cob == crate::cob::NMT {
             return match b {
                 [cs, target] => match NmtCommand::from_code(*cs) {
-                    Some(command) => Ok(Decoded::Nmt { command, target: *target }),
+                    Some(command) => Ok(Decoded::Nmt {
+                        command,
+                        target: *target,
+                    }),
                     None => Err(DecodeError::UnknownCobId { cob_id: cob }),
                 },
                 _ => Err(DecodeError::UnknownCobId { cob_id: cob }),
             };
         }
         if cob == self.sync {
-            return if b.len() <= 1 { Ok(Decoded::Sync) } else { Err(DecodeError::UnknownCobId { cob_id: cob }) };
+            return if b.len() <= 1 {
+                Ok(Decoded::Sync)
+            } else {
+                Err(DecodeError::UnknownCobId { cob_id: cob })
+            };
         }
         if cob == 0x700 + u16::from(MASTER_NODE_ID) {
             return match b {
-                [s] => NmtState::from_code(*s).map(Decoded::MasterHeartbeat).ok_or(DecodeError::UnknownCobId { cob_id: cob }),
+                [s] => NmtState::from_code(*s)
+                    .map(Decoded::MasterHeartbeat)
+                    .ok_or(DecodeError::UnknownCobId { cob_id: cob }),
                 _ => Err(DecodeError::UnknownCobId { cob_id: cob }),
             };
         }
         let slot = self.table.get(usize::from(cob)).copied().unwrap_or(0);
-        let e = match slot.checked_sub(1).and_then(|i| self.entries.get(usize::from(i)).copied().flatten()) {
+        let e = match slot
+            .checked_sub(1)
+            .and_then(|i| self.entries.get(usize::from(i)).copied().flatten())
+        {
             Some(e) => e,
             None => return Err(DecodeError::UnknownCobId { cob_id: cob }),
         };
@@ -359,18 +378,31 @@ impl BusCodec {
         // Service frames (NMT, heartbeat, EMCY, SDO) are classic on every bus; PDOs follow the bus.
         let want_fd = pdo && self.fd;
         if frame.is_fd() != want_fd {
-            return Err(DecodeError::WrongFormat { node, message: e.kind, expected_fd: want_fd });
+            return Err(DecodeError::WrongFormat {
+                node,
+                message: e.kind,
+                expected_fd: want_fd,
+            });
         }
         let actuator = match node {
             NodeRole::Drive(a) => Some(a),
             NodeRole::SensorIo => None,
         };
-        let wrong = |expected: usize| DecodeError::WrongLength { node, message: e.kind, expected, got: b.len() };
+        let wrong = |expected: usize| DecodeError::WrongLength {
+            node,
+            message: e.kind,
+            expected,
+            got: b.len(),
+        };
         match (e.kind, actuator) {
             (MessageKind::Heartbeat, _) => match b {
                 [s] => NmtState::from_code(*s)
                     .map(|state| Decoded::Heartbeat { node, state })
-                    .ok_or(DecodeError::OutOfRange { node, field: "heartbeat.state", value: i64::from(*s) }),
+                    .ok_or(DecodeError::OutOfRange {
+                        node,
+                        field: "heartbeat.state",
+                        value: i64::from(*s),
+                    }),
                 _ => Err(wrong(1)),
             },
             (MessageKind::Emcy, _) => {
@@ -379,11 +411,20 @@ impl BusCodec {
                 }
                 let faults = u16::from_le_bytes([b[3], b[4]]);
                 if faults & !FaultBits::DEFINED != 0 {
-                    return Err(DecodeError::Reserved { node, field: "emcy.faults", value: u32::from(faults) });
+                    return Err(DecodeError::Reserved {
+                        node,
+                        field: "emcy.faults",
+                        value: u32::from(faults),
+                    });
                 }
                 Ok(Decoded::Emcy {
                     node,
-                    emcy: Emcy { code: u16::from_le_bytes([b[0], b[1]]), register: b[2], faults: FaultBits(faults), state: b[5] },
+                    emcy: Emcy {
+                        code: u16::from_le_bytes([b[0], b[1]]),
+                        register: b[2],
+                        faults: FaultBits(faults),
+                        state: b[5],
+                    },
                 })
             }
             (MessageKind::SdoRequest | MessageKind::SdoResponse, _) => {
@@ -406,7 +447,11 @@ impl BusCodec {
             (MessageKind::DriveCommandForce, Some(actuator)) => {
                 let (seq, force) = profile::decode_drive_force(node, b)?;
                 self.seq(e, 1, seq)?;
-                Ok(Decoded::DriveForce { actuator, seq, force })
+                Ok(Decoded::DriveForce {
+                    actuator,
+                    seq,
+                    force,
+                })
             }
             (MessageKind::DriveFeedback, Some(actuator)) => {
                 let feedback = profile::decode_drive_feedback(node, self.fd, b)?;
@@ -414,9 +459,16 @@ impl BusCodec {
                 Ok(Decoded::DriveFeedback { actuator, feedback })
             }
             (MessageKind::DriveFeedbackPressure, Some(actuator)) => {
-                let (seq, pressure_a, pressure_b, faults) = profile::decode_drive_pressure(node, b)?;
+                let (seq, pressure_a, pressure_b, faults) =
+                    profile::decode_drive_pressure(node, b)?;
                 self.seq(e, 1, seq)?;
-                Ok(Decoded::DrivePressure { actuator, seq, pressure_a, pressure_b, faults })
+                Ok(Decoded::DrivePressure {
+                    actuator,
+                    seq,
+                    pressure_a,
+                    pressure_b,
+                    faults,
+                })
             }
             (MessageKind::SensorFeedback, None) => {
                 let s = profile::decode_sensor_feedback(node, b)?;
@@ -457,7 +509,10 @@ pub fn master_heartbeat_frame(state: NmtState) -> CanFrame {
 pub fn emcy_frame(emcy_cob: u16, e: &Emcy) -> CanFrame {
     let c = e.code.to_le_bytes();
     let f = e.faults.0.to_le_bytes();
-    CanFrame::classic_masked(emcy_cob, &[c[0], c[1], e.register, f[0], f[1], e.state, 0, 0])
+    CanFrame::classic_masked(
+        emcy_cob,
+        &[c[0], c[1], e.register, f[0], f[1], e.state, 0, 0],
+    )
 }
 
 /// Node id as used on the wire, for NMT targets.

@@ -460,7 +460,7 @@ pub struct LoadReport {
 }
 
 fn rate(bps: u32) -> String {
-    if bps % 1_000_000 == 0 {
+    if bps.is_multiple_of(1_000_000) {
         format!("{}M", bps / 1_000_000)
     } else {
         format!("{}k", bps / 1000)
@@ -754,7 +754,10 @@ fn check_cob(field: &str, c: u16) -> Result<(), ConfigError> {
 fn check_collisions(plan: &NetworkPlan, b: &BusPlan) -> Result<(), ConfigError> {
     let mut used: BTreeMap<u16, String> = BTreeMap::new();
     used.insert(plan.sync_cob_id, "can.sync_cob_id".into());
-    used.insert(0x700 + u16::from(crate::codec::MASTER_NODE_ID), "master heartbeat (node id 127)".into());
+    used.insert(
+        0x700 + u16::from(crate::codec::MASTER_NODE_ID),
+        "master heartbeat (node id 127)".into(),
+    );
     for n in &b.nodes {
         let idx = plan_index(plan, &n.name);
         for (name, c) in n.cobs.all() {

@@ -13,8 +13,8 @@ use crate::frame::CanFrame;
 use crate::node::{NodeId, NodeRole};
 use crate::od::{self, Access, OdEntry, PdoDir};
 use crate::profile::{
-    self, check_sequence, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState, DriveTarget, FaultBits,
-    IoInputs, IoOutputs, MessageKind, SensorFeedback, Setpoint, StatusWord,
+    self, check_sequence, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState,
+    DriveTarget, FaultBits, IoInputs, IoOutputs, MessageKind, SensorFeedback, Setpoint, StatusWord,
 };
 use crate::sdo::{self, abort, ObjAddr, SdoRequest, SdoResponse};
 use crate::transport::{Transport, TransportError};
@@ -30,7 +30,11 @@ pub struct FrameBuf {
 
 impl Default for FrameBuf {
     fn default() -> Self {
-        FrameBuf { frames: [CanFrame::classic_masked(0, &[]); 8], len: 0, overflow: 0 }
+        FrameBuf {
+            frames: [CanFrame::classic_masked(0, &[]); 8],
+            len: 0,
+            overflow: 0,
+        }
     }
 }
 
@@ -197,11 +201,15 @@ impl Device {
     }
 
     fn od_value(&self, index: u16, sub: u8) -> u32 {
-        self.od_get(ObjAddr { index, sub }).map(|e| e.value).unwrap_or(0)
+        self.od_get(ObjAddr { index, sub })
+            .map(|e| e.value)
+            .unwrap_or(0)
     }
 
     fn mode(&self) -> CommandMode {
-        if self.od_value(od::CONTROL_MODE.index, od::CONTROL_MODE.sub) == od::control_mode_code(CommandMode::PositionForce) {
+        if self.od_value(od::CONTROL_MODE.index, od::CONTROL_MODE.sub)
+            == od::control_mode_code(CommandMode::PositionForce)
+        {
             CommandMode::PositionForce
         } else {
             CommandMode::Spool
@@ -224,10 +232,16 @@ impl Device {
 
     fn mapping_matches(&self, dir: PdoDir, num: u8) -> bool {
         let (set, _) = od::pdo_set(self.role, self.mode(), self.fd);
-        let Some(spec) = set.iter().flatten().find(|s| s.dir == dir && s.num == num) else { return false };
+        let Some(spec) = set.iter().flatten().find(|s| s.dir == dir && s.num == num) else {
+            return false;
+        };
         let mi = spec.map_index();
         self.od_value(mi, 0) as usize == spec.entries.len()
-            && spec.entries.iter().enumerate().all(|(i, e)| self.od_value(mi, i as u8 + 1) == *e)
+            && spec
+                .entries
+                .iter()
+                .enumerate()
+                .all(|(i, e)| self.od_value(mi, i as u8 + 1) == *e)
     }
 
     fn pdo_enabled(&self, dir: PdoDir, num: u8) -> bool {
@@ -238,14 +252,24 @@ impl Device {
         self.stats.sdo_requests += 1;
         match sdo::parse_request(data) {
             SdoRequest::Upload(a) => match self.od_get(a) {
-                Some(e) => SdoResponse::Uploaded { addr: a, value: e.value, size: e.size },
-                None => SdoResponse::Abort { addr: a, code: self.missing(a) },
+                Some(e) => SdoResponse::Uploaded {
+                    addr: a,
+                    value: e.value,
+                    size: e.size,
+                },
+                None => SdoResponse::Abort {
+                    addr: a,
+                    code: self.missing(a),
+                },
             },
             SdoRequest::Download { addr, value, size } => match self.write(addr, value, size) {
                 Ok(()) => SdoResponse::Downloaded(addr),
                 Err(code) => SdoResponse::Abort { addr, code },
             },
-            SdoRequest::Unsupported(a) => SdoResponse::Abort { addr: a, code: abort::UNKNOWN_COMMAND },
+            SdoRequest::Unsupported(a) => SdoResponse::Abort {
+                addr: a,
+                code: abort::UNKNOWN_COMMAND,
+            },
         }
     }
 
@@ -267,7 +291,11 @@ impl Device {
         }
         let is = |lo: u16, hi: u16| a.index >= lo && a.index <= hi;
         if is(0x1400, 0x1403) || is(0x1800, 0x1803) {
-            let dir = if a.index < 0x1800 { PdoDir::Rx } else { PdoDir::Tx };
+            let dir = if a.index < 0x1800 {
+                PdoDir::Rx
+            } else {
+                PdoDir::Tx
+            };
             let num = (a.index & 0x3) as u8;
             if a.sub == 1 && value & 0x8000_0000 == 0 {
                 if value & 0x7FF == 0 || value & 0x3FFF_F800 != 0 {
@@ -282,7 +310,11 @@ impl Device {
             }
         }
         if is(0x1600, 0x1603) || is(0x1A00, 0x1A03) {
-            let dir = if a.index < 0x1A00 { PdoDir::Rx } else { PdoDir::Tx };
+            let dir = if a.index < 0x1A00 {
+                PdoDir::Rx
+            } else {
+                PdoDir::Tx
+            };
             if self.pdo_enabled(dir, (a.index & 0x3) as u8) {
                 return Err(abort::STATE);
             }
@@ -315,8 +347,12 @@ impl Device {
                     match NmtCommand::from_code(*cs) {
                         Some(NmtCommand::Start) => self.nmt = NmtState::Operational,
                         Some(NmtCommand::Stop) => self.nmt = NmtState::Stopped,
-                        Some(NmtCommand::EnterPreOperational) => self.nmt = NmtState::PreOperational,
-                        Some(NmtCommand::ResetNode | NmtCommand::ResetCommunication) => return self.boot(now),
+                        Some(NmtCommand::EnterPreOperational) => {
+                            self.nmt = NmtState::PreOperational
+                        }
+                        Some(NmtCommand::ResetNode | NmtCommand::ResetCommunication) => {
+                            return self.boot(now)
+                        }
                         None => {}
                     }
                 }
@@ -357,38 +393,57 @@ impl Device {
     fn on_rpdo1(&mut self, frame: &CanFrame) {
         let node = self.role;
         if frame.is_fd() != self.fd {
-            let message = if matches!(node, NodeRole::SensorIo) { MessageKind::IoCommand } else { MessageKind::DriveCommand };
-            return self.reject(DecodeError::WrongFormat { node, message, expected_fd: self.fd });
+            let message = if matches!(node, NodeRole::SensorIo) {
+                MessageKind::IoCommand
+            } else {
+                MessageKind::DriveCommand
+            };
+            return self.reject(DecodeError::WrongFormat {
+                node,
+                message,
+                expected_fd: self.fd,
+            });
         }
         match node {
-            NodeRole::Drive(_) => match profile::decode_drive_command(node, self.mode(), self.fd, frame.payload())
-                .and_then(|c| check_sequence(node, MessageKind::DriveCommand, self.rx_seq, c.seq).map(|_| c))
-            {
-                Ok(c) => {
-                    self.rx_seq = Some(c.seq);
-                    self.pending = Some(c);
-                    self.stats.rpdo_ok += 1;
+            NodeRole::Drive(_) => {
+                match profile::decode_drive_command(node, self.mode(), self.fd, frame.payload())
+                    .and_then(|c| {
+                        check_sequence(node, MessageKind::DriveCommand, self.rx_seq, c.seq)
+                            .map(|_| c)
+                    }) {
+                    Ok(c) => {
+                        self.rx_seq = Some(c.seq);
+                        self.pending = Some(c);
+                        self.stats.rpdo_ok += 1;
+                    }
+                    Err(e) => self.reject(e),
                 }
-                Err(e) => self.reject(e),
-            },
-            NodeRole::SensorIo => match profile::decode_io_command(node, frame.payload())
-                .and_then(|c| check_sequence(node, MessageKind::IoCommand, self.rx_seq, c.seq).map(|_| c))
-            {
-                Ok(c) => {
-                    self.rx_seq = Some(c.seq);
-                    self.io_outputs = c.outputs;
-                    self.syncs_without_rpdo = 0;
-                    self.stats.rpdo_ok += 1;
+            }
+            NodeRole::SensorIo => {
+                match profile::decode_io_command(node, frame.payload()).and_then(|c| {
+                    check_sequence(node, MessageKind::IoCommand, self.rx_seq, c.seq).map(|_| c)
+                }) {
+                    Ok(c) => {
+                        self.rx_seq = Some(c.seq);
+                        self.io_outputs = c.outputs;
+                        self.syncs_without_rpdo = 0;
+                        self.stats.rpdo_ok += 1;
+                    }
+                    Err(e) => self.reject(e),
                 }
-                Err(e) => self.reject(e),
-            },
+            }
         }
     }
 
     fn on_rpdo2(&mut self, frame: &CanFrame) {
         match profile::decode_drive_force(self.role, frame.payload()) {
             Ok((seq, force)) => {
-                if let Some(DriveCommand { seq: s, setpoint: Setpoint::PositionForce { force: f, .. }, .. }) = &mut self.pending {
+                if let Some(DriveCommand {
+                    seq: s,
+                    setpoint: Setpoint::PositionForce { force: f, .. },
+                    ..
+                }) = &mut self.pending
+                {
                     if *s == seq {
                         *f = force;
                     }
@@ -408,7 +463,12 @@ impl Device {
         } else {
             0x5000
         };
-        let emcy = Emcy { code, register: 0x01 | if code & 0xF000 == 0x8000 { 0x10 } else { 0 }, faults: self.faults, state: self.state as u8 };
+        let emcy = Emcy {
+            code,
+            register: 0x01 | if code & 0xF000 == 0x8000 { 0x10 } else { 0 },
+            faults: self.faults,
+            state: self.state as u8,
+        };
         out.push(emcy_frame(self.cobs.emcy, &emcy));
         self.stats.emcy_sent += 1;
     }
@@ -431,7 +491,9 @@ impl Device {
             }
             let cw = self.latched.map(|c| c.control).unwrap_or_default();
             let mut cause = FaultBits(self.injected.0);
-            if matches!(self.state, DriveState::Active | DriveState::Hold) && self.syncs_without_rpdo > RPDO_TIMEOUT_SYNCS {
+            if matches!(self.state, DriveState::Active | DriveState::Hold)
+                && self.syncs_without_rpdo > RPDO_TIMEOUT_SYNCS
+            {
                 cause.0 |= FaultBits::COMMAND_TIMEOUT;
             }
             let consumer = self.od_value(0x1016, 1);
@@ -451,9 +513,17 @@ impl Device {
                     DriveState::NotReady => DriveState::Init,
                     DriveState::FaultReaction => DriveState::Fault,
                     DriveState::Fault => {
-                        if cw.reset_fault() && !self.last_cw.reset_fault() && self.injected.is_empty() {
+                        if cw.reset_fault()
+                            && !self.last_cw.reset_fault()
+                            && self.injected.is_empty()
+                        {
                             self.faults = FaultBits(0);
-                            let e = Emcy { code: 0, register: 0, faults: self.faults, state: DriveState::NotReady as u8 };
+                            let e = Emcy {
+                                code: 0,
+                                register: 0,
+                                faults: self.faults,
+                                state: DriveState::NotReady as u8,
+                            };
                             out.push(emcy_frame(self.cobs.emcy, &e));
                             self.stats.emcy_sent += 1;
                             DriveState::NotReady
@@ -490,7 +560,9 @@ impl Device {
     }
 
     fn send_tpdo(&mut self, out: &mut FrameBuf) {
-        let Some(cob1) = self.pdo_cob(PdoDir::Tx, 0) else { return };
+        let Some(cob1) = self.pdo_cob(PdoDir::Tx, 0) else {
+            return;
+        };
         self.tx_seq = self.tx_seq.wrapping_add(1);
         let mut b1 = [0u8; 64];
         let mut b2 = [0u8; 64];
@@ -498,14 +570,21 @@ impl Device {
             NodeRole::Drive(_) => {
                 let s = self.spool.clamp(-1.0, 1.0);
                 let fb = DriveFeedback {
-                    status: StatusWord { state: self.state, warning: false, limited: false, pressure_ok: true },
+                    status: StatusWord {
+                        state: self.state,
+                        warning: false,
+                        limited: false,
+                        pressure_ok: true,
+                    },
                     seq: self.tx_seq,
                     position: self.position as i32,
                     pressure_a: (10_000.0 + 8_000.0 * s) as u16,
                     pressure_b: (10_000.0 - 8_000.0 * s) as u16,
                     faults: self.faults,
                 };
-                if let Ok((l1, l2)) = profile::encode_drive_feedback(self.role, &fb, self.fd, &mut b1, &mut b2) {
+                if let Ok((l1, l2)) =
+                    profile::encode_drive_feedback(self.role, &fb, self.fd, &mut b1, &mut b2)
+                {
                     self.push_pdo(out, cob1, &b1[..l1]);
                     if l2 > 0 {
                         if let Some(cob2) = self.pdo_cob(PdoDir::Tx, 1) {
@@ -516,7 +595,9 @@ impl Device {
             }
             NodeRole::SensorIo => {
                 let w = 2.0 * core::f64::consts::PI * 0.5 * self.t;
-                let pressure = self.io_outputs.0 & (IoOutputs::LOW_PRESSURE_STAGE | IoOutputs::HIGH_PRESSURE_STAGE) != 0
+                let pressure = self.io_outputs.0
+                    & (IoOutputs::LOW_PRESSURE_STAGE | IoOutputs::HIGH_PRESSURE_STAGE)
+                    != 0
                     && self.io_outputs.0 & IoOutputs::DUMP_VALVE_CLOSED != 0;
                 let mut inputs = IoInputs::ESTOP_CHAIN_CLOSED | IoInputs::HPU_READY;
                 if pressure {
@@ -526,7 +607,14 @@ impl Device {
                     seq: self.tx_seq,
                     inputs: IoInputs(inputs),
                     accel: [(w.cos() * 100.0) as i16, 0, 1000],
-                    pose: [(w.sin() * 10_000.0) as i32, 0, 0, 0, 0, (w.sin() * 1000.0) as i32],
+                    pose: [
+                        (w.sin() * 10_000.0) as i32,
+                        0,
+                        0,
+                        0,
+                        0,
+                        (w.sin() * 1000.0) as i32,
+                    ],
                 };
                 if let Ok(l) = profile::encode_sensor_feedback(self.role, &s, &mut b1) {
                     self.push_pdo(out, cob1, &b1[..l]);

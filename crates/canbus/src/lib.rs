@@ -5,9 +5,9 @@ pub mod budget;
 pub mod cob;
 pub mod config;
 pub mod device;
-pub mod master;
 pub mod error;
 pub mod frame;
+pub mod master;
 pub mod node;
 pub mod profile;
 

@@ -7,15 +7,18 @@
 //! `commission` are not: they allocate and wait.
 
 use crate::clock::Nanos;
-use crate::codec::{master_heartbeat_frame, nmt_frame, sync_frame, BusCodec, Decoded, Emcy, NmtCommand, NmtState, MASTER_NODE_ID};
+use crate::codec::{
+    master_heartbeat_frame, nmt_frame, sync_frame, BusCodec, Decoded, Emcy, NmtCommand, NmtState,
+    MASTER_NODE_ID,
+};
 use crate::config::{BusPlan, NetworkPlan, NodePlan};
 use crate::error::DecodeError;
 use crate::frame::CanFrame;
 use crate::node::{Actuator, NodeRole};
 use crate::od::{self, PdoDir};
 use crate::profile::{
-    self, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState, DriveTarget, IoCommand, IoOutputs,
-    SensorFeedback, Setpoint,
+    self, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState, DriveTarget,
+    IoCommand, IoOutputs, SensorFeedback, Setpoint,
 };
 use crate::sdo::{self, ObjAddr, SdoError, SdoResponse};
 use crate::transport::{BusState, Received, Transport, TransportError, TransportErrorKind};
@@ -59,7 +62,12 @@ struct EventRing {
 
 impl EventRing {
     fn new() -> Self {
-        EventRing { buf: [None; EVENTS], head: 0, len: 0, dropped: 0 }
+        EventRing {
+            buf: [None; EVENTS],
+            head: 0,
+            len: 0,
+            dropped: 0,
+        }
     }
     fn push(&mut self, e: MasterEvent) {
         if self.len == EVENTS {
@@ -178,7 +186,10 @@ impl BusMaster {
                 target: DriveTarget::Init,
                 setpoint: match net.mode {
                     CommandMode::Spool => Setpoint::Spool(0),
-                    CommandMode::PositionForce => Setpoint::PositionForce { position: 0, force: 0 },
+                    CommandMode::PositionForce => Setpoint::PositionForce {
+                        position: 0,
+                        force: 0,
+                    },
                 },
                 reset: false,
                 drive: None,
@@ -283,7 +294,10 @@ impl BusMaster {
 
     /// Nodes that reset (boot-up seen) or were never configured.
     pub fn needs_commissioning(&self) -> impl Iterator<Item = NodeRole> + '_ {
-        self.slots.iter().filter(|s| s.needs_commissioning).map(|s| s.plan.role)
+        self.slots
+            .iter()
+            .filter(|s| s.needs_commissioning)
+            .map(|s| s.plan.role)
     }
 
     /// Missed feedback frames of a node.
@@ -293,7 +307,10 @@ impl BusMaster {
 
     /// Counters.
     pub fn stats(&self) -> MasterStats {
-        MasterStats { events_dropped: self.events.dropped, ..self.stats }
+        MasterStats {
+            events_dropped: self.events.dropped,
+            ..self.stats
+        }
     }
 
     /// Next event.
@@ -316,7 +333,11 @@ impl BusMaster {
     }
 
     /// Sends the master heartbeat when due, SYNC, then every RPDO. Real-time safe.
-    pub fn start_cycle<T: Transport>(&mut self, t: &mut T, now: Nanos) -> Result<(), TransportError> {
+    pub fn start_cycle<T: Transport>(
+        &mut self,
+        t: &mut T,
+        now: Nanos,
+    ) -> Result<(), TransportError> {
         let st = t.bus_state();
         if st != self.bus_state {
             self.bus_state = st;
@@ -326,7 +347,11 @@ impl BusMaster {
             s.fresh = false;
             s.fresh2 = false;
         }
-        self.report = CycleReport { missing: 0, rtt_max_ns: 0, rtt_min_ns: u64::MAX };
+        self.report = CycleReport {
+            missing: 0,
+            rtt_max_ns: 0,
+            rtt_min_ns: u64::MAX,
+        };
         if now >= self.next_hb {
             self.send(t, &master_heartbeat_frame(NmtState::Operational))?;
             self.next_hb = now + self.hb_period_ns;
@@ -336,7 +361,8 @@ impl BusMaster {
         self.seq = self.seq.wrapping_add(1);
         let (fd, seq) = (self.fd, self.seq);
         for i in 0..self.slots.len() {
-            if self.slots[i].nmt != Some(NmtState::Operational) || self.slots[i].needs_commissioning {
+            if self.slots[i].nmt != Some(NmtState::Operational) || self.slots[i].needs_commissioning
+            {
                 continue;
             }
             let s = &mut self.slots[i];
@@ -351,14 +377,25 @@ impl BusMaster {
                         cw.0 |= ControlWord::RESET_FAULT;
                         s.reset = false;
                     }
-                    let cmd = DriveCommand { control: cw, seq, setpoint: s.setpoint };
+                    let cmd = DriveCommand {
+                        control: cw,
+                        seq,
+                        setpoint: s.setpoint,
+                    };
                     match profile::encode_drive_command(role, &cmd, fd, &mut b1, &mut b2) {
                         Ok(l) => l,
                         Err(_) => continue,
                     }
                 }
                 NodeRole::SensorIo => {
-                    match profile::encode_io_command(role, &IoCommand { seq, outputs: self.io_outputs }, &mut b1) {
+                    match profile::encode_io_command(
+                        role,
+                        &IoCommand {
+                            seq,
+                            outputs: self.io_outputs,
+                        },
+                        &mut b1,
+                    ) {
                         Ok(l) => (l, 0),
                         Err(_) => continue,
                     }
@@ -387,7 +424,9 @@ impl BusMaster {
 
     /// True when every node that should answer this cycle has.
     pub fn cycle_complete(&self) -> bool {
-        self.slots.iter().all(|s| !self.expects_feedback(s) || self.complete_slot(s))
+        self.slots
+            .iter()
+            .all(|s| !self.expects_feedback(s) || self.complete_slot(s))
     }
 
     /// Handles one received frame. Real-time safe.
@@ -435,7 +474,12 @@ impl BusMaster {
                 if let Some(s) = self.slot_mut(NodeRole::Drive(actuator)) {
                     // On classic CAN pressures and faults come in TPDO2; keep the last ones.
                     s.drive = Some(match (fd, s.drive) {
-                        (false, Some(p)) => DriveFeedback { pressure_a: p.pressure_a, pressure_b: p.pressure_b, faults: p.faults, ..feedback },
+                        (false, Some(p)) => DriveFeedback {
+                            pressure_a: p.pressure_a,
+                            pressure_b: p.pressure_b,
+                            faults: p.faults,
+                            ..feedback
+                        },
                         _ => feedback,
                     });
                     s.fresh = true;
@@ -445,10 +489,17 @@ impl BusMaster {
                     }
                 }
                 if let Some((from, to)) = change {
-                    self.events.push(MasterEvent::DriveState { actuator, from, to });
+                    self.events
+                        .push(MasterEvent::DriveState { actuator, from, to });
                 }
             }
-            Decoded::DrivePressure { actuator, pressure_a, pressure_b, faults, .. } => {
+            Decoded::DrivePressure {
+                actuator,
+                pressure_a,
+                pressure_b,
+                faults,
+                ..
+            } => {
                 if let Some(s) = self.slot_mut(NodeRole::Drive(actuator)) {
                     if let Some(fb) = &mut s.drive {
                         fb.pressure_a = pressure_a;
@@ -497,7 +548,8 @@ impl BusMaster {
         let fd = self.fd;
         let mut lost: [Option<NodeRole>; 16] = [None; 16];
         for (i, s) in self.slots.iter_mut().enumerate() {
-            let expects = s.nmt == Some(NmtState::Operational) && !s.needs_commissioning && !s.hb_lost;
+            let expects =
+                s.nmt == Some(NmtState::Operational) && !s.needs_commissioning && !s.hb_lost;
             let two = !fd && matches!(s.plan.role, NodeRole::Drive(_));
             if expects && !(s.fresh && (!two || s.fresh2)) {
                 missing |= 1 << i.min(15);
@@ -529,7 +581,12 @@ impl BusMaster {
     }
 
     /// Sends an NMT command to one node (`Some`) or all (`None`). Not part of the cycle.
-    pub fn nmt<T: Transport>(&mut self, t: &mut T, cmd: NmtCommand, node: Option<NodeRole>) -> Result<(), TransportError> {
+    pub fn nmt<T: Transport>(
+        &mut self,
+        t: &mut T,
+        cmd: NmtCommand,
+        node: Option<NodeRole>,
+    ) -> Result<(), TransportError> {
         let target = match node {
             Some(r) => match self.slot(r) {
                 Some(s) => s.plan.id.get(),
@@ -569,16 +626,39 @@ impl BusMaster {
         pump: &mut dyn FnMut(),
     ) -> Result<Identity, SdoError> {
         let Some(s) = self.slot(role) else {
-            return Err(SdoError::Transport { node: role, kind: TransportErrorKind::Os(19) });
+            return Err(SdoError::Transport {
+                node: role,
+                kind: TransportErrorKind::Os(19),
+            });
         };
         let plan = s.plan.clone();
-        let mut c = SdoClient { node: role, rx: plan.cobs.sdo_rx, tx: plan.cobs.sdo_tx, timeout_ns };
+        let mut c = SdoClient {
+            node: role,
+            rx: plan.cobs.sdo_rx,
+            tx: plan.cobs.sdo_tx,
+            timeout_ns,
+        };
         let mut id = [0u32; 4];
         for (i, v) in id.iter_mut().enumerate() {
-            *v = c.read(t, ObjAddr { index: 0x1018, sub: i as u8 + 1 }, pump, self)?;
+            *v = c.read(
+                t,
+                ObjAddr {
+                    index: 0x1018,
+                    sub: i as u8 + 1,
+                },
+                pump,
+                self,
+            )?;
         }
         if let NodeRole::Drive(_) = role {
-            c.write_check(t, od::CONTROL_MODE, od::control_mode_code(self.mode), 1, pump, self)?;
+            c.write_check(
+                t,
+                od::CONTROL_MODE,
+                od::control_mode_code(self.mode),
+                1,
+                pump,
+                self,
+            )?;
         }
         let (set, _) = od::pdo_set(role, self.mode, self.fd);
         for spec in set.iter().flatten() {
@@ -586,8 +666,14 @@ impl BusMaster {
                 PdoDir::Rx => plan.cobs.rpdo[usize::from(spec.num)],
                 PdoDir::Tx => plan.cobs.tpdo[usize::from(spec.num)],
             };
-            let comm = |sub| ObjAddr { index: spec.comm_index(), sub };
-            let mapa = |sub| ObjAddr { index: spec.map_index(), sub };
+            let comm = |sub| ObjAddr {
+                index: spec.comm_index(),
+                sub,
+            };
+            let mapa = |sub| ObjAddr {
+                index: spec.map_index(),
+                sub,
+            };
             c.write(t, comm(1), 0x8000_0000 | u32::from(cob), 4, pump, self)?;
             c.write_check(t, comm(2), 1, 1, pump, self)?;
             c.write(t, mapa(0), 0, 1, pump, self)?;
@@ -597,13 +683,38 @@ impl BusMaster {
             c.write_check(t, mapa(0), spec.entries.len() as u32, 1, pump, self)?;
             c.write_check(t, comm(1), u32::from(cob), 4, pump, self)?;
         }
-        c.write_check(t, ObjAddr { index: 0x1016, sub: 1 }, (u32::from(MASTER_NODE_ID) << 16) | u32::from(hb_timeout_ms), 4, pump, self)?;
-        c.write_check(t, ObjAddr { index: 0x1017, sub: 0 }, u32::from(hb_period_ms), 2, pump, self)?;
+        c.write_check(
+            t,
+            ObjAddr {
+                index: 0x1016,
+                sub: 1,
+            },
+            (u32::from(MASTER_NODE_ID) << 16) | u32::from(hb_timeout_ms),
+            4,
+            pump,
+            self,
+        )?;
+        c.write_check(
+            t,
+            ObjAddr {
+                index: 0x1017,
+                sub: 0,
+            },
+            u32::from(hb_period_ms),
+            2,
+            pump,
+            self,
+        )?;
         if let Some(s) = self.slot_mut(role) {
             s.needs_commissioning = false;
         }
         self.codec.reset_sequence(role);
-        Ok(Identity { vendor: id[0], product: id[1], revision: id[2], serial: id[3] })
+        Ok(Identity {
+            vendor: id[0],
+            product: id[1],
+            revision: id[2],
+            serial: id[3],
+        })
     }
 }
 
@@ -615,19 +726,32 @@ struct SdoClient {
 }
 
 impl SdoClient {
-    fn transfer<T: Transport>(&mut self, t: &mut T, req: CanFrame, a: ObjAddr, pump: &mut dyn FnMut(), m: &mut BusMaster) -> Result<SdoResponse, SdoError> {
+    fn transfer<T: Transport>(
+        &mut self,
+        t: &mut T,
+        req: CanFrame,
+        a: ObjAddr,
+        pump: &mut dyn FnMut(),
+        m: &mut BusMaster,
+    ) -> Result<SdoResponse, SdoError> {
         let node = self.node;
-        t.send(&req).map_err(|e| SdoError::Transport { node, kind: e.kind })?;
+        t.send(&req)
+            .map_err(|e| SdoError::Transport { node, kind: e.kind })?;
         let deadline = t.now() + self.timeout_ns;
         loop {
             pump();
             let step = (t.now() + 1_000_000).min(deadline);
-            match t.recv(step).map_err(|e| SdoError::Transport { node, kind: e.kind })? {
+            match t
+                .recv(step)
+                .map_err(|e| SdoError::Transport { node, kind: e.kind })?
+            {
                 Some(r) if r.frame.cob_id() == self.tx => {
                     if let Ok(d) = <[u8; 8]>::try_from(r.frame.payload()) {
                         if let Some(resp) = sdo::parse_response(&d) {
                             let at = match resp {
-                                SdoResponse::Uploaded { addr, .. } | SdoResponse::Downloaded(addr) | SdoResponse::Abort { addr, .. } => addr,
+                                SdoResponse::Uploaded { addr, .. }
+                                | SdoResponse::Downloaded(addr)
+                                | SdoResponse::Abort { addr, .. } => addr,
                             };
                             if at == a {
                                 return Ok(resp);
@@ -643,27 +767,70 @@ impl SdoClient {
         }
     }
 
-    fn read<T: Transport>(&mut self, t: &mut T, a: ObjAddr, pump: &mut dyn FnMut(), m: &mut BusMaster) -> Result<u32, SdoError> {
+    fn read<T: Transport>(
+        &mut self,
+        t: &mut T,
+        a: ObjAddr,
+        pump: &mut dyn FnMut(),
+        m: &mut BusMaster,
+    ) -> Result<u32, SdoError> {
         match self.transfer(t, sdo::upload_request(self.rx, a), a, pump, m)? {
             SdoResponse::Uploaded { value, .. } => Ok(value),
-            SdoResponse::Abort { code, .. } => Err(SdoError::Abort { node: self.node, addr: a, code }),
-            SdoResponse::Downloaded(_) => Err(SdoError::Abort { node: self.node, addr: a, code: sdo::abort::UNKNOWN_COMMAND }),
+            SdoResponse::Abort { code, .. } => Err(SdoError::Abort {
+                node: self.node,
+                addr: a,
+                code,
+            }),
+            SdoResponse::Downloaded(_) => Err(SdoError::Abort {
+                node: self.node,
+                addr: a,
+                code: sdo::abort::UNKNOWN_COMMAND,
+            }),
         }
     }
 
-    fn write<T: Transport>(&mut self, t: &mut T, a: ObjAddr, v: u32, size: u8, pump: &mut dyn FnMut(), m: &mut BusMaster) -> Result<(), SdoError> {
+    fn write<T: Transport>(
+        &mut self,
+        t: &mut T,
+        a: ObjAddr,
+        v: u32,
+        size: u8,
+        pump: &mut dyn FnMut(),
+        m: &mut BusMaster,
+    ) -> Result<(), SdoError> {
         match self.transfer(t, sdo::download_request(self.rx, a, v, size), a, pump, m)? {
             SdoResponse::Downloaded(_) => Ok(()),
-            SdoResponse::Abort { code, .. } => Err(SdoError::Abort { node: self.node, addr: a, code }),
-            SdoResponse::Uploaded { .. } => Err(SdoError::Abort { node: self.node, addr: a, code: sdo::abort::UNKNOWN_COMMAND }),
+            SdoResponse::Abort { code, .. } => Err(SdoError::Abort {
+                node: self.node,
+                addr: a,
+                code,
+            }),
+            SdoResponse::Uploaded { .. } => Err(SdoError::Abort {
+                node: self.node,
+                addr: a,
+                code: sdo::abort::UNKNOWN_COMMAND,
+            }),
         }
     }
 
-    fn write_check<T: Transport>(&mut self, t: &mut T, a: ObjAddr, v: u32, size: u8, pump: &mut dyn FnMut(), m: &mut BusMaster) -> Result<(), SdoError> {
+    fn write_check<T: Transport>(
+        &mut self,
+        t: &mut T,
+        a: ObjAddr,
+        v: u32,
+        size: u8,
+        pump: &mut dyn FnMut(),
+        m: &mut BusMaster,
+    ) -> Result<(), SdoError> {
         self.write(t, a, v, size, pump, m)?;
         let got = self.read(t, a, pump, m)?;
         if got != v {
-            return Err(SdoError::Mismatch { node: self.node, addr: a, expected: v, got });
+            return Err(SdoError::Mismatch {
+                node: self.node,
+                addr: a,
+                expected: v,
+                got,
+            });
         }
         Ok(())
     }
@@ -679,18 +846,33 @@ pub struct Network<T: Transport> {
 impl<T: Transport> Network<T> {
     /// Pairs each bus of `plan` with its transport (in order). Not real-time safe.
     pub fn new(plan: &NetworkPlan, transports: Vec<T>) -> Network<T> {
-        Network { buses: plan.buses.iter().map(|b| BusMaster::new(plan, b)).zip(transports).collect() }
+        Network {
+            buses: plan
+                .buses
+                .iter()
+                .map(|b| BusMaster::new(plan, b))
+                .zip(transports)
+                .collect(),
+        }
     }
 
     /// The master that has this actuator's drive.
     pub fn master_of(&mut self, a: Actuator) -> Option<&mut BusMaster> {
-        self.buses.iter_mut().map(|(m, _)| m).find(|m| m.slot(NodeRole::Drive(a)).is_some())
+        self.buses
+            .iter_mut()
+            .map(|(m, _)| m)
+            .find(|m| m.slot(NodeRole::Drive(a)).is_some())
     }
 
     /// One cycle on every bus: SYNC + RPDOs everywhere, then feedback until all buses are
     /// complete or `deadline`, then the books. Real-time safe given a real-time transport;
     /// `pump` runs between waits (in-memory devices), pass `&mut || {}` otherwise.
-    pub fn cycle(&mut self, deadline: Nanos, pump: &mut dyn FnMut(), reports: &mut [CycleReport]) -> Result<(), TransportError> {
+    pub fn cycle(
+        &mut self,
+        deadline: Nanos,
+        pump: &mut dyn FnMut(),
+        reports: &mut [CycleReport],
+    ) -> Result<(), TransportError> {
         for (m, t) in &mut self.buses {
             let now = t.now();
             m.start_cycle(t, now)?;
@@ -707,7 +889,9 @@ impl<T: Transport> Network<T> {
             if self.buses.iter().all(|(m, _)| m.cycle_complete()) {
                 break;
             }
-            let Some((m, t)) = self.buses.iter_mut().find(|(m, _)| !m.cycle_complete()) else { break };
+            let Some((m, t)) = self.buses.iter_mut().find(|(m, _)| !m.cycle_complete()) else {
+                break;
+            };
             let now = t.now();
             if now >= deadline {
                 break;

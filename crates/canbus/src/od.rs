@@ -16,7 +16,10 @@ pub const PRODUCT_DRIVE: u32 = 0x0000_0408;
 /// Product code of the emulated sensor/I/O node.
 pub const PRODUCT_SENSOR_IO: u32 = 0x0000_0401;
 /// Control mode object (0x6043:00): 1 = spool setpoint, 9 = position + force feed-forward.
-pub const CONTROL_MODE: ObjAddr = ObjAddr { index: 0x6043, sub: 0 };
+pub const CONTROL_MODE: ObjAddr = ObjAddr {
+    index: 0x6043,
+    sub: 0,
+};
 
 /// Control mode code of a command mode.
 pub const fn control_mode_code(m: CommandMode) -> u32 {
@@ -68,7 +71,11 @@ impl PdoSpec {
     }
     /// Mapped bytes.
     pub fn bytes(&self) -> usize {
-        self.entries.iter().map(|e| (e & 0xFF) as usize).sum::<usize>() / 8
+        self.entries
+            .iter()
+            .map(|e| (e & 0xFF) as usize)
+            .sum::<usize>()
+            / 8
     }
 }
 
@@ -89,10 +96,25 @@ const PRESSURE_B: u32 = map(0x6382, 2, 16);
 const FAULT_BITS: u32 = map(0x2002, 0, 16);
 
 static DRIVE_RPDO_SPOOL: [u32; 5] = [CONTROL_WORD, SEQ_RX, DUMMY8, SPOOL_SETPOINT, DUMMY16];
-static DRIVE_RPDO_PF_FD: [u32; 5] = [CONTROL_WORD, SEQ_RX, DUMMY8, POSITION_SETPOINT, FORCE_FEEDFORWARD];
+static DRIVE_RPDO_PF_FD: [u32; 5] = [
+    CONTROL_WORD,
+    SEQ_RX,
+    DUMMY8,
+    POSITION_SETPOINT,
+    FORCE_FEEDFORWARD,
+];
 static DRIVE_RPDO_PF_CLASSIC: [u32; 4] = [CONTROL_WORD, SEQ_RX, DUMMY8, POSITION_SETPOINT];
 static DRIVE_RPDO2_PF_CLASSIC: [u32; 3] = [SEQ_RX, DUMMY8, FORCE_FEEDFORWARD];
-static DRIVE_TPDO_FD: [u32; 8] = [STATUS_WORD, SEQ_TX, DUMMY8, POSITION_ACTUAL, PRESSURE_A, PRESSURE_B, FAULT_BITS, DUMMY16];
+static DRIVE_TPDO_FD: [u32; 8] = [
+    STATUS_WORD,
+    SEQ_TX,
+    DUMMY8,
+    POSITION_ACTUAL,
+    PRESSURE_A,
+    PRESSURE_B,
+    FAULT_BITS,
+    DUMMY16,
+];
 static DRIVE_TPDO1_CLASSIC: [u32; 4] = [STATUS_WORD, SEQ_TX, DUMMY8, POSITION_ACTUAL];
 static DRIVE_TPDO2_CLASSIC: [u32; 5] = [SEQ_TX, DUMMY8, PRESSURE_A, PRESSURE_B, FAULT_BITS];
 static SENSOR_TPDO: [u32; 11] = [
@@ -112,23 +134,48 @@ static SENSOR_RPDO: [u32; 2] = [SEQ_RX, map(0x6200, 1, 8)];
 
 /// The PDOs a node runs for this mode and bus kind (at most 4).
 pub fn pdo_set(role: NodeRole, mode: CommandMode, fd: bool) -> ([Option<PdoSpec>; 4], usize) {
-    let rx = |num, entries| Some(PdoSpec { dir: PdoDir::Rx, num, entries });
-    let tx = |num, entries| Some(PdoSpec { dir: PdoDir::Tx, num, entries });
+    let rx = |num, entries| {
+        Some(PdoSpec {
+            dir: PdoDir::Rx,
+            num,
+            entries,
+        })
+    };
+    let tx = |num, entries| {
+        Some(PdoSpec {
+            dir: PdoDir::Tx,
+            num,
+            entries,
+        })
+    };
     let v: [Option<PdoSpec>; 4] = match (role, mode, fd) {
-        (NodeRole::Drive(_), CommandMode::Spool, true) => [rx(0, &DRIVE_RPDO_SPOOL[..]), tx(0, &DRIVE_TPDO_FD[..]), None, None],
-        (NodeRole::Drive(_), CommandMode::Spool, false) => {
-            [rx(0, &DRIVE_RPDO_SPOOL[..]), tx(0, &DRIVE_TPDO1_CLASSIC[..]), tx(1, &DRIVE_TPDO2_CLASSIC[..]), None]
-        }
-        (NodeRole::Drive(_), CommandMode::PositionForce, true) => {
-            [rx(0, &DRIVE_RPDO_PF_FD[..]), tx(0, &DRIVE_TPDO_FD[..]), None, None]
-        }
+        (NodeRole::Drive(_), CommandMode::Spool, true) => [
+            rx(0, &DRIVE_RPDO_SPOOL[..]),
+            tx(0, &DRIVE_TPDO_FD[..]),
+            None,
+            None,
+        ],
+        (NodeRole::Drive(_), CommandMode::Spool, false) => [
+            rx(0, &DRIVE_RPDO_SPOOL[..]),
+            tx(0, &DRIVE_TPDO1_CLASSIC[..]),
+            tx(1, &DRIVE_TPDO2_CLASSIC[..]),
+            None,
+        ],
+        (NodeRole::Drive(_), CommandMode::PositionForce, true) => [
+            rx(0, &DRIVE_RPDO_PF_FD[..]),
+            tx(0, &DRIVE_TPDO_FD[..]),
+            None,
+            None,
+        ],
         (NodeRole::Drive(_), CommandMode::PositionForce, false) => [
             rx(0, &DRIVE_RPDO_PF_CLASSIC[..]),
             rx(1, &DRIVE_RPDO2_PF_CLASSIC[..]),
             tx(0, &DRIVE_TPDO1_CLASSIC[..]),
             tx(1, &DRIVE_TPDO2_CLASSIC[..]),
         ],
-        (NodeRole::SensorIo, _, _) => [rx(0, &SENSOR_RPDO[..]), tx(0, &SENSOR_TPDO[..]), None, None],
+        (NodeRole::SensorIo, _, _) => {
+            [rx(0, &SENSOR_RPDO[..]), tx(0, &SENSOR_TPDO[..]), None, None]
+        }
     };
     let n = v.iter().filter(|p| p.is_some()).count();
     (v, n)
@@ -157,7 +204,12 @@ pub struct OdEntry {
 }
 
 const fn e(index: u16, sub: u8, value: u32, size: u8, access: Access) -> OdEntry {
-    OdEntry { addr: ObjAddr { index, sub }, value, size, access }
+    OdEntry {
+        addr: ObjAddr { index, sub },
+        value,
+        size,
+        access,
+    }
 }
 
 /// The object dictionary of a node after reset. PDOs start disabled (COB-ID bit 31 set,
@@ -179,9 +231,21 @@ pub fn default_od(role: NodeRole, node_id: u8, serial: u32) -> Vec<OdEntry> {
     ];
     let id = u32::from(node_id);
     for n in 0..4u16 {
-        v.push(e(0x1400 + n, 1, 0x8000_0000 | (0x200 + 0x100 * u32::from(n) + id), 4, Access::Rw));
+        v.push(e(
+            0x1400 + n,
+            1,
+            0x8000_0000 | (0x200 + 0x100 * u32::from(n) + id),
+            4,
+            Access::Rw,
+        ));
         v.push(e(0x1400 + n, 2, 0xFF, 1, Access::Rw));
-        v.push(e(0x1800 + n, 1, 0x8000_0000 | (0x180 + 0x100 * u32::from(n) + id), 4, Access::Rw));
+        v.push(e(
+            0x1800 + n,
+            1,
+            0x8000_0000 | (0x180 + 0x100 * u32::from(n) + id),
+            4,
+            Access::Rw,
+        ));
         v.push(e(0x1800 + n, 2, 0xFF, 1, Access::Rw));
         for base in [0x1600u16, 0x1A00] {
             v.push(e(base + n, 0, 0, 1, Access::Rw));

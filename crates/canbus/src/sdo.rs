@@ -85,7 +85,10 @@ pub enum SdoResponse {
 }
 
 fn addr(d: &[u8; 8]) -> ObjAddr {
-    ObjAddr { index: u16::from_le_bytes([d[1], d[2]]), sub: d[3] }
+    ObjAddr {
+        index: u16::from_le_bytes([d[1], d[2]]),
+        sub: d[3],
+    }
 }
 
 fn value(d: &[u8; 8]) -> u32 {
@@ -119,9 +122,21 @@ pub fn parse_request(d: &[u8; 8]) -> SdoRequest {
     match cs >> 5 {
         2 => SdoRequest::Upload(a),
         1 if cs & 0x02 != 0 => {
-            let size = if cs & 0x01 != 0 { 4 - ((cs >> 2) & 3) } else { 4 };
-            let mask = if size >= 4 { u32::MAX } else { (1u32 << (8 * u32::from(size))) - 1 };
-            SdoRequest::Download { addr: a, value: value(d) & mask, size }
+            let size = if cs & 0x01 != 0 {
+                4 - ((cs >> 2) & 3)
+            } else {
+                4
+            };
+            let mask = if size >= 4 {
+                u32::MAX
+            } else {
+                (1u32 << (8 * u32::from(size))) - 1
+            };
+            SdoRequest::Download {
+                addr: a,
+                value: value(d) & mask,
+                size,
+            }
         }
         _ => SdoRequest::Unsupported(a),
     }
@@ -130,7 +145,9 @@ pub fn parse_request(d: &[u8; 8]) -> SdoRequest {
 /// Builds a response frame.
 pub fn response_frame(sdo_tx_cob: u16, r: &SdoResponse) -> CanFrame {
     match *r {
-        SdoResponse::Uploaded { addr, value, size } => frame(sdo_tx_cob, 0x43 | size_bits(size), addr, value),
+        SdoResponse::Uploaded { addr, value, size } => {
+            frame(sdo_tx_cob, 0x43 | size_bits(size), addr, value)
+        }
         SdoResponse::Downloaded(a) => frame(sdo_tx_cob, 0x60, a, 0),
         SdoResponse::Abort { addr, code } => frame(sdo_tx_cob, 0x80, addr, code),
     }
@@ -142,12 +159,27 @@ pub fn parse_response(d: &[u8; 8]) -> Option<SdoResponse> {
     let cs = d[0];
     match cs >> 5 {
         2 if cs & 0x02 != 0 => {
-            let size = if cs & 0x01 != 0 { 4 - ((cs >> 2) & 3) } else { 0 };
-            let mask = if size == 0 || size >= 4 { u32::MAX } else { (1u32 << (8 * u32::from(size))) - 1 };
-            Some(SdoResponse::Uploaded { addr: a, value: value(d) & mask, size })
+            let size = if cs & 0x01 != 0 {
+                4 - ((cs >> 2) & 3)
+            } else {
+                0
+            };
+            let mask = if size == 0 || size >= 4 {
+                u32::MAX
+            } else {
+                (1u32 << (8 * u32::from(size))) - 1
+            };
+            Some(SdoResponse::Uploaded {
+                addr: a,
+                value: value(d) & mask,
+                size,
+            })
         }
         3 => Some(SdoResponse::Downloaded(a)),
-        4 => Some(SdoResponse::Abort { addr: a, code: value(d) }),
+        4 => Some(SdoResponse::Abort {
+            addr: a,
+            code: value(d),
+        }),
         _ => None,
     }
 }
@@ -194,12 +226,26 @@ pub enum SdoError {
 impl fmt::Display for SdoError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match *self {
-            SdoError::Abort { node, addr, code } => write!(f, "node {node}, object {addr}: SDO abort 0x{code:08X}"),
-            SdoError::Timeout { node, addr } => write!(f, "node {node}, object {addr}: SDO timeout"),
-            SdoError::Mismatch { node, addr, expected, got } => {
-                write!(f, "node {node}, object {addr}: read back 0x{got:X}, expected 0x{expected:X}")
+            SdoError::Abort { node, addr, code } => {
+                write!(f, "node {node}, object {addr}: SDO abort 0x{code:08X}")
             }
-            SdoError::Transport { node, kind } => write!(f, "node {node}: transport error during SDO: {kind}"),
+            SdoError::Timeout { node, addr } => {
+                write!(f, "node {node}, object {addr}: SDO timeout")
+            }
+            SdoError::Mismatch {
+                node,
+                addr,
+                expected,
+                got,
+            } => {
+                write!(
+                    f,
+                    "node {node}, object {addr}: read back 0x{got:X}, expected 0x{expected:X}"
+                )
+            }
+            SdoError::Transport { node, kind } => {
+                write!(f, "node {node}: transport error during SDO: {kind}")
+            }
         }
     }
 }

@@ -48,17 +48,28 @@ fn rig(text: &str) -> Rig {
         buses.push(bus);
     }
     let net = Network::new(&plan, masters);
-    Rig { clock, buses, net, devices, plan }
+    Rig {
+        clock,
+        buses,
+        net,
+        devices,
+        plan,
+    }
 }
 
 impl Rig {
     fn commission_all(&mut self) {
-        let (hb, hbt) = (self.plan.heartbeat_period_ms, self.plan.heartbeat_timeout_ms);
+        let (hb, hbt) = (
+            self.plan.heartbeat_period_ms,
+            self.plan.heartbeat_timeout_ms,
+        );
         let devices = &mut self.devices;
         for (m, t) in &mut self.net.buses {
             let roles: Vec<NodeRole> = m.needs_commissioning().collect();
             for role in roles {
-                let id = m.commission(t, role, 50_000_000, hb, hbt, &mut || pump(devices)).unwrap();
+                let id = m
+                    .commission(t, role, 50_000_000, hb, hbt, &mut || pump(devices))
+                    .unwrap();
                 assert_eq!(id.vendor, shaketable_canbus::od::VENDOR_ID);
                 m.nmt(t, NmtCommand::Start, Some(role)).unwrap();
             }
@@ -72,7 +83,9 @@ impl Rig {
             let t0 = self.clock.now();
             let mut reports = [CycleReport::default(); 2];
             let devices = &mut self.devices;
-            self.net.cycle(t0 + PERIOD * 8 / 10, &mut || pump(devices), &mut reports).unwrap();
+            self.net
+                .cycle(t0 + PERIOD * 8 / 10, &mut || pump(devices), &mut reports)
+                .unwrap();
             self.clock.advance_to(t0 + PERIOD);
             out.push(reports);
         }
@@ -91,12 +104,19 @@ impl Rig {
 
     fn all_drives(&mut self, target: DriveTarget, spool: i16) {
         for a in Actuator::ALL {
-            assert!(self.net.master_of(a).unwrap().set_drive(a, target, Setpoint::Spool(spool)));
+            assert!(self
+                .net
+                .master_of(a)
+                .unwrap()
+                .set_drive(a, target, Setpoint::Spool(spool)));
         }
     }
 
     fn device(&mut self, role: NodeRole) -> usize {
-        self.devices.iter().position(|(d, _)| d.role() == role).unwrap()
+        self.devices
+            .iter()
+            .position(|(d, _)| d.role() == role)
+            .unwrap()
     }
 }
 
@@ -107,7 +127,11 @@ fn activated() -> Rig {
     r.all_drives(DriveTarget::Active, 1000);
     r.cycles(6);
     for a in Actuator::ALL {
-        assert_eq!(r.net.master_of(a).unwrap().drive_state(a), Some(DriveState::Active), "{a}");
+        assert_eq!(
+            r.net.master_of(a).unwrap().drive_state(a),
+            Some(DriveState::Active),
+            "{a}"
+        );
     }
     r
 }
@@ -116,29 +140,61 @@ fn activated() -> Rig {
 fn commissioning_nmt_and_cycles_on_two_buses() {
     let mut r = activated();
     let ev = r.events();
-    assert!(ev.iter().any(|e| matches!(e, MasterEvent::DriveState { actuator: Actuator::T3, to: DriveState::Active, .. })));
+    assert!(ev.iter().any(|e| matches!(
+        e,
+        MasterEvent::DriveState {
+            actuator: Actuator::T3,
+            to: DriveState::Active,
+            ..
+        }
+    )));
     let reports = r.cycles(100);
-    assert!(reports.iter().all(|c| c[0].missing == 0 && c[1].missing == 0));
+    assert!(reports
+        .iter()
+        .all(|c| c[0].missing == 0 && c[1].missing == 0));
     let m = r.net.master_of(Actuator::S1).unwrap();
-    assert!(m.feedback(Actuator::S1).unwrap().position > 0, "spool 1000 moves S1 forward");
+    assert!(
+        m.feedback(Actuator::S1).unwrap().position > 0,
+        "spool 1000 moves S1 forward"
+    );
     assert_eq!(m.stats().decode_errors, 0);
     let sensor = r.net.buses[1].0.sensor().unwrap();
     assert!(sensor.inputs.0 & shaketable_canbus::profile::IoInputs::ESTOP_CHAIN_CLOSED != 0);
     // Hold stops the motion.
     r.all_drives(DriveTarget::Hold, 1000);
     r.cycles(3);
-    let p0 = r.net.master_of(Actuator::T2).unwrap().feedback(Actuator::T2).unwrap().position;
+    let p0 = r
+        .net
+        .master_of(Actuator::T2)
+        .unwrap()
+        .feedback(Actuator::T2)
+        .unwrap()
+        .position;
     r.cycles(10);
-    let p1 = r.net.master_of(Actuator::T2).unwrap().feedback(Actuator::T2).unwrap().position;
+    let p1 = r
+        .net
+        .master_of(Actuator::T2)
+        .unwrap()
+        .feedback(Actuator::T2)
+        .unwrap()
+        .position;
     assert_eq!(p0, p1);
 }
 
 #[test]
 fn dropped_feedback_is_counted_as_a_miss() {
     let mut r = activated();
-    r.buses[0].script(FaultRule { cob_id: Some(0x182), fault: Fault::Drop, count: 3 });
+    r.buses[0].script(FaultRule {
+        cob_id: Some(0x182),
+        fault: Fault::Drop,
+        count: 3,
+    });
     let reports = r.cycles(10);
-    let missed: u32 = reports.iter().map(|c| (c[0].missing >> 1) & 1).map(u32::from).sum();
+    let missed: u32 = reports
+        .iter()
+        .map(|c| (c[0].missing >> 1) & 1)
+        .map(u32::from)
+        .sum();
     assert_eq!(missed, 3);
     assert_eq!(r.net.buses[0].0.missed(NodeRole::Drive(Actuator::S2)), 3);
 }
@@ -146,12 +202,19 @@ fn dropped_feedback_is_counted_as_a_miss() {
 #[test]
 fn duplicated_feedback_is_rejected_as_stale() {
     let mut r = activated();
-    r.buses[1].script(FaultRule { cob_id: Some(0x184), fault: Fault::Duplicate, count: 2 });
+    r.buses[1].script(FaultRule {
+        cob_id: Some(0x184),
+        fault: Fault::Duplicate,
+        count: 2,
+    });
     r.cycles(5);
     let ev = r.events();
     assert!(ev.iter().any(|e| matches!(
         e,
-        MasterEvent::Decode(DecodeError::StaleSequence { node: NodeRole::Drive(Actuator::T1), .. })
+        MasterEvent::Decode(DecodeError::StaleSequence {
+            node: NodeRole::Drive(Actuator::T1),
+            ..
+        })
     )));
     assert_eq!(r.net.buses[1].0.stats().stale, 2);
 }
@@ -160,7 +223,11 @@ fn duplicated_feedback_is_rejected_as_stale() {
 fn corrupted_feedback_is_rejected_with_the_field() {
     let mut r = activated();
     // Byte 1 is the status word's high byte: reserved bits.
-    r.buses[0].script(FaultRule { cob_id: Some(0x183), fault: Fault::Corrupt { byte: 1, xor: 0x80 }, count: 1 });
+    r.buses[0].script(FaultRule {
+        cob_id: Some(0x183),
+        fault: Fault::Corrupt { byte: 1, xor: 0x80 },
+        count: 1,
+    });
     r.cycles(3);
     let ev = r.events();
     let e = ev.iter().find_map(|e| match e {
@@ -169,7 +236,11 @@ fn corrupted_feedback_is_rejected_with_the_field() {
     });
     assert_eq!(
         e,
-        Some(DecodeError::Reserved { node: NodeRole::Drive(Actuator::S3), field: "status_word", value: 0x8000 })
+        Some(DecodeError::Reserved {
+            node: NodeRole::Drive(Actuator::S3),
+            field: "status_word",
+            value: 0x8000
+        })
     );
     assert!(e.unwrap().to_string().contains("S3"));
 }
@@ -177,7 +248,11 @@ fn corrupted_feedback_is_rejected_with_the_field() {
 #[test]
 fn delayed_feedback_past_the_deadline_is_a_miss_then_stale() {
     let mut r = activated();
-    r.buses[0].script(FaultRule { cob_id: Some(0x181), fault: Fault::Delay(900_000), count: 1 });
+    r.buses[0].script(FaultRule {
+        cob_id: Some(0x181),
+        fault: Fault::Delay(900_000),
+        count: 1,
+    });
     let reports = r.cycles(3);
     assert_eq!(reports[0][0].missing & 1, 1);
     assert_eq!(reports[1][0].missing & 1, 0);
@@ -194,7 +269,10 @@ fn silenced_node_loses_heartbeat_and_drives_fault_on_command_timeout() {
     r.buses[1].silence(&r.devices[i].1, false);
     r.cycles(150);
     let ev = r.events();
-    assert!(ev.contains(&MasterEvent::HeartbeatBack(NodeRole::Drive(Actuator::T2))), "{ev:?}");
+    assert!(
+        ev.contains(&MasterEvent::HeartbeatBack(NodeRole::Drive(Actuator::T2))),
+        "{ev:?}"
+    );
 }
 
 #[test]
@@ -204,20 +282,47 @@ fn injected_fault_sends_emcy_and_reset_recovers() {
     r.devices[i].0.inject_fault(FaultBits::OVER_TEMPERATURE);
     r.cycles(3);
     let ev = r.events();
-    assert!(ev.iter().any(|e| matches!(e, MasterEvent::Emcy(NodeRole::Drive(Actuator::S1), m) if m.code == 0x5000)));
-    assert!(ev.iter().any(|e| matches!(e, MasterEvent::DriveState { actuator: Actuator::S1, to: DriveState::FaultReaction, .. })));
+    assert!(ev.iter().any(
+        |e| matches!(e, MasterEvent::Emcy(NodeRole::Drive(Actuator::S1), m) if m.code == 0x5000)
+    ));
+    assert!(ev.iter().any(|e| matches!(
+        e,
+        MasterEvent::DriveState {
+            actuator: Actuator::S1,
+            to: DriveState::FaultReaction,
+            ..
+        }
+    )));
     let m = r.net.master_of(Actuator::S1).unwrap();
     assert_eq!(m.drive_state(Actuator::S1), Some(DriveState::Fault));
     assert!(m.feedback(Actuator::S1).unwrap().faults.0 & FaultBits::OVER_TEMPERATURE != 0);
     // Reset does nothing while the cause is present.
     m.reset_fault(Actuator::S1);
     r.cycles(3);
-    assert_eq!(r.net.master_of(Actuator::S1).unwrap().drive_state(Actuator::S1), Some(DriveState::Fault));
+    assert_eq!(
+        r.net
+            .master_of(Actuator::S1)
+            .unwrap()
+            .drive_state(Actuator::S1),
+        Some(DriveState::Fault)
+    );
     r.devices[i].0.clear_injected();
-    r.net.master_of(Actuator::S1).unwrap().reset_fault(Actuator::S1);
+    r.net
+        .master_of(Actuator::S1)
+        .unwrap()
+        .reset_fault(Actuator::S1);
     r.cycles(8);
-    assert_eq!(r.net.master_of(Actuator::S1).unwrap().drive_state(Actuator::S1), Some(DriveState::Active));
-    assert!(r.events().iter().any(|e| matches!(e, MasterEvent::Emcy(_, m) if m.code == 0)));
+    assert_eq!(
+        r.net
+            .master_of(Actuator::S1)
+            .unwrap()
+            .drive_state(Actuator::S1),
+        Some(DriveState::Active)
+    );
+    assert!(r
+        .events()
+        .iter()
+        .any(|e| matches!(e, MasterEvent::Emcy(_, m) if m.code == 0)));
 }
 
 #[test]
@@ -236,8 +341,14 @@ fn error_frames_map_to_bus_states_and_bus_off_refuses_sends() {
     let _ = r.net.buses[0].1.try_recv();
     let mut reports = [CycleReport::default(); 2];
     let now = r.clock.now();
-    let e = r.net.cycle(now + 800_000, &mut || {}, &mut reports).unwrap_err();
-    assert_eq!(e.kind, shaketable_canbus::transport::TransportErrorKind::BusOff);
+    let e = r
+        .net
+        .cycle(now + 800_000, &mut || {}, &mut reports)
+        .unwrap_err();
+    assert_eq!(
+        e.kind,
+        shaketable_canbus::transport::TransportErrorKind::BusOff
+    );
     r.buses[0].restart(&master_port);
     let _ = r.net.buses[0].1.try_recv();
     assert_eq!(r.net.buses[0].1.bus_state(), BusState::ErrorActive);
@@ -253,8 +364,13 @@ fn node_reset_sends_boot_up_and_is_commissioned_again() {
     let _ = d;
     Device::send_all(p, &out).unwrap();
     r.cycles(2);
-    assert!(r.events().contains(&MasterEvent::BootUp(NodeRole::SensorIo)));
-    assert_eq!(r.net.buses[1].0.needs_commissioning().collect::<Vec<_>>(), vec![NodeRole::SensorIo]);
+    assert!(r
+        .events()
+        .contains(&MasterEvent::BootUp(NodeRole::SensorIo)));
+    assert_eq!(
+        r.net.buses[1].0.needs_commissioning().collect::<Vec<_>>(),
+        vec![NodeRole::SensorIo]
+    );
     r.commission_all();
     let before = r.net.buses[1].0.stats().missed_frames;
     r.cycles(20);
@@ -265,19 +381,43 @@ fn node_reset_sends_boot_up_and_is_commissioned_again() {
 #[test]
 fn classic_position_force_deployment_runs_two_frame_pdos() {
     let text = DEFAULT
-        .replace("kind = \"fd\"\nbitrate = 1_000_000\ndata_bitrate = 5_000_000", "kind = \"classic\"\nbitrate = 1_000_000")
-        .replacen("[[can.node]]\nname = \"IO\"\nkind = \"sensor_io\"\nnode_id = 16\nbus = \"can1\"\n", "", 1)
+        .replace(
+            "kind = \"fd\"\nbitrate = 1_000_000\ndata_bitrate = 5_000_000",
+            "kind = \"classic\"\nbitrate = 1_000_000",
+        )
+        .replacen(
+            "[[can.node]]\nname = \"IO\"\nkind = \"sensor_io\"\nnode_id = 16\nbus = \"can1\"\n",
+            "",
+            1,
+        )
         .replace("rate_hz = 1000", "rate_hz = 400")
-        .replace("command_mode = \"spool\"", "command_mode = \"position_force\"");
+        .replace(
+            "command_mode = \"spool\"",
+            "command_mode = \"position_force\"",
+        );
     let mut r = rig(&text);
     r.commission_all();
     r.cycles(3);
     for a in Actuator::ALL {
-        r.net.master_of(a).unwrap().set_drive(a, DriveTarget::Active, Setpoint::PositionForce { position: 50_000, force: 1234 });
+        r.net.master_of(a).unwrap().set_drive(
+            a,
+            DriveTarget::Active,
+            Setpoint::PositionForce {
+                position: 50_000,
+                force: 1234,
+            },
+        );
     }
     let reports = r.cycles(40);
-    assert!(reports[30..].iter().all(|c| c[0].missing == 0 && c[1].missing == 0));
-    let fb = r.net.master_of(Actuator::T1).unwrap().feedback(Actuator::T1).unwrap();
+    assert!(reports[30..]
+        .iter()
+        .all(|c| c[0].missing == 0 && c[1].missing == 0));
+    let fb = r
+        .net
+        .master_of(Actuator::T1)
+        .unwrap()
+        .feedback(Actuator::T1)
+        .unwrap();
     assert!((fb.position - 50_000).abs() < 100, "{}", fb.position);
     assert!(fb.pressure_a > 0);
 }
@@ -286,6 +426,19 @@ fn classic_position_force_deployment_runs_two_frame_pdos() {
 fn commissioning_an_absent_node_times_out_naming_it() {
     let mut r = rig(DEFAULT);
     let (m, t) = &mut r.net.buses[0];
-    let e = m.commission(t, NodeRole::Drive(Actuator::S2), 5_000_000, 100, 250, &mut || {}).unwrap_err();
-    assert!(e.to_string().starts_with("node S2, object 0x1018:01: SDO timeout"), "{e}");
+    let e = m
+        .commission(
+            t,
+            NodeRole::Drive(Actuator::S2),
+            5_000_000,
+            100,
+            250,
+            &mut || {},
+        )
+        .unwrap_err();
+    assert!(
+        e.to_string()
+            .starts_with("node S2, object 0x1018:01: SDO timeout"),
+        "{e}"
+    );
 }

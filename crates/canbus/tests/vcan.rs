@@ -34,22 +34,33 @@ fn pct(v: &mut [u64], p: f64) -> u64 {
 
 #[test]
 fn vcan_commissioning_cycles_faults_and_heartbeat() {
-    let text = DEFAULT.replace("interface = \"can0\"", "interface = \"vcan0\"").replace("interface = \"can1\"", "interface = \"vcan1\"")
+    let text = DEFAULT
+        .replace("interface = \"can0\"", "interface = \"vcan0\"")
+        .replace("interface = \"can1\"", "interface = \"vcan1\"")
         // TCG stalls the guest for hundreds of ms at times; the consumer timeout must outlast them.
         .replace("heartbeat_timeout_ms = 250", "heartbeat_timeout_ms = 1000");
     let (plan, report) = check_deployment(&text).unwrap();
     println!("{report}");
     let clock = MonotonicClock::new();
-    let seconds: u64 = std::env::var("VCAN_SECONDS").ok().and_then(|s| s.parse().ok()).unwrap_or(10);
+    let seconds: u64 = std::env::var("VCAN_SECONDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(10);
 
     // Device side: one thread and one socket per node.
     let mut ctls = Vec::new();
     let mut handles = Vec::new();
     for b in &plan.buses {
         for (k, n) in b.nodes.iter().enumerate() {
-            let ctl = Arc::new(Ctl { fault: AtomicU32::new(0), silent: AtomicBool::new(false), stop: AtomicBool::new(false) });
+            let ctl = Arc::new(Ctl {
+                fault: AtomicU32::new(0),
+                silent: AtomicBool::new(false),
+                stop: AtomicBool::new(false),
+            });
             ctls.push((n.role, ctl.clone()));
-            let mut t = SocketCanTransport::open(&b.config.interface, b.is_fd(), &[], b.index, clock).unwrap();
+            let mut t =
+                SocketCanTransport::open(&b.config.interface, b.is_fd(), &[], b.index, clock)
+                    .unwrap();
             let mut d = Device::new(n, b.is_fd(), plan.sync_cob_id, 7000 + k as u32);
             handles.push(thread::spawn(move || {
                 let out = d.boot(t.now());
@@ -78,13 +89,27 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
             }));
         }
     }
-    let ctl = |role: NodeRole| ctls.iter().find(|(r, _)| *r == role).map(|(_, c)| c.clone()).unwrap();
+    let ctl = |role: NodeRole| {
+        ctls.iter()
+            .find(|(r, _)| *r == role)
+            .map(|(_, c)| c.clone())
+            .unwrap()
+    };
 
     // Master side: one socket per bus with kernel filters for the configured nodes.
     let mut transports = Vec::new();
     for b in &plan.buses {
         let m = shaketable_canbus::master::BusMaster::new(&plan, b);
-        transports.push(SocketCanTransport::open(&b.config.interface, b.is_fd(), &m.accepted_cob_ids(), b.index, clock).unwrap());
+        transports.push(
+            SocketCanTransport::open(
+                &b.config.interface,
+                b.is_fd(),
+                &m.accepted_cob_ids(),
+                b.index,
+                clock,
+            )
+            .unwrap(),
+        );
     }
     let mut net = Network::new(&plan, transports);
     thread::sleep(std::time::Duration::from_millis(100));
@@ -94,12 +119,24 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
     for (m, t) in &mut net.buses {
         let roles: Vec<NodeRole> = m.nodes().map(|n| n.role).collect();
         for role in roles {
-            let id = m.commission(t, role, 500_000_000, plan.heartbeat_period_ms, plan.heartbeat_timeout_ms, &mut || {}).unwrap();
+            let id = m
+                .commission(
+                    t,
+                    role,
+                    500_000_000,
+                    plan.heartbeat_period_ms,
+                    plan.heartbeat_timeout_ms,
+                    &mut || {},
+                )
+                .unwrap();
             assert_eq!(id.vendor, shaketable_canbus::od::VENDOR_ID, "{role}");
             m.nmt(t, NmtCommand::Start, Some(role)).unwrap();
         }
     }
-    println!("VCAN: commissioned 7 nodes over SDO in {:.1} ms", (clock.now() - t0) as f64 / 1e6);
+    println!(
+        "VCAN: commissioned 7 nodes over SDO in {:.1} ms",
+        (clock.now() - t0) as f64 / 1e6
+    );
 
     let period = (1e9 / plan.rate_hz) as u64;
     let cycles = seconds * plan.rate_hz as u64;
@@ -113,25 +150,40 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
     for i in 0..cycles {
         // Scenario: activate; fault S2 at 40 %, clear and reset at 50 %; silence T3 at 70 %, back at 85 %.
         let phase = i * 100 / cycles;
-        let target = if i < 5 { DriveTarget::Init } else { DriveTarget::Active };
+        let target = if i < 5 {
+            DriveTarget::Init
+        } else {
+            DriveTarget::Active
+        };
         for a in Actuator::ALL {
             let spool = ((i as f64 * 0.002).sin() * 2000.0) as i16;
-            net.master_of(a).unwrap().set_drive(a, target, Setpoint::Spool(spool));
+            net.master_of(a)
+                .unwrap()
+                .set_drive(a, target, Setpoint::Spool(spool));
         }
         if i == cycles * 40 / 100 {
-            ctl(NodeRole::Drive(Actuator::S2)).fault.store(u32::from(FaultBits::SPOOL_FOLLOWING), Ordering::Relaxed);
+            ctl(NodeRole::Drive(Actuator::S2))
+                .fault
+                .store(u32::from(FaultBits::SPOOL_FOLLOWING), Ordering::Relaxed);
         }
         if i == cycles * 50 / 100 {
-            ctl(NodeRole::Drive(Actuator::S2)).fault.store(0, Ordering::Relaxed);
+            ctl(NodeRole::Drive(Actuator::S2))
+                .fault
+                .store(0, Ordering::Relaxed);
         }
         if i == cycles * 50 / 100 + 20 {
-            net.master_of(Actuator::S2).unwrap().reset_fault(Actuator::S2);
+            net.master_of(Actuator::S2)
+                .unwrap()
+                .reset_fault(Actuator::S2);
         }
-        ctl(NodeRole::Drive(Actuator::T3)).silent.store((70..85).contains(&phase), Ordering::Relaxed);
+        ctl(NodeRole::Drive(Actuator::T3))
+            .silent
+            .store((70..85).contains(&phase), Ordering::Relaxed);
 
         clock.sleep_until(start);
         sync_times.push(clock.now());
-        net.cycle(start + period * 8 / 10, &mut || {}, &mut reports).unwrap();
+        net.cycle(start + period * 8 / 10, &mut || {}, &mut reports)
+            .unwrap();
         for (b, r) in reports.iter().enumerate() {
             if r.missing != 0 {
                 misses[b] += u64::from(r.missing.count_ones());
@@ -142,7 +194,12 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
         }
         for (m, _) in &mut net.buses {
             while let Some(e) = m.pop_event() {
-                if let MasterEvent::DriveState { actuator, to: DriveState::Active, .. } = e {
+                if let MasterEvent::DriveState {
+                    actuator,
+                    to: DriveState::Active,
+                    ..
+                } = e
+                {
                     reached_active[actuator.index()] = true;
                 }
                 events.push(e);
@@ -191,19 +248,54 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
     println!("VCAN: devices accepted {rpdo_ok} RPDOs, rejected {rejected}");
 
     // Functional pass criteria; timing is reported, not gated.
-    assert!(reached_active.iter().all(|x| *x), "every drive reached active: {reached_active:?}");
-    let emcy: Vec<_> = events.iter().filter_map(|e| match e { MasterEvent::Emcy(n, m) => Some((*n, m.code)), _ => None }).collect();
+    assert!(
+        reached_active.iter().all(|x| *x),
+        "every drive reached active: {reached_active:?}"
+    );
+    let emcy: Vec<_> = events
+        .iter()
+        .filter_map(|e| match e {
+            MasterEvent::Emcy(n, m) => Some((*n, m.code)),
+            _ => None,
+        })
+        .collect();
     println!("VCAN: EMCY seen (node, code): {emcy:?}");
-    assert!(emcy.iter().any(|(n, _)| *n == NodeRole::Drive(Actuator::S2)), "EMCY from S2");
-    assert!(events.iter().any(|e| matches!(e, MasterEvent::DriveState { actuator: Actuator::S2, to: DriveState::Fault, .. })));
-    assert!(events.contains(&MasterEvent::HeartbeatLost(NodeRole::Drive(Actuator::T3))), "heartbeat loss of T3 detected");
+    assert!(
+        emcy.iter()
+            .any(|(n, _)| *n == NodeRole::Drive(Actuator::S2)),
+        "EMCY from S2"
+    );
+    assert!(events.iter().any(|e| matches!(
+        e,
+        MasterEvent::DriveState {
+            actuator: Actuator::S2,
+            to: DriveState::Fault,
+            ..
+        }
+    )));
+    assert!(
+        events.contains(&MasterEvent::HeartbeatLost(NodeRole::Drive(Actuator::T3))),
+        "heartbeat loss of T3 detected"
+    );
     assert!(events.contains(&MasterEvent::HeartbeatBack(NodeRole::Drive(Actuator::T3))));
-    println!("VCAN: final S2 state {:?}", net.master_of(Actuator::S2).unwrap().drive_state(Actuator::S2));
-    assert!(net.buses[1].0.sensor().is_some(), "sensor/I/O CAN FD frames decoded");
+    println!(
+        "VCAN: final S2 state {:?}",
+        net.master_of(Actuator::S2)
+            .unwrap()
+            .drive_state(Actuator::S2)
+    );
+    assert!(
+        net.buses[1].0.sensor().is_some(),
+        "sensor/I/O CAN FD frames decoded"
+    );
     assert_eq!(rejected, 0);
     for (m, _) in &net.buses {
         // Stale frames are late answers of overrun cycles under emulation: counted, reported.
-        assert_eq!(m.stats().decode_errors, m.stats().stale, "every frame decoded");
+        assert_eq!(
+            m.stats().decode_errors,
+            m.stats().stale,
+            "every frame decoded"
+        );
     }
     println!("VCAN: functional checks: all passed");
 }

@@ -9,7 +9,10 @@
 use std::collections::VecDeque;
 use std::sync::{Arc, Mutex, MutexGuard};
 
-use super::{bus_state_from_error, BusState, Received, Transport, TransportCounters, TransportError, TransportErrorKind};
+use super::{
+    bus_state_from_error, BusState, Received, Transport, TransportCounters, TransportError,
+    TransportErrorKind,
+};
 use crate::clock::{Clock, ManualClock, Nanos};
 use crate::frame::CanFrame;
 
@@ -74,7 +77,14 @@ pub struct MemBus {
 impl MemBus {
     /// A bus on `clock`; `index` is the bus index errors report.
     pub fn new(clock: ManualClock, index: usize) -> MemBus {
-        MemBus { inner: Arc::new(Mutex::new(Inner { ports: Vec::new(), rules: Vec::new() })), clock, index }
+        MemBus {
+            inner: Arc::new(Mutex::new(Inner {
+                ports: Vec::new(),
+                rules: Vec::new(),
+            })),
+            clock,
+            index,
+        }
     }
 
     fn lock(&self) -> MutexGuard<'_, Inner> {
@@ -85,8 +95,14 @@ impl MemBus {
     /// Attaches a node (or the master); `fd` = the port accepts CAN FD frames.
     pub fn port(&self, fd: bool) -> MemPort {
         let mut g = self.lock();
-        g.ports.push(Port { fd, ..Port::default() });
-        MemPort { bus: self.clone(), id: g.ports.len() - 1 }
+        g.ports.push(Port {
+            fd,
+            ..Port::default()
+        });
+        MemPort {
+            bus: self.clone(),
+            id: g.ports.len() - 1,
+        }
     }
 
     /// Adds a scripted fault.
@@ -113,7 +129,13 @@ impl MemBus {
     pub fn bus_off(&self, port: &MemPort) {
         let now = self.clock.now();
         if let Some(p) = self.lock().ports.get_mut(port.id) {
-            p.queue.push_back((now, Item::Error { class: 0x0040, data: [0; 8] }));
+            p.queue.push_back((
+                now,
+                Item::Error {
+                    class: 0x0040,
+                    data: [0; 8],
+                },
+            ));
             p.state = BusState::BusOff;
         }
     }
@@ -122,7 +144,13 @@ impl MemBus {
     pub fn restart(&self, port: &MemPort) {
         let now = self.clock.now();
         if let Some(p) = self.lock().ports.get_mut(port.id) {
-            p.queue.push_back((now, Item::Error { class: 0x0100, data: [0; 8] }));
+            p.queue.push_back((
+                now,
+                Item::Error {
+                    class: 0x0100,
+                    data: [0; 8],
+                },
+            ));
         }
     }
 
@@ -145,12 +173,21 @@ impl Transport for MemPort {
         let bus = self.bus.index;
         let mut g = self.bus.lock();
         let Inner { ports, rules } = &mut *g;
-        let me = ports.get_mut(self.id).ok_or(TransportError { bus, kind: TransportErrorKind::Os(19) })?;
+        let me = ports.get_mut(self.id).ok_or(TransportError {
+            bus,
+            kind: TransportErrorKind::Os(19),
+        })?;
         if me.state == BusState::BusOff {
-            return Err(TransportError { bus, kind: TransportErrorKind::BusOff });
+            return Err(TransportError {
+                bus,
+                kind: TransportErrorKind::BusOff,
+            });
         }
         if frame.is_fd() && !me.fd {
-            return Err(TransportError { bus, kind: TransportErrorKind::FrameFormat });
+            return Err(TransportError {
+                bus,
+                kind: TransportErrorKind::FrameFormat,
+            });
         }
         me.counters.tx += 1;
         if me.silenced {
@@ -159,7 +196,10 @@ impl Transport for MemPort {
         let mut f = *frame;
         let mut copies = 1;
         let mut at = now;
-        if let Some(r) = rules.iter_mut().find(|r| r.count > 0 && r.cob_id.is_none_or(|c| c == frame.cob_id())) {
+        if let Some(r) = rules
+            .iter_mut()
+            .find(|r| r.count > 0 && r.cob_id.is_none_or(|c| c == frame.cob_id()))
+        {
             r.count -= 1;
             match r.fault {
                 Fault::Drop => copies = 0,
@@ -193,7 +233,9 @@ impl Transport for MemPort {
     fn recv(&mut self, deadline: Nanos) -> Result<Option<Received>, TransportError> {
         let next = {
             let g = self.bus.lock();
-            g.ports.get(self.id).and_then(|p| p.queue.iter().map(|(t, _)| *t).min())
+            g.ports
+                .get(self.id)
+                .and_then(|p| p.queue.iter().map(|(t, _)| *t).min())
         };
         match next {
             Some(t) if t <= deadline => {
@@ -216,25 +258,45 @@ impl Transport for MemPort {
     }
 
     fn bus_state(&self) -> BusState {
-        self.bus.lock().ports.get(self.id).map(|p| p.state).unwrap_or_default()
+        self.bus
+            .lock()
+            .ports
+            .get(self.id)
+            .map(|p| p.state)
+            .unwrap_or_default()
     }
 
     fn counters(&self) -> TransportCounters {
-        self.bus.lock().ports.get(self.id).map(|p| p.counters).unwrap_or_default()
+        self.bus
+            .lock()
+            .ports
+            .get(self.id)
+            .map(|p| p.counters)
+            .unwrap_or_default()
     }
 }
 
 impl MemPort {
     fn take(&mut self, now: Nanos) -> Result<Option<Received>, TransportError> {
         let mut g = self.bus.lock();
-        let Some(p) = g.ports.get_mut(self.id) else { return Ok(None) };
+        let Some(p) = g.ports.get_mut(self.id) else {
+            return Ok(None);
+        };
         loop {
-            let Some(pos) = p.queue.iter().position(|(t, _)| *t <= now) else { return Ok(None) };
-            let Some((t, item)) = p.queue.remove(pos) else { return Ok(None) };
+            let Some(pos) = p.queue.iter().position(|(t, _)| *t <= now) else {
+                return Ok(None);
+            };
+            let Some((t, item)) = p.queue.remove(pos) else {
+                return Ok(None);
+            };
             match item {
                 Item::Data(frame) => {
                     p.counters.rx += 1;
-                    return Ok(Some(Received { frame, at: t.max(now.min(t)), kernel_ns: Some(t) }));
+                    return Ok(Some(Received {
+                        frame,
+                        at: t.max(now.min(t)),
+                        kernel_ns: Some(t),
+                    }));
                 }
                 Item::Error { class, data } => {
                     p.counters.error_frames += 1;

@@ -42,7 +42,9 @@ impl fmt::Display for TransportErrorKind {
         match self {
             TransportErrorKind::TxQueueFull => f.write_str("TX queue full (ENOBUFS)"),
             TransportErrorKind::BusOff => f.write_str("bus-off"),
-            TransportErrorKind::FrameFormat => f.write_str("frame format not supported by this socket"),
+            TransportErrorKind::FrameFormat => {
+                f.write_str("frame format not supported by this socket")
+            }
             TransportErrorKind::Os(e) => write!(f, "OS error {e}"),
         }
     }

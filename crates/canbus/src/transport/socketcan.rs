@@ -8,11 +8,14 @@ use std::time::{SystemTime, UNIX_EPOCH};
 use nix::poll::{ppoll, PollFd, PollFlags};
 use nix::sys::time::TimeSpec;
 use socketcan::{
-    CanAnyFrame, CanDataFrame, CanFdFrame, CanFdSocket, CanFilter, CanFrame as ScFrame, CanSocket, EmbeddedFrame,
-    Frame as _, Socket, SocketOptions, StandardId,
+    CanAnyFrame, CanDataFrame, CanFdFrame, CanFdSocket, CanFilter, CanFrame as ScFrame, CanSocket,
+    EmbeddedFrame, Frame as _, Socket, SocketOptions, StandardId,
 };
 
-use super::{bus_state_from_error, BusState, Received, Transport, TransportCounters, TransportError, TransportErrorKind};
+use super::{
+    bus_state_from_error, BusState, Received, Transport, TransportCounters, TransportError,
+    TransportErrorKind,
+};
 use crate::clock::{Clock, MonotonicClock, Nanos};
 use crate::frame::CanFrame;
 
@@ -32,7 +35,10 @@ pub struct SocketCanTransport {
 
 impl core::fmt::Debug for SocketCanTransport {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.debug_struct("SocketCanTransport").field("bus", &self.bus).field("state", &self.state).finish_non_exhaustive()
+        f.debug_struct("SocketCanTransport")
+            .field("bus", &self.bus)
+            .field("state", &self.state)
+            .finish_non_exhaustive()
     }
 }
 
@@ -48,9 +54,22 @@ fn os(bus: usize, e: &io::Error) -> TransportError {
 impl SocketCanTransport {
     /// Opens `interface` (FD socket if `fd`), accepting only the COB-IDs in `accept` (empty =
     /// all) plus error frames. Not real-time safe (it allocates the filter list).
-    pub fn open(interface: &str, fd: bool, accept: &[u16], bus: usize, clock: MonotonicClock) -> io::Result<SocketCanTransport> {
-        let sock = if fd { Sock::Fd(CanFdSocket::open(interface)?) } else { Sock::Classic(CanSocket::open(interface)?) };
-        let filters: Vec<CanFilter> = accept.iter().map(|id| CanFilter::new(u32::from(*id), 0x7FF)).collect();
+    pub fn open(
+        interface: &str,
+        fd: bool,
+        accept: &[u16],
+        bus: usize,
+        clock: MonotonicClock,
+    ) -> io::Result<SocketCanTransport> {
+        let sock = if fd {
+            Sock::Fd(CanFdSocket::open(interface)?)
+        } else {
+            Sock::Classic(CanSocket::open(interface)?)
+        };
+        let filters: Vec<CanFilter> = accept
+            .iter()
+            .map(|id| CanFilter::new(u32::from(*id), 0x7FF))
+            .collect();
         macro_rules! setup {
             ($s:expr) => {{
                 if !filters.is_empty() {
@@ -65,7 +84,13 @@ impl SocketCanTransport {
             Sock::Classic(s) => setup!(s),
             Sock::Fd(s) => setup!(s),
         }
-        Ok(SocketCanTransport { sock, bus, clock, state: BusState::ErrorActive, counters: TransportCounters::default() })
+        Ok(SocketCanTransport {
+            sock,
+            bus,
+            clock,
+            state: BusState::ErrorActive,
+            counters: TransportCounters::default(),
+        })
     }
 
     fn wait(&self, timeout_ns: u64) -> bool {
@@ -81,7 +106,9 @@ impl SocketCanTransport {
     fn read_one(&mut self) -> Result<Option<Received>, TransportError> {
         loop {
             let r = match &self.sock {
-                Sock::Classic(s) => s.read_frame_with_timestamp().map(|(f, t)| (CanAnyFrame::from(f), t)),
+                Sock::Classic(s) => s
+                    .read_frame_with_timestamp()
+                    .map(|(f, t)| (CanAnyFrame::from(f), t)),
                 Sock::Fd(s) => s.read_frame_with_timestamp(),
             };
             let (frame, ts) = match r {
@@ -89,7 +116,10 @@ impl SocketCanTransport {
                 Err(e) if e.kind() == io::ErrorKind::WouldBlock => return Ok(None),
                 Err(e) => return Err(os(self.bus, &e)),
             };
-            let kernel_ns = ts.duration_since(UNIX_EPOCH).ok().map(|d| d.as_nanos() as u64);
+            let kernel_ns = ts
+                .duration_since(UNIX_EPOCH)
+                .ok()
+                .map(|d| d.as_nanos() as u64);
             let at = self.clock.now();
             let ours = match frame {
                 CanAnyFrame::Normal(f) => to_ours(f.raw_id(), f.data(), false),
@@ -108,7 +138,11 @@ impl SocketCanTransport {
             };
             if let Some(frame) = ours {
                 self.counters.rx += 1;
-                return Ok(Some(Received { frame, at, kernel_ns }));
+                return Ok(Some(Received {
+                    frame,
+                    at,
+                    kernel_ns,
+                }));
             }
         }
     }
@@ -129,9 +163,15 @@ fn to_ours(raw_id: u32, data: &[u8], fd: bool) -> Option<CanFrame> {
 impl Transport for SocketCanTransport {
     fn send(&mut self, frame: &CanFrame) -> Result<(), TransportError> {
         if self.state == BusState::BusOff {
-            return Err(TransportError { bus: self.bus, kind: TransportErrorKind::BusOff });
+            return Err(TransportError {
+                bus: self.bus,
+                kind: TransportErrorKind::BusOff,
+            });
         }
-        let fmt_err = TransportError { bus: self.bus, kind: TransportErrorKind::FrameFormat };
+        let fmt_err = TransportError {
+            bus: self.bus,
+            kind: TransportErrorKind::FrameFormat,
+        };
         let id = StandardId::new(frame.cob_id()).ok_or(fmt_err)?;
         let r = match (&self.sock, frame.is_fd()) {
             (Sock::Classic(s), false) => {
@@ -196,5 +236,8 @@ impl Transport for SocketCanTransport {
 
 /// Wall-clock now in ns since the Unix epoch, to compare with kernel RX timestamps.
 pub fn wall_ns() -> u64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_nanos() as u64).unwrap_or(0)
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0)
 }
