@@ -69,9 +69,9 @@ impl<'py> Rows<'py> {
         let typed = arr
             .cast_into::<PyArrayDyn<f64>>()
             .map_err(|_| Error::Type(format!("{name} must have dtype float64")))?;
-        let array = typed.try_readonly().map_err(|e| {
-            Error::Value(format!("{name} cannot be borrowed for reading: {e}"))
-        })?;
+        let array = typed
+            .try_readonly()
+            .map_err(|e| Error::Value(format!("{name} cannot be borrowed for reading: {e}")))?;
         Ok(Self { array, single, n })
     }
 
@@ -161,6 +161,12 @@ pub fn batch_result<'py>(
 }
 
 /// Wraps one result row as a NumPy array of shape `dims`.
-pub fn single_result<'py>(py: Python<'py>, out: Vec<f64>, dims: &[usize]) -> PyResult<Bound<'py, PyAny>> {
-    Ok(numpy::PyArray1::from_vec(py, out).reshape(dims.to_vec())?.into_any())
+pub fn single_result<'py>(
+    py: Python<'py>,
+    out: Vec<f64>,
+    dims: &[usize],
+) -> PyResult<Bound<'py, PyAny>> {
+    Ok(numpy::PyArray1::from_vec(py, out)
+        .reshape(dims.to_vec())?
+        .into_any())
 }

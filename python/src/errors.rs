@@ -204,9 +204,11 @@ impl From<Error> for PyErr {
                     ],
                 )
             }
-            Error::Geometry(g) => {
-                raise::<GeometryError, 1>(py, g.to_string(), [("field", py_obj(py, g.field.clone()))])
-            }
+            Error::Geometry(g) => raise::<GeometryError, 1>(
+                py,
+                g.to_string(),
+                [("field", py_obj(py, g.field.clone()))],
+            ),
             Error::Singular { message, actuator } => {
                 raise::<SingularPose, 1>(py, message, [("actuator", py_obj(py, actuator))])
             }

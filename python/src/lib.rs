@@ -5,6 +5,7 @@
 //! rayon (the GIL released) and the conversion of Rust errors into the exception tree.
 
 mod arrays;
+mod dynamics;
 mod errors;
 mod table;
 
@@ -14,6 +15,7 @@ use pyo3::prelude::*;
 fn _shaketable(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<table::PyTable>()?;
+    m.add_class::<dynamics::PyPayload>()?;
     errors::register(m)?;
     Ok(())
 }

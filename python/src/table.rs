@@ -2,6 +2,7 @@
 //! condition number, FK, workspace), each for one pose or a NumPy batch.
 
 use crate::arrays::{batch_result, finite, run_batch, single_result, Rows};
+use crate::dynamics::{self, PyPayload};
 use crate::errors::{fk_status, ik_status, Error};
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
@@ -41,6 +42,11 @@ fn require_finite(v: &[f64], name: &str) -> PyResult<()> {
     } else {
         Err(Error::Value(format!("{name} must be finite, got {v:?}")).into())
     }
+}
+
+/// True for a finite value > 0 (false for NaN).
+fn positive(v: f64) -> bool {
+    v.is_finite() && v > 0.0
 }
 
 fn matrix_row_major(m: &shaketable_kinematics::Matrix6) -> [f64; 36] {
@@ -131,7 +137,11 @@ impl PyTable {
     /// Home pose [x, y, z, roll, pitch, yaw].
     #[getter]
     fn home<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        single_result(py, self.table().home().to_vector().as_slice().to_vec(), &[6])
+        single_result(
+            py,
+            self.table().home().to_vector().as_slice().to_vec(),
+            &[6],
+        )
     }
 
     /// Actuator names in array order.
@@ -267,7 +277,7 @@ impl PyTable {
         tolerance: f64,
         max_iterations: u32,
     ) -> PyResult<Bound<'py, PyAny>> {
-        if !(tolerance > 0.0) {
+        if !positive(tolerance) {
             return Err(Error::Value(format!("tolerance must be > 0, got {tolerance}")).into());
         }
         let opts = FkOptions {
@@ -303,9 +313,7 @@ impl PyTable {
             if !g.is_finite() {
                 return Err(Error::Value("guess must be finite".into()).into());
             }
-            let sol = table
-                .fk(&vector_of(&l), &g, &opts)
-                .map_err(Error::from)?;
+            let sol = table.fk(&vector_of(&l), &g, &opts).map_err(Error::from)?;
             return single_result(py, sol.pose.to_vector().as_slice().to_vec(), &[6]);
         }
         let (out, status) = py.detach(|| {
@@ -323,6 +331,32 @@ impl PyTable {
         tuple(py, batch_result(py, out, status, &[6])?)
     }
 
+    /// Actuator forces (N, positive extends) at pose(s) x, rates xd, accelerations xdd.
+    #[pyo3(signature = (x, xd, xdd, payload = None))]
+    fn inverse_dynamics<'py>(
+        &self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+        xd: &Bound<'py, PyAny>,
+        xdd: &Bound<'py, PyAny>,
+        payload: Option<PyRef<'py, PyPayload>>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        dynamics::inverse_dynamics(self, py, [x, xd, xdd], payload.as_deref())
+    }
+
+    /// Pose accelerations at pose(s) x and rates xd under actuator forces (N).
+    #[pyo3(signature = (x, xd, forces, payload = None))]
+    fn forward_dynamics<'py>(
+        &self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+        xd: &Bound<'py, PyAny>,
+        forces: &Bound<'py, PyAny>,
+        payload: Option<PyRef<'py, PyPayload>>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        dynamics::forward_dynamics(self, py, [x, xd, forces], payload.as_deref())
+    }
+
     /// Table 1: per-axis reach from home, (6, 2) [min, max] in m and rad, and the limit
     /// that ends each side.
     #[pyo3(signature = (*, step_translation = 0.002, step_rotation = 0.0005, tolerance = 1e-7))]
@@ -338,7 +372,7 @@ impl PyTable {
             ("step_rotation", step_rotation),
             ("tolerance", tolerance),
         ] {
-            if !(v > 0.0 && v.is_finite()) {
+            if !positive(v) {
                 return Err(Error::Value(format!("{name} must be > 0, got {v}")).into());
             }
         }
@@ -375,7 +409,7 @@ impl PyTable {
             return Err(Error::Value(format!("n must be ≥ 2, got {n}")).into());
         }
         if let Some(h) = half {
-            if !(h > 0.0 && h.is_finite()) {
+            if !positive(h) {
                 return Err(Error::Value(format!("half must be > 0, got {h}")).into());
             }
         }
