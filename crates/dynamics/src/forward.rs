@@ -108,11 +108,12 @@ impl Dynamics {
         let td = (tan1 - t * t.dot(&tan1)) / l;
         let pn = n.cross(&t);
         let piston_v = tan1 - td * leg.piston.com;
+        let spin = pn.dot(&td);
         let j = (n.transpose() * leg.crank.inertia * n)[0]
             + leg.crank.mass * n.cross(&rc).norm_squared()
             + leg.barrel.mass * leg.barrel.com * leg.barrel.com * td.norm_squared()
             + leg.piston.mass * piston_v.norm_squared()
-            + (leg.barrel.inertia_transverse + leg.piston.inertia_transverse) * pn.dot(&td).powi(2);
+            + (leg.barrel.inertia_transverse + leg.piston.inertia_transverse) * spin * spin;
         // Crank rod: v = K_v ḋ, ω = K_ω ḋ.
         let b = (Matrix3::identity() - tan2 * kappa.transpose()) / leg.rod_length;
         let kv = tan2 * kappa.transpose() + b * leg.rod.com;

@@ -53,6 +53,12 @@ fn dynamics_kernels_do_not_allocate() {
     let mut out = vec![Err(DynamicsError::NonFinite); rows.len()];
     let mut fd_out = vec![Err(DynamicsError::NonFinite); rows.len()];
     let forces = vec![[1e4; 6]; rows.len()];
+    let plant = shaketable_dynamics::hydraulics::Plant::new(
+        d,
+        shaketable_dynamics::hydraulics::Hydraulics::reference().unwrap(),
+    );
+    let mut state = plant.rest_state(&d.table().home()).unwrap();
+    let cmd = Vector6::new(0.01, -0.01, 0.02, 0.0, 0.01, -0.02);
     let mut sink = 0.0;
     let before = ALLOCS.load(Ordering::SeqCst);
     for p in &poses {
@@ -62,6 +68,9 @@ fn dynamics_kernels_do_not_allocate() {
         let e = d.energy(p, &xd).unwrap();
         let m = d.body_motions(p, &xd, &xdd).unwrap();
         sink += a[0] + ts.mass[(0, 0)] + e.total() + m.bodies[3].acceleration.x;
+    }
+    for _ in 0..20 {
+        sink += plant.step(&mut state, &cmd, 1e-3).unwrap()[0];
     }
     d.inverse_dynamics_batch(&rows, &rates, &accels, &mut out)
         .unwrap();

@@ -1,0 +1,273 @@
+//! The `[hydraulics]` section of the table TOML: serde types with documented defaults, and
+//! validation whose errors name the field (`hydraulics.supply_pressure: must be > 0, got -1`).
+
+use super::{ClassParams, Hydraulics, Supply};
+use crate::Real;
+use serde::{Deserialize, Serialize};
+use shaketable_kinematics::config::{GeometryError, TableConfig};
+use shaketable_kinematics::Table;
+use std::format;
+use std::string::{String, ToString};
+
+/// `[hydraulics]`: the power unit, the integrator and the two actuator classes. Every field
+/// has a default (the values of [`Hydraulics::defaults_for`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HydraulicsFile {
+    /// Supply pressure at the valves, Pa.
+    pub supply_pressure: Real,
+    /// Tank pressure at the valves, Pa.
+    pub tank_pressure: Real,
+    /// Effective bulk modulus, Pa.
+    pub bulk_modulus: Real,
+    /// Laminar–turbulent transition pressure drop of the orifices, Pa.
+    pub laminar_transition: Real,
+    /// Lowest chamber pressure (cavitation), Pa.
+    pub min_pressure: Real,
+    /// Cross-port relief pressure, Pa.
+    pub relief_pressure: Real,
+    /// Largest RK4 sub-step of the hydraulic states, s.
+    pub max_substep: Real,
+    /// `[hydraulics.straight]`: S1–S3.
+    pub straight: ClassFile,
+    /// `[hydraulics.bell_crank]`: T1–T3.
+    pub bell_crank: ClassFile,
+}
+
+/// `[hydraulics.straight]` / `[hydraulics.bell_crank]`: one actuator class.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClassFile {
+    /// Bore diameter, m.
+    pub bore_diameter: Real,
+    /// Rod diameter, m.
+    pub rod_diameter: Real,
+    /// Rod through both ends (equal areas).
+    pub double_rod: bool,
+    /// Dead volume of each chamber at its stroke end, m³.
+    pub dead_volume: Real,
+    /// Valve rated flow per metering edge, m³/s.
+    pub rated_flow: Real,
+    /// Pressure drop per metering edge at rated flow, Pa.
+    pub rated_pressure_drop: Real,
+    /// Spool natural frequency, Hz.
+    pub spool_frequency: Real,
+    /// Spool damping ratio.
+    pub spool_damping: Real,
+    /// Cross-piston leakage, m³/(s·Pa).
+    pub internal_leakage: Real,
+    /// Leakage of each chamber to drain, m³/(s·Pa).
+    pub external_leakage: Real,
+    /// Coulomb friction, N.
+    pub coulomb_friction: Real,
+    /// Velocity over which Coulomb friction builds up, m/s.
+    pub friction_velocity: Real,
+    /// Viscous friction, N·s/m.
+    pub viscous_friction: Real,
+    /// End-stop stiffness, N/m.
+    pub stop_stiffness: Real,
+    /// End-stop damping, N·s/m.
+    pub stop_damping: Real,
+}
+
+impl From<ClassParams> for ClassFile {
+    fn from(p: ClassParams) -> Self {
+        Self {
+            bore_diameter: p.bore_diameter,
+            rod_diameter: p.rod_diameter,
+            double_rod: p.double_rod,
+            dead_volume: p.dead_volume,
+            rated_flow: p.rated_flow,
+            rated_pressure_drop: p.rated_pressure_drop,
+            spool_frequency: p.spool_frequency_hz,
+            spool_damping: p.spool_damping,
+            internal_leakage: p.internal_leakage,
+            external_leakage: p.external_leakage,
+            coulomb_friction: p.coulomb_friction,
+            friction_velocity: p.friction_velocity,
+            viscous_friction: p.viscous_friction,
+            stop_stiffness: p.stop_stiffness,
+            stop_damping: p.stop_damping,
+        }
+    }
+}
+
+impl Default for ClassFile {
+    fn default() -> Self {
+        ClassParams::STRAIGHT.into()
+    }
+}
+
+impl Default for HydraulicsFile {
+    fn default() -> Self {
+        let d = Supply::DEFAULT;
+        Self {
+            supply_pressure: d.supply_pressure,
+            tank_pressure: d.tank_pressure,
+            bulk_modulus: d.bulk_modulus,
+            laminar_transition: d.laminar_transition,
+            min_pressure: d.min_pressure,
+            relief_pressure: d.relief_pressure,
+            max_substep: Hydraulics::DEFAULT_MAX_SUBSTEP,
+            straight: ClassParams::STRAIGHT.into(),
+            bell_crank: ClassParams::BELL_CRANK.into(),
+        }
+    }
+}
+
+fn err(field: &str, message: String) -> GeometryError {
+    GeometryError {
+        field: format!("hydraulics.{field}"),
+        message,
+    }
+}
+
+fn positive(field: &str, v: Real) -> Result<(), GeometryError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(err(field, format!("must be > 0, got {v}")))
+    }
+}
+
+fn non_negative(field: &str, v: Real) -> Result<(), GeometryError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(err(field, format!("must be >= 0, got {v}")))
+    }
+}
+
+impl ClassFile {
+    fn validate(&self, class: &str) -> Result<ClassParams, GeometryError> {
+        let f = |name: &str| format!("{class}.{name}");
+        positive(&f("bore_diameter"), self.bore_diameter)?;
+        positive(&f("rod_diameter"), self.rod_diameter)?;
+        if self.rod_diameter >= self.bore_diameter {
+            return Err(err(
+                &f("rod_diameter"),
+                format!(
+                    "must be < bore_diameter ({}), got {}",
+                    self.bore_diameter, self.rod_diameter
+                ),
+            ));
+        }
+        positive(&f("dead_volume"), self.dead_volume)?;
+        positive(&f("rated_flow"), self.rated_flow)?;
+        positive(&f("rated_pressure_drop"), self.rated_pressure_drop)?;
+        positive(&f("spool_frequency"), self.spool_frequency)?;
+        positive(&f("spool_damping"), self.spool_damping)?;
+        non_negative(&f("internal_leakage"), self.internal_leakage)?;
+        non_negative(&f("external_leakage"), self.external_leakage)?;
+        non_negative(&f("coulomb_friction"), self.coulomb_friction)?;
+        positive(&f("friction_velocity"), self.friction_velocity)?;
+        non_negative(&f("viscous_friction"), self.viscous_friction)?;
+        non_negative(&f("stop_stiffness"), self.stop_stiffness)?;
+        non_negative(&f("stop_damping"), self.stop_damping)?;
+        Ok(ClassParams {
+            bore_diameter: self.bore_diameter,
+            rod_diameter: self.rod_diameter,
+            double_rod: self.double_rod,
+            dead_volume: self.dead_volume,
+            rated_flow: self.rated_flow,
+            rated_pressure_drop: self.rated_pressure_drop,
+            spool_frequency_hz: self.spool_frequency,
+            spool_damping: self.spool_damping,
+            internal_leakage: self.internal_leakage,
+            external_leakage: self.external_leakage,
+            coulomb_friction: self.coulomb_friction,
+            friction_velocity: self.friction_velocity,
+            viscous_friction: self.viscous_friction,
+            stop_stiffness: self.stop_stiffness,
+            stop_damping: self.stop_damping,
+        })
+    }
+}
+
+impl HydraulicsFile {
+    /// Parses the `[hydraulics]` table as the kinematics crate's `TableFile` holds it.
+    pub fn from_toml_table(t: &toml::Table) -> Result<Self, GeometryError> {
+        toml::Value::Table(t.clone())
+            .try_into()
+            .map_err(|e: toml::de::Error| GeometryError {
+                field: "hydraulics".to_string(),
+                message: e.message().to_string(),
+            })
+    }
+
+    /// Validates the section and builds the model for `table`'s strokes.
+    pub fn validate(&self, table: &Table) -> Result<Hydraulics, GeometryError> {
+        positive("supply_pressure", self.supply_pressure)?;
+        non_negative("tank_pressure", self.tank_pressure)?;
+        if self.tank_pressure >= self.supply_pressure {
+            return Err(err(
+                "tank_pressure",
+                format!(
+                    "must be < supply_pressure ({}), got {}",
+                    self.supply_pressure, self.tank_pressure
+                ),
+            ));
+        }
+        positive("bulk_modulus", self.bulk_modulus)?;
+        positive("laminar_transition", self.laminar_transition)?;
+        non_negative("min_pressure", self.min_pressure)?;
+        if self.min_pressure > self.tank_pressure {
+            return Err(err(
+                "min_pressure",
+                format!(
+                    "must be <= tank_pressure ({}), got {}",
+                    self.tank_pressure, self.min_pressure
+                ),
+            ));
+        }
+        if !(self.relief_pressure.is_finite() && self.relief_pressure >= self.supply_pressure) {
+            return Err(err(
+                "relief_pressure",
+                format!(
+                    "must be >= supply_pressure ({}), got {}",
+                    self.supply_pressure, self.relief_pressure
+                ),
+            ));
+        }
+        positive("max_substep", self.max_substep)?;
+        let straight = self.straight.validate("straight")?;
+        let bell = self.bell_crank.validate("bell_crank")?;
+        let cylinders = core::array::from_fn(|i| {
+            if i < 3 {
+                let l = &table.straight[i];
+                straight.cylinder(l.length_min, l.length_max)
+            } else {
+                let l = &table.bell_crank[i - 3];
+                bell.cylinder(l.length_min, l.length_max)
+            }
+        });
+        Ok(Hydraulics {
+            supply: Supply {
+                supply_pressure: self.supply_pressure,
+                tank_pressure: self.tank_pressure,
+                bulk_modulus: self.bulk_modulus,
+                laminar_transition: self.laminar_transition,
+                min_pressure: self.min_pressure,
+                relief_pressure: self.relief_pressure,
+            },
+            cylinders,
+            max_substep: self.max_substep,
+        })
+    }
+}
+
+impl Hydraulics {
+    /// The hydraulics of a parsed table file: its `[hydraulics]` section validated, or the
+    /// documented defaults when the file has none.
+    pub fn from_config(config: &TableConfig) -> Result<Self, GeometryError> {
+        match &config.file.hydraulics {
+            Some(t) => HydraulicsFile::from_toml_table(t)?.validate(&config.table),
+            None => Ok(Self::defaults_for(&config.table)),
+        }
+    }
+
+    /// The reference table's hydraulics (its `[hydraulics]` section).
+    pub fn reference() -> Result<Self, GeometryError> {
+        Self::from_config(&TableConfig::reference())
+    }
+}
