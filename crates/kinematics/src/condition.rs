@@ -3,9 +3,20 @@
 use crate::ik::LegStates;
 use crate::{Actuator, Matrix6, Real, Table};
 
-/// Condition number of a 6×6 matrix in the 2-norm: σ_max/σ_min (∞ when singular).
+/// Largest SVD sweeps before giving up; a finite 6×6 converges in far fewer.
+const SVD_MAX_ITERATIONS: usize = 200;
+
+/// Condition number of a 6×6 matrix in the 2-norm: σ_max/σ_min (∞ when singular, non-finite
+/// or when the SVD does not converge — a matrix with NaN never does).
 pub fn condition_number(j: &Matrix6) -> Real {
-    let sv = j.singular_values();
+    if !j.iter().all(|v| v.is_finite()) {
+        return Real::INFINITY;
+    }
+    let Some(svd) = nalgebra::SVD::try_new(*j, false, false, Real::EPSILON, SVD_MAX_ITERATIONS)
+    else {
+        return Real::INFINITY;
+    };
+    let sv = svd.singular_values;
     let max = sv.max();
     let min = sv.min();
     if min > 0.0 {

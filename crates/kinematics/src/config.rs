@@ -400,7 +400,7 @@ impl V<'_> {
         let eig = i.symmetric_eigenvalues();
         let (e0, e1, e2) = (eig[0], eig[1], eig[2]);
         let min = e0.min(e1).min(e2);
-        if !(min > 0.0) {
+        if !crate::ik::is_positive(min) {
             return Err(err(
                 self.f(name),
                 std::format!("must be positive definite, got eigenvalues {e0}, {e1}, {e2}"),

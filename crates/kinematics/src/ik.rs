@@ -102,7 +102,7 @@ impl Table {
             let b = p + arm;
             let v = b - leg.base_joint;
             let length = v.norm();
-            if !(length > 0.0) {
+            if !is_positive(length) {
                 return Err(IkError {
                     actuator: Actuator::straight(i),
                     kind: IkErrorKind::Degenerate,
@@ -143,7 +143,7 @@ impl Table {
             let base = w.norm_squared() + e1.norm_squared();
             let c = leg.rod_length * leg.rod_length - base;
             let rho = libm::hypot(a, b);
-            if !(rho > 0.0) {
+            if !is_positive(rho) {
                 return Err(IkError {
                     actuator,
                     kind: IkErrorKind::Degenerate,
@@ -176,7 +176,7 @@ impl Table {
             let c1 = leg.crank_pivot + leg.c1.at(st, ct);
             let cyl = c1 - leg.cylinder_base;
             let length = cyl.norm();
-            if !(length > 0.0) {
+            if !is_positive(length) {
                 return Err(IkError {
                     actuator,
                     kind: IkErrorKind::Degenerate,
@@ -270,4 +270,10 @@ pub(crate) fn wrap_angle(a: Real) -> Real {
     } else {
         a
     }
+}
+
+/// `x > 0`, false for NaN: the guard against degenerate geometry.
+#[inline]
+pub(crate) fn is_positive(x: Real) -> bool {
+    x > 0.0
 }

@@ -82,26 +82,68 @@ fn offset_pose(table: &Table, axis: usize, value: Real) -> Pose {
     table.home().offset(&d)
 }
 
-/// Feasibility along one axis at a set of offsets (parallel with `parallel`).
+/// How a sweep runs its independent points.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Exec {
+    /// One thread.
+    Serial,
+    /// Rayon's pool (serial when the `parallel` feature is off).
+    Parallel,
+}
+
+impl Exec {
+    /// Parallel when the crate was built with `parallel`, else serial.
+    pub const fn default_for_build() -> Self {
+        if cfg!(feature = "parallel") {
+            Self::Parallel
+        } else {
+            Self::Serial
+        }
+    }
+}
+
+/// Maps `f` over `items`, in parallel when asked and available; order is kept, so results do
+/// not depend on the execution.
+fn map_points<T: Sync, R: Send>(
+    exec: Exec,
+    items: &[T],
+    f: impl Fn(&T) -> R + Sync + Send,
+) -> Vec<R> {
+    match exec {
+        #[cfg(feature = "parallel")]
+        Exec::Parallel => {
+            use rayon::prelude::*;
+            items.par_iter().map(f).collect()
+        }
+        _ => items.iter().map(f).collect(),
+    }
+}
+
+/// Feasibility along one axis at a set of offsets.
 pub fn feasibility_along(
     table: &Table,
     axis: usize,
     offsets: &[Real],
+    exec: Exec,
 ) -> Vec<Result<(), Violation>> {
-    let f = |v: &Real| table.check_pose(&offset_pose(table, axis, *v)).map(|_| ());
-    #[cfg(feature = "parallel")]
-    {
-        use rayon::prelude::*;
-        offsets.par_iter().map(f).collect()
-    }
-    #[cfg(not(feature = "parallel"))]
-    {
-        offsets.iter().map(f).collect()
-    }
+    map_points(exec, offsets, |v: &Real| {
+        table.check_pose(&offset_pose(table, axis, *v)).map(|_| ())
+    })
 }
 
 /// Reach of one side: march a grid outward from home, then bisect the last step.
 pub fn reach_side(table: &Table, axis: usize, sign: Real, opts: &SweepOptions) -> Reach {
+    reach_side_with(table, axis, sign, opts, Exec::default_for_build())
+}
+
+/// [`reach_side`] with an explicit execution.
+pub fn reach_side_with(
+    table: &Table,
+    axis: usize,
+    sign: Real,
+    opts: &SweepOptions,
+    exec: Exec,
+) -> Reach {
     let (step, extent) = if axis < 3 {
         (opts.step_translation, opts.extent_translation)
     } else {
@@ -109,7 +151,7 @@ pub fn reach_side(table: &Table, axis: usize, sign: Real, opts: &SweepOptions) -
     };
     let n = (extent / step).ceil() as usize;
     let offsets: Vec<Real> = (1..=n).map(|k| sign * step * k as Real).collect();
-    let feas = feasibility_along(table, axis, &offsets);
+    let feas = feasibility_along(table, axis, &offsets, exec);
     let first_bad = feas.iter().position(Result::is_err);
     let Some(k) = first_bad else {
         return Reach {
@@ -138,10 +180,15 @@ pub fn reach_side(table: &Table, axis: usize, sign: Real, opts: &SweepOptions) -
 
 /// Table 1: the twelve reaches.
 pub fn table1(table: &Table, opts: &SweepOptions) -> [AxisReach; 6] {
+    table1_with(table, opts, Exec::default_for_build())
+}
+
+/// [`table1`] with an explicit execution.
+pub fn table1_with(table: &Table, opts: &SweepOptions, exec: Exec) -> [AxisReach; 6] {
     core::array::from_fn(|axis| AxisReach {
         axis: AXES[axis],
-        min: reach_side(table, axis, -1.0, opts),
-        max: reach_side(table, axis, 1.0, opts),
+        min: reach_side_with(table, axis, -1.0, opts, exec),
+        max: reach_side_with(table, axis, 1.0, opts, exec),
     })
 }
 
@@ -198,6 +245,7 @@ pub fn condition_map(
     range_v: [Real; 2],
     n: usize,
     fixed: Vector6,
+    exec: Exec,
 ) -> ConditionMap {
     let n = n.max(2);
     let grid = |r: [Real; 2]| -> Vec<Real> {
@@ -220,13 +268,7 @@ pub fn condition_map(
             Err(_) => Real::NAN,
         }
     };
-    #[cfg(feature = "parallel")]
-    let values: Vec<Real> = {
-        use rayon::prelude::*;
-        points.par_iter().map(f).collect()
-    };
-    #[cfg(not(feature = "parallel"))]
-    let values: Vec<Real> = points.iter().map(f).collect();
+    let values = map_points(exec, &points, f);
     ConditionMap {
         axes: [AXES[axes[0]], AXES[axes[1]]],
         u,
@@ -240,19 +282,41 @@ pub fn condition_map(
 pub fn position_map(table: &Table, half: Real, n: usize) -> ConditionMap {
     let mut fixed = Vector6::zeros();
     fixed[2] = 0.2;
-    condition_map(table, [0, 1], [-half, half], [-half, half], n, fixed)
+    condition_map(
+        table,
+        [0, 1],
+        [-half, half],
+        [-half, half],
+        n,
+        fixed,
+        Exec::default_for_build(),
+    )
 }
 
 /// Fig. 6 (right): λ over roll, pitch at yaw γ = 3°, ±`half` rad.
 pub fn orientation_map(table: &Table, half: Real, n: usize) -> ConditionMap {
     let mut fixed = Vector6::zeros();
     fixed[5] = 3.0_f64.to_radians();
-    condition_map(table, [3, 4], [-half, half], [-half, half], n, fixed)
+    condition_map(
+        table,
+        [3, 4],
+        [-half, half],
+        [-half, half],
+        n,
+        fixed,
+        Exec::default_for_build(),
+    )
 }
 
 /// Checks every pose of a grid and counts the feasible ones: the per-pose cost of the sweep
 /// (benchmarked) and the discretised workspace volume of §2.5.
-pub fn sweep_box(table: &Table, lo: &Vector6, hi: &Vector6, n: usize) -> (usize, usize) {
+pub fn sweep_box(
+    table: &Table,
+    lo: &Vector6,
+    hi: &Vector6,
+    n: usize,
+    exec: Exec,
+) -> (usize, usize) {
     let n = n.max(2);
     let total = n.pow(6);
     let point = |idx: usize| -> bool {
@@ -265,12 +329,13 @@ pub fn sweep_box(table: &Table, lo: &Vector6, hi: &Vector6, n: usize) -> (usize,
         }
         table.check_pose(&table.home().offset(&d)).is_ok()
     };
-    #[cfg(feature = "parallel")]
-    let feasible = {
-        use rayon::prelude::*;
-        (0..total).into_par_iter().filter(|i| point(*i)).count()
+    let feasible = match exec {
+        #[cfg(feature = "parallel")]
+        Exec::Parallel => {
+            use rayon::prelude::*;
+            (0..total).into_par_iter().filter(|i| point(*i)).count()
+        }
+        _ => (0..total).filter(|i| point(*i)).count(),
     };
-    #[cfg(not(feature = "parallel"))]
-    let feasible = (0..total).filter(|i| point(*i)).count();
     (feasible, total)
 }
