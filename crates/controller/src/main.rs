@@ -5,7 +5,7 @@ use shaketable_kinematics::config::TableConfig;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-mod cmd;
+use shaketable_controller::cmd;
 
 /// Control core of a 6-DOF hydraulic bell-crank shaking table.
 #[derive(Parser, Debug)]

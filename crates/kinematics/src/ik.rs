@@ -142,7 +142,7 @@ impl Table {
             let b = 2.0 * w.dot(e2);
             let base = w.norm_squared() + e1.norm_squared();
             let c = leg.rod_length * leg.rod_length - base;
-            let rho = libm::hypot(a, b);
+            let rho = crate::math::hypot(a, b);
             if !is_positive(rho) {
                 return Err(IkError {
                     actuator,
@@ -151,7 +151,7 @@ impl Table {
             }
             let ratio = c / rho;
             if ratio > 1.0 {
-                let dmax = libm::sqrt(base + rho);
+                let dmax = crate::math::sqrt(base + rho);
                 return Err(IkError {
                     actuator,
                     kind: IkErrorKind::RodCannotReach {
@@ -161,7 +161,7 @@ impl Table {
                 });
             }
             if ratio < -1.0 {
-                let dmin = libm::sqrt((base - rho).max(0.0));
+                let dmin = crate::math::sqrt((base - rho).max(0.0));
                 return Err(IkError {
                     actuator,
                     kind: IkErrorKind::RodCannotReach {
@@ -170,8 +170,14 @@ impl Table {
                     },
                 });
             }
-            let theta = wrap_angle(libm::atan2(b, a) + leg.branch.sign() * libm::acos(ratio));
-            let (st, ct) = libm::sincos(theta);
+            // θ = atan2(B, A) ± acos(C/ρ), evaluated through its sine and cosine: one sqrt
+            // and one atan2 instead of atan2, acos and sincos.
+            let sigma = leg.branch.sign();
+            let root = crate::math::sqrt((rho * rho - c * c).max(0.0));
+            let inv = 1.0 / (rho * rho);
+            let ct = (a * c - sigma * b * root) * inv;
+            let st = (b * c + sigma * a * root) * inv;
+            let theta = crate::math::atan2(st, ct);
             let c2 = leg.crank_pivot + leg.c2.at(st, ct);
             let c1 = leg.crank_pivot + leg.c1.at(st, ct);
             let cyl = c1 - leg.cylinder_base;

@@ -14,6 +14,7 @@ pub mod condition;
 #[cfg(feature = "std")]
 pub mod config;
 mod error;
+pub mod math;
 pub mod fk;
 pub mod ik;
 pub mod jacobian;

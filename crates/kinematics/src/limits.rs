@@ -162,10 +162,10 @@ impl fmt::Display for Violation {
 /// whose first hinge axis is `h1`.
 fn u_hinges(u: &Vector3, h1: &Vector3) -> [Real; 2] {
     let s = u.dot(h1).clamp(-1.0, 1.0);
-    let q2 = libm::asin(s);
+    let q2 = crate::math::asin(s);
     let p = u - h1 * s;
     let r = perpendicular_reference(h1);
-    let q1 = libm::atan2(h1.cross(&r).dot(&p), r.dot(&p));
+    let q1 = crate::math::atan2(h1.cross(&r).dot(&p), r.dot(&p));
     [q1, q2]
 }
 
@@ -192,8 +192,8 @@ fn spherical(
     let third = lim.axis.cross(&lim.reference);
     let wa = w.dot(&lim.axis);
     let swing = [
-        libm::atan2(w.dot(&lim.reference), wa),
-        libm::atan2(w.dot(&third), wa),
+        crate::math::atan2(w.dot(&lim.reference), wa),
+        crate::math::atan2(w.dot(&third), wa),
     ];
     // Twist: the platform's reference about the link axis, against the U's second hinge,
     // which is fixed to the link.
@@ -201,7 +201,7 @@ fn spherical(
     let h2 = h2 / h2.norm();
     let rw = rot * lim.reference;
     let rp = rw - u_link * u_link.dot(&rw);
-    let twist = libm::atan2(h2.cross(&rp).dot(u_link), h2.dot(&rp));
+    let twist = crate::math::atan2(h2.cross(&rp).dot(u_link), h2.dot(&rp));
     (swing, twist)
 }
 
@@ -260,7 +260,7 @@ impl Table {
                 )
             };
             let u = (a.u[i][0].abs() / ul.hinge1).max(a.u[i][1].abs() / ul.hinge2);
-            let e = libm::hypot(a.swing[i][0] / sl.swing[0], a.swing[i][1] / sl.swing[1]);
+            let e = crate::math::hypot(a.swing[i][0] / sl.swing[0], a.swing[i][1] / sl.swing[1]);
             let s = e.max(a.twist[i].abs() / sl.twist);
             [u, s]
         })

@@ -72,9 +72,9 @@ impl Pose {
 
 /// ᴬR(α, β, γ) = R_z(γ) R_y(β) R_x(α), written out as in eq. 3.
 pub fn rotation_matrix(alpha: Real, beta: Real, gamma: Real) -> Matrix3 {
-    let (sa, ca) = libm::sincos(alpha);
-    let (sb, cb) = libm::sincos(beta);
-    let (sg, cg) = libm::sincos(gamma);
+    let (sa, ca) = crate::math::sincos(alpha);
+    let (sb, cb) = crate::math::sincos(beta);
+    let (sg, cg) = crate::math::sincos(gamma);
     Matrix3::new(
         cg * cb,
         cg * sb * sa - sg * ca,
@@ -99,16 +99,16 @@ pub fn angles_of(r: &Matrix3) -> Vector3 {
 ///
 /// Columns: R_z(γ)R_y(β)x̂, R_z(γ)ŷ, ẑ.
 pub fn angular_rate_matrix(angles: &Vector3) -> Matrix3 {
-    let (sb, cb) = libm::sincos(angles.y);
-    let (sg, cg) = libm::sincos(angles.z);
+    let (sb, cb) = crate::math::sincos(angles.y);
+    let (sg, cg) = crate::math::sincos(angles.z);
     Matrix3::new(cg * cb, -sg, 0.0, sg * cb, cg, 0.0, -sb, 0.0, 1.0)
 }
 
 /// Ė · [α̇, β̇, γ̇]: the part of the angular acceleration that does not come from angle
 /// accelerations, so ω̇ = E·ë + Ė·ė.
 pub fn angular_rate_bias(angles: &Vector3, rates: &Vector3) -> Vector3 {
-    let (sb, cb) = libm::sincos(angles.y);
-    let (sg, cg) = libm::sincos(angles.z);
+    let (sb, cb) = crate::math::sincos(angles.y);
+    let (sg, cg) = crate::math::sincos(angles.z);
     let (da, db, dg) = (rates.x, rates.y, rates.z);
     // d/dt of the columns of E, contracted with the angle rates.
     let dcol0 = Vector3::new(

@@ -219,13 +219,13 @@ impl BellCrankLeg {
 
     /// Position of the cylinder pin c₁(θ), base frame.
     pub fn cylinder_pin_at(&self, theta: Real) -> Vector3 {
-        let (s, c) = libm::sincos(theta);
+        let (s, c) = crate::math::sincos(theta);
         self.crank_pivot + self.c1.at(s, c)
     }
 
     /// Position of the rod pin c₂(θ), base frame.
     pub fn rod_pin_at(&self, theta: Real) -> Vector3 {
-        let (s, c) = libm::sincos(theta);
+        let (s, c) = crate::math::sincos(theta);
         self.crank_pivot + self.c2.at(s, c)
     }
 }

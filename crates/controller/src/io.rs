@@ -1,0 +1,179 @@
+//! The real-time interface of one control cycle: what the runtime reads (measurements), what
+//! the motion controller is asked (set-point) and what it writes (commands), and the traits
+//! that connect the runtime, the controller and a plant (real drives or the simulation).
+//!
+//! Everything here is `Copy` and fixed-size: a cycle moves these values by value and never
+//! allocates. Arrays of six are in actuator order S1, S2, S3, T1, T2, T3.
+
+use shaketable_kinematics::{Vector3, Vector6};
+
+pub use shaketable_canbus::profile::CommandMode;
+
+/// Feedback of one valve drive for one cycle, decoded and calibrated, SI units.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DriveFeedback {
+    /// Actuator length between joint centres (position transducer after zero and span), m.
+    pub length: f64,
+    /// Chamber A (cap side, pushing the ends apart) pressure, Pa.
+    pub pressure_a: f64,
+    /// Chamber B (rod side) pressure, Pa.
+    pub pressure_b: f64,
+    /// True when a new feedback frame arrived this cycle (false: the values are last cycle's).
+    pub fresh: bool,
+}
+
+impl DriveFeedback {
+    /// All-zero feedback, not fresh.
+    pub const ZERO: Self = Self {
+        length: 0.0,
+        pressure_a: 0.0,
+        pressure_b: 0.0,
+        fresh: false,
+    };
+}
+
+/// Platform sensor reading for one cycle, already transformed to the platform frame origin P.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlatformFeedback {
+    /// Absolute pose of P in the base frame [x, y, z, α, β, γ], m and rad.
+    pub pose: Vector6,
+    /// Linear acceleration of P in the base frame, m/s² (gravity not included).
+    pub acceleration: Vector3,
+    /// True when a new sensor frame arrived this cycle.
+    pub fresh: bool,
+}
+
+/// Everything a cycle measured.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Measurements {
+    /// Time of the sample on the loop's monotonic clock, s from the start of the run.
+    pub time: f64,
+    /// S1–T3 drive feedback.
+    pub drives: [DriveFeedback; 6],
+    /// Platform sensor.
+    pub platform: PlatformFeedback,
+}
+
+impl Measurements {
+    /// Zero measurements at time 0 (nothing fresh).
+    pub fn zero() -> Self {
+        Self {
+            time: 0.0,
+            drives: [DriveFeedback::ZERO; 6],
+            platform: PlatformFeedback {
+                pose: Vector6::zeros(),
+                acceleration: Vector3::zeros(),
+                fresh: false,
+            },
+        }
+    }
+
+    /// Measured actuator lengths S1–T3, m.
+    pub fn lengths(&self) -> Vector6 {
+        Vector6::from_fn(|i, _| self.drives.get(i).map_or(f64::NAN, |d| d.length))
+    }
+}
+
+/// One sample of the desired platform motion: absolute pose of P in the base frame and its
+/// pose-coordinate rates and accelerations.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Setpoint {
+    /// Desired pose [x, y, z, α, β, γ], m and rad (absolute, not an offset).
+    pub pose: Vector6,
+    /// Its time derivative.
+    pub rates: Vector6,
+    /// Its second time derivative.
+    pub accel: Vector6,
+}
+
+impl Setpoint {
+    /// Standing still at `pose`.
+    pub fn hold(pose: Vector6) -> Self {
+        Self {
+            pose,
+            rates: Vector6::zeros(),
+            accel: Vector6::zeros(),
+        }
+    }
+}
+
+/// The command to one valve drive. In [`CommandMode::Spool`] only `spool` is sent; in
+/// [`CommandMode::PositionForce`] `position` and `force` are.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ActuatorCommand {
+    /// Spool set-point as a fraction of full opening, −1…1 (positive extends the actuator).
+    pub spool: f64,
+    /// Actuator length set-point between joint centres, m.
+    pub position: f64,
+    /// Force feed-forward, N (positive pushes the cylinder's ends apart).
+    pub force: f64,
+}
+
+impl ActuatorCommand {
+    /// Spool closed, zero force, at `position`.
+    pub const fn hold(position: f64) -> Self {
+        Self {
+            spool: 0.0,
+            position,
+            force: 0.0,
+        }
+    }
+}
+
+/// The commands of one cycle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Commands {
+    /// How the drives interpret the commands (from the deployment).
+    pub mode: CommandMode,
+    /// S1–T3.
+    pub actuators: [ActuatorCommand; 6],
+}
+
+/// Why a control update refused to produce commands (the runtime reacts with a stop).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
+pub enum ControlFault {
+    /// A measurement or intermediate value was NaN or infinite; `actuator` when it was one
+    /// actuator's.
+    NonFinite {
+        /// Index 0–5, or `None` for the platform or the set-point.
+        actuator: Option<u8>,
+    },
+    /// The set-point pose has no inverse kinematics.
+    Unreachable {
+        /// Index 0–5 of the actuator that cannot attain it.
+        actuator: u8,
+    },
+    /// The model could not be evaluated at the measured state (e.g. singular).
+    Model,
+}
+
+/// A joint-space motion controller as the runtime calls it every cycle.
+pub trait MotionController {
+    /// One control update: from the set-point and this cycle's measurements to the commands.
+    /// `dt` is the measured period since the previous update, s.
+    ///
+    /// Real-time safe: no allocation, no lock, no panic, no I/O.
+    fn update(
+        &mut self,
+        setpoint: &Setpoint,
+        measurements: &Measurements,
+        dt: f64,
+        out: &mut Commands,
+    ) -> Result<(), ControlFault>;
+
+    /// Forgets integrator and filter state and aligns it with `measurements` (bumpless
+    /// start). Real-time safe.
+    fn reset(&mut self, measurements: &Measurements);
+}
+
+/// Something that responds to commands with measurements: the simulated table, or (through
+/// the CAN link) the real one.
+pub trait Plant {
+    /// Advances the plant by `dt` seconds under `commands`.
+    fn step(&mut self, commands: &Commands, dt: f64);
+
+    /// Writes the sensors' view of the current state (noise, quantisation and latency as
+    /// modelled) into `out`.
+    fn measure(&mut self, out: &mut Measurements);
+}
