@@ -14,11 +14,11 @@ pub mod condition;
 #[cfg(feature = "std")]
 pub mod config;
 mod error;
-pub mod math;
 pub mod fk;
 pub mod ik;
 pub mod jacobian;
 pub mod limits;
+pub mod math;
 pub mod mobility;
 pub mod pose;
 mod table;
