@@ -95,12 +95,16 @@ for i in 0 1; do ip link add dev vcan$i type vcan && ip link set vcan$i mtu 72 &
 stty -F /dev/ttyS1 raw -echo; stty -F /dev/ttyS2 raw -echo
 . /env.sh
 cd /data
-if [ -x /usr/bin/candump ]; then candump -L any >/dev/ttyS2 2>&1 & cpid=$!; fi
+# candump logs into guest RAM with a large socket buffer and is copied out after the program:
+# writing to an emulated serial port while the test runs costs the guest CPU it needs.
+if [ -x /usr/bin/candump ]; then candump -L -r 8388608 any >/tmp/candump.log 2>/tmp/candump.err & cpid=$!; fi
 sleep 0.2
 /bin/program "$@" >/dev/ttyS1 2>&1
 rc=$?
-sleep 0.5
+sleep 0.2
 [ -n "$cpid" ] && kill $cpid
+cat /tmp/candump.log >/dev/ttyS2 2>/dev/null
+cat /tmp/candump.err 2>/dev/null
 sync; sleep 1
 echo "VCAN-VM-EXIT=$rc"
 sleep 0.3

@@ -305,6 +305,11 @@ impl BusMaster {
         self.slot(role).map(|s| s.missed).unwrap_or(0)
     }
 
+    /// Feedback frames known lost: sequence counters that jumped ahead, summed.
+    pub fn sequence_gaps(&self) -> u64 {
+        self.codec.skipped()
+    }
+
     /// Counters.
     pub fn stats(&self) -> MasterStats {
         MasterStats {
@@ -612,6 +617,52 @@ impl BusMaster {
         Ok(())
     }
 
+    fn sdo_client(&self, role: NodeRole, timeout_ns: u64) -> Result<SdoClient, SdoError> {
+        match self.slot(role) {
+            Some(s) => Ok(SdoClient {
+                node: role,
+                rx: s.plan.cobs.sdo_rx,
+                tx: s.plan.cobs.sdo_tx,
+                timeout_ns,
+            }),
+            None => Err(SdoError::Transport {
+                node: role,
+                kind: TransportErrorKind::Os(19),
+            }),
+        }
+    }
+
+    /// Reads one object of a node over SDO (expedited upload). An abort is
+    /// [`SdoError::Abort`] with the server's code. Not real-time safe; never inside the cycle.
+    pub fn sdo_read<T: Transport>(
+        &mut self,
+        t: &mut T,
+        role: NodeRole,
+        addr: ObjAddr,
+        timeout_ns: u64,
+        pump: &mut dyn FnMut(),
+    ) -> Result<u32, SdoError> {
+        let mut c = self.sdo_client(role, timeout_ns)?;
+        c.read(t, addr, pump, self)
+    }
+
+    /// Writes one object of a node over SDO (expedited download of `size` = 1, 2 or 4 bytes).
+    /// Not real-time safe; never inside the cycle.
+    #[allow(clippy::too_many_arguments)]
+    pub fn sdo_write<T: Transport>(
+        &mut self,
+        t: &mut T,
+        role: NodeRole,
+        addr: ObjAddr,
+        value: u32,
+        size: u8,
+        timeout_ns: u64,
+        pump: &mut dyn FnMut(),
+    ) -> Result<(), SdoError> {
+        let mut c = self.sdo_client(role, timeout_ns)?;
+        c.write(t, addr, value, size, pump, self)
+    }
+
     /// Commissions one node over SDO: reads its identity, writes and reads back the PDO
     /// mapping and communication parameters, the control mode and heartbeat times. Not
     /// real-time safe; never call it inside the cycle. `pump` runs between waits (the tests'
@@ -625,18 +676,12 @@ impl BusMaster {
         hb_timeout_ms: u16,
         pump: &mut dyn FnMut(),
     ) -> Result<Identity, SdoError> {
-        let Some(s) = self.slot(role) else {
+        let mut c = self.sdo_client(role, timeout_ns)?;
+        let Some(plan) = self.slot(role).map(|s| s.plan.clone()) else {
             return Err(SdoError::Transport {
                 node: role,
                 kind: TransportErrorKind::Os(19),
             });
-        };
-        let plan = s.plan.clone();
-        let mut c = SdoClient {
-            node: role,
-            rx: plan.cobs.sdo_rx,
-            tx: plan.cobs.sdo_tx,
-            timeout_ns,
         };
         let mut id = [0u32; 4];
         for (i, v) in id.iter_mut().enumerate() {
@@ -836,6 +881,9 @@ impl SdoClient {
     }
 }
 
+/// Frames one pass of [`Network::cycle`] reads from one bus before it looks at the others.
+pub const DRAIN_PER_PASS: usize = 32;
+
 /// Several buses at once, each with its own master and transport.
 #[derive(Debug)]
 pub struct Network<T: Transport> {
@@ -867,6 +915,11 @@ impl<T: Transport> Network<T> {
     /// One cycle on every bus: SYNC + RPDOs everywhere, then feedback until all buses are
     /// complete or `deadline`, then the books. Real-time safe given a real-time transport;
     /// `pump` runs between waits (in-memory devices), pass `&mut || {}` otherwise.
+    ///
+    /// Non-blocking against the deadline: each pass drains every bus without waiting (at most
+    /// [`DRAIN_PER_PASS`] frames per bus, so a babbling node cannot hold the loop), then waits
+    /// once over all sockets ([`Transport::wait_any`], one ppoll(2)) until a frame arrives or
+    /// the deadline passes. All transports of a network share one clock.
     pub fn cycle(
         &mut self,
         deadline: Nanos,
@@ -879,28 +932,24 @@ impl<T: Transport> Network<T> {
         }
         loop {
             pump();
-            let mut progress = false;
             for (m, t) in &mut self.buses {
-                while let Some(r) = t.try_recv()? {
-                    m.on_frame(&r);
-                    progress = true;
+                for _ in 0..DRAIN_PER_PASS {
+                    match t.try_recv()? {
+                        Some(r) => m.on_frame(&r),
+                        None => break,
+                    }
                 }
             }
             if self.buses.iter().all(|(m, _)| m.cycle_complete()) {
                 break;
             }
-            let Some((m, t)) = self.buses.iter_mut().find(|(m, _)| !m.cycle_complete()) else {
+            let Some((_, first)) = self.buses.first() else {
                 break;
             };
-            let now = t.now();
-            if now >= deadline {
+            if first.now() >= deadline {
                 break;
             }
-            if !progress {
-                if let Some(r) = t.recv((now + 50_000).min(deadline))? {
-                    m.on_frame(&r);
-                }
-            }
+            T::wait_any(self.buses.iter().map(|(_, t)| t), deadline)?;
         }
         for (i, (m, t)) in self.buses.iter_mut().enumerate() {
             let now = t.now();

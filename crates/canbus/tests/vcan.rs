@@ -1,105 +1,204 @@
 //! Real-kernel tests over `vcan0`/`vcan1` through the SocketCAN backend. Run in the VM:
-//! `scripts/stages/canbus.sh` (cargo runner = scripts/vcan-vm.sh). Needs the `vcan-tests` feature.
+//! `scripts/test.sh canbus` (cargo runner = scripts/vcan-vm.sh). Needs the `vcan-tests` feature.
+//!
+//! One thread is the controller (NMT master, SYNC producer, one socket per bus with kernel
+//! filters); one thread is the drive simulator, serving all seven emulated nodes from one
+//! socket per bus. Two threads, not eight: under TCG every wake-up of a guest thread costs
+//! tens of microseconds, and seven device threads each woken by every frame on the bus made
+//! the guest fall seconds behind its 1 kHz schedule (that, not the protocol, is why the first
+//! version of this test saw the drives fault on master-heartbeat and command timeouts).
 #![cfg(all(feature = "vcan-tests", target_os = "linux"))]
 
-use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU16, Ordering};
 use std::sync::Arc;
 use std::thread;
 
-use shaketable_canbus::clock::{Clock, MonotonicClock};
-use shaketable_canbus::codec::NmtCommand;
-use shaketable_canbus::config::check_deployment;
-use shaketable_canbus::device::Device;
-use shaketable_canbus::master::{CycleReport, MasterEvent, Network};
-use shaketable_canbus::profile::{DriveState, DriveTarget, FaultBits, Setpoint};
+use shaketable_canbus::clock::{Clock, MonotonicClock, Nanos};
+use shaketable_canbus::codec::{NmtCommand, NmtState, MASTER_NODE_ID};
+use shaketable_canbus::config::{check_deployment, NetworkPlan};
+use shaketable_canbus::device::{Device, FrameBuf};
+use shaketable_canbus::master::{BusMaster, CycleReport, MasterEvent, Network};
+use shaketable_canbus::od;
+use shaketable_canbus::profile::{
+    DriveState, DriveTarget, FaultBits, IoInputs, IoOutputs, Setpoint,
+};
+use shaketable_canbus::sdo::{abort, ObjAddr, SdoError};
 use shaketable_canbus::transport::socketcan::SocketCanTransport;
 use shaketable_canbus::transport::Transport;
 use shaketable_canbus::{Actuator, NodeRole};
 
 const DEFAULT: &str = include_str!("../../../configs/deployment.toml");
+const MS: Nanos = 1_000_000;
 
-struct Ctl {
-    fault: AtomicU32,
+/// What the controller thread tells the simulator: scripted faults and silences per node.
+struct NodeCtl {
+    role: NodeRole,
+    fault: AtomicU16,
     silent: AtomicBool,
+}
+
+struct SimCtl {
+    nodes: Vec<NodeCtl>,
     stop: AtomicBool,
 }
 
-fn pct(v: &mut [u64], p: f64) -> u64 {
-    v.sort_unstable();
-    if v.is_empty() {
-        return 0;
+impl SimCtl {
+    fn node(&self, role: NodeRole) -> &NodeCtl {
+        self.nodes.iter().find(|n| n.role == role).unwrap()
     }
-    v[((v.len() - 1) as f64 * p).round() as usize]
 }
 
-#[test]
-fn vcan_commissioning_cycles_faults_and_heartbeat() {
+/// What the simulator reports after it stops.
+struct SimResult {
+    devices: Vec<Device>,
+    /// Frames the simulator put on each bus.
+    sent: [u64; 2],
+    /// Longest time between two passes of the simulator loop (a guest stall, VM figure).
+    max_pass_gap: Nanos,
+}
+
+fn pct(v: &mut [u64], p: f64) -> f64 {
+    v.sort_unstable();
+    if v.is_empty() {
+        return 0.0;
+    }
+    v[((v.len() - 1) as f64 * p).round() as usize] as f64 / 1e3
+}
+
+/// Heartbeat consumer timeout in the VM, both directions. The deployment's 250 ms allows a
+/// heartbeat 150 ms late; an emulated guest on a busy 2-core host stalls that long at times
+/// (the simulator's longest pass gap is printed), so here a timeout is 1 s. The 250 ms path
+/// runs in the in-memory tests, in simulated time.
+const VM_HEARTBEAT_TIMEOUT_MS: u16 = 1000;
+/// How long T3 stays silent: well past the consumer timeout.
+const SILENCE: Nanos = 2_500 * MS;
+
+fn vcan_plan() -> NetworkPlan {
     let text = DEFAULT
         .replace("interface = \"can0\"", "interface = \"vcan0\"")
         .replace("interface = \"can1\"", "interface = \"vcan1\"")
-        // TCG stalls the guest for hundreds of ms at times; the consumer timeout must outlast them.
-        .replace("heartbeat_timeout_ms = 250", "heartbeat_timeout_ms = 1000");
+        .replace(
+            "heartbeat_timeout_ms = 250",
+            &format!("heartbeat_timeout_ms = {VM_HEARTBEAT_TIMEOUT_MS}"),
+        );
     let (plan, report) = check_deployment(&text).unwrap();
+    assert_eq!(plan.heartbeat_timeout_ms, VM_HEARTBEAT_TIMEOUT_MS);
     println!("{report}");
+    plan
+}
+
+/// The drive simulator: every node of every bus, one socket per bus, one wait over both.
+fn simulator(plan: &NetworkPlan, clock: MonotonicClock, ctl: Arc<SimCtl>) -> SimResult {
+    let mut buses: Vec<(SocketCanTransport, Vec<Device>)> = Vec::new();
+    for b in &plan.buses {
+        // Only what a node listens to: NMT, SYNC, the master heartbeat, its RPDOs and SDO.
+        let mut accept = vec![0x000, plan.sync_cob_id, 0x700 + u16::from(MASTER_NODE_ID)];
+        let mut devices = Vec::new();
+        for (k, n) in b.nodes.iter().enumerate() {
+            accept.extend([n.cobs.rpdo[0], n.cobs.rpdo[1], n.cobs.sdo_rx]);
+            devices.push(Device::new(
+                n,
+                b.is_fd(),
+                plan.sync_cob_id,
+                7000 + 100 * b.index as u32 + k as u32,
+            ));
+        }
+        let t =
+            SocketCanTransport::open(&b.config.interface, b.is_fd(), &accept, b.index, clock)
+                .unwrap();
+        buses.push((t, devices));
+    }
+    let mut sent = [0u64; 2];
+    let mut send = |t: &mut SocketCanTransport, out: &FrameBuf, silent: bool, bus: usize| {
+        if silent {
+            return;
+        }
+        for f in out.as_slice() {
+            t.send(f).unwrap();
+            sent[bus] += 1;
+        }
+    };
+    for (bus, (t, devices)) in buses.iter_mut().enumerate() {
+        for d in devices.iter_mut() {
+            let out = d.boot(t.now());
+            send(t, &out, false, bus);
+        }
+    }
+    let mut max_pass_gap = 0;
+    let mut last_pass = clock.now();
+    while !ctl.stop.load(Ordering::Relaxed) {
+        let now = clock.now();
+        max_pass_gap = max_pass_gap.max(now - last_pass);
+        last_pass = now;
+        SocketCanTransport::wait_any(buses.iter().map(|(t, _)| t), now + 2 * MS).unwrap();
+        for (bus, (t, devices)) in buses.iter_mut().enumerate() {
+            for d in devices.iter_mut() {
+                let c = ctl.node(d.role());
+                match c.fault.load(Ordering::Relaxed) {
+                    0 => d.clear_injected(),
+                    bits => d.inject_fault(bits),
+                }
+            }
+            // A node's heartbeat timer runs beside its frame handling, so the simulator
+            // ticks after every frame: a backlog after a guest stall must not hold it back.
+            for _ in 0..64 {
+                let r = t.try_recv().unwrap();
+                let now = t.now();
+                for d in devices.iter_mut() {
+                    let silent = ctl.node(d.role()).silent.load(Ordering::Relaxed);
+                    if let Some(r) = &r {
+                        let out = d.handle(r.at, &r.frame);
+                        send(t, &out, silent, bus);
+                    }
+                    let out = d.tick(now);
+                    send(t, &out, silent, bus);
+                }
+                if r.is_none() {
+                    break;
+                }
+            }
+        }
+    }
+    SimResult {
+        devices: buses.into_iter().flat_map(|(_, d)| d).collect(),
+        sent,
+        max_pass_gap,
+    }
+}
+
+/// A drive's state changes as the master saw them, `(from, to)`.
+type Transitions = Vec<(Option<DriveState>, DriveState)>;
+
+#[test]
+fn vcan_commissioning_cycles_faults_and_heartbeat() {
+    let plan = vcan_plan();
     let clock = MonotonicClock::new();
     let seconds: u64 = std::env::var("VCAN_SECONDS")
         .ok()
         .and_then(|s| s.parse().ok())
-        .unwrap_or(10);
-
-    // Device side: one thread and one socket per node.
-    let mut ctls = Vec::new();
-    let mut handles = Vec::new();
-    for b in &plan.buses {
-        for (k, n) in b.nodes.iter().enumerate() {
-            let ctl = Arc::new(Ctl {
-                fault: AtomicU32::new(0),
+        .unwrap_or(10)
+        .max(10);
+    let roles: Vec<NodeRole> = plan
+        .buses
+        .iter()
+        .flat_map(|b| b.nodes.iter().map(|n| n.role))
+        .collect();
+    let ctl = Arc::new(SimCtl {
+        nodes: roles
+            .iter()
+            .map(|r| NodeCtl {
+                role: *r,
+                fault: AtomicU16::new(0),
                 silent: AtomicBool::new(false),
-                stop: AtomicBool::new(false),
-            });
-            ctls.push((n.role, ctl.clone()));
-            let mut t =
-                SocketCanTransport::open(&b.config.interface, b.is_fd(), &[], b.index, clock)
-                    .unwrap();
-            let mut d = Device::new(n, b.is_fd(), plan.sync_cob_id, 7000 + k as u32);
-            handles.push(thread::spawn(move || {
-                let out = d.boot(t.now());
-                Device::send_all(&mut t, &out).unwrap();
-                while !ctl.stop.load(Ordering::Relaxed) {
-                    let bits = ctl.fault.load(Ordering::Relaxed) as u16;
-                    if bits != 0 {
-                        d.inject_fault(bits);
-                    } else {
-                        d.clear_injected();
-                    }
-                    let silent = ctl.silent.load(Ordering::Relaxed);
-                    let deadline = t.now() + 2_000_000;
-                    if let Some(r) = t.recv(deadline).unwrap() {
-                        let out = d.handle(r.at, &r.frame);
-                        if !silent {
-                            Device::send_all(&mut t, &out).unwrap();
-                        }
-                    }
-                    let out = d.tick(t.now());
-                    if !silent {
-                        Device::send_all(&mut t, &out).unwrap();
-                    }
-                }
-                d.stats
-            }));
-        }
-    }
-    let ctl = |role: NodeRole| {
-        ctls.iter()
-            .find(|(r, _)| *r == role)
-            .map(|(_, c)| c.clone())
-            .unwrap()
-    };
+            })
+            .collect(),
+        stop: AtomicBool::new(false),
+    });
 
-    // Master side: one socket per bus with kernel filters for the configured nodes.
+    // Master side first, so no boot-up message is missed.
     let mut transports = Vec::new();
     for b in &plan.buses {
-        let m = shaketable_canbus::master::BusMaster::new(&plan, b);
+        let m = BusMaster::new(&plan, b);
         transports.push(
             SocketCanTransport::open(
                 &b.config.interface,
@@ -112,192 +211,429 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
         );
     }
     let mut net = Network::new(&plan, transports);
-    thread::sleep(std::time::Duration::from_millis(100));
+    let sim = {
+        let (plan, ctl) = (plan.clone(), ctl.clone());
+        thread::spawn(move || simulator(&plan, clock, ctl))
+    };
 
-    // Commissioning over SDO, outside the cycle, then NMT start.
+    // Boot-up of every node, then commissioning over SDO (outside the cycle), then NMT start.
+    let t0 = clock.now();
+    let mut booted = Vec::new();
+    while booted.len() < roles.len() && clock.now() < t0 + 5_000 * MS {
+        for (m, t) in &mut net.buses {
+            if let Some(r) = t.recv(t.now() + 10 * MS).unwrap() {
+                m.on_frame(&r);
+            }
+            while let Some(e) = m.pop_event() {
+                if let MasterEvent::BootUp(role) = e {
+                    booted.push(role);
+                }
+            }
+        }
+    }
+    assert_eq!(booted.len(), roles.len(), "boot-up of every node: {booted:?}");
     let t0 = clock.now();
     for (m, t) in &mut net.buses {
-        let roles: Vec<NodeRole> = m.nodes().map(|n| n.role).collect();
-        for role in roles {
+        let on_bus: Vec<NodeRole> = m.nodes().map(|n| n.role).collect();
+        for role in on_bus {
             let id = m
                 .commission(
                     t,
                     role,
-                    500_000_000,
+                    2_000 * MS,
                     plan.heartbeat_period_ms,
                     plan.heartbeat_timeout_ms,
                     &mut || {},
                 )
-                .unwrap();
-            assert_eq!(id.vendor, shaketable_canbus::od::VENDOR_ID, "{role}");
-            m.nmt(t, NmtCommand::Start, Some(role)).unwrap();
+                .unwrap_or_else(|e| panic!("commissioning {role}: {e}"));
+            assert_eq!(id.vendor, od::VENDOR_ID, "{role}");
+            let product = match role {
+                NodeRole::Drive(_) => od::PRODUCT_DRIVE,
+                NodeRole::SensorIo => od::PRODUCT_SENSOR_IO,
+            };
+            assert_eq!(id.product, product, "{role}");
         }
     }
+    let commissioning_ms = (clock.now() - t0) as f64 / 1e6;
     println!(
-        "VCAN: commissioned 7 nodes over SDO in {:.1} ms",
-        (clock.now() - t0) as f64 / 1e6
+        "VCAN: commissioned {} nodes over SDO in {commissioning_ms:.1} ms",
+        roles.len()
     );
 
+    // SDO aborts: a read-only object, a missing object, a missing sub-index; each names the
+    // node and object, and the server keeps answering afterwards.
+    {
+        let (m, t) = &mut net.buses[0];
+        let s1 = NodeRole::Drive(Actuator::S1);
+        let vendor = ObjAddr {
+            index: 0x1018,
+            sub: 1,
+        };
+        let cases = [
+            (
+                m.sdo_write(t, s1, vendor, 1, 4, 2_000 * MS, &mut || {}),
+                vendor,
+                abort::READ_ONLY,
+            ),
+            (
+                m.sdo_read(t, s1, ObjAddr { index: 0x2FFF, sub: 0 }, 2_000 * MS, &mut || {})
+                    .map(|_| ()),
+                ObjAddr {
+                    index: 0x2FFF,
+                    sub: 0,
+                },
+                abort::NO_OBJECT,
+            ),
+            (
+                m.sdo_read(t, s1, ObjAddr { index: 0x1018, sub: 9 }, 2_000 * MS, &mut || {})
+                    .map(|_| ()),
+                ObjAddr {
+                    index: 0x1018,
+                    sub: 9,
+                },
+                abort::NO_SUBINDEX,
+            ),
+        ];
+        for (got, addr, code) in cases {
+            assert_eq!(
+                got,
+                Err(SdoError::Abort {
+                    node: s1,
+                    addr,
+                    code
+                })
+            );
+        }
+        assert_eq!(
+            m.sdo_read(t, s1, vendor, 2_000 * MS, &mut || {}),
+            Ok(od::VENDOR_ID)
+        );
+        println!("VCAN: SDO aborts READ_ONLY, NO_OBJECT, NO_SUBINDEX received from S1");
+    }
+    for (m, t) in &mut net.buses {
+        m.nmt(t, NmtCommand::Start, None).unwrap();
+    }
+
+    // The cycle: SYNC every period for `seconds`, by the clock. A cycle that overruns its
+    // period is not made up: the SYNCs of the periods it covered are missed and counted.
+    // Scenario (fractions of the run): drives to active; the I/O outputs switch the HPU on at
+    // 10 %; S2 faults at 40 %, its cause clears at 50 % and the master resets it 20 cycles
+    // later, so it climbs back to active; T3 falls silent at 60 % for `SILENCE`.
     let period = (1e9 / plan.rate_hz) as u64;
-    let cycles = seconds * plan.rate_hz as u64;
-    let mut sync_times = Vec::with_capacity(cycles as usize);
-    let mut rtts = Vec::with_capacity(cycles as usize * 2);
-    let mut misses = [0u64; 2];
+    let run = seconds * 1_000_000_000;
+    let first = clock.now() + 10 * MS;
+    let at = |f: u64| first + run * f / 100;
+    let (fault_at, clear_at, silent_from) = (at(40), at(50), at(60));
+    let silent_to = silent_from + SILENCE;
+    let mut reset_at = None;
+    let mut sync_times: Vec<Nanos> = Vec::with_capacity((seconds * 1100) as usize);
+    let mut rtts: Vec<u64> = Vec::with_capacity((seconds * 2200) as usize);
+    let mut missed_syncs = 0u64;
+    let mut missing_feedback = [0u64; 2];
     let mut events = Vec::new();
-    let mut start = clock.now() + period;
     let mut reports = [CycleReport::default(); 2];
-    let mut reached_active = [false; 6];
-    for i in 0..cycles {
-        // Scenario: activate; fault S2 at 40 %, clear and reset at 50 %; silence T3 at 70 %, back at 85 %.
-        let phase = i * 100 / cycles;
-        let target = if i < 5 {
+    let mut slot = 0u64;
+    let mut cycles = 0u64;
+    let mut hpu_pressure_ok = false;
+    loop {
+        let start = first + slot * period;
+        if start >= first + run {
+            break;
+        }
+        let target = if cycles < 5 {
             DriveTarget::Init
         } else {
             DriveTarget::Active
         };
         for a in Actuator::ALL {
-            let spool = ((i as f64 * 0.002).sin() * 2000.0) as i16;
+            let spool = ((cycles as f64 * 0.002 + a.index() as f64).sin() * 2000.0) as i16;
             net.master_of(a)
                 .unwrap()
                 .set_drive(a, target, Setpoint::Spool(spool));
         }
-        if i == cycles * 40 / 100 {
-            ctl(NodeRole::Drive(Actuator::S2))
-                .fault
-                .store(u32::from(FaultBits::SPOOL_FOLLOWING), Ordering::Relaxed);
+        if start >= at(10) {
+            net.buses[1].0.set_io_outputs(IoOutputs(
+                IoOutputs::LOW_PRESSURE_STAGE
+                    | IoOutputs::HIGH_PRESSURE_STAGE
+                    | IoOutputs::DUMP_VALVE_CLOSED,
+            ));
         }
-        if i == cycles * 50 / 100 {
-            ctl(NodeRole::Drive(Actuator::S2))
-                .fault
-                .store(0, Ordering::Relaxed);
+        let s2 = ctl.node(NodeRole::Drive(Actuator::S2));
+        if (fault_at..clear_at).contains(&start) {
+            s2.fault
+                .store(FaultBits::SPOOL_FOLLOWING, Ordering::Relaxed);
+        } else {
+            s2.fault.store(0, Ordering::Relaxed);
         }
-        if i == cycles * 50 / 100 + 20 {
+        if start >= clear_at && reset_at.is_none() {
+            reset_at = Some(cycles + 20);
+        }
+        if reset_at == Some(cycles) {
             net.master_of(Actuator::S2)
                 .unwrap()
                 .reset_fault(Actuator::S2);
         }
-        ctl(NodeRole::Drive(Actuator::T3))
+        ctl.node(NodeRole::Drive(Actuator::T3))
             .silent
-            .store((70..85).contains(&phase), Ordering::Relaxed);
+            .store((silent_from..silent_to).contains(&start), Ordering::Relaxed);
 
         clock.sleep_until(start);
         sync_times.push(clock.now());
         net.cycle(start + period * 8 / 10, &mut || {}, &mut reports)
             .unwrap();
+        cycles += 1;
         for (b, r) in reports.iter().enumerate() {
-            if r.missing != 0 {
-                misses[b] += u64::from(r.missing.count_ones());
-            }
+            missing_feedback[b] += u64::from(r.missing.count_ones());
             if r.rtt_max_ns > 0 {
                 rtts.push(r.rtt_max_ns);
             }
         }
         for (m, _) in &mut net.buses {
             while let Some(e) = m.pop_event() {
-                if let MasterEvent::DriveState {
-                    actuator,
-                    to: DriveState::Active,
-                    ..
-                } = e
-                {
-                    reached_active[actuator.index()] = true;
-                }
                 events.push(e);
             }
         }
-        start += period;
-        // A cycle that overran is not made up; the next starts on the next period boundary.
+        if let Some(s) = net.buses[1].0.sensor() {
+            hpu_pressure_ok |= s.inputs.0 & IoInputs::HPU_PRESSURE_OK != 0;
+        }
+        slot += 1;
         let now = clock.now();
-        if now > start {
-            start += (now - start).div_ceil(period) * period;
+        let next = first + slot * period;
+        if now > next {
+            let skip = (now - next).div_ceil(period);
+            missed_syncs += skip;
+            slot += skip;
         }
     }
-    for (_, c) in &ctls {
-        c.stop.store(true, Ordering::Relaxed);
-    }
-    let stats: Vec<_> = handles.into_iter().map(|h| h.join().unwrap()).collect();
 
-    let mut periods: Vec<u64> = sync_times.windows(2).map(|w| w[1] - w[0]).collect();
+    // Let the simulator answer the last SYNC, stop it, then collect what it sent last.
+    thread::sleep(std::time::Duration::from_millis(50));
+    ctl.stop.store(true, Ordering::Relaxed);
+    let sim = sim.join().unwrap();
+    for (m, t) in &mut net.buses {
+        while let Some(r) = t.recv(t.now() + 20 * MS).unwrap() {
+            m.on_frame(&r);
+        }
+        while let Some(e) = m.pop_event() {
+            events.push(e);
+        }
+    }
+
+    // Figures: VM figures (TCG), reported, not gated.
+    let periods: Vec<u64> = sync_times.windows(2).map(|w| w[1] - w[0]).collect();
     let mut jitter: Vec<u64> = periods.iter().map(|p| p.abs_diff(period)).collect();
-    let overruns = periods.iter().filter(|p| **p > period * 3 / 2).count();
     println!(
-        "VCAN: {} cycles at {} Hz; SYNC period jitter p50 {:.1} us, p99 {:.1} us, max {:.1} us; periods > 1.5x: {}",
-        sync_times.len(),
+        "VCAN: {:.1} s at {} Hz: {} SYNCs sent, {} periods missed (overrun); SYNC period jitter p50 {:.1} us, p99 {:.1} us, max {:.1} us (VM figures)",
+        run as f64 / 1e9,
         plan.rate_hz,
-        pct(&mut jitter, 0.5) as f64 / 1e3,
-        pct(&mut jitter, 0.99) as f64 / 1e3,
-        pct(&mut jitter, 1.0) as f64 / 1e3,
-        overruns
+        sync_times.len(),
+        missed_syncs,
+        pct(&mut jitter, 0.5),
+        pct(&mut jitter, 0.99),
+        pct(&mut jitter, 1.0),
     );
     println!(
-        "VCAN: round trip SYNC -> last TPDO p50 {:.1} us, p99 {:.1} us, max {:.1} us",
-        pct(&mut rtts, 0.5) as f64 / 1e3,
-        pct(&mut rtts, 0.99) as f64 / 1e3,
-        pct(&mut rtts, 1.0) as f64 / 1e3
+        "VCAN: round trip SYNC -> last TPDO of the bus p50 {:.1} us, p99 {:.1} us, max {:.1} us (VM figures)",
+        pct(&mut rtts, 0.5),
+        pct(&mut rtts, 0.99),
+        pct(&mut rtts, 1.0)
     );
-    let _ = pct(&mut periods, 0.5);
     for (i, (m, t)) in net.buses.iter().enumerate() {
         let s = m.stats();
+        let c = t.counters();
         println!(
-            "VCAN: bus {i}: cycles {}, missed feedback frames {} (incomplete cycles {}), decode errors {}, stale {}, tx errors {}, rx {}, tx {}",
-            s.cycles, misses[i], s.incomplete_cycles, s.decode_errors, s.stale, s.tx_errors, t.counters().rx, t.counters().tx
+            "VCAN: bus {i}: cycles {}, feedback missing at the deadline {} (incomplete cycles {}), sequence gaps {}, decode errors {}, master rx {} tx {} tx errors {}, simulator tx {}",
+            s.cycles,
+            missing_feedback[i],
+            s.incomplete_cycles,
+            m.sequence_gaps(),
+            s.decode_errors,
+            c.rx,
+            c.tx,
+            s.tx_errors,
+            sim.sent[i]
         );
     }
-    let rejected: u64 = stats.iter().map(|s| s.rpdo_rejected).sum();
-    let rpdo_ok: u64 = stats.iter().map(|s| s.rpdo_ok).sum();
-    println!("VCAN: devices accepted {rpdo_ok} RPDOs, rejected {rejected}");
-
-    // Functional pass criteria; timing is reported, not gated.
-    assert!(
-        reached_active.iter().all(|x| *x),
-        "every drive reached active: {reached_active:?}"
+    println!(
+        "VCAN: longest simulator pass gap {:.1} ms (VM figure)",
+        sim.max_pass_gap as f64 / 1e6
     );
-    let emcy: Vec<_> = events
+    for d in &sim.devices {
+        println!(
+            "VCAN: node {}: {:?}, {:?}, SYNCs {}, RPDOs accepted {} rejected {}, TPDOs {}, EMCYs {}, SDO requests {}",
+            d.role(),
+            d.nmt(),
+            d.state(),
+            d.stats.syncs,
+            d.stats.rpdo_ok,
+            d.stats.rpdo_rejected,
+            d.stats.tpdo_sent,
+            d.stats.emcy_sent,
+            d.stats.sdo_requests
+        );
+    }
+    let emcy: Vec<(NodeRole, u16, u16)> = events
         .iter()
         .filter_map(|e| match e {
-            MasterEvent::Emcy(n, m) => Some((*n, m.code)),
+            MasterEvent::Emcy(n, m) => Some((*n, m.code, m.faults.0)),
             _ => None,
         })
         .collect();
-    println!("VCAN: EMCY seen (node, code): {emcy:?}");
-    assert!(
-        emcy.iter()
-            .any(|(n, _)| *n == NodeRole::Drive(Actuator::S2)),
-        "EMCY from S2"
-    );
-    assert!(events.iter().any(|e| matches!(
-        e,
-        MasterEvent::DriveState {
-            actuator: Actuator::S2,
-            to: DriveState::Fault,
-            ..
+    println!("VCAN: EMCY (node, code, faults): {emcy:04x?}");
+    let hb: Vec<&MasterEvent> = events
+        .iter()
+        .filter(|e| {
+            matches!(
+                e,
+                MasterEvent::HeartbeatLost(_) | MasterEvent::HeartbeatBack(_)
+            )
+        })
+        .collect();
+    println!("VCAN: heartbeat events: {hb:?}");
+    let transitions = |a: Actuator| -> Transitions {
+        events
+            .iter()
+            .filter_map(|e| match e {
+                MasterEvent::DriveState { actuator, from, to } if *actuator == a => {
+                    Some((*from, *to))
+                }
+                _ => None,
+            })
+            .collect()
+    };
+    for a in Actuator::ALL {
+        let names: Vec<&str> = transitions(a).iter().map(|(_, to)| to.name()).collect();
+        println!("VCAN: {a} states: {}", names.join(" -> "));
+    }
+
+    // Functional pass criteria.
+    let mut failed = Vec::new();
+    let mut check = |ok: bool, what: String| {
+        println!("VCAN: check {}: {what}", if ok { "ok  " } else { "FAIL" });
+        if !ok {
+            failed.push(what);
         }
-    )));
-    assert!(
-        events.contains(&MasterEvent::HeartbeatLost(NodeRole::Drive(Actuator::T3))),
-        "heartbeat loss of T3 detected"
-    );
-    assert!(events.contains(&MasterEvent::HeartbeatBack(NodeRole::Drive(Actuator::T3))));
-    println!(
-        "VCAN: final S2 state {:?}",
-        net.master_of(Actuator::S2)
-            .unwrap()
-            .drive_state(Actuator::S2)
-    );
-    assert!(
-        net.buses[1].0.sensor().is_some(),
-        "sensor/I/O CAN FD frames decoded"
-    );
-    assert_eq!(rejected, 0);
-    for (m, _) in &net.buses {
-        // Stale frames are late answers of overrun cycles under emulation: counted, reported.
-        assert_eq!(
-            m.stats().decode_errors,
-            m.stats().stale,
-            "every frame decoded"
+    };
+    // Every frame the simulator sent reached the master and decoded; the master's events
+    // hold no decode error (stale, wrong length, out of range...).
+    for (i, (m, t)) in net.buses.iter().enumerate() {
+        check(
+            t.counters().rx == sim.sent[i],
+            format!(
+                "bus {i}: master received every frame the simulator sent ({} of {})",
+                t.counters().rx,
+                sim.sent[i]
+            ),
+        );
+        check(
+            m.stats().decode_errors == 0 && m.sequence_gaps() == 0,
+            format!(
+                "bus {i}: every frame decoded, no stale or skipped sequence ({} errors, {} gaps)",
+                m.stats().decode_errors,
+                m.sequence_gaps()
+            ),
         );
     }
-    println!("VCAN: functional checks: all passed");
+    let decode_events: Vec<_> = events
+        .iter()
+        .filter(|e| matches!(e, MasterEvent::Decode(_)))
+        .collect();
+    check(
+        decode_events.is_empty(),
+        format!("no decode error events: {decode_events:?}"),
+    );
+    // Every node took part in the cycle and answered every SYNC with its PDO.
+    for d in &sim.devices {
+        check(
+            d.nmt() == NmtState::Operational,
+            format!("{}: operational after NMT start", d.role()),
+        );
+        check(
+            d.stats.syncs == sync_times.len() as u64
+                && d.stats.rpdo_ok == d.stats.syncs
+                && d.stats.rpdo_rejected == 0,
+            format!(
+                "{}: every SYNC ({} sent) and RPDO seen ({} SYNCs, {} RPDOs, {} rejected)",
+                d.role(),
+                sync_times.len(),
+                d.stats.syncs,
+                d.stats.rpdo_ok,
+                d.stats.rpdo_rejected
+            ),
+        );
+        check(
+            d.stats.tpdo_sent == d.stats.syncs,
+            format!(
+                "{}: a TPDO for every SYNC ({})",
+                d.role(),
+                d.stats.tpdo_sent
+            ),
+        );
+    }
+    // Every state transition of the CiA 408 machine, in order.
+    use DriveState::*;
+    let up: Transitions = vec![
+        (None, Init),
+        (Some(Init), Disabled),
+        (Some(Disabled), Hold),
+        (Some(Hold), Active),
+    ];
+    for a in Actuator::ALL {
+        let mut want = up.clone();
+        if a == Actuator::S2 {
+            want.extend([
+                (Some(Active), FaultReaction),
+                (Some(FaultReaction), Fault),
+                (Some(Fault), NotReady),
+                (Some(NotReady), Init),
+                (Some(Init), Disabled),
+                (Some(Disabled), Hold),
+                (Some(Hold), Active),
+            ]);
+        }
+        check(
+            transitions(a) == want,
+            format!("{a}: every state transition seen, in order"),
+        );
+    }
+    // EMCY: S2's fault reaction and its error reset, nothing else (no drive faulted on a
+    // master-heartbeat or command timeout).
+    check(
+        emcy == vec![
+            (
+                NodeRole::Drive(Actuator::S2),
+                0x5000,
+                FaultBits::SPOOL_FOLLOWING,
+            ),
+            (NodeRole::Drive(Actuator::S2), 0x0000, 0),
+        ],
+        "EMCY from S2 on fault reaction and on reset, no other EMCY".into(),
+    );
+    // Heartbeat consumer: T3's silence detected once and its return too.
+    let t3 = NodeRole::Drive(Actuator::T3);
+    check(
+        hb == vec![&MasterEvent::HeartbeatLost(t3), &MasterEvent::HeartbeatBack(t3)],
+        "heartbeat loss of T3 detected, then its return; no other".into(),
+    );
+    // CAN FD: every drive's 16-byte feedback and the 32-byte sensor frame decoded.
+    for a in Actuator::ALL {
+        let fb = net.master_of(a).unwrap().feedback(a);
+        check(
+            fb.is_some_and(|f| f.position != 0 && f.pressure_a > 0),
+            format!("{a}: CAN FD feedback decoded (position and pressures)"),
+        );
+    }
+    check(
+        hpu_pressure_ok,
+        "sensor/I/O: CAN FD feedback decoded, outputs applied (HPU pressure ok seen)".into(),
+    );
+    let passed_note = if failed.is_empty() {
+        "all passed".to_string()
+    } else {
+        format!("{} failed", failed.len())
+    };
+    println!("VCAN: functional checks: {passed_note}");
+    assert!(failed.is_empty(), "functional checks failed: {failed:#?}");
 }
 
 #[test]

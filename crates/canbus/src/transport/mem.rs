@@ -253,6 +253,35 @@ impl Transport for MemPort {
         }
     }
 
+    fn wait_any<'a, I>(transports: I, deadline: Nanos) -> Result<bool, TransportError>
+    where
+        I: IntoIterator<Item = &'a Self>,
+        Self: 'a,
+    {
+        // Simulated time: jump to the earliest arrival on any port, or to the deadline.
+        let mut clock = None;
+        let mut next: Option<Nanos> = None;
+        for p in transports {
+            clock.get_or_insert_with(|| p.bus.clock.clone());
+            if let Some(t) = p.next_arrival() {
+                next = Some(next.map_or(t, |n| n.min(t)));
+            }
+        }
+        let Some(clock) = clock else {
+            return Ok(false);
+        };
+        match next {
+            Some(t) if t <= deadline => {
+                clock.advance_to(t);
+                Ok(true)
+            }
+            _ => {
+                clock.advance_to(deadline);
+                Ok(false)
+            }
+        }
+    }
+
     fn now(&self) -> Nanos {
         self.bus.clock.now()
     }
@@ -277,6 +306,13 @@ impl Transport for MemPort {
 }
 
 impl MemPort {
+    fn next_arrival(&self) -> Option<Nanos> {
+        let g = self.bus.lock();
+        g.ports
+            .get(self.id)
+            .and_then(|p| p.queue.iter().map(|(t, _)| *t).min())
+    }
+
     fn take(&mut self, now: Nanos) -> Result<Option<Received>, TransportError> {
         let mut g = self.bus.lock();
         let Some(p) = g.ports.get_mut(self.id) else {

@@ -67,12 +67,16 @@ impl fmt::Display for TransportError {
 
 impl std::error::Error for TransportError {}
 
+/// Most transports one [`Transport::wait_any`] waits on (a deployment has two buses).
+pub const MAX_WAIT: usize = 8;
+
 /// A received frame with its timestamps.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Received {
     /// The frame.
     pub frame: CanFrame,
-    /// When the transport handed it over, on the caller's clock.
+    /// When the frame arrived, on the caller's clock: from the kernel RX timestamp where the
+    /// backend has one (SocketCAN), else when the transport handed it over.
     pub at: Nanos,
     /// Kernel RX timestamp (SO_TIMESTAMPNS, ns since the Unix epoch), if the backend has one.
     pub kernel_ns: Option<u64>,
@@ -106,6 +110,16 @@ pub trait Transport {
     fn try_recv(&mut self) -> Result<Option<Received>, TransportError>;
     /// Waits for a frame until `deadline` (on the transport's clock); `None` at the deadline.
     fn recv(&mut self, deadline: Nanos) -> Result<Option<Received>, TransportError>;
+    /// Waits once, over all of `transports`, until one of them has something to read or
+    /// `deadline` (on the first one's clock) passes; `false` at the deadline. Nothing is
+    /// consumed: read with [`Transport::try_recv`]. This is how a cycle over several buses
+    /// waits against a single deadline instead of waiting on one bus after another.
+    /// Real-time safe in the SocketCAN backend: one ppoll(2) over up to [`MAX_WAIT`] sockets
+    /// from a stack array (further ones are not waited on, only read).
+    fn wait_any<'a, I>(transports: I, deadline: Nanos) -> Result<bool, TransportError>
+    where
+        I: IntoIterator<Item = &'a Self>,
+        Self: Sized + 'a;
     /// Current time on the transport's clock.
     fn now(&self) -> Nanos;
     /// Current error state.

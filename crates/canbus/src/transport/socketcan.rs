@@ -2,7 +2,7 @@
 //! configured nodes, error frames mapped to bus states, non-blocking sends, RX timestamps.
 
 use std::io;
-use std::os::fd::AsFd;
+use std::os::fd::{AsFd, BorrowedFd};
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use nix::poll::{ppoll, PollFd, PollFlags};
@@ -14,7 +14,7 @@ use socketcan::{
 
 use super::{
     bus_state_from_error, BusState, Received, Transport, TransportCounters, TransportError,
-    TransportErrorKind,
+    TransportErrorKind, MAX_WAIT,
 };
 use crate::clock::{Clock, MonotonicClock, Nanos};
 use crate::frame::CanFrame;
@@ -93,12 +93,15 @@ impl SocketCanTransport {
         })
     }
 
-    fn wait(&self, timeout_ns: u64) -> bool {
-        let fd = match &self.sock {
+    fn fd(&self) -> BorrowedFd<'_> {
+        match &self.sock {
             Sock::Classic(s) => s.as_fd(),
             Sock::Fd(s) => s.as_fd(),
-        };
-        let mut fds = [PollFd::new(fd, PollFlags::POLLIN)];
+        }
+    }
+
+    fn wait(&self, timeout_ns: u64) -> bool {
+        let mut fds = [PollFd::new(self.fd(), PollFlags::POLLIN)];
         let ts = TimeSpec::from_duration(std::time::Duration::from_nanos(timeout_ns));
         matches!(ppoll(&mut fds, Some(ts), None), Ok(n) if n > 0)
     }
@@ -120,7 +123,7 @@ impl SocketCanTransport {
                 .duration_since(UNIX_EPOCH)
                 .ok()
                 .map(|d| d.as_nanos() as u64);
-            let at = self.clock.now();
+            let at = arrival(self.clock.now(), wall_ns(), kernel_ns);
             let ours = match frame {
                 CanAnyFrame::Normal(f) => to_ours(f.raw_id(), f.data(), false),
                 CanAnyFrame::Fd(f) => to_ours(f.raw_id(), f.data(), true),
@@ -145,6 +148,21 @@ impl SocketCanTransport {
                 }));
             }
         }
+    }
+}
+
+/// Arrival time on the caller's clock: the kernel's RX timestamp (wall clock) moved onto the
+/// monotonic clock by the wall-to-monotonic offset of this moment. A reader that was late (a
+/// stalled thread, a long cycle) still sees when the frame arrived, so the heartbeat consumer
+/// and the drives' timeouts judge arrival, not reading; frames read in one batch keep their
+/// order. Without a timestamp, or after a wall-clock step (age negative or over 10 s), the
+/// time of reading.
+fn arrival(now: Nanos, wall_now: u64, kernel_ns: Option<u64>) -> Nanos {
+    match kernel_ns {
+        Some(k) if k <= wall_now && wall_now - k < 10_000_000_000 => {
+            now.saturating_sub(wall_now - k)
+        }
+        _ => now,
     }
 }
 
@@ -221,6 +239,41 @@ impl Transport for SocketCanTransport {
         }
     }
 
+    fn wait_any<'a, I>(transports: I, deadline: Nanos) -> Result<bool, TransportError>
+    where
+        I: IntoIterator<Item = &'a Self>,
+        Self: 'a,
+    {
+        let mut items: [Option<&SocketCanTransport>; MAX_WAIT] = [None; MAX_WAIT];
+        let mut n = 0;
+        for t in transports.into_iter().take(MAX_WAIT) {
+            items[n] = Some(t);
+            n += 1;
+        }
+        let Some(first) = items[0] else {
+            return Ok(false);
+        };
+        let now = first.clock.now();
+        if now >= deadline {
+            return Ok(false);
+        }
+        // Unused slots repeat the first socket with no events; only `..n` is polled.
+        let mut fds: [PollFd<'_>; MAX_WAIT] = core::array::from_fn(|i| match items[i] {
+            Some(t) => PollFd::new(t.fd(), PollFlags::POLLIN),
+            None => PollFd::new(first.fd(), PollFlags::empty()),
+        });
+        let ts = TimeSpec::from_duration(std::time::Duration::from_nanos(deadline - now));
+        match ppoll(&mut fds[..n], Some(ts), None) {
+            Ok(k) => Ok(k > 0),
+            // A signal ended the wait early: the caller looks at its sockets and the clock.
+            Err(nix::errno::Errno::EINTR) => Ok(true),
+            Err(e) => Err(TransportError {
+                bus: first.bus,
+                kind: TransportErrorKind::Os(e as i32),
+            }),
+        }
+    }
+
     fn now(&self) -> Nanos {
         self.clock.now()
     }
@@ -240,4 +293,22 @@ pub fn wall_ns() -> u64 {
         .duration_since(UNIX_EPOCH)
         .map(|d| d.as_nanos() as u64)
         .unwrap_or(0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::arrival;
+
+    #[test]
+    fn arrival_is_the_kernel_timestamp_on_the_monotonic_clock() {
+        assert_eq!(arrival(5_000, 1_000_000, Some(999_000)), 4_000);
+        assert_eq!(arrival(500, 1_000_000, Some(999_000)), 0);
+    }
+
+    #[test]
+    fn arrival_falls_back_to_reading_time_after_a_wall_clock_step() {
+        assert_eq!(arrival(5_000, 1_000_000, None), 5_000);
+        assert_eq!(arrival(5_000, 1_000_000, Some(2_000_000)), 5_000);
+        assert_eq!(arrival(5_000, 20_000_000_000, Some(1)), 5_000);
+    }
 }
