@@ -1,20 +1,30 @@
 //! A counting global allocator proves the inverse dynamics, forward dynamics, task-space
-//! model, energy, serial batches and the hydraulic model allocate nothing.
+//! model, energy, serial batches and the hydraulic plant allocate nothing on the calling
+//! thread.
 // A global allocator is an unsafe trait by definition; this one only forwards to System.
 #![allow(unsafe_code)]
 
 mod common;
 
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 struct Counting;
 
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    // Only the measuring thread counts: the test harness's own threads may allocate meanwhile
+    // (seen as a rare flake on a loaded machine).
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        if COUNTING.with(|c| c.get()) {
+            ALLOCS.fetch_add(1, Ordering::SeqCst);
+        }
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
@@ -60,6 +70,7 @@ fn dynamics_kernels_do_not_allocate() {
     let mut state = plant.rest_state(&d.table().home()).unwrap();
     let cmd = Vector6::new(0.01, -0.01, 0.02, 0.0, 0.01, -0.02);
     let mut sink = 0.0;
+    COUNTING.with(|c| c.set(true));
     let before = ALLOCS.load(Ordering::SeqCst);
     for p in &poses {
         let id = d.inverse_dynamics(p, &xd, &xdd).unwrap();
@@ -77,6 +88,7 @@ fn dynamics_kernels_do_not_allocate() {
     d.forward_dynamics_batch(&rows, &rates, &forces, &mut fd_out)
         .unwrap();
     let after = ALLOCS.load(Ordering::SeqCst);
+    COUNTING.with(|c| c.set(false));
     assert!(sink.is_finite());
     assert!(out.iter().all(|r| r.is_ok()) && fd_out.iter().all(|r| r.is_ok()));
     assert_eq!(

@@ -292,11 +292,26 @@ fn bad_hydraulics_fields_are_named_with_their_value() {
     let e = Hydraulics::from_config(&TableConfig::from_toml_str(&text).unwrap()).unwrap_err();
     assert_eq!(e.field, "hydraulics.bell_crank.rod_diameter");
     let text = shaketable_dynamics::kinematics::config::REFERENCE_TABLE_TOML.replace(
-        "max_substep = 5.0e-5",
-        "max_substep = 5.0e-5\nbulk_modulos = 1.0",
+        "max_substep = 1.0e-4",
+        "max_substep = 1.0e-4\nbulk_modulos = 1.0",
     );
     let e = Hydraulics::from_config(&TableConfig::from_toml_str(&text).unwrap()).unwrap_err();
     assert!(e.to_string().contains("bulk_modulos"), "{e}");
+}
+
+#[test]
+fn a_substep_beyond_rk4_stability_is_rejected() {
+    let h = reference();
+    let rate = h.stiffest_rate();
+    println!(
+        "stiffest hydraulic mode {rate:.3e} 1/s, default sub-step λh = {:.2}",
+        rate * h.max_substep
+    );
+    assert!(rate * h.max_substep <= Hydraulics::MAX_STABLE_STEP);
+    let text = shaketable_dynamics::kinematics::config::REFERENCE_TABLE_TOML
+        .replace("max_substep = 1.0e-4", "max_substep = 1.0e-3");
+    let e = Hydraulics::from_config(&TableConfig::from_toml_str(&text).unwrap()).unwrap_err();
+    assert_eq!(e.field, "hydraulics.max_substep");
 }
 
 #[test]

@@ -241,7 +241,7 @@ impl HydraulicsFile {
                 bell.cylinder(l.length_min, l.length_max)
             }
         });
-        Ok(Hydraulics {
+        let h = Hydraulics {
             supply: Supply {
                 supply_pressure: self.supply_pressure,
                 tank_pressure: self.tank_pressure,
@@ -252,7 +252,19 @@ impl HydraulicsFile {
             },
             cylinders,
             max_substep: self.max_substep,
-        })
+        };
+        let stable = Hydraulics::MAX_STABLE_STEP / h.stiffest_rate();
+        if self.max_substep > stable {
+            return Err(err(
+                "max_substep",
+                format!(
+                    "must be <= {stable:.3e} s for a stable RK4 sub-step (stiffest hydraulic mode {:.3e} 1/s), got {}",
+                    h.stiffest_rate(),
+                    self.max_substep
+                ),
+            ));
+        }
+        Ok(h)
     }
 }
 

@@ -419,9 +419,28 @@ impl Hydraulics {
         }
     }
 
-    /// Default largest RK4 sub-step, s (20 kHz: the orifice's laminar core and the 120 Hz
-    /// spool stay well inside RK4's stability region).
-    pub const DEFAULT_MAX_SUBSTEP: Real = 5.0e-5;
+    /// Default largest RK4 sub-step, s (10 kHz): the stiffest hydraulic mode of the reference
+    /// table (about 1.4·10⁴ s⁻¹, see [`Hydraulics::stiffest_rate`]) then sits at λh ≈ 1.4,
+    /// inside RK4's stability interval (λh < 2.78).
+    pub const DEFAULT_MAX_SUBSTEP: Real = 1.0e-4;
+
+    /// The largest λh accepted for the RK4 sub-step (RK4 is stable on the negative real
+    /// axis up to 2.78; the margin covers the spool's complex pair).
+    pub const MAX_STABLE_STEP: Real = 2.5;
+
+    /// Rate of the stiffest hydraulic mode, 1/s: the larger of the spool's natural frequency
+    /// and β/V_min · ∂Q/∂p at zero pressure drop, K/√p_lam (the orifice's laminar core at
+    /// full opening, the smallest chamber volume).
+    pub fn stiffest_rate(&self) -> Real {
+        let s = &self.supply;
+        self.cylinders.iter().fold(0.0, |acc: Real, c| {
+            let v_min = c.dead_volume_a.min(c.dead_volume_b);
+            let slope = c.orifice / libm::sqrt(s.laminar_transition);
+            let leak = c.internal_leakage + c.external_leakage;
+            acc.max(s.bulk_modulus / v_min * (slope + leak))
+                .max(c.spool_frequency)
+        })
+    }
 }
 
 /// Catalogue-style parameters of one actuator class, from which a [`Cylinder`] is built.
