@@ -100,10 +100,34 @@ pub struct Device {
     position: f64,
     spool: f64,
     t: f64,
+    external: Option<ExternalFeedback>,
+    external_sensor: Option<ExternalSensor>,
+    inputs_set: u8,
+    inputs_clear: u8,
     /// Last decode error of an RPDO.
     pub last_error: Option<DecodeError>,
     /// Counters.
     pub stats: DeviceStats,
+}
+
+/// Drive feedback supplied from outside (a plant model) instead of the built-in integrator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ExternalFeedback {
+    /// Actuator position, counts of 0.1 µm.
+    pub position: i32,
+    /// Chamber A pressure, counts of 0.01 bar.
+    pub pressure_a: u16,
+    /// Chamber B pressure, counts of 0.01 bar.
+    pub pressure_b: u16,
+}
+
+/// Platform sensor values supplied from outside (a plant model).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ExternalSensor {
+    /// Pose x, y, z (1 µm) and roll, pitch, yaw (1 µrad).
+    pub pose: [i32; 6],
+    /// Linear acceleration x, y, z, counts of 1 mg.
+    pub accel: [i16; 3],
 }
 
 const RPDO_TIMEOUT_SYNCS: u32 = 3;
@@ -136,6 +160,10 @@ impl Device {
             position: 0.0,
             spool: 0.0,
             t: 0.0,
+            external: None,
+            external_sensor: None,
+            inputs_set: 0,
+            inputs_clear: 0,
             last_error: None,
             stats: DeviceStats::default(),
         }
@@ -164,6 +192,35 @@ impl Device {
     /// Simulated actuator position, counts of 0.1 µm.
     pub fn position(&self) -> i32 {
         self.position as i32
+    }
+
+    /// The command latched at the last SYNC (what the drive is executing), if any.
+    pub fn latched_command(&self) -> Option<DriveCommand> {
+        self.latched
+    }
+
+    /// Feeds the drive's feedback from a plant model: the next TPDOs carry these values
+    /// instead of the built-in integrator's (`None` returns to it). For the drive simulator.
+    pub fn set_external_feedback(&mut self, fb: Option<ExternalFeedback>) {
+        self.external = fb;
+    }
+
+    /// Feeds the sensor/I/O node's pose and accelerations from a plant model (`None`: the
+    /// built-in test signal).
+    pub fn set_external_sensor(&mut self, s: Option<ExternalSensor>) {
+        self.external_sensor = s;
+    }
+
+    /// Forces digital inputs of the sensor/I/O node: bits in `set` read 1, bits in `clear`
+    /// read 0 (fault injection: E-stop chain open, power-unit fault).
+    pub fn force_inputs(&mut self, set: u8, clear: u8) {
+        self.inputs_set = set & 0x0F;
+        self.inputs_clear = clear & 0x0F;
+    }
+
+    /// Makes the next TPDO repeat the last sequence number (fault injection: a stale frame).
+    pub fn repeat_sequence(&mut self) {
+        self.tx_seq = self.tx_seq.wrapping_sub(1);
     }
 
     /// Power-on or reset: object dictionary to defaults, pre-operational, boot-up message.
@@ -569,7 +626,7 @@ impl Device {
         match self.role {
             NodeRole::Drive(_) => {
                 let s = self.spool.clamp(-1.0, 1.0);
-                let fb = DriveFeedback {
+                let mut fb = DriveFeedback {
                     status: StatusWord {
                         state: self.state,
                         warning: false,
@@ -582,6 +639,11 @@ impl Device {
                     pressure_b: (10_000.0 - 8_000.0 * s) as u16,
                     faults: self.faults,
                 };
+                if let Some(e) = self.external {
+                    fb.position = e.position;
+                    fb.pressure_a = e.pressure_a;
+                    fb.pressure_b = e.pressure_b;
+                }
                 if let Ok((l1, l2)) =
                     profile::encode_drive_feedback(self.role, &fb, self.fd, &mut b1, &mut b2)
                 {
@@ -603,7 +665,8 @@ impl Device {
                 if pressure {
                     inputs |= IoInputs::HPU_PRESSURE_OK;
                 }
-                let s = SensorFeedback {
+                let inputs = (inputs | self.inputs_set) & !self.inputs_clear;
+                let mut s = SensorFeedback {
                     seq: self.tx_seq,
                     inputs: IoInputs(inputs),
                     accel: [(w.cos() * 100.0) as i16, 0, 1000],
@@ -616,6 +679,10 @@ impl Device {
                         (w.sin() * 1000.0) as i32,
                     ],
                 };
+                if let Some(e) = self.external_sensor {
+                    s.pose = e.pose;
+                    s.accel = e.accel;
+                }
                 if let Ok(l) = profile::encode_sensor_feedback(self.role, &s, &mut b1) {
                     self.push_pdo(out, cob1, &b1[..l]);
                 }

@@ -343,6 +343,15 @@ impl BusMaster {
         t: &mut T,
         now: Nanos,
     ) -> Result<(), TransportError> {
+        self.sync_and_heartbeat(t, now)?;
+        self.send_commands(t)
+    }
+
+    fn sync_and_heartbeat<T: Transport>(
+        &mut self,
+        t: &mut T,
+        now: Nanos,
+    ) -> Result<(), TransportError> {
         let st = t.bus_state();
         if st != self.bus_state {
             self.bus_state = st;
@@ -364,6 +373,23 @@ impl BusMaster {
         self.sync_at = t.now();
         self.send(t, &sync_frame(self.sync_cob))?;
         self.seq = self.seq.wrapping_add(1);
+        Ok(())
+    }
+
+    /// Sends the master heartbeat when due and SYNC, no RPDOs: the first half of
+    /// [`BusMaster::start_cycle`] for a cycle that sends its commands after the control
+    /// update ([`BusMaster::send_commands`]), so the drives apply them at the next SYNC.
+    /// Real-time safe.
+    pub fn begin_cycle<T: Transport>(
+        &mut self,
+        t: &mut T,
+        now: Nanos,
+    ) -> Result<(), TransportError> {
+        self.sync_and_heartbeat(t, now)
+    }
+
+    /// Sends every node's RPDO with the current targets and setpoints. Real-time safe.
+    pub fn send_commands<T: Transport>(&mut self, t: &mut T) -> Result<(), TransportError> {
         let (fd, seq) = (self.fd, self.seq);
         for i in 0..self.slots.len() {
             if self.slots[i].nmt != Some(NmtState::Operational) || self.slots[i].needs_commissioning
@@ -892,6 +918,32 @@ pub struct Network<T: Transport> {
 }
 
 impl<T: Transport> Network<T> {
+    /// The read half of a cycle that writes after its control update: SYNC (no RPDOs) on
+    /// every bus, feedback until all buses are complete or `deadline`, then the books, as
+    /// [`Network::cycle`] does. Follow it with [`Network::send_commands`]. Real-time safe given
+    /// a real-time transport.
+    pub fn exchange(
+        &mut self,
+        deadline: Nanos,
+        pump: &mut dyn FnMut(),
+        reports: &mut [CycleReport],
+    ) -> Result<(), TransportError> {
+        for (m, t) in &mut self.buses {
+            let now = t.now();
+            m.begin_cycle(t, now)?;
+        }
+        self.collect(deadline, pump, reports)
+    }
+
+    /// The write half: every bus's RPDOs with the targets and setpoints set since the last
+    /// SYNC; the drives apply them at the next SYNC. Real-time safe.
+    pub fn send_commands(&mut self) -> Result<(), TransportError> {
+        for (m, t) in &mut self.buses {
+            m.send_commands(t)?;
+        }
+        Ok(())
+    }
+
     /// Pairs each bus of `plan` with its transport (in order). Not real-time safe.
     pub fn new(plan: &NetworkPlan, transports: Vec<T>) -> Network<T> {
         Network {
@@ -930,6 +982,15 @@ impl<T: Transport> Network<T> {
             let now = t.now();
             m.start_cycle(t, now)?;
         }
+        self.collect(deadline, pump, reports)
+    }
+
+    fn collect(
+        &mut self,
+        deadline: Nanos,
+        pump: &mut dyn FnMut(),
+        reports: &mut [CycleReport],
+    ) -> Result<(), TransportError> {
         loop {
             pump();
             for (m, t) in &mut self.buses {
