@@ -12,7 +12,7 @@ use std::borrow::Cow;
 
 /// Rows smaller than this many per rayon task are not split further: below it the task
 /// overhead costs more than the kernel.
-const MIN_ROWS_PER_TASK: usize = 512;
+const MIN_ROWS_PER_TASK: usize = 2048;
 
 /// A validated array argument of rows of `W` floats: shape (W,) or (N, W).
 pub struct Rows<'py> {
@@ -126,20 +126,22 @@ where
     F: Fn(usize) -> Result<[f64; OUT], i32> + Sync,
     G: Fn(usize) -> bool + Sync,
 {
-    let mut out = vec![f64::NAN; n * OUT];
+    // Zeroed allocations come from calloc as untouched pages, so the first touch (and its
+    // page fault) happens in the worker that writes the row, not serially up front.
+    let mut out = vec![0.0; n * OUT];
     let mut status = vec![OK; n];
     out.par_chunks_mut(OUT.max(1))
         .zip(status.par_iter_mut())
         .enumerate()
         .with_min_len(MIN_ROWS_PER_TASK)
         .for_each(|(i, (o, s))| {
-            if !finite_row(i) {
-                *s = NON_FINITE;
-                return;
-            }
-            match f(i) {
+            let result = if finite_row(i) { f(i) } else { Err(NON_FINITE) };
+            match result {
                 Ok(v) => o.copy_from_slice(&v),
-                Err(code) => *s = code,
+                Err(code) => {
+                    o.fill(f64::NAN);
+                    *s = code;
+                }
             }
         });
     (out, status)
