@@ -2,11 +2,11 @@
 # Runs one program inside a throwaway qemu VM with Debian's own kernel, `vcan0` and `vcan1`
 # (CAN FD MTU), and returns the program's exit status. The host kernel has no AF_CAN; this VM
 # has. Usable as cargo's runner:
-#   CARGO_TARGET_X86_64_UNKNOWN_LINUX_MUSL_RUNNER=scripts/vcan-vm.sh cargo test --target ...
-# The program must be static (musl) or have its `ldd` libraries reachable at their host paths.
+#   CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUNNER=scripts/vcan-vm.sh cargo test --test vcan ...
+# A dynamic (glibc) program brings its `ldd` libraries along at their host paths; static works too.
 #
 # Environment:
-#   VCAN_VM_CACHE  kernel cache folder (default: $HOME/.cache/shaketable-vcan-vm)
+#   VCAN_VM_CACHE  kernel cache folder (default: target/vcan-vm-kernel)
 #   VCAN_VM_OUT    folder for console.log, program.log, candump.log (default: target/vcan-vm)
 #   VCAN_VM_FILES  space-separated host files copied into the VM's /data (configs, DBC)
 #   VCAN_VM_ENV    space-separated NAME=VALUE pairs exported to the program
@@ -21,7 +21,7 @@ prog=$(readlink -f "$1"); shift
 [ -x "$prog" ] || die "not an executable: $prog"
 
 here=$(cd "$(dirname "$0")/.." && pwd)
-cache=${VCAN_VM_CACHE:-$HOME/.cache/shaketable-vcan-vm}
+cache=${VCAN_VM_CACHE:-$here/target/vcan-vm-kernel}
 out=${VCAN_VM_OUT:-$here/target/vcan-vm}
 smp=${VCAN_VM_SMP:-2}
 vm_timeout=${VCAN_VM_TIMEOUT:-300}

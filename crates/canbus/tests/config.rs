@@ -17,9 +17,18 @@ fn shipped_default_passes_and_prints_table() {
     assert!(report.buses[0].load_percent > 30.0);
 }
 
+/// The default with one edit in its `[can]` part (other sections, owned by other crates,
+/// may hold the same text: `name = "S1"` is also an actuator's calibration). `rate_hz` and
+/// `schema_version` come before `[can]`.
 fn with(find: &str, replace: &str) -> String {
-    assert!(DEFAULT.contains(find), "{find}");
-    DEFAULT.replacen(find, replace, 1)
+    let at = if find.starts_with("rate_hz") || find.starts_with("schema_version") {
+        0
+    } else {
+        DEFAULT.find("\n[can]\n").expect("[can] section")
+    };
+    let (head, tail) = DEFAULT.split_at(at);
+    assert!(tail.contains(find), "{find}");
+    format!("{head}{}", tail.replacen(find, replace, 1))
 }
 
 #[test]
