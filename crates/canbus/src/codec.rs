@@ -208,7 +208,9 @@ pub struct BusCodec {
     n_entries: usize,
     roles: [Option<NodeRole>; MAX_NODES],
     ids: [u8; MAX_NODES],
-    seq: [[Option<u8>; 2]; MAX_NODES],
+    /// Last sequence counter per node and PDO: RPDO1, RPDO2 (master's), TPDO1, TPDO2 (node's).
+    /// Each direction counts on its own, so a bus monitor decoding both sees no false stale.
+    seq: [[Option<u8>; 4]; MAX_NODES],
     skipped: u64,
     check_sequence: bool,
 }
@@ -234,7 +236,7 @@ impl BusCodec {
             n_entries: 0,
             roles: [None; MAX_NODES],
             ids: [0; MAX_NODES],
-            seq: [[None; 2]; MAX_NODES],
+            seq: [[None; 4]; MAX_NODES],
             skipped: 0,
             check_sequence: true,
         };
@@ -311,7 +313,7 @@ impl BusCodec {
     /// Forgets a node's sequence counters (after it reset).
     pub fn reset_sequence(&mut self, role: NodeRole) {
         if let Some(i) = self.node_index(role) {
-            self.seq[i] = [None; 2];
+            self.seq[i] = [None; 4];
         }
     }
 
@@ -455,13 +457,13 @@ impl BusCodec {
             }
             (MessageKind::DriveFeedback, Some(actuator)) => {
                 let feedback = profile::decode_drive_feedback(node, self.fd, b)?;
-                self.seq(e, 0, feedback.seq)?;
+                self.seq(e, 2, feedback.seq)?;
                 Ok(Decoded::DriveFeedback { actuator, feedback })
             }
             (MessageKind::DriveFeedbackPressure, Some(actuator)) => {
                 let (seq, pressure_a, pressure_b, faults) =
                     profile::decode_drive_pressure(node, b)?;
-                self.seq(e, 1, seq)?;
+                self.seq(e, 3, seq)?;
                 Ok(Decoded::DrivePressure {
                     actuator,
                     seq,
@@ -472,7 +474,7 @@ impl BusCodec {
             }
             (MessageKind::SensorFeedback, None) => {
                 let s = profile::decode_sensor_feedback(node, b)?;
-                self.seq(e, 0, s.seq)?;
+                self.seq(e, 2, s.seq)?;
                 Ok(Decoded::SensorFeedback(s))
             }
             (MessageKind::IoCommand, None) => {

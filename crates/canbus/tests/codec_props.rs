@@ -1,0 +1,295 @@
+//! Property tests of the codec: every message type survives encode → frame → decode unchanged
+//! (both command modes, classic and CAN FD), and decoding arbitrary bytes never panics.
+
+use proptest::prelude::*;
+
+use shaketable_canbus::codec::{
+    emcy_frame, heartbeat_frame, nmt_frame, BusCodec, Decoded, Emcy, NmtCommand, NmtState,
+};
+use shaketable_canbus::config::{check_deployment, BusPlan};
+use shaketable_canbus::profile::{
+    self, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState, FaultBits,
+    IoCommand, IoInputs, IoOutputs, SensorFeedback, Setpoint, StatusWord, ACCEL_LIMIT,
+    FORCE_LIMIT, POSE_LIMIT, POSITION_LIMIT, PRESSURE_LIMIT, SPOOL_FULL_SCALE,
+};
+use shaketable_canbus::sdo::{self, ObjAddr, SdoRequest, SdoResponse};
+use shaketable_canbus::{Actuator, CanFrame, NodeRole};
+
+const DEFAULT: &str = include_str!("../../../configs/deployment.toml");
+
+/// Bus 1 of the default deployment (T1–T3 and the sensor/I/O node), as CAN FD or classic.
+/// Classic CAN cannot carry the sensor frame; it is only decoded on FD.
+fn bus(fd: bool) -> BusPlan {
+    let (plan, _) = check_deployment(DEFAULT).unwrap();
+    let mut b = plan.buses[1].clone();
+    if !fd {
+        b.config.kind = shaketable_canbus::config::BusKind::Classic;
+        b.config.data_bitrate = None;
+    }
+    b
+}
+
+fn codec(mode: CommandMode, fd: bool) -> BusCodec {
+    BusCodec::new(&bus(fd), mode, 0x080).without_sequence_check()
+}
+
+fn t1() -> NodeRole {
+    NodeRole::Drive(Actuator::T1)
+}
+
+fn state() -> impl Strategy<Value = DriveState> {
+    (0u16..7).prop_map(|c| DriveState::from_code(c).unwrap())
+}
+
+fn control() -> impl Strategy<Value = ControlWord> {
+    (0u16..16).prop_map(ControlWord)
+}
+
+fn setpoint(mode: CommandMode) -> BoxedStrategy<Setpoint> {
+    match mode {
+        CommandMode::Spool => (-SPOOL_FULL_SCALE..=SPOOL_FULL_SCALE)
+            .prop_map(Setpoint::Spool)
+            .boxed(),
+        CommandMode::PositionForce => (-POSITION_LIMIT..=POSITION_LIMIT, -FORCE_LIMIT..=FORCE_LIMIT)
+            .prop_map(|(position, force)| Setpoint::PositionForce { position, force })
+            .boxed(),
+    }
+}
+
+fn command(mode: CommandMode) -> impl Strategy<Value = DriveCommand> {
+    (control(), any::<u8>(), setpoint(mode)).prop_map(|(control, seq, setpoint)| DriveCommand {
+        control,
+        seq,
+        setpoint,
+    })
+}
+
+fn feedback() -> impl Strategy<Value = DriveFeedback> {
+    (
+        (state(), any::<bool>(), any::<bool>(), any::<bool>()),
+        any::<u8>(),
+        -POSITION_LIMIT..=POSITION_LIMIT,
+        0..=PRESSURE_LIMIT,
+        0..=PRESSURE_LIMIT,
+        0u16..=FaultBits::DEFINED,
+    )
+        .prop_map(|((state, warning, limited, pressure_ok), seq, position, pa, pb, f)| {
+            DriveFeedback {
+                status: StatusWord {
+                    state,
+                    warning,
+                    limited,
+                    pressure_ok,
+                },
+                seq,
+                position,
+                pressure_a: pa,
+                pressure_b: pb,
+                faults: FaultBits(f),
+            }
+        })
+}
+
+fn sensor() -> impl Strategy<Value = SensorFeedback> {
+    (
+        any::<u8>(),
+        0u8..16,
+        prop::array::uniform3(-ACCEL_LIMIT..=ACCEL_LIMIT),
+        prop::array::uniform6(-POSE_LIMIT..=POSE_LIMIT),
+    )
+        .prop_map(|(seq, inputs, accel, pose)| SensorFeedback {
+            seq,
+            inputs: IoInputs(inputs),
+            accel,
+            pose,
+        })
+}
+
+fn frame(cob: u16, b: &[u8], fd: bool) -> CanFrame {
+    CanFrame::new_for_bus(cob, b, fd).unwrap()
+}
+
+/// Encodes a drive command as the master sends it and decodes it as the drive's codec does;
+/// on classic position/force the force arrives in RPDO2 and is merged.
+fn command_round_trip(mode: CommandMode, fd: bool, cmd: &DriveCommand) -> DriveCommand {
+    let (mut b1, mut b2) = ([0u8; 64], [0u8; 64]);
+    let (l1, l2) = profile::encode_drive_command(t1(), cmd, fd, &mut b1, &mut b2).unwrap();
+    let mut c = codec(mode, fd);
+    let mut got = match c.decode(&frame(0x204, &b1[..l1], fd)).unwrap() {
+        Decoded::DriveCommand { actuator, command } => {
+            assert_eq!(actuator, Actuator::T1);
+            command
+        }
+        d => panic!("decoded as {d:?}"),
+    };
+    if l2 > 0 {
+        match c.decode(&frame(0x304, &b2[..l2], fd)).unwrap() {
+            Decoded::DriveForce { seq, force, .. } => {
+                assert_eq!(seq, cmd.seq);
+                if let Setpoint::PositionForce { force: f, .. } = &mut got.setpoint {
+                    *f = force;
+                }
+            }
+            d => panic!("decoded as {d:?}"),
+        }
+    }
+    got
+}
+
+proptest! {
+    #[test]
+    fn drive_command_round_trips_in_both_modes_classic_and_fd(
+        fd in any::<bool>(),
+        spool in command(CommandMode::Spool),
+        pf in command(CommandMode::PositionForce),
+    ) {
+        prop_assert_eq!(command_round_trip(CommandMode::Spool, fd, &spool), spool);
+        prop_assert_eq!(command_round_trip(CommandMode::PositionForce, fd, &pf), pf);
+    }
+
+    #[test]
+    fn drive_feedback_round_trips_classic_and_fd(fd in any::<bool>(), fb in feedback()) {
+        let (mut b1, mut b2) = ([0u8; 64], [0u8; 64]);
+        let (l1, l2) = profile::encode_drive_feedback(t1(), &fb, fd, &mut b1, &mut b2).unwrap();
+        let mut c = codec(CommandMode::Spool, fd);
+        let mut got = match c.decode(&frame(0x184, &b1[..l1], fd)).unwrap() {
+            Decoded::DriveFeedback { feedback, .. } => feedback,
+            d => panic!("decoded as {d:?}"),
+        };
+        prop_assert_eq!(l2 > 0, !fd);
+        if l2 > 0 {
+            match c.decode(&frame(0x284, &b2[..l2], fd)).unwrap() {
+                Decoded::DrivePressure { seq, pressure_a, pressure_b, faults, .. } => {
+                    prop_assert_eq!(seq, fb.seq);
+                    got.pressure_a = pressure_a;
+                    got.pressure_b = pressure_b;
+                    got.faults = faults;
+                }
+                d => panic!("decoded as {d:?}"),
+            }
+        }
+        prop_assert_eq!(got, fb);
+    }
+
+    #[test]
+    fn sensor_feedback_round_trips(s in sensor()) {
+        let mut b = [0u8; 64];
+        let l = profile::encode_sensor_feedback(NodeRole::SensorIo, &s, &mut b).unwrap();
+        let got = codec(CommandMode::Spool, true).decode(&frame(0x190, &b[..l], true)).unwrap();
+        prop_assert_eq!(got, Decoded::SensorFeedback(s));
+    }
+
+    #[test]
+    fn io_command_round_trips(fd in any::<bool>(), seq in any::<u8>(), out in 0u8..8) {
+        let c = IoCommand { seq, outputs: IoOutputs(out) };
+        let mut b = [0u8; 64];
+        let l = profile::encode_io_command(NodeRole::SensorIo, &c, &mut b).unwrap();
+        let got = codec(CommandMode::Spool, fd).decode(&frame(0x210, &b[..l], fd)).unwrap();
+        prop_assert_eq!(got, Decoded::IoCommand(c));
+    }
+
+    #[test]
+    fn service_frames_round_trip(
+        code in any::<u16>(),
+        register in any::<u8>(),
+        faults in 0u16..=FaultBits::DEFINED,
+        st in any::<u8>(),
+        nmt in prop::sample::select(vec![
+            NmtState::BootUp, NmtState::Stopped, NmtState::Operational, NmtState::PreOperational,
+        ]),
+        cmd in prop::sample::select(vec![
+            NmtCommand::Start, NmtCommand::Stop, NmtCommand::EnterPreOperational,
+            NmtCommand::ResetNode, NmtCommand::ResetCommunication,
+        ]),
+        target in any::<u8>(),
+    ) {
+        let fd = true;
+        let mut c = codec(CommandMode::Spool, fd);
+        let emcy = Emcy { code, register, faults: FaultBits(faults), state: st };
+        prop_assert_eq!(
+            c.decode(&emcy_frame(0x084, &emcy)).unwrap(),
+            Decoded::Emcy { node: t1(), emcy }
+        );
+        prop_assert_eq!(
+            c.decode(&heartbeat_frame(0x704, nmt)).unwrap(),
+            Decoded::Heartbeat { node: t1(), state: nmt }
+        );
+        prop_assert_eq!(
+            c.decode(&nmt_frame(cmd, target)).unwrap(),
+            Decoded::Nmt { command: cmd, target }
+        );
+    }
+
+    #[test]
+    fn sdo_requests_and_responses_round_trip(
+        index in any::<u16>(),
+        sub in any::<u8>(),
+        value in any::<u32>(),
+        size in prop::sample::select(vec![1u8, 2, 4]),
+        code in any::<u32>(),
+    ) {
+        let a = ObjAddr { index, sub };
+        let mask = if size == 4 { u32::MAX } else { (1u32 << (8 * u32::from(size))) - 1 };
+        let v = value & mask;
+        let payload = |f: CanFrame| <[u8; 8]>::try_from(f.payload()).unwrap();
+        prop_assert_eq!(
+            sdo::parse_request(&payload(sdo::upload_request(0x604, a))),
+            SdoRequest::Upload(a)
+        );
+        prop_assert_eq!(
+            sdo::parse_request(&payload(sdo::download_request(0x604, a, v, size))),
+            SdoRequest::Download { addr: a, value: v, size }
+        );
+        for r in [
+            SdoResponse::Uploaded { addr: a, value: v, size },
+            SdoResponse::Downloaded(a),
+            SdoResponse::Abort { addr: a, code },
+        ] {
+            prop_assert_eq!(sdo::parse_response(&payload(sdo::response_frame(0x584, &r))), Some(r));
+        }
+    }
+
+    /// Whatever the id, length, format and bytes, decoding returns (a value or a typed error).
+    #[test]
+    fn decoding_arbitrary_frames_never_panics(
+        cob in 0u16..0x800,
+        fd_bus in any::<bool>(),
+        fd_frame in any::<bool>(),
+        mode in prop::sample::select(vec![CommandMode::Spool, CommandMode::PositionForce]),
+        bytes in prop::collection::vec(any::<u8>(), 0..=64),
+    ) {
+        let mut c = BusCodec::new(&bus(fd_bus), mode, 0x080);
+        if let Some(f) = CanFrame::new_for_bus(cob, &bytes, fd_frame) {
+            let _ = c.decode(&f);
+            let _ = c.decode(&f);
+        }
+    }
+}
+
+/// Regression: commands and feedback of one node shared one sequence slot, so a decoder that
+/// sees both directions (a bus monitor, the log checks) called the second one stale.
+#[test]
+fn command_and_feedback_sequences_of_one_node_are_counted_apart() {
+    let mut c = BusCodec::new(&bus(true), CommandMode::Spool, 0x080);
+    let mut b = [0u8; 64];
+    for seq in [7u8, 8] {
+        let l = profile::encode_io_command(
+            NodeRole::SensorIo,
+            &IoCommand {
+                seq,
+                outputs: IoOutputs(0),
+            },
+            &mut b,
+        )
+        .unwrap();
+        c.decode(&frame(0x210, &b[..l], true)).unwrap();
+        let s = SensorFeedback {
+            seq,
+            inputs: IoInputs(0),
+            accel: [0; 3],
+            pose: [0; 6],
+        };
+        let l = profile::encode_sensor_feedback(NodeRole::SensorIo, &s, &mut b).unwrap();
+        c.decode(&frame(0x190, &b[..l], true)).unwrap();
+    }
+}
