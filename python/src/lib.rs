@@ -3,6 +3,7 @@
 //! Nothing is computed here: every function forwards to `shaketable-kinematics` (and
 //! `shaketable-dynamics`), adding only argument validation, batching over NumPy rows with
 //! rayon (the GIL released) and the conversion of Rust errors into the exception tree.
+#![doc = include_str!("../README.md")]
 
 mod arrays;
 mod dynamics;
