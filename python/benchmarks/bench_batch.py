@@ -71,7 +71,12 @@ def main() -> None:
     print("inverse kinematics")
     rust = row("Table.ik, batch (Rust, rayon)", n, best(lambda: table.ik(x), args.repeat))
     n_np = min(n, 1_000_000)
-    row("reference_numpy.ik (vectorised NumPy)", n_np, best(lambda: rn.ik(geometry, x[:n_np]), args.repeat), rust)
+    numpy_rate = row(
+        "reference_numpy.ik (vectorised NumPy)",
+        n_np,
+        best(lambda: rn.ik(geometry, x[:n_np]), args.repeat),
+        rust,
+    )
     n_loop = min(n, 50_000)
     xs = list(x[:n_loop])
     row("[Table.ik(x) for x in X] (Python loop)", n_loop, best(lambda: [table.ik(r) for r in xs], 1), rust)
@@ -103,6 +108,11 @@ def main() -> None:
         n_loop,
         best(lambda: [table.inverse_dynamics(a, b, c) for a, b, c in rows], 1),
         rust_id,
+    )
+    ok = rust >= 5e6 and rust >= 10 * numpy_rate
+    print(
+        f"goal batch IK >= 5 M poses/s and >= 10x NumPy: {rust / 1e6:.2f} M poses/s, "
+        f"{rust / numpy_rate:.1f}x -> {'met' if ok else 'NOT met'}"
     )
 
 

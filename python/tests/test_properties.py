@@ -29,7 +29,10 @@ rates = hnp.arrays(np.float64, 6, elements=hs.floats(-1.0, 1.0, allow_nan=False)
 batch = hs.lists(wide_pose, min_size=0, max_size=40).map(
     lambda rows: np.array(rows).reshape(-1, 6)
 )
-SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# No example database: runs are reproducible from the seed and leave no files behind.
+SETTINGS = settings(
+    max_examples=60, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow]
+)
 
 
 @SETTINGS
@@ -101,7 +104,7 @@ def test_forward_dynamics_inverts_inverse_dynamics(x, xd, xdd):
     np.testing.assert_allclose(back, xdd, rtol=1e-8, atol=1e-8)
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=25, deadline=None, database=None)
 @given(
     hs.floats(0.5, 2.0),
     hs.floats(0.5, 2.0),
