@@ -162,11 +162,12 @@ impl Dynamics {
         i: usize,
         legs: &LegStates,
         pm: &PlatformMotion,
-    ) -> Result<LegPart, DynamicsError> {
+        out: &mut LegPart,
+    ) -> Result<(), DynamicsError> {
         if i < 3 {
-            self.straight_part(i, legs, pm)
+            self.straight_part(i, legs, pm, out)
         } else {
-            self.bell_crank_part(i - 3, legs, pm)
+            self.bell_crank_part(i - 3, legs, pm, out)
         }
     }
 
@@ -178,7 +179,8 @@ impl Dynamics {
         i: usize,
         legs: &LegStates,
         pm: &PlatformMotion,
-    ) -> Result<LegPart, DynamicsError> {
+        out: &mut LegPart,
+    ) -> Result<(), DynamicsError> {
         let leg = &self.table.straight[i];
         let st = &legs.straight[i];
         let m = self.straight_motion(i, st, pm)?;
@@ -198,17 +200,15 @@ impl Dynamics {
         let k = m.torque_axis;
         let tau = big_w.dot(&s) / k.dot(&s);
         let gf = ((k * tau - big_w) / l).cross(&s);
-        Ok(LegPart {
-            e: s,
-            arm: st.arm,
-            g: gf,
-            u_torque: tau,
-            rate: m.length[1],
-            accel: m.length[2],
-            inertial: wr,
-            leg_inertial: wb + wr,
-            ..LegPart::ZERO
-        })
+        out.e = s;
+        out.arm = st.arm;
+        out.g = gf;
+        out.u_torque = tau;
+        out.rate = m.length[1];
+        out.accel = m.length[2];
+        out.inertial = wr;
+        out.leg_inertial = wb + wr;
+        Ok(())
     }
 
     /// Bell crank: crank rod (eq. 21, with the U joint's torque), cylinder (eq. 25) and the
@@ -218,7 +218,8 @@ impl Dynamics {
         i: usize,
         legs: &LegStates,
         pm: &PlatformMotion,
-    ) -> Result<LegPart, DynamicsError> {
+        out: &mut LegPart,
+    ) -> Result<(), DynamicsError> {
         let leg = &self.table.bell_crank[i];
         let st = &legs.bell_crank[i];
         let m = self.bell_crank_motion(i, st, pm)?;
@@ -264,7 +265,7 @@ impl Dynamics {
         let wcr = (m.crank.acceleration - g) * leg.crank.mass;
         let crank_term = -wcr.dot(&n.cross(&m.crank_arm)) - n.dot(&euler_c);
         let crank_moment = euler_c + m.crank_arm.cross(&wcr);
-        Ok(LegPart {
+        *out = LegPart {
             e: u,
             arm: st.arm,
             g: gf,
@@ -286,7 +287,8 @@ impl Dynamics {
             piston_term: wp.dot(&t),
             crank_inertial: wcr,
             crank_moment,
-        })
+        };
+        Ok(())
     }
 
     /// Step 2, eq. 22: the platform (with payload) Newton–Euler equations about P solved for
@@ -317,12 +319,7 @@ impl Dynamics {
             a[(5, j)] = m.z;
         }
         let rhs = Vector6::new(force.x, force.y, force.z, moment.x, moment.y, moment.z);
-        let f = a.lu().solve(&rhs).ok_or(DynamicsError::PlatformSingular)?;
-        if f.iter().all(|v| v.is_finite()) {
-            Ok(f)
-        } else {
-            Err(DynamicsError::PlatformSingular)
-        }
+        solve6(a, rhs).ok_or(DynamicsError::PlatformSingular)
     }
 
     /// Step 3 of leg `i`: its actuator force and joint reactions from its axial force `f`.
@@ -410,7 +407,7 @@ impl Dynamics {
     ) -> Result<InverseDynamics, DynamicsError> {
         let mut parts = [LegPart::ZERO; 6];
         for (i, p) in parts.iter_mut().enumerate() {
-            *p = self.leg_part(i, legs, pm)?;
+            self.leg_part(i, legs, pm, p)?;
         }
         let f = self.platform_axial(&parts, legs, pm)?;
         let mut res = [LegResult::ZERO; 6];
@@ -452,14 +449,15 @@ impl Dynamics {
         check_finite(rates, accel)?;
         let legs = self.table.leg_states(pose)?;
         let pm = PlatformMotion::from_pose_rates(pose, rates, accel);
-        let mut step1: [Result<LegPart, DynamicsError>; 6] = [Ok(LegPart::ZERO); 6];
-        step1
-            .par_iter_mut()
-            .enumerate()
-            .for_each(|(i, p)| *p = self.leg_part(i, &legs, &pm));
         let mut parts = [LegPart::ZERO; 6];
-        for (p, r) in parts.iter_mut().zip(step1.iter()) {
-            *p = (*r)?;
+        let mut status: [Result<(), DynamicsError>; 6] = [Ok(()); 6];
+        parts
+            .par_iter_mut()
+            .zip(status.par_iter_mut())
+            .enumerate()
+            .for_each(|(i, (p, s))| *s = self.leg_part(i, &legs, &pm, p));
+        for s in status {
+            s?;
         }
         let f = self.platform_axial(&parts, &legs, &pm)?;
         let mut res = [LegResult::ZERO; 6];
@@ -467,6 +465,56 @@ impl Dynamics {
             .enumerate()
             .for_each(|(i, r)| *r = Self::leg_result(i, &parts[i], f[i]));
         Ok(Self::assemble(&parts, &f, &res))
+    }
+}
+
+/// Solves a x = b by Gaussian elimination with partial pivoting, unrolled for 6×6 (faster
+/// than the generic LU for this one size). `None` when a pivot falls below 1e-12 of the
+/// largest entry (the six leg lines are dependent) or the result is not finite.
+#[inline]
+pub(crate) fn solve6(mut a: Matrix6, mut b: Vector6) -> Option<Vector6> {
+    let scale = a.amax();
+    let tiny = scale * 1e-12;
+    for c in 0..6 {
+        let mut p = c;
+        let mut best = a[(c, c)].abs();
+        for r in (c + 1)..6 {
+            let v = a[(r, c)].abs();
+            if v > best {
+                best = v;
+                p = r;
+            }
+        }
+        if best.is_nan() || best <= tiny {
+            return None;
+        }
+        if p != c {
+            a.swap_rows(p, c);
+            b.swap_rows(p, c);
+        }
+        let inv = 1.0 / a[(c, c)];
+        for r in (c + 1)..6 {
+            let f = a[(r, c)] * inv;
+            if f != 0.0 {
+                for k in (c + 1)..6 {
+                    a[(r, k)] -= f * a[(c, k)];
+                }
+                b[r] -= f * b[c];
+            }
+        }
+    }
+    let mut x = Vector6::zeros();
+    for c in (0..6).rev() {
+        let mut s = b[c];
+        for k in (c + 1)..6 {
+            s -= a[(c, k)] * x[k];
+        }
+        x[c] = s / a[(c, c)];
+    }
+    if x.iter().all(|v| v.is_finite()) {
+        Some(x)
+    } else {
+        None
     }
 }
 
