@@ -1,5 +1,8 @@
-"""Decodes a `candump -L` log with cantools and the shipped DBC; every frame whose id the DBC
-describes must decode. Prints a summary and 'N passed, N failed'. Exit 1 on any failure."""
+"""Decodes a `candump -L` log with cantools and the shipped DBC (generated from the Rust
+layouts): every frame whose id the DBC describes must decode with the DBC's length and frame
+format (CAN FD or classic), every signal within the DBC's range, and every cyclic message
+(command and feedback of each node) must appear. Prints a summary and 'N passed, N failed'.
+Exit 1 on any failure."""
 import collections
 import re
 import sys
@@ -30,7 +33,13 @@ for raw in open(log, errors="replace"):
     try:
         if len(payload) != msg.length:
             raise ValueError(f"length {len(payload)} != {msg.length}")
-        msg.decode(payload)
+        if (m.group(4) == "##") != bool(msg.is_fd):
+            raise ValueError(f"frame format {'FD' if m.group(4) == '##' else 'classic'}, DBC says otherwise")
+        values = msg.decode(payload, decode_choices=False)
+        for sig in msg.signals:
+            v = values[sig.name]
+            if sig.minimum is not None and not (sig.minimum - 1e-9 <= v <= sig.maximum + 1e-9):
+                raise ValueError(f"{sig.name} = {v} outside [{sig.minimum}, {sig.maximum}]")
         ok += 1
         per[msg.name] += 1
     except Exception as e:  # noqa: BLE001 - any decode failure counts
@@ -45,5 +54,9 @@ if first_err:
 if ok == 0:
     bad += 1
     print("cantools: no frame decoded")
+for msg in db.messages:
+    if msg.name.endswith(("_Command", "_Feedback")) and per[msg.name] == 0:
+        bad += 1
+        print(f"cantools: cyclic message {msg.name} never seen")
 print(f"cantools: {ok} passed, {bad} failed")
 sys.exit(1 if bad else 0)

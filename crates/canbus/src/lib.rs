@@ -7,6 +7,7 @@ pub mod config;
 pub mod device;
 pub mod error;
 pub mod frame;
+pub mod interop;
 pub mod master;
 pub mod node;
 pub mod profile;

@@ -254,8 +254,351 @@ pub fn default_od(role: NodeRole, node_id: u8, serial: u32) -> Vec<OdEntry> {
             }
         }
     }
-    if let NodeRole::Drive(_) = role {
-        v.push(e(CONTROL_MODE.index, CONTROL_MODE.sub, 1, 1, Access::Rw));
+    // The mapping objects hold the shipped default mapping (spool mode, CAN FD), with every
+    // PDO disabled: commissioning writes the deployment's mapping and enables them.
+    let (set, _) = pdo_set(role, CommandMode::Spool, true);
+    for spec in set.iter().flatten() {
+        let mi = spec.map_index();
+        for x in v.iter_mut().filter(|x| x.addr.index == mi) {
+            x.value = match x.addr.sub {
+                0 => spec.entries.len() as u32,
+                s => spec.entries.get(usize::from(s) - 1).copied().unwrap_or(0),
+            };
+        }
+    }
+    // The application objects the PDOs map; the SDO server serves their power-on values.
+    for p in PROFILE
+        .iter()
+        .filter(|p| p.drive == matches!(role, NodeRole::Drive(_)))
+    {
+        v.push(e(p.index, p.sub, p.default, p.data_type.size(), p.access));
     }
     v
 }
+
+/// CiA 301 data types used in the dictionaries (EDS `DataType` codes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DataType {
+    /// INTEGER8.
+    Integer8 = 0x0002,
+    /// INTEGER16.
+    Integer16 = 0x0003,
+    /// INTEGER32.
+    Integer32 = 0x0004,
+    /// UNSIGNED8.
+    Unsigned8 = 0x0005,
+    /// UNSIGNED16.
+    Unsigned16 = 0x0006,
+    /// UNSIGNED32.
+    Unsigned32 = 0x0007,
+}
+
+impl DataType {
+    /// Size in bytes.
+    pub const fn size(self) -> u8 {
+        match self {
+            DataType::Integer8 | DataType::Unsigned8 => 1,
+            DataType::Integer16 | DataType::Unsigned16 => 2,
+            DataType::Integer32 | DataType::Unsigned32 => 4,
+        }
+    }
+}
+
+/// Name, type and PDO-mappability of an object or sub-object, for the EDS.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ObjDesc {
+    /// Parameter name.
+    pub name: &'static str,
+    /// Data type.
+    pub data_type: DataType,
+    /// May be mapped into a PDO.
+    pub mappable: bool,
+}
+
+struct Profile {
+    drive: bool,
+    index: u16,
+    sub: u8,
+    obj: &'static str,
+    name: &'static str,
+    data_type: DataType,
+    access: Access,
+    default: u32,
+}
+
+const fn p(
+    drive: bool,
+    index: u16,
+    sub: u8,
+    obj: &'static str,
+    name: &'static str,
+    data_type: DataType,
+    access: Access,
+) -> Profile {
+    Profile {
+        drive,
+        index,
+        sub,
+        obj,
+        name,
+        data_type,
+        access,
+        default: 0,
+    }
+}
+
+use DataType::{Integer16 as I16, Integer32 as I32, Unsigned16 as U16, Unsigned8 as U8};
+
+/// The application objects of each node type (`drive` = valve drive, else sensor/I/O).
+static PROFILE: [Profile; 25] = [
+    p(
+        true,
+        0x2001,
+        1,
+        "Sequence counters",
+        "RPDO sequence counter",
+        U8,
+        Access::Rw,
+    ),
+    p(
+        true,
+        0x2001,
+        2,
+        "Sequence counters",
+        "TPDO sequence counter",
+        U8,
+        Access::Ro,
+    ),
+    p(true, 0x2002, 0, "Fault bits", "Fault bits", U16, Access::Ro),
+    p(
+        true,
+        0x6040,
+        0,
+        "Device control word",
+        "Device control word",
+        U16,
+        Access::Rw,
+    ),
+    p(
+        true,
+        0x6041,
+        0,
+        "Device status word",
+        "Device status word",
+        U16,
+        Access::Ro,
+    ),
+    Profile {
+        default: 1,
+        ..p(
+            true,
+            CONTROL_MODE.index,
+            CONTROL_MODE.sub,
+            "Device control mode",
+            "Device control mode",
+            DataType::Integer8,
+            Access::Rw,
+        )
+    },
+    p(
+        true,
+        0x6300,
+        1,
+        "Spool setpoint",
+        "Spool setpoint",
+        I16,
+        Access::Rw,
+    ),
+    p(
+        true,
+        0x6380,
+        1,
+        "Axis position setpoint",
+        "Axis position setpoint",
+        I32,
+        Access::Rw,
+    ),
+    p(
+        true,
+        0x6381,
+        1,
+        "Axis position actual",
+        "Axis position actual",
+        I32,
+        Access::Ro,
+    ),
+    p(
+        true,
+        0x6382,
+        1,
+        "Chamber pressures",
+        "Pressure A",
+        U16,
+        Access::Ro,
+    ),
+    p(
+        true,
+        0x6382,
+        2,
+        "Chamber pressures",
+        "Pressure B",
+        U16,
+        Access::Ro,
+    ),
+    p(
+        true,
+        0x6390,
+        1,
+        "Force feed-forward",
+        "Force feed-forward",
+        I32,
+        Access::Rw,
+    ),
+    p(
+        false,
+        0x2001,
+        1,
+        "Sequence counters",
+        "RPDO sequence counter",
+        U8,
+        Access::Rw,
+    ),
+    p(
+        false,
+        0x2001,
+        2,
+        "Sequence counters",
+        "TPDO sequence counter",
+        U8,
+        Access::Ro,
+    ),
+    p(
+        false,
+        0x2100,
+        1,
+        "Platform acceleration",
+        "Acceleration x",
+        I16,
+        Access::Ro,
+    ),
+    p(
+        false,
+        0x2100,
+        2,
+        "Platform acceleration",
+        "Acceleration y",
+        I16,
+        Access::Ro,
+    ),
+    p(
+        false,
+        0x2100,
+        3,
+        "Platform acceleration",
+        "Acceleration z",
+        I16,
+        Access::Ro,
+    ),
+    p(false, 0x2101, 1, "Platform pose", "Pose x", I32, Access::Ro),
+    p(false, 0x2101, 2, "Platform pose", "Pose y", I32, Access::Ro),
+    p(false, 0x2101, 3, "Platform pose", "Pose z", I32, Access::Ro),
+    p(
+        false,
+        0x2101,
+        4,
+        "Platform pose",
+        "Pose roll",
+        I32,
+        Access::Ro,
+    ),
+    p(
+        false,
+        0x2101,
+        5,
+        "Platform pose",
+        "Pose pitch",
+        I32,
+        Access::Ro,
+    ),
+    p(
+        false,
+        0x2101,
+        6,
+        "Platform pose",
+        "Pose yaw",
+        I32,
+        Access::Ro,
+    ),
+    p(
+        false,
+        0x6000,
+        1,
+        "Digital inputs",
+        "Digital inputs 1-8",
+        U8,
+        Access::Ro,
+    ),
+    p(
+        false,
+        0x6200,
+        1,
+        "Digital outputs",
+        "Digital outputs 1-8",
+        U8,
+        Access::Rw,
+    ),
+];
+
+/// Name, data type and mappability of object `index`, sub-index `sub` (sub 0 of an array or
+/// record names the object itself).
+pub fn describe(index: u16, sub: u8) -> ObjDesc {
+    let d = |name, data_type, mappable| ObjDesc {
+        name,
+        data_type,
+        mappable,
+    };
+    use DataType::Unsigned32 as U32;
+    if let Some(p) = PROFILE.iter().find(|p| p.index == index && p.sub == sub) {
+        return d(p.name, p.data_type, true);
+    }
+    if let Some(p) = PROFILE.iter().find(|p| p.index == index) {
+        if sub == 0 {
+            return d(p.obj, p.data_type, false);
+        }
+    }
+    match (index, sub) {
+        (0x1000, _) => d("Device type", U32, false),
+        (0x1001, _) => d("Error register", U8, false),
+        (0x1016, 0) => d("Consumer heartbeat time", U32, false),
+        (0x1016, _) => d("Consumer heartbeat time 1", U32, false),
+        (0x1017, _) => d("Producer heartbeat time", U16, false),
+        (0x1018, 0) => d("Identity object", U32, false),
+        (0x1018, 1) => d("Vendor-ID", U32, false),
+        (0x1018, 2) => d("Product code", U32, false),
+        (0x1018, 3) => d("Revision number", U32, false),
+        (0x1018, _) => d("Serial number", U32, false),
+        (0x1400..=0x1403, 0) => d("RPDO communication parameter", U32, false),
+        (0x1800..=0x1803, 0) => d("TPDO communication parameter", U32, false),
+        (0x1400..=0x1403 | 0x1800..=0x1803, 1) => d("COB-ID used by PDO", U32, false),
+        (0x1400..=0x1403 | 0x1800..=0x1803, _) => d("Transmission type", U8, false),
+        (0x1600..=0x1603, 0) => d("RPDO mapping parameter", U8, false),
+        (0x1A00..=0x1A03, 0) => d("TPDO mapping parameter", U8, false),
+        (0x1600..=0x1603 | 0x1A00..=0x1A03, s) => d(MAPPED[usize::from(s.min(11))], U32, false),
+        _ => d("Object", U32, false),
+    }
+}
+
+static MAPPED: [&str; 12] = [
+    "Number of mapped objects",
+    "Mapped object 1",
+    "Mapped object 2",
+    "Mapped object 3",
+    "Mapped object 4",
+    "Mapped object 5",
+    "Mapped object 6",
+    "Mapped object 7",
+    "Mapped object 8",
+    "Mapped object 9",
+    "Mapped object 10",
+    "Mapped object 11",
+];

@@ -8,9 +8,9 @@ use shaketable_canbus::codec::{
 };
 use shaketable_canbus::config::{check_deployment, BusPlan};
 use shaketable_canbus::profile::{
-    self, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState, FaultBits,
-    IoCommand, IoInputs, IoOutputs, SensorFeedback, Setpoint, StatusWord, ACCEL_LIMIT,
-    FORCE_LIMIT, POSE_LIMIT, POSITION_LIMIT, PRESSURE_LIMIT, SPOOL_FULL_SCALE,
+    self, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState, FaultBits, IoCommand,
+    IoInputs, IoOutputs, SensorFeedback, Setpoint, StatusWord, ACCEL_LIMIT, FORCE_LIMIT,
+    POSE_LIMIT, POSITION_LIMIT, PRESSURE_LIMIT, SPOOL_FULL_SCALE,
 };
 use shaketable_canbus::sdo::{self, ObjAddr, SdoRequest, SdoResponse};
 use shaketable_canbus::{Actuator, CanFrame, NodeRole};
@@ -50,9 +50,11 @@ fn setpoint(mode: CommandMode) -> BoxedStrategy<Setpoint> {
         CommandMode::Spool => (-SPOOL_FULL_SCALE..=SPOOL_FULL_SCALE)
             .prop_map(Setpoint::Spool)
             .boxed(),
-        CommandMode::PositionForce => (-POSITION_LIMIT..=POSITION_LIMIT, -FORCE_LIMIT..=FORCE_LIMIT)
-            .prop_map(|(position, force)| Setpoint::PositionForce { position, force })
-            .boxed(),
+        CommandMode::PositionForce => {
+            (-POSITION_LIMIT..=POSITION_LIMIT, -FORCE_LIMIT..=FORCE_LIMIT)
+                .prop_map(|(position, force)| Setpoint::PositionForce { position, force })
+                .boxed()
+        }
     }
 }
 
@@ -73,8 +75,8 @@ fn feedback() -> impl Strategy<Value = DriveFeedback> {
         0..=PRESSURE_LIMIT,
         0u16..=FaultBits::DEFINED,
     )
-        .prop_map(|((state, warning, limited, pressure_ok), seq, position, pa, pb, f)| {
-            DriveFeedback {
+        .prop_map(
+            |((state, warning, limited, pressure_ok), seq, position, pa, pb, f)| DriveFeedback {
                 status: StatusWord {
                     state,
                     warning,
@@ -86,8 +88,8 @@ fn feedback() -> impl Strategy<Value = DriveFeedback> {
                 pressure_a: pa,
                 pressure_b: pb,
                 faults: FaultBits(f),
-            }
-        })
+            },
+        )
 }
 
 fn sensor() -> impl Strategy<Value = SensorFeedback> {

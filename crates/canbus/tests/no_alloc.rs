@@ -14,8 +14,8 @@ use shaketable_canbus::config::check_deployment;
 use shaketable_canbus::device::Device;
 use shaketable_canbus::master::{CycleReport, Network};
 use shaketable_canbus::profile::{
-    self, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState, DriveTarget, FaultBits,
-    IoCommand, IoInputs, IoOutputs, SensorFeedback, Setpoint, StatusWord,
+    self, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState, DriveTarget,
+    FaultBits, IoCommand, IoInputs, IoOutputs, SensorFeedback, Setpoint, StatusWord,
 };
 use shaketable_canbus::transport::{
     BusState, Received, Transport, TransportCounters, TransportError,
@@ -219,7 +219,9 @@ fn encode_and_decode_of_every_message_allocate_nothing() {
             assert!(codec
                 .decode(&CanFrame::new_for_bus(0x184, &b1[..3], true).unwrap())
                 .is_err());
-            assert!(codec.decode(&CanFrame::classic(0x7EE, &[]).unwrap()).is_err());
+            assert!(codec
+                .decode(&CanFrame::classic(0x7EE, &[]).unwrap())
+                .is_err());
         }
     });
     assert_eq!(n, 0, "allocations in encode/decode");

@@ -103,9 +103,8 @@ fn simulator(plan: &NetworkPlan, clock: MonotonicClock, ctl: Arc<SimCtl>) -> Sim
                 7000 + 100 * b.index as u32 + k as u32,
             ));
         }
-        let t =
-            SocketCanTransport::open(&b.config.interface, b.is_fd(), &accept, b.index, clock)
-                .unwrap();
+        let t = SocketCanTransport::open(&b.config.interface, b.is_fd(), &accept, b.index, clock)
+            .unwrap();
         buses.push((t, devices));
     }
     let mut sent = [0u64; 2];
@@ -231,7 +230,11 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
             }
         }
     }
-    assert_eq!(booted.len(), roles.len(), "boot-up of every node: {booted:?}");
+    assert_eq!(
+        booted.len(),
+        roles.len(),
+        "boot-up of every node: {booted:?}"
+    );
     let t0 = clock.now();
     for (m, t) in &mut net.buses {
         let on_bus: Vec<NodeRole> = m.nodes().map(|n| n.role).collect();
@@ -276,8 +279,17 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
                 abort::READ_ONLY,
             ),
             (
-                m.sdo_read(t, s1, ObjAddr { index: 0x2FFF, sub: 0 }, 2_000 * MS, &mut || {})
-                    .map(|_| ()),
+                m.sdo_read(
+                    t,
+                    s1,
+                    ObjAddr {
+                        index: 0x2FFF,
+                        sub: 0,
+                    },
+                    2_000 * MS,
+                    &mut || {},
+                )
+                .map(|_| ()),
                 ObjAddr {
                     index: 0x2FFF,
                     sub: 0,
@@ -285,8 +297,17 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
                 abort::NO_OBJECT,
             ),
             (
-                m.sdo_read(t, s1, ObjAddr { index: 0x1018, sub: 9 }, 2_000 * MS, &mut || {})
-                    .map(|_| ()),
+                m.sdo_read(
+                    t,
+                    s1,
+                    ObjAddr {
+                        index: 0x1018,
+                        sub: 9,
+                    },
+                    2_000 * MS,
+                    &mut || {},
+                )
+                .map(|_| ()),
                 ObjAddr {
                     index: 0x1018,
                     sub: 9,
@@ -612,7 +633,10 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
     // Heartbeat consumer: T3's silence detected once and its return too.
     let t3 = NodeRole::Drive(Actuator::T3);
     check(
-        hb == vec![&MasterEvent::HeartbeatLost(t3), &MasterEvent::HeartbeatBack(t3)],
+        hb == vec![
+            &MasterEvent::HeartbeatLost(t3),
+            &MasterEvent::HeartbeatBack(t3),
+        ],
         "heartbeat loss of T3 detected, then its return; no other".into(),
     );
     // CAN FD: every drive's 16-byte feedback and the 32-byte sensor frame decoded.
