@@ -24,7 +24,7 @@ fn round_trip(
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 128, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig::with_cases(common::cases(128)))]
 
     #[test]
     fn forward_of_inverse_returns_the_accelerations(

@@ -27,7 +27,7 @@ fn quasi_static_reference(d: &Dynamics, pose: &Pose) -> Vector6 {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig::with_cases(common::cases(64)))]
 
     #[test]
     fn quasi_static_massless_legs_is_inverse_transpose_jacobian(pose in common::feasible_pose()) {
@@ -116,6 +116,62 @@ fn serial_rayon_and_batch_parity_on_a_trajectory_batch() {
     d.forward_dynamics_batch_par(&poses, &rates, &forces, &mut fd_p)
         .unwrap();
     assert_eq!(fd_s, fd_p);
+}
+
+/// The U joint turns its leg about the leg's own axis at q̇₁·sin q₂, with the hinge angles
+/// read off the geometry and differentiated numerically.
+#[test]
+fn u_joint_axial_spin_is_hinge1_rate_times_sine_of_hinge2() {
+    let d = common::loaded();
+    let traj = common::Trajectory {
+        terms: [
+            [(0.05, 6.0, 0.3), (0.0, 1.0, 0.0), (0.0, 1.0, 0.0)],
+            [(0.05, 9.0, 1.1), (0.0, 1.0, 0.0), (0.0, 1.0, 0.0)],
+            [(0.08, 5.0, 0.2), (0.0, 1.0, 0.0), (0.0, 1.0, 0.0)],
+            [(0.015, 7.0, 2.0), (0.0, 1.0, 0.0), (0.0, 1.0, 0.0)],
+            [(0.015, 8.0, 0.7), (0.0, 1.0, 0.0), (0.0, 1.0, 0.0)],
+            [(0.03, 4.0, 1.5), (0.0, 1.0, 0.0), (0.0, 1.0, 0.0)],
+        ],
+        home: d.table().home().to_vector(),
+    };
+    // Hinge angles of straight leg i: q₂ = asin(h₁·s); q₁ = angle of s's projection on the
+    // plane ⟂ h₁, about h₁, from a fixed reference.
+    let hinges = |t: f64, i: usize| {
+        let (x, _, _) = traj.at(t);
+        let legs = d.table().leg_states(&x).unwrap();
+        let s = legs.straight[i].direction;
+        let h1 = d.table().straight[i].u_axis;
+        let e1 = if h1.x.abs() < 0.9 {
+            Vector3::x()
+        } else {
+            Vector3::z()
+        };
+        let e1 = (e1 - h1 * h1.dot(&e1)).normalize();
+        let e2 = h1.cross(&e1);
+        let q1 = s.dot(&e2).atan2(s.dot(&e1));
+        let q2 = h1.dot(&s).asin();
+        (q1, q2, s)
+    };
+    for k in 0..20 {
+        let t = 0.05 * k as f64;
+        let h = 1e-6;
+        for i in 0..3 {
+            let (q1p, _, _) = hinges(t + h, i);
+            let (q1m, _, _) = hinges(t - h, i);
+            let (_, q2, s) = hinges(t, i);
+            let q1d = (q1p - q1m) / (2.0 * h);
+            let (x, xd, xdd) = traj.at(t);
+            let m = d.body_motions(&x, &xd, &xdd).unwrap();
+            let w = m.bodies[1 + 2 * i].angular_velocity;
+            let spin = w.dot(&s);
+            assert!(
+                (spin - q1d * q2.sin()).abs() <= 1e-7 * (1.0 + q1d.abs()),
+                "S{}: spin {spin:.6e} vs q1' sin q2 {:.6e}",
+                i + 1,
+                q1d * q2.sin()
+            );
+        }
+    }
 }
 
 #[test]

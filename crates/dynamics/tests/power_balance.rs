@@ -35,11 +35,21 @@ fn worst_ratio(d: &Dynamics, traj: &common::Trajectory) -> f64 {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig::with_cases(common::cases(48)))]
 
     #[test]
     fn actuator_power_equals_energy_rate(traj in common::trajectory()) {
         let d = common::loaded();
+        let r = worst_ratio(&d, &traj);
+        prop_assert!(r <= 1e-6, "power balance off by {r:.3e} of Σ|h·l̇|");
+    }
+
+    #[test]
+    fn actuator_power_equals_energy_rate_with_spinning_legs(traj in common::trajectory()) {
+        // Axial inertias at their physical limit (2 × transverse): the U joints' axial spin
+        // q̇₁·sin q₂ then carries enough power for the balance to see a missing spin term
+        // (with the reference table's small axial inertias it stays below 1e-6).
+        let d = Dynamics::with_payload(&common::spinning_legs(), common::rated_payload()).unwrap();
         let r = worst_ratio(&d, &traj);
         prop_assert!(r <= 1e-6, "power balance off by {r:.3e} of Σ|h·l̇|");
     }

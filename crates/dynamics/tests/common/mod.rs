@@ -48,6 +48,23 @@ pub fn massless_legs() -> Table {
     t
 }
 
+/// The reference table with every axisymmetric body's axial inertia at its physical limit,
+/// twice the transverse one.
+pub fn spinning_legs() -> Table {
+    let mut t = table();
+    for l in &mut t.straight {
+        for c in [&mut l.barrel, &mut l.rod] {
+            c.inertia_axial = 2.0 * c.inertia_transverse;
+        }
+    }
+    for l in &mut t.bell_crank {
+        for c in [&mut l.rod, &mut l.barrel, &mut l.piston] {
+            c.inertia_axial = 2.0 * c.inertia_transverse;
+        }
+    }
+    t
+}
+
 /// Offsets from home well inside Table 1 on every axis at once.
 pub fn offset() -> impl Strategy<Value = Vector6> {
     (
@@ -128,4 +145,12 @@ pub fn trajectory() -> impl Strategy<Value = Trajectory> {
             terms: [a, b, c, d, e, f],
             home: table().home().to_vector(),
         })
+}
+
+/// Proptest case count: `PROPTEST_CASES` when set (CI runs more), else `default`.
+pub fn cases(default: u32) -> u32 {
+    std::env::var("PROPTEST_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
 }
