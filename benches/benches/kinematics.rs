@@ -1,13 +1,16 @@
 //! Criterion benchmarks of shaketable-kinematics: IK, IK + J, λ, FK (warm), pose check and
 //! the workspace sweep per pose (serial and rayon).
 
+use criterion::measurement::Measurement;
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
-use shaketable_benches::seeded_offsets;
+use shaketable_benches::{seeded_offsets, ThreadCpuTime};
 use shaketable_kinematics::workspace::{sweep_box, Exec};
 use shaketable_kinematics::{FkOptions, Table, Vector6};
 use std::hint::black_box;
 
-fn kinematics(c: &mut Criterion) {
+/// Single-threaded kernels, measured in wall time (`kinematics/…`) or in the thread's CPU time
+/// (`kinematics_cpu/…`, robust on a shared machine).
+fn kernels<M: Measurement>(c: &mut Criterion<M>, group: &str) {
     let t = Table::reference();
     let poses: Vec<_> = seeded_offsets(1024, 1)
         .into_iter()
@@ -18,7 +21,7 @@ fn kinematics(c: &mut Criterion) {
         .filter(|p| t.check_pose(p).is_ok())
         .collect();
     let n = poses.len();
-    let mut g = c.benchmark_group("kinematics");
+    let mut g = c.benchmark_group(group);
     g.throughput(Throughput::Elements(1));
     let mut k = 0usize;
     g.bench_function("ik", |b| {
@@ -78,8 +81,20 @@ fn kinematics(c: &mut Criterion) {
         })
     });
     g.finish();
+}
 
-    // The workspace sweep: 8^6 = 262 144 poses of the discretised box.
+fn kinematics(c: &mut Criterion) {
+    kernels(c, "kinematics");
+}
+
+fn kinematics_cpu(c: &mut Criterion<ThreadCpuTime>) {
+    kernels(c, "kinematics_cpu");
+}
+
+/// The workspace sweep: 8^6 = 262 144 poses of the discretised box, serial and on rayon (wall
+/// time: this is the parallel speed-up).
+fn sweep(c: &mut Criterion) {
+    let t = Table::reference();
     let lo = Vector6::new(-0.25, -0.25, -0.5, -0.087, -0.087, -0.17);
     let mut g = c.benchmark_group("workspace_sweep");
     g.sample_size(10);
@@ -93,5 +108,10 @@ fn kinematics(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, kinematics);
-criterion_main!(benches);
+criterion_group!(wall, kinematics, sweep);
+criterion_group! {
+    name = cpu;
+    config = Criterion::default().with_measurement(ThreadCpuTime);
+    targets = kinematics_cpu
+}
+criterion_main!(wall, cpu);

@@ -62,6 +62,31 @@ pub struct Ik {
 }
 
 impl LegStates {
+    /// All-zero states (a placeholder to solve into).
+    pub const ZERO: Self = Self {
+        pose: Pose {
+            position: Vector3::new(0.0, 0.0, 0.0),
+            angles: Vector3::new(0.0, 0.0, 0.0),
+        },
+        rotation: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        straight: [StraightState {
+            length: 0.0,
+            direction: Vector3::new(0.0, 0.0, 0.0),
+            platform_joint: Vector3::new(0.0, 0.0, 0.0),
+            arm: Vector3::new(0.0, 0.0, 0.0),
+        }; 3],
+        bell_crank: [BellCrankState {
+            theta: 0.0,
+            length: 0.0,
+            cylinder_direction: Vector3::new(0.0, 0.0, 0.0),
+            rod_direction: Vector3::new(0.0, 0.0, 0.0),
+            cylinder_pin: Vector3::new(0.0, 0.0, 0.0),
+            rod_pin: Vector3::new(0.0, 0.0, 0.0),
+            platform_joint: Vector3::new(0.0, 0.0, 0.0),
+            arm: Vector3::new(0.0, 0.0, 0.0),
+        }; 3],
+    };
+
     /// Actuator lengths S1–T3, m.
     pub fn lengths(&self) -> Vector6 {
         let s = &self.straight;
@@ -83,6 +108,15 @@ impl Table {
     ///
     /// Allocation-free.
     pub fn leg_states(&self, pose: &Pose) -> Result<LegStates, IkError> {
+        let mut out = LegStates::ZERO;
+        self.solve_into(pose, &mut out)?;
+        Ok(out)
+    }
+
+    /// [`Table::leg_states`] writing into `out` (no copy of the result).
+    ///
+    /// Allocation-free.
+    pub fn solve_into(&self, pose: &Pose, out: &mut LegStates) -> Result<(), IkError> {
         if !pose.is_finite() {
             return Err(IkError {
                 actuator: Actuator::S1,
@@ -91,13 +125,14 @@ impl Table {
         }
         let r = pose.rotation();
         let p = pose.position;
-        let mut straight = [StraightState {
-            length: 0.0,
-            direction: Vector3::zeros(),
-            platform_joint: Vector3::zeros(),
-            arm: Vector3::zeros(),
-        }; 3];
-        for (i, (leg, out)) in self.straight.iter().zip(straight.iter_mut()).enumerate() {
+        out.pose = *pose;
+        out.rotation = r;
+        for (i, (leg, out)) in self
+            .straight
+            .iter()
+            .zip(out.straight.iter_mut())
+            .enumerate()
+        {
             let arm = r * leg.platform_joint;
             let b = p + arm;
             let v = b - leg.base_joint;
@@ -115,20 +150,10 @@ impl Table {
                 arm,
             };
         }
-        let mut bell_crank = [BellCrankState {
-            theta: 0.0,
-            length: 0.0,
-            cylinder_direction: Vector3::zeros(),
-            rod_direction: Vector3::zeros(),
-            cylinder_pin: Vector3::zeros(),
-            rod_pin: Vector3::zeros(),
-            platform_joint: Vector3::zeros(),
-            arm: Vector3::zeros(),
-        }; 3];
         for (i, (leg, out)) in self
             .bell_crank
             .iter()
-            .zip(bell_crank.iter_mut())
+            .zip(out.bell_crank.iter_mut())
             .enumerate()
         {
             let actuator = Actuator::bell_crank(i);
@@ -142,7 +167,7 @@ impl Table {
             let b = 2.0 * w.dot(e2);
             let base = w.norm_squared() + e1.norm_squared();
             let c = leg.rod_length * leg.rod_length - base;
-            let rho = crate::math::hypot(a, b);
+            let rho = crate::math::sqrt(a * a + b * b);
             if !is_positive(rho) {
                 return Err(IkError {
                     actuator,
@@ -199,12 +224,7 @@ impl Table {
                 arm,
             };
         }
-        Ok(LegStates {
-            pose: *pose,
-            rotation: r,
-            straight,
-            bell_crank,
-        })
+        Ok(())
     }
 
     /// Inverse kinematics with the stroke and crank-angle limits applied: the six actuator
@@ -213,7 +233,13 @@ impl Table {
     ///
     /// Allocation-free, no panics.
     pub fn ik(&self, pose: &Pose) -> Result<Ik, IkError> {
-        let legs = self.leg_states(pose)?;
+        let mut out = Ik {
+            lengths: Vector6::zeros(),
+            crank_angles: [0.0; 3],
+            legs: LegStates::ZERO,
+        };
+        self.solve_into(pose, &mut out.legs)?;
+        let legs = &out.legs;
         for (i, (leg, st)) in self.straight.iter().zip(legs.straight.iter()).enumerate() {
             check_stroke(
                 Actuator::straight(i),
@@ -242,11 +268,9 @@ impl Table {
             check_stroke(actuator, st.length, leg.length_min, leg.length_max)?;
         }
         let t = &legs.bell_crank;
-        Ok(Ik {
-            lengths: legs.lengths(),
-            crank_angles: [t[0].theta, t[1].theta, t[2].theta],
-            legs,
-        })
+        out.crank_angles = [t[0].theta, t[1].theta, t[2].theta];
+        out.lengths = legs.lengths();
+        Ok(out)
     }
 
     /// Actuator lengths only (see [`Table::ik`]).
