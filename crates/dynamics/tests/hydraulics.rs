@@ -62,6 +62,33 @@ fn orifice_flow_matches_the_rating_by_hand() {
 }
 
 #[test]
+fn flow_feed_forward_opens_the_valve_for_the_displacement_flow() {
+    let (supply, c) = clean_cylinder();
+    let s = CylinderState {
+        spool: 0.0,
+        spool_rate: 0.0,
+        pressure_a: 12.0e6,
+        pressure_b: 9.0e6,
+    };
+    for v in [0.3, -0.2] {
+        let x = c.spool_for_rate(&supply, &s, v);
+        let f = c.flows(&supply, &CylinderState { spool: x, ..s });
+        // The tighter edge delivers exactly the displacement flow.
+        let (fill, drain) = if v > 0.0 {
+            (f.valve_a, -f.valve_b)
+        } else {
+            (-f.valve_b, f.valve_a)
+        };
+        let need = c.area_a * v;
+        assert!(
+            (fill - need).abs() <= 1e-9 * need.abs() || (drain - need).abs() <= 1e-9 * need.abs(),
+            "v {v}: x {x}, flows {fill} {drain}, need {need}"
+        );
+    }
+    assert_eq!(c.spool_for_rate(&supply, &s, 50.0), 1.0);
+}
+
+#[test]
 fn moving_piston_settles_at_the_hand_calculated_pressures() {
     // Extending at v with the spool at x: K x √(p_s − p_A) = A v = K x √(p_B − p_t).
     let (supply, c) = clean_cylinder();

@@ -220,6 +220,28 @@ impl Cylinder {
         }
     }
 
+    /// Flow feed-forward: the spool opening (±1, saturated) whose inflow to the chamber
+    /// being filled equals its displacement flow at piston rate `rate`, from the orifice
+    /// equation at the present chamber pressures (x > 0 fills A from supply, x < 0 fills B).
+    #[inline]
+    pub fn spool_for_rate(&self, supply: &Supply, s: &CylinderState, rate: Real) -> Real {
+        let (ps, pt) = (supply.supply_pressure, supply.tank_pressure);
+        let p0 = supply.laminar_transition;
+        let x = if rate >= 0.0 {
+            let q = self.area_a * rate;
+            let a = self.orifice * signed_sqrt(ps - s.pressure_a, p0);
+            let b = self.orifice * signed_sqrt(s.pressure_b - pt, p0);
+            // The opening that meters both edges; the tighter edge rules.
+            q / a.min(b).max(Real::MIN_POSITIVE)
+        } else {
+            let q = -self.area_b * rate;
+            let a = self.orifice * signed_sqrt(ps - s.pressure_b, p0);
+            let b = self.orifice * signed_sqrt(s.pressure_a - pt, p0);
+            -q / a.min(b).max(Real::MIN_POSITIVE)
+        };
+        x.clamp(-1.0, 1.0)
+    }
+
     /// Net pressure force p_A·A_A − p_B·A_B, N (positive pushes the ends apart).
     #[inline]
     pub fn pressure_force(&self, s: &CylinderState) -> Real {
