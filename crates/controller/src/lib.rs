@@ -3,3 +3,6 @@
 
 pub mod cmd;
 pub mod io;
+pub mod command;
+pub mod control;
+pub mod profile;

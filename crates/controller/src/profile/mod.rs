@@ -1,0 +1,638 @@
+//! Test profiles as vibration-test engineers write them (`docs/profiles.md`): the TOML
+//! schema, its validation with file, line and field in every message, and the conversion
+//! to a [`Trajectory`] that the runtime samples each cycle.
+
+pub mod signal;
+mod trajectory;
+
+pub use trajectory::{Channel, Trajectory};
+
+use serde::Deserialize;
+use signal::{PsdTable, Sampled, Signal, G};
+use std::path::{Path, PathBuf};
+
+/// The six DOFs in profile order.
+pub const DOFS: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
+
+/// A profile that cannot be used: where and why.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ProfileError {
+    /// File name as given.
+    pub file: String,
+    /// 1-based line, when known.
+    pub line: Option<usize>,
+    /// Dotted field path, e.g. `channel[2].frequency`.
+    pub field: String,
+    /// What is wrong.
+    pub message: String,
+}
+
+impl std::fmt::Display for ProfileError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.line {
+            Some(l) => write!(f, "{}:{}: {}: {}", self.file, l, self.field, self.message),
+            None => write!(f, "{}: {}: {}", self.file, self.field, self.message),
+        }
+    }
+}
+
+impl std::error::Error for ProfileError {}
+
+/// The profile file.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProfileFile {
+    /// Name for reports.
+    #[serde(default)]
+    pub name: String,
+    /// Free text.
+    #[serde(default)]
+    pub description: String,
+    /// Length of the test, s (default: the longest channel).
+    pub duration: Option<f64>,
+    /// Raised-cosine fade-in, s.
+    #[serde(default = "default_fade")]
+    pub fade_in: f64,
+    /// Raised-cosine fade-out, s.
+    #[serde(default = "default_fade")]
+    pub fade_out: f64,
+    /// Rate of the generated (random, shock, time-history) signals, Hz.
+    #[serde(default = "default_rate")]
+    pub sample_rate: f64,
+    /// The channels, each on one DOF; several on one DOF add.
+    #[serde(default)]
+    pub channel: Vec<ChannelFile>,
+}
+
+fn default_fade() -> f64 {
+    0.5
+}
+
+fn default_rate() -> f64 {
+    1000.0
+}
+
+/// `[[channel]]`: one signal on one DOF.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChannelFile {
+    /// `x`, `y`, `z`, `roll`, `pitch` or `yaw`.
+    pub dof: String,
+    /// `sine`, `sweep`, `random`, `shock` or `time_history`.
+    #[serde(rename = "type")]
+    pub kind: String,
+    /// Delay from the start of the profile, s.
+    #[serde(default)]
+    pub start: f64,
+    /// Length of this channel, s (sine, random; default: the profile's duration).
+    pub duration: Option<f64>,
+    /// Displacement amplitude, m (translations) or rad (rotations).
+    pub displacement: Option<f64>,
+    /// Rotation amplitude, degrees.
+    pub displacement_deg: Option<f64>,
+    /// Acceleration amplitude, m/s² or rad/s².
+    pub acceleration: Option<f64>,
+    /// Acceleration amplitude, g (translations).
+    pub acceleration_g: Option<f64>,
+    /// Sine frequency, Hz.
+    pub frequency: Option<f64>,
+    /// Sine phase, degrees.
+    #[serde(default)]
+    pub phase_deg: f64,
+    /// Sweep start frequency, Hz.
+    pub f_start: Option<f64>,
+    /// Sweep end frequency, Hz.
+    pub f_end: Option<f64>,
+    /// Sweep rate, octaves per minute (alternative to `duration`).
+    pub octaves_per_minute: Option<f64>,
+    /// Random: PSD breakpoints [[Hz, g²/Hz]] (translations) or [[Hz, (rad/s²)²/Hz]].
+    pub psd: Option<Vec<[f64; 2]>>,
+    /// Random and time history: frequency band [low, high], Hz.
+    pub band: Option<[f64; 2]>,
+    /// Random: seed of the phases.
+    pub seed: Option<u64>,
+    /// Shock: pulse width, s.
+    pub pulse_width: Option<f64>,
+    /// Shock: compensation pulse amplitude as a fraction of the peak.
+    pub compensation: Option<f64>,
+    /// Time history: CSV file, relative to the profile.
+    pub file: Option<String>,
+    /// Time history: 0-based column of the values (time is column 0).
+    pub column: Option<usize>,
+    /// Time history: `acceleration_g`, `acceleration` or `displacement`.
+    pub quantity: Option<String>,
+    /// Time history: scale applied to the values.
+    pub scale: Option<f64>,
+}
+
+struct Ctx<'a> {
+    file: &'a str,
+    text: &'a str,
+}
+
+impl Ctx<'_> {
+    /// Line of `key =` inside the `index`-th `[[channel]]` (or the top level).
+    fn line_of(&self, index: Option<usize>, key: &str) -> Option<usize> {
+        let lines: Vec<&str> = self.text.lines().collect();
+        let (from, to);
+        let headers: Vec<usize> = lines
+            .iter()
+            .enumerate()
+            .filter(|(_, l)| l.trim_start().starts_with("[[channel]]"))
+            .map(|(i, _)| i)
+            .collect();
+        match index {
+            Some(k) => {
+                from = *headers.get(k)?;
+                to = headers.get(k + 1).copied().unwrap_or(lines.len());
+            }
+            None => {
+                from = 0;
+                to = headers.first().copied().unwrap_or(lines.len());
+            }
+        }
+        let hit = lines.get(from..to)?.iter().position(|l| {
+            let t = l.trim_start();
+            t.strip_prefix(key)
+                .is_some_and(|r| r.trim_start().starts_with('='))
+        });
+        match hit {
+            Some(i) => Some(from + i + 1),
+            None => index.map(|_| from + 1),
+        }
+    }
+
+    fn err(&self, index: Option<usize>, key: &str, message: String) -> ProfileError {
+        ProfileError {
+            file: self.file.to_string(),
+            line: self.line_of(index, key),
+            field: match index {
+                Some(k) => format!("channel[{k}].{key}"),
+                None => key.to_string(),
+            },
+            message,
+        }
+    }
+}
+
+/// Parses and validates profile text; `file` names it in errors and `dir` resolves
+/// time-history CSV paths. Builds the trajectory about `home` (absolute pose vector).
+pub fn parse(
+    text: &str,
+    file: &str,
+    dir: &Path,
+    home: shaketable_kinematics::Vector6,
+) -> Result<Trajectory, ProfileError> {
+    let ctx = Ctx { file, text };
+    let pf: ProfileFile = toml::from_str(text).map_err(|e| {
+        let line = e
+            .span()
+            .map(|s| text.get(..s.start).map_or(0, |p| p.matches('\n').count()) + 1);
+        ProfileError {
+            file: file.to_string(),
+            line,
+            field: field_of_message(e.message()),
+            message: e.message().to_string(),
+        }
+    })?;
+    let pos = |k: &str, v: f64, idx: Option<usize>| -> Result<f64, ProfileError> {
+        if v.is_finite() && v > 0.0 {
+            Ok(v)
+        } else {
+            Err(ctx.err(idx, k, format!("must be > 0, got {v}")))
+        }
+    };
+    let nonneg = |k: &str, v: f64, idx: Option<usize>| -> Result<f64, ProfileError> {
+        if v.is_finite() && v >= 0.0 {
+            Ok(v)
+        } else {
+            Err(ctx.err(idx, k, format!("must be >= 0, got {v}")))
+        }
+    };
+    nonneg("fade_in", pf.fade_in, None)?;
+    nonneg("fade_out", pf.fade_out, None)?;
+    let fs = pos("sample_rate", pf.sample_rate, None)?;
+    if let Some(d) = pf.duration {
+        pos("duration", d, None)?;
+    }
+    if pf.channel.is_empty() {
+        return Err(ctx.err(None, "channel", "no [[channel]] given".into()));
+    }
+    let mut channels = Vec::new();
+    for (k, c) in pf.channel.iter().enumerate() {
+        let i = Some(k);
+        let dof = DOFS.iter().position(|d| *d == c.dof).ok_or_else(|| {
+            ctx.err(
+                i,
+                "dof",
+                format!("unknown DOF \"{}\" (x, y, z, roll, pitch, yaw)", c.dof),
+            )
+        })?;
+        let rot = dof >= 3;
+        nonneg("start", c.start, i)?;
+        let amplitude = |allow_disp: bool| -> Result<(f64, bool), ProfileError> {
+            let mut given: Vec<(&str, f64, bool)> = Vec::new();
+            if let Some(v) = c.displacement {
+                given.push(("displacement", v, false));
+            }
+            if let Some(v) = c.displacement_deg {
+                if !rot {
+                    return Err(ctx.err(i, "displacement_deg", "only for roll, pitch, yaw".into()));
+                }
+                given.push(("displacement_deg", v.to_radians(), false));
+            }
+            if let Some(v) = c.acceleration {
+                given.push(("acceleration", v, true));
+            }
+            if let Some(v) = c.acceleration_g {
+                if rot {
+                    return Err(ctx.err(
+                        i,
+                        "acceleration_g",
+                        "only for x, y, z (use acceleration, rad/s²)".into(),
+                    ));
+                }
+                given.push(("acceleration_g", v * G, true));
+            }
+            match given.as_slice() {
+                [(name, v, is_acc)] => {
+                    if !allow_disp && !is_acc {
+                        return Err(ctx.err(i, name, "give an acceleration amplitude".into()));
+                    }
+                    if !(v.is_finite() && *v >= 0.0) {
+                        return Err(ctx.err(i, name, format!("must be >= 0, got {v}")));
+                    }
+                    Ok((*v, *is_acc))
+                }
+                [] => Err(ctx.err(
+                    i,
+                    "type",
+                    "needs one amplitude: displacement, displacement_deg, acceleration or acceleration_g".into(),
+                )),
+                [_, (name, _, _), ..] => Err(ctx.err(i, name, "more than one amplitude given".into())),
+            }
+        };
+        let signal = match c.kind.as_str() {
+            "sine" => {
+                let f = pos(
+                    "frequency",
+                    c.frequency
+                        .ok_or_else(|| ctx.err(i, "frequency", "missing".into()))?,
+                    i,
+                )?;
+                let (amp, is_acc) = amplitude(true)?;
+                let w = 2.0 * core::f64::consts::PI * f;
+                let duration = c.duration.or(pf.duration).ok_or_else(|| {
+                    ctx.err(i, "duration", "missing (here or at the top level)".into())
+                })?;
+                Signal::Sine {
+                    amplitude: if is_acc { amp / (w * w) } else { amp },
+                    frequency: f,
+                    phase: c.phase_deg.to_radians(),
+                    duration: pos("duration", duration, i)?,
+                }
+            }
+            "sweep" => {
+                let f0 = pos(
+                    "f_start",
+                    c.f_start
+                        .ok_or_else(|| ctx.err(i, "f_start", "missing".into()))?,
+                    i,
+                )?;
+                let f1 = pos(
+                    "f_end",
+                    c.f_end
+                        .ok_or_else(|| ctx.err(i, "f_end", "missing".into()))?,
+                    i,
+                )?;
+                let duration = match (c.duration, c.octaves_per_minute) {
+                    (Some(d), None) => pos("duration", d, i)?,
+                    (None, Some(r)) => {
+                        (f1 / f0).log2().abs() / pos("octaves_per_minute", r, i)? * 60.0
+                    }
+                    _ => {
+                        return Err(ctx.err(
+                            i,
+                            "octaves_per_minute",
+                            "give exactly one of duration and octaves_per_minute".into(),
+                        ))
+                    }
+                };
+                let (amp, is_acc) = amplitude(true)?;
+                Signal::Sweep {
+                    amplitude: amp,
+                    f0,
+                    f1,
+                    duration,
+                    constant_acceleration: is_acc,
+                }
+            }
+            "random" => {
+                let pts = c
+                    .psd
+                    .as_ref()
+                    .ok_or_else(|| ctx.err(i, "psd", "missing".into()))?;
+                if pts.len() < 2 {
+                    return Err(ctx.err(i, "psd", "needs at least two breakpoints".into()));
+                }
+                for (j, w) in pts.windows(2).enumerate() {
+                    if let [a, b] = w {
+                        if !(b[0] > a[0]) {
+                            return Err(ctx.err(
+                                i,
+                                "psd",
+                                format!(
+                                    "breakpoint {} frequency {} not above {}",
+                                    j + 1,
+                                    b[0],
+                                    a[0]
+                                ),
+                            ));
+                        }
+                    }
+                }
+                if let Some(p) = pts
+                    .iter()
+                    .find(|p| !(p[0] > 0.0 && p[1] > 0.0 && p[1].is_finite()))
+                {
+                    return Err(ctx.err(
+                        i,
+                        "psd",
+                        format!("breakpoint [{}, {}] must be positive", p[0], p[1]),
+                    ));
+                }
+                let unit = if rot { 1.0 } else { G * G };
+                let table = PsdTable {
+                    points: pts.iter().map(|p| (p[0], p[1] * unit)).collect(),
+                };
+                let first = pts.first().map_or(0.0, |p| p[0]);
+                let last = pts.last().map_or(0.0, |p| p[0]);
+                let band = c.band.unwrap_or([first, last]);
+                if !(band[0] > 0.0 && band[1] > band[0] && band[1] < 0.5 * fs) {
+                    return Err(ctx.err(
+                        i,
+                        "band",
+                        format!(
+                            "must be 0 < low < high < sample_rate/2, got [{}, {}]",
+                            band[0], band[1]
+                        ),
+                    ));
+                }
+                let duration = c.duration.or(pf.duration).ok_or_else(|| {
+                    ctx.err(i, "duration", "missing (here or at the top level)".into())
+                })?;
+                let seed = c.seed.ok_or_else(|| {
+                    ctx.err(
+                        i,
+                        "seed",
+                        "missing (random profiles are reproducible)".into(),
+                    )
+                })?;
+                Signal::Sampled(signal::random(
+                    &table,
+                    (band[0], band[1]),
+                    pos("duration", duration, i)?,
+                    fs,
+                    seed,
+                ))
+            }
+            "shock" => {
+                let (peak, _) = amplitude(false)?;
+                let width = pos(
+                    "pulse_width",
+                    c.pulse_width
+                        .ok_or_else(|| ctx.err(i, "pulse_width", "missing".into()))?,
+                    i,
+                )?;
+                let ratio = c.compensation.unwrap_or(0.2);
+                if !(ratio > 0.0 && ratio <= 1.0) {
+                    return Err(ctx.err(
+                        i,
+                        "compensation",
+                        format!("must be in (0, 1], got {ratio}"),
+                    ));
+                }
+                Signal::Sampled(signal::half_sine_shock(peak, width, ratio, fs))
+            }
+            "time_history" => Signal::Sampled(time_history(&ctx, k, c, dir, fs, rot)?),
+            other => {
+                return Err(ctx.err(
+                    i,
+                    "type",
+                    format!("unknown type \"{other}\" (sine, sweep, random, shock, time_history)"),
+                ))
+            }
+        };
+        channels.push(Channel {
+            dof,
+            start: c.start,
+            signal,
+        });
+    }
+    let duration = pf.duration.unwrap_or_else(|| {
+        channels
+            .iter()
+            .map(|c| c.start + c.signal.duration())
+            .fold(0.0, f64::max)
+    });
+    if pf.fade_in + pf.fade_out > duration {
+        return Err(ctx.err(
+            None,
+            "fade_out",
+            format!("fade_in + fade_out exceed the duration {duration} s"),
+        ));
+    }
+    Ok(Trajectory::new(
+        if pf.name.is_empty() {
+            file.to_string()
+        } else {
+            pf.name
+        },
+        home,
+        duration,
+        pf.fade_in,
+        pf.fade_out,
+        channels,
+    ))
+}
+
+fn field_of_message(m: &str) -> String {
+    // serde's messages name the field in backticks: "unknown field `frequncy`, expected …".
+    m.split('`').nth(1).unwrap_or("").to_string()
+}
+
+fn time_history(
+    ctx: &Ctx<'_>,
+    k: usize,
+    c: &ChannelFile,
+    dir: &Path,
+    fs: f64,
+    rot: bool,
+) -> Result<Sampled, ProfileError> {
+    let i = Some(k);
+    let name = c
+        .file
+        .as_ref()
+        .ok_or_else(|| ctx.err(i, "file", "missing".into()))?;
+    let path: PathBuf = dir.join(name);
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| ctx.err(i, "file", format!("{}: {e}", path.display())))?;
+    let col = c.column.unwrap_or(1);
+    if col == 0 {
+        return Err(ctx.err(i, "column", "column 0 is the time".into()));
+    }
+    let mut t = Vec::new();
+    let mut y = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        let l = line.trim();
+        if l.is_empty() || l.starts_with('#') {
+            continue;
+        }
+        let cells: Vec<&str> = l.split([',', ';', '\t']).map(str::trim).collect();
+        let parse = |j: usize| cells.get(j).and_then(|s| s.parse::<f64>().ok());
+        match (parse(0), parse(col)) {
+            (Some(a), Some(b)) => {
+                if let Some(prev) = t.last() {
+                    if !(a > *prev) {
+                        return Err(ProfileError {
+                            file: path.display().to_string(),
+                            line: Some(n + 1),
+                            field: "time".into(),
+                            message: format!("time {a} not after {prev}"),
+                        });
+                    }
+                }
+                t.push(a);
+                y.push(b);
+            }
+            _ if t.is_empty() => continue, // header
+            _ => {
+                return Err(ProfileError {
+                    file: path.display().to_string(),
+                    line: Some(n + 1),
+                    field: format!("column {col}"),
+                    message: format!("not a number: \"{l}\""),
+                })
+            }
+        }
+    }
+    if t.len() < 4 {
+        return Err(ctx.err(
+            i,
+            "file",
+            format!("{}: fewer than 4 samples", path.display()),
+        ));
+    }
+    let scale = c.scale.unwrap_or(1.0);
+    let quantity = c.quantity.as_deref().unwrap_or("acceleration_g");
+    let unit =
+        match (quantity, rot) {
+            ("acceleration_g", false) => G,
+            ("acceleration", _) | ("displacement", _) => 1.0,
+            _ => return Err(ctx.err(
+                i,
+                "quantity",
+                format!(
+                    "\"{quantity}\": use acceleration_g (x, y, z), acceleration or displacement"
+                ),
+            )),
+        };
+    // Resample to the profile rate by linear interpolation.
+    let t0 = t.first().copied().unwrap_or(0.0);
+    let t1 = t.last().copied().unwrap_or(0.0);
+    let n = ((t1 - t0) * fs).floor() as usize + 1;
+    let mut j = 0;
+    let mut r: Vec<f64> = (0..n)
+        .map(|s| {
+            let ts = t0 + s as f64 / fs;
+            while j + 2 < t.len() && t[j + 1] < ts {
+                j += 1;
+            }
+            let f = ((ts - t[j]) / (t[j + 1] - t[j])).clamp(0.0, 1.0);
+            (y[j] + (y[j + 1] - y[j]) * f) * scale * unit
+        })
+        .collect();
+    let band = c
+        .band
+        .ok_or_else(|| ctx.err(i, "band", "missing (band-pass [low, high] Hz)".into()))?;
+    if !(band[0] > 0.0 && band[1] > band[0] && band[1] < 0.5 * fs) {
+        return Err(ctx.err(
+            i,
+            "band",
+            format!(
+                "must be 0 < low < high < sample_rate/2, got [{}, {}]",
+                band[0], band[1]
+            ),
+        ));
+    }
+    signal::band_pass(&mut r, fs, band[0], band[1]);
+    Ok(if quantity == "displacement" {
+        Sampled::from_displacement(r, 1.0 / fs)
+    } else {
+        signal::double_integrate(&r, 1.0 / fs)
+    })
+}
+
+/// Reads and parses a profile file about `home`.
+pub fn load(path: &Path, home: shaketable_kinematics::Vector6) -> Result<Trajectory, ProfileError> {
+    let file = path.file_name().map_or_else(
+        || path.display().to_string(),
+        |f| f.to_string_lossy().into_owned(),
+    );
+    let text = std::fs::read_to_string(path).map_err(|e| ProfileError {
+        file: file.clone(),
+        line: None,
+        field: String::new(),
+        message: e.to_string(),
+    })?;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    parse(&text, &file, dir, home)
+}
+
+/// The default 6-DOF sine profile (`configs/profiles/sine6.toml`), embedded.
+pub const SINE6: &str = include_str!("../../../../configs/profiles/sine6.toml");
+
+/// The default profile about `home` (what `shaketable simulate` runs with no arguments).
+pub fn default_profile(home: shaketable_kinematics::Vector6) -> Result<Trajectory, ProfileError> {
+    parse(SINE6, "sine6.toml", Path::new("."), home)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shaketable_kinematics::Table;
+
+    fn home() -> shaketable_kinematics::Vector6 {
+        Table::reference().home().to_vector()
+    }
+
+    #[test]
+    fn default_sine6_parses_and_fades() {
+        let t = default_profile(home());
+        let t = t.map_err(|e| e.to_string());
+        assert!(t.is_ok(), "{t:?}");
+        let t =
+            t.unwrap_or_else(|_| Trajectory::new(String::new(), home(), 0.0, 0.0, 0.0, Vec::new()));
+        assert_eq!(t.channels().len(), 6);
+        let s0 = t.sample(0.0);
+        assert!((s0.pose - home()).amax() < 1e-15 && s0.rates.amax() < 1e-15);
+        let s = t.sample(5.1);
+        assert!((s.pose - home()).amax() > 1e-3);
+    }
+
+    #[test]
+    fn misspelled_field_names_file_line_and_field() {
+        let text = "duration = 2.0\n[[channel]]\ndof = \"x\"\ntype = \"sine\"\nfrequncy = 1.0\n";
+        let e = parse(text, "bad.toml", Path::new("."), home()).err();
+        let e = e.map(|e| (e.file, e.line, e.field));
+        assert_eq!(e, Some(("bad.toml".into(), Some(5), "frequncy".into())));
+    }
+
+    #[test]
+    fn bad_value_names_channel_field_and_line() {
+        let text = "duration = 2.0\n[[channel]]\ndof = \"x\"\ntype = \"sine\"\nfrequency = 1.0\ndisplacement = 0.01\n[[channel]]\ndof = \"y\"\ntype = \"sine\"\nfrequency = -3.0\ndisplacement = 0.01\n";
+        let e = parse(text, "bad.toml", Path::new("."), home()).err();
+        let e = e.map(|e| (e.line, e.field));
+        assert_eq!(e, Some((Some(10), "channel[1].frequency".into())));
+    }
+}
