@@ -39,7 +39,7 @@ stage_canbus() {
   local venv=$target_dir/canbus-venv
   [ -x "$venv/bin/python" ] || python3 -m venv "$venv"
   "$venv/bin/python" -c 'import cantools, canopen' 2>/dev/null ||
-    "$venv/bin/pip" install -q --disable-pip-version-check -r scripts/canbus/requirements.txt
+    "$venv/bin/pip" install -q --no-cache-dir --disable-pip-version-check -r scripts/canbus/requirements.txt
   "$venv/bin/python" scripts/canbus/decode_candump.py "$out/candump.log" crates/canbus/interop/shaketable.dbc
   "$venv/bin/python" scripts/canbus/check_eds.py crates/canbus/interop
 }

@@ -442,3 +442,57 @@ fn commissioning_an_absent_node_times_out_naming_it() {
         "{e}"
     );
 }
+
+#[test]
+fn sdo_aborts_name_node_object_and_code_and_the_server_keeps_answering() {
+    use shaketable_canbus::sdo::{abort, ObjAddr, SdoError};
+    let mut r = rig(DEFAULT);
+    r.commission_all();
+    let devices = &mut r.devices;
+    let (m, t) = &mut r.net.buses[1];
+    let t2 = NodeRole::Drive(Actuator::T2);
+    let at = |index, sub| ObjAddr { index, sub };
+    let mut pump = || pump(devices);
+    let cases = [
+        (
+            m.sdo_write(t, t2, at(0x1018, 2), 5, 4, 50_000_000, &mut pump),
+            at(0x1018, 2),
+            abort::READ_ONLY,
+        ),
+        (
+            m.sdo_write(t, t2, at(0x1017, 0), 5, 4, 50_000_000, &mut pump),
+            at(0x1017, 0),
+            abort::LENGTH,
+        ),
+        (
+            m.sdo_write(t, t2, at(0x6043, 0), 3, 1, 50_000_000, &mut pump),
+            at(0x6043, 0),
+            abort::RANGE,
+        ),
+        (
+            m.sdo_read(t, t2, at(0x5555, 0), 50_000_000, &mut pump)
+                .map(|_| ()),
+            at(0x5555, 0),
+            abort::NO_OBJECT,
+        ),
+        (
+            m.sdo_read(t, t2, at(0x1018, 7), 50_000_000, &mut pump)
+                .map(|_| ()),
+            at(0x1018, 7),
+            abort::NO_SUBINDEX,
+        ),
+    ];
+    for (got, addr, code) in cases {
+        let want = SdoError::Abort {
+            node: t2,
+            addr,
+            code,
+        };
+        assert_eq!(got, Err(want));
+        assert!(want.to_string().starts_with("node T2, object 0x"), "{want}");
+    }
+    assert_eq!(
+        m.sdo_read(t, t2, at(0x1017, 0), 50_000_000, &mut pump),
+        Ok(u32::from(r.plan.heartbeat_period_ms))
+    );
+}

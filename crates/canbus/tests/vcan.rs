@@ -125,11 +125,21 @@ fn simulator(plan: &NetworkPlan, clock: MonotonicClock, ctl: Arc<SimCtl>) -> Sim
     }
     let mut max_pass_gap = 0;
     let mut last_pass = clock.now();
-    while !ctl.stop.load(Ordering::Relaxed) {
+    // After `stop`, one more wait of 100 ms with nothing arriving ends the loop: every frame
+    // the controller sent is answered before the books are compared, however slow the guest.
+    let mut stopping = false;
+    loop {
         let now = clock.now();
-        max_pass_gap = max_pass_gap.max(now - last_pass);
+        if !stopping {
+            max_pass_gap = max_pass_gap.max(now - last_pass);
+            stopping = ctl.stop.load(Ordering::Relaxed);
+        }
         last_pass = now;
-        SocketCanTransport::wait_any(buses.iter().map(|(t, _)| t), now + 2 * MS).unwrap();
+        let wait = if stopping { 100 * MS } else { 2 * MS };
+        let ready = SocketCanTransport::wait_any(buses.iter().map(|(t, _)| t), now + wait).unwrap();
+        if stopping && !ready {
+            break;
+        }
         for (bus, (t, devices)) in buses.iter_mut().enumerate() {
             for d in devices.iter_mut() {
                 let c = ctl.node(d.role());
@@ -427,8 +437,7 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
         }
     }
 
-    // Let the simulator answer the last SYNC, stop it, then collect what it sent last.
-    thread::sleep(std::time::Duration::from_millis(50));
+    // Stop the simulator once it has answered everything, then collect what it sent last.
     ctl.stop.store(true, Ordering::Relaxed);
     let sim = sim.join().unwrap();
     for (m, t) in &mut net.buses {
