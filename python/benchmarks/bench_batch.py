@@ -30,19 +30,23 @@ import shaketable as st  # noqa: E402
 HALF = np.array([0.12, 0.12, 0.25, np.radians(2.5), np.radians(2.5), np.radians(5.0)])
 
 
-def best(f, repeat: int) -> float:
-    times = []
+def best(f, repeat: int) -> tuple[float, float]:
+    """Best wall-clock and best process CPU time (all threads) of ``repeat`` runs."""
+    wall, cpu = [], []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         f()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return min(wall), min(cpu)
 
 
-def row(name: str, n: int, seconds: float, ref: float | None = None) -> float:
-    rate = n / seconds
-    ratio = f"{ref / rate:8.1f}x slower" if ref else " " * 15
-    print(f"  {name:<44}{n:>10d} poses {rate / 1e6:>10.3f} M poses/s  {ratio}")
+def row(name: str, n: int, times: tuple[float, float], ref: float | None = None) -> float:
+    """Prints wall-clock poses/s and poses per CPU-second (the per-core rate, which other
+    load on a shared machine disturbs far less than the wall clock)."""
+    rate, per_core = n / times[0], n / times[1]
+    ratio = f"{ref / rate:7.1f}x slower" if ref else " " * 14
+    print(f"  {name:<44}{n:>9d} poses {rate / 1e6:>8.3f} M/s  {ratio}   {per_core / 1e6:>7.3f} M/CPU-s")
     return rate
 
 
@@ -68,6 +72,7 @@ def main() -> None:
     assert (status == 0).all() and feasible.all()
     assert np.abs(lengths - ref).max() < 1e-12
 
+    print(f"  {'':<44}{'':>15} {'wall clock':>12}  {'':>14}   {'per core':>13}")
     print("inverse kinematics")
     rust = row("Table.ik, batch (Rust, rayon)", n, best(lambda: table.ik(x), args.repeat))
     n_np = min(n, 1_000_000)
