@@ -1,9 +1,13 @@
 //! Criterion benchmarks of shaketable-dynamics: inverse dynamics per pose (serial and
 //! per-leg rayon), forward dynamics and the task-space model per pose, energy, a 10 000-pose
 //! batch serial vs rayon, rayon's bare fork/join over six tasks, and the hydraulic plant.
+//! Single-threaded kernels run twice: in wall time (`dynamics/…`) and in the thread's CPU
+//! time (`dynamics_cpu/…`, robust on a shared machine); rayon paths in wall time only.
 
+use criterion::measurement::Measurement;
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use rayon::prelude::*;
+use shaketable_benches::ThreadCpuTime;
 use shaketable_dynamics::hydraulics::{Hydraulics, Plant};
 use shaketable_dynamics::kinematics::{Pose, Table, Vector3, Vector6};
 use shaketable_dynamics::{Dynamics, DynamicsError, Payload};
@@ -47,7 +51,8 @@ fn model() -> Dynamics {
     }
 }
 
-fn per_pose(c: &mut Criterion) {
+/// Single-threaded per-pose kernels.
+fn kernels<M: Measurement>(c: &mut Criterion<M>, group: &str) {
     let d = model();
     let states = seeded_states(d.table(), 1024, 7);
     let forces: Vec<Vector6> = states
@@ -59,7 +64,7 @@ fn per_pose(c: &mut Criterion) {
         })
         .collect();
     let n = states.len();
-    let mut g = c.benchmark_group("dynamics");
+    let mut g = c.benchmark_group(group);
     g.warm_up_time(Duration::from_secs(1))
         .measurement_time(Duration::from_secs(3));
     g.throughput(Throughput::Elements(1));
@@ -69,13 +74,6 @@ fn per_pose(c: &mut Criterion) {
             k = (k + 1) % n;
             let (x, xd, xdd) = &states[k];
             black_box(d.inverse_dynamics(black_box(x), xd, xdd))
-        })
-    });
-    g.bench_function("inverse_rayon_per_leg", |b| {
-        b.iter(|| {
-            k = (k + 1) % n;
-            let (x, xd, xdd) = &states[k];
-            black_box(d.inverse_dynamics_par(black_box(x), xd, xdd))
         })
     });
     g.bench_function("forward", |b| {
@@ -103,6 +101,50 @@ fn per_pose(c: &mut Criterion) {
         b.iter(|| {
             k = (k + 1) % n;
             black_box(d.table().leg_states(black_box(&states[k].0)))
+        })
+    });
+    g.finish();
+}
+
+fn kernels_wall(c: &mut Criterion) {
+    kernels(c, "dynamics");
+}
+
+fn kernels_cpu(c: &mut Criterion<ThreadCpuTime>) {
+    kernels(c, "dynamics_cpu");
+    plant(c, "hydraulics_cpu");
+    let d = model();
+    let states = seeded_states(d.table(), 10_000, 11);
+    let x: Vec<[f64; 6]> = states.iter().map(|s| s.0.to_vector().into()).collect();
+    let xd: Vec<[f64; 6]> = states.iter().map(|s| s.1.into()).collect();
+    let xdd: Vec<[f64; 6]> = states.iter().map(|s| s.2.into()).collect();
+    let mut out = vec![Err(DynamicsError::NonFinite); x.len()];
+    let mut g = c.benchmark_group("dynamics_cpu_batch_10000");
+    g.warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(4))
+        .sample_size(30);
+    g.throughput(Throughput::Elements(x.len() as u64));
+    g.bench_function("inverse_serial", |b| {
+        b.iter(|| d.inverse_dynamics_batch(black_box(&x), &xd, &xdd, &mut out))
+    });
+    g.finish();
+}
+
+/// The rayon paths (wall time: the parallel speed-up).
+fn rayon_paths(c: &mut Criterion) {
+    let d = model();
+    let states = seeded_states(d.table(), 1024, 7);
+    let n = states.len();
+    let mut g = c.benchmark_group("dynamics");
+    g.warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(3));
+    g.throughput(Throughput::Elements(1));
+    let mut k = 0usize;
+    g.bench_function("inverse_rayon_per_leg", |b| {
+        b.iter(|| {
+            k = (k + 1) % n;
+            let (x, xd, xdd) = &states[k];
+            black_box(d.inverse_dynamics_par(black_box(x), xd, xdd))
         })
     });
     // What per-leg parallelism has to beat: rayon's bare fork/join over six trivial tasks.
@@ -148,14 +190,14 @@ fn batch(c: &mut Criterion) {
     g.finish();
 }
 
-fn plant(c: &mut Criterion) {
+fn plant<M: Measurement>(c: &mut Criterion<M>, group: &str) {
     let d = model();
     let h = match Hydraulics::reference() {
         Ok(h) => h,
         Err(e) => panic!("reference hydraulics: {e}"),
     };
     let plant = Plant::new(d, h);
-    let mut g = c.benchmark_group("hydraulics");
+    let mut g = c.benchmark_group(group);
     g.warm_up_time(Duration::from_secs(1))
         .measurement_time(Duration::from_secs(3));
     let cmd = Vector6::new(0.01, -0.01, 0.02, 0.0, 0.01, -0.02);
@@ -183,5 +225,14 @@ fn plant(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, per_pose, batch, plant);
-criterion_main!(benches);
+fn plant_wall(c: &mut Criterion) {
+    plant(c, "hydraulics");
+}
+
+criterion_group!(wall, kernels_wall, rayon_paths, batch, plant_wall);
+criterion_group! {
+    name = cpu;
+    config = Criterion::default().with_measurement(ThreadCpuTime);
+    targets = kernels_cpu
+}
+criterion_main!(wall, cpu);
