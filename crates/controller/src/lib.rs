@@ -6,3 +6,4 @@ pub mod io;
 pub mod command;
 pub mod control;
 pub mod profile;
+pub mod sim;

@@ -7,7 +7,7 @@
 
 pub mod config;
 
-pub use config::{ConfigError, ControllerConfig, Law};
+pub use config::{ConfigError, ControllerConfig, Law, PayloadConfig};
 
 use crate::command::{fault_of, CommandGenerator, JointReference};
 use crate::io::{

@@ -1,0 +1,301 @@
+//! The simulated table: the dynamics crate's forward dynamics coupled with the six hydraulic
+//! actuator models, a model of the drives' own position loop (for the position + force
+//! mode), and sensor models with seeded noise, quantisation at the CAN scalings and one
+//! cycle of latency. Deterministic; runs many times faster than real time.
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
+
+pub mod metrics;
+pub mod run;
+
+use crate::control::{hydraulic_stiffness, spool_for_flow};
+use crate::io::{CommandMode, Commands, DriveFeedback, Measurements, Plant, PlatformFeedback};
+use crate::profile::signal::SplitMix64;
+use shaketable_canbus::profile::{
+    ACCEL_MPS2_PER_COUNT, POSITION_M_PER_COUNT, PRESSURE_PA_PER_COUNT, ROTATION_RAD_PER_COUNT,
+    SPOOL_FULL_SCALE, TRANSLATION_M_PER_COUNT,
+};
+use shaketable_dynamics::hydraulics::{self, Hydraulics, PlantState};
+use shaketable_dynamics::{Dynamics, DynamicsError};
+use shaketable_kinematics::{Pose, Vector3, Vector6};
+
+/// Sensor noise (standard deviations, before quantisation) and the drives' position loop.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SensorModel {
+    /// Seed of the noise.
+    pub seed: u64,
+    /// Position transducers, m.
+    pub length_noise: f64,
+    /// Chamber pressure transducers, Pa.
+    pub pressure_noise: f64,
+    /// Platform sensor translation, m.
+    pub translation_noise: f64,
+    /// Platform sensor rotation, rad.
+    pub rotation_noise: f64,
+    /// Platform accelerometers, m/s².
+    pub accel_noise: f64,
+    /// Quantise at the CAN scalings.
+    pub quantise: bool,
+}
+
+impl Default for SensorModel {
+    fn default() -> Self {
+        Self {
+            seed: 1,
+            length_noise: 1.0e-6,
+            pressure_noise: 2.0e4,
+            translation_noise: 5.0e-6,
+            rotation_noise: 1.0e-5,
+            accel_noise: 0.02,
+            quantise: true,
+        }
+    }
+}
+
+impl SensorModel {
+    /// Perfect sensors (no noise, no quantisation); latency stays.
+    pub fn ideal() -> Self {
+        Self {
+            seed: 0,
+            length_noise: 0.0,
+            pressure_noise: 0.0,
+            translation_noise: 0.0,
+            rotation_noise: 0.0,
+            accel_noise: 0.0,
+            quantise: false,
+        }
+    }
+}
+
+/// Gains of the drive's internal loop in [`CommandMode::PositionForce`]: flow from the
+/// position error plus a force loop on the force feed-forward.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DriveLoop {
+    /// Position gain, 1/s.
+    pub kp: f64,
+    /// Force-loop bandwidth, rad/s.
+    pub force_bandwidth: f64,
+}
+
+impl Default for DriveLoop {
+    fn default() -> Self {
+        Self {
+            kp: 60.0,
+            force_bandwidth: 100.0,
+        }
+    }
+}
+
+#[inline]
+fn quantise(v: f64, step: f64, on: bool) -> f64 {
+    if on {
+        (v / step).round() * step
+    } else {
+        v
+    }
+}
+
+/// The simulated table as a [`Plant`].
+#[derive(Clone, Debug)]
+pub struct SimPlant {
+    plant: hydraulics::Plant,
+    state: PlantState,
+    sensors: SensorModel,
+    drive: DriveLoop,
+    rng: SplitMix64,
+    time: f64,
+    /// What `measure` returns: the sample taken one step ago.
+    delayed: Measurements,
+    /// The sample of the current state (delivered after the next step).
+    current: Measurements,
+    last_rates: Vector6,
+    acceleration: Vector3,
+    forces: Vector6,
+    fault: Option<DynamicsError>,
+}
+
+impl SimPlant {
+    /// The table of `dynamics` (with its true payload) on `hydraulics`, at rest at `pose`
+    /// with the holding pressures.
+    pub fn new(
+        dynamics: Dynamics,
+        hydraulics: Hydraulics,
+        pose: &Pose,
+        sensors: SensorModel,
+    ) -> Result<Self, DynamicsError> {
+        let plant = hydraulics::Plant::new(dynamics, hydraulics);
+        let state = plant.rest_state(pose)?;
+        let mut s = Self {
+            plant,
+            state,
+            sensors,
+            drive: DriveLoop::default(),
+            rng: SplitMix64::new(sensors.seed),
+            time: 0.0,
+            delayed: Measurements::zero(),
+            current: Measurements::zero(),
+            last_rates: Vector6::zeros(),
+            acceleration: Vector3::zeros(),
+            forces: Vector6::zeros(),
+            fault: None,
+        };
+        s.sample();
+        s.delayed = s.current;
+        Ok(s)
+    }
+
+    /// Sets the drives' position-loop gains (position + force mode).
+    pub fn set_drive_loop(&mut self, drive: DriveLoop) {
+        self.drive = drive;
+    }
+
+    /// The true state.
+    pub fn state(&self) -> &PlantState {
+        &self.state
+    }
+
+    /// The true platform pose (absolute).
+    pub fn pose(&self) -> Vector6 {
+        self.state.pose.to_vector()
+    }
+
+    /// Simulated time, s.
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// Actuator forces of the last step, N.
+    pub fn forces(&self) -> Vector6 {
+        self.forces
+    }
+
+    /// The first failure of the model (the state is frozen from then on).
+    pub fn fault(&self) -> Option<DynamicsError> {
+        self.fault
+    }
+
+    fn sample(&mut self) {
+        let s = self.sensors;
+        let q = s.quantise;
+        let lengths = self
+            .plant
+            .actuator_motion(&self.state)
+            .map(|(l, _)| l)
+            .unwrap_or_else(|_| self.current.lengths());
+        let cyl = self.state.cylinders;
+        let time = self.time;
+        let mut drives = [DriveFeedback::ZERO; 6];
+        for (i, d) in drives.iter_mut().enumerate() {
+            let l = lengths.get(i).copied().unwrap_or(0.0) + s.length_noise * self.rng.normal();
+            let (pa, pb) = cyl
+                .get(i)
+                .map_or((0.0, 0.0), |c| (c.pressure_a, c.pressure_b));
+            let pa = pa + s.pressure_noise * self.rng.normal();
+            let pb = pb + s.pressure_noise * self.rng.normal();
+            *d = DriveFeedback {
+                length: quantise(l, POSITION_M_PER_COUNT, q),
+                pressure_a: quantise(pa, PRESSURE_PA_PER_COUNT, q),
+                pressure_b: quantise(pb, PRESSURE_PA_PER_COUNT, q),
+                fresh: true,
+            };
+        }
+        let p = self.state.pose.to_vector();
+        let pose = Vector6::from_fn(|i, _| {
+            let (sd, step) = if i < 3 {
+                (s.translation_noise, TRANSLATION_M_PER_COUNT)
+            } else {
+                (s.rotation_noise, ROTATION_RAD_PER_COUNT)
+            };
+            quantise(
+                p.get(i).copied().unwrap_or(0.0) + sd * self.rng.normal(),
+                step,
+                q,
+            )
+        });
+        let acc = self.acceleration;
+        let acceleration = Vector3::from_fn(|i, _| {
+            quantise(
+                acc.get(i).copied().unwrap_or(0.0) + s.accel_noise * self.rng.normal(),
+                ACCEL_MPS2_PER_COUNT,
+                q,
+            )
+        });
+        self.current = Measurements {
+            time,
+            drives,
+            platform: PlatformFeedback {
+                pose,
+                acceleration,
+                fresh: true,
+            },
+        };
+    }
+
+    /// Spool commands the valves see this step: the controller's, or the drives' own loop's
+    /// in position + force mode; quantised to the CAN spool scaling.
+    fn spools(&self, commands: &Commands) -> Vector6 {
+        let h = &self.plant.hydraulics;
+        let motion = self.plant.actuator_motion(&self.state).ok();
+        Vector6::from_fn(|i, _| {
+            let (Some(c), Some(cyl), Some(st)) = (
+                commands.actuators.get(i),
+                h.cylinders.get(i),
+                self.state.cylinders.get(i),
+            ) else {
+                return 0.0;
+            };
+            let u = match commands.mode {
+                CommandMode::Spool => c.spool,
+                CommandMode::PositionForce => {
+                    let l = motion.map_or(c.position, |(l, _)| l.get(i).copied().unwrap_or(0.0));
+                    let fm = cyl.pressure_force(st);
+                    let kh = hydraulic_stiffness(cyl, &h.supply, l);
+                    let q = cyl.area_a
+                        * (self.drive.kp * (c.position - l)
+                            + self.drive.force_bandwidth * (c.force - fm) / kh);
+                    spool_for_flow(cyl, &h.supply, q, st.pressure_a, st.pressure_b, 0.05)
+                }
+            };
+            let u = if u.is_finite() {
+                u.clamp(-1.0, 1.0)
+            } else {
+                0.0
+            };
+            let full = f64::from(SPOOL_FULL_SCALE);
+            (u * full).round() / full
+        })
+    }
+}
+
+impl Plant for SimPlant {
+    /// Advances the table by `dt` with the commands held (zero-order hold). After a model
+    /// failure the state stays frozen and [`SimPlant::fault`] says why. Allocation-free.
+    fn step(&mut self, commands: &Commands, dt: f64) {
+        if self.fault.is_some() || !(dt > 0.0 && dt.is_finite()) {
+            return;
+        }
+        let u = self.spools(commands);
+        match self.plant.step(&mut self.state, &u, dt) {
+            Ok(f) => self.forces = f,
+            Err(e) => {
+                self.fault = Some(e);
+                return;
+            }
+        }
+        self.time += dt;
+        let r = self.state.rates;
+        let a = (r - self.last_rates) / dt;
+        self.acceleration = Vector3::new(
+            a.get(0).copied().unwrap_or(0.0),
+            a.get(1).copied().unwrap_or(0.0),
+            a.get(2).copied().unwrap_or(0.0),
+        );
+        self.last_rates = r;
+        self.delayed = self.current;
+        self.sample();
+    }
+
+    /// The sensors' view one cycle late (the sample taken at the end of the previous step).
+    fn measure(&mut self, out: &mut Measurements) {
+        *out = self.delayed;
+    }
+}
