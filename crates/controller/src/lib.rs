@@ -6,4 +6,7 @@ pub mod io;
 pub mod command;
 pub mod control;
 pub mod profile;
+pub mod deployment;
+pub mod runtime;
+pub mod telemetry;
 pub mod sim;

@@ -1,0 +1,2 @@
+//! `shaketable-drive-sim`: placeholder main, replaced below.
+fn main() {}

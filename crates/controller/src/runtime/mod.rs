@@ -1,0 +1,12 @@
+//! The runtime: the fixed-rate loop and its real-time settings, the lifecycle, safety and
+//! watchdogs, the simulated bus nodes, signals and the operator socket. docs/runtime.md and
+//! docs/safety.md describe it.
+
+pub mod calib;
+pub mod driver;
+pub mod engine;
+pub mod lifecycle;
+pub mod rt;
+pub mod safety;
+pub mod simnodes;
+pub mod timing;

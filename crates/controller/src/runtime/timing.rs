@@ -1,0 +1,162 @@
+//! Loop timing statistics: wake-up jitter and compute time in fixed-size histograms
+//! (p50/p99/p99.9/max), overrun counting. Recording is real-time safe: no allocation, no lock.
+
+/// Bins of 1 µs up to 2 ms, then of 100 µs up to 100 ms, then one overflow bin.
+const FINE: usize = 2000;
+const COARSE: usize = 980;
+const BINS: usize = FINE + COARSE + 1;
+
+/// A latency histogram in nanoseconds. `record` is real-time safe.
+#[derive(Debug, Clone)]
+pub struct Histogram {
+    bins: Box<[u64; BINS]>,
+    count: u64,
+    max: u64,
+    sum: f64,
+}
+
+impl Default for Histogram {
+    fn default() -> Self {
+        Histogram::new()
+    }
+}
+
+impl Histogram {
+    /// Empty; allocates its bins once (not real-time safe).
+    pub fn new() -> Histogram {
+        Histogram {
+            bins: Box::new([0; BINS]),
+            count: 0,
+            max: 0,
+            sum: 0.0,
+        }
+    }
+
+    fn bin(ns: u64) -> usize {
+        let us = (ns / 1000) as usize;
+        if us < FINE {
+            us
+        } else {
+            (FINE + (us - FINE) / 100).min(BINS - 1)
+        }
+    }
+
+    fn bin_upper_ns(i: usize) -> u64 {
+        if i < FINE {
+            (i as u64 + 1) * 1000
+        } else {
+            (FINE as u64 + (i - FINE) as u64 * 100 + 100) * 1000
+        }
+    }
+
+    /// Adds one sample. Real-time safe.
+    pub fn record(&mut self, ns: u64) {
+        if let Some(b) = self.bins.get_mut(Self::bin(ns)) {
+            *b += 1;
+        }
+        self.count += 1;
+        self.max = self.max.max(ns);
+        self.sum += ns as f64;
+    }
+
+    /// Samples recorded.
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+
+    /// Largest sample, ns.
+    pub fn max(&self) -> u64 {
+        self.max
+    }
+
+    /// Mean, ns.
+    pub fn mean(&self) -> f64 {
+        if self.count == 0 {
+            0.0
+        } else {
+            self.sum / self.count as f64
+        }
+    }
+
+    /// Upper edge of the bin holding quantile `q` (0…1), ns (1 µs resolution below 2 ms),
+    /// never above the maximum.
+    pub fn quantile(&self, q: f64) -> u64 {
+        if self.count == 0 {
+            return 0;
+        }
+        let want = ((q * self.count as f64).ceil() as u64).clamp(1, self.count);
+        let mut seen = 0;
+        for (i, n) in self.bins.iter().enumerate() {
+            seen += n;
+            if seen >= want {
+                return Self::bin_upper_ns(i).min(self.max);
+            }
+        }
+        self.max
+    }
+
+    /// p50, p99, p99.9 and max in µs.
+    pub fn summary_us(&self) -> [f64; 4] {
+        [
+            self.quantile(0.5) as f64 / 1e3,
+            self.quantile(0.99) as f64 / 1e3,
+            self.quantile(0.999) as f64 / 1e3,
+            self.max as f64 / 1e3,
+        ]
+    }
+}
+
+/// Timing of the whole run.
+#[derive(Debug, Clone, Default)]
+pub struct LoopTiming {
+    /// Wake-up lateness after each absolute deadline, ns.
+    pub jitter: Histogram,
+    /// Wake-up to commands sent, ns.
+    pub compute: Histogram,
+    /// Measured period between wake-ups, ns.
+    pub period: Histogram,
+    /// Cycles whose work ran past the next deadline.
+    pub overruns: u64,
+    /// Cycles run.
+    pub cycles: u64,
+}
+
+impl LoopTiming {
+    /// One line for reports.
+    pub fn describe(&self) -> String {
+        let j = self.jitter.summary_us();
+        let c = self.compute.summary_us();
+        format!(
+            "cycles {}  overruns {}  wake-up jitter p50/p99/p99.9/max {:.1}/{:.1}/{:.1}/{:.1} µs  \
+             cycle time p50/p99/p99.9/max {:.1}/{:.1}/{:.1}/{:.1} µs",
+            self.cycles, self.overruns, j[0], j[1], j[2], j[3], c[0], c[1], c[2], c[3]
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantiles_of_a_uniform_sample() {
+        let mut h = Histogram::new();
+        for us in 1..=1000u64 {
+            h.record(us * 1000 - 500);
+        }
+        assert_eq!(h.quantile(0.5), 500_000);
+        assert_eq!(h.quantile(0.99), 990_000);
+        assert_eq!(h.max(), 999_500);
+        assert_eq!(h.quantile(1.0), 999_500);
+    }
+
+    #[test]
+    fn large_samples_land_in_coarse_bins_and_overflow() {
+        let mut h = Histogram::new();
+        h.record(5_000_000);
+        h.record(1_000_000_000);
+        assert_eq!(h.count(), 2);
+        assert_eq!(h.max(), 1_000_000_000);
+        assert!(h.quantile(0.5) >= 5_000_000 && h.quantile(0.5) <= 5_100_000);
+    }
+}
