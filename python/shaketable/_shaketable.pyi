@@ -17,18 +17,29 @@ Conventions shared by every function:
 """
 
 from os import PathLike
-from typing import Literal
+from typing import Literal, final
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+__all__ = [
+    "GeometryError",
+    "NotConverged",
+    "Payload",
+    "STATUS_CODES",
+    "ShakeTableError",
+    "SingularPose",
+    "Table",
+    "UnreachablePose",
+    "__version__",
+]
 __version__: str
 
 #: Batch status names and codes; :class:`shaketable.Status` mirrors them.
 STATUS_CODES: dict[str, int]
 
-Array = NDArray[np.float64]
-StatusArray = NDArray[np.int32]
+_Array = NDArray[np.float64]
+_Status = NDArray[np.int32]
 
 class ShakeTableError(Exception):
     """Root of every error the shaketable kernels raise."""
@@ -79,6 +90,7 @@ class SingularPose(ShakeTableError):
 
     actuator: str | None
 
+@final
 class Payload:
     """A rigid payload bolted to the platform.
 
@@ -88,22 +100,23 @@ class Payload:
         inertia: 3x3 inertia about its own centre of mass in platform axes, kg m^2.
     """
 
-    def __init__(
-        self, mass: float, com: ArrayLike = (0.0, 0.0, 0.0), inertia: ArrayLike | None = None
-    ) -> None: ...
+    def __new__(
+        cls, mass: float, com: ArrayLike | None = None, inertia: ArrayLike | None = None
+    ) -> Payload: ...
     @staticmethod
     def point_mass(mass: float, com: ArrayLike) -> Payload:
         """A point mass at ``com`` (platform frame, relative to P)."""
     @staticmethod
-    def solid_box(mass: float, size: ArrayLike, com: ArrayLike = (0.0, 0.0, 0.0)) -> Payload:
+    def solid_box(mass: float, size: ArrayLike, com: ArrayLike | None = None) -> Payload:
         """A solid box with edge lengths ``size`` along the platform axes, centred at ``com``."""
     @property
     def mass(self) -> float: ...
     @property
-    def com(self) -> Array: ...
+    def com(self) -> _Array: ...
     @property
-    def inertia(self) -> Array: ...
+    def inertia(self) -> _Array: ...
 
+@final
 class Table:
     """The table model: geometry, joint limits and the inertia of all 19 bodies.
 
@@ -131,13 +144,13 @@ class Table:
     def name(self) -> str:
         """The table's name from its file."""
     @property
-    def home(self) -> Array:
+    def home(self) -> _Array:
         """Home pose, shape (6,)."""
     @property
     def actuators(self) -> list[str]:
         """Actuator names in array order: ``["S1", "S2", "S3", "T1", "T2", "T3"]``."""
-    def __eq__(self, other: object) -> bool: ...
-    def ik(self, x: ArrayLike) -> Array | tuple[Array, StatusArray]:
+    def __eq__(self, other: object, /) -> bool: ...
+    def ik(self, x: ArrayLike) -> _Array | tuple[_Array, _Status]:
         """Inverse kinematics (eq. 4-7): the actuator lengths between joint centres, m.
 
         Straight lengths from eq. 5, the crank angle from the rod constraint (eq. 6), the
@@ -157,11 +170,11 @@ class Table:
             UnreachablePose: (one pose) an actuator cannot attain it.
             ValueError: (one pose) ``x`` is not finite.
         """
-    def crank_angles(self, x: ArrayLike) -> Array | tuple[Array, StatusArray]:
+    def crank_angles(self, x: ArrayLike) -> _Array | tuple[_Array, _Status]:
         """Crank angles of T1..T3, rad, shape (3,) or ``((N, 3), status)``; as :meth:`ik`."""
     def jacobian(
         self, x: ArrayLike, frame: Literal["pose", "twist"] = "pose"
-    ) -> Array | tuple[Array, StatusArray]:
+    ) -> _Array | tuple[_Array, _Status]:
         """The Jacobian at pose(s) ``x``, shape (6, 6) or ``((N, 6, 6), status)``.
 
         Args:
@@ -175,7 +188,7 @@ class Table:
             UnreachablePose: (one pose) as :meth:`ik`.
             ValueError: ``frame`` is neither, or ``x`` has a bad shape.
         """
-    def condition_number(self, x: ArrayLike) -> float | tuple[Array, StatusArray]:
+    def condition_number(self, x: ArrayLike) -> float | tuple[_Array, _Status]:
         """Condition number ``lambda = ||J|| ||J^-1||`` (2-norm, eq. 18) of the paper's J, SI
         units; a float, or ``((N,), status)``. Infinite at a singular pose."""
     def fk(
@@ -185,7 +198,7 @@ class Table:
         *,
         tolerance: float = 1e-12,
         max_iterations: int = 30,
-    ) -> Array | tuple[Array, StatusArray]:
+    ) -> _Array | tuple[_Array, _Status]:
         """Forward kinematics: the pose whose actuator lengths are ``lengths``.
 
         Newton-Raphson on the analytic Jacobian with backtracking, from ``guess``.
@@ -210,7 +223,7 @@ class Table:
         xd: ArrayLike,
         xdd: ArrayLike,
         payload: Payload | None = None,
-    ) -> Array | tuple[Array, StatusArray]:
+    ) -> _Array | tuple[_Array, _Status]:
         """Inverse dynamics (paper §3, Newton-Euler per leg): the six actuator forces, N,
         that produce pose accelerations ``xdd`` at pose ``x`` and pose rates ``xd``, with
         gravity, all 19 bodies' inertia and ``payload``. A positive force extends the
@@ -234,7 +247,7 @@ class Table:
         xd: ArrayLike,
         forces: ArrayLike,
         payload: Payload | None = None,
-    ) -> Array | tuple[Array, StatusArray]:
+    ) -> _Array | tuple[_Array, _Status]:
         """Forward dynamics: the pose accelerations ``xdd`` the actuator ``forces`` (N,
         positive extends) produce at pose ``x`` and pose rates ``xd``; the inverse of
         :meth:`inverse_dynamics`. Shapes, returns and errors as there."""
@@ -244,7 +257,7 @@ class Table:
         step_translation: float = 0.002,
         step_rotation: float = 0.0005,
         tolerance: float = 1e-7,
-    ) -> tuple[Array, list[tuple[str, str]]]:
+    ) -> tuple[_Array, list[tuple[str, str]]]:
         """Table 1: the extreme reach from home along each pose coordinate (§2.5), with full
         feasibility (strokes, crank angles, joint tilt, collisions).
 
@@ -259,7 +272,7 @@ class Table:
         kind: Literal["position", "orientation"],
         n: int = 41,
         half: float | None = None,
-    ) -> tuple[Array, Array, Array]:
+    ) -> tuple[_Array, _Array, _Array]:
         """Fig. 6: the condition number over an n x n grid of offsets from home.
 
         ``"position"``: x and y in ``[-half, half]`` m (default 0.25) at heave z = +200 mm.

@@ -22,6 +22,8 @@ stage_python() {
   # From the repository root, so `import shaketable` is the installed package, not the
   # source folder without its extension module.
   "$venv/bin/python" -m pytest python/tests -q -p no:cacheprovider
+  # The stubs carry the API's docs: they must match the module's real signatures.
+  "$venv/bin/python" -m mypy.stubtest shaketable._shaketable
 
   mkdir -p "$out"
   for example in table1 condition_maps trajectory_forces; do
