@@ -29,10 +29,11 @@ stage_canbus() {
   runner_var=CARGO_TARGET_$(echo "$host" | tr 'a-z-' 'A-Z_')_RUNNER
   echo "canbus: building the vcan test ($host) and running it in the VM (TCG)"
   local t0=$SECONDS
-  # Only the vcan test binary; the same profile as the test stage, so its dependencies are
-  # already built when the whole pipeline runs.
+  # Only the vcan test binary, from its own package: it needs the library's dependencies, not
+  # the canbus crate's dev-dependencies (proptest). Same profile as the test stage, so in the
+  # whole pipeline those dependencies are already built.
   env "$runner_var=$PWD/scripts/vcan-vm.sh" \
-    cargo test --locked -p shaketable-canbus --features vcan-tests --test vcan \
+    cargo test --locked -p shaketable-canbus-vcan --features vcan-tests --test vcan \
     -- --nocapture --test-threads=1
   echo "canbus: vcan test built and run in $((SECONDS - t0)) s"
 

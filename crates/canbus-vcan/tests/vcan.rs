@@ -1,5 +1,6 @@
 //! Real-kernel tests over `vcan0`/`vcan1` through the SocketCAN backend. Run in the VM:
-//! `scripts/test.sh canbus` (cargo runner = scripts/vcan-vm.sh). Needs the `vcan-tests` feature.
+//! `scripts/test.sh canbus` (cargo runner = scripts/vcan-vm.sh). Needs the `vcan-tests` feature
+//! of `shaketable-canbus-vcan`.
 //!
 //! One thread is the controller (NMT master, SYNC producer, one socket per bus with kernel
 //! filters); one thread is the drive simulator, serving all seven emulated nodes from one
