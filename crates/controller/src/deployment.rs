@@ -13,6 +13,8 @@ use serde::{Deserialize, Serialize};
 use shaketable_canbus::config::{CanConfig, ConfigError, NetworkPlan};
 use shaketable_kinematics::Table;
 
+use crate::control::config::ControllerConfig;
+
 /// The schema version this build reads.
 pub const SCHEMA_VERSION: u32 = 1;
 
@@ -229,10 +231,9 @@ pub struct Deployment {
     pub operator: OperatorConfig,
     /// `[can]`, read by the canbus crate.
     pub can: CanConfig,
-    /// `[controller]`, read by the motion controller (kept as TOML here; its owner's
-    /// `ControllerConfig` validates it).
+    /// `[controller]`, the motion controller's section (its defaults when absent).
     #[serde(default)]
-    pub controller: Option<toml::Table>,
+    pub controller: ControllerConfig,
 }
 
 fn d_true() -> bool {
@@ -410,7 +411,10 @@ impl Deployment {
         };
         let lc = &self.lifecycle;
         pos("lifecycle.low_pressure_s", lc.low_pressure_s)?;
-        pos("lifecycle.high_pressure_timeout_s", lc.high_pressure_timeout_s)?;
+        pos(
+            "lifecycle.high_pressure_timeout_s",
+            lc.high_pressure_timeout_s,
+        )?;
         pos("lifecycle.ramp_velocity", lc.ramp_velocity)?;
         pos("lifecycle.ramp_acceleration", lc.ramp_acceleration)?;
         pos("lifecycle.home_tolerance", lc.home_tolerance)?;
@@ -481,10 +485,19 @@ impl Deployment {
         {
             return Err(derr("calibration.platform_sensor", "must be finite"));
         }
+        self.controller_config()?;
         if self.telemetry.queue_capacity < 64 {
             return Err(derr("telemetry.queue_capacity", "must be at least 64"));
         }
         Ok(())
+    }
+
+    /// The validated `[controller]` section.
+    pub fn controller_config(&self) -> Result<ControllerConfig, DeploymentError> {
+        self.controller
+            .validate()
+            .map_err(|e| derr(e.field, e.message))?;
+        Ok(self.controller)
     }
 
     /// Validates `[can]` against the loop rate (bus-load budget included).

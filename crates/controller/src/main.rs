@@ -17,6 +17,28 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Controller + simulated plant on the in-memory bus, deterministic and faster than real
+    /// time; with no arguments the embedded reference table runs the default 6-DOF sine.
+    Simulate {
+        /// Table TOML; default: the embedded reference table.
+        #[arg(long)]
+        table: Option<PathBuf>,
+        /// Deployment TOML; default: the embedded default deployment.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Profile TOML; default: configs/profiles/sine6.toml (embedded).
+        #[arg(long)]
+        profile: Option<PathBuf>,
+        /// Write telemetry (simulate.npy, simulate.json) into this directory.
+        #[arg(long, value_name = "DIR")]
+        telemetry: Option<PathBuf>,
+        /// Inject a fault: `<seconds>@<fault>`, e.g. `5@heartbeat-loss:T2` (repeatable).
+        #[arg(long, value_name = "T@FAULT")]
+        fault: Vec<String>,
+        /// Pace the loop on the real clock (loop jitter figures) instead of simulated time.
+        #[arg(long)]
+        realtime: bool,
+    },
     /// Print the table TOML in use (the embedded reference table unless --table is given).
     Geometry {
         /// Table TOML; default: the embedded reference table.
@@ -57,6 +79,25 @@ fn load_table(path: Option<&PathBuf>) -> Result<TableConfig, String> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
+        Command::Simulate {
+            table,
+            config,
+            profile,
+            telemetry,
+            fault,
+            realtime,
+        } => shaketable_controller::runtime::simulate::parse_faults(fault).and_then(|faults| {
+            let o = shaketable_controller::runtime::simulate::SimOptions {
+                table: table.clone(),
+                deployment: config.clone(),
+                profile: profile.clone(),
+                telemetry: telemetry.clone(),
+                faults,
+                realtime: *realtime,
+                progress: true,
+            };
+            shaketable_controller::runtime::simulate::simulate(&o).map(|r| print!("{}", r.text))
+        }),
         Command::Geometry { table } => load_table(table.as_ref()).map(|t| {
             print!("{}", t.to_toml());
         }),

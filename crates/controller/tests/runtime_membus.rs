@@ -31,13 +31,9 @@ fn check_frames(r: &Rig, frames: &[CanFrame]) -> usize {
             };
             let i = a.index();
             for f in frames.iter().filter(|f| f.cob_id() == node.plan_rpdo()) {
-                let c = profile::decode_drive_command(
-                    node.role,
-                    r.plan.mode,
-                    b.is_fd(),
-                    f.payload(),
-                )
-                .unwrap();
+                let c =
+                    profile::decode_drive_command(node.role, r.plan.mode, b.is_fd(), f.payload())
+                        .unwrap();
                 match c.setpoint {
                     CanSetpoint::Spool(s) => {
                         let x = f64::from(s) / f64::from(profile::SPOOL_FULL_SCALE);
@@ -109,7 +105,11 @@ fn a_clean_run_goes_through_every_state_and_tracks() {
         assert!(res.outcome.visited & (1 << s as u16) != 0, "never in {s}");
     }
     for i in 0..6 {
-        assert!(res.peak_len[i] < 0.005, "actuator {i} peak {}", res.peak_len[i]);
+        assert!(
+            res.peak_len[i] < 0.005,
+            "actuator {i} peak {}",
+            res.peak_len[i]
+        );
     }
 }
 
@@ -239,7 +239,9 @@ fn tracking_error_is_a_controlled_stop() {
     let res = run(&r, c, s, &[], TestPlant::new(r.table), 30.0, &[]);
     check_frames(&r, &res.frames);
     assert!(
-        res.outcome.cause.is_some_and(|c| c.name().starts_with("tracking_error")),
+        res.outcome
+            .cause
+            .is_some_and(|c| c.name().starts_with("tracking_error")),
         "{:?}",
         res.outcome
     );

@@ -171,9 +171,7 @@ pub fn run_loop<C: MotionController, R: Reference, T: Transport, K: Clock>(
             .profile_t
             .store(rt.profile_time().to_bits(), Ordering::Relaxed);
         status.cycles.store(n, Ordering::Relaxed);
-        status
-            .overruns
-            .store(rt.timing.overruns, Ordering::Relaxed);
+        status.overruns.store(rt.timing.overruns, Ordering::Relaxed);
         on_cycle(rt);
         match rt.state() {
             State::Finalized => break,
@@ -207,7 +205,8 @@ pub fn install_signals(status: Arc<Status>) -> Result<(), String> {
     let mut set = SigSet::empty();
     set.add(Signal::SIGINT);
     set.add(Signal::SIGTERM);
-    set.thread_block().map_err(|e| format!("blocking signals: {e}"))?;
+    set.thread_block()
+        .map_err(|e| format!("blocking signals: {e}"))?;
     std::thread::Builder::new()
         .name("signals".into())
         .spawn(move || loop {

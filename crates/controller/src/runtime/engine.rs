@@ -474,11 +474,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             self.cause = Some(cause);
         }
         let t = self.now_s();
-        self.emit(Event::Stop {
-            t,
-            cause,
-            reaction,
-        });
+        self.emit(Event::Stop { t, cause, reaction });
         match reaction {
             Reaction::EmergencyStop => self.enter(State::Fault),
             Reaction::ControlledStop => match self.state {
@@ -550,10 +546,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             }
         }
         self.meas.platform.fresh = false;
-        let sensor = net
-            .buses
-            .get(self.bus_of_io)
-            .and_then(|(m, _)| m.sensor());
+        let sensor = net.buses.get(self.bus_of_io).and_then(|(m, _)| m.sensor());
         if let Some(s) = sensor {
             let io = usize::from(IO_NODE);
             let fresh = self.last_seq.get(io).copied().flatten() != Some(s.seq);
@@ -605,7 +598,9 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
                         node: node_of(role),
                         code: e.code,
                     }),
-                    MasterEvent::Bus(BusState::BusOff) => self.trip(Cause::BusOff { bus: bi as u8 }),
+                    MasterEvent::Bus(BusState::BusOff) => {
+                        self.trip(Cause::BusOff { bus: bi as u8 })
+                    }
                     MasterEvent::DriveState { actuator, to, .. } => {
                         self.emit(Event::Drive { t, actuator, to });
                     }
@@ -673,7 +668,12 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
         }
         if self.meas.platform.fresh
             && !(self.meas.platform.pose.iter().all(|v| v.is_finite())
-                && self.meas.platform.acceleration.iter().all(|v| v.is_finite()))
+                && self
+                    .meas
+                    .platform
+                    .acceleration
+                    .iter()
+                    .all(|v| v.is_finite()))
         {
             self.trip(Cause::NonFinite {
                 where_: 3,
@@ -737,7 +737,9 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
         let mut worst: Option<(u8, f64)> = None;
         for (i, (r, m)) in self.ref_len.iter().zip(l.iter()).enumerate() {
             let e = r - m;
-            if e.abs() > self.cfg.safety.tracking_error_m && worst.is_none_or(|(_, w)| e.abs() > w.abs()) {
+            if e.abs() > self.cfg.safety.tracking_error_m
+                && worst.is_none_or(|(_, w)| e.abs() > w.abs())
+            {
                 worst = Some((i as u8, e));
             }
         }
@@ -775,7 +777,9 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
                 if ready {
                     self.enter(State::Pressurising);
                 } else if in_state > 4.0 * state_timeout {
-                    let c = self.stuck_drive(DriveState::Hold).unwrap_or(Cause::StartupTimeout);
+                    let c = self
+                        .stuck_drive(DriveState::Hold)
+                        .unwrap_or(Cause::StartupTimeout);
                     self.trip(c);
                     if self.state != State::Fault {
                         self.trip(Cause::StartupTimeout);
@@ -887,7 +891,10 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             });
             self.setpoint = Setpoint::hold(Vector6::from_row_slice(&self.ramp.pos));
         }
-        match self.table.actuator_lengths(&Pose::from_vector(&self.setpoint.pose)) {
+        match self
+            .table
+            .actuator_lengths(&Pose::from_vector(&self.setpoint.pose))
+        {
             Ok(r) => self.ref_len = arr(&r),
             Err(e) => {
                 // Homing and stopping ramps start at the rest pose on the end stops, where IK
@@ -974,7 +981,10 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             } else {
                 target
             };
-            if let Some((m, _)) = net.buses.get_mut(self.bus_of_drive.get(i).copied().unwrap_or(0)) {
+            if let Some((m, _)) = net
+                .buses
+                .get_mut(self.bus_of_drive.get(i).copied().unwrap_or(0))
+            {
                 m.set_drive(a, tgt, sp);
             }
         }
@@ -993,7 +1003,9 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
         wake: Nanos,
         pump: &mut dyn FnMut(),
     ) {
-        let period = self.last_wake.map_or(self.cfg.period_ns, |w| wake.saturating_sub(w));
+        let period = self
+            .last_wake
+            .map_or(self.cfg.period_ns, |w| wake.saturating_sub(w));
         self.last_wake = Some(wake);
         let jitter = wake.saturating_sub(deadline);
         self.timing.jitter.record(jitter);
@@ -1016,7 +1028,12 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
         self.reports = reports;
         self.read(net);
         let l = self.lengths();
-        for ((v, p), n) in self.vel.iter_mut().zip(self.prev_len.iter_mut()).zip(l.iter()) {
+        for ((v, p), n) in self
+            .vel
+            .iter_mut()
+            .zip(self.prev_len.iter_mut())
+            .zip(l.iter())
+        {
             if p.is_finite() && n.is_finite() && dt > 0.0 {
                 // First-order filtered difference (≈ 5 ms), for the limiter's guards.
                 let raw = (n - *p) / dt;
@@ -1112,13 +1129,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             fk_pose: arr(&self.fk_pose.to_vector()),
             inputs: u64::from(self.inputs.0),
             outputs: u64::from(self.outputs.0),
-            rtt_max: self
-                .reports
-                .iter()
-                .map(|r| r.rtt_max_ns)
-                .max()
-                .unwrap_or(0) as f64
-                * 1e-9,
+            rtt_max: self.reports.iter().map(|r| r.rtt_max_ns).max().unwrap_or(0) as f64 * 1e-9,
             ..Record::default()
         };
         let mut fresh = 0u64;

@@ -118,7 +118,8 @@ pub fn setup(fifo_priority: Option<u8>, cpus: &[usize], lock_memory: bool) -> Rt
         match (bad, sched_setaffinity(Pid::from_raw(0), &set)) {
             (Some(c), _) => {
                 r.degraded = true;
-                r.lines.push(format!("cpu affinity: CPU {c} does not exist"));
+                r.lines
+                    .push(format!("cpu affinity: CPU {c} does not exist"));
             }
             (None, Ok(())) => r.lines.push(format!("cpu affinity: pinned to {cpus:?}")),
             (None, Err(e)) => {

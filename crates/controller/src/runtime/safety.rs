@@ -154,7 +154,10 @@ impl Cause {
 
     /// True for a stop that is not a fault (profile end, operator abort, signal).
     pub const fn is_normal(self) -> bool {
-        matches!(self, Cause::ProfileEnd | Cause::OperatorAbort | Cause::Signal)
+        matches!(
+            self,
+            Cause::ProfileEnd | Cause::OperatorAbort | Cause::Signal
+        )
     }
 
     /// Code written to telemetry (`cause` column; 0 = none). docs/runtime.md lists them.
@@ -424,11 +427,7 @@ impl Limiter {
         if !self.primed {
             self.prime(lengths);
         }
-        let dt = if dt.is_finite() && dt > 0.0 {
-            dt
-        } else {
-            1e-3
-        };
+        let dt = if dt.is_finite() && dt > 0.0 { dt } else { 1e-3 };
         let lim = &self.limits;
         let mut clipped = 0u64;
         for (i, a) in cmd.actuators.iter_mut().enumerate() {
@@ -510,7 +509,13 @@ impl Limiter {
 
 /// Checks one command set against the limits (what a frame decoder on the bus sees):
 /// `Err(actuator)` for the first command beyond a limit. For tests and the frame checker.
-pub fn within_limits(lim: &Limits, mode: CommandMode, spool: &[f64; 6], pos: &[f64; 6], force: &[f64; 6]) -> Result<(), usize> {
+pub fn within_limits(
+    lim: &Limits,
+    mode: CommandMode,
+    spool: &[f64; 6],
+    pos: &[f64; 6],
+    force: &[f64; 6],
+) -> Result<(), usize> {
     for i in 0..6 {
         let (Some(s), Some(p), Some(f)) = (spool.get(i), pos.get(i), force.get(i)) else {
             return Err(i);
@@ -524,9 +529,7 @@ pub fn within_limits(lim: &Limits, mode: CommandMode, spool: &[f64; 6], pos: &[f
         };
         let ok = match mode {
             CommandMode::Spool => s.abs() <= lim.spool + 1e-4,
-            CommandMode::PositionForce => {
-                *p >= lo - 1e-6 && *p <= hi + 1e-6 && f.abs() <= fm + 0.1
-            }
+            CommandMode::PositionForce => *p >= lo - 1e-6 && *p <= hi + 1e-6 && f.abs() <= fm + 0.1,
         };
         if !ok {
             return Err(i);

@@ -206,7 +206,9 @@ impl<P: Plant, T: Transport> SimNodes<P, T> {
 
     /// The devices, for inspection.
     pub fn devices(&self) -> impl Iterator<Item = &Device> {
-        self.buses.iter().flat_map(|b| b.nodes.iter().map(|(_, d)| d))
+        self.buses
+            .iter()
+            .flat_map(|b| b.nodes.iter().map(|(_, d)| d))
     }
 
     /// Powers every node up (boot-up messages).
@@ -333,7 +335,8 @@ impl<P: Plant, T: Transport> SimNodes<P, T> {
                     }
                     d.force_inputs(set, clear);
                     if nan || offset != 0.0 {
-                        let mut s = sensor_of(&self.meas, self.sensor_rot, self.sensor_trans, &self.home_s);
+                        let mut s =
+                            sensor_of(&self.meas, self.sensor_rot, self.sensor_trans, &self.home_s);
                         if nan {
                             s.pose[0] = i32::MAX;
                         } else {
@@ -444,9 +447,10 @@ impl<P: Plant, T: Transport> SimNodes<P, T> {
             }
             for (i, d) in &mut b.nodes {
                 let out = d.tick(now);
-                let lost = self.faults.iter().any(|f| {
-                    f.at <= t && f.kind == FaultKind::HeartbeatLoss(*i as u8)
-                });
+                let lost = self
+                    .faults
+                    .iter()
+                    .any(|f| f.at <= t && f.kind == FaultKind::HeartbeatLoss(*i as u8));
                 if !lost {
                     Device::send_all(&mut b.t, &out)?;
                 }
@@ -468,16 +472,19 @@ impl<P: Plant, T: Transport> SimNodes<P, T> {
 
 fn send<T: Transport>(t: &mut T, f: &CanFrame) -> Result<(), TransportError> {
     match t.send(f) {
-        Err(e) if e.kind == shaketable_canbus::transport::TransportErrorKind::TxQueueFull => {
-            Ok(())
-        }
+        Err(e) if e.kind == shaketable_canbus::transport::TransportErrorKind::TxQueueFull => Ok(()),
         r => r,
     }
 }
 
 /// The sensor's reading of the plant: the platform pose moved into the sensor frame,
 /// relative to the sensor's pose at home, in counts.
-fn sensor_of(m: &Measurements, rot: [f64; 3], trans: [f64; 3], home_s: &[f64; 6]) -> ExternalSensor {
+fn sensor_of(
+    m: &Measurements,
+    rot: [f64; 3],
+    trans: [f64; 3],
+    home_s: &[f64; 6],
+) -> ExternalSensor {
     let p = &m.platform.pose;
     let pa = [p[0], p[1], p[2], p[3], p[4], p[5]];
     let rel = super::calib::sub(&super::calib::platform_to_sensor(&pa, &rot, &trans), home_s);
@@ -489,7 +496,11 @@ fn sensor_of(m: &Measurements, rot: [f64; 3], trans: [f64; 3], home_s: &[f64; 6]
             i32::MAX
         }
     };
-    let acc = |v: f64| (v / ACCEL_MPS2_PER_COUNT).round().clamp(-16_000.0, 16_000.0) as i16;
+    let acc = |v: f64| {
+        (v / ACCEL_MPS2_PER_COUNT)
+            .round()
+            .clamp(-16_000.0, 16_000.0) as i16
+    };
     ExternalSensor {
         pose: [
             c(rel[0], TRANSLATION_M_PER_COUNT),

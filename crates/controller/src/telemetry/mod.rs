@@ -291,7 +291,9 @@ pub fn open(
     if let Some(m) = meta.as_object_mut() {
         m.insert(
             "format".into(),
-            serde_json::json!("shaketable telemetry 1: NumPy .npy structured array, one record per cycle"),
+            serde_json::json!(
+                "shaketable telemetry 1: NumPy .npy structured array, one record per cycle"
+            ),
         );
         m.insert(
             "fields".into(),
@@ -305,7 +307,10 @@ pub fn open(
             ),
         );
     }
-    std::fs::write(&json, serde_json::to_string_pretty(&meta).unwrap_or_default())?;
+    std::fs::write(
+        &json,
+        serde_json::to_string_pretty(&meta).unwrap_or_default(),
+    )?;
     let (tx, rx) = sync_channel::<Record>(capacity);
     let stats = Arc::new(TelemetryStats::default());
     let stop = Arc::new(AtomicBool::new(false));
@@ -452,8 +457,16 @@ mod tests {
             });
         }
         drop(tx);
-        let s = w.finish(serde_json::json!({"final_state": "finalized"})).unwrap();
-        assert_eq!(s, TelemetrySummary { written: 1000, dropped: 0 });
+        let s = w
+            .finish(serde_json::json!({"final_state": "finalized"}))
+            .unwrap();
+        assert_eq!(
+            s,
+            TelemetrySummary {
+                written: 1000,
+                dropped: 0
+            }
+        );
         let bytes = std::fs::read(dir.join("t.npy")).unwrap();
         let h = npy_header(1000);
         assert_eq!(&bytes[..h.len()], &h[..]);

@@ -32,7 +32,9 @@ pub struct TestPlant {
 
 impl TestPlant {
     pub fn new(table: Table) -> Self {
-        let rest = table.home().offset(&Vector6::new(0.0, 0.0, -0.04, 0.0, 0.0, 0.0));
+        let rest = table
+            .home()
+            .offset(&Vector6::new(0.0, 0.0, -0.04, 0.0, 0.0, 0.0));
         let l = table.actuator_lengths(&rest).unwrap();
         TestPlant {
             table,
@@ -265,7 +267,9 @@ pub fn run<R: Reference>(
             let t = rt.measurements().time - t0;
             if let Some(k) = pending.iter().position(|(at, _)| *at <= t + 0.5 * period) {
                 let (_, code) = pending.remove(k);
-                status.request.store(code, std::sync::atomic::Ordering::Release);
+                status
+                    .request
+                    .store(code, std::sync::atomic::Ordering::Release);
             }
         },
     );
