@@ -104,3 +104,73 @@ pub fn workspace(
     }
     Ok(())
 }
+
+/// `shaketable check --profile P`: parse the profile (file, line and field on error) and run
+/// the full pre-check (workspace, actuator velocity/acceleration/force, valve flow) with the
+/// payload of the deployment's `[controller.payload]` (none when no deployment is given).
+pub fn check_profile(
+    cfg: &TableConfig,
+    profile: &Path,
+    deployment: Option<&Path>,
+) -> Result<(), String> {
+    use crate::control::ControllerConfig;
+    use shaketable_dynamics::hydraulics::Hydraulics;
+    use shaketable_dynamics::Dynamics;
+    let controller = match deployment {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).map_err(|e| format!("{}: {e}", p.display()))?;
+            let doc: toml::Table =
+                toml::from_str(&text).map_err(|e| format!("{}: {e}", p.display()))?;
+            match doc.get("controller") {
+                Some(v) => {
+                    let c: ControllerConfig =
+                        v.clone().try_into().map_err(|e: toml::de::Error| {
+                            format!("{}: controller: {}", p.display(), e.message())
+                        })?;
+                    c.validate().map_err(|e| format!("{}: {e}", p.display()))?;
+                    c
+                }
+                None => ControllerConfig::default(),
+            }
+        }
+        None => ControllerConfig::default(),
+    };
+    let t = &cfg.table;
+    let traj = crate::profile::load(profile, t.home().to_vector()).map_err(|e| e.to_string())?;
+    let dynamics =
+        Dynamics::with_payload(t, controller.payload.payload()).map_err(|e| e.to_string())?;
+    let hydraulics = Hydraulics::from_config(cfg).map_err(|e| e.to_string())?;
+    let file = profile.file_name().map_or_else(
+        || profile.display().to_string(),
+        |f| f.to_string_lossy().into_owned(),
+    );
+    let peaks = crate::precheck::precheck(&traj, &dynamics, &hydraulics, &file, 1e-3)
+        .map_err(|e| e.to_string())?;
+    println!(
+        "profile \"{}\" ({file}): ok, {:.2} s, {} samples checked, payload {:.0} kg",
+        traj.name(),
+        traj.duration(),
+        peaks.samples,
+        controller.payload.mass
+    );
+    println!("actuator  |l̇| m/s (limit)   |l̈| m/s² (limit)   |F| kN (limit)   flow/available");
+    for (i, a) in shaketable_kinematics::ACTUATORS.iter().enumerate() {
+        let lim = if i < 3 {
+            t.straight[i].rates
+        } else {
+            t.bell_crank[i - 3].rates
+        };
+        println!(
+            "{:<8}  {:>6.3} ({:>4.2})   {:>7.2} ({:>5.1})   {:>6.1} ({:>5.1})   {:>5.1} %",
+            a.name(),
+            peaks.velocity[i].0,
+            lim.velocity,
+            peaks.acceleration[i].0,
+            lim.acceleration,
+            peaks.force[i].0 / 1e3,
+            lim.force / 1e3,
+            peaks.flow_ratio[i].0 * 100.0
+        );
+    }
+    Ok(())
+}

@@ -10,3 +10,5 @@ pub mod deployment;
 pub mod runtime;
 pub mod telemetry;
 pub mod sim;
+pub mod precheck;
+pub mod report;

@@ -50,6 +50,21 @@ enum Command {
         /// Table TOML; default: the embedded reference table.
         #[arg(long)]
         table: Option<PathBuf>,
+        /// Profile TOML to pre-check (workspace, actuator velocity, acceleration and force,
+        /// valve flow) before any motion.
+        #[arg(long = "profile", id = "profile_check")]
+        profile: Option<PathBuf>,
+        /// Deployment TOML whose `[controller.payload]` the pre-check uses.
+        #[arg(long = "deployment")]
+        deployment: Option<PathBuf>,
+    },
+    /// Regenerate a report: `control` (closed-loop verification table → docs/control.md).
+    Report {
+        /// Which report: `control`.
+        kind: String,
+        /// Markdown file whose generated table is replaced; default docs/control.md.
+        #[arg(long)]
+        doc: Option<PathBuf>,
     },
     /// Table 1 (extreme reach per axis and the limit that ends it) beside the paper's values,
     /// and the Fig. 6 condition-number maps.
@@ -101,7 +116,21 @@ fn main() -> ExitCode {
         Command::Geometry { table } => load_table(table.as_ref()).map(|t| {
             print!("{}", t.to_toml());
         }),
-        Command::Check { table } => load_table(table.as_ref()).and_then(|t| cmd::check(&t)),
+        Command::Check {
+            table,
+            profile,
+            deployment,
+        } => load_table(table.as_ref()).and_then(|t| {
+            cmd::check(&t)?;
+            match profile {
+                Some(p) => cmd::check_profile(&t, p, deployment.as_deref()),
+                None => Ok(()),
+            }
+        }),
+        Command::Report { kind, doc } => match kind.as_str() {
+            "control" => shaketable_controller::report::control::run(doc.as_deref()),
+            other => Err(format!("unknown report \"{other}\" (control)")),
+        },
         Command::Workspace {
             table,
             json,

@@ -1,0 +1,3 @@
+//! Reports the `shaketable report` subcommand regenerates.
+
+pub mod control;
