@@ -35,6 +35,7 @@ busybox_bin=$(command -v busybox)
 # --- kernel: resolved through the meta package, downloaded (never installed), cached -------
 kernel_ready() { [ -f "$cache/vmlinux" ] && [ -f "$cache/kver" ] && [ -d "$cache/modules" ]; }
 if ! kernel_ready; then
+  t_kernel=$SECONDS
   pkg=$(apt-cache depends linux-image-amd64 2>/dev/null | awk '/Depends: linux-image-[0-9]/{print $2; exit}')
   [ -n "$pkg" ] || die "cannot resolve linux-image-amd64 (run apt-get update)"
   work=$(mktemp -d)
@@ -57,6 +58,7 @@ if ! kernel_ready; then
   done
   echo "$kver" >"$cache/kver"
   rm -rf "$work"
+  echo "vcan-vm: kernel $pkg ($kver) downloaded and unpacked into $cache in $((SECONDS - t_kernel)) s" >&2
 fi
 
 # --- initramfs ------------------------------------------------------------------------------
