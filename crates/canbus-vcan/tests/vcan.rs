@@ -71,6 +71,9 @@ fn pct(v: &mut [u64], p: f64) -> f64 {
 /// (the simulator's longest pass gap is printed), so here a timeout is 1 s. The 250 ms path
 /// runs in the in-memory tests, in simulated time.
 const VM_HEARTBEAT_TIMEOUT_MS: u16 = 1000;
+/// Socket receive buffers: a guest stall of a few hundred ms must not overflow them (the
+/// checks count every frame).
+const RX_BUFFER: usize = 4 << 20;
 /// How long T3 stays silent: well past the consumer timeout.
 const SILENCE: Nanos = 2_500 * MS;
 
@@ -106,6 +109,7 @@ fn simulator(plan: &NetworkPlan, clock: MonotonicClock, ctl: Arc<SimCtl>) -> Sim
         }
         let t = SocketCanTransport::open(&b.config.interface, b.is_fd(), &accept, b.index, clock)
             .unwrap();
+        t.set_rx_buffer(RX_BUFFER).unwrap();
         buses.push((t, devices));
     }
     let mut sent = [0u64; 2];
@@ -219,6 +223,9 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
             )
             .unwrap(),
         );
+    }
+    for t in &transports {
+        t.set_rx_buffer(RX_BUFFER).unwrap();
     }
     let mut net = Network::new(&plan, transports);
     let sim = {

@@ -92,7 +92,10 @@ impl EventRing {
 #[derive(Debug, Clone)]
 struct Slot {
     plan: NodePlan,
+    /// NMT state the node last reported (heartbeat), or the one last commanded until then.
     nmt: Option<NmtState>,
+    /// NMT state the master last commanded; RPDOs go to nodes commanded operational.
+    commanded: Option<NmtState>,
     last_hb: Option<Nanos>,
     hb_lost: bool,
     needs_commissioning: bool,
@@ -180,6 +183,7 @@ impl BusMaster {
             .map(|n| Slot {
                 plan: n.clone(),
                 nmt: None,
+                commanded: None,
                 last_hb: None,
                 hb_lost: false,
                 needs_commissioning: true,
@@ -392,7 +396,10 @@ impl BusMaster {
     pub fn send_commands<T: Transport>(&mut self, t: &mut T) -> Result<(), TransportError> {
         let (fd, seq) = (self.fd, self.seq);
         for i in 0..self.slots.len() {
-            if self.slots[i].nmt != Some(NmtState::Operational) || self.slots[i].needs_commissioning
+            // The commanded state, not the reported one: a heartbeat sent just before the node
+            // acted on NMT start still says pre-operational, and arrives after the command.
+            if self.slots[i].commanded != Some(NmtState::Operational)
+                || self.slots[i].needs_commissioning
             {
                 continue;
             }
@@ -484,6 +491,7 @@ impl BusMaster {
                     s.hb_lost = false;
                     if state == NmtState::BootUp {
                         s.needs_commissioning = true;
+                        s.commanded = None;
                         s.drive = None;
                         s.state = None;
                     }
@@ -635,6 +643,7 @@ impl BusMaster {
         };
         for s in &mut self.slots {
             if node.is_none_or(|r| r == s.plan.role) {
+                s.commanded = assumed;
                 if let Some(a) = assumed {
                     s.nmt = Some(a);
                 }

@@ -496,3 +496,26 @@ fn sdo_aborts_name_node_object_and_code_and_the_server_keeps_answering() {
         Ok(u32::from(r.plan.heartbeat_period_ms))
     );
 }
+
+/// Regression (seen in the VM): a heartbeat the node sent just before it acted on NMT start
+/// still says pre-operational and reaches the master after the command; the master stopped
+/// sending that node RPDOs until the next heartbeat.
+#[test]
+fn a_heartbeat_older_than_nmt_start_does_not_stop_the_rpdos() {
+    use shaketable_canbus::codec::{heartbeat_frame, NmtState};
+    use shaketable_canbus::transport::Received;
+    let mut r = rig(DEFAULT);
+    r.commission_all();
+    r.cycles(2);
+    let t2 = NodeRole::Drive(Actuator::T2);
+    let k = r.device(t2);
+    let before = r.devices[k].0.stats.rpdo_ok;
+    let stale = Received {
+        frame: heartbeat_frame(0x705, NmtState::PreOperational),
+        at: r.clock.now(),
+        kernel_ns: None,
+    };
+    r.net.buses[1].0.on_frame(&stale);
+    r.cycles(3);
+    assert_eq!(r.devices[k].0.stats.rpdo_ok, before + 3);
+}

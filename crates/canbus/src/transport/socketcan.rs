@@ -93,6 +93,21 @@ impl SocketCanTransport {
         })
     }
 
+    /// Sets the socket's receive buffer to `bytes` (SO_RCVBUFFORCE where the process may,
+    /// else SO_RCVBUF, which the kernel caps at `net.core.rmem_max`), so a reader that falls
+    /// behind for a while loses no frame. Not real-time safe: call it at set-up.
+    pub fn set_rx_buffer(&self, bytes: usize) -> io::Result<()> {
+        const SOL_SOCKET: i32 = 1;
+        const SO_RCVBUF: i32 = 8;
+        const SO_RCVBUFFORCE: i32 = 33;
+        let n = i32::try_from(bytes).unwrap_or(i32::MAX);
+        let set = |name| match &self.sock {
+            Sock::Classic(s) => s.set_socket_option_int(SOL_SOCKET, name, n),
+            Sock::Fd(s) => s.set_socket_option_int(SOL_SOCKET, name, n),
+        };
+        set(SO_RCVBUFFORCE).or_else(|_| set(SO_RCVBUF))
+    }
+
     fn fd(&self) -> BorrowedFd<'_> {
         match &self.sock {
             Sock::Classic(s) => s.as_fd(),
