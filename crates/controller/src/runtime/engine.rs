@@ -586,10 +586,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
         // Bus events: heartbeats, EMCY, bus state, drive states.
         let t = self.now_s();
         for bi in 0..net.buses.len() {
-            loop {
-                let Some(ev) = net.buses.get_mut(bi).and_then(|(m, _)| m.pop_event()) else {
-                    break;
-                };
+            while let Some(ev) = net.buses.get_mut(bi).and_then(|(m, _)| m.pop_event()) {
                 match ev {
                     MasterEvent::HeartbeatLost(role) => self.trip(Cause::HeartbeatLost {
                         node: node_of(role),
@@ -857,10 +854,8 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
                     self.enter(State::Depressurised);
                 }
             }
-            State::Depressurised => {
-                if in_state >= lc.depressurise_s {
-                    self.enter(State::Finalized);
-                }
+            State::Depressurised if in_state >= lc.depressurise_s => {
+                self.enter(State::Finalized);
             }
             _ => {}
         }

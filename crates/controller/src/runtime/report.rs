@@ -9,6 +9,7 @@ const DOF: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
 const ACT: [&str; 6] = ["S1", "S2", "S3", "T1", "T2", "T3"];
 
 /// The report text.
+#[allow(clippy::needless_range_loop)]
 pub fn final_report<C: MotionController, R: Reference>(
     rt: &Runtime<C, R>,
     outcome: Outcome,

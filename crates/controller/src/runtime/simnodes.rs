@@ -389,6 +389,7 @@ impl<P: Plant, T: Transport> SimNodes<P, T> {
     }
 
     /// Serves every bus once: answers what arrived, runs heartbeats, sends delayed frames.
+    #[allow(clippy::while_let_loop)]
     pub fn pump(&mut self) -> Result<(), TransportError> {
         for bi in 0..self.buses.len() {
             loop {
