@@ -9,6 +9,7 @@ stage_canbus() {
   for c in qemu-system-x86_64:qemu-system-x86 busybox:busybox-static xz:xz-utils candump:can-utils; do
     command -v "${c%%:*}" >/dev/null || need+=("${c#*:}")
   done
+  command -v python3 >/dev/null || need+=(python3)
   python3 -c 'import ensurepip' 2>/dev/null || need+=(python3-venv)
   # The kernel package is resolved through the meta package, so the lists must be current.
   if [ "${#need[@]}" -gt 0 ] || ! apt-cache depends linux-image-amd64 2>/dev/null | grep -q 'Depends: linux-image-[0-9]'; then
