@@ -368,6 +368,8 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
     let mut sync_times: Vec<Nanos> = Vec::with_capacity((seconds * 1100) as usize);
     let mut rtts: Vec<u64> = Vec::with_capacity((seconds * 2200) as usize);
     let mut missed_syncs = 0u64;
+    let mut release_late: Vec<u64> = Vec::with_capacity((seconds * 1100) as usize);
+    let mut cycle_time: Vec<u64> = Vec::with_capacity((seconds * 1100) as usize);
     let mut missing_feedback = [0u64; 2];
     let mut events = Vec::new();
     let mut reports = [CycleReport::default(); 2];
@@ -417,9 +419,12 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
             .store((silent_from..silent_to).contains(&start), Ordering::Relaxed);
 
         clock.sleep_until(start);
-        sync_times.push(clock.now());
+        let released = clock.now();
+        sync_times.push(released);
+        release_late.push(released.saturating_sub(start));
         net.cycle(start + period * 8 / 10, &mut || {}, &mut reports)
             .unwrap();
+        cycle_time.push(clock.now() - released);
         cycles += 1;
         for (b, r) in reports.iter().enumerate() {
             missing_feedback[b] += u64::from(r.missing.count_ones());
@@ -469,6 +474,13 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
         pct(&mut jitter, 0.5),
         pct(&mut jitter, 0.99),
         pct(&mut jitter, 1.0),
+    );
+    println!(
+        "VCAN: SYNC sent after its scheduled time p50 {:.1} us, p99 {:.1} us; time in Network::cycle p50 {:.1} us, p99 {:.1} us (VM figures)",
+        pct(&mut release_late, 0.5),
+        pct(&mut release_late, 0.99),
+        pct(&mut cycle_time, 0.5),
+        pct(&mut cycle_time, 0.99),
     );
     println!(
         "VCAN: round trip SYNC -> last TPDO of the bus p50 {:.1} us, p99 {:.1} us, max {:.1} us (VM figures)",
