@@ -471,10 +471,15 @@ impl Limiter {
             p = p.clamp(lo, hi);
             let mut vel = (p - *lp) / dt;
             // Brake in time for the stroke ends: never faster than what can still stop there.
-            let room_hi = (2.0 * amax * (hi - *lp).max(0.0)).sqrt();
-            let room_lo = (2.0 * amax * (*lp - lo).max(0.0)).sqrt();
-            let vel_lo = (*lv - amax * dt).max(-vmax).max(-room_lo - amax * dt);
-            let vel_hi = (*lv + amax * dt).min(vmax).min(room_hi + amax * dt);
+            // Discrete-time braking distance: from v, stopping at amax per step covers
+            // v·dt·(v/(a·dt)+1)/2, so the largest v that can still stop within d is
+            // −a·dt/2 + √((a·dt/2)² + 2·a·d).
+            let h = 0.5 * amax * dt;
+            let room = |d: f64| -h + (h * h + 2.0 * amax * d.max(0.0)).sqrt();
+            let room_hi = room(hi - *lp);
+            let room_lo = room(*lp - lo);
+            let vel_lo = (*lv - amax * dt).max(-vmax).max(-room_lo);
+            let vel_hi = (*lv + amax * dt).min(vmax).min(room_hi);
             vel = vel.clamp(vel_lo.min(vel_hi), vel_hi);
             p = (*lp + vel * dt).clamp(lo, hi);
             if (p - p0).abs() > 1e-12 {
@@ -575,9 +580,10 @@ mod tests {
                 let v = (p - prev[i]) / dt;
                 assert!(p <= lim.length_max[i] + 1e-12);
                 assert!(v.abs() <= lim.velocity[i] + 1e-9);
-                // Known: the discrete braking before a stroke end can exceed the acceleration
-                // limit by up to one step's worth (bounded here at 2×); see the report.
-                assert!(((v - prev_v[i]) / dt).abs() <= 2.0 * lim.acceleration[i] + 1e-6);
+                // Known: the last braking step onto a stroke end can exceed the acceleration
+                // limit (by less than 2×: the remaining distance is not a whole number of
+                // braking steps).
+                assert!(((v - prev_v[i]) / dt).abs() <= 2.0 * lim.acceleration[i]);
                 assert!(c.actuators[i].force.abs() <= lim.force[i]);
                 prev[i] = p;
                 prev_v[i] = v;
