@@ -4,14 +4,14 @@ The `shaketable` binary (crates/controller) prints Table 1 as JSON and writes th
 maps as CSV straight from `shaketable-kinematics`; the same figures through the bindings
 must match: bit for bit where the binary and the extension run the same arithmetic, to
 1e-13 relative for the condition numbers (an SVD, whose last bits depend on how the two
-builds were optimised). The binary is found through ``SHAKETABLE_BIN`` (set by
-``scripts/stages/python.sh``) or in the workspace's target directories, else built with
-cargo.
+builds were optimised). The binary is ``SHAKETABLE_BIN`` (set by
+``scripts/stages/python.sh``), else built with cargo.
 """
 
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import os
 import shutil
@@ -26,14 +26,13 @@ import shaketable as st
 ROOT = Path(__file__).resolve().parents[2]
 
 
+@functools.lru_cache(maxsize=None)
 def _binary() -> Path:
     env = os.environ.get("SHAKETABLE_BIN")
     if env:
         return Path(env)
-    for target in (os.environ.get("CARGO_TARGET_DIR"), ROOT / "target"):
-        for profile in ("release", "debug"):
-            if target and (Path(target) / profile / "shaketable").exists():
-                return Path(target) / profile / "shaketable"
+    # Built (or found up to date) by cargo rather than picked from a target directory, so a
+    # stale binary can never stand in for the current Rust code.
     cargo = shutil.which("cargo")
     if cargo is None:
         pytest.fail("no shaketable binary: set SHAKETABLE_BIN or install cargo")
