@@ -174,3 +174,43 @@ pub fn check_profile(
     }
     Ok(())
 }
+
+/// `shaketable check --config DEPLOYMENT`: the deployment parsed strictly (every error names
+/// its field), checked against the table, its CAN network planned and the per-bus worst-case
+/// load table printed; a bus over its limit is an error naming it.
+pub fn check_deployment(cfg: &TableConfig, path: &Path) -> Result<(), String> {
+    let dep = crate::deployment::Deployment::from_path(path).map_err(|e| e.to_string())?;
+    dep.check_against_table(&cfg.table)
+        .map_err(|e| e.to_string())?;
+    let plan = dep
+        .network()
+        .map_err(|e| format!("{}: can: {e}", path.display()))?;
+    let load = plan.load_report();
+    print!("{load}");
+    let over: Vec<&str> = load
+        .buses
+        .iter()
+        .filter(|b| !b.ok())
+        .map(|b| b.name.as_str())
+        .collect();
+    if !over.is_empty() {
+        return Err(format!(
+            "{}: can.bus {}: worst-case load over the limit at {} Hz",
+            path.display(),
+            over.join(", "),
+            load.rate_hz
+        ));
+    }
+    println!(
+        "deployment {}: ok ({} Hz, {} buses: {})",
+        path.display(),
+        dep.loop_.rate_hz,
+        plan.buses.len(),
+        plan.buses
+            .iter()
+            .map(|b| format!("{}={}", b.config.name, b.config.interface))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    Ok(())
+}

@@ -54,9 +54,26 @@ enum Command {
         /// valve flow) before any motion.
         #[arg(long = "profile", id = "profile_check")]
         profile: Option<PathBuf>,
-        /// Deployment TOML whose `[controller.payload]` the pre-check uses.
-        #[arg(long = "deployment")]
+        /// Deployment TOML (alias `--config`): validated (every section, calibration against
+        /// the table, per-bus CAN load table); its `[controller.payload]` is the pre-check's.
+        #[arg(long = "deployment", visible_alias = "config")]
         deployment: Option<PathBuf>,
+    },
+    /// Drive the hardware on the buses the deployment names (SocketCAN only; never falls
+    /// back to simulation): commissioning, the lifecycle, the profile, the final report.
+    Run {
+        /// Deployment TOML (names the CAN interfaces, RT settings, operator socket).
+        #[arg(long)]
+        config: PathBuf,
+        /// Profile TOML to run.
+        #[arg(long)]
+        profile: PathBuf,
+        /// Table TOML; default: the embedded reference table.
+        #[arg(long)]
+        table: Option<PathBuf>,
+        /// Telemetry directory; default: the deployment's `[telemetry] directory`.
+        #[arg(long, value_name = "DIR")]
+        telemetry: Option<PathBuf>,
     },
     /// Regenerate a report: `control` (closed-loop verification table → docs/control.md).
     Report {
@@ -91,6 +108,33 @@ fn load_table(path: Option<&PathBuf>) -> Result<TableConfig, String> {
     }
 }
 
+#[cfg(target_os = "linux")]
+fn run(
+    config: &std::path::Path,
+    profile: &std::path::Path,
+    table: Option<&PathBuf>,
+    telemetry: Option<&PathBuf>,
+) -> Result<(), String> {
+    let _ = tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_ansi(false)
+        .try_init();
+    let o = shaketable_controller::runtime::hardware::RunOptions {
+        deployment: config.to_path_buf(),
+        profile: profile.to_path_buf(),
+        table: table.cloned(),
+        telemetry: telemetry.cloned(),
+        progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+    };
+    let (text, ok) = shaketable_controller::runtime::hardware::run(&o)?;
+    print!("{text}");
+    if ok {
+        Ok(())
+    } else {
+        Err("the run did not end in the finalized state (see the report above)".into())
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
@@ -122,11 +166,20 @@ fn main() -> ExitCode {
             deployment,
         } => load_table(table.as_ref()).and_then(|t| {
             cmd::check(&t)?;
+            if let Some(d) = deployment {
+                cmd::check_deployment(&t, d)?;
+            }
             match profile {
                 Some(p) => cmd::check_profile(&t, p, deployment.as_deref()),
                 None => Ok(()),
             }
         }),
+        Command::Run {
+            config,
+            profile,
+            table,
+            telemetry,
+        } => run(config, profile, table.as_ref(), telemetry.as_ref()),
         Command::Report { kind, doc } => match kind.as_str() {
             "control" => shaketable_controller::report::control::run(doc.as_deref()),
             other => Err(format!("unknown report \"{other}\" (control)")),

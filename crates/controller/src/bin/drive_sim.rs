@@ -1,2 +1,63 @@
-//! `shaketable-drive-sim`: placeholder main, replaced below.
-fn main() {}
+//! `shaketable-drive-sim`: the six valve drives and the sensor/I/O node of a deployment,
+//! served in real time on its SocketCAN interfaces over the simulated plant of `shaketable
+//! simulate`, with fault-injection switches. Run it against `shaketable run` on vcan.
+
+use clap::Parser;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Simulated drives and sensor/I/O node on real CAN interfaces (the deployment names them).
+#[derive(Parser, Debug)]
+#[command(name = "shaketable-drive-sim", version, about)]
+struct Cli {
+    /// Deployment TOML; default: the embedded default deployment (buses can0, can1).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Table TOML; default: the embedded reference table.
+    #[arg(long)]
+    table: Option<PathBuf>,
+    /// Inject a fault `<seconds>@<fault>`, timed from the simulator's start (repeatable):
+    /// drop:N, delay:N:SECONDS, stale:N, emcy:N, heartbeat-loss:N, stuck:N, estop, hpu-fault,
+    /// sensor-nan, sensor-offset:METRES (N = S1…T3 or IO).
+    #[arg(long, value_name = "T@FAULT")]
+    fault: Vec<String>,
+    /// Exit after this many seconds without a received frame once traffic has started
+    /// (0 = never).
+    #[arg(long, default_value_t = 0.0, value_name = "SECONDS")]
+    idle_exit: f64,
+    /// Exit after this many seconds (0 = never).
+    #[arg(long, default_value_t = 0.0, value_name = "SECONDS")]
+    max_time: f64,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let _ = tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_ansi(false)
+        .try_init();
+    let r = shaketable_controller::runtime::simulate::parse_faults(&cli.fault).and_then(|faults| {
+        run(&shaketable_controller::runtime::hardware::DriveSimOptions {
+            deployment: cli.config.clone(),
+            table: cli.table.clone(),
+            faults,
+            idle_exit_s: cli.idle_exit,
+            max_s: cli.max_time,
+        })
+    });
+    match r {
+        Ok(s) => {
+            print!("{s}");
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("shaketable-drive-sim: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+#[cfg(target_os = "linux")]
+fn run(o: &shaketable_controller::runtime::hardware::DriveSimOptions) -> Result<String, String> {
+    shaketable_controller::runtime::hardware::drive_sim(o)
+}

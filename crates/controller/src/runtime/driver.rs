@@ -4,6 +4,7 @@
 //! socket and the progress bar.
 
 use std::sync::atomic::{AtomicBool, AtomicU16, AtomicU64, AtomicU8, Ordering};
+use std::sync::mpsc::Receiver;
 use std::sync::Arc;
 
 use shaketable_canbus::clock::{Clock, Nanos};
@@ -148,6 +149,23 @@ pub fn run_loop<C: MotionController, R: Reference, T: Transport, K: Clock>(
     pump: &mut dyn FnMut(),
     on_cycle: &mut dyn FnMut(&Runtime<C, R>),
 ) -> Outcome {
+    run_loop_with(rt, net, clock, status, None, opts, pump, on_cycle)
+}
+
+/// [`run_loop`] that also takes operator requests from a fixed-capacity queue (the operator
+/// socket's thread fills it with `try_send`): one `try_recv` per cycle, never a wait. Signal
+/// requests (the status atomic) come first; an operator request waits one more cycle.
+#[allow(clippy::too_many_arguments)]
+pub fn run_loop_with<C: MotionController, R: Reference, T: Transport, K: Clock>(
+    rt: &mut Runtime<C, R>,
+    net: &mut Network<T>,
+    clock: &K,
+    status: &Status,
+    requests: Option<&Receiver<Request>>,
+    opts: LoopOptions,
+    pump: &mut dyn FnMut(),
+    on_cycle: &mut dyn FnMut(&Runtime<C, R>),
+) -> Outcome {
     let period = rt.config().period_ns;
     let mut next = clock.now() + period;
     let mut fault_cycles = 0u64;
@@ -159,6 +177,10 @@ pub fn run_loop<C: MotionController, R: Reference, T: Transport, K: Clock>(
         clock.sleep_until(next);
         let wake = clock.now();
         let req = Request::from_code(status.request.swap(0, Ordering::AcqRel));
+        let req = match (req, requests) {
+            (Request::None, Some(q)) => q.try_recv().unwrap_or(Request::None),
+            (r, _) => r,
+        };
         rt.request(req);
         rt.cycle(net, next, wake, pump);
         n += 1;

@@ -5,7 +5,11 @@
 pub mod calib;
 pub mod driver;
 pub mod engine;
+#[cfg(target_os = "linux")]
+pub mod hardware;
 pub mod lifecycle;
+#[cfg(unix)]
+pub mod operator;
 pub mod progress;
 pub mod report;
 pub mod rt;
