@@ -4,10 +4,12 @@
 //!
 //! One thread is the controller (NMT master, SYNC producer, one socket per bus with kernel
 //! filters); one thread is the drive simulator, serving all seven emulated nodes from one
-//! socket per bus. Two threads, not eight: under TCG every wake-up of a guest thread costs
-//! tens of microseconds, and seven device threads each woken by every frame on the bus made
-//! the guest fall seconds behind its 1 kHz schedule (that, not the protocol, is why the first
-//! version of this test saw the drives fault on master-heartbeat and command timeouts).
+//! filtered socket per bus. Why the first version failed (drives faulting on master-heartbeat
+//! and command timeouts, "EMCY from S2" never seen): seven device threads on unfiltered
+//! sockets, each woken by every frame, and candump writing to an emulated serial port left the
+//! guest seconds behind; frames were stamped when read, so a device working off a backlog saw
+//! a SYNC "later" than the master heartbeat queued behind it. Now frames carry their kernel
+//! arrival time, candump logs to guest RAM, and two threads share the two vCPUs.
 #![cfg(all(feature = "vcan-tests", target_os = "linux"))]
 
 use std::sync::atomic::{AtomicBool, AtomicU16, Ordering};
