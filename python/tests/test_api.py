@@ -62,12 +62,14 @@ def test_unreachable_pose_names_actuator_and_margin(table):
 
 
 def test_not_converged_carries_iterations_and_residual(table):
-    lengths = table.ik(table.home) + np.array([0.3, -0.3, 0.3, 0.1, -0.1, 0.1])
-    with pytest.raises((st.NotConverged, st.UnreachablePose)) as e:
+    lengths = table.ik(table.home + [0.1, -0.1, 0.2, 0.03, -0.03, 0.05])
+    with pytest.raises(st.NotConverged) as e:
         table.fk(lengths, max_iterations=1)
-    if isinstance(e.value, st.NotConverged):
-        assert e.value.iterations >= 1
-        assert e.value.residual > 0
+    assert e.value.iterations == 1
+    assert 0 < e.value.residual < 0.1
+    poses, status = table.fk(np.tile(lengths, (3, 1)), max_iterations=1)
+    assert np.all(status == st.Status.NOT_CONVERGED) and np.all(np.isnan(poses))
+    np.testing.assert_allclose(table.fk(lengths), table.home + [0.1, -0.1, 0.2, 0.03, -0.03, 0.05], atol=1e-10)
 
 
 @pytest.mark.parametrize("method", ["ik", "jacobian", "condition_number", "crank_angles"])
