@@ -1,44 +1,15 @@
 //! A counting global allocator proves the inverse dynamics, forward dynamics, task-space
 //! model, energy, serial batches and the hydraulic plant allocate nothing on the calling
 //! thread.
-// A global allocator is an unsafe trait by definition; this one only forwards to System.
-#![allow(unsafe_code)]
 
 mod common;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-struct Counting;
-
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    // Only the measuring thread counts: the test harness's own threads may allocate meanwhile
-    // (seen as a rare flake on a loaded machine).
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.with(|c| c.get()) {
-            ALLOCS.fetch_add(1, Ordering::SeqCst);
-        }
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static ALLOC: shaketable_testkit::CountingAllocator = shaketable_testkit::CountingAllocator;
 
 use shaketable_dynamics::kinematics::Vector6;
 use shaketable_dynamics::DynamicsError;
 
-// One test in this binary: the count is global across threads.
 #[test]
 fn dynamics_kernels_do_not_allocate() {
     let d = common::loaded(); // allocates (TOML parse): before the count starts
@@ -70,31 +41,27 @@ fn dynamics_kernels_do_not_allocate() {
     let mut state = plant.rest_state(&d.table().home()).unwrap();
     let cmd = Vector6::new(0.01, -0.01, 0.02, 0.0, 0.01, -0.02);
     let mut sink = 0.0;
-    COUNTING.with(|c| c.set(true));
-    let before = ALLOCS.load(Ordering::SeqCst);
-    for p in &poses {
-        let id = d.inverse_dynamics(p, &xd, &xdd).unwrap();
-        let a = d.forward_dynamics(p, &xd, &id.forces).unwrap();
-        let ts = d.task_space(p, &xd).unwrap();
-        let e = d.energy(p, &xd).unwrap();
-        let m = d.body_motions(p, &xd, &xdd).unwrap();
-        sink += a[0] + ts.mass[(0, 0)] + e.total() + m.bodies[3].acceleration.x;
-    }
-    for _ in 0..20 {
-        sink += plant.step(&mut state, &cmd, 1e-3).unwrap()[0];
-    }
-    d.inverse_dynamics_batch(&rows, &rates, &accels, &mut out)
-        .unwrap();
-    d.forward_dynamics_batch(&rows, &rates, &forces, &mut fd_out)
-        .unwrap();
-    let after = ALLOCS.load(Ordering::SeqCst);
-    COUNTING.with(|c| c.set(false));
+    let ((), allocations) = shaketable_testkit::count_allocations(|| {
+        for p in &poses {
+            let id = d.inverse_dynamics(p, &xd, &xdd).unwrap();
+            let a = d.forward_dynamics(p, &xd, &id.forces).unwrap();
+            let ts = d.task_space(p, &xd).unwrap();
+            let e = d.energy(p, &xd).unwrap();
+            let m = d.body_motions(p, &xd, &xdd).unwrap();
+            sink += a[0] + ts.mass[(0, 0)] + e.total() + m.bodies[3].acceleration.x;
+        }
+        for _ in 0..20 {
+            sink += plant.step(&mut state, &cmd, 1e-3).unwrap()[0];
+        }
+        d.inverse_dynamics_batch(&rows, &rates, &accels, &mut out)
+            .unwrap();
+        d.forward_dynamics_batch(&rows, &rates, &forces, &mut fd_out)
+            .unwrap();
+    });
     assert!(sink.is_finite());
     assert!(out.iter().all(|r| r.is_ok()) && fd_out.iter().all(|r| r.is_ok()));
     assert_eq!(
-        after - before,
-        0,
-        "the dynamics kernels allocated {} times",
-        after - before
+        allocations, 0,
+        "the dynamics kernels allocated {allocations} times"
     );
 }

@@ -1,6 +1,6 @@
 //! Workspace: Table 1 targets, limit attribution, Fig. 6 λ bound, serial/parallel parity.
 
-use shaketable_kinematics::workspace::{self, Exec, SweepOptions, PAPER_TABLE_1};
+use shaketable_kinematics::workspace::{self, SweepOptions, PAPER_TABLE_1};
 use shaketable_kinematics::Table;
 
 #[test]
@@ -78,6 +78,7 @@ fn a_collision_is_detected_and_named() {
 #[cfg(feature = "parallel")]
 #[test]
 fn parallel_and_serial_sweeps_are_identical() {
+    use shaketable_kinematics::workspace::Exec;
     let t = Table::reference();
     let opts = SweepOptions {
         step_translation: 0.01,
