@@ -1,4 +1,6 @@
 //! Test profiles as vibration-test engineers write them (`docs/profiles.md`): the TOML
+// Negated comparisons reject NaN on purpose; the small dense solvers index by row and column.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 //! schema, its validation with file, line and field in every message, and the conversion
 //! to a [`Trajectory`] that the runtime samples each cycle.
 
@@ -525,18 +527,19 @@ fn time_history(
     }
     let scale = c.scale.unwrap_or(1.0);
     let quantity = c.quantity.as_deref().unwrap_or("acceleration_g");
-    let unit =
-        match (quantity, rot) {
-            ("acceleration_g", false) => G,
-            ("acceleration", _) | ("displacement", _) => 1.0,
-            _ => return Err(ctx.err(
+    let unit = match (quantity, rot) {
+        ("acceleration_g", false) => G,
+        ("acceleration", _) | ("displacement", _) => 1.0,
+        _ => {
+            return Err(ctx.err(
                 i,
                 "quantity",
                 format!(
                     "\"{quantity}\": use acceleration_g (x, y, z), acceleration or displacement"
                 ),
-            )),
-        };
+            ))
+        }
+    };
     // Resample to the profile rate by linear interpolation.
     let t0 = t.first().copied().unwrap_or(0.0);
     let t1 = t.last().copied().unwrap_or(0.0);

@@ -1,4 +1,6 @@
 //! Signal generation for test profiles: analytic sine and logarithmic sweep, and sampled
+// Negated comparisons reject NaN on purpose; the small dense solvers index by row and column.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 //! signals (random from a PSD, half-sine shock, processed time histories) with the numerics
 //! they need — a seeded PRNG, a radix-2 FFT, Butterworth biquads and integration with
 //! baseline correction. Everything here runs before motion (not real-time) except

@@ -1,4 +1,6 @@
 //! Tracking figures of a closed-loop run: RMS and peak error per DOF (and normalised by the
+// Negated comparisons reject NaN on purpose; the small dense solvers index by row and column.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 #![allow(clippy::indexing_slicing)]
 //! reference RMS), sine amplitude and phase error and THD, achieved vs reference PSD.
 
