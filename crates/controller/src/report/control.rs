@@ -51,7 +51,7 @@ pub fn generate() -> Result<String, String> {
         md,
         "### Tracking error per DOF (window between the fades, 1 kHz, sensor noise on)\n"
     );
-    let _ = writeln!(md, "RMS / peak error in mm (x, y, z) and mrad·(180/π) = degrees (roll, pitch, yaw); `n` = RMS error / reference RMS.\n");
+    let _ = writeln!(md, "RMS / peak error in mm (x, y, z) and degrees (roll, pitch, yaw); `n` = RMS error / reference RMS.\n");
     let _ = writeln!(
         md,
         "| profile | payload | law | {} |",
