@@ -10,6 +10,8 @@
 #   VCAN_VM_OUT    folder for console.log, program.log, candump.log (default: target/vcan-vm)
 #   VCAN_VM_FILES  space-separated host files copied into the VM's /data (configs, DBC)
 #   VCAN_VM_ENV    space-separated NAME=VALUE pairs exported to the program
+#   VCAN_VM_BINS   space-separated host executables copied into the VM's /bin with their
+#                  `ldd` libraries (a PROGRAM that is a shell script starts them)
 #   VCAN_VM_SMP    guest CPUs (default 2: the test and its drive emulation run side by side)
 #   VCAN_VM_TIMEOUT seconds before the VM is killed (default 300)
 # Facts behind the choices: shared/vcan-vm.md (TCG, PVH vmlinux, plain .ko modules, reboot -f).
@@ -66,7 +68,7 @@ root=$(mktemp -d)
 trap 'rm -rf "$root"' EXIT
 mkdir -p "$root"/{bin,sbin,proc,sys,dev,tmp,data,lib/modules,usr/bin}
 cp "$busybox_bin" "$root/bin/busybox"
-for a in sh mount insmod ip sleep cat echo stty sync reboot ls mkdir; do ln -s busybox "$root/bin/$a"; done
+for a in sh mount insmod ip sleep cat echo stty sync reboot ls mkdir kill grep tail wc gzip; do ln -s busybox "$root/bin/$a"; done
 cp "$cache"/modules/*.ko "$root/lib/modules/"
 cp "$prog" "$root/bin/program"
 # A dynamically linked program brings its libraries along at their host paths.
@@ -83,6 +85,14 @@ if [ -n "$candump_bin" ]; then
   done
 fi
 for f in ${VCAN_VM_FILES:-}; do cp "$f" "$root/data/"; done
+for b in ${VCAN_VM_BINS:-}; do
+  cp "$b" "$root/bin/"
+  if ldd "$b" >/dev/null 2>&1; then
+    for lib in $(ldd "$b" | grep -o '/[^ ]*'); do
+      mkdir -p "$root$(dirname "$lib")"; cp -L "$lib" "$root$lib"
+    done
+  fi
+done
 {
   printf 'export PATH=/bin:/usr/bin\n'
   for kv in ${VCAN_VM_ENV:-}; do printf 'export %q\n' "$kv"; done

@@ -72,7 +72,11 @@ def load(path: str | Path) -> Telemetry:
     if arr.shape[0] == 0 and p.stat().st_size > 0:
         with open(p, "rb") as f:
             version = np.lib.format.read_magic(f)
-            _, _, dtype = np.lib.format._read_array_header(f, version)  # noqa: SLF001
+            # Public readers only (the private `_read_array_header` moved in NumPy 2).
+            if version == (1, 0):
+                _, _, dtype = np.lib.format.read_array_header_1_0(f)
+            else:
+                _, _, dtype = np.lib.format.read_array_header_2_0(f)
             offset = f.tell()
         n = (p.stat().st_size - offset) // dtype.itemsize
         arr = np.memmap(p, dtype=dtype, mode="r", offset=offset, shape=(n,))

@@ -96,7 +96,7 @@ pub struct RunOptions {
 /// a whole; the loop thread (the caller's) gets the deployment's real-time settings.
 pub fn run(o: &RunOptions) -> Result<(String, bool), String> {
     let table_cfg = load_table(o.table.as_deref())?;
-    let table = table_cfg.table.clone();
+    let table = table_cfg.table;
     let dep = Deployment::from_path(&o.deployment).map_err(|e| e.to_string())?;
     dep.check_against_table(&table).map_err(|e| e.to_string())?;
     let plan = dep.network().map_err(|e| e.to_string())?;
@@ -296,7 +296,7 @@ pub struct DriveSimOptions {
 /// plant, until idle or `max_s`. Returns a summary.
 pub fn drive_sim(o: &DriveSimOptions) -> Result<String, String> {
     let table_cfg = load_table(o.table.as_deref())?;
-    let table = table_cfg.table.clone();
+    let table = table_cfg.table;
     let dep = match &o.deployment {
         Some(p) => Deployment::from_path(p).map_err(|e| e.to_string())?,
         None => Deployment::default_deployment().map_err(|e| e.to_string())?,
