@@ -2,13 +2,13 @@
 #![doc = include_str!("../README.md")]
 
 pub mod cmd;
-pub mod io;
 pub mod command;
 pub mod control;
-pub mod profile;
 pub mod deployment;
-pub mod runtime;
-pub mod telemetry;
-pub mod sim;
+pub mod io;
 pub mod precheck;
+pub mod profile;
 pub mod report;
+pub mod runtime;
+pub mod sim;
+pub mod telemetry;
