@@ -333,7 +333,11 @@ pub fn sweep_box(
         #[cfg(feature = "parallel")]
         Exec::Parallel => {
             use rayon::prelude::*;
-            (0..total).into_par_iter().filter(|i| point(*i)).count()
+            (0..total)
+                .into_par_iter()
+                .with_min_len(512)
+                .filter(|i| point(*i))
+                .count()
         }
         _ => (0..total).filter(|i| point(*i)).count(),
     };
