@@ -51,6 +51,15 @@ pub fn count_allocations<R>(f: impl FnOnce() -> R) -> (R, usize) {
     (r, COUNT.with(Cell::get))
 }
 
+/// Runs `f` with counting suspended on this thread (inside [`count_allocations`]: work that is
+/// not under test, e.g. a simulated peer called back from the code under test).
+pub fn paused<R>(f: impl FnOnce() -> R) -> R {
+    let was = COUNTING.with(|c| c.replace(false));
+    let r = f();
+    COUNTING.with(|c| c.set(was));
+    r
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -68,6 +77,8 @@ mod tests {
         assert!(n >= 1, "a Vec allocates");
         let (_, n) = count_allocations(|| 2 + 2);
         assert_eq!(n, 0);
+        let (_, n) = count_allocations(|| paused(|| vec![1u8; 64].len()));
+        assert_eq!(n, 0, "paused work is not counted");
         let (_, n) = count_allocations(|| {
             std::thread::spawn(|| vec![0u8; 1024].len())
                 .join()

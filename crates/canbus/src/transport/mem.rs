@@ -51,6 +51,9 @@ enum Item {
     Error { class: u32, data: [u8; 8] },
 }
 
+/// Frames a port can hold before its queue would grow (several cycles of a full bus).
+const PORT_QUEUE_CAPACITY: usize = 1024;
+
 #[derive(Debug, Default)]
 struct Port {
     queue: VecDeque<(Nanos, Item)>,
@@ -95,8 +98,11 @@ impl MemBus {
     /// Attaches a node (or the master); `fd` = the port accepts CAN FD frames.
     pub fn port(&self, fd: bool) -> MemPort {
         let mut g = self.lock();
+        // Queues sized up front: a port's queue growing would allocate inside the sender's
+        // control cycle the first time traffic peaks (e.g. when the I/O node's outputs change).
         g.ports.push(Port {
             fd,
+            queue: VecDeque::with_capacity(PORT_QUEUE_CAPACITY),
             ..Port::default()
         });
         MemPort {

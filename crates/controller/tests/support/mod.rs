@@ -281,10 +281,7 @@ pub fn run<R: Reference>(
         }
     }
     let n = rt.tracking.n.max(1) as f64;
-    let mut rms = [0.0; 6];
-    for i in 0..6 {
-        rms[i] = (rt.tracking.sum_sq_len[i] / n).sqrt();
-    }
+    let rms: [f64; 6] = core::array::from_fn(|i| (rt.tracking.sum_sq_len[i] / n).sqrt());
     RunResult {
         outcome,
         frames,
