@@ -2,7 +2,9 @@
 //! feed-forward + law + inner loops of six actuators + FK cross-check) per law, goal ≤ 10 µs;
 //! and one simulated millisecond of the plant (goal ≤ 50 µs, i.e. ≥ 20× real time).
 
+use criterion::measurement::Measurement;
 use criterion::{criterion_group, criterion_main, Criterion};
+use shaketable_benches::ThreadCpuTime;
 use shaketable_controller::control::{build_controller, ControllerConfig, Law, PayloadConfig};
 use shaketable_controller::io::{
     ActuatorCommand, CommandMode, Commands, Measurements, MotionController, Plant,
@@ -38,7 +40,7 @@ fn setup(
     (ctrl, plant, traj)
 }
 
-fn control_update(c: &mut Criterion) {
+fn control_update_in<M: Measurement + 'static>(c: &mut Criterion<M>, group: &str) {
     for law in Law::ALL {
         let (mut ctrl, mut plant, traj) = setup(law);
         let mut m = Measurements::zero();
@@ -49,7 +51,7 @@ fn control_update(c: &mut Criterion) {
         plant.measure(&mut m);
         ctrl.reset(&m);
         let sp = traj.sample(3.3);
-        c.bench_function(&format!("controller/update/{}", law.name()), |b| {
+        c.bench_function(&format!("{group}/update/{}", law.name()), |b| {
             b.iter(|| {
                 let r = ctrl.update(black_box(&sp), black_box(&m), 1e-3, &mut cmd);
                 black_box((r, cmd.actuators[0].spool))
@@ -58,7 +60,7 @@ fn control_update(c: &mut Criterion) {
     }
 }
 
-fn simulation(c: &mut Criterion) {
+fn simulation_in<M: Measurement + 'static>(c: &mut Criterion<M>, group: &str) {
     let (mut ctrl, mut plant, traj) = setup(Law::ComputedTorque);
     let mut m = Measurements::zero();
     let mut cmd = Commands {
@@ -68,7 +70,7 @@ fn simulation(c: &mut Criterion) {
     plant.measure(&mut m);
     ctrl.reset(&m);
     let mut k = 0u64;
-    c.bench_function("controller/plant_step_1ms", |b| {
+    c.bench_function(&format!("{group}/plant_step_1ms"), |b| {
         b.iter(|| {
             plant.step(black_box(&cmd), 1e-3);
         })
@@ -76,7 +78,7 @@ fn simulation(c: &mut Criterion) {
     let (mut ctrl2, mut plant2, _) = setup(Law::ComputedTorque);
     plant2.measure(&mut m);
     ctrl2.reset(&m);
-    c.bench_function("controller/closed_loop_1ms", |b| {
+    c.bench_function(&format!("{group}/closed_loop_1ms"), |b| {
         b.iter(|| {
             let t = (k % 8000) as f64 * 1e-3 + 1.0;
             k += 1;
@@ -88,5 +90,24 @@ fn simulation(c: &mut Criterion) {
     let _ = &mut ctrl;
 }
 
+fn control_update(c: &mut Criterion) {
+    control_update_in(c, "controller");
+}
+
+fn simulation(c: &mut Criterion) {
+    simulation_in(c, "controller");
+}
+
+/// The same in the thread's CPU time (robust on a shared machine).
+fn cpu(c: &mut Criterion<ThreadCpuTime>) {
+    control_update_in(c, "controller_cpu");
+    simulation_in(c, "controller_cpu");
+}
+
 criterion_group!(benches, control_update, simulation);
-criterion_main!(benches);
+criterion_group! {
+    name = benches_cpu;
+    config = Criterion::default().with_measurement(ThreadCpuTime);
+    targets = cpu
+}
+criterion_main!(benches, benches_cpu);
