@@ -1,11 +1,8 @@
 //! A counting global allocator proves the real-time paths allocate nothing: encode and decode of
 //! every message, the device side's `handle`/`tick`, and the master's cyclic path
 //! (`Network::cycle` over two buses: SYNC, RPDOs, feedback, heartbeats, books).
-// A `GlobalAlloc` impl is unsafe by definition; it only counts and forwards to `System`.
-#![allow(unsafe_code)]
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::{Cell, RefCell};
+use std::cell::RefCell;
 use std::rc::Rc;
 
 use shaketable_canbus::clock::{Clock, ManualClock, Nanos};
@@ -22,34 +19,12 @@ use shaketable_canbus::transport::{
 };
 use shaketable_canbus::{Actuator, CanFrame, NodeRole};
 
-struct Counting;
-
-thread_local! {
-    static ALLOCS: Cell<u64> = const { Cell::new(0) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.with(|c| c.set(c.get() + 1));
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.with(|c| c.set(c.get() + 1));
-        unsafe { System.realloc(p, l, n) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static ALLOC: shaketable_testkit::CountingAllocator = shaketable_testkit::CountingAllocator;
 
 /// Allocations this thread made while `f` ran.
 fn allocations(f: impl FnOnce()) -> u64 {
-    let before = ALLOCS.with(Cell::get);
-    f();
-    ALLOCS.with(Cell::get) - before
+    shaketable_testkit::count_allocations(f).1 as u64
 }
 
 const DEFAULT: &str = include_str!("../../../configs/deployment.toml");

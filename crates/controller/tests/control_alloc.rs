@@ -1,6 +1,5 @@
 //! The control update, the trajectory sample and the simulated plant step allocate nothing:
 //! a counting global allocator over many cycles of each law.
-#![allow(unsafe_code)]
 
 use shaketable_controller::control::{build_controller, ControllerConfig, Law};
 use shaketable_controller::io::{
@@ -11,28 +10,9 @@ use shaketable_controller::sim::{SensorModel, SimPlant};
 use shaketable_dynamics::hydraulics::Hydraulics;
 use shaketable_dynamics::Dynamics;
 use shaketable_kinematics::Table;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-// SAFETY: forwards to the system allocator and only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static ALLOC: shaketable_testkit::CountingAllocator = shaketable_testkit::CountingAllocator;
 
 #[test]
 fn control_update_trajectory_sample_and_plant_step_do_not_allocate() {
@@ -57,16 +37,18 @@ fn control_update_trajectory_sample_and_plant_step_do_not_allocate() {
             };
             plant.measure(&mut m);
             ctrl.reset(&m);
-            let before = ALLOCATIONS.load(Ordering::SeqCst);
-            for k in 0..300 {
-                let sp = traj.sample(k as f64 * 1e-3 + 1.0);
-                plant.measure(&mut m);
-                let r = ctrl.update(&sp, &m, 1e-3, &mut cmd);
-                assert!(r.is_ok(), "{r:?}");
-                plant.step(&cmd, 1e-3);
-            }
-            let after = ALLOCATIONS.load(Ordering::SeqCst);
-            assert_eq!(after - before, 0, "{} {:?} allocated", law.name(), mode);
+            let (results, allocations) = shaketable_testkit::count_allocations(|| {
+                let mut ok = 0usize;
+                for k in 0..300 {
+                    let sp = traj.sample(k as f64 * 1e-3 + 1.0);
+                    plant.measure(&mut m);
+                    ok += usize::from(ctrl.update(&sp, &m, 1e-3, &mut cmd).is_ok());
+                    plant.step(&cmd, 1e-3);
+                }
+                ok
+            });
+            assert_eq!(results, 300, "{} {:?}: failed updates", law.name(), mode);
+            assert_eq!(allocations, 0, "{} {:?} allocated", law.name(), mode);
         }
     }
 }
