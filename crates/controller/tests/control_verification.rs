@@ -117,9 +117,11 @@ fn random_psd_of_computed_torque_matches_reference_within_2_db() {
     };
     for (d, f) in p.iter().enumerate() {
         assert!(f.mean_db.abs() < 2.0, "DOF {d}: mean {:.2} dB", f.mean_db);
+        // The band's RMS within the same ±2 dB as the mean PSD level.
+        let (lo, hi) = (10f64.powf(-2.0 / 20.0), 10f64.powf(2.0 / 20.0));
         assert!(
-            (f.rms_ratio - 1.0).abs() < 0.2,
-            "DOF {d}: RMS ratio {:.3}",
+            f.rms_ratio > lo && f.rms_ratio < hi,
+            "DOF {d}: RMS ratio {:.3} outside ±2 dB ({lo:.3}…{hi:.3})",
             f.rms_ratio
         );
     }
