@@ -122,16 +122,26 @@ pub struct LoopTiming {
 }
 
 impl LoopTiming {
-    /// One line for reports.
+    /// One line for reports. A histogram that saw only zeros was taken on a simulated clock
+    /// (`shaketable simulate` without `--realtime` advances time by hand), so it reads
+    /// "not measured" rather than a misleading 0 µs.
     pub fn describe(&self) -> String {
-        let j = self.jitter.summary_us();
-        let c = self.compute.summary_us();
         format!(
-            "cycles {}  overruns {}  wake-up jitter p50/p99/p99.9/max {:.1}/{:.1}/{:.1}/{:.1} µs  \
-             cycle time p50/p99/p99.9/max {:.1}/{:.1}/{:.1}/{:.1} µs",
-            self.cycles, self.overruns, j[0], j[1], j[2], j[3], c[0], c[1], c[2], c[3]
+            "cycles {}  overruns {}  wake-up jitter p50/p99/p99.9/max {}  cycle time p50/p99/p99.9/max {}",
+            self.cycles,
+            self.overruns,
+            quantiles(&self.jitter),
+            quantiles(&self.compute)
         )
     }
+}
+
+fn quantiles(h: &Histogram) -> String {
+    if h.max() == 0 {
+        return String::from("not measured (simulated clock)");
+    }
+    let q = h.summary_us();
+    format!("{:.1}/{:.1}/{:.1}/{:.1} µs", q[0], q[1], q[2], q[3])
 }
 
 #[cfg(test)]
@@ -148,6 +158,16 @@ mod tests {
         assert_eq!(h.quantile(0.99), 990_000);
         assert_eq!(h.max(), 999_500);
         assert_eq!(h.quantile(1.0), 999_500);
+        let t = LoopTiming {
+            jitter: h.clone(),
+            ..LoopTiming::default()
+        };
+        let line = t.describe();
+        assert!(line.contains("500.0/990.0/999.0/999.5 µs"), "{line}");
+        assert!(
+            line.contains("cycle time p50/p99/p99.9/max not measured"),
+            "{line}"
+        );
     }
 
     #[test]
