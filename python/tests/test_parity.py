@@ -11,38 +11,16 @@ builds were optimised). The binary is ``SHAKETABLE_BIN`` (set by
 from __future__ import annotations
 
 import csv
-import functools
 import json
-import os
-import shutil
 import subprocess
-from pathlib import Path
 
 import numpy as np
 import pytest
+from cli import shaketable_binary as _binary
 
 import shaketable as st
 
-ROOT = Path(__file__).resolve().parents[2]
 
-
-@functools.lru_cache(maxsize=None)
-def _binary() -> Path:
-    env = os.environ.get("SHAKETABLE_BIN")
-    if env:
-        return Path(env)
-    # Built (or found up to date) by cargo rather than picked from a target directory, so a
-    # stale binary can never stand in for the current Rust code.
-    cargo = shutil.which("cargo")
-    if cargo is None:
-        pytest.fail("no shaketable binary: set SHAKETABLE_BIN or install cargo")
-    subprocess.run(
-        [cargo, "build", "--quiet", "--profile", "test", "-p", "shaketable-controller"],
-        cwd=ROOT,
-        check=True,
-    )
-    target = Path(os.environ.get("CARGO_TARGET_DIR") or ROOT / "target")
-    return target / "debug" / "shaketable"
 
 
 @pytest.fixture(scope="module")

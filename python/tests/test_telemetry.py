@@ -6,36 +6,16 @@ before it fixed the header) read from its size."""
 
 from __future__ import annotations
 
-import functools
-import os
 import re
-import shutil
 import subprocess
-from pathlib import Path
 
 import numpy as np
 import pytest
+from cli import shaketable_binary as _binary
 
 from shaketable import telemetry
 
-ROOT = Path(__file__).resolve().parents[2]
 
-
-@functools.lru_cache(maxsize=None)
-def _binary() -> Path:
-    env = os.environ.get("SHAKETABLE_BIN")
-    if env:
-        return Path(env)
-    cargo = shutil.which("cargo")
-    if cargo is None:
-        pytest.fail("no shaketable binary: set SHAKETABLE_BIN or install cargo")
-    subprocess.run(
-        [cargo, "build", "--quiet", "--profile", "test", "-p", "shaketable-controller"],
-        cwd=ROOT,
-        check=True,
-    )
-    target = Path(os.environ.get("CARGO_TARGET_DIR") or ROOT / "target")
-    return target / "debug" / "shaketable"
 
 
 @pytest.fixture(scope="module")
