@@ -153,6 +153,12 @@ impl SimPlant {
         &self.state
     }
 
+    /// The plant model (mechanics and hydraulics), for plant changes mid-run (valve gain,
+    /// payload). The state is kept.
+    pub fn model_mut(&mut self) -> &mut hydraulics::Plant {
+        &mut self.plant
+    }
+
     /// The true platform pose (absolute).
     pub fn pose(&self) -> Vector6 {
         self.state.pose.to_vector()
