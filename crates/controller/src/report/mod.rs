@@ -1,3 +1,4 @@
 //! Reports the `shaketable report` subcommand regenerates.
 
 pub mod control;
+pub mod plot;
