@@ -12,3 +12,4 @@ pub mod report;
 pub mod runtime;
 pub mod sim;
 pub mod telemetry;
+pub mod vibration;

@@ -1,0 +1,339 @@
+//! System identification: a low-level broadband random pre-test with six independent drive
+//! channels, and the 6×6 frequency response matrix from acceleration command (drive) to
+//! measured control acceleration by the H1 estimator, H1 = G_yx G_xx⁻¹, with Welch averaging
+//! (Hann, 50 % overlap) and the multiple coherence of each output,
+//! γ²_i = (G_yx G_xx⁻¹ G_xy)_ii / G_yy,ii.
+
+use super::frames::{line_amplitude, Analyzer, Synth};
+use super::rig::Rig;
+use super::spectral::{pinv6, CMatrix6, CVector6, CrossSpectra, C};
+use super::{VibError, DOF_NAMES};
+use crate::profile::signal::SplitMix64;
+use core::f64::consts::PI;
+use std::fmt::Write as _;
+
+/// The pre-test.
+#[derive(Clone, Debug, PartialEq)]
+pub struct IdentConfig {
+    /// Frame length (power of two).
+    pub frame: usize,
+    /// Band of the pre-test drive, Hz.
+    pub band: (f64, f64),
+    /// Flat drive PSD per DOF in the band, (m/s²)²/Hz or (rad/s²)²/Hz.
+    pub level: [f64; 6],
+    /// Frames averaged (after two settling frames).
+    pub averages: usize,
+    /// Seed of the drive phases.
+    pub seed: u64,
+}
+
+/// A measured 6×6 FRF with coherence.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Frf {
+    /// Sample rate, Hz.
+    pub fs: f64,
+    /// Frame length of the estimate.
+    pub frame: usize,
+    /// Band in which it was excited, Hz.
+    pub band: (f64, f64),
+    /// Line frequencies, Hz (lines 0…frame/2).
+    pub frequency: Vec<f64>,
+    /// H1 per line, H[out][in].
+    pub h: Vec<CMatrix6>,
+    /// Multiple coherence of each output per line.
+    pub coherence: Vec<[f64; 6]>,
+    /// Frames averaged.
+    pub averages: usize,
+}
+
+impl Frf {
+    /// H1 and coherence from accumulated cross-spectra; lines outside `band` are zero.
+    pub fn from_spectra(cs: &CrossSpectra, band: (f64, f64)) -> Self {
+        let lines = cs.lines();
+        let mut h = vec![CMatrix6::zeros(); lines];
+        let mut coherence = vec![[0.0; 6]; lines];
+        let frequency: Vec<f64> = (0..lines).map(|k| cs.frequency(k)).collect();
+        for (k, (hk, ck)) in h.iter_mut().zip(coherence.iter_mut()).enumerate() {
+            let f = cs.frequency(k);
+            if f < band.0 || f > band.1 {
+                continue;
+            }
+            let gxx = cs.gxx(k);
+            let gyx = cs.gyx(k);
+            let gyy = cs.gyy(k);
+            let (gxx_inv, _) = pinv6(&gxx, 1e-10);
+            *hk = gyx * gxx_inv;
+            let num = gyx * gxx_inv * gyx.adjoint();
+            for (i, c) in ck.iter_mut().enumerate() {
+                let d = gyy.get((i, i)).map_or(0.0, |v| v.re);
+                let n = num.get((i, i)).map_or(0.0, |v| v.re);
+                *c = if d > 0.0 {
+                    (n / d).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+            }
+        }
+        Self {
+            fs: cs.fs,
+            frame: cs.n,
+            band,
+            frequency,
+            h,
+            coherence,
+            averages: cs.frames(),
+        }
+    }
+
+    /// Line spacing, Hz.
+    pub fn df(&self) -> f64 {
+        self.fs / self.frame as f64
+    }
+
+    /// H at `f` (complex linear interpolation between lines); `None` outside the band.
+    pub fn at(&self, f: f64) -> Option<CMatrix6> {
+        if !(f >= self.band.0 && f <= self.band.1) {
+            return None;
+        }
+        let x = f / self.df();
+        let k = x.floor() as usize;
+        let t = x - k as f64;
+        let a = self.h.get(k)?;
+        let b = self.h.get(k + 1).unwrap_or(a);
+        // Interpolate in magnitude and phase per element: a linear complex interpolation
+        // would shrink the magnitude between lines where the phase turns quickly.
+        Some(CMatrix6::from_fn(|i, j| {
+            let (p, q) = (a[(i, j)], b[(i, j)]);
+            let (mp, mq) = (p.norm(), q.norm());
+            let (ap, mut aq) = (p.arg(), q.arg());
+            while aq - ap > PI {
+                aq -= 2.0 * PI;
+            }
+            while aq - ap < -PI {
+                aq += 2.0 * PI;
+            }
+            C::from_polar(mp + t * (mq - mp), ap + t * (aq - ap))
+        }))
+    }
+
+    /// H⁻¹ at `f` (SVD, relative tolerance 1e-6) and its condition number.
+    pub fn inverse_at(&self, f: f64) -> Option<(CMatrix6, f64)> {
+        self.at(f).map(|h| pinv6(&h, 1e-6))
+    }
+
+    /// Worst (lowest) coherence in the band of each output.
+    pub fn worst_coherence(&self) -> [f64; 6] {
+        let mut w = [1.0f64; 6];
+        for (f, c) in self.frequency.iter().zip(&self.coherence) {
+            if *f >= self.band.0 && *f <= self.band.1 {
+                for (wi, ci) in w.iter_mut().zip(c) {
+                    *wi = wi.min(*ci);
+                }
+            }
+        }
+        w
+    }
+
+    /// CSV: `frequency_hz`, the six coherences, then re/im of H[out][in] for every pair;
+    /// band lines only. The first line is a `#` comment with rate, frame and averages.
+    pub fn to_csv(&self) -> String {
+        let mut s = format!(
+            "# shaketable FRF (H1): fs = {} Hz, frame = {}, averages = {}, band = {}..{} Hz\nfrequency_hz",
+            self.fs, self.frame, self.averages, self.band.0, self.band.1
+        );
+        for d in DOF_NAMES {
+            let _ = write!(s, ",coh_{d}");
+        }
+        for o in DOF_NAMES {
+            for i in DOF_NAMES {
+                let _ = write!(s, ",h_{o}_{i}_re,h_{o}_{i}_im");
+            }
+        }
+        s.push('\n');
+        for ((f, h), c) in self.frequency.iter().zip(&self.h).zip(&self.coherence) {
+            if *f < self.band.0 || *f > self.band.1 {
+                continue;
+            }
+            let _ = write!(s, "{f:.6}");
+            for v in c {
+                let _ = write!(s, ",{v:.6}");
+            }
+            for o in 0..6 {
+                for i in 0..6 {
+                    let v = h[(o, i)];
+                    let _ = write!(s, ",{:.9e},{:.9e}", v.re, v.im);
+                }
+            }
+            s.push('\n');
+        }
+        s
+    }
+}
+
+/// Runs the pre-test on `rig`: independent flat random drives at `cfg.level` in `cfg.band`
+/// on all six DOFs, two settling frames, then `cfg.averages` frames into the H1 estimate.
+pub fn identify<R: Rig>(rig: &mut R, cfg: &IdentConfig) -> Result<Frf, VibError> {
+    let n = cfg.frame;
+    let fs = rig.rate();
+    let df = fs / n as f64;
+    if cfg.averages < 12 {
+        return Err(VibError::config(
+            "identification.averages",
+            format!(
+                "is {}, at least 12 frames are needed for a 6×6 H1",
+                cfg.averages
+            ),
+        ));
+    }
+    let mut syn = Synth::new(n).map_err(|e| VibError::config("identification.frame", e.0))?;
+    let mut ax = Analyzer::new(n, fs).map_err(|e| VibError::config("identification.frame", e.0))?;
+    let mut ay = Analyzer::new(n, fs).map_err(|e| VibError::config("identification.frame", e.0))?;
+    let mut cs = CrossSpectra::new(n, fs, &super::spectral::hann(n));
+    let mut rng = SplitMix64::new(cfg.seed);
+    let mut lines = vec![CVector6::zeros(); n / 2 + 1];
+    let amp: [f64; 6] = core::array::from_fn(|d| line_amplitude(cfg.level[d], df, n));
+    let mut analysed = 0usize;
+    // Fade the drive in over the first frame.
+    let mut t = 0usize;
+    while cs.frames() < cfg.averages {
+        if syn.needs_frame() {
+            for (k, l) in lines.iter_mut().enumerate() {
+                let f = k as f64 * df;
+                *l = if f >= cfg.band.0 && f <= cfg.band.1 {
+                    CVector6::from_fn(|d, _| C::from_polar(amp[d], 2.0 * PI * rng.uniform()))
+                } else {
+                    CVector6::zeros()
+                };
+            }
+            syn.push_frame(&lines);
+        }
+        let fade = (t as f64 / n as f64).min(1.0);
+        let x = syn.next_sample().map(|v| v * fade);
+        t += 1;
+        let y = rig.step(&x).map_err(|e| VibError::Rig {
+            phase: "identification",
+            time: t as f64 / fs,
+            message: e.0,
+        })?;
+        let new_x = ax.push(&x);
+        let new_y = ay.push(&y.control);
+        if new_x && new_y {
+            analysed += 1;
+            if analysed > 2 {
+                cs.add(&ax.spectrum, &ay.spectrum);
+            }
+        }
+    }
+    Ok(Frf::from_spectra(&cs, cfg.band))
+}
+
+#[cfg(test)]
+#[allow(clippy::indexing_slicing, clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::vibration::rig::{Response, RigFault};
+
+    /// A known linear 6×6 system: y = G x with G a fixed coupling and a one-sample delay per
+    /// channel through first-order filters.
+    struct Linear {
+        g: [[f64; 6]; 6],
+        state: [f64; 6],
+        a: f64,
+    }
+
+    impl Rig for Linear {
+        fn rate(&self) -> f64 {
+            1000.0
+        }
+        fn channels(&self) -> usize {
+            0
+        }
+        fn step(&mut self, drive: &[f64; 6]) -> Result<Response, RigFault> {
+            let mut out = Response::ZERO;
+            for i in 0..6 {
+                out.control[i] = self.state[i];
+            }
+            for i in 0..6 {
+                let u: f64 = (0..6).map(|j| self.g[i][j] * drive[j]).sum();
+                self.state[i] = self.a * self.state[i] + (1.0 - self.a) * u;
+            }
+            Ok(out)
+        }
+    }
+
+    #[test]
+    fn h1_recovers_a_known_coupled_system() {
+        let mut g = [[0.0; 6]; 6];
+        for (i, row) in g.iter_mut().enumerate() {
+            for (j, v) in row.iter_mut().enumerate() {
+                *v = if i == j {
+                    1.0 + 0.1 * i as f64
+                } else {
+                    0.05 * (i as f64 - j as f64)
+                };
+            }
+        }
+        let a = 0.8;
+        let mut rig = Linear {
+            g,
+            state: [0.0; 6],
+            a,
+        };
+        let cfg = IdentConfig {
+            frame: 1024,
+            band: (5.0, 200.0),
+            level: [0.01; 6],
+            averages: 40,
+            seed: 3,
+        };
+        let frf = identify(&mut rig, &cfg).unwrap();
+        let fs = 1000.0;
+        for (k, f) in frf.frequency.iter().enumerate() {
+            if *f < 10.0 || *f > 190.0 {
+                continue;
+            }
+            let z = C::from_polar(1.0, -2.0 * PI * f / fs);
+            // y_k = s_k, s_{k+1} = a s_k + (1-a) G x_k → H = (1-a) z / (1 - a z) · G
+            let tf = C::from(1.0 - a) * z / (C::from(1.0) - C::from(a) * z);
+            for i in 0..6 {
+                // Leakage of the Hann-windowed frames biases H1 by about (impulse response
+                // length / frame) of the row's largest element.
+                let row = (tf * g[i][i]).norm();
+                for j in 0..6 {
+                    let want = tf * g[i][j];
+                    let got = frf.h[k][(i, j)];
+                    assert!(
+                        (got - want).norm() < 1e-2 * row,
+                        "{f} Hz H[{i}][{j}]: {got} vs {want}"
+                    );
+                }
+                assert!(frf.coherence[k][i] > 0.999, "{f} Hz coherence {i}");
+            }
+        }
+        let csv = frf.to_csv();
+        assert!(csv
+            .lines()
+            .nth(1)
+            .unwrap()
+            .starts_with("frequency_hz,coh_x"));
+        assert_eq!(csv.lines().nth(1).unwrap().split(',').count(), 1 + 6 + 72);
+    }
+
+    #[test]
+    fn too_few_averages_is_a_config_error() {
+        let mut rig = Linear {
+            g: [[0.0; 6]; 6],
+            state: [0.0; 6],
+            a: 0.5,
+        };
+        let cfg = IdentConfig {
+            frame: 256,
+            band: (5.0, 200.0),
+            level: [0.01; 6],
+            averages: 4,
+            seed: 3,
+        };
+        let e = identify(&mut rig, &cfg).unwrap_err().to_string();
+        assert!(e.contains("identification.averages"), "{e}");
+    }
+}

@@ -1,0 +1,286 @@
+//! Test levels and the operator's controls of a vibration test: the schedule of level steps
+//! (−12, −6, −3, 0 dB by default, each for a configured time), ramps between them, pause
+//! and resume, and the abort ramp that brings the drive to zero within a configured time.
+//! The output is an amplitude gain applied to the drive every cycle. Real-time safe.
+
+/// One step of the schedule.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LevelStep {
+    /// Level relative to the full test, dB (≤ 0 … a few dB above for margin tests).
+    pub db: f64,
+    /// Time at this level, s (the last step: the test's run time at full level).
+    pub duration: f64,
+}
+
+/// The schedule.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Schedule {
+    /// Steps in order.
+    pub steps: Vec<LevelStep>,
+    /// Ramp between levels (and for pause/resume), s.
+    pub ramp_s: f64,
+    /// Longest time from an abort to zero drive, s.
+    pub abort_ramp_s: f64,
+}
+
+impl Schedule {
+    /// −12, −6, −3 dB for `step_s` each, then 0 dB for `full_s`.
+    pub fn standard(step_s: f64, full_s: f64) -> Self {
+        Self {
+            steps: vec![
+                LevelStep {
+                    db: -12.0,
+                    duration: step_s,
+                },
+                LevelStep {
+                    db: -6.0,
+                    duration: step_s,
+                },
+                LevelStep {
+                    db: -3.0,
+                    duration: step_s,
+                },
+                LevelStep {
+                    db: 0.0,
+                    duration: full_s,
+                },
+            ],
+            ramp_s: 0.5,
+            abort_ramp_s: 1.0,
+        }
+    }
+
+    /// Total scheduled time, s.
+    pub fn duration(&self) -> f64 {
+        self.steps.iter().map(|s| s.duration).sum()
+    }
+}
+
+/// Where the test is.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Phase {
+    /// At (or ramping to) step `step`.
+    Running {
+        /// Index into the schedule.
+        step: usize,
+    },
+    /// Ramping down to zero and holding there; resumes at `step`.
+    Paused {
+        /// Step to resume.
+        step: usize,
+    },
+    /// Ramping to zero after an abort.
+    Aborting,
+    /// Finished: drive zero. `aborted` when it ended through an abort.
+    Done {
+        /// True after an abort.
+        aborted: bool,
+    },
+}
+
+/// The level controller: call [`LevelControl::tick`] every cycle.
+#[derive(Clone, Debug)]
+pub struct LevelControl {
+    schedule: Schedule,
+    phase: Phase,
+    gain: f64,
+    t_step: f64,
+    abort_rate: f64,
+    stable_for: f64,
+}
+
+impl LevelControl {
+    /// At the first step, gain ramping up from zero.
+    pub fn new(schedule: Schedule) -> Self {
+        Self {
+            schedule,
+            phase: Phase::Running { step: 0 },
+            gain: 0.0,
+            t_step: 0.0,
+            abort_rate: 0.0,
+            stable_for: 0.0,
+        }
+    }
+
+    /// The phase.
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    /// The current amplitude gain.
+    pub fn gain(&self) -> f64 {
+        self.gain
+    }
+
+    /// Target level of the current step, dB (None when paused, aborting or done).
+    pub fn level_db(&self) -> Option<f64> {
+        match self.phase {
+            Phase::Running { step } => self.schedule.steps.get(step).map(|s| s.db),
+            _ => None,
+        }
+    }
+
+    /// Index of the current step while running.
+    pub fn step(&self) -> Option<usize> {
+        match self.phase {
+            Phase::Running { step } => Some(step),
+            _ => None,
+        }
+    }
+
+    /// True on the last step (the full level).
+    pub fn at_last_step(&self) -> bool {
+        matches!(self.phase, Phase::Running { step } if step + 1 == self.schedule.steps.len())
+    }
+
+    /// Time the gain has been constant at the current step's level, s.
+    pub fn stable_for(&self) -> f64 {
+        self.stable_for
+    }
+
+    /// Pauses (ramps to zero). Ignored unless running.
+    pub fn pause(&mut self) {
+        if let Phase::Running { step } = self.phase {
+            self.phase = Phase::Paused { step };
+            self.stable_for = 0.0;
+        }
+    }
+
+    /// Resumes a paused test at its step (the step's clock continues).
+    pub fn resume(&mut self) {
+        if let Phase::Paused { step } = self.phase {
+            self.phase = Phase::Running { step };
+            self.stable_for = 0.0;
+        }
+    }
+
+    /// Aborts: the gain falls linearly to zero within the schedule's abort ramp.
+    pub fn abort(&mut self) {
+        if matches!(self.phase, Phase::Done { .. } | Phase::Aborting) {
+            return;
+        }
+        self.phase = Phase::Aborting;
+        self.stable_for = 0.0;
+        let t = self.schedule.abort_ramp_s.max(1e-6);
+        self.abort_rate = self.gain / t;
+    }
+
+    /// Advances by `dt`; returns the gain for this cycle.
+    pub fn tick(&mut self, dt: f64) -> f64 {
+        let ramp_rate = 1.0 / self.schedule.ramp_s.max(1e-6);
+        match self.phase {
+            Phase::Running { step } => {
+                let Some(s) = self.schedule.steps.get(step).copied() else {
+                    self.phase = Phase::Done { aborted: false };
+                    self.gain = 0.0;
+                    return 0.0;
+                };
+                let target = 10f64.powf(s.db / 20.0);
+                let before = self.gain;
+                self.gain = approach(self.gain, target, ramp_rate * target.max(self.gain) * dt);
+                if self.gain == target && before == target {
+                    self.stable_for += dt;
+                } else {
+                    self.stable_for = 0.0;
+                }
+                self.t_step += dt;
+                if self.t_step >= s.duration {
+                    self.t_step = 0.0;
+                    self.stable_for = 0.0;
+                    if step + 1 < self.schedule.steps.len() {
+                        self.phase = Phase::Running { step: step + 1 };
+                    } else {
+                        // The end of the test ramps down like a pause, then finishes.
+                        self.phase = Phase::Aborting;
+                        self.abort_rate = self.gain * ramp_rate;
+                        self.schedule.abort_ramp_s = f64::INFINITY;
+                    }
+                }
+            }
+            Phase::Paused { .. } => {
+                self.gain = approach(self.gain, 0.0, ramp_rate * dt);
+            }
+            Phase::Aborting => {
+                self.gain = approach(self.gain, 0.0, self.abort_rate.max(1e-9) * dt);
+                if self.gain == 0.0 {
+                    let aborted = self.schedule.abort_ramp_s.is_finite();
+                    self.phase = Phase::Done { aborted };
+                }
+            }
+            Phase::Done { .. } => self.gain = 0.0,
+        }
+        self.gain
+    }
+}
+
+fn approach(x: f64, target: f64, step: f64) -> f64 {
+    if (target - x).abs() <= step {
+        target
+    } else if target > x {
+        x + step
+    } else {
+        x - step
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn steps_ramp_and_finish() {
+        let mut l = LevelControl::new(Schedule::standard(1.0, 2.0));
+        let dt = 1e-3;
+        let mut t = 0.0;
+        let mut seen = Vec::new();
+        while !matches!(l.phase(), Phase::Done { .. }) && t < 10.0 {
+            let g = l.tick(dt);
+            t += dt;
+            if (t - 0.9f64).abs() < 0.5e-3 || (t - 4.9f64).abs() < 0.5e-3 {
+                seen.push(g);
+            }
+        }
+        assert!((seen[0] - 10f64.powf(-12.0 / 20.0)).abs() < 1e-12);
+        assert!((seen[1] - 1.0).abs() < 1e-12);
+        assert_eq!(l.phase(), Phase::Done { aborted: false });
+        assert!(t > 5.0 && t < 5.6, "{t}");
+    }
+
+    #[test]
+    fn abort_reaches_zero_within_the_abort_ramp() {
+        let mut s = Schedule::standard(0.1, 100.0);
+        s.abort_ramp_s = 0.4;
+        let mut l = LevelControl::new(s);
+        for _ in 0..2000 {
+            l.tick(1e-3);
+        }
+        assert!((l.gain() - 1.0).abs() < 1e-12);
+        l.abort();
+        let mut n = 0;
+        while l.phase() != (Phase::Done { aborted: true }) {
+            l.tick(1e-3);
+            n += 1;
+            assert!(n <= 401, "still {} after {n} ms", l.gain());
+        }
+        assert_eq!(l.gain(), 0.0);
+    }
+
+    #[test]
+    fn pause_and_resume() {
+        let mut l = LevelControl::new(Schedule::standard(10.0, 10.0));
+        for _ in 0..1000 {
+            l.tick(1e-3);
+        }
+        l.pause();
+        for _ in 0..1000 {
+            l.tick(1e-3);
+        }
+        assert_eq!(l.gain(), 0.0);
+        l.resume();
+        for _ in 0..1000 {
+            l.tick(1e-3);
+        }
+        assert!((l.gain() - 10f64.powf(-0.6)).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,278 @@
+//! Time-waveform replication: the drive that makes the table reproduce a recorded 6-DOF
+//! acceleration history, found offline by iteration on the identified FRF.
+//!
+//! The reference is band-limited to the replication band (cosine tapers at the edges) — the
+//! table cannot be asked for what lies outside the identified band. Each iteration plays the
+//! whole drive from rest (the real table comes to rest between runs), records the control
+//! accelerations and, in the frequency domain over the whole padded record,
+//! D_{k+1} = D_k + α H⁻¹ (R − Y_k), D_0 = α H⁻¹ R. The replication error of an iteration is
+//! the RMS of the band-limited (reference − response) over the record's window, relative to
+//! the reference's RMS, per DOF.
+
+use super::frf::Frf;
+use super::rig::{Rig, RigStats};
+use super::spectral::{CMatrix6, Fft, C};
+use super::VibError;
+
+/// A replication.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TwrConfig {
+    /// Replication band, Hz.
+    pub band: (f64, f64),
+    /// Width of the cosine tapers inside the band edges, Hz.
+    pub taper_hz: f64,
+    /// Iteration gain α (0, 1].
+    pub alpha: f64,
+    /// Largest number of iterations (runs).
+    pub iterations: usize,
+    /// Stop when every DOF's relative RMS error is below this.
+    pub target: f64,
+    /// Rest before the record in each run, s.
+    pub pre_s: f64,
+    /// Rest after the record, s (the table settles; the inverse filter's tails).
+    pub post_s: f64,
+}
+
+/// One iteration's figures.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TwrIteration {
+    /// 0 for the first run.
+    pub index: usize,
+    /// RMS(reference − response) / RMS(reference) per DOF, band-limited.
+    pub rms_error: [f64; 6],
+    /// Drive RMS per DOF.
+    pub drive_rms: [f64; 6],
+    /// Peak |response| per DOF.
+    pub response_peak: [f64; 6],
+    /// The run's rig counters.
+    pub stats: RigStats,
+}
+
+impl TwrIteration {
+    /// Largest relative error over the DOFs with a reference.
+    pub fn worst(&self) -> f64 {
+        self.rms_error
+            .iter()
+            .copied()
+            .filter(|v| v.is_finite())
+            .fold(0.0, f64::max)
+    }
+}
+
+/// The result.
+#[derive(Clone, Debug)]
+pub struct TwrResult {
+    /// Sample rate, Hz.
+    pub fs: f64,
+    /// The band-limited reference over the record's window.
+    pub reference: Vec<[f64; 6]>,
+    /// The last iteration's band-limited response over the same window.
+    pub response: Vec<[f64; 6]>,
+    /// The final drive (whole padded run).
+    pub drive: Vec<[f64; 6]>,
+    /// Every iteration.
+    pub iterations: Vec<TwrIteration>,
+    /// First iteration below the target.
+    pub converged_at: Option<usize>,
+}
+
+fn taper(f: f64, band: (f64, f64), w: f64) -> f64 {
+    if f < band.0 || f > band.1 {
+        return 0.0;
+    }
+    let w = w.max(1e-9);
+    let a = ((f - band.0) / w).min(1.0);
+    let b = ((band.1 - f) / w).min(1.0);
+    let s = |x: f64| 0.5 - 0.5 * (core::f64::consts::PI * x).cos();
+    s(a) * s(b)
+}
+
+/// Replicates `reference` (samples at the rig's rate, m/s² and rad/s²) on rigs from
+/// `make_rig` (one fresh rig at rest per run).
+pub fn run_twr<R: Rig>(
+    make_rig: &mut dyn FnMut() -> Result<R, String>,
+    frf: &Frf,
+    reference: &[[f64; 6]],
+    cfg: &TwrConfig,
+) -> Result<TwrResult, VibError> {
+    let mut rig = make_rig().map_err(|e| VibError::config("rig", e))?;
+    let fs = rig.rate();
+    if (frf.fs - fs).abs() > 1e-9 * fs {
+        return Err(VibError::config(
+            "frf",
+            format!("was measured at {} Hz, the loop runs at {fs} Hz", frf.fs),
+        ));
+    }
+    if cfg.band.0 < frf.band.0 || cfg.band.1 > frf.band.1 || !(cfg.band.1 > cfg.band.0) {
+        return Err(VibError::config(
+            "twr.band",
+            format!(
+                "{:?} Hz must lie inside the identified band {:?} Hz",
+                cfg.band, frf.band
+            ),
+        ));
+    }
+    if !(cfg.alpha > 0.0 && cfg.alpha <= 1.0) {
+        return Err(VibError::config(
+            "twr.alpha",
+            format!("is {}, must be in (0, 1]", cfg.alpha),
+        ));
+    }
+    if reference.is_empty() {
+        return Err(VibError::config("twr.file", "the record is empty"));
+    }
+    let pre = (cfg.pre_s.max(0.0) * fs).round() as usize;
+    let post = (cfg.post_s.max(0.0) * fs).round() as usize;
+    let n = (pre + reference.len() + post).next_power_of_two().max(1024);
+    let fft = Fft::new(n).map_err(|e| VibError::config("twr", e.0))?;
+    let df = fs / n as f64;
+    let half = n / 2;
+    // Band-limited reference spectrum and the inverse FRF per bin.
+    let mut rspec: [Vec<C>; 6] = core::array::from_fn(|_| vec![C::default(); n]);
+    for (d, s) in rspec.iter_mut().enumerate() {
+        for (i, r) in reference.iter().enumerate() {
+            if let Some(v) = s.get_mut(pre + i) {
+                *v = C::new(if r[d].is_finite() { r[d] } else { 0.0 }, 0.0);
+            }
+        }
+        fft.forward(s);
+    }
+    let mut hinv = vec![CMatrix6::zeros(); half + 1];
+    let mut wt = vec![0.0; half + 1];
+    for k in 0..=half {
+        let f = k as f64 * df;
+        wt[k] = taper(f, cfg.band, cfg.taper_hz);
+        if wt[k] > 0.0 {
+            let (m, cond) = frf
+                .inverse_at(f)
+                .ok_or_else(|| VibError::config("frf", format!("no line at {f:.3} Hz")))?;
+            if !cond.is_finite() {
+                return Err(VibError::config("frf", format!("is singular at {f:.3} Hz")));
+            }
+            hinv[k] = m;
+        }
+    }
+    let band_limit = |s: &mut [Vec<C>; 6]| {
+        for ch in s.iter_mut() {
+            for k in 0..n {
+                let kk = if k <= half { k } else { n - k };
+                if let (Some(v), Some(w)) = (ch.get_mut(k), wt.get(kk)) {
+                    *v *= *w;
+                }
+            }
+        }
+    };
+    band_limit(&mut rspec);
+    let to_time = |s: &[Vec<C>; 6]| -> Vec<[f64; 6]> {
+        let mut out = vec![[0.0; 6]; n];
+        for (d, ch) in s.iter().enumerate() {
+            let mut b = ch.clone();
+            fft.inverse(&mut b);
+            for (o, v) in out.iter_mut().zip(&b) {
+                o[d] = v.re;
+            }
+        }
+        out
+    };
+    let r_time = to_time(&rspec);
+    let window = pre..pre + reference.len();
+    let r_win: Vec<[f64; 6]> = r_time
+        .get(window.clone())
+        .map(<[_]>::to_vec)
+        .unwrap_or_default();
+    let r_rms: [f64; 6] = core::array::from_fn(|d| rms(r_win.iter().map(|v| v[d])));
+    // D_0 = α H⁻¹ R.
+    let mut dspec: [Vec<C>; 6] = core::array::from_fn(|_| vec![C::default(); n]);
+    let apply = |dspec: &mut [Vec<C>; 6], e: &[Vec<C>; 6], a: f64| {
+        for k in 0..=half {
+            let ev =
+                super::spectral::CVector6::from_fn(|d, _| e[d].get(k).copied().unwrap_or_default());
+            let dv = hinv[k] * ev * C::from(a);
+            for d in 0..6 {
+                if let Some(v) = dspec[d].get_mut(k) {
+                    *v += dv[d];
+                }
+                if k > 0 && k < half {
+                    if let Some(v) = dspec[d].get_mut(n - k) {
+                        *v += dv[d].conj();
+                    }
+                }
+            }
+        }
+    };
+    apply(&mut dspec, &rspec, cfg.alpha);
+    let mut iterations = Vec::new();
+    let mut converged_at = None;
+    let mut response = Vec::new();
+    let mut drive = Vec::new();
+    for it in 0..cfg.iterations.max(1) {
+        if it > 0 {
+            rig = make_rig().map_err(|e| VibError::config("rig", e))?;
+        }
+        drive = to_time(&dspec);
+        let mut y = vec![[0.0; 6]; n];
+        for (i, (x, yo)) in drive.iter().zip(y.iter_mut()).enumerate() {
+            let r = rig.step(x).map_err(|e| VibError::Rig {
+                phase: "replication",
+                time: i as f64 / fs,
+                message: format!("iteration {it}: {}", e.0),
+            })?;
+            *yo = r.control;
+        }
+        let stats = rig.stats();
+        let mut yspec: [Vec<C>; 6] =
+            core::array::from_fn(|d| y.iter().map(|v| C::new(v[d], 0.0)).collect());
+        for s in yspec.iter_mut() {
+            fft.forward(s);
+        }
+        band_limit(&mut yspec);
+        let y_time = to_time(&yspec);
+        let y_win: Vec<[f64; 6]> = y_time
+            .get(window.clone())
+            .map(<[_]>::to_vec)
+            .unwrap_or_default();
+        let rms_error: [f64; 6] = core::array::from_fn(|d| {
+            let e = rms(r_win.iter().zip(&y_win).map(|(r, y)| r[d] - y[d]));
+            if r_rms[d] > 0.0 {
+                e / r_rms[d]
+            } else {
+                f64::NAN
+            }
+        });
+        let rec = TwrIteration {
+            index: it,
+            rms_error,
+            drive_rms: core::array::from_fn(|d| rms(drive.iter().map(|v| v[d]))),
+            response_peak: core::array::from_fn(|d| {
+                y.iter().map(|v| v[d].abs()).fold(0.0, f64::max)
+            }),
+            stats,
+        };
+        iterations.push(rec);
+        response = y_win;
+        if rec.worst() < cfg.target {
+            converged_at = Some(it);
+            break;
+        }
+        let e: [Vec<C>; 6] =
+            core::array::from_fn(|d| rspec[d].iter().zip(&yspec[d]).map(|(r, y)| r - y).collect());
+        apply(&mut dspec, &e, cfg.alpha);
+    }
+    Ok(TwrResult {
+        fs,
+        reference: r_win,
+        response,
+        drive,
+        iterations,
+        converged_at,
+    })
+}
+
+fn rms(it: impl Iterator<Item = f64>) -> f64 {
+    let (s, n) = it.fold((0.0, 0usize), |(s, n), v| (s + v * v, n + 1));
+    if n == 0 {
+        0.0
+    } else {
+        (s / n as f64).sqrt()
+    }
+}
