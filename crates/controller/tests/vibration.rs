@@ -43,49 +43,7 @@ fn random_equalises_to_within_3_db_on_all_six_dofs() {
     let mut r = rig();
     let h = frf(&mut r, 1024);
     println!("coherence worst {:?}", h.worst_coherence());
-    let band = (3.0, 40.0);
-    let t = 0.002 * G * G;
-    let cfg = RandomConfig {
-        frame: 1024,
-        band,
-        reference: [
-            flat(t, band),
-            flat(t, band),
-            flat(t, band),
-            flat(0.05, band),
-            flat(0.05, band),
-            flat(0.05, band),
-        ],
-        tolerance: Tolerance::default(),
-        averaging_frames: 8,
-        gain: 0.5,
-        smoothing: 2,
-        settle_frames: 10,
-        limits: vec![],
-        schedule: Schedule {
-            steps: vec![
-                LevelStep {
-                    db: -12.0,
-                    duration: 4.0,
-                },
-                LevelStep {
-                    db: -6.0,
-                    duration: 4.0,
-                },
-                LevelStep {
-                    db: -3.0,
-                    duration: 4.0,
-                },
-                LevelStep {
-                    db: 0.0,
-                    duration: 60.0,
-                },
-            ],
-            ramp_s: 0.5,
-            abort_ramp_s: 1.0,
-        },
-        seed: 5,
-    };
+    let cfg = random_cfg(1024, 60.0);
     let res = run_random(&mut r, &h, &cfg, &mut |_, _, _| {}).unwrap();
     for f in res.frames.iter().step_by(8) {
         println!(
@@ -216,4 +174,245 @@ fn replication_reaches_10_percent_within_6_iterations() {
         "{:?}",
         res.iterations.last()
     );
+}
+
+fn random_cfg(frame: usize, full_s: f64) -> RandomConfig {
+    let band = (3.0, 40.0);
+    let t = 0.002 * G * G;
+    RandomConfig {
+        frame,
+        band,
+        reference: [
+            flat(t, band),
+            flat(t, band),
+            flat(t, band),
+            flat(0.05, band),
+            flat(0.05, band),
+            flat(0.05, band),
+        ],
+        tolerance: Tolerance::default(),
+        averaging_frames: 8,
+        gain: 0.5,
+        smoothing: 2,
+        settle_frames: 10,
+        limits: vec![],
+        schedule: Schedule {
+            steps: vec![
+                LevelStep {
+                    db: -12.0,
+                    duration: 4.0,
+                },
+                LevelStep {
+                    db: -6.0,
+                    duration: 4.0,
+                },
+                LevelStep {
+                    db: -3.0,
+                    duration: 4.0,
+                },
+                LevelStep {
+                    db: 0.0,
+                    duration: full_s,
+                },
+            ],
+            ramp_s: 0.5,
+            abort_ramp_s: 1.0,
+        },
+        seed: 5,
+    }
+}
+
+fn sine_cfg(
+    f_start: f64,
+    f_end: f64,
+    opm: f64,
+) -> shaketable_controller::vibration::sine::SineConfig {
+    let amp = |a: f64| {
+        Some(PsdTable {
+            points: vec![(1.0, a), (100.0, a)],
+        })
+    };
+    shaketable_controller::vibration::sine::SineConfig {
+        f_start,
+        f_end,
+        octaves_per_minute: opm,
+        amplitude: [
+            amp(0.2 * G),
+            amp(0.2 * G),
+            amp(0.2 * G),
+            amp(2.0),
+            amp(2.0),
+            amp(2.0),
+        ],
+        phase_deg: [0.0, 30.0, 60.0, 90.0, 120.0, 150.0],
+        warning_db: 1.0,
+        abort_db: 3.0,
+        abort_after_s: 0.5,
+        tracking_bandwidth: 0.1,
+        compression: 0.3,
+        update_s: 0.01,
+        limits: vec![],
+        schedule: Schedule {
+            steps: vec![
+                LevelStep {
+                    db: -6.0,
+                    duration: 2.0,
+                },
+                LevelStep {
+                    db: 0.0,
+                    duration: 0.0,
+                },
+            ],
+            ramp_s: 0.5,
+            abort_ramp_s: 1.0,
+        },
+    }
+}
+
+/// After a test the table must come to rest at home under the motion controller.
+fn settles_at_home(r: &mut SimRig) {
+    use shaketable_controller::vibration::rig::Rig;
+    for _ in 0..2000 {
+        r.step(&[0.0; 6]).unwrap();
+    }
+    let o = r.offset();
+    for d in 0..6 {
+        assert!(
+            o[d].abs() < 2e-3,
+            "{} offset {:.4} after the stop",
+            DOF_NAMES[d],
+            o[d]
+        );
+    }
+    assert_eq!(r.stats.beyond_limits, 0, "commands beyond a limit");
+}
+
+#[test]
+fn valve_gain_loss_mid_sweep_breaks_the_sine_abort_limit_and_stops_within_the_ramp() {
+    use shaketable_controller::vibration::sine::run_sine;
+    let mut r = rig();
+    let h = frf(&mut r, 1024);
+    // A tight test (±1.5 dB abort for 0.1 s; the nominal sweep holds ±0.2 dB): the valves
+    // losing 30 % of their gain at 25 Hz dips the amplitude ~2.8 dB before the loop recovers.
+    let mut cfg = sine_cfg(20.0, 50.0, 2.0);
+    cfg.abort_db = 1.5;
+    cfg.abort_after_s = 0.1;
+    cfg.schedule.abort_ramp_s = 0.5;
+    // Dwell 2 s, ramp 0.5 s, converge ≈ 1.6 s at 20 Hz, then 2 oct/min to 25 Hz.
+    let change = 2.0 + 0.5 + 1.7 + 60.0 * (25.0f64 / 20.0).log2() / 2.0;
+    let res = run_sine(&mut r, &h, &cfg, &mut |t, rig: &mut SimRig, _| {
+        if (t - change).abs() < 0.5e-3 {
+            rig.scale_valve_gain(0.7);
+        }
+    })
+    .unwrap();
+    let (ta, why) = res
+        .abort
+        .clone()
+        .expect("the valve loss must abort the test");
+    println!(
+        "abort at {ta:.3} s (change at {change:.3} s): {why}; ramp {:?}",
+        res.ramp_down_s
+    );
+    assert!(
+        ta > change && ta < change + 1.0,
+        "abort at {ta}, change at {change}"
+    );
+    assert!(res.ramp_down_s.unwrap() <= 0.5 + 2e-3);
+    settles_at_home(&mut r);
+}
+
+#[test]
+fn payload_shift_breaks_the_random_abort_limit_and_stops_within_the_ramp() {
+    use shaketable_controller::control::PayloadConfig;
+    let mut r = rig();
+    let h = frf(&mut r, 1024);
+    // The 1 t payload's centre of mass slides 0.3 m sideways and rises 0.5 m at 30 s; with
+    // a ±1.5 dB RMS abort limit (the nominal run stays within ±0.7 dB) roll breaks it.
+    let mut cfg = random_cfg(1024, 30.0);
+    cfg.tolerance = Tolerance {
+        warning_db: 1.5,
+        abort_db: 3.0,
+        abort_lines_fraction: 0.05,
+        rms_abort_db: 1.5,
+    };
+    cfg.schedule.abort_ramp_s = 0.5;
+    let change = 30.0;
+    let res = run_random(&mut r, &h, &cfg, &mut |t, rig: &mut SimRig, _| {
+        if (t - change).abs() < 0.5e-3 {
+            rig.set_payload(&PayloadConfig {
+                mass: 1000.0,
+                com: [0.3, 0.3, 0.9],
+                size: [0.8, 0.8, 0.8],
+            })
+            .unwrap();
+        }
+    })
+    .unwrap();
+    let (ta, why) = res
+        .abort
+        .clone()
+        .expect("the payload shift must abort the test");
+    println!("abort at {ta:.3} s: {why}; ramp {:?}", res.ramp_down_s);
+    assert!(ta > change && ta < change + 8.0, "abort at {ta}");
+    assert!(res.ramp_down_s.unwrap() <= 0.5 + 2e-3);
+    settles_at_home(&mut r);
+}
+
+#[test]
+fn response_limit_notches_the_reference_at_the_specimen_resonance() {
+    use shaketable_controller::vibration::random::RandomLimit;
+    use shaketable_controller::vibration::rig::Specimen;
+    let mut rc = SimRigConfig::reference().unwrap();
+    rc.specimens = vec![Specimen {
+        dof: 0,
+        frequency: 18.0,
+        damping: 0.05,
+    }];
+    let mut r = SimRig::new(&rc).unwrap();
+    let h = frf(&mut r, 1024);
+    let t = 0.002 * G * G;
+    let limit = 3.0 * t;
+    let mut cfg = random_cfg(1024, 40.0);
+    cfg.limits = vec![RandomLimit {
+        channel: 0,
+        name: "specimen x".into(),
+        dof: 0,
+        limit: PsdTable {
+            points: vec![(1.0, limit), (100.0, limit)],
+        },
+    }];
+    let res = run_random(&mut r, &h, &cfg, &mut |_, _, _| {}).unwrap();
+    assert!(res.abort.is_none(), "{:?}", res.abort);
+    let mut deepest = (0.0, 1.0);
+    for (i, f) in res.frequency.iter().enumerate() {
+        let n = res.notch[i][0];
+        if n < deepest.1 {
+            deepest = (*f, n);
+        }
+        let c = res.channels[0][i];
+        // The specimen stays under its limit (+1.5 dB for the estimate's scatter) …
+        assert!(
+            c <= limit * 1.41,
+            "{f:.2} Hz: specimen {c:.3} vs limit {limit:.3}"
+        );
+        // … the notch is local to the resonance …
+        if (*f - 18.0).abs() > 8.0 {
+            assert!(n > 0.7, "{f:.2} Hz notched to {n:.3}");
+        }
+    }
+    println!(
+        "deepest notch {:.1} dB at {:.2} Hz; max deviation {:?}",
+        10.0 * deepest.1.log10(),
+        deepest.0,
+        res.max_deviation_db()
+    );
+    assert!(
+        (deepest.0 - 18.0).abs() < 2.0 && deepest.1 < 0.2,
+        "{deepest:?}"
+    );
+    // … and the control follows the notched reference.
+    for (d, v) in res.max_deviation_db().iter().enumerate() {
+        assert!(*v <= 3.0, "{}: {v:.2} dB", DOF_NAMES[d]);
+    }
 }

@@ -165,6 +165,18 @@ impl LevelControl {
         self.abort_rate = self.gain / t;
     }
 
+    /// Ends the test normally: the gain ramps down at the level ramp's rate, then `Done`
+    /// (not aborted). For tests whose end is not a time (a sweep reaching its end frequency).
+    pub fn finish(&mut self) {
+        if matches!(self.phase, Phase::Done { .. } | Phase::Aborting) {
+            return;
+        }
+        self.phase = Phase::Aborting;
+        self.stable_for = 0.0;
+        self.abort_rate = self.gain / self.schedule.ramp_s.max(1e-6);
+        self.schedule.abort_ramp_s = f64::INFINITY;
+    }
+
     /// Advances by `dt`; returns the gain for this cycle.
     pub fn tick(&mut self, dt: f64) -> f64 {
         let ramp_rate = 1.0 / self.schedule.ramp_s.max(1e-6);

@@ -241,6 +241,19 @@ impl SimRig {
             .for_each(|c| c.orifice *= k);
     }
 
+    /// Scales one actuator's valve flow gain by `k` (0–5 = S1–T3): a single degraded valve.
+    pub fn scale_valve_gain_of(&mut self, actuator: usize, k: f64) {
+        if let Some(c) = self
+            .plant
+            .model_mut()
+            .hydraulics
+            .cylinders
+            .get_mut(actuator)
+        {
+            c.orifice *= k;
+        }
+    }
+
     /// Replaces the true payload (a payload shift mid-test); the controller's model keeps
     /// the old one.
     pub fn set_payload(&mut self, p: &PayloadConfig) -> Result<(), String> {

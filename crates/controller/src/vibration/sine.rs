@@ -64,8 +64,9 @@ pub struct SineConfig {
     pub update_s: f64,
     /// Response-limit channels.
     pub limits: Vec<SineLimit>,
-    /// Level steps: every step but the last dwells at `f_start`; the last one is the sweep
-    /// (its duration is replaced by the sweep's).
+    /// Level steps: every step but the last dwells at `f_start`; the last one holds
+    /// `f_start` until the amplitude has converged, then sweeps to `f_end` (its duration is
+    /// ignored).
     pub schedule: Schedule,
 }
 
@@ -194,7 +195,8 @@ pub fn run_sine<R: Rig>(
     let mut schedule = cfg.schedule.clone();
     let sweep_s = cfg.sweep_duration();
     if let Some(last) = schedule.steps.last_mut() {
-        last.duration = sweep_s;
+        // The sweep ends the test when it reaches the end frequency.
+        last.duration = f64::INFINITY;
     } else {
         return Err(VibError::config("levels", "no level step"));
     }
@@ -237,20 +239,26 @@ pub fn run_sine<R: Rig>(
     let mut abort: Option<(f64, String)> = None;
     let mut x = CVector6::zeros();
     let mut last_f_for_inv = f64::NAN;
+    let mut sweep_started = false;
     let mut hinv = frf
         .inverse_at(f)
         .map(|v| v.0)
         .ok_or_else(|| VibError::config("frf", "no line at the start frequency"))?;
-    let limit_t = dwell_s + sweep_s + 10.0 + 20.0 * cfg.schedule.ramp_s;
+    let limit_t = dwell_s + sweep_s + 60.0 + 20.0 * cfg.schedule.ramp_s;
     while !matches!(level.phase(), Phase::Done { .. }) && t < limit_t {
         hook(t, rig, &mut level);
-        let sweeping = level.at_last_step();
+        // The sweep starts once the amplitude has converged at the start frequency at the
+        // full level (the first settled update of the last step).
+        let sweeping = level.at_last_step() && sweep_started;
         let prev_gain = level.gain();
         let gain = level.tick(dt);
         if sweeping {
             let r = cfg.octaves_per_minute / 60.0;
             let dir = if cfg.f_end >= cfg.f_start { 1.0 } else { -1.0 };
             f = (f * 2f64.powf(dir * r * dt)).clamp(lo, hi);
+            if f == cfg.f_end.clamp(lo, hi) {
+                level.finish();
+            }
         }
         if (f - last_f_for_inv).abs() > 1e-4 * f {
             if let Some((m, _)) = frf.inverse_at(f) {
@@ -350,8 +358,14 @@ pub fn run_sine<R: Rig>(
         since_update += dt;
         if since_update + 0.5 * dt >= cfg.update_s {
             since_update = 0.0;
-            let tau = 3.0 / (2.0 * PI * bw);
+            // Tolerances apply once the filters have settled and the loop has had three
+            // of its time constants to converge (after the start and every level change).
+            let rate = (cfg.compression.clamp(0.0, 1.0) * 2.0 * PI * bw).min(MAX_LOOP_RATE);
+            let tau = 3.0 / (2.0 * PI * bw) + 3.0 / rate.max(1e-3);
             let settled = steady && settled_for > tau;
+            if settled && level.at_last_step() {
+                sweep_started = true;
+            }
             if settled && gain > 0.0 {
                 // Notches from the limit channels.
                 for lim in &cfg.limits {
@@ -371,7 +385,6 @@ pub fn run_sine<R: Rig>(
                 // Integral gain: a fraction of the filter bandwidth, and never above
                 // `MAX_LOOP_RATE` (the table's own envelope dynamics near its lightly damped
                 // modes are slower than a filter that scales with frequency).
-                let rate = (cfg.compression.clamp(0.0, 1.0) * 2.0 * PI * bw).min(MAX_LOOP_RATE);
                 let mu = rate * cfg.update_s;
                 for d in 0..6 {
                     w[d] += (r_eff[d] - y[d] / gain) * mu;
