@@ -416,3 +416,72 @@ fn response_limit_notches_the_reference_at_the_specimen_resonance() {
         assert!(*v <= 3.0, "{}: {v:.2} dB", DOF_NAMES[d]);
     }
 }
+
+#[test]
+fn report_test_writes_plots_and_csv_for_each_kind() {
+    use shaketable_controller::report::test::run_spec;
+    use shaketable_controller::vibration::spec::parse;
+    let out = std::env::temp_dir().join(format!("shaketable-report-test-{}", std::process::id()));
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/tests");
+    let short = "[identification]\nframe = 512\naverages = 16\n[levels]\nsteps = [[-6.0, 2.0], [0.0, 12.0]]\n";
+    let random = format!("schema_version = 1\nname = \"r\"\ntype = \"random\"\n{short}[random]\nframe = 512\nband = [3.0, 40.0]\n[[random.reference]]\ndof = \"z\"\npsd = [[3.0, 0.001], [40.0, 0.001]]\n");
+    let sine = format!("schema_version = 1\nname = \"s\"\ntype = \"sine\"\n{short}[sine]\nf_start = 10.0\nf_end = 20.0\noctaves_per_minute = 6.0\n[[sine.reference]]\ndof = \"x\"\namplitude_g = 0.1\n");
+    let twr = "schema_version = 1\nname = \"w\"\ntype = \"replication\"\n[identification]\nframe = 512\naverages = 16\n[replication]\nfile = \"../profiles/records/synthetic-6dof.csv\"\nband = [2.0, 30.0]\niterations = 2\n";
+    for (text, files) in [
+        (
+            random.as_str(),
+            vec![
+                "frf.csv",
+                "frf.png",
+                "random-psd.csv",
+                "random-psd.png",
+                "random-frames.csv",
+            ],
+        ),
+        (
+            sine.as_str(),
+            vec![
+                "frf.csv",
+                "frf.png",
+                "sine.csv",
+                "sine-fits.csv",
+                "sine-amplitude.png",
+            ],
+        ),
+        (
+            twr,
+            vec![
+                "frf.csv",
+                "frf.png",
+                "replication-error.csv",
+                "replication-error.png",
+                "replication-time.csv",
+                "replication-time.png",
+            ],
+        ),
+    ] {
+        let spec = parse(text, "t.toml", &dir, 1000.0).unwrap();
+        let md = run_spec(&spec, &out).unwrap();
+        assert!(md.contains(&format!("#### {}", spec.name)), "{md}");
+        for f in files {
+            let p = out.join(&spec.name).join(f);
+            let bytes = std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            if f.ends_with(".png") {
+                let dec = png::Decoder::new(std::io::Cursor::new(bytes))
+                    .read_info()
+                    .unwrap();
+                assert!(dec.info().width >= 400 && dec.info().height >= 300, "{f}");
+            } else {
+                let text = String::from_utf8(bytes).unwrap();
+                let rows: Vec<&str> = text.lines().filter(|l| !l.starts_with('#')).collect();
+                let cols = rows[0].split(',').count();
+                assert!(rows.len() >= 3, "{f}: {} rows", rows.len());
+                assert!(
+                    rows.iter().all(|r| r.split(',').count() == cols),
+                    "{f}: ragged"
+                );
+            }
+        }
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
