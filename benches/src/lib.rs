@@ -105,3 +105,76 @@ impl criterion::measurement::ValueFormatter for CpuNanos {
         "ns"
     }
 }
+
+/// A MIMO random controller on a synthetic, well-conditioned FRF (identity with a small
+/// coupling) for 6 DOFs: flat 3–200 Hz at 1 kHz with `frame`-point frames, running at full
+/// level (the schedule's first step is 0 dB). For the per-frame equalisation benchmark and
+/// the jitter measurement.
+pub fn equaliser(frame: usize) -> shaketable_controller::vibration::random::RandomControl {
+    use shaketable_controller::profile::signal::PsdTable;
+    use shaketable_controller::vibration::frf::Frf;
+    use shaketable_controller::vibration::levels::{LevelStep, Schedule};
+    use shaketable_controller::vibration::random::{RandomConfig, RandomControl};
+    use shaketable_controller::vibration::spectral::{CMatrix6, C};
+    use shaketable_controller::vibration::Tolerance;
+    let fs = 1000.0;
+    let lines = frame / 2 + 1;
+    let h = CMatrix6::from_fn(|i, j| {
+        if i == j {
+            C::new(1.0, 0.1)
+        } else {
+            C::new(0.02, 0.01)
+        }
+    });
+    let frf = Frf {
+        fs,
+        frame,
+        band: (1.0, 250.0),
+        frequency: (0..lines).map(|k| k as f64 * fs / frame as f64).collect(),
+        h: vec![h; lines],
+        coherence: vec![[1.0; 6]; lines],
+        averages: 40,
+    };
+    let psd = || {
+        Some(PsdTable {
+            points: vec![(3.0, 0.1), (200.0, 0.1)],
+        })
+    };
+    let cfg = RandomConfig {
+        frame,
+        band: (3.0, 200.0),
+        reference: [psd(), psd(), psd(), psd(), psd(), psd()],
+        tolerance: Tolerance::default(),
+        averaging_frames: 8,
+        gain: 0.5,
+        smoothing: 2,
+        settle_frames: 4,
+        limits: vec![],
+        schedule: Schedule {
+            steps: vec![LevelStep {
+                db: 0.0,
+                duration: 1.0e9,
+            }],
+            ramp_s: 1e-3,
+            abort_ramp_s: 1.0,
+        },
+        seed: 1,
+    };
+    RandomControl::new(cfg, &frf, fs).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// One hop (frame/2 samples) of `rc`: drive out, the drive fed back as the response; the
+/// last sample triggers the frame's analysis, equalisation update and (on the next call)
+/// the next frame's synthesis.
+pub fn equaliser_hop(
+    rc: &mut shaketable_controller::vibration::random::RandomControl,
+    hop: usize,
+) -> f64 {
+    let mut acc = 0.0;
+    for _ in 0..hop {
+        let x = rc.next_drive();
+        let _ = rc.observe(&x, &[]);
+        acc += x[0];
+    }
+    acc
+}

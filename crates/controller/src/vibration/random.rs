@@ -12,7 +12,8 @@
 //! averaged exponentially over frames and smoothed over ±`smoothing` lines; then
 //! g ← g^(1−β) · K^(−β/2). Because K is a ratio of what came out to what was asked for, it is
 //! stationary while g changes, so the loop converges without the lag of averaging the PSD
-//! itself. The control PSD (exponential average) is checked against the tolerance lines on
+//! itself. The control PSD (exponential average) is checked against the tolerance lines — around
+//! the (notched) reference averaged the same way, so a moving notch is compared like with like — on
 //! every frame once the level has been steady for `settle_frames` frames.
 
 use super::frames::{line_amplitude, Analyzer, Synth};
@@ -191,6 +192,7 @@ pub struct RandomControl {
     avg_count: usize,
     pending_abort: Option<(f64, AbortCause)>,
     ctl: Vec<[f64; 6]>,
+    tavg: Vec<[f64; 6]>,
     ch_ratio_c: Vec<Vec<f64>>,
     ch_ratio_y: Vec<Vec<f64>>,
     ver: Vec<[f64; 6]>,
@@ -297,6 +299,7 @@ impl RandomControl {
             avg_count: 0,
             pending_abort: None,
             ctl: vec![[0.0; 6]; lines],
+            tavg: vec![[0.0; 6]; lines],
             ch_ratio_c: vec![vec![0.0; lines]; nch],
             ch_ratio_y: vec![vec![0.0; lines]; nch],
             ver: vec![[0.0; 6]; lines],
@@ -422,6 +425,10 @@ impl RandomControl {
                     }
                     let c = &mut self.ctl[i][d];
                     *c += alpha * (py / l2 - *c);
+                    // The (notched) reference averaged the same way, so the tolerance
+                    // compares like with like while a notch moves.
+                    let ta = &mut self.tavg[i][d];
+                    *ta += alpha * (self.sref[i][d] * self.notch[i][d] - *ta);
                 }
             }
             // Limit channels: transmissibility from the DOF's control to the channel.
@@ -525,7 +532,7 @@ impl RandomControl {
         for d in 0..6 {
             let (mut pc, mut pr) = (0.0, 0.0);
             for i in 0..lines {
-                let r = self.sref[i][d] * self.notch[i][d];
+                let r = self.tavg[i][d];
                 let c = self.ctl[i][d];
                 pc += c * self.df;
                 pr += r * self.df;
