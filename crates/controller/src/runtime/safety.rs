@@ -374,7 +374,8 @@ impl Limits {
     }
 }
 
-/// Holds every command to [`Limits`]; counts what it had to clip. Real-time safe.
+/// Holds every command to [`Limits`]; counts what it had to clip among the commands the
+/// mode transmits. Real-time safe.
 ///
 /// Position commands are clamped to the stroke, then their change per cycle to the velocity
 /// limit and the change of that to the acceleration limit. Spool commands are clamped to
@@ -430,6 +431,9 @@ impl Limiter {
         let dt = if dt.is_finite() && dt > 0.0 { dt } else { 1e-3 };
         let lim = &self.limits;
         let mut clipped = 0u64;
+        // Only what is sent counts as clipped: the spool in spool mode, position and force in
+        // position + force mode (the others are computed but not transmitted).
+        let spool_mode = cmd.mode == CommandMode::Spool;
         for (i, a) in cmd.actuators.iter_mut().enumerate() {
             let (Some(&lo), Some(&hi), Some(&vmax), Some(&amax), Some(&fmax)) = (
                 lim.length_min.get(i),
@@ -457,7 +461,7 @@ impl Limiter {
                     s = 0.0;
                 }
             }
-            if s != s0 {
+            if s != s0 && spool_mode {
                 clipped += 1;
             }
             a.spool = s;
@@ -482,7 +486,7 @@ impl Limiter {
             let vel_hi = (*lv + amax * dt).min(vmax).min(room_hi);
             vel = vel.clamp(vel_lo.min(vel_hi), vel_hi);
             p = (*lp + vel * dt).clamp(lo, hi);
-            if (p - p0).abs() > 1e-12 {
+            if (p - p0).abs() > 1e-12 && !spool_mode {
                 clipped += 1;
             }
             *lv = (p - *lp) / dt;
@@ -491,7 +495,7 @@ impl Limiter {
             // Force.
             let f0 = if a.force.is_finite() { a.force } else { 0.0 };
             a.force = f0.clamp(-fmax, fmax);
-            if a.force != f0 {
+            if a.force != f0 && !spool_mode {
                 clipped += 1;
             }
         }
