@@ -350,7 +350,6 @@ impl RandomControl {
 
     /// Synthesises the next frame from the current correction and notches.
     fn synthesise(&mut self) {
-        let n = self.syn.n();
         for l in self.lines_buf.iter_mut() {
             *l = CVector6::zeros();
         }
@@ -369,7 +368,6 @@ impl RandomControl {
                 *l = z * base;
             }
         }
-        let _ = n;
         self.syn.push_frame(&self.lines_buf);
     }
 
@@ -638,7 +636,6 @@ pub fn run_random<R: Rig>(
     let mut frames = Vec::new();
     let limit =
         cfg.schedule.duration() + cfg.schedule.abort_ramp_s + 10.0 * cfg.schedule.ramp_s + 1.0;
-    let mut channels = [0.0; super::rig::MAX_CHANNELS];
     while !rc.done() {
         let t = rc.time();
         if t > limit {
@@ -648,8 +645,7 @@ pub fn run_random<R: Rig>(
         let x = rc.next_drive();
         match rig.step(&x) {
             Ok(y) => {
-                channels = y.channels;
-                if let Some(f) = rc.observe(&y.control, &channels) {
+                if let Some(f) = rc.observe(&y.control, &y.channels) {
                     frames.push(f);
                 }
             }
@@ -660,7 +656,6 @@ pub fn run_random<R: Rig>(
             }
         }
     }
-    let _ = channels;
     let ramp = rc.abort_cause().map(|(t, _)| rc.time() - t);
     Ok(rc.result(frames, ramp))
 }

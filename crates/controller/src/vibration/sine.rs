@@ -17,6 +17,7 @@ use super::spectral::{CVector6, C};
 use super::{VibError, DOF_NAMES};
 use crate::profile::signal::PsdTable;
 use core::f64::consts::PI;
+use shaketable_kinematics::nalgebra::{Matrix3, Vector3};
 
 /// Largest integral gain of the amplitude loop, 1/s.
 pub const MAX_LOOP_RATE: f64 = 2.0;
@@ -142,8 +143,11 @@ impl SineResult {
     }
 }
 
+/// Least-squares fit of y ≈ a cos φ + b sin φ + c over a window: the normal equations
+/// matrix Σ bᵢbⱼ (the same for every DOF) and Σ y·b per DOF.
 struct Fit {
-    s: [[f64; 6]; 6],
+    normal: Matrix3<f64>,
+    rhs: [Vector3<f64>; 6],
     n: usize,
     f_sum: f64,
     r_sum: [f64; 6],
@@ -154,13 +158,32 @@ struct Fit {
 impl Fit {
     fn new() -> Self {
         Self {
-            s: [[0.0; 6]; 6],
+            normal: Matrix3::zeros(),
+            rhs: [Vector3::zeros(); 6],
             n: 0,
             f_sum: 0.0,
             r_sum: [0.0; 6],
             cycles: 0.0,
             all_full: true,
         }
+    }
+
+    fn add(&mut self, phi: f64, y: &[f64; 6]) {
+        let b = Vector3::new(phi.cos(), phi.sin(), 1.0);
+        self.normal += b * b.transpose();
+        for (r, v) in self.rhs.iter_mut().zip(y) {
+            *r += b * *v;
+        }
+        self.n += 1;
+    }
+
+    /// Fitted amplitude √(a² + b²) per DOF.
+    fn amplitudes(&self) -> Option<[f64; 6]> {
+        let inv = self.normal.try_inverse()?;
+        Some(core::array::from_fn(|d| {
+            let p = inv * self.rhs[d];
+            p[0].hypot(p[1])
+        }))
     }
 }
 
@@ -237,7 +260,6 @@ pub fn run_sine<R: Rig>(
     let mut fits = Vec::new();
     let mut fit = Fit::new();
     let mut abort: Option<(f64, String)> = None;
-    let mut x = CVector6::zeros();
     let mut last_f_for_inv = f64::NAN;
     let mut sweep_started = false;
     let mut hinv = frf
@@ -266,7 +288,7 @@ pub fn run_sine<R: Rig>(
             }
             last_f_for_inv = f;
         }
-        x = hinv * w;
+        let x = hinv * w;
         let e = C::from_polar(1.0, phi);
         let drive: [f64; 6] = core::array::from_fn(|d| gain * (x[d] * e).re);
         let resp = match rig.step(&drive) {
@@ -294,20 +316,7 @@ pub fn run_sine<R: Rig>(
         let r_eff = CVector6::from_fn(|d, _| r_full[d] * notch[d]);
         // Independent fit over windows of ≥ 10 periods and ≥ 0.2 s.
         let full = sweeping && gain > 0.0 && (gain - prev_gain).abs() < 1e-12;
-        let basis = [phi.cos(), phi.sin(), 1.0];
-        for d in 0..6 {
-            // Normal equations are the same for all DOFs; keep Σ y·basis per DOF.
-            let yv = resp.control[d];
-            fit.s[d][0] += yv * basis[0];
-            fit.s[d][1] += yv * basis[1];
-            fit.s[d][2] += yv * basis[2];
-        }
-        fit.s[0][3] += basis[0] * basis[0];
-        fit.s[0][4] += basis[0] * basis[1];
-        fit.s[0][5] += basis[1] * basis[1];
-        fit.s[1][3] += basis[0];
-        fit.s[1][4] += basis[1];
-        fit.n += 1;
+        fit.add(phi, &resp.control);
         fit.f_sum += f;
         for d in 0..6 {
             fit.r_sum[d] += r_eff[d].norm() * gain;
@@ -316,27 +325,7 @@ pub fn run_sine<R: Rig>(
         fit.all_full &= full && settled_for > 1.0;
         if fit.cycles >= 10.0 && fit.n as f64 * dt >= 0.2 {
             let n = fit.n as f64;
-            let (scc, scs, sss, sc, ss) = (
-                fit.s[0][3],
-                fit.s[0][4],
-                fit.s[0][5],
-                fit.s[1][3],
-                fit.s[1][4],
-            );
-            let m = shaketable_kinematics::nalgebra::Matrix3::new(
-                scc, scs, sc, scs, sss, ss, sc, ss, n,
-            );
-            if let Some(mi) = m.try_inverse() {
-                let mut amp = [0.0; 6];
-                for d in 0..6 {
-                    let b = shaketable_kinematics::nalgebra::Vector3::new(
-                        fit.s[d][0],
-                        fit.s[d][1],
-                        fit.s[d][2],
-                    );
-                    let p = mi * b;
-                    amp[d] = (p[0] * p[0] + p[1] * p[1]).sqrt();
-                }
+            if let Some(amp) = fit.amplitudes() {
                 fits.push(SineFit {
                     frequency: fit.f_sum / n,
                     amplitude: amp,
@@ -435,7 +424,6 @@ pub fn run_sine<R: Rig>(
             points.push(rec);
         }
     }
-    let _ = x;
     let ramp_down_s = abort.as_ref().map(|(ta, _)| t - ta);
     Ok(SineResult {
         points,
