@@ -1,11 +1,15 @@
 //! The simulated table: the dynamics crate's forward dynamics coupled with the six hydraulic
 //! actuator models, a model of the drives' own position loop (for the position + force
 //! mode), and sensor models with seeded noise, quantisation at the CAN scalings and one
-//! cycle of latency. Deterministic; runs many times faster than real time.
+//! cycle of latency. Deterministic; runs many times faster than real time. [`reduced`] is a
+//! reduced-fidelity variant for machines too slow to run this one in real time.
 #![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
 pub mod metrics;
+pub mod reduced;
 pub mod run;
+
+pub use reduced::{PlantModel, ReducedPlant, TablePlant};
 
 use crate::control::{hydraulic_stiffness, spool_for_flow};
 use crate::io::{CommandMode, Commands, DriveFeedback, Measurements, Plant, PlatformFeedback};
