@@ -38,6 +38,10 @@ enum Command {
         /// Pace the loop on the real clock (loop jitter figures) instead of simulated time.
         #[arg(long)]
         realtime: bool,
+        /// The simulated table: `full` (forward dynamics of all 19 bodies with the six
+        /// actuators) or `reduced` (the same actuators on the dynamics linearised at home).
+        #[arg(long, default_value = "full", value_name = "MODEL")]
+        plant: String,
     },
     /// Print the table TOML in use (the embedded reference table unless --table is given).
     Geometry {
@@ -145,8 +149,12 @@ fn main() -> ExitCode {
             telemetry,
             fault,
             realtime,
+            plant,
         } => shaketable_controller::runtime::simulate::parse_faults(fault).and_then(|faults| {
+            let plant = shaketable_controller::sim::PlantModel::parse(plant)
+                .map_err(|e| format!("--plant: {e}"))?;
             let o = shaketable_controller::runtime::simulate::SimOptions {
+                plant,
                 table: table.clone(),
                 deployment: config.clone(),
                 profile: profile.clone(),

@@ -28,6 +28,11 @@ struct Cli {
     /// Exit after this many seconds (0 = never).
     #[arg(long, default_value_t = 0.0, value_name = "SECONDS")]
     max_time: f64,
+    /// The simulated table: `full` (forward dynamics of all 19 bodies with the six
+    /// actuators) or `reduced` (the same actuators on the rigid-body dynamics linearised at
+    /// home, for machines too slow to run the full one in real time, e.g. an emulated VM).
+    #[arg(long, default_value = "full", value_name = "MODEL")]
+    plant: String,
 }
 
 fn main() -> ExitCode {
@@ -37,7 +42,10 @@ fn main() -> ExitCode {
         .with_ansi(false)
         .try_init();
     let r = shaketable_controller::runtime::simulate::parse_faults(&cli.fault).and_then(|faults| {
+        let plant = shaketable_controller::sim::PlantModel::parse(&cli.plant)
+            .map_err(|e| format!("--plant: {e}"))?;
         run(&shaketable_controller::runtime::hardware::DriveSimOptions {
+            plant,
             deployment: cli.config.clone(),
             table: cli.table.clone(),
             faults,

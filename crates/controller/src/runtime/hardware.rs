@@ -24,9 +24,10 @@ use super::driver::{self, LoopOptions, Status};
 use super::engine::{Event, Runtime, RuntimeConfig};
 use super::rt::RtClock;
 use super::simnodes::{FaultAt, SimNodes};
+use super::timing::Histogram;
 use crate::control::build_controller;
 use crate::deployment::Deployment;
-use crate::sim::{SensorModel, SimPlant};
+use crate::sim::{PlantModel, SensorModel};
 
 /// Socket receive buffer asked for on every bus (a reader that falls behind loses nothing).
 const RX_BUFFER: usize = 1 << 20;
@@ -290,6 +291,9 @@ pub struct DriveSimOptions {
     pub idle_exit_s: f64,
     /// Exit after this many seconds whatever happens (0 = never).
     pub max_s: f64,
+    /// The simulated table (default: the full plant; `reduced` where the full one cannot
+    /// keep real time, see `sim::reduced`).
+    pub plant: PlantModel,
 }
 
 /// `shaketable-drive-sim`: every node of the deployment on its bus, over the simulated
@@ -310,8 +314,10 @@ pub fn drive_sim(o: &DriveSimOptions) -> Result<String, String> {
     let home = table.home().to_vector();
     // At rest 20 mm below home, as `shaketable simulate` starts; homing lifts it.
     let rest = Pose::from_vector(&(home + Vector6::new(0.0, 0.0, -0.02, 0.0, 0.0, 0.0)));
-    let plant =
-        SimPlant::new(truth, hyd, &rest, SensorModel::default()).map_err(|e| e.to_string())?;
+    let plant = o
+        .plant
+        .build(truth, hyd, &rest, SensorModel::default())
+        .map_err(|e| e.to_string())?;
     let clock = MonotonicClock::new();
     // Only what a node listens to: NMT, SYNC, the master heartbeat, its RPDOs and SDO.
     let transports = open_buses(&plan, clock, |b| {
@@ -341,6 +347,7 @@ pub fn drive_sim(o: &DriveSimOptions) -> Result<String, String> {
             if b.is_fd() { "CAN FD" } else { "classic" }
         );
     }
+    println!("drive-sim: {} plant", o.plant.name());
     for f in &o.faults {
         println!("drive-sim: fault {:?} at {:.3} s", f.kind, f.at);
     }
@@ -349,6 +356,7 @@ pub fn drive_sim(o: &DriveSimOptions) -> Result<String, String> {
     let t0 = clock.now();
     let mut last_rx = None::<u64>;
     let mut errors = 0u64;
+    let mut sync_service = Histogram::new();
     loop {
         let now = clock.now();
         match sim.wait(now + ms) {
@@ -361,11 +369,17 @@ pub fn drive_sim(o: &DriveSimOptions) -> Result<String, String> {
                 }
             }
         }
+        let steps = sim.steps;
+        let t_pump = Instant::now();
         if let Err(e) = sim.pump() {
             errors += 1;
             if errors < 10 {
                 eprintln!("drive-sim: {e}");
             }
+        }
+        if sim.steps != steps {
+            // A SYNC was served: plant step, TPDOs encoded and sent.
+            sync_service.record(t_pump.elapsed().as_nanos() as u64);
         }
         let now = clock.now();
         if o.max_s > 0.0 && now - t0 > (o.max_s * 1e9) as u64 {
@@ -377,10 +391,21 @@ pub fn drive_sim(o: &DriveSimOptions) -> Result<String, String> {
             }
         }
     }
-    Ok(format!(
-        "drive-sim: {:.1} s, {} plant steps, {} transport errors\n",
+    let q = sync_service.summary_us();
+    let mut text = format!(
+        "drive-sim: {:.1} s, {} plant steps ({} plant), {} transport errors\n\
+         drive-sim: SYNC service time (plant step + TPDOs) p50/p99/p99.9/max {:.1}/{:.1}/{:.1}/{:.1} µs\n",
         (clock.now() - t0) as f64 * 1e-9,
         sim.steps,
-        errors
-    ))
+        o.plant.name(),
+        errors,
+        q[0],
+        q[1],
+        q[2],
+        q[3]
+    );
+    if let Some(f) = sim.plant().fault() {
+        text.push_str(&format!("drive-sim: plant fault: {f}\n"));
+    }
+    Ok(text)
 }

@@ -22,7 +22,7 @@ use super::simnodes::{FaultAt, SimNodes};
 use crate::control::build_controller;
 use crate::deployment::Deployment;
 use crate::profile::Trajectory;
-use crate::sim::{SensorModel, SimPlant};
+use crate::sim::{PlantModel, SensorModel};
 
 impl Reference for Trajectory {
     fn duration(&self) -> f64 {
@@ -50,6 +50,8 @@ pub struct SimOptions {
     pub realtime: bool,
     /// Show a progress bar.
     pub progress: bool,
+    /// The simulated table (default: the full plant).
+    pub plant: PlantModel,
 }
 
 /// The final report of a run.
@@ -103,8 +105,10 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, String> {
         Dynamics::with_payload(&table, ccfg.payload.payload()).map_err(|e| e.to_string())?;
     // At rest 20 mm below home, where the run starts; homing lifts it.
     let rest = Pose::from_vector(&(home + Vector6::new(0.0, 0.0, -0.02, 0.0, 0.0, 0.0)));
-    let plant =
-        SimPlant::new(truth, hyd, &rest, SensorModel::default()).map_err(|e| e.to_string())?;
+    let plant = o
+        .plant
+        .build(truth, hyd, &rest, SensorModel::default())
+        .map_err(|e| e.to_string())?;
 
     let clock = ManualClock::new();
     let buses: Vec<MemBus> = plan
@@ -226,12 +230,13 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, String> {
     let sim_s = rt.timing.cycles as f64 / dep.loop_.rate_hz;
     let mut text = String::new();
     text.push_str(&format!(
-        "shaketable simulate: profile \"{}\" ({:.1} s), {} control, {} mode, {} Hz\n",
+        "shaketable simulate: profile \"{}\" ({:.1} s), {} control, {} mode, {} Hz, {} plant\n",
         traj.name(),
         duration,
         ccfg.law.name(),
         dep.can.command_mode.name(),
-        dep.loop_.rate_hz
+        dep.loop_.rate_hz,
+        o.plant.name()
     ));
     text.push_str(&super::report::final_report(&rt, outcome, sim_s, wall_s));
     if let Some(w) = writer {
