@@ -1,25 +1,36 @@
 """Pass criteria of the system stage (scripts/stages/system.sh), from the VM's output: the
 nominal run ends finalized through every lifecycle state with the tracking bound below; the
-heartbeat-loss run ends in the fault state with cause heartbeat_lost; the candump log decodes
-with the shipped DBC; `shaketable check` passes the VM deployment. Prints one line per check,
-the VM's loop timing (reported, not gated) and 'N passed, N failed'. Exit 1 on any failure."""
+heartbeat-loss run ends in the fault state with cause heartbeat_lost, coming from running;
+the candump log decodes with the shipped DBC; `shaketable check` passes the VM deployment;
+the same deployment in memory on the host (both plants) finalizes within the host bound.
+Prints one line per check, the VM's loop timing (reported, not gated) and
+'N passed, N failed'. Exit 1 on any failure."""
 import re
 import sys
 
-text, decode_log, decode_rc, check_log, check_rc, vm_rc = sys.argv[1:7]
+text, decode_log, decode_rc, check_log, check_rc, vm_rc, native_full, native_reduced = sys.argv[1:9]
 out = open(text, errors="replace").read()
-# Tracking bound over the running state (a 6-DOF sine of ~13 mm / ~11.5 mrad RMS): RMS error
-# at most 2 mm (mrad) and peak error at most 5 mm (mrad) per DOF. The in-memory simulation
-# holds about 0.15 mm / 0.25 mrad; the margin covers TCG's irregular timing.
-RMS_BOUND, PEAK_BOUND = 2.0, 5.0
+# Tracking bound over the running state, per DOF, for the 6-DOF sine (10-13 mm / 11.5 mrad
+# RMS reference) at the VM's 100 Hz:
+# - in the VM: RMS error at most 3 mm (mrad), a quarter of the reference RMS (a loop that
+#   does not track reads 10 mm and more), peak at most 15 mm (mrad). Seen over five runs on
+#   the shared 2-core host: RMS 0.5-1.8, peaks 2.7-7.9 mm (mrad), the peaks from the host
+#   stalling the guest for 10-25 ms (the valves hold the last command meanwhile). The VM's
+#   timing is reported, not gated: the bound is functional.
+# - on the host, same deployment in memory (simulated clock, deterministic): RMS at most
+#   1.0 mm (mrad) and peak at most 2.0 mm (mrad); seen 0.16-0.73 / 0.31-1.20 on either plant.
+VM_RMS, VM_PEAK = 3.0, 15.0
+HOST_RMS, HOST_PEAK = 1.0, 2.0
+RATE_HZ, PROFILE_S = 100, 10.0
 STATES = ["unconfigured", "commissioning", "inactive", "pressurising", "homing", "running",
           "stopping", "depressurised", "finalized"]
+FAULT_FROM_RUNNING = STATES[:6] + ["fault"]
 
 results = []
 
 
 def check(name, ok, detail=""):
-    results.append(ok)
+    results.append(bool(ok))
     print(f"system: {'PASS' if ok else 'FAIL'} {name}{': ' + detail if detail else ''}")
 
 
@@ -28,49 +39,80 @@ def section(name):
     return (m.group(1), int(m.group(2)), int(m.group(3))) if m else (None, None, None)
 
 
+def tracking(body):
+    """(dof, rms, unit, peak) per DOF line of a final report."""
+    return [(d, float(r), u, float(p)) for d, r, u, p in
+            re.findall(r"^\s+(x|y|z|roll|pitch|yaw)\s+([\d.]+) (mm|mrad)\s+([\d.]+)", body, re.M)]
+
+
+def states(body):
+    vis = re.search(r"states visited: (.*)", body)
+    return [s.strip() for s in vis.group(1).split("→")] if vis else []
+
+
+def final(body):
+    return re.search(r"final state: (\S+); cause: (.*)", body)
+
+
 check("VM ran and exited", vm_rc == "0", f"vcan-vm status {vm_rc}")
 check("shaketable check --config (VM deployment)", check_rc == "0",
       open(check_log).read().strip().splitlines()[-1] if check_rc != "0" else "")
+
+for plant, path in (("full", native_full), ("reduced", native_reduced)):
+    body = open(path, errors="replace").read()
+    fin = final(body)
+    rows = tracking(body)
+    worst = max(rows, key=lambda r: r[1] / HOST_RMS + r[3] / HOST_PEAK) if rows else None
+    check(f"host, in memory, {plant} plant: finalized through every state, tracking RMS <= "
+          f"{HOST_RMS}, peak <= {HOST_PEAK} mm (mrad) per DOF",
+          bool(fin) and fin.group(1) == "finalized" and states(body) == STATES and len(rows) == 6
+          and all(r <= HOST_RMS and p <= HOST_PEAK for _, r, _, p in rows),
+          (f"{fin.group(0) if fin else 'no final report'}; worst {worst[0]} {worst[1]:.3f}/{worst[3]:.3f} {worst[2]}"
+           if worst else (fin.group(0) if fin else "no final report")))
 
 body, rc, src = section("nominal")
 check("nominal: scenario ran", body is not None)
 if body is not None:
     check("nominal: shaketable run exit 0", rc == 0, f"run={rc}")
     check("nominal: drive-sim exit 0", src == 0, f"sim={src}")
-    fin = re.search(r"final state: (\S+); cause: (.*)", body)
-    check("nominal: final state finalized", bool(fin) and fin.group(1) == "finalized",
+    check("nominal: drive-sim ran the reduced plant", "(reduced plant)" in body)
+    fin = final(body)
+    check("nominal: final state finalized, cause profile_end",
+          bool(fin) and fin.group(1) == "finalized" and "profile_end" in fin.group(2),
           fin.group(0) if fin else "no final report")
-    vis = re.search(r"states visited: (.*)", body)
-    got = [s.strip() for s in vis.group(1).split("→")] if vis else []
+    got = states(body)
     check("nominal: every lifecycle state visited", got == STATES, " → ".join(got))
-    rows = re.findall(r"^\s+(x|y|z|roll|pitch|yaw)\s+([\d.]+) (mm|mrad)\s+([\d.]+)", body, re.M)
+    rows = tracking(body)
+    check("nominal: tracking reported for 6 DOF", len(rows) == 6, f"{len(rows)} DOF lines")
     for dof, rms, unit, peak in rows:
-        rms, peak = float(rms), float(peak)
-        check(f"nominal: tracking {dof} RMS {rms:.3f} {unit} <= {RMS_BOUND}, peak {peak:.3f} <= {PEAK_BOUND}",
-              rms <= RMS_BOUND and peak <= PEAK_BOUND)
-    dofs = re.findall(r"^\s+(x|y|z|roll|pitch|yaw)\s+[\d.]+ (?:mm|mrad)", body, re.M)
-    check("nominal: tracking reported for 6 DOF", len(dofs) == 6, f"{len(dofs)} DOF lines")
-    loop = re.search(r"^loop: (.*)$", body, re.M)
-    print(f"system: VM loop timing (TCG, reported, not gated): {loop.group(1) if loop else 'n/a'}")
+        check(f"nominal: tracking {dof} RMS {rms:.3f} {unit} <= {VM_RMS}, peak {peak:.3f} <= {VM_PEAK}",
+              rms <= VM_RMS and peak <= VM_PEAK)
     tel = re.search(r"^telemetry: (\d+) records, (\d+) dropped", body, re.M)
-    check("nominal: telemetry written", bool(tel) and int(tel.group(1)) > 10000,
-          tel.group(0) if tel else "no telemetry line")
+    need = int(RATE_HZ * PROFILE_S)
+    check(f"nominal: telemetry written (>= {need} records: the profile at {RATE_HZ} Hz)",
+          bool(tel) and int(tel.group(1)) >= need, tel.group(0) if tel else "no telemetry line")
+    loop = re.search(r"^loop: (.*)$", body, re.M)
+    print(f"system: VM loop timing at {RATE_HZ} Hz (TCG, reported, not gated): {loop.group(1) if loop else 'n/a'}")
     if tel:
         print(f"system: VM telemetry {tel.group(1)} records, {tel.group(2)} dropped (reported)")
-    sim = re.search(r"drive-sim: .* plant steps.*", body)
-    print(f"system: {sim.group(0) if sim else 'drive-sim: no summary'}")
+    for line in re.findall(r"^drive-sim: .*(?:plant steps|SYNC service).*$", body, re.M):
+        print(f"system: VM {line}")
+    times = re.search(r"SYSTEM-TIMES nominal start=([\d.]+) sim=([\d.]+) end=([\d.]+)", out)
+    if times:
+        s0, s1, s2 = map(float, times.groups())
+        print(f"system: VM nominal run {s2 - s0:.1f} s (set-up and pre-check {s1 - s0:.1f} s)")
 
 body, rc, src = section("heartbeat")
 check("heartbeat loss: scenario ran", body is not None)
 if body is not None:
     check("heartbeat loss: shaketable run exit non-zero", rc not in (0, None), f"run={rc}")
-    fin = re.search(r"final state: (\S+); cause: (.*)", body)
+    fin = final(body)
     check("heartbeat loss: final state fault, cause heartbeat_lost",
           bool(fin) and fin.group(1) == "fault" and "heartbeat_lost" in fin.group(2),
           fin.group(0) if fin else "no final report")
-    vis = re.search(r"states visited: (.*)", body)
-    check("heartbeat loss: it happened while running", bool(vis) and "running" in vis.group(1),
-          vis.group(1) if vis else "")
+    got = states(body)
+    check("heartbeat loss: it happened while running (running → fault)", got == FAULT_FROM_RUNNING,
+          " → ".join(got))
 
 dec = open(decode_log, errors="replace").read()
 print("".join(f"system: {l}\n" for l in dec.strip().splitlines()), end="")
