@@ -25,6 +25,7 @@ from shaketable._shaketable import (
     Table,
     UnreachablePose,
     __version__,
+    frf_h1,
 )
 
 __all__ = [
@@ -38,6 +39,7 @@ __all__ = [
     "Table",
     "UnreachablePose",
     "__version__",
+    "frf_h1",
 ]
 
 #: Actuator names in array order.

@@ -32,6 +32,7 @@ __all__ = [
     "Table",
     "UnreachablePose",
     "__version__",
+    "frf_h1",
 ]
 __version__: str
 
@@ -283,3 +284,27 @@ class Table:
             ``(u, v, values)``: the grid axes (n,) and ``values`` (n, n) with
             ``values[j, i]`` at ``(u[i], v[j])``; NaN where the pose is infeasible.
         """
+
+
+def frf_h1(
+    drive: ArrayLike,
+    response: ArrayLike,
+    fs: float,
+    frame: int = 1024,
+    band: tuple[float, float] | None = None,
+) -> tuple[_Array, NDArray[np.complex128], _Array]:
+    """The 6×6 frequency response matrix from ``drive`` to ``response`` by the H1
+    estimator, the controller's system identification (``vibration::frf``).
+
+    ``drive`` and ``response`` are records of shape ``(N, 6)`` at ``fs`` Hz (DOF order
+    x, y, z, roll, pitch, yaw; e.g. the drive accelerations and the measured control
+    accelerations). Welch frames of ``frame`` points (a power of two): Hann window, 50 %
+    overlap, the mean removed per frame — the defaults of ``scipy.signal.csd``. H1 =
+    G_yx G_xx⁻¹ per line; the multiple coherence of output i is
+    (G_yx G_xx⁻¹ G_xy)_ii / G_yy,ii.
+
+    Returns ``(frequency, h, coherence)``: ``frequency`` (K,) in Hz over the lines in
+    ``band`` (default: every line above DC), ``h`` (K, 6, 6) complex with ``h[k, out, in]``,
+    ``coherence`` (K, 6). Raises ``ValueError`` naming the argument for records of unequal
+    length, too short for 12 frames, or holding NaN/inf.
+    """

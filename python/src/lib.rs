@@ -1,14 +1,16 @@
 //! The `shaketable._shaketable` extension module: the Rust kernels behind the Python package.
 //!
-//! Nothing is computed here: every function forwards to `shaketable-kinematics` (and
-//! `shaketable-dynamics`), adding only argument validation, batching over NumPy rows with
-//! rayon (the GIL released) and the conversion of Rust errors into the exception tree.
+//! Nothing is computed here: every function forwards to `shaketable-kinematics`,
+//! `shaketable-dynamics` or the controller's vibration analysis, adding only argument
+//! validation, batching over NumPy rows with rayon (the GIL released) and the conversion of
+//! Rust errors into the exception tree.
 #![doc = include_str!("../README.md")]
 
 mod arrays;
 mod dynamics;
 mod errors;
 mod table;
+mod vibration;
 
 use pyo3::prelude::*;
 
@@ -17,6 +19,7 @@ fn _shaketable(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<table::PyTable>()?;
     m.add_class::<dynamics::PyPayload>()?;
+    m.add_function(wrap_pyfunction!(vibration::frf_h1, m)?)?;
     errors::register(m)?;
     Ok(())
 }

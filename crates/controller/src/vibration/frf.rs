@@ -170,6 +170,56 @@ impl Frf {
     }
 }
 
+/// H1 and coherence from recorded drive `x` and response `y` (rows of six, equal lengths) at
+/// `fs`: Welch frames of `frame` (Hann, 50 % overlap, mean removed per frame — as
+/// `scipy.signal.csd` with its defaults), every frame used. For telemetry analysed offline.
+pub fn estimate(
+    x: &[[f64; 6]],
+    y: &[[f64; 6]],
+    fs: f64,
+    frame: usize,
+    band: (f64, f64),
+) -> Result<Frf, VibError> {
+    if x.len() != y.len() {
+        return Err(VibError::config(
+            "response",
+            format!("has {} rows, the drive has {}", y.len(), x.len()),
+        ));
+    }
+    if !(fs.is_finite() && fs > 0.0) {
+        return Err(VibError::config("fs", format!("is {fs}, must be positive")));
+    }
+    if !(band.0 >= 0.0 && band.1 > band.0) {
+        return Err(VibError::config("band", format!("{band:?} is empty")));
+    }
+    let mut ax = Analyzer::new(frame, fs).map_err(|e| VibError::config("frame", e.0))?;
+    let mut ay = Analyzer::new(frame, fs).map_err(|e| VibError::config("frame", e.0))?;
+    let frames = if x.len() >= frame { (x.len() - frame) / (frame / 2) + 1 } else { 0 };
+    if frames < 12 {
+        return Err(VibError::config(
+            "drive",
+            format!(
+                "{} rows give {frames} frames of {frame}; a 6×6 H1 needs at least 12 ({} rows)",
+                x.len(),
+                frame + 11 * (frame / 2)
+            ),
+        ));
+    }
+    if let Some(i) = x.iter().chain(y).position(|r| r.iter().any(|v| !v.is_finite())) {
+        let (which, row) = if i < x.len() { ("drive", i) } else { ("response", i - x.len()) };
+        return Err(VibError::config(which, format!("row {row} is not finite")));
+    }
+    let mut cs = CrossSpectra::new(frame, fs, &super::spectral::hann(frame));
+    for (a, b) in x.iter().zip(y) {
+        let nx = ax.push(a);
+        let ny = ay.push(b);
+        if nx && ny {
+            cs.add(&ax.spectrum, &ay.spectrum);
+        }
+    }
+    Ok(Frf::from_spectra(&cs, (band.0, band.1.min(0.5 * fs))))
+}
+
 /// Runs the pre-test on `rig`: independent flat random drives at `cfg.level` in `cfg.band`
 /// on all six DOFs, two settling frames, then `cfg.averages` frames into the H1 estimate.
 pub fn identify<R: Rig>(rig: &mut R, cfg: &IdentConfig) -> Result<Frf, VibError> {
