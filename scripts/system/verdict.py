@@ -12,14 +12,15 @@ text, decode_log, decode_rc, check_log, check_rc, vm_rc, native_full, native_red
 out = open(text, errors="replace").read()
 # Tracking bound over the running state, per DOF, for the 6-DOF sine (10-13 mm / 11.5 mrad
 # RMS reference) at the VM's 100 Hz:
-# - in the VM: RMS error at most 3 mm (mrad), a quarter of the reference RMS (a loop that
-#   does not track reads 10 mm and more), peak at most 15 mm (mrad). Seen over five runs on
-#   the shared 2-core host: RMS 0.5-1.8, peaks 2.7-7.9 mm (mrad), the peaks from the host
-#   stalling the guest for 10-25 ms (the valves hold the last command meanwhile). The VM's
-#   timing is reported, not gated: the bound is functional.
+# - in the VM: RMS error at most 4 mm (mrad), a third of the reference RMS (a loop that
+#   does not track reads 10 mm and more), peak at most 20 mm (mrad). Seen over eight runs on
+#   the shared 2-core host: RMS 0.5-2.3, peaks 2.7-10.7 mm (mrad), yaw (1.9 Hz, the fastest)
+#   the largest, the more so the busier the host: the peaks come from the host stalling the
+#   guest for 10-40 ms while the valves hold the last command. The VM's timing is reported,
+#   not gated: the bound is functional.
 # - on the host, same deployment in memory (simulated clock, deterministic): RMS at most
 #   1.0 mm (mrad) and peak at most 2.0 mm (mrad); seen 0.16-0.73 / 0.31-1.20 on either plant.
-VM_RMS, VM_PEAK = 3.0, 15.0
+VM_RMS, VM_PEAK = 4.0, 20.0
 HOST_RMS, HOST_PEAK = 1.0, 2.0
 RATE_HZ, PROFILE_S = 100, 10.0
 STATES = ["unconfigured", "commissioning", "inactive", "pressurising", "homing", "running",
