@@ -79,13 +79,22 @@ enum Command {
         #[arg(long, value_name = "DIR")]
         telemetry: Option<PathBuf>,
     },
-    /// Regenerate a report: `control` (closed-loop verification table → docs/control.md).
+    /// Regenerate a report: `control` (closed-loop verification table → docs/control.md) or
+    /// `test` (vibration tests in simulation: FRF, PSD, sine and replication plots and CSV
+    /// into --out; without --spec the four configs/tests/ files, summary → docs/vibration.md).
     Report {
-        /// Which report: `control`.
+        /// Which report: `control` or `test`.
         kind: String,
-        /// Markdown file whose generated table is replaced; default docs/control.md.
+        /// Markdown file whose generated part is replaced; default docs/control.md
+        /// (`control`) or docs/vibration.md (`test` on the default test files).
         #[arg(long)]
         doc: Option<PathBuf>,
+        /// `test`: a vibration test file to run (repeatable); default the configs/tests/ set.
+        #[arg(long, value_name = "FILE")]
+        spec: Vec<PathBuf>,
+        /// `test`: output directory for the PNG and CSV files; default target/vibration-report.
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
     },
     /// Table 1 (extreme reach per axis and the limit that ends it) beside the paper's values,
     /// and the Fig. 6 condition-number maps.
@@ -188,9 +197,17 @@ fn main() -> ExitCode {
             table,
             telemetry,
         } => run(config, profile, table.as_ref(), telemetry.as_ref()),
-        Command::Report { kind, doc } => match kind.as_str() {
+        Command::Report {
+            kind,
+            doc,
+            spec,
+            out,
+        } => match kind.as_str() {
             "control" => shaketable_controller::report::control::run(doc.as_deref()),
-            other => Err(format!("unknown report \"{other}\" (control)")),
+            "test" => {
+                shaketable_controller::report::test::run(spec, out.as_deref(), doc.as_deref())
+            }
+            other => Err(format!("unknown report \"{other}\" (control, test)")),
         },
         Command::Workspace {
             table,
