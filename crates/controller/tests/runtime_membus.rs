@@ -4,6 +4,7 @@
 
 mod support;
 
+use shaketable_canbus::clock::Clock;
 use shaketable_canbus::codec::{BusCodec, Decoded};
 use shaketable_canbus::frame::CanFrame;
 use shaketable_canbus::profile::{self, Setpoint as CanSetpoint};
@@ -288,4 +289,71 @@ fn position_force_mode_commands_stay_in_limits() {
     );
     assert!(check_frames(&r, &res.frames) > 1000);
     assert_eq!(res.outcome.state, State::Finalized, "{:?}", res.outcome);
+}
+
+#[test]
+fn bus_off_is_an_emergency_stop_and_the_other_bus_holds() {
+    // The master's controller on can1 (T1–T3 and the I/O node) goes bus-off while running:
+    // the runtime sees the error frame and its sends failing, stops at once (fault, cause
+    // bus_off on bus 1), and the drives it still reaches, S1–S3 on can0, are commanded to
+    // hold with a closed spool from the next cycle on.
+    let r = rig(deployment());
+    let off_bus = 1;
+    let mut off_at: Option<(u64, State)> = None;
+    let res = run_with(
+        &r,
+        TestCtrl::new(r.table),
+        SineRef::new(&r.table, 6.0),
+        &[],
+        TestPlant::new(r.table),
+        12.0,
+        &[],
+        &mut |t, rt, ports| {
+            if t >= 3.0 && off_at.is_none() {
+                r.buses[off_bus].bus_off(&ports[off_bus]);
+                off_at = Some((r.clock.now(), rt.state()));
+            }
+        },
+    );
+    assert!(check_frames(&r, &res.frames) > 0);
+    let (t_off, state_then) = off_at.expect("bus-off injected");
+    assert_eq!(
+        state_then,
+        State::Running,
+        "bus-off injected outside running"
+    );
+    expect(&res, State::Fault, "bus_off");
+    let cause = res.outcome.cause.unwrap();
+    assert_eq!(cause, Cause::BusOff { bus: off_bus as u8 }, "{cause}");
+    assert!(
+        res.outcome.visited & (1 << State::Stopping as u16) == 0,
+        "an emergency stop goes straight to fault"
+    );
+    let period_ns = (1e9 / r.deployment.loop_.rate_hz) as u64;
+    let healthy = &r.plan.buses[1 - off_bus];
+    let mut after = 0;
+    for node in &healthy.nodes {
+        let NodeRole::Drive(a) = node.role else {
+            continue;
+        };
+        for (at, f) in &res.bus_frames[healthy.index] {
+            if f.cob_id() != node.plan_rpdo() || *at <= t_off + period_ns {
+                continue;
+            }
+            let c =
+                profile::decode_drive_command(node.role, r.plan.mode, healthy.is_fd(), f.payload())
+                    .unwrap();
+            assert_eq!(
+                c.setpoint,
+                CanSetpoint::Spool(0),
+                "{a}: {c:?} after the bus-off"
+            );
+            after += 1;
+        }
+    }
+    // The loop holds the fault for 50 cycles before it returns: 3 drives × ~50 commands.
+    assert!(
+        after >= 100,
+        "only {after} commands on the healthy bus after the bus-off"
+    );
 }

@@ -204,6 +204,8 @@ pub fn rig(deployment: Deployment) -> Rig {
 pub struct RunResult {
     pub outcome: Outcome,
     pub frames: Vec<CanFrame>,
+    /// Every frame per bus with its bus time, ns (as the sniffer received it).
+    pub bus_frames: Vec<Vec<(u64, CanFrame)>>,
     pub cycles: u64,
     pub clipped: u64,
     pub overruns: u64,
@@ -220,7 +222,36 @@ pub fn run<R: Reference>(
     max_s: f64,
     requests: &[(f64, u8)],
 ) -> RunResult {
+    run_with(
+        r,
+        ctrl,
+        reference,
+        faults,
+        plant,
+        max_s,
+        requests,
+        &mut |_, _, _| {},
+    )
+}
+
+/// What a test can do once per cycle: `(t, runtime, master ports)`, `t` in s from the
+/// loop's start; the ports are clones of the master's (e.g. to put one bus-off).
+pub type CycleHook<'a, R> = dyn FnMut(f64, &Runtime<TestCtrl, R>, &[MemPort]) + 'a;
+
+/// [`run`] with `hook` called after every cycle.
+#[allow(clippy::too_many_arguments)]
+pub fn run_with<R: Reference>(
+    r: &Rig,
+    ctrl: TestCtrl,
+    reference: R,
+    faults: &[FaultAt],
+    plant: TestPlant,
+    max_s: f64,
+    requests: &[(f64, u8)],
+    hook: &mut CycleHook<'_, R>,
+) -> RunResult {
     let master_ports: Vec<MemPort> = r.buses.iter().map(|b| b.port(true)).collect();
+    let master_handles = master_ports.clone();
     let sim_ports: Vec<MemPort> = r.buses.iter().map(|b| b.port(true)).collect();
     let mut net = Network::new(&r.plan, master_ports);
     let home = {
@@ -271,20 +302,26 @@ pub fn run<R: Reference>(
                     .request
                     .store(code, std::sync::atomic::Ordering::Release);
             }
+            hook(t, rt, &master_handles);
         },
     );
     let mut frames = Vec::new();
+    let mut bus_frames = Vec::new();
     let mut sn = r.sniffers.clone();
     for s in &mut sn {
+        let mut this = Vec::new();
         while let Some(f) = s.try_recv().unwrap() {
             frames.push(f.frame);
+            this.push((f.at, f.frame));
         }
+        bus_frames.push(this);
     }
     let n = rt.tracking.n.max(1) as f64;
     let rms: [f64; 6] = core::array::from_fn(|i| (rt.tracking.sum_sq_len[i] / n).sqrt());
     RunResult {
         outcome,
         frames,
+        bus_frames,
         cycles: rt.timing.cycles,
         clipped: rt.clipped(),
         overruns: rt.timing.overruns,
