@@ -472,9 +472,10 @@ fn frame(ctx: &Ctx, sec: &str, n: usize) -> Result<usize, SpecError> {
 pub fn parse(text: &str, file: &str, dir: &Path, fs: f64) -> Result<TestSpec, SpecError> {
     let ctx = Ctx { file, text };
     let f: File = toml::from_str(text).map_err(|e| {
-        let line = e
-            .span()
-            .map(|s| text[..s.start.min(text.len())].lines().count().max(1));
+        let line = e.span().map(|s| {
+            text.get(..s.start)
+                .map_or(1, |t| t.matches('\n').count() + 1)
+        });
         SpecError {
             file: file.to_string(),
             line,
@@ -1129,7 +1130,7 @@ mod tests {
         );
         let e = parse_err(&format!("{RANDOM}bogus = 1\n"));
         assert!(e.message.contains("bogus"), "{e}");
-        assert!(e.line.is_some(), "{e}");
+        assert_eq!(e.line, Some(8), "{e}");
         let e = parse_err(&RANDOM.replace("type = \"random\"", "type = \"shock\""));
         assert_eq!(e.field, "type", "{e}");
         let e = parse_err(&RANDOM.replace("band = [3.0, 40.0]", "band = [3.0, 400.0]"));
