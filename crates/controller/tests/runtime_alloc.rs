@@ -75,9 +75,11 @@ fn the_cycle_allocates_nothing_over_a_whole_simulated_run() {
         serde_json::json!({}),
     )
     .unwrap();
+    // As `shaketable simulate` runs it: the cycles also timed on CLOCK_MONOTONIC.
     let mut rt = Runtime::new(cfg, table, ctrl, traj, &net)
         .with_events(ev_tx)
-        .with_telemetry(tel_tx);
+        .with_telemetry(tel_tx)
+        .with_wall_compute();
 
     let period = rt.config().period_ns;
     let mut next = clock.now() + period;

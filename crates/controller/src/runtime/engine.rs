@@ -256,6 +256,8 @@ pub struct Runtime<C: MotionController, R: Reference> {
     events: Option<SyncSender<Event>>,
     events_dropped: u64,
     telemetry: Option<TelemetryTx>,
+    /// Also time each cycle's own work on CLOCK_MONOTONIC (loops on a simulated clock).
+    wall_compute: bool,
     /// Loop timing.
     pub timing: LoopTiming,
     /// Tracking statistics of the running state.
@@ -344,6 +346,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             events: None,
             events_dropped: 0,
             telemetry: None,
+            wall_compute: false,
             timing: LoopTiming::default(),
             tracking: TrackingStats::default(),
             overran: false,
@@ -363,6 +366,15 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
     /// Sends one record per cycle to `tx`.
     pub fn with_telemetry(mut self, tx: TelemetryTx) -> Self {
         self.telemetry = Some(tx);
+        self
+    }
+
+    /// Also measures each cycle's compute time on CLOCK_MONOTONIC, without the time spent in
+    /// the `pump` callback (the simulated nodes and plant), into
+    /// [`LoopTiming::wall_compute`]: for loops on a simulated clock, whose own compute
+    /// figure is zero. Nothing else changes (telemetry keeps the loop clock's figure).
+    pub fn with_wall_compute(mut self) -> Self {
+        self.wall_compute = true;
         self
     }
 
@@ -998,6 +1010,17 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
         wake: Nanos,
         pump: &mut dyn FnMut(),
     ) {
+        let wall_start = self.wall_compute.then(std::time::Instant::now);
+        let mut in_pump = std::time::Duration::ZERO;
+        let mut timed_pump = || {
+            if wall_start.is_some() {
+                let t = std::time::Instant::now();
+                pump();
+                in_pump += t.elapsed();
+            } else {
+                pump();
+            }
+        };
         let period = self
             .last_wake
             .map_or(self.cfg.period_ns, |w| wake.saturating_sub(w));
@@ -1017,7 +1040,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
         // Read.
         let fb_deadline = deadline + self.cfg.feedback_ns;
         let mut reports = self.reports;
-        if let Err(e) = net.exchange(fb_deadline, pump, &mut reports) {
+        if let Err(e) = net.exchange(fb_deadline, &mut timed_pump, &mut reports) {
             self.trip(Cause::BusOff { bus: e.bus as u8 });
         }
         self.reports = reports;
@@ -1052,6 +1075,12 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
         let done = net.buses.first().map_or(wake, |(_, t)| t.now());
         let compute = done.saturating_sub(wake);
         self.timing.compute.record(compute);
+        if let Some(t0) = wall_start {
+            let own = t0.elapsed().saturating_sub(in_pump);
+            self.timing
+                .wall_compute
+                .record(u64::try_from(own.as_nanos()).unwrap_or(u64::MAX));
+        }
         let overran = done > deadline + self.cfg.period_ns;
         if overran {
             self.timing.overruns += 1;

@@ -113,6 +113,9 @@ pub struct LoopTiming {
     pub jitter: Histogram,
     /// Wake-up to commands sent, ns.
     pub compute: Histogram,
+    /// The cycle's own work on CLOCK_MONOTONIC, ns, without the simulated nodes' (recorded
+    /// only by loops on a simulated clock, `Runtime::with_wall_compute`).
+    pub wall_compute: Histogram,
     /// Measured period between wake-ups, ns.
     pub period: Histogram,
     /// Cycles whose work ran past the next deadline.
@@ -124,15 +127,23 @@ pub struct LoopTiming {
 impl LoopTiming {
     /// One line for reports. A histogram that saw only zeros was taken on a simulated clock
     /// (`shaketable simulate` without `--realtime` advances time by hand), so it reads
-    /// "not measured" rather than a misleading 0 µs.
+    /// "not measured" rather than a misleading 0 µs; the compute time measured on the real
+    /// clock follows when there is one.
     pub fn describe(&self) -> String {
-        format!(
+        let mut s = format!(
             "cycles {}  overruns {}  wake-up jitter p50/p99/p99.9/max {}  cycle time p50/p99/p99.9/max {}",
             self.cycles,
             self.overruns,
             quantiles(&self.jitter),
             quantiles(&self.compute)
-        )
+        );
+        if self.wall_compute.count() > 0 {
+            s.push_str(&format!(
+                "  compute (CLOCK_MONOTONIC, simulated drives excluded) p50/p99/p99.9/max {}",
+                quantiles(&self.wall_compute)
+            ));
+        }
+        s
     }
 }
 
@@ -166,6 +177,26 @@ mod tests {
         assert!(line.contains("500.0/990.0/999.0/999.5 µs"), "{line}");
         assert!(
             line.contains("cycle time p50/p99/p99.9/max not measured"),
+            "{line}"
+        );
+    }
+
+    #[test]
+    fn the_real_clock_compute_follows_a_simulated_clock_cycle_time() {
+        let mut t = LoopTiming::default();
+        t.compute.record(0);
+        assert!(!t.describe().contains("CLOCK_MONOTONIC"));
+        t.wall_compute.record(12_500);
+        t.wall_compute.record(40_200);
+        let line = t.describe();
+        assert!(
+            line.contains("cycle time p50/p99/p99.9/max not measured (simulated clock)"),
+            "{line}"
+        );
+        assert!(
+            line.contains(
+                "compute (CLOCK_MONOTONIC, simulated drives excluded) p50/p99/p99.9/max 13.0/40.2/40.2/40.2 µs"
+            ),
             "{line}"
         );
     }
