@@ -19,8 +19,12 @@ pub fn final_report<C: MotionController, R: Reference>(
     let mut s = String::new();
     let tr = &rt.tracking;
     let n = tr.n.max(1) as f64;
-    s.push_str("per DOF (running state): RMS error, peak error, RMS reference, RMS error / RMS reference\n");
-    for i in 0..6 {
+    if tr.n == 0 {
+        s.push_str("per DOF (running state): the run never reached the running state, no tracking figures\n");
+    } else {
+        s.push_str("per DOF (running state): RMS error, peak error, RMS reference, RMS error / RMS reference\n");
+    }
+    for i in (0..6).filter(|_| tr.n > 0) {
         let (k, u) = if i < 3 { (1e3, "mm") } else { (1e3, "mrad") };
         let rms = (tr.sum_sq_pose[i] / n).sqrt();
         let rref = (tr.sum_sq_ref[i] / n).sqrt();
@@ -33,8 +37,10 @@ pub fn final_report<C: MotionController, R: Reference>(
             if rref > 0.0 { rms / rref } else { 0.0 }
         ));
     }
-    s.push_str("per actuator: RMS / peak length error\n  ");
-    for i in 0..6 {
+    if tr.n > 0 {
+        s.push_str("per actuator: RMS / peak length error\n  ");
+    }
+    for i in (0..6).filter(|_| tr.n > 0) {
         s.push_str(&format!(
             "{} {:.3}/{:.3} mm  ",
             ACT[i],
@@ -42,7 +48,9 @@ pub fn final_report<C: MotionController, R: Reference>(
             tr.peak_len[i] * 1e3
         ));
     }
-    s.push('\n');
+    if tr.n > 0 {
+        s.push('\n');
+    }
     s.push_str(&format!("loop: {}\n", rt.timing.describe()));
     s.push_str(&format!(
         "commands clipped by the limiter: {}; events dropped: {}\n",
