@@ -194,7 +194,11 @@ pub fn estimate(
     }
     let mut ax = Analyzer::new(frame, fs).map_err(|e| VibError::config("frame", e.0))?;
     let mut ay = Analyzer::new(frame, fs).map_err(|e| VibError::config("frame", e.0))?;
-    let frames = if x.len() >= frame { (x.len() - frame) / (frame / 2) + 1 } else { 0 };
+    let frames = if x.len() >= frame {
+        (x.len() - frame) / (frame / 2) + 1
+    } else {
+        0
+    };
     if frames < 12 {
         return Err(VibError::config(
             "drive",
@@ -205,8 +209,16 @@ pub fn estimate(
             ),
         ));
     }
-    if let Some(i) = x.iter().chain(y).position(|r| r.iter().any(|v| !v.is_finite())) {
-        let (which, row) = if i < x.len() { ("drive", i) } else { ("response", i - x.len()) };
+    if let Some(i) = x
+        .iter()
+        .chain(y)
+        .position(|r| r.iter().any(|v| !v.is_finite()))
+    {
+        let (which, row) = if i < x.len() {
+            ("drive", i)
+        } else {
+            ("response", i - x.len())
+        };
         return Err(VibError::config(which, format!("row {row} is not finite")));
     }
     let mut cs = CrossSpectra::new(frame, fs, &super::spectral::hann(frame));
