@@ -118,7 +118,6 @@ pub fn equaliser(frame: usize) -> shaketable_controller::vibration::random::Rand
     use shaketable_controller::vibration::spectral::{CMatrix6, C};
     use shaketable_controller::vibration::Tolerance;
     let fs = 1000.0;
-    let lines = frame / 2 + 1;
     let h = CMatrix6::from_fn(|i, j| {
         if i == j {
             C::new(1.0, 0.1)
@@ -126,15 +125,7 @@ pub fn equaliser(frame: usize) -> shaketable_controller::vibration::random::Rand
             C::new(0.02, 0.01)
         }
     });
-    let frf = Frf {
-        fs,
-        frame,
-        band: (1.0, 250.0),
-        frequency: (0..lines).map(|k| k as f64 * fs / frame as f64).collect(),
-        h: vec![h; lines],
-        coherence: vec![[1.0; 6]; lines],
-        averages: 40,
-    };
+    let frf = Frf::constant(fs, frame, (1.0, 250.0), h);
     let psd = || {
         Some(PsdTable {
             points: vec![(3.0, 0.1), (200.0, 0.1)],

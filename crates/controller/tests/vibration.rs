@@ -68,49 +68,10 @@ fn random_equalises_to_within_3_db_on_all_six_dofs() {
 
 #[test]
 fn sine_sweep_holds_amplitude_within_10_percent_from_2_to_50_hz() {
-    use shaketable_controller::vibration::sine::{run_sine, SineConfig};
+    use shaketable_controller::vibration::sine::run_sine;
     let mut r = rig();
     let h = frf(&mut r, 1024);
-    let amp = |a: f64| {
-        Some(PsdTable {
-            points: vec![(1.0, a), (100.0, a)],
-        })
-    };
-    let cfg = SineConfig {
-        f_start: 2.0,
-        f_end: 50.0,
-        octaves_per_minute: 2.0,
-        amplitude: [
-            amp(0.2 * G),
-            amp(0.2 * G),
-            amp(0.2 * G),
-            amp(2.0),
-            amp(2.0),
-            amp(2.0),
-        ],
-        phase_deg: [0.0, 30.0, 60.0, 90.0, 120.0, 150.0],
-        warning_db: 1.0,
-        abort_db: 3.0,
-        abort_after_s: 0.5,
-        tracking_bandwidth: 0.1,
-        compression: 0.3,
-        update_s: 0.01,
-        limits: vec![],
-        schedule: Schedule {
-            steps: vec![
-                LevelStep {
-                    db: -6.0,
-                    duration: 2.0,
-                },
-                LevelStep {
-                    db: 0.0,
-                    duration: 0.0,
-                },
-            ],
-            ramp_s: 0.5,
-            abort_ramp_s: 1.0,
-        },
-    };
+    let cfg = sine_cfg(2.0, 50.0, 2.0);
     let res = run_sine(&mut r, &h, &cfg, &mut |_, _, _| {}).unwrap();
     for f in res.fits.iter().step_by(20) {
         println!(

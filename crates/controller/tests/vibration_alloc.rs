@@ -15,7 +15,6 @@ static ALLOC: shaketable_testkit::CountingAllocator = shaketable_testkit::Counti
 #[test]
 fn random_control_cycles_and_frames_do_not_allocate() {
     let (fs, frame) = (1000.0, 512usize);
-    let lines = frame / 2 + 1;
     let h = CMatrix6::from_fn(|i, j| {
         if i == j {
             C::new(1.0, 0.2)
@@ -23,15 +22,7 @@ fn random_control_cycles_and_frames_do_not_allocate() {
             C::new(0.03, -0.01)
         }
     });
-    let frf = Frf {
-        fs,
-        frame,
-        band: (1.0, 250.0),
-        frequency: (0..lines).map(|k| k as f64 * fs / frame as f64).collect(),
-        h: vec![h; lines],
-        coherence: vec![[1.0; 6]; lines],
-        averages: 40,
-    };
+    let frf = Frf::constant(fs, frame, (1.0, 250.0), h);
     let psd = |v: f64| {
         Some(PsdTable {
             points: vec![(3.0, v), (100.0, v)],

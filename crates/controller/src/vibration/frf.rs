@@ -85,6 +85,21 @@ impl Frf {
         }
     }
 
+    /// The same matrix `h` on every line of `band` (a frequency-independent system: for
+    /// tests and benchmarks), coherence 1, as if from `averages` frames.
+    pub fn constant(fs: f64, frame: usize, band: (f64, f64), h: CMatrix6) -> Self {
+        let lines = frame / 2 + 1;
+        Self {
+            fs,
+            frame,
+            band,
+            frequency: (0..lines).map(|k| k as f64 * fs / frame as f64).collect(),
+            h: vec![h; lines],
+            coherence: vec![[1.0; 6]; lines],
+            averages: 40,
+        }
+    }
+
     /// Line spacing, Hz.
     pub fn df(&self) -> f64 {
         self.fs / self.frame as f64

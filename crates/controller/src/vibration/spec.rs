@@ -129,11 +129,12 @@ fn d01() -> f64 {
 
 impl Default for ToleranceFile {
     fn default() -> Self {
+        let t = Tolerance::default();
         Self {
-            warning_db: 3.0,
-            abort_db: 6.0,
-            abort_lines_fraction: 0.1,
-            rms_abort_db: 3.0,
+            warning_db: t.warning_db,
+            abort_db: t.abort_db,
+            abort_lines_fraction: t.abort_lines_fraction,
+            rms_abort_db: t.rms_abort_db,
         }
     }
 }
