@@ -145,10 +145,10 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, String> {
     )?;
     let (ev_tx, ev_rx) = sync_channel::<Event>(1024);
     let mut rt = Runtime::new(cfg, table, ctrl, traj.clone(), &net).with_events(ev_tx);
-    if !o.realtime {
-        // The loop's clock is simulated: time the cycles' own work on the real one.
-        rt = rt.with_wall_compute();
-    }
+    // The runtime's own cycle timing runs on the in-memory bus's clock, which only moves
+    // between cycles (by hand, or paced on the real clock with `--realtime`): time the
+    // cycles' own work on CLOCK_MONOTONIC in both modes.
+    rt = rt.with_wall_compute();
     let meta = serde_json::json!({
         "software": format!("shaketable {}", env!("CARGO_PKG_VERSION")),
         "mode": "simulate",
