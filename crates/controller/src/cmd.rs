@@ -201,6 +201,9 @@ pub fn check_deployment(cfg: &TableConfig, path: &Path) -> Result<(), String> {
             load.rate_hz
         ));
     }
+    if let Some(w) = rate_warning(&dep)? {
+        println!("deployment {}: warning: {w}", path.display());
+    }
     println!(
         "deployment {}: ok ({} Hz, {} buses: {})",
         path.display(),
@@ -213,4 +216,51 @@ pub fn check_deployment(cfg: &TableConfig, path: &Path) -> Result<(), String> {
             .join(", ")
     );
     Ok(())
+}
+
+/// Below this loop rate the default gains (tuned at 1 kHz) are not trusted.
+pub const DEFAULT_GAINS_MIN_RATE_HZ: f64 = 500.0;
+
+/// A warning when the deployment runs the active law's default gains (tuned at 1 kHz, with
+/// one period of loop delay) at a rate where the loop delay makes them unreliable: at
+/// 100 Hz the defaults excite the oil column, docs/runtime.md.
+pub fn rate_warning(dep: &crate::deployment::Deployment) -> Result<Option<String>, String> {
+    use crate::control::{ControllerConfig, Law};
+    let c = dep.controller_config().map_err(|e| e.to_string())?;
+    let d = ControllerConfig::default();
+    let defaults = match c.law {
+        Law::ThreeVariable => c.three_variable == d.three_variable,
+        Law::ComputedTorque => c.computed_torque == d.computed_torque && c.inner == d.inner,
+        Law::SlidingMode => c.sliding_mode == d.sliding_mode && c.inner == d.inner,
+    };
+    let rate = dep.loop_.rate_hz;
+    Ok((defaults && rate < DEFAULT_GAINS_MIN_RATE_HZ).then(|| {
+        format!(
+            "controller.{} runs its default gains, tuned at 1 kHz, at {rate} Hz: the loop \
+             delay grows with the period and may destabilise them; retune for this rate \
+             (docs/control.md) and try it with `shaketable simulate --config` first",
+            c.law.name()
+        )
+    }))
+}
+
+#[cfg(test)]
+mod rate_tests {
+    use super::*;
+    use crate::deployment::Deployment;
+
+    const DEP: &str = include_str!("../../../configs/deployment.toml");
+
+    #[test]
+    fn default_gains_at_a_low_rate_are_warned_about_and_retuned_ones_are_not() {
+        let dep = Deployment::from_toml(DEP).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(rate_warning(&dep), Ok(None));
+        let slow = DEP.replace("rate_hz = 1000", "rate_hz = 100");
+        let dep = Deployment::from_toml(&slow).unwrap_or_else(|e| panic!("{e}"));
+        let w = rate_warning(&dep).unwrap_or_default().unwrap_or_default();
+        assert!(w.contains("computed_torque") && w.contains("100 Hz"), "{w}");
+        let mut cfg = dep.clone();
+        cfg.controller.computed_torque.kp *= 0.25;
+        assert_eq!(rate_warning(&cfg), Ok(None));
+    }
 }
