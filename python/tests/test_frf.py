@@ -82,3 +82,39 @@ def test_bad_records_name_the_argument() -> None:
         shaketable.frf_h1(x[0], y[0], FS)
     with pytest.raises(TypeError, match="drive"):
         shaketable.frf_h1(x.astype(np.float32), y, FS)
+
+
+def test_identification_from_a_runs_telemetry(tmp_path) -> None:
+    """The hardware workflow: run a random profile (here `shaketable simulate`; on the rack
+    PC `shaketable run` writes the same telemetry), then H1 from the set-point accelerations
+    to the measured ones (platform accelerometer for x, y, z; second differences of the
+    platform sensor's attitude for roll, pitch, yaw): the closed loop tracks, so |H_dd| ≈ 1
+    with high coherence in the profile's band below 10 Hz."""
+    import subprocess
+
+    from cli import ROOT
+    from cli import shaketable_binary as _binary
+
+    from shaketable import telemetry
+
+    text = (ROOT / "configs/profiles/verify-random.toml").read_text()
+    profile = tmp_path / "random12.toml"
+    profile.write_text(text.replace("duration = 4.0", "duration = 12.0"))
+    subprocess.run(
+        [str(_binary()), "simulate", "--profile", str(profile), "--telemetry", str(tmp_path)],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    t = telemetry.load(tmp_path / "simulate.npy")
+    running = np.array(t.state_names()) == "running"
+    r = t.records[running]
+    fs = float(t.meta["rate_hz"])
+    drive = np.diff(r["sp_pose"], 2, axis=0) * fs**2
+    response = np.hstack([r["pf_acc"][1:-1], np.diff(r["pf_pose"][:, 3:], 2, axis=0) * fs**2])
+    # Below 10 Hz the loop tracks (|H| rises towards the oil column above it, docs/vibration.md).
+    f, h, coh = shaketable.frf_h1(drive, response, fs, frame=1024, band=(4.0, 10.0))
+    assert f.size >= 6
+    gain = np.abs(np.diagonal(h, axis1=1, axis2=2))
+    assert np.all((gain > 0.85) & (gain < 1.15)), gain.round(3)
+    assert coh.min() > 0.9, coh.min()
