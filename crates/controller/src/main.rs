@@ -95,6 +95,10 @@ enum Command {
         /// `test`: output directory for the PNG and CSV files; default target/vibration-report.
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
+        /// `test`: a stored FRF (an earlier run's frf.csv) instead of the identification
+        /// pre-test.
+        #[arg(long, value_name = "FILE")]
+        frf: Option<PathBuf>,
     },
     /// Table 1 (extreme reach per axis and the limit that ends it) beside the paper's values,
     /// and the Fig. 6 condition-number maps.
@@ -202,11 +206,15 @@ fn main() -> ExitCode {
             doc,
             spec,
             out,
+            frf,
         } => match kind.as_str() {
             "control" => shaketable_controller::report::control::run(doc.as_deref()),
-            "test" => {
-                shaketable_controller::report::test::run(spec, out.as_deref(), doc.as_deref())
-            }
+            "test" => shaketable_controller::report::test::run(
+                spec,
+                out.as_deref(),
+                doc.as_deref(),
+                frf.as_deref(),
+            ),
             other => Err(format!("unknown report \"{other}\" (control, test)")),
         },
         Command::Workspace {

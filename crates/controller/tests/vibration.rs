@@ -422,7 +422,7 @@ fn report_test_writes_plots_and_csv_for_each_kind() {
         ),
     ] {
         let spec = parse(text, "t.toml", &dir, 1000.0).unwrap();
-        let md = run_spec(&spec, &out).unwrap();
+        let md = run_spec(&spec, &out, None).unwrap();
         assert!(md.contains(&format!("#### {}", spec.name)), "{md}");
         for f in files {
             let p = out.join(&spec.name).join(f);
@@ -444,5 +444,11 @@ fn report_test_writes_plots_and_csv_for_each_kind() {
             }
         }
     }
+    // The FRF stored with a test seeds the next run instead of a new pre-test.
+    let stored = std::fs::read_to_string(out.join("s").join("frf.csv")).unwrap();
+    let frf = shaketable_controller::vibration::frf::Frf::from_csv(&stored, "frf.csv").unwrap();
+    let spec = parse(&sine, "t.toml", &dir, 1000.0).unwrap();
+    let md = run_spec(&spec, &out, Some(&frf)).unwrap();
+    assert!(md.contains("Stored FRF"), "{md}");
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -49,15 +49,19 @@ fn db(x: f64) -> f64 {
 }
 
 /// Runs one test file in simulation, writes its files into `out/<name>/`, returns the
-/// Markdown summary.
-pub fn run_spec(spec: &TestSpec, out: &Path) -> Result<String, String> {
+/// Markdown summary. With `stored`, that FRF (e.g. an earlier run's `frf.csv`) replaces the
+/// identification pre-test.
+pub fn run_spec(spec: &TestSpec, out: &Path, stored: Option<&Frf>) -> Result<String, String> {
     let dir = out.join(&spec.name);
     std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let mut cfg = SimRigConfig::reference()?;
     cfg.specimens = spec.specimens.clone();
     let mut rig = SimRig::new(&cfg)?;
     let t0 = std::time::Instant::now();
-    let frf = identify(&mut rig, &spec.identification).map_err(err)?;
+    let frf = match stored {
+        Some(f) => f.clone(),
+        None => identify(&mut rig, &spec.identification).map_err(err)?,
+    };
     write(&dir.join("frf.csv"), &frf.to_csv())?;
     frf_figure(&frf, &spec.name)?
         .write_png(&dir.join("frf.png"))
@@ -66,9 +70,10 @@ pub fn run_spec(spec: &TestSpec, out: &Path) -> Result<String, String> {
     let worst = frf.worst_coherence();
     let _ = writeln!(
         md,
-        "#### {} — {}\n\nIdentification: {} averages of {}-point frames, {:.1}–{:.1} Hz; worst multiple coherence per DOF {}.\n",
+        "#### {} — {}\n\n{}: {} averages of {}-point frames, {:.1}–{:.1} Hz; worst multiple coherence per DOF {}.\n",
         spec.name,
         spec.description,
+        if stored.is_some() { "Stored FRF" } else { "Identification" },
         frf.averages,
         frf.frame,
         frf.band.0,
@@ -649,7 +654,19 @@ fn twr_files(r: &TwrResult, name: &str, dir: &Path) -> Result<(), String> {
 /// `shaketable report test`: runs `specs` (default: [`DEFAULT_SPECS`]) into `out` (default
 /// `target/vibration-report`) and, when run on the defaults, writes the summary between the
 /// markers of `doc` (default docs/vibration.md).
-pub fn run(specs: &[PathBuf], out: Option<&Path>, doc: Option<&Path>) -> Result<(), String> {
+pub fn run(
+    specs: &[PathBuf],
+    out: Option<&Path>,
+    doc: Option<&Path>,
+    frf: Option<&Path>,
+) -> Result<(), String> {
+    let stored = match frf {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).map_err(|e| format!("{}: {e}", p.display()))?;
+            Some(Frf::from_csv(&text, &p.display().to_string()).map_err(err)?)
+        }
+        None => None,
+    };
     let defaults = specs.is_empty();
     let list: Vec<PathBuf> = if defaults {
         DEFAULT_SPECS.iter().map(PathBuf::from).collect()
@@ -674,7 +691,7 @@ pub fn run(specs: &[PathBuf], out: Option<&Path>, doc: Option<&Path>) -> Result<
             }
         })?;
         eprintln!("report test: {} …", spec.name);
-        let s = run_spec(&spec, &out)?;
+        let s = run_spec(&spec, &out, stored.as_ref())?;
         print!("{s}");
         md.push_str(&s);
     }

@@ -169,7 +169,7 @@ impl Frf {
             if *f < self.band.0 || *f > self.band.1 {
                 continue;
             }
-            let _ = write!(s, "{f:.6}");
+            let _ = write!(s, "{f:.9}");
             for v in c {
                 let _ = write!(s, ",{v:.6}");
             }
@@ -182,6 +182,110 @@ impl Frf {
             s.push('\n');
         }
         s
+    }
+}
+
+impl Frf {
+    /// Reads [`Frf::to_csv`]'s format back (an FRF stored with a test); `name` names the
+    /// file in errors, which give the line.
+    pub fn from_csv(text: &str, name: &str) -> Result<Self, VibError> {
+        let bad = |line: usize, m: String| VibError::config("frf", format!("{name}:{line}: {m}"));
+        let mut lines = text.lines().enumerate();
+        let (_, head) = lines.next().ok_or_else(|| bad(1, "empty".into()))?;
+        let number = |key: &str| -> Result<f64, VibError> {
+            let i = head
+                .find(key)
+                .ok_or_else(|| bad(1, format!("no `{key}` in the header comment")))?;
+            let v: String = head
+                .get(i + key.len()..)
+                .unwrap_or("")
+                .trim_start()
+                .chars()
+                .take_while(|c| c.is_ascii_digit() || matches!(c, '.' | 'e' | '-' | '+'))
+                .collect();
+            v.parse::<f64>()
+                .map_err(|_| bad(1, format!("`{key}` is not a number")))
+        };
+        let fs = number("fs =")?;
+        let frame = number("frame =")? as usize;
+        let averages = number("averages =")? as usize;
+        let band = {
+            let txt = head
+                .split("band =")
+                .nth(1)
+                .ok_or_else(|| bad(1, "no `band =`".into()))?;
+            let mut b = txt.trim().trim_end_matches("Hz").trim().split("..");
+            match (
+                b.next().map(|v| v.trim().parse::<f64>()),
+                b.next().map(|v| v.trim().parse::<f64>()),
+            ) {
+                (Some(Ok(lo)), Some(Ok(hi))) if hi > lo => (lo, hi),
+                _ => return Err(bad(1, "`band = LOW..HIGH Hz` expected".into())),
+            }
+        };
+        if !(fs > 0.0 && fs.is_finite() && frame.is_power_of_two() && frame >= 8) {
+            return Err(bad(
+                1,
+                format!("fs = {fs} Hz and frame = {frame} are not usable"),
+            ));
+        }
+        let mut frf = Frf::constant(fs, frame, band, CMatrix6::zeros());
+        frf.averages = averages;
+        frf.coherence.iter_mut().for_each(|c| *c = [0.0; 6]);
+        let (_, cols) = lines
+            .next()
+            .ok_or_else(|| bad(2, "no column header".into()))?;
+        if cols.split(',').count() != 1 + 6 + 72 {
+            return Err(bad(
+                2,
+                "expected 79 columns (frequency, 6 coherences, 72 re/im)".into(),
+            ));
+        }
+        let df = fs / frame as f64;
+        let mut seen = 0usize;
+        for (i, l) in lines {
+            let v: Vec<f64> = l
+                .split(',')
+                .map(|c| c.trim().parse::<f64>())
+                .collect::<Result<_, _>>()
+                .map_err(|_| bad(i + 1, "a value is not a number".into()))?;
+            let (Some(&f), true) = (v.first(), v.len() == 79 && v.iter().all(|x| x.is_finite()))
+            else {
+                return Err(bad(
+                    i + 1,
+                    format!("{} values, expected 79 finite", v.len()),
+                ));
+            };
+            let k = (f / df).round() as usize;
+            let (Some(h), Some(c)) = (frf.h.get_mut(k), frf.coherence.get_mut(k)) else {
+                return Err(bad(
+                    i + 1,
+                    format!("{f} Hz is above the frame's Nyquist line"),
+                ));
+            };
+            // Frequencies are written with 9 decimals; a line is df away from the next.
+            if (k as f64 * df - f).abs() > 1e-3 * df {
+                return Err(bad(
+                    i + 1,
+                    format!("{f} Hz is not a line of a {frame}-point frame at {fs} Hz"),
+                ));
+            }
+            for (d, cd) in c.iter_mut().enumerate() {
+                *cd = v.get(1 + d).copied().unwrap_or(0.0);
+            }
+            *h = CMatrix6::from_fn(|o, j| {
+                let at = 7 + 2 * (6 * o + j);
+                C::new(
+                    v.get(at).copied().unwrap_or(0.0),
+                    v.get(at + 1).copied().unwrap_or(0.0),
+                )
+            });
+            seen += 1;
+        }
+        if seen == 0 {
+            return Err(bad(3, "no lines".into()));
+        }
+        Ok(frf)
     }
 }
 
@@ -394,6 +498,23 @@ mod tests {
             .unwrap()
             .starts_with("frequency_hz,coh_x"));
         assert_eq!(csv.lines().nth(1).unwrap().split(',').count(), 1 + 6 + 72);
+        // Stored and read back: the same FRF over the band (to the CSV's 10 digits).
+        let back = Frf::from_csv(&csv, "frf.csv").unwrap();
+        assert_eq!(
+            (back.fs, back.frame, back.band, back.averages),
+            (frf.fs, frf.frame, frf.band, frf.averages)
+        );
+        for (k, f) in frf.frequency.iter().enumerate() {
+            if *f >= frf.band.0 && *f <= frf.band.1 {
+                let e = (back.h[k] - frf.h[k]).norm();
+                assert!(e < 1e-8 * frf.h[k].norm().max(1e-3), "{f}: {e}");
+                assert!((back.coherence[k][0] - frf.coherence[k][0]).abs() < 1e-6);
+            }
+        }
+        let e = Frf::from_csv(&csv.replacen(",", ",x", 200), "frf.csv")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("frf.csv:"), "{e}");
     }
 
     #[test]

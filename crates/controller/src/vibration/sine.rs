@@ -196,6 +196,12 @@ pub fn run_sine<R: Rig>(
 ) -> Result<SineResult, VibError> {
     let fs = rig.rate();
     let dt = 1.0 / fs;
+    if (frf.fs - fs).abs() > 1e-9 * fs {
+        return Err(VibError::config(
+            "frf",
+            format!("was measured at {} Hz, the loop runs at {fs} Hz", frf.fs),
+        ));
+    }
     let (lo, hi) = (cfg.f_start.min(cfg.f_end), cfg.f_start.max(cfg.f_end));
     if !(lo > 0.0 && hi < 0.5 * fs && cfg.octaves_per_minute > 0.0) {
         return Err(VibError::config(
