@@ -18,7 +18,7 @@ use shaketable_canbus::profile::{
     ACCEL_MPS2_PER_COUNT, POSITION_M_PER_COUNT, PRESSURE_PA_PER_COUNT, ROTATION_RAD_PER_COUNT,
     SPOOL_FULL_SCALE, TRANSLATION_M_PER_COUNT,
 };
-use shaketable_dynamics::hydraulics::{self, Hydraulics, PlantState};
+use shaketable_dynamics::hydraulics::{self, CylinderState, Hydraulics, PlantState};
 use shaketable_dynamics::{Dynamics, DynamicsError};
 use shaketable_kinematics::{Pose, Vector3, Vector6};
 
@@ -95,6 +95,65 @@ fn quantise(v: f64, step: f64, on: bool) -> f64 {
         (v / step).round() * step
     } else {
         v
+    }
+}
+
+/// What the sensors report of a true state (actuator lengths, chamber pressures, platform
+/// pose and linear acceleration): Gaussian noise from `rng` in a fixed order (per actuator
+/// length, p_A, p_B; then the pose; then the acceleration) and quantisation at the CAN
+/// scalings. Shared by every simulated plant so they sense alike. Allocation-free.
+pub(crate) fn sense(
+    s: &SensorModel,
+    rng: &mut SplitMix64,
+    time: f64,
+    lengths: &Vector6,
+    cylinders: &[CylinderState; 6],
+    pose: &Vector6,
+    acceleration: &Vector3,
+) -> Measurements {
+    let q = s.quantise;
+    let mut drives = [DriveFeedback::ZERO; 6];
+    for (i, d) in drives.iter_mut().enumerate() {
+        let l = lengths.get(i).copied().unwrap_or(0.0) + s.length_noise * rng.normal();
+        let (pa, pb) = cylinders
+            .get(i)
+            .map_or((0.0, 0.0), |c| (c.pressure_a, c.pressure_b));
+        let pa = pa + s.pressure_noise * rng.normal();
+        let pb = pb + s.pressure_noise * rng.normal();
+        *d = DriveFeedback {
+            length: quantise(l, POSITION_M_PER_COUNT, q),
+            pressure_a: quantise(pa, PRESSURE_PA_PER_COUNT, q),
+            pressure_b: quantise(pb, PRESSURE_PA_PER_COUNT, q),
+            fresh: true,
+        };
+    }
+    let pose = Vector6::from_fn(|i, _| {
+        let (sd, step) = if i < 3 {
+            (s.translation_noise, TRANSLATION_M_PER_COUNT)
+        } else {
+            (s.rotation_noise, ROTATION_RAD_PER_COUNT)
+        };
+        quantise(
+            pose.get(i).copied().unwrap_or(0.0) + sd * rng.normal(),
+            step,
+            q,
+        )
+    });
+    let acceleration = Vector3::from_fn(|i, _| {
+        quantise(
+            acceleration.get(i).copied().unwrap_or(0.0) + s.accel_noise * rng.normal(),
+            ACCEL_MPS2_PER_COUNT,
+            q,
+        )
+    });
+    Measurements {
+        time,
+        drives,
+        platform: PlatformFeedback {
+            pose,
+            acceleration,
+            fresh: true,
+        },
     }
 }
 
@@ -184,60 +243,20 @@ impl SimPlant {
     }
 
     fn sample(&mut self) {
-        let s = self.sensors;
-        let q = s.quantise;
         let lengths = self
             .plant
             .actuator_motion(&self.state)
             .map(|(l, _)| l)
             .unwrap_or_else(|_| self.current.lengths());
-        let cyl = self.state.cylinders;
-        let time = self.time;
-        let mut drives = [DriveFeedback::ZERO; 6];
-        for (i, d) in drives.iter_mut().enumerate() {
-            let l = lengths.get(i).copied().unwrap_or(0.0) + s.length_noise * self.rng.normal();
-            let (pa, pb) = cyl
-                .get(i)
-                .map_or((0.0, 0.0), |c| (c.pressure_a, c.pressure_b));
-            let pa = pa + s.pressure_noise * self.rng.normal();
-            let pb = pb + s.pressure_noise * self.rng.normal();
-            *d = DriveFeedback {
-                length: quantise(l, POSITION_M_PER_COUNT, q),
-                pressure_a: quantise(pa, PRESSURE_PA_PER_COUNT, q),
-                pressure_b: quantise(pb, PRESSURE_PA_PER_COUNT, q),
-                fresh: true,
-            };
-        }
-        let p = self.state.pose.to_vector();
-        let pose = Vector6::from_fn(|i, _| {
-            let (sd, step) = if i < 3 {
-                (s.translation_noise, TRANSLATION_M_PER_COUNT)
-            } else {
-                (s.rotation_noise, ROTATION_RAD_PER_COUNT)
-            };
-            quantise(
-                p.get(i).copied().unwrap_or(0.0) + sd * self.rng.normal(),
-                step,
-                q,
-            )
-        });
-        let acc = self.acceleration;
-        let acceleration = Vector3::from_fn(|i, _| {
-            quantise(
-                acc.get(i).copied().unwrap_or(0.0) + s.accel_noise * self.rng.normal(),
-                ACCEL_MPS2_PER_COUNT,
-                q,
-            )
-        });
-        self.current = Measurements {
-            time,
-            drives,
-            platform: PlatformFeedback {
-                pose,
-                acceleration,
-                fresh: true,
-            },
-        };
+        self.current = sense(
+            &self.sensors,
+            &mut self.rng,
+            self.time,
+            &lengths,
+            &self.state.cylinders,
+            &self.state.pose.to_vector(),
+            &self.acceleration,
+        );
     }
 
     /// Spool commands the valves see this step: the controller's, or the drives' own loop's

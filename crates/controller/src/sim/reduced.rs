@@ -24,14 +24,11 @@
 //! panics.
 #![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
-use super::{quantise, DriveLoop, SensorModel, SimPlant};
+use super::{sense, DriveLoop, SensorModel, SimPlant};
 use crate::control::{hydraulic_stiffness, spool_for_flow};
-use crate::io::{CommandMode, Commands, DriveFeedback, Measurements, Plant, PlatformFeedback};
+use crate::io::{CommandMode, Commands, Measurements, Plant};
 use crate::profile::signal::SplitMix64;
-use shaketable_canbus::profile::{
-    ACCEL_MPS2_PER_COUNT, POSITION_M_PER_COUNT, PRESSURE_PA_PER_COUNT, ROTATION_RAD_PER_COUNT,
-    SPOOL_FULL_SCALE, TRANSLATION_M_PER_COUNT,
-};
+use shaketable_canbus::profile::SPOOL_FULL_SCALE;
 use shaketable_dynamics::hydraulics::{signed_sqrt, Cylinder, CylinderState, Hydraulics, Supply};
 use shaketable_dynamics::{Dynamics, DynamicsError};
 use shaketable_kinematics::nalgebra::Cholesky;
@@ -379,55 +376,15 @@ impl ReducedPlant {
     }
 
     fn sample(&mut self) {
-        let s = self.sensors;
-        let q = s.quantise;
-        let mut drives = [DriveFeedback::ZERO; 6];
-        for (i, d) in drives.iter_mut().enumerate() {
-            let l =
-                self.lengths.get(i).copied().unwrap_or(0.0) + s.length_noise * self.rng.normal();
-            let (pa, pb) = self
-                .cylinders
-                .get(i)
-                .map_or((0.0, 0.0), |c| (c.pressure_a, c.pressure_b));
-            let pa = pa + s.pressure_noise * self.rng.normal();
-            let pb = pb + s.pressure_noise * self.rng.normal();
-            *d = DriveFeedback {
-                length: quantise(l, POSITION_M_PER_COUNT, q),
-                pressure_a: quantise(pa, PRESSURE_PA_PER_COUNT, q),
-                pressure_b: quantise(pb, PRESSURE_PA_PER_COUNT, q),
-                fresh: true,
-            };
-        }
-        let p = self.pose.to_vector();
-        let pose = Vector6::from_fn(|i, _| {
-            let (sd, step) = if i < 3 {
-                (s.translation_noise, TRANSLATION_M_PER_COUNT)
-            } else {
-                (s.rotation_noise, ROTATION_RAD_PER_COUNT)
-            };
-            quantise(
-                p.get(i).copied().unwrap_or(0.0) + sd * self.rng.normal(),
-                step,
-                q,
-            )
-        });
-        let acc = self.acceleration;
-        let acceleration = Vector3::from_fn(|i, _| {
-            quantise(
-                acc.get(i).copied().unwrap_or(0.0) + s.accel_noise * self.rng.normal(),
-                ACCEL_MPS2_PER_COUNT,
-                q,
-            )
-        });
-        self.current = Measurements {
-            time: self.time,
-            drives,
-            platform: PlatformFeedback {
-                pose,
-                acceleration,
-                fresh: true,
-            },
-        };
+        self.current = sense(
+            &self.sensors,
+            &mut self.rng,
+            self.time,
+            &self.lengths,
+            &self.cylinders,
+            &self.pose.to_vector(),
+            &self.acceleration,
+        );
     }
 }
 
