@@ -12,13 +12,17 @@ pub mod run;
 pub use reduced::{PlantModel, ReducedPlant, TablePlant};
 
 use crate::control::{hydraulic_stiffness, spool_for_flow};
-use crate::io::{CommandMode, Commands, DriveFeedback, Measurements, Plant, PlatformFeedback};
+use crate::io::{
+    ActuatorCommand, CommandMode, Commands, DriveFeedback, Measurements, Plant, PlatformFeedback,
+};
 use crate::profile::signal::SplitMix64;
 use shaketable_canbus::profile::{
     ACCEL_MPS2_PER_COUNT, POSITION_M_PER_COUNT, PRESSURE_PA_PER_COUNT, ROTATION_RAD_PER_COUNT,
     SPOOL_FULL_SCALE, TRANSLATION_M_PER_COUNT,
 };
-use shaketable_dynamics::hydraulics::{self, CylinderState, Hydraulics, PlantState};
+use shaketable_dynamics::hydraulics::{
+    self, Cylinder, CylinderState, Hydraulics, PlantState, Supply,
+};
 use shaketable_dynamics::{Dynamics, DynamicsError};
 use shaketable_kinematics::{Pose, Vector3, Vector6};
 
@@ -157,6 +161,38 @@ pub(crate) fn sense(
     }
 }
 
+/// The spool one valve sees: the controller's in spool mode, or in position + force mode the
+/// drive's own loop at actuator length `l` (position gain plus a force loop on the force
+/// feed-forward, through the orifice-flow inversion); saturated to ±1 and quantised to the
+/// CAN spool scaling. Shared by every simulated plant.
+pub(crate) fn valve_spool(
+    mode: CommandMode,
+    c: &ActuatorCommand,
+    drive: &DriveLoop,
+    cyl: &Cylinder,
+    supply: &Supply,
+    st: &CylinderState,
+    l: f64,
+) -> f64 {
+    let u = match mode {
+        CommandMode::Spool => c.spool,
+        CommandMode::PositionForce => {
+            let fm = cyl.pressure_force(st);
+            let kh = hydraulic_stiffness(cyl, supply, l);
+            let q = cyl.area_a
+                * (drive.kp * (c.position - l) + drive.force_bandwidth * (c.force - fm) / kh);
+            spool_for_flow(cyl, supply, q, st.pressure_a, st.pressure_b, 0.05)
+        }
+    };
+    let u = if u.is_finite() {
+        u.clamp(-1.0, 1.0)
+    } else {
+        0.0
+    };
+    let full = f64::from(SPOOL_FULL_SCALE);
+    (u * full).round() / full
+}
+
 /// The simulated table as a [`Plant`].
 #[derive(Clone, Debug)]
 pub struct SimPlant {
@@ -272,25 +308,8 @@ impl SimPlant {
             ) else {
                 return 0.0;
             };
-            let u = match commands.mode {
-                CommandMode::Spool => c.spool,
-                CommandMode::PositionForce => {
-                    let l = motion.map_or(c.position, |(l, _)| l.get(i).copied().unwrap_or(0.0));
-                    let fm = cyl.pressure_force(st);
-                    let kh = hydraulic_stiffness(cyl, &h.supply, l);
-                    let q = cyl.area_a
-                        * (self.drive.kp * (c.position - l)
-                            + self.drive.force_bandwidth * (c.force - fm) / kh);
-                    spool_for_flow(cyl, &h.supply, q, st.pressure_a, st.pressure_b, 0.05)
-                }
-            };
-            let u = if u.is_finite() {
-                u.clamp(-1.0, 1.0)
-            } else {
-                0.0
-            };
-            let full = f64::from(SPOOL_FULL_SCALE);
-            (u * full).round() / full
+            let l = motion.map_or(c.position, |(l, _)| l.get(i).copied().unwrap_or(0.0));
+            valve_spool(commands.mode, c, &self.drive, cyl, &h.supply, st, l)
         })
     }
 }

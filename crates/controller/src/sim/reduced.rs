@@ -24,11 +24,9 @@
 //! panics.
 #![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
-use super::{sense, DriveLoop, SensorModel, SimPlant};
-use crate::control::{hydraulic_stiffness, spool_for_flow};
-use crate::io::{CommandMode, Commands, Measurements, Plant};
+use super::{sense, valve_spool, DriveLoop, SensorModel, SimPlant};
+use crate::io::{Commands, Measurements, Plant};
 use crate::profile::signal::SplitMix64;
-use shaketable_canbus::profile::SPOOL_FULL_SCALE;
 use shaketable_dynamics::hydraulics::{signed_sqrt, Cylinder, CylinderState, Hydraulics, Supply};
 use shaketable_dynamics::{Dynamics, DynamicsError};
 use shaketable_kinematics::nalgebra::Cholesky;
@@ -282,24 +280,7 @@ impl ReducedPlant {
         ) else {
             return 0.0;
         };
-        let u = match commands.mode {
-            CommandMode::Spool => c.spool,
-            CommandMode::PositionForce => {
-                let fm = cyl.pressure_force(st);
-                let kh = hydraulic_stiffness(cyl, &h.supply, l);
-                let q = cyl.area_a
-                    * (self.drive.kp * (c.position - l)
-                        + self.drive.force_bandwidth * (c.force - fm) / kh);
-                spool_for_flow(cyl, &h.supply, q, st.pressure_a, st.pressure_b, 0.05)
-            }
-        };
-        let u = if u.is_finite() {
-            u.clamp(-1.0, 1.0)
-        } else {
-            0.0
-        };
-        let full = f64::from(SPOOL_FULL_SCALE);
-        (u * full).round() / full
+        valve_spool(commands.mode, c, &self.drive, cyl, &h.supply, st, l)
     }
 
     /// One sub-step of `h` seconds.
@@ -556,7 +537,7 @@ impl Plant for TablePlant {
 mod tests {
     use super::*;
     use crate::control::{build_controller, ControllerConfig, Law};
-    use crate::io::{ActuatorCommand, MotionController};
+    use crate::io::{ActuatorCommand, CommandMode, MotionController};
     use crate::profile;
 
     fn models() -> (Table, Dynamics, Hydraulics) {
