@@ -456,6 +456,26 @@ fn band(ctx: &Ctx, sec: &str, b: [f64; 2], fs: f64) -> Result<(f64, f64), SpecEr
     Ok((b[0], b[1]))
 }
 
+/// A test's band: valid at `fs` ([`band`]) and inside the identified band `ident`.
+fn test_band(
+    ctx: &Ctx,
+    sec: &str,
+    b: [f64; 2],
+    fs: f64,
+    ident: (f64, f64),
+) -> Result<(f64, f64), SpecError> {
+    let b = band(ctx, sec, b, fs)?;
+    if b.0 < ident.0 || b.1 > ident.1 {
+        return Err(ctx.err(
+            sec,
+            None,
+            "band",
+            format!("{b:?} Hz reaches outside identification.band {ident:?} Hz"),
+        ));
+    }
+    Ok(b)
+}
+
 fn frame(ctx: &Ctx, sec: &str, n: usize) -> Result<usize, SpecError> {
     if !(64..=65536).contains(&n) || !n.is_power_of_two() {
         return Err(ctx.err(
@@ -736,18 +756,7 @@ pub fn parse(text: &str, file: &str, dir: &Path, fs: f64) -> Result<TestSpec, Sp
             if r.averaging_frames == 0 {
                 return Err(ctx.err(sec, None, "averaging_frames", "must be at least 1"));
             }
-            let b = band(&ctx, sec, r.band, fs)?;
-            if b.0 < ident.band.0 || b.1 > ident.band.1 {
-                return Err(ctx.err(
-                    sec,
-                    None,
-                    "band",
-                    format!(
-                        "{b:?} Hz reaches outside identification.band {:?} Hz",
-                        ident.band
-                    ),
-                ));
-            }
+            let b = test_band(&ctx, sec, r.band, fs, ident.band)?;
             TestKind::Random(RandomConfig {
                 frame: frame(&ctx, sec, r.frame)?,
                 band: b,
@@ -876,18 +885,7 @@ pub fn parse(text: &str, file: &str, dir: &Path, fs: f64) -> Result<TestSpec, Sp
                     ))
                 }
             };
-            let b = band(&ctx, sec, r.band, fs)?;
-            if b.0 < ident.band.0 || b.1 > ident.band.1 {
-                return Err(ctx.err(
-                    sec,
-                    None,
-                    "band",
-                    format!(
-                        "{b:?} Hz reaches outside identification.band {:?} Hz",
-                        ident.band
-                    ),
-                ));
-            }
+            let b = test_band(&ctx, sec, r.band, fs, ident.band)?;
             if !(r.alpha > 0.0 && r.alpha <= 1.0) {
                 return Err(ctx.err(
                     sec,
