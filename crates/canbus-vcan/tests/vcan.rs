@@ -78,17 +78,35 @@ const VM_HEARTBEAT_TIMEOUT_MS: u16 = 1000;
 const RX_BUFFER: usize = 4 << 20;
 /// How long T3 stays silent: well past the consumer timeout.
 const SILENCE: Nanos = 2_500 * MS;
+/// Specimen channels the VM's sensor/I/O node has fitted (its TPDO2 carries them).
+const VM_SPECIMEN_CHANNELS: u8 = 2;
 
 fn vcan_plan() -> NetworkPlan {
-    let text = DEFAULT
+    // The VM's own channel count, whatever the shipped file fits.
+    let text: String = DEFAULT
+        .lines()
+        .filter(|l| !l.trim_start().starts_with("specimen_channels"))
+        .flat_map(|l| [l, "\n"])
+        .collect();
+    let text = text
         .replace("interface = \"can0\"", "interface = \"vcan0\"")
         .replace("interface = \"can1\"", "interface = \"vcan1\"")
         .replace(
             "heartbeat_timeout_ms = 250",
             &format!("heartbeat_timeout_ms = {VM_HEARTBEAT_TIMEOUT_MS}"),
+        )
+        .replacen(
+            "kind = \"sensor_io\"\n",
+            &format!("kind = \"sensor_io\"\nspecimen_channels = {VM_SPECIMEN_CHANNELS}\n"),
+            1,
         );
     let (plan, report) = check_deployment(&text).unwrap();
     assert_eq!(plan.heartbeat_timeout_ms, VM_HEARTBEAT_TIMEOUT_MS);
+    assert!(plan
+        .buses
+        .iter()
+        .flat_map(|b| &b.nodes)
+        .any(|n| n.role == NodeRole::SensorIo && n.specimen_channels == VM_SPECIMEN_CHANNELS));
     println!("{report}");
     plan
 }
@@ -613,10 +631,15 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
                 d.stats.rpdo_rejected
             ),
         );
+        // CAN FD: one TPDO per SYNC from a drive, TPDO1 and TPDO2 from the sensor/I/O node.
+        let per_sync = match d.role() {
+            NodeRole::Drive(_) => 1,
+            NodeRole::SensorIo => 2,
+        };
         check(
-            d.stats.tpdo_sent == d.stats.syncs,
+            d.stats.tpdo_sent == per_sync * d.stats.syncs,
             format!(
-                "{}: a TPDO for every SYNC ({})",
+                "{}: {per_sync} TPDO(s) for every SYNC ({})",
                 d.role(),
                 d.stats.tpdo_sent
             ),
@@ -681,6 +704,14 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
     check(
         hpu_pressure_ok,
         "sensor/I/O: CAN FD feedback decoded, outputs applied (HPU pressure ok seen)".into(),
+    );
+    let accel = net.buses[1].0.sensor_accel();
+    check(
+        accel.is_some_and(|a| a.channels == VM_SPECIMEN_CHANNELS),
+        format!(
+            "sensor/I/O: CAN FD TPDO2 (accelerations) decoded with {VM_SPECIMEN_CHANNELS} \
+             specimen channels ({accel:?})"
+        ),
     );
     let passed_note = if failed.is_empty() {
         "all passed".to_string()

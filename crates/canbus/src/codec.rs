@@ -10,7 +10,7 @@ use crate::frame::CanFrame;
 use crate::node::{Actuator, NodeId, NodeRole};
 use crate::profile::{
     self, check_sequence, CommandMode, DriveCommand, DriveFeedback, FaultBits, IoCommand,
-    MessageKind, SensorFeedback,
+    MessageKind, SensorAccel, SensorFeedback,
 };
 
 /// Most nodes on one bus (six drives and the sensor/I/O node fit with room to spare).
@@ -185,6 +185,8 @@ pub enum Decoded {
     },
     /// Sensor/I/O feedback.
     SensorFeedback(SensorFeedback),
+    /// Sensor/I/O accelerations (TPDO2), with the channel count the deployment configures.
+    SensorAccel(SensorAccel),
     /// I/O command.
     IoCommand(IoCommand),
 }
@@ -208,6 +210,8 @@ pub struct BusCodec {
     n_entries: usize,
     roles: [Option<NodeRole>; MAX_NODES],
     ids: [u8; MAX_NODES],
+    /// Specimen channels each node's plan configures (sensor/I/O node; 0 for drives).
+    channels: [u8; MAX_NODES],
     /// Last sequence counter per node and PDO: RPDO1, RPDO2 (master's), TPDO1, TPDO2 (node's).
     /// Each direction counts on its own, so a bus monitor decoding both sees no false stale.
     seq: [[Option<u8>; 4]; MAX_NODES],
@@ -236,6 +240,7 @@ impl BusCodec {
             n_entries: 0,
             roles: [None; MAX_NODES],
             ids: [0; MAX_NODES],
+            channels: [0; MAX_NODES],
             seq: [[None; 4]; MAX_NODES],
             skipped: 0,
             check_sequence: true,
@@ -243,6 +248,7 @@ impl BusCodec {
         for (i, n) in bus.nodes.iter().enumerate().take(MAX_NODES) {
             c.roles[i] = Some(n.role);
             c.ids[i] = n.id.get();
+            c.channels[i] = n.specimen_channels;
             let node = i as u8;
             let mut add = |cob: u16, kind: MessageKind| {
                 if c.n_entries < c.entries.len() && usize::from(cob) < c.table.len() {
@@ -273,6 +279,7 @@ impl BusCodec {
                 NodeRole::SensorIo => {
                     add(n.cobs.rpdo[0], MessageKind::IoCommand);
                     add(n.cobs.tpdo[0], MessageKind::SensorFeedback);
+                    add(n.cobs.tpdo[1], MessageKind::SensorAccel);
                 }
             }
         }
@@ -375,6 +382,7 @@ impl BusCodec {
                 | MessageKind::DriveFeedback
                 | MessageKind::DriveFeedbackPressure
                 | MessageKind::SensorFeedback
+                | MessageKind::SensorAccel
                 | MessageKind::IoCommand
         );
         // Service frames (NMT, heartbeat, EMCY, SDO) are classic on every bus; PDOs follow the bus.
@@ -476,6 +484,20 @@ impl BusCodec {
                 let s = profile::decode_sensor_feedback(node, b)?;
                 self.seq(e, 2, s.seq)?;
                 Ok(Decoded::SensorFeedback(s))
+            }
+            (MessageKind::SensorAccel, None) => {
+                let s = profile::decode_sensor_accel(node, b)?;
+                let configured = self.channels.get(usize::from(e.node)).copied().unwrap_or(0);
+                if s.channels != configured {
+                    return Err(DecodeError::NotAsConfigured {
+                        node,
+                        field: "channels",
+                        configured: i64::from(configured),
+                        got: i64::from(s.channels),
+                    });
+                }
+                self.seq(e, 3, s.seq)?;
+                Ok(Decoded::SensorAccel(s))
             }
             (MessageKind::IoCommand, None) => {
                 let c = profile::decode_io_command(node, b)?;

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use crate::budget::WireFrame;
 use crate::cob::{NodeCobIds, NMT, SYNC_DEFAULT};
 use crate::node::{Actuator, NodeId, NodeRole};
-use crate::profile::{len, CommandMode};
+use crate::profile::{len, CommandMode, MAX_SPECIMEN_CHANNELS};
 
 /// Classic CAN or CAN FD.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -136,6 +136,10 @@ pub struct NodeConfig {
     /// COB-ID overrides.
     #[serde(default)]
     pub cob_id: CobIdOverrides,
+    /// Specimen accelerometer channels fitted to the sensor/I/O node, 0..=8 (absent = 0);
+    /// only on `kind = "sensor_io"`. Its TPDO2 carries them, and is sent with 0 too.
+    #[serde(default)]
+    pub specimen_channels: Option<i64>,
 }
 
 /// The `[can]` section.
@@ -213,6 +217,8 @@ pub struct NodePlan {
     pub id: NodeId,
     /// Its COB-IDs after overrides.
     pub cobs: NodeCobIds,
+    /// Specimen accelerometer channels its TPDO2 carries (sensor/I/O node; 0 for drives).
+    pub specimen_channels: u8,
 }
 
 /// One frame of the cyclic message set.
@@ -382,6 +388,7 @@ fn cyclic_frames(
             NodeRole::SensorIo => {
                 push("RPDO1", n.cobs.rpdo[0], pdo(len::IO_COMMAND), 1.0);
                 push("TPDO1", n.cobs.tpdo[0], pdo(len::SENSOR_FEEDBACK), 1.0);
+                push("TPDO2", n.cobs.tpdo[1], pdo(len::SENSOR_ACCEL), 1.0);
             }
         }
         push(
@@ -694,6 +701,26 @@ impl CanConfig {
                     ),
                 ));
             }
+            let specimen_channels = match (role, n.specimen_channels) {
+                (_, None) => 0,
+                (NodeRole::Drive(_), Some(c)) => {
+                    return Err(err(
+                        format!("{at}.specimen_channels"),
+                        c,
+                        "only the sensor/I/O node (kind = \"sensor_io\") has specimen channels",
+                    ))
+                }
+                (NodeRole::SensorIo, Some(c)) => u8::try_from(c)
+                    .ok()
+                    .filter(|c| usize::from(*c) <= MAX_SPECIMEN_CHANNELS)
+                    .ok_or_else(|| {
+                        err(
+                            format!("{at}.specimen_channels"),
+                            c,
+                            format!("must be 0..={MAX_SPECIMEN_CHANNELS}"),
+                        )
+                    })?,
+            };
             let cobs = n.cob_id.apply(NodeCobIds::predefined(id));
             for (name, c) in cobs.all() {
                 check_cob(&format!("{at}.cob_id.{name}"), c)?;
@@ -703,6 +730,7 @@ impl CanConfig {
                 role,
                 id,
                 cobs,
+                specimen_channels,
             });
         }
         if let Some(missing) = Actuator::ALL

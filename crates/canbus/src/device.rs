@@ -14,7 +14,8 @@ use crate::node::{NodeId, NodeRole};
 use crate::od::{self, Access, OdEntry, PdoDir};
 use crate::profile::{
     self, check_sequence, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState,
-    DriveTarget, FaultBits, IoInputs, IoOutputs, MessageKind, SensorFeedback, Setpoint, StatusWord,
+    DriveTarget, FaultBits, IoInputs, IoOutputs, MessageKind, SensorAccel, SensorFeedback,
+    Setpoint, StatusWord, MAX_SPECIMEN_CHANNELS,
 };
 use crate::sdo::{self, abort, ObjAddr, SdoRequest, SdoResponse};
 use crate::transport::{Transport, TransportError};
@@ -102,6 +103,7 @@ pub struct Device {
     t: f64,
     external: Option<ExternalFeedback>,
     external_sensor: Option<ExternalSensor>,
+    specimen_channels: u8,
     inputs_set: u8,
     inputs_clear: u8,
     /// Last decode error of an RPDO.
@@ -128,6 +130,11 @@ pub struct ExternalSensor {
     pub pose: [i32; 6],
     /// Linear acceleration x, y, z, counts of 1 mg.
     pub accel: [i16; 3],
+    /// Angular acceleration roll, pitch, yaw, counts of 1 mrad/s² (TPDO2).
+    pub angular: [i16; 3],
+    /// Specimen accelerometers 1..8, counts of 1 mg (TPDO2); only the node plan's
+    /// `specimen_channels` first ones are sent, the rest go out as 0.
+    pub specimen: [i16; MAX_SPECIMEN_CHANNELS],
 }
 
 const RPDO_TIMEOUT_SYNCS: u32 = 3;
@@ -162,6 +169,7 @@ impl Device {
             t: 0.0,
             external: None,
             external_sensor: None,
+            specimen_channels: plan.specimen_channels,
             inputs_set: 0,
             inputs_clear: 0,
             last_error: None,
@@ -206,7 +214,7 @@ impl Device {
     }
 
     /// Feeds the sensor/I/O node's pose and accelerations from a plant model (`None`: the
-    /// built-in test signal).
+    /// built-in test signal on TPDO1, zero angular and specimen accelerations on TPDO2).
     pub fn set_external_sensor(&mut self, s: Option<ExternalSensor>) {
         self.external_sensor = s;
     }
@@ -226,6 +234,10 @@ impl Device {
     /// Power-on or reset: object dictionary to defaults, pre-operational, boot-up message.
     pub fn boot(&mut self, now: Nanos) -> FrameBuf {
         self.od = od::default_od(self.role, self.id.get(), self.serial);
+        let channels = u32::from(self.specimen_channels);
+        if let Some(e) = self.od.iter_mut().find(|e| e.addr == od::SPECIMEN_CHANNELS) {
+            e.value = channels;
+        }
         self.nmt = NmtState::PreOperational;
         self.state = DriveState::NotReady;
         self.faults = FaultBits(0);
@@ -375,7 +387,7 @@ impl Device {
             if self.pdo_enabled(dir, (a.index & 0x3) as u8) {
                 return Err(abort::STATE);
             }
-            if a.sub == 0 && value > 11 {
+            if a.sub == 0 && value > u32::from(od::mapping_capacity(self.role)) {
                 return Err(abort::RANGE);
             }
         }
@@ -685,6 +697,22 @@ impl Device {
                 }
                 if let Ok(l) = profile::encode_sensor_feedback(self.role, &s, &mut b1) {
                     self.push_pdo(out, cob1, &b1[..l]);
+                }
+                let channels = usize::from(self.specimen_channels).min(MAX_SPECIMEN_CHANNELS);
+                let mut a = SensorAccel {
+                    seq: self.tx_seq,
+                    channels: channels as u8,
+                    angular: [0; 3],
+                    specimen: [0; MAX_SPECIMEN_CHANNELS],
+                };
+                if let Some(e) = self.external_sensor {
+                    a.angular = e.angular;
+                    a.specimen[..channels].copy_from_slice(&e.specimen[..channels]);
+                }
+                if let Some(cob2) = self.pdo_cob(PdoDir::Tx, 1) {
+                    if let Ok(l) = profile::encode_sensor_accel(self.role, &a, &mut b2) {
+                        self.push_pdo(out, cob2, &b2[..l]);
+                    }
                 }
             }
         }

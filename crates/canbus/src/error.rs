@@ -52,6 +52,18 @@ pub enum DecodeError {
         /// The raw value received.
         value: u32,
     },
+    /// A field is valid for the layout but differs from what the deployment configures for the
+    /// node (the sensor/I/O node's specimen channel count).
+    NotAsConfigured {
+        /// Node the frame came from.
+        node: NodeRole,
+        /// Which field.
+        field: &'static str,
+        /// The value the deployment configures.
+        configured: i64,
+        /// The value received.
+        got: i64,
+    },
     /// The sequence counter did not advance: a repeated or stale frame.
     StaleSequence {
         /// Node the frame came from.
@@ -98,6 +110,15 @@ impl fmt::Display for DecodeError {
             DecodeError::Reserved { node, field, value } => write!(
                 f,
                 "node {node}, field {field}: reserved bits set (0x{value:X})"
+            ),
+            DecodeError::NotAsConfigured {
+                node,
+                field,
+                configured,
+                got,
+            } => write!(
+                f,
+                "node {node}, field {field}: value {got}, the deployment configures {configured}"
             ),
             DecodeError::StaleSequence {
                 node,

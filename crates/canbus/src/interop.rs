@@ -13,9 +13,10 @@ use crate::config::NodePlan;
 use crate::node::NodeRole;
 use crate::od::{self, Access, DataType, PdoDir};
 use crate::profile::{
-    len, CommandMode, MessageKind, ACCEL_LIMIT, ACCEL_MPS2_PER_COUNT, FORCE_LIMIT,
-    FORCE_N_PER_COUNT, POSE_LIMIT, POSITION_LIMIT, POSITION_M_PER_COUNT, PRESSURE_LIMIT,
-    PRESSURE_PA_PER_COUNT, ROTATION_RAD_PER_COUNT, SPOOL_FULL_SCALE, TRANSLATION_M_PER_COUNT,
+    len, CommandMode, MessageKind, ACCEL_LIMIT, ACCEL_MPS2_PER_COUNT, ANGULAR_ACCEL_LIMIT,
+    ANGULAR_ACCEL_RADPS2_PER_COUNT, FORCE_LIMIT, FORCE_N_PER_COUNT, MAX_SPECIMEN_CHANNELS,
+    POSE_LIMIT, POSITION_LIMIT, POSITION_M_PER_COUNT, PRESSURE_LIMIT, PRESSURE_PA_PER_COUNT,
+    ROTATION_RAD_PER_COUNT, SPECIMEN_ACCEL_LIMIT, SPOOL_FULL_SCALE, TRANSLATION_M_PER_COUNT,
 };
 
 /// One signal of a cyclic message: little-endian bit field and its physical scaling.
@@ -207,6 +208,51 @@ static SENSOR_FEEDBACK: [Signal; 14] = [
     pose("PosePitch", 192, ROTATION_RAD_PER_COUNT, "rad"),
     pose("PoseYaw", 224, ROTATION_RAD_PER_COUNT, "rad"),
 ];
+const fn angular(name: &'static str, start: u16) -> Signal {
+    phys(
+        name,
+        start,
+        16,
+        true,
+        ANGULAR_ACCEL_RADPS2_PER_COUNT,
+        "rad/s2",
+        ANGULAR_ACCEL_LIMIT as i64,
+    )
+}
+const fn specimen(name: &'static str, start: u16) -> Signal {
+    phys(
+        name,
+        start,
+        16,
+        true,
+        ACCEL_MPS2_PER_COUNT,
+        "m/s2",
+        SPECIMEN_ACCEL_LIMIT as i64,
+    )
+}
+static SENSOR_ACCEL: [Signal; 13] = [
+    raw("Seq", 0, 8),
+    phys(
+        "Channels",
+        8,
+        8,
+        false,
+        1.0,
+        "",
+        MAX_SPECIMEN_CHANNELS as i64,
+    ),
+    angular("AngularRoll", 16),
+    angular("AngularPitch", 32),
+    angular("AngularYaw", 48),
+    specimen("Specimen1", 64),
+    specimen("Specimen2", 80),
+    specimen("Specimen3", 96),
+    specimen("Specimen4", 112),
+    specimen("Specimen5", 128),
+    specimen("Specimen6", 144),
+    specimen("Specimen7", 160),
+    specimen("Specimen8", 176),
+];
 static IO_COMMAND: [Signal; 4] = [
     raw("Seq", 0, 8),
     raw("LowPressureStage", 8, 1),
@@ -257,6 +303,7 @@ pub fn layouts(role: NodeRole, mode: CommandMode, fd: bool) -> Vec<Layout> {
                 len::SENSOR_FEEDBACK,
                 &SENSOR_FEEDBACK[..],
             ),
+            l(K::SensorAccel, Tx, 1, len::SENSOR_ACCEL, &SENSOR_ACCEL[..]),
         ],
         (NodeRole::Drive(_), _, _) => {
             let mut v = vec![match (mode, fd) {
@@ -344,6 +391,7 @@ fn suffix(kind: MessageKind) -> &'static str {
         MessageKind::DriveFeedback => "Feedback",
         MessageKind::DriveFeedbackPressure => "PressureFeedback",
         MessageKind::SensorFeedback => "Feedback",
+        MessageKind::SensorAccel => "AccelFeedback",
         MessageKind::IoCommand => "Command",
         MessageKind::Heartbeat => "Heartbeat",
         MessageKind::Emcy => "Emcy",
@@ -392,7 +440,8 @@ pub fn dbc(nodes: &[NodePlan], mode: CommandMode, fd: bool) -> String {
     let mut fd_ids = Vec::new();
     for n in nodes {
         if n.role == NodeRole::SensorIo && !fd {
-            // The sensor frame needs CAN FD (32 bytes); validation keeps the node off classic.
+            // The sensor frames need CAN FD (32 and 24 bytes); validation keeps the node off
+            // classic.
             continue;
         }
         for l in layouts(n.role, mode, fd) {

@@ -18,7 +18,7 @@ use crate::node::{Actuator, NodeRole};
 use crate::od::{self, PdoDir};
 use crate::profile::{
     self, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState, DriveTarget,
-    IoCommand, IoOutputs, SensorFeedback, Setpoint,
+    IoCommand, IoOutputs, SensorAccel, SensorFeedback, Setpoint,
 };
 use crate::sdo::{self, ObjAddr, SdoError, SdoResponse};
 use crate::transport::{BusState, Received, Transport, TransportError, TransportErrorKind};
@@ -105,7 +105,10 @@ struct Slot {
     drive: Option<DriveFeedback>,
     state: Option<DriveState>,
     sensor: Option<SensorFeedback>,
+    sensor_accel: Option<SensorAccel>,
+    /// TPDO1 arrived this cycle.
     fresh: bool,
+    /// TPDO2 arrived this cycle (nodes that send two, [`two_tpdos`]).
     fresh2: bool,
     missed: u64,
 }
@@ -199,6 +202,7 @@ impl BusMaster {
                 drive: None,
                 state: None,
                 sensor: None,
+                sensor_accel: None,
                 fresh: false,
                 fresh2: false,
                 missed: 0,
@@ -289,6 +293,12 @@ impl BusMaster {
     /// Latest sensor feedback.
     pub fn sensor(&self) -> Option<SensorFeedback> {
         self.slot(NodeRole::SensorIo).and_then(|s| s.sensor)
+    }
+
+    /// Latest sensor accelerations (TPDO2: angular and specimen), with the configured channel
+    /// count (a frame with another count is rejected and leaves this unchanged).
+    pub fn sensor_accel(&self) -> Option<SensorAccel> {
+        self.slot(NodeRole::SensorIo).and_then(|s| s.sensor_accel)
     }
 
     /// Latest NMT state a node reported.
@@ -456,8 +466,7 @@ impl BusMaster {
     }
 
     fn complete_slot(&self, s: &Slot) -> bool {
-        let two = !self.fd && matches!(s.plan.role, NodeRole::Drive(_));
-        s.fresh && (!two || s.fresh2)
+        s.fresh && (!two_tpdos(self.fd, s.plan.role) || s.fresh2)
     }
 
     /// True when every node that should answer this cycle has.
@@ -555,6 +564,12 @@ impl BusMaster {
                     s.fresh = true;
                 }
             }
+            Decoded::SensorAccel(sa) => {
+                if let Some(s) = self.slot_mut(NodeRole::SensorIo) {
+                    s.sensor_accel = Some(sa);
+                    s.fresh2 = true;
+                }
+            }
             _ => {}
         }
     }
@@ -589,7 +604,7 @@ impl BusMaster {
         for (i, s) in self.slots.iter_mut().enumerate() {
             let expects =
                 s.nmt == Some(NmtState::Operational) && !s.needs_commissioning && !s.hb_lost;
-            let two = !fd && matches!(s.plan.role, NodeRole::Drive(_));
+            let two = two_tpdos(fd, s.plan.role);
             if expects && !(s.fresh && (!two || s.fresh2)) {
                 missing |= 1 << i.min(15);
                 s.missed += 1;
@@ -795,6 +810,15 @@ impl BusMaster {
             revision: id[2],
             serial: id[3],
         })
+    }
+}
+
+/// True if the node answers each SYNC with two TPDOs: a drive on classic CAN (feedback and
+/// pressures) and the sensor/I/O node (feedback and accelerations).
+fn two_tpdos(fd: bool, role: NodeRole) -> bool {
+    match role {
+        NodeRole::Drive(_) => !fd,
+        NodeRole::SensorIo => true,
     }
 }
 

@@ -130,7 +130,37 @@ static SENSOR_TPDO: [u32; 11] = [
     map(0x2101, 5, 32),
     map(0x2101, 6, 32),
 ];
+static SENSOR_TPDO2: [u32; 13] = [
+    SEQ_TX,
+    map(0x2104, 0, 8),
+    map(0x2102, 1, 16),
+    map(0x2102, 2, 16),
+    map(0x2102, 3, 16),
+    map(0x2103, 1, 16),
+    map(0x2103, 2, 16),
+    map(0x2103, 3, 16),
+    map(0x2103, 4, 16),
+    map(0x2103, 5, 16),
+    map(0x2103, 6, 16),
+    map(0x2103, 7, 16),
+    map(0x2103, 8, 16),
+];
 static SENSOR_RPDO: [u32; 2] = [SEQ_RX, map(0x6200, 1, 8)];
+
+/// Specimen channels fitted (0x2104:00), mapped into the sensor/I/O node's TPDO2.
+pub const SPECIMEN_CHANNELS: ObjAddr = ObjAddr {
+    index: 0x2104,
+    sub: 0,
+};
+
+/// Mapping entries a PDO mapping object of this node type holds (sub-indices 1..=n): 11 on a
+/// valve drive, 13 on the sensor/I/O node (its TPDO2 maps 13 objects).
+pub const fn mapping_capacity(role: NodeRole) -> u8 {
+    match role {
+        NodeRole::Drive(_) => 11,
+        NodeRole::SensorIo => 13,
+    }
+}
 
 /// The PDOs a node runs for this mode and bus kind (at most 4).
 pub fn pdo_set(role: NodeRole, mode: CommandMode, fd: bool) -> ([Option<PdoSpec>; 4], usize) {
@@ -173,9 +203,12 @@ pub fn pdo_set(role: NodeRole, mode: CommandMode, fd: bool) -> ([Option<PdoSpec>
             tx(0, &DRIVE_TPDO1_CLASSIC[..]),
             tx(1, &DRIVE_TPDO2_CLASSIC[..]),
         ],
-        (NodeRole::SensorIo, _, _) => {
-            [rx(0, &SENSOR_RPDO[..]), tx(0, &SENSOR_TPDO[..]), None, None]
-        }
+        (NodeRole::SensorIo, _, _) => [
+            rx(0, &SENSOR_RPDO[..]),
+            tx(0, &SENSOR_TPDO[..]),
+            tx(1, &SENSOR_TPDO2[..]),
+            None,
+        ],
     };
     let n = v.iter().filter(|p| p.is_some()).count();
     (v, n)
@@ -249,7 +282,7 @@ pub fn default_od(role: NodeRole, node_id: u8, serial: u32) -> Vec<OdEntry> {
         v.push(e(0x1800 + n, 2, 0xFF, 1, Access::Rw));
         for base in [0x1600u16, 0x1A00] {
             v.push(e(base + n, 0, 0, 1, Access::Rw));
-            for s in 1..=11u8 {
+            for s in 1..=mapping_capacity(role) {
                 v.push(e(base + n, s, 0, 4, Access::Rw));
             }
         }
@@ -350,7 +383,7 @@ const fn p(
 use DataType::{Integer16 as I16, Integer32 as I32, Unsigned16 as U16, Unsigned8 as U8};
 
 /// The application objects of each node type (`drive` = valve drive, else sensor/I/O).
-static PROFILE: [Profile; 25] = [
+static PROFILE: [Profile; 37] = [
     p(
         true,
         0x2001,
@@ -531,6 +564,114 @@ static PROFILE: [Profile; 25] = [
     ),
     p(
         false,
+        0x2102,
+        1,
+        "Platform angular acceleration",
+        "Angular acceleration roll",
+        I16,
+        Access::Ro,
+    ),
+    p(
+        false,
+        0x2102,
+        2,
+        "Platform angular acceleration",
+        "Angular acceleration pitch",
+        I16,
+        Access::Ro,
+    ),
+    p(
+        false,
+        0x2102,
+        3,
+        "Platform angular acceleration",
+        "Angular acceleration yaw",
+        I16,
+        Access::Ro,
+    ),
+    p(
+        false,
+        0x2103,
+        1,
+        "Specimen acceleration",
+        "Specimen acceleration 1",
+        I16,
+        Access::Ro,
+    ),
+    p(
+        false,
+        0x2103,
+        2,
+        "Specimen acceleration",
+        "Specimen acceleration 2",
+        I16,
+        Access::Ro,
+    ),
+    p(
+        false,
+        0x2103,
+        3,
+        "Specimen acceleration",
+        "Specimen acceleration 3",
+        I16,
+        Access::Ro,
+    ),
+    p(
+        false,
+        0x2103,
+        4,
+        "Specimen acceleration",
+        "Specimen acceleration 4",
+        I16,
+        Access::Ro,
+    ),
+    p(
+        false,
+        0x2103,
+        5,
+        "Specimen acceleration",
+        "Specimen acceleration 5",
+        I16,
+        Access::Ro,
+    ),
+    p(
+        false,
+        0x2103,
+        6,
+        "Specimen acceleration",
+        "Specimen acceleration 6",
+        I16,
+        Access::Ro,
+    ),
+    p(
+        false,
+        0x2103,
+        7,
+        "Specimen acceleration",
+        "Specimen acceleration 7",
+        I16,
+        Access::Ro,
+    ),
+    p(
+        false,
+        0x2103,
+        8,
+        "Specimen acceleration",
+        "Specimen acceleration 8",
+        I16,
+        Access::Ro,
+    ),
+    p(
+        false,
+        SPECIMEN_CHANNELS.index,
+        SPECIMEN_CHANNELS.sub,
+        "Specimen channels",
+        "Specimen channels fitted",
+        U8,
+        Access::Ro,
+    ),
+    p(
+        false,
         0x6000,
         1,
         "Digital inputs",
@@ -583,12 +724,14 @@ pub fn describe(index: u16, sub: u8) -> ObjDesc {
         (0x1400..=0x1403 | 0x1800..=0x1803, _) => d("Transmission type", U8, false),
         (0x1600..=0x1603, 0) => d("RPDO mapping parameter", U8, false),
         (0x1A00..=0x1A03, 0) => d("TPDO mapping parameter", U8, false),
-        (0x1600..=0x1603 | 0x1A00..=0x1A03, s) => d(MAPPED[usize::from(s.min(11))], U32, false),
+        (0x1600..=0x1603 | 0x1A00..=0x1A03, s) => {
+            d(MAPPED[usize::from(s).min(MAPPED.len() - 1)], U32, false)
+        }
         _ => d("Object", U32, false),
     }
 }
 
-static MAPPED: [&str; 12] = [
+static MAPPED: [&str; 14] = [
     "Number of mapped objects",
     "Mapped object 1",
     "Mapped object 2",
@@ -601,4 +744,6 @@ static MAPPED: [&str; 12] = [
     "Mapped object 9",
     "Mapped object 10",
     "Mapped object 11",
+    "Mapped object 12",
+    "Mapped object 13",
 ];

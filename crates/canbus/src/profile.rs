@@ -34,6 +34,8 @@ pub enum MessageKind {
     DriveFeedbackPressure,
     /// Sensor/I/O TPDO1: platform pose, accelerations, digital inputs.
     SensorFeedback,
+    /// Sensor/I/O TPDO2: platform angular accelerations and specimen accelerometers.
+    SensorAccel,
     /// Sensor/I/O RPDO1: digital outputs.
     IoCommand,
 }
@@ -53,6 +55,7 @@ impl MessageKind {
             MessageKind::DriveFeedback => "drive feedback (TPDO1)",
             MessageKind::DriveFeedbackPressure => "drive pressure feedback (TPDO2)",
             MessageKind::SensorFeedback => "sensor feedback (TPDO1)",
+            MessageKind::SensorAccel => "sensor accelerations (TPDO2)",
             MessageKind::IoCommand => "I/O command (RPDO1)",
         }
     }
@@ -111,6 +114,15 @@ pub const POSE_LIMIT: i32 = 1_000_000;
 pub const ACCEL_MPS2_PER_COUNT: f64 = 9.80665e-3;
 /// Largest |acceleration| accepted: 16 g.
 pub const ACCEL_LIMIT: i16 = 16_000;
+/// Platform angular acceleration (roll, pitch, yaw): 1 count = 1 mrad/s².
+pub const ANGULAR_ACCEL_RADPS2_PER_COUNT: f64 = 1e-3;
+/// Largest |angular acceleration| accepted: 32 rad/s².
+pub const ANGULAR_ACCEL_LIMIT: i16 = 32_000;
+/// Largest |specimen acceleration| accepted: 32 g (1 count = 1 mg, as
+/// [`ACCEL_MPS2_PER_COUNT`]).
+pub const SPECIMEN_ACCEL_LIMIT: i16 = 32_000;
+/// Specimen accelerometer channels the sensor/I/O node's TPDO2 carries at most.
+pub const MAX_SPECIMEN_CHANNELS: usize = 8;
 
 // --- control and status words ---------------------------------------------------------------
 
@@ -479,6 +491,41 @@ impl SensorFeedback {
     }
 }
 
+/// Sensor/I/O TPDO2 content: platform angular accelerations and the specimen accelerometers.
+///
+/// Sent every SYNC right after TPDO1, with TPDO1's sequence number (one counter per node,
+/// advanced once per SYNC); the master checks each TPDO's counter on its own, so a repeated or
+/// stale TPDO2 is rejected like a stale TPDO1.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct SensorAccel {
+    /// Node's sequence counter, the same as the TPDO1 of this SYNC.
+    pub seq: u8,
+    /// Specimen channels fitted, 0..=[`MAX_SPECIMEN_CHANNELS`]; the channels beyond are 0.
+    pub channels: u8,
+    /// Angular acceleration roll, pitch, yaw (pose coordinates α̈ β̈ γ̈), counts of 1 mrad/s².
+    pub angular: [i16; 3],
+    /// Specimen accelerometers 1..8, counts of 1 mg; those beyond `channels` are 0.
+    pub specimen: [i16; MAX_SPECIMEN_CHANNELS],
+}
+
+impl SensorAccel {
+    /// Angular accelerations roll, pitch, yaw in rad/s².
+    pub fn angular_radps2(&self) -> [f64; 3] {
+        self.angular
+            .map(|a| f64::from(a) * ANGULAR_ACCEL_RADPS2_PER_COUNT)
+    }
+    /// Specimen accelerations in m/s²; channels beyond `channels` read 0.
+    pub fn specimen_mps2(&self) -> [f64; MAX_SPECIMEN_CHANNELS] {
+        let mut out = [0.0; MAX_SPECIMEN_CHANNELS];
+        for (i, (o, a)) in out.iter_mut().zip(&self.specimen).enumerate() {
+            if i < usize::from(self.channels) {
+                *o = f64::from(*a) * ACCEL_MPS2_PER_COUNT;
+            }
+        }
+        out
+    }
+}
+
 /// Sensor/I/O RPDO content.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct IoCommand {
@@ -508,6 +555,8 @@ pub mod len {
     pub const DRIVE_PRESSURE_CLASSIC: usize = 8;
     /// Sensor feedback (CAN FD only).
     pub const SENSOR_FEEDBACK: usize = 32;
+    /// Sensor accelerations, TPDO2 (CAN FD only; 1 + 1 + 6 + 16, an exact FD length).
+    pub const SENSOR_ACCEL: usize = 24;
     /// I/O command.
     pub const IO_COMMAND: usize = 2;
 }
@@ -915,6 +964,108 @@ pub fn decode_sensor_feedback(node: NodeRole, b: &[u8]) -> Result<SensorFeedback
         inputs: IoInputs(inputs),
         accel,
         pose,
+    })
+}
+
+/// Field names of the angular acceleration components.
+pub const ANGULAR_FIELDS: [&str; 3] = ["angular_roll", "angular_pitch", "angular_yaw"];
+/// Field names of the specimen channels, numbered from 1 as the channels are (and as the
+/// sub-indices of object 0x2103 and the DBC signals `Specimen1` … `Specimen8`).
+pub const SPECIMEN_FIELDS: [&str; MAX_SPECIMEN_CHANNELS] = [
+    "specimen_1",
+    "specimen_2",
+    "specimen_3",
+    "specimen_4",
+    "specimen_5",
+    "specimen_6",
+    "specimen_7",
+    "specimen_8",
+];
+
+/// Encodes sensor accelerations (TPDO2, 24 bytes, CAN FD): checks `channels` ≤
+/// [`MAX_SPECIMEN_CHANNELS`], the ranges, and that the channels beyond `channels` are 0.
+/// Allocation-free.
+pub fn encode_sensor_accel(
+    node: NodeRole,
+    s: &SensorAccel,
+    out: &mut [u8; 64],
+) -> Result<usize, EncodeError> {
+    if usize::from(s.channels) > MAX_SPECIMEN_CHANNELS {
+        return Err(EncodeError::OutOfRange {
+            node,
+            field: "channels",
+            value: f64::from(s.channels),
+        });
+    }
+    out[..len::SENSOR_ACCEL].fill(0);
+    out[0] = s.seq;
+    out[1] = s.channels;
+    for (i, a) in s.angular.iter().enumerate() {
+        check_range_err(
+            node,
+            ANGULAR_FIELDS[i],
+            i64::from(*a),
+            i64::from(ANGULAR_ACCEL_LIMIT),
+        )?;
+        out[2 + 2 * i..4 + 2 * i].copy_from_slice(&a.to_le_bytes());
+    }
+    for (i, a) in s.specimen.iter().enumerate() {
+        let limit = if i < usize::from(s.channels) {
+            i64::from(SPECIMEN_ACCEL_LIMIT)
+        } else {
+            0
+        };
+        check_range_err(node, SPECIMEN_FIELDS[i], i64::from(*a), limit)?;
+        out[8 + 2 * i..10 + 2 * i].copy_from_slice(&a.to_le_bytes());
+    }
+    Ok(len::SENSOR_ACCEL)
+}
+
+/// Decodes sensor accelerations (TPDO2). A `channels` above [`MAX_SPECIMEN_CHANNELS`] is out
+/// of range; a channel beyond `channels` that is not 0 is [`DecodeError::Reserved`] naming
+/// it. Whether `channels` is what the deployment configures is the codec's check.
+pub fn decode_sensor_accel(node: NodeRole, b: &[u8]) -> Result<SensorAccel, DecodeError> {
+    need(node, MessageKind::SensorAccel, b, len::SENSOR_ACCEL)?;
+    let channels = b[1];
+    range_i(
+        node,
+        "channels",
+        i64::from(channels),
+        MAX_SPECIMEN_CHANNELS as i64,
+    )?;
+    let mut angular = [0i16; 3];
+    for (i, a) in angular.iter_mut().enumerate() {
+        *a = i16_at(b, 2 + 2 * i);
+        range_i(
+            node,
+            ANGULAR_FIELDS[i],
+            i64::from(*a),
+            i64::from(ANGULAR_ACCEL_LIMIT),
+        )?;
+    }
+    let mut specimen = [0i16; MAX_SPECIMEN_CHANNELS];
+    for (i, a) in specimen.iter_mut().enumerate() {
+        *a = i16_at(b, 8 + 2 * i);
+        if i < usize::from(channels) {
+            range_i(
+                node,
+                SPECIMEN_FIELDS[i],
+                i64::from(*a),
+                i64::from(SPECIMEN_ACCEL_LIMIT),
+            )?;
+        } else if *a != 0 {
+            return Err(DecodeError::Reserved {
+                node,
+                field: SPECIMEN_FIELDS[i],
+                value: u32::from(u16_at(b, 8 + 2 * i)),
+            });
+        }
+    }
+    Ok(SensorAccel {
+        seq: b[0],
+        channels,
+        angular,
+        specimen,
     })
 }
 

@@ -1,5 +1,6 @@
 //! Property tests of the codec: every message type survives encode → frame → decode unchanged
-//! (both command modes, classic and CAN FD), and decoding arbitrary bytes never panics.
+//! (both command modes, classic and CAN FD), and decoding arbitrary bytes never panics; each
+//! rejection of the sensor accelerations frame names its field.
 
 use proptest::prelude::*;
 
@@ -8,12 +9,14 @@ use shaketable_canbus::codec::{
 };
 use shaketable_canbus::config::{check_deployment, BusPlan};
 use shaketable_canbus::profile::{
-    self, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState, FaultBits, IoCommand,
-    IoInputs, IoOutputs, SensorFeedback, Setpoint, StatusWord, ACCEL_LIMIT, FORCE_LIMIT,
-    POSE_LIMIT, POSITION_LIMIT, PRESSURE_LIMIT, SPOOL_FULL_SCALE,
+    self, len, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState, FaultBits,
+    IoCommand, IoInputs, IoOutputs, MessageKind, SensorAccel, SensorFeedback, Setpoint, StatusWord,
+    ACCEL_LIMIT, ANGULAR_ACCEL_LIMIT, FORCE_LIMIT, MAX_SPECIMEN_CHANNELS, POSE_LIMIT,
+    POSITION_LIMIT, PRESSURE_LIMIT, SPECIMEN_ACCEL_LIMIT, SPOOL_FULL_SCALE,
 };
 use shaketable_canbus::sdo::{self, ObjAddr, SdoRequest, SdoResponse};
 use shaketable_canbus::{Actuator, CanFrame, NodeRole};
+use shaketable_canbus::{DecodeError, EncodeError};
 
 const DEFAULT: &str = include_str!("../../../configs/deployment.toml");
 
@@ -107,6 +110,43 @@ fn sensor() -> impl Strategy<Value = SensorFeedback> {
         })
 }
 
+fn sensor_accel() -> impl Strategy<Value = SensorAccel> {
+    (
+        any::<u8>(),
+        0..=MAX_SPECIMEN_CHANNELS as u8,
+        prop::array::uniform3(-ANGULAR_ACCEL_LIMIT..=ANGULAR_ACCEL_LIMIT),
+        prop::array::uniform8(-SPECIMEN_ACCEL_LIMIT..=SPECIMEN_ACCEL_LIMIT),
+    )
+        .prop_map(|(seq, channels, angular, mut specimen)| {
+            for s in specimen.iter_mut().skip(usize::from(channels)) {
+                *s = 0;
+            }
+            SensorAccel {
+                seq,
+                channels,
+                angular,
+                specimen,
+            }
+        })
+}
+
+/// The FD bus with the sensor/I/O node configured for `channels` specimen channels (whatever
+/// the shipped deployment fits).
+fn bus_with_channels(channels: u8) -> BusPlan {
+    let mut b = bus(true);
+    for n in &mut b.nodes {
+        if n.role == NodeRole::SensorIo {
+            n.specimen_channels = channels;
+        }
+    }
+    b
+}
+
+/// [`bus_with_channels`]' codec, without the sequence check.
+fn codec_with_channels(channels: u8) -> BusCodec {
+    BusCodec::new(&bus_with_channels(channels), CommandMode::Spool, 0x080).without_sequence_check()
+}
+
 fn frame(cob: u16, b: &[u8], fd: bool) -> CanFrame {
     CanFrame::new_for_bus(cob, b, fd).unwrap()
 }
@@ -179,6 +219,30 @@ proptest! {
         let l = profile::encode_sensor_feedback(NodeRole::SensorIo, &s, &mut b).unwrap();
         let got = codec(CommandMode::Spool, true).decode(&frame(0x190, &b[..l], true)).unwrap();
         prop_assert_eq!(got, Decoded::SensorFeedback(s));
+    }
+
+    #[test]
+    fn sensor_accel_round_trips(s in sensor_accel()) {
+        let io = NodeRole::SensorIo;
+        let mut b = [0u8; 64];
+        let l = profile::encode_sensor_accel(io, &s, &mut b).unwrap();
+        prop_assert_eq!(l, len::SENSOR_ACCEL);
+        prop_assert_eq!(profile::decode_sensor_accel(io, &b[..l]).unwrap(), s);
+        let got = codec_with_channels(s.channels).decode(&frame(0x290, &b[..l], true)).unwrap();
+        prop_assert_eq!(got, Decoded::SensorAccel(s));
+        let si = s.specimen_mps2();
+        for (i, v) in si.iter().enumerate() {
+            let want = if i < usize::from(s.channels) {
+                f64::from(s.specimen[i]) * profile::ACCEL_MPS2_PER_COUNT
+            } else {
+                0.0
+            };
+            prop_assert_eq!(*v, want);
+        }
+        prop_assert_eq!(
+            s.angular_radps2(),
+            s.angular.map(|a| f64::from(a) * profile::ANGULAR_ACCEL_RADPS2_PER_COUNT)
+        );
     }
 
     #[test]
@@ -269,10 +333,11 @@ proptest! {
 }
 
 /// Regression: commands and feedback of one node shared one sequence slot, so a decoder that
-/// sees both directions (a bus monitor, the log checks) called the second one stale.
+/// sees both directions (a bus monitor, the log checks) called the second one stale. The
+/// sensor node's two TPDOs share one counter value per SYNC and must not either.
 #[test]
 fn command_and_feedback_sequences_of_one_node_are_counted_apart() {
-    let mut c = BusCodec::new(&bus(true), CommandMode::Spool, 0x080);
+    let mut c = BusCodec::new(&bus_with_channels(0), CommandMode::Spool, 0x080);
     let mut b = [0u8; 64];
     for seq in [7u8, 8] {
         let l = profile::encode_io_command(
@@ -293,5 +358,174 @@ fn command_and_feedback_sequences_of_one_node_are_counted_apart() {
         };
         let l = profile::encode_sensor_feedback(NodeRole::SensorIo, &s, &mut b).unwrap();
         c.decode(&frame(0x190, &b[..l], true)).unwrap();
+        // TPDO2 carries TPDO1's sequence number and is counted in a slot of its own.
+        let a = SensorAccel {
+            seq,
+            channels: 0,
+            angular: [1, 2, 3],
+            specimen: [0; 8],
+        };
+        let l = profile::encode_sensor_accel(NodeRole::SensorIo, &a, &mut b).unwrap();
+        c.decode(&frame(0x290, &b[..l], true)).unwrap();
     }
+}
+
+/// A valid TPDO2 payload: 2 channels fitted, angular and specimen values in range.
+fn accel_payload() -> [u8; 64] {
+    let s = SensorAccel {
+        seq: 5,
+        channels: 2,
+        angular: [100, -200, 300],
+        specimen: [1000, -1000, 0, 0, 0, 0, 0, 0],
+    };
+    let mut b = [0u8; 64];
+    profile::encode_sensor_accel(NodeRole::SensorIo, &s, &mut b).unwrap();
+    b
+}
+
+#[test]
+fn sensor_accel_decode_errors_name_their_field() {
+    let io = NodeRole::SensorIo;
+    let put = |b: &mut [u8; 64], at: usize, v: i16| b[at..at + 2].copy_from_slice(&v.to_le_bytes());
+    let ok = accel_payload();
+    assert!(profile::decode_sensor_accel(io, &ok[..len::SENSOR_ACCEL]).is_ok());
+
+    let e = profile::decode_sensor_accel(io, &ok[..20]).unwrap_err();
+    assert_eq!(
+        e,
+        DecodeError::WrongLength {
+            node: io,
+            message: MessageKind::SensorAccel,
+            expected: 24,
+            got: 20
+        }
+    );
+    assert!(
+        e.to_string().contains("sensor accelerations (TPDO2)"),
+        "{e}"
+    );
+
+    let mut b = ok;
+    put(&mut b, 4, ANGULAR_ACCEL_LIMIT + 1);
+    let e = profile::decode_sensor_accel(io, &b[..24]).unwrap_err();
+    assert_eq!(
+        e,
+        DecodeError::OutOfRange {
+            node: io,
+            field: "angular_pitch",
+            value: 32_001
+        }
+    );
+
+    let mut b = ok;
+    b[1] = 3;
+    put(&mut b, 12, -SPECIMEN_ACCEL_LIMIT - 1);
+    let e = profile::decode_sensor_accel(io, &b[..24]).unwrap_err();
+    assert_eq!(
+        e,
+        DecodeError::OutOfRange {
+            node: io,
+            field: "specimen_3",
+            value: -32_001
+        }
+    );
+
+    let mut b = ok;
+    b[1] = 9;
+    let e = profile::decode_sensor_accel(io, &b[..24]).unwrap_err();
+    assert_eq!(
+        e,
+        DecodeError::OutOfRange {
+            node: io,
+            field: "channels",
+            value: 9
+        }
+    );
+
+    let mut b = ok;
+    put(&mut b, 16, 7);
+    let e = profile::decode_sensor_accel(io, &b[..24]).unwrap_err();
+    assert_eq!(
+        e,
+        DecodeError::Reserved {
+            node: io,
+            field: "specimen_5",
+            value: 7
+        }
+    );
+    let text = e.to_string();
+    assert!(
+        text.contains("node IO") && text.contains("specimen_5"),
+        "{text}"
+    );
+}
+
+#[test]
+fn sensor_accel_encode_errors_name_their_field() {
+    let io = NodeRole::SensorIo;
+    let good = SensorAccel {
+        seq: 1,
+        channels: 2,
+        angular: [0; 3],
+        specimen: [0; 8],
+    };
+    let mut b = [0u8; 64];
+    let field = |s: SensorAccel, b: &mut [u8; 64]| match profile::encode_sensor_accel(io, &s, b) {
+        Err(EncodeError::OutOfRange { node, field, .. }) => {
+            assert_eq!(node, io);
+            field
+        }
+        r => panic!("{r:?}"),
+    };
+    let mut s = good;
+    s.channels = 9;
+    assert_eq!(field(s, &mut b), "channels");
+    let mut s = good;
+    s.angular[2] = -ANGULAR_ACCEL_LIMIT - 1;
+    assert_eq!(field(s, &mut b), "angular_yaw");
+    let mut s = good;
+    s.specimen[1] = SPECIMEN_ACCEL_LIMIT + 1;
+    assert_eq!(field(s, &mut b), "specimen_2");
+    let mut s = good;
+    s.specimen[2] = 1;
+    assert_eq!(field(s, &mut b), "specimen_3");
+}
+
+/// The codec takes the channel count from the deployment: a frame with another count is
+/// rejected naming the node and field, and its sequence number is not taken.
+#[test]
+fn sensor_accel_with_another_channel_count_than_configured_is_rejected() {
+    let mut c = BusCodec::new(&bus_with_channels(3), CommandMode::Spool, 0x080);
+    let b = accel_payload();
+    let e = c.decode(&frame(0x290, &b[..24], true)).unwrap_err();
+    assert_eq!(
+        e,
+        DecodeError::NotAsConfigured {
+            node: NodeRole::SensorIo,
+            field: "channels",
+            configured: 3,
+            got: 2
+        }
+    );
+    assert!(
+        e.to_string()
+            .starts_with("node IO, field channels: value 2"),
+        "{e}"
+    );
+    let mut s = profile::decode_sensor_accel(NodeRole::SensorIo, &b[..24]).unwrap();
+    s.channels = 3;
+    let mut b = [0u8; 64];
+    let l = profile::encode_sensor_accel(NodeRole::SensorIo, &s, &mut b).unwrap();
+    // Same sequence number as the rejected frame: not stale, that one was never accepted.
+    assert_eq!(
+        c.decode(&frame(0x290, &b[..l], true)),
+        Ok(Decoded::SensorAccel(s))
+    );
+    assert!(matches!(
+        c.decode(&frame(0x290, &b[..l], true)),
+        Err(DecodeError::StaleSequence {
+            message: MessageKind::SensorAccel,
+            ..
+        })
+    ));
 }

@@ -4,6 +4,16 @@ use shaketable_canbus::config::{check_deployment, parse_deployment};
 
 const DEFAULT: &str = include_str!("../../../configs/deployment.toml");
 
+/// The shipped deployment without any `specimen_channels` line: tests that cut the sensor/I/O
+/// node's block out, or set their own count, start from it (the shipped file may fit some).
+fn without_specimen_channels() -> String {
+    DEFAULT
+        .lines()
+        .filter(|l| !l.trim_start().starts_with("specimen_channels"))
+        .flat_map(|l| [l, "\n"])
+        .collect()
+}
+
 #[test]
 fn shipped_default_passes_and_prints_table() {
     let (plan, report) = check_deployment(DEFAULT).unwrap();
@@ -15,6 +25,71 @@ fn shipped_default_passes_and_prints_table() {
         assert!(b.ok(), "{} at {:.1} %", b.name, b.load_percent);
     }
     assert!(report.buses[0].load_percent > 30.0);
+}
+
+/// The figures docs/can-protocol.md quotes: can0 44.0 %, can1 67.85 % (59.0 % before the
+/// sensor node's 24-byte TPDO2, +88.8 µs per cycle); both within the 80 % budget.
+#[test]
+fn shipped_default_load_figures() {
+    let (plan, report) = check_deployment(DEFAULT).unwrap();
+    let near = |a: f64, b: f64, tol: f64| (a - b).abs() < tol;
+    let [can0, can1] = &report.buses[..] else {
+        panic!("two buses")
+    };
+    assert!(
+        near(can0.load_percent, 44.04, 0.01),
+        "{}",
+        can0.load_percent
+    );
+    assert!(
+        near(can1.load_percent, 67.85, 0.01),
+        "{}",
+        can1.load_percent
+    );
+    assert!(near(can1.busy_us_per_cycle, 678.5, 0.05));
+    assert!(near(can1.frames_per_cycle, 10.05, 1e-9));
+    assert!(can1.ok() && can1.limit_percent == 80.0);
+    let frames = plan.cyclic_frames(&plan.buses[1]);
+    let tpdo2 = frames.iter().find(|f| f.label == "IO TPDO2").unwrap();
+    assert_eq!(tpdo2.cob_id, 0x290);
+    assert_eq!(tpdo2.wire, shaketable_canbus::budget::WireFrame::Fd(24));
+}
+
+#[test]
+fn specimen_channels_are_read_and_checked() {
+    let absent = without_specimen_channels();
+    let io = "kind = \"sensor_io\"\n";
+    let set = |n: &str| absent.replacen(io, &format!("{io}specimen_channels = {n}\n"), 1);
+    let sensor = |text: &str| {
+        let (plan, _) = check_deployment(text).unwrap();
+        let n = plan.buses[1].nodes.iter().find(|n| n.name == "IO").unwrap();
+        n.specimen_channels
+    };
+    assert_eq!(sensor(&absent), 0, "absent = 0");
+    assert_eq!(sensor(&set("0")), 0);
+    assert_eq!(sensor(&set("8")), 8);
+    // The drives have none.
+    let (plan, _) = check_deployment(&set("8")).unwrap();
+    assert!(plan.buses[0].nodes.iter().all(|n| n.specimen_channels == 0));
+    // Out of range, and on a drive node: named with the value.
+    for (text, want) in [
+        (set("9"), "can.node[6].specimen_channels = 9: must be 0..=8"),
+        (
+            set("-1"),
+            "can.node[6].specimen_channels = -1: must be 0..=8",
+        ),
+        (
+            set("300"),
+            "can.node[6].specimen_channels = 300: must be 0..=8",
+        ),
+        (
+            with("node_id = 1\n", "node_id = 1\nspecimen_channels = 2\n"),
+            "can.node[0].specimen_channels = 2: only the sensor/I/O node",
+        ),
+    ] {
+        let e = check_deployment(&text).unwrap_err().to_string();
+        assert!(e.starts_with(want), "want {want:?} in {e:?}");
+    }
 }
 
 /// The default with one edit in its `[can]` part (other sections, owned by other crates,
@@ -33,7 +108,7 @@ fn with(find: &str, replace: &str) -> String {
 
 #[test]
 fn six_drives_on_one_classic_bus_are_rejected_with_what_would_fit() {
-    let text = DEFAULT
+    let text = without_specimen_channels()
         .replace(
             "kind = \"fd\"\nbitrate = 1_000_000\ndata_bitrate = 5_000_000",
             "kind = \"classic\"\nbitrate = 1_000_000",
@@ -136,7 +211,7 @@ fn sensor_node_needs_fd() {
 
 #[test]
 fn classic_drives_fit_at_lower_rates() {
-    let text = DEFAULT
+    let text = without_specimen_channels()
         .replace(
             "kind = \"fd\"\nbitrate = 1_000_000\ndata_bitrate = 5_000_000",
             "kind = \"classic\"\nbitrate = 1_000_000",

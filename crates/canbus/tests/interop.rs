@@ -9,7 +9,7 @@ use shaketable_canbus::interop::{self, extract, layouts, Layout};
 use shaketable_canbus::od;
 use shaketable_canbus::profile::{
     self, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState, FaultBits, IoCommand,
-    IoInputs, IoOutputs, MessageKind, SensorFeedback, Setpoint, StatusWord,
+    IoInputs, IoOutputs, MessageKind, SensorAccel, SensorFeedback, Setpoint, StatusWord,
 };
 use shaketable_canbus::{Actuator, NodeRole};
 
@@ -151,6 +151,34 @@ fn dbc_layouts_match_what_the_encoders_write() {
             ("PoseYaw", 600_000),
         ],
     );
+    let a = SensorAccel {
+        seq: 10,
+        channels: 8,
+        angular: [-1500, 2500, -31_000],
+        specimen: [1, -2, 3, -4, 5, -6, 32_000, -32_000],
+    };
+    let l = profile::encode_sensor_accel(io, &a, &mut b1).unwrap();
+    for mode in [CommandMode::Spool, CommandMode::PositionForce] {
+        check(
+            &layout(io, mode, true, MessageKind::SensorAccel),
+            &b1[..l],
+            &[
+                ("Seq", 10),
+                ("Channels", 8),
+                ("AngularRoll", -1500),
+                ("AngularPitch", 2500),
+                ("AngularYaw", -31_000),
+                ("Specimen1", 1),
+                ("Specimen2", -2),
+                ("Specimen3", 3),
+                ("Specimen4", -4),
+                ("Specimen5", 5),
+                ("Specimen6", -6),
+                ("Specimen7", 32_000),
+                ("Specimen8", -32_000),
+            ],
+        );
+    }
     let c = IoCommand {
         seq: 200,
         outputs: IoOutputs(0b101),

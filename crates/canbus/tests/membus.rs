@@ -5,15 +5,25 @@
 use shaketable_canbus::clock::{Clock, ManualClock};
 use shaketable_canbus::codec::NmtCommand;
 use shaketable_canbus::config::{check_deployment, NetworkPlan};
-use shaketable_canbus::device::Device;
+use shaketable_canbus::device::{Device, ExternalSensor};
 use shaketable_canbus::master::{CycleReport, MasterEvent, Network};
-use shaketable_canbus::profile::{DriveState, DriveTarget, FaultBits, Setpoint};
+use shaketable_canbus::profile::{DriveState, DriveTarget, FaultBits, MessageKind, Setpoint};
 use shaketable_canbus::transport::mem::{Fault, FaultRule, MemBus, MemPort};
 use shaketable_canbus::transport::{BusState, Transport};
 use shaketable_canbus::{Actuator, DecodeError, NodeRole};
 
 const DEFAULT: &str = include_str!("../../../configs/deployment.toml");
 const PERIOD: u64 = 1_000_000;
+
+/// The shipped deployment without any `specimen_channels` line: tests that cut the sensor/I/O
+/// node's block out, or set their own count, start from it (the shipped file may fit some).
+fn without_specimen_channels() -> String {
+    DEFAULT
+        .lines()
+        .filter(|l| !l.trim_start().starts_with("specimen_channels"))
+        .flat_map(|l| [l, "\n"])
+        .collect()
+}
 
 struct Rig {
     clock: ManualClock,
@@ -30,15 +40,22 @@ fn pump(devices: &mut [(Device, MemPort)]) {
 }
 
 fn rig(text: &str) -> Rig {
-    let (plan, _) = check_deployment(text).unwrap();
+    rig_apart(text, text)
+}
+
+/// A rig whose devices are built from another deployment than the master (a node fitted
+/// differently from what the controller's file says). Both must have the same buses and nodes.
+fn rig_apart(master_text: &str, devices_text: &str) -> Rig {
+    let (plan, _) = check_deployment(master_text).unwrap();
+    let (device_plan, _) = check_deployment(devices_text).unwrap();
     let clock = ManualClock::new();
     let mut buses = Vec::new();
     let mut masters = Vec::new();
     let mut devices = Vec::new();
-    for b in &plan.buses {
+    for (b, db) in plan.buses.iter().zip(&device_plan.buses) {
         let bus = MemBus::new(clock.clone(), b.index);
         masters.push(bus.port(b.is_fd()));
-        for (k, n) in b.nodes.iter().enumerate() {
+        for (k, n) in db.nodes.iter().enumerate() {
             let mut port = bus.port(b.is_fd());
             let mut d = Device::new(n, b.is_fd(), plan.sync_cob_id, 1000 + k as u32);
             let out = d.boot(clock.now());
@@ -121,7 +138,10 @@ impl Rig {
 }
 
 fn activated() -> Rig {
-    let mut r = rig(DEFAULT);
+    activate(rig(DEFAULT))
+}
+
+fn activate(mut r: Rig) -> Rig {
     r.commission_all();
     r.cycles(3);
     r.all_drives(DriveTarget::Active, 1000);
@@ -179,6 +199,140 @@ fn commissioning_nmt_and_cycles_on_two_buses() {
         .unwrap()
         .position;
     assert_eq!(p0, p1);
+}
+
+/// The default deployment with `n` specimen channels on the sensor/I/O node (whatever it
+/// ships with).
+fn with_specimen_channels(n: u8) -> String {
+    let text = without_specimen_channels();
+    let io = "kind = \"sensor_io\"\n";
+    assert!(text.contains(io));
+    text.replacen(io, &format!("{io}specimen_channels = {n}\n"), 1)
+}
+
+#[test]
+fn sensor_accelerations_arrive_with_the_configured_channels() {
+    let mut r = activate(rig(&with_specimen_channels(3)));
+    // Without a plant model: TPDO2 still runs, zero accelerations.
+    let a = r.net.buses[1].0.sensor_accel().unwrap();
+    assert_eq!((a.channels, a.angular, a.specimen), (3, [0; 3], [0; 8]));
+    let i = r.device(NodeRole::SensorIo);
+    r.devices[i].0.set_external_sensor(Some(ExternalSensor {
+        pose: [1, 2, 3, 4, 5, 6],
+        accel: [10, 20, 1000],
+        angular: [1500, -2500, 31_000],
+        // Channels 4..8 are not fitted: the node sends 0 there whatever the model says.
+        specimen: [100, -200, 30_000, 7, 7, 7, 7, 7],
+    }));
+    let reports = r.cycles(5);
+    assert!(reports.iter().all(|c| c[1].missing == 0));
+    let m = &r.net.buses[1].0;
+    let a = m.sensor_accel().unwrap();
+    assert_eq!(a.channels, 3);
+    assert_eq!(a.angular, [1500, -2500, 31_000]);
+    assert_eq!(a.specimen, [100, -200, 30_000, 0, 0, 0, 0, 0]);
+    assert_eq!(
+        a.seq,
+        m.sensor().unwrap().seq,
+        "TPDO2 carries TPDO1's sequence number"
+    );
+    let si = a.specimen_mps2();
+    assert!(
+        (si[2] - 30.0 * 9.80665).abs() < 1e-9 && si[3] == 0.0,
+        "{si:?}"
+    );
+    assert!((a.angular_radps2()[1] + 2.5).abs() < 1e-12);
+    assert_eq!(m.sensor().unwrap().accel, [10, 20, 1000]);
+    assert_eq!(m.stats().decode_errors, 0);
+    assert_eq!(m.sequence_gaps(), 0);
+    // The node serves its channel count over SDO too (object 0x2104, mapped into TPDO2).
+    let devices = &mut r.devices;
+    let (m, t) = &mut r.net.buses[1];
+    let n = m
+        .sdo_read(
+            t,
+            NodeRole::SensorIo,
+            shaketable_canbus::od::SPECIMEN_CHANNELS,
+            50_000_000,
+            &mut || pump(devices),
+        )
+        .unwrap();
+    assert_eq!(n, 3);
+}
+
+#[test]
+fn a_channel_count_other_than_configured_is_a_decode_error_not_a_panic() {
+    // The controller's file says 2 channels, the node has 3 fitted.
+    let mut r = activate(rig_apart(
+        &with_specimen_channels(2),
+        &with_specimen_channels(3),
+    ));
+    let before = r.net.buses[1].0.stats().decode_errors;
+    let reports = r.cycles(4);
+    let m = &r.net.buses[1].0;
+    assert_eq!(m.stats().decode_errors, before + 4);
+    assert!(m.sensor_accel().is_none(), "every TPDO2 was dropped");
+    assert!(m.sensor().is_some(), "TPDO1 is unaffected");
+    // The sensor node is the last on can1; without its TPDO2 its feedback is incomplete.
+    assert!(
+        reports.iter().all(|c| c[1].missing == 1 << 3),
+        "{reports:?}"
+    );
+    let ev = r.events();
+    let want = MasterEvent::Decode(DecodeError::NotAsConfigured {
+        node: NodeRole::SensorIo,
+        field: "channels",
+        configured: 2,
+        got: 3,
+    });
+    assert!(ev.contains(&want), "{ev:?}");
+    let MasterEvent::Decode(e) = want else {
+        unreachable!()
+    };
+    let text = e.to_string();
+    assert!(
+        text.contains("node IO") && text.contains("field channels"),
+        "{text}"
+    );
+}
+
+#[test]
+fn duplicated_sensor_accelerations_are_rejected_as_stale() {
+    let mut r = activated();
+    r.buses[1].script(FaultRule {
+        cob_id: Some(0x290),
+        fault: Fault::Duplicate,
+        count: 2,
+    });
+    r.cycles(5);
+    let ev = r.events();
+    assert!(ev.iter().any(|e| matches!(
+        e,
+        MasterEvent::Decode(DecodeError::StaleSequence {
+            node: NodeRole::SensorIo,
+            message: MessageKind::SensorAccel,
+            ..
+        })
+    )));
+    assert_eq!(r.net.buses[1].0.stats().stale, 2);
+}
+
+#[test]
+fn dropped_sensor_accelerations_are_counted_as_a_miss() {
+    let mut r = activated();
+    r.buses[1].script(FaultRule {
+        cob_id: Some(0x290),
+        fault: Fault::Drop,
+        count: 2,
+    });
+    let reports = r.cycles(6);
+    let missed: u32 = reports
+        .iter()
+        .map(|c| u32::from((c[1].missing >> 3) & 1))
+        .sum();
+    assert_eq!(missed, 2);
+    assert_eq!(r.net.buses[1].0.missed(NodeRole::SensorIo), 2);
+    assert_eq!(r.net.buses[1].0.sequence_gaps(), 2);
 }
 
 #[test]
@@ -380,7 +534,7 @@ fn node_reset_sends_boot_up_and_is_commissioned_again() {
 
 #[test]
 fn classic_position_force_deployment_runs_two_frame_pdos() {
-    let text = DEFAULT
+    let text = without_specimen_channels()
         .replace(
             "kind = \"fd\"\nbitrate = 1_000_000\ndata_bitrate = 5_000_000",
             "kind = \"classic\"\nbitrate = 1_000_000",

@@ -12,7 +12,7 @@ use shaketable_canbus::device::Device;
 use shaketable_canbus::master::{CycleReport, Network};
 use shaketable_canbus::profile::{
     self, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState, DriveTarget,
-    FaultBits, IoCommand, IoInputs, IoOutputs, SensorFeedback, Setpoint, StatusWord,
+    FaultBits, IoCommand, IoInputs, IoOutputs, SensorAccel, SensorFeedback, Setpoint, StatusWord,
 };
 use shaketable_canbus::transport::{
     BusState, Received, Transport, TransportCounters, TransportError,
@@ -132,6 +132,16 @@ fn encode_and_decode_of_every_message_allocate_nothing() {
     let (plan, _) = check_deployment(DEFAULT).unwrap();
     let mut codec = BusCodec::new(&plan.buses[1], plan.mode, plan.sync_cob_id);
     let t1 = NodeRole::Drive(Actuator::T1);
+    let channels = plan.buses[1]
+        .nodes
+        .iter()
+        .find(|n| n.role == NodeRole::SensorIo)
+        .unwrap()
+        .specimen_channels;
+    let mut specimen = [1, -2, 3, -4, 5, -6, 7, -8];
+    for s in specimen.iter_mut().skip(usize::from(channels)) {
+        *s = 0;
+    }
     let n = allocations(|| {
         for seq in 0..=255u8 {
             let (mut b1, mut b2) = ([0u8; 64], [0u8; 64]);
@@ -182,6 +192,30 @@ fn encode_and_decode_of_every_message_allocate_nothing() {
             codec
                 .decode(&CanFrame::new_for_bus(0x190, &b1[..l], true).unwrap())
                 .unwrap();
+            // TPDO2 with the deployment's channel count through the codec, and with all 8
+            // fitted through the profile decoder (and its rejections).
+            let mut a = SensorAccel {
+                seq,
+                channels,
+                angular: [-4, 5, -6],
+                specimen,
+            };
+            let l = profile::encode_sensor_accel(NodeRole::SensorIo, &a, &mut b1).unwrap();
+            codec
+                .decode(&CanFrame::new_for_bus(0x290, &b1[..l], true).unwrap())
+                .unwrap();
+            a.channels = 8;
+            a.specimen = [1, -2, 3, -4, 5, -6, 7, -8];
+            let l = profile::encode_sensor_accel(NodeRole::SensorIo, &a, &mut b1).unwrap();
+            profile::decode_sensor_accel(NodeRole::SensorIo, &b1[..l]).unwrap();
+            b1[1] = (channels + 1) % 9;
+            assert!(codec
+                .decode(&CanFrame::new_for_bus(0x290, &b1[..l], true).unwrap())
+                .is_err());
+            b1[1] = 2;
+            assert!(profile::decode_sensor_accel(NodeRole::SensorIo, &b1[..l]).is_err());
+            a.specimen[7] = i16::MAX;
+            assert!(profile::encode_sensor_accel(NodeRole::SensorIo, &a, &mut b1).is_err());
             let c = IoCommand {
                 seq,
                 outputs: IoOutputs(3),

@@ -244,6 +244,42 @@ pub fn rate_warning(dep: &crate::deployment::Deployment) -> Result<Option<String
     }))
 }
 
+/// `shaketable check --test T [--deployment D]`: parse the vibration test file (file, line
+/// and field on error) at the deployment's loop rate and check its response-limit channels
+/// against the sensor node's `specimen_channels`; prints what would run.
+pub fn check_test(test: &Path, deployment: Option<&Path>) -> Result<(), String> {
+    let dep = match deployment {
+        Some(p) => crate::deployment::Deployment::from_path(p).map_err(|e| e.to_string())?,
+        None => crate::deployment::Deployment::default_deployment().map_err(|e| e.to_string())?,
+    };
+    let plan = dep.network().map_err(|e| e.to_string())?;
+    let channels = crate::runtime::simulate::specimen_channels(&plan);
+    let rate = dep.loop_.rate_hz;
+    let t = crate::runtime::source::PreparedTest::load(
+        &crate::runtime::source::TestOptions {
+            spec: test.to_path_buf(),
+            frf: None,
+            out: std::path::PathBuf::new(),
+        },
+        rate,
+        channels,
+    )?;
+    let kind = match &t.spec.kind {
+        crate::vibration::spec::TestKind::Random(_) => "random",
+        crate::vibration::spec::TestKind::Sine(_) => "sine",
+        crate::vibration::spec::TestKind::Replication { .. } => "replication",
+    };
+    println!(
+        "test {}: {kind}, about {:.0} s at {rate} Hz including identification; {} specimen \
+         channel(s) on the sensor node, abort ramp {:.2} s: ok",
+        t.spec.name,
+        t.estimate_s(rate),
+        channels,
+        t.abort_ramp_s()
+    );
+    Ok(())
+}
+
 #[cfg(test)]
 mod rate_tests {
     use super::*;

@@ -39,8 +39,34 @@ pub struct PlatformFeedback {
     pub pose: Vector6,
     /// Linear acceleration of P in the base frame, m/s² (gravity not included).
     pub acceleration: Vector3,
+    /// Roll, pitch and yaw accelerations (α̈, β̈, γ̈ of the pose coordinates), rad/s², from
+    /// the sensor node's accelerometer array (its second TPDO; zero where none is fitted).
+    pub angular_acceleration: Vector3,
     /// True when a new sensor frame arrived this cycle.
     pub fresh: bool,
+}
+
+/// Most specimen accelerometer channels the sensor/I/O node carries.
+pub const MAX_SPECIMEN_CHANNELS: usize = 8;
+
+/// Specimen accelerometers (response-limit channels of a vibration test) for one cycle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SpecimenFeedback {
+    /// Channel accelerations, m/s²; the first `channels` are fitted, the rest read 0.
+    pub values: [f64; MAX_SPECIMEN_CHANNELS],
+    /// Channels fitted (the deployment's `specimen_channels`).
+    pub channels: u8,
+    /// True when a new frame arrived this cycle.
+    pub fresh: bool,
+}
+
+impl SpecimenFeedback {
+    /// No channels, nothing fresh.
+    pub const NONE: Self = Self {
+        values: [0.0; MAX_SPECIMEN_CHANNELS],
+        channels: 0,
+        fresh: false,
+    };
 }
 
 /// Everything a cycle measured.
@@ -52,6 +78,8 @@ pub struct Measurements {
     pub drives: [DriveFeedback; 6],
     /// Platform sensor.
     pub platform: PlatformFeedback,
+    /// Specimen accelerometers.
+    pub specimen: SpecimenFeedback,
 }
 
 impl Measurements {
@@ -63,9 +91,21 @@ impl Measurements {
             platform: PlatformFeedback {
                 pose: Vector6::zeros(),
                 acceleration: Vector3::zeros(),
+                angular_acceleration: Vector3::zeros(),
                 fresh: false,
             },
+            specimen: SpecimenFeedback::NONE,
         }
+    }
+
+    /// The six pose-coordinate accelerations [ẍ, ÿ, z̈, α̈, β̈, γ̈] the platform sensor
+    /// measured, m/s² and rad/s² (a vibration test's control channels).
+    pub fn control_accelerations(&self) -> [f64; 6] {
+        let (a, w) = (
+            &self.platform.acceleration,
+            &self.platform.angular_acceleration,
+        );
+        [a.x, a.y, a.z, w.x, w.y, w.z]
     }
 
     /// Measured actuator lengths S1–T3, m.
@@ -176,4 +216,10 @@ pub trait Plant {
     /// Writes the sensors' view of the current state (noise, quantisation and latency as
     /// modelled) into `out`.
     fn measure(&mut self, out: &mut Measurements);
+
+    /// A plant change for fault injection: every servo valve's flow gain times `k` (a
+    /// simulated plant; real drives cannot). Returns whether the plant supports it.
+    fn scale_valve_gain(&mut self, _k: f64) -> bool {
+        false
+    }
 }

@@ -42,6 +42,8 @@ enum Command {
         /// actuators) or `reduced` (the same actuators on the dynamics linearised at home).
         #[arg(long, default_value = "full", value_name = "MODEL")]
         plant: String,
+        #[command(flatten)]
+        test: TestArgs,
     },
     /// Print the table TOML in use (the embedded reference table unless --table is given).
     Geometry {
@@ -58,6 +60,10 @@ enum Command {
         /// valve flow) before any motion.
         #[arg(long = "profile", id = "profile_check")]
         profile: Option<PathBuf>,
+        /// Vibration test file to check (schema, levels, limits against the deployment's
+        /// specimen channels) at the deployment's loop rate.
+        #[arg(long = "test", id = "test_check", value_name = "FILE")]
+        test: Option<PathBuf>,
         /// Deployment TOML (alias `--config`): validated (every section, calibration against
         /// the table, per-bus CAN load table); its `[controller.payload]` is the pre-check's.
         #[arg(long = "deployment", visible_alias = "config")]
@@ -69,15 +75,17 @@ enum Command {
         /// Deployment TOML (names the CAN interfaces, RT settings, operator socket).
         #[arg(long)]
         config: PathBuf,
-        /// Profile TOML to run.
-        #[arg(long)]
-        profile: PathBuf,
+        /// Profile TOML to run (or `--test`).
+        #[arg(long, required_unless_present = "test", conflicts_with = "test")]
+        profile: Option<PathBuf>,
         /// Table TOML; default: the embedded reference table.
         #[arg(long)]
         table: Option<PathBuf>,
         /// Telemetry directory; default: the deployment's `[telemetry] directory`.
         #[arg(long, value_name = "DIR")]
         telemetry: Option<PathBuf>,
+        #[command(flatten)]
+        test: TestArgs,
     },
     /// Regenerate a report: `control` (closed-loop verification table → docs/control.md) or
     /// `test` (vibration tests in simulation: FRF, PSD, sine and replication plots and CSV
@@ -118,6 +126,36 @@ enum Command {
     },
 }
 
+/// A vibration test run live (`simulate` and `run`).
+#[derive(clap::Args, Debug)]
+struct TestArgs {
+    /// Vibration test file (configs/tests/*.toml) to run instead of a profile: identification,
+    /// then the random, sine or replication test, its report files into --out.
+    #[arg(long, value_name = "FILE")]
+    test: Option<PathBuf>,
+    /// With --test: a stored FRF (an earlier run's frf.csv) instead of the identification.
+    #[arg(long, value_name = "FILE", requires = "test")]
+    frf: Option<PathBuf>,
+    /// With --test: directory for the test's PNG and CSV files; default vibration-test.
+    #[arg(long, value_name = "DIR", requires = "test")]
+    out: Option<PathBuf>,
+}
+
+impl TestArgs {
+    fn options(&self) -> Option<shaketable_controller::runtime::source::TestOptions> {
+        self.test
+            .as_ref()
+            .map(|spec| shaketable_controller::runtime::source::TestOptions {
+                spec: spec.clone(),
+                frf: self.frf.clone(),
+                out: self
+                    .out
+                    .clone()
+                    .unwrap_or_else(|| PathBuf::from("vibration-test")),
+            })
+    }
+}
+
 fn load_table(path: Option<&PathBuf>) -> Result<TableConfig, String> {
     match path {
         Some(p) => TableConfig::from_path(p).map_err(|e| e.to_string()),
@@ -128,9 +166,10 @@ fn load_table(path: Option<&PathBuf>) -> Result<TableConfig, String> {
 #[cfg(target_os = "linux")]
 fn run(
     config: &std::path::Path,
-    profile: &std::path::Path,
+    profile: Option<&PathBuf>,
     table: Option<&PathBuf>,
     telemetry: Option<&PathBuf>,
+    test: &TestArgs,
 ) -> Result<(), String> {
     let _ = tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
@@ -138,7 +177,8 @@ fn run(
         .try_init();
     let o = shaketable_controller::runtime::hardware::RunOptions {
         deployment: config.to_path_buf(),
-        profile: profile.to_path_buf(),
+        profile: profile.cloned(),
+        test: test.options(),
         table: table.cloned(),
         telemetry: telemetry.cloned(),
         progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
@@ -163,6 +203,7 @@ fn main() -> ExitCode {
             fault,
             realtime,
             plant,
+            test,
         } => shaketable_controller::runtime::simulate::parse_faults(fault).and_then(|faults| {
             let plant = shaketable_controller::sim::PlantModel::parse(plant)
                 .map_err(|e| format!("--plant: {e}"))?;
@@ -175,6 +216,7 @@ fn main() -> ExitCode {
                 faults,
                 realtime: *realtime,
                 progress: true,
+                test: test.options(),
             };
             shaketable_controller::runtime::simulate::simulate(&o).map(|r| print!("{}", r.text))
         }),
@@ -184,11 +226,15 @@ fn main() -> ExitCode {
         Command::Check {
             table,
             profile,
+            test,
             deployment,
         } => load_table(table.as_ref()).and_then(|t| {
             cmd::check(&t)?;
             if let Some(d) = deployment {
                 cmd::check_deployment(&t, d)?;
+            }
+            if let Some(f) = test {
+                cmd::check_test(f, deployment.as_deref())?;
             }
             match profile {
                 Some(p) => cmd::check_profile(&t, p, deployment.as_deref()),
@@ -200,7 +246,14 @@ fn main() -> ExitCode {
             profile,
             table,
             telemetry,
-        } => run(config, profile, table.as_ref(), telemetry.as_ref()),
+            test,
+        } => run(
+            config,
+            profile.as_ref(),
+            table.as_ref(),
+            telemetry.as_ref(),
+            test,
+        ),
         Command::Report {
             kind,
             doc,

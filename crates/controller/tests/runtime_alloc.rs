@@ -15,6 +15,7 @@ use shaketable_controller::runtime::driver;
 use shaketable_controller::runtime::engine::{Event, Runtime, RuntimeConfig};
 use shaketable_controller::runtime::lifecycle::State;
 use shaketable_controller::runtime::simnodes::SimNodes;
+use shaketable_controller::runtime::source::{PreparedTest, Source, TestOptions};
 use shaketable_controller::sim::{SensorModel, SimPlant};
 use shaketable_dynamics::hydraulics::Hydraulics;
 use shaketable_dynamics::Dynamics;
@@ -25,6 +26,57 @@ static ALLOC: shaketable_testkit::CountingAllocator = shaketable_testkit::Counti
 
 #[test]
 fn the_cycle_allocates_nothing_over_a_whole_simulated_run() {
+    let running = counted_run(&mut |home| {
+        Source::Profile(shaketable_controller::profile::default_profile(home).unwrap())
+    });
+    assert!(running > 9_000, "{running} running cycles");
+}
+
+/// A live vibration test (identification, then random with a response limit on a specimen
+/// channel) as the running state's source: the loop's side of the test allocates nothing
+/// either (the test controller's thread may, and is not counted).
+#[test]
+fn a_live_vibration_test_allocates_nothing_in_the_cycle() {
+    let d = std::env::temp_dir().join(format!("shaketable-alloc-live-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    let spec = d.join("t.toml");
+    std::fs::write(
+        &spec,
+        "schema_version = 1\nname = \"alloc\"\ntype = \"random\"\n\
+         [identification]\nframe = 512\naverages = 12\n\
+         [levels]\nsteps = [[-6.0, 2.0], [0.0, 6.0]]\n\
+         [random]\nframe = 512\nband = [5.0, 40.0]\n\
+         [[random.reference]]\ndof = \"x\"\npsd = [[5.0, 0.002], [40.0, 0.002]]\n\
+         [[limit]]\nchannel = 0\ndof = \"x\"\npsd = [[1.0, 0.01], [100.0, 0.01]]\n",
+    )
+    .unwrap();
+    let mut test = None;
+    let running = counted_run(&mut |home| {
+        let t = PreparedTest::load(
+            &TestOptions {
+                spec: spec.clone(),
+                frf: None,
+                out: d.join("out"),
+            },
+            1000.0,
+            4,
+        )
+        .unwrap();
+        let (src, run) = t.start(1000.0, 4, home, true).unwrap();
+        test = Some(run);
+        Source::Test(Box::new(src))
+    });
+    let outcome = test.unwrap().finish();
+    let _ = std::fs::remove_dir_all(&d);
+    let r = outcome.result.unwrap();
+    assert!(r.abort.is_none(), "{:?}", r.abort);
+    assert!(outcome.streamed > 10_000, "{}", outcome.streamed);
+    assert!(running > 10_000, "{running} running cycles");
+}
+
+/// Runs the source `make(home)` gives through a whole simulated run with the allocation
+/// counter armed inside `Runtime::cycle`; returns the running cycles.
+fn counted_run(make: &mut dyn FnMut(Vector6) -> Source) -> u64 {
     let table_cfg = shaketable_kinematics::config::TableConfig::reference();
     let table: Table = table_cfg.table;
     let dep = Deployment::default_deployment().unwrap();
@@ -33,10 +85,17 @@ fn the_cycle_allocates_nothing_over_a_whole_simulated_run() {
     let hyd = Hydraulics::from_config(&table_cfg).unwrap();
     let ctrl = build_controller(&ccfg, &table, &hyd, dep.can.command_mode).unwrap();
     let home = table.home().to_vector();
-    let traj = shaketable_controller::profile::default_profile(home).unwrap();
+    let source = make(home);
     let truth = Dynamics::with_payload(&table, ccfg.payload.payload()).unwrap();
     let rest = Pose::from_vector(&(home + Vector6::new(0.0, 0.0, -0.02, 0.0, 0.0, 0.0)));
-    let plant = SimPlant::new(truth, hyd, &rest, SensorModel::default()).unwrap();
+    let mut plant = SimPlant::new(truth, hyd, &rest, SensorModel::default()).unwrap();
+    plant
+        .set_specimens(&[shaketable_controller::sim::Specimen {
+            dof: 0,
+            frequency: 18.0,
+            damping: 0.05,
+        }])
+        .unwrap();
 
     let clock = ManualClock::new();
     let fd = plan.buses.iter().any(|b| b.is_fd());
@@ -66,7 +125,10 @@ fn the_cycle_allocates_nothing_over_a_whole_simulated_run() {
     )
     .unwrap();
     let (ev_tx, ev_rx) = sync_channel::<Event>(4096);
-    let dir = std::env::temp_dir().join(format!("shaketable-alloc-{}", std::process::id()));
+    // One directory per run: the tests run in parallel.
+    static RUN: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = RUN.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let dir = std::env::temp_dir().join(format!("shaketable-alloc-{}-{n}", std::process::id()));
     let (tel_tx, writer) = shaketable_controller::telemetry::open(
         &dir,
         "alloc",
@@ -76,7 +138,7 @@ fn the_cycle_allocates_nothing_over_a_whole_simulated_run() {
     )
     .unwrap();
     // As `shaketable simulate` runs it: the cycles also timed on CLOCK_MONOTONIC.
-    let mut rt = Runtime::new(cfg, table, ctrl, traj, &net)
+    let mut rt = Runtime::new(cfg, table, ctrl, source, &net)
         .with_events(ev_tx)
         .with_telemetry(tel_tx)
         .with_wall_compute();
@@ -117,7 +179,6 @@ fn the_cycle_allocates_nothing_over_a_whole_simulated_run() {
     let summary = writer.finish(serde_json::json!({})).unwrap();
     let _ = std::fs::remove_dir_all(&dir);
     assert_eq!(out.state, State::Finalized, "{:?}", out.cause);
-    assert!(running > 9_000, "{running} running cycles of {cycles}");
     assert!(cycles > 10_000, "{cycles}");
     assert_eq!(
         summary.written + summary.dropped,
@@ -128,4 +189,5 @@ fn the_cycle_allocates_nothing_over_a_whole_simulated_run() {
         allocations, 0,
         "allocations inside Runtime::cycle over {cycles} cycles, at (cycle, state, n): {at:?}"
     );
+    running
 }

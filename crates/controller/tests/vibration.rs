@@ -114,8 +114,16 @@ fn replication_reaches_10_percent_within_6_iterations() {
         pre_s: 1.0,
         post_s: 2.0,
     };
+    // Each pass on a rig at rest with its own sensor noise: noise that repeated from pass to
+    // pass would be iterated away, which no real table allows.
+    let mut pass = 0u64;
     let res = run_twr(
-        &mut || SimRig::new(&SimRigConfig::reference().unwrap()),
+        &mut || {
+            pass += 1;
+            let mut c = SimRigConfig::reference().unwrap();
+            c.sensors.seed = c.sensors.seed.wrapping_add(pass);
+            SimRig::new(&c)
+        },
         &h,
         &rec,
         &cfg,
@@ -451,4 +459,113 @@ fn report_test_writes_plots_and_csv_for_each_kind() {
     let md = run_spec(&spec, &out, Some(&frf)).unwrap();
     assert!(md.contains("Stored FRF"), "{md}");
     let _ = std::fs::remove_dir_all(&out);
+}
+
+/// A rig that is nothing but a pure delay of `lag` samples (the live pipeline's shape), which
+/// it reports as its latency when `known`.
+struct PureDelay {
+    lag: usize,
+    known: bool,
+    sent: std::collections::VecDeque<[f64; 6]>,
+}
+
+impl PureDelay {
+    fn new(lag: usize, known: bool) -> Self {
+        Self {
+            lag,
+            known,
+            sent: std::collections::VecDeque::new(),
+        }
+    }
+}
+
+impl shaketable_controller::vibration::rig::Rig for PureDelay {
+    fn rate(&self) -> f64 {
+        1000.0
+    }
+    fn channels(&self) -> usize {
+        0
+    }
+    fn step(
+        &mut self,
+        drive: &[f64; 6],
+    ) -> Result<
+        shaketable_controller::vibration::rig::Response,
+        shaketable_controller::vibration::rig::RigFault,
+    > {
+        self.sent.push_back(*drive);
+        let mut r = shaketable_controller::vibration::rig::Response::ZERO;
+        if self.sent.len() > self.lag {
+            r.control = self.sent.pop_front().unwrap();
+        }
+        Ok(r)
+    }
+    fn latency(&self) -> usize {
+        if self.known {
+            self.lag
+        } else {
+            0
+        }
+    }
+}
+
+fn delay_ident() -> IdentConfig {
+    let t = 0.002 * G * G / 16.0;
+    let r = 0.05 / 16.0;
+    IdentConfig {
+        frame: 2048,
+        band: (1.0, 80.0),
+        level: [t, t, t, r, r, r],
+        averages: 24,
+        seed: 5,
+    }
+}
+
+#[test]
+fn identification_puts_a_known_latency_back_into_the_frf_without_leakage() {
+    use shaketable_controller::vibration::spectral::C;
+    let lag = 32;
+    let h = identify(&mut PureDelay::new(lag, true), &delay_ident()).unwrap();
+    let mut worst = 0.0f64;
+    for (f, m) in h.frequency.iter().zip(&h.h) {
+        if *f < 1.0 || *f > 80.0 {
+            continue;
+        }
+        let want = C::from_polar(1.0, -2.0 * std::f64::consts::PI * f * lag as f64 / 1000.0);
+        for i in 0..6 {
+            for j in 0..6 {
+                let w = if i == j { want } else { C::new(0.0, 0.0) };
+                worst = worst.max((m[(i, j)] - w).norm());
+            }
+        }
+    }
+    assert!(worst < 1e-9, "|H − e^(−jωL)·I| up to {worst:.2e}");
+    assert!(h.worst_coherence().iter().all(|c| *c > 1.0 - 1e-9));
+    // Unaligned, the same delay leaks out of every analysis frame: the estimate is off by
+    // about L/N and the coherence drops.
+    let raw = identify(&mut PureDelay::new(lag, false), &delay_ident()).unwrap();
+    assert!(
+        raw.worst_coherence().iter().all(|c| *c < 0.999),
+        "{:?}",
+        raw.worst_coherence()
+    );
+}
+
+/// Regression: the sweep once kept H⁻¹ of its start frequency (a NaN "last frequency" never
+/// compared as moved), which a delay of 32 ms turned into an unstable amplitude loop near
+/// 8 Hz (90° of the delay).
+#[test]
+fn sine_sweep_holds_amplitude_through_a_pure_delay() {
+    use shaketable_controller::vibration::sine::run_sine;
+    let mut rig = PureDelay::new(32, true);
+    let h = identify(&mut rig, &delay_ident()).unwrap();
+    let cfg = sine_cfg(2.0, 50.0, 2.0);
+    let res = run_sine(&mut rig, &h, &cfg, &mut |_, _, _| {}).unwrap();
+    assert!(res.abort.is_none(), "{:?}", res.abort);
+    let e = res.max_amplitude_error();
+    let n = res.fits.iter().filter(|f| f.full_level).count();
+    assert!(n > 100, "{n} fits");
+    for d in 0..6 {
+        assert!(e[d] <= 0.03, "{}: {:.4}", DOF_NAMES[d], e[d]);
+    }
 }

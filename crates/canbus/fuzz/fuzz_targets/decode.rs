@@ -43,6 +43,7 @@ fuzz_target!(|data: &[u8]| {
     let _ = profile::decode_drive_feedback(node, fd, p);
     let _ = profile::decode_drive_pressure(node, p);
     let _ = profile::decode_sensor_feedback(node, p);
+    let _ = profile::decode_sensor_accel(node, p);
     let _ = profile::decode_io_command(node, p);
     if let Ok(d) = <[u8; 8]>::try_from(p) {
         let _ = sdo::parse_request(&d);

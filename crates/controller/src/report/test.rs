@@ -7,7 +7,8 @@
 
 use super::plot::{Figure, Panel, Scale, Series, Style, PALETTE};
 use crate::vibration::frf::{identify, Frf};
-use crate::vibration::random::{run_random, RandomResult};
+use crate::vibration::levels::LevelControl;
+use crate::vibration::random::{run_random, AbortCause, RandomResult};
 use crate::vibration::rig::{Rig, SimRig, SimRigConfig};
 use crate::vibration::sine::{run_sine, SineResult};
 use crate::vibration::spec::{self, TestKind, TestSpec};
@@ -48,24 +49,74 @@ fn db(x: f64) -> f64 {
     10.0 * x.log10()
 }
 
+/// How a test run through [`run_spec_on`] ended.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SpecRun {
+    /// Markdown summary.
+    pub summary: String,
+    /// The abort that ended it early: DOF (255: none in particular) and why.
+    pub abort: Option<(u8, String)>,
+    /// The headline figure: random, the largest line deviation of any DOF over the
+    /// verification average, dB; sine, the largest amplitude error of any full-level fit
+    /// (fraction); replication, the last iteration's worst-DOF RMS error (fraction).
+    pub figure: f64,
+}
+
 /// Runs one test file in simulation, writes its files into `out/<name>/`, returns the
 /// Markdown summary. With `stored`, that FRF (e.g. an earlier run's `frf.csv`) replaces the
 /// identification pre-test.
 pub fn run_spec(spec: &TestSpec, out: &Path, stored: Option<&Frf>) -> Result<String, String> {
-    let dir = out.join(&spec.name);
-    std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let mut cfg = SimRigConfig::reference()?;
     cfg.specimens = spec.specimens.clone();
     let mut rig = SimRig::new(&cfg)?;
+    // Each replication pass on a rig at rest with its own sensor noise (noise repeated from
+    // pass to pass would be iterated away, which no real table allows).
+    let mut pass = 0u64;
+    let mut make = || {
+        pass += 1;
+        let mut c = cfg.clone();
+        c.sensors.seed = c.sensors.seed.wrapping_add(pass);
+        SimRig::new(&c)
+    };
+    run_spec_on(
+        spec,
+        out,
+        stored,
+        &mut rig,
+        &mut make,
+        &mut |_, _, _| {},
+        &mut |_| {},
+    )
+    .map(|r| r.summary)
+}
+
+/// Runs one test file on `rig` (simulated, or the running table through
+/// [`crate::vibration::online`]): identification unless `stored` is given, then the test;
+/// writes its files into `out/<name>/`. `make` gives a rig at rest for each replication
+/// pass; `hook(t, rig, level)` runs before every random or sine cycle (operator requests);
+/// `done(abort DOF)` runs as soon as the test itself has ended, before its files are written.
+pub fn run_spec_on<R: Rig>(
+    spec: &TestSpec,
+    out: &Path,
+    stored: Option<&Frf>,
+    rig: &mut R,
+    make: &mut dyn FnMut() -> Result<R, String>,
+    hook: &mut dyn FnMut(f64, &mut R, &mut LevelControl),
+    done: &mut dyn FnMut(Option<u8>),
+) -> Result<SpecRun, String> {
+    let dir = out.join(&spec.name);
+    std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let t0 = std::time::Instant::now();
     let frf = match stored {
         Some(f) => f.clone(),
-        None => identify(&mut rig, &spec.identification).map_err(err)?,
+        None => identify(rig, &spec.identification).map_err(err)?,
     };
     write(&dir.join("frf.csv"), &frf.to_csv())?;
     frf_figure(&frf, &spec.name)?
         .write_png(&dir.join("frf.png"))
         .map_err(err)?;
+    let mut abort = None;
+    let figure;
     let mut md = String::new();
     let worst = frf.worst_coherence();
     let _ = writeln!(
@@ -87,7 +138,16 @@ pub fn run_spec(spec: &TestSpec, out: &Path, stored: Option<&Frf>) -> Result<Str
     );
     match &spec.kind {
         TestKind::Random(rc) => {
-            let r = run_random(&mut rig, &frf, rc, &mut |_, _, _| {}).map_err(err)?;
+            let r = run_random(rig, &frf, rc, hook).map_err(err)?;
+            abort = r.abort.as_ref().map(|(_, c)| {
+                let dof = match c {
+                    AbortCause::Lines { dof, .. } | AbortCause::Rms { dof, .. } => *dof as u8,
+                    _ => 255,
+                };
+                (dof, c.to_string())
+            });
+            done(abort.as_ref().map(|a| a.0));
+            figure = r.max_deviation_db().into_iter().fold(0.0, f64::max);
             random_files(
                 &r,
                 rc.tolerance.warning_db,
@@ -95,25 +155,30 @@ pub fn run_spec(spec: &TestSpec, out: &Path, stored: Option<&Frf>) -> Result<Str
                 &spec.name,
                 &dir,
             )?;
-            random_summary(&mut md, &r, rc, &rig);
+            random_summary(&mut md, &r, rc, rig);
         }
         TestKind::Sine(sc) => {
-            let r = run_sine(&mut rig, &frf, sc, &mut |_, _, _| {}).map_err(err)?;
+            let r = run_sine(rig, &frf, sc, hook).map_err(err)?;
+            abort = r.abort.as_ref().map(|(_, c)| {
+                let dof = DOF_NAMES
+                    .iter()
+                    .position(|d| c.starts_with(&format!("{d}:")))
+                    .map_or(255, |d| d as u8);
+                (dof, c.clone())
+            });
+            done(abort.as_ref().map(|a| a.0));
+            figure = r.max_amplitude_error().into_iter().fold(0.0, f64::max);
             sine_files(&r, sc.warning_db, &spec.name, &dir)?;
-            sine_summary(&mut md, &r, &rig);
+            sine_summary(&mut md, &r, rig);
         }
         TestKind::Replication {
             config,
             reference,
             file,
         } => {
-            let specimens = cfg.specimens.clone();
-            let mut make = || {
-                let mut c = cfg.clone();
-                c.specimens = specimens.clone();
-                SimRig::new(&c)
-            };
-            let r = run_twr(&mut make, &frf, reference, config).map_err(err)?;
+            let r = run_twr(make, &frf, reference, config).map_err(err)?;
+            done(None);
+            figure = r.iterations.last().map_or(f64::NAN, |i| i.worst());
             twr_files(&r, &spec.name, &dir)?;
             let _ = writeln!(
                 md,
@@ -140,18 +205,26 @@ pub fn run_spec(spec: &TestSpec, out: &Path, stored: Option<&Frf>) -> Result<Str
                     100.0 * it.worst()
                 );
             }
+            let counted = r.iterations.iter().any(|i| i.stats.cycles > 0);
             let _ = writeln!(
                 md,
-                "\n{} (target {:.0} %); commands beyond a limit: {}.\n",
+                "\n{} (target {:.0} %){}.\n",
                 match r.converged_at {
                     Some(k) => format!("Below the target after iteration {k}"),
                     None => "Not below the target".into(),
                 },
                 100.0 * config.target,
-                r.iterations
-                    .iter()
-                    .map(|i| i.stats.beyond_limits)
-                    .sum::<u64>()
+                if counted {
+                    format!(
+                        "; commands beyond a limit: {}",
+                        r.iterations
+                            .iter()
+                            .map(|i| i.stats.beyond_limits)
+                            .sum::<u64>()
+                    )
+                } else {
+                    String::new()
+                }
             );
         }
     }
@@ -161,7 +234,25 @@ pub fn run_spec(spec: &TestSpec, out: &Path, stored: Option<&Frf>) -> Result<Str
         dir.display(),
         t0.elapsed().as_secs_f64()
     );
-    Ok(md)
+    Ok(SpecRun {
+        summary: md,
+        abort,
+        figure,
+    })
+}
+
+/// The rig's own command counters where it keeps them (a simulated rig); on the running
+/// table the run report's limiter figures say it.
+fn counters(rig: &impl Rig) -> String {
+    let s = rig.stats();
+    if s.cycles == 0 {
+        String::new()
+    } else {
+        format!(
+            "; commands clipped by the limiter {}, beyond a limit {}",
+            s.clipped, s.beyond_limits
+        )
+    }
 }
 
 /// Fewer columns than panels' count when a test drives fewer DOFs.
@@ -278,6 +369,11 @@ fn random_files(
         fr.push('\n');
     }
     write(&dir.join("random-frames.csv"), &fr)?;
+    if r.verification_frames == 0 {
+        // Stopped before a verification average at full level: the CSV files say what
+        // happened; there is no control PSD to draw.
+        return Ok(());
+    }
     let mut fig = Figure::new(
         format!("{name}: control PSD vs reference, +/-{warn} dB warning, +/-{abort} dB abort ({} averages)", r.verification_frames),
         3,
@@ -366,7 +462,7 @@ fn random_summary(
     md: &mut String,
     r: &RandomResult,
     rc: &crate::vibration::random::RandomConfig,
-    rig: &SimRig,
+    rig: &impl Rig,
 ) {
     let dev = r.max_deviation_db();
     let _ = writeln!(
@@ -418,13 +514,12 @@ fn random_summary(
     }
     let _ = writeln!(
         md,
-        "\n{}; commands clipped by the limiter {}, beyond a limit {}.\n",
+        "\n{}{}.\n",
         match &r.abort {
             Some((t, c)) => format!("Aborted at {t:.2} s: {c}"),
             None => format!("Completed the schedule ({:.1} s)", r.duration),
         },
-        rig.stats.clipped,
-        rig.stats.beyond_limits
+        counters(rig)
     );
 }
 
@@ -518,11 +613,15 @@ fn sine_files(r: &SineResult, warn_db: f64, name: &str, dir: &Path) -> Result<()
             )),
         );
     }
+    if fig.panels.is_empty() {
+        // Stopped before the full level: the CSV files say what happened; no figure.
+        return Ok(());
+    }
     fit_columns(&mut fig);
     fig.write_png(&dir.join("sine-amplitude.png")).map_err(err)
 }
 
-fn sine_summary(md: &mut String, r: &SineResult, rig: &SimRig) {
+fn sine_summary(md: &mut String, r: &SineResult, rig: &impl Rig) {
     let e = r.max_amplitude_error();
     let n = r.fits.iter().filter(|f| f.full_level).count();
     let (f0, f1) = r
@@ -539,13 +638,12 @@ fn sine_summary(md: &mut String, r: &SineResult, rig: &SimRig) {
     );
     let _ = writeln!(
         md,
-        "{}; commands clipped by the limiter {}, beyond a limit {}.\n",
+        "{}{}.\n",
         match &r.abort {
             Some((t, c)) => format!("Aborted at {t:.2} s: {c}"),
             None => format!("Completed ({:.1} s)", r.duration),
         },
-        rig.stats.clipped,
-        rig.stats.beyond_limits
+        counters(rig)
     );
 }
 

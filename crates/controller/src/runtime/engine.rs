@@ -27,17 +27,32 @@ use super::timing::LoopTiming;
 use crate::deployment::{Calib, Deployment, LifecycleConfig, SafetyConfig};
 use crate::io::{
     ActuatorCommand, CommandMode, Commands, ControlFault, DriveFeedback, Measurements,
-    MotionController, PlatformFeedback, Setpoint,
+    MotionController, PlatformFeedback, Setpoint, SpecimenFeedback,
 };
 use crate::telemetry::{Record, TelemetryTx};
 
 /// The desired motion the runtime plays in the running state (the motion-control issue's
 /// profile trajectories implement it).
 pub trait Reference {
-    /// Length of the profile, s.
+    /// Length of the profile, s (a live source: its estimate, for progress only).
     fn duration(&self) -> f64;
     /// Set-point at profile time `t` (absolute pose). Real-time safe.
     fn sample(&self, t: f64) -> Setpoint;
+    /// True for a source that reads the measurements every cycle (a vibration test). The
+    /// runtime then calls [`Reference::advance`] each running cycle instead of warping the
+    /// profile clock, never ends the run at [`Reference::duration`], and forwards pause,
+    /// resume and abort to [`Reference::request`].
+    fn live(&self) -> bool {
+        false
+    }
+    /// A live source's cycle: profile time `t`, period `dt` and this cycle's measurements
+    /// in; afterwards [`Reference::sample`]`(t)` is the set-point. `Some(cause)` ends the run
+    /// (the source has brought its own drive to rest first). Real-time safe.
+    fn advance(&mut self, _t: f64, _dt: f64, _m: &Measurements) -> Option<Cause> {
+        None
+    }
+    /// An operator request forwarded to a live source while running. Real-time safe.
+    fn request(&mut self, _r: Request) {}
 }
 
 /// Something the non-real-time side logs (through a bounded queue; `try_send`, never waits).
@@ -241,6 +256,7 @@ pub struct Runtime<C: MotionController, R: Reference> {
     inputs: IoInputs,
     io_fresh_seen: bool,
     last_seq: [Option<u8>; NODES],
+    last_accel_seq: Option<u8>,
     stale: [u32; NODES],
     seen: [bool; NODES],
     drive_state: [Option<DriveState>; 6],
@@ -328,6 +344,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             inputs: IoInputs(0),
             io_fresh_seen: false,
             last_seq: [None; NODES],
+            last_accel_seq: None,
             stale: [0; NODES],
             seen: [false; NODES],
             drive_state: [None; 6],
@@ -517,9 +534,17 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
                 self.paused = false;
                 self.emit(Event::Request { t, request: r });
             }
+            Request::Abort if self.state == State::Running && self.reference.live() => {
+                // A vibration test ramps its drive down first (its abort ramp), then stops.
+                self.reference.request(r);
+                self.emit(Event::Request { t, request: r });
+            }
             Request::Abort => self.trip(Cause::OperatorAbort),
             Request::Emergency => self.trip(Cause::EmergencyRequest),
             _ => {}
+        }
+        if matches!(r, Request::Pause | Request::Resume) && self.reference.live() {
+            self.reference.request(r);
         }
     }
 
@@ -579,6 +604,25 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
                 self.meas.platform = PlatformFeedback {
                     pose: Vector6::from_row_slice(&p),
                     acceleration: Vector3::new(acc[0], acc[1], acc[2]),
+                    angular_acceleration: self.meas.platform.angular_acceleration,
+                    fresh: true,
+                };
+            }
+        }
+        // The sensor node's second TPDO: angular accelerations and specimen channels.
+        self.meas.specimen.fresh = false;
+        let accel = net
+            .buses
+            .get(self.bus_of_io)
+            .and_then(|(m, _)| m.sensor_accel());
+        if let Some(a) = accel {
+            if self.last_accel_seq != Some(a.seq) {
+                self.last_accel_seq = Some(a.seq);
+                let w = a.angular_radps2();
+                self.meas.platform.angular_acceleration = Vector3::new(w[0], w[1], w[2]);
+                self.meas.specimen = SpecimenFeedback {
+                    values: a.specimen_mps2(),
+                    channels: a.channels,
                     fresh: true,
                 };
             }
@@ -834,6 +878,15 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
                     self.profile_t = 0.0;
                     self.time_rate = 1.0;
                     self.enter(State::Running);
+                }
+            }
+            State::Running if self.reference.live() => {
+                self.profile_t += dt;
+                let t = self.profile_t;
+                let end = self.reference.advance(t, dt, &self.meas);
+                self.setpoint = self.reference.sample(t);
+                if let Some(c) = end {
+                    self.trip(c);
                 }
             }
             State::Running => {

@@ -82,8 +82,10 @@ fn open_buses(
 pub struct RunOptions {
     /// Deployment TOML (required: it names the buses).
     pub deployment: PathBuf,
-    /// Profile TOML.
-    pub profile: PathBuf,
+    /// Profile TOML (or `test`).
+    pub profile: Option<PathBuf>,
+    /// A vibration test to run live instead of a profile.
+    pub test: Option<super::source::TestOptions>,
     /// Table TOML (default: the embedded reference table).
     pub table: Option<PathBuf>,
     /// Telemetry directory (default: the deployment's `[telemetry] directory`).
@@ -105,13 +107,31 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), String> {
     let hyd = Hydraulics::from_config(&table_cfg).map_err(|e| e.to_string())?;
     let ctrl =
         build_controller(&ccfg, &table, &hyd, dep.can.command_mode).map_err(|e| e.to_string())?;
-    let traj =
-        crate::profile::load(&o.profile, table.home().to_vector()).map_err(|e| e.to_string())?;
-    // The profile is checked against the table and the payload before anything moves.
-    let dynamics =
-        Dynamics::with_payload(&table, ccfg.payload.payload()).map_err(|e| e.to_string())?;
-    let pname = o.profile.display().to_string();
-    crate::precheck::precheck(&traj, &dynamics, &hyd, &pname, 1e-3).map_err(|e| e.to_string())?;
+    let home = table.home().to_vector();
+    let channels = super::simulate::specimen_channels(&plan);
+    let (traj, prepared) = match (&o.profile, &o.test) {
+        (Some(p), None) => {
+            let traj = crate::profile::load(p, home).map_err(|e| e.to_string())?;
+            // The profile is checked against the table and the payload before anything
+            // moves.
+            let dynamics = Dynamics::with_payload(&table, ccfg.payload.payload())
+                .map_err(|e| e.to_string())?;
+            let pname = p.display().to_string();
+            crate::precheck::precheck(&traj, &dynamics, &hyd, &pname, 1e-3)
+                .map_err(|e| e.to_string())?;
+            (Some(traj), None)
+        }
+        // A test's drive is only known as it runs: the limiter and the watchdogs hold it.
+        (None, Some(t)) => (
+            None,
+            Some(super::source::PreparedTest::load(
+                t,
+                dep.loop_.rate_hz,
+                channels,
+            )?),
+        ),
+        _ => return Err("run needs exactly one of --profile and --test".into()),
+    };
 
     // Signals first: they must be blocked before any other thread exists.
     let status = Status::shared();
@@ -136,6 +156,22 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), String> {
         );
     }
     let mut net = Network::new(&plan, transports);
+
+    // The test controller's thread starts before the loop thread takes its real-time
+    // settings, so it keeps normal scheduling and runs beside the loop, not on its core.
+    let (name, source, test) = match (traj, prepared) {
+        (Some(traj), _) => (
+            format!("profile \"{}\"", traj.name()),
+            super::source::Source::Profile(traj),
+            None,
+        ),
+        (None, Some(t)) => {
+            let name = format!("test {}", t.spec.name);
+            let (src, run) = t.start(dep.loop_.rate_hz, channels, home, false)?;
+            (name, super::source::Source::Test(Box::new(src)), Some(run))
+        }
+        (None, None) => return Err("nothing to run".into()),
+    };
 
     let rtr = super::rt::setup(
         dep.loop_.fifo_priority,
@@ -180,7 +216,7 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), String> {
         })
         .map_err(|e| e.to_string())?;
     let cfg = RuntimeConfig::new(&dep, &table);
-    let mut rt = Runtime::new(cfg, table, ctrl, traj.clone(), &net).with_events(ev_tx);
+    let mut rt = Runtime::new(cfg, table, ctrl, source, &net).with_events(ev_tx);
     let meta = serde_json::json!({
         "software": format!("shaketable {}", env!("CARGO_PKG_VERSION")),
         "mode": "run",
@@ -188,8 +224,8 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), String> {
         "buses": plan.buses.iter().map(|b| b.config.interface.clone()).collect::<Vec<_>>(),
         "table_sha256": sha(o.table.as_deref(), shaketable_kinematics::config::REFERENCE_TABLE_TOML),
         "deployment_sha256": sha(Some(&o.deployment), ""),
-        "profile_sha256": sha(Some(&o.profile), ""),
-        "profile": traj.name(),
+        "profile_sha256": sha(o.profile.as_deref().or(o.test.as_ref().map(|t| t.spec.as_path())), ""),
+        "profile": name,
         "states": super::lifecycle::STATES.iter().map(|s| s.name()).collect::<Vec<_>>(),
         "causes": super::safety::Cause::NAMES.iter().map(|(c, n)| serde_json::json!({"code": c, "name": n})).collect::<Vec<_>>(),
     });
@@ -207,7 +243,7 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), String> {
         Some(w)
     };
 
-    let duration = traj.duration();
+    let duration = rt.profile_duration();
     let mut bar = super::progress::Progress::new(o.progress && duration > 3.0);
     let opts = LoopOptions {
         max_cycles: 0,
@@ -228,8 +264,8 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), String> {
     let wall_s = wall.elapsed().as_secs_f64();
     drop(operator);
     let mut text = format!(
-        "shaketable run: profile \"{}\" ({:.1} s), {} control, {} mode, {} Hz, buses {}\n",
-        traj.name(),
+        "shaketable run: {} ({:.1} s), {} control, {} mode, {} Hz, buses {}\n",
+        name,
         duration,
         ccfg.law.name(),
         dep.can.command_mode.name(),
@@ -241,6 +277,9 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), String> {
             .join(", ")
     );
     text.push_str(&super::report::final_report(&rt, outcome, 0.0, wall_s));
+    if let Some(t) = test {
+        text.push_str(&t.finish().text());
+    }
     for (m, t) in &net.buses {
         use shaketable_canbus::transport::Transport;
         let c = t.counters();

@@ -16,4 +16,5 @@ pub mod rt;
 pub mod safety;
 pub mod simnodes;
 pub mod simulate;
+pub mod source;
 pub mod timing;

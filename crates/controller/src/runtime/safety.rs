@@ -135,6 +135,18 @@ pub enum Cause {
     PressureTimeout,
     /// A node stopped answering during commissioning or start-up.
     StartupTimeout,
+    /// A vibration test's abort limit was exceeded on a DOF (0–5 x … yaw, 255: the test's
+    /// overall level); its drive was ramped down within the abort time first.
+    TestAbort {
+        /// DOF, or 255.
+        dof: u8,
+    },
+    /// The vibration test controller failed (0), fell behind the loop (1: no drive sample
+    /// when one was due) or stopped taking responses (2); the drive was ramped down first.
+    TestController {
+        /// What happened.
+        kind: u8,
+    },
 }
 
 impl Cause {
@@ -147,7 +159,9 @@ impl Cause {
             | Cause::PowerUnitFault
             | Cause::PlatformMismatch { .. }
             | Cause::TrackingError { .. }
-            | Cause::Unreachable { .. } => Reaction::ControlledStop,
+            | Cause::Unreachable { .. }
+            | Cause::TestAbort { .. }
+            | Cause::TestController { .. } => Reaction::ControlledStop,
             _ => Reaction::EmergencyStop,
         }
     }
@@ -183,6 +197,8 @@ impl Cause {
             Cause::PressureTimeout => 23,
             Cause::StartupTimeout => 24,
             Cause::TrackingErrorStopping { .. } => 25,
+            Cause::TestAbort { .. } => 26,
+            Cause::TestController { .. } => 27,
         }
     }
 
@@ -209,11 +225,13 @@ impl Cause {
             Cause::PressureTimeout => "pressure_timeout",
             Cause::StartupTimeout => "startup_timeout",
             Cause::TrackingErrorStopping { .. } => "tracking_error_stopping",
+            Cause::TestAbort { .. } => "test_abort",
+            Cause::TestController { .. } => "test_controller",
         }
     }
 
     /// Cause names by code (index = code), for the telemetry metadata.
-    pub const NAMES: [(u16, &'static str); 20] = [
+    pub const NAMES: [(u16, &'static str); 22] = [
         (1, "profile_end"),
         (2, "operator_abort"),
         (3, "signal"),
@@ -234,6 +252,8 @@ impl Cause {
         (23, "pressure_timeout"),
         (24, "startup_timeout"),
         (25, "tracking_error_stopping"),
+        (26, "test_abort"),
+        (27, "test_controller"),
     ];
 }
 
@@ -300,6 +320,19 @@ impl fmt::Display for Cause {
                 node_name(actuator),
                 error * 1e3
             ),
+            Cause::TestAbort { dof } => write!(
+                f,
+                "vibration test abort limit exceeded on {}",
+                ["x", "y", "z", "roll", "pitch", "yaw"]
+                    .get(usize::from(dof))
+                    .copied()
+                    .unwrap_or("the test level")
+            ),
+            Cause::TestController { kind } => f.write_str(match kind {
+                1 => "vibration test controller fell behind the loop (no drive sample due)",
+                2 => "vibration test controller stopped taking responses",
+                _ => "vibration test controller failed",
+            }),
         }
     }
 }

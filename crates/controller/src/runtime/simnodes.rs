@@ -13,8 +13,9 @@ use shaketable_canbus::device::{Device, ExternalFeedback, ExternalSensor};
 use shaketable_canbus::frame::CanFrame;
 use shaketable_canbus::profile::{
     DriveState, FaultBits, IoInputs, Setpoint as CanSetpoint, ACCEL_MPS2_PER_COUNT,
-    FORCE_N_PER_COUNT, POSITION_M_PER_COUNT, PRESSURE_PA_PER_COUNT, ROTATION_RAD_PER_COUNT,
-    SPOOL_FULL_SCALE, TRANSLATION_M_PER_COUNT,
+    ANGULAR_ACCEL_LIMIT, ANGULAR_ACCEL_RADPS2_PER_COUNT, FORCE_N_PER_COUNT, POSITION_M_PER_COUNT,
+    PRESSURE_PA_PER_COUNT, ROTATION_RAD_PER_COUNT, SPECIMEN_ACCEL_LIMIT, SPOOL_FULL_SCALE,
+    TRANSLATION_M_PER_COUNT,
 };
 use shaketable_canbus::transport::{Transport, TransportError};
 use shaketable_canbus::NodeRole;
@@ -50,6 +51,9 @@ pub enum FaultKind {
     SensorNaN,
     /// The platform sensor reads an offset of this many metres in x (disagrees with FK).
     SensorOffset(f64),
+    /// The plant changes: every servo valve's flow gain times this factor (e.g. 0.7 for
+    /// −30 %), once, from the fault's time on.
+    ValveGain(f64),
 }
 
 impl FaultKind {
@@ -86,10 +90,17 @@ impl FaultKind {
             "hpu-fault" => FaultKind::PowerUnitFault,
             "sensor-nan" => FaultKind::SensorNaN,
             "sensor-offset" => FaultKind::SensorOffset(num(it.next())?),
+            "valve-gain" => {
+                let k = num(it.next())?;
+                if !(k > 0.0 && k.is_finite()) {
+                    return Err(format!("valve-gain: factor {k} must be positive"));
+                }
+                FaultKind::ValveGain(k)
+            }
             _ => {
                 return Err(format!(
                     "unknown fault {name:?}; one of drop, delay, stale, emcy, heartbeat-loss, \
-                     stuck, estop, hpu-fault, sensor-nan, sensor-offset"
+                     stuck, estop, hpu-fault, sensor-nan, sensor-offset, valve-gain"
                 ))
             }
         })
@@ -127,6 +138,8 @@ pub struct SimNodes<P: Plant, T: Transport> {
     meas: Measurements,
     last_cmd: Commands,
     faults: Vec<FaultAt>,
+    /// One-shot plant changes already applied (by index into `faults`).
+    applied: Vec<bool>,
     /// Plant steps taken.
     pub steps: u64,
 }
@@ -187,6 +200,7 @@ impl<P: Plant, T: Transport> SimNodes<P, T> {
                 actuators: [ActuatorCommand::hold(0.0); 6],
             },
             faults: Vec::new(),
+            applied: Vec::new(),
             steps: 0,
         };
         s.publish();
@@ -196,6 +210,7 @@ impl<P: Plant, T: Transport> SimNodes<P, T> {
     /// Schedules faults.
     pub fn with_faults(mut self, faults: &[FaultAt]) -> Self {
         self.faults.extend_from_slice(faults);
+        self.applied.resize(self.faults.len(), false);
         self
     }
 
@@ -285,6 +300,16 @@ impl<P: Plant, T: Transport> SimNodes<P, T> {
                 }
             }
             self.last_cmd = cmd;
+            let now = at as f64 * 1e-9;
+            for (f, done) in self.faults.iter().zip(self.applied.iter_mut()) {
+                if let (FaultKind::ValveGain(k), false) = (f.kind, *done) {
+                    if f.at <= now {
+                        // A plant without the change just runs on unchanged.
+                        let _ = self.plant.scale_valve_gain(k);
+                        *done = true;
+                    }
+                }
+            }
             self.plant.step(&cmd, dt.min(0.05));
             self.plant.measure(&mut self.meas);
             self.steps += 1;
@@ -516,5 +541,19 @@ fn sensor_of(
             acc(m.platform.acceleration.y),
             acc(m.platform.acceleration.z),
         ],
+        angular: {
+            let w = &m.platform.angular_acceleration;
+            [w.x, w.y, w.z].map(|v| {
+                // The accelerometer array saturates at the frame's range.
+                let lim = f64::from(ANGULAR_ACCEL_LIMIT);
+                (v / ANGULAR_ACCEL_RADPS2_PER_COUNT)
+                    .round()
+                    .clamp(-lim, lim) as i16
+            })
+        },
+        specimen: m.specimen.values.map(|v| {
+            let lim = f64::from(SPECIMEN_ACCEL_LIMIT);
+            (v / ACCEL_MPS2_PER_COUNT).round().clamp(-lim, lim) as i16
+        }),
     }
 }

@@ -19,6 +19,7 @@ use super::driver::{self, LoopOptions, Status};
 use super::engine::{Event, Reference, Runtime, RuntimeConfig};
 use super::rt::RtClock;
 use super::simnodes::{FaultAt, SimNodes};
+use super::source::{PreparedTest, Source, TestOptions};
 use crate::control::build_controller;
 use crate::deployment::Deployment;
 use crate::profile::Trajectory;
@@ -52,6 +53,18 @@ pub struct SimOptions {
     pub progress: bool,
     /// The simulated table (default: the full plant).
     pub plant: PlantModel,
+    /// A vibration test file to run live instead of a profile (its simulated specimens
+    /// behind the sensor node's channels).
+    pub test: Option<TestOptions>,
+}
+
+/// Specimen channels the sensor/I/O node of `plan` carries.
+pub fn specimen_channels(plan: &shaketable_canbus::config::NetworkPlan) -> u8 {
+    plan.buses
+        .iter()
+        .flat_map(|b| b.nodes.iter())
+        .find(|n| n.role == shaketable_canbus::NodeRole::SensorIo)
+        .map_or(0, |n| n.specimen_channels)
 }
 
 /// The final report of a run.
@@ -65,6 +78,10 @@ pub struct RunReport {
     pub cause: Option<String>,
     /// Per-DOF RMS platform tracking error (m, rad).
     pub rms_pose: [f64; 6],
+    /// Commands the limiter clipped.
+    pub clipped: u64,
+    /// A live vibration test's outcome.
+    pub test: Option<super::source::TestOutcome>,
 }
 
 fn file_hash(p: Option<&Path>, embedded: &str) -> String {
@@ -97,6 +114,14 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, String> {
     let ctrl =
         build_controller(&ccfg, &table, &hyd, dep.can.command_mode).map_err(|e| e.to_string())?;
     let home = table.home().to_vector();
+    if o.test.is_some() && o.profile.is_some() {
+        return Err("--profile and --test exclude each other: run a profile or a test".into());
+    }
+    let channels = specimen_channels(&plan);
+    let prepared = match &o.test {
+        Some(t) => Some(PreparedTest::load(t, dep.loop_.rate_hz, channels)?),
+        None => None,
+    };
     let traj = match &o.profile {
         Some(p) => crate::profile::load(p, home).map_err(|e| e.to_string())?,
         None => crate::profile::default_profile(home).map_err(|e| e.to_string())?,
@@ -105,10 +130,13 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, String> {
         Dynamics::with_payload(&table, ccfg.payload.payload()).map_err(|e| e.to_string())?;
     // At rest 20 mm below home, where the run starts; homing lifts it.
     let rest = Pose::from_vector(&(home + Vector6::new(0.0, 0.0, -0.02, 0.0, 0.0, 0.0)));
-    let plant = o
+    let mut plant = o
         .plant
         .build(truth, hyd, &rest, SensorModel::default())
         .map_err(|e| e.to_string())?;
+    if let Some(t) = &prepared {
+        plant.set_specimens(&t.spec.specimens)?;
+    }
 
     let clock = ManualClock::new();
     let buses: Vec<MemBus> = plan
@@ -144,7 +172,21 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, String> {
         },
     )?;
     let (ev_tx, ev_rx) = sync_channel::<Event>(1024);
-    let mut rt = Runtime::new(cfg, table, ctrl, traj.clone(), &net).with_events(ev_tx);
+    let (name, source, test) = match prepared {
+        Some(t) => {
+            let name = format!("test {}", t.spec.name);
+            // On the simulated clock the loop waits for the test controller (deterministic);
+            // paced on the real clock it runs as on hardware.
+            let (src, run) = t.start(dep.loop_.rate_hz, channels, home, !o.realtime)?;
+            (name, Source::Test(Box::new(src)), Some(run))
+        }
+        None => (
+            format!("profile \"{}\"", traj.name()),
+            Source::Profile(traj.clone()),
+            None,
+        ),
+    };
+    let mut rt = Runtime::new(cfg, table, ctrl, source, &net).with_events(ev_tx);
     // The runtime's own cycle timing runs on the in-memory bus's clock, which only moves
     // between cycles (by hand, or paced on the real clock with `--realtime`): time the
     // cycles' own work on CLOCK_MONOTONIC in both modes.
@@ -156,7 +198,7 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, String> {
         "table_sha256": file_hash(o.table.as_deref(), shaketable_kinematics::config::REFERENCE_TABLE_TOML),
         "deployment_sha256": file_hash(o.deployment.as_deref(), crate::deployment::DEFAULT_DEPLOYMENT),
         "profile_sha256": file_hash(o.profile.as_deref(), crate::profile::SINE6),
-        "profile": traj.name(),
+        "profile": name,
         "states": super::lifecycle::STATES.iter().map(|s| s.name()).collect::<Vec<_>>(),
         "causes": super::safety::Cause::NAMES.iter().map(|(c, n)| serde_json::json!({"code": c, "name": n})).collect::<Vec<_>>(),
     });
@@ -177,7 +219,7 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, String> {
     };
     let status = Status::default();
     let wall = Instant::now();
-    let duration = traj.duration();
+    let duration = rt.profile_duration();
     let mut bar = super::progress::Progress::new(o.progress && duration > 3.0);
     let mut events: Vec<String> = Vec::new();
     let mut on_cycle = |rt: &Runtime<_, _>| {
@@ -234,8 +276,8 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, String> {
     let sim_s = rt.timing.cycles as f64 / dep.loop_.rate_hz;
     let mut text = String::new();
     text.push_str(&format!(
-        "shaketable simulate: profile \"{}\" ({:.1} s), {} control, {} mode, {} Hz, {} plant\n",
-        traj.name(),
+        "shaketable simulate: {} ({:.1} s), {} control, {} mode, {} Hz, {} plant\n",
+        name,
         duration,
         ccfg.law.name(),
         dep.can.command_mode.name(),
@@ -243,6 +285,10 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, String> {
         o.plant.name()
     ));
     text.push_str(&super::report::final_report(&rt, outcome, sim_s, wall_s));
+    let test = test.map(|t| t.finish());
+    if let Some(t) = &test {
+        text.push_str(&t.text());
+    }
     if let Some(w) = writer {
         let s = w
             .finish(serde_json::json!({
@@ -270,6 +316,8 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, String> {
         final_state: outcome.state.name().into(),
         cause: outcome.cause.map(|c| c.name().to_string()),
         rms_pose,
+        clipped: rt.clipped(),
+        test,
     })
 }
 

@@ -8,8 +8,10 @@
 pub mod metrics;
 pub mod reduced;
 pub mod run;
+pub mod specimen;
 
 pub use reduced::{PlantModel, ReducedPlant, TablePlant};
+pub use specimen::{Specimen, VibrationSensors};
 
 use crate::control::{hydraulic_stiffness, spool_for_flow};
 use crate::io::{
@@ -94,7 +96,7 @@ impl Default for DriveLoop {
 }
 
 #[inline]
-fn quantise(v: f64, step: f64, on: bool) -> f64 {
+pub(crate) fn quantise(v: f64, step: f64, on: bool) -> f64 {
     if on {
         (v / step).round() * step
     } else {
@@ -156,8 +158,10 @@ pub(crate) fn sense(
         platform: PlatformFeedback {
             pose,
             acceleration,
+            angular_acceleration: Vector3::zeros(),
             fresh: true,
         },
+        specimen: crate::io::SpecimenFeedback::NONE,
     }
 }
 
@@ -207,7 +211,9 @@ pub struct SimPlant {
     /// The sample of the current state (delivered after the next step).
     current: Measurements,
     last_rates: Vector6,
-    acceleration: Vector3,
+    acceleration: Vector6,
+    vib: VibrationSensors,
+    last_dt: f64,
     forces: Vector6,
     fault: Option<DynamicsError>,
 }
@@ -233,7 +239,9 @@ impl SimPlant {
             delayed: Measurements::zero(),
             current: Measurements::zero(),
             last_rates: Vector6::zeros(),
-            acceleration: Vector3::zeros(),
+            acceleration: Vector6::zeros(),
+            vib: VibrationSensors::new(sensors.seed),
+            last_dt: 0.0,
             forces: Vector6::zeros(),
             fault: None,
         };
@@ -245,6 +253,11 @@ impl SimPlant {
     /// Sets the drives' position-loop gains (position + force mode).
     pub fn set_drive_loop(&mut self, drive: DriveLoop) {
         self.drive = drive;
+    }
+
+    /// Mounts simulated specimen accelerometers on the sensor node's channels 0.. .
+    pub fn set_specimens(&mut self, specimens: &[Specimen]) -> Result<(), String> {
+        self.vib.set_specimens(specimens)
     }
 
     /// The true state.
@@ -284,6 +297,7 @@ impl SimPlant {
             .actuator_motion(&self.state)
             .map(|(l, _)| l)
             .unwrap_or_else(|_| self.current.lengths());
+        let lin = self.acceleration.fixed_rows::<3>(0).into_owned();
         self.current = sense(
             &self.sensors,
             &mut self.rng,
@@ -291,8 +305,13 @@ impl SimPlant {
             &lengths,
             &self.state.cylinders,
             &self.state.pose.to_vector(),
-            &self.acceleration,
+            &lin,
         );
+        let (ang, spec) = self
+            .vib
+            .sense(&self.sensors, &self.acceleration, self.last_dt);
+        self.current.platform.angular_acceleration = ang;
+        self.current.specimen = spec;
     }
 
     /// Spool commands the valves see this step: the controller's, or the drives' own loop's
@@ -331,12 +350,8 @@ impl Plant for SimPlant {
         }
         self.time += dt;
         let r = self.state.rates;
-        let a = (r - self.last_rates) / dt;
-        self.acceleration = Vector3::new(
-            a.get(0).copied().unwrap_or(0.0),
-            a.get(1).copied().unwrap_or(0.0),
-            a.get(2).copied().unwrap_or(0.0),
-        );
+        self.acceleration = (r - self.last_rates) / dt;
+        self.last_dt = dt;
         self.last_rates = r;
         self.delayed = self.current;
         self.sample();
@@ -345,5 +360,14 @@ impl Plant for SimPlant {
     /// The sensors' view one cycle late (the sample taken at the end of the previous step).
     fn measure(&mut self, out: &mut Measurements) {
         *out = self.delayed;
+    }
+
+    fn scale_valve_gain(&mut self, k: f64) -> bool {
+        self.plant
+            .hydraulics
+            .cylinders
+            .iter_mut()
+            .for_each(|c| c.orifice *= k);
+        true
     }
 }

@@ -30,9 +30,7 @@ use crate::profile::signal::SplitMix64;
 use shaketable_dynamics::hydraulics::{signed_sqrt, Cylinder, CylinderState, Hydraulics, Supply};
 use shaketable_dynamics::{Dynamics, DynamicsError};
 use shaketable_kinematics::nalgebra::Cholesky;
-use shaketable_kinematics::{
-    FkError, FkOptions, Matrix6, Pose, PoseRates, Table, Vector3, Vector6,
-};
+use shaketable_kinematics::{FkError, FkOptions, Matrix6, Pose, PoseRates, Table, Vector6};
 
 /// Why the reduced plant stopped (its state is frozen from then on).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -69,7 +67,9 @@ pub struct ReducedPlant {
     cylinders: [CylinderState; 6],
     pose: Pose,
     forces: Vector6,
-    acceleration: Vector3,
+    acceleration: Vector6,
+    vib: super::VibrationSensors,
+    last_dt: f64,
     sensors: SensorModel,
     drive: DriveLoop,
     rng: SplitMix64,
@@ -201,7 +201,9 @@ impl ReducedPlant {
             cylinders: hydraulics.equilibrium(&static_load),
             pose: *pose,
             forces: static_load,
-            acceleration: Vector3::zeros(),
+            acceleration: Vector6::zeros(),
+            vib: super::VibrationSensors::new(sensors.seed),
+            last_dt: 0.0,
             sensors,
             drive: DriveLoop::default(),
             rng: SplitMix64::new(sensors.seed),
@@ -357,6 +359,7 @@ impl ReducedPlant {
     }
 
     fn sample(&mut self) {
+        let lin = self.acceleration.fixed_rows::<3>(0).into_owned();
         self.current = sense(
             &self.sensors,
             &mut self.rng,
@@ -364,8 +367,18 @@ impl ReducedPlant {
             &self.lengths,
             &self.cylinders,
             &self.pose.to_vector(),
-            &self.acceleration,
+            &lin,
         );
+        let (ang, spec) = self
+            .vib
+            .sense(&self.sensors, &self.acceleration, self.last_dt);
+        self.current.platform.angular_acceleration = ang;
+        self.current.specimen = spec;
+    }
+
+    /// Mounts simulated specimen accelerometers on the sensor node's channels 0.. .
+    pub fn set_specimens(&mut self, specimens: &[super::Specimen]) -> Result<(), String> {
+        self.vib.set_specimens(specimens)
     }
 }
 
@@ -414,12 +427,8 @@ impl Plant for ReducedPlant {
                 return;
             }
         }
-        let xdd = self.jacobian_inverse * ((self.rates - rates0) / dt);
-        self.acceleration = Vector3::new(
-            xdd.get(0).copied().unwrap_or(0.0),
-            xdd.get(1).copied().unwrap_or(0.0),
-            xdd.get(2).copied().unwrap_or(0.0),
-        );
+        self.acceleration = self.jacobian_inverse * ((self.rates - rates0) / dt);
+        self.last_dt = dt;
         self.time += dt;
         self.delayed = self.current;
         self.sample();
@@ -428,6 +437,14 @@ impl Plant for ReducedPlant {
     /// The sensors' view one step late (the sample taken at the end of the previous step).
     fn measure(&mut self, out: &mut Measurements) {
         *out = self.delayed;
+    }
+
+    fn scale_valve_gain(&mut self, k: f64) -> bool {
+        self.hydraulics
+            .cylinders
+            .iter_mut()
+            .for_each(|c| c.orifice *= k);
+        true
     }
 }
 
@@ -491,6 +508,14 @@ pub enum TablePlant {
 }
 
 impl TablePlant {
+    /// Mounts simulated specimen accelerometers on the sensor node's channels 0.. .
+    pub fn set_specimens(&mut self, specimens: &[super::Specimen]) -> Result<(), String> {
+        match self {
+            TablePlant::Full(p) => p.set_specimens(specimens),
+            TablePlant::Reduced(p) => p.set_specimens(specimens),
+        }
+    }
+
     /// Which one.
     pub fn model(&self) -> PlantModel {
         match self {
@@ -528,6 +553,13 @@ impl Plant for TablePlant {
         match self {
             TablePlant::Full(p) => p.measure(out),
             TablePlant::Reduced(p) => p.measure(out),
+        }
+    }
+
+    fn scale_valve_gain(&mut self, k: f64) -> bool {
+        match self {
+            TablePlant::Full(p) => p.scale_valve_gain(k),
+            TablePlant::Reduced(p) => p.scale_valve_gain(k),
         }
     }
 }

@@ -131,6 +131,44 @@ impl Frf {
         }))
     }
 
+    /// The FRF averaged over ±`half_width` lines inside the identified band (complex mean
+    /// per element, after taking out a known pure delay `delay_s` and putting it back): the
+    /// estimate's line-to-line noise down by about √(2·half_width + 1) where the true
+    /// response is smooth. Coherence is kept as measured.
+    pub fn smoothed(&self, half_width: usize, delay_s: f64) -> Frf {
+        let turn = |f: f64, sign: f64| C::from_polar(1.0, sign * 2.0 * PI * f * delay_s);
+        let flat: Vec<CMatrix6> = self
+            .h
+            .iter()
+            .zip(&self.frequency)
+            .map(|(h, f)| h * turn(*f, 1.0))
+            .collect();
+        let mut out = self.clone();
+        let n = flat.len();
+        let inside = |k: usize| {
+            self.frequency
+                .get(k)
+                .is_some_and(|f| *f >= self.band.0 - 0.5 * self.df() && *f <= self.band.1)
+        };
+        for (k, (h, f)) in out.h.iter_mut().zip(&self.frequency).enumerate() {
+            if !inside(k) {
+                continue;
+            }
+            // Only lines inside the identified band (outside it H is not estimated).
+            let (lo, hi) = (k.saturating_sub(half_width), (k + half_width + 1).min(n));
+            let mut acc = CMatrix6::zeros();
+            let mut count = 0usize;
+            for (j, m) in flat.iter().enumerate().take(hi).skip(lo) {
+                if inside(j) {
+                    acc += m;
+                    count += 1;
+                }
+            }
+            *h = acc * C::from(count.max(1) as f64).inv() * turn(*f, -1.0);
+        }
+        out
+    }
+
     /// H⁻¹ at `f` (SVD, relative tolerance 1e-6) and its condition number.
     pub fn inverse_at(&self, f: f64) -> Option<(CMatrix6, f64)> {
         self.at(f).map(|h| pinv6(&h, 1e-6))
@@ -374,6 +412,9 @@ pub fn identify<R: Rig>(rig: &mut R, cfg: &IdentConfig) -> Result<Frf, VibError>
     let mut lines = vec![CVector6::zeros(); n / 2 + 1];
     let amp: [f64; 6] = core::array::from_fn(|d| line_amplitude(cfg.level[d], df, n));
     let mut analysed = 0usize;
+    let lat = rig.latency();
+    let mut sent: std::collections::VecDeque<[f64; 6]> =
+        std::collections::VecDeque::with_capacity(lat + 1);
     // Fade the drive in over the first frame.
     let mut t = 0usize;
     while cs.frames() < cfg.averages {
@@ -396,6 +437,12 @@ pub fn identify<R: Rig>(rig: &mut R, cfg: &IdentConfig) -> Result<Frf, VibError>
             time: t as f64 / fs,
             message: e.0,
         })?;
+        // The response answers the drive `lat` samples back: analyse it against that one.
+        sent.push_back(x);
+        if sent.len() <= lat {
+            continue;
+        }
+        let x = sent.pop_front().unwrap_or([0.0; 6]);
         let new_x = ax.push(&x);
         let new_y = ay.push(&y.control);
         if new_x && new_y {
@@ -405,7 +452,13 @@ pub fn identify<R: Rig>(rig: &mut R, cfg: &IdentConfig) -> Result<Frf, VibError>
             }
         }
     }
-    Ok(Frf::from_spectra(&cs, cfg.band))
+    rig.idle();
+    let mut frf = Frf::from_spectra(&cs, cfg.band);
+    // The known delay back in: H(f) = H₀(f)·e^(−j2πf·lat/fs).
+    for (h, f) in frf.h.iter_mut().zip(&frf.frequency) {
+        *h *= C::from_polar(1.0, -2.0 * PI * f * lat as f64 / fs);
+    }
+    Ok(frf)
 }
 
 #[cfg(test)]

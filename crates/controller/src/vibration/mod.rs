@@ -18,6 +18,7 @@
 pub mod frames;
 pub mod frf;
 pub mod levels;
+pub mod online;
 pub mod random;
 pub mod rig;
 pub mod sine;

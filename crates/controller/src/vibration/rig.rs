@@ -24,6 +24,9 @@ use shaketable_dynamics::hydraulics::Hydraulics;
 use shaketable_dynamics::Dynamics;
 use shaketable_kinematics::{Table, Vector6};
 
+/// Corner of the drive integrator, Hz (its high-pass keeps the offsets bounded).
+pub const DRIVE_CORNER_HZ: f64 = 0.25;
+
 /// Largest number of response-limit channels.
 pub const MAX_CHANNELS: usize = 8;
 
@@ -66,19 +69,20 @@ pub trait Rig {
     fn stats(&self) -> RigStats {
         RigStats::default()
     }
+    /// The caller is about to compute for a while without stepping (an FRF, a replication
+    /// iteration): a rig on a live table drains what it has in flight and rests the table
+    /// until the next step. Simulated rigs, whose time stops with the caller, do nothing.
+    fn idle(&mut self) {}
+    /// A pure delay inside the rig that is known exactly, in samples (the live pipeline's
+    /// lag): identification aligns the response with the drive by it and puts it back into
+    /// the FRF analytically, so it costs the estimate no leakage.
+    fn latency(&self) -> usize {
+        0
+    }
 }
 
-/// A simulated specimen accelerometer: a single-DOF resonator mounted on the platform along
-/// one translational DOF (x, y or z), its absolute acceleration measured.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Specimen {
-    /// DOF index 0–2.
-    pub dof: usize,
-    /// Natural frequency, Hz.
-    pub frequency: f64,
-    /// Damping ratio.
-    pub damping: f64,
-}
+use crate::sim::specimen::Resonator;
+pub use crate::sim::Specimen;
 
 /// What the simulated rig is built from.
 #[derive(Clone, Debug)]
@@ -114,7 +118,7 @@ impl SimRigConfig {
             safety: dep.safety.clone(),
             sensors: SensorModel::default(),
             accel_noise: 0.02,
-            corner_hz: 0.25,
+            corner_hz: DRIVE_CORNER_HZ,
             rate_hz: dep.loop_.rate_hz,
             specimens: Vec::new(),
         })
@@ -151,7 +155,7 @@ pub struct SimRig {
     last_len: [f64; 6],
     rng: SplitMix64,
     accel_noise: f64,
-    specimens: Vec<(Specimen, f64, f64)>,
+    specimens: Vec<(Specimen, Resonator)>,
     meas: Measurements,
     cmd: Commands,
     /// Counters.
@@ -199,7 +203,11 @@ impl SimRig {
             last_len: [0.0; 6],
             rng: SplitMix64::new(cfg.sensors.seed ^ 0xACCE1),
             accel_noise: cfg.accel_noise,
-            specimens: cfg.specimens.iter().map(|s| (*s, 0.0, 0.0)).collect(),
+            specimens: cfg
+                .specimens
+                .iter()
+                .map(|s| (*s, Resonator::default()))
+                .collect(),
             meas: Measurements::zero(),
             cmd: Commands {
                 mode,
@@ -346,18 +354,9 @@ impl Rig for SimRig {
             *c = a.get(i).copied().unwrap_or(0.0) + sd * self.rng.normal();
         }
         // Specimens: z̈ + 2ζω ż + ω² z = −a_base; absolute acceleration a_base + z̈.
-        let sub = 10;
-        let h = dt / sub as f64;
-        for ((s, z, zd), o) in self.specimens.iter_mut().zip(out.channels.iter_mut()) {
+        for ((s, r), o) in self.specimens.iter_mut().zip(out.channels.iter_mut()) {
             let ab = a.get(s.dof).copied().unwrap_or(0.0);
-            let w = 2.0 * core::f64::consts::PI * s.frequency;
-            let mut zdd = 0.0;
-            for _ in 0..sub {
-                zdd = -ab - 2.0 * s.damping * w * *zd - w * w * *z;
-                *zd += zdd * h;
-                *z += *zd * h;
-            }
-            *o = ab + zdd + self.accel_noise * self.rng.normal();
+            *o = r.step(s, ab, dt) + self.accel_noise * self.rng.normal();
         }
         if out
             .control

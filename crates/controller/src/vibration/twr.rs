@@ -219,6 +219,7 @@ pub fn run_twr<R: Rig>(
             })?;
             *yo = r.control;
         }
+        rig.idle();
         let stats = rig.stats();
         let mut yspec: [Vec<C>; 6] =
             core::array::from_fn(|d| y.iter().map(|v| C::new(v[d], 0.0)).collect());

@@ -74,6 +74,7 @@ impl Plant for TestPlant {
         out.platform = PlatformFeedback {
             pose: self.pose.to_vector(),
             acceleration: Vector3::zeros(),
+            angular_acceleration: Vector3::zeros(),
             fresh: true,
         };
     }
