@@ -2,13 +2,15 @@
 //! frames at 1 kHz: one hop of 2048 cycles, which holds six windowed FFTs of the response,
 //! the equalisation update over every line, the synthesis of the next frame — 2049 6×6
 //! complex matrix–vector products and six inverse FFTs — and the per-cycle overlap-add),
-//! against the 2.048 s a hop lasts; and a planned 4096-point FFT. Wall time and thread CPU
+//! against the 2.048 s a hop lasts; a planned 4096-point FFT; and the per-cycle exchange of a
+//! live test through the link's rings (both ends on one thread here). Wall time and thread CPU
 //! time (`*_cpu`). The jitter of the 1 kHz loop with the equaliser beside it:
 //! `cargo run --release -p shaketable-benches --bin equaliser-jitter`.
 
 use criterion::measurement::Measurement;
 use criterion::{criterion_group, criterion_main, Criterion};
 use shaketable_benches::{equaliser, equaliser_hop, ThreadCpuTime};
+use shaketable_controller::vibration::online::{Ring, RESPONSE_WIDTH};
 use shaketable_controller::vibration::spectral::{Fft, C};
 use std::hint::black_box;
 
@@ -27,6 +29,18 @@ fn frames_in<M: Measurement + 'static>(c: &mut Criterion<M>, group: &str) {
     let mut buf: Vec<C> = (0..4096)
         .map(|i| C::new((i as f64 * 0.1).sin(), 0.0))
         .collect();
+    // The loop's share of a live test's data exchange per cycle: one response record pushed
+    // and one drive record taken through the link's lock-free rings (here on one thread).
+    let drives: Ring<6> = Ring::new(33);
+    let responses: Ring<RESPONSE_WIDTH> = Ring::new(72);
+    c.bench_function(&format!("{group}/link_cycle"), |b| {
+        b.iter(|| {
+            let _ = drives.push(black_box(&[0.1; 6]));
+            let _ = responses.push(black_box(&[0.2; RESPONSE_WIDTH]));
+            black_box(drives.pop());
+            black_box(responses.pop());
+        })
+    });
     c.bench_function(&format!("{group}/fft/4096"), |b| {
         b.iter(|| {
             fft.forward(black_box(&mut buf));

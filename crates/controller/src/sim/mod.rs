@@ -104,19 +104,42 @@ pub(crate) fn quantise(v: f64, step: f64, on: bool) -> f64 {
     }
 }
 
+/// The true state a simulated plant's sensors read.
+#[derive(Clone, Copy)]
+pub(crate) struct Truth<'a> {
+    /// Plant time, s.
+    pub time: f64,
+    /// The step just taken, s (0 before the first).
+    pub dt: f64,
+    /// Actuator lengths S1–T3, m.
+    pub lengths: &'a Vector6,
+    /// Cylinder states.
+    pub cylinders: &'a [CylinderState; 6],
+    /// Absolute platform pose.
+    pub pose: &'a Vector6,
+    /// Pose-coordinate accelerations.
+    pub acceleration: &'a Vector6,
+}
+
 /// What the sensors report of a true state (actuator lengths, chamber pressures, platform
-/// pose and linear acceleration): Gaussian noise from `rng` in a fixed order (per actuator
-/// length, p_A, p_B; then the pose; then the acceleration) and quantisation at the CAN
-/// scalings. Shared by every simulated plant so they sense alike. Allocation-free.
+/// pose and the six pose-coordinate accelerations, specimens stepped by `dt`): Gaussian
+/// noise from `rng` in a fixed order (per actuator length, p_A, p_B; then the pose; then
+/// the linear acceleration), the angular accelerations and specimen channels from `vib`'s
+/// own stream, and quantisation at the CAN scalings. Shared by every simulated plant so they sense alike. Allocation-free.
 pub(crate) fn sense(
     s: &SensorModel,
     rng: &mut SplitMix64,
-    time: f64,
-    lengths: &Vector6,
-    cylinders: &[CylinderState; 6],
-    pose: &Vector6,
-    acceleration: &Vector3,
+    vib: &mut VibrationSensors,
+    truth: &Truth<'_>,
 ) -> Measurements {
+    let Truth {
+        time,
+        dt,
+        lengths,
+        cylinders,
+        pose,
+        acceleration,
+    } = *truth;
     let q = s.quantise;
     let mut drives = [DriveFeedback::ZERO; 6];
     for (i, d) in drives.iter_mut().enumerate() {
@@ -145,23 +168,25 @@ pub(crate) fn sense(
             q,
         )
     });
-    let acceleration = Vector3::from_fn(|i, _| {
+    let linear = Vector3::from_fn(|i, _| {
         quantise(
             acceleration.get(i).copied().unwrap_or(0.0) + s.accel_noise * rng.normal(),
             ACCEL_MPS2_PER_COUNT,
             q,
         )
     });
+    // The vibration channels draw on their own noise stream (the order above is kept).
+    let (angular_acceleration, specimen) = vib.sense(s, acceleration, dt);
     Measurements {
         time,
         drives,
         platform: PlatformFeedback {
             pose,
-            acceleration,
-            angular_acceleration: Vector3::zeros(),
+            acceleration: linear,
+            angular_acceleration,
             fresh: true,
         },
-        specimen: crate::io::SpecimenFeedback::NONE,
+        specimen,
     }
 }
 
@@ -297,21 +322,20 @@ impl SimPlant {
             .actuator_motion(&self.state)
             .map(|(l, _)| l)
             .unwrap_or_else(|_| self.current.lengths());
-        let lin = self.acceleration.fixed_rows::<3>(0).into_owned();
+        let pose = self.state.pose.to_vector();
         self.current = sense(
             &self.sensors,
             &mut self.rng,
-            self.time,
-            &lengths,
-            &self.state.cylinders,
-            &self.state.pose.to_vector(),
-            &lin,
+            &mut self.vib,
+            &Truth {
+                time: self.time,
+                dt: self.last_dt,
+                lengths: &lengths,
+                cylinders: &self.state.cylinders,
+                pose: &pose,
+                acceleration: &self.acceleration,
+            },
         );
-        let (ang, spec) = self
-            .vib
-            .sense(&self.sensors, &self.acceleration, self.last_dt);
-        self.current.platform.angular_acceleration = ang;
-        self.current.specimen = spec;
     }
 
     /// Spool commands the valves see this step: the controller's, or the drives' own loop's

@@ -359,21 +359,20 @@ impl ReducedPlant {
     }
 
     fn sample(&mut self) {
-        let lin = self.acceleration.fixed_rows::<3>(0).into_owned();
+        let pose = self.pose.to_vector();
         self.current = sense(
             &self.sensors,
             &mut self.rng,
-            self.time,
-            &self.lengths,
-            &self.cylinders,
-            &self.pose.to_vector(),
-            &lin,
+            &mut self.vib,
+            &super::Truth {
+                time: self.time,
+                dt: self.last_dt,
+                lengths: &self.lengths,
+                cylinders: &self.cylinders,
+                pose: &pose,
+                acceleration: &self.acceleration,
+            },
         );
-        let (ang, spec) = self
-            .vib
-            .sense(&self.sensors, &self.acceleration, self.last_dt);
-        self.current.platform.angular_acceleration = ang;
-        self.current.specimen = spec;
     }
 
     /// Mounts simulated specimen accelerometers on the sensor node's channels 0.. .
