@@ -1,9 +1,14 @@
 # The whole system over real SocketCAN: `shaketable run` against `shaketable-drive-sim` on
 # vcan0/vcan1 (CAN FD MTU) inside the qemu VM of the canbus stage (Debian's kernel, -smp 2).
-# Two scenarios: the 6-DOF sine (configs/profiles/sine6.toml, 10 s) through every lifecycle
-# state with a tracking bound, and a heartbeat loss of T2 while running that must end in the
-# fault state with cause heartbeat_lost. candump logs both; cantools decodes the log with the
-# shipped DBC. Functional criteria only: the VM's loop timing (TCG) is printed, not gated.
+# Three scenarios: the 6-DOF sine (configs/profiles/sine6.toml, 10 s) through every lifecycle
+# state with a tracking bound; a heartbeat loss of T2 while running that must end in the
+# fault state with cause heartbeat_lost; a short live random vibration test
+# (configs/tests/vm-random.toml: identification, then 2-10 Hz on all six DOFs, `shaketable run
+# --test`) that must complete with its summary, no late drive sample and the sensor node's
+# TPDO2 on the bus. candump logs all three; cantools decodes the log with
+# the shipped DBC.
+# Functional criteria only: the VM's loop timing (TCG) is printed, not gated, and the random
+# test's spectral figures are gated only against the test's own 6 dB abort band.
 # Installs what it needs as root on a fresh Debian machine (the canbus stage's packages).
 #
 # The VM is software-emulated (TCG): floating point runs ~100x slower than on the host, so
@@ -94,9 +99,12 @@ EOF
     grep -q "^$k" "$out/files/deployment-vcan.toml" || { echo "system: VM deployment: '$k' not set (configs/deployment.toml changed?)"; return 1; }
   done
   cp configs/profiles/sine6.toml "$out/files/sine6.toml"
-  local checkrc=0
+  cp configs/tests/vm-random.toml "$out/files/vm-random.toml"
+  local checkrc=0 checktestrc=0
   "$out/files/shaketable" check --config "$out/files/deployment-vcan.toml" \
     --profile "$out/files/sine6.toml" >"$out/check.log" 2>&1 || checkrc=$?
+  "$out/files/shaketable" check --deployment "$out/files/deployment-vcan.toml" \
+    --test "$out/files/vm-random.toml" >"$out/check-test.log" 2>&1 || checktestrc=$?
   # The same deployment in memory on the host (simulated clock, deterministic): the gains are
   # stable at 100 Hz on both plants, and the reference for the VM's figures.
   local p
@@ -104,13 +112,18 @@ EOF
     "$out/files/shaketable" simulate --config "$out/files/deployment-vcan.toml" \
       --profile "$out/files/sine6.toml" --plant $p >"$out/native-$p.txt" 2>&1 || true
   done
+  # The live random test in memory (reduced plant, as the drive simulator runs it; lock-step,
+  # deterministic): identification and test, the reference for the VM's figures.
+  rm -rf "$out/native-vib"
+  "$out/files/shaketable" simulate --config "$out/files/deployment-vcan.toml" --plant reduced \
+    --test "$out/files/vm-random.toml" --out "$out/native-vib" >"$out/native-random.txt" 2>&1 || true
 
   export VCAN_VM_OUT=$out
   export VCAN_VM_CACHE=${VCAN_VM_CACHE:-$target_dir/vcan-vm-kernel}
-  export VCAN_VM_TIMEOUT=${VCAN_VM_TIMEOUT:-400}
+  export VCAN_VM_TIMEOUT=${VCAN_VM_TIMEOUT:-600}
   export VCAN_VM_SMP=2
   export VCAN_VM_BINS="$out/files/shaketable $out/files/shaketable-drive-sim $(command -v chrt) $(command -v taskset)"
-  export VCAN_VM_FILES="$out/files/deployment-vcan.toml $out/files/sine6.toml"
+  export VCAN_VM_FILES="$out/files/deployment-vcan.toml $out/files/sine6.toml $out/files/vm-random.toml"
   t0=$SECONDS
   local vmrc=0
   scripts/vcan-vm.sh scripts/system/in-vm.sh >"$out/system.log" 2>&1 || vmrc=$?
@@ -127,7 +140,9 @@ EOF
 
   local verdict=0
   "$venv/bin/python" scripts/system/verdict.py "$out/system.txt" "$out/decode.log" "$decrc" \
-    "$out/check.log" "$checkrc" "$vmrc" "$out/native-full.txt" "$out/native-reduced.txt" || verdict=$?
+    "$out/check.log" "$checkrc" "$vmrc" "$out/native-full.txt" "$out/native-reduced.txt" \
+    "$out/check-test.log" "$checktestrc" "$out/native-random.txt" \
+    "$out/candump.log" crates/canbus/interop/shaketable.dbc || verdict=$?
   echo "system: stage took $((SECONDS - t_stage)) s"
   return "$verdict"
 }

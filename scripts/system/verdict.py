@@ -1,14 +1,19 @@
 """Pass criteria of the system stage (scripts/stages/system.sh), from the VM's output: the
 nominal run ends finalized through every lifecycle state with the tracking bound below; the
 heartbeat-loss run ends in the fault state with cause heartbeat_lost, coming from running;
-the candump log decodes with the shipped DBC; `shaketable check` passes the VM deployment;
-the same deployment in memory on the host (both plants) finalizes within the host bound.
-Prints one line per check, the VM's loop timing (reported, not gated) and
-'N passed, N failed'. Exit 1 on any failure."""
+the live random test (configs/tests/vm-random.toml) ends finalized with cause profile_end,
+its summary for all six DOFs within the test's abort band, no late drive sample, and the
+sensor node's TPDO2 (IO_AccelFeedback) on the bus while it ran; the candump log decodes with
+the shipped DBC; `shaketable check` passes the VM deployments, the profile and the test; the
+same deployments in memory on the host finalize within the host bounds.
+Prints one line per check, the VM's loop timing and vibration figures (reported, not gated
+beyond the bounds below) and 'N passed, N failed'. Exit 1 on any failure."""
+import math
 import re
 import sys
 
-text, decode_log, decode_rc, check_log, check_rc, vm_rc, native_full, native_reduced = sys.argv[1:9]
+(text, decode_log, decode_rc, check_log, check_rc, vm_rc, native_full, native_reduced,
+ check_test_log, check_test_rc, native_random, candump_log, dbc) = sys.argv[1:14]
 out = open(text, errors="replace").read()
 # Tracking bound over the running state, per DOF, for the 6-DOF sine (10-13 mm / 11.5 mrad
 # RMS reference) at the VM's 100 Hz:
@@ -20,6 +25,12 @@ out = open(text, errors="replace").read()
 #   not gated: the bound is functional.
 # - on the host, same deployment in memory (simulated clock, deterministic): RMS at most
 #   1.0 mm (mrad) and peak at most 2.0 mm (mrad); seen 0.16-0.73 / 0.31-1.20 on either plant.
+# Random test (configs/tests/vm-random.toml): the largest line deviation of the verification
+# average per DOF below the test's abort band (6 dB), in the VM and in memory. TCG timing
+# (the host stalling the guest) adds noise to the response, so this is the only spectral
+# gate; the figures are printed. In memory (seeds 5-8) 1.7-4.4 dB.
+VIB_DEV_DB = 6.0
+VIB_DOFS = ["x", "y", "z", "roll", "pitch", "yaw"]
 VM_RMS, VM_PEAK = 4.0, 20.0
 HOST_RMS, HOST_PEAK = 1.0, 2.0
 RATE_HZ, PROFILE_S = 100, 10.0
@@ -55,9 +66,53 @@ def final(body):
     return re.search(r"final state: (\S+); cause: (.*)", body)
 
 
+def first(pattern, body):
+    """The first match of `pattern` in `body` (multi-line), or ''."""
+    m = re.search(pattern, body, re.M)
+    return m.group(0) if m else ""
+
+
+def vib_rows(body):
+    """{dof: (reference RMS, control RMS, unit, largest line deviation dB)} of a random test's
+    summary table."""
+    return {d: (float(r), float(c), u, float(dev)) for d, r, u, c, dev in re.findall(
+        r"^\| (x|y|z|roll|pitch|yaw) \| ([\d.]+) (\S+) \| ([\d.]+) \S+ \| ([\d.]+) dB \|", body, re.M)}
+
+
+def vib_stream(body):
+    """(played, rest cycles, late) of the `test stream:` line."""
+    m = re.search(r"^test stream: (\d+) drive samples played, (\d+) cycles at rest between passes, "
+                  r"(\d+) late$", body, re.M)
+    return tuple(map(int, m.groups())) if m else None
+
+
+def vib_checks(where, body):
+    """The random test's own criteria, shared by the VM and the in-memory run."""
+    rows = vib_rows(body)
+    check(f"{where}: summary table for all six DOFs", sorted(rows) == sorted(VIB_DOFS),
+          ", ".join(rows) or "no summary table")
+    check(f"{where}: test completed its schedule, no abort",
+          "Completed the schedule" in body and "test aborted" not in body,
+          first(r"^(Aborted at .*|test aborted: .*|vibration test: .*)$", body))
+    ver = re.search(r"verification average of (\d+) frames", body)
+    check(f"{where}: verification average over at least one frame at full level",
+          bool(ver) and int(ver.group(1)) >= 1, f"{ver.group(1)} frames" if ver else "no verification line")
+    for d in VIB_DOFS:
+        if d in rows:
+            r, c, u, dev = rows[d]
+            check(f"{where}: {d} largest line deviation {dev:.2f} dB < {VIB_DEV_DB} dB "
+                  f"(control RMS {c:.3f} {u}, reference {r:.3f})", dev < VIB_DEV_DB)
+    st = vib_stream(body)
+    check(f"{where}: test stream line, 0 late drive samples", bool(st) and st[2] == 0,
+          (f"{st[0]} played, {st[1]} at rest, {st[2]} late" if st else "no test stream line"))
+    return rows, st, ver
+
+
 check("VM ran and exited", vm_rc == "0", f"vcan-vm status {vm_rc}")
 check("shaketable check --config (VM deployment)", check_rc == "0",
       open(check_log).read().strip().splitlines()[-1] if check_rc != "0" else "")
+check("shaketable check --test vm-random.toml (VM deployment)", check_test_rc == "0",
+      open(check_test_log).read().strip().splitlines()[-1])
 
 for plant, path in (("full", native_full), ("reduced", native_reduced)):
     body = open(path, errors="replace").read()
@@ -70,6 +125,13 @@ for plant, path in (("full", native_full), ("reduced", native_reduced)):
           and all(r <= HOST_RMS and p <= HOST_PEAK for _, r, _, p in rows),
           (f"{fin.group(0) if fin else 'no final report'}; worst {worst[0]} {worst[1]:.3f}/{worst[3]:.3f} {worst[2]}"
            if worst else (fin.group(0) if fin else "no final report")))
+
+body = open(native_random, errors="replace").read()
+fin = final(body)
+check("host, in memory, reduced plant, random test: finalized through every state, cause profile_end",
+      bool(fin) and fin.group(1) == "finalized" and "profile_end" in fin.group(2) and states(body) == STATES,
+      fin.group(0) if fin else "no final report")
+host_vib = vib_checks("host, in memory, random", body)
 
 body, rc, src = section("nominal")
 check("nominal: scenario ran", body is not None)
@@ -115,9 +177,86 @@ if body is not None:
     check("heartbeat loss: it happened while running (running → fault)", got == FAULT_FROM_RUNNING,
           " → ".join(got))
 
+body, rc, src = section("random")
+check("random test: scenario ran", body is not None)
+if body is not None:
+    check("random test: shaketable run exit 0", rc == 0, f"run={rc}")
+    check("random test: drive-sim exit 0", src == 0, f"sim={src}")
+    check("random test: ended by itself (no SIGTERM at the scenario's time limit)",
+          "SYSTEM-LIMIT random" not in out, first(r"^SYSTEM-LIMIT random.*$", out))
+    fin = final(body)
+    check("random test: final state finalized, cause profile_end",
+          bool(fin) and fin.group(1) == "finalized" and "profile_end" in fin.group(2),
+          fin.group(0) if fin else "no final report")
+    got = states(body)
+    check("random test: every lifecycle state visited", got == STATES, " → ".join(got))
+    rows, st, ver = vib_checks("random test", body)
+    if st and host_vib[1]:
+        check(f"random test: as many drive samples played as in memory ({host_vib[1][0]})",
+              st[0] == host_vib[1][0], f"{st[0]} played")
+    files = re.search(r"--- report files \(random\)\n(.*?)(?:\n---|\Z)", out, re.S)
+    listing = files.group(1) if files else ""
+    check("random test: report files frf.csv and random-psd.csv written",
+          all(re.search(rf"\s{f}$", listing, re.M) for f in ("frf.csv", "random-psd.csv")),
+          "" if files else "no listing")
+    ident = re.search(r"^(Identification|Stored FRF): .*$", body, re.M)
+    if ident:
+        print(f"system: VM random {ident.group(0)}")
+    if host_vib[0] and rows:
+        print("system: VM random largest line deviation per DOF, dB (in memory): " + ", ".join(
+            f"{d} {rows[d][3]:.2f} ({host_vib[0][d][3]:.2f})" for d in VIB_DOFS if d in rows and d in host_vib[0]))
+    loop = re.search(r"^loop: (.*)$", body, re.M)
+    print(f"system: VM random loop timing at {RATE_HZ} Hz (TCG, reported, not gated): {loop.group(1) if loop else 'n/a'}")
+    if st:
+        print(f"system: VM random test stream: {st[0]} drive samples played, {st[1]} cycles at rest "
+              f"between passes, {st[2]} late")
+    for line in re.findall(r"^drive-sim: .*(?:plant steps|SYNC service).*$", body, re.M):
+        print(f"system: VM random {line}")
+    times = re.search(r"SYSTEM-TIMES random start=([\d.]+) sim=([\d.]+) end=([\d.]+)", out)
+    clock = re.search(r"SYSTEM-CLOCK btime=(\d+)", out)
+    if times:
+        s0, s1, s2 = map(float, times.groups())
+        print(f"system: VM random run {s2 - s0:.1f} s (set-up {s1 - s0:.1f} s)")
+    # The sensor node's TPDO2 while the test ran: candump's real-time stamps against the
+    # scenario's uptimes (boot time in whole seconds: the window opens 0.25 s early, which
+    # the 1.5 s idle exit of the previous scenario's drive simulator leaves free).
+    if times and clock:
+        import cantools
+        msg = cantools.database.load_file(dbc).get_message_by_name("IO_AccelFeedback")
+        lo, hi = int(clock.group(1)) + s0 - 0.25, int(clock.group(1)) + s2 + 1.0
+        n, sq, chans = 0, [0.0, 0.0, 0.0], set()
+        # As decode_candump.py: `##` is CAN FD, its first nibble the flags.
+        line_re = re.compile(r"^\((\d+\.\d+)\)\s+\S+\s+([0-9A-Fa-f]{3,8})(##?)([0-9A-Fa-f]*)\s*$")
+        for raw in open(candump_log, errors="replace"):
+            m = line_re.match(raw.strip())
+            if not m or int(m.group(2), 16) != msg.frame_id or not lo <= float(m.group(1)) <= hi:
+                continue
+            data = m.group(4)[1:] if m.group(3) == "##" else m.group(4)
+            try:
+                v = msg.decode(bytes.fromhex(data), decode_choices=False)
+            except Exception:  # noqa: BLE001 - counted by decode_candump.py
+                continue
+            n += 1
+            chans.add(int(v["Channels"]))
+            for i, k in enumerate(("AngularRoll", "AngularPitch", "AngularYaw")):
+                sq[i] += v[k] ** 2
+        rms = [math.sqrt(x / n) if n else 0.0 for x in sq]
+        need = st[0] if st else 1
+        check(f"random test: IO_AccelFeedback (TPDO2) frames while it ran >= drive samples played ({need})",
+              n >= need, f"{n} frames")
+        check("random test: IO_AccelFeedback carries the angular accelerations (RMS > 0.05 rad/s² each)",
+              n > 0 and all(r > 0.05 for r in rms),
+              "RMS over the scenario roll/pitch/yaw " + "/".join(f"{r:.3f}" for r in rms)
+              + f" rad/s², specimen channels {sorted(chans)}")
+    else:
+        check("random test: IO_AccelFeedback window (SYSTEM-TIMES, SYSTEM-CLOCK)", False, "markers missing")
+
 dec = open(decode_log, errors="replace").read()
 print("".join(f"system: {l}\n" for l in dec.strip().splitlines()), end="")
 check("candump log decodes with the shipped DBC (cantools)", decode_rc == "0")
+acc = re.search(r"^cantools:\s+IO_AccelFeedback\s+(\d+)$", dec, re.M)
+check("candump log holds IO_AccelFeedback frames (sensor node TPDO2)", bool(acc) and int(acc.group(1)) > 0,
+      f"{acc.group(1)} decoded" if acc else "none decoded")
 
 passed = sum(results)
 failed = len(results) - passed

@@ -57,7 +57,7 @@ pub struct SpecRun {
     /// The abort that ended it early: DOF (255: none in particular) and why.
     pub abort: Option<(u8, String)>,
     /// The headline figure: random, the largest line deviation of any DOF over the
-    /// verification average, dB; sine, the largest amplitude error of any full-level fit
+    /// verification average, dB (NaN without one); sine, the largest amplitude error of any full-level fit
     /// (fraction); replication, the last iteration's worst-DOF RMS error (fraction).
     pub figure: f64,
 }
@@ -147,7 +147,11 @@ pub fn run_spec_on<R: Rig>(
                 (dof, c.to_string())
             });
             done(abort.as_ref().map(|a| a.0));
-            figure = r.max_deviation_db().into_iter().fold(0.0, f64::max);
+            figure = if r.verification_frames == 0 {
+                f64::NAN
+            } else {
+                r.max_deviation_db().into_iter().fold(0.0, f64::max)
+            };
             random_files(
                 &r,
                 rc.tolerance.warning_db,
@@ -497,13 +501,20 @@ fn random_summary(
             * df;
         let cr: f64 = r.control.iter().map(|v| v[d]).sum::<f64>() * df;
         let notch = r.notch.iter().map(|n| n[d]).fold(1.0, f64::min);
+        // No verification average (stopped before the full level): nothing was measured.
+        let (control, deviation) = if r.verification_frames == 0 {
+            ("n/a".to_string(), "n/a".to_string())
+        } else {
+            (
+                format!("{:.3} {}", cr.sqrt(), DOF_UNITS[d]),
+                format!("{:.2} dB", dev[d]),
+            )
+        };
         let _ = writeln!(
             md,
-            "| {} | {:.3} {u} | {:.3} {u} | {:.2} dB | {} |",
+            "| {} | {:.3} {u} | {control} | {deviation} | {} |",
             DOF_NAMES[d],
             rr.sqrt(),
-            cr.sqrt(),
-            dev[d],
             if notch < 0.999 {
                 format!("{:.1} dB", db(notch))
             } else {

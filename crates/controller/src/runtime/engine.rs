@@ -198,16 +198,18 @@ impl Ramp {
             .zip(target.iter().zip(acc.iter_mut()))
         {
             let e = tg - *p;
-            // Fastest velocity from which the target can still be reached at amax.
-            let v_des = e.signum() * vmax.min((2.0 * amax * e.abs()).sqrt());
+            // Fastest velocity from which the target can still be reached at amax, and never
+            // more than lands on it this step: without that bound the discrete braking curve
+            // (√ of the distance, infinitely steep at the target) overshoots by about amax·dt
+            // every step and chatters around the target for ever at low loop rates.
+            let v_des = e.signum() * vmax.min((2.0 * amax * e.abs()).sqrt()).min(e.abs() / dt);
             let dv = (v_des - *v).clamp(-amax * dt, amax * dt);
             *a = dv / dt;
             *v += dv;
             *p += *v * dt;
-            if e.abs() < 1e-9 && v.abs() < amax * dt {
+            if (tg - *p).abs() < 1e-12 && v.abs() <= amax * dt && e.abs() < 1e-12 {
                 *p = *tg;
                 *v = 0.0;
-                *a = 0.0;
             }
         }
         Setpoint {
@@ -1245,5 +1247,54 @@ fn node_of(role: NodeRole) -> u8 {
     match role {
         NodeRole::Drive(a) => a.index() as u8,
         NodeRole::SensorIo => IO_NODE,
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::indexing_slicing)]
+mod ramp_tests {
+    use super::Ramp;
+
+    /// The controlled-stop ramp settles on its target from wherever a vibration test left
+    /// the set-point, at any loop rate, within the acceleration limit (it once chattered
+    /// ±amax·dt around the target at 100 Hz and never reached it).
+    #[test]
+    fn the_ramp_settles_from_an_offset_and_a_velocity_at_every_rate() {
+        for rate in [80.0, 100.0, 250.0, 1000.0] {
+            let dt = 1.0 / rate;
+            for (k, (e, v)) in [(0.005, 0.01), (-0.003, 0.02), (1e-4, -0.05), (0.0, 0.004)]
+                .into_iter()
+                .enumerate()
+            {
+                let mut r = Ramp {
+                    pos: [e; 6],
+                    vel: [v; 6],
+                };
+                let target = [0.0; 6];
+                let (vmax, amax) = (0.05, 2.0);
+                let mut steps = 0;
+                while !r.reached(&target, 1e-5) {
+                    let sp = r.step(&target, vmax, amax, dt);
+                    assert!(
+                        sp.accel.iter().all(|a| a.abs() <= amax * (1.0 + 1e-9)),
+                        "{rate} Hz case {k}: acceleration {:?}",
+                        sp.accel
+                    );
+                    steps += 1;
+                    assert!(
+                        steps < (3.0 * rate) as usize,
+                        "{rate} Hz case {k}: no settle in 3 s: {r:?}"
+                    );
+                }
+                // And it stays there.
+                for _ in 0..100 {
+                    r.step(&target, vmax, amax, dt);
+                }
+                assert!(
+                    r.reached(&target, 1e-9),
+                    "{rate} Hz case {k}: left the target {r:?}"
+                );
+            }
+        }
     }
 }

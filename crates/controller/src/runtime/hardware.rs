@@ -210,7 +210,7 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), String> {
         .spawn(move || {
             let mut v = Vec::new();
             while let Ok(e) = ev_rx.recv() {
-                v.push(super::simulate::log_event(&e));
+                v.push(super::report::log_event(&e));
             }
             v
         })

@@ -57,11 +57,13 @@ pub fn final_report<C: MotionController, R: Reference>(
         rt.clipped(),
         rt.events_dropped()
     ));
-    if wall_s > 0.0 {
+    if wall_s > 0.0 && sim_s > 0.0 {
         s.push_str(&format!(
             "simulated {sim_s:.2} s in {wall_s:.2} s wall ({:.1}× real time)\n",
             sim_s / wall_s
         ));
+    } else if wall_s > 0.0 {
+        s.push_str(&format!("ran {wall_s:.2} s\n"));
     }
     let states: Vec<&str> = super::lifecycle::STATES
         .iter()
@@ -77,4 +79,23 @@ pub fn final_report<C: MotionController, R: Reference>(
             .map_or("none".to_string(), |c| format!("{c} [{}]", c.name()))
     ));
     s
+}
+
+/// Logs one event with `tracing` and returns its text.
+pub fn log_event(e: &super::engine::Event) -> String {
+    let line = match *e {
+        super::engine::Event::State { t, from, to } => format!("t={t:.3} s state {from} → {to}"),
+        super::engine::Event::Stop { t, cause, reaction } => {
+            format!("t={t:.3} s {}: {cause} [{}]", reaction.name(), cause.name())
+        }
+        super::engine::Event::Drive { t, actuator, to } => {
+            format!("t={t:.3} s drive {actuator} → {to}")
+        }
+        super::engine::Event::Request { t, request } => format!("t={t:.3} s request {request:?}"),
+    };
+    match e {
+        super::engine::Event::Stop { cause, .. } if !cause.is_normal() => tracing::warn!("{line}"),
+        _ => tracing::info!("{line}"),
+    }
+    line
 }

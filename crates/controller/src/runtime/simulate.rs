@@ -269,7 +269,7 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, String> {
     };
     bar.finish();
     while let Ok(e) = ev_rx.try_recv() {
-        let line = log_event(&e);
+        let line = super::report::log_event(&e);
         events.push(line);
     }
     let wall_s = wall.elapsed().as_secs_f64();
@@ -323,23 +323,6 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, String> {
 
 fn b_fd(plan: &shaketable_canbus::config::NetworkPlan, _b: &MemBus) -> bool {
     plan.buses.iter().any(|b| b.is_fd())
-}
-
-/// Logs one event with `tracing` and returns its text.
-pub fn log_event(e: &Event) -> String {
-    let line = match *e {
-        Event::State { t, from, to } => format!("t={t:.3} s state {from} → {to}"),
-        Event::Stop { t, cause, reaction } => {
-            format!("t={t:.3} s {}: {cause} [{}]", reaction.name(), cause.name())
-        }
-        Event::Drive { t, actuator, to } => format!("t={t:.3} s drive {actuator} → {to}"),
-        Event::Request { t, request } => format!("t={t:.3} s request {request:?}"),
-    };
-    match e {
-        Event::Stop { cause, .. } if !cause.is_normal() => tracing::warn!("{line}"),
-        _ => tracing::info!("{line}"),
-    }
-    line
 }
 
 /// The real clock driving the in-memory bus's clock (for real-time paced simulation).

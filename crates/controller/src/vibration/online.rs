@@ -243,9 +243,12 @@ impl Link {
     }
 }
 
-/// Waits (spin, then yield, then short sleeps) until `ready()` or `give_up()`.
+/// Waits until `ready()` or `give_up()`: spins, then yields, then sleeps from 100 µs up to
+/// 1 ms (a worker blocked through homing wakes 1000 times a second, not 10 000; the 32 ms
+/// of drive in flight cover the longest sleep many times over).
 fn wait_until(ready: &mut dyn FnMut() -> bool, give_up: &dyn Fn() -> bool) -> bool {
     let mut n = 0u32;
+    let mut nap = Duration::from_micros(100);
     loop {
         if ready() {
             return true;
@@ -259,7 +262,8 @@ fn wait_until(ready: &mut dyn FnMut() -> bool, give_up: &dyn Fn() -> bool) -> bo
         } else if n < 256 {
             std::thread::yield_now();
         } else {
-            std::thread::sleep(Duration::from_micros(100));
+            std::thread::sleep(nap);
+            nap = (nap * 2).min(Duration::from_millis(1));
         }
     }
 }
@@ -355,14 +359,16 @@ impl Rig for StreamRig {
     }
 
     fn idle(&mut self) {
-        // Take the responses of what is still in flight, then let the loop rest the table.
+        // The stream ends here: say so first, so the loop takes the drives still in flight
+        // and then rests the table instead of counting the empty ring as late; then take
+        // their responses.
+        self.link.set_phase(WorkerPhase::Busy);
         while self.taken < self.pushed {
             if self.take().is_err() {
                 break;
             }
         }
         self.primed = false;
-        self.link.set_phase(WorkerPhase::Busy);
     }
 }
 
@@ -498,7 +504,13 @@ impl Reference for LiveSource {
         }
     }
 
-    fn advance(&mut self, _t: f64, dt: f64, m: &Measurements) -> Option<Cause> {
+    fn advance(&mut self, _t: f64, _dt: f64, m: &Measurements) -> Option<Cause> {
+        // The drive is a sequence of samples at the loop rate: integrate it on that time base,
+        // not on the measured period. After an overrun (a cycle late, deadlines skipped) the
+        // test just plays one sample later; integrating one random sample over the long
+        // period instead would leave a velocity step in the set-point that the drive's later
+        // samples never cancel (seen: 10 mm of tracking error after a 10 ms host stall).
+        let dt = 1.0 / self.link.rate;
         // The response to last cycle's drive.
         if self.owed {
             self.owed = false;
@@ -582,6 +594,9 @@ impl Reference for LiveSource {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+
+    /// The runtime's lag (`runtime::source::TEST_LAG_S`).
+    const TEST_LAG: f64 = 0.032;
 
     #[test]
     fn ring_keeps_order_and_capacity() {
@@ -744,5 +759,65 @@ mod tests {
             src.advance(0.0, 1e-3, &m),
             Some(Cause::TestAbort { dof: 3 })
         );
+    }
+
+    /// Regression: the end of a pass (the worker drains what is in flight) on the real
+    /// clock once read as a late drive and aborted the test.
+    #[test]
+    fn the_end_of_a_pass_rests_the_table_instead_of_faulting() {
+        let link = Link::new(1000.0, 0, TEST_LAG, false);
+        let mut src = LiveSource::new(link.clone(), Vector6::zeros(), 0.25, 0.5, 10.0);
+        let w = link.clone();
+        let worker = std::thread::spawn(move || {
+            let mut rig = StreamRig::new(w.clone());
+            for _ in 0..200 {
+                rig.step(&[1.0; 6]).unwrap();
+            }
+            rig.idle();
+            // "Computing" between passes.
+            std::thread::sleep(Duration::from_millis(50));
+            for _ in 0..200 {
+                rig.step(&[1.0; 6]).unwrap();
+            }
+            rig.idle();
+            w.finish(None);
+        });
+        let m = Measurements::zero();
+        let mut end = None;
+        let t0 = Instant::now();
+        while end.is_none() && t0.elapsed() < Duration::from_secs(20) {
+            end = src.advance(0.0, 1e-3, &m);
+            // Paced like the 1 kHz loop, waiting on nothing.
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        worker.join().unwrap();
+        assert_eq!(end, Some(Cause::ProfileEnd));
+        let (streamed, rest, late) = link.counters();
+        assert_eq!(late, 0, "{streamed} streamed, {rest} at rest");
+        assert!(rest > 0, "the table rested while the worker computed");
+        assert_eq!(streamed, 2 * (200 + link.lag() as u64));
+    }
+
+    /// The drive is integrated per sample: a late cycle (the measured period 10× the
+    /// nominal one) plays the same set-point sequence, one sample later in wall time.
+    #[test]
+    fn an_overrun_does_not_change_the_set_point_sequence() {
+        let run = |late_at: Option<usize>| {
+            let link = Link::new(1000.0, 0, 0.004, false);
+            let mut src = LiveSource::new(link.clone(), Vector6::zeros(), 0.25, 0.5, 10.0);
+            link.set_phase(WorkerPhase::Streaming);
+            let m = Measurements::zero();
+            let mut out = Vec::new();
+            for k in 0..5 {
+                assert!(link.drive.push(&[f64::from(k as u8) - 2.0; 6]));
+                let dt = if Some(k) == late_at { 0.01 } else { 0.001 };
+                src.advance(0.0, dt, &m);
+                // Keep the response ring from filling.
+                let _ = link.response.pop();
+                out.push(src.sample(0.0));
+            }
+            out
+        };
+        assert_eq!(run(None), run(Some(2)));
     }
 }
