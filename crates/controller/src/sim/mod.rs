@@ -387,11 +387,7 @@ impl Plant for SimPlant {
     }
 
     fn scale_valve_gain(&mut self, k: f64) -> bool {
-        self.plant
-            .hydraulics
-            .cylinders
-            .iter_mut()
-            .for_each(|c| c.orifice *= k);
+        self.plant.hydraulics.scale_valve_flow_gain(k);
         true
     }
 }

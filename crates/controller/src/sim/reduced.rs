@@ -439,10 +439,7 @@ impl Plant for ReducedPlant {
     }
 
     fn scale_valve_gain(&mut self, k: f64) -> bool {
-        self.hydraulics
-            .cylinders
-            .iter_mut()
-            .for_each(|c| c.orifice *= k);
+        self.hydraulics.scale_valve_flow_gain(k);
         true
     }
 }

@@ -241,12 +241,7 @@ impl SimRig {
 
     /// Scales every valve's flow gain by `k` (a plant change mid-test: 0.7 = −30 %).
     pub fn scale_valve_gain(&mut self, k: f64) {
-        self.plant
-            .model_mut()
-            .hydraulics
-            .cylinders
-            .iter_mut()
-            .for_each(|c| c.orifice *= k);
+        self.plant.model_mut().hydraulics.scale_valve_flow_gain(k);
     }
 
     /// Scales one actuator's valve flow gain by `k` (0–5 = S1–T3): a single degraded valve.

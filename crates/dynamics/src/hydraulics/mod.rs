@@ -375,6 +375,14 @@ pub struct Hydraulics {
 }
 
 impl Hydraulics {
+    /// Every servo valve's flow gain (orifice coefficient) times `k`: the plant change of
+    /// the vibration tests' abort paths (a valve losing gain).
+    pub fn scale_valve_flow_gain(&mut self, k: Real) {
+        for c in self.cylinders.iter_mut() {
+            c.orifice *= k;
+        }
+    }
+
     /// Number of RK4 sub-steps for a step of `dt`.
     pub fn substeps(&self, dt: Real) -> u32 {
         let n = libm::ceil(dt / self.max_substep);
