@@ -2,17 +2,8 @@
 
 use shaketable_canbus::config::{check_deployment, parse_deployment};
 
-const DEFAULT: &str = include_str!("../../../configs/deployment.toml");
-
-/// The shipped deployment without any `specimen_channels` line: tests that cut the sensor/I/O
-/// node's block out, or set their own count, start from it (the shipped file may fit some).
-fn without_specimen_channels() -> String {
-    DEFAULT
-        .lines()
-        .filter(|l| !l.trim_start().starts_with("specimen_channels"))
-        .flat_map(|l| [l, "\n"])
-        .collect()
-}
+mod common;
+use common::{without_specimen_channels, DEFAULT};
 
 #[test]
 fn shipped_default_passes_and_prints_table() {

@@ -12,18 +12,9 @@ use shaketable_canbus::transport::mem::{Fault, FaultRule, MemBus, MemPort};
 use shaketable_canbus::transport::{BusState, Transport};
 use shaketable_canbus::{Actuator, DecodeError, NodeRole};
 
-const DEFAULT: &str = include_str!("../../../configs/deployment.toml");
+mod common;
+use common::{without_specimen_channels, DEFAULT};
 const PERIOD: u64 = 1_000_000;
-
-/// The shipped deployment without any `specimen_channels` line: tests that cut the sensor/I/O
-/// node's block out, or set their own count, start from it (the shipped file may fit some).
-fn without_specimen_channels() -> String {
-    DEFAULT
-        .lines()
-        .filter(|l| !l.trim_start().starts_with("specimen_channels"))
-        .flat_map(|l| [l, "\n"])
-        .collect()
-}
 
 struct Rig {
     clock: ManualClock,
