@@ -3,8 +3,8 @@
 # Three scenarios: the 6-DOF sine (configs/profiles/sine6.toml, 10 s) through every lifecycle
 # state with a tracking bound; a heartbeat loss of T2 while running that must end in the
 # fault state with cause heartbeat_lost; a short live random vibration test
-# (configs/tests/vm-random.toml: identification, then 2-10 Hz on all six DOFs, `shaketable run
-# --test`) that must complete with its summary, no late drive sample and the sensor node's
+# (configs/tests/vm-random.toml: 2-10 Hz on all six DOFs, `shaketable run --test` on the FRF
+# the in-memory run identified) that must complete with its summary, no late drive sample and the sensor node's
 # TPDO2 on the bus. candump logs all three; cantools decodes the log with
 # the shipped DBC.
 # Functional criteria only: the VM's loop timing (TCG) is printed, not gated, and the random
@@ -113,17 +113,27 @@ EOF
       --profile "$out/files/sine6.toml" --plant $p >"$out/native-$p.txt" 2>&1 || true
   done
   # The live random test in memory (reduced plant, as the drive simulator runs it; lock-step,
-  # deterministic): identification and test, the reference for the VM's figures.
-  rm -rf "$out/native-vib"
+  # deterministic): identification and test, whose frf.csv the VM's run takes; then the test
+  # on that stored FRF, as the VM runs it: the reference for the VM's figures. The VM does not
+  # identify: under TCG the guest's stalls warp the drive simulator's plant time against the
+  # drive's sample sequence, and the identification's worst multiple coherence read 0.21-0.95
+  # over five VM runs; at 0.21-0.42 the FRF was too poor and the test aborted on its RMS limit.
+  # Identification on the live path is covered in memory (tests/live_test.rs and here).
+  rm -rf "$out/native-vib" "$out/native-vib-frf"
   "$out/files/shaketable" simulate --config "$out/files/deployment-vcan.toml" --plant reduced \
     --test "$out/files/vm-random.toml" --out "$out/native-vib" >"$out/native-random.txt" 2>&1 || true
+  cp "$out/native-vib/vm-random/frf.csv" "$out/files/vm-random-frf.csv" 2>/dev/null ||
+    echo "# no FRF: the in-memory identification failed (native-random.txt)" >"$out/files/vm-random-frf.csv"
+  "$out/files/shaketable" simulate --config "$out/files/deployment-vcan.toml" --plant reduced \
+    --test "$out/files/vm-random.toml" --frf "$out/files/vm-random-frf.csv" --out "$out/native-vib-frf" \
+    >"$out/native-random-frf.txt" 2>&1 || true
 
   export VCAN_VM_OUT=$out
   export VCAN_VM_CACHE=${VCAN_VM_CACHE:-$target_dir/vcan-vm-kernel}
   export VCAN_VM_TIMEOUT=${VCAN_VM_TIMEOUT:-600}
   export VCAN_VM_SMP=2
   export VCAN_VM_BINS="$out/files/shaketable $out/files/shaketable-drive-sim $(command -v chrt) $(command -v taskset)"
-  export VCAN_VM_FILES="$out/files/deployment-vcan.toml $out/files/sine6.toml $out/files/vm-random.toml"
+  export VCAN_VM_FILES="$out/files/deployment-vcan.toml $out/files/sine6.toml $out/files/vm-random.toml $out/files/vm-random-frf.csv"
   t0=$SECONDS
   local vmrc=0
   scripts/vcan-vm.sh scripts/system/in-vm.sh >"$out/system.log" 2>&1 || vmrc=$?
@@ -141,7 +151,7 @@ EOF
   local verdict=0
   "$venv/bin/python" scripts/system/verdict.py "$out/system.txt" "$out/decode.log" "$decrc" \
     "$out/check.log" "$checkrc" "$vmrc" "$out/native-full.txt" "$out/native-reduced.txt" \
-    "$out/check-test.log" "$checktestrc" "$out/native-random.txt" \
+    "$out/check-test.log" "$checktestrc" "$out/native-random.txt" "$out/native-random-frf.txt" \
     "$out/candump.log" crates/canbus/interop/shaketable.dbc || verdict=$?
   echo "system: stage took $((SECONDS - t_stage)) s"
   return "$verdict"

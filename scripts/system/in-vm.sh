@@ -2,7 +2,7 @@
 # Runs inside the system stage's VM (scripts/stages/system.sh): `shaketable run` and
 # `shaketable-drive-sim` against each other on vcan0/vcan1, first the nominal 6-DOF sine, then
 # a heartbeat loss of T2 while running, then a short live random vibration test
-# (configs/tests/vm-random.toml: identification and test, `shaketable run --test`). Prints
+# (configs/tests/vm-random.toml, `shaketable run --test --frf`). Prints
 # SYSTEM-* marker lines the stage checks.
 cd /data
 # candump stamps frames with the real-time clock, the scenarios' SYSTEM-TIMES are uptimes:
@@ -62,8 +62,10 @@ run_scenario() {
 }
 run_scenario nominal 120 /data/deployment-vcan.toml "--profile /data/sine6.toml"
 run_scenario heartbeat 120 /data/deployment-vcan.toml "--profile /data/sine6.toml" --fault 8@heartbeat-loss:T2
-# The live random test, identification included; its report files go to guest RAM.
-run_scenario random 200 /data/deployment-vcan.toml "--test /data/vm-random.toml --out /tmp/vib"
+# The live random test on the FRF the host identified in memory (see scripts/stages/system.sh);
+# its report files go to guest RAM.
+run_scenario random 200 /data/deployment-vcan.toml \
+  "--test /data/vm-random.toml --frf /data/vm-random-frf.csv --out /tmp/vib"
 echo "--- report files (random)"
 ls -l /tmp/vib/vm-random 2>&1
 exit 0

@@ -13,7 +13,7 @@ import re
 import sys
 
 (text, decode_log, decode_rc, check_log, check_rc, vm_rc, native_full, native_reduced,
- check_test_log, check_test_rc, native_random, candump_log, dbc) = sys.argv[1:14]
+ check_test_log, check_test_rc, native_random, native_random_frf, candump_log, dbc) = sys.argv[1:15]
 out = open(text, errors="replace").read()
 # Tracking bound over the running state, per DOF, for the 6-DOF sine (10-13 mm / 11.5 mrad
 # RMS reference) at the VM's 100 Hz:
@@ -126,12 +126,13 @@ for plant, path in (("full", native_full), ("reduced", native_reduced)):
           (f"{fin.group(0) if fin else 'no final report'}; worst {worst[0]} {worst[1]:.3f}/{worst[3]:.3f} {worst[2]}"
            if worst else (fin.group(0) if fin else "no final report")))
 
-body = open(native_random, errors="replace").read()
-fin = final(body)
-check("host, in memory, reduced plant, random test: finalized through every state, cause profile_end",
-      bool(fin) and fin.group(1) == "finalized" and "profile_end" in fin.group(2) and states(body) == STATES,
-      fin.group(0) if fin else "no final report")
-host_vib = vib_checks("host, in memory, random", body)
+for where, path in (("identification and test", native_random), ("on the stored FRF, as in the VM", native_random_frf)):
+    body = open(path, errors="replace").read()
+    fin = final(body)
+    check(f"host, in memory, reduced plant, random test {where}: finalized through every state, cause profile_end",
+          bool(fin) and fin.group(1) == "finalized" and "profile_end" in fin.group(2) and states(body) == STATES,
+          fin.group(0) if fin else "no final report")
+    host_vib = vib_checks(f"host, in memory, random {where.split(',')[0]}", body)
 
 body, rc, src = section("nominal")
 check("nominal: scenario ran", body is not None)
@@ -203,7 +204,7 @@ if body is not None:
     if ident:
         print(f"system: VM random {ident.group(0)}")
     if host_vib[0] and rows:
-        print("system: VM random largest line deviation per DOF, dB (in memory): " + ", ".join(
+        print("system: VM random largest line deviation per DOF, dB (in memory on the same FRF): " + ", ".join(
             f"{d} {rows[d][3]:.2f} ({host_vib[0][d][3]:.2f})" for d in VIB_DOFS if d in rows and d in host_vib[0]))
     loop = re.search(r"^loop: (.*)$", body, re.M)
     print(f"system: VM random loop timing at {RATE_HZ} Hz (TCG, reported, not gated): {loop.group(1) if loop else 'n/a'}")
