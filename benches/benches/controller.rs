@@ -5,21 +5,21 @@
 use criterion::measurement::Measurement;
 use criterion::{criterion_group, criterion_main, Criterion};
 use shaketable_benches::ThreadCpuTime;
-use shaketable_controller::control::{build_controller, ControllerConfig, Law, PayloadConfig};
-use shaketable_controller::io::{
-    ActuatorCommand, CommandMode, Commands, Measurements, MotionController, Plant,
-};
-use shaketable_controller::profile;
-use shaketable_controller::sim::{SensorModel, SimPlant};
 use shaketable_dynamics::hydraulics::Hydraulics;
 use shaketable_dynamics::Dynamics;
 use shaketable_kinematics::Table;
+use shaketable_motion::control::{build_controller, ControllerConfig, Law, PayloadConfig};
+use shaketable_motion::io::{
+    ActuatorCommand, CommandMode, Commands, Measurements, MotionController, Plant,
+};
+use shaketable_motion::profile;
+use shaketable_sim::{SensorModel, SimPlant};
 use std::hint::black_box;
 
 fn setup(
     law: Law,
 ) -> (
-    shaketable_controller::control::Controller,
+    shaketable_motion::control::Controller,
     SimPlant,
     profile::Trajectory,
 ) {

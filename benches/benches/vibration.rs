@@ -10,8 +10,8 @@
 use criterion::measurement::Measurement;
 use criterion::{criterion_group, criterion_main, Criterion};
 use shaketable_benches::{equaliser, equaliser_hop, ThreadCpuTime};
-use shaketable_controller::vibration::online::{Ring, RESPONSE_WIDTH};
-use shaketable_controller::vibration::spectral::{Fft, C};
+use shaketable_vibration::online::{Ring, RESPONSE_WIDTH};
+use shaketable_vibration::spectral::{Fft, C};
 use std::hint::black_box;
 
 fn frames_in<M: Measurement + 'static>(c: &mut Criterion<M>, group: &str) {

@@ -110,13 +110,13 @@ impl criterion::measurement::ValueFormatter for CpuNanos {
 /// coupling) for 6 DOFs: flat 3–200 Hz at 1 kHz with `frame`-point frames, running at full
 /// level (the schedule's first step is 0 dB). For the per-frame equalisation benchmark and
 /// the jitter measurement.
-pub fn equaliser(frame: usize) -> shaketable_controller::vibration::random::RandomControl {
-    use shaketable_controller::profile::signal::PsdTable;
-    use shaketable_controller::vibration::frf::Frf;
-    use shaketable_controller::vibration::levels::{LevelStep, Schedule};
-    use shaketable_controller::vibration::random::{RandomConfig, RandomControl};
-    use shaketable_controller::vibration::spectral::{CMatrix6, C};
-    use shaketable_controller::vibration::Tolerance;
+pub fn equaliser(frame: usize) -> shaketable_vibration::random::RandomControl {
+    use shaketable_motion::profile::signal::PsdTable;
+    use shaketable_vibration::frf::Frf;
+    use shaketable_vibration::levels::{LevelStep, Schedule};
+    use shaketable_vibration::random::{RandomConfig, RandomControl};
+    use shaketable_vibration::spectral::{CMatrix6, C};
+    use shaketable_vibration::Tolerance;
     let fs = 1000.0;
     let h = CMatrix6::from_fn(|i, j| {
         if i == j {
@@ -157,10 +157,7 @@ pub fn equaliser(frame: usize) -> shaketable_controller::vibration::random::Rand
 /// One hop (frame/2 samples) of `rc`: drive out, the drive fed back as the response; the
 /// last sample triggers the frame's analysis, equalisation update and (on the next call)
 /// the next frame's synthesis.
-pub fn equaliser_hop(
-    rc: &mut shaketable_controller::vibration::random::RandomControl,
-    hop: usize,
-) -> f64 {
+pub fn equaliser_hop(rc: &mut shaketable_vibration::random::RandomControl, hop: usize) -> f64 {
     let mut acc = 0.0;
     for _ in 0..hop {
         let x = rc.next_drive();

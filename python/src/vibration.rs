@@ -1,5 +1,5 @@
 //! Vibration-test analysis over NumPy: the 6×6 H1 frequency response estimate of the
-//! controller's system identification (`shaketable_controller::vibration::frf::estimate`),
+//! controller's system identification (`shaketable_vibration::frf::estimate`),
 //! for drive and response records such as the controller's telemetry.
 
 use crate::arrays::Rows;
@@ -37,7 +37,7 @@ pub fn frf_h1<'py>(
     let (xv, yv) = (rows6(&x.values()), rows6(&y.values()));
     let band = band.unwrap_or((f64::MIN_POSITIVE, 0.5 * fs));
     let frf = py
-        .detach(|| shaketable_controller::vibration::frf::estimate(&xv, &yv, fs, frame, band))
+        .detach(|| shaketable_vibration::frf::estimate(&xv, &yv, fs, frame, band))
         .map_err(|e| Error::Value(e.to_string()))?;
     let keep: Vec<usize> = frf
         .frequency

@@ -10,17 +10,17 @@
 //! `cargo run --release -p shaketable-benches --bin equaliser-jitter -- --equaliser paced`
 
 use shaketable_canbus::clock::Clock;
-use shaketable_controller::control::{build_controller, ControllerConfig, PayloadConfig};
-use shaketable_controller::io::{
-    ActuatorCommand, CommandMode, Commands, Measurements, MotionController, Plant,
-};
-use shaketable_controller::profile;
-use shaketable_controller::runtime::rt::{setup, RtClock};
-use shaketable_controller::runtime::timing::Histogram;
-use shaketable_controller::sim::{SensorModel, SimPlant};
 use shaketable_dynamics::hydraulics::Hydraulics;
 use shaketable_dynamics::Dynamics;
 use shaketable_kinematics::Table;
+use shaketable_motion::control::{build_controller, ControllerConfig, PayloadConfig};
+use shaketable_motion::io::{
+    ActuatorCommand, CommandMode, Commands, Measurements, MotionController, Plant,
+};
+use shaketable_motion::profile;
+use shaketable_runtime::rt::{setup, RtClock};
+use shaketable_runtime::timing::Histogram;
+use shaketable_sim::{SensorModel, SimPlant};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Instant;

@@ -113,9 +113,9 @@ pub fn check_profile(
     profile: &Path,
     deployment: Option<&Path>,
 ) -> Result<(), String> {
-    use crate::control::ControllerConfig;
     use shaketable_dynamics::hydraulics::Hydraulics;
     use shaketable_dynamics::Dynamics;
+    use shaketable_motion::control::ControllerConfig;
     let controller = match deployment {
         Some(p) => {
             let text = std::fs::read_to_string(p).map_err(|e| format!("{}: {e}", p.display()))?;
@@ -136,7 +136,8 @@ pub fn check_profile(
         None => ControllerConfig::default(),
     };
     let t = &cfg.table;
-    let traj = crate::profile::load(profile, t.home().to_vector()).map_err(|e| e.to_string())?;
+    let traj = shaketable_motion::profile::load(profile, t.home().to_vector())
+        .map_err(|e| e.to_string())?;
     let dynamics =
         Dynamics::with_payload(t, controller.payload.payload()).map_err(|e| e.to_string())?;
     let hydraulics = Hydraulics::from_config(cfg).map_err(|e| e.to_string())?;
@@ -144,7 +145,7 @@ pub fn check_profile(
         || profile.display().to_string(),
         |f| f.to_string_lossy().into_owned(),
     );
-    let peaks = crate::precheck::precheck(&traj, &dynamics, &hydraulics, &file, 1e-3)
+    let peaks = shaketable_motion::precheck::precheck(&traj, &dynamics, &hydraulics, &file, 1e-3)
         .map_err(|e| e.to_string())?;
     println!(
         "profile \"{}\" ({file}): ok, {:.2} s, {} samples checked, payload {:.0} kg",
@@ -179,7 +180,8 @@ pub fn check_profile(
 /// its field), checked against the table, its CAN network planned and the per-bus worst-case
 /// load table printed; a bus over its limit is an error naming it.
 pub fn check_deployment(cfg: &TableConfig, path: &Path) -> Result<(), String> {
-    let dep = crate::deployment::Deployment::from_path(path).map_err(|e| e.to_string())?;
+    let dep =
+        shaketable_runtime::deployment::Deployment::from_path(path).map_err(|e| e.to_string())?;
     dep.check_against_table(&cfg.table)
         .map_err(|e| e.to_string())?;
     let plan = dep
@@ -224,8 +226,10 @@ pub const DEFAULT_GAINS_MIN_RATE_HZ: f64 = 500.0;
 /// A warning when the deployment runs the active law's default gains (tuned at 1 kHz, with
 /// one period of loop delay) at a rate where the loop delay makes them unreliable: at
 /// 100 Hz the defaults excite the oil column, docs/runtime.md.
-pub fn rate_warning(dep: &crate::deployment::Deployment) -> Result<Option<String>, String> {
-    use crate::control::{ControllerConfig, Law};
+pub fn rate_warning(
+    dep: &shaketable_runtime::deployment::Deployment,
+) -> Result<Option<String>, String> {
+    use shaketable_motion::control::{ControllerConfig, Law};
     let c = dep.controller_config().map_err(|e| e.to_string())?;
     let d = ControllerConfig::default();
     let defaults = match c.law {
@@ -249,25 +253,29 @@ pub fn rate_warning(dep: &crate::deployment::Deployment) -> Result<Option<String
 /// against the sensor node's `specimen_channels`; prints what would run.
 pub fn check_test(test: &Path, deployment: Option<&Path>) -> Result<(), String> {
     let dep = match deployment {
-        Some(p) => crate::deployment::Deployment::from_path(p).map_err(|e| e.to_string())?,
-        None => crate::deployment::Deployment::default_deployment().map_err(|e| e.to_string())?,
+        Some(p) => {
+            shaketable_runtime::deployment::Deployment::from_path(p).map_err(|e| e.to_string())?
+        }
+        None => shaketable_runtime::deployment::Deployment::default_deployment()
+            .map_err(|e| e.to_string())?,
     };
     let plan = dep.network().map_err(|e| e.to_string())?;
-    let channels = crate::runtime::simulate::specimen_channels(&plan);
+    let channels = crate::simulate::specimen_channels(&plan);
     let rate = dep.loop_.rate_hz;
-    let t = crate::runtime::source::PreparedTest::load(
-        &crate::runtime::source::TestOptions {
+    let t = shaketable_runtime::source::PreparedTest::load(
+        &shaketable_runtime::source::TestOptions {
             spec: test.to_path_buf(),
             frf: None,
             out: std::path::PathBuf::new(),
+            writer: crate::report::test::write_spec,
         },
         rate,
         channels,
     )?;
     let kind = match &t.spec.kind {
-        crate::vibration::spec::TestKind::Random(_) => "random",
-        crate::vibration::spec::TestKind::Sine(_) => "sine",
-        crate::vibration::spec::TestKind::Replication { .. } => "replication",
+        shaketable_vibration::spec::TestKind::Random(_) => "random",
+        shaketable_vibration::spec::TestKind::Sine(_) => "sine",
+        shaketable_vibration::spec::TestKind::Replication { .. } => "replication",
     };
     println!(
         "test {}: {kind}, about {:.0} s at {rate} Hz including identification; {} specimen \
@@ -283,7 +291,7 @@ pub fn check_test(test: &Path, deployment: Option<&Path>) -> Result<(), String> 
 #[cfg(test)]
 mod rate_tests {
     use super::*;
-    use crate::deployment::Deployment;
+    use shaketable_runtime::deployment::Deployment;
 
     const DEP: &str = include_str!("../../../configs/deployment.toml");
 

@@ -1,15 +1,10 @@
-//! The shaketable controller: the real-time interface, motion control and the runtime.
+//! The `shaketable` binary's library: the command line's offline subcommands, the reports
+//! (run, control verification, vibration tests with their figures), and the entry points of
+//! `simulate`, `run` and `shaketable-drive-sim` with the set-up they share.
 #![doc = include_str!("../README.md")]
 
 pub mod cmd;
-pub mod command;
-pub mod control;
-pub mod deployment;
-pub mod io;
-pub mod precheck;
-pub mod profile;
+#[cfg(target_os = "linux")]
+pub mod hardware;
 pub mod report;
-pub mod runtime;
-pub mod sim;
-pub mod telemetry;
-pub mod vibration;
+pub mod simulate;

@@ -142,10 +142,11 @@ struct TestArgs {
 }
 
 impl TestArgs {
-    fn options(&self) -> Option<shaketable_controller::runtime::source::TestOptions> {
+    fn options(&self) -> Option<shaketable_runtime::source::TestOptions> {
         self.test
             .as_ref()
-            .map(|spec| shaketable_controller::runtime::source::TestOptions {
+            .map(|spec| shaketable_runtime::source::TestOptions {
+                writer: shaketable_controller::report::test::write_spec,
                 spec: spec.clone(),
                 frf: self.frf.clone(),
                 out: self
@@ -175,7 +176,7 @@ fn run(
         .with_writer(std::io::stderr)
         .with_ansi(false)
         .try_init();
-    let o = shaketable_controller::runtime::hardware::RunOptions {
+    let o = shaketable_controller::hardware::RunOptions {
         deployment: config.to_path_buf(),
         profile: profile.cloned(),
         test: test.options(),
@@ -183,7 +184,7 @@ fn run(
         telemetry: telemetry.cloned(),
         progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
     };
-    let (text, ok) = shaketable_controller::runtime::hardware::run(&o)?;
+    let (text, ok) = shaketable_controller::hardware::run(&o)?;
     print!("{text}");
     if ok {
         Ok(())
@@ -204,10 +205,10 @@ fn main() -> ExitCode {
             realtime,
             plant,
             test,
-        } => shaketable_controller::runtime::simulate::parse_faults(fault).and_then(|faults| {
-            let plant = shaketable_controller::sim::PlantModel::parse(plant)
-                .map_err(|e| format!("--plant: {e}"))?;
-            let o = shaketable_controller::runtime::simulate::SimOptions {
+        } => shaketable_controller::simulate::parse_faults(fault).and_then(|faults| {
+            let plant =
+                shaketable_sim::PlantModel::parse(plant).map_err(|e| format!("--plant: {e}"))?;
+            let o = shaketable_controller::simulate::SimOptions {
                 plant,
                 table: table.clone(),
                 deployment: config.clone(),
@@ -218,7 +219,7 @@ fn main() -> ExitCode {
                 progress: true,
                 test: test.options(),
             };
-            shaketable_controller::runtime::simulate::simulate(&o).map(|r| print!("{}", r.text))
+            shaketable_controller::simulate::simulate(&o).map(|r| print!("{}", r.text))
         }),
         Command::Geometry { table } => load_table(table.as_ref()).map(|t| {
             print!("{}", t.to_toml());

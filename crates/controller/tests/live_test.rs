@@ -6,9 +6,9 @@
 
 use std::path::{Path, PathBuf};
 
-use shaketable_controller::runtime::simnodes::{FaultAt, FaultKind};
-use shaketable_controller::runtime::simulate::{simulate, RunReport, SimOptions};
-use shaketable_controller::runtime::source::{PreparedTest, TestOptions};
+use shaketable_controller::simulate::{simulate, RunReport, SimOptions};
+use shaketable_runtime::source::{PreparedTest, TestOptions};
+use shaketable_sim::nodes::{FaultAt, FaultKind};
 
 fn dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("shaketable-live-{}-{name}", std::process::id()));
@@ -21,7 +21,7 @@ fn deployment(d: &Path) -> PathBuf {
     let p = d.join("deployment.toml");
     let text = format!(
         "{}\n[controller.payload]\nmass = 1000.0\ncom = [0.3, 0.0, 0.4]\nsize = [0.8, 0.8, 0.8]\n",
-        shaketable_controller::deployment::DEFAULT_DEPLOYMENT
+        shaketable_runtime::deployment::DEFAULT_DEPLOYMENT
     );
     std::fs::write(&p, text).unwrap();
     p
@@ -60,6 +60,7 @@ fn run(d: &Path, spec: &Path, faults: Vec<FaultAt>) -> RunReport {
     simulate(&SimOptions {
         deployment: Some(deployment(d)),
         test: Some(TestOptions {
+            writer: shaketable_controller::report::test::write_spec,
             spec: spec.to_path_buf(),
             frf: None,
             out: d.join("out"),
@@ -127,7 +128,7 @@ fn a_plant_change_that_breaks_an_abort_limit_ramps_down_and_stops_the_run() {
     let t = r.test.as_ref().unwrap();
     let res = t.result.as_ref().unwrap();
     let (dof, why) = res.abort.clone().unwrap();
-    assert!(dof < 6, "{why}");
+    assert!(dof.is_some_and(|d| d < 6), "{why}");
     assert!(
         t.streamed < clean.test.as_ref().unwrap().streamed,
         "the test stopped early"
@@ -147,6 +148,7 @@ fn a_limit_channel_the_sensor_node_does_not_carry_is_refused_by_name() {
     );
     let e = PreparedTest::load(
         &TestOptions {
+            writer: shaketable_controller::report::test::write_spec,
             spec,
             frf: None,
             out: d.join("out"),

@@ -9,17 +9,17 @@ use std::sync::mpsc::sync_channel;
 use shaketable_canbus::clock::{Clock, ManualClock};
 use shaketable_canbus::master::Network;
 use shaketable_canbus::transport::mem::MemBus;
-use shaketable_controller::control::build_controller;
-use shaketable_controller::deployment::Deployment;
-use shaketable_controller::runtime::driver;
-use shaketable_controller::runtime::engine::{Event, Runtime, RuntimeConfig};
-use shaketable_controller::runtime::lifecycle::State;
-use shaketable_controller::runtime::simnodes::SimNodes;
-use shaketable_controller::runtime::source::{PreparedTest, Source, TestOptions};
-use shaketable_controller::sim::{SensorModel, SimPlant};
 use shaketable_dynamics::hydraulics::Hydraulics;
 use shaketable_dynamics::Dynamics;
 use shaketable_kinematics::{Pose, Table, Vector6};
+use shaketable_motion::control::build_controller;
+use shaketable_runtime::deployment::Deployment;
+use shaketable_runtime::driver;
+use shaketable_runtime::engine::{Event, Runtime, RuntimeConfig};
+use shaketable_runtime::lifecycle::State;
+use shaketable_runtime::source::{PreparedTest, Source, TestOptions};
+use shaketable_sim::nodes::SimNodes;
+use shaketable_sim::{SensorModel, SimPlant};
 
 #[global_allocator]
 static ALLOC: shaketable_testkit::CountingAllocator = shaketable_testkit::CountingAllocator;
@@ -27,7 +27,7 @@ static ALLOC: shaketable_testkit::CountingAllocator = shaketable_testkit::Counti
 #[test]
 fn the_cycle_allocates_nothing_over_a_whole_simulated_run() {
     let running = counted_run(&mut |home| {
-        Source::Profile(shaketable_controller::profile::default_profile(home).unwrap())
+        Source::Profile(shaketable_motion::profile::default_profile(home).unwrap())
     });
     assert!(running > 9_000, "{running} running cycles");
 }
@@ -54,6 +54,7 @@ fn a_live_vibration_test_allocates_nothing_in_the_cycle() {
     let running = counted_run(&mut |home| {
         let t = PreparedTest::load(
             &TestOptions {
+                writer: shaketable_controller::report::test::write_spec,
                 spec: spec.clone(),
                 frf: None,
                 out: d.join("out"),
@@ -90,7 +91,7 @@ fn counted_run(make: &mut dyn FnMut(Vector6) -> Source) -> u64 {
     let rest = Pose::from_vector(&(home + Vector6::new(0.0, 0.0, -0.02, 0.0, 0.0, 0.0)));
     let mut plant = SimPlant::new(truth, hyd, &rest, SensorModel::default()).unwrap();
     plant
-        .set_specimens(&[shaketable_controller::sim::Specimen {
+        .set_specimens(&[shaketable_sim::Specimen {
             dof: 0,
             frequency: 18.0,
             damping: 0.05,
@@ -129,7 +130,7 @@ fn counted_run(make: &mut dyn FnMut(Vector6) -> Source) -> u64 {
     static RUN: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
     let n = RUN.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let dir = std::env::temp_dir().join(format!("shaketable-alloc-{}-{n}", std::process::id()));
-    let (tel_tx, writer) = shaketable_controller::telemetry::open(
+    let (tel_tx, writer) = shaketable_runtime::telemetry::open(
         &dir,
         "alloc",
         dep.telemetry.queue_capacity,

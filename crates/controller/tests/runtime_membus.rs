@@ -9,10 +9,11 @@ use shaketable_canbus::codec::{BusCodec, Decoded};
 use shaketable_canbus::frame::CanFrame;
 use shaketable_canbus::profile::{self, Setpoint as CanSetpoint};
 use shaketable_canbus::NodeRole;
-use shaketable_controller::deployment::{Deployment, DEFAULT_DEPLOYMENT};
-use shaketable_controller::runtime::lifecycle::{Request, State};
-use shaketable_controller::runtime::safety::{Cause, Limits};
-use shaketable_controller::runtime::simnodes::{FaultAt, FaultKind};
+use shaketable_motion::cycle::Request;
+use shaketable_motion::safety::{Cause, Limits};
+use shaketable_runtime::deployment::{Deployment, DEFAULT_DEPLOYMENT};
+use shaketable_runtime::lifecycle::State;
+use shaketable_sim::nodes::{FaultAt, FaultKind};
 use support::*;
 
 fn deployment() -> Deployment {

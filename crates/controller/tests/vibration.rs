@@ -5,12 +5,12 @@
 //! the full figures.
 #![allow(clippy::unwrap_used, clippy::indexing_slicing, clippy::expect_used)]
 
-use shaketable_controller::profile::signal::{PsdTable, G};
-use shaketable_controller::vibration::frf::{identify, Frf, IdentConfig};
-use shaketable_controller::vibration::levels::{LevelStep, Schedule};
-use shaketable_controller::vibration::random::{run_random, RandomConfig};
-use shaketable_controller::vibration::rig::{SimRig, SimRigConfig};
-use shaketable_controller::vibration::{Tolerance, DOF_NAMES};
+use shaketable_motion::profile::signal::{PsdTable, G};
+use shaketable_sim::rig::{SimRig, SimRigConfig};
+use shaketable_vibration::frf::{identify, Frf, IdentConfig};
+use shaketable_vibration::levels::{LevelStep, Schedule};
+use shaketable_vibration::random::{run_random, RandomConfig};
+use shaketable_vibration::{Tolerance, DOF_NAMES};
 
 fn rig() -> SimRig {
     SimRig::new(&SimRigConfig::reference().unwrap()).unwrap()
@@ -68,7 +68,7 @@ fn random_equalises_to_within_3_db_on_all_six_dofs() {
 
 #[test]
 fn sine_sweep_holds_amplitude_within_10_percent_from_2_to_50_hz() {
-    use shaketable_controller::vibration::sine::run_sine;
+    use shaketable_vibration::sine::run_sine;
     let mut r = rig();
     let h = frf(&mut r, 1024);
     let cfg = sine_cfg(2.0, 50.0, 2.0);
@@ -98,8 +98,8 @@ fn sine_sweep_holds_amplitude_within_10_percent_from_2_to_50_hz() {
 
 #[test]
 fn replication_reaches_10_percent_within_6_iterations() {
-    use shaketable_controller::vibration::spec::load_record;
-    use shaketable_controller::vibration::twr::{run_twr, TwrConfig};
+    use shaketable_vibration::spec::load_record;
+    use shaketable_vibration::twr::{run_twr, TwrConfig};
     let mut r = rig();
     let h = frf(&mut r, 1024);
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -191,17 +191,13 @@ fn random_cfg(frame: usize, full_s: f64) -> RandomConfig {
     }
 }
 
-fn sine_cfg(
-    f_start: f64,
-    f_end: f64,
-    opm: f64,
-) -> shaketable_controller::vibration::sine::SineConfig {
+fn sine_cfg(f_start: f64, f_end: f64, opm: f64) -> shaketable_vibration::sine::SineConfig {
     let amp = |a: f64| {
         Some(PsdTable {
             points: vec![(1.0, a), (100.0, a)],
         })
     };
-    shaketable_controller::vibration::sine::SineConfig {
+    shaketable_vibration::sine::SineConfig {
         f_start,
         f_end,
         octaves_per_minute: opm,
@@ -240,7 +236,7 @@ fn sine_cfg(
 
 /// After a test the table must come to rest at home under the motion controller.
 fn settles_at_home(r: &mut SimRig) {
-    use shaketable_controller::vibration::rig::Rig;
+    use shaketable_vibration::rig::Rig;
     for _ in 0..2000 {
         r.step(&[0.0; 6]).unwrap();
     }
@@ -258,7 +254,7 @@ fn settles_at_home(r: &mut SimRig) {
 
 #[test]
 fn valve_gain_loss_mid_sweep_breaks_the_sine_abort_limit_and_stops_within_the_ramp() {
-    use shaketable_controller::vibration::sine::run_sine;
+    use shaketable_vibration::sine::run_sine;
     let mut r = rig();
     let h = frf(&mut r, 1024);
     // A tight test (±1.5 dB abort for 0.1 s; the nominal sweep holds ±0.2 dB): the valves
@@ -293,7 +289,7 @@ fn valve_gain_loss_mid_sweep_breaks_the_sine_abort_limit_and_stops_within_the_ra
 
 #[test]
 fn payload_shift_breaks_the_random_abort_limit_and_stops_within_the_ramp() {
-    use shaketable_controller::control::PayloadConfig;
+    use shaketable_motion::control::PayloadConfig;
     let mut r = rig();
     let h = frf(&mut r, 1024);
     // The 1 t payload's centre of mass slides 0.3 m sideways and rises 0.5 m at 30 s; with
@@ -330,8 +326,8 @@ fn payload_shift_breaks_the_random_abort_limit_and_stops_within_the_ramp() {
 
 #[test]
 fn response_limit_notches_the_reference_at_the_specimen_resonance() {
-    use shaketable_controller::vibration::random::RandomLimit;
-    use shaketable_controller::vibration::rig::Specimen;
+    use shaketable_vibration::random::RandomLimit;
+    use shaketable_vibration::rig::Specimen;
     let mut rc = SimRigConfig::reference().unwrap();
     rc.specimens = vec![Specimen {
         dof: 0,
@@ -389,7 +385,7 @@ fn response_limit_notches_the_reference_at_the_specimen_resonance() {
 #[test]
 fn report_test_writes_plots_and_csv_for_each_kind() {
     use shaketable_controller::report::test::run_spec;
-    use shaketable_controller::vibration::spec::parse;
+    use shaketable_vibration::spec::parse;
     let out = std::env::temp_dir().join(format!("shaketable-report-test-{}", std::process::id()));
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/tests");
     let short = "[identification]\nframe = 512\naverages = 16\n[levels]\nsteps = [[-6.0, 2.0], [0.0, 12.0]]\n";
@@ -454,7 +450,7 @@ fn report_test_writes_plots_and_csv_for_each_kind() {
     }
     // The FRF stored with a test seeds the next run instead of a new pre-test.
     let stored = std::fs::read_to_string(out.join("s").join("frf.csv")).unwrap();
-    let frf = shaketable_controller::vibration::frf::Frf::from_csv(&stored, "frf.csv").unwrap();
+    let frf = shaketable_vibration::frf::Frf::from_csv(&stored, "frf.csv").unwrap();
     let spec = parse(&sine, "t.toml", &dir, 1000.0).unwrap();
     let md = run_spec(&spec, &out, Some(&frf)).unwrap();
     assert!(md.contains("Stored FRF"), "{md}");
@@ -479,7 +475,7 @@ impl PureDelay {
     }
 }
 
-impl shaketable_controller::vibration::rig::Rig for PureDelay {
+impl shaketable_vibration::rig::Rig for PureDelay {
     fn rate(&self) -> f64 {
         1000.0
     }
@@ -489,12 +485,9 @@ impl shaketable_controller::vibration::rig::Rig for PureDelay {
     fn step(
         &mut self,
         drive: &[f64; 6],
-    ) -> Result<
-        shaketable_controller::vibration::rig::Response,
-        shaketable_controller::vibration::rig::RigFault,
-    > {
+    ) -> Result<shaketable_vibration::rig::Response, shaketable_vibration::rig::RigFault> {
         self.sent.push_back(*drive);
-        let mut r = shaketable_controller::vibration::rig::Response::ZERO;
+        let mut r = shaketable_vibration::rig::Response::ZERO;
         if self.sent.len() > self.lag {
             r.control = self.sent.pop_front().unwrap();
         }
@@ -523,7 +516,7 @@ fn delay_ident() -> IdentConfig {
 
 #[test]
 fn identification_puts_a_known_latency_back_into_the_frf_without_leakage() {
-    use shaketable_controller::vibration::spectral::C;
+    use shaketable_vibration::spectral::C;
     let lag = 32;
     let h = identify(&mut PureDelay::new(lag, true), &delay_ident()).unwrap();
     let mut worst = 0.0f64;
@@ -556,7 +549,7 @@ fn identification_puts_a_known_latency_back_into_the_frf_without_leakage() {
 /// 8 Hz (90° of the delay).
 #[test]
 fn sine_sweep_holds_amplitude_through_a_pure_delay() {
-    use shaketable_controller::vibration::sine::run_sine;
+    use shaketable_vibration::sine::run_sine;
     let mut rig = PureDelay::new(32, true);
     let h = identify(&mut rig, &delay_ident()).unwrap();
     let cfg = sine_cfg(2.0, 50.0, 2.0);

@@ -41,10 +41,10 @@ fn main() -> ExitCode {
         .with_writer(std::io::stderr)
         .with_ansi(false)
         .try_init();
-    let r = shaketable_controller::runtime::simulate::parse_faults(&cli.fault).and_then(|faults| {
-        let plant = shaketable_controller::sim::PlantModel::parse(&cli.plant)
-            .map_err(|e| format!("--plant: {e}"))?;
-        run(&shaketable_controller::runtime::hardware::DriveSimOptions {
+    let r = shaketable_controller::simulate::parse_faults(&cli.fault).and_then(|faults| {
+        let plant =
+            shaketable_sim::PlantModel::parse(&cli.plant).map_err(|e| format!("--plant: {e}"))?;
+        run(&shaketable_controller::hardware::DriveSimOptions {
             plant,
             deployment: cli.config.clone(),
             table: cli.table.clone(),
@@ -66,6 +66,6 @@ fn main() -> ExitCode {
 }
 
 #[cfg(target_os = "linux")]
-fn run(o: &shaketable_controller::runtime::hardware::DriveSimOptions) -> Result<String, String> {
-    shaketable_controller::runtime::hardware::drive_sim(o)
+fn run(o: &shaketable_controller::hardware::DriveSimOptions) -> Result<String, String> {
+    shaketable_controller::hardware::drive_sim(o)
 }

@@ -2,9 +2,9 @@
 //! and the rated payload, plus the ±20 % model-error robustness runs, as Markdown tables
 //! written between the markers in `docs/control.md`. Not real-time; takes tens of seconds.
 
-use crate::control::{ControllerConfig, Law};
-use crate::io::CommandMode;
-use crate::sim::run::{run_case, CaseResult, ModelError, PayloadCase, TestProfile};
+use shaketable_motion::control::{ControllerConfig, Law};
+use shaketable_motion::io::CommandMode;
+use shaketable_sim::run::{run_case, CaseResult, ModelError, PayloadCase, TestProfile};
 use std::fmt::Write as _;
 use std::path::Path;
 

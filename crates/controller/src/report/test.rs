@@ -6,14 +6,16 @@
 //! four files in `configs/tests/` and writes the summary into docs/vibration.md.
 
 use super::plot::{Figure, Panel, Scale, Series, Style, PALETTE};
-use crate::vibration::frf::{identify, Frf};
-use crate::vibration::levels::LevelControl;
-use crate::vibration::random::{run_random, AbortCause, RandomResult};
-use crate::vibration::rig::{Rig, SimRig, SimRigConfig};
-use crate::vibration::sine::{run_sine, SineResult};
-use crate::vibration::spec::{self, TestKind, TestSpec};
-use crate::vibration::twr::{run_twr, TwrResult};
-use crate::vibration::{DOF_NAMES, DOF_UNITS};
+use shaketable_sim::rig::{SimRig, SimRigConfig};
+use shaketable_vibration::frf::Frf;
+use shaketable_vibration::levels::LevelControl;
+use shaketable_vibration::random::RandomResult;
+use shaketable_vibration::rig::Rig;
+use shaketable_vibration::sequence::{self, Ended, Sequence, SpecRun, TestResult};
+use shaketable_vibration::sine::SineResult;
+use shaketable_vibration::spec::{self, TestKind, TestSpec};
+use shaketable_vibration::twr::TwrResult;
+use shaketable_vibration::{DOF_NAMES, DOF_UNITS};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -49,19 +51,6 @@ fn db(x: f64) -> f64 {
     10.0 * x.log10()
 }
 
-/// How a test run through [`run_spec_on`] ended.
-#[derive(Clone, Debug, PartialEq)]
-pub struct SpecRun {
-    /// Markdown summary.
-    pub summary: String,
-    /// The abort that ended it early: DOF (255: none in particular) and why.
-    pub abort: Option<(u8, String)>,
-    /// The headline figure: random, the largest line deviation of any DOF over the
-    /// verification average, dB (NaN without one); sine, the largest amplitude error of any full-level fit
-    /// (fraction); replication, the last iteration's worst-DOF RMS error (fraction).
-    pub figure: f64,
-}
-
 /// Runs one test file in simulation, writes its files into `out/<name>/`, returns the
 /// Markdown summary. With `stored`, that FRF (e.g. an earlier run's `frf.csv`) replaces the
 /// identification pre-test.
@@ -91,10 +80,8 @@ pub fn run_spec(spec: &TestSpec, out: &Path, stored: Option<&Frf>) -> Result<Str
 }
 
 /// Runs one test file on `rig` (simulated, or the running table through
-/// [`crate::vibration::online`]): identification unless `stored` is given, then the test;
-/// writes its files into `out/<name>/`. `make` gives a rig at rest for each replication
-/// pass; `hook(t, rig, level)` runs before every random or sine cycle (operator requests);
-/// `done(abort DOF)` runs as soon as the test itself has ended, before its files are written.
+/// [`shaketable_vibration::online`]) with [`sequence::run`] and writes its files into
+/// `out/<name>/` with [`write_spec`].
 pub fn run_spec_on<R: Rig>(
     spec: &TestSpec,
     out: &Path,
@@ -102,21 +89,27 @@ pub fn run_spec_on<R: Rig>(
     rig: &mut R,
     make: &mut dyn FnMut() -> Result<R, String>,
     hook: &mut dyn FnMut(f64, &mut R, &mut LevelControl),
-    done: &mut dyn FnMut(Option<u8>),
+    done: &mut dyn FnMut(Ended),
 ) -> Result<SpecRun, String> {
+    let s = sequence::run(spec, stored, rig, make, hook, done).map_err(err)?;
+    let summary = write_spec(spec, out, &s)?;
+    Ok(SpecRun {
+        summary,
+        abort: s.abort,
+        figure: s.figure,
+    })
+}
+
+/// Writes a run's files into `out/<name>/` (FRF, the test's CSV and PNG) and returns its
+/// Markdown summary: the [`sequence::Writer`] of the binary.
+pub fn write_spec(spec: &TestSpec, out: &Path, s: &Sequence) -> Result<String, String> {
     let dir = out.join(&spec.name);
     std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-    let t0 = std::time::Instant::now();
-    let frf = match stored {
-        Some(f) => f.clone(),
-        None => identify(rig, &spec.identification).map_err(err)?,
-    };
+    let frf = &s.frf;
     write(&dir.join("frf.csv"), &frf.to_csv())?;
-    frf_figure(&frf, &spec.name)?
+    frf_figure(frf, &spec.name)?
         .write_png(&dir.join("frf.png"))
         .map_err(err)?;
-    let mut abort = None;
-    let figure;
     let mut md = String::new();
     let worst = frf.worst_coherence();
     let _ = writeln!(
@@ -124,7 +117,7 @@ pub fn run_spec_on<R: Rig>(
         "#### {} — {}\n\n{}: {} averages of {}-point frames, {:.1}–{:.1} Hz; worst multiple coherence per DOF {}.\n",
         spec.name,
         spec.description,
-        if stored.is_some() { "Stored FRF" } else { "Identification" },
+        if s.stored { "Stored FRF" } else { "Identification" },
         frf.averages,
         frf.frame,
         frf.band.0,
@@ -138,52 +131,34 @@ pub fn run_spec_on<R: Rig>(
     );
     match &spec.kind {
         TestKind::Random(rc) => {
-            let r = run_random(rig, &frf, rc, hook).map_err(err)?;
-            abort = r.abort.as_ref().map(|(_, c)| {
-                let dof = match c {
-                    AbortCause::Lines { dof, .. } | AbortCause::Rms { dof, .. } => *dof as u8,
-                    _ => 255,
-                };
-                (dof, c.to_string())
-            });
-            done(abort.as_ref().map(|a| a.0));
-            figure = if r.verification_frames == 0 {
-                f64::NAN
-            } else {
-                r.max_deviation_db().into_iter().fold(0.0, f64::max)
+            let TestResult::Random(r) = &s.result else {
+                return Err(mismatch(spec));
             };
             random_files(
-                &r,
+                r,
                 rc.tolerance.warning_db,
                 rc.tolerance.abort_db,
                 &spec.name,
                 &dir,
             )?;
-            random_summary(&mut md, &r, rc, rig);
+            random_summary(&mut md, r, rc, s);
         }
         TestKind::Sine(sc) => {
-            let r = run_sine(rig, &frf, sc, hook).map_err(err)?;
-            abort = r.abort.as_ref().map(|(_, c)| {
-                let dof = DOF_NAMES
-                    .iter()
-                    .position(|d| c.starts_with(&format!("{d}:")))
-                    .map_or(255, |d| d as u8);
-                (dof, c.clone())
-            });
-            done(abort.as_ref().map(|a| a.0));
-            figure = r.max_amplitude_error().into_iter().fold(0.0, f64::max);
-            sine_files(&r, sc.warning_db, &spec.name, &dir)?;
-            sine_summary(&mut md, &r, rig);
+            let TestResult::Sine(r) = &s.result else {
+                return Err(mismatch(spec));
+            };
+            sine_files(r, sc.warning_db, &spec.name, &dir)?;
+            sine_summary(&mut md, r, s);
         }
         TestKind::Replication {
             config,
             reference,
             file,
         } => {
-            let r = run_twr(make, &frf, reference, config).map_err(err)?;
-            done(None);
-            figure = r.iterations.last().map_or(f64::NAN, |i| i.worst());
-            twr_files(&r, &spec.name, &dir)?;
+            let TestResult::Replication(r) = &s.result else {
+                return Err(mismatch(spec));
+            };
+            twr_files(r, &spec.name, &dir)?;
             let _ = writeln!(
                 md,
                 "Replication of `{}` ({:.1} s), band {:.1}–{:.1} Hz, α = {}:\n",
@@ -191,7 +166,7 @@ pub fn run_spec_on<R: Rig>(
                     || file.display().to_string(),
                     |f| f.to_string_lossy().into_owned()
                 ),
-                reference.len() as f64 / rig.rate(),
+                reference.len() as f64 / s.rate,
                 config.band.0,
                 config.band.1,
                 config.alpha
@@ -236,19 +211,22 @@ pub fn run_spec_on<R: Rig>(
         md,
         "Files: `{}/` (PNG and CSV); computed in {:.1} s.\n",
         dir.display(),
-        t0.elapsed().as_secs_f64()
+        s.elapsed_s
     );
-    Ok(SpecRun {
-        summary: md,
-        abort,
-        figure,
-    })
+    Ok(md)
+}
+
+fn mismatch(spec: &TestSpec) -> String {
+    format!(
+        "{}: the run's result is not of the test file's kind",
+        spec.name
+    )
 }
 
 /// The rig's own command counters where it keeps them (a simulated rig); on the running
 /// table the run report's limiter figures say it.
-fn counters(rig: &impl Rig) -> String {
-    let s = rig.stats();
+fn counters(seq: &Sequence) -> String {
+    let s = seq.stats;
     if s.cycles == 0 {
         String::new()
     } else {
@@ -465,8 +443,8 @@ fn random_files(
 fn random_summary(
     md: &mut String,
     r: &RandomResult,
-    rc: &crate::vibration::random::RandomConfig,
-    rig: &impl Rig,
+    rc: &shaketable_vibration::random::RandomConfig,
+    seq: &Sequence,
 ) {
     let dev = r.max_deviation_db();
     let _ = writeln!(
@@ -475,7 +453,7 @@ fn random_summary(
         rc.band.0,
         rc.band.1,
         rc.frame,
-        rig.rate() / rc.frame as f64,
+        seq.rate / rc.frame as f64,
         r.verification_frames
     );
     let _ = writeln!(
@@ -530,7 +508,7 @@ fn random_summary(
             Some((t, c)) => format!("Aborted at {t:.2} s: {c}"),
             None => format!("Completed the schedule ({:.1} s)", r.duration),
         },
-        counters(rig)
+        counters(seq)
     );
 }
 
@@ -632,7 +610,7 @@ fn sine_files(r: &SineResult, warn_db: f64, name: &str, dir: &Path) -> Result<()
     fig.write_png(&dir.join("sine-amplitude.png")).map_err(err)
 }
 
-fn sine_summary(md: &mut String, r: &SineResult, rig: &impl Rig) {
+fn sine_summary(md: &mut String, r: &SineResult, seq: &Sequence) {
     let e = r.max_amplitude_error();
     let n = r.fits.iter().filter(|f| f.full_level).count();
     let (f0, f1) = r
@@ -654,7 +632,7 @@ fn sine_summary(md: &mut String, r: &SineResult, rig: &impl Rig) {
             Some((t, c)) => format!("Aborted at {t:.2} s: {c}"),
             None => format!("Completed ({:.1} s)", r.duration),
         },
-        counters(rig)
+        counters(seq)
     );
 }
 
@@ -786,7 +764,7 @@ pub fn run(
         || PathBuf::from("target/vibration-report"),
         Path::to_path_buf,
     );
-    let rate = crate::deployment::Deployment::default_deployment()
+    let rate = shaketable_runtime::deployment::Deployment::default_deployment()
         .map_err(err)?
         .loop_
         .rate_hz;

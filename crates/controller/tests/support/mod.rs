@@ -9,16 +9,17 @@ use shaketable_canbus::frame::CanFrame;
 use shaketable_canbus::master::Network;
 use shaketable_canbus::transport::mem::{MemBus, MemPort};
 use shaketable_canbus::transport::Transport;
-use shaketable_controller::deployment::Deployment;
-use shaketable_controller::io::{
+use shaketable_kinematics::nalgebra::Vector3;
+use shaketable_kinematics::{FkOptions, Pose, Table, Vector6};
+use shaketable_motion::cycle::Reference;
+use shaketable_motion::io::{
     CommandMode, Commands, ControlFault, DriveFeedback, Measurements, MotionController, Plant,
     PlatformFeedback, Setpoint,
 };
-use shaketable_controller::runtime::driver::{self, LoopOptions, Status};
-use shaketable_controller::runtime::engine::{Outcome, Reference, Runtime, RuntimeConfig};
-use shaketable_controller::runtime::simnodes::{FaultAt, SimNodes};
-use shaketable_kinematics::nalgebra::Vector3;
-use shaketable_kinematics::{FkOptions, Pose, Table, Vector6};
+use shaketable_runtime::deployment::Deployment;
+use shaketable_runtime::driver::{self, LoopOptions, Status};
+use shaketable_runtime::engine::{Outcome, Runtime, RuntimeConfig};
+use shaketable_sim::nodes::{FaultAt, SimNodes};
 
 /// Ideal actuators: spool → velocity (0.5 m/s at full spool), position mode → 5 ms lag;
 /// the platform follows by FK. Starts resting 40 mm below home.

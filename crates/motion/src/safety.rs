@@ -1,0 +1,742 @@
+//! Safety every cycle: the limits applied to every command sent (stroke, velocity,
+//! acceleration, force, spool), the causes the watchdogs report and the reaction each one
+//! gets. docs/safety.md describes the split with the hardware E-stop chain.
+//!
+//! Real-time safe: no allocation, no lock, no panic.
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
+
+use core::fmt;
+
+use shaketable_kinematics::Table;
+
+use crate::io::{CommandMode, Commands};
+use serde::{Deserialize, Serialize};
+
+/// `[safety]`: limits on every command and the watchdogs' bounds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SafetyConfig {
+    /// Position commands stay this far inside each actuator's stroke, m.
+    #[serde(default = "d_stroke_margin")]
+    pub stroke_margin: f64,
+    /// Fraction of the table's actuator velocity limit allowed in commands (0, 1].
+    #[serde(default = "d_one")]
+    pub velocity_fraction: f64,
+    /// Fraction of the table's actuator acceleration limit allowed in commands (0, 1].
+    #[serde(default = "d_one")]
+    pub acceleration_fraction: f64,
+    /// Fraction of the table's actuator force limit allowed in commands (0, 1].
+    #[serde(default = "d_one")]
+    pub force_fraction: f64,
+    /// Largest |spool| command, fraction of full opening (0, 1].
+    #[serde(default = "d_one")]
+    pub spool_limit: f64,
+    /// Feedback missing or stale this many consecutive cycles is a fault.
+    #[serde(default = "d_stale")]
+    pub stale_cycles: u32,
+    /// Platform sensor vs FK of the actuator lengths: translation bound, m.
+    #[serde(default = "d_fk_m")]
+    pub platform_mismatch_m: f64,
+    /// Platform sensor vs FK: rotation bound, rad.
+    #[serde(default = "d_fk_rad")]
+    pub platform_mismatch_rad: f64,
+    /// Actuator tracking error bound (reference vs measured length), m.
+    #[serde(default = "d_track")]
+    pub tracking_error_m: f64,
+    /// Cycles the tracking error may exceed its bound before the stop (filters single spikes).
+    #[serde(default = "d_track_cycles")]
+    pub tracking_error_cycles: u32,
+}
+
+impl Default for SafetyConfig {
+    /// The defaults of an empty `[safety]` section.
+    fn default() -> Self {
+        SafetyConfig {
+            stroke_margin: d_stroke_margin(),
+            velocity_fraction: 1.0,
+            acceleration_fraction: 1.0,
+            force_fraction: 1.0,
+            spool_limit: 1.0,
+            stale_cycles: d_stale(),
+            platform_mismatch_m: d_fk_m(),
+            platform_mismatch_rad: d_fk_rad(),
+            tracking_error_m: d_track(),
+            tracking_error_cycles: d_track_cycles(),
+        }
+    }
+}
+
+fn d_stroke_margin() -> f64 {
+    0.01
+}
+fn d_stale() -> u32 {
+    5
+}
+fn d_fk_m() -> f64 {
+    0.005
+}
+fn d_fk_rad() -> f64 {
+    0.005
+}
+fn d_track() -> f64 {
+    0.01
+}
+fn d_track_cycles() -> u32 {
+    3
+}
+fn d_one() -> f64 {
+    1.0
+}
+
+/// How the runtime reacts to a cause.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Reaction {
+    /// Ramp to home at limited velocity under control, then depressurise.
+    ControlledStop,
+    /// Valves to their safe position, drives to hold, dump valve open, at once.
+    EmergencyStop,
+}
+
+impl Reaction {
+    /// Name for logs.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Reaction::ControlledStop => "controlled stop",
+            Reaction::EmergencyStop => "emergency stop",
+        }
+    }
+}
+
+/// Node index for causes: 0–5 the drives S1–T3, 6 the sensor/I/O node.
+pub const IO_NODE: u8 = 6;
+
+fn node_name(n: u8) -> &'static str {
+    match n {
+        0 => "S1",
+        1 => "S2",
+        2 => "S3",
+        3 => "T1",
+        4 => "T2",
+        5 => "T3",
+        _ => "IO",
+    }
+}
+
+/// Why the run stopped or faulted. `Copy`, no strings: the cycle reports it as a value.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum Cause {
+    /// The profile ended (a normal stop).
+    ProfileEnd,
+    /// The operator asked for an abort.
+    OperatorAbort,
+    /// SIGINT/SIGTERM (first one).
+    Signal,
+    /// A second signal or an operator emergency request.
+    EmergencyRequest,
+    /// A node's feedback was missing or stale for `cycles` consecutive cycles.
+    FeedbackStale {
+        /// Node (0–5 drives, 6 sensor/I/O).
+        node: u8,
+        /// Consecutive cycles.
+        cycles: u32,
+    },
+    /// A node's heartbeat did not arrive within the consumer timeout.
+    HeartbeatLost {
+        /// Node.
+        node: u8,
+    },
+    /// A node sent an emergency message.
+    Emcy {
+        /// Node.
+        node: u8,
+        /// CiA 301 error code.
+        code: u16,
+    },
+    /// A bus went bus-off (or its transport failed).
+    BusOff {
+        /// Bus index.
+        bus: u8,
+    },
+    /// The hardware E-stop chain is open (the valves' power is already cut).
+    EstopOpen,
+    /// The power unit reports a fault.
+    PowerUnitFault,
+    /// The power unit's pressure is not (or no longer) within band.
+    PressureLost,
+    /// The platform sensor and the FK of the actuator lengths disagree.
+    PlatformMismatch {
+        /// Pose coordinate 0–5 (x, y, z, roll, pitch, yaw) with the largest disagreement.
+        axis: u8,
+        /// Its size, m or rad.
+        error: f64,
+    },
+    /// An actuator's tracking error exceeded its bound.
+    TrackingError {
+        /// Actuator 0–5.
+        actuator: u8,
+        /// Reference minus measured length, m.
+        error: f64,
+    },
+    /// A NaN or infinity in measurements (`where_` 0), set-point (1) or commands (2).
+    NonFinite {
+        /// 0 measurements, 1 set-point, 2 commands, 3 platform sensor.
+        where_: u8,
+        /// Actuator or coordinate index, 255 if none.
+        index: u8,
+    },
+    /// The control update refused (see [`crate::io::ControlFault`]).
+    ControlFault,
+    /// A drive is in fault (reaction) or did not reach the requested state in time.
+    DriveFault {
+        /// Actuator 0–5.
+        actuator: u8,
+        /// CiA 408 state code it is in.
+        state: u8,
+    },
+    /// The set-point has no inverse kinematics (profile leaves the workspace).
+    Unreachable {
+        /// Actuator 0–5.
+        actuator: u8,
+    },
+    /// The tracking error kept growing beyond three times its bound during a controlled
+    /// stop: the stop itself is not under control.
+    TrackingErrorStopping {
+        /// Actuator 0–5.
+        actuator: u8,
+        /// Reference minus measured length, m.
+        error: f64,
+    },
+    /// The power unit did not report pressure within the timeout.
+    PressureTimeout,
+    /// A node stopped answering during commissioning or start-up.
+    StartupTimeout,
+    /// A vibration test's abort limit was exceeded on a DOF (0–5 x … yaw, 255: the test's
+    /// overall level); its drive was ramped down within the abort time first.
+    TestAbort {
+        /// DOF, or 255.
+        dof: u8,
+    },
+    /// The vibration test controller failed (0), fell behind the loop (1: no drive sample
+    /// when one was due) or stopped taking responses (2); the drive was ramped down first.
+    TestController {
+        /// What happened.
+        kind: u8,
+    },
+}
+
+impl Cause {
+    /// The reaction this cause gets.
+    pub const fn reaction(self) -> Reaction {
+        match self {
+            Cause::ProfileEnd
+            | Cause::OperatorAbort
+            | Cause::Signal
+            | Cause::PowerUnitFault
+            | Cause::PlatformMismatch { .. }
+            | Cause::TrackingError { .. }
+            | Cause::Unreachable { .. }
+            | Cause::TestAbort { .. }
+            | Cause::TestController { .. } => Reaction::ControlledStop,
+            _ => Reaction::EmergencyStop,
+        }
+    }
+
+    /// True for a stop that is not a fault (profile end, operator abort, signal).
+    pub const fn is_normal(self) -> bool {
+        matches!(
+            self,
+            Cause::ProfileEnd | Cause::OperatorAbort | Cause::Signal
+        )
+    }
+
+    /// Code written to telemetry (`cause` column; 0 = none). docs/runtime.md lists them.
+    pub const fn code(self) -> u16 {
+        match self {
+            Cause::ProfileEnd => 1,
+            Cause::OperatorAbort => 2,
+            Cause::Signal => 3,
+            Cause::EmergencyRequest => 4,
+            Cause::FeedbackStale { .. } => 10,
+            Cause::HeartbeatLost { .. } => 11,
+            Cause::Emcy { .. } => 12,
+            Cause::BusOff { .. } => 13,
+            Cause::EstopOpen => 14,
+            Cause::PowerUnitFault => 15,
+            Cause::PressureLost => 16,
+            Cause::PlatformMismatch { .. } => 17,
+            Cause::TrackingError { .. } => 18,
+            Cause::NonFinite { .. } => 19,
+            Cause::ControlFault => 20,
+            Cause::DriveFault { .. } => 21,
+            Cause::Unreachable { .. } => 22,
+            Cause::PressureTimeout => 23,
+            Cause::StartupTimeout => 24,
+            Cause::TrackingErrorStopping { .. } => 25,
+            Cause::TestAbort { .. } => 26,
+            Cause::TestController { .. } => 27,
+        }
+    }
+
+    /// Short stable name (telemetry metadata, reports, tests).
+    pub const fn name(self) -> &'static str {
+        match self {
+            Cause::ProfileEnd => "profile_end",
+            Cause::OperatorAbort => "operator_abort",
+            Cause::Signal => "signal",
+            Cause::EmergencyRequest => "emergency_request",
+            Cause::FeedbackStale { .. } => "feedback_stale",
+            Cause::HeartbeatLost { .. } => "heartbeat_lost",
+            Cause::Emcy { .. } => "emcy",
+            Cause::BusOff { .. } => "bus_off",
+            Cause::EstopOpen => "estop_open",
+            Cause::PowerUnitFault => "power_unit_fault",
+            Cause::PressureLost => "pressure_lost",
+            Cause::PlatformMismatch { .. } => "platform_mismatch",
+            Cause::TrackingError { .. } => "tracking_error",
+            Cause::NonFinite { .. } => "non_finite",
+            Cause::ControlFault => "control_fault",
+            Cause::DriveFault { .. } => "drive_fault",
+            Cause::Unreachable { .. } => "unreachable",
+            Cause::PressureTimeout => "pressure_timeout",
+            Cause::StartupTimeout => "startup_timeout",
+            Cause::TrackingErrorStopping { .. } => "tracking_error_stopping",
+            Cause::TestAbort { .. } => "test_abort",
+            Cause::TestController { .. } => "test_controller",
+        }
+    }
+
+    /// Cause names by code (index = code), for the telemetry metadata.
+    pub const NAMES: [(u16, &'static str); 22] = [
+        (1, "profile_end"),
+        (2, "operator_abort"),
+        (3, "signal"),
+        (4, "emergency_request"),
+        (10, "feedback_stale"),
+        (11, "heartbeat_lost"),
+        (12, "emcy"),
+        (13, "bus_off"),
+        (14, "estop_open"),
+        (15, "power_unit_fault"),
+        (16, "pressure_lost"),
+        (17, "platform_mismatch"),
+        (18, "tracking_error"),
+        (19, "non_finite"),
+        (20, "control_fault"),
+        (21, "drive_fault"),
+        (22, "unreachable"),
+        (23, "pressure_timeout"),
+        (24, "startup_timeout"),
+        (25, "tracking_error_stopping"),
+        (26, "test_abort"),
+        (27, "test_controller"),
+    ];
+}
+
+impl fmt::Display for Cause {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Cause::ProfileEnd => f.write_str("profile completed"),
+            Cause::OperatorAbort => f.write_str("operator abort"),
+            Cause::Signal => f.write_str("SIGINT/SIGTERM"),
+            Cause::EmergencyRequest => f.write_str("emergency stop requested"),
+            Cause::FeedbackStale { node, cycles } => write!(
+                f,
+                "{} feedback missing or stale for {cycles} cycles",
+                node_name(node)
+            ),
+            Cause::HeartbeatLost { node } => write!(f, "{} heartbeat lost", node_name(node)),
+            Cause::Emcy { node, code } => {
+                write!(f, "EMCY from {} (code 0x{code:04X})", node_name(node))
+            }
+            Cause::BusOff { bus } => write!(f, "bus {bus} bus-off or transport failure"),
+            Cause::EstopOpen => f.write_str("hardware E-stop chain open"),
+            Cause::PowerUnitFault => f.write_str("hydraulic power unit fault"),
+            Cause::PressureLost => f.write_str("supply pressure not within band"),
+            Cause::PlatformMismatch { axis, error } => write!(
+                f,
+                "platform sensor and FK disagree on {} by {error:.4}",
+                ["x", "y", "z", "roll", "pitch", "yaw"]
+                    .get(usize::from(axis))
+                    .copied()
+                    .unwrap_or("?")
+            ),
+            Cause::TrackingError { actuator, error } => write!(
+                f,
+                "{} tracking error {:.2} mm",
+                node_name(actuator),
+                error * 1e3
+            ),
+            Cause::NonFinite { where_, index } => write!(
+                f,
+                "non-finite value in {} (index {index})",
+                ["measurements", "set-point", "commands", "platform sensor"]
+                    .get(usize::from(where_))
+                    .copied()
+                    .unwrap_or("?")
+            ),
+            Cause::ControlFault => f.write_str("control update failed"),
+            Cause::DriveFault { actuator, state } => write!(
+                f,
+                "drive {} in state {} (fault, or requested state not reached)",
+                node_name(actuator),
+                shaketable_canbus::profile::DriveState::from_code(u16::from(state))
+                    .map_or("?", |s| s.name())
+            ),
+            Cause::Unreachable { actuator } => write!(
+                f,
+                "set-point outside the workspace (actuator {})",
+                node_name(actuator)
+            ),
+            Cause::PressureTimeout => f.write_str("power unit did not report pressure in time"),
+            Cause::StartupTimeout => f.write_str("nodes did not answer during start-up"),
+            Cause::TrackingErrorStopping { actuator, error } => write!(
+                f,
+                "{} tracking error {:.2} mm during the controlled stop",
+                node_name(actuator),
+                error * 1e3
+            ),
+            Cause::TestAbort { dof } => write!(
+                f,
+                "vibration test abort limit exceeded on {}",
+                ["x", "y", "z", "roll", "pitch", "yaw"]
+                    .get(usize::from(dof))
+                    .copied()
+                    .unwrap_or("the test level")
+            ),
+            Cause::TestController { kind } => f.write_str(match kind {
+                1 => "vibration test controller fell behind the loop (no drive sample due)",
+                2 => "vibration test controller stopped taking responses",
+                _ => "vibration test controller failed",
+            }),
+        }
+    }
+}
+
+/// Per-actuator stroke (length_min, length_max) of the table, m.
+pub fn stroke_of(t: &Table) -> [(f64, f64); 6] {
+    let [s1, s2, s3] = &t.straight;
+    let [t1, t2, t3] = &t.bell_crank;
+    [
+        (s1.length_min, s1.length_max),
+        (s2.length_min, s2.length_max),
+        (s3.length_min, s3.length_max),
+        (t1.length_min, t1.length_max),
+        (t2.length_min, t2.length_max),
+        (t3.length_min, t3.length_max),
+    ]
+}
+
+/// The limits every command is held to.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limits {
+    /// Lowest commanded length, m (stroke minimum plus margin).
+    pub length_min: [f64; 6],
+    /// Highest commanded length, m.
+    pub length_max: [f64; 6],
+    /// Largest commanded velocity, m/s.
+    pub velocity: [f64; 6],
+    /// Largest commanded acceleration, m/s².
+    pub acceleration: [f64; 6],
+    /// Largest |force| command, N.
+    pub force: [f64; 6],
+    /// Largest |spool|, fraction.
+    pub spool: f64,
+}
+
+impl Limits {
+    /// From the table's strokes and actuator limits and the deployment's `[safety]`.
+    pub fn new(t: &Table, s: &SafetyConfig) -> Limits {
+        let stroke = stroke_of(t);
+        let rates = [
+            t.straight[0].rates,
+            t.straight[1].rates,
+            t.straight[2].rates,
+            t.bell_crank[0].rates,
+            t.bell_crank[1].rates,
+            t.bell_crank[2].rates,
+        ];
+        let mut l = Limits {
+            length_min: [0.0; 6],
+            length_max: [0.0; 6],
+            velocity: [0.0; 6],
+            acceleration: [0.0; 6],
+            force: [0.0; 6],
+            spool: s.spool_limit,
+        };
+        for (i, ((lo, hi), r)) in stroke.iter().zip(rates.iter()).enumerate() {
+            if let (Some(a), Some(b), Some(v), Some(ac), Some(f)) = (
+                l.length_min.get_mut(i),
+                l.length_max.get_mut(i),
+                l.velocity.get_mut(i),
+                l.acceleration.get_mut(i),
+                l.force.get_mut(i),
+            ) {
+                *a = lo + s.stroke_margin;
+                *b = hi - s.stroke_margin;
+                *v = r.velocity * s.velocity_fraction;
+                *ac = r.acceleration * s.acceleration_fraction;
+                *f = r.force * s.force_fraction;
+            }
+        }
+        l
+    }
+}
+
+/// Holds every command to [`Limits`]; counts what it had to clip among the commands the
+/// mode transmits. Real-time safe.
+///
+/// Position commands are clamped to the stroke, then their change per cycle to the velocity
+/// limit and the change of that to the acceleration limit. Spool commands are clamped to
+/// ±`spool`, and zeroed in the direction that would drive an actuator further past its stroke
+/// margin or its velocity limit (measured), so a wrong control law cannot push into an end
+/// stop. Forces are clamped to ±`force`.
+#[derive(Debug, Clone, Copy)]
+pub struct Limiter {
+    limits: Limits,
+    last_pos: [f64; 6],
+    last_vel: [f64; 6],
+    primed: bool,
+    /// Commands clipped, all actuators, all cycles.
+    pub clipped: u64,
+}
+
+impl Limiter {
+    /// A limiter for `limits`.
+    pub fn new(limits: Limits) -> Limiter {
+        Limiter {
+            limits,
+            last_pos: [0.0; 6],
+            last_vel: [0.0; 6],
+            primed: false,
+            clipped: 0,
+        }
+    }
+
+    /// The limits.
+    pub fn limits(&self) -> &Limits {
+        &self.limits
+    }
+
+    /// Starts the rate limits from the measured lengths at rest (bumpless).
+    pub fn prime(&mut self, lengths: &[f64; 6]) {
+        self.last_pos = *lengths;
+        self.last_vel = [0.0; 6];
+        self.primed = true;
+    }
+
+    /// Applies the limits to `cmd` in place; `lengths`/`velocities` are measured. Non-finite
+    /// inputs become hold commands. Real-time safe.
+    pub fn apply(
+        &mut self,
+        cmd: &mut Commands,
+        lengths: &[f64; 6],
+        velocities: &[f64; 6],
+        dt: f64,
+    ) {
+        if !self.primed {
+            self.prime(lengths);
+        }
+        let dt = if dt.is_finite() && dt > 0.0 { dt } else { 1e-3 };
+        let lim = &self.limits;
+        let mut clipped = 0u64;
+        // Only what is sent counts as clipped: the spool in spool mode, position and force in
+        // position + force mode (the others are computed but not transmitted).
+        let spool_mode = cmd.mode == CommandMode::Spool;
+        for (i, a) in cmd.actuators.iter_mut().enumerate() {
+            let (Some(&lo), Some(&hi), Some(&vmax), Some(&amax), Some(&fmax)) = (
+                lim.length_min.get(i),
+                lim.length_max.get(i),
+                lim.velocity.get(i),
+                lim.acceleration.get(i),
+                lim.force.get(i),
+            ) else {
+                continue;
+            };
+            let l = lengths.get(i).copied().unwrap_or(f64::NAN);
+            let v = velocities.get(i).copied().unwrap_or(0.0);
+            let (Some(lp), Some(lv)) = (self.last_pos.get_mut(i), self.last_vel.get_mut(i)) else {
+                continue;
+            };
+            // Spool.
+            let mut s = if a.spool.is_finite() { a.spool } else { 0.0 };
+            let s0 = s;
+            s = s.clamp(-lim.spool, lim.spool);
+            if l.is_finite() {
+                if (l >= hi && s > 0.0) || (l <= lo && s < 0.0) {
+                    s = 0.0;
+                }
+                if (v > vmax && s > 0.0) || (v < -vmax && s < 0.0) {
+                    s = 0.0;
+                }
+            }
+            if s != s0 && spool_mode {
+                clipped += 1;
+            }
+            a.spool = s;
+            // Position: stroke, velocity, acceleration.
+            let mut p = if a.position.is_finite() {
+                a.position
+            } else {
+                *lp
+            };
+            let p0 = p;
+            p = p.clamp(lo, hi);
+            let mut vel = (p - *lp) / dt;
+            // Brake in time for the stroke ends: never faster than what can still stop there.
+            // Discrete-time braking distance: from v, stopping at amax per step covers
+            // v·dt·(v/(a·dt)+1)/2, so the largest v that can still stop within d is
+            // −a·dt/2 + √((a·dt/2)² + 2·a·d).
+            let h = 0.5 * amax * dt;
+            let room = |d: f64| -h + (h * h + 2.0 * amax * d.max(0.0)).sqrt();
+            let room_hi = room(hi - *lp);
+            let room_lo = room(*lp - lo);
+            let vel_lo = (*lv - amax * dt).max(-vmax).max(-room_lo);
+            let vel_hi = (*lv + amax * dt).min(vmax).min(room_hi);
+            vel = vel.clamp(vel_lo.min(vel_hi), vel_hi);
+            p = (*lp + vel * dt).clamp(lo, hi);
+            if (p - p0).abs() > 1e-12 && !spool_mode {
+                clipped += 1;
+            }
+            *lv = (p - *lp) / dt;
+            *lp = p;
+            a.position = p;
+            // Force.
+            let f0 = if a.force.is_finite() { a.force } else { 0.0 };
+            a.force = f0.clamp(-fmax, fmax);
+            if a.force != f0 && !spool_mode {
+                clipped += 1;
+            }
+        }
+        if cmd.mode == CommandMode::Spool {
+            // Position is not sent in spool mode: keep it at the measured length so a later
+            // switch of state starts from where the actuator is.
+            for (a, l) in cmd.actuators.iter_mut().zip(lengths.iter()) {
+                if l.is_finite() {
+                    a.position = l.clamp(a.position - 1.0, a.position + 1.0);
+                }
+            }
+            for (p, l) in self.last_pos.iter_mut().zip(lengths.iter()) {
+                if l.is_finite() {
+                    *p = *l;
+                }
+            }
+        }
+        self.clipped += clipped;
+    }
+}
+
+/// Checks one command set against the limits (what a frame decoder on the bus sees):
+/// `Err(actuator)` for the first command beyond a limit. For tests and the frame checker.
+pub fn within_limits(
+    lim: &Limits,
+    mode: CommandMode,
+    spool: &[f64; 6],
+    pos: &[f64; 6],
+    force: &[f64; 6],
+) -> Result<(), usize> {
+    for i in 0..6 {
+        let (Some(s), Some(p), Some(f)) = (spool.get(i), pos.get(i), force.get(i)) else {
+            return Err(i);
+        };
+        let (Some(lo), Some(hi), Some(fm)) = (
+            lim.length_min.get(i),
+            lim.length_max.get(i),
+            lim.force.get(i),
+        ) else {
+            return Err(i);
+        };
+        let ok = match mode {
+            CommandMode::Spool => s.abs() <= lim.spool + 1e-4,
+            CommandMode::PositionForce => *p >= lo - 1e-6 && *p <= hi + 1e-6 && f.abs() <= fm + 0.1,
+        };
+        if !ok {
+            return Err(i);
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::io::ActuatorCommand;
+
+    /// The defaults are the default deployment's `[safety]` (the runtime's tests hold it).
+    fn limiter() -> Limiter {
+        Limiter::new(Limits::new(&Table::reference(), &SafetyConfig::default()))
+    }
+
+    #[test]
+    fn position_commands_are_held_to_stroke_velocity_and_acceleration() {
+        let mut l = limiter();
+        let lim = *l.limits();
+        let start = [2.0, 2.0, 2.0, 1.1, 1.1, 1.1];
+        l.prime(&start);
+        let mut cmd = Commands {
+            mode: CommandMode::PositionForce,
+            actuators: [ActuatorCommand {
+                spool: 0.0,
+                position: 9.0,
+                force: 1e9,
+            }; 6],
+        };
+        let dt = 1e-3;
+        let mut prev = start;
+        let mut prev_v = [0.0; 6];
+        for _ in 0..2000 {
+            let mut c = cmd;
+            l.apply(&mut c, &start, &[0.0; 6], dt);
+            for i in 0..6 {
+                let p = c.actuators[i].position;
+                let v = (p - prev[i]) / dt;
+                assert!(p <= lim.length_max[i] + 1e-12);
+                assert!(v.abs() <= lim.velocity[i] + 1e-9);
+                // Known: the last braking step onto a stroke end can exceed the acceleration
+                // limit (by less than 2×: the remaining distance is not a whole number of
+                // braking steps).
+                assert!(((v - prev_v[i]) / dt).abs() <= 2.0 * lim.acceleration[i]);
+                assert!(c.actuators[i].force.abs() <= lim.force[i]);
+                prev[i] = p;
+                prev_v[i] = v;
+            }
+            cmd.actuators[0].position = 9.0;
+        }
+        assert!(l.clipped > 0);
+    }
+
+    #[test]
+    fn spool_is_zeroed_towards_an_end_stop_and_nan_becomes_hold() {
+        let mut l = limiter();
+        let lim = *l.limits();
+        let mut lengths = [2.0, 2.0, 2.0, 1.1, 1.1, 1.1];
+        lengths[0] = lim.length_max[0] + 0.001;
+        let mut cmd = Commands {
+            mode: CommandMode::Spool,
+            actuators: [ActuatorCommand::hold(0.0); 6],
+        };
+        cmd.actuators[0].spool = 0.5;
+        cmd.actuators[1].spool = f64::NAN;
+        cmd.actuators[2].spool = -3.0;
+        l.apply(&mut cmd, &lengths, &[0.0; 6], 1e-3);
+        assert_eq!(cmd.actuators[0].spool, 0.0);
+        assert_eq!(cmd.actuators[1].spool, 0.0);
+        assert_eq!(cmd.actuators[2].spool, -lim.spool);
+    }
+
+    #[test]
+    fn every_cause_has_a_code_and_a_name_in_the_table() {
+        for (code, name) in Cause::NAMES {
+            assert!(code > 0 && !name.is_empty());
+        }
+        assert_eq!(Cause::EstopOpen.reaction(), Reaction::EmergencyStop);
+        assert_eq!(
+            Cause::TrackingError {
+                actuator: 0,
+                error: 1.0
+            }
+            .reaction(),
+            Reaction::ControlledStop
+        );
+    }
+}

@@ -1,0 +1,257 @@
+//! Drives a [`Runtime`]: commissioning before the loop (not real-time), then the fixed-rate
+//! loop with absolute deadlines (overruns counted, missed deadlines skipped, never queued),
+//! operator/signal requests through an atomic, and a lock-free status block for the operator
+//! socket and the progress bar.
+
+use std::sync::atomic::{AtomicBool, AtomicU16, AtomicU64, AtomicU8, Ordering};
+use std::sync::mpsc::Receiver;
+use std::sync::Arc;
+
+use shaketable_canbus::clock::{Clock, Nanos};
+use shaketable_canbus::codec::NmtCommand;
+use shaketable_canbus::master::{MasterEvent, Network};
+use shaketable_canbus::transport::Transport;
+use shaketable_canbus::NodeRole;
+
+use super::engine::{Outcome, Runtime};
+use super::lifecycle::State;
+use shaketable_motion::cycle::{Reference, Request};
+use shaketable_motion::io::MotionController;
+
+const MS: Nanos = 1_000_000;
+
+/// What the loop publishes each cycle; read from other threads without locks.
+#[derive(Debug, Default)]
+pub struct Status {
+    /// Lifecycle state code.
+    pub state: AtomicU8,
+    /// Cause code in force (0 none).
+    pub cause: AtomicU16,
+    /// Paused.
+    pub paused: AtomicBool,
+    /// Profile time, f64 bits.
+    pub profile_t: AtomicU64,
+    /// Profile duration, f64 bits.
+    pub duration: AtomicU64,
+    /// Cycles run.
+    pub cycles: AtomicU64,
+    /// Overruns.
+    pub overruns: AtomicU64,
+    /// Pending request (lifecycle::Request code), taken by the loop.
+    pub request: AtomicU8,
+    /// Signals received (SIGINT/SIGTERM).
+    pub signals: AtomicU8,
+}
+
+impl Status {
+    /// A shared status block.
+    pub fn shared() -> Arc<Status> {
+        Arc::new(Status::default())
+    }
+
+    /// One line, as the operator socket's `status` answers it.
+    pub fn line(&self) -> String {
+        let st = State::from_code(self.state.load(Ordering::Relaxed)).map_or("?", |s| s.name());
+        let cause = self.cause.load(Ordering::Relaxed);
+        let cname = shaketable_motion::safety::Cause::NAMES
+            .iter()
+            .find(|(c, _)| *c == cause)
+            .map_or("none", |(_, n)| n);
+        format!(
+            "state={st} paused={} profile_t={:.3} duration={:.3} cycles={} overruns={} cause={cname}",
+            self.paused.load(Ordering::Relaxed),
+            f64::from_bits(self.profile_t.load(Ordering::Relaxed)),
+            f64::from_bits(self.duration.load(Ordering::Relaxed)),
+            self.cycles.load(Ordering::Relaxed),
+            self.overruns.load(Ordering::Relaxed),
+        )
+    }
+}
+
+/// Commissioning: NMT reset of every node, wait for their boot-ups, SDO configuration of
+/// each, NMT start. Not real-time safe. `pump` serves in-memory devices (`|| {}` otherwise);
+/// `idle` advances a simulated clock between polls (`|| {}` on real time).
+pub fn commission<T: Transport>(
+    net: &mut Network<T>,
+    hb_period_ms: u16,
+    hb_timeout_ms: u16,
+    timeout_ns: Nanos,
+    pump: &mut dyn FnMut(),
+) -> Result<usize, String> {
+    let mut expected: Vec<NodeRole> = Vec::new();
+    for (m, t) in &mut net.buses {
+        expected.extend(m.nodes().map(|n| n.role));
+        m.nmt(t, NmtCommand::ResetNode, None)
+            .map_err(|e| format!("NMT reset: {e}"))?;
+    }
+    let t0 = net.buses.first().map_or(0, |(_, t)| t.now());
+    let mut booted: Vec<NodeRole> = Vec::new();
+    while booted.len() < expected.len() {
+        pump();
+        for (m, t) in &mut net.buses {
+            let now = t.now();
+            if let Some(r) = t.recv(now + MS).map_err(|e| e.to_string())? {
+                m.on_frame(&r);
+            }
+            while let Some(e) = m.pop_event() {
+                if let MasterEvent::BootUp(role) = e {
+                    if !booted.contains(&role) {
+                        booted.push(role);
+                    }
+                }
+            }
+        }
+        let now = net.buses.first().map_or(0, |(_, t)| t.now());
+        if now > t0 + timeout_ns {
+            let missing: Vec<String> = expected
+                .iter()
+                .filter(|r| !booted.contains(r))
+                .map(|r| r.to_string())
+                .collect();
+            return Err(format!(
+                "no boot-up from {} within {} ms (are the drives powered and on the bus the \
+                 deployment names?)",
+                missing.join(", "),
+                timeout_ns / MS
+            ));
+        }
+    }
+    for (m, t) in &mut net.buses {
+        let roles: Vec<NodeRole> = m.nodes().map(|n| n.role).collect();
+        for role in roles {
+            m.commission(t, role, 500 * MS, hb_period_ms, hb_timeout_ms, pump)
+                .map_err(|e| format!("commissioning {role}: {e}"))?;
+        }
+        m.nmt(t, NmtCommand::Start, None)
+            .map_err(|e| format!("NMT start: {e}"))?;
+    }
+    Ok(expected.len())
+}
+
+/// Options of one loop run.
+#[derive(Debug, Clone, Copy)]
+pub struct LoopOptions {
+    /// Stop after this many cycles whatever the state (a safety net for tests), 0 = no cap.
+    pub max_cycles: u64,
+    /// Cycles to keep sending hold commands and the dump outputs after reaching fault.
+    pub fault_hold_cycles: u64,
+}
+
+/// Runs the loop until the runtime is finalized or faulted (then holds for
+/// `fault_hold_cycles`). `on_cycle` runs after every cycle (non-real-time side must keep it
+/// cheap: the progress bar only reads). Real-time safe per cycle given a real-time clock and
+/// transport.
+pub fn run_loop<C: MotionController, R: Reference, T: Transport, K: Clock>(
+    rt: &mut Runtime<C, R>,
+    net: &mut Network<T>,
+    clock: &K,
+    status: &Status,
+    opts: LoopOptions,
+    pump: &mut dyn FnMut(),
+    on_cycle: &mut dyn FnMut(&Runtime<C, R>),
+) -> Outcome {
+    run_loop_with(rt, net, clock, status, None, opts, pump, on_cycle)
+}
+
+/// [`run_loop`] that also takes operator requests from a fixed-capacity queue (the operator
+/// socket's thread fills it with `try_send`): one `try_recv` per cycle, never a wait. Signal
+/// requests (the status atomic) come first; an operator request waits one more cycle.
+#[allow(clippy::too_many_arguments)]
+pub fn run_loop_with<C: MotionController, R: Reference, T: Transport, K: Clock>(
+    rt: &mut Runtime<C, R>,
+    net: &mut Network<T>,
+    clock: &K,
+    status: &Status,
+    requests: Option<&Receiver<Request>>,
+    opts: LoopOptions,
+    pump: &mut dyn FnMut(),
+    on_cycle: &mut dyn FnMut(&Runtime<C, R>),
+) -> Outcome {
+    let period = rt.config().period_ns;
+    let mut next = clock.now() + period;
+    let mut fault_cycles = 0u64;
+    let mut n = 0u64;
+    status
+        .duration
+        .store(rt.profile_duration().to_bits(), Ordering::Relaxed);
+    loop {
+        clock.sleep_until(next);
+        let wake = clock.now();
+        let req = Request::from_code(status.request.swap(0, Ordering::AcqRel));
+        let req = match (req, requests) {
+            (Request::None, Some(q)) => q.try_recv().unwrap_or(Request::None),
+            (r, _) => r,
+        };
+        rt.request(req);
+        rt.cycle(net, next, wake, pump);
+        n += 1;
+        status.state.store(rt.state() as u8, Ordering::Relaxed);
+        status
+            .cause
+            .store(rt.cause().map_or(0, |c| c.code()), Ordering::Relaxed);
+        status.paused.store(rt.paused(), Ordering::Relaxed);
+        status
+            .profile_t
+            .store(rt.profile_time().to_bits(), Ordering::Relaxed);
+        status.cycles.store(n, Ordering::Relaxed);
+        status.overruns.store(rt.timing.overruns, Ordering::Relaxed);
+        on_cycle(rt);
+        match rt.state() {
+            State::Finalized => break,
+            State::Fault => {
+                fault_cycles += 1;
+                if fault_cycles > opts.fault_hold_cycles {
+                    break;
+                }
+            }
+            _ => {}
+        }
+        if opts.max_cycles > 0 && n >= opts.max_cycles {
+            break;
+        }
+        next += period;
+        let now = clock.now();
+        if now > next {
+            // Missed deadlines are skipped, not caught up: the next cycle starts on the grid.
+            next += (now - next) / period * period + period;
+        }
+    }
+    rt.outcome()
+}
+
+/// SIGINT/SIGTERM handling without an async-signal handler: the signals are blocked in every
+/// thread and one thread waits for them (`sigwait`). First signal → abort (controlled stop),
+/// second → emergency stop. Call before spawning other threads.
+#[cfg(target_os = "linux")]
+pub fn install_signals(status: Arc<Status>) -> Result<(), String> {
+    use nix::sys::signal::{SigSet, Signal};
+    let mut set = SigSet::empty();
+    set.add(Signal::SIGINT);
+    set.add(Signal::SIGTERM);
+    set.thread_block()
+        .map_err(|e| format!("blocking signals: {e}"))?;
+    std::thread::Builder::new()
+        .name("signals".into())
+        .spawn(move || loop {
+            if set.wait().is_ok() {
+                let n = status.signals.fetch_add(1, Ordering::AcqRel) + 1;
+                let r = if n == 1 {
+                    Request::Abort
+                } else {
+                    Request::Emergency
+                };
+                status.request.store(r as u8, Ordering::Release);
+                tracing::warn!(
+                    signal = n,
+                    "signal received: {}",
+                    if n == 1 {
+                        "controlled stop (send again for an emergency stop)"
+                    } else {
+                        "emergency stop"
+                    }
+                );
+            }
+        })
+        .map_err(|e| e.to_string())?;
+    Ok(())
+}

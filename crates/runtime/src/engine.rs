@@ -1,0 +1,1277 @@
+//! The cycle: read → update → write, as ros2_control's node does it. Read: SYNC on every bus,
+//! TPDOs until the feedback deadline, decode with calibration. Update: lifecycle, watchdogs,
+//! set-point (ramp or profile), control law, command limits. Write: the drives' targets and
+//! set-points, the I/O node's outputs, RPDOs out; one telemetry record into the queue.
+//!
+//! Real-time contract of [`Runtime::cycle`]: no allocation, no lock, no panic, no disk or
+//! blocking socket I/O (the transport waits only until the feedback deadline). The module
+//! denies `unwrap`, `expect` and indexing.
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
+
+use std::sync::mpsc::SyncSender;
+
+use shaketable_canbus::clock::Nanos;
+use shaketable_canbus::master::{CycleReport, MasterEvent, Network};
+use shaketable_canbus::profile::{
+    DriveState, DriveTarget, IoInputs, IoOutputs, Setpoint as CanSetpoint, FORCE_LIMIT,
+    FORCE_N_PER_COUNT, POSITION_LIMIT, POSITION_M_PER_COUNT, SPOOL_FULL_SCALE,
+};
+use shaketable_canbus::transport::{BusState, Transport};
+use shaketable_canbus::{Actuator, NodeRole};
+use shaketable_kinematics::nalgebra::Vector3;
+use shaketable_kinematics::{FkOptions, Pose, Table, Vector6};
+
+use super::lifecycle::{io_outputs, State};
+use super::timing::LoopTiming;
+use crate::deployment::{Calib, Deployment, LifecycleConfig, SafetyConfig};
+use crate::telemetry::{Record, TelemetryTx};
+use shaketable_motion::cycle::{Reference, Request};
+use shaketable_motion::io::{
+    ActuatorCommand, CommandMode, Commands, ControlFault, DriveFeedback, Measurements,
+    MotionController, PlatformFeedback, Setpoint, SpecimenFeedback,
+};
+use shaketable_motion::safety::{Cause, Limiter, Limits, Reaction, IO_NODE};
+
+/// Something the non-real-time side logs (through a bounded queue; `try_send`, never waits).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Event {
+    /// Lifecycle transition.
+    State {
+        /// Loop time, s.
+        t: f64,
+        /// From.
+        from: State,
+        /// To.
+        to: State,
+    },
+    /// A watchdog, request or profile end caused a stop.
+    Stop {
+        /// Loop time, s.
+        t: f64,
+        /// Why.
+        cause: Cause,
+        /// What the runtime does about it.
+        reaction: Reaction,
+    },
+    /// A drive changed CiA 408 state.
+    Drive {
+        /// Loop time, s.
+        t: f64,
+        /// Actuator.
+        actuator: Actuator,
+        /// New state.
+        to: DriveState,
+    },
+    /// Pause or resume took effect.
+    Request {
+        /// Loop time, s.
+        t: f64,
+        /// Which.
+        request: Request,
+    },
+}
+
+/// Calibration and sensor frame, applied at decode.
+#[derive(Debug, Clone, Copy)]
+struct Decode {
+    calib: [Calib; 6],
+    /// Sensor frame in platform axes (roll/pitch/yaw) and its origin in platform axes.
+    rot: [f64; 3],
+    trans: [f64; 3],
+    /// Pose of the sensor frame with the platform at home.
+    home_s: [f64; 6],
+}
+
+/// Everything the runtime needs, derived once from the deployment and the table.
+#[derive(Debug, Clone)]
+pub struct RuntimeConfig {
+    /// Loop period, ns.
+    pub period_ns: u64,
+    /// Feedback window after SYNC, ns.
+    pub feedback_ns: u64,
+    /// Command mode.
+    pub mode: CommandMode,
+    /// Lifecycle timings.
+    pub lifecycle: LifecycleConfig,
+    /// Safety bounds.
+    pub safety: SafetyConfig,
+    /// Command limits.
+    pub limits: Limits,
+    calib: [Calib; 6],
+    sensor_rotation: [f64; 3],
+    sensor_translation: [f64; 3],
+}
+
+impl RuntimeConfig {
+    /// From a validated deployment and the table.
+    pub fn new(d: &Deployment, table: &Table) -> RuntimeConfig {
+        let period_ns = (1e9 / d.loop_.rate_hz).round() as u64;
+        RuntimeConfig {
+            period_ns,
+            feedback_ns: (period_ns as f64 * d.loop_.feedback_fraction) as u64,
+            mode: d.can.command_mode,
+            lifecycle: d.lifecycle.clone(),
+            safety: d.safety.clone(),
+            limits: Limits::new(table, &d.safety),
+            calib: d.calibration(),
+            sensor_rotation: d.calibration.platform_sensor.rotation,
+            sensor_translation: d.calibration.platform_sensor.translation,
+        }
+    }
+
+    /// Calibration of S1…T3.
+    pub fn calibration(&self) -> [Calib; 6] {
+        self.calib
+    }
+
+    /// Sensor frame in the platform frame: rotation (roll, pitch, yaw) and translation.
+    pub fn sensor_frame(&self) -> ([f64; 3], [f64; 3]) {
+        (self.sensor_rotation, self.sensor_translation)
+    }
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Outcome {
+    /// Final state (finalized or fault).
+    pub state: State,
+    /// First cause of the stop (profile end for a completed run).
+    pub cause: Option<Cause>,
+    /// Every state the run went through, bit i = state code i.
+    pub visited: u16,
+}
+
+/// Per-DOF statistics accumulated by the cycle (allocation-free).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct TrackingStats {
+    /// Samples (running state only).
+    pub n: u64,
+    /// Σ e² of the actuator length error, per actuator.
+    pub sum_sq_len: [f64; 6],
+    /// Peak |e| per actuator, m.
+    pub peak_len: [f64; 6],
+    /// Σ e² of the platform pose error (FK of the measured lengths vs the set-point).
+    pub sum_sq_pose: [f64; 6],
+    /// Peak |e| per pose coordinate.
+    pub peak_pose: [f64; 6],
+    /// Σ r² of the set-point about home (for normalised errors).
+    pub sum_sq_ref: [f64; 6],
+}
+
+/// A per-coordinate second-order ramp (velocity and acceleration limited) to a target pose.
+#[derive(Debug, Clone, Copy)]
+struct Ramp {
+    pos: [f64; 6],
+    vel: [f64; 6],
+}
+
+impl Ramp {
+    fn step(&mut self, target: &[f64; 6], vmax: f64, amax: f64, dt: f64) -> Setpoint {
+        let mut acc = [0.0; 6];
+        for ((p, v), (tg, a)) in self
+            .pos
+            .iter_mut()
+            .zip(self.vel.iter_mut())
+            .zip(target.iter().zip(acc.iter_mut()))
+        {
+            let e = tg - *p;
+            // Fastest velocity from which the target can still be reached at amax, and never
+            // more than lands on it this step: without that bound the discrete braking curve
+            // (√ of the distance, infinitely steep at the target) overshoots by about amax·dt
+            // every step and chatters around the target for ever at low loop rates.
+            let v_des = e.signum() * vmax.min((2.0 * amax * e.abs()).sqrt()).min(e.abs() / dt);
+            let dv = (v_des - *v).clamp(-amax * dt, amax * dt);
+            *a = dv / dt;
+            *v += dv;
+            *p += *v * dt;
+            if (tg - *p).abs() < 1e-12 && v.abs() <= amax * dt && e.abs() < 1e-12 {
+                *p = *tg;
+                *v = 0.0;
+            }
+        }
+        Setpoint {
+            pose: Vector6::from_row_slice(&self.pos),
+            rates: Vector6::from_row_slice(&self.vel),
+            accel: Vector6::from_row_slice(&acc),
+        }
+    }
+
+    fn reached(&self, target: &[f64; 6], tol: f64) -> bool {
+        self.pos
+            .iter()
+            .zip(target.iter())
+            .zip(self.vel.iter())
+            .all(|((p, t), v)| (p - t).abs() <= tol && v.abs() <= 1e-3)
+    }
+}
+
+fn arr(v: &Vector6) -> [f64; 6] {
+    [v[0], v[1], v[2], v[3], v[4], v[5]]
+}
+
+const NODES: usize = 7;
+
+/// The runtime: lifecycle, watchdogs, limits and the control law around one
+/// [`MotionController`]. Build it (not real-time), then call [`Runtime::cycle`] every period.
+pub struct Runtime<C: MotionController, R: Reference> {
+    cfg: RuntimeConfig,
+    decode: Decode,
+    table: Table,
+    home: [f64; 6],
+    ctrl: C,
+    reference: R,
+    state: State,
+    visited: u16,
+    state_since: f64,
+    cause: Option<Cause>,
+    paused: bool,
+    time_rate: f64,
+    profile_t: f64,
+    ramp: Ramp,
+    setpoint: Setpoint,
+    meas: Measurements,
+    prev_len: [f64; 6],
+    vel: [f64; 6],
+    inputs: IoInputs,
+    io_fresh_seen: bool,
+    last_seq: [Option<u8>; NODES],
+    last_accel_seq: Option<u8>,
+    stale: [u32; NODES],
+    seen: [bool; NODES],
+    drive_state: [Option<DriveState>; 6],
+    track_over: u32,
+    fk_pose: Pose,
+    ref_len: [f64; 6],
+    cmd: Commands,
+    limiter: Limiter,
+    outputs: IoOutputs,
+    cycle_no: u64,
+    last_wake: Option<Nanos>,
+    reports: [CycleReport; 4],
+    events: Option<SyncSender<Event>>,
+    events_dropped: u64,
+    telemetry: Option<TelemetryTx>,
+    /// Also time each cycle's own work on CLOCK_MONOTONIC (loops on a simulated clock).
+    wall_compute: bool,
+    /// Loop timing.
+    pub timing: LoopTiming,
+    /// Tracking statistics of the running state.
+    pub tracking: TrackingStats,
+    overran: bool,
+    flags_clipped: bool,
+    bus_of_drive: [usize; 6],
+    bus_of_io: usize,
+}
+
+impl<C: MotionController, R: Reference> Runtime<C, R> {
+    /// A runtime for `net`'s buses. Not real-time safe.
+    pub fn new<T: Transport>(
+        cfg: RuntimeConfig,
+        table: Table,
+        ctrl: C,
+        reference: R,
+        net: &Network<T>,
+    ) -> Self {
+        let home = arr(&table.home().to_vector());
+        let r = cfg.sensor_rotation;
+        let t = cfg.sensor_translation;
+        let decode = Decode {
+            calib: cfg.calib,
+            rot: r,
+            trans: t,
+            home_s: super::calib::platform_to_sensor(&home, &r, &t),
+        };
+        let mut bus_of_drive = [0usize; 6];
+        let mut bus_of_io = 0usize;
+        for (bi, (m, _)) in net.buses.iter().enumerate() {
+            for n in m.nodes() {
+                match n.role {
+                    NodeRole::Drive(a) => {
+                        if let Some(b) = bus_of_drive.get_mut(a.index()) {
+                            *b = bi;
+                        }
+                    }
+                    NodeRole::SensorIo => bus_of_io = bi,
+                }
+            }
+        }
+        let limiter = Limiter::new(cfg.limits);
+        let mode = cfg.mode;
+        Runtime {
+            cfg,
+            decode,
+            home,
+            ctrl,
+            reference,
+            state: State::Inactive,
+            visited: (1 << State::Unconfigured as u16)
+                | (1 << State::Commissioning as u16)
+                | (1 << State::Inactive as u16),
+            state_since: 0.0,
+            cause: None,
+            paused: false,
+            time_rate: 1.0,
+            profile_t: 0.0,
+            ramp: Ramp {
+                pos: home,
+                vel: [0.0; 6],
+            },
+            setpoint: Setpoint::hold(table.home().to_vector()),
+            meas: Measurements::zero(),
+            prev_len: [f64::NAN; 6],
+            vel: [0.0; 6],
+            inputs: IoInputs(0),
+            io_fresh_seen: false,
+            last_seq: [None; NODES],
+            last_accel_seq: None,
+            stale: [0; NODES],
+            seen: [false; NODES],
+            drive_state: [None; 6],
+            track_over: 0,
+            fk_pose: table.home(),
+            ref_len: [f64::NAN; 6],
+            cmd: Commands {
+                mode,
+                actuators: [ActuatorCommand::hold(0.0); 6],
+            },
+            limiter,
+            outputs: IoOutputs(0),
+            cycle_no: 0,
+            last_wake: None,
+            reports: [CycleReport::default(); 4],
+            events: None,
+            events_dropped: 0,
+            telemetry: None,
+            wall_compute: false,
+            timing: LoopTiming::default(),
+            tracking: TrackingStats::default(),
+            overran: false,
+            flags_clipped: false,
+            bus_of_drive,
+            bus_of_io,
+            table,
+        }
+    }
+
+    /// Sends events to `tx` (bounded; full = dropped and counted).
+    pub fn with_events(mut self, tx: SyncSender<Event>) -> Self {
+        self.events = Some(tx);
+        self
+    }
+
+    /// Sends one record per cycle to `tx`.
+    pub fn with_telemetry(mut self, tx: TelemetryTx) -> Self {
+        self.telemetry = Some(tx);
+        self
+    }
+
+    /// Also measures each cycle's compute time on CLOCK_MONOTONIC, without the time spent in
+    /// the `pump` callback (the simulated nodes and plant), into
+    /// [`LoopTiming::wall_compute`]: for loops on a simulated clock, whose own compute
+    /// figure is zero. Nothing else changes (telemetry keeps the loop clock's figure).
+    pub fn with_wall_compute(mut self) -> Self {
+        self.wall_compute = true;
+        self
+    }
+
+    /// Current state.
+    pub fn state(&self) -> State {
+        self.state
+    }
+
+    /// The cause in force, if any.
+    pub fn cause(&self) -> Option<Cause> {
+        self.cause
+    }
+
+    /// True while paused.
+    pub fn paused(&self) -> bool {
+        self.paused
+    }
+
+    /// Profile time, s.
+    pub fn profile_time(&self) -> f64 {
+        self.profile_t
+    }
+
+    /// Profile duration, s.
+    pub fn profile_duration(&self) -> f64 {
+        self.reference.duration()
+    }
+
+    /// Commands clipped by the limiter.
+    pub fn clipped(&self) -> u64 {
+        self.limiter.clipped
+    }
+
+    /// Events dropped because the event queue was full.
+    pub fn events_dropped(&self) -> u64 {
+        self.events_dropped
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &RuntimeConfig {
+        &self.cfg
+    }
+
+    /// The last measurements.
+    pub fn measurements(&self) -> &Measurements {
+        &self.meas
+    }
+
+    /// The motion controller.
+    pub fn controller(&self) -> &C {
+        &self.ctrl
+    }
+
+    /// How the run ended so far.
+    pub fn outcome(&self) -> Outcome {
+        Outcome {
+            state: self.state,
+            cause: self.cause,
+            visited: self.visited,
+        }
+    }
+
+    fn emit(&mut self, e: Event) {
+        if let Some(tx) = &self.events {
+            if tx.try_send(e).is_err() {
+                self.events_dropped += 1;
+            }
+        }
+    }
+
+    fn now_s(&self) -> f64 {
+        self.meas.time
+    }
+
+    fn enter(&mut self, to: State) {
+        if to == self.state {
+            return;
+        }
+        let from = self.state;
+        self.state = to;
+        self.visited |= 1 << (to as u16);
+        self.state_since = self.now_s();
+        let t = self.now_s();
+        self.emit(Event::State { t, from, to });
+    }
+
+    /// Reacts to `cause`: controlled stop or emergency stop. The first cause is kept.
+    fn trip(&mut self, cause: Cause) {
+        let reaction = cause.reaction();
+        if self.state == State::Fault
+            || (reaction == Reaction::ControlledStop
+                && matches!(
+                    self.state,
+                    State::Stopping | State::Depressurised | State::Finalized
+                ))
+        {
+            return;
+        }
+        // The first cause is the one reported, unless an emergency follows a controlled or
+        // normal stop, or a fault follows a normal stop.
+        let replace = match self.cause {
+            None => true,
+            Some(c) => {
+                (reaction == Reaction::EmergencyStop && c.reaction() != Reaction::EmergencyStop)
+                    || (c.is_normal() && !cause.is_normal())
+            }
+        };
+        if replace {
+            self.cause = Some(cause);
+        }
+        let t = self.now_s();
+        self.emit(Event::Stop { t, cause, reaction });
+        match reaction {
+            Reaction::EmergencyStop => self.enter(State::Fault),
+            Reaction::ControlledStop => match self.state {
+                State::Homing | State::Running => {
+                    // The ramp starts from the set-point in force, with its velocity.
+                    self.ramp = Ramp {
+                        pos: arr(&self.setpoint.pose),
+                        vel: arr(&self.setpoint.rates),
+                    };
+                    self.enter(State::Stopping);
+                }
+                State::Inactive | State::Pressurising => self.enter(State::Depressurised),
+                _ => {}
+            },
+        }
+    }
+
+    /// Applies an operator or signal request. Real-time safe.
+    pub fn request(&mut self, r: Request) {
+        let t = self.now_s();
+        match r {
+            Request::None => {}
+            Request::Pause if self.state == State::Running && !self.paused => {
+                self.paused = true;
+                self.emit(Event::Request { t, request: r });
+            }
+            Request::Resume if self.paused => {
+                self.paused = false;
+                self.emit(Event::Request { t, request: r });
+            }
+            Request::Abort if self.state == State::Running && self.reference.live() => {
+                // A vibration test ramps its drive down first (its abort ramp), then stops.
+                self.reference.request(r);
+                self.emit(Event::Request { t, request: r });
+            }
+            Request::Abort => self.trip(Cause::OperatorAbort),
+            Request::Emergency => self.trip(Cause::EmergencyRequest),
+            _ => {}
+        }
+        if matches!(r, Request::Pause | Request::Resume) && self.reference.live() {
+            self.reference.request(r);
+        }
+    }
+
+    /// Read: decode every bus's feedback with calibration into `self.meas`. Real-time safe.
+    fn read<T: Transport>(&mut self, net: &mut Network<T>) {
+        for a in Actuator::ALL {
+            let i = a.index();
+            let fb = net
+                .buses
+                .get(self.bus_of_drive.get(i).copied().unwrap_or(0))
+                .and_then(|(m, _)| m.feedback(a));
+            let (Some(d), Some(c)) = (self.meas.drives.get_mut(i), self.decode.calib.get(i)) else {
+                continue;
+            };
+            d.fresh = false;
+            if let Some(fb) = fb {
+                let fresh = self.last_seq.get(i).copied().flatten() != Some(fb.seq);
+                if let Some(s) = self.last_seq.get_mut(i) {
+                    *s = Some(fb.seq);
+                }
+                if fresh {
+                    let [pa, pb] = fb.pressures_pa();
+                    *d = DriveFeedback {
+                        length: c.zero + c.span * fb.position_m(),
+                        pressure_a: pa + c.pressure_offset[0],
+                        pressure_b: pb + c.pressure_offset[1],
+                        fresh: true,
+                    };
+                    if let Some(seen) = self.seen.get_mut(i) {
+                        *seen = true;
+                    }
+                }
+                if let Some(ds) = self.drive_state.get_mut(i) {
+                    *ds = Some(fb.status.state);
+                }
+            }
+        }
+        self.meas.platform.fresh = false;
+        let sensor = net.buses.get(self.bus_of_io).and_then(|(m, _)| m.sensor());
+        if let Some(s) = sensor {
+            let io = usize::from(IO_NODE);
+            let fresh = self.last_seq.get(io).copied().flatten() != Some(s.seq);
+            if let Some(l) = self.last_seq.get_mut(io) {
+                *l = Some(s.seq);
+            }
+            if fresh {
+                self.inputs = s.inputs;
+                self.io_fresh_seen = true;
+                if let Some(seen) = self.seen.get_mut(io) {
+                    *seen = true;
+                }
+                let rel = s.pose_si();
+                let acc = s.accel_mps2();
+                let d = &self.decode;
+                let abs = super::calib::add(&rel, &d.home_s);
+                let p = super::calib::sensor_to_platform(&abs, &d.rot, &d.trans);
+                self.meas.platform = PlatformFeedback {
+                    pose: Vector6::from_row_slice(&p),
+                    acceleration: Vector3::new(acc[0], acc[1], acc[2]),
+                    angular_acceleration: self.meas.platform.angular_acceleration,
+                    fresh: true,
+                };
+            }
+        }
+        // The sensor node's second TPDO: angular accelerations and specimen channels.
+        self.meas.specimen.fresh = false;
+        let accel = net
+            .buses
+            .get(self.bus_of_io)
+            .and_then(|(m, _)| m.sensor_accel());
+        if let Some(a) = accel {
+            if self.last_accel_seq != Some(a.seq) {
+                self.last_accel_seq = Some(a.seq);
+                let w = a.angular_radps2();
+                self.meas.platform.angular_acceleration = Vector3::new(w[0], w[1], w[2]);
+                self.meas.specimen = SpecimenFeedback {
+                    values: a.specimen_mps2(),
+                    channels: a.channels,
+                    fresh: true,
+                };
+            }
+        }
+    }
+
+    fn lengths(&self) -> [f64; 6] {
+        let mut l = [f64::NAN; 6];
+        for (o, d) in l.iter_mut().zip(self.meas.drives.iter()) {
+            *o = d.length;
+        }
+        l
+    }
+
+    /// Watchdogs over what was read. Real-time safe.
+    fn watch<T: Transport>(&mut self, net: &mut Network<T>) {
+        // Bus events: heartbeats, EMCY, bus state, drive states.
+        let t = self.now_s();
+        for bi in 0..net.buses.len() {
+            while let Some(ev) = net.buses.get_mut(bi).and_then(|(m, _)| m.pop_event()) {
+                match ev {
+                    MasterEvent::HeartbeatLost(role) => self.trip(Cause::HeartbeatLost {
+                        node: node_of(role),
+                    }),
+                    MasterEvent::Emcy(role, e) if e.code != 0 => self.trip(Cause::Emcy {
+                        node: node_of(role),
+                        code: e.code,
+                    }),
+                    MasterEvent::Bus(BusState::BusOff) => {
+                        self.trip(Cause::BusOff { bus: bi as u8 })
+                    }
+                    MasterEvent::DriveState { actuator, to, .. } => {
+                        self.emit(Event::Drive { t, actuator, to });
+                    }
+                    _ => {}
+                }
+            }
+            if net
+                .buses
+                .get(bi)
+                .is_some_and(|(_, tr)| tr.bus_state() == BusState::BusOff)
+            {
+                self.trip(Cause::BusOff { bus: bi as u8 });
+            }
+        }
+        // Stale or missing feedback, per node, once the node has answered at all (before
+        // that the start-up timeout covers it).
+        let n_stale = self.cfg.safety.stale_cycles;
+        let mut stale_cause = None;
+        for node in 0..NODES {
+            let fresh = if node < 6 {
+                self.meas.drives.get(node).is_some_and(|d| d.fresh)
+            } else {
+                self.meas.platform.fresh
+            };
+            let Some(c) = self.stale.get_mut(node) else {
+                continue;
+            };
+            if fresh {
+                *c = 0;
+            } else if self.seen.get(node).copied().unwrap_or(false) {
+                *c += 1;
+                if *c >= n_stale && stale_cause.is_none() {
+                    stale_cause = Some(Cause::FeedbackStale {
+                        node: node as u8,
+                        cycles: *c,
+                    });
+                }
+            }
+        }
+        if let Some(c) = stale_cause {
+            self.trip(c);
+        }
+        // Drives in fault.
+        for (i, s) in self.drive_state.iter().enumerate() {
+            if let Some(s @ (DriveState::Fault | DriveState::FaultReaction)) = s {
+                let c = Cause::DriveFault {
+                    actuator: i as u8,
+                    state: *s as u8,
+                };
+                self.trip(c);
+                break;
+            }
+        }
+        // Non-finite measurements.
+        for (i, d) in self.meas.drives.iter().enumerate() {
+            if d.fresh
+                && !(d.length.is_finite() && d.pressure_a.is_finite() && d.pressure_b.is_finite())
+            {
+                self.trip(Cause::NonFinite {
+                    where_: 0,
+                    index: i as u8,
+                });
+                break;
+            }
+        }
+        if self.meas.platform.fresh
+            && !(self.meas.platform.pose.iter().all(|v| v.is_finite())
+                && self
+                    .meas
+                    .platform
+                    .acceleration
+                    .iter()
+                    .all(|v| v.is_finite()))
+        {
+            self.trip(Cause::NonFinite {
+                where_: 3,
+                index: 255,
+            });
+        }
+        // E-stop chain and power unit (once the I/O node has reported).
+        if self.io_fresh_seen && self.state != State::Fault {
+            let i = self.inputs.0;
+            if i & IoInputs::ESTOP_CHAIN_CLOSED == 0 {
+                self.trip(Cause::EstopOpen);
+            }
+            if i & IoInputs::HPU_FAULT != 0 && self.state.pressurised() {
+                self.trip(Cause::PowerUnitFault);
+            }
+            if self.state.pressurised() && i & IoInputs::HPU_PRESSURE_OK == 0 {
+                self.trip(Cause::PressureLost);
+            }
+        }
+    }
+
+    /// Platform sensor vs FK and tracking error (states under control). Real-time safe.
+    fn cross_check(&mut self) {
+        let l = self.lengths();
+        if !l.iter().all(|v| v.is_finite()) {
+            return;
+        }
+        let lv = Vector6::from_row_slice(&l);
+        if let Ok(sol) = self.table.fk(
+            &lv,
+            &self.fk_pose,
+            &FkOptions {
+                max_iterations: 8,
+                tolerance: 1e-9,
+                max_backtracks: 8,
+            },
+        ) {
+            self.fk_pose = sol.pose;
+        }
+        if !self.state.controlled() {
+            return;
+        }
+        if self.meas.platform.fresh {
+            let fk = self.fk_pose.to_vector();
+            let d = self.meas.platform.pose - fk;
+            let mut worst: Option<(u8, f64)> = None;
+            for (i, e) in d.iter().enumerate() {
+                let bound = if i < 3 {
+                    self.cfg.safety.platform_mismatch_m
+                } else {
+                    self.cfg.safety.platform_mismatch_rad
+                };
+                if e.abs() > bound && worst.is_none_or(|(_, w)| e.abs() > w) {
+                    worst = Some((i as u8, e.abs()));
+                }
+            }
+            if let Some((axis, error)) = worst {
+                self.trip(Cause::PlatformMismatch { axis, error });
+            }
+        }
+        let mut worst: Option<(u8, f64)> = None;
+        for (i, (r, m)) in self.ref_len.iter().zip(l.iter()).enumerate() {
+            let e = r - m;
+            if e.abs() > self.cfg.safety.tracking_error_m
+                && worst.is_none_or(|(_, w)| e.abs() > w.abs())
+            {
+                worst = Some((i as u8, e));
+            }
+        }
+        match worst {
+            Some((actuator, error)) => {
+                self.track_over += 1;
+                if self.track_over >= self.cfg.safety.tracking_error_cycles {
+                    // A tracking error that keeps growing while already stopping is escalated.
+                    if self.state == State::Stopping
+                        && error.abs() > 3.0 * self.cfg.safety.tracking_error_m
+                    {
+                        self.trip(Cause::TrackingErrorStopping { actuator, error });
+                    } else {
+                        self.trip(Cause::TrackingError { actuator, error });
+                    }
+                }
+            }
+            None => self.track_over = 0,
+        }
+    }
+
+    fn all_drives(&self, want: DriveState) -> bool {
+        self.drive_state.iter().all(|s| *s == Some(want))
+    }
+
+    /// The lifecycle's own transitions. Real-time safe.
+    fn sequence(&mut self, dt: f64) {
+        let t = self.now_s();
+        let in_state = t - self.state_since;
+        let lc = &self.cfg.lifecycle;
+        let state_timeout = lc.drive_state_timeout_s;
+        match self.state {
+            State::Inactive => {
+                let ready = self.all_drives(DriveState::Hold) && self.io_fresh_seen;
+                if ready {
+                    self.enter(State::Pressurising);
+                } else if in_state > 4.0 * state_timeout {
+                    let c = self
+                        .stuck_drive(DriveState::Hold)
+                        .unwrap_or(Cause::StartupTimeout);
+                    self.trip(c);
+                    if self.state != State::Fault {
+                        self.trip(Cause::StartupTimeout);
+                    }
+                }
+            }
+            State::Pressurising => {
+                let high = in_state >= lc.low_pressure_s;
+                if high && self.inputs.0 & IoInputs::HPU_PRESSURE_OK != 0 {
+                    // The table starts from where it rests; the ramp takes it home.
+                    self.ramp = Ramp {
+                        pos: arr(&self.fk_pose.to_vector()),
+                        vel: [0.0; 6],
+                    };
+                    self.setpoint = Setpoint::hold(self.fk_pose.to_vector());
+                    self.enter(State::Homing);
+                    let l = self.lengths();
+                    self.limiter.prime(&l);
+                    self.ctrl.reset(&self.meas);
+                } else if in_state > lc.low_pressure_s + lc.high_pressure_timeout_s {
+                    self.trip(Cause::PressureTimeout);
+                }
+            }
+            State::Homing => {
+                if !self.all_drives(DriveState::Active) {
+                    self.ramp.vel = [0.0; 6];
+                    if in_state > state_timeout {
+                        let c = self
+                            .stuck_drive(DriveState::Active)
+                            .unwrap_or(Cause::StartupTimeout);
+                        self.trip(c);
+                        if self.state != State::Fault {
+                            self.trip(Cause::StartupTimeout);
+                        }
+                    }
+                    self.setpoint = Setpoint::hold(Vector6::from_row_slice(&self.ramp.pos));
+                    return;
+                }
+                let (v, a) = (lc.ramp_velocity, lc.ramp_acceleration);
+                let home = self.home;
+                self.setpoint = self.ramp.step(&home, v, a, dt);
+                if self.ramp.reached(&home, lc.home_tolerance) {
+                    self.profile_t = 0.0;
+                    self.time_rate = 1.0;
+                    self.enter(State::Running);
+                }
+            }
+            State::Running if self.reference.live() => {
+                self.profile_t += dt;
+                let t = self.profile_t;
+                let end = self.reference.advance(t, dt, &self.meas);
+                self.setpoint = self.reference.sample(t);
+                if let Some(c) = end {
+                    self.trip(c);
+                }
+            }
+            State::Running => {
+                let ramp = lc.pause_ramp_s;
+                let target = if self.paused { 0.0 } else { 1.0 };
+                let step = dt / ramp;
+                self.time_rate += (target - self.time_rate).clamp(-step, step);
+                let r = self.time_rate;
+                self.profile_t += r * dt;
+                let dur = self.reference.duration();
+                if self.profile_t >= dur {
+                    self.profile_t = dur;
+                    self.setpoint = self.reference.sample(dur);
+                    self.trip(Cause::ProfileEnd);
+                    return;
+                }
+                let mut sp = self.reference.sample(self.profile_t);
+                // Time warp: d/dt x(τ(t)) = x'(τ)·r (the ṙ·x' term is small and bounded by
+                // the pause ramp; the limiter holds the rest).
+                sp.rates *= r;
+                sp.accel *= r * r;
+                self.setpoint = sp;
+            }
+            State::Stopping => {
+                let (v, a) = (lc.ramp_velocity, lc.ramp_acceleration);
+                let home = self.home;
+                // Decelerate with the stronger of the ramp and the table's own limit.
+                self.setpoint = self.ramp.step(&home, v, a.max(2.0), dt);
+                if self.ramp.reached(&home, lc.home_tolerance) {
+                    self.enter(State::Depressurised);
+                }
+            }
+            State::Depressurised if in_state >= lc.depressurise_s => {
+                self.enter(State::Finalized);
+            }
+            _ => {}
+        }
+    }
+
+    fn stuck_drive(&self, want: DriveState) -> Option<Cause> {
+        self.drive_state
+            .iter()
+            .enumerate()
+            .find(|(_, s)| **s != Some(want))
+            .map(|(i, s)| Cause::DriveFault {
+                actuator: i as u8,
+                state: s.map_or(0, |s| s as u8),
+            })
+    }
+
+    /// Control update and limits into `self.cmd`. Real-time safe.
+    fn update(&mut self, dt: f64) {
+        let l = self.lengths();
+        // Reference lengths of the set-point (tracking check, telemetry).
+        if !(self.setpoint.pose.iter().all(|v| v.is_finite())
+            && self.setpoint.rates.iter().all(|v| v.is_finite())
+            && self.setpoint.accel.iter().all(|v| v.is_finite()))
+        {
+            self.trip(Cause::NonFinite {
+                where_: 1,
+                index: 255,
+            });
+            self.setpoint = Setpoint::hold(Vector6::from_row_slice(&self.ramp.pos));
+        }
+        match self
+            .table
+            .actuator_lengths(&Pose::from_vector(&self.setpoint.pose))
+        {
+            Ok(r) => self.ref_len = arr(&r),
+            Err(e) => {
+                // Homing and stopping ramps start at the rest pose on the end stops, where IK
+                // may just miss the stroke; only the profile is held to the workspace.
+                if self.state == State::Running {
+                    self.trip(Cause::Unreachable {
+                        actuator: e.actuator as u8,
+                    });
+                }
+            }
+        }
+        let mut hold = true;
+        if self.state.controlled() {
+            let mut out = self.cmd;
+            match self.ctrl.update(&self.setpoint, &self.meas, dt, &mut out) {
+                Ok(()) => {
+                    if out.actuators.iter().all(|a| {
+                        a.spool.is_finite() && a.position.is_finite() && a.force.is_finite()
+                    }) {
+                        out.mode = self.cfg.mode;
+                        self.cmd = out;
+                        hold = false;
+                    } else {
+                        self.trip(Cause::NonFinite {
+                            where_: 2,
+                            index: 255,
+                        });
+                    }
+                }
+                Err(ControlFault::NonFinite { actuator }) => self.trip(Cause::NonFinite {
+                    where_: 0,
+                    index: actuator.unwrap_or(255),
+                }),
+                Err(_) => self.trip(Cause::ControlFault),
+            }
+        }
+        if hold {
+            self.cmd.mode = self.cfg.mode;
+            for (a, len) in self.cmd.actuators.iter_mut().zip(l.iter()) {
+                let p = if len.is_finite() { *len } else { a.position };
+                *a = ActuatorCommand::hold(p);
+            }
+            self.limiter.prime(&l);
+        }
+        let before = self.limiter.clipped;
+        self.limiter.apply(&mut self.cmd, &l, &self.vel, dt);
+        if self.limiter.clipped != before {
+            self.flags_clipped = true;
+        }
+    }
+
+    /// Write: drive targets and set-points, I/O outputs. Real-time safe.
+    fn write<T: Transport>(&mut self, net: &mut Network<T>) {
+        let target = self.state.drive_target();
+        let high = self.state != State::Pressurising
+            || self.now_s() - self.state_since >= self.cfg.lifecycle.low_pressure_s;
+        self.outputs = io_outputs(self.state, high);
+        for a in Actuator::ALL {
+            let i = a.index();
+            let (Some(c), Some(cal)) = (self.cmd.actuators.get(i), self.decode.calib.get(i)) else {
+                continue;
+            };
+            let sp = match self.cfg.mode {
+                CommandMode::Spool => CanSetpoint::Spool(
+                    (c.spool * f64::from(SPOOL_FULL_SCALE))
+                        .round()
+                        .clamp(-f64::from(SPOOL_FULL_SCALE), f64::from(SPOOL_FULL_SCALE))
+                        as i16,
+                ),
+                CommandMode::PositionForce => {
+                    let raw = (c.position - cal.zero) / cal.span;
+                    let lim_p = f64::from(POSITION_LIMIT);
+                    let lim_f = f64::from(FORCE_LIMIT);
+                    CanSetpoint::PositionForce {
+                        position: (raw / POSITION_M_PER_COUNT).round().clamp(-lim_p, lim_p) as i32,
+                        force: (c.force / FORCE_N_PER_COUNT).round().clamp(-lim_f, lim_f) as i32,
+                    }
+                }
+            };
+            // A drive that reports a fault gets the reset bit only while inactive; in
+            // motion a fault is a stop.
+            let tgt = if self.state == State::Fault {
+                DriveTarget::Hold
+            } else {
+                target
+            };
+            if let Some((m, _)) = net
+                .buses
+                .get_mut(self.bus_of_drive.get(i).copied().unwrap_or(0))
+            {
+                m.set_drive(a, tgt, sp);
+            }
+        }
+        for (m, _) in &mut net.buses {
+            m.set_io_outputs(self.outputs);
+        }
+    }
+
+    /// One cycle. `wake` is the loop time of the wake-up and `deadline` the wake-up's absolute
+    /// deadline (both on the transports' clock); feedback is collected until
+    /// `deadline + feedback window`. Real-time safe: no allocation, no lock, no panic.
+    pub fn cycle<T: Transport>(
+        &mut self,
+        net: &mut Network<T>,
+        deadline: Nanos,
+        wake: Nanos,
+        pump: &mut dyn FnMut(),
+    ) {
+        let wall_start = self.wall_compute.then(std::time::Instant::now);
+        let mut in_pump = std::time::Duration::ZERO;
+        let mut timed_pump = || {
+            if wall_start.is_some() {
+                let t = std::time::Instant::now();
+                pump();
+                in_pump += t.elapsed();
+            } else {
+                pump();
+            }
+        };
+        let period = self
+            .last_wake
+            .map_or(self.cfg.period_ns, |w| wake.saturating_sub(w));
+        self.last_wake = Some(wake);
+        let jitter = wake.saturating_sub(deadline);
+        self.timing.jitter.record(jitter);
+        self.timing.period.record(period);
+        self.timing.cycles += 1;
+        let dt = if self.cycle_no == 0 {
+            self.cfg.period_ns as f64 * 1e-9
+        } else {
+            period as f64 * 1e-9
+        };
+        self.meas.time = wake as f64 * 1e-9;
+        self.flags_clipped = false;
+
+        // Read.
+        let fb_deadline = deadline + self.cfg.feedback_ns;
+        let mut reports = self.reports;
+        if let Err(e) = net.exchange(fb_deadline, &mut timed_pump, &mut reports) {
+            self.trip(Cause::BusOff { bus: e.bus as u8 });
+        }
+        self.reports = reports;
+        self.read(net);
+        let l = self.lengths();
+        for ((v, p), n) in self
+            .vel
+            .iter_mut()
+            .zip(self.prev_len.iter_mut())
+            .zip(l.iter())
+        {
+            if p.is_finite() && n.is_finite() && dt > 0.0 {
+                // First-order filtered difference (≈ 5 ms), for the limiter's guards.
+                let raw = (n - *p) / dt;
+                let k = (dt / 0.005).min(1.0);
+                *v += k * (raw - *v);
+            }
+            *p = *n;
+        }
+
+        // Update.
+        self.watch(net);
+        self.cross_check();
+        self.sequence(dt);
+        self.update(dt);
+
+        // Write.
+        self.write(net);
+        if let Err(e) = net.send_commands() {
+            self.trip(Cause::BusOff { bus: e.bus as u8 });
+        }
+        let done = net.buses.first().map_or(wake, |(_, t)| t.now());
+        let compute = done.saturating_sub(wake);
+        self.timing.compute.record(compute);
+        if let Some(t0) = wall_start {
+            let own = t0.elapsed().saturating_sub(in_pump);
+            self.timing
+                .wall_compute
+                .record(u64::try_from(own.as_nanos()).unwrap_or(u64::MAX));
+        }
+        let overran = done > deadline + self.cfg.period_ns;
+        if overran {
+            self.timing.overruns += 1;
+        }
+        self.account(l);
+        self.record(period, jitter, compute);
+        self.overran = overran;
+        self.cycle_no += 1;
+    }
+
+    fn account(&mut self, l: [f64; 6]) {
+        if self.state != State::Running {
+            return;
+        }
+        let s = &mut self.tracking;
+        s.n += 1;
+        let fk = self.fk_pose.to_vector();
+        for i in 0..6 {
+            let (Some(r), Some(m)) = (self.ref_len.get(i), l.get(i)) else {
+                continue;
+            };
+            let e = r - m;
+            if let (Some(q), Some(p)) = (s.sum_sq_len.get_mut(i), s.peak_len.get_mut(i)) {
+                *q += e * e;
+                *p = p.max(e.abs());
+            }
+            let (Some(sp), Some(f), Some(h)) =
+                (self.setpoint.pose.get(i), fk.get(i), self.home.get(i))
+            else {
+                continue;
+            };
+            let ep = sp - f;
+            if let (Some(q), Some(p), Some(rr)) = (
+                s.sum_sq_pose.get_mut(i),
+                s.peak_pose.get_mut(i),
+                s.sum_sq_ref.get_mut(i),
+            ) {
+                *q += ep * ep;
+                *p = p.max(ep.abs());
+                *rr += (sp - h) * (sp - h);
+            }
+        }
+    }
+
+    fn record(&mut self, period: u64, jitter: u64, compute: u64) {
+        let Some(tx) = &self.telemetry else {
+            return;
+        };
+        let mut r = Record {
+            cycle: self.cycle_no,
+            t: self.meas.time,
+            state: self.state as u64,
+            cause: self.cause.map_or(0, |c| u64::from(c.code())),
+            flags: u64::from(self.paused)
+                | (u64::from(self.overran) << 1)
+                | (u64::from(self.flags_clipped) << 2),
+            period: period as f64 * 1e-9,
+            jitter: jitter as f64 * 1e-9,
+            compute: compute as f64 * 1e-9,
+            profile_t: self.profile_t,
+            sp_pose: arr(&self.setpoint.pose),
+            sp_rates: arr(&self.setpoint.rates),
+            ref_len: self.ref_len,
+            pf_pose: arr(&self.meas.platform.pose),
+            pf_acc: [
+                self.meas.platform.acceleration.x,
+                self.meas.platform.acceleration.y,
+                self.meas.platform.acceleration.z,
+            ],
+            fk_pose: arr(&self.fk_pose.to_vector()),
+            inputs: u64::from(self.inputs.0),
+            outputs: u64::from(self.outputs.0),
+            rtt_max: self.reports.iter().map(|r| r.rtt_max_ns).max().unwrap_or(0) as f64 * 1e-9,
+            ..Record::default()
+        };
+        let mut fresh = 0u64;
+        for (i, d) in self.meas.drives.iter().enumerate() {
+            if let (Some(l), Some(a), Some(b)) =
+                (r.len.get_mut(i), r.pa.get_mut(i), r.pb.get_mut(i))
+            {
+                *l = d.length;
+                *a = d.pressure_a;
+                *b = d.pressure_b;
+            }
+            if d.fresh {
+                fresh |= 1 << i;
+            }
+        }
+        if self.meas.platform.fresh {
+            fresh |= 1 << IO_NODE;
+        }
+        r.fresh = fresh;
+        for (i, c) in self.cmd.actuators.iter().enumerate() {
+            if let (Some(s), Some(p), Some(f)) = (
+                r.spool.get_mut(i),
+                r.pos_cmd.get_mut(i),
+                r.force_cmd.get_mut(i),
+            ) {
+                *s = c.spool;
+                *p = c.position;
+                *f = c.force;
+            }
+        }
+        tx.push(&r);
+    }
+}
+
+fn node_of(role: NodeRole) -> u8 {
+    match role {
+        NodeRole::Drive(a) => a.index() as u8,
+        NodeRole::SensorIo => IO_NODE,
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::indexing_slicing)]
+mod ramp_tests {
+    use super::Ramp;
+
+    /// The controlled-stop ramp settles on its target from wherever a vibration test left
+    /// the set-point, at any loop rate, within the acceleration limit (it once chattered
+    /// ±amax·dt around the target at 100 Hz and never reached it).
+    #[test]
+    fn the_ramp_settles_from_an_offset_and_a_velocity_at_every_rate() {
+        for rate in [80.0, 100.0, 250.0, 1000.0] {
+            let dt = 1.0 / rate;
+            for (k, (e, v)) in [(0.005, 0.01), (-0.003, 0.02), (1e-4, -0.05), (0.0, 0.004)]
+                .into_iter()
+                .enumerate()
+            {
+                let mut r = Ramp {
+                    pos: [e; 6],
+                    vel: [v; 6],
+                };
+                let target = [0.0; 6];
+                let (vmax, amax) = (0.05, 2.0);
+                let mut steps = 0;
+                while !r.reached(&target, 1e-5) {
+                    let sp = r.step(&target, vmax, amax, dt);
+                    assert!(
+                        sp.accel.iter().all(|a| a.abs() <= amax * (1.0 + 1e-9)),
+                        "{rate} Hz case {k}: acceleration {:?}",
+                        sp.accel
+                    );
+                    steps += 1;
+                    assert!(
+                        steps < (3.0 * rate) as usize,
+                        "{rate} Hz case {k}: no settle in 3 s: {r:?}"
+                    );
+                }
+                // And it stays there.
+                for _ in 0..100 {
+                    r.step(&target, vmax, amax, dt);
+                }
+                assert!(
+                    r.reached(&target, 1e-9),
+                    "{rate} Hz case {k}: left the target {r:?}"
+                );
+            }
+        }
+    }
+}

@@ -1,0 +1,19 @@
+//! The runtime: the fixed-rate loop and its real-time settings, the lifecycle and its
+//! watchdogs, calibration, the deployment file, telemetry, the operator socket, and what the
+//! running state plays (a profile or a live vibration test). docs/runtime.md and
+//! docs/safety.md describe it.
+#![doc = include_str!("../README.md")]
+
+pub mod calib;
+pub mod deployment;
+pub mod driver;
+pub mod engine;
+pub mod lifecycle;
+#[cfg(unix)]
+pub mod operator;
+pub mod progress;
+pub mod report;
+pub mod rt;
+pub mod source;
+pub mod telemetry;
+pub mod timing;

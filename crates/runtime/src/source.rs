@@ -1,0 +1,295 @@
+//! What the runtime plays in the running state: a motion profile, or a vibration test file
+//! run live through [`shaketable_vibration::online`] (`shaketable run --test`, `shaketable
+//! simulate --test`).
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+
+use shaketable_kinematics::Vector6;
+
+use shaketable_motion::cycle::Reference;
+use shaketable_motion::cycle::Request;
+use shaketable_motion::io::{Measurements, Setpoint};
+use shaketable_motion::profile::Trajectory;
+use shaketable_motion::safety::Cause;
+use shaketable_vibration::frf::Frf;
+use shaketable_vibration::online::{Link, LiveSource, StreamRig};
+use shaketable_vibration::rig::DRIVE_CORNER_HZ;
+use shaketable_vibration::sequence::{self, Ended, SpecRun, Writer};
+use shaketable_vibration::spec::{self, TestKind, TestSpec};
+
+/// A profile or a live vibration test.
+pub enum Source {
+    /// A time-indexed motion profile.
+    Profile(Trajectory),
+    /// A vibration test (boxed: it is much larger than a profile).
+    Test(Box<LiveSource>),
+}
+
+impl Reference for Source {
+    fn duration(&self) -> f64 {
+        match self {
+            Source::Profile(t) => t.duration(),
+            Source::Test(s) => s.duration(),
+        }
+    }
+    fn sample(&self, t: f64) -> Setpoint {
+        match self {
+            Source::Profile(p) => p.sample(t),
+            Source::Test(s) => s.sample(t),
+        }
+    }
+    fn live(&self) -> bool {
+        matches!(self, Source::Test(_))
+    }
+    fn advance(&mut self, t: f64, dt: f64, m: &Measurements) -> Option<Cause> {
+        match self {
+            Source::Profile(_) => None,
+            Source::Test(s) => s.advance(t, dt, m),
+        }
+    }
+    fn request(&mut self, r: Request) {
+        if let Source::Test(s) = self {
+            s.request(r);
+        }
+    }
+}
+
+/// Drive in flight between the test controller's thread and the loop, s (covers the
+/// longest per-frame update with a wide margin).
+pub const TEST_LAG_S: f64 = 0.032;
+
+/// A vibration test to run live.
+#[derive(Debug, Clone)]
+pub struct TestOptions {
+    /// The test file.
+    pub spec: PathBuf,
+    /// A stored FRF instead of the identification pre-test.
+    pub frf: Option<PathBuf>,
+    /// Where its report files go (`<out>/<test name>/`).
+    pub out: PathBuf,
+    /// What writes them (the binary's report module).
+    pub writer: Writer,
+}
+
+/// A loaded test, before it starts.
+pub struct PreparedTest {
+    /// The parsed test.
+    pub spec: TestSpec,
+    /// The stored FRF, if any.
+    pub frf: Option<Frf>,
+    /// Report directory.
+    pub out: PathBuf,
+    /// What writes the report files.
+    pub writer: Writer,
+}
+
+impl PreparedTest {
+    /// Loads `o` for a loop at `rate` Hz whose sensor node carries `channels` specimen
+    /// channels; every limit's channel must be one of them.
+    pub fn load(o: &TestOptions, rate: f64, channels: u8) -> Result<Self, String> {
+        let spec = spec::load(&o.spec, rate).map_err(|e| e.to_string())?;
+        let limits: Vec<usize> = match &spec.kind {
+            TestKind::Random(c) => c.limits.iter().map(|l| l.channel).collect(),
+            TestKind::Sine(c) => c.limits.iter().map(|l| l.channel).collect(),
+            TestKind::Replication { .. } => Vec::new(),
+        };
+        for (i, ch) in limits.iter().enumerate() {
+            if *ch >= usize::from(channels) {
+                return Err(format!(
+                    "{}: limit[{i}].channel = {ch}, but the deployment's sensor/I/O node carries \
+                     {channels} specimen channel(s) (`specimen_channels` of its [[can.node]])",
+                    o.spec.display()
+                ));
+            }
+        }
+        let frf = match &o.frf {
+            Some(p) => {
+                let text =
+                    std::fs::read_to_string(p).map_err(|e| format!("{}: {e}", p.display()))?;
+                let f =
+                    Frf::from_csv(&text, &p.display().to_string()).map_err(|e| e.to_string())?;
+                if (f.fs - rate).abs() > 1e-9 * rate {
+                    return Err(format!(
+                        "{}: measured at {} Hz, the loop runs at {rate} Hz",
+                        p.display(),
+                        f.fs
+                    ));
+                }
+                Some(f)
+            }
+            None => None,
+        };
+        Ok(Self {
+            spec,
+            frf,
+            out: o.out.clone(),
+            writer: o.writer,
+        })
+    }
+
+    /// A generous estimate of the test's length at `rate`, s (progress and the simulated
+    /// run's cycle bound; the test ends itself).
+    pub fn estimate_s(&self, rate: f64) -> f64 {
+        let id = &self.spec.identification;
+        let ident = if self.frf.is_some() {
+            0.0
+        } else {
+            (id.averages as f64 + 4.0) * id.frame as f64 / rate
+        };
+        let test = match &self.spec.kind {
+            TestKind::Random(c) => c.schedule.duration() + c.schedule.abort_ramp_s,
+            TestKind::Sine(c) => c.schedule.duration() + c.sweep_duration() + 60.0,
+            TestKind::Replication {
+                config, reference, ..
+            } => {
+                let n = (config.pre_s + config.post_s) * rate + reference.len() as f64;
+                let pass = n.max(1024.0).log2().ceil().exp2() / rate + 2.5;
+                config.iterations.max(1) as f64 * pass
+            }
+        };
+        ident + test
+    }
+
+    /// Abort ramp of the test, s.
+    pub fn abort_ramp_s(&self) -> f64 {
+        match &self.spec.kind {
+            TestKind::Random(c) => c.schedule.abort_ramp_s,
+            TestKind::Sine(c) => c.schedule.abort_ramp_s,
+            TestKind::Replication { .. } => 0.5,
+        }
+    }
+
+    /// Starts the test controller's thread and returns the loop's side. `lockstep`: the
+    /// loop waits for the worker (deterministic simulation on a simulated clock).
+    pub fn start(
+        self,
+        rate: f64,
+        channels: u8,
+        home: Vector6,
+        lockstep: bool,
+    ) -> Result<(LiveSource, RunningTest), String> {
+        let link = Link::new(rate, usize::from(channels), TEST_LAG_S, lockstep);
+        let src = LiveSource::new(
+            link.clone(),
+            home,
+            DRIVE_CORNER_HZ,
+            self.abort_ramp_s(),
+            self.estimate_s(rate),
+        );
+        let w = link.clone();
+        let handle = std::thread::Builder::new()
+            .name("vibration-test".into())
+            .spawn(move || worker(&self.spec, self.frf.as_ref(), &self.out, self.writer, &w))
+            .map_err(|e| format!("cannot start the vibration test thread: {e}"))?;
+        Ok((src, RunningTest { link, handle }))
+    }
+}
+
+/// Settling rest before each replication pass, s.
+const PASS_REST_S: f64 = 2.0;
+
+fn worker(
+    spec: &TestSpec,
+    frf: Option<&Frf>,
+    out: &Path,
+    writer: Writer,
+    link: &Arc<Link>,
+) -> Result<SpecRun, String> {
+    let mut rig = StreamRig::new(link.clone());
+    let l2 = link.clone();
+    let mut make = move || -> Result<StreamRig, String> {
+        let mut r = StreamRig::new(l2.clone());
+        r.settle(PASS_REST_S).map_err(|e| e.0)?;
+        Ok(r)
+    };
+    let l3 = link.clone();
+    let mut hook =
+        move |_t: f64,
+              _r: &mut StreamRig,
+              level: &mut shaketable_vibration::levels::LevelControl| {
+            match l3.take_request() {
+                Request::Pause => level.pause(),
+                Request::Resume => level.resume(),
+                Request::Abort => level.abort(),
+                _ => {}
+            }
+        };
+    let l4 = link.clone();
+    let mut done = move |ended: Ended| l4.finish(ended);
+    let r = sequence::run(spec, frf, &mut rig, &mut make, &mut hook, &mut done)
+        .map_err(|e| e.to_string())
+        .and_then(|s| {
+            Ok(SpecRun {
+                summary: writer(spec, out, &s)?,
+                abort: s.abort,
+                figure: s.figure,
+            })
+        });
+    // A failure after the test itself ended (its report files) leaves the run's outcome as
+    // the test left it; the error still reaches the run report.
+    if r.is_err() && !link.phase().finished() {
+        link.fail();
+    }
+    r
+}
+
+/// The test controller's thread while the loop runs.
+pub struct RunningTest {
+    link: Arc<Link>,
+    handle: JoinHandle<Result<SpecRun, String>>,
+}
+
+/// How a live test ended, for the run report.
+#[derive(Debug, Clone)]
+pub struct TestOutcome {
+    /// The test controller's result (its summary, abort and headline figure), or why it
+    /// failed.
+    pub result: Result<SpecRun, String>,
+    /// Drive samples the loop played.
+    pub streamed: u64,
+    /// Cycles the loop rested the table waiting for the test controller between passes.
+    pub rest_cycles: u64,
+    /// Drive samples that were due and missing.
+    pub late: u64,
+}
+
+impl TestOutcome {
+    /// Text for the run report.
+    pub fn text(&self) -> String {
+        let mut t = match &self.result {
+            Ok(r) => {
+                let mut t = r.summary.clone();
+                if let Some((_, why)) = &r.abort {
+                    t.push_str(&format!("test aborted: {why}\n"));
+                }
+                t
+            }
+            Err(e) => format!("vibration test: {e}\n"),
+        };
+        t.push_str(&format!(
+            "test stream: {} drive samples played, {} cycles at rest between passes, {} late\n",
+            self.streamed, self.rest_cycles, self.late
+        ));
+        t
+    }
+}
+
+impl RunningTest {
+    /// After the run: stops the worker (if the run ended first) and waits for its report.
+    pub fn finish(self) -> TestOutcome {
+        self.link.stop();
+        let (streamed, rest_cycles, late) = self.link.counters();
+        let result = match self.handle.join() {
+            Ok(r) => r,
+            Err(_) => Err("the test controller's thread panicked".into()),
+        };
+        TestOutcome {
+            result,
+            streamed,
+            rest_cycles,
+            late,
+        }
+    }
+}

@@ -1,0 +1,396 @@
+//! The simulated table: the dynamics crate's forward dynamics coupled with the six hydraulic
+//! actuator models, a model of the drives' own position loop (for the position + force
+//! mode), and sensor models with seeded noise, quantisation at the CAN scalings and one
+//! cycle of latency. Deterministic; runs many times faster than real time. [`reduced`] is a
+//! reduced-fidelity variant for machines too slow to run this one in real time.
+#![doc = include_str!("../README.md")]
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
+
+pub mod metrics;
+pub mod nodes;
+pub mod reduced;
+pub mod rig;
+pub mod run;
+pub mod specimen;
+
+pub use reduced::{PlantModel, ReducedPlant, TablePlant};
+pub use specimen::{Specimen, VibrationSensors};
+
+use shaketable_canbus::profile::{
+    ACCEL_MPS2_PER_COUNT, POSITION_M_PER_COUNT, PRESSURE_PA_PER_COUNT, ROTATION_RAD_PER_COUNT,
+    SPOOL_FULL_SCALE, TRANSLATION_M_PER_COUNT,
+};
+use shaketable_dynamics::hydraulics::{
+    self, Cylinder, CylinderState, Hydraulics, PlantState, Supply,
+};
+use shaketable_dynamics::{Dynamics, DynamicsError};
+use shaketable_kinematics::{Pose, Vector3, Vector6};
+use shaketable_motion::control::{hydraulic_stiffness, spool_for_flow};
+use shaketable_motion::io::{
+    ActuatorCommand, CommandMode, Commands, DriveFeedback, Measurements, Plant, PlatformFeedback,
+};
+use shaketable_motion::profile::signal::SplitMix64;
+
+/// Sensor noise (standard deviations, before quantisation) and the drives' position loop.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SensorModel {
+    /// Seed of the noise.
+    pub seed: u64,
+    /// Position transducers, m.
+    pub length_noise: f64,
+    /// Chamber pressure transducers, Pa.
+    pub pressure_noise: f64,
+    /// Platform sensor translation, m.
+    pub translation_noise: f64,
+    /// Platform sensor rotation, rad.
+    pub rotation_noise: f64,
+    /// Platform accelerometers, m/s².
+    pub accel_noise: f64,
+    /// Quantise at the CAN scalings.
+    pub quantise: bool,
+}
+
+impl Default for SensorModel {
+    fn default() -> Self {
+        Self {
+            seed: 1,
+            length_noise: 1.0e-6,
+            pressure_noise: 2.0e4,
+            translation_noise: 5.0e-6,
+            rotation_noise: 1.0e-5,
+            accel_noise: 0.02,
+            quantise: true,
+        }
+    }
+}
+
+impl SensorModel {
+    /// Perfect sensors (no noise, no quantisation); latency stays.
+    pub fn ideal() -> Self {
+        Self {
+            seed: 0,
+            length_noise: 0.0,
+            pressure_noise: 0.0,
+            translation_noise: 0.0,
+            rotation_noise: 0.0,
+            accel_noise: 0.0,
+            quantise: false,
+        }
+    }
+}
+
+/// Gains of the drive's internal loop in [`CommandMode::PositionForce`]: flow from the
+/// position error plus a force loop on the force feed-forward.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DriveLoop {
+    /// Position gain, 1/s.
+    pub kp: f64,
+    /// Force-loop bandwidth, rad/s.
+    pub force_bandwidth: f64,
+}
+
+impl Default for DriveLoop {
+    fn default() -> Self {
+        Self {
+            kp: 60.0,
+            force_bandwidth: 100.0,
+        }
+    }
+}
+
+#[inline]
+pub(crate) fn quantise(v: f64, step: f64, on: bool) -> f64 {
+    if on {
+        (v / step).round() * step
+    } else {
+        v
+    }
+}
+
+/// The true state a simulated plant's sensors read.
+#[derive(Clone, Copy)]
+pub(crate) struct Truth<'a> {
+    /// Plant time, s.
+    pub time: f64,
+    /// The step just taken, s (0 before the first).
+    pub dt: f64,
+    /// Actuator lengths S1–T3, m.
+    pub lengths: &'a Vector6,
+    /// Cylinder states.
+    pub cylinders: &'a [CylinderState; 6],
+    /// Absolute platform pose.
+    pub pose: &'a Vector6,
+    /// Pose-coordinate accelerations.
+    pub acceleration: &'a Vector6,
+}
+
+/// What the sensors report of a true state (actuator lengths, chamber pressures, platform
+/// pose and the six pose-coordinate accelerations, specimens stepped by `dt`): Gaussian
+/// noise from `rng` in a fixed order (per actuator length, p_A, p_B; then the pose; then
+/// the linear acceleration), the angular accelerations and specimen channels from `vib`'s
+/// own stream, and quantisation at the CAN scalings. Shared by every simulated plant so they sense alike. Allocation-free.
+pub(crate) fn sense(
+    s: &SensorModel,
+    rng: &mut SplitMix64,
+    vib: &mut VibrationSensors,
+    truth: &Truth<'_>,
+) -> Measurements {
+    let Truth {
+        time,
+        dt,
+        lengths,
+        cylinders,
+        pose,
+        acceleration,
+    } = *truth;
+    let q = s.quantise;
+    let mut drives = [DriveFeedback::ZERO; 6];
+    for (i, d) in drives.iter_mut().enumerate() {
+        let l = lengths.get(i).copied().unwrap_or(0.0) + s.length_noise * rng.normal();
+        let (pa, pb) = cylinders
+            .get(i)
+            .map_or((0.0, 0.0), |c| (c.pressure_a, c.pressure_b));
+        let pa = pa + s.pressure_noise * rng.normal();
+        let pb = pb + s.pressure_noise * rng.normal();
+        *d = DriveFeedback {
+            length: quantise(l, POSITION_M_PER_COUNT, q),
+            pressure_a: quantise(pa, PRESSURE_PA_PER_COUNT, q),
+            pressure_b: quantise(pb, PRESSURE_PA_PER_COUNT, q),
+            fresh: true,
+        };
+    }
+    let pose = Vector6::from_fn(|i, _| {
+        let (sd, step) = if i < 3 {
+            (s.translation_noise, TRANSLATION_M_PER_COUNT)
+        } else {
+            (s.rotation_noise, ROTATION_RAD_PER_COUNT)
+        };
+        quantise(
+            pose.get(i).copied().unwrap_or(0.0) + sd * rng.normal(),
+            step,
+            q,
+        )
+    });
+    let linear = Vector3::from_fn(|i, _| {
+        quantise(
+            acceleration.get(i).copied().unwrap_or(0.0) + s.accel_noise * rng.normal(),
+            ACCEL_MPS2_PER_COUNT,
+            q,
+        )
+    });
+    // The vibration channels draw on their own noise stream (the order above is kept).
+    let (angular_acceleration, specimen) = vib.sense(s, acceleration, dt);
+    Measurements {
+        time,
+        drives,
+        platform: PlatformFeedback {
+            pose,
+            acceleration: linear,
+            angular_acceleration,
+            fresh: true,
+        },
+        specimen,
+    }
+}
+
+/// The spool one valve sees: the controller's in spool mode, or in position + force mode the
+/// drive's own loop at actuator length `l` (position gain plus a force loop on the force
+/// feed-forward, through the orifice-flow inversion); saturated to ±1 and quantised to the
+/// CAN spool scaling. Shared by every simulated plant.
+pub(crate) fn valve_spool(
+    mode: CommandMode,
+    c: &ActuatorCommand,
+    drive: &DriveLoop,
+    cyl: &Cylinder,
+    supply: &Supply,
+    st: &CylinderState,
+    l: f64,
+) -> f64 {
+    let u = match mode {
+        CommandMode::Spool => c.spool,
+        CommandMode::PositionForce => {
+            let fm = cyl.pressure_force(st);
+            let kh = hydraulic_stiffness(cyl, supply, l);
+            let q = cyl.area_a
+                * (drive.kp * (c.position - l) + drive.force_bandwidth * (c.force - fm) / kh);
+            spool_for_flow(cyl, supply, q, st.pressure_a, st.pressure_b, 0.05)
+        }
+    };
+    let u = if u.is_finite() {
+        u.clamp(-1.0, 1.0)
+    } else {
+        0.0
+    };
+    let full = f64::from(SPOOL_FULL_SCALE);
+    (u * full).round() / full
+}
+
+/// The simulated table as a [`Plant`].
+#[derive(Clone, Debug)]
+pub struct SimPlant {
+    plant: hydraulics::Plant,
+    state: PlantState,
+    sensors: SensorModel,
+    drive: DriveLoop,
+    rng: SplitMix64,
+    time: f64,
+    /// What `measure` returns: the sample taken one step ago.
+    delayed: Measurements,
+    /// The sample of the current state (delivered after the next step).
+    current: Measurements,
+    last_rates: Vector6,
+    acceleration: Vector6,
+    vib: VibrationSensors,
+    last_dt: f64,
+    forces: Vector6,
+    fault: Option<DynamicsError>,
+}
+
+impl SimPlant {
+    /// The table of `dynamics` (with its true payload) on `hydraulics`, at rest at `pose`
+    /// with the holding pressures.
+    pub fn new(
+        dynamics: Dynamics,
+        hydraulics: Hydraulics,
+        pose: &Pose,
+        sensors: SensorModel,
+    ) -> Result<Self, DynamicsError> {
+        let plant = hydraulics::Plant::new(dynamics, hydraulics);
+        let state = plant.rest_state(pose)?;
+        let mut s = Self {
+            plant,
+            state,
+            sensors,
+            drive: DriveLoop::default(),
+            rng: SplitMix64::new(sensors.seed),
+            time: 0.0,
+            delayed: Measurements::zero(),
+            current: Measurements::zero(),
+            last_rates: Vector6::zeros(),
+            acceleration: Vector6::zeros(),
+            vib: VibrationSensors::new(sensors.seed),
+            last_dt: 0.0,
+            forces: Vector6::zeros(),
+            fault: None,
+        };
+        s.sample();
+        s.delayed = s.current;
+        Ok(s)
+    }
+
+    /// Sets the drives' position-loop gains (position + force mode).
+    pub fn set_drive_loop(&mut self, drive: DriveLoop) {
+        self.drive = drive;
+    }
+
+    /// Mounts simulated specimen accelerometers on the sensor node's channels 0.. .
+    pub fn set_specimens(&mut self, specimens: &[Specimen]) -> Result<(), String> {
+        self.vib.set_specimens(specimens)
+    }
+
+    /// The true state.
+    pub fn state(&self) -> &PlantState {
+        &self.state
+    }
+
+    /// The plant model (mechanics and hydraulics), for plant changes mid-run (valve gain,
+    /// payload). The state is kept.
+    pub fn model_mut(&mut self) -> &mut hydraulics::Plant {
+        &mut self.plant
+    }
+
+    /// The true platform pose (absolute).
+    pub fn pose(&self) -> Vector6 {
+        self.state.pose.to_vector()
+    }
+
+    /// Simulated time, s.
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// Actuator forces of the last step, N.
+    pub fn forces(&self) -> Vector6 {
+        self.forces
+    }
+
+    /// The first failure of the model (the state is frozen from then on).
+    pub fn fault(&self) -> Option<DynamicsError> {
+        self.fault
+    }
+
+    fn sample(&mut self) {
+        let lengths = self
+            .plant
+            .actuator_motion(&self.state)
+            .map(|(l, _)| l)
+            .unwrap_or_else(|_| self.current.lengths());
+        let pose = self.state.pose.to_vector();
+        self.current = sense(
+            &self.sensors,
+            &mut self.rng,
+            &mut self.vib,
+            &Truth {
+                time: self.time,
+                dt: self.last_dt,
+                lengths: &lengths,
+                cylinders: &self.state.cylinders,
+                pose: &pose,
+                acceleration: &self.acceleration,
+            },
+        );
+    }
+
+    /// Spool commands the valves see this step: the controller's, or the drives' own loop's
+    /// in position + force mode; quantised to the CAN spool scaling.
+    fn spools(&self, commands: &Commands) -> Vector6 {
+        let h = &self.plant.hydraulics;
+        let motion = self.plant.actuator_motion(&self.state).ok();
+        Vector6::from_fn(|i, _| {
+            let (Some(c), Some(cyl), Some(st)) = (
+                commands.actuators.get(i),
+                h.cylinders.get(i),
+                self.state.cylinders.get(i),
+            ) else {
+                return 0.0;
+            };
+            let l = motion.map_or(c.position, |(l, _)| l.get(i).copied().unwrap_or(0.0));
+            valve_spool(commands.mode, c, &self.drive, cyl, &h.supply, st, l)
+        })
+    }
+}
+
+impl Plant for SimPlant {
+    /// Advances the table by `dt` with the commands held (zero-order hold). After a model
+    /// failure the state stays frozen and [`SimPlant::fault`] says why. Allocation-free.
+    fn step(&mut self, commands: &Commands, dt: f64) {
+        if self.fault.is_some() || !(dt > 0.0 && dt.is_finite()) {
+            return;
+        }
+        let u = self.spools(commands);
+        match self.plant.step(&mut self.state, &u, dt) {
+            Ok(f) => self.forces = f,
+            Err(e) => {
+                self.fault = Some(e);
+                return;
+            }
+        }
+        self.time += dt;
+        let r = self.state.rates;
+        self.acceleration = (r - self.last_rates) / dt;
+        self.last_dt = dt;
+        self.last_rates = r;
+        self.delayed = self.current;
+        self.sample();
+    }
+
+    /// The sensors' view one cycle late (the sample taken at the end of the previous step).
+    fn measure(&mut self, out: &mut Measurements) {
+        *out = self.delayed;
+    }
+
+    fn scale_valve_gain(&mut self, k: f64) -> bool {
+        self.plant.hydraulics.scale_valve_flow_gain(k);
+        true
+    }
+}

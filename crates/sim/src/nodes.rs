@@ -1,0 +1,566 @@
+//! The six valve drives and the sensor/I/O node, emulated (the canbus crate's device side)
+//! on top of a [`Plant`]: at every SYNC the plant is stepped under the commands the drives
+//! had latched, then its measurements are encoded (calibration inverted) into the drives'
+//! and the sensor's TPDOs. Used by `shaketable simulate` on the in-memory bus and by
+//! `shaketable-drive-sim` on SocketCAN, with the same fault-injection switches.
+//!
+//! Not part of the controller's cycle; it allocates only while building and for delayed
+//! frames (fault injection).
+
+use shaketable_canbus::clock::Nanos;
+use shaketable_canbus::config::NetworkPlan;
+use shaketable_canbus::device::{Device, ExternalFeedback, ExternalSensor};
+use shaketable_canbus::frame::CanFrame;
+use shaketable_canbus::profile::{
+    DriveState, FaultBits, IoInputs, Setpoint as CanSetpoint, ACCEL_MPS2_PER_COUNT,
+    ANGULAR_ACCEL_LIMIT, ANGULAR_ACCEL_RADPS2_PER_COUNT, FORCE_N_PER_COUNT, POSITION_M_PER_COUNT,
+    PRESSURE_PA_PER_COUNT, ROTATION_RAD_PER_COUNT, SPECIMEN_ACCEL_LIMIT, SPOOL_FULL_SCALE,
+    TRANSLATION_M_PER_COUNT,
+};
+use shaketable_canbus::transport::{Transport, TransportError};
+use shaketable_canbus::NodeRole;
+
+use shaketable_motion::io::{ActuatorCommand, CommandMode, Commands, Measurements, Plant};
+use shaketable_runtime::deployment::Calib;
+
+/// Which node a fault applies to: 0–5 drives S1–T3, 6 the sensor/I/O node.
+pub type Node = u8;
+
+/// A fault switched on at `at` seconds of bus time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FaultKind {
+    /// The node's TPDOs stop (feedback missing).
+    DropFeedback(Node),
+    /// The node's TPDOs arrive this many seconds late.
+    DelayFeedback(Node, f64),
+    /// The node's TPDOs repeat their sequence number (stale).
+    StaleSequence(Node),
+    /// The drive enters fault reaction and sends EMCY (fault bits: position sensor); it
+    /// clears when reset.
+    Emcy(Node),
+    /// The node's heartbeat stops (its PDOs go on).
+    HeartbeatLoss(Node),
+    /// The drive is in fault and stays there (reset refused).
+    StuckDrive(Node),
+    /// The hardware E-stop chain opens.
+    EstopOpen,
+    /// The power unit reports a fault.
+    PowerUnitFault,
+    /// The platform sensor reads NaN (sent as an out-of-range value: CAN's fixed-point
+    /// fields cannot carry NaN).
+    SensorNaN,
+    /// The platform sensor reads an offset of this many metres in x (disagrees with FK).
+    SensorOffset(f64),
+    /// The plant changes: every servo valve's flow gain times this factor (e.g. 0.7 for
+    /// −30 %), once, from the fault's time on.
+    ValveGain(f64),
+}
+
+impl FaultKind {
+    /// Parses `name[:node[:value]]` as the drive simulator's `--fault` switch takes it, e.g.
+    /// `heartbeat-loss:T2`, `delay:S1:0.004`, `estop`, `sensor-offset:0.02`.
+    pub fn parse(s: &str) -> Result<FaultKind, String> {
+        let mut it = s.split(':');
+        let name = it.next().unwrap_or_default();
+        let node = |v: Option<&str>| -> Result<Node, String> {
+            let v = v.ok_or_else(|| format!("{name}: needs a node (S1…T3 or IO)"))?;
+            match v {
+                "IO" | "io" => Ok(6),
+                _ => shaketable_canbus::Actuator::from_name(v)
+                    .map(|a| a.index() as u8)
+                    .ok_or_else(|| format!("{name}: unknown node {v}")),
+            }
+        };
+        let num = |v: Option<&str>| -> Result<f64, String> {
+            v.ok_or_else(|| format!("{name}: needs a value"))?
+                .parse::<f64>()
+                .map_err(|e| format!("{name}: {e}"))
+        };
+        Ok(match name {
+            "drop" => FaultKind::DropFeedback(node(it.next())?),
+            "delay" => {
+                let n = node(it.next())?;
+                FaultKind::DelayFeedback(n, num(it.next())?)
+            }
+            "stale" => FaultKind::StaleSequence(node(it.next())?),
+            "emcy" => FaultKind::Emcy(node(it.next())?),
+            "heartbeat-loss" => FaultKind::HeartbeatLoss(node(it.next())?),
+            "stuck" => FaultKind::StuckDrive(node(it.next())?),
+            "estop" => FaultKind::EstopOpen,
+            "hpu-fault" => FaultKind::PowerUnitFault,
+            "sensor-nan" => FaultKind::SensorNaN,
+            "sensor-offset" => FaultKind::SensorOffset(num(it.next())?),
+            "valve-gain" => {
+                let k = num(it.next())?;
+                if !(k > 0.0 && k.is_finite()) {
+                    return Err(format!("valve-gain: factor {k} must be positive"));
+                }
+                FaultKind::ValveGain(k)
+            }
+            _ => {
+                return Err(format!(
+                    "unknown fault {name:?}; one of drop, delay, stale, emcy, heartbeat-loss, \
+                     stuck, estop, hpu-fault, sensor-nan, sensor-offset, valve-gain"
+                ))
+            }
+        })
+    }
+}
+
+/// A scheduled fault.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FaultAt {
+    /// Bus time it starts, s.
+    pub at: f64,
+    /// What.
+    pub kind: FaultKind,
+}
+
+/// One bus with its transport and the emulated nodes on it.
+struct SimBus<T: Transport> {
+    t: T,
+    nodes: Vec<(usize, Device)>,
+    delayed: Vec<(Nanos, CanFrame)>,
+}
+
+/// The emulated nodes of every bus, coupled to a plant.
+pub struct SimNodes<P: Plant, T: Transport> {
+    buses: Vec<SimBus<T>>,
+    plant: P,
+    calib: [Calib; 6],
+    sensor_rot: [f64; 3],
+    sensor_trans: [f64; 3],
+    home_s: [f64; 6],
+    mode: CommandMode,
+    sync_cob: u16,
+    half_period: Nanos,
+    last_sync: Option<Nanos>,
+    meas: Measurements,
+    last_cmd: Commands,
+    faults: Vec<FaultAt>,
+    /// One-shot plant changes already applied (by index into `faults`).
+    applied: Vec<bool>,
+    /// Plant steps taken.
+    pub steps: u64,
+}
+
+fn node_index(role: NodeRole) -> usize {
+    match role {
+        NodeRole::Drive(a) => a.index(),
+        NodeRole::SensorIo => 6,
+    }
+}
+
+impl<P: Plant, T: Transport> SimNodes<P, T> {
+    /// Nodes of `plan` on `transports` (one per bus, in order), over `plant`.
+    pub fn new(
+        plan: &NetworkPlan,
+        transports: Vec<T>,
+        mut plant: P,
+        calib: [Calib; 6],
+        sensor_frame: ([f64; 3], [f64; 3]),
+        home: [f64; 6],
+    ) -> Self {
+        let buses = plan
+            .buses
+            .iter()
+            .zip(transports)
+            .map(|(b, t)| SimBus {
+                t,
+                nodes: b
+                    .nodes
+                    .iter()
+                    .enumerate()
+                    .map(|(i, n)| {
+                        (
+                            node_index(n.role),
+                            Device::new(n, b.is_fd(), plan.sync_cob_id, 1000 + i as u32),
+                        )
+                    })
+                    .collect(),
+                delayed: Vec::new(),
+            })
+            .collect();
+        let mut meas = Measurements::zero();
+        plant.measure(&mut meas);
+        let mut s = SimNodes {
+            buses,
+            plant,
+            calib,
+            sensor_rot: sensor_frame.0,
+            sensor_trans: sensor_frame.1,
+            home_s: shaketable_runtime::calib::platform_to_sensor(
+                &home,
+                &sensor_frame.0,
+                &sensor_frame.1,
+            ),
+            mode: plan.mode,
+            sync_cob: plan.sync_cob_id,
+            half_period: (0.5e9 / plan.rate_hz) as Nanos,
+            last_sync: None,
+            meas,
+            last_cmd: Commands {
+                mode: plan.mode,
+                actuators: [ActuatorCommand::hold(0.0); 6],
+            },
+            faults: Vec::new(),
+            applied: Vec::new(),
+            steps: 0,
+        };
+        s.publish();
+        s
+    }
+
+    /// Schedules faults.
+    pub fn with_faults(mut self, faults: &[FaultAt]) -> Self {
+        self.faults.extend_from_slice(faults);
+        self.applied.resize(self.faults.len(), false);
+        self
+    }
+
+    /// The plant.
+    pub fn plant(&self) -> &P {
+        &self.plant
+    }
+
+    /// The devices, for inspection.
+    pub fn devices(&self) -> impl Iterator<Item = &Device> {
+        self.buses
+            .iter()
+            .flat_map(|b| b.nodes.iter().map(|(_, d)| d))
+    }
+
+    /// Powers every node up (boot-up messages).
+    pub fn boot(&mut self) -> Result<(), TransportError> {
+        for b in &mut self.buses {
+            let now = b.t.now();
+            for (_, d) in &mut b.nodes {
+                let out = d.boot(now);
+                Device::send_all(&mut b.t, &out)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn active(&self, now: Nanos, f: impl Fn(&FaultKind) -> bool) -> bool {
+        let t = now as f64 * 1e-9;
+        self.faults.iter().any(|x| x.at <= t && f(&x.kind))
+    }
+
+    fn encode_len(&self, i: usize, len: f64) -> i32 {
+        let Some(c) = self.calib.get(i) else {
+            return i32::MAX;
+        };
+        let raw = (len - c.zero) / c.span / POSITION_M_PER_COUNT;
+        if raw.is_finite() {
+            raw.round().clamp(i32::MIN as f64, i32::MAX as f64) as i32
+        } else {
+            i32::MAX
+        }
+    }
+
+    fn decode_command(&self, i: usize, d: &Device) -> ActuatorCommand {
+        let len = self.meas.drives.get(i).map_or(0.0, |x| x.length);
+        let hold = ActuatorCommand::hold(len);
+        if d.state() != DriveState::Active {
+            return hold;
+        }
+        let Some(c) = self.calib.get(i) else {
+            return hold;
+        };
+        match d.latched_command().map(|c| c.setpoint) {
+            Some(CanSetpoint::Spool(s)) => ActuatorCommand {
+                spool: f64::from(s) / f64::from(SPOOL_FULL_SCALE),
+                position: len,
+                force: 0.0,
+            },
+            Some(CanSetpoint::PositionForce { position, force }) => ActuatorCommand {
+                spool: 0.0,
+                position: c.zero + c.span * f64::from(position) * POSITION_M_PER_COUNT,
+                force: f64::from(force) * FORCE_N_PER_COUNT,
+            },
+            None => hold,
+        }
+    }
+
+    /// At a SYNC: step the plant under the latched commands, encode the new measurements.
+    fn on_sync(&mut self, at: Nanos) {
+        if let Some(last) = self.last_sync {
+            if at < last + self.half_period {
+                return;
+            }
+            let dt = (at - last) as f64 * 1e-9;
+            let mut cmd = Commands {
+                mode: self.mode,
+                actuators: [ActuatorCommand::hold(0.0); 6],
+            };
+            for b in &self.buses {
+                for (i, d) in &b.nodes {
+                    if *i < 6 {
+                        if let Some(slot) = cmd.actuators.get_mut(*i) {
+                            *slot = self.decode_command(*i, d);
+                        }
+                    }
+                }
+            }
+            self.last_cmd = cmd;
+            let now = at as f64 * 1e-9;
+            for (f, done) in self.faults.iter().zip(self.applied.iter_mut()) {
+                if let (FaultKind::ValveGain(k), false) = (f.kind, *done) {
+                    if f.at <= now {
+                        // A plant without the change just runs on unchanged.
+                        let _ = self.plant.scale_valve_gain(k);
+                        *done = true;
+                    }
+                }
+            }
+            self.plant.step(&cmd, dt.min(0.05));
+            self.plant.measure(&mut self.meas);
+            self.steps += 1;
+        }
+        self.last_sync = Some(at);
+        self.publish();
+        // Faults that act on the devices.
+        let nan = self.active(at, |k| *k == FaultKind::SensorNaN);
+        let offset: f64 = self
+            .faults
+            .iter()
+            .filter(|f| f.at <= at as f64 * 1e-9)
+            .filter_map(|f| match f.kind {
+                FaultKind::SensorOffset(x) => Some(x),
+                _ => None,
+            })
+            .sum();
+        let estop = self.active(at, |k| *k == FaultKind::EstopOpen);
+        let hpu = self.active(at, |k| *k == FaultKind::PowerUnitFault);
+        let t = at as f64 * 1e-9;
+        let faults = self.faults.clone();
+        for b in &mut self.buses {
+            for (i, d) in &mut b.nodes {
+                let me = *i as u8;
+                for f in &faults {
+                    if f.at > t {
+                        continue;
+                    }
+                    match f.kind {
+                        FaultKind::StaleSequence(n) if n == me => d.repeat_sequence(),
+                        FaultKind::Emcy(n) if n == me && d.state() == DriveState::Active => {
+                            d.inject_fault(FaultBits::POSITION_SENSOR);
+                        }
+                        FaultKind::StuckDrive(n) if n == me => {
+                            d.inject_fault(FaultBits::SPOOL_FOLLOWING)
+                        }
+                        _ => {}
+                    }
+                }
+                if *i == 6 {
+                    let mut clear = 0;
+                    let mut set = 0;
+                    if estop {
+                        clear |= IoInputs::ESTOP_CHAIN_CLOSED;
+                    }
+                    if hpu {
+                        set |= IoInputs::HPU_FAULT;
+                    }
+                    d.force_inputs(set, clear);
+                    if nan || offset != 0.0 {
+                        let mut s =
+                            sensor_of(&self.meas, self.sensor_rot, self.sensor_trans, &self.home_s);
+                        if nan {
+                            s.pose[0] = i32::MAX;
+                        } else {
+                            s.pose[0] =
+                                s.pose[0].saturating_add((offset / TRANSLATION_M_PER_COUNT) as i32);
+                        }
+                        d.set_external_sensor(Some(s));
+                    }
+                }
+            }
+        }
+    }
+
+    /// Encodes the current measurements into every device.
+    fn publish(&mut self) {
+        let mut fbs = [ExternalFeedback {
+            position: 0,
+            pressure_a: 0,
+            pressure_b: 0,
+        }; 6];
+        for (i, f) in fbs.iter_mut().enumerate() {
+            let Some(d) = self.meas.drives.get(i) else {
+                continue;
+            };
+            let off = self.calib.get(i).map_or([0.0; 2], |c| c.pressure_offset);
+            let p = |v: f64, o: f64| {
+                let c = ((v - o) / PRESSURE_PA_PER_COUNT).round();
+                if c.is_finite() {
+                    c.clamp(0.0, 50_000.0) as u16
+                } else {
+                    u16::MAX
+                }
+            };
+            *f = ExternalFeedback {
+                position: self.encode_len(i, d.length),
+                pressure_a: p(d.pressure_a, off[0]),
+                pressure_b: p(d.pressure_b, off[1]),
+            };
+        }
+        let sensor = sensor_of(&self.meas, self.sensor_rot, self.sensor_trans, &self.home_s);
+        for b in &mut self.buses {
+            for (i, d) in &mut b.nodes {
+                if let Some(f) = fbs.get(*i) {
+                    d.set_external_feedback(Some(*f));
+                } else {
+                    d.set_external_sensor(Some(sensor));
+                }
+            }
+        }
+    }
+
+    /// Serves every bus once: answers what arrived, runs heartbeats, sends delayed frames.
+    #[allow(clippy::while_let_loop)]
+    pub fn pump(&mut self) -> Result<(), TransportError> {
+        for bi in 0..self.buses.len() {
+            loop {
+                let Some(b) = self.buses.get_mut(bi) else {
+                    break;
+                };
+                let Some(r) = b.t.try_recv()? else {
+                    break;
+                };
+                if r.frame.cob_id() == self.sync_cob {
+                    self.on_sync(r.at);
+                }
+                let drop_of = |n: u8, faults: &[FaultAt], t: f64| {
+                    faults
+                        .iter()
+                        .any(|f| f.at <= t && f.kind == FaultKind::DropFeedback(n))
+                };
+                let delay_of = |n: u8, faults: &[FaultAt], t: f64| {
+                    faults.iter().find_map(|f| match f.kind {
+                        FaultKind::DelayFeedback(m, d) if m == n && f.at <= t => Some(d),
+                        _ => None,
+                    })
+                };
+                let t = r.at as f64 * 1e-9;
+                let faults = &self.faults;
+                let Some(b) = self.buses.get_mut(bi) else {
+                    break;
+                };
+                for (i, d) in &mut b.nodes {
+                    let out = d.handle(r.at, &r.frame);
+                    for f in out.as_slice() {
+                        let is_pdo = (0x180..0x580).contains(&f.cob_id());
+                        if is_pdo && drop_of(*i as u8, faults, t) {
+                            continue;
+                        }
+                        if let (true, Some(dl)) = (is_pdo, delay_of(*i as u8, faults, t)) {
+                            b.delayed.push((r.at + (dl * 1e9) as Nanos, *f));
+                            continue;
+                        }
+                        send(&mut b.t, f)?;
+                    }
+                }
+            }
+        }
+        for b in &mut self.buses {
+            let now = b.t.now();
+            let t = now as f64 * 1e-9;
+            let mut k = 0;
+            while k < b.delayed.len() {
+                if b.delayed.get(k).is_some_and(|(at, _)| *at <= now) {
+                    let (_, f) = b.delayed.remove(k);
+                    send(&mut b.t, &f)?;
+                } else {
+                    k += 1;
+                }
+            }
+            for (i, d) in &mut b.nodes {
+                let out = d.tick(now);
+                let lost = self
+                    .faults
+                    .iter()
+                    .any(|f| f.at <= t && f.kind == FaultKind::HeartbeatLoss(*i as u8));
+                if !lost {
+                    Device::send_all(&mut b.t, &out)?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Waits for the next frame on any bus until `deadline` (drive simulator's idle wait).
+    pub fn wait(&self, deadline: Nanos) -> Result<bool, TransportError> {
+        T::wait_any(self.buses.iter().map(|b| &b.t), deadline)
+    }
+
+    /// Current time on the first bus.
+    pub fn now(&self) -> Nanos {
+        self.buses.first().map_or(0, |b| b.t.now())
+    }
+}
+
+fn send<T: Transport>(t: &mut T, f: &CanFrame) -> Result<(), TransportError> {
+    match t.send(f) {
+        Err(e) if e.kind == shaketable_canbus::transport::TransportErrorKind::TxQueueFull => Ok(()),
+        r => r,
+    }
+}
+
+/// The sensor's reading of the plant: the platform pose moved into the sensor frame,
+/// relative to the sensor's pose at home, in counts.
+fn sensor_of(
+    m: &Measurements,
+    rot: [f64; 3],
+    trans: [f64; 3],
+    home_s: &[f64; 6],
+) -> ExternalSensor {
+    let p = &m.platform.pose;
+    let pa = [p[0], p[1], p[2], p[3], p[4], p[5]];
+    let rel = shaketable_runtime::calib::sub(
+        &shaketable_runtime::calib::platform_to_sensor(&pa, &rot, &trans),
+        home_s,
+    );
+    let c = |v: f64, k: f64| {
+        let x = (v / k).round();
+        if x.is_finite() {
+            x.clamp(-2e9, 2e9) as i32
+        } else {
+            i32::MAX
+        }
+    };
+    let acc = |v: f64| {
+        (v / ACCEL_MPS2_PER_COUNT)
+            .round()
+            .clamp(-16_000.0, 16_000.0) as i16
+    };
+    ExternalSensor {
+        pose: [
+            c(rel[0], TRANSLATION_M_PER_COUNT),
+            c(rel[1], TRANSLATION_M_PER_COUNT),
+            c(rel[2], TRANSLATION_M_PER_COUNT),
+            c(rel[3], ROTATION_RAD_PER_COUNT),
+            c(rel[4], ROTATION_RAD_PER_COUNT),
+            c(rel[5], ROTATION_RAD_PER_COUNT),
+        ],
+        accel: [
+            acc(m.platform.acceleration.x),
+            acc(m.platform.acceleration.y),
+            acc(m.platform.acceleration.z),
+        ],
+        angular: {
+            let w = &m.platform.angular_acceleration;
+            [w.x, w.y, w.z].map(|v| {
+                // The accelerometer array saturates at the frame's range.
+                let lim = f64::from(ANGULAR_ACCEL_LIMIT);
+                (v / ANGULAR_ACCEL_RADPS2_PER_COUNT)
+                    .round()
+                    .clamp(-lim, lim) as i16
+            })
+        },
+        specimen: m.specimen.values.map(|v| {
+            let lim = f64::from(SPECIMEN_ACCEL_LIMIT);
+            (v / ACCEL_MPS2_PER_COUNT).round().clamp(-lim, lim) as i16
+        }),
+    }
+}

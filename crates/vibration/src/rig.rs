@@ -1,0 +1,92 @@
+//! The table as the vibration controller sees it: six drive channels in, six control
+//! accelerations (and the response-limit channels) out, one sample per control cycle.
+//!
+//! The drive of each DOF is an acceleration command (m/s² or rad/s², pose coordinates). The
+//! drive integrator turns it into the motion controller's set-point — offset d, rate ḋ and
+//! acceleration d̈ — through d̈ + 2ζω_c ḋ + ω_c² d = a (ζ = 1/√2): above the corner ω_c this
+//! is a double integration, below it the offset stays bounded whatever the drive's DC
+//! content. The FRF identified through the rig includes that high-pass.
+//!
+//! `shaketable_sim::rig::SimRig` is the simulated table behind this trait.
+
+/// Corner of the drive integrator, Hz (its high-pass keeps the offsets bounded).
+pub const DRIVE_CORNER_HZ: f64 = 0.25;
+
+/// Largest number of response-limit channels.
+pub const MAX_CHANNELS: usize = 8;
+
+/// One cycle's response.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Response {
+    /// Control accelerations [ẍ, ÿ, z̈, α̈, β̈, γ̈] at P, m/s² and rad/s².
+    pub control: [f64; 6],
+    /// Response-limit channels (specimen accelerometers), m/s² (first `channels()` used).
+    pub channels: [f64; MAX_CHANNELS],
+}
+
+impl Response {
+    /// All zero.
+    pub const ZERO: Self = Self {
+        control: [0.0; 6],
+        channels: [0.0; MAX_CHANNELS],
+    };
+}
+
+/// Why the rig stopped responding.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RigFault(pub String);
+
+impl core::fmt::Display for RigFault {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+/// Something driven one cycle at a time.
+pub trait Rig {
+    /// Cycle rate, Hz.
+    fn rate(&self) -> f64;
+    /// Response-limit channels served.
+    fn channels(&self) -> usize;
+    /// One cycle with `drive` (six accelerations); the response measured this cycle.
+    fn step(&mut self, drive: &[f64; 6]) -> Result<Response, RigFault>;
+    /// Counters (commands clipped, beyond limits, largest offsets) where the rig keeps them.
+    fn stats(&self) -> RigStats {
+        RigStats::default()
+    }
+    /// The caller is about to compute for a while without stepping (an FRF, a replication
+    /// iteration): a rig on a live table drains what it has in flight and rests the table
+    /// until the next step. Simulated rigs, whose time stops with the caller, do nothing.
+    fn idle(&mut self) {}
+    /// A pure delay inside the rig that is known exactly, in samples (the live pipeline's
+    /// lag): identification aligns the response with the drive by it and puts it back into
+    /// the FRF analytically, so it costs the estimate no leakage.
+    fn latency(&self) -> usize {
+        0
+    }
+}
+
+/// Counters of a simulated run.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RigStats {
+    /// Cycles run.
+    pub cycles: u64,
+    /// Commands the limiter had to clip.
+    pub clipped: u64,
+    /// Commands sent beyond a limit (after the limiter; must stay 0).
+    pub beyond_limits: u64,
+    /// Largest |offset| of the set-point from home per DOF.
+    pub max_offset: [f64; 6],
+}
+
+/// A simulated specimen accelerometer: a single-DOF resonator mounted on the platform along
+/// one translational DOF (x, y or z), its absolute acceleration measured.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Specimen {
+    /// DOF index 0–2.
+    pub dof: usize,
+    /// Natural frequency, Hz.
+    pub frequency: f64,
+    /// Damping ratio.
+    pub damping: f64,
+}

@@ -1,0 +1,156 @@
+//! The identify → run → done sequence of one test file on any [`Rig`]: the identification
+//! pre-test (or a stored FRF), then the file's random, sine or replication test, with the
+//! operator hook before every control cycle and `done` as soon as the test itself has ended.
+//! The simulated rig (`shaketable report test`, `shaketable simulate --test`) and the running
+//! table's test controller thread (the runtime's live source) both call [`run`]; what is
+//! written of a run (files, plots, summary) is the caller's [`Writer`].
+
+use std::path::Path;
+
+use crate::frf::{identify, Frf};
+use crate::levels::LevelControl;
+use crate::random::{run_random, AbortCause, RandomResult};
+use crate::rig::{Rig, RigStats};
+use crate::sine::{run_sine, SineResult};
+use crate::spec::{TestKind, TestSpec};
+use crate::twr::{run_twr, TwrResult};
+use crate::{VibError, DOF_NAMES};
+
+/// The result of the test proper.
+#[derive(Clone, Debug)]
+pub enum TestResult {
+    /// MIMO random.
+    Random(RandomResult),
+    /// Swept sine.
+    Sine(SineResult),
+    /// Time-waveform replication.
+    Replication(TwrResult),
+}
+
+/// How the test proper ended, told to `done` as soon as it has.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Ended {
+    /// It ran to its end.
+    Completed,
+    /// An abort limit or the operator ended it; `dof` when one DOF was to blame.
+    Aborted {
+        /// The DOF, 0–5 (x, y, z, roll, pitch, yaw).
+        dof: Option<usize>,
+    },
+}
+
+impl Ended {
+    fn of(abort: &Option<(Option<usize>, String)>) -> Ended {
+        match abort {
+            Some((dof, _)) => Ended::Aborted { dof: *dof },
+            None => Ended::Completed,
+        }
+    }
+}
+
+/// Everything a run of [`run`] produced, for its report.
+#[derive(Clone, Debug)]
+pub struct Sequence {
+    /// The FRF the test ran on.
+    pub frf: Frf,
+    /// True when that FRF was stored, not identified.
+    pub stored: bool,
+    /// The test's own result.
+    pub result: TestResult,
+    /// The abort that ended it early: DOF (`None`: none in particular) and why.
+    pub abort: Option<(Option<usize>, String)>,
+    /// The headline figure: random, the largest line deviation of any DOF over the
+    /// verification average, dB (NaN without one); sine, the largest amplitude error of any
+    /// full-level fit (fraction); replication, the last iteration's worst-DOF RMS error.
+    pub figure: f64,
+    /// The rig's counters at the end.
+    pub stats: RigStats,
+    /// The rig's control rate, Hz.
+    pub rate: f64,
+    /// Wall time of the sequence, s.
+    pub elapsed_s: f64,
+}
+
+/// How a test run ended, as the run report and `shaketable report test` say it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SpecRun {
+    /// Markdown summary.
+    pub summary: String,
+    /// The abort that ended it early: DOF (`None`: none in particular) and why.
+    pub abort: Option<(Option<usize>, String)>,
+    /// [`Sequence::figure`].
+    pub figure: f64,
+}
+
+/// Writes what a run produced into `out/<test name>/` and returns its Markdown summary (the
+/// binary's report module is the one implementation: CSV, PNG and the summary).
+pub type Writer = fn(&TestSpec, &Path, &Sequence) -> Result<String, String>;
+
+/// Runs `spec` on `rig`: identification unless `stored` is given, then the test. `make`
+/// gives a rig at rest for each replication pass; `hook(t, rig, level)` runs before every
+/// random or sine cycle (operator requests); `done(abort DOF)` runs as soon as the test
+/// itself has ended, with how. Not real-time safe (it allocates); on a running table it runs on the
+/// test controller's own thread.
+pub fn run<R: Rig>(
+    spec: &TestSpec,
+    stored: Option<&Frf>,
+    rig: &mut R,
+    make: &mut dyn FnMut() -> Result<R, String>,
+    hook: &mut dyn FnMut(f64, &mut R, &mut LevelControl),
+    done: &mut dyn FnMut(Ended),
+) -> Result<Sequence, VibError> {
+    let t0 = std::time::Instant::now();
+    let frf = match stored {
+        Some(f) => f.clone(),
+        None => identify(rig, &spec.identification)?,
+    };
+    let (result, abort, figure) = match &spec.kind {
+        TestKind::Random(rc) => {
+            let r = run_random(rig, &frf, rc, hook)?;
+            let abort = r.abort.as_ref().map(|(_, c)| {
+                let dof = match c {
+                    AbortCause::Lines { dof, .. } | AbortCause::Rms { dof, .. } => Some(*dof),
+                    _ => None,
+                };
+                (dof, c.to_string())
+            });
+            done(Ended::of(&abort));
+            let figure = if r.verification_frames == 0 {
+                f64::NAN
+            } else {
+                r.max_deviation_db().into_iter().fold(0.0, f64::max)
+            };
+            (TestResult::Random(r), abort, figure)
+        }
+        TestKind::Sine(sc) => {
+            let r = run_sine(rig, &frf, sc, hook)?;
+            let abort = r.abort.as_ref().map(|(_, c)| {
+                let dof = DOF_NAMES
+                    .iter()
+                    .position(|d| c.starts_with(&format!("{d}:")));
+                (dof, c.clone())
+            });
+            done(Ended::of(&abort));
+            let figure = r.max_amplitude_error().into_iter().fold(0.0, f64::max);
+            (TestResult::Sine(r), abort, figure)
+        }
+        TestKind::Replication {
+            config, reference, ..
+        } => {
+            let r = run_twr(make, &frf, reference, config)?;
+            done(Ended::Completed);
+            let figure = r.iterations.last().map_or(f64::NAN, |i| i.worst());
+            (TestResult::Replication(r), None, figure)
+        }
+    };
+    Ok(Sequence {
+        frf,
+        stored: stored.is_some(),
+        result,
+        abort,
+        figure,
+        stats: rig.stats(),
+        rate: rig.rate(),
+        elapsed_s: t0.elapsed().as_secs_f64(),
+    })
+}

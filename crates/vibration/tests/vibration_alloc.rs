@@ -1,0 +1,90 @@
+//! The random controller's per-cycle and per-frame work (drive synthesis, analysis,
+//! equalisation, notching, tolerance) allocates nothing: a counting global allocator over
+//! 40 frames of 6×6 MIMO random control with a response-limit channel.
+
+use shaketable_motion::profile::signal::PsdTable;
+use shaketable_vibration::frf::Frf;
+use shaketable_vibration::levels::{LevelStep, Schedule};
+use shaketable_vibration::random::{RandomConfig, RandomControl, RandomLimit};
+use shaketable_vibration::spectral::{CMatrix6, C};
+use shaketable_vibration::Tolerance;
+
+#[global_allocator]
+static ALLOC: shaketable_testkit::CountingAllocator = shaketable_testkit::CountingAllocator;
+
+#[test]
+fn random_control_cycles_and_frames_do_not_allocate() {
+    let (fs, frame) = (1000.0, 512usize);
+    let h = CMatrix6::from_fn(|i, j| {
+        if i == j {
+            C::new(1.0, 0.2)
+        } else {
+            C::new(0.03, -0.01)
+        }
+    });
+    let frf = Frf::constant(fs, frame, (1.0, 250.0), h);
+    let psd = |v: f64| {
+        Some(PsdTable {
+            points: vec![(3.0, v), (100.0, v)],
+        })
+    };
+    let cfg = RandomConfig {
+        frame,
+        band: (3.0, 100.0),
+        reference: [
+            psd(0.1),
+            psd(0.1),
+            psd(0.1),
+            psd(0.01),
+            psd(0.01),
+            psd(0.01),
+        ],
+        tolerance: Tolerance::default(),
+        averaging_frames: 8,
+        gain: 0.5,
+        smoothing: 2,
+        settle_frames: 2,
+        limits: vec![RandomLimit {
+            channel: 0,
+            name: "specimen".into(),
+            dof: 0,
+            limit: PsdTable {
+                points: vec![(1.0, 0.05), (200.0, 0.05)],
+            },
+        }],
+        schedule: Schedule {
+            steps: vec![
+                LevelStep {
+                    db: -6.0,
+                    duration: 2.0,
+                },
+                LevelStep {
+                    db: 0.0,
+                    duration: 100.0,
+                },
+            ],
+            ramp_s: 0.2,
+            abort_ramp_s: 0.5,
+        },
+        seed: 3,
+    };
+    let mut rc = RandomControl::new(cfg, &frf, fs).unwrap_or_else(|e| panic!("{e}"));
+    let mut frames = 0usize;
+    let mut checked = 0usize;
+    let ((), allocations) = shaketable_testkit::count_allocations(|| {
+        for _ in 0..40 * frame / 2 {
+            let x = rc.next_drive();
+            // A resonant-ish "specimen": the x drive, amplified.
+            let ch = [3.0 * x[0]];
+            if let Some(f) = rc.observe(&x, &ch) {
+                frames += 1;
+                checked += usize::from(f.checked);
+            }
+        }
+    });
+    assert_eq!(allocations, 0, "allocations in {frames} frames");
+    assert!(
+        frames >= 38 && checked > 10,
+        "{frames} frames, {checked} checked"
+    );
+}
