@@ -257,7 +257,7 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
     let t0 = clock.now();
     let mut booted = Vec::new();
     while booted.len() < roles.len() && clock.now() < t0 + 5_000 * MS {
-        for (m, t) in &mut net.buses {
+        for (m, t) in net.buses_mut() {
             if let Some(r) = t.recv(t.now() + 10 * MS).unwrap() {
                 m.on_frame(&r);
             }
@@ -274,7 +274,7 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
         "boot-up of every node: {booted:?}"
     );
     let t0 = clock.now();
-    for (m, t) in &mut net.buses {
+    for (m, t) in net.buses_mut() {
         let on_bus: Vec<NodeRole> = m.nodes().map(|n| n.role).collect();
         for role in on_bus {
             let id = m
@@ -284,7 +284,6 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
                     2_000 * MS,
                     plan.heartbeat_period_ms,
                     plan.heartbeat_timeout_ms,
-                    &mut || {},
                 )
                 .unwrap_or_else(|e| panic!("commissioning {role}: {e}"));
             assert_eq!(id.vendor, od::VENDOR_ID, "{role}");
@@ -304,7 +303,7 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
     // SDO aborts: a read-only object, a missing object, a missing sub-index; each names the
     // node and object, and the server keeps answering afterwards.
     {
-        let (m, t) = &mut net.buses[0];
+        let (m, t) = net.bus_mut(0).unwrap();
         let s1 = NodeRole::Drive(Actuator::S1);
         let vendor = ObjAddr {
             index: 0x1018,
@@ -312,7 +311,7 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
         };
         let cases = [
             (
-                m.sdo_write(t, s1, vendor, 1, 4, 2_000 * MS, &mut || {}),
+                m.sdo_write(t, s1, vendor, 1, 4, 2_000 * MS),
                 vendor,
                 abort::READ_ONLY,
             ),
@@ -325,7 +324,6 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
                         sub: 0,
                     },
                     2_000 * MS,
-                    &mut || {},
                 )
                 .map(|_| ()),
                 ObjAddr {
@@ -343,7 +341,6 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
                         sub: 9,
                     },
                     2_000 * MS,
-                    &mut || {},
                 )
                 .map(|_| ()),
                 ObjAddr {
@@ -363,13 +360,10 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
                 })
             );
         }
-        assert_eq!(
-            m.sdo_read(t, s1, vendor, 2_000 * MS, &mut || {}),
-            Ok(od::VENDOR_ID)
-        );
+        assert_eq!(m.sdo_read(t, s1, vendor, 2_000 * MS), Ok(od::VENDOR_ID));
         println!("VCAN: SDO aborts READ_ONLY, NO_OBJECT, NO_SUBINDEX received from S1");
     }
-    for (m, t) in &mut net.buses {
+    for (m, t) in net.buses_mut() {
         m.nmt(t, NmtCommand::Start, None).unwrap();
     }
 
@@ -413,7 +407,7 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
                 .set_drive(a, target, Setpoint::Spool(spool));
         }
         if start >= at(10) {
-            net.buses[1].0.set_io_outputs(IoOutputs(
+            net.master_mut(1).unwrap().set_io_outputs(IoOutputs(
                 IoOutputs::LOW_PRESSURE_STAGE
                     | IoOutputs::HIGH_PRESSURE_STAGE
                     | IoOutputs::DUMP_VALVE_CLOSED,
@@ -442,8 +436,7 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
         let released = clock.now();
         sync_times.push(released);
         release_late.push(released.saturating_sub(start));
-        net.cycle(start + period * 8 / 10, &mut || {}, &mut reports)
-            .unwrap();
+        net.cycle(start + period * 8 / 10, &mut reports).unwrap();
         cycle_time.push(clock.now() - released);
         cycles += 1;
         for (b, r) in reports.iter().enumerate() {
@@ -452,12 +445,12 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
                 rtts.push(r.rtt_max_ns);
             }
         }
-        for (m, _) in &mut net.buses {
+        for (m, _) in net.buses_mut() {
             while let Some(e) = m.pop_event() {
                 events.push(e);
             }
         }
-        if let Some(s) = net.buses[1].0.sensor() {
+        if let Some(s) = net.master_mut(1).unwrap().sensor() {
             hpu_pressure_ok |= s.inputs.0 & IoInputs::HPU_PRESSURE_OK != 0;
         }
         slot += 1;
@@ -473,7 +466,7 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
     // Stop the simulator once it has answered everything, then collect what it sent last.
     ctl.stop.store(true, Ordering::Relaxed);
     let sim = sim.join().unwrap();
-    for (m, t) in &mut net.buses {
+    for (m, t) in net.buses_mut() {
         while let Some(r) = t.recv(t.now() + 20 * MS).unwrap() {
             m.on_frame(&r);
         }
@@ -508,7 +501,7 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
         pct(&mut rtts, 0.99),
         pct(&mut rtts, 1.0)
     );
-    for (i, (m, t)) in net.buses.iter().enumerate() {
+    for (i, (m, t)) in net.buses().enumerate() {
         let s = m.stats();
         let c = t.counters();
         println!(
@@ -586,7 +579,7 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
     };
     // Every frame the simulator sent reached the master and decoded; the master's events
     // hold no decode error (stale, wrong length, out of range...).
-    for (i, (m, t)) in net.buses.iter().enumerate() {
+    for (i, (m, t)) in net.buses().enumerate() {
         check(
             t.counters().rx == sim.sent[i],
             format!(
@@ -705,7 +698,7 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
         hpu_pressure_ok,
         "sensor/I/O: CAN FD feedback decoded, outputs applied (HPU pressure ok seen)".into(),
     );
-    let accel = net.buses[1].0.sensor_accel();
+    let accel = net.master_mut(1).unwrap().sensor_accel();
     check(
         accel.is_some_and(|a| a.channels == VM_SPECIMEN_CHANNELS),
         format!(

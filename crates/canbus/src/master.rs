@@ -690,10 +690,9 @@ impl BusMaster {
         role: NodeRole,
         addr: ObjAddr,
         timeout_ns: u64,
-        pump: &mut dyn FnMut(),
     ) -> Result<u32, SdoError> {
         let mut c = self.sdo_client(role, timeout_ns)?;
-        c.read(t, addr, pump, self)
+        c.read(t, addr, self)
     }
 
     /// Writes one object of a node over SDO (expedited download of `size` = 1, 2 or 4 bytes).
@@ -707,16 +706,15 @@ impl BusMaster {
         value: u32,
         size: u8,
         timeout_ns: u64,
-        pump: &mut dyn FnMut(),
     ) -> Result<(), SdoError> {
         let mut c = self.sdo_client(role, timeout_ns)?;
-        c.write(t, addr, value, size, pump, self)
+        c.write(t, addr, value, size, self)
     }
 
     /// Commissions one node over SDO: reads its identity, writes and reads back the PDO
     /// mapping and communication parameters, the control mode and heartbeat times. Not
-    /// real-time safe; never call it inside the cycle. `pump` runs between waits (the tests'
-    /// in-memory devices answer from it; pass `&mut || {}` with real devices).
+    /// real-time safe; never call it inside the cycle. In-memory devices answer from their own
+    /// transport ([`crate::transport::mem::WithPeers`]).
     pub fn commission<T: Transport>(
         &mut self,
         t: &mut T,
@@ -724,7 +722,6 @@ impl BusMaster {
         timeout_ns: u64,
         hb_period_ms: u16,
         hb_timeout_ms: u16,
-        pump: &mut dyn FnMut(),
     ) -> Result<Identity, SdoError> {
         let mut c = self.sdo_client(role, timeout_ns)?;
         let Some(plan) = self.slot(role).map(|s| s.plan.clone()) else {
@@ -741,7 +738,6 @@ impl BusMaster {
                     index: 0x1018,
                     sub: i as u8 + 1,
                 },
-                pump,
                 self,
             )?;
         }
@@ -751,7 +747,6 @@ impl BusMaster {
                 od::CONTROL_MODE,
                 od::control_mode_code(self.mode),
                 1,
-                pump,
                 self,
             )?;
         }
@@ -769,14 +764,14 @@ impl BusMaster {
                 index: spec.map_index(),
                 sub,
             };
-            c.write(t, comm(1), 0x8000_0000 | u32::from(cob), 4, pump, self)?;
-            c.write_check(t, comm(2), 1, 1, pump, self)?;
-            c.write(t, mapa(0), 0, 1, pump, self)?;
+            c.write(t, comm(1), 0x8000_0000 | u32::from(cob), 4, self)?;
+            c.write_check(t, comm(2), 1, 1, self)?;
+            c.write(t, mapa(0), 0, 1, self)?;
             for (i, e) in spec.entries.iter().enumerate() {
-                c.write_check(t, mapa(i as u8 + 1), *e, 4, pump, self)?;
+                c.write_check(t, mapa(i as u8 + 1), *e, 4, self)?;
             }
-            c.write_check(t, mapa(0), spec.entries.len() as u32, 1, pump, self)?;
-            c.write_check(t, comm(1), u32::from(cob), 4, pump, self)?;
+            c.write_check(t, mapa(0), spec.entries.len() as u32, 1, self)?;
+            c.write_check(t, comm(1), u32::from(cob), 4, self)?;
         }
         c.write_check(
             t,
@@ -786,7 +781,6 @@ impl BusMaster {
             },
             (u32::from(MASTER_NODE_ID) << 16) | u32::from(hb_timeout_ms),
             4,
-            pump,
             self,
         )?;
         c.write_check(
@@ -797,7 +791,6 @@ impl BusMaster {
             },
             u32::from(hb_period_ms),
             2,
-            pump,
             self,
         )?;
         if let Some(s) = self.slot_mut(role) {
@@ -835,7 +828,6 @@ impl SdoClient {
         t: &mut T,
         req: CanFrame,
         a: ObjAddr,
-        pump: &mut dyn FnMut(),
         m: &mut BusMaster,
     ) -> Result<SdoResponse, SdoError> {
         let node = self.node;
@@ -843,7 +835,6 @@ impl SdoClient {
             .map_err(|e| SdoError::Transport { node, kind: e.kind })?;
         let deadline = t.now() + self.timeout_ns;
         loop {
-            pump();
             let step = (t.now() + 1_000_000).min(deadline);
             match t
                 .recv(step)
@@ -875,10 +866,9 @@ impl SdoClient {
         &mut self,
         t: &mut T,
         a: ObjAddr,
-        pump: &mut dyn FnMut(),
         m: &mut BusMaster,
     ) -> Result<u32, SdoError> {
-        match self.transfer(t, sdo::upload_request(self.rx, a), a, pump, m)? {
+        match self.transfer(t, sdo::upload_request(self.rx, a), a, m)? {
             SdoResponse::Uploaded { value, .. } => Ok(value),
             SdoResponse::Abort { code, .. } => Err(SdoError::Abort {
                 node: self.node,
@@ -899,10 +889,9 @@ impl SdoClient {
         a: ObjAddr,
         v: u32,
         size: u8,
-        pump: &mut dyn FnMut(),
         m: &mut BusMaster,
     ) -> Result<(), SdoError> {
-        match self.transfer(t, sdo::download_request(self.rx, a, v, size), a, pump, m)? {
+        match self.transfer(t, sdo::download_request(self.rx, a, v, size), a, m)? {
             SdoResponse::Downloaded(_) => Ok(()),
             SdoResponse::Abort { code, .. } => Err(SdoError::Abort {
                 node: self.node,
@@ -923,11 +912,10 @@ impl SdoClient {
         a: ObjAddr,
         v: u32,
         size: u8,
-        pump: &mut dyn FnMut(),
         m: &mut BusMaster,
     ) -> Result<(), SdoError> {
-        self.write(t, a, v, size, pump, m)?;
-        let got = self.read(t, a, pump, m)?;
+        self.write(t, a, v, size, m)?;
+        let got = self.read(t, a, m)?;
         if got != v {
             return Err(SdoError::Mismatch {
                 node: self.node,
@@ -947,10 +935,60 @@ pub const DRAIN_PER_PASS: usize = 32;
 #[derive(Debug)]
 pub struct Network<T: Transport> {
     /// Masters and transports, in bus order.
-    pub buses: Vec<(BusMaster, T)>,
+    buses: Vec<(BusMaster, T)>,
 }
 
 impl<T: Transport> Network<T> {
+    /// Number of buses.
+    pub fn len(&self) -> usize {
+        self.buses.len()
+    }
+
+    /// True without buses.
+    pub fn is_empty(&self) -> bool {
+        self.buses.is_empty()
+    }
+
+    /// Bus `i`'s master.
+    pub fn master(&self, i: usize) -> Option<&BusMaster> {
+        self.buses.get(i).map(|(m, _)| m)
+    }
+
+    /// Bus `i`'s master, mutable.
+    pub fn master_mut(&mut self, i: usize) -> Option<&mut BusMaster> {
+        self.buses.get_mut(i).map(|(m, _)| m)
+    }
+
+    /// Bus `i`'s transport.
+    pub fn transport(&self, i: usize) -> Option<&T> {
+        self.buses.get(i).map(|(_, t)| t)
+    }
+
+    /// Bus `i`'s transport, mutable.
+    pub fn transport_mut(&mut self, i: usize) -> Option<&mut T> {
+        self.buses.get_mut(i).map(|(_, t)| t)
+    }
+
+    /// Bus `i`'s master and transport.
+    pub fn bus_mut(&mut self, i: usize) -> Option<(&mut BusMaster, &mut T)> {
+        self.buses.get_mut(i).map(|(m, t)| (m, t))
+    }
+
+    /// Every bus's master and transport, in bus order.
+    pub fn buses(&self) -> impl Iterator<Item = (&BusMaster, &T)> {
+        self.buses.iter().map(|(m, t)| (m, t))
+    }
+
+    /// Every bus's master and transport, mutable, in bus order.
+    pub fn buses_mut(&mut self) -> impl Iterator<Item = (&mut BusMaster, &mut T)> {
+        self.buses.iter_mut().map(|(m, t)| (m, t))
+    }
+
+    /// The clock all transports share (the first bus's), ns.
+    pub fn now(&self) -> Nanos {
+        self.buses.first().map_or(0, |(_, t)| t.now())
+    }
+
     /// The read half of a cycle that writes after its control update: SYNC (no RPDOs) on
     /// every bus, feedback until all buses are complete or `deadline`, then the books, as
     /// [`Network::cycle`] does. Follow it with [`Network::send_commands`]. Real-time safe given
@@ -958,14 +996,13 @@ impl<T: Transport> Network<T> {
     pub fn exchange(
         &mut self,
         deadline: Nanos,
-        pump: &mut dyn FnMut(),
         reports: &mut [CycleReport],
     ) -> Result<(), TransportError> {
         for (m, t) in &mut self.buses {
             let now = t.now();
             m.begin_cycle(t, now)?;
         }
-        self.collect(deadline, pump, reports)
+        self.collect(deadline, reports)
     }
 
     /// The write half: every bus's RPDOs with the targets and setpoints set since the last
@@ -998,8 +1035,7 @@ impl<T: Transport> Network<T> {
     }
 
     /// One cycle on every bus: SYNC + RPDOs everywhere, then feedback until all buses are
-    /// complete or `deadline`, then the books. Real-time safe given a real-time transport;
-    /// `pump` runs between waits (in-memory devices), pass `&mut || {}` otherwise.
+    /// complete or `deadline`, then the books. Real-time safe given a real-time transport.
     ///
     /// Non-blocking against the deadline: each pass drains every bus without waiting (at most
     /// [`DRAIN_PER_PASS`] frames per bus, so a babbling node cannot hold the loop), then waits
@@ -1008,24 +1044,21 @@ impl<T: Transport> Network<T> {
     pub fn cycle(
         &mut self,
         deadline: Nanos,
-        pump: &mut dyn FnMut(),
         reports: &mut [CycleReport],
     ) -> Result<(), TransportError> {
         for (m, t) in &mut self.buses {
             let now = t.now();
             m.start_cycle(t, now)?;
         }
-        self.collect(deadline, pump, reports)
+        self.collect(deadline, reports)
     }
 
     fn collect(
         &mut self,
         deadline: Nanos,
-        pump: &mut dyn FnMut(),
         reports: &mut [CycleReport],
     ) -> Result<(), TransportError> {
         loop {
-            pump();
             for (m, t) in &mut self.buses {
                 for _ in 0..DRAIN_PER_PASS {
                     match t.try_recv()? {

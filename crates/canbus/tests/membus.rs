@@ -8,7 +8,10 @@ use shaketable_canbus::config::{check_deployment, NetworkPlan};
 use shaketable_canbus::device::{Device, ExternalSensor};
 use shaketable_canbus::master::{CycleReport, MasterEvent, Network};
 use shaketable_canbus::profile::{DriveState, DriveTarget, FaultBits, MessageKind, Setpoint};
-use shaketable_canbus::transport::mem::{Fault, FaultRule, MemBus, MemPort};
+use std::cell::RefCell;
+use std::rc::Rc;
+
+use shaketable_canbus::transport::mem::{Fault, FaultRule, MemBus, MemPort, Peers, WithPeers};
 use shaketable_canbus::transport::{BusState, Transport};
 use shaketable_canbus::{Actuator, DecodeError, NodeRole};
 
@@ -16,18 +19,23 @@ mod common;
 use common::{without_specimen_channels, DEFAULT};
 const PERIOD: u64 = 1_000_000;
 
+/// The devices on their own ports; they answer from the master's transports.
+struct Devices(Vec<(Device, MemPort)>);
+
+impl Peers for Devices {
+    fn run(&mut self) {
+        for (d, p) in self.0.iter_mut() {
+            d.service(p).unwrap();
+        }
+    }
+}
+
 struct Rig {
     clock: ManualClock,
     buses: Vec<MemBus>,
-    net: Network<MemPort>,
-    devices: Vec<(Device, MemPort)>,
+    net: Network<WithPeers<MemPort, Devices>>,
+    devices: Rc<RefCell<Devices>>,
     plan: NetworkPlan,
-}
-
-fn pump(devices: &mut [(Device, MemPort)]) {
-    for (d, p) in devices.iter_mut() {
-        d.service(p).unwrap();
-    }
 }
 
 fn rig(text: &str) -> Rig {
@@ -55,6 +63,11 @@ fn rig_apart(master_text: &str, devices_text: &str) -> Rig {
         }
         buses.push(bus);
     }
+    let devices = Rc::new(RefCell::new(Devices(devices)));
+    let masters = masters
+        .into_iter()
+        .map(|p| WithPeers::new(p, devices.clone()))
+        .collect();
     let net = Network::new(&plan, masters);
     Rig {
         clock,
@@ -71,18 +84,15 @@ impl Rig {
             self.plan.heartbeat_period_ms,
             self.plan.heartbeat_timeout_ms,
         );
-        let devices = &mut self.devices;
-        for (m, t) in &mut self.net.buses {
+        for (m, t) in self.net.buses_mut() {
             let roles: Vec<NodeRole> = m.needs_commissioning().collect();
             for role in roles {
-                let id = m
-                    .commission(t, role, 50_000_000, hb, hbt, &mut || pump(devices))
-                    .unwrap();
+                let id = m.commission(t, role, 50_000_000, hb, hbt).unwrap();
                 assert_eq!(id.vendor, shaketable_canbus::od::VENDOR_ID);
                 m.nmt(t, NmtCommand::Start, Some(role)).unwrap();
             }
         }
-        pump(&mut self.devices);
+        self.devices.borrow_mut().run();
     }
 
     fn cycles(&mut self, n: usize) -> Vec<[CycleReport; 2]> {
@@ -90,10 +100,7 @@ impl Rig {
         for _ in 0..n {
             let t0 = self.clock.now();
             let mut reports = [CycleReport::default(); 2];
-            let devices = &mut self.devices;
-            self.net
-                .cycle(t0 + PERIOD * 8 / 10, &mut || pump(devices), &mut reports)
-                .unwrap();
+            self.net.cycle(t0 + PERIOD * 8 / 10, &mut reports).unwrap();
             self.clock.advance_to(t0 + PERIOD);
             out.push(reports);
         }
@@ -102,7 +109,7 @@ impl Rig {
 
     fn events(&mut self) -> Vec<MasterEvent> {
         let mut v = Vec::new();
-        for (m, _) in &mut self.net.buses {
+        for (m, _) in self.net.buses_mut() {
             while let Some(e) = m.pop_event() {
                 v.push(e);
             }
@@ -122,6 +129,8 @@ impl Rig {
 
     fn device(&mut self, role: NodeRole) -> usize {
         self.devices
+            .borrow()
+            .0
             .iter()
             .position(|(d, _)| d.role() == role)
             .unwrap()
@@ -169,7 +178,7 @@ fn commissioning_nmt_and_cycles_on_two_buses() {
         "spool 1000 moves S1 forward"
     );
     assert_eq!(m.stats().decode_errors, 0);
-    let sensor = r.net.buses[1].0.sensor().unwrap();
+    let sensor = r.net.master_mut(1).unwrap().sensor().unwrap();
     assert!(sensor.inputs.0 & shaketable_canbus::profile::IoInputs::ESTOP_CHAIN_CLOSED != 0);
     // Hold stops the motion.
     r.all_drives(DriveTarget::Hold, 1000);
@@ -205,19 +214,21 @@ fn with_specimen_channels(n: u8) -> String {
 fn sensor_accelerations_arrive_with_the_configured_channels() {
     let mut r = activate(rig(&with_specimen_channels(3)));
     // Without a plant model: TPDO2 still runs, zero accelerations.
-    let a = r.net.buses[1].0.sensor_accel().unwrap();
+    let a = r.net.master_mut(1).unwrap().sensor_accel().unwrap();
     assert_eq!((a.channels, a.angular, a.specimen), (3, [0; 3], [0; 8]));
     let i = r.device(NodeRole::SensorIo);
-    r.devices[i].0.set_external_sensor(Some(ExternalSensor {
-        pose: [1, 2, 3, 4, 5, 6],
-        accel: [10, 20, 1000],
-        angular: [1500, -2500, 31_000],
-        // Channels 4..8 are not fitted: the node sends 0 there whatever the model says.
-        specimen: [100, -200, 30_000, 7, 7, 7, 7, 7],
-    }));
+    r.devices.borrow_mut().0[i]
+        .0
+        .set_external_sensor(Some(ExternalSensor {
+            pose: [1, 2, 3, 4, 5, 6],
+            accel: [10, 20, 1000],
+            angular: [1500, -2500, 31_000],
+            // Channels 4..8 are not fitted: the node sends 0 there whatever the model says.
+            specimen: [100, -200, 30_000, 7, 7, 7, 7, 7],
+        }));
     let reports = r.cycles(5);
     assert!(reports.iter().all(|c| c[1].missing == 0));
-    let m = &r.net.buses[1].0;
+    let m = r.net.master(1).unwrap();
     let a = m.sensor_accel().unwrap();
     assert_eq!(a.channels, 3);
     assert_eq!(a.angular, [1500, -2500, 31_000]);
@@ -237,15 +248,13 @@ fn sensor_accelerations_arrive_with_the_configured_channels() {
     assert_eq!(m.stats().decode_errors, 0);
     assert_eq!(m.sequence_gaps(), 0);
     // The node serves its channel count over SDO too (object 0x2104, mapped into TPDO2).
-    let devices = &mut r.devices;
-    let (m, t) = &mut r.net.buses[1];
+    let (m, t) = r.net.bus_mut(1).unwrap();
     let n = m
         .sdo_read(
             t,
             NodeRole::SensorIo,
             shaketable_canbus::od::SPECIMEN_CHANNELS,
             50_000_000,
-            &mut || pump(devices),
         )
         .unwrap();
     assert_eq!(n, 3);
@@ -258,9 +267,9 @@ fn a_channel_count_other_than_configured_is_a_decode_error_not_a_panic() {
         &with_specimen_channels(2),
         &with_specimen_channels(3),
     ));
-    let before = r.net.buses[1].0.stats().decode_errors;
+    let before = r.net.master_mut(1).unwrap().stats().decode_errors;
     let reports = r.cycles(4);
-    let m = &r.net.buses[1].0;
+    let m = r.net.master(1).unwrap();
     assert_eq!(m.stats().decode_errors, before + 4);
     assert!(m.sensor_accel().is_none(), "every TPDO2 was dropped");
     assert!(m.sensor().is_some(), "TPDO1 is unaffected");
@@ -305,7 +314,7 @@ fn duplicated_sensor_accelerations_are_rejected_as_stale() {
             ..
         })
     )));
-    assert_eq!(r.net.buses[1].0.stats().stale, 2);
+    assert_eq!(r.net.master_mut(1).unwrap().stats().stale, 2);
 }
 
 #[test]
@@ -322,8 +331,8 @@ fn dropped_sensor_accelerations_are_counted_as_a_miss() {
         .map(|c| u32::from((c[1].missing >> 3) & 1))
         .sum();
     assert_eq!(missed, 2);
-    assert_eq!(r.net.buses[1].0.missed(NodeRole::SensorIo), 2);
-    assert_eq!(r.net.buses[1].0.sequence_gaps(), 2);
+    assert_eq!(r.net.master_mut(1).unwrap().missed(NodeRole::SensorIo), 2);
+    assert_eq!(r.net.master_mut(1).unwrap().sequence_gaps(), 2);
 }
 
 #[test]
@@ -341,7 +350,13 @@ fn dropped_feedback_is_counted_as_a_miss() {
         .map(u32::from)
         .sum();
     assert_eq!(missed, 3);
-    assert_eq!(r.net.buses[0].0.missed(NodeRole::Drive(Actuator::S2)), 3);
+    assert_eq!(
+        r.net
+            .master_mut(0)
+            .unwrap()
+            .missed(NodeRole::Drive(Actuator::S2)),
+        3
+    );
 }
 
 #[test]
@@ -361,7 +376,7 @@ fn duplicated_feedback_is_rejected_as_stale() {
             ..
         })
     )));
-    assert_eq!(r.net.buses[1].0.stats().stale, 2);
+    assert_eq!(r.net.master_mut(1).unwrap().stats().stale, 2);
 }
 
 #[test]
@@ -407,11 +422,11 @@ fn delayed_feedback_past_the_deadline_is_a_miss_then_stale() {
 fn silenced_node_loses_heartbeat_and_drives_fault_on_command_timeout() {
     let mut r = activated();
     let i = r.device(NodeRole::Drive(Actuator::T2));
-    r.buses[1].silence(&r.devices[i].1, true);
+    r.buses[1].silence(&r.devices.borrow_mut().0[i].1, true);
     r.cycles(400);
     let ev = r.events();
     assert!(ev.contains(&MasterEvent::HeartbeatLost(NodeRole::Drive(Actuator::T2))));
-    r.buses[1].silence(&r.devices[i].1, false);
+    r.buses[1].silence(&r.devices.borrow_mut().0[i].1, false);
     r.cycles(150);
     let ev = r.events();
     assert!(
@@ -424,7 +439,9 @@ fn silenced_node_loses_heartbeat_and_drives_fault_on_command_timeout() {
 fn injected_fault_sends_emcy_and_reset_recovers() {
     let mut r = activated();
     let i = r.device(NodeRole::Drive(Actuator::S1));
-    r.devices[i].0.inject_fault(FaultBits::OVER_TEMPERATURE);
+    r.devices.borrow_mut().0[i]
+        .0
+        .inject_fault(FaultBits::OVER_TEMPERATURE);
     r.cycles(3);
     let ev = r.events();
     assert!(ev.iter().any(
@@ -451,7 +468,7 @@ fn injected_fault_sends_emcy_and_reset_recovers() {
             .drive_state(Actuator::S1),
         Some(DriveState::Fault)
     );
-    r.devices[i].0.clear_injected();
+    r.devices.borrow_mut().0[i].0.clear_injected();
     r.net
         .master_of(Actuator::S1)
         .unwrap()
@@ -476,27 +493,33 @@ fn error_frames_map_to_bus_states_and_bus_off_refuses_sends() {
     // CAN_ERR_CRTL with RX/TX warning, then passive.
     r.buses[0].error_frame(0x0004, [0, 0x0C, 0, 0, 0, 0, 0, 0]);
     r.cycles(2);
-    assert_eq!(r.net.buses[0].1.bus_state(), BusState::Warning);
+    assert_eq!(
+        r.net.transport_mut(0).unwrap().bus_state(),
+        BusState::Warning
+    );
     r.buses[0].error_frame(0x0004, [0, 0x30, 0, 0, 0, 0, 0, 0]);
     r.cycles(2);
-    assert_eq!(r.net.buses[0].1.bus_state(), BusState::Passive);
+    assert_eq!(
+        r.net.transport_mut(0).unwrap().bus_state(),
+        BusState::Passive
+    );
     assert!(r.events().contains(&MasterEvent::Bus(BusState::Warning)));
-    let master_port = r.net.buses[0].1.clone();
+    let master_port = r.net.transport(0).unwrap().inner().clone();
     r.buses[0].bus_off(&master_port);
-    let _ = r.net.buses[0].1.try_recv();
+    let _ = r.net.transport_mut(0).unwrap().try_recv();
     let mut reports = [CycleReport::default(); 2];
     let now = r.clock.now();
-    let e = r
-        .net
-        .cycle(now + 800_000, &mut || {}, &mut reports)
-        .unwrap_err();
+    let e = r.net.cycle(now + 800_000, &mut reports).unwrap_err();
     assert_eq!(
         e.kind,
         shaketable_canbus::transport::TransportErrorKind::BusOff
     );
     r.buses[0].restart(&master_port);
-    let _ = r.net.buses[0].1.try_recv();
-    assert_eq!(r.net.buses[0].1.bus_state(), BusState::ErrorActive);
+    let _ = r.net.transport_mut(0).unwrap().try_recv();
+    assert_eq!(
+        r.net.transport_mut(0).unwrap().bus_state(),
+        BusState::ErrorActive
+    );
 }
 
 #[test]
@@ -504,23 +527,25 @@ fn node_reset_sends_boot_up_and_is_commissioned_again() {
     let mut r = activated();
     let i = r.device(NodeRole::SensorIo);
     let now = r.clock.now();
-    let out = r.devices[i].0.boot(now);
-    let (d, p) = &mut r.devices[i];
-    let _ = d;
-    Device::send_all(p, &out).unwrap();
+    let out = r.devices.borrow_mut().0[i].0.boot(now);
+    Device::send_all(&mut r.devices.borrow_mut().0[i].1, &out).unwrap();
     r.cycles(2);
     assert!(r
         .events()
         .contains(&MasterEvent::BootUp(NodeRole::SensorIo)));
     assert_eq!(
-        r.net.buses[1].0.needs_commissioning().collect::<Vec<_>>(),
+        r.net
+            .master_mut(1)
+            .unwrap()
+            .needs_commissioning()
+            .collect::<Vec<_>>(),
         vec![NodeRole::SensorIo]
     );
     r.commission_all();
-    let before = r.net.buses[1].0.stats().missed_frames;
+    let before = r.net.master_mut(1).unwrap().stats().missed_frames;
     r.cycles(20);
-    assert_eq!(r.net.buses[1].0.stats().missed_frames, before);
-    assert!(r.net.buses[1].0.sensor().is_some());
+    assert_eq!(r.net.master_mut(1).unwrap().stats().missed_frames, before);
+    assert!(r.net.master_mut(1).unwrap().sensor().is_some());
 }
 
 #[test]
@@ -570,16 +595,12 @@ fn classic_position_force_deployment_runs_two_frame_pdos() {
 #[test]
 fn commissioning_an_absent_node_times_out_naming_it() {
     let mut r = rig(DEFAULT);
-    let (m, t) = &mut r.net.buses[0];
+    // The devices answer from the master's transport: silence S2's.
+    let i = r.device(NodeRole::Drive(Actuator::S2));
+    r.buses[0].silence(&r.devices.borrow().0[i].1, true);
+    let (m, t) = r.net.bus_mut(0).unwrap();
     let e = m
-        .commission(
-            t,
-            NodeRole::Drive(Actuator::S2),
-            5_000_000,
-            100,
-            250,
-            &mut || {},
-        )
+        .commission(t, NodeRole::Drive(Actuator::S2), 5_000_000, 100, 250)
         .unwrap_err();
     assert!(
         e.to_string()
@@ -593,36 +614,32 @@ fn sdo_aborts_name_node_object_and_code_and_the_server_keeps_answering() {
     use shaketable_canbus::sdo::{abort, ObjAddr, SdoError};
     let mut r = rig(DEFAULT);
     r.commission_all();
-    let devices = &mut r.devices;
-    let (m, t) = &mut r.net.buses[1];
+    let (m, t) = r.net.bus_mut(1).unwrap();
     let t2 = NodeRole::Drive(Actuator::T2);
     let at = |index, sub| ObjAddr { index, sub };
-    let mut pump = || pump(devices);
     let cases = [
         (
-            m.sdo_write(t, t2, at(0x1018, 2), 5, 4, 50_000_000, &mut pump),
+            m.sdo_write(t, t2, at(0x1018, 2), 5, 4, 50_000_000),
             at(0x1018, 2),
             abort::READ_ONLY,
         ),
         (
-            m.sdo_write(t, t2, at(0x1017, 0), 5, 4, 50_000_000, &mut pump),
+            m.sdo_write(t, t2, at(0x1017, 0), 5, 4, 50_000_000),
             at(0x1017, 0),
             abort::LENGTH,
         ),
         (
-            m.sdo_write(t, t2, at(0x6043, 0), 3, 1, 50_000_000, &mut pump),
+            m.sdo_write(t, t2, at(0x6043, 0), 3, 1, 50_000_000),
             at(0x6043, 0),
             abort::RANGE,
         ),
         (
-            m.sdo_read(t, t2, at(0x5555, 0), 50_000_000, &mut pump)
-                .map(|_| ()),
+            m.sdo_read(t, t2, at(0x5555, 0), 50_000_000).map(|_| ()),
             at(0x5555, 0),
             abort::NO_OBJECT,
         ),
         (
-            m.sdo_read(t, t2, at(0x1018, 7), 50_000_000, &mut pump)
-                .map(|_| ()),
+            m.sdo_read(t, t2, at(0x1018, 7), 50_000_000).map(|_| ()),
             at(0x1018, 7),
             abort::NO_SUBINDEX,
         ),
@@ -637,7 +654,7 @@ fn sdo_aborts_name_node_object_and_code_and_the_server_keeps_answering() {
         assert!(want.to_string().starts_with("node T2, object 0x"), "{want}");
     }
     assert_eq!(
-        m.sdo_read(t, t2, at(0x1017, 0), 50_000_000, &mut pump),
+        m.sdo_read(t, t2, at(0x1017, 0), 50_000_000),
         Ok(u32::from(r.plan.heartbeat_period_ms))
     );
 }
@@ -654,13 +671,13 @@ fn a_heartbeat_older_than_nmt_start_does_not_stop_the_rpdos() {
     r.cycles(2);
     let t2 = NodeRole::Drive(Actuator::T2);
     let k = r.device(t2);
-    let before = r.devices[k].0.stats.rpdo_ok;
+    let before = r.devices.borrow_mut().0[k].0.stats.rpdo_ok;
     let stale = Received {
         frame: heartbeat_frame(0x705, NmtState::PreOperational),
         at: r.clock.now(),
         kernel_ns: None,
     };
-    r.net.buses[1].0.on_frame(&stale);
+    r.net.master_mut(1).unwrap().on_frame(&stale);
     r.cycles(3);
-    assert_eq!(r.devices[k].0.stats.rpdo_ok, before + 3);
+    assert_eq!(r.devices.borrow_mut().0[k].0.stats.rpdo_ok, before + 3);
 }

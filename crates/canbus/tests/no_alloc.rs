@@ -14,6 +14,7 @@ use shaketable_canbus::profile::{
     self, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState, DriveTarget,
     FaultBits, IoCommand, IoInputs, IoOutputs, SensorAccel, SensorFeedback, Setpoint, StatusWord,
 };
+use shaketable_canbus::transport::mem::{Peers, WithPeers};
 use shaketable_canbus::transport::{
     BusState, Received, Transport, TransportCounters, TransportError,
 };
@@ -236,6 +237,25 @@ fn encode_and_decode_of_every_message_allocate_nothing() {
     assert_eq!(n, 0, "allocations in encode/decode");
 }
 
+/// The devices of every bus behind their wire ends; they answer from the master's transport.
+struct Sides(Vec<(End, Vec<Device>)>);
+
+impl Peers for Sides {
+    fn run(&mut self) {
+        for (e, devices) in self.0.iter_mut() {
+            while let Some(r) = e.try_recv().unwrap() {
+                for d in devices.iter_mut() {
+                    Device::send_all(e, &d.handle(r.at, &r.frame)).unwrap();
+                }
+            }
+            let now = e.now();
+            for d in devices.iter_mut() {
+                Device::send_all(e, &d.tick(now)).unwrap();
+            }
+        }
+    }
+}
+
 #[test]
 fn the_cyclic_path_master_and_devices_allocates_nothing() {
     let (plan, _) = check_deployment(DEFAULT).unwrap();
@@ -255,8 +275,7 @@ fn the_cyclic_path_master_and_devices_allocates_nothing() {
         master,
         clock: clock.clone(),
     };
-    let mut net = Network::new(&plan, wires.iter().map(|w| end(w, true)).collect());
-    let mut sides: Vec<(End, Vec<Device>)> = plan
+    let sides: Vec<(End, Vec<Device>)> = plan
         .buses
         .iter()
         .zip(&wires)
@@ -269,36 +288,30 @@ fn the_cyclic_path_master_and_devices_allocates_nothing() {
             (end(w, false), devices)
         })
         .collect();
+    let sides = Rc::new(RefCell::new(Sides(sides)));
     // Set-up allocates (object dictionaries, commissioning); the cycle must not.
-    for (e, devices) in sides.iter_mut() {
+    for (e, devices) in sides.borrow_mut().0.iter_mut() {
         for d in devices.iter_mut() {
             Device::send_all(e, &d.boot(0)).unwrap();
         }
     }
-    let mut pump = || {
-        for (e, devices) in sides.iter_mut() {
-            while let Some(r) = e.try_recv().unwrap() {
-                for d in devices.iter_mut() {
-                    Device::send_all(e, &d.handle(r.at, &r.frame)).unwrap();
-                }
-            }
-            let now = e.now();
-            for d in devices.iter_mut() {
-                Device::send_all(e, &d.tick(now)).unwrap();
-            }
-        }
-    };
-    pump();
-    for (m, t) in &mut net.buses {
+    sides.borrow_mut().run();
+    let mut net = Network::new(
+        &plan,
+        wires
+            .iter()
+            .map(|w| WithPeers::new(end(w, true), sides.clone()))
+            .collect(),
+    );
+    for (m, t) in net.buses_mut() {
         let roles: Vec<NodeRole> = m.nodes().map(|n| n.role).collect();
         for role in roles {
-            m.commission(t, role, 10_000_000, 100, 250, &mut pump)
-                .unwrap();
+            m.commission(t, role, 10_000_000, 100, 250).unwrap();
         }
         m.nmt(t, NmtCommand::Start, None).unwrap();
     }
     let mut reports = [CycleReport::default(); 2];
-    let mut run = |cycles: u64, net: &mut Network<End>| {
+    let mut run = |cycles: u64, net: &mut Network<WithPeers<End, Sides>>| {
         for _ in 0..cycles {
             let start = clock.now();
             for a in Actuator::ALL {
@@ -306,8 +319,8 @@ fn the_cyclic_path_master_and_devices_allocates_nothing() {
                     m.set_drive(a, DriveTarget::Active, Setpoint::Spool(100));
                 }
             }
-            net.cycle(start + 800_000, &mut pump, &mut reports).unwrap();
-            for (m, _) in &mut net.buses {
+            net.cycle(start + 800_000, &mut reports).unwrap();
+            for (m, _) in net.buses_mut() {
                 while m.pop_event().is_some() {}
             }
             clock.advance_to(start + 1_000_000);

@@ -19,6 +19,7 @@ use shaketable_dynamics::hydraulics::Hydraulics;
 use shaketable_dynamics::Dynamics;
 use shaketable_kinematics::config::TableConfig;
 use shaketable_kinematics::{Pose, Vector6};
+use shaketable_runtime::link::{Decode, OwnProfile};
 
 use shaketable_motion::control::build_controller;
 use shaketable_runtime::deployment::Deployment;
@@ -155,7 +156,10 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), String> {
             }
         );
     }
-    let mut net = Network::new(&plan, transports);
+    let cfg = RuntimeConfig::new(&dep, &table);
+    let h = [home[0], home[1], home[2], home[3], home[4], home[5]];
+    let decode = Decode::new(cfg.calibration(), cfg.sensor_frame(), &h);
+    let mut hw = OwnProfile::new(Network::new(&plan, transports), decode, cfg.mode);
 
     // The test controller's thread starts before the loop thread takes its real-time
     // settings, so it keeps normal scheduling and runs beside the loop, not on its core.
@@ -200,13 +204,13 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), String> {
         Some((s, rx))
     };
 
-    let n = driver::commission(
-        &mut net,
-        dep.can.heartbeat_period_ms,
-        dep.can.heartbeat_timeout_ms,
-        5_000_000_000,
-        &mut || {},
-    )?;
+    let n = hw
+        .commission(
+            dep.can.heartbeat_period_ms,
+            dep.can.heartbeat_timeout_ms,
+            5_000_000_000,
+        )
+        .map_err(|e| e.to_string())?;
     println!("commissioned {n} nodes");
 
     let (ev_tx, ev_rx) = sync_channel::<Event>(1024);
@@ -220,8 +224,7 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), String> {
             v
         })
         .map_err(|e| e.to_string())?;
-    let cfg = RuntimeConfig::new(&dep, &table);
-    let mut rt = Runtime::new(cfg, table, ctrl, source, &net).with_events(ev_tx);
+    let mut rt = Runtime::new(cfg, table, ctrl, source).with_events(ev_tx);
     let meta = serde_json::json!({
         "software": format!("shaketable {}", env!("CARGO_PKG_VERSION")),
         "mode": "run",
@@ -262,12 +265,11 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), String> {
     let wall = Instant::now();
     let outcome = driver::run_loop_with(
         &mut rt,
-        &mut net,
+        &mut hw,
         &clock,
         &status,
         operator.as_ref().map(|(_, rx)| rx),
         opts,
-        &mut || {},
         &mut |rt| bar.update(rt.state().name(), rt.profile_time(), duration),
     );
     bar.finish();
@@ -292,7 +294,7 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), String> {
     if let Some(t) = test {
         text.push_str(&t.finish().text());
     }
-    for (m, t) in &net.buses {
+    for (m, t) in hw.network().buses() {
         use shaketable_canbus::transport::Transport;
         let c = t.counters();
         text.push_str(&format!(

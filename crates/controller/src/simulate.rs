@@ -9,7 +9,6 @@ use std::sync::mpsc::sync_channel;
 use std::time::Instant;
 
 use shaketable_canbus::clock::{Clock, ManualClock};
-use shaketable_canbus::master::Network;
 use shaketable_canbus::transport::mem::{MemBus, MemPort};
 use shaketable_dynamics::hydraulics::Hydraulics;
 use shaketable_dynamics::Dynamics;
@@ -19,8 +18,10 @@ use shaketable_motion::control::build_controller;
 use shaketable_runtime::deployment::Deployment;
 use shaketable_runtime::driver::{self, LoopOptions, Status};
 use shaketable_runtime::engine::{Event, Runtime, RuntimeConfig};
+use shaketable_runtime::link::Decode;
 use shaketable_runtime::rt::RtClock;
 use shaketable_runtime::source::{PreparedTest, Source, TestOptions};
+use shaketable_sim::hardware::SimHardware;
 use shaketable_sim::nodes::{FaultAt, SimNodes};
 use shaketable_sim::{PlantModel, SensorModel};
 
@@ -136,10 +137,9 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, String> {
         .collect();
     let master_ports: Vec<MemPort> = buses.iter().map(|b| b.port(b_fd(&plan, b))).collect();
     let sim_ports: Vec<MemPort> = buses.iter().map(|b| b.port(b_fd(&plan, b))).collect();
-    let mut net = Network::new(&plan, master_ports);
     let cfg = RuntimeConfig::new(&dep, &table);
     let h = [home[0], home[1], home[2], home[3], home[4], home[5]];
-    let mut sim = SimNodes::new(
+    let nodes = SimNodes::new(
         &plan,
         sim_ports,
         plant,
@@ -148,19 +148,15 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, String> {
         h,
     )
     .with_faults(&o.faults);
-    sim.boot().map_err(|e| e.to_string())?;
-    let mut pump_err = None;
-    driver::commission(
-        &mut net,
+    let decode = Decode::new(cfg.calibration(), cfg.sensor_frame(), &h);
+    let mut hw = SimHardware::new(&plan, master_ports, nodes, decode, cfg.mode, None)
+        .map_err(|e| e.to_string())?;
+    hw.commission(
         dep.can.heartbeat_period_ms,
         dep.can.heartbeat_timeout_ms,
         2_000_000_000,
-        &mut || {
-            if let Err(e) = sim.pump() {
-                pump_err = Some(e);
-            }
-        },
-    )?;
+    )
+    .map_err(|e| e.to_string())?;
     let (ev_tx, ev_rx) = sync_channel::<Event>(1024);
     let (name, source, test) = match prepared {
         Some(t) => {
@@ -176,7 +172,7 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, String> {
             None,
         ),
     };
-    let mut rt = Runtime::new(cfg, table, ctrl, source, &net).with_events(ev_tx);
+    let mut rt = Runtime::new(cfg, table, ctrl, source).with_events(ev_tx);
     // The runtime's own cycle timing runs on the in-memory bus's clock, which only moves
     // between cycles (by hand, or paced on the real clock with `--realtime`): time the
     // cycles' own work on CLOCK_MONOTONIC in both modes.
@@ -231,31 +227,9 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, String> {
             bus: c2,
             off,
         };
-        driver::run_loop(
-            &mut rt,
-            &mut net,
-            &pace,
-            &status,
-            opts,
-            &mut || {
-                let _ = sim.pump();
-            },
-            &mut on_cycle,
-        )
+        driver::run_loop(&mut rt, &mut hw, &pace, &status, opts, &mut on_cycle)
     } else {
-        driver::run_loop(
-            &mut rt,
-            &mut net,
-            &clock,
-            &status,
-            opts,
-            &mut || {
-                if let Err(e) = sim.pump() {
-                    pump_err = Some(e);
-                }
-            },
-            &mut on_cycle,
-        )
+        driver::run_loop(&mut rt, &mut hw, &clock, &status, opts, &mut on_cycle)
     };
     bar.finish();
     while let Ok(e) = ev_rx.try_recv() {
@@ -294,7 +268,7 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, String> {
             s.written, s.dropped
         ));
     }
-    if let Some(e) = pump_err {
+    if let Some(e) = hw.nodes().error() {
         text.push_str(&format!("simulated nodes: transport error {e}\n"));
     }
     let mut rms_pose = [0.0; 6];

@@ -7,17 +7,20 @@
 use std::sync::mpsc::sync_channel;
 
 use shaketable_canbus::clock::{Clock, ManualClock};
-use shaketable_canbus::master::Network;
+use std::rc::Rc;
+
 use shaketable_canbus::transport::mem::MemBus;
+use shaketable_canbus::transport::mem::{AroundPeers, MemPort};
 use shaketable_dynamics::hydraulics::Hydraulics;
 use shaketable_dynamics::Dynamics;
 use shaketable_kinematics::{Pose, Table, Vector6};
 use shaketable_motion::control::build_controller;
 use shaketable_runtime::deployment::Deployment;
-use shaketable_runtime::driver;
 use shaketable_runtime::engine::{Event, Runtime, RuntimeConfig};
 use shaketable_runtime::lifecycle::State;
+use shaketable_runtime::link::Decode;
 use shaketable_runtime::source::{PreparedTest, Source, TestOptions};
+use shaketable_sim::hardware::SimHardware;
 use shaketable_sim::nodes::SimNodes;
 use shaketable_sim::{SensorModel, SimPlant};
 
@@ -105,10 +108,10 @@ fn counted_run(make: &mut dyn FnMut(Vector6) -> Source) -> u64 {
         .iter()
         .map(|b| MemBus::new(clock.clone(), b.index))
         .collect();
-    let mut net = Network::new(&plan, buses.iter().map(|b| b.port(fd)).collect());
+    let master_ports: Vec<MemPort> = buses.iter().map(|b| b.port(fd)).collect();
     let cfg = RuntimeConfig::new(&dep, &table);
     let h = [home[0], home[1], home[2], home[3], home[4], home[5]];
-    let mut sim = SimNodes::new(
+    let sim = SimNodes::new(
         &plan,
         buses.iter().map(|b| b.port(fd)).collect(),
         plant,
@@ -116,13 +119,16 @@ fn counted_run(make: &mut dyn FnMut(Vector6) -> Source) -> u64 {
         cfg.sensor_frame(),
         h,
     );
-    sim.boot().unwrap();
-    driver::commission(
-        &mut net,
+    // The simulated drives answer from the master's transport inside the cycle: they are not
+    // the controller's cycle, so they are paused out of the count.
+    let around: AroundPeers = Rc::new(|run: &mut dyn FnMut()| shaketable_testkit::paused(run));
+    let decode = Decode::new(cfg.calibration(), cfg.sensor_frame(), &h);
+    let mut hw =
+        SimHardware::new(&plan, master_ports, sim, decode, cfg.mode, Some(around)).unwrap();
+    hw.commission(
         dep.can.heartbeat_period_ms,
         dep.can.heartbeat_timeout_ms,
         2_000_000_000,
-        &mut || sim.pump().unwrap(),
     )
     .unwrap();
     let (ev_tx, ev_rx) = sync_channel::<Event>(4096);
@@ -139,7 +145,7 @@ fn counted_run(make: &mut dyn FnMut(Vector6) -> Source) -> u64 {
     )
     .unwrap();
     // As `shaketable simulate` runs it: the cycles also timed on CLOCK_MONOTONIC.
-    let mut rt = Runtime::new(cfg, table, ctrl, source, &net)
+    let mut rt = Runtime::new(cfg, table, ctrl, source)
         .with_events(ev_tx)
         .with_telemetry(tel_tx)
         .with_wall_compute();
@@ -154,12 +160,7 @@ fn counted_run(make: &mut dyn FnMut(Vector6) -> Source) -> u64 {
     for _ in 0..200_000u64 {
         clock.sleep_until(next);
         let wake = clock.now();
-        let ((), n) = shaketable_testkit::count_allocations(|| {
-            rt.cycle(&mut net, next, wake, &mut || {
-                // The simulated drives are not the controller's cycle.
-                shaketable_testkit::paused(|| sim.pump().unwrap());
-            })
-        });
+        let ((), n) = shaketable_testkit::count_allocations(|| rt.cycle(&mut hw, next, wake));
         if n != 0 {
             at.push((cycles, rt.state(), n));
             allocations += n;
@@ -175,6 +176,7 @@ fn counted_run(make: &mut dyn FnMut(Vector6) -> Source) -> u64 {
         }
         next += period;
     }
+    assert_eq!(hw.nodes().error(), None, "the simulated nodes' transport");
     let out = rt.outcome();
     drop(rt);
     let summary = writer.finish(serde_json::json!({})).unwrap();

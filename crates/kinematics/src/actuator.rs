@@ -30,6 +30,9 @@ pub const ACTUATORS: [Actuator; 6] = [
 ];
 
 impl Actuator {
+    /// All six, in array order (the same as [`ACTUATORS`]).
+    pub const ALL: [Actuator; 6] = ACTUATORS;
+
     /// Index 0–5 in every per-actuator array.
     pub const fn index(self) -> usize {
         self as usize
@@ -92,5 +95,55 @@ impl Actuator {
 impl fmt::Display for Actuator {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(self.name())
+    }
+}
+
+/// One value per actuator, indexed by [`Actuator`] (and, as the plain array it derefs to, by
+/// position 0–5 in the order S1, S2, S3, T1, T2, T3).
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct PerActuator<T>(pub [T; 6]);
+
+impl<T> PerActuator<T> {
+    /// The value of each actuator from `f(actuator)`.
+    pub fn from_fn(mut f: impl FnMut(Actuator) -> T) -> Self {
+        Self(core::array::from_fn(|i| f(ACTUATORS[i % 6])))
+    }
+
+    /// Each actuator with its value, in order.
+    pub fn iter(&self) -> impl Iterator<Item = (Actuator, &T)> {
+        ACTUATORS.into_iter().zip(self.0.iter())
+    }
+}
+
+impl<T> core::ops::Index<Actuator> for PerActuator<T> {
+    type Output = T;
+    fn index(&self, a: Actuator) -> &T {
+        // The discriminant is 0–5 by construction: the index is always in bounds.
+        &self.0[a.index()]
+    }
+}
+
+impl<T> core::ops::IndexMut<Actuator> for PerActuator<T> {
+    fn index_mut(&mut self, a: Actuator) -> &mut T {
+        &mut self.0[a.index()]
+    }
+}
+
+impl<T> core::ops::Deref for PerActuator<T> {
+    type Target = [T; 6];
+    fn deref(&self) -> &[T; 6] {
+        &self.0
+    }
+}
+
+impl<T> core::ops::DerefMut for PerActuator<T> {
+    fn deref_mut(&mut self) -> &mut [T; 6] {
+        &mut self.0
+    }
+}
+
+impl<T> From<[T; 6]> for PerActuator<T> {
+    fn from(a: [T; 6]) -> Self {
+        Self(a)
     }
 }

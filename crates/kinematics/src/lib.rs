@@ -25,7 +25,7 @@ mod table;
 #[cfg(feature = "std")]
 pub mod workspace;
 
-pub use actuator::{Actuator, ACTUATORS};
+pub use actuator::{Actuator, PerActuator, ACTUATORS};
 pub use error::{FkError, IkError, IkErrorKind};
 pub use fk::FkOptions;
 pub use ik::{BellCrankState, Ik, LegStates, StraightState};

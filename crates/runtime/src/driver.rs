@@ -1,5 +1,4 @@
-//! Drives a [`Runtime`]: commissioning before the loop (not real-time), then the fixed-rate
-//! loop with absolute deadlines (overruns counted, missed deadlines skipped, never queued),
+//! Drives a [`Runtime`] on its [`Hardware`]: the fixed-rate loop with absolute deadlines (overruns counted, missed deadlines skipped, never queued),
 //! operator/signal requests through an atomic, and a lock-free status block for the operator
 //! socket and the progress bar.
 
@@ -7,18 +6,13 @@ use std::sync::atomic::{AtomicBool, AtomicU16, AtomicU64, AtomicU8, Ordering};
 use std::sync::mpsc::Receiver;
 use std::sync::Arc;
 
-use shaketable_canbus::clock::{Clock, Nanos};
-use shaketable_canbus::codec::NmtCommand;
-use shaketable_canbus::master::{MasterEvent, Network};
-use shaketable_canbus::transport::Transport;
-use shaketable_canbus::NodeRole;
+use shaketable_canbus::clock::Clock;
 
 use super::engine::{Outcome, Runtime};
+use super::hardware::Hardware;
 use super::lifecycle::State;
 use shaketable_motion::cycle::{Reference, Request};
 use shaketable_motion::io::MotionController;
-
-const MS: Nanos = 1_000_000;
 
 /// What the loop publishes each cycle; read from other threads without locks.
 #[derive(Debug, Default)]
@@ -68,66 +62,6 @@ impl Status {
     }
 }
 
-/// Commissioning: NMT reset of every node, wait for their boot-ups, SDO configuration of
-/// each, NMT start. Not real-time safe. `pump` serves in-memory devices (`|| {}` otherwise);
-/// `idle` advances a simulated clock between polls (`|| {}` on real time).
-pub fn commission<T: Transport>(
-    net: &mut Network<T>,
-    hb_period_ms: u16,
-    hb_timeout_ms: u16,
-    timeout_ns: Nanos,
-    pump: &mut dyn FnMut(),
-) -> Result<usize, String> {
-    let mut expected: Vec<NodeRole> = Vec::new();
-    for (m, t) in &mut net.buses {
-        expected.extend(m.nodes().map(|n| n.role));
-        m.nmt(t, NmtCommand::ResetNode, None)
-            .map_err(|e| format!("NMT reset: {e}"))?;
-    }
-    let t0 = net.buses.first().map_or(0, |(_, t)| t.now());
-    let mut booted: Vec<NodeRole> = Vec::new();
-    while booted.len() < expected.len() {
-        pump();
-        for (m, t) in &mut net.buses {
-            let now = t.now();
-            if let Some(r) = t.recv(now + MS).map_err(|e| e.to_string())? {
-                m.on_frame(&r);
-            }
-            while let Some(e) = m.pop_event() {
-                if let MasterEvent::BootUp(role) = e {
-                    if !booted.contains(&role) {
-                        booted.push(role);
-                    }
-                }
-            }
-        }
-        let now = net.buses.first().map_or(0, |(_, t)| t.now());
-        if now > t0 + timeout_ns {
-            let missing: Vec<String> = expected
-                .iter()
-                .filter(|r| !booted.contains(r))
-                .map(|r| r.to_string())
-                .collect();
-            return Err(format!(
-                "no boot-up from {} within {} ms (are the drives powered and on the bus the \
-                 deployment names?)",
-                missing.join(", "),
-                timeout_ns / MS
-            ));
-        }
-    }
-    for (m, t) in &mut net.buses {
-        let roles: Vec<NodeRole> = m.nodes().map(|n| n.role).collect();
-        for role in roles {
-            m.commission(t, role, 500 * MS, hb_period_ms, hb_timeout_ms, pump)
-                .map_err(|e| format!("commissioning {role}: {e}"))?;
-        }
-        m.nmt(t, NmtCommand::Start, None)
-            .map_err(|e| format!("NMT start: {e}"))?;
-    }
-    Ok(expected.len())
-}
-
 /// Options of one loop run.
 #[derive(Debug, Clone, Copy)]
 pub struct LoopOptions {
@@ -141,30 +75,28 @@ pub struct LoopOptions {
 /// `fault_hold_cycles`). `on_cycle` runs after every cycle (non-real-time side must keep it
 /// cheap: the progress bar only reads). Real-time safe per cycle given a real-time clock and
 /// transport.
-pub fn run_loop<C: MotionController, R: Reference, T: Transport, K: Clock>(
+pub fn run_loop<C: MotionController, R: Reference, H: Hardware, K: Clock>(
     rt: &mut Runtime<C, R>,
-    net: &mut Network<T>,
+    hw: &mut H,
     clock: &K,
     status: &Status,
     opts: LoopOptions,
-    pump: &mut dyn FnMut(),
     on_cycle: &mut dyn FnMut(&Runtime<C, R>),
 ) -> Outcome {
-    run_loop_with(rt, net, clock, status, None, opts, pump, on_cycle)
+    run_loop_with(rt, hw, clock, status, None, opts, on_cycle)
 }
 
 /// [`run_loop`] that also takes operator requests from a fixed-capacity queue (the operator
 /// socket's thread fills it with `try_send`): one `try_recv` per cycle, never a wait. Signal
 /// requests (the status atomic) come first; an operator request waits one more cycle.
 #[allow(clippy::too_many_arguments)]
-pub fn run_loop_with<C: MotionController, R: Reference, T: Transport, K: Clock>(
+pub fn run_loop_with<C: MotionController, R: Reference, H: Hardware, K: Clock>(
     rt: &mut Runtime<C, R>,
-    net: &mut Network<T>,
+    hw: &mut H,
     clock: &K,
     status: &Status,
     requests: Option<&Receiver<Request>>,
     opts: LoopOptions,
-    pump: &mut dyn FnMut(),
     on_cycle: &mut dyn FnMut(&Runtime<C, R>),
 ) -> Outcome {
     let period = rt.config().period_ns;
@@ -183,7 +115,7 @@ pub fn run_loop_with<C: MotionController, R: Reference, T: Transport, K: Clock>(
             (r, _) => r,
         };
         rt.request(req);
-        rt.cycle(net, next, wake, pump);
+        rt.cycle(hw, next, wake);
         n += 1;
         status.state.store(rt.state() as u8, Ordering::Relaxed);
         status

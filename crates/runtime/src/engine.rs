@@ -1,7 +1,8 @@
-//! The cycle: read → update → write, as ros2_control's node does it. Read: SYNC on every bus,
-//! TPDOs until the feedback deadline, decode with calibration. Update: lifecycle, watchdogs,
-//! set-point (ramp or profile), control law, command limits. Write: the drives' targets and
-//! set-points, the I/O node's outputs, RPDOs out; one telemetry record into the queue.
+//! The cycle: read → update → write, as ros2_control's node does it, on the [`Hardware`]
+//! seam. Read: this period's feedback in SI units with its freshness, and the hardware's
+//! events. Update: lifecycle, watchdogs, set-point (ramp or profile), control law, command
+//! limits. Write: the six commands, the drives' target and the I/O node's outputs; one
+//! telemetry record into the queue.
 //!
 //! Real-time contract of [`Runtime::cycle`]: no allocation, no lock, no panic, no disk or
 //! blocking socket I/O (the transport waits only until the feedback deadline). The module
@@ -11,24 +12,18 @@
 use std::sync::mpsc::SyncSender;
 
 use shaketable_canbus::clock::Nanos;
-use shaketable_canbus::master::{CycleReport, MasterEvent, Network};
-use shaketable_canbus::profile::{
-    DriveState, DriveTarget, IoInputs, IoOutputs, Setpoint as CanSetpoint, FORCE_LIMIT,
-    FORCE_N_PER_COUNT, POSITION_LIMIT, POSITION_M_PER_COUNT, SPOOL_FULL_SCALE,
-};
-use shaketable_canbus::transport::{BusState, Transport};
+use shaketable_canbus::profile::{DriveState, DriveTarget, IoInputs, IoOutputs};
 use shaketable_canbus::{Actuator, NodeRole};
-use shaketable_kinematics::nalgebra::Vector3;
 use shaketable_kinematics::{FkOptions, Pose, Table, Vector6};
 
 use super::lifecycle::{io_outputs, State};
 use super::timing::LoopTiming;
 use crate::deployment::{Calib, Deployment, LifecycleConfig, SafetyConfig};
+use crate::hardware::{Hardware, HardwareEvent, ReadStatus};
 use crate::telemetry::{Record, TelemetryTx};
 use shaketable_motion::cycle::{Reference, Request};
 use shaketable_motion::io::{
-    ActuatorCommand, CommandMode, Commands, ControlFault, DriveFeedback, Measurements,
-    MotionController, PlatformFeedback, Setpoint, SpecimenFeedback,
+    ActuatorCommand, CommandMode, Commands, ControlFault, Measurements, MotionController, Setpoint,
 };
 use shaketable_motion::safety::{Cause, Limiter, Limits, Reaction, IO_NODE};
 
@@ -69,17 +64,6 @@ pub enum Event {
         /// Which.
         request: Request,
     },
-}
-
-/// Calibration and sensor frame, applied at decode.
-#[derive(Debug, Clone, Copy)]
-struct Decode {
-    calib: [Calib; 6],
-    /// Sensor frame in platform axes (roll/pitch/yaw) and its origin in platform axes.
-    rot: [f64; 3],
-    trans: [f64; 3],
-    /// Pose of the sensor frame with the platform at home.
-    home_s: [f64; 6],
 }
 
 /// Everything the runtime needs, derived once from the deployment and the table.
@@ -215,7 +199,6 @@ const NODES: usize = 7;
 /// [`MotionController`]. Build it (not real-time), then call [`Runtime::cycle`] every period.
 pub struct Runtime<C: MotionController, R: Reference> {
     cfg: RuntimeConfig,
-    decode: Decode,
     table: Table,
     home: [f64; 6],
     ctrl: C,
@@ -234,11 +217,9 @@ pub struct Runtime<C: MotionController, R: Reference> {
     vel: [f64; 6],
     inputs: IoInputs,
     io_fresh_seen: bool,
-    last_seq: [Option<u8>; NODES],
-    last_accel_seq: Option<u8>,
+    read: ReadStatus,
     stale: [u32; NODES],
     seen: [bool; NODES],
-    drive_state: [Option<DriveState>; 6],
     track_over: u32,
     fk_pose: Pose,
     ref_len: [f64; 6],
@@ -247,7 +228,6 @@ pub struct Runtime<C: MotionController, R: Reference> {
     outputs: IoOutputs,
     cycle_no: u64,
     last_wake: Option<Nanos>,
-    reports: [CycleReport; 4],
     events: Option<SyncSender<Event>>,
     events_dropped: u64,
     telemetry: Option<TelemetryTx>,
@@ -259,47 +239,16 @@ pub struct Runtime<C: MotionController, R: Reference> {
     pub tracking: TrackingStats,
     overran: bool,
     flags_clipped: bool,
-    bus_of_drive: [usize; 6],
-    bus_of_io: usize,
 }
 
 impl<C: MotionController, R: Reference> Runtime<C, R> {
-    /// A runtime for `net`'s buses. Not real-time safe.
-    pub fn new<T: Transport>(
-        cfg: RuntimeConfig,
-        table: Table,
-        ctrl: C,
-        reference: R,
-        net: &Network<T>,
-    ) -> Self {
+    /// A runtime around `ctrl` playing `reference`. Not real-time safe.
+    pub fn new(cfg: RuntimeConfig, table: Table, ctrl: C, reference: R) -> Self {
         let home = arr(&table.home().to_vector());
-        let r = cfg.sensor_rotation;
-        let t = cfg.sensor_translation;
-        let decode = Decode {
-            calib: cfg.calib,
-            rot: r,
-            trans: t,
-            home_s: super::calib::platform_to_sensor(&home, &r, &t),
-        };
-        let mut bus_of_drive = [0usize; 6];
-        let mut bus_of_io = 0usize;
-        for (bi, (m, _)) in net.buses.iter().enumerate() {
-            for n in m.nodes() {
-                match n.role {
-                    NodeRole::Drive(a) => {
-                        if let Some(b) = bus_of_drive.get_mut(a.index()) {
-                            *b = bi;
-                        }
-                    }
-                    NodeRole::SensorIo => bus_of_io = bi,
-                }
-            }
-        }
         let limiter = Limiter::new(cfg.limits);
         let mode = cfg.mode;
         Runtime {
             cfg,
-            decode,
             home,
             ctrl,
             reference,
@@ -322,11 +271,9 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             vel: [0.0; 6],
             inputs: IoInputs(0),
             io_fresh_seen: false,
-            last_seq: [None; NODES],
-            last_accel_seq: None,
+            read: ReadStatus::default(),
             stale: [0; NODES],
             seen: [false; NODES],
-            drive_state: [None; 6],
             track_over: 0,
             fk_pose: table.home(),
             ref_len: [f64::NAN; 6],
@@ -338,7 +285,6 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             outputs: IoOutputs(0),
             cycle_no: 0,
             last_wake: None,
-            reports: [CycleReport::default(); 4],
             events: None,
             events_dropped: 0,
             telemetry: None,
@@ -347,8 +293,6 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             tracking: TrackingStats::default(),
             overran: false,
             flags_clipped: false,
-            bus_of_drive,
-            bus_of_io,
             table,
         }
     }
@@ -366,7 +310,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
     }
 
     /// Also measures each cycle's compute time on CLOCK_MONOTONIC, without the time spent in
-    /// the `pump` callback (the simulated nodes and plant), into
+    /// simulated peers ([`Hardware::take_peer_time_ns`]: the simulated nodes and plant), into
     /// [`LoopTiming::wall_compute`]: for loops on a simulated clock, whose own compute
     /// figure is zero. Nothing else changes (telemetry keeps the loop clock's figure).
     pub fn with_wall_compute(mut self) -> Self {
@@ -527,83 +471,17 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
         }
     }
 
-    /// Read: decode every bus's feedback with calibration into `self.meas`. Real-time safe.
-    fn read<T: Transport>(&mut self, net: &mut Network<T>) {
-        for a in Actuator::ALL {
-            let i = a.index();
-            let fb = net
-                .buses
-                .get(self.bus_of_drive.get(i).copied().unwrap_or(0))
-                .and_then(|(m, _)| m.feedback(a));
-            let (Some(d), Some(c)) = (self.meas.drives.get_mut(i), self.decode.calib.get(i)) else {
-                continue;
-            };
-            d.fresh = false;
-            if let Some(fb) = fb {
-                let fresh = self.last_seq.get(i).copied().flatten() != Some(fb.seq);
-                if let Some(s) = self.last_seq.get_mut(i) {
-                    *s = Some(fb.seq);
-                }
-                if fresh {
-                    let [pa, pb] = fb.pressures_pa();
-                    *d = DriveFeedback {
-                        length: c.zero + c.span * fb.position_m(),
-                        pressure_a: pa + c.pressure_offset[0],
-                        pressure_b: pb + c.pressure_offset[1],
-                        fresh: true,
-                    };
-                    if let Some(seen) = self.seen.get_mut(i) {
-                        *seen = true;
-                    }
-                }
-                if let Some(ds) = self.drive_state.get_mut(i) {
-                    *ds = Some(fb.status.state);
-                }
-            }
+    /// After the hardware's read: which nodes have answered at all, the I/O word. Real-time
+    /// safe.
+    fn books(&mut self) {
+        for (seen, d) in self.seen.iter_mut().zip(self.meas.drives.iter()) {
+            *seen |= d.fresh;
         }
-        self.meas.platform.fresh = false;
-        let sensor = net.buses.get(self.bus_of_io).and_then(|(m, _)| m.sensor());
-        if let Some(s) = sensor {
-            let io = usize::from(IO_NODE);
-            let fresh = self.last_seq.get(io).copied().flatten() != Some(s.seq);
-            if let Some(l) = self.last_seq.get_mut(io) {
-                *l = Some(s.seq);
-            }
-            if fresh {
-                self.inputs = s.inputs;
-                self.io_fresh_seen = true;
-                if let Some(seen) = self.seen.get_mut(io) {
-                    *seen = true;
-                }
-                let rel = s.pose_si();
-                let acc = s.accel_mps2();
-                let d = &self.decode;
-                let abs = super::calib::add(&rel, &d.home_s);
-                let p = super::calib::sensor_to_platform(&abs, &d.rot, &d.trans);
-                self.meas.platform = PlatformFeedback {
-                    pose: Vector6::from_row_slice(&p),
-                    acceleration: Vector3::new(acc[0], acc[1], acc[2]),
-                    angular_acceleration: self.meas.platform.angular_acceleration,
-                    fresh: true,
-                };
-            }
-        }
-        // The sensor node's second TPDO: angular accelerations and specimen channels.
-        self.meas.specimen.fresh = false;
-        let accel = net
-            .buses
-            .get(self.bus_of_io)
-            .and_then(|(m, _)| m.sensor_accel());
-        if let Some(a) = accel {
-            if self.last_accel_seq != Some(a.seq) {
-                self.last_accel_seq = Some(a.seq);
-                let w = a.angular_radps2();
-                self.meas.platform.angular_acceleration = Vector3::new(w[0], w[1], w[2]);
-                self.meas.specimen = SpecimenFeedback {
-                    values: a.specimen_mps2(),
-                    channels: a.channels,
-                    fresh: true,
-                };
+        if let Some(i) = self.read.inputs {
+            self.inputs = i;
+            self.io_fresh_seen = true;
+            if let Some(seen) = self.seen.get_mut(usize::from(IO_NODE)) {
+                *seen = true;
             }
         }
     }
@@ -617,34 +495,22 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
     }
 
     /// Watchdogs over what was read. Real-time safe.
-    fn watch<T: Transport>(&mut self, net: &mut Network<T>) {
-        // Bus events: heartbeats, EMCY, bus state, drive states.
+    fn watch<H: Hardware>(&mut self, hw: &mut H) {
+        // Hardware events: heartbeats, EMCY, bus state, drive states.
         let t = self.now_s();
-        for bi in 0..net.buses.len() {
-            while let Some(ev) = net.buses.get_mut(bi).and_then(|(m, _)| m.pop_event()) {
-                match ev {
-                    MasterEvent::HeartbeatLost(role) => self.trip(Cause::HeartbeatLost {
-                        node: node_of(role),
-                    }),
-                    MasterEvent::Emcy(role, e) if e.code != 0 => self.trip(Cause::Emcy {
-                        node: node_of(role),
-                        code: e.code,
-                    }),
-                    MasterEvent::Bus(BusState::BusOff) => {
-                        self.trip(Cause::BusOff { bus: bi as u8 })
-                    }
-                    MasterEvent::DriveState { actuator, to, .. } => {
-                        self.emit(Event::Drive { t, actuator, to });
-                    }
-                    _ => {}
+        while let Some(ev) = hw.poll_event() {
+            match ev {
+                HardwareEvent::HeartbeatLost(role) => self.trip(Cause::HeartbeatLost {
+                    node: node_of(role),
+                }),
+                HardwareEvent::Emcy { node, code } => self.trip(Cause::Emcy {
+                    node: node_of(node),
+                    code,
+                }),
+                HardwareEvent::BusOff { bus } => self.trip(Cause::BusOff { bus }),
+                HardwareEvent::DriveState { actuator, to } => {
+                    self.emit(Event::Drive { t, actuator, to });
                 }
-            }
-            if net
-                .buses
-                .get(bi)
-                .is_some_and(|(_, tr)| tr.bus_state() == BusState::BusOff)
-            {
-                self.trip(Cause::BusOff { bus: bi as u8 });
             }
         }
         // Stale or missing feedback, per node, once the node has answered at all (before
@@ -676,7 +542,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             self.trip(c);
         }
         // Drives in fault.
-        for (i, s) in self.drive_state.iter().enumerate() {
+        for (i, s) in self.read.drive_state.iter().enumerate() {
             if let Some(s @ (DriveState::Fault | DriveState::FaultReaction)) = s {
                 let c = Cause::DriveFault {
                     actuator: i as u8,
@@ -794,7 +660,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
     }
 
     fn all_drives(&self, want: DriveState) -> bool {
-        self.drive_state.iter().all(|s| *s == Some(want))
+        self.read.drive_state.iter().all(|s| *s == Some(want))
     }
 
     /// The lifecycle's own transitions. Real-time safe.
@@ -906,7 +772,8 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
     }
 
     fn stuck_drive(&self, want: DriveState) -> Option<Cause> {
-        self.drive_state
+        self.read
+            .drive_state
             .iter()
             .enumerate()
             .find(|(_, s)| **s != Some(want))
@@ -986,73 +853,27 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
     }
 
     /// Write: drive targets and set-points, I/O outputs. Real-time safe.
-    fn write<T: Transport>(&mut self, net: &mut Network<T>) {
-        let target = self.state.drive_target();
+    fn write<H: Hardware>(&mut self, hw: &mut H) {
         let high = self.state != State::Pressurising
             || self.now_s() - self.state_since >= self.cfg.lifecycle.low_pressure_s;
         self.outputs = io_outputs(self.state, high);
-        for a in Actuator::ALL {
-            let i = a.index();
-            let (Some(c), Some(cal)) = (self.cmd.actuators.get(i), self.decode.calib.get(i)) else {
-                continue;
-            };
-            let sp = match self.cfg.mode {
-                CommandMode::Spool => CanSetpoint::Spool(
-                    (c.spool * f64::from(SPOOL_FULL_SCALE))
-                        .round()
-                        .clamp(-f64::from(SPOOL_FULL_SCALE), f64::from(SPOOL_FULL_SCALE))
-                        as i16,
-                ),
-                CommandMode::PositionForce => {
-                    let raw = (c.position - cal.zero) / cal.span;
-                    let lim_p = f64::from(POSITION_LIMIT);
-                    let lim_f = f64::from(FORCE_LIMIT);
-                    CanSetpoint::PositionForce {
-                        position: (raw / POSITION_M_PER_COUNT).round().clamp(-lim_p, lim_p) as i32,
-                        force: (c.force / FORCE_N_PER_COUNT).round().clamp(-lim_f, lim_f) as i32,
-                    }
-                }
-            };
-            // A drive that reports a fault gets the reset bit only while inactive; in
-            // motion a fault is a stop.
-            let tgt = if self.state == State::Fault {
-                DriveTarget::Hold
-            } else {
-                target
-            };
-            if let Some((m, _)) = net
-                .buses
-                .get_mut(self.bus_of_drive.get(i).copied().unwrap_or(0))
-            {
-                m.set_drive(a, tgt, sp);
-            }
-        }
-        for (m, _) in &mut net.buses {
-            m.set_io_outputs(self.outputs);
+        // A drive that reports a fault gets the reset bit only while inactive; in motion a
+        // fault is a stop.
+        let target = if self.state == State::Fault {
+            DriveTarget::Hold
+        } else {
+            self.state.drive_target()
+        };
+        if let Err(e) = hw.write(&self.cmd, target, self.outputs) {
+            self.trip(Cause::BusOff { bus: e.bus });
         }
     }
 
     /// One cycle. `wake` is the loop time of the wake-up and `deadline` the wake-up's absolute
     /// deadline (both on the transports' clock); feedback is collected until
     /// `deadline + feedback window`. Real-time safe: no allocation, no lock, no panic.
-    pub fn cycle<T: Transport>(
-        &mut self,
-        net: &mut Network<T>,
-        deadline: Nanos,
-        wake: Nanos,
-        pump: &mut dyn FnMut(),
-    ) {
+    pub fn cycle<H: Hardware>(&mut self, hw: &mut H, deadline: Nanos, wake: Nanos) {
         let wall_start = self.wall_compute.then(std::time::Instant::now);
-        let mut in_pump = std::time::Duration::ZERO;
-        let mut timed_pump = || {
-            if wall_start.is_some() {
-                let t = std::time::Instant::now();
-                pump();
-                in_pump += t.elapsed();
-            } else {
-                pump();
-            }
-        };
         let period = self
             .last_wake
             .map_or(self.cfg.period_ns, |w| wake.saturating_sub(w));
@@ -1071,12 +892,12 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
 
         // Read.
         let fb_deadline = deadline + self.cfg.feedback_ns;
-        let mut reports = self.reports;
-        if let Err(e) = net.exchange(fb_deadline, &mut timed_pump, &mut reports) {
-            self.trip(Cause::BusOff { bus: e.bus as u8 });
+        let mut read = self.read;
+        if let Err(e) = hw.read(fb_deadline, &mut self.meas, &mut read) {
+            self.trip(Cause::BusOff { bus: e.bus });
         }
-        self.reports = reports;
-        self.read(net);
+        self.read = read;
+        self.books();
         let l = self.lengths();
         for ((v, p), n) in self
             .vel
@@ -1094,21 +915,19 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
         }
 
         // Update.
-        self.watch(net);
+        self.watch(hw);
         self.cross_check();
         self.sequence(dt);
         self.update(dt);
 
         // Write.
-        self.write(net);
-        if let Err(e) = net.send_commands() {
-            self.trip(Cause::BusOff { bus: e.bus as u8 });
-        }
-        let done = net.buses.first().map_or(wake, |(_, t)| t.now());
+        self.write(hw);
+        let done = hw.now();
         let compute = done.saturating_sub(wake);
         self.timing.compute.record(compute);
         if let Some(t0) = wall_start {
-            let own = t0.elapsed().saturating_sub(in_pump);
+            let peers = std::time::Duration::from_nanos(hw.take_peer_time_ns());
+            let own = t0.elapsed().saturating_sub(peers);
             self.timing
                 .wall_compute
                 .record(u64::try_from(own.as_nanos()).unwrap_or(u64::MAX));
@@ -1185,7 +1004,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             fk_pose: arr(&self.fk_pose.to_vector()),
             inputs: u64::from(self.inputs.0),
             outputs: u64::from(self.outputs.0),
-            rtt_max: self.reports.iter().map(|r| r.rtt_max_ns).max().unwrap_or(0) as f64 * 1e-9,
+            rtt_max: self.read.rtt_max_ns as f64 * 1e-9,
             ..Record::default()
         };
         let mut fresh = 0u64;

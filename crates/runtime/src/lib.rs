@@ -8,7 +8,9 @@ pub mod calib;
 pub mod deployment;
 pub mod driver;
 pub mod engine;
+pub mod hardware;
 pub mod lifecycle;
+pub mod link;
 #[cfg(unix)]
 pub mod operator;
 pub mod progress;

@@ -6,6 +6,7 @@
 #![doc = include_str!("../README.md")]
 #![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
+pub mod hardware;
 pub mod metrics;
 pub mod nodes;
 pub mod reduced;

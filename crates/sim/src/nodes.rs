@@ -17,6 +17,7 @@ use shaketable_canbus::profile::{
     PRESSURE_PA_PER_COUNT, ROTATION_RAD_PER_COUNT, SPECIMEN_ACCEL_LIMIT, SPOOL_FULL_SCALE,
     TRANSLATION_M_PER_COUNT,
 };
+use shaketable_canbus::transport::mem::Peers;
 use shaketable_canbus::transport::{Transport, TransportError};
 use shaketable_canbus::NodeRole;
 
@@ -142,6 +143,8 @@ pub struct SimNodes<P: Plant, T: Transport> {
     applied: Vec<bool>,
     /// Plant steps taken.
     pub steps: u64,
+    /// The first transport error met while serving as [`Peers`] (which has no error path).
+    error: Option<TransportError>,
 }
 
 fn node_index(role: NodeRole) -> usize {
@@ -206,6 +209,7 @@ impl<P: Plant, T: Transport> SimNodes<P, T> {
             faults: Vec::new(),
             applied: Vec::new(),
             steps: 0,
+            error: None,
         };
         s.publish();
         s
@@ -216,6 +220,12 @@ impl<P: Plant, T: Transport> SimNodes<P, T> {
         self.faults.extend_from_slice(faults);
         self.applied.resize(self.faults.len(), false);
         self
+    }
+
+    /// The first transport error the nodes met while answering from the master's transport
+    /// ([`Peers`]), if any.
+    pub fn error(&self) -> Option<TransportError> {
+        self.error
     }
 
     /// The plant.
@@ -562,5 +572,14 @@ fn sensor_of(
             let lim = f64::from(SPECIMEN_ACCEL_LIMIT);
             (v / ACCEL_MPS2_PER_COUNT).round().clamp(-lim, lim) as i16
         }),
+    }
+}
+
+/// The nodes answer from the master's transport in a single-threaded simulation.
+impl<P: Plant, T: Transport> Peers for SimNodes<P, T> {
+    fn run(&mut self) {
+        if let Err(e) = self.pump() {
+            self.error.get_or_insert(e);
+        }
     }
 }

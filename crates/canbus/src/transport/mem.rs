@@ -353,3 +353,96 @@ impl MemPort {
         }
     }
 }
+
+/// Simulated devices that answer on their own ports of the in-memory bus, run on the
+/// master's thread: [`WithPeers`] lets them run before each of the master's receives, so a
+/// single-threaded simulation needs no callback threaded through the master's API.
+pub trait Peers {
+    /// Handles everything the devices have received and sends their answers.
+    fn run(&mut self);
+}
+
+/// Around each [`Peers::run`]: lets a test exclude the peers from what it measures (e.g. the
+/// allocation counter's `paused`) or time them.
+pub type AroundPeers = std::rc::Rc<dyn Fn(&mut dyn FnMut())>;
+
+/// A master's transport whose simulated peers run before each receive ([`Peers`]). Every port of a
+/// network shares the one peer set (`Rc<RefCell<_>>`: a single-threaded simulation).
+pub struct WithPeers<T: Transport, P: Peers> {
+    port: T,
+    peers: std::rc::Rc<std::cell::RefCell<P>>,
+    around: Option<AroundPeers>,
+}
+
+impl<T: Transport, P: Peers> WithPeers<T, P> {
+    /// `port` with `peers` behind it.
+    pub fn new(port: T, peers: std::rc::Rc<std::cell::RefCell<P>>) -> Self {
+        Self {
+            port,
+            peers,
+            around: None,
+        }
+    }
+
+    /// Runs every [`Peers::run`] through `around`.
+    pub fn with_around(mut self, around: AroundPeers) -> Self {
+        self.around = Some(around);
+        self
+    }
+
+    /// The transport inside.
+    pub fn inner(&self) -> &T {
+        &self.port
+    }
+
+    fn run_peers(&self) {
+        // A peer that is already running (it sends on a port of its own, never this one)
+        // is left alone rather than re-entered.
+        let Ok(mut p) = self.peers.try_borrow_mut() else {
+            return;
+        };
+        match &self.around {
+            Some(a) => a(&mut || p.run()),
+            None => p.run(),
+        }
+    }
+}
+
+impl<T: Transport, P: Peers> Transport for WithPeers<T, P> {
+    fn send(&mut self, frame: &CanFrame) -> Result<(), TransportError> {
+        self.port.send(frame)
+    }
+
+    fn try_recv(&mut self) -> Result<Option<Received>, TransportError> {
+        if let Some(r) = self.port.try_recv()? {
+            return Ok(Some(r));
+        }
+        self.run_peers();
+        self.port.try_recv()
+    }
+
+    fn recv(&mut self, deadline: Nanos) -> Result<Option<Received>, TransportError> {
+        self.run_peers();
+        self.port.recv(deadline)
+    }
+
+    fn wait_any<'a, I>(transports: I, deadline: Nanos) -> Result<bool, TransportError>
+    where
+        I: IntoIterator<Item = &'a Self>,
+        Self: 'a,
+    {
+        T::wait_any(transports.into_iter().map(|t| &t.port), deadline)
+    }
+
+    fn now(&self) -> Nanos {
+        self.port.now()
+    }
+
+    fn bus_state(&self) -> BusState {
+        self.port.bus_state()
+    }
+
+    fn counters(&self) -> TransportCounters {
+        self.port.counters()
+    }
+}

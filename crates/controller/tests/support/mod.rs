@@ -6,7 +6,6 @@
 use shaketable_canbus::clock::{Clock, ManualClock};
 use shaketable_canbus::config::NetworkPlan;
 use shaketable_canbus::frame::CanFrame;
-use shaketable_canbus::master::Network;
 use shaketable_canbus::transport::mem::{MemBus, MemPort};
 use shaketable_canbus::transport::Transport;
 use shaketable_kinematics::nalgebra::Vector3;
@@ -19,6 +18,8 @@ use shaketable_motion::io::{
 use shaketable_runtime::deployment::Deployment;
 use shaketable_runtime::driver::{self, LoopOptions, Status};
 use shaketable_runtime::engine::{Outcome, Runtime, RuntimeConfig};
+use shaketable_runtime::link::Decode;
+use shaketable_sim::hardware::SimHardware;
 use shaketable_sim::nodes::{FaultAt, SimNodes};
 
 /// Ideal actuators: spool → velocity (0.5 m/s at full spool), position mode → 5 ms lag;
@@ -255,13 +256,12 @@ pub fn run_with<R: Reference>(
     let master_ports: Vec<MemPort> = r.buses.iter().map(|b| b.port(true)).collect();
     let master_handles = master_ports.clone();
     let sim_ports: Vec<MemPort> = r.buses.iter().map(|b| b.port(true)).collect();
-    let mut net = Network::new(&r.plan, master_ports);
     let home = {
         let h = r.table.home().to_vector();
         [h[0], h[1], h[2], h[3], h[4], h[5]]
     };
     let cfg = RuntimeConfig::new(&r.deployment, &r.table);
-    let mut sim = SimNodes::new(
+    let sim = SimNodes::new(
         &r.plan,
         sim_ports,
         plant,
@@ -270,17 +270,16 @@ pub fn run_with<R: Reference>(
         home,
     )
     .with_faults(faults);
-    sim.boot().unwrap();
     let d = &r.deployment;
-    driver::commission(
-        &mut net,
+    let decode = Decode::new(cfg.calibration(), cfg.sensor_frame(), &home);
+    let mut hw = SimHardware::new(&r.plan, master_ports, sim, decode, cfg.mode, None).unwrap();
+    hw.commission(
         d.can.heartbeat_period_ms,
         d.can.heartbeat_timeout_ms,
         2_000_000_000,
-        &mut || sim.pump().unwrap(),
     )
     .unwrap();
-    let mut rt = Runtime::new(cfg, r.table, ctrl, reference, &net);
+    let mut rt = Runtime::new(cfg, r.table, ctrl, reference);
     let status = Status::default();
     let rate = d.loop_.rate_hz;
     let period = 1.0 / rate;
@@ -288,14 +287,13 @@ pub fn run_with<R: Reference>(
     let t0 = r.clock.now() as f64 * 1e-9;
     let outcome = driver::run_loop(
         &mut rt,
-        &mut net,
+        &mut hw,
         &r.clock,
         &status,
         LoopOptions {
             max_cycles: (max_s * rate) as u64,
             fault_hold_cycles: 50,
         },
-        &mut || sim.pump().unwrap(),
         &mut |rt| {
             let t = rt.measurements().time - t0;
             if let Some(k) = pending.iter().position(|(at, _)| *at <= t + 0.5 * period) {
@@ -307,6 +305,7 @@ pub fn run_with<R: Reference>(
             hook(t, rt, &master_handles);
         },
     );
+    assert_eq!(hw.nodes().error(), None, "the simulated nodes' transport");
     let mut frames = Vec::new();
     let mut bus_frames = Vec::new();
     let mut sn = r.sniffers.clone();

@@ -1,0 +1,90 @@
+//! The hardware seam, in the way ros2_control's `SystemInterface` separates a controller from
+//! its hardware: the cycle calls [`Hardware::read`] (this period's feedback in SI units, each
+//! signal with its freshness) and [`Hardware::write`] (the six commands, the drives' target
+//! and the I/O outputs); commissioning and shutdown run outside the cycle. Bus mapping,
+//! freshness tracking, calibration and count scaling live behind it: the engine never sees a
+//! frame. [`crate::link::OwnProfile`] is the project's own drive profile over CANopen; a
+//! standard CiA 408 / 406 / 401 implementation sits beside it.
+
+use shaketable_canbus::clock::Nanos;
+use shaketable_canbus::profile::{DriveState, DriveTarget, IoInputs, IoOutputs};
+use shaketable_canbus::{Actuator, NodeRole};
+use shaketable_motion::io::{Commands, Measurements};
+
+/// What [`Hardware::read`] reports besides the measurements.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ReadStatus {
+    /// The I/O node's input word, when it arrived fresh this period.
+    pub inputs: Option<IoInputs>,
+    /// Each drive's device state, as last reported (`None` before its first report).
+    pub drive_state: [Option<DriveState>; 6],
+    /// Slowest feedback round trip of this period over all buses, ns.
+    pub rtt_max_ns: u64,
+}
+
+/// Something the hardware reports between cycles' feedback (heartbeats, emergencies, bus
+/// states, drive state changes). Drained with [`Hardware::poll_event`] each cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HardwareEvent {
+    /// A node's heartbeat did not arrive within its timeout.
+    HeartbeatLost(NodeRole),
+    /// A node sent an emergency message with a nonzero error code.
+    Emcy {
+        /// The node.
+        node: NodeRole,
+        /// CiA 301 error code.
+        code: u16,
+    },
+    /// A bus went bus-off (or its transport failed).
+    BusOff {
+        /// Bus index in the deployment.
+        bus: u8,
+    },
+    /// A drive changed device state.
+    DriveState {
+        /// The drive.
+        actuator: Actuator,
+        /// Its new state.
+        to: DriveState,
+    },
+}
+
+/// A transport failure in the cycle: the bus it happened on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BusFault {
+    /// Bus index in the deployment.
+    pub bus: u8,
+}
+
+/// The controller's view of the table's hardware. `read`, `write`, `poll_event` and `now`
+/// are called from the control cycle: real-time safe in every implementation (no
+/// allocation, no lock, no panic; `read` waits at most until its deadline).
+pub trait Hardware {
+    /// Starts the period (SYNC where the profile has one) and collects feedback until
+    /// `deadline` on [`Hardware::now`]'s clock: `m.drives`, `m.platform` and `m.specimen` are
+    /// updated where fresh, each with its `fresh` flag set for this period only.
+    fn read(
+        &mut self,
+        deadline: Nanos,
+        m: &mut Measurements,
+        status: &mut ReadStatus,
+    ) -> Result<(), BusFault>;
+    /// Sends this period's commands (SI units; scaled to the wire here), the drives' target
+    /// state and the I/O node's outputs.
+    fn write(
+        &mut self,
+        cmd: &Commands,
+        target: DriveTarget,
+        outputs: IoOutputs,
+    ) -> Result<(), BusFault>;
+    /// The next event since the last call, if any.
+    fn poll_event(&mut self) -> Option<HardwareEvent>;
+    /// The hardware's clock, ns.
+    fn now(&self) -> Nanos;
+    /// Time this period spent running simulated peers on the caller's thread, ns, taken and
+    /// reset by the call (a simulated bus; hardware: always 0). Lets a simulation time the
+    /// controller's own work apart from its plant's.
+    fn take_peer_time_ns(&mut self) -> u64 {
+        0
+    }
+}

@@ -1,0 +1,418 @@
+//! The project's own drive profile behind the [`Hardware`] seam: the CANopen network of
+//! `shaketable-canbus` (SYNC, TPDO feedback with sequence bytes, RPDO commands, the drives'
+//! fault word), the bus each node sits on, freshness by sequence number, calibration of
+//! lengths and pressures, the platform sensor's frame, and count scaling of the commands.
+//!
+//! Real-time contract of [`OwnProfile::read`], [`OwnProfile::write`] and
+//! [`OwnProfile::poll_event`]: no allocation, no lock, no panic; `read` waits only until its
+//! deadline. The module denies `unwrap`, `expect` and indexing.
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
+
+use shaketable_canbus::clock::Nanos;
+use shaketable_canbus::codec::NmtCommand;
+use shaketable_canbus::master::{CycleReport, MasterEvent, Network};
+use shaketable_canbus::profile::{
+    DriveTarget, IoOutputs, Setpoint as CanSetpoint, FORCE_LIMIT, FORCE_N_PER_COUNT,
+    POSITION_LIMIT, POSITION_M_PER_COUNT, SPOOL_FULL_SCALE,
+};
+use shaketable_canbus::transport::{BusState, Transport};
+use shaketable_canbus::{Actuator, NodeRole};
+use shaketable_kinematics::nalgebra::Vector3;
+use shaketable_kinematics::Vector6;
+use shaketable_motion::io::{
+    CommandMode, Commands, DriveFeedback, Measurements, PlatformFeedback, SpecimenFeedback,
+};
+
+use crate::calib;
+use crate::deployment::Calib;
+use crate::hardware::{BusFault, Hardware, HardwareEvent, ReadStatus};
+
+const MS: Nanos = 1_000_000;
+/// Most buses a deployment has (the cycle reports per bus are kept in a fixed array).
+const MAX_BUSES: usize = 4;
+/// The sensor/I/O node's index among the seven nodes' sequence trackers.
+const IO: usize = 6;
+
+/// Calibration and sensor frame, applied at decode.
+#[derive(Debug, Clone, Copy)]
+pub struct Decode {
+    /// Per actuator, S1…T3.
+    pub calib: [Calib; 6],
+    /// Sensor frame in platform axes (roll/pitch/yaw), rad.
+    pub rot: [f64; 3],
+    /// Sensor frame origin in platform axes, m.
+    pub trans: [f64; 3],
+    /// Pose of the sensor frame with the platform at home.
+    pub home_s: [f64; 6],
+}
+
+impl Decode {
+    /// From the calibration, the sensor frame (rotation, translation) and the home pose.
+    pub fn new(calib: [Calib; 6], frame: ([f64; 3], [f64; 3]), home: &[f64; 6]) -> Decode {
+        let (rot, trans) = frame;
+        Decode {
+            calib,
+            rot,
+            trans,
+            home_s: calib::platform_to_sensor(home, &rot, &trans),
+        }
+    }
+}
+
+/// Why commissioning failed (not real-time: it names nodes and carries the cause's text).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum CommissionError {
+    /// An NMT command could not be sent.
+    Nmt {
+        /// Which command.
+        command: &'static str,
+        /// The transport's error.
+        error: String,
+    },
+    /// Nodes that sent no boot-up in time.
+    NoBootUp {
+        /// Their names.
+        missing: Vec<String>,
+        /// The time-out, ms.
+        timeout_ms: u64,
+    },
+    /// A node's SDO configuration failed.
+    Node {
+        /// The node.
+        node: NodeRole,
+        /// What the SDO client reported.
+        error: String,
+    },
+    /// Receiving failed.
+    Transport(String),
+}
+
+impl core::fmt::Display for CommissionError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            CommissionError::Nmt { command, error } => write!(f, "NMT {command}: {error}"),
+            CommissionError::NoBootUp {
+                missing,
+                timeout_ms,
+            } => write!(
+                f,
+                "no boot-up from {} within {timeout_ms} ms (are the drives powered and on the \
+                 bus the deployment names?)",
+                missing.join(", ")
+            ),
+            CommissionError::Node { node, error } => write!(f, "commissioning {node}: {error}"),
+            CommissionError::Transport(e) => f.write_str(e),
+        }
+    }
+}
+
+impl std::error::Error for CommissionError {}
+
+/// The project's own drive profile on a CANopen network.
+pub struct OwnProfile<T: Transport> {
+    net: Network<T>,
+    decode: Decode,
+    mode: CommandMode,
+    bus_of_drive: [usize; 6],
+    bus_of_io: usize,
+    last_seq: [Option<u8>; 7],
+    last_accel_seq: Option<u8>,
+    reports: [CycleReport; MAX_BUSES],
+    /// Bus whose events are being drained, and whether its bus-off state was reported.
+    event_bus: usize,
+    bus_off_told: [bool; MAX_BUSES],
+}
+
+impl<T: Transport> OwnProfile<T> {
+    /// The profile on `net` with this decode and command mode. Not real-time safe.
+    pub fn new(net: Network<T>, decode: Decode, mode: CommandMode) -> Self {
+        let mut bus_of_drive = [0usize; 6];
+        let mut bus_of_io = 0usize;
+        for (bi, (m, _)) in net.buses().enumerate() {
+            for n in m.nodes() {
+                match n.role {
+                    NodeRole::Drive(a) => {
+                        if let Some(b) = bus_of_drive.get_mut(a.index()) {
+                            *b = bi;
+                        }
+                    }
+                    NodeRole::SensorIo => bus_of_io = bi,
+                }
+            }
+        }
+        OwnProfile {
+            net,
+            decode,
+            mode,
+            bus_of_drive,
+            bus_of_io,
+            last_seq: [None; 7],
+            last_accel_seq: None,
+            reports: [CycleReport::default(); MAX_BUSES],
+            event_bus: 0,
+            bus_off_told: [false; MAX_BUSES],
+        }
+    }
+
+    /// The network (tests, bus statistics for reports).
+    pub fn network(&self) -> &Network<T> {
+        &self.net
+    }
+
+    /// The network, mutable (tests).
+    pub fn network_mut(&mut self) -> &mut Network<T> {
+        &mut self.net
+    }
+
+    /// Commissioning: NMT reset of every node, wait for their boot-ups, SDO configuration of
+    /// each, NMT start; returns the number of nodes. Not real-time safe.
+    pub fn commission(
+        &mut self,
+        hb_period_ms: u16,
+        hb_timeout_ms: u16,
+        timeout_ns: Nanos,
+    ) -> Result<usize, CommissionError> {
+        let mut expected: Vec<NodeRole> = Vec::new();
+        for (m, t) in self.net.buses_mut() {
+            expected.extend(m.nodes().map(|n| n.role));
+            m.nmt(t, NmtCommand::ResetNode, None)
+                .map_err(|e| CommissionError::Nmt {
+                    command: "reset",
+                    error: e.to_string(),
+                })?;
+        }
+        let t0 = self.net.now();
+        let mut booted: Vec<NodeRole> = Vec::new();
+        while booted.len() < expected.len() {
+            for (m, t) in self.net.buses_mut() {
+                let now = t.now();
+                if let Some(r) = t
+                    .recv(now + MS)
+                    .map_err(|e| CommissionError::Transport(e.to_string()))?
+                {
+                    m.on_frame(&r);
+                }
+                while let Some(e) = m.pop_event() {
+                    if let MasterEvent::BootUp(role) = e {
+                        if !booted.contains(&role) {
+                            booted.push(role);
+                        }
+                    }
+                }
+            }
+            if self.net.now() > t0 + timeout_ns {
+                return Err(CommissionError::NoBootUp {
+                    missing: expected
+                        .iter()
+                        .filter(|r| !booted.contains(r))
+                        .map(|r| r.to_string())
+                        .collect(),
+                    timeout_ms: timeout_ns / MS,
+                });
+            }
+        }
+        for (m, t) in self.net.buses_mut() {
+            let roles: Vec<NodeRole> = m.nodes().map(|n| n.role).collect();
+            for role in roles {
+                m.commission(t, role, 500 * MS, hb_period_ms, hb_timeout_ms)
+                    .map_err(|e| CommissionError::Node {
+                        node: role,
+                        error: e.to_string(),
+                    })?;
+            }
+            m.nmt(t, NmtCommand::Start, None)
+                .map_err(|e| CommissionError::Nmt {
+                    command: "start",
+                    error: e.to_string(),
+                })?;
+        }
+        Ok(expected.len())
+    }
+
+    fn decode_drives(&mut self, m: &mut Measurements, status: &mut ReadStatus) {
+        for a in Actuator::ALL {
+            let i = a.index();
+            let fb = self
+                .net
+                .master(self.bus_of_drive.get(i).copied().unwrap_or(0))
+                .and_then(|m| m.feedback(a));
+            let (Some(d), Some(c)) = (m.drives.get_mut(i), self.decode.calib.get(i)) else {
+                continue;
+            };
+            d.fresh = false;
+            let Some(fb) = fb else { continue };
+            let fresh = self.last_seq.get(i).copied().flatten() != Some(fb.seq);
+            if let Some(s) = self.last_seq.get_mut(i) {
+                *s = Some(fb.seq);
+            }
+            if fresh {
+                let [pa, pb] = fb.pressures_pa();
+                *d = DriveFeedback {
+                    length: c.zero + c.span * fb.position_m(),
+                    pressure_a: pa + c.pressure_offset[0],
+                    pressure_b: pb + c.pressure_offset[1],
+                    fresh: true,
+                };
+            }
+            if let Some(ds) = status.drive_state.get_mut(i) {
+                *ds = Some(fb.status.state);
+            }
+        }
+    }
+
+    fn decode_sensor(&mut self, m: &mut Measurements, status: &mut ReadStatus) {
+        m.platform.fresh = false;
+        status.inputs = None;
+        let master = self.net.master(self.bus_of_io);
+        if let Some(s) = master.and_then(|m| m.sensor()) {
+            let fresh = self.last_seq.get(IO).copied().flatten() != Some(s.seq);
+            if let Some(l) = self.last_seq.get_mut(IO) {
+                *l = Some(s.seq);
+            }
+            if fresh {
+                status.inputs = Some(s.inputs);
+                let rel = s.pose_si();
+                let acc = s.accel_mps2();
+                let d = &self.decode;
+                let abs = calib::add(&rel, &d.home_s);
+                let p = calib::sensor_to_platform(&abs, &d.rot, &d.trans);
+                m.platform = PlatformFeedback {
+                    pose: Vector6::from_row_slice(&p),
+                    acceleration: Vector3::new(acc[0], acc[1], acc[2]),
+                    angular_acceleration: m.platform.angular_acceleration,
+                    fresh: true,
+                };
+            }
+        }
+        // The sensor node's second TPDO: angular accelerations and specimen channels.
+        m.specimen.fresh = false;
+        if let Some(a) = master.and_then(|m| m.sensor_accel()) {
+            if self.last_accel_seq != Some(a.seq) {
+                self.last_accel_seq = Some(a.seq);
+                let w = a.angular_radps2();
+                m.platform.angular_acceleration = Vector3::new(w[0], w[1], w[2]);
+                m.specimen = SpecimenFeedback {
+                    values: a.specimen_mps2(),
+                    channels: a.channels,
+                    fresh: true,
+                };
+            }
+        }
+    }
+
+    fn setpoint(&self, i: usize, spool: f64, position: f64, force: f64) -> CanSetpoint {
+        match self.mode {
+            CommandMode::Spool => CanSetpoint::Spool(
+                (spool * f64::from(SPOOL_FULL_SCALE))
+                    .round()
+                    .clamp(-f64::from(SPOOL_FULL_SCALE), f64::from(SPOOL_FULL_SCALE))
+                    as i16,
+            ),
+            CommandMode::PositionForce => {
+                let (zero, span) = self
+                    .decode
+                    .calib
+                    .get(i)
+                    .map_or((0.0, 1.0), |c| (c.zero, c.span));
+                let raw = (position - zero) / span;
+                let lim_p = f64::from(POSITION_LIMIT);
+                let lim_f = f64::from(FORCE_LIMIT);
+                CanSetpoint::PositionForce {
+                    position: (raw / POSITION_M_PER_COUNT).round().clamp(-lim_p, lim_p) as i32,
+                    force: (force / FORCE_N_PER_COUNT).round().clamp(-lim_f, lim_f) as i32,
+                }
+            }
+        }
+    }
+}
+
+impl<T: Transport> Hardware for OwnProfile<T> {
+    fn read(
+        &mut self,
+        deadline: Nanos,
+        m: &mut Measurements,
+        status: &mut ReadStatus,
+    ) -> Result<(), BusFault> {
+        let mut reports = self.reports;
+        let r = self.net.exchange(deadline, &mut reports);
+        self.reports = reports;
+        status.rtt_max_ns = self.reports.iter().map(|r| r.rtt_max_ns).max().unwrap_or(0);
+        self.decode_drives(m, status);
+        self.decode_sensor(m, status);
+        r.map_err(|e| BusFault {
+            bus: u8::try_from(e.bus).unwrap_or(u8::MAX),
+        })
+    }
+
+    fn write(
+        &mut self,
+        cmd: &Commands,
+        target: DriveTarget,
+        outputs: IoOutputs,
+    ) -> Result<(), BusFault> {
+        for a in Actuator::ALL {
+            let i = a.index();
+            let Some(c) = cmd.actuators.get(i) else {
+                continue;
+            };
+            let sp = self.setpoint(i, c.spool, c.position, c.force);
+            if let Some(m) = self
+                .net
+                .master_mut(self.bus_of_drive.get(i).copied().unwrap_or(0))
+            {
+                m.set_drive(a, target, sp);
+            }
+        }
+        for (m, _) in self.net.buses_mut() {
+            m.set_io_outputs(outputs);
+        }
+        self.net.send_commands().map_err(|e| BusFault {
+            bus: u8::try_from(e.bus).unwrap_or(u8::MAX),
+        })
+    }
+
+    fn poll_event(&mut self) -> Option<HardwareEvent> {
+        while self.event_bus < self.net.len() {
+            let bi = self.event_bus;
+            let bus = u8::try_from(bi).unwrap_or(u8::MAX);
+            while let Some(ev) = self.net.master_mut(bi).and_then(|m| m.pop_event()) {
+                let out = match ev {
+                    MasterEvent::HeartbeatLost(role) => Some(HardwareEvent::HeartbeatLost(role)),
+                    MasterEvent::Emcy(node, e) if e.code != 0 => {
+                        Some(HardwareEvent::Emcy { node, code: e.code })
+                    }
+                    MasterEvent::Bus(BusState::BusOff) => Some(HardwareEvent::BusOff { bus }),
+                    MasterEvent::DriveState { actuator, to, .. } => {
+                        Some(HardwareEvent::DriveState { actuator, to })
+                    }
+                    _ => None,
+                };
+                if out.is_some() {
+                    return out;
+                }
+            }
+            // A transport that stays bus-off is reported every cycle (the event above only
+            // marks the transition).
+            let off = self
+                .net
+                .transport(bi)
+                .is_some_and(|t| t.bus_state() == BusState::BusOff);
+            let told = self.bus_off_told.get(bi).copied().unwrap_or(true);
+            self.event_bus += 1;
+            if off && !told {
+                if let Some(b) = self.bus_off_told.get_mut(bi) {
+                    *b = true;
+                }
+                return Some(HardwareEvent::BusOff { bus });
+            }
+        }
+        // Drained: start over next cycle.
+        self.event_bus = 0;
+        self.bus_off_told = [false; MAX_BUSES];
+        None
+    }
+
+    fn now(&self) -> Nanos {
+        self.net.now()
+    }
+}
