@@ -7,7 +7,7 @@ cd "$(dirname "$0")/.."
 export CARGO_TERM_COLOR=never
 export PROPTEST_CASES="${PROPTEST_CASES:-256}"
 
-stages=(setup fmt clippy test nostd)
+stages=(setup fmt structure clippy test nostd)
 # Stages added by later issues are listed here, in the order they run.
 for extra in canbus python system; do
   [ -f "scripts/stages/$extra.sh" ] && stages+=("$extra")

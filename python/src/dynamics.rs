@@ -4,10 +4,9 @@
 
 use crate::arrays::{batch_result, check_same, finite, run_batch, single_result, Rows};
 use crate::errors::{ik_status, Error, NON_FINITE, SINGULAR};
-use crate::table::PyTable;
 use pyo3::prelude::*;
 use shaketable_dynamics::{Dynamics, DynamicsError, ModelError, Payload};
-use shaketable_kinematics::{Matrix3, Pose, PoseRates, Vector3, Vector6};
+use shaketable_kinematics::{Matrix3, Pose, PoseRates, Table, Vector3, Vector6};
 
 impl From<DynamicsError> for Error {
     fn from(e: DynamicsError) -> Self {
@@ -166,13 +165,13 @@ impl PyPayload {
     }
 }
 
-fn model(table: &PyTable, payload: Option<&PyPayload>) -> PyResult<Dynamics> {
+fn model(table: &Table, payload: Option<&PyPayload>) -> PyResult<Dynamics> {
     let p = payload.map(|p| p.payload).unwrap_or(Payload::NONE);
-    Dynamics::with_payload(table.table(), p).map_err(|e| match e {
+    Dynamics::with_payload(table, p).map_err(|e| match e {
         // The table validated on its own, so a failure that names the platform is the
         // payload's.
         ModelError::BadMass { .. } | ModelError::BadInertia { .. }
-            if payload.is_some() && Dynamics::new(table.table()).is_ok() =>
+            if payload.is_some() && Dynamics::new(table).is_ok() =>
         {
             Error::Value(format!("payload: {e}")).into()
         }
@@ -236,7 +235,7 @@ where
 /// `Table.inverse_dynamics`: actuator forces (N, positive extends) at pose(s) x, rates xd,
 /// accelerations xdd.
 pub fn inverse_dynamics<'py>(
-    table: &PyTable,
+    table: &Table,
     py: Python<'py>,
     args: [&Bound<'py, PyAny>; 3],
     payload: Option<&PyPayload>,
@@ -252,7 +251,7 @@ pub fn inverse_dynamics<'py>(
 /// `Table.forward_dynamics`: pose accelerations at pose(s) x and rates xd under actuator
 /// forces (N).
 pub fn forward_dynamics<'py>(
-    table: &PyTable,
+    table: &Table,
     py: Python<'py>,
     args: [&Bound<'py, PyAny>; 3],
     payload: Option<&PyPayload>,

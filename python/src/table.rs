@@ -341,7 +341,7 @@ impl PyTable {
         xdd: &Bound<'py, PyAny>,
         payload: Option<PyRef<'py, PyPayload>>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        dynamics::inverse_dynamics(self, py, [x, xd, xdd], payload.as_deref())
+        dynamics::inverse_dynamics(self.table(), py, [x, xd, xdd], payload.as_deref())
     }
 
     /// Pose accelerations at pose(s) x and rates xd under actuator forces (N).
@@ -354,7 +354,7 @@ impl PyTable {
         forces: &Bound<'py, PyAny>,
         payload: Option<PyRef<'py, PyPayload>>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        dynamics::forward_dynamics(self, py, [x, xd, forces], payload.as_deref())
+        dynamics::forward_dynamics(self.table(), py, [x, xd, forces], payload.as_deref())
     }
 
     /// Table 1: per-axis reach from home, (6, 2) [min, max] in m and rad, and the limit

@@ -1,4 +1,6 @@
 //! Time: a monotonic nanosecond clock, and a manual one the tests advance by hand.
+// The control cycle runs this module's code: no panicking indexing, unwrap or expect.
+#![deny(clippy::indexing_slicing, clippy::unwrap_used, clippy::expect_used)]
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;

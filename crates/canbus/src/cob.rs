@@ -1,4 +1,6 @@
 //! COB-IDs: the CiA 301 predefined connection set and per-node overrides.
+// The control cycle runs this module's code: no panicking indexing, unwrap or expect.
+#![deny(clippy::indexing_slicing, clippy::unwrap_used, clippy::expect_used)]
 
 use crate::node::NodeId;
 

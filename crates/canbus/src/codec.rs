@@ -3,6 +3,8 @@
 //!
 //! [`BusCodec::decode`] is real-time safe: no allocation, no lock, no panic. It is built once
 //! from a validated [`BusPlan`] (that allocates nothing either; the table is inline).
+// The control cycle runs this module's code: no panicking indexing, unwrap or expect.
+#![deny(clippy::indexing_slicing, clippy::unwrap_used, clippy::expect_used)]
 
 use crate::config::BusPlan;
 use crate::error::DecodeError;
@@ -15,8 +17,7 @@ use crate::profile::{
 
 /// Most nodes on one bus (six drives and the sensor/I/O node fit with room to spare).
 pub const MAX_NODES: usize = 16;
-/// Node id the master uses for its own heartbeat (COB-ID 0x700 + 0x7F); no node may use it.
-pub const MASTER_NODE_ID: u8 = 0x7F;
+pub use crate::node::MASTER_NODE_ID;
 
 /// NMT node states, as heartbeats report them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

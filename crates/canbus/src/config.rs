@@ -328,7 +328,7 @@ fn cyclic_frames(
     let hb_per_cycle = 1000.0 / (f64::from(hb_ms.max(1)) * rate_hz);
     v.push(CyclicFrame {
         label: "master heartbeat".into(),
-        cob_id: 0x700 + u16::from(crate::codec::MASTER_NODE_ID),
+        cob_id: 0x700 + u16::from(crate::node::MASTER_NODE_ID),
         wire: WireFrame::Classic(1),
         per_cycle: hb_per_cycle,
     });
@@ -783,7 +783,7 @@ fn check_collisions(plan: &NetworkPlan, b: &BusPlan) -> Result<(), ConfigError> 
     let mut used: BTreeMap<u16, String> = BTreeMap::new();
     used.insert(plan.sync_cob_id, "can.sync_cob_id".into());
     used.insert(
-        0x700 + u16::from(crate::codec::MASTER_NODE_ID),
+        0x700 + u16::from(crate::node::MASTER_NODE_ID),
         "master heartbeat (node id 127)".into(),
     );
     for n in &b.nodes {

@@ -3,6 +3,8 @@
 //! synchronous PDOs, heartbeat producer and master-heartbeat consumer, EMCY on fault reaction.
 //!
 //! `handle` and `tick` allocate nothing (the object dictionary is allocated once, at boot).
+// The control cycle runs this module's code: no panicking indexing, unwrap or expect.
+#![deny(clippy::indexing_slicing, clippy::unwrap_used, clippy::expect_used)]
 
 use crate::clock::Nanos;
 use crate::cob::NodeCobIds;

@@ -1,9 +1,11 @@
 //! Error types: small `Copy` kinds that name the node, message and field, plus `std` wrappers.
+// The control cycle runs this module's code: no panicking indexing, unwrap or expect.
+#![deny(clippy::indexing_slicing, clippy::unwrap_used, clippy::expect_used)]
 
 use core::fmt;
 
+use crate::message::MessageKind;
 use crate::node::NodeRole;
-use crate::profile::MessageKind;
 
 /// Why a received frame was rejected. Every variant names what it is about; none allocates.
 #[non_exhaustive]

@@ -1,4 +1,6 @@
 //! [`CanFrame`]: one classic or CAN FD data frame with an 11-bit id, stored inline (64 bytes).
+// The control cycle runs this module's code: no panicking indexing, unwrap or expect.
+#![deny(clippy::indexing_slicing, clippy::unwrap_used, clippy::expect_used)]
 
 use embedded_can::{Id, StandardId};
 

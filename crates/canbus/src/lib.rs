@@ -9,6 +9,7 @@ pub mod error;
 pub mod frame;
 pub mod interop;
 pub mod master;
+pub mod message;
 pub mod node;
 pub mod profile;
 

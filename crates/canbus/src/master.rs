@@ -5,6 +5,8 @@
 //! Real-time contract: `start_cycle`, `on_frame`, `poll`, `finish_cycle`, the setters and
 //! getters are real-time safe (no allocation, no lock, no panic). `new`, `nmt` and
 //! `commission` are not: they allocate and wait.
+// The control cycle runs this module's code: no panicking indexing, unwrap or expect.
+#![deny(clippy::indexing_slicing, clippy::unwrap_used, clippy::expect_used)]
 
 use crate::clock::Nanos;
 use crate::codec::{

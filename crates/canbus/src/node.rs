@@ -1,6 +1,11 @@
 //! Who is on the bus: the six actuators (S1–S3 straight, T1–T3 bell crank) and the sensor/I/O node.
+// The control cycle runs this module's code: no panicking indexing, unwrap or expect.
+#![deny(clippy::indexing_slicing, clippy::unwrap_used, clippy::expect_used)]
 
 use core::fmt;
+
+/// Node id the master uses for its own heartbeat (COB-ID 0x700 + 0x7F); no node may use it.
+pub const MASTER_NODE_ID: u8 = 0x7F;
 
 /// The actuators' one name type, shared with the kinematics and the controller.
 pub use shaketable_kinematics::Actuator;

@@ -7,7 +7,6 @@
 //! real-time cycle ([`shaketable_runtime::driver::run_loop_with`]).
 
 use std::path::{Path, PathBuf};
-use std::sync::mpsc::sync_channel;
 use std::time::Instant;
 
 use shaketable_canbus::clock::{Clock, MonotonicClock};
@@ -20,6 +19,7 @@ use shaketable_dynamics::Dynamics;
 use shaketable_kinematics::config::TableConfig;
 use shaketable_kinematics::{Pose, Vector6};
 use shaketable_runtime::link::{Decode, OwnProfile};
+use shaketable_runtime::queue;
 
 use shaketable_motion::control::build_controller;
 use shaketable_runtime::deployment::Deployment;
@@ -171,7 +171,7 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), String> {
         ),
         (None, Some(t)) => {
             let name = format!("test {}", t.spec.name);
-            let (src, run) = t.start(dep.loop_.rate_hz, channels, home, false)?;
+            let (src, run) = t.start(dep.loop_.rate_hz, channels, home)?;
             (
                 name,
                 shaketable_runtime::source::Source::Test(Box::new(src)),
@@ -195,7 +195,7 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), String> {
         );
     }
 
-    let operator = if dep.operator.socket.is_empty() {
+    let mut operator = if dep.operator.socket.is_empty() {
         None
     } else {
         let (s, rx) =
@@ -213,13 +213,19 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), String> {
         .map_err(|e| e.to_string())?;
     println!("commissioned {n} nodes");
 
-    let (ev_tx, ev_rx) = sync_channel::<Event>(1024);
+    let (ev_tx, mut ev_rx) = queue::bounded::<Event>(1024);
+    // The events thread polls the lock-free queue (the cycle never wakes a sleeper), and
+    // ends once the runtime has dropped its end and everything queued is logged.
     let events = std::thread::Builder::new()
         .name("events".into())
         .spawn(move || {
             let mut v = Vec::new();
-            while let Ok(e) = ev_rx.recv() {
-                v.push(shaketable_runtime::report::log_event(&e));
+            loop {
+                match ev_rx.try_recv() {
+                    Some(e) => v.push(shaketable_runtime::report::log_event(&e)),
+                    None if ev_rx.is_abandoned() => break,
+                    None => std::thread::sleep(std::time::Duration::from_millis(5)),
+                }
             }
             v
         })
@@ -244,20 +250,16 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), String> {
     let writer = if tdir.as_os_str().is_empty() {
         None
     } else {
-        let (tx, w) = shaketable_runtime::telemetry::open(
-            &tdir,
-            "run",
-            dep.telemetry.queue_capacity,
-            false,
-            meta,
-        )
-        .map_err(|e| format!("telemetry.directory {}: {e}", tdir.display()))?;
+        let (tx, w) =
+            shaketable_runtime::telemetry::open(&tdir, "run", dep.telemetry.queue_capacity, meta)
+                .map_err(|e| format!("telemetry.directory {}: {e}", tdir.display()))?;
         rt = rt.with_telemetry(tx);
         Some(w)
     };
 
     let duration = rt.profile_duration();
-    let mut bar = shaketable_runtime::progress::Progress::new(o.progress && duration > 3.0);
+    let bar =
+        shaketable_runtime::progress::Progress::start(o.progress && duration > 3.0, status.clone());
     let opts = LoopOptions {
         max_cycles: 0,
         fault_hold_cycles: (dep.lifecycle.depressurise_s * dep.loop_.rate_hz) as u64,
@@ -268,9 +270,9 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), String> {
         &mut hw,
         &clock,
         &status,
-        operator.as_ref().map(|(_, rx)| rx),
+        operator.as_mut().map(|(_, rx)| rx),
         opts,
-        &mut |rt| bar.update(rt.state().name(), rt.profile_time(), duration),
+        &mut |_| {},
     );
     bar.finish();
     let wall_s = wall.elapsed().as_secs_f64();

@@ -5,7 +5,6 @@
 //! for loop-timing figures.
 
 use std::path::{Path, PathBuf};
-use std::sync::mpsc::sync_channel;
 use std::time::Instant;
 
 use shaketable_canbus::clock::{Clock, ManualClock};
@@ -19,6 +18,7 @@ use shaketable_runtime::deployment::Deployment;
 use shaketable_runtime::driver::{self, LoopOptions, Status};
 use shaketable_runtime::engine::{Event, Runtime, RuntimeConfig};
 use shaketable_runtime::link::Decode;
+use shaketable_runtime::queue;
 use shaketable_runtime::rt::RtClock;
 use shaketable_runtime::source::{PreparedTest, Source, TestOptions};
 use shaketable_sim::hardware::SimHardware;
@@ -157,13 +157,13 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, String> {
         2_000_000_000,
     )
     .map_err(|e| e.to_string())?;
-    let (ev_tx, ev_rx) = sync_channel::<Event>(1024);
+    let (ev_tx, mut ev_rx) = queue::bounded::<Event>(1024);
     let (name, source, test) = match prepared {
         Some(t) => {
             let name = format!("test {}", t.spec.name);
             // On the simulated clock the loop waits for the test controller (deterministic);
             // paced on the real clock it runs as on hardware.
-            let (src, run) = t.start(dep.loop_.rate_hz, channels, home, !o.realtime)?;
+            let (src, run) = t.start(dep.loop_.rate_hz, channels, home)?;
             (name, Source::Test(Box::new(src)), Some(run))
         }
         None => (
@@ -194,7 +194,6 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, String> {
                 dir,
                 "simulate",
                 dep.telemetry.queue_capacity,
-                !o.realtime,
                 meta.clone(),
             )
             .map_err(|e| format!("{}: {e}", dir.display()))?;
@@ -203,14 +202,13 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, String> {
         }
         None => None,
     };
-    let status = Status::default();
+    let status = Status::shared();
     let wall = Instant::now();
     let duration = rt.profile_duration();
-    let mut bar = shaketable_runtime::progress::Progress::new(o.progress && duration > 3.0);
+    let bar =
+        shaketable_runtime::progress::Progress::start(o.progress && duration > 3.0, status.clone());
     let mut events: Vec<String> = Vec::new();
-    let mut on_cycle = |rt: &Runtime<_, _>| {
-        bar.update(rt.state().name(), rt.profile_time(), duration);
-    };
+    let mut on_cycle = |_: &Runtime<_, _>| {};
     let opts = LoopOptions {
         max_cycles: ((duration + 120.0) * dep.loop_.rate_hz) as u64,
         fault_hold_cycles: (dep.lifecycle.depressurise_s * dep.loop_.rate_hz) as u64,
@@ -229,10 +227,11 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, String> {
         };
         driver::run_loop(&mut rt, &mut hw, &pace, &status, opts, &mut on_cycle)
     } else {
-        driver::run_loop(&mut rt, &mut hw, &clock, &status, opts, &mut on_cycle)
+        // On the simulated clock: lock-step, deterministic, nothing dropped.
+        driver::run_lockstep(&mut rt, &mut hw, &clock, &status, opts, &mut on_cycle)
     };
     bar.finish();
-    while let Ok(e) = ev_rx.try_recv() {
+    while let Some(e) = ev_rx.try_recv() {
         let line = shaketable_runtime::report::log_event(&e);
         events.push(line);
     }

@@ -4,8 +4,6 @@
 //! and event queues on the in-memory bus, about 11 000 cycles). The simulated drives, called
 //! back from the cycle, are paused out of the count.
 
-use std::sync::mpsc::sync_channel;
-
 use shaketable_canbus::clock::{Clock, ManualClock};
 use std::rc::Rc;
 
@@ -16,6 +14,7 @@ use shaketable_dynamics::Dynamics;
 use shaketable_kinematics::{Pose, Table, Vector6};
 use shaketable_motion::control::build_controller;
 use shaketable_runtime::deployment::Deployment;
+use shaketable_runtime::driver;
 use shaketable_runtime::engine::{Event, Runtime, RuntimeConfig};
 use shaketable_runtime::lifecycle::State;
 use shaketable_runtime::link::Decode;
@@ -66,7 +65,7 @@ fn a_live_vibration_test_allocates_nothing_in_the_cycle() {
             4,
         )
         .unwrap();
-        let (src, run) = t.start(1000.0, 4, home, true).unwrap();
+        let (src, run) = t.start(1000.0, 4, home).unwrap();
         test = Some(run);
         Source::Test(Box::new(src))
     });
@@ -131,7 +130,7 @@ fn counted_run(make: &mut dyn FnMut(Vector6) -> Source) -> u64 {
         2_000_000_000,
     )
     .unwrap();
-    let (ev_tx, ev_rx) = sync_channel::<Event>(4096);
+    let (ev_tx, mut ev_rx) = shaketable_runtime::queue::bounded::<Event>(4096);
     // One directory per run: the tests run in parallel.
     static RUN: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
     let n = RUN.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
@@ -140,7 +139,6 @@ fn counted_run(make: &mut dyn FnMut(Vector6) -> Source) -> u64 {
         &dir,
         "alloc",
         dep.telemetry.queue_capacity,
-        false,
         serde_json::json!({}),
     )
     .unwrap();
@@ -160,6 +158,11 @@ fn counted_run(make: &mut dyn FnMut(Vector6) -> Source) -> u64 {
     for _ in 0..200_000u64 {
         clock.sleep_until(next);
         let wake = clock.now();
+        // As the lock-step driver does, outside the cycle: wait for the test controller.
+        let t0 = std::time::Instant::now();
+        while !rt.ready() && t0.elapsed() < driver::LOCKSTEP_TIMEOUT {
+            std::thread::yield_now();
+        }
         let ((), n) = shaketable_testkit::count_allocations(|| rt.cycle(&mut hw, next, wake));
         if n != 0 {
             at.push((cycles, rt.state(), n));
@@ -170,7 +173,7 @@ fn counted_run(make: &mut dyn FnMut(Vector6) -> Source) -> u64 {
             running += 1;
         }
         // The event queue is drained off the cycle, as the event thread does.
-        while ev_rx.try_recv().is_ok() {}
+        while ev_rx.try_recv().is_some() {}
         if matches!(rt.state(), State::Finalized | State::Fault) {
             break;
         }

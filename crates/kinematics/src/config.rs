@@ -733,3 +733,11 @@ impl TableFile {
         Ok(table)
     }
 }
+
+impl Table {
+    /// The embedded reference table (`configs/reference-table.toml`). Lives with the TOML
+    /// schema, not in `table.rs`, so the model does not depend on its file format.
+    pub fn reference() -> Self {
+        reference_table()
+    }
+}

@@ -270,12 +270,6 @@ pub struct Table {
 }
 
 impl Table {
-    /// The embedded reference table.
-    #[cfg(feature = "std")]
-    pub fn reference() -> Self {
-        crate::config::reference_table()
-    }
-
     /// Home pose.
     pub fn home(&self) -> Pose {
         self.platform.home

@@ -26,6 +26,12 @@ pub trait Reference {
     fn advance(&mut self, _t: f64, _dt: f64, _m: &Measurements) -> Option<Cause> {
         None
     }
+    /// For a lock-step simulation only, asked between cycles: true when the next cycle can
+    /// run without this source missing data that a simulated clock should wait for (a live
+    /// test's next drive sample). The cycle itself never waits. Real-time safe.
+    fn ready(&self) -> bool {
+        true
+    }
     /// An operator request forwarded to a live source while running. Real-time safe.
     fn request(&mut self, _r: Request) {}
 }

@@ -3,14 +3,14 @@
 //! socket and the progress bar.
 
 use std::sync::atomic::{AtomicBool, AtomicU16, AtomicU64, AtomicU8, Ordering};
-use std::sync::mpsc::Receiver;
 use std::sync::Arc;
 
-use shaketable_canbus::clock::Clock;
+use shaketable_canbus::clock::{Clock, ManualClock};
 
 use super::engine::{Outcome, Runtime};
 use super::hardware::Hardware;
 use super::lifecycle::State;
+use super::queue;
 use shaketable_motion::cycle::{Reference, Request};
 use shaketable_motion::io::MotionController;
 
@@ -86,8 +86,8 @@ pub fn run_loop<C: MotionController, R: Reference, H: Hardware, K: Clock>(
     run_loop_with(rt, hw, clock, status, None, opts, on_cycle)
 }
 
-/// [`run_loop`] that also takes operator requests from a fixed-capacity queue (the operator
-/// socket's thread fills it with `try_send`): one `try_recv` per cycle, never a wait. Signal
+/// [`run_loop`] that also takes operator requests from a fixed-capacity lock-free queue (the
+/// operator socket's thread fills it): one `try_recv` per cycle, never a wait. Signal
 /// requests (the status atomic) come first; an operator request waits one more cycle.
 #[allow(clippy::too_many_arguments)]
 pub fn run_loop_with<C: MotionController, R: Reference, H: Hardware, K: Clock>(
@@ -95,9 +95,50 @@ pub fn run_loop_with<C: MotionController, R: Reference, H: Hardware, K: Clock>(
     hw: &mut H,
     clock: &K,
     status: &Status,
-    requests: Option<&Receiver<Request>>,
+    requests: Option<&mut queue::Rx<Request>>,
     opts: LoopOptions,
     on_cycle: &mut dyn FnMut(&Runtime<C, R>),
+) -> Outcome {
+    drive(rt, hw, clock, status, requests, opts, on_cycle, &mut |_| {})
+}
+
+/// How long the lock-step loop waits for the non-real-time side before running the cycle
+/// anyway (which then reports what is missing, e.g. a late vibration-test drive).
+pub const LOCKSTEP_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(30);
+
+/// The lock-step simulation's loop, on a simulated clock only (hence the [`ManualClock`]):
+/// before each cycle it waits, outside the cycle, until the runtime is ready
+/// ([`Runtime::ready`]: room for the telemetry record, the live test's next drive sample),
+/// so a run faster than real time is deterministic and loses nothing. The cycle itself
+/// never waits, here as on hardware, where [`run_loop`] runs it.
+pub fn run_lockstep<C: MotionController, R: Reference, H: Hardware>(
+    rt: &mut Runtime<C, R>,
+    hw: &mut H,
+    clock: &ManualClock,
+    status: &Status,
+    opts: LoopOptions,
+    on_cycle: &mut dyn FnMut(&Runtime<C, R>),
+) -> Outcome {
+    drive(rt, hw, clock, status, None, opts, on_cycle, &mut |rt| {
+        let t0 = std::time::Instant::now();
+        let mut nap = std::time::Duration::from_micros(20);
+        while !rt.ready() && t0.elapsed() < LOCKSTEP_TIMEOUT {
+            std::thread::sleep(nap);
+            nap = (nap * 2).min(std::time::Duration::from_millis(1));
+        }
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn drive<C: MotionController, R: Reference, H: Hardware, K: Clock>(
+    rt: &mut Runtime<C, R>,
+    hw: &mut H,
+    clock: &K,
+    status: &Status,
+    mut requests: Option<&mut queue::Rx<Request>>,
+    opts: LoopOptions,
+    on_cycle: &mut dyn FnMut(&Runtime<C, R>),
+    before_cycle: &mut dyn FnMut(&Runtime<C, R>),
 ) -> Outcome {
     let period = rt.config().period_ns;
     let mut next = clock.now() + period;
@@ -110,11 +151,12 @@ pub fn run_loop_with<C: MotionController, R: Reference, H: Hardware, K: Clock>(
         clock.sleep_until(next);
         let wake = clock.now();
         let req = Request::from_code(status.request.swap(0, Ordering::AcqRel));
-        let req = match (req, requests) {
+        let req = match (req, requests.as_deref_mut()) {
             (Request::None, Some(q)) => q.try_recv().unwrap_or(Request::None),
             (r, _) => r,
         };
         rt.request(req);
+        before_cycle(rt);
         rt.cycle(hw, next, wake);
         n += 1;
         status.state.store(rt.state() as u8, Ordering::Relaxed);

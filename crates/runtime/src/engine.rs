@@ -9,8 +9,6 @@
 //! denies `unwrap`, `expect` and indexing.
 #![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
-use std::sync::mpsc::SyncSender;
-
 use shaketable_canbus::clock::Nanos;
 use shaketable_canbus::profile::{DriveState, DriveTarget, IoInputs, IoOutputs};
 use shaketable_canbus::{Actuator, NodeRole};
@@ -20,6 +18,7 @@ use super::lifecycle::{io_outputs, State};
 use super::timing::LoopTiming;
 use crate::deployment::{Calib, Deployment, LifecycleConfig, SafetyConfig};
 use crate::hardware::{Hardware, HardwareEvent, ReadStatus};
+use crate::queue;
 use crate::telemetry::{Record, TelemetryTx};
 use shaketable_motion::cycle::{Reference, Request};
 use shaketable_motion::io::{
@@ -27,7 +26,8 @@ use shaketable_motion::io::{
 };
 use shaketable_motion::safety::{Cause, Limiter, Limits, Reaction, IO_NODE};
 
-/// Something the non-real-time side logs (through a bounded queue; `try_send`, never waits).
+/// Something the non-real-time side logs (through a fixed-capacity lock-free queue; the cycle
+/// never waits on it).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Event {
     /// Lifecycle transition.
@@ -228,7 +228,7 @@ pub struct Runtime<C: MotionController, R: Reference> {
     outputs: IoOutputs,
     cycle_no: u64,
     last_wake: Option<Nanos>,
-    events: Option<SyncSender<Event>>,
+    events: Option<queue::Tx<Event>>,
     events_dropped: u64,
     telemetry: Option<TelemetryTx>,
     /// Also time each cycle's own work on CLOCK_MONOTONIC (loops on a simulated clock).
@@ -297,8 +297,8 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
         }
     }
 
-    /// Sends events to `tx` (bounded; full = dropped and counted).
-    pub fn with_events(mut self, tx: SyncSender<Event>) -> Self {
+    /// Sends events to `tx` (fixed capacity, lock-free; full = dropped and counted).
+    pub fn with_events(mut self, tx: queue::Tx<Event>) -> Self {
         self.events = Some(tx);
         self
     }
@@ -316,6 +316,15 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
     pub fn with_wall_compute(mut self) -> Self {
         self.wall_compute = true;
         self
+    }
+
+    /// True when the next cycle can run without dropping a telemetry record or the
+    /// reference missing data it would wait for on a simulated clock
+    /// ([`Reference::ready`]). Only the lock-step driver asks, between cycles; the cycle
+    /// itself never waits.
+    pub fn ready(&self) -> bool {
+        self.telemetry.as_ref().is_none_or(|t| t.room() > 0)
+            && (self.state != State::Running || self.reference.ready())
     }
 
     /// Current state.
@@ -378,7 +387,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
     }
 
     fn emit(&mut self, e: Event) {
-        if let Some(tx) = &self.events {
+        if let Some(tx) = &mut self.events {
             if tx.try_send(e).is_err() {
                 self.events_dropped += 1;
             }
@@ -977,7 +986,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
     }
 
     fn record(&mut self, period: u64, jitter: u64, compute: u64) {
-        let Some(tx) = &self.telemetry else {
+        let Some(tx) = &mut self.telemetry else {
             return;
         };
         let mut r = Record {

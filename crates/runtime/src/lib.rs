@@ -14,6 +14,7 @@ pub mod link;
 #[cfg(unix)]
 pub mod operator;
 pub mod progress;
+pub mod queue;
 pub mod report;
 pub mod rt;
 pub mod source;

@@ -1,8 +1,8 @@
 //! The operator interface: a local Unix-domain socket (mode 0660: owner and group only) that
 //! answers `status` and takes `pause`, `resume` and `abort`, one command per line. A non-RT
-//! thread serves it and hands requests to the cycle through a fixed-capacity queue
-//! (`try_send` here, one `try_recv` per cycle there): the cycle never waits on it. There is no
-//! network listener.
+//! thread serves it and hands requests to the cycle through a fixed-capacity lock-free queue
+//! ([`crate::queue`]: `try_send` here, one `try_recv` per cycle there): the cycle never waits
+//! on it. There is no network listener.
 //!
 //! Not real-time safe (allocates per connection); nothing here runs in the cycle.
 
@@ -11,11 +11,11 @@ use std::os::unix::fs::PermissionsExt;
 use std::os::unix::net::{UnixListener, UnixStream};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
 use std::sync::Arc;
 use std::time::Duration;
 
 use super::driver::Status;
+use super::queue;
 use shaketable_motion::cycle::Request;
 
 /// Capacity of the operator → cycle queue; a full queue answers `busy`.
@@ -54,7 +54,7 @@ pub fn parse_command(line: &str) -> Result<Option<Request>, String> {
     }
 }
 
-fn serve(stream: UnixStream, status: &Status, tx: &SyncSender<Request>) {
+fn serve(stream: UnixStream, status: &Status, tx: &mut queue::Tx<Request>) {
     let _ = stream.set_read_timeout(Some(Duration::from_secs(5)));
     let Ok(mut w) = stream.try_clone() else {
         return;
@@ -66,13 +66,13 @@ fn serve(stream: UnixStream, status: &Status, tx: &SyncSender<Request>) {
         }
         let answer = match parse_command(&line) {
             Ok(None) => status.line(),
+            Ok(Some(_)) if tx.is_abandoned() => "error: the loop has ended".into(),
             Ok(Some(r)) => match tx.try_send(r) {
                 Ok(()) => {
                     tracing::info!("operator request: {r:?}");
                     format!("ok {}", line.trim())
                 }
-                Err(TrySendError::Full(_)) => "busy: request queue full, try again".into(),
-                Err(TrySendError::Disconnected(_)) => "error: the loop has ended".into(),
+                Err(_) => "busy: request queue full, try again".into(),
             },
             Err(e) => format!("error: {e}"),
         };
@@ -87,7 +87,7 @@ fn serve(stream: UnixStream, status: &Status, tx: &SyncSender<Request>) {
 pub fn start(
     path: &Path,
     status: Arc<Status>,
-) -> Result<(OperatorSocket, Receiver<Request>), String> {
+) -> Result<(OperatorSocket, queue::Rx<Request>), String> {
     use std::os::unix::fs::FileTypeExt;
     if let Ok(m) = std::fs::symlink_metadata(path) {
         if m.file_type().is_socket() {
@@ -104,7 +104,7 @@ pub fn start(
         UnixListener::bind(path).map_err(|e| format!("operator.socket {}: {e}", path.display()))?;
     std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o660))
         .map_err(|e| format!("operator.socket {}: chmod 0660: {e}", path.display()))?;
-    let (tx, rx) = sync_channel::<Request>(QUEUE_CAPACITY);
+    let (mut tx, rx) = queue::bounded::<Request>(QUEUE_CAPACITY);
     let stop = Arc::new(AtomicBool::new(false));
     let stop2 = stop.clone();
     let thread = std::thread::Builder::new()
@@ -115,7 +115,7 @@ pub fn start(
                     break;
                 }
                 if let Ok(s) = s {
-                    serve(s, &status, &tx);
+                    serve(s, &status, &mut tx);
                 }
             }
         })
@@ -140,7 +140,7 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("op.sock");
         let status = Status::shared();
-        let (sock, rx) = start(&path, status).unwrap();
+        let (sock, mut rx) = start(&path, status).unwrap();
         let mode = std::fs::metadata(&path).unwrap().permissions().mode() & 0o777;
         assert_eq!(mode, 0o660);
         let mut c = UnixStream::connect(&path).unwrap();
@@ -155,8 +155,8 @@ mod tests {
         l.clear();
         r.read_line(&mut l).unwrap();
         assert!(l.starts_with("error: unknown command"), "{l}");
-        assert_eq!(rx.try_recv().unwrap(), Request::Pause);
-        assert!(rx.try_recv().is_err());
+        assert_eq!(rx.try_recv(), Some(Request::Pause));
+        assert_eq!(rx.try_recv(), None);
         drop(c);
         drop(sock);
         assert!(!path.exists());

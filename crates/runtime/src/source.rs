@@ -54,6 +54,12 @@ impl Reference for Source {
             s.request(r);
         }
     }
+    fn ready(&self) -> bool {
+        match self {
+            Source::Profile(_) => true,
+            Source::Test(s) => s.ready(),
+        }
+    }
 }
 
 /// Drive in flight between the test controller's thread and the loop, s (covers the
@@ -161,16 +167,15 @@ impl PreparedTest {
         }
     }
 
-    /// Starts the test controller's thread and returns the loop's side. `lockstep`: the
-    /// loop waits for the worker (deterministic simulation on a simulated clock).
+    /// Starts the test controller's thread and returns the loop's side (which never waits
+    /// for it; a lock-step simulation waits between cycles, [`Reference::ready`]).
     pub fn start(
         self,
         rate: f64,
         channels: u8,
         home: Vector6,
-        lockstep: bool,
     ) -> Result<(LiveSource, RunningTest), String> {
-        let link = Link::new(rate, usize::from(channels), TEST_LAG_S, lockstep);
+        let link = Link::new(rate, usize::from(channels), TEST_LAG_S);
         let src = LiveSource::new(
             link.clone(),
             home,

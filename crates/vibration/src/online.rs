@@ -20,7 +20,7 @@
 
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, AtomicUsize, Ordering};
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use shaketable_kinematics::Vector6;
 
@@ -151,7 +151,6 @@ pub struct Link {
     lag: usize,
     rate: f64,
     channels: usize,
-    lockstep: bool,
     phase: AtomicU8,
     abort_dof: AtomicU8,
     /// Latest operator request for the worker (a [`Request`] code; 0 = taken).
@@ -167,9 +166,8 @@ pub struct Link {
 
 impl Link {
     /// A link for a loop at `rate` Hz with `channels` specimen channels, `lag_s` of drive
-    /// in flight (at least 4 samples). `lockstep`: the loop waits for the worker instead of
-    /// faulting (deterministic simulation on a simulated clock only).
-    pub fn new(rate: f64, channels: usize, lag_s: f64, lockstep: bool) -> Arc<Self> {
+    /// in flight (at least 4 samples).
+    pub fn new(rate: f64, channels: usize, lag_s: f64) -> Arc<Self> {
         let lag = ((lag_s * rate).round() as usize).max(4);
         Arc::new(Self {
             drive: Ring::new(lag + 1),
@@ -177,7 +175,6 @@ impl Link {
             lag,
             rate,
             channels: channels.min(MAX_CHANNELS),
-            lockstep,
             phase: AtomicU8::new(WorkerPhase::Starting as u8),
             abort_dof: AtomicU8::new(255),
             request: AtomicU8::new(0),
@@ -391,7 +388,6 @@ pub struct LiveSource {
     /// A response is owed for the drive taken last cycle.
     owed: bool,
     estimate_s: f64,
-    lockstep_timeout: Duration,
 }
 
 impl LiveSource {
@@ -416,7 +412,6 @@ impl LiveSource {
             ending: None,
             owed: false,
             estimate_s,
-            lockstep_timeout: Duration::from_secs(30),
         }
     }
 
@@ -446,27 +441,6 @@ impl LiveSource {
         if phase.finished() || self.ending.is_some() {
             return None;
         }
-        if link.lockstep {
-            // Deterministic simulation: the simulated clock waits for the worker.
-            let t0 = Instant::now();
-            let limit = self.lockstep_timeout;
-            let mut got = None;
-            let ok = wait_until(
-                &mut || {
-                    got = link.drive.pop();
-                    got.is_some()
-                },
-                &|| link.phase().finished() || t0.elapsed() > limit,
-            );
-            if ok {
-                return got;
-            }
-            if !link.phase().finished() {
-                link.underruns.fetch_add(1, Ordering::Relaxed);
-                self.begin_ramp(Cause::TestController { kind: 1 }, true);
-            }
-            return None;
-        }
         if phase == WorkerPhase::Streaming {
             link.underruns.fetch_add(1, Ordering::Relaxed);
             self.begin_ramp(Cause::TestController { kind: 1 }, true);
@@ -492,6 +466,16 @@ impl Reference for LiveSource {
 
     fn live(&self) -> bool {
         true
+    }
+
+    /// Lock-step simulation: the next cycle has its drive sample (or the test has ended)
+    /// and room for the response it owes.
+    fn ready(&self) -> bool {
+        let link = &self.link;
+        let drive = !link.drive.is_empty() || link.phase().finished() || self.ending.is_some();
+        let response =
+            !self.owed || link.response.len() < link.response.capacity() || link.stopped();
+        drive && response
     }
 
     fn request(&mut self, r: Request) {
@@ -524,15 +508,7 @@ impl Reference for LiveSource {
             for (o, v) in r.iter_mut().skip(6).zip(m.specimen.values) {
                 *o = v;
             }
-            let link = self.link.clone();
-            let pushed = link.response.push(&r)
-                || (link.lockstep && {
-                    let t0 = Instant::now();
-                    let limit = self.lockstep_timeout;
-                    wait_until(&mut || link.response.push(&r), &|| {
-                        link.stopped() || t0.elapsed() > limit
-                    })
-                });
+            let pushed = self.link.response.push(&r);
             if !pushed && self.ending.is_none() {
                 self.begin_ramp(Cause::TestController { kind: 2 }, true);
             }
@@ -597,6 +573,7 @@ impl Reference for LiveSource {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+    use std::time::Instant;
 
     /// The runtime's lag (`runtime::source::TEST_LAG_S`).
     const TEST_LAG: f64 = 0.032;
@@ -644,7 +621,7 @@ mod tests {
     /// and the loop's set-point integrates the drive it took.
     #[test]
     fn the_pipeline_is_a_pure_delay_of_lag_samples() {
-        let link = Link::new(1000.0, 0, 0.004, true);
+        let link = Link::new(1000.0, 0, 0.004);
         let lag = link.lag();
         assert_eq!(lag, 4);
         // A corner far below the test's 50 ms: the set-point acceleration is the drive.
@@ -682,8 +659,8 @@ mod tests {
 
     /// The loop's side alone: the worker primes the pipeline and then keeps it full with
     /// a constant drive.
-    fn streaming(lockstep: bool) -> (Arc<Link>, LiveSource, std::thread::JoinHandle<()>) {
-        let link = Link::new(1000.0, 0, 0.004, lockstep);
+    fn streaming() -> (Arc<Link>, LiveSource, std::thread::JoinHandle<()>) {
+        let link = Link::new(1000.0, 0, 0.004);
         let src = LiveSource::new(link.clone(), Vector6::zeros(), 0.25, 0.5, 10.0);
         let w = link.clone();
         let h = std::thread::spawn(move || {
@@ -695,10 +672,18 @@ mod tests {
 
     #[test]
     fn an_operator_abort_ramps_the_drive_to_zero_within_the_abort_ramp() {
-        let (link, mut src, h) = streaming(true);
+        let (link, mut src, h) = streaming();
         let m = Measurements::zero();
+        // As the lock-step driver runs it: each cycle once the source is ready.
+        let lockstep = |src: &mut LiveSource, t: f64| {
+            let t0 = Instant::now();
+            while !src.ready() && t0.elapsed() < Duration::from_secs(10) {
+                std::thread::yield_now();
+            }
+            src.advance(t, 1e-3, &m)
+        };
         for k in 0..200 {
-            assert_eq!(src.advance(k as f64 * 1e-3, 1e-3, &m), None);
+            assert_eq!(lockstep(&mut src, k as f64 * 1e-3), None);
         }
         src.request(Request::Abort);
         assert_eq!(
@@ -713,7 +698,7 @@ mod tests {
         let mut end = None;
         let mut cycles = 0;
         while end.is_none() && cycles < 2000 {
-            end = src.advance(0.0, 1e-3, &m);
+            end = lockstep(&mut src, 0.0);
             cycles += 1;
         }
         assert_eq!(end, Some(Cause::OperatorAbort));
@@ -727,7 +712,7 @@ mod tests {
 
     #[test]
     fn a_late_worker_on_the_real_clock_ramps_down_with_its_own_cause() {
-        let link = Link::new(1000.0, 0, 0.004, false);
+        let link = Link::new(1000.0, 0, 0.004);
         let mut src = LiveSource::new(link.clone(), Vector6::zeros(), 0.25, 0.5, 10.0);
         // The worker streams four drives and then stops feeding the loop.
         link.set_phase(WorkerPhase::Streaming);
@@ -748,7 +733,7 @@ mod tests {
 
     #[test]
     fn while_the_worker_computes_the_loop_rests_the_table() {
-        let link = Link::new(1000.0, 0, 0.004, false);
+        let link = Link::new(1000.0, 0, 0.004);
         let mut src = LiveSource::new(link.clone(), Vector6::zeros(), 0.25, 0.5, 10.0);
         link.set_phase(WorkerPhase::Busy);
         let m = Measurements::zero();
@@ -768,7 +753,7 @@ mod tests {
     /// clock once read as a late drive and aborted the test.
     #[test]
     fn the_end_of_a_pass_rests_the_table_instead_of_faulting() {
-        let link = Link::new(1000.0, 0, TEST_LAG, false);
+        let link = Link::new(1000.0, 0, TEST_LAG);
         let mut src = LiveSource::new(link.clone(), Vector6::zeros(), 0.25, 0.5, 10.0);
         let w = link.clone();
         let worker = std::thread::spawn(move || {
@@ -806,7 +791,7 @@ mod tests {
     #[test]
     fn an_overrun_does_not_change_the_set_point_sequence() {
         let run = |late_at: Option<usize>| {
-            let link = Link::new(1000.0, 0, 0.004, false);
+            let link = Link::new(1000.0, 0, 0.004);
             let mut src = LiveSource::new(link.clone(), Vector6::zeros(), 0.25, 0.5, 10.0);
             link.set_phase(WorkerPhase::Streaming);
             let m = Measurements::zero();

@@ -1,4 +1,6 @@
 //! The transport trait, bus states, and the two implementations: SocketCAN and an in-memory bus.
+// The control cycle runs this module's code: no panicking indexing, unwrap or expect.
+#![deny(clippy::indexing_slicing, clippy::unwrap_used, clippy::expect_used)]
 
 use core::fmt;
 

@@ -1,5 +1,7 @@
 //! SocketCAN backend: one raw socket per bus (classic or FD), kernel id filters for the
 //! configured nodes, error frames mapped to bus states, non-blocking sends, RX timestamps.
+// The control cycle runs this module's code: no panicking indexing, unwrap or expect.
+#![deny(clippy::indexing_slicing, clippy::unwrap_used, clippy::expect_used)]
 
 use std::io;
 use std::os::fd::{AsFd, BorrowedFd};

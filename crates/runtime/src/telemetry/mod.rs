@@ -4,17 +4,16 @@
 //! carrying the software version, file hashes, units and code tables. docs/runtime.md
 //! documents the columns; `python/shaketable/telemetry.py` reads both files.
 //!
-//! The loop side ([`TelemetryTx::push`]) is real-time safe: `try_send` on a bounded
-//! `std::sync::mpsc::sync_channel` (a preallocated array; the writer only ever polls with
-//! `try_recv`, so no receiver is ever parked and the sender never takes the waker's lock);
-//! a full queue drops the record and counts it.
+//! The loop side ([`TelemetryTx::push`]) is real-time safe: a lock-free ring
+//! ([`crate::queue`]) that the writer thread polls; a full queue drops the record and counts
+//! it. A lock-step simulation asks for room between cycles ([`TelemetryTx::room`]) instead,
+//! so a faster-than-real-time run loses nothing and the cycle still never waits.
 #![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
 use std::fs::File;
 use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TryRecvError, TrySendError};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::Duration;
@@ -218,32 +217,24 @@ pub struct TelemetryStats {
 }
 
 /// The loop's end of the queue. `push` is real-time safe.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct TelemetryTx {
-    tx: SyncSender<Record>,
+    tx: crate::queue::Tx<Record>,
     stats: Arc<TelemetryStats>,
-    wait_when_full: bool,
 }
 
 impl TelemetryTx {
-    /// Hands a record to the writer; a full queue drops it and counts it (in simulation, with
-    /// `wait_when_full`, it waits instead, so a faster-than-real-time run loses nothing).
-    /// Real-time safe in the dropping mode.
-    pub fn push(&self, r: &Record) {
-        let mut rec = *r;
-        loop {
-            match self.tx.try_send(rec) {
-                Ok(()) => return,
-                Err(TrySendError::Full(back)) if self.wait_when_full => {
-                    rec = back;
-                    std::thread::yield_now();
-                }
-                Err(_) => {
-                    self.stats.dropped.fetch_add(1, Ordering::Relaxed);
-                    return;
-                }
-            }
+    /// Hands a record to the writer; a full queue drops it and counts it. Real-time safe:
+    /// no allocation, no lock, no wait.
+    pub fn push(&mut self, r: &Record) {
+        if self.tx.try_send(*r).is_err() {
+            self.stats.dropped.fetch_add(1, Ordering::Relaxed);
         }
+    }
+
+    /// Free slots in the queue now.
+    pub fn room(&self) -> usize {
+        self.tx.room()
     }
 
     /// Records dropped so far.
@@ -280,7 +271,6 @@ pub fn open(
     dir: &Path,
     stem: &str,
     capacity: usize,
-    wait_when_full: bool,
     mut meta: serde_json::Value,
 ) -> std::io::Result<(TelemetryTx, TelemetryWriter)> {
     std::fs::create_dir_all(dir)?;
@@ -311,7 +301,7 @@ pub fn open(
         &json,
         serde_json::to_string_pretty(&meta).unwrap_or_default(),
     )?;
-    let (tx, rx) = sync_channel::<Record>(capacity);
+    let (tx, rx) = crate::queue::bounded::<Record>(capacity);
     let stats = Arc::new(TelemetryStats::default());
     let stop = Arc::new(AtomicBool::new(false));
     let (s2, st2) = (stats.clone(), stop.clone());
@@ -322,7 +312,6 @@ pub fn open(
         TelemetryTx {
             tx,
             stats: stats.clone(),
-            wait_when_full,
         },
         TelemetryWriter {
             handle: Some(handle),
@@ -337,7 +326,7 @@ pub fn open(
 
 fn write_loop(
     f: File,
-    rx: Receiver<Record>,
+    mut rx: crate::queue::Rx<Record>,
     stats: Arc<TelemetryStats>,
     stop: Arc<AtomicBool>,
 ) -> std::io::Result<()> {
@@ -345,24 +334,19 @@ fn write_loop(
     let mut buf = [0u8; RECORD_BYTES];
     loop {
         let mut got = 0;
-        loop {
-            match rx.try_recv() {
-                Ok(r) => {
-                    r.write_le(&mut buf);
-                    w.write_all(&buf)?;
-                    stats.written.fetch_add(1, Ordering::Relaxed);
-                    got += 1;
-                }
-                Err(TryRecvError::Empty) => break,
-                Err(TryRecvError::Disconnected) => {
-                    return finish_file(w, &stats);
-                }
-            }
+        while let Some(r) = rx.try_recv() {
+            r.write_le(&mut buf);
+            w.write_all(&buf)?;
+            stats.written.fetch_add(1, Ordering::Relaxed);
+            got += 1;
+        }
+        if got == 0 && rx.is_abandoned() {
+            return finish_file(w, &stats);
         }
         if got == 0 {
             if stop.load(Ordering::Acquire) {
                 // Drain once more after the stop flag, then close.
-                while let Ok(r) = rx.try_recv() {
+                while let Some(r) = rx.try_recv() {
                     r.write_le(&mut buf);
                     w.write_all(&buf)?;
                     stats.written.fetch_add(1, Ordering::Relaxed);
@@ -447,10 +431,34 @@ mod tests {
     }
 
     #[test]
+    fn a_full_queue_drops_and_counts_without_waiting() {
+        let dir = std::env::temp_dir().join(format!("st-tel-full-{}", std::process::id()));
+        let (mut tx, w) = open(&dir, "t", 4, serde_json::json!({})).unwrap();
+        // The writer may take some records meanwhile: at least 100 - 4 - what it took drop.
+        for i in 0..100 {
+            tx.push(&Record {
+                cycle: i,
+                ..Record::default()
+            });
+        }
+        let dropped = tx.dropped();
+        drop(tx);
+        let s = w.finish(serde_json::json!({})).unwrap();
+        assert_eq!(s.written + s.dropped, 100);
+        assert_eq!(s.dropped, dropped);
+        assert!(s.dropped > 0, "{s:?}");
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
     fn writer_writes_every_record_and_patches_the_count() {
         let dir = std::env::temp_dir().join(format!("st-tel-{}", std::process::id()));
-        let (tx, w) = open(&dir, "t", 64, true, serde_json::json!({"software": "test"})).unwrap();
+        let (mut tx, w) = open(&dir, "t", 64, serde_json::json!({"software": "test"})).unwrap();
         for i in 0..1000 {
+            // As the lock-step loop does between cycles: wait for room, never inside push.
+            while tx.room() == 0 {
+                std::thread::yield_now();
+            }
             tx.push(&Record {
                 cycle: i,
                 ..Record::default()
