@@ -33,6 +33,9 @@ impl Actuator {
     /// All six, in array order (the same as [`ACTUATORS`]).
     pub const ALL: [Actuator; 6] = ACTUATORS;
 
+    /// Their names, in array order.
+    pub const NAMES: [&'static str; 6] = ["S1", "S2", "S3", "T1", "T2", "T3"];
+
     /// Index 0–5 in every per-actuator array.
     pub const fn index(self) -> usize {
         self as usize
@@ -71,14 +74,7 @@ impl Actuator {
 
     /// The name used in every message: `"S1"` … `"T3"`.
     pub const fn name(self) -> &'static str {
-        match self {
-            Self::S1 => "S1",
-            Self::S2 => "S2",
-            Self::S3 => "S3",
-            Self::T1 => "T1",
-            Self::T2 => "T2",
-            Self::T3 => "T3",
-        }
+        Self::NAMES[self as usize]
     }
 
     /// Parses `"S1"` … `"T3"`.

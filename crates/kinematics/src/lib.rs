@@ -13,6 +13,7 @@ mod actuator;
 pub mod condition;
 #[cfg(feature = "std")]
 pub mod config;
+mod dof;
 mod error;
 pub mod fk;
 pub mod ik;
@@ -26,6 +27,7 @@ mod table;
 pub mod workspace;
 
 pub use actuator::{Actuator, PerActuator, ACTUATORS};
+pub use dof::Dof;
 pub use error::{FkError, IkError, IkErrorKind};
 pub use fk::FkOptions;
 pub use ik::{BellCrankState, Ik, LegStates, StraightState};

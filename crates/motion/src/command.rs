@@ -34,9 +34,7 @@ impl JointReference {
 /// Maps a dynamics failure to the runtime's fault.
 pub fn fault_of(e: DynamicsError) -> ControlFault {
     match e {
-        DynamicsError::Ik(IkError { actuator, .. }) => ControlFault::Unreachable {
-            actuator: actuator.index() as u8,
-        },
+        DynamicsError::Ik(IkError { actuator, .. }) => ControlFault::Unreachable { actuator },
         DynamicsError::NonFinite => ControlFault::NonFinite { actuator: None },
         _ => ControlFault::Model,
     }

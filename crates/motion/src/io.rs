@@ -5,7 +5,7 @@
 //! Everything here is `Copy` and fixed-size: a cycle moves these values by value and never
 //! allocates. Arrays of six are in actuator order S1, S2, S3, T1, T2, T3.
 
-use shaketable_kinematics::{Vector3, Vector6};
+use shaketable_kinematics::{Actuator, Vector3, Vector6};
 
 pub use shaketable_canbus::profile::CommandMode;
 
@@ -46,8 +46,8 @@ pub struct PlatformFeedback {
     pub fresh: bool,
 }
 
-/// Most specimen accelerometer channels the sensor/I/O node carries.
-pub const MAX_SPECIMEN_CHANNELS: usize = 8;
+/// Most specimen channels the sensor/I/O node carries (the wire format's, the one constant).
+pub use shaketable_canbus::profile::MAX_SPECIMEN_CHANNELS;
 
 /// Specimen accelerometers (response-limit channels of a vibration test) for one cycle.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -176,13 +176,13 @@ pub enum ControlFault {
     /// A measurement or intermediate value was NaN or infinite; `actuator` when it was one
     /// actuator's.
     NonFinite {
-        /// Index 0–5, or `None` for the platform or the set-point.
-        actuator: Option<u8>,
+        /// The actuator, or `None` for the platform or the set-point.
+        actuator: Option<Actuator>,
     },
     /// The set-point pose has no inverse kinematics.
     Unreachable {
-        /// Index 0–5 of the actuator that cannot attain it.
-        actuator: u8,
+        /// The actuator that cannot attain it.
+        actuator: Actuator,
     },
     /// The model could not be evaluated at the measured state (e.g. singular).
     Model,

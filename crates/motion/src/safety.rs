@@ -7,7 +7,9 @@
 
 use core::fmt;
 
-use shaketable_kinematics::Table;
+use shaketable_canbus::profile::DriveState;
+use shaketable_canbus::NodeRole;
+use shaketable_kinematics::{Actuator, Dof, Table};
 
 use crate::io::{CommandMode, Commands};
 use serde::{Deserialize, Serialize};
@@ -107,19 +109,40 @@ impl Reaction {
     }
 }
 
-/// Node index for causes: 0–5 the drives S1–T3, 6 the sensor/I/O node.
-pub const IO_NODE: u8 = 6;
+/// Where a non-finite value was met.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NonFiniteIn {
+    /// The drives' measurements (or the control law's values from them).
+    Measurements,
+    /// The set-point.
+    Setpoint,
+    /// The commands the control law computed.
+    Commands,
+    /// The platform sensor.
+    PlatformSensor,
+}
 
-fn node_name(n: u8) -> &'static str {
-    match n {
-        0 => "S1",
-        1 => "S2",
-        2 => "S3",
-        3 => "T1",
-        4 => "T2",
-        5 => "T3",
-        _ => "IO",
+impl NonFiniteIn {
+    /// Name for messages.
+    pub const fn name(self) -> &'static str {
+        match self {
+            NonFiniteIn::Measurements => "measurements",
+            NonFiniteIn::Setpoint => "set-point",
+            NonFiniteIn::Commands => "commands",
+            NonFiniteIn::PlatformSensor => "platform sensor",
+        }
     }
+}
+
+/// How a live vibration test's controller thread failed the loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TestControllerFault {
+    /// It failed (an error of its own).
+    Failed,
+    /// It fell behind the loop: no drive sample when one was due.
+    Behind,
+    /// It stopped taking responses.
+    Unresponsive,
 }
 
 /// Why the run stopped or faulted. `Copy`, no strings: the cycle reports it as a value.
@@ -136,26 +159,26 @@ pub enum Cause {
     EmergencyRequest,
     /// A node's feedback was missing or stale for `cycles` consecutive cycles.
     FeedbackStale {
-        /// Node (0–5 drives, 6 sensor/I/O).
-        node: u8,
+        /// The node.
+        node: NodeRole,
         /// Consecutive cycles.
         cycles: u32,
     },
     /// A node's heartbeat did not arrive within the consumer timeout.
     HeartbeatLost {
-        /// Node.
-        node: u8,
+        /// The node.
+        node: NodeRole,
     },
     /// A node sent an emergency message.
     Emcy {
-        /// Node.
-        node: u8,
+        /// The node.
+        node: NodeRole,
         /// CiA 301 error code.
         code: u16,
     },
     /// A bus went bus-off (or its transport failed).
     BusOff {
-        /// Bus index.
+        /// Bus index in the deployment.
         bus: u8,
     },
     /// The hardware E-stop chain is open (the valves' power is already cut).
@@ -166,44 +189,44 @@ pub enum Cause {
     PressureLost,
     /// The platform sensor and the FK of the actuator lengths disagree.
     PlatformMismatch {
-        /// Pose coordinate 0–5 (x, y, z, roll, pitch, yaw) with the largest disagreement.
-        axis: u8,
+        /// The pose coordinate with the largest disagreement.
+        axis: Dof,
         /// Its size, m or rad.
         error: f64,
     },
     /// An actuator's tracking error exceeded its bound.
     TrackingError {
-        /// Actuator 0–5.
-        actuator: u8,
+        /// The actuator.
+        actuator: Actuator,
         /// Reference minus measured length, m.
         error: f64,
     },
-    /// A NaN or infinity in measurements (`where_` 0), set-point (1) or commands (2).
+    /// A NaN or infinity.
     NonFinite {
-        /// 0 measurements, 1 set-point, 2 commands, 3 platform sensor.
-        where_: u8,
-        /// Actuator or coordinate index, 255 if none.
-        index: u8,
+        /// Where.
+        at: NonFiniteIn,
+        /// Whose, when it was one actuator's.
+        actuator: Option<Actuator>,
     },
     /// The control update refused (see [`crate::io::ControlFault`]).
     ControlFault,
     /// A drive is in fault (reaction) or did not reach the requested state in time.
     DriveFault {
-        /// Actuator 0–5.
-        actuator: u8,
-        /// CiA 408 state code it is in.
-        state: u8,
+        /// The actuator.
+        actuator: Actuator,
+        /// The device state it is in (`None`: it never reported one).
+        state: Option<DriveState>,
     },
     /// The set-point has no inverse kinematics (profile leaves the workspace).
     Unreachable {
-        /// Actuator 0–5.
-        actuator: u8,
+        /// The actuator that cannot attain it.
+        actuator: Actuator,
     },
     /// The tracking error kept growing beyond three times its bound during a controlled
     /// stop: the stop itself is not under control.
     TrackingErrorStopping {
-        /// Actuator 0–5.
-        actuator: u8,
+        /// The actuator.
+        actuator: Actuator,
         /// Reference minus measured length, m.
         error: f64,
     },
@@ -211,17 +234,16 @@ pub enum Cause {
     PressureTimeout,
     /// A node stopped answering during commissioning or start-up.
     StartupTimeout,
-    /// A vibration test's abort limit was exceeded on a DOF (0–5 x … yaw, 255: the test's
-    /// overall level); its drive was ramped down within the abort time first.
+    /// A vibration test's abort limit was exceeded on a DOF (`None`: the test's overall
+    /// level); its drive was ramped down within the abort time first.
     TestAbort {
-        /// DOF, or 255.
-        dof: u8,
+        /// The DOF to blame, if one.
+        dof: Option<Dof>,
     },
-    /// The vibration test controller failed (0), fell behind the loop (1: no drive sample
-    /// when one was due) or stopped taking responses (2); the drive was ramped down first.
+    /// The vibration test controller failed the loop; the drive was ramped down first.
     TestController {
-        /// What happened.
-        kind: u8,
+        /// How.
+        kind: TestControllerFault,
     },
 }
 
@@ -340,74 +362,53 @@ impl fmt::Display for Cause {
             Cause::OperatorAbort => f.write_str("operator abort"),
             Cause::Signal => f.write_str("SIGINT/SIGTERM"),
             Cause::EmergencyRequest => f.write_str("emergency stop requested"),
-            Cause::FeedbackStale { node, cycles } => write!(
-                f,
-                "{} feedback missing or stale for {cycles} cycles",
-                node_name(node)
-            ),
-            Cause::HeartbeatLost { node } => write!(f, "{} heartbeat lost", node_name(node)),
-            Cause::Emcy { node, code } => {
-                write!(f, "EMCY from {} (code 0x{code:04X})", node_name(node))
+            Cause::FeedbackStale { node, cycles } => {
+                write!(f, "{node} feedback missing or stale for {cycles} cycles")
             }
+            Cause::HeartbeatLost { node } => write!(f, "{node} heartbeat lost"),
+            Cause::Emcy { node, code } => write!(f, "EMCY from {node} (code 0x{code:04X})"),
             Cause::BusOff { bus } => write!(f, "bus {bus} bus-off or transport failure"),
             Cause::EstopOpen => f.write_str("hardware E-stop chain open"),
             Cause::PowerUnitFault => f.write_str("hydraulic power unit fault"),
             Cause::PressureLost => f.write_str("supply pressure not within band"),
-            Cause::PlatformMismatch { axis, error } => write!(
-                f,
-                "platform sensor and FK disagree on {} by {error:.4}",
-                ["x", "y", "z", "roll", "pitch", "yaw"]
-                    .get(usize::from(axis))
-                    .copied()
-                    .unwrap_or("?")
-            ),
-            Cause::TrackingError { actuator, error } => write!(
-                f,
-                "{} tracking error {:.2} mm",
-                node_name(actuator),
-                error * 1e3
-            ),
-            Cause::NonFinite { where_, index } => write!(
-                f,
-                "non-finite value in {} (index {index})",
-                ["measurements", "set-point", "commands", "platform sensor"]
-                    .get(usize::from(where_))
-                    .copied()
-                    .unwrap_or("?")
-            ),
+            Cause::PlatformMismatch { axis, error } => {
+                write!(f, "platform sensor and FK disagree on {axis} by {error:.4}")
+            }
+            Cause::TrackingError { actuator, error } => {
+                write!(f, "{actuator} tracking error {:.2} mm", error * 1e3)
+            }
+            Cause::NonFinite { at, actuator } => match actuator {
+                Some(a) => write!(f, "non-finite value in {} ({a})", at.name()),
+                None => write!(f, "non-finite value in {}", at.name()),
+            },
             Cause::ControlFault => f.write_str("control update failed"),
             Cause::DriveFault { actuator, state } => write!(
                 f,
-                "drive {} in state {} (fault, or requested state not reached)",
-                node_name(actuator),
-                shaketable_canbus::profile::DriveState::from_code(u16::from(state))
-                    .map_or("?", |s| s.name())
+                "drive {actuator} in state {} (fault, or requested state not reached)",
+                state.map_or("none reported", |s| s.name())
             ),
-            Cause::Unreachable { actuator } => write!(
-                f,
-                "set-point outside the workspace (actuator {})",
-                node_name(actuator)
-            ),
+            Cause::Unreachable { actuator } => {
+                write!(f, "set-point outside the workspace (actuator {actuator})")
+            }
             Cause::PressureTimeout => f.write_str("power unit did not report pressure in time"),
             Cause::StartupTimeout => f.write_str("nodes did not answer during start-up"),
             Cause::TrackingErrorStopping { actuator, error } => write!(
                 f,
-                "{} tracking error {:.2} mm during the controlled stop",
-                node_name(actuator),
+                "{actuator} tracking error {:.2} mm during the controlled stop",
                 error * 1e3
             ),
-            Cause::TestAbort { dof } => write!(
-                f,
-                "vibration test abort limit exceeded on {}",
-                ["x", "y", "z", "roll", "pitch", "yaw"]
-                    .get(usize::from(dof))
-                    .copied()
-                    .unwrap_or("the test level")
-            ),
+            Cause::TestAbort { dof } => match dof {
+                Some(d) => write!(f, "vibration test abort limit exceeded on {d}"),
+                None => f.write_str("vibration test abort limit exceeded on the test level"),
+            },
             Cause::TestController { kind } => f.write_str(match kind {
-                1 => "vibration test controller fell behind the loop (no drive sample due)",
-                2 => "vibration test controller stopped taking responses",
-                _ => "vibration test controller failed",
+                TestControllerFault::Behind => {
+                    "vibration test controller fell behind the loop (no drive sample due)"
+                }
+                TestControllerFault::Unresponsive => {
+                    "vibration test controller stopped taking responses"
+                }
+                TestControllerFault::Failed => "vibration test controller failed",
             }),
         }
     }
@@ -732,7 +733,7 @@ mod tests {
         assert_eq!(Cause::EstopOpen.reaction(), Reaction::EmergencyStop);
         assert_eq!(
             Cause::TrackingError {
-                actuator: 0,
+                actuator: Actuator::S1,
                 error: 1.0
             }
             .reaction(),

@@ -11,7 +11,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 use shaketable_canbus::config::{CanConfig, ConfigError, NetworkPlan};
-use shaketable_kinematics::Table;
+use shaketable_kinematics::{Actuator, Table};
 
 use shaketable_motion::control::config::ControllerConfig;
 pub use shaketable_motion::safety::SafetyConfig;
@@ -265,8 +265,8 @@ fn d_operator() -> OperatorConfig {
     OperatorConfig { socket: d_sock() }
 }
 
-/// Actuator names in order.
-pub const NAMES: [&str; 6] = ["S1", "S2", "S3", "T1", "T2", "T3"];
+/// Actuator names in order (the one [`Actuator`] type's).
+pub const NAMES: [&str; 6] = Actuator::NAMES;
 
 /// Calibration of one actuator in a form the cycle uses.
 #[derive(Debug, Clone, Copy, PartialEq)]

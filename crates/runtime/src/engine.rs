@@ -12,7 +12,7 @@
 use shaketable_canbus::clock::Nanos;
 use shaketable_canbus::profile::{DriveState, DriveTarget, IoInputs, IoOutputs};
 use shaketable_canbus::{Actuator, NodeRole};
-use shaketable_kinematics::{FkOptions, Pose, Table, Vector6};
+use shaketable_kinematics::{Dof, FkOptions, Pose, Table, Vector6};
 
 use super::lifecycle::{io_outputs, State};
 use super::timing::LoopTiming;
@@ -24,7 +24,7 @@ use shaketable_motion::cycle::{Reference, Request};
 use shaketable_motion::io::{
     ActuatorCommand, CommandMode, Commands, ControlFault, Measurements, MotionController, Setpoint,
 };
-use shaketable_motion::safety::{Cause, Limiter, Limits, Reaction, IO_NODE};
+use shaketable_motion::safety::{Cause, Limiter, Limits, NonFiniteIn, Reaction};
 
 /// Something the non-real-time side logs (through a fixed-capacity lock-free queue; the cycle
 /// never waits on it).
@@ -194,6 +194,8 @@ fn arr(v: &Vector6) -> [f64; 6] {
 }
 
 const NODES: usize = 7;
+/// The sensor/I/O node's index in the per-node books (and its bit in telemetry's `fresh`).
+const IO: usize = 6;
 
 /// The runtime: lifecycle, watchdogs, limits and the control law around one
 /// [`MotionController`]. Build it (not real-time), then call [`Runtime::cycle`] every period.
@@ -489,7 +491,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
         if let Some(i) = self.read.inputs {
             self.inputs = i;
             self.io_fresh_seen = true;
-            if let Some(seen) = self.seen.get_mut(usize::from(IO_NODE)) {
+            if let Some(seen) = self.seen.get_mut(IO) {
                 *seen = true;
             }
         }
@@ -509,13 +511,8 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
         let t = self.now_s();
         while let Some(ev) = hw.poll_event() {
             match ev {
-                HardwareEvent::HeartbeatLost(role) => self.trip(Cause::HeartbeatLost {
-                    node: node_of(role),
-                }),
-                HardwareEvent::Emcy { node, code } => self.trip(Cause::Emcy {
-                    node: node_of(node),
-                    code,
-                }),
+                HardwareEvent::HeartbeatLost(node) => self.trip(Cause::HeartbeatLost { node }),
+                HardwareEvent::Emcy { node, code } => self.trip(Cause::Emcy { node, code }),
                 HardwareEvent::BusOff { bus } => self.trip(Cause::BusOff { bus }),
                 HardwareEvent::DriveState { actuator, to } => {
                     self.emit(Event::Drive { t, actuator, to });
@@ -541,7 +538,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
                 *c += 1;
                 if *c >= n_stale && stale_cause.is_none() {
                     stale_cause = Some(Cause::FeedbackStale {
-                        node: node as u8,
+                        node: role_of(node),
                         cycles: *c,
                     });
                 }
@@ -551,24 +548,23 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             self.trip(c);
         }
         // Drives in fault.
-        for (i, s) in self.read.drive_state.iter().enumerate() {
+        for (a, s) in Actuator::ALL.into_iter().zip(self.read.drive_state) {
             if let Some(s @ (DriveState::Fault | DriveState::FaultReaction)) = s {
-                let c = Cause::DriveFault {
-                    actuator: i as u8,
-                    state: *s as u8,
-                };
-                self.trip(c);
+                self.trip(Cause::DriveFault {
+                    actuator: a,
+                    state: Some(s),
+                });
                 break;
             }
         }
         // Non-finite measurements.
-        for (i, d) in self.meas.drives.iter().enumerate() {
+        for (a, d) in Actuator::ALL.into_iter().zip(self.meas.drives) {
             if d.fresh
                 && !(d.length.is_finite() && d.pressure_a.is_finite() && d.pressure_b.is_finite())
             {
                 self.trip(Cause::NonFinite {
-                    where_: 0,
-                    index: i as u8,
+                    at: NonFiniteIn::Measurements,
+                    actuator: Some(a),
                 });
                 break;
             }
@@ -583,8 +579,8 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
                     .all(|v| v.is_finite()))
         {
             self.trip(Cause::NonFinite {
-                where_: 3,
-                index: 255,
+                at: NonFiniteIn::PlatformSensor,
+                actuator: None,
             });
         }
         // E-stop chain and power unit (once the I/O node has reported).
@@ -626,28 +622,31 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
         if self.meas.platform.fresh {
             let fk = self.fk_pose.to_vector();
             let d = self.meas.platform.pose - fk;
-            let mut worst: Option<(u8, f64)> = None;
-            for (i, e) in d.iter().enumerate() {
-                let bound = if i < 3 {
+            let mut worst: Option<(Dof, f64)> = None;
+            for (dof, e) in Dof::ALL.into_iter().zip(d.iter()) {
+                let bound = if dof.is_translation() {
                     self.cfg.safety.platform_mismatch_m
                 } else {
                     self.cfg.safety.platform_mismatch_rad
                 };
                 if e.abs() > bound && worst.is_none_or(|(_, w)| e.abs() > w) {
-                    worst = Some((i as u8, e.abs()));
+                    worst = Some((dof, e.abs()));
                 }
             }
             if let Some((axis, error)) = worst {
                 self.trip(Cause::PlatformMismatch { axis, error });
             }
         }
-        let mut worst: Option<(u8, f64)> = None;
-        for (i, (r, m)) in self.ref_len.iter().zip(l.iter()).enumerate() {
+        let mut worst: Option<(Actuator, f64)> = None;
+        for (a, (r, m)) in Actuator::ALL
+            .into_iter()
+            .zip(self.ref_len.iter().zip(l.iter()))
+        {
             let e = r - m;
             if e.abs() > self.cfg.safety.tracking_error_m
                 && worst.is_none_or(|(_, w)| e.abs() > w.abs())
             {
-                worst = Some((i as u8, e));
+                worst = Some((a, e));
             }
         }
         match worst {
@@ -784,11 +783,11 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
         self.read
             .drive_state
             .iter()
-            .enumerate()
-            .find(|(_, s)| **s != Some(want))
-            .map(|(i, s)| Cause::DriveFault {
-                actuator: i as u8,
-                state: s.map_or(0, |s| s as u8),
+            .zip(Actuator::ALL)
+            .find(|(s, _)| **s != Some(want))
+            .map(|(s, a)| Cause::DriveFault {
+                actuator: a,
+                state: *s,
             })
     }
 
@@ -801,8 +800,8 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             && self.setpoint.accel.iter().all(|v| v.is_finite()))
         {
             self.trip(Cause::NonFinite {
-                where_: 1,
-                index: 255,
+                at: NonFiniteIn::Setpoint,
+                actuator: None,
             });
             self.setpoint = Setpoint::hold(Vector6::from_row_slice(&self.ramp.pos));
         }
@@ -816,7 +815,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
                 // may just miss the stroke; only the profile is held to the workspace.
                 if self.state == State::Running {
                     self.trip(Cause::Unreachable {
-                        actuator: e.actuator as u8,
+                        actuator: e.actuator,
                     });
                 }
             }
@@ -834,14 +833,14 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
                         hold = false;
                     } else {
                         self.trip(Cause::NonFinite {
-                            where_: 2,
-                            index: 255,
+                            at: NonFiniteIn::Commands,
+                            actuator: None,
                         });
                     }
                 }
                 Err(ControlFault::NonFinite { actuator }) => self.trip(Cause::NonFinite {
-                    where_: 0,
-                    index: actuator.unwrap_or(255),
+                    at: NonFiniteIn::Measurements,
+                    actuator,
                 }),
                 Err(_) => self.trip(Cause::ControlFault),
             }
@@ -1030,7 +1029,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             }
         }
         if self.meas.platform.fresh {
-            fresh |= 1 << IO_NODE;
+            fresh |= 1 << IO;
         }
         r.fresh = fresh;
         for (i, c) in self.cmd.actuators.iter().enumerate() {
@@ -1048,11 +1047,10 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
     }
 }
 
-fn node_of(role: NodeRole) -> u8 {
-    match role {
-        NodeRole::Drive(a) => a.index() as u8,
-        NodeRole::SensorIo => IO_NODE,
-    }
+/// The node behind index `i` of the engine's per-node books (0–5 the drives S1…T3, 6 the
+/// sensor/I/O node).
+fn role_of(i: usize) -> NodeRole {
+    Actuator::from_index(i).map_or(NodeRole::SensorIo, NodeRole::Drive)
 }
 
 #[cfg(test)]

@@ -7,7 +7,7 @@ use shaketable_motion::cycle::Reference;
 use shaketable_motion::io::MotionController;
 
 const DOF: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
-const ACT: [&str; 6] = ["S1", "S2", "S3", "T1", "T2", "T3"];
+const ACT: [&str; 6] = shaketable_canbus::Actuator::NAMES;
 
 /// The report text.
 #[allow(clippy::needless_range_loop)]

@@ -28,8 +28,10 @@ pub mod spec;
 pub mod spectral;
 pub mod twr;
 
-/// DOF names in order.
-pub const DOF_NAMES: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
+/// DOF names in order (the kinematics' [`Dof`] names).
+pub const DOF_NAMES: [&str; 6] = Dof::NAMES;
+
+pub use shaketable_kinematics::Dof;
 
 /// Units of the DOFs' accelerations.
 pub const DOF_UNITS: [&str; 6] = ["m/s²", "m/s²", "m/s²", "rad/s²", "rad/s²", "rad/s²"];

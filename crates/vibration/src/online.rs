@@ -26,10 +26,11 @@ use shaketable_kinematics::Vector6;
 
 use super::rig::{Response, Rig, RigFault, MAX_CHANNELS};
 use crate::sequence::Ended;
+use shaketable_kinematics::Dof;
 use shaketable_motion::cycle::Reference;
 use shaketable_motion::cycle::Request;
 use shaketable_motion::io::{Measurements, Setpoint};
-use shaketable_motion::safety::Cause;
+use shaketable_motion::safety::{Cause, TestControllerFault};
 
 /// A fixed-capacity single-producer single-consumer queue of `W`-wide `f64` records.
 /// Values live as bit patterns in atomics, so it needs no unsafe code; push and pop never
@@ -443,7 +444,12 @@ impl LiveSource {
         }
         if phase == WorkerPhase::Streaming {
             link.underruns.fetch_add(1, Ordering::Relaxed);
-            self.begin_ramp(Cause::TestController { kind: 1 }, true);
+            self.begin_ramp(
+                Cause::TestController {
+                    kind: TestControllerFault::Behind,
+                },
+                true,
+            );
         }
         None
     }
@@ -468,14 +474,17 @@ impl Reference for LiveSource {
         true
     }
 
-    /// Lock-step simulation: the next cycle has its drive sample (or the test has ended)
-    /// and room for the response it owes.
+    /// Lock-step simulation: the next cycle has its drive sample (or the test has ended),
+    /// or it owes a response that a worker no longer streaming waits for (the end of a pass:
+    /// that cycle rests the table, exactly once per pass, so the run stays deterministic);
+    /// and there is room for the response.
     fn ready(&self) -> bool {
         let link = &self.link;
-        let drive = !link.drive.is_empty() || link.phase().finished() || self.ending.is_some();
-        let response =
-            !self.owed || link.response.len() < link.response.capacity() || link.stopped();
-        drive && response
+        let phase = link.phase();
+        let drive = !link.drive.is_empty() || phase.finished() || self.ending.is_some();
+        let deliver = self.owed && phase != WorkerPhase::Streaming;
+        let room = !self.owed || link.response.len() < link.response.capacity() || link.stopped();
+        (drive || deliver) && room
     }
 
     fn request(&mut self, r: Request) {
@@ -510,7 +519,12 @@ impl Reference for LiveSource {
             }
             let pushed = self.link.response.push(&r);
             if !pushed && self.ending.is_none() {
-                self.begin_ramp(Cause::TestController { kind: 2 }, true);
+                self.begin_ramp(
+                    Cause::TestController {
+                        kind: TestControllerFault::Unresponsive,
+                    },
+                    true,
+                );
             }
         }
         let drive = self.next_drive();
@@ -559,9 +573,11 @@ impl Reference for LiveSource {
             self.link.stop();
             return Some(match phase {
                 WorkerPhase::Aborted => Cause::TestAbort {
-                    dof: self.link.abort_dof.load(Ordering::Acquire),
+                    dof: Dof::from_index(usize::from(self.link.abort_dof.load(Ordering::Acquire))),
                 },
-                WorkerPhase::Failed => Cause::TestController { kind: 0 },
+                WorkerPhase::Failed => Cause::TestController {
+                    kind: TestControllerFault::Failed,
+                },
                 _ => Cause::ProfileEnd,
             });
         }
@@ -643,6 +659,11 @@ mod tests {
         let mut end = None;
         let mut k = 0;
         while end.is_none() && k < 10_000 {
+            // In lock-step, as the simulation's loop runs it: each cycle once ready.
+            let t0 = Instant::now();
+            while !src.ready() && t0.elapsed() < Duration::from_secs(10) {
+                std::thread::yield_now();
+            }
             end = src.advance(k as f64 * 1e-3, 1e-3, &m);
             m.platform.acceleration.x = src.sample(0.0).accel[0];
             k += 1;
@@ -726,7 +747,12 @@ mod tests {
             end = src.advance(0.0, 1e-3, &m);
             cycles += 1;
         }
-        assert_eq!(end, Some(Cause::TestController { kind: 1 }));
+        assert_eq!(
+            end,
+            Some(Cause::TestController {
+                kind: TestControllerFault::Behind,
+            })
+        );
         assert_eq!(link.counters().2, 1, "one late sample, then the ramp");
         assert!(cycles < 510, "{cycles}");
     }
@@ -745,7 +771,9 @@ mod tests {
         link.finish(Ended::Aborted { dof: Some(3) });
         assert_eq!(
             src.advance(0.0, 1e-3, &m),
-            Some(Cause::TestAbort { dof: 3 })
+            Some(Cause::TestAbort {
+                dof: Some(Dof::Roll)
+            })
         );
     }
 

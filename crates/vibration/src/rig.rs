@@ -12,8 +12,8 @@
 /// Corner of the drive integrator, Hz (its high-pass keeps the offsets bounded).
 pub const DRIVE_CORNER_HZ: f64 = 0.25;
 
-/// Largest number of response-limit channels.
-pub const MAX_CHANNELS: usize = 8;
+/// Most response-limit channels: the specimen channels the sensor/I/O node carries.
+pub use shaketable_motion::io::MAX_SPECIMEN_CHANNELS as MAX_CHANNELS;
 
 /// One cycle's response.
 #[derive(Clone, Copy, Debug, PartialEq)]

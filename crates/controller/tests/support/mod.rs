@@ -115,7 +115,7 @@ impl MotionController for TestCtrl {
             .table
             .actuator_lengths(&Pose::from_vector(&sp.pose))
             .map_err(|e| ControlFault::Unreachable {
-                actuator: e.actuator as u8,
+                actuator: e.actuator,
             })?;
         let v = self.last_ref.map_or(Vector6::zeros(), |p| (r - p) / dt);
         self.last_ref = Some(r);

@@ -16,7 +16,7 @@ use crate::io::{
 use shaketable_dynamics::hydraulics::{Cylinder, Hydraulics, Supply};
 use shaketable_dynamics::motion::PlatformMotion;
 use shaketable_dynamics::Dynamics;
-use shaketable_kinematics::{FkOptions, Pose, Table, Vector6};
+use shaketable_kinematics::{Actuator, FkOptions, Pose, Table, Vector6};
 
 /// What the last update saw and decided, for telemetry and the runtime's watchdogs.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -238,7 +238,7 @@ fn check_measurements(m: &Measurements) -> Result<(), ControlFault> {
     for (i, d) in m.drives.iter().enumerate() {
         if !(d.length.is_finite() && d.pressure_a.is_finite() && d.pressure_b.is_finite()) {
             return Err(ControlFault::NonFinite {
-                actuator: Some(i as u8),
+                actuator: Actuator::from_index(i),
             });
         }
     }
@@ -383,7 +383,7 @@ impl MotionController for Controller {
             };
             if !(spool.is_finite() && force.is_finite()) {
                 return Err(ControlFault::NonFinite {
-                    actuator: Some(i as u8),
+                    actuator: Actuator::from_index(i),
                 });
             }
             *cmd = ActuatorCommand {

@@ -1,0 +1,21 @@
+# The canbus decoders under libFuzzer for a bounded time: the `decode` target
+# (crates/canbus/fuzz) runs every frame decoder of the default deployment's buses on
+# arbitrary frames, starting from the committed corpus; any panic, overflow or abort fails
+# the stage. Needs a nightly toolchain and cargo-fuzz (installed here when missing); the
+# fuzz crate is outside the workspace, so stable builds never touch it.
+stage_fuzz() {
+  local secs=${FUZZ_SECONDS:-60}
+  rustup toolchain list | grep -q '^nightly' || rustup toolchain install nightly --profile minimal >/dev/null
+  command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz --locked --quiet
+  local t0=$SECONDS
+  # -s none: no sanitizer (the decoders are safe Rust; libFuzzer still catches panics and
+  # aborts); a copy of the corpus so the committed one only changes by hand.
+  local work=${CARGO_TARGET_DIR:-$PWD/target}/fuzz-corpus
+  rm -rf "$work"; mkdir -p "$work"; cp -r crates/canbus/fuzz/corpus/decode/. "$work/"
+  local log=${CARGO_TARGET_DIR:-$PWD/target}/fuzz-decode.log rc=0
+  (cd crates/canbus && cargo +nightly fuzz run -s none decode "$work" -- \
+    -max_total_time="$secs" -seed=1 -print_final_stats=1) >"$log" 2>&1 || rc=$?
+  tail -n 25 "$log"
+  echo "fuzz: decode ran ${secs} s in $((SECONDS - t0)) s in all (status $rc)"
+  return "$rc"
+}
