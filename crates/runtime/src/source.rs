@@ -201,7 +201,7 @@ fn worker(
     let l2 = link.clone();
     let mut make = move || -> Result<StreamRig, String> {
         let mut r = StreamRig::new(l2.clone());
-        r.settle(PASS_REST_S).map_err(|e| e.0)?;
+        r.settle(PASS_REST_S).map_err(|e| e.to_string())?;
         Ok(r)
     };
     let l3 = link.clone();

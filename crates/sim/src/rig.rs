@@ -240,7 +240,7 @@ impl Rig for SimRig {
         self.plant.measure(&mut self.meas);
         self.ctrl
             .update(&sp, &self.meas, dt, &mut self.cmd)
-            .map_err(|e| RigFault(format!("controller refused: {e:?}")))?;
+            .map_err(RigFault::ControllerRefused)?;
         let l = self.meas.lengths();
         let len: [f64; 6] = core::array::from_fn(|i| l.get(i).copied().unwrap_or(f64::NAN));
         let vel: [f64; 6] = core::array::from_fn(|i| {
@@ -258,7 +258,7 @@ impl Rig for SimRig {
         }
         self.plant.step(&self.cmd, dt);
         if let Some(e) = self.plant.fault() {
-            return Err(RigFault(format!("plant left its model: {e}")));
+            return Err(RigFault::PlantModel(e));
         }
         self.stats.cycles += 1;
         let r = self.plant.state().rates;
@@ -284,7 +284,7 @@ impl Rig for SimRig {
             .chain(out.channels.iter())
             .any(|v| !v.is_finite())
         {
-            return Err(RigFault("non-finite control acceleration".into()));
+            return Err(RigFault::NonFiniteResponse);
         }
         Ok(out)
     }

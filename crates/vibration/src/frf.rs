@@ -432,10 +432,11 @@ pub fn identify<R: Rig>(rig: &mut R, cfg: &IdentConfig) -> Result<Frf, VibError>
         let fade = (t as f64 / n as f64).min(1.0);
         let x = syn.next_sample().map(|v| v * fade);
         t += 1;
-        let y = rig.step(&x).map_err(|e| VibError::Rig {
+        let y = rig.step(&x).map_err(|fault| VibError::Rig {
             phase: "identification",
             time: t as f64 / fs,
-            message: e.0,
+            iteration: None,
+            fault,
         })?;
         // The response answers the drive `lat` samples back: analyse it against that one.
         sent.push_back(x);

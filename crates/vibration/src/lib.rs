@@ -74,8 +74,10 @@ pub enum VibError {
         phase: &'static str,
         /// When, s from the phase's start.
         time: f64,
+        /// The replication iteration it failed in.
+        iteration: Option<usize>,
         /// What happened.
-        message: String,
+        fault: rig::RigFault,
     },
 }
 
@@ -96,8 +98,15 @@ impl core::fmt::Display for VibError {
             VibError::Rig {
                 phase,
                 time,
-                message,
-            } => write!(f, "{phase} at t = {time:.3} s: {message}"),
+                iteration,
+                fault,
+            } => {
+                write!(f, "{phase} at t = {time:.3} s: ")?;
+                if let Some(it) = iteration {
+                    write!(f, "iteration {it}: ")?;
+                }
+                write!(f, "{fault}")
+            }
         }
     }
 }

@@ -294,7 +294,7 @@ impl StreamRig {
     fn push(&mut self, x: &[f64; 6]) -> Result<(), RigFault> {
         let link = self.link.clone();
         if !wait_until(&mut || link.drive.push(x), &|| link.stopped()) {
-            return Err(RigFault("the run ended (stopped by the runtime)".into()));
+            return Err(RigFault::RunEnded);
         }
         self.pushed += 1;
         Ok(())
@@ -310,10 +310,10 @@ impl StreamRig {
             },
             &|| link.stopped(),
         ) {
-            return Err(RigFault("the run ended (stopped by the runtime)".into()));
+            return Err(RigFault::RunEnded);
         }
         self.taken += 1;
-        got.ok_or_else(|| RigFault("no response".into()))
+        got.ok_or_else(|| RigFault::NoResponse)
     }
 
     /// Rests the table for `seconds` (zero drive, responses discarded), then idles: a

@@ -19,7 +19,7 @@
 use super::frames::{line_amplitude, Analyzer, Synth};
 use super::frf::Frf;
 use super::levels::{LevelControl, Phase, Schedule};
-use super::rig::Rig;
+use super::rig::{Rig, RigFault};
 use super::spectral::{CMatrix6, CVector6, C};
 use super::{Tolerance, VibError, DOF_NAMES};
 use core::f64::consts::PI;
@@ -109,7 +109,7 @@ pub enum AbortCause {
     /// The operator.
     Operator,
     /// The rig failed.
-    Rig(String),
+    Rig(RigFault),
 }
 
 impl core::fmt::Display for AbortCause {
@@ -650,7 +650,7 @@ pub fn run_random<R: Rig>(
                 }
             }
             Err(e) => {
-                rc.abort(AbortCause::Rig(e.0));
+                rc.abort(AbortCause::Rig(e));
                 // The rig is gone: nothing more can be sent.
                 break;
             }

@@ -9,6 +9,9 @@
 //!
 //! `shaketable_sim::rig::SimRig` is the simulated table behind this trait.
 
+use shaketable_dynamics::DynamicsError;
+use shaketable_motion::io::ControlFault;
+
 /// Corner of the drive integrator, Hz (its high-pass keeps the offsets bounded).
 pub const DRIVE_CORNER_HZ: f64 = 0.25;
 
@@ -32,13 +35,46 @@ impl Response {
     };
 }
 
-/// Why the rig stopped responding.
-#[derive(Clone, Debug, PartialEq)]
-pub struct RigFault(pub String);
+/// Why the rig stopped responding: the faults the simulated rig and the live stream rig
+/// report, typed so that a test's abort cause keeps what failed (not only its text).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
+pub enum RigFault {
+    /// The motion controller refused to produce commands for the cycle's set-point.
+    ControllerRefused(ControlFault),
+    /// The simulated plant left its model (a singular pose, a non-finite state).
+    PlantModel(DynamicsError),
+    /// A control or response-limit acceleration came back NaN or infinite.
+    NonFiniteResponse,
+    /// The running table's runtime ended the run while the test still drove it.
+    RunEnded,
+    /// The response pipeline gave nothing back for a drive sample.
+    NoResponse,
+}
 
 impl core::fmt::Display for RigFault {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.write_str(&self.0)
+        match self {
+            RigFault::ControllerRefused(c) => write!(f, "controller refused: {c:?}"),
+            RigFault::PlantModel(e) => write!(f, "plant left its model: {e}"),
+            RigFault::NonFiniteResponse => f.write_str("non-finite control acceleration"),
+            RigFault::RunEnded => f.write_str("the run ended (stopped by the runtime)"),
+            RigFault::NoResponse => f.write_str("no response"),
+        }
+    }
+}
+
+impl std::error::Error for RigFault {}
+
+impl From<ControlFault> for RigFault {
+    fn from(c: ControlFault) -> Self {
+        RigFault::ControllerRefused(c)
+    }
+}
+
+impl From<DynamicsError> for RigFault {
+    fn from(e: DynamicsError) -> Self {
+        RigFault::PlantModel(e)
     }
 }
 

@@ -312,7 +312,7 @@ pub fn run_sine<R: Rig>(
         let resp = match rig.step(&drive) {
             Ok(r) => r,
             Err(er) => {
-                abort.get_or_insert((t, format!("rig fault: {}", er.0)));
+                abort.get_or_insert((t, format!("rig fault: {er}")));
                 break;
             }
         };

@@ -212,10 +212,11 @@ pub fn run_twr<R: Rig>(
         drive = to_time(&dspec);
         let mut y = vec![[0.0; 6]; n];
         for (i, (x, yo)) in drive.iter().zip(y.iter_mut()).enumerate() {
-            let r = rig.step(x).map_err(|e| VibError::Rig {
+            let r = rig.step(x).map_err(|fault| VibError::Rig {
                 phase: "replication",
                 time: i as f64 / fs,
-                message: format!("iteration {it}: {}", e.0),
+                iteration: Some(it),
+                fault,
             })?;
             *yo = r.control;
         }
