@@ -349,8 +349,14 @@ pub fn estimate(
     if !(band.0 >= 0.0 && band.1 > band.0) {
         return Err(VibError::config("band", format!("{band:?} is empty")));
     }
-    let mut ax = Analyzer::new(frame, fs).map_err(|e| VibError::config("frame", e.0))?;
-    let mut ay = Analyzer::new(frame, fs).map_err(|e| VibError::config("frame", e.0))?;
+    let mut ax = Analyzer::new(frame, fs).map_err(|error| VibError::Spectral {
+        field: "frame",
+        error,
+    })?;
+    let mut ay = Analyzer::new(frame, fs).map_err(|error| VibError::Spectral {
+        field: "frame",
+        error,
+    })?;
     let frames = if x.len() >= frame {
         (x.len() - frame) / (frame / 2) + 1
     } else {
@@ -404,9 +410,18 @@ pub fn identify<R: Rig>(rig: &mut R, cfg: &IdentConfig) -> Result<Frf, VibError>
             ),
         ));
     }
-    let mut syn = Synth::new(n).map_err(|e| VibError::config("identification.frame", e.0))?;
-    let mut ax = Analyzer::new(n, fs).map_err(|e| VibError::config("identification.frame", e.0))?;
-    let mut ay = Analyzer::new(n, fs).map_err(|e| VibError::config("identification.frame", e.0))?;
+    let mut syn = Synth::new(n).map_err(|error| VibError::Spectral {
+        field: "identification.frame",
+        error,
+    })?;
+    let mut ax = Analyzer::new(n, fs).map_err(|error| VibError::Spectral {
+        field: "identification.frame",
+        error,
+    })?;
+    let mut ay = Analyzer::new(n, fs).map_err(|error| VibError::Spectral {
+        field: "identification.frame",
+        error,
+    })?;
     let mut cs = CrossSpectra::new(n, fs, &super::spectral::hann(n));
     let mut rng = SplitMix64::new(cfg.seed);
     let mut lines = vec![CVector6::zeros(); n / 2 + 1];

@@ -68,6 +68,13 @@ pub enum VibError {
         /// What is wrong.
         message: String,
     },
+    /// A frame length has no spectral plan: `field` names the parameter that set it.
+    Spectral {
+        /// Field (as in the test file).
+        field: &'static str,
+        /// Why.
+        error: spectral::SpectralError,
+    },
     /// The rig failed.
     Rig {
         /// Which phase.
@@ -95,6 +102,7 @@ impl core::fmt::Display for VibError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             VibError::Config { field, message } => write!(f, "{field}: {message}"),
+            VibError::Spectral { field, error } => write!(f, "{field}: {error}"),
             VibError::Rig {
                 phase,
                 time,

@@ -217,12 +217,21 @@ impl RandomControl {
     /// A controller for `cfg` from `frf` (measured at the same rate) at rate `fs`.
     pub fn new(cfg: RandomConfig, frf: &Frf, fs: f64) -> Result<Self, VibError> {
         let n = cfg.frame;
-        let syn = Synth::new(n).map_err(|e| VibError::config("random.frame", e.0))?;
-        let an = Analyzer::new(n, fs).map_err(|e| VibError::config("random.frame", e.0))?;
+        let syn = Synth::new(n).map_err(|error| VibError::Spectral {
+            field: "random.frame",
+            error,
+        })?;
+        let an = Analyzer::new(n, fs).map_err(|error| VibError::Spectral {
+            field: "random.frame",
+            error,
+        })?;
         let an_ch = if cfg.limits.is_empty() {
             None
         } else {
-            Some(Analyzer::new(n, fs).map_err(|e| VibError::config("random.frame", e.0))?)
+            Some(Analyzer::new(n, fs).map_err(|error| VibError::Spectral {
+                field: "random.frame",
+                error,
+            })?)
         };
         if (frf.fs - fs).abs() > 1e-9 * fs {
             return Err(VibError::config(

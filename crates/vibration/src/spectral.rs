@@ -16,12 +16,28 @@ pub type CMatrix6 = Matrix6<C>;
 pub type CVector6 = Vector6<C>;
 
 /// Why a spectral plan could not be made.
-#[derive(Clone, Debug, PartialEq)]
-pub struct SpectralError(pub String);
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum SpectralError {
+    /// No plan for frames of `n` points: the FFT plans powers of two from `min` to `max`.
+    FrameLength {
+        /// The frame length asked for.
+        n: usize,
+        /// Shortest plan.
+        min: usize,
+        /// Longest plan.
+        max: usize,
+    },
+}
 
 impl core::fmt::Display for SpectralError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.write_str(&self.0)
+        match self {
+            SpectralError::FrameLength { n, min, max } => write!(
+                f,
+                "frame length {n} is not a power of two between {min} and {max}"
+            ),
+        }
     }
 }
 
@@ -39,9 +55,11 @@ impl Fft {
     /// A plan for `n` points; `n` must be a power of two, 8 … 2²⁰.
     pub fn new(n: usize) -> Result<Self, SpectralError> {
         if !(8..=1 << 20).contains(&n) || !n.is_power_of_two() {
-            return Err(SpectralError(format!(
-                "frame length {n} is not a power of two between 8 and 1048576"
-            )));
+            return Err(SpectralError::FrameLength {
+                n,
+                min: 8,
+                max: 1 << 20,
+            });
         }
         let bits = n.trailing_zeros();
         let rev = (0..n)

@@ -124,7 +124,10 @@ pub fn run_twr<R: Rig>(
     let pre = (cfg.pre_s.max(0.0) * fs).round() as usize;
     let post = (cfg.post_s.max(0.0) * fs).round() as usize;
     let n = (pre + reference.len() + post).next_power_of_two().max(1024);
-    let fft = Fft::new(n).map_err(|e| VibError::config("twr", e.0))?;
+    let fft = Fft::new(n).map_err(|error| VibError::Spectral {
+        field: "twr",
+        error,
+    })?;
     let df = fs / n as f64;
     let half = n / 2;
     // Band-limited reference spectrum and the inverse FRF per bin.
