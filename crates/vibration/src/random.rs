@@ -112,6 +112,16 @@ pub enum AbortCause {
     Rig(RigFault),
 }
 
+impl AbortCause {
+    /// The DOF to blame, when one is.
+    pub fn dof(&self) -> Option<usize> {
+        match self {
+            AbortCause::Lines { dof, .. } | AbortCause::Rms { dof, .. } => Some(*dof),
+            AbortCause::Operator | AbortCause::Rig(_) => None,
+        }
+    }
+}
+
 impl core::fmt::Display for AbortCause {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         let name = |d: &usize| DOF_NAMES.get(*d).copied().unwrap_or("?");

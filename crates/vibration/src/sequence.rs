@@ -9,12 +9,12 @@ use std::path::Path;
 
 use crate::frf::{identify, Frf};
 use crate::levels::LevelControl;
-use crate::random::{run_random, AbortCause, RandomResult};
+use crate::random::{run_random, RandomResult};
 use crate::rig::{Rig, RigStats};
 use crate::sine::{run_sine, SineResult};
 use crate::spec::{TestKind, TestSpec};
 use crate::twr::{run_twr, TwrResult};
-use crate::{VibError, DOF_NAMES};
+use crate::VibError;
 
 /// The result of the test proper.
 #[derive(Clone, Debug)]
@@ -107,13 +107,7 @@ pub fn run<R: Rig>(
     let (result, abort, figure) = match &spec.kind {
         TestKind::Random(rc) => {
             let r = run_random(rig, &frf, rc, hook)?;
-            let abort = r.abort.as_ref().map(|(_, c)| {
-                let dof = match c {
-                    AbortCause::Lines { dof, .. } | AbortCause::Rms { dof, .. } => Some(*dof),
-                    _ => None,
-                };
-                (dof, c.to_string())
-            });
+            let abort = r.abort.as_ref().map(|(_, c)| (c.dof(), c.to_string()));
             done(Ended::of(&abort));
             let figure = if r.verification_frames == 0 {
                 f64::NAN
@@ -124,12 +118,7 @@ pub fn run<R: Rig>(
         }
         TestKind::Sine(sc) => {
             let r = run_sine(rig, &frf, sc, hook)?;
-            let abort = r.abort.as_ref().map(|(_, c)| {
-                let dof = DOF_NAMES
-                    .iter()
-                    .position(|d| c.starts_with(&format!("{d}:")));
-                (dof, c.clone())
-            });
+            let abort = r.abort.as_ref().map(|(_, c)| (c.dof(), c.to_string()));
             done(Ended::of(&abort));
             let figure = r.max_amplitude_error().into_iter().fold(0.0, f64::max);
             (TestResult::Sine(r), abort, figure)

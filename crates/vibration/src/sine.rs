@@ -12,7 +12,7 @@
 
 use super::frf::Frf;
 use super::levels::{LevelControl, Phase, Schedule};
-use super::rig::{Rig, MAX_CHANNELS};
+use super::rig::{Rig, RigFault, MAX_CHANNELS};
 use super::spectral::{CVector6, C};
 use super::{VibError, DOF_NAMES};
 use core::f64::consts::PI;
@@ -119,6 +119,46 @@ pub struct SineFit {
     pub full_level: bool,
 }
 
+/// Why a sine test ended early.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
+pub enum SineAbort {
+    /// The tracked amplitude of `dof` stayed beyond the abort band for `abort_after_s`.
+    Amplitude {
+        /// DOF, 0–5 (x, y, z, roll, pitch, yaw).
+        dof: usize,
+        /// Control amplitude against the reference, dB.
+        db: f64,
+        /// Sweep frequency, Hz.
+        frequency: f64,
+    },
+    /// The rig failed.
+    Rig(RigFault),
+}
+
+impl SineAbort {
+    /// The DOF to blame, when one is.
+    pub fn dof(&self) -> Option<usize> {
+        match self {
+            SineAbort::Amplitude { dof, .. } => Some(*dof),
+            SineAbort::Rig(_) => None,
+        }
+    }
+}
+
+impl core::fmt::Display for SineAbort {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            SineAbort::Amplitude { dof, db, frequency } => write!(
+                f,
+                "{}: amplitude {db:+.2} dB from the reference at {frequency:.2} Hz",
+                DOF_NAMES.get(*dof).copied().unwrap_or("?")
+            ),
+            SineAbort::Rig(e) => write!(f, "rig fault: {e}"),
+        }
+    }
+}
+
 /// The result of a sine test.
 #[derive(Clone, Debug)]
 pub struct SineResult {
@@ -126,8 +166,8 @@ pub struct SineResult {
     pub points: Vec<SinePoint>,
     /// Independent fits.
     pub fits: Vec<SineFit>,
-    /// Why it ended early.
-    pub abort: Option<(f64, String)>,
+    /// When (s) and why it ended early.
+    pub abort: Option<(f64, SineAbort)>,
     /// Time from the abort to zero drive, s.
     pub ramp_down_s: Option<f64>,
     /// Time run, s.
@@ -276,7 +316,7 @@ pub fn run_sine<R: Rig>(
     let mut points = Vec::new();
     let mut fits = Vec::new();
     let mut fit = Fit::new();
-    let mut abort: Option<(f64, String)> = None;
+    let mut abort: Option<(f64, SineAbort)> = None;
     // The frequency `hinv` was evaluated at (NaN would never compare as moved).
     let mut last_f_for_inv = f;
     let mut sweep_started = false;
@@ -312,7 +352,7 @@ pub fn run_sine<R: Rig>(
         let resp = match rig.step(&drive) {
             Ok(r) => r,
             Err(er) => {
-                abort.get_or_insert((t, format!("rig fault: {er}")));
+                abort.get_or_insert((t, SineAbort::Rig(er)));
                 break;
             }
         };
@@ -427,10 +467,11 @@ pub fn run_sine<R: Rig>(
                         if beyond_for[d] >= cfg.abort_after_s {
                             abort = Some((
                                 t,
-                                format!(
-                                    "{}: amplitude {db:+.2} dB from the reference at {f:.2} Hz",
-                                    DOF_NAMES[d]
-                                ),
+                                SineAbort::Amplitude {
+                                    dof: d,
+                                    db,
+                                    frequency: f,
+                                },
                             ));
                             level.abort();
                         }
@@ -450,4 +491,28 @@ pub fn run_sine<R: Rig>(
         ramp_down_s,
         duration: t,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_sine_abort_names_its_dof_without_its_text() {
+        let a = SineAbort::Amplitude {
+            dof: 3,
+            db: -3.456,
+            frequency: 25.0,
+        };
+        assert_eq!(a.dof(), Some(3));
+        assert_eq!(
+            a.to_string(),
+            "roll: amplitude -3.46 dB from the reference at 25.00 Hz"
+        );
+        let r = SineAbort::Rig(RigFault::NoResponse);
+        assert_eq!(
+            (r.dof(), r.to_string().as_str()),
+            (None, "rig fault: no response")
+        );
+    }
 }
