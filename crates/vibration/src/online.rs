@@ -313,7 +313,7 @@ impl StreamRig {
             return Err(RigFault::RunEnded);
         }
         self.taken += 1;
-        got.ok_or_else(|| RigFault::NoResponse)
+        got.ok_or(RigFault::NoResponse)
     }
 
     /// Rests the table for `seconds` (zero drive, responses discarded), then idles: a
