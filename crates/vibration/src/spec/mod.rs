@@ -1,0 +1,272 @@
+//! The vibration test file (TOML, `schema_version = 1`): which test (random, sine or
+//! replication), its reference, tolerances, levels, identification and response limits;
+//! and the record loader of replication tests. Errors name the file, the line, the field and
+//! its value, and say what it must be ([`SpecError`]).
+//! docs/vibration.md documents every key; `configs/tests/` holds examples.
+//!
+//! [`parse`] reads the schema ([`file`]) and hands each section to its validator
+//! ([`validate`]): identification, levels, limits and specimens, then the test's own
+//! section with its tolerances.
+
+// A `SpecError` (file, line, field, value, problem) is as large as the lint's threshold: it
+// is built once and ends the parse, so returning it by value costs nothing worth a box.
+#![allow(clippy::result_large_err)]
+
+mod error;
+mod file;
+mod record;
+mod validate;
+
+pub use error::{Problem, RecordError, RecordProblem, SpecError};
+pub use record::{load_record, parse_record};
+pub use validate::SCHEMA_VERSION;
+
+use super::frf::IdentConfig;
+use super::random::RandomConfig;
+use super::rig::Specimen;
+use super::sine::SineConfig;
+use super::twr::TwrConfig;
+use std::path::{Path, PathBuf};
+use validate::Ctx;
+
+/// What to run.
+#[derive(Clone, Debug)]
+pub enum TestKind {
+    /// MIMO random.
+    Random(RandomConfig),
+    /// Sine sweep.
+    Sine(SineConfig),
+    /// Time-waveform replication of a record (already resampled to the loop rate).
+    Replication {
+        /// The iteration.
+        config: TwrConfig,
+        /// The reference record, m/s² and rad/s², at the loop rate.
+        reference: Vec<[f64; 6]>,
+        /// Where it came from.
+        file: PathBuf,
+    },
+}
+
+/// A parsed, validated test.
+#[derive(Clone, Debug)]
+pub struct TestSpec {
+    /// Name for reports.
+    pub name: String,
+    /// Free text.
+    pub description: String,
+    /// The pre-test.
+    pub identification: IdentConfig,
+    /// The test.
+    pub kind: TestKind,
+    /// Specimens behind the limit channels (simulation).
+    pub specimens: Vec<Specimen>,
+}
+
+/// Parses and validates a test file's text; `file` names it in errors, `dir` resolves the
+/// replication record, `fs` is the loop rate.
+pub fn parse(text: &str, file: &str, dir: &Path, fs: f64) -> Result<TestSpec, SpecError> {
+    let ctx = Ctx { file, text };
+    let f: file::File = toml::from_str(text).map_err(|e| {
+        let line = e.span().map(|s| {
+            text.get(..s.start)
+                .map_or(1, |t| t.matches('\n').count() + 1)
+        });
+        SpecError {
+            file: PathBuf::from(file),
+            line,
+            field: "toml".into(),
+            value: None,
+            problem: Problem::Toml(e.message().to_string()),
+        }
+    })?;
+    validate::schema(&ctx, &f)?;
+    let identification = validate::identification(&ctx, &f.identification, fs)?;
+    let schedule = validate::schedule(&ctx, &f.levels)?;
+    let limits = validate::limits(&ctx, &f.limit, &f.kind, fs)?;
+    let specimens = limits.specimens.clone();
+    let kind = validate::kind(&ctx, &f, &identification, schedule, limits, dir, fs)?;
+    Ok(TestSpec {
+        name: if f.name.is_empty() {
+            file.to_string()
+        } else {
+            f.name
+        },
+        description: f.description,
+        identification,
+        kind,
+        specimens,
+    })
+}
+
+/// Reads and parses a test file.
+pub fn load(path: &Path, fs: f64) -> Result<TestSpec, SpecError> {
+    let text = std::fs::read_to_string(path).map_err(|e| SpecError {
+        file: path.to_path_buf(),
+        line: None,
+        field: String::new(),
+        value: None,
+        problem: Problem::Unreadable {
+            kind: e.kind(),
+            message: e.to_string(),
+        },
+    })?;
+    parse(
+        &text,
+        &path.display().to_string(),
+        path.parent().unwrap_or(Path::new(".")),
+        fs,
+    )
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests {
+    use super::*;
+    use crate::Tolerance;
+    use shaketable_motion::profile::signal::G;
+
+    const FS: f64 = 1000.0;
+
+    fn dir() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/tests")
+    }
+
+    #[test]
+    fn the_shipped_test_files_parse() {
+        for f in ["random-6dof", "random-notch", "sine-6dof", "replicate-6dof"] {
+            let p = dir().join(format!("{f}.toml"));
+            let s = load(&p, FS).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(s.name, f);
+        }
+        let s = load(&dir().join("random-notch.toml"), FS).unwrap();
+        assert_eq!(s.specimens.len(), 1);
+        let TestKind::Random(r) = s.kind else {
+            panic!("random")
+        };
+        assert_eq!(r.limits.len(), 1);
+        // g²/Hz converted to (m/s²)²/Hz.
+        let x = r.reference[0].as_ref().unwrap().at(10.0);
+        assert!((x - 0.002 * G * G).abs() < 1e-12);
+        let s = load(&dir().join("replicate-6dof.toml"), FS).unwrap();
+        let TestKind::Replication { reference, .. } = s.kind else {
+            panic!("replication")
+        };
+        assert_eq!(reference.len(), 9999);
+    }
+
+    fn parse_err(text: &str) -> SpecError {
+        parse(text, "t.toml", Path::new("."), FS).unwrap_err()
+    }
+
+    const RANDOM: &str = "schema_version = 1\ntype = \"random\"\n[random]\nband = [3.0, 40.0]\n[[random.reference]]\ndof = \"x\"\npsd = [[3.0, 0.002], [40.0, 0.002]]\n";
+
+    #[test]
+    fn a_minimal_random_test_takes_the_defaults() {
+        let s = parse(RANDOM, "t.toml", Path::new("."), FS).unwrap();
+        let TestKind::Random(r) = s.kind else {
+            panic!()
+        };
+        assert_eq!(r.frame, 1024);
+        assert_eq!(r.tolerance, Tolerance::default());
+        assert_eq!(r.schedule.steps.len(), 4);
+        assert!(r.reference[1].is_none());
+    }
+
+    #[test]
+    fn errors_name_the_field_and_line() {
+        let e = parse_err(&RANDOM.replace("band = [3.0, 40.0]", "band = [40.0, 3.0]"));
+        assert_eq!((e.field.as_str(), e.line), ("random.band", Some(4)), "{e}");
+        assert_eq!(
+            e.to_string(),
+            "t.toml:4: random.band = [40, 3]: must be 0 < low < high < 500 Hz (half the loop rate)"
+        );
+        let e = parse_err(&RANDOM.replace("dof = \"x\"", "dof = \"q\""));
+        assert_eq!(
+            (e.field.as_str(), e.line),
+            ("random.reference[0].dof", Some(6)),
+            "{e}"
+        );
+        assert_eq!(e.value.as_deref(), Some("\"q\""), "{e}");
+        assert_eq!(e.problem, Problem::UnknownDof);
+        let e = parse_err(&RANDOM.replace("[3.0, 0.002], [40.0", "[30.0, 0.002], [4.0"));
+        assert_eq!(e.field, "random.reference[0].psd[1]", "{e}");
+        assert_eq!(e.value.as_deref(), Some("[4, 0.002]"), "{e}");
+        assert!(e.to_string().contains("increase"), "{e}");
+        let e = parse_err(&RANDOM.replace("schema_version = 1", "schema_version = 7"));
+        assert_eq!(
+            (e.field.as_str(), e.line),
+            ("schema_version", Some(1)),
+            "{e}"
+        );
+        let e = parse_err(&format!("{RANDOM}bogus = 1\n"));
+        assert!(e.to_string().contains("bogus"), "{e}");
+        assert_eq!(e.line, Some(8), "{e}");
+        let e = parse_err(&RANDOM.replace("type = \"random\"", "type = \"shock\""));
+        assert_eq!(e.field, "type", "{e}");
+        let e = parse_err(&RANDOM.replace("band = [3.0, 40.0]", "band = [3.0, 400.0]"));
+        assert!(e.to_string().contains("identification.band"), "{e}");
+        let e = parse_err(&format!("{RANDOM}[identification]\naverages = 3\n"));
+        assert_eq!(
+            (e.field.as_str(), e.line),
+            ("identification.averages", Some(9)),
+            "{e}"
+        );
+        let e = parse_err(&format!("{RANDOM}[levels]\nsteps = [[-12.0, 0.0]]\n"));
+        assert_eq!(e.field, "levels.steps[0]", "{e}");
+        assert_eq!(e.value.as_deref(), Some("[-12, 0]"), "{e}");
+        let e = parse_err(&format!(
+            "{RANDOM}[[limit]]\nchannel = 0\ndof = \"roll\"\npsd = [[1.0, 1.0], [2.0, 1.0]]\n"
+        ));
+        assert_eq!(
+            (e.field.as_str(), e.line),
+            ("limit[0].dof", Some(10)),
+            "{e}"
+        );
+        let e = parse_err("schema_version = 1\ntype = \"sine\"\n");
+        assert!(e.to_string().contains("[sine]"), "{e}");
+        assert_eq!(e.problem, Problem::NoSection("sine"));
+        let e = parse_err("schema_version = 1\ntype = \"replication\"\n[replication]\nfile = \"missing.csv\"\nband = [2.0, 20.0]\n");
+        assert_eq!(
+            (e.field.as_str(), e.line),
+            ("replication.file", Some(4)),
+            "{e}"
+        );
+        assert!(
+            e.to_string()
+                .starts_with("t.toml:4: replication.file = \"missing.csv\": "),
+            "{e}"
+        );
+        let Problem::Record(r) = &e.problem else {
+            panic!("{e:?}")
+        };
+        assert!(
+            matches!(r.problem, RecordProblem::Unreadable { kind, .. } if kind == std::io::ErrorKind::NotFound),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn records_are_checked_row_by_row() {
+        let ok = "time,a,b,c,d,e,f\n0,1,0,0,0,0,0\n0.002,0,0,0,0,0,0\n";
+        let r = parse_record(ok, "r.csv", true, 1000.0).unwrap();
+        assert_eq!(r.len(), 3);
+        assert!((r[0][0] - G).abs() < 1e-12 && (r[1][0] - 0.5 * G).abs() < 1e-12);
+        let e = parse_record("time,a\n0,1\n", "r.csv", true, 1000.0)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("r.csv:2") && e.contains("7"), "{e}");
+        let e = parse_record(
+            "0,1,0,0,0,0,0\n0.001,nan,0,0,0,0,0\n",
+            "r.csv",
+            true,
+            1000.0,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("r.csv:2") && e.contains("column 2"), "{e}");
+        let e = parse_record("0,1,0,0,0,0,0\n0,1,0,0,0,0,0\n", "r.csv", true, 1000.0)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("does not increase"), "{e}");
+    }
+}

@@ -1,0 +1,110 @@
+//! The record loader of replication tests: a CSV acceleration history, checked row by row
+//! (errors name the record and the line) and resampled to the loop rate.
+
+use super::error::{RecordError, RecordProblem};
+use shaketable_motion::profile::signal::G;
+use std::path::{Path, PathBuf};
+
+/// A recorded 6-DOF acceleration history resampled to `fs` (linear interpolation; the
+/// replication band-limits it afterwards). Columns: time, then x y z (unit `translation`)
+/// and roll pitch yaw (rad/s²). `#` lines are comments; the first other line is a header.
+pub fn load_record(
+    path: &Path,
+    translation_in_g: bool,
+    fs: f64,
+) -> Result<Vec<[f64; 6]>, RecordError> {
+    let text = std::fs::read_to_string(path).map_err(|e| RecordError {
+        file: path.to_path_buf(),
+        line: None,
+        problem: RecordProblem::Unreadable {
+            kind: e.kind(),
+            message: e.to_string(),
+        },
+    })?;
+    parse_record(&text, &path.display().to_string(), translation_in_g, fs)
+}
+
+/// [`load_record`] on text; `name` names it in errors.
+pub fn parse_record(
+    text: &str,
+    name: &str,
+    translation_in_g: bool,
+    fs: f64,
+) -> Result<Vec<[f64; 6]>, RecordError> {
+    let err = |line: Option<usize>, problem: RecordProblem| RecordError {
+        file: PathBuf::from(name),
+        line,
+        problem,
+    };
+    let mut t = Vec::new();
+    let mut v: Vec<[f64; 6]> = Vec::new();
+    let mut header = false;
+    for (i, line) in text.lines().enumerate() {
+        let l = line.trim();
+        if l.is_empty() || l.starts_with('#') {
+            continue;
+        }
+        if !header {
+            header = true;
+            if l.split(',')
+                .next()
+                .is_some_and(|c| c.trim().parse::<f64>().is_err())
+            {
+                continue;
+            }
+        }
+        let cols: Vec<&str> = l.split(',').map(str::trim).collect();
+        if cols.len() != 7 {
+            return Err(err(
+                Some(i + 1),
+                RecordProblem::Columns { found: cols.len() },
+            ));
+        }
+        let mut row = [0.0; 7];
+        for (j, (c, r)) in cols.iter().zip(row.iter_mut()).enumerate() {
+            *r = c
+                .parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite())
+                .ok_or_else(|| {
+                    err(
+                        Some(i + 1),
+                        RecordProblem::NotFinite {
+                            column: j + 1,
+                            text: (*c).to_string(),
+                        },
+                    )
+                })?;
+        }
+        if let Some(&last) = t.last() {
+            if row[0] <= last {
+                return Err(err(
+                    Some(i + 1),
+                    RecordProblem::TimeNotIncreasing { time: row[0] },
+                ));
+            }
+        }
+        t.push(row[0]);
+        let k = if translation_in_g { G } else { 1.0 };
+        v.push([row[1] * k, row[2] * k, row[3] * k, row[4], row[5], row[6]]);
+    }
+    if t.len() < 2 {
+        return Err(err(None, RecordProblem::TooShort));
+    }
+    let (t0, t1) = (t[0], t[t.len() - 1]);
+    let m = ((t1 - t0) * fs).floor() as usize + 1;
+    let mut out = Vec::with_capacity(m);
+    let mut j = 0;
+    for i in 0..m {
+        let ti = t0 + i as f64 / fs;
+        while j + 2 < t.len() && t[j + 1] < ti {
+            j += 1;
+        }
+        let (ta, tb) = (t[j], t[j + 1]);
+        let a = ((ti - ta) / (tb - ta)).clamp(0.0, 1.0);
+        out.push(core::array::from_fn(|d| {
+            v[j][d] + a * (v[j + 1][d] - v[j][d])
+        }));
+    }
+    Ok(out)
+}

@@ -1,0 +1,701 @@
+//! One validator per section of the test file (identification, levels, limits and their
+//! specimens, random with its tolerance, sine with its abort limits, replication), each
+//! turning its part of the schema into the controller's configuration or a [`SpecError`]
+//! that names the field, its line and its value.
+
+use super::error::{Problem, SpecError};
+use super::file::{File, RandomFile};
+use super::file::{
+    IdentFile, LevelsFile, LimitFile, RefFile, ResonanceFile, SineFile, ToleranceFile, TwrFile,
+};
+use super::record::load_record;
+use super::TestKind;
+use crate::frf::IdentConfig;
+use crate::levels::{LevelStep, Schedule};
+use crate::random::{RandomConfig, RandomLimit};
+use crate::rig::{Specimen, MAX_CHANNELS};
+use crate::sine::{SineConfig, SineLimit};
+use crate::twr::TwrConfig;
+use crate::{Tolerance, DOF_NAMES};
+use shaketable_motion::profile::signal::{PsdTable, G};
+use std::path::{Path, PathBuf};
+
+/// The schema version this build reads.
+pub const SCHEMA_VERSION: u32 = 1;
+
+/// Fewest identification averages: a 6×6 H1 needs at least 12 frames.
+const MIN_AVERAGES: usize = 12;
+
+/// Where a field is: `section` (`""`: top level; `a.b`: a table; `[[x]]`: the `index`-th),
+/// its `key`, and `item` for an element of an array value (`psd[2]`).
+#[derive(Clone, Copy)]
+pub(super) struct At<'a> {
+    section: &'a str,
+    index: Option<usize>,
+    key: &'a str,
+    item: Option<usize>,
+}
+
+/// A field of a table (or the top level, `section` = `""`).
+pub(super) fn at<'a>(section: &'a str, key: &'a str) -> At<'a> {
+    At {
+        section,
+        index: None,
+        key,
+        item: None,
+    }
+}
+
+/// A field of the `index`-th `[[section]]`.
+pub(super) fn at_nth<'a>(section: &'a str, index: usize, key: &'a str) -> At<'a> {
+    At {
+        section,
+        index: Some(index),
+        key,
+        item: None,
+    }
+}
+
+impl At<'_> {
+    /// Element `i` of the field's array.
+    fn item(self, i: usize) -> Self {
+        Self {
+            item: Some(i),
+            ..self
+        }
+    }
+
+    fn path(&self) -> String {
+        let mut p = match (self.section, self.index) {
+            ("", _) => self.key.to_string(),
+            (s, Some(k)) => format!("{s}[{k}].{}", self.key),
+            (s, None) => format!("{s}.{}", self.key),
+        };
+        if let Some(i) = self.item {
+            p.push_str(&format!("[{i}]"));
+        }
+        p
+    }
+}
+
+/// The text being validated, to find the line of a field.
+pub(super) struct Ctx<'a> {
+    pub(super) file: &'a str,
+    pub(super) text: &'a str,
+}
+
+impl Ctx<'_> {
+    /// Line of `key =` in section `section` (`""`: top level; `a.b`: a table; `[[x]]` #k);
+    /// the section's header when the key is not written (a default or a missing key).
+    fn line(&self, section: &str, index: Option<usize>, key: &str) -> Option<usize> {
+        let mut in_section = section.is_empty();
+        let mut seen = 0usize;
+        let mut header_line = None;
+        for (i, l) in self.text.lines().enumerate() {
+            let t = l.trim();
+            if t.starts_with('[') {
+                let name = t.trim_matches(|c| c == '[' || c == ']').trim();
+                let is_array = t.starts_with("[[");
+                if name == section {
+                    if is_array {
+                        let hit = index.is_some_and(|k| k == seen);
+                        seen += 1;
+                        in_section = hit;
+                    } else {
+                        in_section = true;
+                    }
+                    if in_section {
+                        header_line = Some(i + 1);
+                    }
+                } else {
+                    in_section = false;
+                }
+                continue;
+            }
+            if in_section {
+                if let Some(r) = t.strip_prefix(key) {
+                    if r.trim_start().starts_with('=') {
+                        return Some(i + 1);
+                    }
+                }
+            }
+        }
+        header_line
+    }
+
+    /// The error at `at` with the value found (`None`: missing).
+    pub(super) fn err(&self, at: At<'_>, value: Option<String>, problem: Problem) -> SpecError {
+        SpecError {
+            file: PathBuf::from(self.file),
+            line: self.line(at.section, at.index, at.key),
+            field: at.path(),
+            value,
+            problem,
+        }
+    }
+
+    /// The error at `at` with the value `v` found.
+    fn bad(&self, at: At<'_>, v: impl core::fmt::Display, problem: Problem) -> SpecError {
+        self.err(at, Some(v.to_string()), problem)
+    }
+}
+
+/// `[a, b]` as the file writes a pair.
+fn pair(p: [f64; 2]) -> String {
+    format!("[{}, {}]", p[0], p[1])
+}
+
+/// A string value as the file writes it.
+fn quoted(s: &str) -> String {
+    format!("{s:?}")
+}
+
+fn dof_index(name: &str) -> Option<usize> {
+    DOF_NAMES.iter().position(|d| *d == name)
+}
+
+/// Breakpoints [[Hz, value]] → a table in SI (`scale` converts the value's unit).
+fn table(ctx: &Ctx, at: At, pts: &[[f64; 2]], scale: f64) -> Result<PsdTable, SpecError> {
+    if pts.len() < 2 {
+        return Err(ctx.err(
+            at,
+            None,
+            Problem::Needs("at least two breakpoints [Hz, value]"),
+        ));
+    }
+    let mut out = Vec::with_capacity(pts.len());
+    let mut last = 0.0;
+    for (i, p) in pts.iter().enumerate() {
+        let [f, v] = *p;
+        if !(f.is_finite() && v.is_finite() && f > 0.0 && v > 0.0) {
+            return Err(ctx.bad(at.item(i), pair(*p), Problem::Breakpoint));
+        }
+        if f <= last {
+            return Err(ctx.bad(
+                at.item(i),
+                pair(*p),
+                Problem::NotIncreasing {
+                    frequency: f,
+                    after: last,
+                },
+            ));
+        }
+        last = f;
+        out.push((f, v * scale));
+    }
+    Ok(PsdTable { points: out })
+}
+
+fn positive(ctx: &Ctx, at: At, v: f64) -> Result<f64, SpecError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(ctx.bad(at, v, Problem::NotPositive))
+    }
+}
+
+/// In (0, 1].
+fn fraction(ctx: &Ctx, at: At, v: f64) -> Result<f64, SpecError> {
+    if v > 0.0 && v <= 1.0 {
+        Ok(v)
+    } else {
+        Err(ctx.bad(at, v, Problem::NotFraction))
+    }
+}
+
+/// A band `[low, high]` usable at the loop rate `fs`.
+fn band(ctx: &Ctx, at: At, b: [f64; 2], fs: f64) -> Result<(f64, f64), SpecError> {
+    if !(b[0].is_finite() && b[1].is_finite() && b[0] > 0.0 && b[1] > b[0] && b[1] < 0.5 * fs) {
+        return Err(ctx.bad(at, pair(b), Problem::Band { nyquist: 0.5 * fs }));
+    }
+    Ok((b[0], b[1]))
+}
+
+/// A test's band: valid at `fs` ([`band`]) and inside the identified band `ident`.
+fn test_band(
+    ctx: &Ctx,
+    at: At,
+    b: [f64; 2],
+    fs: f64,
+    ident: (f64, f64),
+) -> Result<(f64, f64), SpecError> {
+    let r = band(ctx, at, b, fs)?;
+    if r.0 < ident.0 || r.1 > ident.1 {
+        return Err(ctx.bad(
+            at,
+            pair(b),
+            Problem::OutsideIdentification {
+                identification: ident,
+            },
+        ));
+    }
+    Ok(r)
+}
+
+fn frame(ctx: &Ctx, at: At, n: usize) -> Result<usize, SpecError> {
+    const MIN: usize = 64;
+    const MAX: usize = 65536;
+    if !(MIN..=MAX).contains(&n) || !n.is_power_of_two() {
+        return Err(ctx.bad(at, n, Problem::Frame { min: MIN, max: MAX }));
+    }
+    Ok(n)
+}
+
+/// The top level: the schema version.
+pub(super) fn schema(ctx: &Ctx, f: &File) -> Result<(), SpecError> {
+    if f.schema_version != SCHEMA_VERSION {
+        return Err(ctx.bad(
+            at("", "schema_version"),
+            f.schema_version,
+            Problem::SchemaVersion {
+                reads: SCHEMA_VERSION,
+            },
+        ));
+    }
+    Ok(())
+}
+
+/// `[identification]`: the pre-test.
+pub(super) fn identification(ctx: &Ctx, id: &IdentFile, fs: f64) -> Result<IdentConfig, SpecError> {
+    const S: &str = "identification";
+    let frame = frame(ctx, at(S, "frame"), id.frame)?;
+    let band = band(ctx, at(S, "band"), id.band, fs)?;
+    let t = positive(ctx, at(S, "translation_psd_g2"), id.translation_psd_g2)? * G * G;
+    let r = positive(ctx, at(S, "rotation_psd"), id.rotation_psd)?;
+    if id.averages < MIN_AVERAGES {
+        return Err(ctx.bad(
+            at(S, "averages"),
+            id.averages,
+            Problem::Averages { min: MIN_AVERAGES },
+        ));
+    }
+    Ok(IdentConfig {
+        frame,
+        band,
+        level: [t, t, t, r, r, r],
+        averages: id.averages,
+        seed: id.seed,
+    })
+}
+
+/// `[levels]`: the schedule of level steps and ramps.
+pub(super) fn schedule(ctx: &Ctx, lv: &LevelsFile) -> Result<Schedule, SpecError> {
+    const S: &str = "levels";
+    if lv.steps.is_empty() {
+        return Err(ctx.err(
+            at(S, "steps"),
+            None,
+            Problem::Needs("at least one [dB, seconds] step"),
+        ));
+    }
+    for (i, p @ [db, s]) in lv.steps.iter().enumerate() {
+        if !(db.is_finite() && *db <= 6.0 && *db >= -40.0 && s.is_finite() && *s > 0.0) {
+            return Err(ctx.bad(at(S, "steps").item(i), pair(*p), Problem::LevelStep));
+        }
+    }
+    Ok(Schedule {
+        steps: lv
+            .steps
+            .iter()
+            .map(|[db, s]| LevelStep {
+                db: *db,
+                duration: *s,
+            })
+            .collect(),
+        ramp_s: positive(ctx, at(S, "ramp_s"), lv.ramp_s)?,
+        abort_ramp_s: positive(ctx, at(S, "abort_ramp_s"), lv.abort_ramp_s)?,
+    })
+}
+
+/// The response limits of the test and the specimens simulated behind them.
+#[derive(Default)]
+pub(super) struct Limits {
+    pub(super) random: Vec<RandomLimit>,
+    pub(super) sine: Vec<SineLimit>,
+    pub(super) specimens: Vec<Specimen>,
+}
+
+/// `[[limit]]`: response-limit channels of a `kind` test (random or sine), and their
+/// simulated specimens.
+pub(super) fn limits(
+    ctx: &Ctx,
+    limits: &[LimitFile],
+    kind: &str,
+    fs: f64,
+) -> Result<Limits, SpecError> {
+    const S: &str = "limit";
+    let mut out = Limits::default();
+    for (i, l) in limits.iter().enumerate() {
+        let dof = dof_index(&l.dof)
+            .filter(|d| *d < 3)
+            .ok_or_else(|| ctx.bad(at_nth(S, i, "dof"), quoted(&l.dof), Problem::LimitDof))?;
+        if l.channel >= MAX_CHANNELS {
+            return Err(ctx.bad(
+                at_nth(S, i, "channel"),
+                l.channel,
+                Problem::Channel {
+                    max: MAX_CHANNELS - 1,
+                },
+            ));
+        }
+        let name = if l.name.is_empty() {
+            format!("channel {}", l.channel)
+        } else {
+            l.name.clone()
+        };
+        match kind {
+            "random" => {
+                let p = l.psd.as_ref().ok_or_else(|| {
+                    ctx.err(
+                        at_nth(S, i, "psd"),
+                        None,
+                        Problem::Needs("psd = [[Hz, g²/Hz], …] in a random test's limit"),
+                    )
+                })?;
+                out.random.push(RandomLimit {
+                    channel: l.channel,
+                    name,
+                    dof,
+                    limit: table(ctx, at_nth(S, i, "psd"), p, G * G)?,
+                });
+            }
+            "sine" => {
+                let p = l.amplitude_g.as_ref().ok_or_else(|| {
+                    ctx.err(
+                        at_nth(S, i, "amplitude_g"),
+                        None,
+                        Problem::Needs("amplitude_g = [[Hz, g], …] in a sine test's limit"),
+                    )
+                })?;
+                out.sine.push(SineLimit {
+                    channel: l.channel,
+                    name,
+                    dof,
+                    limit: table(ctx, at_nth(S, i, "amplitude_g"), p, G)?,
+                });
+            }
+            _ => {
+                return Err(ctx.bad(
+                    at_nth(S, i, "channel"),
+                    l.channel,
+                    Problem::LimitsNotApplicable,
+                ))
+            }
+        }
+        if let Some(r) = &l.simulated_resonance {
+            let s = specimen(ctx, i, l.channel, dof, r, out.specimens.len(), fs)?;
+            out.specimens.push(s);
+        }
+    }
+    Ok(out)
+}
+
+/// `simulated_resonance` of the `i`-th limit: the specimen simulated behind `channel`, the
+/// `next`-th one (simulated channels are numbered in order).
+fn specimen(
+    ctx: &Ctx,
+    i: usize,
+    channel: usize,
+    dof: usize,
+    r: &ResonanceFile,
+    next: usize,
+    fs: f64,
+) -> Result<Specimen, SpecError> {
+    const S: &str = "limit";
+    if !(r.frequency > 0.0 && r.frequency < 0.5 * fs && r.damping > 0.0 && r.damping < 1.0) {
+        return Err(ctx.bad(
+            at_nth(S, i, "simulated_resonance"),
+            format!("{{ frequency = {}, damping = {} }}", r.frequency, r.damping),
+            Problem::Resonance { nyquist: 0.5 * fs },
+        ));
+    }
+    if channel != next {
+        return Err(ctx.bad(at_nth(S, i, "channel"), channel, Problem::ChannelOrder));
+    }
+    Ok(Specimen {
+        dof,
+        frequency: r.frequency,
+        damping: r.damping,
+    })
+}
+
+/// The DOF of the `i`-th `[[section]]` reference, once per DOF.
+fn reference_dof<T>(
+    ctx: &Ctx,
+    section: &str,
+    i: usize,
+    rf: &RefFile,
+    taken: &[Option<T>; 6],
+) -> Result<usize, SpecError> {
+    let at = at_nth(section, i, "dof");
+    let d = dof_index(&rf.dof).ok_or_else(|| ctx.bad(at, quoted(&rf.dof), Problem::UnknownDof))?;
+    if taken.get(d).is_some_and(Option::is_some) {
+        return Err(ctx.bad(at, quoted(&rf.dof), Problem::DuplicateDof));
+    }
+    Ok(d)
+}
+
+/// The section `type` names, or the error that it is missing.
+fn section<'f, T>(ctx: &Ctx, s: Option<&'f T>, kind: &'static str) -> Result<&'f T, SpecError> {
+    s.ok_or_else(|| ctx.bad(at("", "type"), quoted(kind), Problem::NoSection(kind)))
+}
+
+/// `type`: the test, from its section.
+pub(super) fn kind(
+    ctx: &Ctx,
+    f: &File,
+    ident: &IdentConfig,
+    schedule: Schedule,
+    limits: Limits,
+    dir: &Path,
+    fs: f64,
+) -> Result<TestKind, SpecError> {
+    match f.kind.as_str() {
+        "random" => Ok(TestKind::Random(random(
+            ctx,
+            section(ctx, f.random.as_ref(), "random")?,
+            ident,
+            schedule,
+            limits.random,
+            fs,
+        )?)),
+        "sine" => Ok(TestKind::Sine(sine(
+            ctx,
+            section(ctx, f.sine.as_ref(), "sine")?,
+            ident,
+            schedule,
+            limits.sine,
+        )?)),
+        "replication" => replication(
+            ctx,
+            section(ctx, f.replication.as_ref(), "replication")?,
+            ident,
+            dir,
+            fs,
+        ),
+        other => Err(ctx.bad(at("", "type"), quoted(other), Problem::UnknownKind)),
+    }
+}
+
+/// `[random]` with its `[[random.reference]]` and `[random.tolerance]`.
+fn random(
+    ctx: &Ctx,
+    r: &RandomFile,
+    ident: &IdentConfig,
+    schedule: Schedule,
+    limits: Vec<RandomLimit>,
+    fs: f64,
+) -> Result<RandomConfig, SpecError> {
+    const S: &str = "random";
+    const SR: &str = "random.reference";
+    let mut reference: [Option<PsdTable>; 6] = Default::default();
+    for (i, rf) in r.reference.iter().enumerate() {
+        let d = reference_dof(ctx, SR, i, rf, &reference)?;
+        let p = rf.psd.as_ref().ok_or_else(|| {
+            ctx.err(
+                at_nth(SR, i, "psd"),
+                None,
+                Problem::Needs("psd = [[Hz, g²/Hz], …] ((rad/s²)²/Hz for rotations)"),
+            )
+        })?;
+        let unit = if d < 3 { G * G } else { 1.0 };
+        reference[d] = Some(table(ctx, at_nth(SR, i, "psd"), p, unit)?);
+    }
+    if reference.iter().all(Option::is_none) {
+        return Err(ctx.err(
+            at(S, "reference"),
+            None,
+            Problem::Needs("at least one [[random.reference]]"),
+        ));
+    }
+    let tolerance = tolerance(ctx, &r.tolerance)?;
+    let gain = fraction(ctx, at(S, "equalisation_gain"), r.equalisation_gain)?;
+    if r.averaging_frames == 0 {
+        return Err(ctx.bad(
+            at(S, "averaging_frames"),
+            r.averaging_frames,
+            Problem::AtLeast { min: 1 },
+        ));
+    }
+    let band = test_band(ctx, at(S, "band"), r.band, fs, ident.band)?;
+    Ok(RandomConfig {
+        frame: frame(ctx, at(S, "frame"), r.frame)?,
+        band,
+        reference,
+        tolerance,
+        averaging_frames: r.averaging_frames,
+        gain,
+        smoothing: r.smoothing_lines,
+        settle_frames: r.settle_frames,
+        limits,
+        schedule,
+        seed: r.seed,
+    })
+}
+
+/// `[random.tolerance]`: the warning and abort limits of a random test.
+fn tolerance(ctx: &Ctx, t: &ToleranceFile) -> Result<Tolerance, SpecError> {
+    let tol = Tolerance {
+        warning_db: t.warning_db,
+        abort_db: t.abort_db,
+        abort_lines_fraction: t.abort_lines_fraction,
+        rms_abort_db: t.rms_abort_db,
+    };
+    if !(tol.warning_db > 0.0
+        && tol.abort_db > tol.warning_db
+        && tol.rms_abort_db > 0.0
+        && (0.0..1.0).contains(&tol.abort_lines_fraction))
+    {
+        return Err(ctx.bad(
+            at("random.tolerance", "abort_db"),
+            tol.abort_db,
+            Problem::Tolerance,
+        ));
+    }
+    Ok(tol)
+}
+
+/// `[sine]` with its `[[sine.reference]]`.
+fn sine(
+    ctx: &Ctx,
+    s: &SineFile,
+    ident: &IdentConfig,
+    schedule: Schedule,
+    limits: Vec<SineLimit>,
+) -> Result<SineConfig, SpecError> {
+    const S: &str = "sine";
+    positive(ctx, at(S, "f_start"), s.f_start)?;
+    positive(ctx, at(S, "f_end"), s.f_end)?;
+    positive(ctx, at(S, "octaves_per_minute"), s.octaves_per_minute)?;
+    let (lo, hi) = (s.f_start.min(s.f_end), s.f_start.max(s.f_end));
+    if lo < ident.band.0 || hi > ident.band.1 {
+        return Err(ctx.bad(
+            at(S, "f_end"),
+            s.f_end,
+            Problem::SweepOutsideIdentification {
+                low: lo,
+                high: hi,
+                identification: ident.band,
+            },
+        ));
+    }
+    let (amplitude, phase_deg) = sine_reference(ctx, &s.reference, lo, hi)?;
+    sine_abort(ctx, s)?;
+    positive(ctx, at(S, "update_s"), s.update_s)?;
+    positive(ctx, at(S, "tracking_bandwidth"), s.tracking_bandwidth)?;
+    fraction(ctx, at(S, "compression"), s.compression)?;
+    Ok(SineConfig {
+        f_start: s.f_start,
+        f_end: s.f_end,
+        octaves_per_minute: s.octaves_per_minute,
+        amplitude,
+        phase_deg,
+        warning_db: s.warning_db,
+        abort_db: s.abort_db,
+        abort_after_s: s.abort_after_s.max(0.0),
+        tracking_bandwidth: s.tracking_bandwidth,
+        compression: s.compression,
+        update_s: s.update_s,
+        limits,
+        schedule,
+    })
+}
+
+/// Amplitude tables of the sweep from `lo` to `hi` Hz (a constant amplitude becomes a flat
+/// table an octave beyond either end) and the phases, per DOF.
+type SineReference = ([Option<PsdTable>; 6], [f64; 6]);
+
+/// `[[sine.reference]]`: amplitude and phase per DOF.
+fn sine_reference(
+    ctx: &Ctx,
+    refs: &[RefFile],
+    lo: f64,
+    hi: f64,
+) -> Result<SineReference, SpecError> {
+    const SR: &str = "sine.reference";
+    let mut amplitude: [Option<PsdTable>; 6] = Default::default();
+    let mut phase_deg = [0.0; 6];
+    for (i, rf) in refs.iter().enumerate() {
+        let d = reference_dof(ctx, SR, i, rf, &amplitude)?;
+        let flat = |a: f64| [[lo * 0.5, a], [hi * 2.0, a]];
+        let t = match (rf.amplitude_g, rf.amplitude, &rf.table) {
+            (Some(a), None, None) if d < 3 => {
+                table(ctx, at_nth(SR, i, "amplitude_g"), &flat(a), G)?
+            }
+            (None, Some(a), None) => table(ctx, at_nth(SR, i, "amplitude"), &flat(a), 1.0)?,
+            (None, None, Some(p)) => {
+                let unit = if d < 3 { G } else { 1.0 };
+                table(ctx, at_nth(SR, i, "table"), p, unit)?
+            }
+            _ => return Err(ctx.err(at_nth(SR, i, "amplitude"), None, Problem::OneAmplitude)),
+        };
+        if let (Some(a), Some(p)) = (amplitude.get_mut(d), phase_deg.get_mut(d)) {
+            *a = Some(t);
+            *p = rf.phase_deg;
+        }
+    }
+    if amplitude.iter().all(Option::is_none) {
+        return Err(ctx.err(
+            at("sine", "reference"),
+            None,
+            Problem::Needs("at least one [[sine.reference]]"),
+        ));
+    }
+    Ok((amplitude, phase_deg))
+}
+
+/// The sine test's tolerance and abort band.
+fn sine_abort(ctx: &Ctx, s: &SineFile) -> Result<(), SpecError> {
+    if !(s.abort_db > s.warning_db && s.warning_db > 0.0) {
+        return Err(ctx.bad(at("sine", "abort_db"), s.abort_db, Problem::SineTolerance));
+    }
+    Ok(())
+}
+
+/// `[replication]`: the iteration and its record (`dir` resolves the record's path).
+fn replication(
+    ctx: &Ctx,
+    r: &TwrFile,
+    ident: &IdentConfig,
+    dir: &Path,
+    fs: f64,
+) -> Result<TestKind, SpecError> {
+    const S: &str = "replication";
+    let g = match r.translation_unit.as_str() {
+        "g" => true,
+        "m/s2" | "m/s²" => false,
+        other => {
+            return Err(ctx.bad(
+                at(S, "translation_unit"),
+                quoted(other),
+                Problem::TranslationUnit,
+            ))
+        }
+    };
+    let band = test_band(ctx, at(S, "band"), r.band, fs, ident.band)?;
+    let alpha = fraction(ctx, at(S, "alpha"), r.alpha)?;
+    if r.iterations == 0 || r.iterations > 50 {
+        return Err(ctx.bad(
+            at(S, "iterations"),
+            r.iterations,
+            Problem::Count { min: 1, max: 50 },
+        ));
+    }
+    let target = positive(ctx, at(S, "target"), r.target)?;
+    let path = dir.join(&r.file);
+    let reference =
+        load_record(&path, g, fs).map_err(|e| ctx.bad(at(S, "file"), quoted(&r.file), e.into()))?;
+    Ok(TestKind::Replication {
+        config: TwrConfig {
+            band,
+            taper_hz: r.taper_hz.max(0.0),
+            alpha,
+            iterations: r.iterations,
+            target,
+            pre_s: r.pre_s.max(0.0),
+            post_s: r.post_s.max(0.0),
+        },
+        reference,
+        file: path,
+    })
+}
