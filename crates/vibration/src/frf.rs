@@ -4,6 +4,7 @@
 //! (Hann, 50 % overlap) and the multiple coherence of each output,
 //! γ²_i = (G_yx G_xx⁻¹ G_xy)_ii / G_yy,ii.
 
+use super::error::{FrfFileError, FrfFileProblem, FRF_COLUMNS};
 use super::frames::{line_amplitude, Analyzer, Synth};
 use super::rig::Rig;
 use super::spectral::{pinv6, CMatrix6, CVector6, CrossSpectra, C};
@@ -11,6 +12,10 @@ use super::{VibError, DOF_NAMES};
 use core::f64::consts::PI;
 use shaketable_motion::profile::signal::SplitMix64;
 use std::fmt::Write as _;
+
+/// Fewest frames of a 6×6 H1 estimate: twice the six inputs, so that the drive's averaged
+/// cross-spectral matrix is full rank with a margin.
+pub const MIN_FRAMES: usize = 12;
 
 /// The pre-test.
 #[derive(Clone, Debug, PartialEq)]
@@ -226,14 +231,18 @@ impl Frf {
 impl Frf {
     /// Reads [`Frf::to_csv`]'s format back (an FRF stored with a test); `name` names the
     /// file in errors, which give the line.
-    pub fn from_csv(text: &str, name: &str) -> Result<Self, VibError> {
-        let bad = |line: usize, m: String| VibError::config("frf", format!("{name}:{line}: {m}"));
+    pub fn from_csv(text: &str, name: &str) -> Result<Self, FrfFileError> {
+        let bad = |line: usize, problem: FrfFileProblem| FrfFileError {
+            file: name.into(),
+            line,
+            problem,
+        };
         let mut lines = text.lines().enumerate();
-        let (_, head) = lines.next().ok_or_else(|| bad(1, "empty".into()))?;
-        let number = |key: &str| -> Result<f64, VibError> {
+        let (_, head) = lines.next().ok_or_else(|| bad(1, FrfFileProblem::Empty))?;
+        let number = |key: &'static str| -> Result<f64, FrfFileError> {
             let i = head
                 .find(key)
-                .ok_or_else(|| bad(1, format!("no `{key}` in the header comment")))?;
+                .ok_or_else(|| bad(1, FrfFileProblem::NoKey { key }))?;
             let v: String = head
                 .get(i + key.len()..)
                 .unwrap_or("")
@@ -242,7 +251,7 @@ impl Frf {
                 .take_while(|c| c.is_ascii_digit() || matches!(c, '.' | 'e' | '-' | '+'))
                 .collect();
             v.parse::<f64>()
-                .map_err(|_| bad(1, format!("`{key}` is not a number")))
+                .map_err(|_| bad(1, FrfFileProblem::NotANumber { key }))
         };
         let fs = number("fs =")?;
         let frame = number("frame =")? as usize;
@@ -251,33 +260,28 @@ impl Frf {
             let txt = head
                 .split("band =")
                 .nth(1)
-                .ok_or_else(|| bad(1, "no `band =`".into()))?;
+                .ok_or_else(|| bad(1, FrfFileProblem::NoKey { key: "band =" }))?;
             let mut b = txt.trim().trim_end_matches("Hz").trim().split("..");
             match (
                 b.next().map(|v| v.trim().parse::<f64>()),
                 b.next().map(|v| v.trim().parse::<f64>()),
             ) {
                 (Some(Ok(lo)), Some(Ok(hi))) if hi > lo => (lo, hi),
-                _ => return Err(bad(1, "`band = LOW..HIGH Hz` expected".into())),
+                _ => return Err(bad(1, FrfFileProblem::Band)),
             }
         };
         if !(fs > 0.0 && fs.is_finite() && frame.is_power_of_two() && frame >= 8) {
-            return Err(bad(
-                1,
-                format!("fs = {fs} Hz and frame = {frame} are not usable"),
-            ));
+            return Err(bad(1, FrfFileProblem::Unusable { fs, frame }));
         }
         let mut frf = Frf::constant(fs, frame, band, CMatrix6::zeros());
         frf.averages = averages;
         frf.coherence.iter_mut().for_each(|c| *c = [0.0; 6]);
         let (_, cols) = lines
             .next()
-            .ok_or_else(|| bad(2, "no column header".into()))?;
-        if cols.split(',').count() != 1 + 6 + 72 {
-            return Err(bad(
-                2,
-                "expected 79 columns (frequency, 6 coherences, 72 re/im)".into(),
-            ));
+            .ok_or_else(|| bad(2, FrfFileProblem::NoColumnHeader))?;
+        let found = cols.split(',').count();
+        if found != FRF_COLUMNS {
+            return Err(bad(2, FrfFileProblem::Columns { found }));
         }
         let df = fs / frame as f64;
         let mut seen = 0usize;
@@ -286,26 +290,26 @@ impl Frf {
                 .split(',')
                 .map(|c| c.trim().parse::<f64>())
                 .collect::<Result<_, _>>()
-                .map_err(|_| bad(i + 1, "a value is not a number".into()))?;
-            let (Some(&f), true) = (v.first(), v.len() == 79 && v.iter().all(|x| x.is_finite()))
-            else {
-                return Err(bad(
-                    i + 1,
-                    format!("{} values, expected 79 finite", v.len()),
-                ));
+                .map_err(|_| bad(i + 1, FrfFileProblem::NotNumeric))?;
+            let (Some(&f), true) = (
+                v.first(),
+                v.len() == FRF_COLUMNS && v.iter().all(|x| x.is_finite()),
+            ) else {
+                return Err(bad(i + 1, FrfFileProblem::Values { found: v.len() }));
             };
             let k = (f / df).round() as usize;
             let (Some(h), Some(c)) = (frf.h.get_mut(k), frf.coherence.get_mut(k)) else {
-                return Err(bad(
-                    i + 1,
-                    format!("{f} Hz is above the frame's Nyquist line"),
-                ));
+                return Err(bad(i + 1, FrfFileProblem::AboveNyquist { frequency: f }));
             };
             // Frequencies are written with 9 decimals; a line is df away from the next.
             if (k as f64 * df - f).abs() > 1e-3 * df {
                 return Err(bad(
                     i + 1,
-                    format!("{f} Hz is not a line of a {frame}-point frame at {fs} Hz"),
+                    FrfFileProblem::NotALine {
+                        frequency: f,
+                        frame,
+                        fs,
+                    },
                 ));
             }
             for (d, cd) in c.iter_mut().enumerate() {
@@ -321,7 +325,7 @@ impl Frf {
             seen += 1;
         }
         if seen == 0 {
-            return Err(bad(3, "no lines".into()));
+            return Err(bad(3, FrfFileProblem::NoLines));
         }
         Ok(frf)
     }
@@ -338,16 +342,22 @@ pub fn estimate(
     band: (f64, f64),
 ) -> Result<Frf, VibError> {
     if x.len() != y.len() {
-        return Err(VibError::config(
-            "response",
-            format!("has {} rows, the drive has {}", y.len(), x.len()),
-        ));
+        return Err(VibError::RowsMismatch {
+            drive: x.len(),
+            response: y.len(),
+        });
     }
     if !(fs.is_finite() && fs > 0.0) {
-        return Err(VibError::config("fs", format!("is {fs}, must be positive")));
+        return Err(VibError::NotPositive {
+            field: "fs",
+            value: fs,
+        });
     }
     if !(band.0 >= 0.0 && band.1 > band.0) {
-        return Err(VibError::config("band", format!("{band:?} is empty")));
+        return Err(VibError::EmptyBand {
+            field: "band",
+            band,
+        });
     }
     let mut ax = Analyzer::new(frame, fs).map_err(|error| VibError::Spectral {
         field: "frame",
@@ -362,15 +372,14 @@ pub fn estimate(
     } else {
         0
     };
-    if frames < 12 {
-        return Err(VibError::config(
-            "drive",
-            format!(
-                "{} rows give {frames} frames of {frame}; a 6×6 H1 needs at least 12 ({} rows)",
-                x.len(),
-                frame + 11 * (frame / 2)
-            ),
-        ));
+    if frames < MIN_FRAMES {
+        return Err(VibError::TooFewFrames {
+            rows: x.len(),
+            frames,
+            frame,
+            min: MIN_FRAMES,
+            min_rows: frame + (MIN_FRAMES - 1) * (frame / 2),
+        });
     }
     if let Some(i) = x
         .iter()
@@ -382,7 +391,7 @@ pub fn estimate(
         } else {
             ("response", i - x.len())
         };
-        return Err(VibError::config(which, format!("row {row} is not finite")));
+        return Err(VibError::NonFiniteRow { record: which, row });
     }
     let mut cs = CrossSpectra::new(frame, fs, &super::spectral::hann(frame));
     for (a, b) in x.iter().zip(y) {
@@ -401,14 +410,11 @@ pub fn identify<R: Rig>(rig: &mut R, cfg: &IdentConfig) -> Result<Frf, VibError>
     let n = cfg.frame;
     let fs = rig.rate();
     let df = fs / n as f64;
-    if cfg.averages < 12 {
-        return Err(VibError::config(
-            "identification.averages",
-            format!(
-                "is {}, at least 12 frames are needed for a 6×6 H1",
-                cfg.averages
-            ),
-        ));
+    if cfg.averages < MIN_FRAMES {
+        return Err(VibError::TooFewAverages {
+            averages: cfg.averages,
+            min: MIN_FRAMES,
+        });
     }
     let mut syn = Synth::new(n).map_err(|error| VibError::Spectral {
         field: "identification.frame",
@@ -580,10 +586,10 @@ mod tests {
                 assert!((back.coherence[k][0] - frf.coherence[k][0]).abs() < 1e-6);
             }
         }
-        let e = Frf::from_csv(&csv.replacen(",", ",x", 200), "frf.csv")
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("frf.csv:"), "{e}");
+        let e = Frf::from_csv(&csv.replacen(",", ",x", 200), "frf.csv").unwrap_err();
+        assert!(e.to_string().starts_with("frf.csv:"), "{e}");
+        assert_eq!(e.line, 3, "{e}");
+        assert_eq!(e.problem, FrfFileProblem::NotNumeric, "{e}");
     }
 
     #[test]

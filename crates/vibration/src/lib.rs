@@ -16,6 +16,7 @@
     clippy::neg_cmp_op_on_partial_ord
 )]
 
+pub mod error;
 pub mod frames;
 pub mod frf;
 pub mod levels;
@@ -27,6 +28,8 @@ pub mod sine;
 pub mod spec;
 pub mod spectral;
 pub mod twr;
+
+pub use error::VibError;
 
 /// DOF names in order.
 pub const DOF_NAMES: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
@@ -57,66 +60,3 @@ impl Default for Tolerance {
         }
     }
 }
-
-/// Errors of a vibration test.
-#[derive(Clone, Debug, PartialEq)]
-pub enum VibError {
-    /// A test parameter is unusable: `field` names it.
-    Config {
-        /// Field (as in the test file).
-        field: String,
-        /// What is wrong.
-        message: String,
-    },
-    /// A frame length has no spectral plan: `field` names the parameter that set it.
-    Spectral {
-        /// Field (as in the test file).
-        field: &'static str,
-        /// Why.
-        error: spectral::SpectralError,
-    },
-    /// The rig failed.
-    Rig {
-        /// Which phase.
-        phase: &'static str,
-        /// When, s from the phase's start.
-        time: f64,
-        /// The replication iteration it failed in.
-        iteration: Option<usize>,
-        /// What happened.
-        fault: rig::RigFault,
-    },
-}
-
-impl VibError {
-    /// A config error.
-    pub fn config(field: &str, message: impl Into<String>) -> Self {
-        VibError::Config {
-            field: field.to_string(),
-            message: message.into(),
-        }
-    }
-}
-
-impl core::fmt::Display for VibError {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        match self {
-            VibError::Config { field, message } => write!(f, "{field}: {message}"),
-            VibError::Spectral { field, error } => write!(f, "{field}: {error}"),
-            VibError::Rig {
-                phase,
-                time,
-                iteration,
-                fault,
-            } => {
-                write!(f, "{phase} at t = {time:.3} s: ")?;
-                if let Some(it) = iteration {
-                    write!(f, "iteration {it}: ")?;
-                }
-                write!(f, "{fault}")
-            }
-        }
-    }
-}
-
-impl std::error::Error for VibError {}

@@ -244,10 +244,10 @@ impl RandomControl {
             })?)
         };
         if (frf.fs - fs).abs() > 1e-9 * fs {
-            return Err(VibError::config(
-                "frf",
-                format!("was measured at {} Hz, the loop runs at {fs} Hz", frf.fs),
-            ));
+            return Err(VibError::FrfRate {
+                measured: frf.fs,
+                rate: fs,
+            });
         }
         let df = fs / n as f64;
         let (k0, k1) = (
@@ -255,22 +255,20 @@ impl RandomControl {
             ((cfg.band.1 / df).floor() as usize).min(n / 2 - 1),
         );
         if !(cfg.band.0 > 0.0 && cfg.band.1 > cfg.band.0) || k1 < k0 + 4 {
-            return Err(VibError::config(
-                "random.band",
-                format!(
-                    "{:?} Hz holds fewer than 5 lines at {df:.3} Hz resolution",
-                    cfg.band
-                ),
-            ));
+            return Err(VibError::TooFewLines {
+                field: "random.band",
+                band: cfg.band,
+                resolution: df,
+                min: 5,
+            });
         }
         if cfg.band.0 < frf.band.0 || cfg.band.1 > frf.band.1 {
-            return Err(VibError::config(
-                "random.band",
-                format!(
-                    "{:?} Hz reaches outside the identified band {:?} Hz",
-                    cfg.band, frf.band
-                ),
-            ));
+            return Err(VibError::OutsideFrfBand {
+                field: "random.band",
+                band: cfg.band,
+                identified: frf.band,
+                sweep: false,
+            });
         }
         let lines = k1 - k0 + 1;
         let mut amp = vec![[0.0; 6]; lines];
@@ -296,12 +294,9 @@ impl RandomControl {
             }
             let (inv, cond) = frf
                 .inverse_at(f)
-                .ok_or_else(|| VibError::config("frf", format!("has no line at {f:.3} Hz")))?;
+                .ok_or(VibError::FrfNoLine { frequency: f })?;
             if !cond.is_finite() {
-                return Err(VibError::config(
-                    "frf",
-                    format!("is singular at {f:.3} Hz (a DOF does not respond): identify again"),
-                ));
+                return Err(VibError::FrfSingular { frequency: f });
             }
             *z = inv;
         }

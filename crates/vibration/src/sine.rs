@@ -243,29 +243,27 @@ pub fn run_sine<R: Rig>(
     let fs = rig.rate();
     let dt = 1.0 / fs;
     if (frf.fs - fs).abs() > 1e-9 * fs {
-        return Err(VibError::config(
-            "frf",
-            format!("was measured at {} Hz, the loop runs at {fs} Hz", frf.fs),
-        ));
+        return Err(VibError::FrfRate {
+            measured: frf.fs,
+            rate: fs,
+        });
     }
     let (lo, hi) = (cfg.f_start.min(cfg.f_end), cfg.f_start.max(cfg.f_end));
     if !(lo > 0.0 && hi < 0.5 * fs && cfg.octaves_per_minute > 0.0) {
-        return Err(VibError::config(
-            "sine",
-            format!(
-                "sweep {lo}..{hi} Hz at {} oct/min is not usable at {fs} Hz",
-                cfg.octaves_per_minute
-            ),
-        ));
+        return Err(VibError::Sweep {
+            low: lo,
+            high: hi,
+            octaves_per_minute: cfg.octaves_per_minute,
+            rate: fs,
+        });
     }
     if lo < frf.band.0 || hi > frf.band.1 {
-        return Err(VibError::config(
-            "sine.f_start",
-            format!(
-                "sweep {lo}..{hi} Hz reaches outside the identified band {:?} Hz",
-                frf.band
-            ),
-        ));
+        return Err(VibError::OutsideFrfBand {
+            field: "sine.f_start",
+            band: (lo, hi),
+            identified: frf.band,
+            sweep: true,
+        });
     }
     // The sweep reads H⁻¹ between lines as it goes: smooth the estimate's line-to-line noise
     // first, or the drive wanders with it faster than the amplitude loop corrects.
@@ -278,7 +276,7 @@ pub fn run_sine<R: Rig>(
         // The sweep ends the test when it reaches the end frequency.
         last.duration = f64::INFINITY;
     } else {
-        return Err(VibError::config("levels", "no level step"));
+        return Err(VibError::NoLevelStep);
     }
     let dwell_s: f64 = schedule
         .steps
@@ -323,7 +321,7 @@ pub fn run_sine<R: Rig>(
     let mut hinv = frf
         .inverse_at(f)
         .map(|v| v.0)
-        .ok_or_else(|| VibError::config("frf", "no line at the start frequency"))?;
+        .ok_or(VibError::FrfNoLine { frequency: f })?;
     let limit_t = dwell_s + sweep_s + 60.0 + 20.0 * cfg.schedule.ramp_s;
     while !matches!(level.phase(), Phase::Done { .. }) && t < limit_t {
         hook(t, rig, &mut level);

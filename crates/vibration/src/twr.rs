@@ -88,38 +88,42 @@ fn taper(f: f64, band: (f64, f64), w: f64) -> f64 {
 }
 
 /// Replicates `reference` (samples at the rig's rate, m/s² and rad/s²) on rigs from
-/// `make_rig` (one fresh rig at rest per run).
-pub fn run_twr<R: Rig>(
-    make_rig: &mut dyn FnMut() -> Result<R, String>,
+/// `make_rig` (one fresh rig at rest per run; its error, of the caller's type, is kept as
+/// text in [`VibError::RigUnavailable`]).
+pub fn run_twr<R: Rig, E: core::fmt::Display>(
+    make_rig: &mut dyn FnMut() -> Result<R, E>,
     frf: &Frf,
     reference: &[[f64; 6]],
     cfg: &TwrConfig,
 ) -> Result<TwrResult, VibError> {
-    let mut rig = make_rig().map_err(|e| VibError::config("rig", e))?;
+    let unavailable = |pass: usize, e: E| VibError::RigUnavailable {
+        pass,
+        reason: e.to_string(),
+    };
+    let mut rig = make_rig().map_err(|e| unavailable(0, e))?;
     let fs = rig.rate();
     if (frf.fs - fs).abs() > 1e-9 * fs {
-        return Err(VibError::config(
-            "frf",
-            format!("was measured at {} Hz, the loop runs at {fs} Hz", frf.fs),
-        ));
+        return Err(VibError::FrfRate {
+            measured: frf.fs,
+            rate: fs,
+        });
     }
     if cfg.band.0 < frf.band.0 || cfg.band.1 > frf.band.1 || !(cfg.band.1 > cfg.band.0) {
-        return Err(VibError::config(
-            "twr.band",
-            format!(
-                "{:?} Hz must lie inside the identified band {:?} Hz",
-                cfg.band, frf.band
-            ),
-        ));
+        return Err(VibError::OutsideFrfBand {
+            field: "twr.band",
+            band: cfg.band,
+            identified: frf.band,
+            sweep: false,
+        });
     }
     if !(cfg.alpha > 0.0 && cfg.alpha <= 1.0) {
-        return Err(VibError::config(
-            "twr.alpha",
-            format!("is {}, must be in (0, 1]", cfg.alpha),
-        ));
+        return Err(VibError::NotFraction {
+            field: "twr.alpha",
+            value: cfg.alpha,
+        });
     }
     if reference.is_empty() {
-        return Err(VibError::config("twr.file", "the record is empty"));
+        return Err(VibError::EmptyRecord);
     }
     let pre = (cfg.pre_s.max(0.0) * fs).round() as usize;
     let post = (cfg.post_s.max(0.0) * fs).round() as usize;
@@ -148,9 +152,9 @@ pub fn run_twr<R: Rig>(
         if wt[k] > 0.0 {
             let (m, cond) = frf
                 .inverse_at(f)
-                .ok_or_else(|| VibError::config("frf", format!("no line at {f:.3} Hz")))?;
+                .ok_or(VibError::FrfNoLine { frequency: f })?;
             if !cond.is_finite() {
-                return Err(VibError::config("frf", format!("is singular at {f:.3} Hz")));
+                return Err(VibError::FrfSingular { frequency: f });
             }
             hinv[k] = m;
         }
@@ -210,7 +214,7 @@ pub fn run_twr<R: Rig>(
     let mut drive = Vec::new();
     for it in 0..cfg.iterations.max(1) {
         if it > 0 {
-            rig = make_rig().map_err(|e| VibError::config("rig", e))?;
+            rig = make_rig().map_err(|e| unavailable(it, e))?;
         }
         drive = to_time(&dspec);
         let mut y = vec![[0.0; 6]; n];

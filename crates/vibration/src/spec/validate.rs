@@ -23,8 +23,8 @@ use std::path::{Path, PathBuf};
 /// The schema version this build reads.
 pub const SCHEMA_VERSION: u32 = 1;
 
-/// Fewest identification averages: a 6×6 H1 needs at least 12 frames.
-const MIN_AVERAGES: usize = 12;
+/// Fewest identification averages: the frames a 6×6 H1 needs.
+const MIN_AVERAGES: usize = crate::frf::MIN_FRAMES;
 
 /// Where a field is: `section` (`""`: top level; `a.b`: a table; `[[x]]`: the `index`-th),
 /// its `key`, and `item` for an element of an array value (`psd[2]`).
