@@ -125,7 +125,9 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, String> {
         .build(truth, hyd, &rest, SensorModel::default())
         .map_err(|e| e.to_string())?;
     if let Some(t) = &prepared {
-        plant.set_specimens(&t.spec.specimens)?;
+        plant
+            .set_specimens(&t.spec.specimens)
+            .map_err(|e| e.to_string())?;
     }
 
     let clock = ManualClock::new();
@@ -346,7 +348,7 @@ pub fn parse_faults(v: &[String]) -> Result<Vec<FaultAt>, String> {
                 .ok_or_else(|| format!("--fault {s}: expected <seconds>@<fault>"))?;
             Ok(FaultAt {
                 at: t.parse().map_err(|e| format!("--fault {s}: {e}"))?,
-                kind: shaketable_sim::nodes::FaultKind::parse(f)?,
+                kind: shaketable_sim::nodes::FaultKind::parse(f).map_err(|e| e.to_string())?,
             })
         })
         .collect()

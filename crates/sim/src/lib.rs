@@ -6,6 +6,7 @@
 #![doc = include_str!("../README.md")]
 #![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
+pub mod error;
 pub mod metrics;
 pub mod nodes;
 pub mod reduced;
@@ -13,7 +14,8 @@ pub mod rig;
 pub mod run;
 pub mod specimen;
 
-pub use reduced::{PlantModel, ReducedPlant, TablePlant};
+pub use error::{NodeError, SimError};
+pub use reduced::{PlantFault, PlantModel, ReducedPlant, TablePlant};
 pub use specimen::{Specimen, VibrationSensors};
 
 use shaketable_canbus::profile::{
@@ -284,7 +286,7 @@ impl SimPlant {
     }
 
     /// Mounts simulated specimen accelerometers on the sensor node's channels 0.. .
-    pub fn set_specimens(&mut self, specimens: &[Specimen]) -> Result<(), String> {
+    pub fn set_specimens(&mut self, specimens: &[Specimen]) -> Result<(), NodeError> {
         self.vib.set_specimens(specimens)
     }
 

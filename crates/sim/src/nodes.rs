@@ -23,6 +23,8 @@ use shaketable_canbus::NodeRole;
 use shaketable_motion::io::{ActuatorCommand, CommandMode, Commands, Measurements, Plant};
 use shaketable_runtime::deployment::Calib;
 
+use crate::error::{FaultSpecError, FaultSpecProblem};
+
 /// Which node a fault applies to: 0–5 drives S1–T3, 6 the sensor/I/O node.
 pub type Node = u8;
 
@@ -58,51 +60,59 @@ pub enum FaultKind {
 
 impl FaultKind {
     /// Parses `name[:node[:value]]` as the drive simulator's `--fault` switch takes it, e.g.
-    /// `heartbeat-loss:T2`, `delay:S1:0.004`, `estop`, `sensor-offset:0.02`.
-    pub fn parse(s: &str) -> Result<FaultKind, String> {
-        let mut it = s.split(':');
-        let name = it.next().unwrap_or_default();
-        let node = |v: Option<&str>| -> Result<Node, String> {
-            let v = v.ok_or_else(|| format!("{name}: needs a node (S1…T3 or IO)"))?;
+    /// `heartbeat-loss:T2`, `delay:S1:0.004`, `estop`, `sensor-offset:0.02`. Errors give the
+    /// column of the part at fault.
+    pub fn parse(s: &str) -> Result<FaultKind, FaultSpecError> {
+        // The parts with their 1-based columns; a missing part is "at" the end of the text.
+        let mut parts = s.split(':').scan(1usize, |col, p| {
+            let at = *col;
+            *col += p.chars().count() + 1;
+            Some((p, at))
+        });
+        let end = s.chars().count() + 1;
+        let err = |column: usize, problem: FaultSpecProblem| FaultSpecError {
+            text: s.to_string(),
+            column,
+            problem,
+        };
+        let (name, _) = parts.next().unwrap_or(("", 1));
+        let node = |v: Option<(&str, usize)>| -> Result<Node, FaultSpecError> {
+            let (v, at) = v.ok_or_else(|| err(end, FaultSpecProblem::NeedsNode))?;
             match v {
                 "IO" | "io" => Ok(6),
                 _ => shaketable_canbus::Actuator::from_name(v)
                     .map(|a| a.index() as u8)
-                    .ok_or_else(|| format!("{name}: unknown node {v}")),
+                    .ok_or_else(|| err(at, FaultSpecProblem::UnknownNode)),
             }
         };
-        let num = |v: Option<&str>| -> Result<f64, String> {
-            v.ok_or_else(|| format!("{name}: needs a value"))?
-                .parse::<f64>()
-                .map_err(|e| format!("{name}: {e}"))
+        let num = |v: Option<(&str, usize)>| -> Result<(f64, usize), FaultSpecError> {
+            let (v, at) = v.ok_or_else(|| err(end, FaultSpecProblem::NeedsValue))?;
+            v.parse::<f64>()
+                .map(|x| (x, at))
+                .map_err(|e| err(at, FaultSpecProblem::Number(e)))
         };
         Ok(match name {
-            "drop" => FaultKind::DropFeedback(node(it.next())?),
+            "drop" => FaultKind::DropFeedback(node(parts.next())?),
             "delay" => {
-                let n = node(it.next())?;
-                FaultKind::DelayFeedback(n, num(it.next())?)
+                let n = node(parts.next())?;
+                FaultKind::DelayFeedback(n, num(parts.next())?.0)
             }
-            "stale" => FaultKind::StaleSequence(node(it.next())?),
-            "emcy" => FaultKind::Emcy(node(it.next())?),
-            "heartbeat-loss" => FaultKind::HeartbeatLoss(node(it.next())?),
-            "stuck" => FaultKind::StuckDrive(node(it.next())?),
+            "stale" => FaultKind::StaleSequence(node(parts.next())?),
+            "emcy" => FaultKind::Emcy(node(parts.next())?),
+            "heartbeat-loss" => FaultKind::HeartbeatLoss(node(parts.next())?),
+            "stuck" => FaultKind::StuckDrive(node(parts.next())?),
             "estop" => FaultKind::EstopOpen,
             "hpu-fault" => FaultKind::PowerUnitFault,
             "sensor-nan" => FaultKind::SensorNaN,
-            "sensor-offset" => FaultKind::SensorOffset(num(it.next())?),
+            "sensor-offset" => FaultKind::SensorOffset(num(parts.next())?.0),
             "valve-gain" => {
-                let k = num(it.next())?;
+                let (k, at) = num(parts.next())?;
                 if !(k > 0.0 && k.is_finite()) {
-                    return Err(format!("valve-gain: factor {k} must be positive"));
+                    return Err(err(at, FaultSpecProblem::Factor(k)));
                 }
                 FaultKind::ValveGain(k)
             }
-            _ => {
-                return Err(format!(
-                    "unknown fault {name:?}; one of drop, delay, stale, emcy, heartbeat-loss, \
-                     stuck, estop, hpu-fault, sensor-nan, sensor-offset, valve-gain"
-                ))
-            }
+            _ => return Err(err(1, FaultSpecProblem::UnknownFault)),
         })
     }
 }
@@ -562,5 +572,40 @@ fn sensor_of(
             let lim = f64::from(SPECIMEN_ACCEL_LIMIT);
             (v / ACCEL_MPS2_PER_COUNT).round().clamp(-lim, lim) as i16
         }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fault_switches_parse_and_their_errors_give_the_column() {
+        assert_eq!(
+            FaultKind::parse("delay:S1:0.004"),
+            Ok(FaultKind::DelayFeedback(0, 0.004))
+        );
+        assert_eq!(
+            FaultKind::parse("heartbeat-loss:IO"),
+            Ok(FaultKind::HeartbeatLoss(6))
+        );
+        assert_eq!(FaultKind::parse("estop"), Ok(FaultKind::EstopOpen));
+        let e = FaultKind::parse("delay:S9:1").unwrap_err();
+        assert_eq!((e.column, &e.problem), (7, &FaultSpecProblem::UnknownNode));
+        assert_eq!(
+            e.to_string(),
+            "fault \"delay:S9:1\", column 7: unknown node (S1…T3 or IO)"
+        );
+        let e = FaultKind::parse("delay:S1").unwrap_err();
+        assert_eq!((e.column, e.problem), (9, FaultSpecProblem::NeedsValue));
+        let e = FaultKind::parse("valve-gain:x").unwrap_err();
+        assert!(
+            matches!(e.problem, FaultSpecProblem::Number(_)) && e.column == 12,
+            "{e}"
+        );
+        let e = FaultKind::parse("valve-gain:-1").unwrap_err();
+        assert_eq!((e.column, e.problem), (12, FaultSpecProblem::Factor(-1.0)));
+        let e = FaultKind::parse("quake").unwrap_err();
+        assert_eq!((e.column, e.problem), (1, FaultSpecProblem::UnknownFault));
     }
 }

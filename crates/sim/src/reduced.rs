@@ -24,6 +24,7 @@
 //! panics.
 #![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
+use super::error::{NodeError, SimError};
 use super::{sense, valve_spool, DriveLoop, SensorModel, SimPlant};
 use shaketable_dynamics::hydraulics::{signed_sqrt, Cylinder, CylinderState, Hydraulics, Supply};
 use shaketable_dynamics::{Dynamics, DynamicsError};
@@ -49,6 +50,29 @@ impl std::fmt::Display for ReducedFault {
         }
     }
 }
+
+/// The first failure of either simulated table's model.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
+pub enum PlantFault {
+    /// The full plant's dynamics failed.
+    Full(DynamicsError),
+    /// The reduced plant failed.
+    Reduced(ReducedFault),
+}
+
+impl std::fmt::Display for PlantFault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            PlantFault::Full(e) => write!(f, "{e}"),
+            PlantFault::Reduced(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl std::error::Error for PlantFault {}
+
+impl std::error::Error for ReducedFault {}
 
 /// The reduced-fidelity simulated table as a [`Plant`] (see the module documentation).
 #[derive(Clone, Debug)]
@@ -376,7 +400,7 @@ impl ReducedPlant {
     }
 
     /// Mounts simulated specimen accelerometers on the sensor node's channels 0.. .
-    pub fn set_specimens(&mut self, specimens: &[super::Specimen]) -> Result<(), String> {
+    pub fn set_specimens(&mut self, specimens: &[super::Specimen]) -> Result<(), NodeError> {
         self.vib.set_specimens(specimens)
     }
 }
@@ -464,11 +488,11 @@ impl PlantModel {
     }
 
     /// Parses `full` or `reduced`.
-    pub fn parse(s: &str) -> Result<Self, String> {
+    pub fn parse(s: &str) -> Result<Self, SimError> {
         match s {
             "full" => Ok(PlantModel::Full),
             "reduced" => Ok(PlantModel::Reduced),
-            _ => Err(format!("unknown plant {s:?}; one of full, reduced")),
+            _ => Err(SimError::UnknownPlant { name: s.into() }),
         }
     }
 
@@ -505,7 +529,7 @@ pub enum TablePlant {
 
 impl TablePlant {
     /// Mounts simulated specimen accelerometers on the sensor node's channels 0.. .
-    pub fn set_specimens(&mut self, specimens: &[super::Specimen]) -> Result<(), String> {
+    pub fn set_specimens(&mut self, specimens: &[super::Specimen]) -> Result<(), NodeError> {
         match self {
             TablePlant::Full(p) => p.set_specimens(specimens),
             TablePlant::Reduced(p) => p.set_specimens(specimens),
@@ -520,11 +544,11 @@ impl TablePlant {
         }
     }
 
-    /// The model's first failure, as text (the state is frozen from then on).
-    pub fn fault(&self) -> Option<String> {
+    /// The model's first failure (the state is frozen from then on).
+    pub fn fault(&self) -> Option<PlantFault> {
         match self {
-            TablePlant::Full(p) => p.fault().map(|e| e.to_string()),
-            TablePlant::Reduced(p) => p.fault().map(|e| e.to_string()),
+            TablePlant::Full(p) => p.fault().map(PlantFault::Full),
+            TablePlant::Reduced(p) => p.fault().map(PlantFault::Reduced),
         }
     }
 
@@ -808,7 +832,7 @@ mod tests {
         for m in [PlantModel::Full, PlantModel::Reduced] {
             assert_eq!(PlantModel::parse(m.name()), Ok(m));
         }
-        assert!(PlantModel::parse("fast").is_err_and(|e| e.contains("full, reduced")));
+        assert!(PlantModel::parse("fast").is_err_and(|e| e.to_string().contains("full, reduced")));
         assert_eq!(PlantModel::default(), PlantModel::Full);
         let (table, d, h) = models();
         let p = PlantModel::Reduced

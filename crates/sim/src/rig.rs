@@ -4,7 +4,7 @@
 //! pose-coordinate accelerations, with noise) and simulated specimen accelerometers
 //! (single-DOF resonators on the platform) for response limiting.
 
-use crate::{SensorModel, SimPlant};
+use crate::{SensorModel, SimError, SimPlant};
 use shaketable_dynamics::hydraulics::Hydraulics;
 use shaketable_dynamics::Dynamics;
 use shaketable_kinematics::{Table, Vector6};
@@ -45,10 +45,9 @@ pub struct SimRigConfig {
 impl SimRigConfig {
     /// The reference table with the rated payload, the default deployment's controller and
     /// safety, default sensors, 1 kHz.
-    pub fn reference() -> Result<Self, String> {
-        let dep = shaketable_runtime::deployment::Deployment::default_deployment()
-            .map_err(|e| e.to_string())?;
-        let mut controller = dep.controller_config().map_err(|e| e.to_string())?;
+    pub fn reference() -> Result<Self, SimError> {
+        let dep = shaketable_runtime::deployment::Deployment::default_deployment()?;
+        let mut controller = dep.controller_config()?;
         controller.payload = PayloadConfig::rated();
         Ok(Self {
             controller,
@@ -89,28 +88,30 @@ pub struct SimRig {
 
 impl SimRig {
     /// The reference table with `cfg`, at rest at home, hydraulics of the reference table.
-    pub fn new(cfg: &SimRigConfig) -> Result<Self, String> {
+    pub fn new(cfg: &SimRigConfig) -> Result<Self, SimError> {
         let table = Table::reference();
-        let hyd = Hydraulics::reference().map_err(|e| e.to_string())?;
+        let hyd = Hydraulics::reference()?;
         Self::with(cfg, table, hyd)
     }
 
     /// `table` on `hyd` with `cfg`.
-    pub fn with(cfg: &SimRigConfig, table: Table, hyd: Hydraulics) -> Result<Self, String> {
+    pub fn with(cfg: &SimRigConfig, table: Table, hyd: Hydraulics) -> Result<Self, SimError> {
         if cfg.specimens.len() > MAX_CHANNELS {
-            return Err(format!("at most {MAX_CHANNELS} response-limit channels"));
+            return Err(SimError::TooManyChannels {
+                channels: cfg.specimens.len(),
+                max: MAX_CHANNELS,
+            });
         }
         if !(cfg.rate_hz.is_finite() && cfg.rate_hz > 0.0) {
-            return Err("rate_hz must be positive".into());
+            return Err(SimError::Rate {
+                rate_hz: cfg.rate_hz,
+            });
         }
         let mode = CommandMode::Spool;
-        let ctrl =
-            build_controller(&cfg.controller, &table, &hyd, mode).map_err(|e| e.to_string())?;
-        let truth =
-            Dynamics::with_payload(&table, cfg.payload.payload()).map_err(|e| e.to_string())?;
+        let ctrl = build_controller(&cfg.controller, &table, &hyd, mode)?;
+        let truth = Dynamics::with_payload(&table, cfg.payload.payload())?;
         let home_pose = table.home();
-        let plant =
-            SimPlant::new(truth, hyd, &home_pose, cfg.sensors).map_err(|e| e.to_string())?;
+        let plant = SimPlant::new(truth, hyd, &home_pose, cfg.sensors)?;
         let limits = Limits::new(&table, &cfg.safety);
         let mut s = Self {
             table,
@@ -184,8 +185,8 @@ impl SimRig {
 
     /// Replaces the true payload (a payload shift mid-test); the controller's model keeps
     /// the old one.
-    pub fn set_payload(&mut self, p: &PayloadConfig) -> Result<(), String> {
-        let d = Dynamics::with_payload(&self.table, p.payload()).map_err(|e| e.to_string())?;
+    pub fn set_payload(&mut self, p: &PayloadConfig) -> Result<(), SimError> {
+        let d = Dynamics::with_payload(&self.table, p.payload())?;
         self.plant.model_mut().dynamics = d;
         Ok(())
     }

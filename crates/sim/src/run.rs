@@ -4,12 +4,12 @@
 #![allow(clippy::indexing_slicing)]
 
 use super::metrics::{self, PsdFigures, SineFigures, Tracking};
-use super::{SensorModel, SimPlant};
+use super::{SensorModel, SimError, SimPlant};
 use shaketable_dynamics::hydraulics::Hydraulics;
 use shaketable_dynamics::{Dynamics, DynamicsError};
 use shaketable_kinematics::{Pose, Table};
 use shaketable_motion::control::{
-    build_controller, ConfigError, Controller, ControllerConfig, Law, PayloadConfig,
+    build_controller, Controller, ControllerConfig, Law, PayloadConfig,
 };
 use shaketable_motion::io::{
     ActuatorCommand, CommandMode, Commands, ControlFault, Measurements, MotionController, Plant,
@@ -51,6 +51,8 @@ impl std::fmt::Display for RunError {
         }
     }
 }
+
+impl std::error::Error for RunError {}
 
 /// Runs `ctrl` on `plant` through `traj` at period `dt` for `traj.duration()` s.
 pub fn run_closed_loop(
@@ -217,24 +219,21 @@ pub fn run_case(
     profile: TestProfile,
     err: ModelError,
     mode: CommandMode,
-) -> Result<CaseResult, String> {
+) -> Result<CaseResult, SimError> {
     let table = Table::reference();
-    let hyd = Hydraulics::reference().map_err(|e| e.to_string())?;
-    let truth =
-        Dynamics::with_payload(&table, payload.payload().payload()).map_err(|e| e.to_string())?;
+    let hyd = Hydraulics::reference()?;
+    let truth = Dynamics::with_payload(&table, payload.payload().payload())?;
     let mut model_cfg = *cfg;
     model_cfg.payload = payload.payload();
     model_cfg.payload.mass *= err.payload_mass;
     let mut model_hyd = hyd;
     model_hyd.supply.bulk_modulus *= err.bulk_modulus;
-    let mut ctrl = build_controller(&model_cfg, &table, &model_hyd, mode)
-        .map_err(|e: ConfigError| e.to_string())?;
-    let traj = profile.trajectory(&table).map_err(|e| e.to_string())?;
+    let mut ctrl = build_controller(&model_cfg, &table, &model_hyd, mode)?;
+    let traj = profile.trajectory(&table)?;
     let home = Pose::from_vector(&traj.home());
-    let mut plant =
-        SimPlant::new(truth, hyd, &home, SensorModel::default()).map_err(|e| e.to_string())?;
+    let mut plant = SimPlant::new(truth, hyd, &home, SensorModel::default())?;
     let dt = 1e-3;
-    let rec = run_closed_loop(&mut ctrl, &mut plant, &traj, dt, mode).map_err(|e| e.to_string())?;
+    let rec = run_closed_loop(&mut ctrl, &mut plant, &traj, dt, mode)?;
     Ok(evaluate(cfg.law, payload, profile, &traj, &rec))
 }
 

@@ -10,6 +10,7 @@ use shaketable_motion::profile::signal::SplitMix64;
 pub use shaketable_vibration::rig::Specimen;
 
 use super::{quantise, SensorModel};
+use crate::error::{NodeError, NodeProblem};
 
 /// One resonator's state: relative displacement and velocity.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -35,21 +36,30 @@ impl Resonator {
     }
 }
 
-/// Checks a specimen list against the channels the node carries.
-pub fn check_specimens(specimens: &[Specimen]) -> Result<(), String> {
+/// The sensor/I/O node, as the drive simulator's switches name it.
+const NODE: &str = "IO";
+
+/// Checks a specimen list against the channels the sensor/I/O node carries.
+pub fn check_specimens(specimens: &[Specimen]) -> Result<(), NodeError> {
+    let err = |problem| NodeError {
+        node: NODE,
+        problem,
+    };
     if specimens.len() > MAX_SPECIMEN_CHANNELS {
-        return Err(format!(
-            "{} specimen channels simulated, the sensor/I/O node carries at most {MAX_SPECIMEN_CHANNELS}",
-            specimens.len()
-        ));
+        return Err(err(NodeProblem::TooManySpecimens {
+            count: specimens.len(),
+            max: MAX_SPECIMEN_CHANNELS,
+        }));
     }
     for (i, s) in specimens.iter().enumerate() {
         let positive = |v: f64| v.is_finite() && v > 0.0;
         if s.dof > 2 || !positive(s.frequency) || !positive(s.damping) {
-            return Err(format!(
-                "specimen channel {i}: dof {} (0–2), frequency {} Hz and damping {} must be positive",
-                s.dof, s.frequency, s.damping
-            ));
+            return Err(err(NodeProblem::Specimen {
+                channel: i,
+                dof: s.dof,
+                frequency: s.frequency,
+                damping: s.damping,
+            }));
         }
     }
     Ok(())
@@ -74,7 +84,7 @@ impl VibrationSensors {
     }
 
     /// Mounts `specimens` on channels 0.. (at rest).
-    pub fn set_specimens(&mut self, specimens: &[Specimen]) -> Result<(), String> {
+    pub fn set_specimens(&mut self, specimens: &[Specimen]) -> Result<(), NodeError> {
         check_specimens(specimens)?;
         self.specimens = [None; MAX_SPECIMEN_CHANNELS];
         for (slot, s) in self.specimens.iter_mut().zip(specimens) {

@@ -37,13 +37,16 @@ pub fn generate() -> Result<String, String> {
     for profile in TestProfile::ALL {
         for payload in PayloadCase::ALL {
             for law in Law::ALL {
-                results.push(run_case(
-                    &cfg(law),
-                    payload,
-                    profile,
-                    ModelError::NONE,
-                    CommandMode::Spool,
-                )?);
+                results.push(
+                    run_case(
+                        &cfg(law),
+                        payload,
+                        profile,
+                        ModelError::NONE,
+                        CommandMode::Spool,
+                    )
+                    .map_err(|e| e.to_string())?,
+                );
             }
         }
     }
@@ -172,7 +175,8 @@ pub fn generate() -> Result<String, String> {
                 TestProfile::Sine,
                 e,
                 CommandMode::Spool,
-            )?;
+            )
+            .map_err(|e| e.to_string())?;
             let n = r.tracking.normalised();
             let cells: Vec<String> = n.iter().map(|v| format!("{v:.4}")).collect();
             let _ = writeln!(md, "| {} | {name} | {} |", law.name(), cells.join(" | "));
@@ -184,7 +188,8 @@ pub fn generate() -> Result<String, String> {
         TestProfile::Sine,
         ModelError::NONE,
         CommandMode::PositionForce,
-    )?;
+    )
+    .map_err(|e| e.to_string())?;
     let n = r.tracking.normalised();
     let _ = writeln!(
         md,

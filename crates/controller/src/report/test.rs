@@ -55,9 +55,9 @@ fn db(x: f64) -> f64 {
 /// Markdown summary. With `stored`, that FRF (e.g. an earlier run's `frf.csv`) replaces the
 /// identification pre-test.
 pub fn run_spec(spec: &TestSpec, out: &Path, stored: Option<&Frf>) -> Result<String, String> {
-    let mut cfg = SimRigConfig::reference()?;
+    let mut cfg = SimRigConfig::reference().map_err(err)?;
     cfg.specimens = spec.specimens.clone();
-    let mut rig = SimRig::new(&cfg)?;
+    let mut rig = SimRig::new(&cfg).map_err(err)?;
     // Each replication pass on a rig at rest with its own sensor noise (noise repeated from
     // pass to pass would be iterated away, which no real table allows).
     let mut pass = 0u64;
@@ -65,7 +65,7 @@ pub fn run_spec(spec: &TestSpec, out: &Path, stored: Option<&Frf>) -> Result<Str
         pass += 1;
         let mut c = cfg.clone();
         c.sensors.seed = c.sensors.seed.wrapping_add(pass);
-        SimRig::new(&c)
+        SimRig::new(&c).map_err(err)
     };
     run_spec_on(
         spec,
