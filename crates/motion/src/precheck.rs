@@ -7,14 +7,17 @@
 use crate::profile::Trajectory;
 use shaketable_dynamics::hydraulics::Hydraulics;
 use shaketable_dynamics::motion::PlatformMotion;
-use shaketable_dynamics::Dynamics;
+use shaketable_dynamics::{Dynamics, DynamicsError};
+use shaketable_kinematics::limits::Violation;
 use shaketable_kinematics::{Actuator, Pose, ACTUATORS};
 
 /// What broke.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Breach {
     /// The pose is outside the workspace (stroke, joint, collision, singular).
-    Workspace(String),
+    Workspace(Violation),
+    /// The inverse dynamics cannot be evaluated at the pose (a singular mechanism).
+    Dynamics(DynamicsError),
     /// |l̇| above the actuator's limit, m/s.
     Velocity {
         /// Actuator.
@@ -68,7 +71,10 @@ impl std::fmt::Display for Rejection {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "{}: at t = {:.2} s ", self.file, self.time)?;
         match &self.breach {
-            Breach::Workspace(w) => write!(f, "the pose leaves the workspace: {w}"),
+            Breach::Workspace(v) => {
+                write!(f, "the pose leaves the workspace: {} ({v})", v.label())
+            }
+            Breach::Dynamics(e) => write!(f, "the pose leaves the workspace: {e}"),
             Breach::Velocity { actuator, value, limit } => {
                 write!(f, "actuator {actuator} needs {value:.2} m/s, limit {limit:.2} m/s")
             }
@@ -145,12 +151,12 @@ pub fn precheck(
         let pose = Pose::from_vector(&sp.pose);
         let legs = table
             .check_pose(&pose)
-            .map_err(|v| reject(t, Breach::Workspace(format!("{} ({v})", v.label()))))?;
+            .map_err(|v| reject(t, Breach::Workspace(v)))?;
         let acc = table.leg_accelerations(&legs, &sp.rates, &sp.accel);
         let pm = PlatformMotion::from_pose_rates(&pose, &sp.rates, &sp.accel);
         let id = dynamics
             .inverse_dynamics_at(&legs, &pm)
-            .map_err(|e| reject(t, Breach::Workspace(e.to_string())))?;
+            .map_err(|e| reject(t, Breach::Dynamics(e)))?;
         for (i, a) in ACTUATORS.iter().enumerate() {
             let (v, ac, f) = (acc.rates.lengths[i], acc.lengths[i], id.forces[i]);
             let lim = limits[i];

@@ -4,9 +4,11 @@
 //! schema, its validation with file, line and field in every message, and the conversion
 //! to a [`Trajectory`] that the runtime samples each cycle.
 
+mod error;
 pub mod signal;
 mod trajectory;
 
+pub use error::{ProfileError, ProfileProblem};
 pub use trajectory::{Channel, Trajectory};
 
 use serde::Deserialize;
@@ -15,30 +17,6 @@ use std::path::{Path, PathBuf};
 
 /// The six DOFs in profile order.
 pub const DOFS: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
-
-/// A profile that cannot be used: where and why.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ProfileError {
-    /// File name as given.
-    pub file: String,
-    /// 1-based line, when known.
-    pub line: Option<usize>,
-    /// Dotted field path, e.g. `channel[2].frequency`.
-    pub field: String,
-    /// What is wrong.
-    pub message: String,
-}
-
-impl std::fmt::Display for ProfileError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self.line {
-            Some(l) => write!(f, "{}:{}: {}: {}", self.file, l, self.field, self.message),
-            None => write!(f, "{}: {}: {}", self.file, self.field, self.message),
-        }
-    }
-}
-
-impl std::error::Error for ProfileError {}
 
 /// The profile file.
 #[derive(Clone, Debug, Deserialize)]
@@ -164,16 +142,29 @@ impl Ctx<'_> {
         }
     }
 
-    fn err(&self, index: Option<usize>, key: &str, message: String) -> ProfileError {
+    fn err(&self, index: Option<usize>, key: &str, problem: ProfileProblem) -> ProfileError {
         ProfileError {
-            file: self.file.to_string(),
+            file: PathBuf::from(self.file),
             line: self.line_of(index, key),
             field: match index {
                 Some(k) => format!("channel[{k}].{key}"),
                 None => key.to_string(),
             },
-            message,
+            problem,
         }
+    }
+
+    /// The error at element `item` of the array `key`.
+    fn err_at(
+        &self,
+        index: Option<usize>,
+        key: &str,
+        item: usize,
+        problem: ProfileProblem,
+    ) -> ProfileError {
+        let mut e = self.err(index, key, problem);
+        e.field.push_str(&format!("[{item}]"));
+        e
     }
 }
 
@@ -191,24 +182,24 @@ pub fn parse(
             .span()
             .map(|s| text.get(..s.start).map_or(0, |p| p.matches('\n').count()) + 1);
         ProfileError {
-            file: file.to_string(),
+            file: PathBuf::from(file),
             line,
             field: field_of_message(e.message()),
-            message: e.message().to_string(),
+            problem: ProfileProblem::Toml(e.message().to_string()),
         }
     })?;
     let pos = |k: &str, v: f64, idx: Option<usize>| -> Result<f64, ProfileError> {
         if v.is_finite() && v > 0.0 {
             Ok(v)
         } else {
-            Err(ctx.err(idx, k, format!("must be > 0, got {v}")))
+            Err(ctx.err(idx, k, ProfileProblem::NotPositive(v)))
         }
     };
     let nonneg = |k: &str, v: f64, idx: Option<usize>| -> Result<f64, ProfileError> {
         if v.is_finite() && v >= 0.0 {
             Ok(v)
         } else {
-            Err(ctx.err(idx, k, format!("must be >= 0, got {v}")))
+            Err(ctx.err(idx, k, ProfileProblem::Negative(v)))
         }
     };
     nonneg("fade_in", pf.fade_in, None)?;
@@ -218,18 +209,15 @@ pub fn parse(
         pos("duration", d, None)?;
     }
     if pf.channel.is_empty() {
-        return Err(ctx.err(None, "channel", "no [[channel]] given".into()));
+        return Err(ctx.err(None, "channel", ProfileProblem::NoChannel));
     }
     let mut channels = Vec::new();
     for (k, c) in pf.channel.iter().enumerate() {
         let i = Some(k);
-        let dof = DOFS.iter().position(|d| *d == c.dof).ok_or_else(|| {
-            ctx.err(
-                i,
-                "dof",
-                format!("unknown DOF \"{}\" (x, y, z, roll, pitch, yaw)", c.dof),
-            )
-        })?;
+        let dof = DOFS
+            .iter()
+            .position(|d| *d == c.dof)
+            .ok_or_else(|| ctx.err(i, "dof", ProfileProblem::UnknownDof(c.dof.clone())))?;
         let rot = dof >= 3;
         nonneg("start", c.start, i)?;
         let amplitude = |allow_disp: bool| -> Result<(f64, bool), ProfileError> {
@@ -239,7 +227,7 @@ pub fn parse(
             }
             if let Some(v) = c.displacement_deg {
                 if !rot {
-                    return Err(ctx.err(i, "displacement_deg", "only for roll, pitch, yaw".into()));
+                    return Err(ctx.err(i, "displacement_deg", ProfileProblem::RotationOnly));
                 }
                 given.push(("displacement_deg", v.to_radians(), false));
             }
@@ -248,30 +236,22 @@ pub fn parse(
             }
             if let Some(v) = c.acceleration_g {
                 if rot {
-                    return Err(ctx.err(
-                        i,
-                        "acceleration_g",
-                        "only for x, y, z (use acceleration, rad/s²)".into(),
-                    ));
+                    return Err(ctx.err(i, "acceleration_g", ProfileProblem::TranslationOnly));
                 }
                 given.push(("acceleration_g", v * G, true));
             }
             match given.as_slice() {
                 [(name, v, is_acc)] => {
                     if !allow_disp && !is_acc {
-                        return Err(ctx.err(i, name, "give an acceleration amplitude".into()));
+                        return Err(ctx.err(i, name, ProfileProblem::NeedsAcceleration));
                     }
                     if !(v.is_finite() && *v >= 0.0) {
-                        return Err(ctx.err(i, name, format!("must be >= 0, got {v}")));
+                        return Err(ctx.err(i, name, ProfileProblem::Negative(*v)));
                     }
                     Ok((*v, *is_acc))
                 }
-                [] => Err(ctx.err(
-                    i,
-                    "type",
-                    "needs one amplitude: displacement, displacement_deg, acceleration or acceleration_g".into(),
-                )),
-                [_, (name, _, _), ..] => Err(ctx.err(i, name, "more than one amplitude given".into())),
+                [] => Err(ctx.err(i, "type", ProfileProblem::NoAmplitude)),
+                [_, (name, _, _), ..] => Err(ctx.err(i, name, ProfileProblem::SeveralAmplitudes)),
             }
         };
         let signal = match c.kind.as_str() {
@@ -279,14 +259,15 @@ pub fn parse(
                 let f = pos(
                     "frequency",
                     c.frequency
-                        .ok_or_else(|| ctx.err(i, "frequency", "missing".into()))?,
+                        .ok_or_else(|| ctx.err(i, "frequency", ProfileProblem::Missing))?,
                     i,
                 )?;
                 let (amp, is_acc) = amplitude(true)?;
                 let w = 2.0 * core::f64::consts::PI * f;
-                let duration = c.duration.or(pf.duration).ok_or_else(|| {
-                    ctx.err(i, "duration", "missing (here or at the top level)".into())
-                })?;
+                let duration = c
+                    .duration
+                    .or(pf.duration)
+                    .ok_or_else(|| ctx.err(i, "duration", ProfileProblem::MissingDuration))?;
                 Signal::Sine {
                     amplitude: if is_acc { amp / (w * w) } else { amp },
                     frequency: f,
@@ -298,13 +279,13 @@ pub fn parse(
                 let f0 = pos(
                     "f_start",
                     c.f_start
-                        .ok_or_else(|| ctx.err(i, "f_start", "missing".into()))?,
+                        .ok_or_else(|| ctx.err(i, "f_start", ProfileProblem::Missing))?,
                     i,
                 )?;
                 let f1 = pos(
                     "f_end",
                     c.f_end
-                        .ok_or_else(|| ctx.err(i, "f_end", "missing".into()))?,
+                        .ok_or_else(|| ctx.err(i, "f_end", ProfileProblem::Missing))?,
                     i,
                 )?;
                 let duration = match (c.duration, c.octaves_per_minute) {
@@ -316,7 +297,7 @@ pub fn parse(
                         return Err(ctx.err(
                             i,
                             "octaves_per_minute",
-                            "give exactly one of duration and octaves_per_minute".into(),
+                            ProfileProblem::DurationOrRate,
                         ))
                     }
                 };
@@ -333,35 +314,31 @@ pub fn parse(
                 let pts = c
                     .psd
                     .as_ref()
-                    .ok_or_else(|| ctx.err(i, "psd", "missing".into()))?;
+                    .ok_or_else(|| ctx.err(i, "psd", ProfileProblem::Missing))?;
                 if pts.len() < 2 {
-                    return Err(ctx.err(i, "psd", "needs at least two breakpoints".into()));
+                    return Err(ctx.err(i, "psd", ProfileProblem::TooFewBreakpoints));
                 }
                 for (j, w) in pts.windows(2).enumerate() {
                     if let [a, b] = w {
                         if !(b[0] > a[0]) {
-                            return Err(ctx.err(
+                            return Err(ctx.err_at(
                                 i,
                                 "psd",
-                                format!(
-                                    "breakpoint {} frequency {} not above {}",
-                                    j + 1,
-                                    b[0],
-                                    a[0]
-                                ),
+                                j + 1,
+                                ProfileProblem::NotIncreasing {
+                                    frequency: b[0],
+                                    after: a[0],
+                                },
                             ));
                         }
                     }
                 }
-                if let Some(p) = pts
+                if let Some((k, p)) = pts
                     .iter()
-                    .find(|p| !(p[0] > 0.0 && p[1] > 0.0 && p[1].is_finite()))
+                    .enumerate()
+                    .find(|(_, p)| !(p[0] > 0.0 && p[1] > 0.0 && p[1].is_finite()))
                 {
-                    return Err(ctx.err(
-                        i,
-                        "psd",
-                        format!("breakpoint [{}, {}] must be positive", p[0], p[1]),
-                    ));
+                    return Err(ctx.err_at(i, "psd", k, ProfileProblem::Breakpoint(*p)));
                 }
                 let unit = if rot { 1.0 } else { G * G };
                 let table = PsdTable {
@@ -371,25 +348,15 @@ pub fn parse(
                 let last = pts.last().map_or(0.0, |p| p[0]);
                 let band = c.band.unwrap_or([first, last]);
                 if !(band[0] > 0.0 && band[1] > band[0] && band[1] < 0.5 * fs) {
-                    return Err(ctx.err(
-                        i,
-                        "band",
-                        format!(
-                            "must be 0 < low < high < sample_rate/2, got [{}, {}]",
-                            band[0], band[1]
-                        ),
-                    ));
+                    return Err(ctx.err(i, "band", ProfileProblem::Band(band)));
                 }
-                let duration = c.duration.or(pf.duration).ok_or_else(|| {
-                    ctx.err(i, "duration", "missing (here or at the top level)".into())
-                })?;
-                let seed = c.seed.ok_or_else(|| {
-                    ctx.err(
-                        i,
-                        "seed",
-                        "missing (random profiles are reproducible)".into(),
-                    )
-                })?;
+                let duration = c
+                    .duration
+                    .or(pf.duration)
+                    .ok_or_else(|| ctx.err(i, "duration", ProfileProblem::MissingDuration))?;
+                let seed = c
+                    .seed
+                    .ok_or_else(|| ctx.err(i, "seed", ProfileProblem::MissingSeed))?;
                 Signal::Sampled(signal::random(
                     &table,
                     (band[0], band[1]),
@@ -403,27 +370,17 @@ pub fn parse(
                 let width = pos(
                     "pulse_width",
                     c.pulse_width
-                        .ok_or_else(|| ctx.err(i, "pulse_width", "missing".into()))?,
+                        .ok_or_else(|| ctx.err(i, "pulse_width", ProfileProblem::Missing))?,
                     i,
                 )?;
                 let ratio = c.compensation.unwrap_or(0.2);
                 if !(ratio > 0.0 && ratio <= 1.0) {
-                    return Err(ctx.err(
-                        i,
-                        "compensation",
-                        format!("must be in (0, 1], got {ratio}"),
-                    ));
+                    return Err(ctx.err(i, "compensation", ProfileProblem::NotFraction(ratio)));
                 }
                 Signal::Sampled(signal::half_sine_shock(peak, width, ratio, fs))
             }
             "time_history" => Signal::Sampled(time_history(&ctx, k, c, dir, fs, rot)?),
-            other => {
-                return Err(ctx.err(
-                    i,
-                    "type",
-                    format!("unknown type \"{other}\" (sine, sweep, random, shock, time_history)"),
-                ))
-            }
+            other => return Err(ctx.err(i, "type", ProfileProblem::UnknownType(other.into()))),
         };
         channels.push(Channel {
             dof,
@@ -438,11 +395,7 @@ pub fn parse(
             .fold(0.0, f64::max)
     });
     if pf.fade_in + pf.fade_out > duration {
-        return Err(ctx.err(
-            None,
-            "fade_out",
-            format!("fade_in + fade_out exceed the duration {duration} s"),
-        ));
+        return Err(ctx.err(None, "fade_out", ProfileProblem::FadesExceed { duration }));
     }
     Ok(Trajectory::new(
         if pf.name.is_empty() {
@@ -475,13 +428,22 @@ fn time_history(
     let name = c
         .file
         .as_ref()
-        .ok_or_else(|| ctx.err(i, "file", "missing".into()))?;
+        .ok_or_else(|| ctx.err(i, "file", ProfileProblem::Missing))?;
     let path: PathBuf = dir.join(name);
-    let text = std::fs::read_to_string(&path)
-        .map_err(|e| ctx.err(i, "file", format!("{}: {e}", path.display())))?;
+    let text = std::fs::read_to_string(&path).map_err(|e| {
+        ctx.err(
+            i,
+            "file",
+            ProfileProblem::Unreadable {
+                path: path.clone(),
+                kind: e.kind(),
+                message: e.to_string(),
+            },
+        )
+    })?;
     let col = c.column.unwrap_or(1);
     if col == 0 {
-        return Err(ctx.err(i, "column", "column 0 is the time".into()));
+        return Err(ctx.err(i, "column", ProfileProblem::ColumnIsTime));
     }
     let mut t = Vec::new();
     let mut y = Vec::new();
@@ -497,10 +459,13 @@ fn time_history(
                 if let Some(prev) = t.last() {
                     if !(a > *prev) {
                         return Err(ProfileError {
-                            file: path.display().to_string(),
+                            file: path.clone(),
                             line: Some(n + 1),
                             field: "time".into(),
-                            message: format!("time {a} not after {prev}"),
+                            problem: ProfileProblem::TimeNotAfter {
+                                time: a,
+                                previous: *prev,
+                            },
                         });
                     }
                 }
@@ -510,19 +475,23 @@ fn time_history(
             _ if t.is_empty() => continue, // header
             _ => {
                 return Err(ProfileError {
-                    file: path.display().to_string(),
+                    file: path.clone(),
                     line: Some(n + 1),
                     field: format!("column {col}"),
-                    message: format!("not a number: \"{l}\""),
+                    problem: ProfileProblem::NotANumber(l.to_string()),
                 })
             }
         }
     }
-    if t.len() < 4 {
+    const MIN_SAMPLES: usize = 4;
+    if t.len() < MIN_SAMPLES {
         return Err(ctx.err(
             i,
             "file",
-            format!("{}: fewer than 4 samples", path.display()),
+            ProfileProblem::TooFewSamples {
+                path: path.clone(),
+                min: MIN_SAMPLES,
+            },
         ));
     }
     let scale = c.scale.unwrap_or(1.0);
@@ -534,9 +503,7 @@ fn time_history(
             return Err(ctx.err(
                 i,
                 "quantity",
-                format!(
-                    "\"{quantity}\": use acceleration_g (x, y, z), acceleration or displacement"
-                ),
+                ProfileProblem::UnknownQuantity(quantity.into()),
             ))
         }
     };
@@ -557,16 +524,9 @@ fn time_history(
         .collect();
     let band = c
         .band
-        .ok_or_else(|| ctx.err(i, "band", "missing (band-pass [low, high] Hz)".into()))?;
+        .ok_or_else(|| ctx.err(i, "band", ProfileProblem::MissingBand))?;
     if !(band[0] > 0.0 && band[1] > band[0] && band[1] < 0.5 * fs) {
-        return Err(ctx.err(
-            i,
-            "band",
-            format!(
-                "must be 0 < low < high < sample_rate/2, got [{}, {}]",
-                band[0], band[1]
-            ),
-        ));
+        return Err(ctx.err(i, "band", ProfileProblem::Band(band)));
     }
     signal::band_pass(&mut r, fs, band[0], band[1]);
     Ok(if quantity == "displacement" {
@@ -583,10 +543,14 @@ pub fn load(path: &Path, home: shaketable_kinematics::Vector6) -> Result<Traject
         |f| f.to_string_lossy().into_owned(),
     );
     let text = std::fs::read_to_string(path).map_err(|e| ProfileError {
-        file: file.clone(),
+        file: PathBuf::from(&file),
         line: None,
         field: String::new(),
-        message: e.to_string(),
+        problem: ProfileProblem::Unreadable {
+            path: path.to_path_buf(),
+            kind: e.kind(),
+            message: e.to_string(),
+        },
     })?;
     let dir = path.parent().unwrap_or(Path::new("."));
     parse(&text, &file, dir, home)
@@ -635,7 +599,36 @@ mod tests {
     fn bad_value_names_channel_field_and_line() {
         let text = "duration = 2.0\n[[channel]]\ndof = \"x\"\ntype = \"sine\"\nfrequency = 1.0\ndisplacement = 0.01\n[[channel]]\ndof = \"y\"\ntype = \"sine\"\nfrequency = -3.0\ndisplacement = 0.01\n";
         let e = parse(text, "bad.toml", Path::new("."), home()).err();
-        let e = e.map(|e| (e.line, e.field));
-        assert_eq!(e, Some((Some(10), "channel[1].frequency".into())));
+        assert_eq!(
+            e.as_ref().map(|e| e.to_string()).as_deref(),
+            Some("bad.toml:10: channel[1].frequency: must be > 0, got -3")
+        );
+        let e = e.map(|e| (e.line, e.field, e.problem));
+        assert_eq!(
+            e,
+            Some((
+                Some(10),
+                "channel[1].frequency".into(),
+                ProfileProblem::NotPositive(-3.0)
+            ))
+        );
+    }
+
+    #[test]
+    fn a_breakpoint_error_names_the_breakpoint() {
+        let text = "duration = 2.0\n[[channel]]\ndof = \"x\"\ntype = \"random\"\nseed = 1\npsd = [[5.0, 0.01], [3.0, 0.01]]\n";
+        let e = parse(text, "bad.toml", Path::new("."), home()).err();
+        let e = e.map(|e| (e.line, e.field, e.problem));
+        assert_eq!(
+            e,
+            Some((
+                Some(6),
+                "channel[0].psd[1]".into(),
+                ProfileProblem::NotIncreasing {
+                    frequency: 3.0,
+                    after: 5.0
+                }
+            ))
+        );
     }
 }

@@ -1,0 +1,188 @@
+//! Errors of a test profile and of the time-history CSV it names: file, line, dotted field
+//! and a typed problem that carries the value found, reading as docs/profiles.md shows
+//! (`bad.toml:10: channel[1].frequency: must be > 0, got -3`), like the table and deployment
+//! files' errors.
+
+use std::path::PathBuf;
+
+/// A profile that cannot be used: where and why.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ProfileError {
+    /// File name as given (the CSV's path for an error inside a time history).
+    pub file: PathBuf,
+    /// 1-based line, when known.
+    pub line: Option<usize>,
+    /// Dotted field path, e.g. `channel[2].frequency`; `column 1` inside a CSV; empty when
+    /// the whole file is at fault.
+    pub field: String,
+    /// What is wrong.
+    pub problem: ProfileProblem,
+}
+
+impl std::fmt::Display for ProfileError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", self.file.display())?;
+        if let Some(l) = self.line {
+            write!(f, ":{l}")?;
+        }
+        if !self.field.is_empty() {
+            write!(f, ": {}", self.field)?;
+        }
+        write!(f, ": {}", self.problem)
+    }
+}
+
+impl std::error::Error for ProfileError {}
+
+/// What is wrong with a profile field (values found are in the variant).
+#[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
+pub enum ProfileProblem {
+    /// The text is not TOML or does not fit the schema (the parser's own words).
+    Toml(String),
+    /// A file cannot be read.
+    Unreadable {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error's kind.
+        kind: std::io::ErrorKind,
+        /// The I/O error as the OS words it.
+        message: String,
+    },
+    /// Not finite and above zero.
+    NotPositive(f64),
+    /// Not finite and at least zero.
+    Negative(f64),
+    /// Not in (0, 1].
+    NotFraction(f64),
+    /// The profile has no `[[channel]]`.
+    NoChannel,
+    /// Not a DOF name.
+    UnknownDof(String),
+    /// Not a signal type.
+    UnknownType(String),
+    /// A rotation's key on a translation.
+    RotationOnly,
+    /// A translation's key on a rotation.
+    TranslationOnly,
+    /// A displacement amplitude where only an acceleration will do (shock).
+    NeedsAcceleration,
+    /// No amplitude.
+    NoAmplitude,
+    /// More than one amplitude.
+    SeveralAmplitudes,
+    /// A required key is missing.
+    Missing,
+    /// `duration` is missing in the channel and at the top level.
+    MissingDuration,
+    /// A random channel without its seed.
+    MissingSeed,
+    /// A time history without its band.
+    MissingBand,
+    /// Neither or both of `duration` and `octaves_per_minute`.
+    DurationOrRate,
+    /// Fewer than two breakpoints.
+    TooFewBreakpoints,
+    /// A breakpoint whose frequency does not increase.
+    NotIncreasing {
+        /// Its frequency, Hz.
+        frequency: f64,
+        /// The previous one's, Hz.
+        after: f64,
+    },
+    /// A breakpoint that is not positive.
+    Breakpoint([f64; 2]),
+    /// A band that is empty or reaches half the sample rate.
+    Band([f64; 2]),
+    /// Fades longer than the profile.
+    FadesExceed {
+        /// The profile's duration, s.
+        duration: f64,
+    },
+    /// A time history's column 0 (the time) as its value column.
+    ColumnIsTime,
+    /// Not a time-history quantity (or `acceleration_g` on a rotation).
+    UnknownQuantity(String),
+    /// A time history with too few samples.
+    TooFewSamples {
+        /// The CSV.
+        path: PathBuf,
+        /// Fewest.
+        min: usize,
+    },
+    /// A CSV time that does not increase.
+    TimeNotAfter {
+        /// The time, s.
+        time: f64,
+        /// The previous time, s.
+        previous: f64,
+    },
+    /// A CSV row whose cell is not a number.
+    NotANumber(String),
+}
+
+impl std::fmt::Display for ProfileProblem {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ProfileProblem::Toml(m) => f.write_str(m),
+            ProfileProblem::Unreadable { path, message, .. } => {
+                write!(f, "{}: {message}", path.display())
+            }
+            ProfileProblem::NotPositive(v) => write!(f, "must be > 0, got {v}"),
+            ProfileProblem::Negative(v) => write!(f, "must be >= 0, got {v}"),
+            ProfileProblem::NotFraction(v) => write!(f, "must be in (0, 1], got {v}"),
+            ProfileProblem::NoChannel => f.write_str("no [[channel]] given"),
+            ProfileProblem::UnknownDof(d) => {
+                write!(f, "unknown DOF {d:?} (x, y, z, roll, pitch, yaw)")
+            }
+            ProfileProblem::UnknownType(t) => write!(
+                f,
+                "unknown type {t:?} (sine, sweep, random, shock, time_history)"
+            ),
+            ProfileProblem::RotationOnly => f.write_str("only for roll, pitch, yaw"),
+            ProfileProblem::TranslationOnly => {
+                f.write_str("only for x, y, z (use acceleration, rad/s²)")
+            }
+            ProfileProblem::NeedsAcceleration => f.write_str("give an acceleration amplitude"),
+            ProfileProblem::NoAmplitude => f.write_str(
+                "needs one amplitude: displacement, displacement_deg, acceleration or acceleration_g",
+            ),
+            ProfileProblem::SeveralAmplitudes => f.write_str("more than one amplitude given"),
+            ProfileProblem::Missing => f.write_str("missing"),
+            ProfileProblem::MissingDuration => f.write_str("missing (here or at the top level)"),
+            ProfileProblem::MissingSeed => {
+                f.write_str("missing (random profiles are reproducible)")
+            }
+            ProfileProblem::MissingBand => f.write_str("missing (band-pass [low, high] Hz)"),
+            ProfileProblem::DurationOrRate => {
+                f.write_str("give exactly one of duration and octaves_per_minute")
+            }
+            ProfileProblem::TooFewBreakpoints => f.write_str("needs at least two breakpoints"),
+            ProfileProblem::NotIncreasing { frequency, after } => {
+                write!(f, "frequency {frequency} not above {after}")
+            }
+            ProfileProblem::Breakpoint([a, b]) => {
+                write!(f, "breakpoint [{a}, {b}] must be positive")
+            }
+            ProfileProblem::Band([a, b]) => write!(
+                f,
+                "must be 0 < low < high < sample_rate/2, got [{a}, {b}]"
+            ),
+            ProfileProblem::FadesExceed { duration } => {
+                write!(f, "fade_in + fade_out exceed the duration {duration} s")
+            }
+            ProfileProblem::ColumnIsTime => f.write_str("column 0 is the time"),
+            ProfileProblem::UnknownQuantity(q) => write!(
+                f,
+                "{q:?}: use acceleration_g (x, y, z), acceleration or displacement"
+            ),
+            ProfileProblem::TooFewSamples { path, min } => {
+                write!(f, "{}: fewer than {min} samples", path.display())
+            }
+            ProfileProblem::TimeNotAfter { time, previous } => {
+                write!(f, "time {time} not after {previous}")
+            }
+            ProfileProblem::NotANumber(row) => write!(f, "not a number: {row:?}"),
+        }
+    }
+}
