@@ -13,6 +13,7 @@ use shaketable_kinematics::{Actuator, Pose, ACTUATORS};
 
 /// What broke.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum Breach {
     /// The pose is outside the workspace (stroke, joint, collision, singular).
     Workspace(Violation),
