@@ -87,9 +87,9 @@ pub struct SpecRun {
 pub type Writer = fn(&TestSpec, &Path, &Sequence) -> Result<String, String>;
 
 /// Runs `spec` on `rig`: identification unless `stored` is given, then the test. `make`
-/// gives a rig at rest for each replication pass (or its own error, kept as text); `hook(t, rig, level)` runs before every
-/// random or sine cycle (operator requests); `done(abort DOF)` runs as soon as the test
-/// itself has ended, with how. Not real-time safe (it allocates); on a running table it runs on the
+/// gives a rig at rest for each replication pass (or its own error, kept as text);
+/// `hook(t, rig, level)` runs before every random or sine cycle (operator requests);
+/// `done(abort DOF)` runs as soon as the test itself has ended, with how. Not real-time safe (it allocates); on a running table it runs on the
 /// test controller's own thread.
 pub fn run<R: Rig, E: core::fmt::Display>(
     spec: &TestSpec,
