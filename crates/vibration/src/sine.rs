@@ -119,8 +119,8 @@ pub struct SineFit {
     pub full_level: bool,
 }
 
-/// Why a sine test ended early.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// Why a sine test ended early. Not `Copy`, so that a cause with more to say can join it.
+#[derive(Clone, Debug, PartialEq)]
 #[non_exhaustive]
 pub enum SineAbort {
     /// The tracked amplitude of `dof` stayed beyond the abort band for `abort_after_s`.
