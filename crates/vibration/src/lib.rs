@@ -16,6 +16,7 @@
     clippy::neg_cmp_op_on_partial_ord
 )]
 
+pub mod error;
 pub mod frames;
 pub mod frf;
 pub mod levels;
@@ -28,10 +29,11 @@ pub mod spec;
 pub mod spectral;
 pub mod twr;
 
+pub use error::VibError;
+pub use shaketable_kinematics::Dof;
+
 /// DOF names in order (the kinematics' [`Dof`] names).
 pub const DOF_NAMES: [&str; 6] = Dof::NAMES;
-
-pub use shaketable_kinematics::Dof;
 
 /// Units of the DOFs' accelerations.
 pub const DOF_UNITS: [&str; 6] = ["m/s²", "m/s²", "m/s²", "rad/s²", "rad/s²", "rad/s²"];
@@ -59,49 +61,3 @@ impl Default for Tolerance {
         }
     }
 }
-
-/// Errors of a vibration test.
-#[derive(Clone, Debug, PartialEq)]
-pub enum VibError {
-    /// A test parameter is unusable: `field` names it.
-    Config {
-        /// Field (as in the test file).
-        field: String,
-        /// What is wrong.
-        message: String,
-    },
-    /// The rig failed.
-    Rig {
-        /// Which phase.
-        phase: &'static str,
-        /// When, s from the phase's start.
-        time: f64,
-        /// What happened.
-        message: String,
-    },
-}
-
-impl VibError {
-    /// A config error.
-    pub fn config(field: &str, message: impl Into<String>) -> Self {
-        VibError::Config {
-            field: field.to_string(),
-            message: message.into(),
-        }
-    }
-}
-
-impl core::fmt::Display for VibError {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        match self {
-            VibError::Config { field, message } => write!(f, "{field}: {message}"),
-            VibError::Rig {
-                phase,
-                time,
-                message,
-            } => write!(f, "{phase} at t = {time:.3} s: {message}"),
-        }
-    }
-}
-
-impl std::error::Error for VibError {}

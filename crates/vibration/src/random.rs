@@ -19,7 +19,7 @@
 use super::frames::{line_amplitude, Analyzer, Synth};
 use super::frf::Frf;
 use super::levels::{LevelControl, Phase, Schedule};
-use super::rig::Rig;
+use super::rig::{Rig, RigFault};
 use super::spectral::{CMatrix6, CVector6, C};
 use super::{Tolerance, VibError, DOF_NAMES};
 use core::f64::consts::PI;
@@ -109,7 +109,17 @@ pub enum AbortCause {
     /// The operator.
     Operator,
     /// The rig failed.
-    Rig(String),
+    Rig(RigFault),
+}
+
+impl AbortCause {
+    /// The DOF to blame, when one is.
+    pub fn dof(&self) -> Option<usize> {
+        match self {
+            AbortCause::Lines { dof, .. } | AbortCause::Rms { dof, .. } => Some(*dof),
+            AbortCause::Operator | AbortCause::Rig(_) => None,
+        }
+    }
 }
 
 impl core::fmt::Display for AbortCause {
@@ -217,18 +227,27 @@ impl RandomControl {
     /// A controller for `cfg` from `frf` (measured at the same rate) at rate `fs`.
     pub fn new(cfg: RandomConfig, frf: &Frf, fs: f64) -> Result<Self, VibError> {
         let n = cfg.frame;
-        let syn = Synth::new(n).map_err(|e| VibError::config("random.frame", e.0))?;
-        let an = Analyzer::new(n, fs).map_err(|e| VibError::config("random.frame", e.0))?;
+        let syn = Synth::new(n).map_err(|error| VibError::Spectral {
+            field: "random.frame",
+            error,
+        })?;
+        let an = Analyzer::new(n, fs).map_err(|error| VibError::Spectral {
+            field: "random.frame",
+            error,
+        })?;
         let an_ch = if cfg.limits.is_empty() {
             None
         } else {
-            Some(Analyzer::new(n, fs).map_err(|e| VibError::config("random.frame", e.0))?)
+            Some(Analyzer::new(n, fs).map_err(|error| VibError::Spectral {
+                field: "random.frame",
+                error,
+            })?)
         };
         if (frf.fs - fs).abs() > 1e-9 * fs {
-            return Err(VibError::config(
-                "frf",
-                format!("was measured at {} Hz, the loop runs at {fs} Hz", frf.fs),
-            ));
+            return Err(VibError::FrfRate {
+                measured: frf.fs,
+                rate: fs,
+            });
         }
         let df = fs / n as f64;
         let (k0, k1) = (
@@ -236,22 +255,20 @@ impl RandomControl {
             ((cfg.band.1 / df).floor() as usize).min(n / 2 - 1),
         );
         if !(cfg.band.0 > 0.0 && cfg.band.1 > cfg.band.0) || k1 < k0 + 4 {
-            return Err(VibError::config(
-                "random.band",
-                format!(
-                    "{:?} Hz holds fewer than 5 lines at {df:.3} Hz resolution",
-                    cfg.band
-                ),
-            ));
+            return Err(VibError::TooFewLines {
+                field: "random.band",
+                band: cfg.band,
+                resolution: df,
+                min: 5,
+            });
         }
         if cfg.band.0 < frf.band.0 || cfg.band.1 > frf.band.1 {
-            return Err(VibError::config(
-                "random.band",
-                format!(
-                    "{:?} Hz reaches outside the identified band {:?} Hz",
-                    cfg.band, frf.band
-                ),
-            ));
+            return Err(VibError::OutsideFrfBand {
+                field: "random.band",
+                band: cfg.band,
+                identified: frf.band,
+                sweep: false,
+            });
         }
         let lines = k1 - k0 + 1;
         let mut amp = vec![[0.0; 6]; lines];
@@ -277,12 +294,9 @@ impl RandomControl {
             }
             let (inv, cond) = frf
                 .inverse_at(f)
-                .ok_or_else(|| VibError::config("frf", format!("has no line at {f:.3} Hz")))?;
+                .ok_or(VibError::FrfNoLine { frequency: f })?;
             if !cond.is_finite() {
-                return Err(VibError::config(
-                    "frf",
-                    format!("is singular at {f:.3} Hz (a DOF does not respond): identify again"),
-                ));
+                return Err(VibError::FrfSingular { frequency: f });
             }
             *z = inv;
         }
@@ -650,7 +664,7 @@ pub fn run_random<R: Rig>(
                 }
             }
             Err(e) => {
-                rc.abort(AbortCause::Rig(e.0));
+                rc.abort(AbortCause::Rig(e));
                 // The rig is gone: nothing more can be sent.
                 break;
             }
