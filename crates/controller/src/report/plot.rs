@@ -1,16 +1,20 @@
-//! PNG plots for the vibration-test reports: PSD of control against reference with tolerance
-//! bands (log-log), FRF magnitude and coherence (log-x), sine amplitude against frequency,
-//! replication error per iteration (linear).
+//! PNG figures for the vibration-test reports, drawn with plotters: PSD of control against
+//! reference with tolerance bands (log-log), FRF magnitude and coherence (log-x), sine
+//! amplitude against frequency, replication error per iteration (linear).
 //!
-//! Self-contained: a small raster renderer with its own 5×7 bitmap font, and the `png` crate
-//! for the encoding. Not real-time, but it never panics: every input, NaN, infinities, huge,
-//! tiny or negative data on a log axis included, gives an image or a [`PlotError`].
+//! plotters' bitmap backend draws into an RGB buffer and the `png` crate encodes it. This file
+//! holds what the reports need on top of plotters: a [`Figure`] of [`Panel`]s in a grid, the
+//! axis ranges and ticks, the legend's place, and errors instead of panics: every input, NaN,
+//! infinities, huge, tiny or negative data on a log axis included, gives an image or a
+//! [`PlotError`].
 //!
 //! A [`Figure`] is a grid of [`Panel`]s, `columns` to a row, under the figure title. Each panel
 //! has a frame, ticks and tick labels (linear steps of 1, 2 or 5 × 10^k; decades with minor
-//! ticks 2…9 on a log axis), light grey grid lines, axis labels, a title and a legend of its
-//! labelled series, placed in the corner (or edge middle) of the plot area where it hides
-//! the least data.
+//! grid lines 2…9 on a log axis), light grey grid lines, axis labels, a title and a legend of
+//! its labelled series, placed in the corner (or edge middle) of the plot area where it hides
+//! the least data. plotters' own log axis labels a handful of linear steps inside a decade and
+//! its numbers print 1e-5 as `0.00001`, so both axis kinds are one coordinate type of this
+//! file (`Axis`) with the tick choice below.
 //!
 //! Data rules:
 //! - A point whose x or y is NaN or infinite, or not positive on a log axis, is skipped and
@@ -22,14 +26,14 @@
 //! - Without an explicit range an axis spans the data: linear with a 5 % margin on each side
 //!   (all-equal data get ±10 % of the value, or ±1 around 0), log rounded outwards to whole or
 //!   half decades. With an explicit x range the automatic y range spans the points inside it.
-//!   Lines are clipped to the plot area.
+//!   Lines are clipped to the plot area here, before plotters sees them: plotters moves a point
+//!   outside the area onto its edge, which would draw data that is not there.
 //!
-//! Text is ASCII drawn with the built-in font, scaled by [`Figure::text_scale`]. A few non-ASCII
-//! characters have glyphs of their own: `µ` (and Greek `μ`), `°`, `²`, `³`, `±`, `×`, `·`.
-//! Others are drawn as an ASCII substitute: `→` `->`, `←` `<-`, `−` `–` `—` `-`, `≤` `<=`,
-//! `≥` `>=`, `≈` `~`, `≠` `!=`, `∞` `inf`, `√` `sqrt`, `…` `...`, curly quotes as straight
-//! ones, `¹` `^1`, Greek letters by name (`θ` `theta`, `Δ` `Delta`, `ω` `omega`, …), and
-//! anything else as `?`.
+//! Text is DejaVu Sans, embedded by the `dejavu` crate and registered with plotters' `ab_glyph`
+//! renderer from those bytes on first use: no system font or fontconfig is looked up, so a bare
+//! CI machine draws the same figures. What the font covers (`µ`, `°`, `²`, `±`, `→`, Greek) is
+//! drawn as itself; text too long for its place is cut with `...`. The text size follows the
+//! panel size.
 //!
 //! ```
 //! use shaketable_controller::report::plot::{Figure, Panel, Scale, Series, Style, PALETTE};
@@ -46,8 +50,23 @@
 
 #![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
+use plotters::backend::{BitMapBackend, DrawingBackend, RGBPixel};
+use plotters::chart::{ChartBuilder, SeriesLabelPosition};
+use plotters::coord::ranged1d::{KeyPointHint, NoDefaultFormatting, Ranged, ValueFormatter};
+use plotters::coord::Shift;
+use plotters::drawing::{DrawingArea, DrawingAreaErrorKind, IntoDrawingArea};
+use plotters::element::{
+    Circle, DashedPathElement, DynElement, IntoDynElement, MultiLineText, PathElement, Rectangle,
+};
+use plotters::series::{DashedLineSeries, LineSeries};
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+use plotters::style::{
+    register_font, Color, FontDesc, FontFamily, FontStyle, RGBColor, ShapeStyle, TextStyle,
+};
 use std::fmt;
+use std::ops::Range;
 use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
 
 /// A few distinct default colours for series: the Okabe–Ito colour-blind friendly palette
 /// without its yellow, which is illegible on white. In order: blue, vermilion, bluish green,
@@ -89,8 +108,8 @@ pub struct Style {
     /// Line width in pixels; 0 is drawn as 1, more than [`MAX_LINE_WIDTH`] as that.
     pub width: u32,
     /// Dash pattern `(on, off)` in pixels along the line, `None` for a solid line. The pattern
-    /// runs on across the segments of a series; an `on` of 0 is drawn as 1 px dots, an `off`
-    /// of 0 is solid.
+    /// runs on across the segments of a line and starts anew after a gap in the data; an `on`
+    /// of 0 is drawn as 1 px dashes, an `off` of 0 is solid.
     pub dash: Option<(u32, u32)>,
 }
 
@@ -216,13 +235,14 @@ pub struct Figure {
     pub title: String,
     /// Panels per row (at least 1); rows are added as needed, the last one may be partial.
     pub columns: usize,
-    /// Size of each panel's cell `(width, height)` in pixels, at least [`MIN_PANEL_SIZE`].
+    /// Size of each panel's cell `(width, height)` in pixels, at least [`MIN_PANEL_SIZE`]. The
+    /// text size follows from it: 11 px up to 420×280 px panels, growing with them to 32 px.
     pub panel_size: (u32, u32),
     /// The panels, row by row.
     pub panels: Vec<Panel>,
 }
 
-/// An RGB raster, 8 bits a channel, rows top to bottom.
+/// An RGB raster, 8 bits a channel, rows top to bottom: the buffer plotters drew into.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Image {
     /// Width in pixels.
@@ -284,6 +304,11 @@ pub enum PlotError {
         /// Height the figure would have, in pixels.
         height: u64,
     },
+    /// plotters failed to draw: a font that did not load or a backend error.
+    Draw {
+        /// plotters' message.
+        message: String,
+    },
     /// The PNG encoder failed.
     Encode {
         /// The encoder's message.
@@ -336,6 +361,7 @@ impl fmt::Display for PlotError {
                 "figure would be {width}×{height} px, above the limit of {MAX_SIDE} px a side \
                  and {MAX_PIXELS} px in all"
             ),
+            Self::Draw { message } => write!(f, "drawing the figure failed: {message}"),
             Self::Encode { message } => write!(f, "PNG encoding failed: {message}"),
             Self::Io { path, source } => {
                 write!(f, "cannot write plot {}: {source}", path.display())
@@ -349,6 +375,14 @@ impl std::error::Error for PlotError {
         match self {
             Self::Io { source, .. } => Some(source),
             _ => None,
+        }
+    }
+}
+
+impl<E: std::error::Error + Send + Sync> From<DrawingAreaErrorKind<E>> for PlotError {
+    fn from(e: DrawingAreaErrorKind<E>) -> Self {
+        Self::Draw {
+            message: e.to_string(),
         }
     }
 }
@@ -369,14 +403,6 @@ impl Figure {
     pub fn with_panel(mut self, panel: Panel) -> Self {
         self.panels.push(panel);
         self
-    }
-
-    /// The integer factor the 5×7 font is drawn at, from the panel size: 1 below 480×320 px
-    /// panels, 2 from 480×320, 3 from 720×480, 4 from 960×640. The figure title is one step
-    /// larger where it fits.
-    pub fn text_scale(&self) -> u32 {
-        let (w, h) = self.panel_size;
-        (w / 240).min(h / 160).clamp(1, 4)
     }
 
     /// The size `(width, height)` in pixels the figure renders at, or why it cannot.
@@ -423,18 +449,19 @@ impl Figure {
                 ),
             });
         }
-        let s = i64::from(self.text_scale());
         let cols = self.columns.min(self.panels.len());
         let rows = self.panels.len().div_ceil(cols);
         let title_h = if self.title.trim().is_empty() {
             0
         } else {
-            4 * s + font::HEIGHT * (s + 1) + 2 * s
+            Metrics::new(self.panel_size).title_band()
         };
         let width = (cols as u64).saturating_mul(u64::from(pw));
         let height = (rows as u64)
             .saturating_mul(u64::from(ph))
             .saturating_add(title_h as u64);
+        // Checked before the buffer is allocated: the limits keep every pixel coordinate, and
+        // plotters' u32 arithmetic on them, far from overflowing.
         if width > u64::from(MAX_SIDE)
             || height > u64::from(MAX_SIDE)
             || width.saturating_mul(height) > MAX_PIXELS
@@ -457,52 +484,53 @@ impl Figure {
             .enumerate()
             .map(|(i, p)| prepare(i, p))
             .collect::<Result<Vec<_>, _>>()?;
-        let s = i64::from(self.text_scale());
-        let mut image = Image::filled(grid.width, grid.height, WHITE);
-        let full = Rect::new(0, 0, i64::from(grid.width), i64::from(grid.height));
-        if grid.title_h > 0 {
-            // One step larger than the panels' text, unless it only fits at their size.
-            let max = full.w() - 8 * s;
-            let scale = if text_width(self.title.trim(), s + 1) <= max {
-                s + 1
-            } else {
-                s
-            };
-            let ts = TextStyle {
-                scale,
-                color: TITLE,
-                bold: true,
-            };
-            let text = fit_text(&self.title, max, ts.scale);
-            let x = (full.w() - text_width(&text, ts.scale)) / 2;
-            draw_text(&mut image, full, x, 4 * s, &text, ts);
-        }
-        let (pw, ph) = (i64::from(self.panel_size.0), i64::from(self.panel_size.1));
-        let mut geometry = Vec::with_capacity(prepared.len());
-        for (i, (panel, prep)) in self.panels.iter().zip(&prepared).enumerate() {
-            let (row, col) = ((i / grid.cols) as i64, (i % grid.cols) as i64);
-            let cell = Rect::new(
-                col * pw,
-                grid.title_h + row * ph,
-                (col + 1) * pw,
-                grid.title_h + (row + 1) * ph,
-            );
-            geometry.push(draw_panel(&mut image, cell, s, panel, prep));
-        }
+        register_fonts()?;
+        let m = Metrics::new(self.panel_size);
+        // White to begin with: the background needs no drawing.
+        let mut rgb = vec![255u8; grid.width as usize * grid.height as usize * 3];
+        let geometry = {
+            let backend = BitMapBackend::<RGBPixel>::with_buffer_and_format(
+                &mut rgb,
+                (grid.width, grid.height),
+            )
+            .map_err(|e| PlotError::Draw {
+                message: e.to_string(),
+            })?;
+            let root = backend.into_drawing_area();
+            if grid.title_h > 0 {
+                // Larger than the panels' text, unless it only fits at their size.
+                let max = grid.width as i32 - 4 * m.pad;
+                let font = [m.title, m.text]
+                    .map(|size| font(size, FontStyle::Bold))
+                    .into_iter()
+                    .find(|f| text_width(f, self.title.trim()) <= max)
+                    .unwrap_or_else(|| font(m.text, FontStyle::Bold));
+                let text = fit_text(&font, &self.title, max);
+                let y = m.pad + top_inset(font.get_size());
+                let style = text_style(font, TITLE, HPos::Center, VPos::Top);
+                root.draw_text(&text, &style, (grid.width as i32 / 2, y))?;
+            }
+            let (pw, ph) = (self.panel_size.0 as i32, self.panel_size.1 as i32);
+            let mut geometry = Vec::with_capacity(prepared.len());
+            for (i, (panel, prep)) in self.panels.iter().zip(&prepared).enumerate() {
+                let (row, col) = ((i / grid.cols) as i32, (i % grid.cols) as i32);
+                let origin = (col * pw, grid.title_h + row * ph);
+                let cell = root.clone().shrink(origin, self.panel_size);
+                geometry.push(draw_panel(&cell, origin, &m, panel, prep)?);
+            }
+            root.present()?;
+            geometry
+        };
+        let image = Image {
+            width: grid.width,
+            height: grid.height,
+            rgb,
+        };
         Ok((image, geometry))
     }
 }
 
 impl Image {
-    fn filled(width: u32, height: u32, color: [u8; 3]) -> Self {
-        let n = width as usize * height as usize;
-        let mut rgb = Vec::with_capacity(n * 3);
-        for _ in 0..n {
-            rgb.extend_from_slice(&color);
-        }
-        Self { width, height, rgb }
-    }
-
     /// The colour at `(x, y)`, `None` outside the image.
     pub fn pixel(&self, x: u32, y: u32) -> Option<[u8; 3]> {
         if x >= self.width || y >= self.height {
@@ -541,64 +569,19 @@ impl Image {
         writer.finish().map_err(encode)?;
         Ok(out)
     }
-
-    /// Sets one pixel if it lies inside both `clip` and the image.
-    fn put(&mut self, x: i64, y: i64, color: [u8; 3], clip: Rect) {
-        if !clip.contains(x, y)
-            || x < 0
-            || y < 0
-            || x >= i64::from(self.width)
-            || y >= i64::from(self.height)
-        {
-            return;
-        }
-        let i = (y as usize * self.width as usize + x as usize) * 3;
-        if let Some(px) = self.rgb.get_mut(i..i + 3) {
-            px.copy_from_slice(&color);
-        }
-    }
-
-    fn fill(&mut self, r: Rect, color: [u8; 3], clip: Rect) {
-        let r = r.intersect(clip).intersect(Rect::new(
-            0,
-            0,
-            i64::from(self.width),
-            i64::from(self.height),
-        ));
-        for y in r.y0..r.y1 {
-            for x in r.x0..r.x1 {
-                self.put(x, y, color, clip);
-            }
-        }
-    }
-
-    fn hline(&mut self, x0: i64, x1: i64, y: i64, color: [u8; 3], clip: Rect) {
-        self.fill(Rect::new(x0, y, x1 + 1, y + 1), color, clip);
-    }
-
-    fn vline(&mut self, x: i64, y0: i64, y1: i64, color: [u8; 3], clip: Rect) {
-        self.fill(Rect::new(x, y0, x + 1, y1 + 1), color, clip);
-    }
-
-    fn outline(&mut self, r: Rect, color: [u8; 3], clip: Rect) {
-        self.hline(r.x0, r.x1 - 1, r.y0, color, clip);
-        self.hline(r.x0, r.x1 - 1, r.y1 - 1, color, clip);
-        self.vline(r.x0, r.y0, r.y1 - 1, color, clip);
-        self.vline(r.x1 - 1, r.y0, r.y1 - 1, color, clip);
-    }
 }
 
-const WHITE: [u8; 3] = [255, 255, 255];
 const TITLE: [u8; 3] = [0, 0, 0];
 const TEXT: [u8; 3] = [30, 30, 30];
 const FRAME: [u8; 3] = [60, 60, 60];
 const GRID_MAJOR: [u8; 3] = [218, 218, 218];
 const GRID_MINOR: [u8; 3] = [238, 238, 238];
 const LEGEND_BORDER: [u8; 3] = [150, 150, 150];
+const WHITE: [u8; 3] = [255, 255, 255];
 
 struct Grid {
     cols: usize,
-    title_h: i64,
+    title_h: i32,
     width: u32,
     height: u32,
 }
@@ -606,36 +589,157 @@ struct Grid {
 /// Half-open pixel rectangle `[x0, x1) × [y0, y1)`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct Rect {
-    x0: i64,
-    y0: i64,
-    x1: i64,
-    y1: i64,
+    x0: i32,
+    y0: i32,
+    x1: i32,
+    y1: i32,
 }
 
 impl Rect {
-    const fn new(x0: i64, y0: i64, x1: i64, y1: i64) -> Self {
-        Self { x0, y0, x1, y1 }
-    }
-
-    fn contains(&self, x: i64, y: i64) -> bool {
+    #[cfg(test)]
+    fn contains(&self, x: i32, y: i32) -> bool {
         x >= self.x0 && x < self.x1 && y >= self.y0 && y < self.y1
     }
 
-    fn w(&self) -> i64 {
+    fn w(&self) -> i32 {
         (self.x1 - self.x0).max(0)
     }
 
-    fn h(&self) -> i64 {
+    fn h(&self) -> i32 {
         (self.y1 - self.y0).max(0)
     }
+}
 
-    fn intersect(&self, o: Rect) -> Rect {
-        Rect::new(
-            self.x0.max(o.x0),
-            self.y0.max(o.y0),
-            self.x1.min(o.x1),
-            self.y1.min(o.y1),
-        )
+/// Sizes in pixels that follow from the panel size, so that text keeps its proportion to the
+/// plot whatever size a report asks for.
+#[derive(Debug, Clone, Copy)]
+struct Metrics {
+    /// Text size: plotters' font size, the height from the font's ascent to its descent.
+    text: f64,
+    /// Size of the figure title.
+    title: f64,
+    /// Space around text and between the parts of a panel.
+    pad: i32,
+    /// Length of a tick mark; plotters puts tick labels twice that far from the axis.
+    tick: i32,
+    /// Height of a line of text.
+    line: i32,
+}
+
+impl Metrics {
+    fn new((w, h): (u32, u32)) -> Self {
+        let text = (f64::from(w) / 38.0)
+            .min(f64::from(h) / 25.0)
+            .clamp(11.0, 32.0)
+            .round();
+        Self {
+            text,
+            title: (text * 1.25).round(),
+            pad: (text / 3.0).round() as i32,
+            tick: (text / 3.5).round().max(3.0) as i32,
+            line: text.ceil() as i32,
+        }
+    }
+
+    /// Height of the band the figure title takes above the panels.
+    fn title_band(&self) -> i32 {
+        self.title.ceil() as i32 + 2 * self.pad
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Text
+
+/// plotters' name for the family: its default, so that any plotters default (legend, mesh)
+/// finds DejaVu too.
+const FAMILY: FontFamily<'static> = FontFamily::SansSerif;
+
+/// Registers DejaVu Sans, regular and bold, with plotters once per process.
+fn register_fonts() -> Result<(), PlotError> {
+    static LOADED: OnceLock<bool> = OnceLock::new();
+    let loaded = *LOADED.get_or_init(|| {
+        [
+            (FontStyle::Normal, dejavu::sans::regular()),
+            (FontStyle::Bold, dejavu::sans::bold()),
+        ]
+        .into_iter()
+        .all(|(style, bytes)| register_font(FAMILY.as_str(), style, bytes).is_ok())
+    });
+    if loaded {
+        Ok(())
+    } else {
+        Err(PlotError::Draw {
+            message: "the embedded DejaVu Sans font did not load".into(),
+        })
+    }
+}
+
+fn font(size: f64, style: FontStyle) -> FontDesc<'static> {
+    FontDesc::new(FAMILY, size, style)
+}
+
+fn rgb([r, g, b]: [u8; 3]) -> RGBColor {
+    RGBColor(r, g, b)
+}
+
+fn text_style(font: FontDesc<'static>, color: [u8; 3], h: HPos, v: VPos) -> TextStyle<'static> {
+    TextStyle {
+        font,
+        color: rgb(color).to_backend_color(),
+        pos: Pos::new(h, v),
+    }
+}
+
+fn stroke(color: [u8; 3], width: u32) -> ShapeStyle {
+    ShapeStyle {
+        color: rgb(color).to_rgba(),
+        filled: false,
+        stroke_width: width,
+    }
+}
+
+/// How far below a top anchor to put text: plotters' `ab_glyph` renderer puts the baseline half
+/// the font size below the anchor, so capitals start above it by about 0.13 of the size.
+fn top_inset(size: f64) -> i32 {
+    (size * 0.15).round() as i32
+}
+
+/// Width in pixels of `text` in `font` (0 if the font cannot lay it out).
+fn text_width(font: &FontDesc<'_>, text: &str) -> i32 {
+    font.box_size(text)
+        .map_or(0, |(w, _)| i32::try_from(w).unwrap_or(i32::MAX))
+}
+
+/// `text`, shortened with "..." to fit `max` pixels in `font`; empty if not even that fits.
+fn fit_text(font: &FontDesc<'_>, text: &str, max: i32) -> String {
+    let text = text.trim();
+    if text_width(font, text) <= max {
+        return text.to_string();
+    }
+    let cut = |end: usize| format!("{}...", text.get(..end).unwrap_or("").trim_end());
+    // Cut points at character boundaries; a glyph is at least a pixel wide, so no more than
+    // `max` characters fit and a very long text costs no more than a short one.
+    let ends: Vec<usize> = text
+        .char_indices()
+        .map(|(i, _)| i)
+        .take(usize::try_from(max).unwrap_or(0) + 1)
+        .collect();
+    // The longest prefix that fits, by bisection: width grows with the prefix.
+    let (mut lo, mut hi) = (0usize, ends.len());
+    while lo < hi {
+        let mid = (lo + hi).div_ceil(2);
+        let end = ends.get(mid).copied().unwrap_or(text.len());
+        if text_width(font, &cut(end)) <= max {
+            lo = mid;
+        } else {
+            hi = mid - 1;
+        }
+    }
+    let best = cut(ends.get(lo).copied().unwrap_or(0));
+    if text_width(font, &best) <= max {
+        best
+    } else {
+        String::new()
     }
 }
 
@@ -958,8 +1062,90 @@ fn prepare(index: usize, p: &Panel) -> Result<Prepared, PlotError> {
     Ok(Prepared { x, y, series })
 }
 
+/// x ticks whose labels do not overlap, on an axis `len` pixels long.
+fn x_ticks(axis: AxisMap, len: i32, font: &FontDesc<'_>) -> Vec<Tick> {
+    // About the advance of a digit: the gap kept between neighbouring labels is two of them.
+    let digit = font.get_size() * 0.55;
+    let width = |l: &str| f64::from(text_width(font, l));
+    match axis.scale {
+        Scale::Linear => {
+            let mut target = ((f64::from(len) / (digit * 12.0)) as i64).clamp(2, 10);
+            loop {
+                let ticks = linear_ticks(axis.t0, axis.t1, target);
+                let widest = ticks
+                    .iter()
+                    .filter_map(|t| t.label.as_deref())
+                    .map(width)
+                    .fold(0.0, f64::max);
+                let step_px = match (ticks.first(), ticks.get(1)) {
+                    (Some(a), Some(b)) => (b.t - a.t) / (axis.t1 - axis.t0) * f64::from(len),
+                    _ => f64::INFINITY,
+                };
+                if target <= 1 || step_px >= widest + 2.0 * digit {
+                    return ticks;
+                }
+                target -= 1;
+            }
+        }
+        Scale::Log10 => log_ticks(axis.t0, axis.t1, f64::from(len), &|a, b| {
+            (width(a) + width(b)) / 2.0 + 2.0 * digit
+        }),
+    }
+}
+
+/// One axis as plotters sees it. Its values are transformed coordinates (the datum, or its
+/// log10 on a log axis), so that every panel is one `Cartesian2d<Axis, Axis>` whatever its
+/// scales, and its key points and labels are this file's ticks: the labelled ones are
+/// plotters' bold points (label, tick mark, darker grid line), the others light grid lines.
+#[derive(Debug, Clone)]
+struct Axis {
+    map: AxisMap,
+    ticks: Vec<Tick>,
+}
+
+impl Ranged for Axis {
+    type FormatOption = NoDefaultFormatting;
+    type ValueType = f64;
+
+    fn map(&self, t: &f64, limit: (i32, i32)) -> i32 {
+        // Data arrive clipped to the range; the clamp only keeps the cast in range for
+        // anything else plotters may map.
+        let u = self.map.unit(*t).unwrap_or(0.0).clamp(-1.0, 2.0);
+        (f64::from(limit.0) + u * f64::from(limit.1 - limit.0)).round() as i32
+    }
+
+    fn key_points<H: KeyPointHint>(&self, hint: H) -> Vec<f64> {
+        let light = hint.weight().allow_light_points();
+        self.ticks
+            .iter()
+            .filter(|t| light || t.label.is_some())
+            .map(|t| t.t)
+            .collect()
+    }
+
+    fn range(&self) -> Range<f64> {
+        self.map.t0..self.map.t1
+    }
+}
+
+impl ValueFormatter<f64> for Axis {
+    fn format(value: &f64) -> String {
+        value.to_string()
+    }
+
+    fn format_ext(&self, value: &f64) -> String {
+        self.ticks
+            .iter()
+            .find(|t| t.t == *value)
+            .and_then(|t| t.label.clone())
+            .unwrap_or_default()
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // Panel drawing
+
+type Area<'a> = DrawingArea<BitMapBackend<'a, RGBPixel>, Shift>;
 
 /// Where a panel was drawn: its plot area (inside the frame) and its axes.
 #[derive(Debug, Clone, Copy)]
@@ -970,342 +1156,380 @@ struct PanelGeometry {
 }
 
 impl PanelGeometry {
-    /// Pixel column of the unit coordinate `u` (not clamped).
+    /// Pixel column of the unit coordinate `u` (not clamped), as plotters maps it.
     fn px(&self, u: f64) -> f64 {
-        self.plot.x0 as f64 + u * (self.plot.w() - 1).max(0) as f64
+        f64::from(self.plot.x0) + u * f64::from((self.plot.w() - 1).max(0))
     }
 
     /// Pixel row of the unit coordinate `u` (not clamped; 0 at the bottom).
     fn py(&self, u: f64) -> f64 {
-        (self.plot.y1 - 1) as f64 - u * (self.plot.h() - 1).max(0) as f64
+        f64::from(self.plot.y1 - 1) - u * f64::from((self.plot.h() - 1).max(0))
+    }
+
+    /// The pixel of a point in transformed coordinates, relative to the plot area.
+    fn pixel(&self, (x, y): (f64, f64)) -> (i32, i32) {
+        let u = self.x.unit(x).unwrap_or(0.0).clamp(-1.0, 2.0);
+        let v = self.y.unit(y).unwrap_or(0.0).clamp(-1.0, 2.0);
+        (
+            (self.px(u).round() as i32) - self.plot.x0,
+            (self.py(v).round() as i32) - self.plot.y0,
+        )
     }
 }
 
-fn draw_panel(img: &mut Image, cell: Rect, s: i64, p: &Panel, prep: &Prepared) -> PanelGeometry {
-    let ch = font::HEIGHT * s;
-    let cw = font::ADVANCE * s;
-    let pad = 4 * s;
-    let tick_len = 3 * s + 1;
-    let gap = 2 * s;
-    let text = TextStyle {
-        scale: s,
-        color: TEXT,
-        bold: false,
-    };
+/// Draws one panel into `cell`, whose top-left corner is `origin` in the figure.
+fn draw_panel(
+    cell: &Area<'_>,
+    origin: (i32, i32),
+    m: &Metrics,
+    p: &Panel,
+    prep: &Prepared,
+) -> Result<PanelGeometry, PlotError> {
+    let (cw, ch) = cell.dim_in_pixel();
+    let (cw, ch) = (cw as i32, ch as i32);
+    let normal = font(m.text, FontStyle::Normal);
+    let (pad, tick, line) = (m.pad, m.tick, m.line);
+    let (title, x_label, y_label) = (p.title.trim(), p.x_label.trim(), p.y_label.trim());
 
-    let top = cell.y0
-        + pad
-        + if p.title.trim().is_empty() {
-            0
-        } else {
-            ch + pad
-        };
-    let x_label_h = if p.x_label.trim().is_empty() {
-        0
-    } else {
-        ch + pad
-    };
-    let bottom = cell.y1 - (tick_len + gap + ch + pad + x_label_h + pad / 2);
-    let plot_h = (bottom - top).max(8);
-
-    // y ticks first: their label width sets the left margin.
+    // The layout is worked out here rather than left to plotters, because the ticks need the
+    // plot area's size and the left margin needs the y tick labels' width.
+    let top = pad + if title.is_empty() { 0 } else { line + pad };
+    let x_area = 2 * tick + line + if x_label.is_empty() { 0 } else { pad + line };
+    let bottom = pad / 2 + 1;
+    let plot_h = (ch - top - x_area - bottom).max(8);
     let y_ticks = match prep.y.scale {
-        Scale::Linear => linear_ticks(prep.y.t0, prep.y.t1, (plot_h / (ch * 4)).clamp(2, 10)),
-        Scale::Log10 => log_ticks(prep.y.t0, prep.y.t1, plot_h as f64, &|_, _| (ch * 2) as f64),
+        Scale::Linear => linear_ticks(
+            prep.y.t0,
+            prep.y.t1,
+            i64::from(plot_h / (line * 4)).clamp(2, 10),
+        ),
+        Scale::Log10 => log_ticks(prep.y.t0, prep.y.t1, f64::from(plot_h), &|_, _| {
+            f64::from(line * 2)
+        }),
     };
-    let y_label_w = y_ticks
+    let y_labels_w = y_ticks
         .iter()
         .filter_map(|t| t.label.as_deref())
-        .map(|l| text_width(l, s))
+        .map(|l| text_width(&normal, l))
         .max()
         .unwrap_or(0);
-    let y_axis_label_w = if p.y_label.trim().is_empty() {
-        0
-    } else {
-        ch + pad
-    };
-    let left = (pad + y_axis_label_w + y_label_w + gap + tick_len).min(cell.w() * 45 / 100);
-    let right = pad * 2 + cw * 3;
-    let plot = Rect::new(
-        cell.x0 + left,
-        top,
-        (cell.x1 - right).max(cell.x0 + left + 8),
-        top + plot_h,
-    );
+    let y_desc_w = if y_label.is_empty() { 0 } else { line + pad };
+    let y_area = (y_desc_w + y_labels_w + 2 * tick + pad / 2).min(cw * 45 / 100);
+    // Room for half of the last x tick label.
+    let right = 2 * pad + line;
+    let plot_w = (cw - pad - y_area - right).max(8);
+    let x_ticks = x_ticks(prep.x, plot_w, &normal);
+
+    let mut chart = ChartBuilder::on(cell)
+        .margin_top(top)
+        .margin_bottom(bottom)
+        .margin_left(pad)
+        .margin_right(right)
+        .x_label_area_size(x_area)
+        .y_label_area_size(y_area)
+        .build_cartesian_2d(
+            Axis {
+                map: prep.x,
+                ticks: x_ticks,
+            },
+            Axis {
+                map: prep.y,
+                ticks: y_ticks,
+            },
+        )?;
+    let (xr, yr) = chart.plotting_area().get_pixel_range();
     let geo = PanelGeometry {
-        plot,
+        plot: Rect {
+            x0: xr.start,
+            y0: yr.start,
+            x1: xr.end,
+            y1: yr.end,
+        },
         x: prep.x,
         y: prep.y,
     };
 
-    let x_ticks = x_ticks(prep.x, plot.w(), s);
-
-    // Grid: minor lines under major ones.
-    for major in [false, true] {
-        let color = if major { GRID_MAJOR } else { GRID_MINOR };
-        for t in x_ticks.iter().filter(|t| t.major == major) {
-            if let Some(u) = geo.x.unit(t.t) {
-                let x = geo.px(u.clamp(0.0, 1.0)).round() as i64;
-                img.vline(x, plot.y0, plot.y1 - 1, color, plot);
-            }
-        }
-        for t in y_ticks.iter().filter(|t| t.major == major) {
-            if let Some(u) = geo.y.unit(t.t) {
-                let y = geo.py(u.clamp(0.0, 1.0)).round() as i64;
-                img.hline(plot.x0, plot.x1 - 1, y, color, plot);
-            }
-        }
+    let label_style = text_style(normal.clone(), TEXT, HPos::Center, VPos::Top);
+    let mut mesh = chart.configure_mesh();
+    mesh.label_style(label_style.clone())
+        .axis_desc_style(label_style.clone())
+        .bold_line_style(stroke(GRID_MAJOR, 1))
+        .light_line_style(stroke(GRID_MINOR, 1))
+        .axis_style(stroke(FRAME, 1))
+        .set_all_tick_mark_size(tick)
+        // plotters centres a y tick label's layout box on the tick, which sits higher than
+        // its digits (see `top_inset`).
+        .y_label_offset((m.text * 0.2).round() as i32);
+    if !x_label.is_empty() {
+        mesh.x_desc(fit_text(&normal, x_label, plot_w + y_area));
     }
+    if !y_label.is_empty() {
+        mesh.y_desc(fit_text(&normal, y_label, plot_h));
+    }
+    mesh.draw()?;
 
     // Series, with a mask of the pixels they cover for placing the legend.
-    let mut mask = Mask::new(plot);
+    let mut mask = Mask::new(geo.plot.w(), geo.plot.h());
     for (series, pts) in p.series.iter().zip(&prep.series) {
-        draw_series(img, &mut mask, &geo, &series.style, pts);
-    }
-    draw_legend(img, &mask, plot, s, &p.series);
-
-    // Frame, ticks and tick labels.
-    let frame = Rect::new(plot.x0 - 1, plot.y0 - 1, plot.x1 + 1, plot.y1 + 1);
-    img.outline(frame, FRAME, cell);
-    for t in &x_ticks {
-        let Some(u) = geo.x.unit(t.t) else { continue };
-        let x = geo.px(u.clamp(0.0, 1.0)).round() as i64;
-        let len = if t.major { tick_len } else { tick_len / 2 + 1 };
-        img.vline(x, plot.y1, plot.y1 + len, FRAME, cell);
-        if let Some(label) = &t.label {
-            let w = text_width(label, s);
-            draw_text(
-                img,
-                cell,
-                x - w / 2,
-                plot.y1 + 1 + tick_len + gap,
-                label,
-                text,
-            );
-        }
-    }
-    for t in &y_ticks {
-        let Some(u) = geo.y.unit(t.t) else { continue };
-        let y = geo.py(u.clamp(0.0, 1.0)).round() as i64;
-        let len = if t.major { tick_len } else { tick_len / 2 + 1 };
-        img.hline(plot.x0 - 1 - len, plot.x0 - 1, y, FRAME, cell);
-        if let Some(label) = &t.label {
-            let w = text_width(label, s);
-            let x = plot.x0 - 1 - tick_len - gap - w;
-            draw_text(img, cell, x, y - font::CAP * s / 2, label, text);
-        }
-    }
-
-    // Axis labels and title.
-    if !p.x_label.trim().is_empty() {
-        let label = fit_text(&p.x_label, cell.w() - 2 * pad, s);
-        let w = text_width(&label, s);
-        let x = (plot.x0 + (plot.w() - w) / 2).clamp(cell.x0 + pad, (cell.x1 - pad - w).max(0));
-        draw_text(
-            img,
-            cell,
-            x,
-            plot.y1 + 1 + tick_len + gap + ch + pad,
-            &label,
-            text,
-        );
-    }
-    if !p.y_label.trim().is_empty() {
-        let label = fit_text(&p.y_label, plot.h(), s);
-        let w = text_width(&label, s);
-        let y = plot.y1 - (plot.h() - w) / 2;
-        draw_text_up(img, cell, cell.x0 + pad, y, &label, text);
-    }
-    if !p.title.trim().is_empty() {
-        let ts = TextStyle {
-            scale: s,
-            color: TITLE,
-            bold: true,
-        };
-        let label = fit_text(&p.title, cell.w() - 2 * pad, s);
-        let w = text_width(&label, s);
-        let x = (plot.x0 + (plot.w() - w) / 2).clamp(cell.x0 + pad, (cell.x1 - pad - w).max(0));
-        draw_text(img, cell, x, cell.y0 + pad, &label, ts);
-    }
-    geo
-}
-
-/// x ticks whose labels do not overlap.
-fn x_ticks(axis: AxisMap, len: i64, s: i64) -> Vec<Tick> {
-    let cw = font::ADVANCE * s;
-    match axis.scale {
-        Scale::Linear => {
-            let mut target = (len / (cw * 8)).clamp(2, 10);
-            loop {
-                let ticks = linear_ticks(axis.t0, axis.t1, target);
-                let widest = ticks
-                    .iter()
-                    .filter_map(|t| t.label.as_deref())
-                    .map(|l| text_width(l, s))
-                    .max()
-                    .unwrap_or(0);
-                let step_px = match (ticks.first(), ticks.get(1)) {
-                    (Some(a), Some(b)) => (b.t - a.t) / (axis.t1 - axis.t0) * len as f64,
-                    _ => f64::INFINITY,
-                };
-                if target <= 1 || step_px >= (widest + 2 * cw) as f64 {
-                    return ticks;
+        let width = series.style.width.clamp(1, MAX_LINE_WIDTH);
+        let style = stroke(series.style.color, width);
+        for run in visible_runs(pts, &prep.x, &prep.y) {
+            let pixels: Vec<(i32, i32)> = run.iter().map(|&q| geo.pixel(q)).collect();
+            mask.polyline(&pixels);
+            match (run.as_slice(), series.style.dash) {
+                ([q], _) => {
+                    let radius = (width + 2).max(4) / 2;
+                    chart.draw_series(std::iter::once(Circle::new(*q, radius, style.filled())))?;
                 }
-                target -= 1;
+                (_, Some((on, off))) if off > 0 => {
+                    // The pattern runs on across the segments; a wide dash round a corner gets
+                    // plotters' mitre (the reports' dashed lines are 1 px).
+                    chart.draw_series(DashedLineSeries::new(run, on.max(1), off, style))?;
+                }
+                _ if width == 1 => {
+                    chart.draw_series(LineSeries::new(run, style))?;
+                }
+                _ => {
+                    // A wider line segment by segment: plotters fills a wide path as one
+                    // polygon, even-odd, which leaves holes where noisy data fold back on
+                    // themselves, and mitres its corners up to twice the width beyond them.
+                    let segments = run.windows(2).filter_map(|pair| match pair {
+                        [a, b] => Some(PathElement::new(vec![*a, *b], style)),
+                        _ => None,
+                    });
+                    chart.draw_series(segments)?;
+                }
             }
         }
-        Scale::Log10 => log_ticks(axis.t0, axis.t1, len as f64, &|a, b| {
-            (text_width(a, s) + text_width(b, s)) as f64 / 2.0 + (2 * cw) as f64
-        }),
+    }
+
+    // The legend: plotters draws it from series annotations, one empty series per entry so
+    // that an entry stands once however many lines share it, at the place chosen here.
+    let entries = legend_entries(&p.series);
+    if !entries.is_empty() {
+        let swatch = (m.text * 2.2).round() as i32;
+        let legend_area = swatch + pad;
+        let max_label = geo.plot.w() - legend_area - 4 * pad;
+        let labels: Vec<String> = entries
+            .iter()
+            .map(|(l, _)| fit_text(&normal, l, max_label))
+            .collect();
+        // plotters draws the legend's lines from their top-left corners.
+        let legend_style = text_style(normal.clone(), TEXT, HPos::Left, VPos::Top);
+        // The box plotters will draw: its text block and a margin of `pad` all round.
+        let mut block = MultiLineText::<(i32, i32), &str>::new((0, 0), legend_style.clone());
+        for l in &labels {
+            block.push_line(l.as_str());
+        }
+        let (tw, th) = block.estimate_dimension().map_err(|e| PlotError::Draw {
+            message: e.to_string(),
+        })?;
+        let (x, y) = mask.quietest(tw + legend_area + 2 * pad, th + 2 * pad, pad);
+        // plotters puts a swatch at the middle of its line's layout box, below the middle of
+        // the lower-case letters (see `top_inset`).
+        let lift = (m.text * 0.12).round() as i32;
+        for ((_, style), label) in entries.into_iter().zip(labels) {
+            chart
+                .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())?
+                .label(label)
+                .legend(move |(x, y)| swatch_element(x, y - lift, swatch, style, line / 4));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::Coordinate(x, y))
+            .margin(pad)
+            .legend_area_size(legend_area)
+            .label_font(legend_style)
+            .background_style(rgb(WHITE).filled())
+            .border_style(stroke(LEGEND_BORDER, 1))
+            .draw()?;
+    }
+
+    // The frame over everything, and the title.
+    let (x0, y0) = (geo.plot.x0 - origin.0, geo.plot.y0 - origin.1);
+    let (x1, y1) = (geo.plot.x1 - origin.0, geo.plot.y1 - origin.1);
+    cell.draw(&Rectangle::new(
+        [(x0 - 1, y0 - 1), (x1, y1)],
+        stroke(FRAME, 1),
+    ))?;
+    if !title.is_empty() {
+        let bold = font(m.text, FontStyle::Bold);
+        let text = fit_text(&bold, title, cw - 2 * pad);
+        let half = text_width(&bold, &text) / 2;
+        // Centred over the plot area as far as the cell allows.
+        let lo = pad + half;
+        let cx = ((x0 + x1) / 2).max(lo).min((cw - pad - half).max(lo));
+        let style = text_style(bold, TITLE, HPos::Center, VPos::Top);
+        cell.draw_text(&text, &style, (cx, pad + top_inset(m.text)))?;
+    }
+    Ok(geo)
+}
+
+/// The legend's entries: labelled series, one entry for each label and style (the upper and
+/// lower line of a tolerance band are listed once).
+fn legend_entries(series: &[Series]) -> Vec<(&str, Style)> {
+    let mut entries: Vec<(&str, Style)> = Vec::new();
+    for s in series {
+        let label = s.label.trim();
+        if !label.is_empty() && !entries.iter().any(|&(l, st)| l == label && st == s.style) {
+            entries.push((label, s.style));
+        }
+    }
+    entries
+}
+
+/// A legend entry's sample line, `len` pixels from `(x, y)`, in the series' style but no
+/// wider than `max_width`, which keeps it inside its row of the legend.
+fn swatch_element<DB: DrawingBackend>(
+    x: i32,
+    y: i32,
+    len: i32,
+    style: Style,
+    max_width: i32,
+) -> DynElement<'static, DB, (i32, i32)> {
+    let max = u32::try_from(max_width).unwrap_or(1).max(1);
+    let line = stroke(style.color, style.width.clamp(1, max));
+    let points = vec![(x, y), (x + len, y)];
+    match style.dash {
+        Some((on, off)) if off > 0 => {
+            DashedPathElement::new(points, on.max(1), off, line).into_dyn()
+        }
+        _ => PathElement::new(points, line).into_dyn(),
     }
 }
 
-/// Which pixels of the plot area the series cover.
+/// The parts of a series inside the axis ranges, in transformed coordinates: polylines of two
+/// points or more, and isolated points (one point, drawn as a dot).
+fn visible_runs(pts: &[Option<(f64, f64)>], x: &AxisMap, y: &AxisMap) -> Vec<Vec<(f64, f64)>> {
+    let inside = |q: (f64, f64)| q.0 >= x.t0 && q.0 <= x.t1 && q.1 >= y.t0 && q.1 <= y.t1;
+    let mut runs = Vec::new();
+    let mut run: Vec<(f64, f64)> = Vec::new();
+    let end = |run: &mut Vec<(f64, f64)>, runs: &mut Vec<Vec<(f64, f64)>>| {
+        if run.len() > 1 {
+            runs.push(std::mem::take(run));
+        }
+        run.clear();
+    };
+    let mut prev: Option<(f64, f64)> = None;
+    // Plottable points in a row: a single one between gaps is a dot.
+    let mut streak = 0usize;
+    for q in pts.iter().copied().chain(std::iter::once(None)) {
+        match q {
+            None => {
+                if let (1, Some(a)) = (streak, prev) {
+                    if inside(a) {
+                        runs.push(vec![a]);
+                    }
+                }
+                end(&mut run, &mut runs);
+                prev = None;
+                streak = 0;
+            }
+            Some(b) => {
+                if let Some(a) = prev {
+                    match clip_segment(a, b, (x.t0, x.t1), (y.t0, y.t1)) {
+                        Some((c0, c1)) => {
+                            // A segment clipped at its start begins a new line.
+                            if run.last() != Some(&c0) {
+                                end(&mut run, &mut runs);
+                                run.push(c0);
+                            }
+                            run.push(c1);
+                        }
+                        None => end(&mut run, &mut runs),
+                    }
+                }
+                prev = Some(b);
+                streak += 1;
+            }
+        }
+    }
+    runs
+}
+
+/// Which pixels of the plot area the series cover, to put the legend where it hides least.
 struct Mask {
-    rect: Rect,
+    w: i32,
+    h: i32,
     bits: Vec<bool>,
 }
 
 impl Mask {
-    fn new(rect: Rect) -> Self {
+    fn new(w: i32, h: i32) -> Self {
+        let n = usize::try_from(w.max(0)).unwrap_or(0) * usize::try_from(h.max(0)).unwrap_or(0);
         Self {
-            rect,
-            bits: vec![false; (rect.w() * rect.h()) as usize],
+            w,
+            h,
+            bits: vec![false; n],
         }
     }
 
-    fn set(&mut self, x: i64, y: i64) {
-        if self.rect.contains(x, y) {
-            let i = ((y - self.rect.y0) * self.rect.w() + (x - self.rect.x0)) as usize;
-            if let Some(b) = self.bits.get_mut(i) {
+    fn set(&mut self, x: i32, y: i32) {
+        if (0..self.w).contains(&x) && (0..self.h).contains(&y) {
+            if let Some(b) = self.bits.get_mut((y * self.w + x) as usize) {
                 *b = true;
             }
         }
     }
 
-    fn count(&self, r: Rect) -> usize {
-        let r = r.intersect(self.rect);
-        let mut n = 0;
-        for y in r.y0..r.y1 {
-            let row = ((y - self.rect.y0) * self.rect.w()) as usize;
-            let (a, b) = (
-                row + (r.x0 - self.rect.x0) as usize,
-                row + (r.x1 - self.rect.x0) as usize,
-            );
-            n += self
-                .bits
-                .get(a..b)
-                .map_or(0, |s| s.iter().filter(|&&b| b).count());
+    /// Marks the pixels along a polyline, a point for a single one.
+    fn polyline(&mut self, pts: &[(i32, i32)]) {
+        if let [p] = pts {
+            self.set(p.0, p.1);
         }
-        n
-    }
-}
-
-/// Draws lines in one style: width, dash phase, clip and optional coverage mask.
-struct Pen<'m> {
-    color: [u8; 3],
-    offsets: Vec<(i64, i64)>,
-    dash_on: f64,
-    dash_period: f64,
-    phase: f64,
-    clip: Rect,
-    mask: Option<&'m mut Mask>,
-}
-
-impl<'m> Pen<'m> {
-    fn new(style: &Style, clip: Rect, mask: Option<&'m mut Mask>) -> Self {
-        let width = style.width.clamp(1, MAX_LINE_WIDTH);
-        let (dash_on, dash_period) = match style.dash {
-            Some((on, off)) if off > 0 => {
-                let on = f64::from(on.max(1));
-                (on, on + f64::from(off))
-            }
-            _ => (1.0, 0.0),
-        };
-        Self {
-            color: style.color,
-            offsets: disc(width),
-            dash_on,
-            dash_period,
-            phase: 0.0,
-            clip,
-            mask,
-        }
-    }
-
-    fn stamp(&mut self, img: &mut Image, x: i64, y: i64, offsets: &[(i64, i64)]) {
-        for &(dx, dy) in offsets {
-            let (px, py) = (x + dx, y + dy);
-            if self.clip.contains(px, py) {
-                img.put(px, py, self.color, self.clip);
-                if let Some(m) = self.mask.as_deref_mut() {
-                    m.set(px, py);
+        for pair in pts.windows(2) {
+            if let [a, b] = pair {
+                let n = (b.0 - a.0).abs().max((b.1 - a.1).abs()).max(1);
+                for i in 0..=n {
+                    let f = f64::from(i) / f64::from(n);
+                    let x = f64::from(a.0) + f * f64::from(b.0 - a.0);
+                    let y = f64::from(a.1) + f * f64::from(b.1 - a.1);
+                    self.set(x.round() as i32, y.round() as i32);
                 }
             }
         }
     }
 
-    /// Bresenham from `a` to `b`, both inclusive, stamping the pen where the dash is on.
-    fn segment(&mut self, img: &mut Image, a: (i64, i64), b: (i64, i64)) {
-        let offsets = std::mem::take(&mut self.offsets);
-        let (mut x, mut y) = a;
-        let dx = (b.0 - x).abs();
-        let dy = -(b.1 - y).abs();
-        let sx = if x < b.0 { 1 } else { -1 };
-        let sy = if y < b.1 { 1 } else { -1 };
-        let steps = dx.max(-dy);
-        let step_len = if steps > 0 {
-            ((dx * dx + dy * dy) as f64).sqrt() / steps as f64
-        } else {
-            0.0
-        };
-        let mut err = dx + dy;
-        for _ in 0..=steps {
-            if self.dash_period <= 0.0 || self.phase % self.dash_period < self.dash_on {
-                self.stamp(img, x, y, &offsets);
+    fn count(&self, x0: i32, y0: i32, w: i32, h: i32) -> usize {
+        let mut n = 0;
+        for y in y0.max(0)..(y0 + h).min(self.h) {
+            for x in x0.max(0)..(x0 + w).min(self.w) {
+                if self.bits.get((y * self.w + x) as usize) == Some(&true) {
+                    n += 1;
+                }
             }
-            if x == b.0 && y == b.1 {
-                break;
-            }
-            let e2 = 2 * err;
-            if e2 >= dy {
-                err += dy;
-                x += sx;
-            }
-            if e2 <= dx {
-                err += dx;
-                y += sy;
-            }
-            self.phase += step_len;
         }
-        if self.dash_period > 0.0 {
-            self.phase %= self.dash_period;
-        }
-        self.offsets = offsets;
+        n
     }
 
-    /// A round dot of `diameter` px at `(x, y)`.
-    fn dot(&mut self, img: &mut Image, x: i64, y: i64, diameter: u32) {
-        let offsets = disc(diameter);
-        self.stamp(img, x, y, &offsets);
-    }
-}
-
-/// Pixel offsets of a filled disc `width` px across.
-fn disc(width: u32) -> Vec<(i64, i64)> {
-    let w = i64::from(width.max(1));
-    let c = (w - 1) as f64 / 2.0;
-    let r2 = (w as f64 / 2.0).powi(2);
-    let mut out = Vec::new();
-    for dy in 0..w {
-        for dx in 0..w {
-            let (fx, fy) = (dx as f64 - c, dy as f64 - c);
-            if w <= 2 || fx * fx + fy * fy <= r2 {
-                out.push((dx - (w - 1) / 2, dy - (w - 1) / 2));
+    /// The top-left corner of a `w × h` box `inset` pixels inside the area's corners or edge
+    /// middles that covers the fewest marked pixels; the first such place in the order
+    /// top right, top left, bottom right, bottom left, bottom middle, top middle, middle right,
+    /// middle left.
+    fn quietest(&self, w: i32, h: i32, inset: i32) -> (i32, i32) {
+        let (left, centre, right) = (inset, (self.w - w) / 2, self.w - inset - w);
+        let (top, middle, bottom) = (inset, (self.h - h) / 2, self.h - inset - h);
+        let candidates = [
+            (right, top),
+            (left, top),
+            (right, bottom),
+            (left, bottom),
+            (centre, bottom),
+            (centre, top),
+            (right, middle),
+            (left, middle),
+        ];
+        let mut best = (right, top);
+        let mut best_n = usize::MAX;
+        for (x, y) in candidates {
+            let n = self.count(x, y, w, h);
+            if n < best_n {
+                best = (x, y);
+                best_n = n;
             }
         }
+        best
     }
-    out
 }
 
 /// Liang–Barsky: the part of segment `a`–`b` inside `[x0, x1] × [y0, y1]`.
@@ -1356,397 +1580,6 @@ fn clip_segment(
     ))
 }
 
-fn draw_series(
-    img: &mut Image,
-    mask: &mut Mask,
-    geo: &PanelGeometry,
-    style: &Style,
-    pts: &[Option<(f64, f64)>],
-) {
-    let plot = geo.plot;
-    let mut pen = Pen::new(style, plot, Some(mask));
-    let width = style.width.clamp(1, MAX_LINE_WIDTH);
-    // Clip a little outside the plot area so thick lines reach its edge; the pen clips pixels.
-    let mx = (f64::from(width) / 2.0 + 1.0) / (plot.w().max(2) - 1) as f64;
-    let my = (f64::from(width) / 2.0 + 1.0) / (plot.h().max(2) - 1) as f64;
-    let to_px = |u: (f64, f64)| (geo.px(u.0).round() as i64, geo.py(u.1).round() as i64);
-    let unit = |q: &Option<(f64, f64)>| q.and_then(|(x, y)| Some((geo.x.unit(x)?, geo.y.unit(y)?)));
-    let mut prev: Option<(f64, f64)> = None;
-    let mut run = 0usize;
-    let dot = |pen: &mut Pen<'_>, img: &mut Image, u: (f64, f64)| {
-        if (0.0..=1.0).contains(&u.0) && (0.0..=1.0).contains(&u.1) {
-            let (x, y) = to_px(u);
-            pen.dot(img, x, y, (width + 2).max(4));
-        }
-    };
-    for q in pts {
-        match unit(q) {
-            None => {
-                if let (1, Some(u)) = (run, prev) {
-                    dot(&mut pen, img, u);
-                }
-                prev = None;
-                run = 0;
-            }
-            Some(u) => {
-                if let Some(a) = prev {
-                    if let Some((c0, c1)) = clip_segment(a, u, (-mx, 1.0 + mx), (-my, 1.0 + my)) {
-                        pen.segment(img, to_px(c0), to_px(c1));
-                    }
-                }
-                prev = Some(u);
-                run += 1;
-            }
-        }
-    }
-    if let (1, Some(u)) = (run, prev) {
-        dot(&mut pen, img, u);
-    }
-}
-
-fn draw_legend(img: &mut Image, mask: &Mask, plot: Rect, s: i64, series: &[Series]) {
-    let mut entries: Vec<(&str, &Style)> = Vec::new();
-    for sr in series {
-        let label = sr.label.trim();
-        if !label.is_empty() && !entries.iter().any(|&(l, st)| l == label && *st == sr.style) {
-            entries.push((label, &sr.style));
-        }
-    }
-    if entries.is_empty() {
-        return;
-    }
-    let ch = font::HEIGHT * s;
-    let pad = 4 * s;
-    let inner = 3 * s;
-    let row_h = ch + 3 * s;
-    let swatch = 18 * s + 6;
-    let max_label = plot.w() - 2 * pad - 3 * inner - swatch - s;
-    let labels: Vec<String> = entries
-        .iter()
-        .map(|(l, _)| fit_text(l, max_label, s))
-        .collect();
-    let label_w = labels.iter().map(|l| text_width(l, s)).max().unwrap_or(0);
-    let w = inner * 3 + swatch + s + label_w;
-    let h = inner * 2 + row_h * entries.len() as i64 - 3 * s;
-    // Corners first, then the middles of the edges; the first that hides the least data wins.
-    let (left, centre, right) = (
-        plot.x0 + pad,
-        plot.x0 + (plot.w() - w) / 2,
-        plot.x1 - pad - w,
-    );
-    let (top, middle, bottom) = (
-        plot.y0 + pad,
-        plot.y0 + (plot.h() - h) / 2,
-        plot.y1 - pad - h,
-    );
-    let candidates = [
-        (right, top),
-        (left, top),
-        (right, bottom),
-        (left, bottom),
-        (centre, bottom),
-        (centre, top),
-        (right, middle),
-        (left, middle),
-    ]
-    .map(|(x, y)| Rect::new(x, y, x + w, y + h));
-    let mut best = candidates[0];
-    let mut best_n = usize::MAX;
-    for c in candidates {
-        let n = mask.count(c);
-        if n < best_n {
-            best = c;
-            best_n = n;
-        }
-    }
-    let clip = best.intersect(plot);
-    img.fill(best, WHITE, clip);
-    img.outline(best, LEGEND_BORDER, clip);
-    let text = TextStyle {
-        scale: s,
-        color: TEXT,
-        bold: false,
-    };
-    for (i, ((_, style), label)) in entries.iter().zip(&labels).enumerate() {
-        let y = best.y0 + inner + row_h * i as i64;
-        let cy = y + ch / 2;
-        let sw_clip = Rect::new(best.x0 + 1, best.y0 + 1, best.x1 - 1, best.y1 - 1).intersect(clip);
-        let mut pen = Pen::new(style, sw_clip, None);
-        pen.segment(img, (best.x0 + inner, cy), (best.x0 + inner + swatch, cy));
-        draw_text(img, clip, best.x0 + inner * 2 + swatch + s, y, label, text);
-    }
-}
-
-// ---------------------------------------------------------------------------------------------
-// Text
-
-#[derive(Debug, Clone, Copy)]
-struct TextStyle {
-    scale: i64,
-    color: [u8; 3],
-    bold: bool,
-}
-
-/// Width in pixels of `text` drawn at `scale`.
-fn text_width(text: &str, scale: i64) -> i64 {
-    let n = font::glyphs(text).len() as i64;
-    if n == 0 {
-        0
-    } else {
-        n * font::ADVANCE * scale - scale
-    }
-}
-
-/// `text`, shortened with "..." to fit `max` pixels at `scale`.
-fn fit_text(text: &str, max: i64, scale: i64) -> String {
-    let text = text.trim();
-    if text_width(text, scale) <= max {
-        return text.to_string();
-    }
-    // Glyphs that fit: n glyphs are n × advance − scale wide.
-    let room = (max + scale) / (font::ADVANCE * scale).max(1) - 3;
-    let mut out = String::new();
-    let mut n = 0;
-    for c in text.chars() {
-        n += font::glyph_count(c) as i64;
-        if n > room {
-            break;
-        }
-        out.push(c);
-    }
-    if room < 0 {
-        return String::new();
-    }
-    out.truncate(out.trim_end().len());
-    out + "..."
-}
-
-/// Draws `text` with its top-left corner at `(x, y)`.
-fn draw_text(img: &mut Image, clip: Rect, x: i64, y: i64, text: &str, st: TextStyle) {
-    let s = st.scale;
-    for (i, g) in font::glyphs(text).iter().enumerate() {
-        let gx = x + i as i64 * font::ADVANCE * s;
-        for (col, bits) in g.iter().enumerate() {
-            for row in 0..font::HEIGHT {
-                if (bits >> row) & 1 == 1 {
-                    let (px, py) = (gx + col as i64 * s, y + row * s);
-                    let w = if st.bold { s + 1 } else { s };
-                    img.fill(Rect::new(px, py, px + w, py + s), st.color, clip);
-                }
-            }
-        }
-    }
-}
-
-/// Draws `text` rotated a quarter turn anticlockwise (reading upwards), starting at the
-/// bottom-left corner `(x, y)`.
-fn draw_text_up(img: &mut Image, clip: Rect, x: i64, y: i64, text: &str, st: TextStyle) {
-    let s = st.scale;
-    for (i, g) in font::glyphs(text).iter().enumerate() {
-        let h0 = i as i64 * font::ADVANCE * s;
-        for (col, bits) in g.iter().enumerate() {
-            for row in 0..font::HEIGHT {
-                if (bits >> row) & 1 == 1 {
-                    let (h, v) = (h0 + col as i64 * s, row * s);
-                    img.fill(
-                        Rect::new(x + v, y - h - s, x + v + s, y - h),
-                        st.color,
-                        clip,
-                    );
-                }
-            }
-        }
-    }
-}
-
-/// A 5×7 bitmap font for printable ASCII, column by column, bit 0 the top row; descenders
-/// (`g j p q y , ;` and `µ`) use an eighth row.
-mod font {
-    /// Glyph advance in font pixels (5 columns and 1 of spacing).
-    pub(super) const ADVANCE: i64 = 6;
-    /// Line height in font pixels: 7 rows and a descender row.
-    pub(super) const HEIGHT: i64 = 8;
-    /// Height of capitals and digits in font pixels.
-    pub(super) const CAP: i64 = 7;
-
-    const QUESTION: [u8; 5] = [0x02, 0x01, 0x51, 0x09, 0x06];
-
-    /// ASCII 32 (space) to 126 (`~`).
-    const ASCII: [[u8; 5]; 95] = [
-        [0x00, 0x00, 0x00, 0x00, 0x00], // space
-        [0x00, 0x00, 0x5F, 0x00, 0x00], // !
-        [0x00, 0x07, 0x00, 0x07, 0x00], // "
-        [0x14, 0x7F, 0x14, 0x7F, 0x14], // #
-        [0x24, 0x2A, 0x7F, 0x2A, 0x12], // $
-        [0x23, 0x13, 0x08, 0x64, 0x62], // %
-        [0x36, 0x49, 0x55, 0x22, 0x50], // &
-        [0x00, 0x05, 0x03, 0x00, 0x00], // '
-        [0x00, 0x1C, 0x22, 0x41, 0x00], // (
-        [0x00, 0x41, 0x22, 0x1C, 0x00], // )
-        [0x14, 0x08, 0x3E, 0x08, 0x14], // *
-        [0x08, 0x08, 0x3E, 0x08, 0x08], // +
-        [0x00, 0xA0, 0x60, 0x00, 0x00], // ,
-        [0x08, 0x08, 0x08, 0x08, 0x08], // -
-        [0x00, 0x60, 0x60, 0x00, 0x00], // .
-        [0x20, 0x10, 0x08, 0x04, 0x02], // /
-        [0x3E, 0x51, 0x49, 0x45, 0x3E], // 0
-        [0x00, 0x42, 0x7F, 0x40, 0x00], // 1
-        [0x42, 0x61, 0x51, 0x49, 0x46], // 2
-        [0x21, 0x41, 0x45, 0x4B, 0x31], // 3
-        [0x18, 0x14, 0x12, 0x7F, 0x10], // 4
-        [0x27, 0x45, 0x45, 0x45, 0x39], // 5
-        [0x3C, 0x4A, 0x49, 0x49, 0x30], // 6
-        [0x01, 0x71, 0x09, 0x05, 0x03], // 7
-        [0x36, 0x49, 0x49, 0x49, 0x36], // 8
-        [0x06, 0x49, 0x49, 0x29, 0x1E], // 9
-        [0x00, 0x36, 0x36, 0x00, 0x00], // :
-        [0x00, 0xAC, 0x6C, 0x00, 0x00], // ;
-        [0x08, 0x14, 0x22, 0x41, 0x00], // <
-        [0x14, 0x14, 0x14, 0x14, 0x14], // =
-        [0x00, 0x41, 0x22, 0x14, 0x08], // >
-        [0x02, 0x01, 0x51, 0x09, 0x06], // ?
-        [0x32, 0x49, 0x79, 0x41, 0x3E], // @
-        [0x7E, 0x11, 0x11, 0x11, 0x7E], // A
-        [0x7F, 0x49, 0x49, 0x49, 0x36], // B
-        [0x3E, 0x41, 0x41, 0x41, 0x22], // C
-        [0x7F, 0x41, 0x41, 0x22, 0x1C], // D
-        [0x7F, 0x49, 0x49, 0x49, 0x41], // E
-        [0x7F, 0x09, 0x09, 0x09, 0x01], // F
-        [0x3E, 0x41, 0x49, 0x49, 0x7A], // G
-        [0x7F, 0x08, 0x08, 0x08, 0x7F], // H
-        [0x00, 0x41, 0x7F, 0x41, 0x00], // I
-        [0x20, 0x40, 0x41, 0x3F, 0x01], // J
-        [0x7F, 0x08, 0x14, 0x22, 0x41], // K
-        [0x7F, 0x40, 0x40, 0x40, 0x40], // L
-        [0x7F, 0x02, 0x0C, 0x02, 0x7F], // M
-        [0x7F, 0x04, 0x08, 0x10, 0x7F], // N
-        [0x3E, 0x41, 0x41, 0x41, 0x3E], // O
-        [0x7F, 0x09, 0x09, 0x09, 0x06], // P
-        [0x3E, 0x41, 0x51, 0x21, 0x5E], // Q
-        [0x7F, 0x09, 0x19, 0x29, 0x46], // R
-        [0x46, 0x49, 0x49, 0x49, 0x31], // S
-        [0x01, 0x01, 0x7F, 0x01, 0x01], // T
-        [0x3F, 0x40, 0x40, 0x40, 0x3F], // U
-        [0x1F, 0x20, 0x40, 0x20, 0x1F], // V
-        [0x3F, 0x40, 0x38, 0x40, 0x3F], // W
-        [0x63, 0x14, 0x08, 0x14, 0x63], // X
-        [0x07, 0x08, 0x70, 0x08, 0x07], // Y
-        [0x61, 0x51, 0x49, 0x45, 0x43], // Z
-        [0x00, 0x7F, 0x41, 0x41, 0x00], // [
-        [0x02, 0x04, 0x08, 0x10, 0x20], // backslash
-        [0x00, 0x41, 0x41, 0x7F, 0x00], // ]
-        [0x04, 0x02, 0x01, 0x02, 0x04], // ^
-        [0x40, 0x40, 0x40, 0x40, 0x40], // _
-        [0x00, 0x01, 0x02, 0x04, 0x00], // `
-        [0x20, 0x54, 0x54, 0x54, 0x78], // a
-        [0x7F, 0x48, 0x44, 0x44, 0x38], // b
-        [0x38, 0x44, 0x44, 0x44, 0x20], // c
-        [0x38, 0x44, 0x44, 0x48, 0x7F], // d
-        [0x38, 0x54, 0x54, 0x54, 0x18], // e
-        [0x08, 0x7E, 0x09, 0x01, 0x02], // f
-        [0x18, 0xA4, 0xA4, 0xA4, 0x7C], // g
-        [0x7F, 0x08, 0x04, 0x04, 0x78], // h
-        [0x00, 0x44, 0x7D, 0x40, 0x00], // i
-        [0x40, 0x80, 0x80, 0x7D, 0x00], // j
-        [0x7F, 0x10, 0x28, 0x44, 0x00], // k
-        [0x00, 0x41, 0x7F, 0x40, 0x00], // l
-        [0x7C, 0x04, 0x18, 0x04, 0x78], // m
-        [0x7C, 0x08, 0x04, 0x04, 0x78], // n
-        [0x38, 0x44, 0x44, 0x44, 0x38], // o
-        [0xFC, 0x24, 0x24, 0x24, 0x18], // p
-        [0x18, 0x24, 0x24, 0x24, 0xFC], // q
-        [0x7C, 0x08, 0x04, 0x04, 0x08], // r
-        [0x48, 0x54, 0x54, 0x54, 0x20], // s
-        [0x04, 0x3F, 0x44, 0x40, 0x20], // t
-        [0x3C, 0x40, 0x40, 0x20, 0x7C], // u
-        [0x1C, 0x20, 0x40, 0x20, 0x1C], // v
-        [0x3C, 0x40, 0x30, 0x40, 0x3C], // w
-        [0x44, 0x28, 0x10, 0x28, 0x44], // x
-        [0x1C, 0xA0, 0xA0, 0xA0, 0x7C], // y
-        [0x44, 0x64, 0x54, 0x4C, 0x44], // z
-        [0x00, 0x08, 0x36, 0x41, 0x00], // {
-        [0x00, 0x00, 0x7F, 0x00, 0x00], // |
-        [0x00, 0x41, 0x36, 0x08, 0x00], // }
-        [0x08, 0x04, 0x08, 0x10, 0x08], // ~
-    ];
-
-    /// The glyph drawn for `c` itself, if the font has one.
-    fn glyph(c: char) -> Option<[u8; 5]> {
-        match c {
-            ' '..='~' => ASCII.get(c as usize - 32).copied(),
-            'µ' | 'μ' => Some([0xFC, 0x40, 0x40, 0x20, 0x7C]),
-            '°' => Some([0x00, 0x02, 0x05, 0x02, 0x00]),
-            '²' => Some([0x09, 0x0D, 0x0A, 0x00, 0x00]),
-            '³' => Some([0x09, 0x0B, 0x0F, 0x00, 0x00]),
-            '±' => Some([0x44, 0x44, 0x5F, 0x44, 0x44]),
-            '×' => Some([0x22, 0x14, 0x08, 0x14, 0x22]),
-            '·' => Some([0x00, 0x00, 0x08, 0x00, 0x00]),
-            _ => None,
-        }
-    }
-
-    /// The ASCII text drawn for a character without a glyph of its own.
-    fn substitute(c: char) -> &'static str {
-        match c {
-            '\t' | '\u{a0}' | '\u{2009}' | '\u{202f}' => " ",
-            '→' => "->",
-            '←' => "<-",
-            '↑' => "^",
-            '−' | '–' | '—' | '‐' => "-",
-            '≤' => "<=",
-            '≥' => ">=",
-            '≈' => "~",
-            '≠' => "!=",
-            '∞' => "inf",
-            '√' => "sqrt",
-            '…' => "...",
-            '‘' | '’' | '′' => "'",
-            '“' | '”' | '″' => "\"",
-            '¹' => "^1",
-            'α' => "alpha",
-            'β' => "beta",
-            'γ' => "gamma",
-            'δ' => "delta",
-            'Δ' => "Delta",
-            'ε' => "eps",
-            'ζ' => "zeta",
-            'η' => "eta",
-            'θ' => "theta",
-            'λ' => "lambda",
-            'π' => "pi",
-            'ρ' => "rho",
-            'σ' => "sigma",
-            'Σ' => "Sigma",
-            'τ' => "tau",
-            'φ' | 'ϕ' => "phi",
-            'ψ' => "psi",
-            'ω' => "omega",
-            'Ω' => "Omega",
-            _ => "?",
-        }
-    }
-
-    /// How many glyphs `c` is drawn with.
-    pub(super) fn glyph_count(c: char) -> usize {
-        match glyph(c) {
-            Some(_) => 1,
-            None => substitute(c).len(),
-        }
-    }
-
-    /// The glyphs drawn for `text`, substitutes expanded.
-    pub(super) fn glyphs(text: &str) -> Vec<[u8; 5]> {
-        let mut out = Vec::with_capacity(text.len());
-        for c in text.chars() {
-            match glyph(c) {
-                Some(g) => out.push(g),
-                None => out.extend(substitute(c).chars().map(|s| glyph(s).unwrap_or(QUESTION))),
-            }
-        }
-        out
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1775,17 +1608,43 @@ mod tests {
         Figure::new("test", 1, (400, 300)).with_panel(panel)
     }
 
-    /// Pixels of `color` in the image, as (x, y).
-    fn pixels_of(img: &Image, color: [u8; 3]) -> Vec<(i64, i64)> {
+    /// Pixels for which `pick` holds, as (x, y).
+    fn pixels_where(img: &Image, pick: impl Fn([u8; 3]) -> bool) -> Vec<(i32, i32)> {
         let mut out = Vec::new();
         for y in 0..img.height {
             for x in 0..img.width {
-                if img.pixel(x, y) == Some(color) {
-                    out.push((i64::from(x), i64::from(y)));
+                if img.pixel(x, y).is_some_and(&pick) {
+                    out.push((x as i32, y as i32));
                 }
             }
         }
         out
+    }
+
+    /// Pixels of exactly `color`: the inside of a line, whose edges plotters anti-aliases.
+    fn pixels_of(img: &Image, color: [u8; 3]) -> Vec<(i32, i32)> {
+        pixels_where(img, |px| px == color)
+    }
+
+    /// A pixel of [`RED`] or a blend of it with the white background or the grey grid: nothing
+    /// else in the test figures is that red.
+    fn reddish([r, g, b]: [u8; 3]) -> bool {
+        r >= 200 && i32::from(r) - i32::from(g) > 50 && i32::from(r) - i32::from(b) > 50
+    }
+
+    /// A coloured pixel (a series in a palette colour), not white, grey or black.
+    fn coloured(px: [u8; 3]) -> bool {
+        px.iter().max().unwrap() - px.iter().min().unwrap() > 40
+    }
+
+    /// `r` grown by `by` pixels on every side.
+    fn grown(r: Rect, by: i32) -> Rect {
+        Rect {
+            x0: r.x0 - by,
+            y0: r.y0 - by,
+            x1: r.x1 + by,
+            y1: r.y1 + by,
+        }
     }
 
     #[test]
@@ -1804,6 +1663,11 @@ mod tests {
         assert_eq!(rgb, fig.render().unwrap().rgb);
         // Two rows of 200 px under the title band.
         assert!(h > 400 && h < 450, "{h}");
+        // The title band has text in it: the embedded font loaded and drew.
+        let img = fig.render().unwrap();
+        let dark = pixels_where(&img, |px| px.iter().all(|&c| c < 100));
+        let band = h as i32 - 400;
+        assert!(dark.iter().filter(|&&(_, y)| y < band).count() > 30);
     }
 
     #[test]
@@ -1823,13 +1687,19 @@ mod tests {
         );
         let (img, geo) = fig.render_with_geometry().unwrap();
         let plot = geo[0].plot;
-        let red = pixels_of(&img, RED);
+        let red = pixels_where(&img, reddish);
         assert!(red.len() > 500, "{}", red.len());
-        assert!(red.iter().all(|&(x, y)| plot.contains(x, y)));
+        // Inside but for the half width of the line where it runs along an edge (the frame
+        // covers that), nothing of the data outside the ranges.
+        assert!(red.iter().all(|&(x, y)| grown(plot, 2).contains(x, y)));
         // The line reaches the left and right edges and the clipped peaks touch the frame.
-        assert!(red.iter().any(|&(x, _)| x == plot.x0));
-        assert!(red.iter().any(|&(x, _)| x == plot.x1 - 1));
-        assert!(red.iter().any(|&(_, y)| y == plot.y0));
+        assert!(red.iter().any(|&(x, _)| x <= plot.x0));
+        assert!(red.iter().any(|&(x, _)| x >= plot.x1 - 1));
+        assert!(red.iter().any(|&(_, y)| y <= plot.y0));
+        // Clipped, not squashed onto the edge: along the top edge the line runs only where the
+        // sine is above 3 (plotters alone would draw every point above the range there).
+        let top_row = red.iter().filter(|&&(_, y)| y <= plot.y0).count();
+        assert!(top_row < plot.w() as usize / 2, "{top_row}");
     }
 
     #[test]
@@ -1846,7 +1716,7 @@ mod tests {
             },
         );
         let (img, geo) = one(panel).render_with_geometry().unwrap();
-        let cols: Vec<i64> = colours
+        let cols: Vec<i32> = colours
             .iter()
             .map(|&c| {
                 let px = pixels_of(&img, c);
@@ -1887,8 +1757,8 @@ mod tests {
         let (img, geo) = one(panel).render_with_geometry().unwrap();
         let g = geo[0];
         let red = pixels_of(&img, RED);
-        let col = |x: f64| g.px(g.x.unit(x).unwrap()).round() as i64;
-        let has = |lo: i64, hi: i64| red.iter().any(|&(x, _)| x > lo && x < hi);
+        let col = |x: f64| g.px(g.x.unit(x).unwrap()).round() as i32;
+        let has = |lo: i32, hi: i32| red.iter().any(|&(x, _)| x > lo && x < hi);
         assert!(has(col(0.0), col(1.0)));
         assert!(has(col(2.0), col(3.0)));
         assert!(has(col(5.0), col(6.0)));
@@ -1913,12 +1783,17 @@ mod tests {
                 Style::dashed([0, 0, 250], 1, 6, 4),
             ));
         let (img, geo) = one(panel).render_with_geometry().unwrap();
-        assert!(pixels_of(&img, RED).len() >= 9);
+        let dot = pixels_where(&img, reddish);
+        assert!(dot.len() >= 9, "{}", dot.len());
+        let (cx, cy) = (geo[0].px(0.5).round() as i32, geo[0].py(0.5).round() as i32);
+        assert!(dot
+            .iter()
+            .all(|&(x, y)| (x - cx).abs() <= 3 && (y - cy).abs() <= 3));
         let blue = pixels_of(&img, [0, 0, 250]);
         let w = geo[0].plot.w() as usize;
-        // 6 of every 10 px drawn.
+        // 6 of every 10 px drawn (plotters draws a dash's last pixel too: 7).
         assert!(
-            blue.len() > w / 2 && blue.len() < w * 7 / 10,
+            blue.len() > w / 2 && blue.len() < w * 8 / 10,
             "{} of {w}",
             blue.len()
         );
@@ -2067,19 +1942,92 @@ mod tests {
     }
 
     #[test]
-    fn text_substitutes_non_ascii() {
-        assert_eq!(font::glyphs("µ²°±").len(), 4);
-        assert_eq!(font::glyphs("→").len(), 2);
-        assert_eq!(font::glyphs("θ"), font::glyphs("theta"));
-        assert_eq!(font::glyphs("\u{1F600}"), font::glyphs("?"));
-        assert_eq!(text_width("", 2), 0);
-        assert_eq!(text_width("ab", 2), 22);
-        assert_eq!(fit_text("abcdefgh", 6 * 6 - 1, 1), "abc...");
-        assert_eq!(fit_text("abcdefgh", 6 * 8 - 1, 1), "abcdefgh");
-        assert_eq!(fit_text("a→bcdefgh", 6 * 6 - 1, 1), "a→...");
-        assert_eq!(fit_text("abcdefgh", 10, 1), "");
+    fn long_text_is_cut_to_fit() {
+        register_fonts().unwrap();
+        let f = font(14.0, FontStyle::Normal);
+        assert_eq!(fit_text(&f, "  abc  ", 1000), "abc");
+        let w = text_width(&f, "abcdefgh");
+        assert!(w > 40, "{w}");
+        assert_eq!(fit_text(&f, "abcdefgh", w), "abcdefgh");
+        let cut = fit_text(&f, "abcdefgh", w - 1);
+        assert!(cut.starts_with("abc") && cut.ends_with("..."), "{cut}");
+        assert!(text_width(&f, &cut) < w);
+        assert_eq!(fit_text(&f, "abcdefgh", 5), "");
+        // Cut at character boundaries, whatever the characters.
+        let units = "PSD (g²/Hz) 10 µm ±3 dB 90° a→b θ Δ ☃ ".repeat(4);
+        let cut = fit_text(&f, &units, 120);
+        assert!(cut.ends_with("...") && text_width(&f, &cut) <= 120, "{cut}");
         let long = "x".repeat(1_000_000);
-        assert_eq!(fit_text(&long, 600, 1).len(), 100);
+        let cut = fit_text(&f, &long, 600);
+        assert!(
+            cut.len() > 50 && text_width(&f, &cut) <= 600,
+            "{}",
+            cut.len()
+        );
+    }
+
+    #[test]
+    fn legend_lists_a_band_once_where_it_hides_least() {
+        let s = |l: &str, style| Series::new(l, vec![(1.0, 1.0)], style);
+        let band = Style::dashed(PALETTE[1], 1, 6, 4);
+        let series = [
+            s("control", Style::default()),
+            s("+/-3 dB", band),
+            s(" +/-3 dB ", band),
+            s("", Style::default()),
+            s("+/-3 dB", Style::solid(PALETTE[1], 1)),
+        ];
+        let entries = legend_entries(&series);
+        assert_eq!(
+            entries,
+            [
+                ("control", Style::default()),
+                ("+/-3 dB", band),
+                ("+/-3 dB", Style::solid(PALETTE[1], 1)),
+            ]
+        );
+        // Data in the top right corner: the legend goes top left, then bottom right.
+        let mut mask = Mask::new(200, 100);
+        mask.polyline(&[(150, 2), (198, 30)]);
+        assert_eq!(mask.quietest(40, 20, 4), (4, 4));
+        mask.polyline(&[(0, 10), (60, 10)]);
+        assert_eq!(mask.quietest(40, 20, 4), (156, 76));
+        let none = Figure::new("", 1, (400, 300)).with_panel(
+            Panel::new("p", "x", "y", Scale::Linear, Scale::Linear).with_series(Series::new(
+                "",
+                vec![(0.0, 0.0), (1.0, 1.0)],
+                Style::default(),
+            )),
+        );
+        assert!(none.render().is_ok());
+    }
+
+    #[test]
+    fn runs_are_clipped_and_split() {
+        let axis = AxisMap {
+            scale: Scale::Linear,
+            t0: 0.0,
+            t1: 10.0,
+        };
+        let pts = [
+            Some((-5.0, 5.0)),
+            Some((5.0, 5.0)),
+            Some((15.0, 5.0)),
+            Some((20.0, 5.0)),
+            Some((8.0, 5.0)),
+            None,
+            Some((3.0, 3.0)),
+            None,
+            Some((30.0, 30.0)),
+        ];
+        assert_eq!(
+            visible_runs(&pts, &axis, &axis),
+            [
+                vec![(0.0, 5.0), (5.0, 5.0), (10.0, 5.0)],
+                vec![(10.0, 5.0), (8.0, 5.0)],
+                vec![(3.0, 3.0)],
+            ]
+        );
     }
 
     fn arb_f64() -> impl Strategy<Value = f64> {
@@ -2165,10 +2113,27 @@ mod tests {
                     for g in &geo {
                         prop_assert!(g.plot.w() > 0 && g.plot.h() > 0);
                     }
-                    // The series colour never leaves the plot areas.
-                    let areas: Vec<Rect> = geo.iter().map(|g| g.plot).collect();
-                    for (x, y) in pixels_of(&img, RED) {
-                        prop_assert!(areas.iter().any(|a| a.contains(x, y)));
+                    // The series colour never leaves the plot areas, but for what a line's
+                    // width reaches past the edge it runs along: half of it, or for a wide
+                    // dashed line, whose dashes plotters draws as paths, the mitre of a corner
+                    // (up to twice the width).
+                    let reach = fig
+                        .panels
+                        .iter()
+                        .flat_map(|p| &p.series)
+                        .map(|s| {
+                            let w = s.style.width.clamp(1, MAX_LINE_WIDTH) as i32;
+                            if s.style.dash.is_some_and(|(_, off)| off > 0) {
+                                2 * w
+                            } else {
+                                w / 2 + 1
+                            }
+                        })
+                        .max()
+                        .unwrap_or(0);
+                    let areas: Vec<Rect> = geo.iter().map(|g| grown(g.plot, reach + 3)).collect();
+                    for (x, y) in pixels_where(&img, reddish) {
+                        prop_assert!(areas.iter().any(|a| a.contains(x, y)), "({}, {})", x, y);
                     }
                     let (pw, ph, rgb) = decode(&img.to_png().unwrap());
                     prop_assert_eq!((pw, ph), (img.width, img.height));
@@ -2214,7 +2179,7 @@ mod tests {
             let fig = Figure::new("prop", 2, (300, 200)).with_panel(panel.clone()).with_panel(panel);
             let (w, h, _) = decode(&fig.to_png().unwrap());
             prop_assert_eq!((w, h), fig.size().unwrap());
-            prop_assert!(!pixels_of(&fig.render().unwrap(), RED).is_empty());
+            prop_assert!(!pixels_where(&fig.render().unwrap(), reddish).is_empty());
         }
     }
 
@@ -2529,29 +2494,16 @@ mod tests {
             .write_png(&dir.join("plot-example-edge.png"))
             .unwrap();
 
-        // Font sheet: every glyph at scale 1 and 3.
-        let ascii: String = (32u8..127).map(char::from).collect();
-        let mut img = Image::filled(900, 200, WHITE);
-        let full = Rect::new(0, 0, 900, 200);
-        let st = |scale| TextStyle {
-            scale,
-            color: TEXT,
-            bold: false,
-        };
-        draw_text(&mut img, full, 4, 4, &ascii[..48], st(1));
-        draw_text(&mut img, full, 4, 16, &ascii[48..], st(1));
-        draw_text(&mut img, full, 4, 30, "µ ° ² ³ ± × · → ≤ θ Δ ☃", st(1));
-        draw_text(&mut img, full, 4, 44, &ascii[..47], st(3));
-        draw_text(&mut img, full, 4, 74, &ascii[47..], st(3));
-        draw_text(
-            &mut img,
-            full,
-            4,
-            104,
-            "PSD (g²/Hz) 10 µm ±3 dB 90° a→b θ",
-            st(3),
-        );
-        draw_text_up(&mut img, full, 860, 190, "Upwards g²/Hz", st(2));
-        std::fs::write(dir.join("plot-example-font.png"), img.to_png().unwrap()).unwrap();
+        // Every panel shows its data: coloured pixels inside each plot area.
+        for fig in [psd, frf_figure(), edge_figure()] {
+            let (img, geo) = fig.render_with_geometry().unwrap();
+            for (i, g) in geo.iter().enumerate() {
+                let n = pixels_where(&img, coloured)
+                    .into_iter()
+                    .filter(|&(x, y)| g.plot.contains(x, y))
+                    .count();
+                assert!(n > 20, "{}: panels[{i}] has {n} coloured pixels", fig.title);
+            }
+        }
     }
 }
