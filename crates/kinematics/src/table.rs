@@ -270,6 +270,20 @@ pub struct Table {
 }
 
 impl Table {
+    /// Each actuator's stroke (length_min, length_max), m, S1…T3.
+    pub fn strokes(&self) -> [(Real, Real); 6] {
+        let [s1, s2, s3] = &self.straight;
+        let [t1, t2, t3] = &self.bell_crank;
+        [
+            (s1.length_min, s1.length_max),
+            (s2.length_min, s2.length_max),
+            (s3.length_min, s3.length_max),
+            (t1.length_min, t1.length_max),
+            (t2.length_min, t2.length_max),
+            (t3.length_min, t3.length_max),
+        ]
+    }
+
     /// Home pose.
     pub fn home(&self) -> Pose {
         self.platform.home

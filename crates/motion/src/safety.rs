@@ -414,20 +414,6 @@ impl fmt::Display for Cause {
     }
 }
 
-/// Per-actuator stroke (length_min, length_max) of the table, m.
-pub fn stroke_of(t: &Table) -> [(f64, f64); 6] {
-    let [s1, s2, s3] = &t.straight;
-    let [t1, t2, t3] = &t.bell_crank;
-    [
-        (s1.length_min, s1.length_max),
-        (s2.length_min, s2.length_max),
-        (s3.length_min, s3.length_max),
-        (t1.length_min, t1.length_max),
-        (t2.length_min, t2.length_max),
-        (t3.length_min, t3.length_max),
-    ]
-}
-
 /// The limits every command is held to.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Limits {
@@ -448,7 +434,7 @@ pub struct Limits {
 impl Limits {
     /// From the table's strokes and actuator limits and the deployment's `[safety]`.
     pub fn new(t: &Table, s: &SafetyConfig) -> Limits {
-        let stroke = stroke_of(t);
+        let stroke = t.strokes();
         let rates = [
             t.straight[0].rates,
             t.straight[1].rates,

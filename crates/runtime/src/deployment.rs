@@ -460,7 +460,7 @@ impl Deployment {
     /// Checks that the calibrated transducer range covers each actuator's stroke.
     pub fn check_against_table(&self, table: &Table) -> Result<(), DeploymentError> {
         let cal = self.calibration();
-        let limits = shaketable_motion::safety::stroke_of(table);
+        let limits = table.strokes();
         for (i, (c, (lo, hi))) in cal.iter().zip(limits).enumerate() {
             let reach = shaketable_canbus::profile::POSITION_LIMIT as f64
                 * shaketable_canbus::profile::POSITION_M_PER_COUNT

@@ -26,9 +26,9 @@ use shaketable_canbus::profile::{
 use shaketable_dynamics::hydraulics::{
     self, Cylinder, CylinderState, Hydraulics, PlantState, Supply,
 };
+use shaketable_dynamics::hydraulics::{hydraulic_stiffness, spool_for_flow};
 use shaketable_dynamics::{Dynamics, DynamicsError};
 use shaketable_kinematics::{Pose, Vector3, Vector6};
-use shaketable_motion::control::{hydraulic_stiffness, spool_for_flow};
 use shaketable_motion::io::{
     ActuatorCommand, CommandMode, Commands, DriveFeedback, Measurements, Plant, PlatformFeedback,
 };

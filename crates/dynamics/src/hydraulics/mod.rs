@@ -119,6 +119,42 @@ pub struct Flows {
     pub external: [Real; 2],
 }
 
+/// Spool opening that passes load flow `q` (m³/s, positive into chamber A) through a
+/// critically centred four-way valve at the measured chamber pressures: the orifice law with
+/// equal drops on both metering edges, Q = K·x·√((p_s − p_t ∓ p_L)/2), with a floor on the
+/// drop so the inversion stays bounded near the pressure limits. Saturated to ±1.
+#[inline]
+pub fn spool_for_flow(
+    cyl: &Cylinder,
+    supply: &Supply,
+    q: Real,
+    pressure_a: Real,
+    pressure_b: Real,
+    min_drop_fraction: Real,
+) -> Real {
+    let span = supply.supply_pressure - supply.tank_pressure;
+    let load = pressure_a - pressure_b;
+    let drop = if q >= 0.0 {
+        0.5 * (span - load)
+    } else {
+        0.5 * (span + load)
+    };
+    let drop = drop.max(min_drop_fraction * span);
+    let x = q / (cyl.orifice * libm::sqrt(drop));
+    if x.is_finite() {
+        x.clamp(-1.0, 1.0)
+    } else {
+        0.0
+    }
+}
+
+/// Hydraulic stiffness of the two oil columns at length `l`, N/m: β(A_A²/V_A + A_B²/V_B).
+#[inline]
+pub fn hydraulic_stiffness(cyl: &Cylinder, supply: &Supply, l: Real) -> Real {
+    let (va, vb) = cyl.volumes(l);
+    supply.bulk_modulus * (cyl.area_a * cyl.area_a / va + cyl.area_b * cyl.area_b / vb)
+}
+
 /// sign(Δp)·√|Δp| with a laminar core of width `p0`: Δp / (Δp² + p0²)^¼.
 #[inline]
 pub fn signed_sqrt(dp: Real, p0: Real) -> Real {

@@ -13,7 +13,7 @@ use crate::command::{fault_of, CommandGenerator, JointReference};
 use crate::io::{
     ActuatorCommand, CommandMode, Commands, ControlFault, Measurements, MotionController, Setpoint,
 };
-use shaketable_dynamics::hydraulics::{Cylinder, Hydraulics, Supply};
+use shaketable_dynamics::hydraulics::{hydraulic_stiffness, spool_for_flow, Hydraulics};
 use shaketable_dynamics::motion::PlatformMotion;
 use shaketable_dynamics::Dynamics;
 use shaketable_kinematics::{Actuator, FkOptions, Pose, Table, Vector6};
@@ -82,42 +82,6 @@ impl Axis {
 fn lp_alpha(hz: f64, dt: f64) -> f64 {
     let w = 2.0 * core::f64::consts::PI * hz * dt;
     w / (1.0 + w)
-}
-
-/// Spool opening that passes load flow `q` (m³/s, positive into chamber A) through a
-/// critically centred four-way valve at the measured chamber pressures: the orifice law with
-/// equal drops on both metering edges, Q = K·x·√((p_s − p_t ∓ p_L)/2), with a floor on the
-/// drop so the inversion stays bounded near the pressure limits. Saturated to ±1.
-#[inline]
-pub fn spool_for_flow(
-    cyl: &Cylinder,
-    supply: &Supply,
-    q: f64,
-    pressure_a: f64,
-    pressure_b: f64,
-    min_drop_fraction: f64,
-) -> f64 {
-    let span = supply.supply_pressure - supply.tank_pressure;
-    let load = pressure_a - pressure_b;
-    let drop = if q >= 0.0 {
-        0.5 * (span - load)
-    } else {
-        0.5 * (span + load)
-    };
-    let drop = drop.max(min_drop_fraction * span);
-    let x = q / (cyl.orifice * drop.sqrt());
-    if x.is_finite() {
-        x.clamp(-1.0, 1.0)
-    } else {
-        0.0
-    }
-}
-
-/// Hydraulic stiffness of the two oil columns at length `l`, N/m: β(A_A²/V_A + A_B²/V_B).
-#[inline]
-pub fn hydraulic_stiffness(cyl: &Cylinder, supply: &Supply, l: f64) -> f64 {
-    let (va, vb) = cyl.volumes(l);
-    supply.bulk_modulus * (cyl.area_a * cyl.area_a / va + cyl.area_b * cyl.area_b / vb)
 }
 
 /// The motion controller: one of the three laws behind the common command generator,
