@@ -246,20 +246,26 @@ impl BusCodec {
             skipped: 0,
             check_sequence: true,
         };
-        for (i, n) in bus.nodes.iter().enumerate().take(MAX_NODES) {
-            c.roles[i] = Some(n.role);
-            c.ids[i] = n.id.get();
-            c.channels[i] = n.specimen_channels;
+        // Zipping with the per-node arrays takes at most MAX_NODES nodes.
+        let per_node = c.roles.iter_mut().zip(&mut c.ids).zip(&mut c.channels);
+        for (i, (n, ((role, id), channels))) in bus.nodes.iter().zip(per_node).enumerate() {
+            *role = Some(n.role);
+            *id = n.id.get();
+            *channels = n.specimen_channels;
             let node = i as u8;
             let mut add = |cob: u16, kind: MessageKind| {
-                if c.n_entries < c.entries.len() && usize::from(cob) < c.table.len() {
-                    c.entries[c.n_entries] = Some(Entry {
+                if let (Some(entry), Some(slot)) = (
+                    c.entries.get_mut(c.n_entries),
+                    c.table.get_mut(usize::from(cob)),
+                ) {
+                    *entry = Some(Entry {
                         node,
                         role: n.role,
                         kind,
                     });
                     c.n_entries += 1;
-                    c.table[usize::from(cob)] = c.n_entries as u8;
+                    // At most `entries.len()` = 255 entries, so this fits a u8.
+                    *slot = c.n_entries as u8;
                 }
             };
             add(n.cobs.emcy, MessageKind::Emcy);
@@ -320,8 +326,8 @@ impl BusCodec {
 
     /// Forgets a node's sequence counters (after it reset).
     pub fn reset_sequence(&mut self, role: NodeRole) {
-        if let Some(i) = self.node_index(role) {
-            self.seq[i] = [None; 4];
+        if let Some(seq) = self.node_index(role).and_then(|i| self.seq.get_mut(i)) {
+            *seq = [None; 4];
         }
     }
 
@@ -329,7 +335,15 @@ impl BusCodec {
         if !self.check_sequence {
             return Ok(());
         }
-        let cell = &mut self.seq[usize::from(e.node)][slot];
+        // Entries are only made for the first MAX_NODES nodes and `slot` is 0..4, so a cell
+        // is always found.
+        let Some(cell) = self
+            .seq
+            .get_mut(usize::from(e.node))
+            .and_then(|s| s.get_mut(slot))
+        else {
+            return Ok(());
+        };
         let skipped = check_sequence(e.role, e.kind, *cell, got)?;
         self.skipped += u64::from(skipped);
         *cell = Some(got);
@@ -417,10 +431,10 @@ impl BusCodec {
                 _ => Err(wrong(1)),
             },
             (MessageKind::Emcy, _) => {
-                if b.len() != 8 {
+                let Ok(&[c0, c1, register, f0, f1, state, _, _]) = <&[u8; 8]>::try_from(b) else {
                     return Err(wrong(8));
-                }
-                let faults = u16::from_le_bytes([b[3], b[4]]);
+                };
+                let faults = u16::from_le_bytes([f0, f1]);
                 if faults & !FaultBits::DEFINED != 0 {
                     return Err(DecodeError::Reserved {
                         node,
@@ -431,19 +445,15 @@ impl BusCodec {
                 Ok(Decoded::Emcy {
                     node,
                     emcy: Emcy {
-                        code: u16::from_le_bytes([b[0], b[1]]),
-                        register: b[2],
+                        code: u16::from_le_bytes([c0, c1]),
+                        register,
                         faults: FaultBits(faults),
-                        state: b[5],
+                        state,
                     },
                 })
             }
             (MessageKind::SdoRequest | MessageKind::SdoResponse, _) => {
-                let mut data = [0u8; 8];
-                if b.len() != 8 {
-                    return Err(wrong(8));
-                }
-                data.copy_from_slice(b);
+                let data = <[u8; 8]>::try_from(b).map_err(|_| wrong(8))?;
                 Ok(if e.kind == MessageKind::SdoRequest {
                     Decoded::SdoRequest { node, data }
                 } else {

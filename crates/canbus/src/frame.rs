@@ -12,12 +12,12 @@ pub const FD_LENGTHS: [usize; 16] = [0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 
 
 /// Smallest CAN FD payload length that holds `n` bytes, `None` above 64.
 pub const fn fd_len_for(n: usize) -> Option<usize> {
-    let mut i = 0;
-    while i < FD_LENGTHS.len() {
-        if FD_LENGTHS[i] >= n {
-            return Some(FD_LENGTHS[i]);
+    let mut rest: &[usize] = &FD_LENGTHS;
+    while let [len, tail @ ..] = rest {
+        if *len >= n {
+            return Some(*len);
         }
-        i += 1;
+        rest = tail;
     }
     None
 }
@@ -46,7 +46,7 @@ impl CanFrame {
             brs: false,
             data: [0; MAX_FD_LEN],
         };
-        f.data[..data.len()].copy_from_slice(data);
+        f.data.get_mut(..data.len())?.copy_from_slice(data);
         Some(f)
     }
 
@@ -64,22 +64,24 @@ impl CanFrame {
             brs: true,
             data: [0; MAX_FD_LEN],
         };
-        f.data[..data.len()].copy_from_slice(data);
+        f.data.get_mut(..data.len())?.copy_from_slice(data);
         Some(f)
     }
 
     /// A classic frame from a COB-ID known to be valid; the id is masked to 11 bits and the
     /// data cut to 8 bytes, so this cannot fail (the service frames use it).
     pub(crate) fn classic_masked(id: u16, data: &[u8]) -> CanFrame {
-        let n = data.len().min(8);
+        let data = data.get(..8).unwrap_or(data);
         let mut f = CanFrame {
             id: id & 0x7FF,
-            len: n as u8,
+            len: data.len() as u8,
             fd: false,
             brs: false,
             data: [0; MAX_FD_LEN],
         };
-        f.data[..n].copy_from_slice(&data[..n]);
+        for (d, s) in f.data.iter_mut().zip(data) {
+            *d = *s;
+        }
         f
     }
 
@@ -99,13 +101,16 @@ impl CanFrame {
 
     /// Payload bytes.
     pub fn payload(&self) -> &[u8] {
-        &self.data[..usize::from(self.len)]
+        // The constructors keep `len <= MAX_FD_LEN`, so the fallback is never taken.
+        self.data.get(..usize::from(self.len)).unwrap_or_default()
     }
 
     /// Mutable payload bytes (tests and fault injection corrupt frames through this).
     pub fn payload_mut(&mut self) -> &mut [u8] {
-        let n = usize::from(self.len);
-        &mut self.data[..n]
+        // The constructors keep `len <= MAX_FD_LEN`, so the fallback is never taken.
+        self.data
+            .get_mut(..usize::from(self.len))
+            .unwrap_or_default()
     }
 
     /// Payload length in bytes.
