@@ -421,13 +421,13 @@ impl SensorFeedback {
     /// Pose in metres and radians: x, y, z, roll, pitch, yaw.
     pub fn pose_si(&self) -> [f64; 6] {
         let mut out = [0.0; 6];
-        for (i, v) in self.pose.iter().enumerate() {
+        for (i, (o, v)) in out.iter_mut().zip(&self.pose).enumerate() {
             let scale = if i < 3 {
                 TRANSLATION_M_PER_COUNT
             } else {
                 ROTATION_RAD_PER_COUNT
             };
-            out[i] = f64::from(*v) * scale;
+            *o = f64::from(*v) * scale;
         }
         out
     }
@@ -507,32 +507,22 @@ pub mod len {
     pub const IO_COMMAND: usize = 2;
 }
 
-fn u16_at(b: &[u8], at: usize) -> u16 {
-    u16::from_le_bytes([b[at], b[at + 1]])
-}
-fn i16_at(b: &[u8], at: usize) -> i16 {
-    i16::from_le_bytes([b[at], b[at + 1]])
-}
-fn i32_at(b: &[u8], at: usize) -> i32 {
-    i32::from_le_bytes([b[at], b[at + 1], b[at + 2], b[at + 3]])
-}
+// The decoders read the payload as its layout's fixed-size array (`need`) and the encoders
+// write into a `[u8; 64]`, so every constant index and range is checked when building (rustc's
+// `unconditional_panic`, clippy's `out_of_bounds_indexing`); loops walk fixed-size chunks.
 
-fn need(
+/// The payload as its layout's `N`-byte array, or the length error.
+fn need<const N: usize>(
     node: NodeRole,
     message: MessageKind,
     b: &[u8],
-    expected: usize,
-) -> Result<(), DecodeError> {
-    if b.len() == expected {
-        Ok(())
-    } else {
-        Err(DecodeError::WrongLength {
-            node,
-            message,
-            expected,
-            got: b.len(),
-        })
-    }
+) -> Result<&[u8; N], DecodeError> {
+    b.try_into().map_err(|_| DecodeError::WrongLength {
+        node,
+        message,
+        expected: N,
+        got: b.len(),
+    })
 }
 
 fn zero(node: NodeRole, field: &'static str, b: &[u8]) -> Result<(), DecodeError> {
@@ -657,31 +647,38 @@ pub fn decode_drive_command(
     b: &[u8],
 ) -> Result<DriveCommand, DecodeError> {
     let m = MessageKind::DriveCommand;
-    let expected = match (mode, fd) {
-        (CommandMode::Spool, _) => len::DRIVE_COMMAND_SPOOL,
-        (CommandMode::PositionForce, true) => len::DRIVE_COMMAND_POSFORCE_FD,
-        (CommandMode::PositionForce, false) => len::DRIVE_COMMAND_POSFORCE_CLASSIC,
+    // The first 8 bytes are laid out alike in every mode; CAN FD position/force appends the
+    // force (on classic CAN it comes in RPDO2).
+    let (b, force): (&[u8; 8], i32) = match (mode, fd) {
+        (CommandMode::Spool, _) => (need::<{ len::DRIVE_COMMAND_SPOOL }>(node, m, b)?, 0),
+        (CommandMode::PositionForce, true) => {
+            let [ref head @ .., f0, f1, f2, f3] =
+                *need::<{ len::DRIVE_COMMAND_POSFORCE_FD }>(node, m, b)?;
+            (head, i32::from_le_bytes([f0, f1, f2, f3]))
+        }
+        (CommandMode::PositionForce, false) => (
+            need::<{ len::DRIVE_COMMAND_POSFORCE_CLASSIC }>(node, m, b)?,
+            0,
+        ),
     };
-    need(node, m, b, expected)?;
-    let control = control_word(node, u16_at(b, 0))?;
+    let control = control_word(node, u16::from_le_bytes([b[0], b[1]]))?;
     let seq = b[2];
     zero(node, "reserved", &b[3..4])?;
     let setpoint = match mode {
         CommandMode::Spool => {
-            let s = i16_at(b, 4);
+            let s = i16::from_le_bytes([b[4], b[5]]);
             range_i(node, "spool", i64::from(s), i64::from(SPOOL_FULL_SCALE))?;
             zero(node, "reserved", &b[6..8])?;
             Setpoint::Spool(s)
         }
         CommandMode::PositionForce => {
-            let position = i32_at(b, 4);
+            let position = i32::from_le_bytes([b[4], b[5], b[6], b[7]]);
             range_i(
                 node,
                 "position_setpoint",
                 i64::from(position),
                 i64::from(POSITION_LIMIT),
             )?;
-            let force = if fd { i32_at(b, 8) } else { 0 };
             range_i(
                 node,
                 "force_feedforward",
@@ -700,14 +697,9 @@ pub fn decode_drive_command(
 
 /// Decodes drive RPDO2 (classic position/force mode): `(seq, force)`.
 pub fn decode_drive_force(node: NodeRole, b: &[u8]) -> Result<(u8, i32), DecodeError> {
-    need(
-        node,
-        MessageKind::DriveCommandForce,
-        b,
-        len::DRIVE_COMMAND_FORCE_CLASSIC,
-    )?;
+    let b: &[u8; len::DRIVE_COMMAND_FORCE_CLASSIC] = need(node, MessageKind::DriveCommandForce, b)?;
     zero(node, "reserved", &b[1..2])?;
-    let force = i32_at(b, 2);
+    let force = i32::from_le_bytes([b[2], b[3], b[4], b[5]]);
     range_i(
         node,
         "force_feedforward",
@@ -755,18 +747,18 @@ pub fn encode_drive_feedback(
     tpdo1[0..2].copy_from_slice(&fb.status.bits().to_le_bytes());
     tpdo1[2] = fb.seq;
     tpdo1[4..8].copy_from_slice(&fb.position.to_le_bytes());
-    let (tail, at) = if fd {
-        (&mut *tpdo1, 8)
+    // Pressures and faults: TPDO1 bytes 8..14 on CAN FD, TPDO2 bytes 2..8 on classic CAN.
+    let tail = if fd {
+        &mut tpdo1[8..14]
     } else {
-        (&mut *tpdo2, 2)
+        tpdo2[..8].fill(0);
+        tpdo2[0] = fb.seq;
+        &mut tpdo2[2..8]
     };
-    if !fd {
-        tail[..8].fill(0);
-        tail[0] = fb.seq;
+    let words = [fb.pressure_a, fb.pressure_b, fb.faults.0];
+    for (dst, w) in tail.as_chunks_mut::<2>().0.iter_mut().zip(words) {
+        *dst = w.to_le_bytes();
     }
-    tail[at..at + 2].copy_from_slice(&fb.pressure_a.to_le_bytes());
-    tail[at + 2..at + 4].copy_from_slice(&fb.pressure_b.to_le_bytes());
-    tail[at + 4..at + 6].copy_from_slice(&fb.faults.0.to_le_bytes());
     if fd {
         Ok((len::DRIVE_FEEDBACK_FD, 0))
     } else {
@@ -774,12 +766,12 @@ pub fn encode_drive_feedback(
     }
 }
 
-fn pressures_faults(node: NodeRole, b: &[u8]) -> Result<(u16, u16, FaultBits), DecodeError> {
-    let pa = u16_at(b, 0);
-    let pb = u16_at(b, 2);
+fn pressures_faults(node: NodeRole, b: &[u8; 6]) -> Result<(u16, u16, FaultBits), DecodeError> {
+    let pa = u16::from_le_bytes([b[0], b[1]]);
+    let pb = u16::from_le_bytes([b[2], b[3]]);
     range_i(node, "pressure_a", i64::from(pa), i64::from(PRESSURE_LIMIT))?;
     range_i(node, "pressure_b", i64::from(pb), i64::from(PRESSURE_LIMIT))?;
-    let faults = u16_at(b, 4);
+    let faults = u16::from_le_bytes([b[4], b[5]]);
     if faults & !FaultBits::DEFINED != 0 {
         return Err(DecodeError::Reserved {
             node,
@@ -797,27 +789,32 @@ pub fn decode_drive_feedback(
     fd: bool,
     b: &[u8],
 ) -> Result<DriveFeedback, DecodeError> {
-    let expected = if fd {
-        len::DRIVE_FEEDBACK_FD
+    let m = MessageKind::DriveFeedback;
+    // The first 8 bytes are laid out alike; CAN FD appends pressures and faults (on classic CAN
+    // they come in TPDO2) and 2 reserved bytes.
+    let (b, tail) = if fd {
+        let [ref head @ .., a0, a1, b0, b1, f0, f1, r0, r1] =
+            *need::<{ len::DRIVE_FEEDBACK_FD }>(node, m, b)?;
+        (head, Some(([a0, a1, b0, b1, f0, f1], [r0, r1])))
     } else {
-        len::DRIVE_FEEDBACK_CLASSIC
+        (need::<{ len::DRIVE_FEEDBACK_CLASSIC }>(node, m, b)?, None)
     };
-    need(node, MessageKind::DriveFeedback, b, expected)?;
-    let status = StatusWord::from_bits(node, u16_at(b, 0))?;
+    let status = StatusWord::from_bits(node, u16::from_le_bytes([b[0], b[1]]))?;
     let seq = b[2];
     zero(node, "reserved", &b[3..4])?;
-    let position = i32_at(b, 4);
+    let position = i32::from_le_bytes([b[4], b[5], b[6], b[7]]);
     range_i(
         node,
         "position",
         i64::from(position),
         i64::from(POSITION_LIMIT),
     )?;
-    let (pressure_a, pressure_b, faults) = if fd {
-        zero(node, "reserved", &b[14..16])?;
-        pressures_faults(node, &b[8..14])?
-    } else {
-        (0, 0, FaultBits(0))
+    let (pressure_a, pressure_b, faults) = match tail {
+        Some((pressures_faults_bytes, reserved)) => {
+            zero(node, "reserved", &reserved)?;
+            pressures_faults(node, &pressures_faults_bytes)?
+        }
+        None => (0, 0, FaultBits(0)),
     };
     Ok(DriveFeedback {
         status,
@@ -834,15 +831,11 @@ pub fn decode_drive_pressure(
     node: NodeRole,
     b: &[u8],
 ) -> Result<(u8, u16, u16, FaultBits), DecodeError> {
-    need(
-        node,
-        MessageKind::DriveFeedbackPressure,
-        b,
-        len::DRIVE_PRESSURE_CLASSIC,
-    )?;
-    zero(node, "reserved", &b[1..2])?;
-    let (pa, pb, f) = pressures_faults(node, &b[2..8])?;
-    Ok((b[0], pa, pb, f))
+    let &[seq, reserved, ref rest @ ..] =
+        need::<{ len::DRIVE_PRESSURE_CLASSIC }>(node, MessageKind::DriveFeedbackPressure, b)?;
+    zero(node, "reserved", &[reserved])?;
+    let (pa, pb, f) = pressures_faults(node, rest)?;
+    Ok((seq, pa, pb, f))
 }
 
 /// Encodes sensor feedback (32 bytes, CAN FD). Allocation-free.
@@ -861,13 +854,15 @@ pub fn encode_sensor_feedback(
     out[..32].fill(0);
     out[0] = s.seq;
     out[1] = s.inputs.0;
-    for (i, a) in s.accel.iter().enumerate() {
-        check_range_err(node, ACCEL_FIELDS[i], i64::from(*a), i64::from(ACCEL_LIMIT))?;
-        out[2 + 2 * i..4 + 2 * i].copy_from_slice(&a.to_le_bytes());
+    let accel = s.accel.iter().zip(ACCEL_FIELDS);
+    for (dst, (a, field)) in out[2..8].as_chunks_mut::<2>().0.iter_mut().zip(accel) {
+        check_range_err(node, field, i64::from(*a), i64::from(ACCEL_LIMIT))?;
+        *dst = a.to_le_bytes();
     }
-    for (i, p) in s.pose.iter().enumerate() {
-        check_range_err(node, POSE_FIELDS[i], i64::from(*p), i64::from(POSE_LIMIT))?;
-        out[8 + 4 * i..12 + 4 * i].copy_from_slice(&p.to_le_bytes());
+    let pose = s.pose.iter().zip(POSE_FIELDS);
+    for (dst, (p, field)) in out[8..32].as_chunks_mut::<4>().0.iter_mut().zip(pose) {
+        check_range_err(node, field, i64::from(*p), i64::from(POSE_LIMIT))?;
+        *dst = p.to_le_bytes();
     }
     Ok(len::SENSOR_FEEDBACK)
 }
@@ -886,7 +881,7 @@ pub const POSE_FIELDS: [&str; 6] = [
 
 /// Decodes sensor feedback.
 pub fn decode_sensor_feedback(node: NodeRole, b: &[u8]) -> Result<SensorFeedback, DecodeError> {
-    need(node, MessageKind::SensorFeedback, b, len::SENSOR_FEEDBACK)?;
+    let b: &[u8; len::SENSOR_FEEDBACK] = need(node, MessageKind::SensorFeedback, b)?;
     let inputs = b[1];
     if inputs & !IoInputs::DEFINED != 0 {
         return Err(DecodeError::Reserved {
@@ -896,14 +891,16 @@ pub fn decode_sensor_feedback(node: NodeRole, b: &[u8]) -> Result<SensorFeedback
         });
     }
     let mut accel = [0i16; 3];
-    for (i, a) in accel.iter_mut().enumerate() {
-        *a = i16_at(b, 2 + 2 * i);
-        range_i(node, ACCEL_FIELDS[i], i64::from(*a), i64::from(ACCEL_LIMIT))?;
+    let fields = accel.iter_mut().zip(ACCEL_FIELDS);
+    for (bytes, (a, field)) in b[2..8].as_chunks::<2>().0.iter().zip(fields) {
+        *a = i16::from_le_bytes(*bytes);
+        range_i(node, field, i64::from(*a), i64::from(ACCEL_LIMIT))?;
     }
     let mut pose = [0i32; 6];
-    for (i, p) in pose.iter_mut().enumerate() {
-        *p = i32_at(b, 8 + 4 * i);
-        range_i(node, POSE_FIELDS[i], i64::from(*p), i64::from(POSE_LIMIT))?;
+    let fields = pose.iter_mut().zip(POSE_FIELDS);
+    for (bytes, (p, field)) in b[8..32].as_chunks::<4>().0.iter().zip(fields) {
+        *p = i32::from_le_bytes(*bytes);
+        range_i(node, field, i64::from(*p), i64::from(POSE_LIMIT))?;
     }
     Ok(SensorFeedback {
         seq: b[0],
@@ -946,23 +943,20 @@ pub fn encode_sensor_accel(
     out[..len::SENSOR_ACCEL].fill(0);
     out[0] = s.seq;
     out[1] = s.channels;
-    for (i, a) in s.angular.iter().enumerate() {
-        check_range_err(
-            node,
-            ANGULAR_FIELDS[i],
-            i64::from(*a),
-            i64::from(ANGULAR_ACCEL_LIMIT),
-        )?;
-        out[2 + 2 * i..4 + 2 * i].copy_from_slice(&a.to_le_bytes());
+    let angular = s.angular.iter().zip(ANGULAR_FIELDS);
+    for (dst, (a, field)) in out[2..8].as_chunks_mut::<2>().0.iter_mut().zip(angular) {
+        check_range_err(node, field, i64::from(*a), i64::from(ANGULAR_ACCEL_LIMIT))?;
+        *dst = a.to_le_bytes();
     }
-    for (i, a) in s.specimen.iter().enumerate() {
+    let specimen = s.specimen.iter().zip(SPECIMEN_FIELDS).enumerate();
+    for (dst, (i, (a, field))) in out[8..24].as_chunks_mut::<2>().0.iter_mut().zip(specimen) {
         let limit = if i < usize::from(s.channels) {
             i64::from(SPECIMEN_ACCEL_LIMIT)
         } else {
             0
         };
-        check_range_err(node, SPECIMEN_FIELDS[i], i64::from(*a), limit)?;
-        out[8 + 2 * i..10 + 2 * i].copy_from_slice(&a.to_le_bytes());
+        check_range_err(node, field, i64::from(*a), limit)?;
+        *dst = a.to_le_bytes();
     }
     Ok(len::SENSOR_ACCEL)
 }
@@ -971,7 +965,7 @@ pub fn encode_sensor_accel(
 /// of range; a channel beyond `channels` that is not 0 is [`DecodeError::Reserved`] naming
 /// it. Whether `channels` is what the deployment configures is the codec's check.
 pub fn decode_sensor_accel(node: NodeRole, b: &[u8]) -> Result<SensorAccel, DecodeError> {
-    need(node, MessageKind::SensorAccel, b, len::SENSOR_ACCEL)?;
+    let b: &[u8; len::SENSOR_ACCEL] = need(node, MessageKind::SensorAccel, b)?;
     let channels = b[1];
     range_i(
         node,
@@ -980,30 +974,22 @@ pub fn decode_sensor_accel(node: NodeRole, b: &[u8]) -> Result<SensorAccel, Deco
         MAX_SPECIMEN_CHANNELS as i64,
     )?;
     let mut angular = [0i16; 3];
-    for (i, a) in angular.iter_mut().enumerate() {
-        *a = i16_at(b, 2 + 2 * i);
-        range_i(
-            node,
-            ANGULAR_FIELDS[i],
-            i64::from(*a),
-            i64::from(ANGULAR_ACCEL_LIMIT),
-        )?;
+    let fields = angular.iter_mut().zip(ANGULAR_FIELDS);
+    for (bytes, (a, field)) in b[2..8].as_chunks::<2>().0.iter().zip(fields) {
+        *a = i16::from_le_bytes(*bytes);
+        range_i(node, field, i64::from(*a), i64::from(ANGULAR_ACCEL_LIMIT))?;
     }
     let mut specimen = [0i16; MAX_SPECIMEN_CHANNELS];
-    for (i, a) in specimen.iter_mut().enumerate() {
-        *a = i16_at(b, 8 + 2 * i);
+    let fields = specimen.iter_mut().zip(SPECIMEN_FIELDS).enumerate();
+    for (bytes, (i, (a, field))) in b[8..24].as_chunks::<2>().0.iter().zip(fields) {
+        *a = i16::from_le_bytes(*bytes);
         if i < usize::from(channels) {
-            range_i(
-                node,
-                SPECIMEN_FIELDS[i],
-                i64::from(*a),
-                i64::from(SPECIMEN_ACCEL_LIMIT),
-            )?;
+            range_i(node, field, i64::from(*a), i64::from(SPECIMEN_ACCEL_LIMIT))?;
         } else if *a != 0 {
             return Err(DecodeError::Reserved {
                 node,
-                field: SPECIMEN_FIELDS[i],
-                value: u32::from(u16_at(b, 8 + 2 * i)),
+                field,
+                value: u32::from(u16::from_le_bytes(*bytes)),
             });
         }
     }
@@ -1035,17 +1021,17 @@ pub fn encode_io_command(
 
 /// Decodes the I/O command.
 pub fn decode_io_command(node: NodeRole, b: &[u8]) -> Result<IoCommand, DecodeError> {
-    need(node, MessageKind::IoCommand, b, len::IO_COMMAND)?;
-    if b[1] & !IoOutputs::DEFINED != 0 {
+    let &[seq, outputs] = need::<{ len::IO_COMMAND }>(node, MessageKind::IoCommand, b)?;
+    if outputs & !IoOutputs::DEFINED != 0 {
         return Err(DecodeError::Reserved {
             node,
             field: "outputs",
-            value: u32::from(b[1] & !IoOutputs::DEFINED),
+            value: u32::from(outputs & !IoOutputs::DEFINED),
         });
     }
     Ok(IoCommand {
-        seq: b[0],
-        outputs: IoOutputs(b[1]),
+        seq,
+        outputs: IoOutputs(outputs),
     })
 }
 
