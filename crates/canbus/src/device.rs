@@ -44,8 +44,8 @@ impl Default for FrameBuf {
 impl FrameBuf {
     /// Appends a frame.
     pub fn push(&mut self, f: CanFrame) {
-        if self.len < self.frames.len() {
-            self.frames[self.len] = f;
+        if let Some(slot) = self.frames.get_mut(self.len) {
+            *slot = f;
             self.len += 1;
         } else {
             self.overflow += 1;
@@ -53,7 +53,8 @@ impl FrameBuf {
     }
     /// The frames.
     pub fn as_slice(&self) -> &[CanFrame] {
-        &self.frames[..self.len]
+        // `push` keeps `len <= frames.len()`, so the fallback is never taken.
+        self.frames.get(..self.len).unwrap_or(&self.frames)
     }
 }
 
@@ -661,10 +662,10 @@ impl Device {
                 if let Ok((l1, l2)) =
                     profile::encode_drive_feedback(self.role, &fb, self.fd, &mut b1, &mut b2)
                 {
-                    self.push_pdo(out, cob1, &b1[..l1]);
+                    self.push_pdo(out, cob1, &b1, l1);
                     if l2 > 0 {
                         if let Some(cob2) = self.pdo_cob(PdoDir::Tx, 1) {
-                            self.push_pdo(out, cob2, &b2[..l2]);
+                            self.push_pdo(out, cob2, &b2, l2);
                         }
                     }
                 }
@@ -698,7 +699,7 @@ impl Device {
                     s.accel = e.accel;
                 }
                 if let Ok(l) = profile::encode_sensor_feedback(self.role, &s, &mut b1) {
-                    self.push_pdo(out, cob1, &b1[..l]);
+                    self.push_pdo(out, cob1, &b1, l);
                 }
                 let channels = usize::from(self.specimen_channels).min(MAX_SPECIMEN_CHANNELS);
                 let mut a = SensorAccel {
@@ -709,19 +710,26 @@ impl Device {
                 };
                 if let Some(e) = self.external_sensor {
                     a.angular = e.angular;
-                    a.specimen[..channels].copy_from_slice(&e.specimen[..channels]);
+                    let fitted = a.specimen.iter_mut().zip(&e.specimen).take(channels);
+                    for (to, from) in fitted {
+                        *to = *from;
+                    }
                 }
                 if let Some(cob2) = self.pdo_cob(PdoDir::Tx, 1) {
                     if let Ok(l) = profile::encode_sensor_accel(self.role, &a, &mut b2) {
-                        self.push_pdo(out, cob2, &b2[..l]);
+                        self.push_pdo(out, cob2, &b2, l);
                     }
                 }
             }
         }
     }
 
-    fn push_pdo(&mut self, out: &mut FrameBuf, cob: u16, data: &[u8]) {
-        if let Some(f) = CanFrame::new_for_bus(cob, data, self.fd) {
+    /// Sends the first `len` bytes of `buf` (an encoder's buffer and the length it returned).
+    fn push_pdo(&mut self, out: &mut FrameBuf, cob: u16, buf: &[u8; 64], len: usize) {
+        let frame = buf
+            .get(..len)
+            .and_then(|data| CanFrame::new_for_bus(cob, data, self.fd));
+        if let Some(f) = frame {
             out.push(f);
             self.stats.tpdo_sent += 1;
         }

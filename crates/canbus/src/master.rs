@@ -76,14 +76,17 @@ impl EventRing {
             self.dropped += 1;
             return;
         }
-        self.buf[(self.head + self.len) % EVENTS] = Some(e);
-        self.len += 1;
+        // `% EVENTS` keeps the index inside `buf`, so a slot is always found.
+        if let Some(slot) = self.buf.get_mut((self.head + self.len) % EVENTS) {
+            *slot = Some(e);
+            self.len += 1;
+        }
     }
     fn pop(&mut self) -> Option<MasterEvent> {
         if self.len == 0 {
             return None;
         }
-        let e = self.buf[self.head].take();
+        let e = self.buf.get_mut(self.head).and_then(Option::take);
         self.head = (self.head + 1) % EVENTS;
         self.len -= 1;
         e
@@ -408,14 +411,14 @@ impl BusMaster {
     pub fn send_commands<T: Transport>(&mut self, t: &mut T) -> Result<(), TransportError> {
         let (fd, seq) = (self.fd, self.seq);
         for i in 0..self.slots.len() {
+            let Some(s) = self.slots.get_mut(i) else {
+                break;
+            };
             // The commanded state, not the reported one: a heartbeat sent just before the node
             // acted on NMT start still says pre-operational, and arrives after the command.
-            if self.slots[i].commanded != Some(NmtState::Operational)
-                || self.slots[i].needs_commissioning
-            {
+            if s.commanded != Some(NmtState::Operational) || s.needs_commissioning {
                 continue;
             }
-            let s = &mut self.slots[i];
             let role = s.plan.role;
             let cobs = s.plan.cobs;
             let mut b1 = [0u8; 64];
@@ -451,11 +454,18 @@ impl BusMaster {
                     }
                 }
             };
-            if let Some(f) = CanFrame::new_for_bus(cobs.rpdo[0], &b1[..l1], fd) {
+            // The encoders return lengths within their 64-byte buffers.
+            if let Some(f) = b1
+                .get(..l1)
+                .and_then(|p| CanFrame::new_for_bus(cobs.rpdo[0], p, fd))
+            {
                 self.send(t, &f)?;
             }
             if l2 > 0 {
-                if let Some(f) = CanFrame::new_for_bus(cobs.rpdo[1], &b2[..l2], fd) {
+                if let Some(f) = b2
+                    .get(..l2)
+                    .and_then(|p| CanFrame::new_for_bus(cobs.rpdo[1], p, fd))
+                {
                     self.send(t, &f)?;
                 }
             }
@@ -754,9 +764,17 @@ impl BusMaster {
         }
         let (set, _) = od::pdo_set(role, self.mode, self.fd);
         for spec in set.iter().flatten() {
-            let cob = match spec.dir {
-                PdoDir::Rx => plan.cobs.rpdo[usize::from(spec.num)],
-                PdoDir::Tx => plan.cobs.tpdo[usize::from(spec.num)],
+            let cobs = match spec.dir {
+                PdoDir::Rx => &plan.cobs.rpdo,
+                PdoDir::Tx => &plan.cobs.tpdo,
+            };
+            // `od::pdo_set` numbers the PDOs 0 and 1 and a node has four of each, so this
+            // error is never returned.
+            let Some(&cob) = cobs.get(usize::from(spec.num)) else {
+                return Err(SdoError::Transport {
+                    node: role,
+                    kind: TransportErrorKind::Os(22),
+                });
             };
             let comm = |sub| ObjAddr {
                 index: spec.comm_index(),

@@ -211,10 +211,10 @@ impl Transport for MemPort {
                 Fault::Drop => copies = 0,
                 Fault::Duplicate => copies = 2,
                 Fault::Corrupt { byte, xor } => {
+                    // An empty payload has nothing to corrupt.
                     let p = f.payload_mut();
-                    if !p.is_empty() {
-                        let i = byte % p.len();
-                        p[i] ^= xor;
+                    if let Some(b) = byte.checked_rem(p.len()).and_then(|i| p.get_mut(i)) {
+                        *b ^= xor;
                     }
                 }
                 Fault::Delay(d) => at = now + d,

@@ -263,8 +263,9 @@ impl Transport for SocketCanTransport {
     {
         let mut items: [Option<&SocketCanTransport>; MAX_WAIT] = [None; MAX_WAIT];
         let mut n = 0;
-        for t in transports.into_iter().take(MAX_WAIT) {
-            items[n] = Some(t);
+        // Zipping with `items` takes at most MAX_WAIT transports.
+        for (item, t) in items.iter_mut().zip(transports) {
+            *item = Some(t);
             n += 1;
         }
         let Some(first) = items[0] else {
@@ -275,12 +276,14 @@ impl Transport for SocketCanTransport {
             return Ok(false);
         }
         // Unused slots repeat the first socket with no events; only `..n` is polled.
-        let mut fds: [PollFd<'_>; MAX_WAIT] = core::array::from_fn(|i| match items[i] {
+        let mut fds: [PollFd<'_>; MAX_WAIT] = items.map(|item| match item {
             Some(t) => PollFd::new(t.fd(), PollFlags::POLLIN),
             None => PollFd::new(first.fd(), PollFlags::empty()),
         });
+        // `n <= MAX_WAIT` (the zip above), so the fallback is never taken.
+        let polled = fds.get_mut(..n).unwrap_or_default();
         let ts = TimeSpec::from_duration(std::time::Duration::from_nanos(deadline - now));
-        match ppoll(&mut fds[..n], Some(ts), None) {
+        match ppoll(polled, Some(ts), None) {
             Ok(k) => Ok(k > 0),
             // A signal ended the wait early: the caller looks at its sockets and the clock.
             Err(nix::errno::Errno::EINTR) => Ok(true),
