@@ -7,6 +7,7 @@ use shaketable_dynamics::kinematics::pose::twist;
 use shaketable_dynamics::kinematics::{PoseRates, Vector3, Vector6};
 use shaketable_dynamics::motion::PlatformMotion;
 use shaketable_dynamics::DynamicsError;
+use shaketable_testkit::strategies;
 
 /// ‖FD(x, ẋ, ID(x, ẋ, ẍ)) − ẍ‖ / max(1, ‖ẍ‖) for the translational and rotational parts.
 fn round_trip(
@@ -24,13 +25,13 @@ fn round_trip(
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(common::cases(128)))]
+    #![proptest_config(ProptestConfig::with_cases(strategies::cases(128)))]
 
     #[test]
     fn forward_of_inverse_returns_the_accelerations(
-        pose in common::feasible_pose(),
-        xd in common::rates(),
-        xdd in common::accelerations(),
+        pose in strategies::feasible_pose(common::table()),
+        xd in strategies::rates(),
+        xdd in strategies::accelerations(),
     ) {
         let d = common::loaded();
         let (lin, ang) = round_trip(&d, &pose, &xd, &xdd);
@@ -40,8 +41,8 @@ proptest! {
 
     #[test]
     fn mass_matrix_is_the_acceleration_dependence_of_the_inverse_dynamics(
-        pose in common::feasible_pose(),
-        xd in common::rates(),
+        pose in strategies::feasible_pose(common::table()),
+        xd in strategies::rates(),
     ) {
         // h(ξ̇) − h(0) = J_ξ⁻ᵀ M ξ̇ for every twist acceleration ξ̇: checked column by column.
         let d = common::loaded();
@@ -75,9 +76,9 @@ fn round_trip_figure() {
     let d = common::loaded();
     let mut runner = TestRunner::deterministic();
     let s = (
-        common::feasible_pose(),
-        common::rates(),
-        common::accelerations(),
+        strategies::feasible_pose(common::table()),
+        strategies::rates(),
+        strategies::accelerations(),
     );
     let (mut lin, mut ang): (f64, f64) = (0.0, 0.0);
     for _ in 0..500 {

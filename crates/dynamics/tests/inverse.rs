@@ -7,6 +7,7 @@ use proptest::prelude::*;
 use shaketable_dynamics::kinematics::pose::pose_rate_to_twist;
 use shaketable_dynamics::kinematics::{Actuator, Pose, PoseRates, Vector3, Vector6};
 use shaketable_dynamics::{Dynamics, DynamicsError, InverseDynamics, ModelError, Payload};
+use shaketable_testkit::strategies;
 
 /// J⁻ᵀ · (the wrench that holds the platform's weight) in pose coordinates.
 fn quasi_static_reference(d: &Dynamics, pose: &Pose) -> Vector6 {
@@ -27,10 +28,10 @@ fn quasi_static_reference(d: &Dynamics, pose: &Pose) -> Vector6 {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(common::cases(64)))]
+    #![proptest_config(ProptestConfig::with_cases(strategies::cases(64)))]
 
     #[test]
-    fn quasi_static_massless_legs_is_inverse_transpose_jacobian(pose in common::feasible_pose()) {
+    fn quasi_static_massless_legs_is_inverse_transpose_jacobian(pose in strategies::feasible_pose(common::table())) {
         let d = Dynamics::with_payload(&common::massless_legs(), common::rated_payload()).unwrap();
         let id = d.inverse_dynamics(&pose, &PoseRates::zeros(), &PoseRates::zeros()).unwrap();
         let h = quasi_static_reference(&d, &pose);
@@ -40,9 +41,9 @@ proptest! {
 
     #[test]
     fn serial_rayon_and_batch_paths_are_identical(
-        pose in common::feasible_pose(),
-        xd in common::rates(),
-        xdd in common::accelerations(),
+        pose in strategies::feasible_pose(common::table()),
+        xd in strategies::rates(),
+        xdd in strategies::accelerations(),
     ) {
         let d = common::loaded();
         let serial = d.inverse_dynamics(&pose, &xd, &xdd);
@@ -56,9 +57,9 @@ proptest! {
 
     #[test]
     fn reactions_balance_every_body(
-        pose in common::feasible_pose(),
-        xd in common::rates(),
-        xdd in common::accelerations(),
+        pose in strategies::feasible_pose(common::table()),
+        xd in strategies::rates(),
+        xdd in strategies::accelerations(),
     ) {
         let d = common::loaded();
         let id = d.inverse_dynamics(&pose, &xd, &xdd).unwrap();

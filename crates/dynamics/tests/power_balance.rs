@@ -4,6 +4,7 @@ mod common;
 
 use proptest::prelude::*;
 use shaketable_dynamics::Dynamics;
+use shaketable_testkit::strategies;
 
 /// dE/dt by the fourth-order central difference of E(t) at step `h`.
 fn energy_rate(d: &Dynamics, traj: &common::Trajectory, t: f64, h: f64) -> f64 {
@@ -35,7 +36,7 @@ fn worst_ratio(d: &Dynamics, traj: &common::Trajectory) -> f64 {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(common::cases(48)))]
+    #![proptest_config(ProptestConfig::with_cases(strategies::cases(48)))]
 
     #[test]
     fn actuator_power_equals_energy_rate(traj in common::trajectory()) {

@@ -6,6 +6,7 @@ use approx::assert_relative_eq;
 use common::*;
 use proptest::prelude::*;
 use shaketable_kinematics::{FkOptions, Matrix6, Pose, Table, Vector6};
+use shaketable_testkit::strategies::{accelerations, cases, feasible_pose, rates};
 
 fn table() -> Table {
     Table::reference()
@@ -25,8 +26,7 @@ fn fd_jacobian(t: &Table, x: &Vector6, h: f64) -> Matrix6 {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(
-        std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(256)))]
+    #![proptest_config(ProptestConfig::with_cases(cases(256)))]
 
     #[test]
     fn fk_of_ik_returns_the_pose(pose in feasible_pose(table())) {

@@ -1,7 +1,10 @@
-//! Test support: the counting global allocator behind every allocation-free proof.
+//! Test support: the counting global allocator behind every allocation-free proof, and the
+//! proptest strategies the crates' property tests share ([`strategies`]).
 #![doc = include_str!("../README.md")]
 // A global allocator is an unsafe trait by definition; this one only forwards to `System`.
 #![allow(unsafe_code)]
+
+pub mod strategies;
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;

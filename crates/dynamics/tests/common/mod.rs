@@ -1,5 +1,6 @@
-//! Shared test support: proptest strategies for states inside the reference table's
-//! workspace, smooth 6-DOF trajectories, and models with or without leg inertia.
+//! Shared test support: the reference table and payload, models with or without leg inertia,
+//! and smooth 6-DOF trajectories (the pose, rate and acceleration strategies are
+//! `shaketable_testkit::strategies`).
 #![allow(dead_code)]
 
 use proptest::prelude::*;
@@ -65,43 +66,6 @@ pub fn spinning_legs() -> Table {
     t
 }
 
-/// Offsets from home well inside Table 1 on every axis at once.
-pub fn offset() -> impl Strategy<Value = Vector6> {
-    (
-        -0.15..0.15f64,
-        -0.15..0.15f64,
-        -0.3..0.3f64,
-        -0.05..0.05f64,
-        -0.05..0.05f64,
-        -0.1..0.1f64,
-    )
-        .prop_map(|(a, b, c, d, e, f)| Vector6::new(a, b, c, d, e, f))
-}
-
-/// A feasible pose of the reference table.
-pub fn feasible_pose() -> impl Strategy<Value = Pose> {
-    let t = table();
-    offset()
-        .prop_map(move |d| t.home().offset(&d))
-        .prop_filter("pose inside the workspace", move |p| {
-            t.check_pose(p).is_ok()
-        })
-}
-
-/// Pose rates of a vibration test: up to 1 m/s and 1 rad/s.
-pub fn rates() -> impl Strategy<Value = Vector6> {
-    proptest::array::uniform6(-1.0..1.0f64).prop_map(Vector6::from)
-}
-
-/// Pose accelerations up to 2 g and 20 rad/s².
-pub fn accelerations() -> impl Strategy<Value = Vector6> {
-    (
-        proptest::array::uniform3(-20.0..20.0f64),
-        proptest::array::uniform3(-20.0..20.0f64),
-    )
-        .prop_map(|(a, b)| Vector6::new(a[0], a[1], a[2], b[0], b[1], b[2]))
-}
-
 /// A smooth 6-DOF trajectory: home + Σ over three harmonics per axis of aₖ sin(ωₖ t + φₖ).
 #[derive(Clone, Debug)]
 pub struct Trajectory {
@@ -129,7 +93,7 @@ impl Trajectory {
 }
 
 /// Random smooth trajectories whose amplitudes stay inside the workspace (per axis at most
-/// the `offset()` box) with frequencies 0.3–3 Hz.
+/// the `shaketable_testkit::strategies::offset()` box) with frequencies 0.3–3 Hz.
 pub fn trajectory() -> impl Strategy<Value = Trajectory> {
     let limits = [0.05, 0.05, 0.1, 0.016, 0.016, 0.033];
     let axis = move |lim: f64| proptest::array::uniform3((-lim..lim, 2.0..20.0f64, 0.0..6.3f64));
@@ -145,12 +109,4 @@ pub fn trajectory() -> impl Strategy<Value = Trajectory> {
             terms: [a, b, c, d, e, f],
             home: table().home().to_vector(),
         })
-}
-
-/// Proptest case count: `PROPTEST_CASES` when set (CI runs more), else `default`.
-pub fn cases(default: u32) -> u32 {
-    std::env::var("PROPTEST_CASES")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
 }
