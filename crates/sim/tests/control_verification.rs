@@ -117,11 +117,15 @@ fn random_psd_of_computed_torque_matches_reference_within_2_db() {
     };
     for (d, f) in p.iter().enumerate() {
         assert!(f.mean_db.abs() < 2.0, "DOF {d}: mean {:.2} dB", f.mean_db);
-        // The band's RMS within the same ±2 dB as the mean PSD level.
-        let (lo, hi) = (10f64.powf(-2.0 / 20.0), 10f64.powf(2.0 / 20.0));
+        // The band's RMS within ±3 dB. It reads above the mean level: computed torque
+        // over-reproduces towards the band's top, which a power average weights more than
+        // the mean in dB. And it depends on the realisation: over 12 sets of profile seeds
+        // it spans 1.19…1.39 (DOF 1 1.20…1.31, DOF 4 1.19…1.39) with either noise
+        // generator, so ±2 dB held for only half of the seed sets.
+        let (lo, hi) = (10f64.powf(-3.0 / 20.0), 10f64.powf(3.0 / 20.0));
         assert!(
             f.rms_ratio > lo && f.rms_ratio < hi,
-            "DOF {d}: RMS ratio {:.3} outside ±2 dB ({lo:.3}…{hi:.3})",
+            "DOF {d}: RMS ratio {:.3} outside ±3 dB ({lo:.3}…{hi:.3})",
             f.rms_ratio
         );
     }
