@@ -3,7 +3,7 @@
 //! frame of six channels into windowed spectra every hop. Both work on frames of `n` with a
 //! hop of n/2 and allocate only when built.
 
-use super::spectral::{hann, psd_scale, sine_window, CVector6, Fft, SpectralError, C};
+use super::spectral::{hann, psd_scale, sine_window, CVector6, RealFft, SpectralError, C};
 
 /// Amplitude of the FFT coefficient of one line that carries a one-sided PSD `s` (unit²/Hz)
 /// with line spacing `df` in an `n`-point frame: n/2 · √(2 s Δf).
@@ -11,14 +11,16 @@ pub fn line_amplitude(s: f64, df: f64, n: usize) -> f64 {
     0.5 * n as f64 * (2.0 * s.max(0.0) * df).sqrt()
 }
 
-/// Overlap-add synthesis of six channels: each frame is the inverse FFT of the given lines
-/// (Hermitian completion, real result), multiplied by the sine window and added to the
-/// previous frame's second half. Output comes a hop at a time.
+/// Overlap-add synthesis of six channels: each frame is the inverse real FFT of the given
+/// lines (the spectrum of a real frame, Hermitian by construction), multiplied by the sine
+/// window and added to the previous frame's second half. Output comes a hop at a time.
 #[derive(Clone, Debug)]
 pub struct Synth {
-    fft: Fft,
+    fft: RealFft,
     window: Vec<f64>,
-    buf: [Vec<C>; 6],
+    /// One channel's lines 0…n/2 and its time frame, reused channel by channel.
+    lines: Vec<C>,
+    frame: Vec<f64>,
     tail: [Vec<f64>; 6],
     out: [Vec<f64>; 6],
     pos: usize,
@@ -27,11 +29,12 @@ pub struct Synth {
 impl Synth {
     /// Synthesis of `n`-point frames.
     pub fn new(n: usize) -> Result<Self, SpectralError> {
-        let fft = Fft::new(n)?;
+        let fft = RealFft::new(n)?;
         Ok(Self {
             fft,
             window: sine_window(n),
-            buf: core::array::from_fn(|_| vec![C::default(); n]),
+            lines: vec![C::default(); n / 2 + 1],
+            frame: vec![0.0; n],
             tail: core::array::from_fn(|_| vec![0.0; n / 2]),
             out: core::array::from_fn(|_| vec![0.0; n / 2]),
             pos: n / 2,
@@ -54,40 +57,24 @@ impl Synth {
         let n = self.fft.len();
         let hop = n / 2;
         for d in 0..6 {
-            let (Some(buf), Some(tail), Some(out)) = (
-                self.buf.get_mut(d),
-                self.tail.get_mut(d),
-                self.out.get_mut(d),
-            ) else {
+            let (Some(tail), Some(out)) = (self.tail.get_mut(d), self.out.get_mut(d)) else {
                 continue;
             };
-            buf.iter_mut().for_each(|c| *c = C::default());
-            for (k, l) in lines.iter().enumerate().take(hop + 1) {
+            self.lines.iter_mut().for_each(|c| *c = C::default());
+            for (b, l) in self.lines.iter_mut().zip(lines) {
                 let v = l.get(d).copied().unwrap_or_default();
-                let v = if v.re.is_finite() && v.im.is_finite() {
-                    v
-                } else {
-                    C::default()
-                };
-                if k == 0 || k == hop {
-                    if let Some(b) = buf.get_mut(k) {
-                        *b = C::new(v.re, 0.0);
-                    }
-                } else {
-                    if let Some(b) = buf.get_mut(k) {
-                        *b = v;
-                    }
-                    if let Some(b) = buf.get_mut(n - k) {
-                        *b = v.conj();
-                    }
+                if v.re.is_finite() && v.im.is_finite() {
+                    *b = v;
                 }
             }
-            self.fft.inverse(buf);
+            // The real inverse implies the conjugate upper half and drops the imaginary
+            // parts of DC and Nyquist.
+            self.fft.inverse(&mut self.lines, &mut self.frame);
             for (i, (o, t)) in out.iter_mut().zip(tail.iter_mut()).enumerate() {
                 let w0 = self.window.get(i).copied().unwrap_or(0.0);
                 let w1 = self.window.get(i + hop).copied().unwrap_or(0.0);
-                let a = buf.get(i).map_or(0.0, |c| c.re);
-                let b = buf.get(i + hop).map_or(0.0, |c| c.re);
+                let a = self.frame.get(i).copied().unwrap_or(0.0);
+                let b = self.frame.get(i + hop).copied().unwrap_or(0.0);
                 *o = *t + w0 * a;
                 *t = w1 * b;
             }
@@ -121,13 +108,16 @@ impl Synth {
 /// Hann-windowed spectra.
 #[derive(Clone, Debug)]
 pub struct Analyzer {
-    fft: Fft,
+    fft: RealFft,
     window: Vec<f64>,
     ring: [Vec<f64>; 6],
+    /// The windowed frame handed to the transform (its working space).
+    frame: Vec<f64>,
     head: usize,
     filled: usize,
     since: usize,
-    /// Spectra of the last analysed frame, `spectrum[d][k]`.
+    /// Spectra of the last analysed frame, `spectrum[d][k]`, lines k = 0…n/2 (the upper half
+    /// of a real frame's spectrum is their conjugate).
     pub spectrum: [Vec<C>; 6],
     scale: f64,
 }
@@ -135,17 +125,18 @@ pub struct Analyzer {
 impl Analyzer {
     /// An analyser of `n`-point frames at `fs`.
     pub fn new(n: usize, fs: f64) -> Result<Self, SpectralError> {
-        let fft = Fft::new(n)?;
+        let fft = RealFft::new(n)?;
         let window = hann(n);
         let scale = psd_scale(&window, fs);
         Ok(Self {
             fft,
             window,
             ring: core::array::from_fn(|_| vec![0.0; n]),
+            frame: vec![0.0; n],
             head: 0,
             filled: 0,
             since: 0,
-            spectrum: core::array::from_fn(|_| vec![C::default(); n]),
+            spectrum: core::array::from_fn(|_| vec![C::default(); n / 2 + 1]),
             scale,
         })
     }
@@ -194,12 +185,12 @@ impl Analyzer {
         self.since = 0;
         for (r, s) in self.ring.iter().zip(self.spectrum.iter_mut()) {
             let mean = r.iter().sum::<f64>() / n as f64;
-            for (i, c) in s.iter_mut().enumerate() {
+            for (i, c) in self.frame.iter_mut().enumerate() {
                 let v = r.get((self.head + i) % n).copied().unwrap_or(0.0);
                 let v = if v.is_finite() { v } else { 0.0 };
-                *c = C::new((v - mean) * self.window.get(i).copied().unwrap_or(0.0), 0.0);
+                *c = (v - mean) * self.window.get(i).copied().unwrap_or(0.0);
             }
-            self.fft.forward(s);
+            self.fft.forward(&mut self.frame, s);
         }
         true
     }

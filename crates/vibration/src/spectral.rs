@@ -1,12 +1,18 @@
-//! Spectral numerics of the vibration controller: a planned radix-2 complex FFT (allocation-
-//! free after planning), the analysis and synthesis windows, and Welch accumulators of the
-//! 6×6 cross-spectral matrices that the FRF estimator and the random controller use.
+//! Spectral numerics of the vibration controller: planned FFTs (rustfft for complex records,
+//! realfft for the real frames of the loop — both allocation-free after planning), the
+//! analysis and synthesis windows, and Welch accumulators of the 6×6 cross-spectral matrices
+//! that the FRF estimator and the random controller use.
 //!
 //! Conventions: one-sided spectral densities in unit²/Hz; a frame of `n` samples at `fs`
-//! has lines k = 0…n/2 at k·fs/n. `C` is `nalgebra::Complex<f64>`.
+//! has lines k = 0…n/2 at k·fs/n. `C` is `nalgebra::Complex<f64>`, which is
+//! `num_complex::Complex<f64>` — the type rustfft and realfft work on, so spectra pass
+//! between them without conversion.
 
 use core::f64::consts::PI;
+use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
+use rustfft::FftPlanner;
 use shaketable_kinematics::nalgebra::{Complex, Matrix6, Vector6};
+use std::sync::Arc;
 
 /// Complex sample.
 pub type C = Complex<f64>;
@@ -27,33 +33,55 @@ impl core::fmt::Display for SpectralError {
 
 impl std::error::Error for SpectralError {}
 
-/// A planned in-place radix-2 FFT of one length (twiddles and bit reversal precomputed).
-#[derive(Clone, Debug)]
+/// Frame lengths stay powers of two, 8 … 2²⁰ (what the test files document and the
+/// hand-written radix-2 transform accepted), although rustfft plans any length: the
+/// frame-to-line arithmetic (hop n/2, lines n/2 + 1) and the configured limits stay as they
+/// were.
+fn check_length(n: usize) -> Result<(), SpectralError> {
+    if !(8..=1 << 20).contains(&n) || !n.is_power_of_two() {
+        return Err(SpectralError(format!(
+            "frame length {n} is not a power of two between 8 and 1048576"
+        )));
+    }
+    Ok(())
+}
+
+/// A planned complex FFT of one length, forward and inverse (rustfft), with the scratch
+/// buffer the transforms need allocated at planning time: [`Fft::forward`] and
+/// [`Fft::inverse`] then allocate nothing (rustfft's own `process` would allocate its scratch
+/// on every call).
+#[derive(Clone)]
 pub struct Fft {
     n: usize,
-    twiddle: Vec<C>,
-    rev: Vec<usize>,
+    forward: Arc<dyn rustfft::Fft<f64>>,
+    inverse: Arc<dyn rustfft::Fft<f64>>,
+    scratch: Vec<C>,
+}
+
+impl core::fmt::Debug for Fft {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("Fft")
+            .field("n", &self.n)
+            .finish_non_exhaustive()
+    }
 }
 
 impl Fft {
     /// A plan for `n` points; `n` must be a power of two, 8 … 2²⁰.
     pub fn new(n: usize) -> Result<Self, SpectralError> {
-        if !(8..=1 << 20).contains(&n) || !n.is_power_of_two() {
-            return Err(SpectralError(format!(
-                "frame length {n} is not a power of two between 8 and 1048576"
-            )));
-        }
-        let bits = n.trailing_zeros();
-        let rev = (0..n)
-            .map(|i| i.reverse_bits() >> (usize::BITS - bits))
-            .collect();
-        let twiddle = (0..n / 2)
-            .map(|k| {
-                let a = -2.0 * PI * k as f64 / n as f64;
-                C::new(a.cos(), a.sin())
-            })
-            .collect();
-        Ok(Self { n, twiddle, rev })
+        check_length(n)?;
+        let mut planner = FftPlanner::new();
+        let forward = planner.plan_fft_forward(n);
+        let inverse = planner.plan_fft_inverse(n);
+        let len = forward
+            .get_inplace_scratch_len()
+            .max(inverse.get_inplace_scratch_len());
+        Ok(Self {
+            n,
+            forward,
+            inverse,
+            scratch: vec![C::default(); len],
+        })
     }
 
     /// Length of the plan.
@@ -67,48 +95,111 @@ impl Fft {
     }
 
     /// Forward transform X_k = Σ x_i e^{−2πjik/n}, in place. `buf` must have the plan's
-    /// length (other lengths are left untouched). Allocation-free.
-    pub fn forward(&self, buf: &mut [C]) {
-        self.run(buf, false);
+    /// length (other lengths are left untouched: rustfft would panic on them).
+    /// Allocation-free.
+    pub fn forward(&mut self, buf: &mut [C]) {
+        if buf.len() == self.n {
+            self.forward.process_with_scratch(buf, &mut self.scratch);
+        }
     }
 
-    /// Inverse transform x_i = (1/n) Σ X_k e^{+2πjik/n}, in place. Allocation-free.
-    pub fn inverse(&self, buf: &mut [C]) {
-        self.run(buf, true);
-        let s = 1.0 / self.n as f64;
-        buf.iter_mut().for_each(|v| *v *= s);
+    /// Inverse transform x_i = (1/n) Σ X_k e^{+2πjik/n}, in place (rustfft does not scale;
+    /// the 1/n is applied here). Allocation-free.
+    pub fn inverse(&mut self, buf: &mut [C]) {
+        if buf.len() == self.n {
+            self.inverse.process_with_scratch(buf, &mut self.scratch);
+            let s = 1.0 / self.n as f64;
+            buf.iter_mut().for_each(|v| *v *= s);
+        }
+    }
+}
+
+/// A planned FFT of real frames (realfft: an n/2-point complex FFT and a twiddle pass, about
+/// half the work of the complex transform), for the loop's analysis (real samples →
+/// lines 0…n/2) and synthesis (lines 0…n/2 of a Hermitian spectrum → real samples). The
+/// scratch is allocated at planning time; the transforms allocate nothing.
+#[derive(Clone)]
+pub struct RealFft {
+    n: usize,
+    forward: Arc<dyn RealToComplex<f64>>,
+    inverse: Arc<dyn ComplexToReal<f64>>,
+    scratch: Vec<C>,
+}
+
+impl core::fmt::Debug for RealFft {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("RealFft")
+            .field("n", &self.n)
+            .finish_non_exhaustive()
+    }
+}
+
+impl RealFft {
+    /// A plan for `n` real samples (n/2 + 1 lines); `n` must be a power of two, 8 … 2²⁰.
+    pub fn new(n: usize) -> Result<Self, SpectralError> {
+        check_length(n)?;
+        let mut planner = RealFftPlanner::new();
+        let forward = planner.plan_fft_forward(n);
+        let inverse = planner.plan_fft_inverse(n);
+        let len = forward.get_scratch_len().max(inverse.get_scratch_len());
+        Ok(Self {
+            n,
+            forward,
+            inverse,
+            scratch: vec![C::default(); len],
+        })
     }
 
-    fn run(&self, buf: &mut [C], inverse: bool) {
-        let n = self.n;
-        if buf.len() != n {
+    /// Length of the plan (real samples).
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    /// Always false (a plan has at least 8 points).
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// Number of lines, n/2 + 1.
+    pub fn lines(&self) -> usize {
+        self.n / 2 + 1
+    }
+
+    /// Forward transform of `frame` (n samples) into `lines` (n/2 + 1): X_k = Σ x_i
+    /// e^{−2πjik/n}, the lines 0…n/2 of the complex transform of the real frame. `frame` is
+    /// used as working space and holds garbage afterwards. Other lengths leave `lines`
+    /// untouched. Allocation-free.
+    pub fn forward(&mut self, frame: &mut [f64], lines: &mut [C]) {
+        if frame.len() != self.n || lines.len() != self.lines() {
             return;
         }
-        for (i, &j) in self.rev.iter().enumerate() {
-            if i < j {
-                buf.swap(i, j);
+        // The lengths were checked above, so realfft has nothing left to refuse.
+        let _ = self
+            .forward
+            .process_with_scratch(frame, lines, &mut self.scratch);
+    }
+
+    /// Inverse transform of `lines` (n/2 + 1 lines of a Hermitian spectrum) into `frame`
+    /// (n samples): x_i = (1/n) Σ X_k e^{+2πjik/n} over the full spectrum the lines imply.
+    /// The imaginary parts of DC and Nyquist are taken as zero (a real signal has none);
+    /// `lines` is used as working space and holds garbage afterwards. Other lengths leave
+    /// `frame` untouched. Allocation-free.
+    pub fn inverse(&mut self, lines: &mut [C], frame: &mut [f64]) {
+        if frame.len() != self.n || lines.len() != self.lines() {
+            return;
+        }
+        // Zeroing them here is what realfft would do itself before reporting
+        // `InputValues`; with the lengths checked above it then has nothing to report.
+        for i in [0, self.n / 2] {
+            if let Some(c) = lines.get_mut(i) {
+                c.im = 0.0;
             }
         }
-        let mut len = 2;
-        while len <= n {
-            let half = len / 2;
-            let step = n / len;
-            for chunk in buf.chunks_exact_mut(len) {
-                let (lo, hi) = chunk.split_at_mut(half);
-                for (k, (a, b)) in lo.iter_mut().zip(hi.iter_mut()).enumerate() {
-                    let w = self
-                        .twiddle
-                        .get(k * step)
-                        .copied()
-                        .unwrap_or(C::new(1.0, 0.0));
-                    let w = if inverse { w.conj() } else { w };
-                    let t = *b * w;
-                    *b = *a - t;
-                    *a += t;
-                }
-            }
-            len <<= 1;
-        }
+        let _ = self
+            .inverse
+            .process_with_scratch(lines, frame, &mut self.scratch);
+        let s = 1.0 / self.n as f64;
+        frame.iter_mut().for_each(|v| *v *= s);
     }
 }
 
@@ -261,25 +352,118 @@ pub fn pinv6(m: &CMatrix6, rel_tol: f64) -> (CMatrix6, f64) {
 mod tests {
     use super::*;
 
+    /// The direct DFT, with the twiddle angle reduced mod n so that it is exact to rounding.
+    fn dft(x: &[C]) -> Vec<C> {
+        let n = x.len();
+        (0..n)
+            .map(|k| {
+                (0..n)
+                    .map(|i| x[i] * C::from_polar(1.0, -2.0 * PI * ((i * k) % n) as f64 / n as f64))
+                    .sum()
+            })
+            .collect()
+    }
+
+    /// Largest |a − b| over the largest |b|.
+    fn rel(a: &[C], b: &[C]) -> f64 {
+        let m = b.iter().map(|v| v.norm()).fold(0.0, f64::max);
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).norm())
+            .fold(0.0, f64::max)
+            / m
+    }
+
+    fn signal(n: usize) -> Vec<C> {
+        (0..n)
+            .map(|i| C::new((i as f64 * 0.37).sin() + 0.1 * i as f64, (i as f64).cos()))
+            .collect()
+    }
+
     #[test]
     fn fft_matches_a_direct_dft_and_round_trips() {
-        let n = 64;
-        let f = Fft::new(n).unwrap();
-        let x: Vec<C> = (0..n)
-            .map(|i| C::new((i as f64 * 0.37).sin() + 0.1 * i as f64, (i as f64).cos()))
+        // The hand-written radix-2 transform this replaced agreed with the direct DFT to the
+        // DFT's own rounding (~5e-15 relative at 4096); rustfft must do the same.
+        for n in [8, 64, 1024, 4096] {
+            let mut f = Fft::new(n).unwrap();
+            let x = signal(n);
+            let mut y = x.clone();
+            f.forward(&mut y);
+            let e = rel(&y, &dft(&x));
+            assert!(e < 1e-12, "n = {n}: {e:e}");
+            f.inverse(&mut y);
+            let e = rel(&y, &x);
+            assert!(e < 1e-12, "n = {n}: round trip {e:e}");
+        }
+    }
+
+    #[test]
+    fn real_fft_matches_the_complex_transform_of_a_real_frame() {
+        for n in [8, 64, 1024, 4096] {
+            let mut f = RealFft::new(n).unwrap();
+            let x: Vec<f64> = signal(n).iter().map(|c| c.re).collect();
+            let xc: Vec<C> = x.iter().map(|&v| C::new(v, 0.0)).collect();
+            let d = dft(&xc);
+            let mut frame = x.clone();
+            let mut lines = vec![C::default(); f.lines()];
+            f.forward(&mut frame, &mut lines);
+            let e = rel(&lines, &d[..=n / 2]);
+            assert!(e < 1e-12, "n = {n}: {e:e}");
+            let mut back = vec![0.0; n];
+            f.inverse(&mut lines, &mut back);
+            let e = back
+                .iter()
+                .zip(&x)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max)
+                / x.iter().map(|v| v.abs()).fold(0.0, f64::max);
+            assert!(e < 1e-12, "n = {n}: round trip {e:e}");
+        }
+    }
+
+    #[test]
+    fn real_inverse_is_the_complex_inverse_of_the_hermitian_completion() {
+        let n = 256;
+        let mut rf = RealFft::new(n).unwrap();
+        let mut cf = Fft::new(n).unwrap();
+        let lines: Vec<C> = (0..=n / 2)
+            .map(|k| C::from_polar(1.0 + (k as f64 * 0.1).sin(), 0.7 * k as f64))
             .collect();
-        let mut y = x.clone();
-        f.forward(&mut y);
-        for k in 0..n {
-            let d: C = (0..n)
-                .map(|i| x[i] * C::from_polar(1.0, -2.0 * PI * (i * k) as f64 / n as f64))
-                .sum();
-            assert!((d - y[k]).norm() < 1e-10, "line {k}: {d} vs {}", y[k]);
+        let mut full = vec![C::default(); n];
+        for (k, l) in lines.iter().enumerate() {
+            full[k] = if k == 0 || k == n / 2 {
+                C::new(l.re, 0.0)
+            } else {
+                *l
+            };
+            if k > 0 && k < n / 2 {
+                full[n - k] = l.conj();
+            }
         }
-        f.inverse(&mut y);
-        for i in 0..n {
-            assert!((y[i] - x[i]).norm() < 1e-12);
+        cf.inverse(&mut full);
+        let mut out = vec![0.0; n];
+        rf.inverse(&mut lines.clone(), &mut out);
+        let m = full.iter().map(|c| c.norm()).fold(0.0, f64::max);
+        for (o, c) in out.iter().zip(&full) {
+            assert!((o - c.re).abs() < 1e-12 * m && c.im.abs() < 1e-12 * m);
         }
+    }
+
+    #[test]
+    fn wrong_buffer_lengths_are_left_untouched() {
+        let mut f = Fft::new(16).unwrap();
+        let mut b = vec![C::new(1.0, 2.0); 8];
+        f.forward(&mut b);
+        f.inverse(&mut b);
+        assert!(b.iter().all(|c| *c == C::new(1.0, 2.0)));
+        let mut r = RealFft::new(16).unwrap();
+        let mut frame = vec![1.0; 16];
+        let mut lines = vec![C::new(3.0, 0.0); 8];
+        r.forward(&mut frame, &mut lines);
+        assert!(lines.iter().all(|c| *c == C::new(3.0, 0.0)));
+        let mut out = vec![5.0; 15];
+        r.inverse(&mut [C::default(); 9], &mut out);
+        assert!(out.iter().all(|v| *v == 5.0));
     }
 
     #[test]
@@ -287,6 +471,9 @@ mod tests {
         assert!(Fft::new(1000).is_err());
         assert!(Fft::new(4).is_err());
         assert!(Fft::new(4096).is_ok());
+        assert!(RealFft::new(1000).is_err());
+        assert!(RealFft::new(4).is_err());
+        assert!(RealFft::new(4096).is_ok());
     }
 
     #[test]

@@ -124,7 +124,7 @@ pub fn run_twr<R: Rig>(
     let pre = (cfg.pre_s.max(0.0) * fs).round() as usize;
     let post = (cfg.post_s.max(0.0) * fs).round() as usize;
     let n = (pre + reference.len() + post).next_power_of_two().max(1024);
-    let fft = Fft::new(n).map_err(|e| VibError::config("twr", e.0))?;
+    let mut fft = Fft::new(n).map_err(|e| VibError::config("twr", e.0))?;
     let df = fs / n as f64;
     let half = n / 2;
     // Band-limited reference spectrum and the inverse FRF per bin.
@@ -163,7 +163,8 @@ pub fn run_twr<R: Rig>(
         }
     };
     band_limit(&mut rspec);
-    let to_time = |s: &[Vec<C>; 6]| -> Vec<[f64; 6]> {
+    // The plan is passed in (its scratch makes the transforms `&mut`), not captured.
+    let to_time = |fft: &mut Fft, s: &[Vec<C>; 6]| -> Vec<[f64; 6]> {
         let mut out = vec![[0.0; 6]; n];
         for (d, ch) in s.iter().enumerate() {
             let mut b = ch.clone();
@@ -174,7 +175,7 @@ pub fn run_twr<R: Rig>(
         }
         out
     };
-    let r_time = to_time(&rspec);
+    let r_time = to_time(&mut fft, &rspec);
     let window = pre..pre + reference.len();
     let r_win: Vec<[f64; 6]> = r_time
         .get(window.clone())
@@ -209,7 +210,7 @@ pub fn run_twr<R: Rig>(
         if it > 0 {
             rig = make_rig().map_err(|e| VibError::config("rig", e))?;
         }
-        drive = to_time(&dspec);
+        drive = to_time(&mut fft, &dspec);
         let mut y = vec![[0.0; 6]; n];
         for (i, (x, yo)) in drive.iter().zip(y.iter_mut()).enumerate() {
             let r = rig.step(x).map_err(|e| VibError::Rig {
@@ -227,7 +228,7 @@ pub fn run_twr<R: Rig>(
             fft.forward(s);
         }
         band_limit(&mut yspec);
-        let y_time = to_time(&yspec);
+        let y_time = to_time(&mut fft, &yspec);
         let y_win: Vec<[f64; 6]> = y_time
             .get(window.clone())
             .map(<[_]>::to_vec)

@@ -1,12 +1,13 @@
 //! The random controller's per-cycle and per-frame work (drive synthesis, analysis,
 //! equalisation, notching, tolerance) allocates nothing: a counting global allocator over
-//! 40 frames of 6×6 MIMO random control with a response-limit channel.
+//! 40 frames of 6×6 MIMO random control with a response-limit channel; and the planned FFTs
+//! (rustfft, realfft) run on the scratch they were planned with.
 
 use shaketable_motion::profile::signal::PsdTable;
 use shaketable_vibration::frf::Frf;
 use shaketable_vibration::levels::{LevelStep, Schedule};
 use shaketable_vibration::random::{RandomConfig, RandomControl, RandomLimit};
-use shaketable_vibration::spectral::{CMatrix6, C};
+use shaketable_vibration::spectral::{CMatrix6, Fft, RealFft, C};
 use shaketable_vibration::Tolerance;
 
 #[global_allocator]
@@ -87,4 +88,24 @@ fn random_control_cycles_and_frames_do_not_allocate() {
         frames >= 38 && checked > 10,
         "{frames} frames, {checked} checked"
     );
+}
+
+#[test]
+fn planned_ffts_do_not_allocate() {
+    let n = 4096;
+    let mut fft = Fft::new(n).unwrap_or_else(|e| panic!("{e}"));
+    let mut rfft = RealFft::new(n).unwrap_or_else(|e| panic!("{e}"));
+    let mut buf: Vec<C> = (0..n).map(|i| C::new((i as f64).sin(), 0.0)).collect();
+    let mut frame: Vec<f64> = (0..n).map(|i| (i as f64 * 0.3).cos()).collect();
+    let mut lines = vec![C::default(); n / 2 + 1];
+    let ((), allocations) = shaketable_testkit::count_allocations(|| {
+        for _ in 0..4 {
+            fft.forward(&mut buf);
+            fft.inverse(&mut buf);
+            rfft.forward(&mut frame, &mut lines);
+            rfft.inverse(&mut lines, &mut frame);
+        }
+    });
+    assert_eq!(allocations, 0);
+    assert!(buf.iter().chain(&lines).all(|c| c.re.is_finite()));
 }
