@@ -11,20 +11,15 @@ use shaketable_benches::ThreadCpuTime;
 use shaketable_dynamics::hydraulics::{Hydraulics, Plant};
 use shaketable_dynamics::kinematics::{Pose, Table, Vector3, Vector6};
 use shaketable_dynamics::{Dynamics, DynamicsError, Payload};
+use shaketable_motion::profile::signal::Noise;
 use std::hint::black_box;
 use std::time::Duration;
 
-/// `n` seeded states (pose, rates, accelerations) inside the reference workspace (SplitMix64).
+/// `n` seeded states (pose, rates, accelerations) inside the reference workspace (the
+/// workspace's seeded `Noise`).
 fn seeded_states(t: &Table, n: usize, seed: u64) -> Vec<(Pose, Vector6, Vector6)> {
-    let mut s = seed;
-    let mut next = move || {
-        s = s.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = s;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    };
+    let mut rng = Noise::new(seed);
+    let mut next = move || rng.uniform() * 2.0 - 1.0;
     let scale = [0.15, 0.15, 0.3, 0.05, 0.05, 0.1];
     let mut out = Vec::with_capacity(n);
     while out.len() < n {

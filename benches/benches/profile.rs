@@ -29,8 +29,7 @@ fn generation_in<M: Measurement + 'static>(c: &mut Criterion<M>, group: &str) {
             .unwrap_or_else(|e| panic!("{PROFILES}/{file}: {e}"));
         c.bench_function(&format!("{group}/{name}"), |b| {
             b.iter(|| {
-                profile::parse(black_box(&text), &file, dir, home)
-                    .unwrap_or_else(|e| panic!("{e}"))
+                profile::parse(black_box(&text), &file, dir, home).unwrap_or_else(|e| panic!("{e}"))
             })
         });
     }
@@ -40,7 +39,9 @@ fn generation_in<M: Measurement + 'static>(c: &mut Criterion<M>, group: &str) {
     c.bench_function(&format!("{group}/random_60s"), |b| {
         b.iter(|| signal::random(black_box(&psd), (3.0, 200.0), 60.0, 1000.0, 1))
     });
-    let record = signal::random(&psd, (3.0, 200.0), 60.0, 1000.0, 1).a;
+    let record = signal::random(&psd, (3.0, 200.0), 60.0, 1000.0, 1)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .a;
     c.bench_function(&format!("{group}/welch_psd_60s/1024"), |b| {
         b.iter(|| signal::welch_psd(black_box(&record), 1000.0, 1024))
     });

@@ -29,12 +29,13 @@ use shaketable_motion::control::{hydraulic_stiffness, spool_for_flow};
 use shaketable_motion::io::{
     ActuatorCommand, CommandMode, Commands, DriveFeedback, Measurements, Plant, PlatformFeedback,
 };
-use shaketable_motion::profile::signal::SplitMix64;
+use shaketable_motion::profile::signal::Noise;
 
 /// Sensor noise (standard deviations, before quantisation) and the drives' position loop.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SensorModel {
-    /// Seed of the noise.
+    /// Seed of the noise ([`Noise`]: the same seed gives the same noise, so runs repeat bit
+    /// for bit).
     pub seed: u64,
     /// Position transducers, m.
     pub length_noise: f64,
@@ -131,7 +132,7 @@ pub(crate) struct Truth<'a> {
 /// own stream, and quantisation at the CAN scalings. Shared by every simulated plant so they sense alike. Allocation-free.
 pub(crate) fn sense(
     s: &SensorModel,
-    rng: &mut SplitMix64,
+    rng: &mut Noise,
     vib: &mut VibrationSensors,
     truth: &Truth<'_>,
 ) -> Measurements {
@@ -232,7 +233,7 @@ pub struct SimPlant {
     state: PlantState,
     sensors: SensorModel,
     drive: DriveLoop,
-    rng: SplitMix64,
+    rng: Noise,
     time: f64,
     /// What `measure` returns: the sample taken one step ago.
     delayed: Measurements,
@@ -262,7 +263,7 @@ impl SimPlant {
             state,
             sensors,
             drive: DriveLoop::default(),
-            rng: SplitMix64::new(sensors.seed),
+            rng: Noise::new(sensors.seed),
             time: 0.0,
             delayed: Measurements::zero(),
             current: Measurements::zero(),

@@ -30,7 +30,7 @@ use shaketable_dynamics::{Dynamics, DynamicsError};
 use shaketable_kinematics::nalgebra::Cholesky;
 use shaketable_kinematics::{FkError, FkOptions, Matrix6, Pose, PoseRates, Table, Vector6};
 use shaketable_motion::io::{Commands, Measurements, Plant};
-use shaketable_motion::profile::signal::SplitMix64;
+use shaketable_motion::profile::signal::Noise;
 
 /// Why the reduced plant stopped (its state is frozen from then on).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -72,7 +72,7 @@ pub struct ReducedPlant {
     last_dt: f64,
     sensors: SensorModel,
     drive: DriveLoop,
-    rng: SplitMix64,
+    rng: Noise,
     time: f64,
     delayed: Measurements,
     current: Measurements,
@@ -206,7 +206,7 @@ impl ReducedPlant {
             last_dt: 0.0,
             sensors,
             drive: DriveLoop::default(),
-            rng: SplitMix64::new(sensors.seed),
+            rng: Noise::new(sensors.seed),
             time: 0.0,
             delayed: Measurements::zero(),
             current: Measurements::zero(),

@@ -13,7 +13,7 @@ use shaketable_motion::io::Setpoint;
 use shaketable_motion::io::{
     ActuatorCommand, CommandMode, Commands, Measurements, MotionController, Plant,
 };
-use shaketable_motion::profile::signal::SplitMix64;
+use shaketable_motion::profile::signal::Noise;
 use shaketable_motion::safety::{within_limits, Limiter, Limits};
 use shaketable_runtime::deployment::SafetyConfig;
 use shaketable_vibration::rig::{Response, Rig, RigFault, RigStats, DRIVE_CORNER_HZ, MAX_CHANNELS};
@@ -78,7 +78,7 @@ pub struct SimRig {
     v: [f64; 6],
     last_rates: Vector6,
     last_len: [f64; 6],
-    rng: SplitMix64,
+    rng: Noise,
     accel_noise: f64,
     specimens: Vec<(Specimen, Resonator)>,
     meas: Measurements,
@@ -126,7 +126,7 @@ impl SimRig {
             v: [0.0; 6],
             last_rates: Vector6::zeros(),
             last_len: [0.0; 6],
-            rng: SplitMix64::new(cfg.sensors.seed ^ 0xACCE1),
+            rng: Noise::new(cfg.sensors.seed ^ 0xACCE1),
             accel_noise: cfg.accel_noise,
             specimens: cfg
                 .specimens

@@ -6,7 +6,7 @@
 use shaketable_canbus::profile::{ACCEL_MPS2_PER_COUNT, ANGULAR_ACCEL_RADPS2_PER_COUNT};
 use shaketable_kinematics::{Vector3, Vector6};
 use shaketable_motion::io::{SpecimenFeedback, MAX_SPECIMEN_CHANNELS};
-use shaketable_motion::profile::signal::SplitMix64;
+use shaketable_motion::profile::signal::Noise;
 pub use shaketable_vibration::rig::Specimen;
 
 use super::{quantise, SensorModel};
@@ -58,7 +58,7 @@ pub fn check_specimens(specimens: &[Specimen]) -> Result<(), String> {
 /// The angular-acceleration and specimen channels of a simulated sensor/I/O node.
 #[derive(Clone, Debug)]
 pub struct VibrationSensors {
-    rng: SplitMix64,
+    rng: Noise,
     specimens: [Option<(Specimen, Resonator)>; MAX_SPECIMEN_CHANNELS],
     channels: u8,
 }
@@ -67,7 +67,7 @@ impl VibrationSensors {
     /// No specimens; noise seeded from `seed`.
     pub fn new(seed: u64) -> Self {
         Self {
-            rng: SplitMix64::new(seed ^ 0x5EC1_3E45_0000_0001),
+            rng: Noise::new(seed ^ 0x5EC1_3E45_0000_0001),
             specimens: [None; MAX_SPECIMEN_CHANNELS],
             channels: 0,
         }

@@ -200,7 +200,7 @@ impl Analyzer {
 #[allow(clippy::indexing_slicing, clippy::unwrap_used)]
 mod tests {
     use super::*;
-    use shaketable_motion::profile::signal::SplitMix64;
+    use shaketable_motion::profile::signal::Noise;
 
     #[test]
     fn synthesised_random_has_the_requested_psd() {
@@ -208,7 +208,7 @@ mod tests {
         let df = fs / n as f64;
         let mut syn = Synth::new(n).unwrap();
         let mut an = Analyzer::new(n, fs).unwrap();
-        let mut rng = SplitMix64::new(7);
+        let mut rng = Noise::new(7);
         let s = 0.01; // unit²/Hz on lines 10..60 of channel 2, 0.04 on channel 5
         let (k0, k1) = (10, 60);
         let mut acc = [vec![0.0; n / 2 + 1], vec![0.0; n / 2 + 1]];

@@ -9,7 +9,7 @@ use super::rig::Rig;
 use super::spectral::{pinv6, CMatrix6, CVector6, CrossSpectra, C};
 use super::{VibError, DOF_NAMES};
 use core::f64::consts::PI;
-use shaketable_motion::profile::signal::SplitMix64;
+use shaketable_motion::profile::signal::Noise;
 use std::fmt::Write as _;
 
 /// The pre-test.
@@ -23,7 +23,7 @@ pub struct IdentConfig {
     pub level: [f64; 6],
     /// Frames averaged (after two settling frames).
     pub averages: usize,
-    /// Seed of the drive phases.
+    /// Seed of the drive phases ([`Noise`]: the same seed gives the same drive).
     pub seed: u64,
 }
 
@@ -408,7 +408,7 @@ pub fn identify<R: Rig>(rig: &mut R, cfg: &IdentConfig) -> Result<Frf, VibError>
     let mut ax = Analyzer::new(n, fs).map_err(|e| VibError::config("identification.frame", e.0))?;
     let mut ay = Analyzer::new(n, fs).map_err(|e| VibError::config("identification.frame", e.0))?;
     let mut cs = CrossSpectra::new(n, fs, &super::spectral::hann(n));
-    let mut rng = SplitMix64::new(cfg.seed);
+    let mut rng = Noise::new(cfg.seed);
     let mut lines = vec![CVector6::zeros(); n / 2 + 1];
     let amp: [f64; 6] = core::array::from_fn(|d| line_amplitude(cfg.level[d], df, n));
     let mut analysed = 0usize;

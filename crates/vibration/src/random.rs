@@ -23,7 +23,7 @@ use super::rig::Rig;
 use super::spectral::{CMatrix6, CVector6, C};
 use super::{Tolerance, VibError, DOF_NAMES};
 use core::f64::consts::PI;
-use shaketable_motion::profile::signal::{PsdTable, SplitMix64};
+use shaketable_motion::profile::signal::{Noise, PsdTable};
 
 /// A response-limit channel of a random test.
 #[derive(Clone, Debug, PartialEq)]
@@ -62,7 +62,7 @@ pub struct RandomConfig {
     pub limits: Vec<RandomLimit>,
     /// Level schedule.
     pub schedule: Schedule,
-    /// Seed of the phases.
+    /// Seed of the phases ([`Noise`]: the same seed gives the same drive).
     pub seed: u64,
 }
 
@@ -203,7 +203,7 @@ pub struct RandomControl {
     syn: Synth,
     an: Analyzer,
     an_ch: Option<Analyzer>,
-    rng: SplitMix64,
+    rng: Noise,
     level: LevelControl,
     /// Smallest level gain over the samples of the current analysis frame.
     gain_min: f64,
@@ -287,7 +287,7 @@ impl RandomControl {
             *z = inv;
         }
         let nch = cfg.limits.len();
-        let rng = SplitMix64::new(cfg.seed);
+        let rng = Noise::new(cfg.seed);
         let level = LevelControl::new(cfg.schedule.clone());
         Ok(Self {
             fs,

@@ -111,7 +111,7 @@ pub struct ChannelFile {
     pub psd: Option<Vec<[f64; 2]>>,
     /// Random and time history: frequency band [low, high], Hz.
     pub band: Option<[f64; 2]>,
-    /// Random: seed of the phases.
+    /// Random: seed of the phases ([`signal::Noise`]: the same seed gives the same signal).
     pub seed: Option<u64>,
     /// Shock: pulse width, s.
     pub pulse_width: Option<f64>,
@@ -390,13 +390,16 @@ pub fn parse(
                         "missing (random profiles are reproducible)".into(),
                     )
                 })?;
-                Signal::Sampled(signal::random(
-                    &table,
-                    (band[0], band[1]),
-                    pos("duration", duration, i)?,
-                    fs,
-                    seed,
-                ))
+                Signal::Sampled(
+                    signal::random(
+                        &table,
+                        (band[0], band[1]),
+                        pos("duration", duration, i)?,
+                        fs,
+                        seed,
+                    )
+                    .map_err(|e| ctx.err(i, "psd", e.to_string()))?,
+                )
             }
             "shock" => {
                 let (peak, _) = amplitude(false)?;
