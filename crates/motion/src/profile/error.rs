@@ -77,6 +77,8 @@ pub enum ProfileProblem {
     MissingDuration,
     /// A random channel without its seed.
     MissingSeed,
+    /// The random signal's inverse transform refused its spectrum (realfft's words).
+    Transform(String),
     /// A time history without its band.
     MissingBand,
     /// Neither or both of `duration` and `octaves_per_minute`.
@@ -153,6 +155,7 @@ impl std::fmt::Display for ProfileProblem {
             ProfileProblem::MissingSeed => {
                 f.write_str("missing (random profiles are reproducible)")
             }
+            ProfileProblem::Transform(e) => write!(f, "cannot be synthesised: {e}"),
             ProfileProblem::MissingBand => f.write_str("missing (band-pass [low, high] Hz)"),
             ProfileProblem::DurationOrRate => {
                 f.write_str("give exactly one of duration and octaves_per_minute")
