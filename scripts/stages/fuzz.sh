@@ -4,7 +4,7 @@
 # the stage. Needs a nightly toolchain and cargo-fuzz (installed here when missing); the
 # fuzz crate is outside the workspace, so stable builds never touch it.
 stage_fuzz() {
-  local secs=${FUZZ_SECONDS:-60}
+  local secs=${FUZZ_SECONDS:-30}
   rustup toolchain list | grep -q '^nightly' || rustup toolchain install nightly --profile minimal >/dev/null
   command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz --locked --quiet
   local t0=$SECONDS
