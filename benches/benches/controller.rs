@@ -46,7 +46,7 @@ fn control_update_in<M: Measurement + 'static>(c: &mut Criterion<M>, group: &str
         let mut m = Measurements::zero();
         let mut cmd = Commands {
             mode: CommandMode::Spool,
-            actuators: [ActuatorCommand::hold(0.0); 6],
+            actuators: shaketable_kinematics::PerActuator([ActuatorCommand::hold(0.0); 6]),
         };
         plant.measure(&mut m);
         ctrl.reset(&m);
@@ -65,7 +65,7 @@ fn simulation_in<M: Measurement + 'static>(c: &mut Criterion<M>, group: &str) {
     let mut m = Measurements::zero();
     let mut cmd = Commands {
         mode: CommandMode::Spool,
-        actuators: [ActuatorCommand::hold(0.0); 6],
+        actuators: shaketable_kinematics::PerActuator([ActuatorCommand::hold(0.0); 6]),
     };
     plant.measure(&mut m);
     ctrl.reset(&m);

@@ -91,7 +91,7 @@ fn main() {
     let mut m = Measurements::zero();
     let mut cmd = Commands {
         mode: CommandMode::Spool,
-        actuators: [ActuatorCommand::hold(0.0); 6],
+        actuators: shaketable_kinematics::PerActuator([ActuatorCommand::hold(0.0); 6]),
     };
     plant.measure(&mut m);
     ctrl.reset(&m);

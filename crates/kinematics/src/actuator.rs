@@ -105,8 +105,8 @@ impl<T> PerActuator<T> {
         Self(core::array::from_fn(|i| f(ACTUATORS[i % 6])))
     }
 
-    /// Each actuator with its value, in order.
-    pub fn iter(&self) -> impl Iterator<Item = (Actuator, &T)> {
+    /// Each actuator with its value, in order (the array's own `iter` gives the values).
+    pub fn by_actuator(&self) -> impl Iterator<Item = (Actuator, &T)> {
         ACTUATORS.into_iter().zip(self.0.iter())
     }
 }
@@ -125,6 +125,21 @@ impl<T> core::ops::IndexMut<Actuator> for PerActuator<T> {
     }
 }
 
+/// By position 0–5, for numeric code that walks a per-actuator array beside a 6-vector;
+/// past 5 it panics as an array does (code that must not panic indexes by [`Actuator`]).
+impl<T> core::ops::Index<usize> for PerActuator<T> {
+    type Output = T;
+    fn index(&self, i: usize) -> &T {
+        &self.0[i]
+    }
+}
+
+impl<T> core::ops::IndexMut<usize> for PerActuator<T> {
+    fn index_mut(&mut self, i: usize) -> &mut T {
+        &mut self.0[i]
+    }
+}
+
 impl<T> core::ops::Deref for PerActuator<T> {
     type Target = [T; 6];
     fn deref(&self) -> &[T; 6] {
@@ -135,6 +150,30 @@ impl<T> core::ops::Deref for PerActuator<T> {
 impl<T> core::ops::DerefMut for PerActuator<T> {
     fn deref_mut(&mut self) -> &mut [T; 6] {
         &mut self.0
+    }
+}
+
+impl<T> IntoIterator for PerActuator<T> {
+    type Item = T;
+    type IntoIter = core::array::IntoIter<T, 6>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.0.into_iter()
+    }
+}
+
+impl<'a, T> IntoIterator for &'a PerActuator<T> {
+    type Item = &'a T;
+    type IntoIter = core::slice::Iter<'a, T>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.0.iter()
+    }
+}
+
+impl<'a, T> IntoIterator for &'a mut PerActuator<T> {
+    type Item = &'a mut T;
+    type IntoIter = core::slice::IterMut<'a, T>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.0.iter_mut()
     }
 }
 

@@ -5,7 +5,7 @@
 //! Everything here is `Copy` and fixed-size: a cycle moves these values by value and never
 //! allocates. Arrays of six are in actuator order S1, S2, S3, T1, T2, T3.
 
-use shaketable_kinematics::{Actuator, Vector3, Vector6};
+use shaketable_kinematics::{Actuator, PerActuator, Vector3, Vector6};
 
 pub use shaketable_canbus::profile::CommandMode;
 
@@ -75,7 +75,7 @@ pub struct Measurements {
     /// Time of the sample on the loop's monotonic clock, s from the start of the run.
     pub time: f64,
     /// S1–T3 drive feedback.
-    pub drives: [DriveFeedback; 6],
+    pub drives: PerActuator<DriveFeedback>,
     /// Platform sensor.
     pub platform: PlatformFeedback,
     /// Specimen accelerometers.
@@ -87,7 +87,7 @@ impl Measurements {
     pub fn zero() -> Self {
         Self {
             time: 0.0,
-            drives: [DriveFeedback::ZERO; 6],
+            drives: PerActuator([DriveFeedback::ZERO; 6]),
             platform: PlatformFeedback {
                 pose: Vector6::zeros(),
                 acceleration: Vector3::zeros(),
@@ -166,7 +166,7 @@ pub struct Commands {
     /// How the drives interpret the commands (from the deployment).
     pub mode: CommandMode,
     /// S1–T3.
-    pub actuators: [ActuatorCommand; 6],
+    pub actuators: PerActuator<ActuatorCommand>,
 }
 
 /// Why a control update refused to produce commands (the runtime reacts with a stop).

@@ -648,6 +648,7 @@ pub fn within_limits(
 mod tests {
     use super::*;
     use crate::io::ActuatorCommand;
+    use shaketable_kinematics::PerActuator;
 
     /// The defaults are the default deployment's `[safety]` (the runtime's tests hold it).
     fn limiter() -> Limiter {
@@ -662,11 +663,13 @@ mod tests {
         l.prime(&start);
         let mut cmd = Commands {
             mode: CommandMode::PositionForce,
-            actuators: [ActuatorCommand {
-                spool: 0.0,
-                position: 9.0,
-                force: 1e9,
-            }; 6],
+            actuators: PerActuator(
+                [ActuatorCommand {
+                    spool: 0.0,
+                    position: 9.0,
+                    force: 1e9,
+                }; 6],
+            ),
         };
         let dt = 1e-3;
         let mut prev = start;
@@ -700,7 +703,7 @@ mod tests {
         lengths[0] = lim.length_max[0] + 0.001;
         let mut cmd = Commands {
             mode: CommandMode::Spool,
-            actuators: [ActuatorCommand::hold(0.0); 6],
+            actuators: PerActuator([ActuatorCommand::hold(0.0); 6]),
         };
         cmd.actuators[0].spool = 0.5;
         cmd.actuators[1].spool = f64::NAN;

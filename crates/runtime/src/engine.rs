@@ -281,7 +281,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             ref_len: [f64::NAN; 6],
             cmd: Commands {
                 mode,
-                actuators: [ActuatorCommand::hold(0.0); 6],
+                actuators: shaketable_kinematics::PerActuator([ActuatorCommand::hold(0.0); 6]),
             },
             limiter,
             outputs: IoOutputs(0),

@@ -9,6 +9,7 @@
 use shaketable_canbus::clock::Nanos;
 use shaketable_canbus::profile::{DriveState, DriveTarget, IoInputs, IoOutputs};
 use shaketable_canbus::{Actuator, NodeRole};
+use shaketable_kinematics::PerActuator;
 use shaketable_motion::io::{Commands, Measurements};
 
 /// What [`Hardware::read`] reports besides the measurements.
@@ -17,7 +18,7 @@ pub struct ReadStatus {
     /// The I/O node's input word, when it arrived fresh this period.
     pub inputs: Option<IoInputs>,
     /// Each drive's device state, as last reported (`None` before its first report).
-    pub drive_state: [Option<DriveState>; 6],
+    pub drive_state: PerActuator<Option<DriveState>>,
     /// Slowest feedback round trip of this period over all buses, ns.
     pub rtt_max_ns: u64,
 }

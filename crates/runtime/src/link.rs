@@ -18,7 +18,7 @@ use shaketable_canbus::profile::{
 use shaketable_canbus::transport::{BusState, Transport};
 use shaketable_canbus::{Actuator, NodeRole};
 use shaketable_kinematics::nalgebra::Vector3;
-use shaketable_kinematics::Vector6;
+use shaketable_kinematics::{PerActuator, Vector6};
 use shaketable_motion::io::{
     CommandMode, Commands, DriveFeedback, Measurements, PlatformFeedback, SpecimenFeedback,
 };
@@ -30,14 +30,12 @@ use crate::hardware::{BusFault, Hardware, HardwareEvent, ReadStatus};
 const MS: Nanos = 1_000_000;
 /// Most buses a deployment has (the cycle reports per bus are kept in a fixed array).
 const MAX_BUSES: usize = 4;
-/// The sensor/I/O node's index among the seven nodes' sequence trackers.
-const IO: usize = 6;
 
 /// Calibration and sensor frame, applied at decode.
 #[derive(Debug, Clone, Copy)]
 pub struct Decode {
-    /// Per actuator, S1…T3.
-    pub calib: [Calib; 6],
+    /// Per actuator.
+    pub calib: PerActuator<Calib>,
     /// Sensor frame in platform axes (roll/pitch/yaw), rad.
     pub rot: [f64; 3],
     /// Sensor frame origin in platform axes, m.
@@ -51,7 +49,7 @@ impl Decode {
     pub fn new(calib: [Calib; 6], frame: ([f64; 3], [f64; 3]), home: &[f64; 6]) -> Decode {
         let (rot, trans) = frame;
         Decode {
-            calib,
+            calib: PerActuator(calib),
             rot,
             trans,
             home_s: calib::platform_to_sensor(home, &rot, &trans),
@@ -113,9 +111,10 @@ pub struct OwnProfile<T: Transport> {
     net: Network<T>,
     decode: Decode,
     mode: CommandMode,
-    bus_of_drive: [usize; 6],
+    bus_of_drive: PerActuator<usize>,
     bus_of_io: usize,
-    last_seq: [Option<u8>; 7],
+    last_seq: PerActuator<Option<u8>>,
+    last_io_seq: Option<u8>,
     last_accel_seq: Option<u8>,
     reports: [CycleReport; MAX_BUSES],
     /// Bus whose events are being drained, and whether its bus-off state was reported.
@@ -126,16 +125,12 @@ pub struct OwnProfile<T: Transport> {
 impl<T: Transport> OwnProfile<T> {
     /// The profile on `net` with this decode and command mode. Not real-time safe.
     pub fn new(net: Network<T>, decode: Decode, mode: CommandMode) -> Self {
-        let mut bus_of_drive = [0usize; 6];
+        let mut bus_of_drive = PerActuator([0usize; 6]);
         let mut bus_of_io = 0usize;
         for (bi, (m, _)) in net.buses().enumerate() {
             for n in m.nodes() {
                 match n.role {
-                    NodeRole::Drive(a) => {
-                        if let Some(b) = bus_of_drive.get_mut(a.index()) {
-                            *b = bi;
-                        }
-                    }
+                    NodeRole::Drive(a) => bus_of_drive[a] = bi,
                     NodeRole::SensorIo => bus_of_io = bi,
                 }
             }
@@ -146,7 +141,8 @@ impl<T: Transport> OwnProfile<T> {
             mode,
             bus_of_drive,
             bus_of_io,
-            last_seq: [None; 7],
+            last_seq: PerActuator([None; 6]),
+            last_io_seq: None,
             last_accel_seq: None,
             reports: [CycleReport::default(); MAX_BUSES],
             event_bus: 0,
@@ -231,21 +227,18 @@ impl<T: Transport> OwnProfile<T> {
 
     fn decode_drives(&mut self, m: &mut Measurements, status: &mut ReadStatus) {
         for a in Actuator::ALL {
-            let i = a.index();
             let fb = self
                 .net
-                .master(self.bus_of_drive.get(i).copied().unwrap_or(0))
+                .master(self.bus_of_drive[a])
                 .and_then(|m| m.feedback(a));
-            let (Some(d), Some(c)) = (m.drives.get_mut(i), self.decode.calib.get(i)) else {
-                continue;
-            };
+            let d = &mut m.drives[a];
             d.fresh = false;
             let Some(fb) = fb else { continue };
-            let fresh = self.last_seq.get(i).copied().flatten() != Some(fb.seq);
-            if let Some(s) = self.last_seq.get_mut(i) {
-                *s = Some(fb.seq);
-            }
+            let seq = &mut self.last_seq[a];
+            let fresh = *seq != Some(fb.seq);
+            *seq = Some(fb.seq);
             if fresh {
+                let c = &self.decode.calib[a];
                 let [pa, pb] = fb.pressures_pa();
                 *d = DriveFeedback {
                     length: c.zero + c.span * fb.position_m(),
@@ -254,9 +247,7 @@ impl<T: Transport> OwnProfile<T> {
                     fresh: true,
                 };
             }
-            if let Some(ds) = status.drive_state.get_mut(i) {
-                *ds = Some(fb.status.state);
-            }
+            status.drive_state[a] = Some(fb.status.state);
         }
     }
 
@@ -265,10 +256,8 @@ impl<T: Transport> OwnProfile<T> {
         status.inputs = None;
         let master = self.net.master(self.bus_of_io);
         if let Some(s) = master.and_then(|m| m.sensor()) {
-            let fresh = self.last_seq.get(IO).copied().flatten() != Some(s.seq);
-            if let Some(l) = self.last_seq.get_mut(IO) {
-                *l = Some(s.seq);
-            }
+            let fresh = self.last_io_seq != Some(s.seq);
+            self.last_io_seq = Some(s.seq);
             if fresh {
                 status.inputs = Some(s.inputs);
                 let rel = s.pose_si();
@@ -300,7 +289,7 @@ impl<T: Transport> OwnProfile<T> {
         }
     }
 
-    fn setpoint(&self, i: usize, spool: f64, position: f64, force: f64) -> CanSetpoint {
+    fn setpoint(&self, a: Actuator, spool: f64, position: f64, force: f64) -> CanSetpoint {
         match self.mode {
             CommandMode::Spool => CanSetpoint::Spool(
                 (spool * f64::from(SPOOL_FULL_SCALE))
@@ -309,11 +298,7 @@ impl<T: Transport> OwnProfile<T> {
                     as i16,
             ),
             CommandMode::PositionForce => {
-                let (zero, span) = self
-                    .decode
-                    .calib
-                    .get(i)
-                    .map_or((0.0, 1.0), |c| (c.zero, c.span));
+                let Calib { zero, span, .. } = self.decode.calib[a];
                 let raw = (position - zero) / span;
                 let lim_p = f64::from(POSITION_LIMIT);
                 let lim_f = f64::from(FORCE_LIMIT);
@@ -351,15 +336,9 @@ impl<T: Transport> Hardware for OwnProfile<T> {
         outputs: IoOutputs,
     ) -> Result<(), BusFault> {
         for a in Actuator::ALL {
-            let i = a.index();
-            let Some(c) = cmd.actuators.get(i) else {
-                continue;
-            };
-            let sp = self.setpoint(i, c.spool, c.position, c.force);
-            if let Some(m) = self
-                .net
-                .master_mut(self.bus_of_drive.get(i).copied().unwrap_or(0))
-            {
+            let c = &cmd.actuators[a];
+            let sp = self.setpoint(a, c.spool, c.position, c.force);
+            if let Some(m) = self.net.master_mut(self.bus_of_drive[a]) {
                 m.set_drive(a, target, sp);
             }
         }

@@ -28,7 +28,7 @@ use shaketable_dynamics::hydraulics::{
 };
 use shaketable_dynamics::hydraulics::{hydraulic_stiffness, spool_for_flow};
 use shaketable_dynamics::{Dynamics, DynamicsError};
-use shaketable_kinematics::{Pose, Vector3, Vector6};
+use shaketable_kinematics::{PerActuator, Pose, Vector3, Vector6};
 use shaketable_motion::io::{
     ActuatorCommand, CommandMode, Commands, DriveFeedback, Measurements, Plant, PlatformFeedback,
 };
@@ -186,7 +186,7 @@ pub(crate) fn sense(
     let (angular_acceleration, specimen) = vib.sense(s, acceleration, dt);
     Measurements {
         time,
-        drives,
+        drives: PerActuator(drives),
         platform: PlatformFeedback {
             pose,
             acceleration: linear,

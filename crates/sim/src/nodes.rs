@@ -214,7 +214,7 @@ impl<P: Plant, T: Transport> SimNodes<P, T> {
             meas,
             last_cmd: Commands {
                 mode: plan.mode,
-                actuators: [ActuatorCommand::hold(0.0); 6],
+                actuators: shaketable_kinematics::PerActuator([ActuatorCommand::hold(0.0); 6]),
             },
             faults: Vec::new(),
             applied: Vec::new(),
@@ -312,7 +312,7 @@ impl<P: Plant, T: Transport> SimNodes<P, T> {
             let dt = (at - last) as f64 * 1e-9;
             let mut cmd = Commands {
                 mode: self.mode,
-                actuators: [ActuatorCommand::hold(0.0); 6],
+                actuators: shaketable_kinematics::PerActuator([ActuatorCommand::hold(0.0); 6]),
             };
             for b in &self.buses {
                 for (i, d) in &b.nodes {

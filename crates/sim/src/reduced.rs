@@ -601,7 +601,7 @@ mod tests {
     fn spool(u: [f64; 6]) -> Commands {
         let mut c = Commands {
             mode: CommandMode::Spool,
-            actuators: [ActuatorCommand::hold(0.0); 6],
+            actuators: shaketable_kinematics::PerActuator([ActuatorCommand::hold(0.0); 6]),
         };
         for (a, u) in c.actuators.iter_mut().zip(u) {
             a.spool = u;
@@ -711,7 +711,7 @@ mod tests {
         let (mut mf, mut mr) = (Measurements::zero(), Measurements::zero());
         let mut cmd_f = Commands {
             mode,
-            actuators: [ActuatorCommand::hold(0.0); 6],
+            actuators: shaketable_kinematics::PerActuator([ActuatorCommand::hold(0.0); 6]),
         };
         let mut cmd_r = cmd_f;
         full.measure(&mut mf);

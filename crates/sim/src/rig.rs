@@ -137,7 +137,7 @@ impl SimRig {
             meas: Measurements::zero(),
             cmd: Commands {
                 mode,
-                actuators: [ActuatorCommand::hold(0.0); 6],
+                actuators: shaketable_kinematics::PerActuator([ActuatorCommand::hold(0.0); 6]),
             },
             stats: RigStats::default(),
         };

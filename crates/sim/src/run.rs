@@ -71,7 +71,7 @@ pub fn run_closed_loop(
     let mut m = Measurements::zero();
     let mut cmd = Commands {
         mode,
-        actuators: [ActuatorCommand::hold(0.0); 6],
+        actuators: shaketable_kinematics::PerActuator([ActuatorCommand::hold(0.0); 6]),
     };
     plant.measure(&mut m);
     ctrl.reset(&m);

@@ -33,7 +33,7 @@ fn control_update_trajectory_sample_and_plant_step_do_not_allocate() {
             let mut m = Measurements::zero();
             let mut cmd = Commands {
                 mode,
-                actuators: [ActuatorCommand::hold(0.0); 6],
+                actuators: shaketable_kinematics::PerActuator([ActuatorCommand::hold(0.0); 6]),
             };
             plant.measure(&mut m);
             ctrl.reset(&m);

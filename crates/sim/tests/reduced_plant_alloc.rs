@@ -30,7 +30,7 @@ fn reduced_plant_step_and_measure_do_not_allocate() {
         let mut m = Measurements::zero();
         let mut cmd = Commands {
             mode,
-            actuators: [ActuatorCommand::hold(0.0); 6],
+            actuators: shaketable_kinematics::PerActuator([ActuatorCommand::hold(0.0); 6]),
         };
         plant.measure(&mut m);
         ctrl.reset(&m);
