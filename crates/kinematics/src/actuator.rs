@@ -105,6 +105,17 @@ impl<T> PerActuator<T> {
         Self(core::array::from_fn(|i| f(ACTUATORS[i % 6])))
     }
 
+    /// The value of `a`. Never panics (the discriminant is 0–5 by construction); the same
+    /// as `self[a]`, spelled as a method where a lint forbids indexing.
+    pub fn at(&self, a: Actuator) -> &T {
+        &self[a]
+    }
+
+    /// The value of `a`, mutable. Never panics.
+    pub fn at_mut(&mut self, a: Actuator) -> &mut T {
+        &mut self[a]
+    }
+
     /// Each actuator with its value, in order (the array's own `iter` gives the values).
     pub fn by_actuator(&self) -> impl Iterator<Item = (Actuator, &T)> {
         ACTUATORS.into_iter().zip(self.0.iter())

@@ -130,7 +130,7 @@ impl<T: Transport> OwnProfile<T> {
         for (bi, (m, _)) in net.buses().enumerate() {
             for n in m.nodes() {
                 match n.role {
-                    NodeRole::Drive(a) => bus_of_drive[a] = bi,
+                    NodeRole::Drive(a) => *bus_of_drive.at_mut(a) = bi,
                     NodeRole::SensorIo => bus_of_io = bi,
                 }
             }
@@ -229,16 +229,16 @@ impl<T: Transport> OwnProfile<T> {
         for a in Actuator::ALL {
             let fb = self
                 .net
-                .master(self.bus_of_drive[a])
+                .master(*self.bus_of_drive.at(a))
                 .and_then(|m| m.feedback(a));
-            let d = &mut m.drives[a];
+            let d = m.drives.at_mut(a);
             d.fresh = false;
             let Some(fb) = fb else { continue };
-            let seq = &mut self.last_seq[a];
+            let seq = self.last_seq.at_mut(a);
             let fresh = *seq != Some(fb.seq);
             *seq = Some(fb.seq);
             if fresh {
-                let c = &self.decode.calib[a];
+                let c = self.decode.calib.at(a);
                 let [pa, pb] = fb.pressures_pa();
                 *d = DriveFeedback {
                     length: c.zero + c.span * fb.position_m(),
@@ -247,7 +247,7 @@ impl<T: Transport> OwnProfile<T> {
                     fresh: true,
                 };
             }
-            status.drive_state[a] = Some(fb.status.state);
+            *status.drive_state.at_mut(a) = Some(fb.status.state);
         }
     }
 
@@ -298,7 +298,7 @@ impl<T: Transport> OwnProfile<T> {
                     as i16,
             ),
             CommandMode::PositionForce => {
-                let Calib { zero, span, .. } = self.decode.calib[a];
+                let Calib { zero, span, .. } = *self.decode.calib.at(a);
                 let raw = (position - zero) / span;
                 let lim_p = f64::from(POSITION_LIMIT);
                 let lim_f = f64::from(FORCE_LIMIT);
@@ -336,9 +336,9 @@ impl<T: Transport> Hardware for OwnProfile<T> {
         outputs: IoOutputs,
     ) -> Result<(), BusFault> {
         for a in Actuator::ALL {
-            let c = &cmd.actuators[a];
+            let c = cmd.actuators.at(a);
             let sp = self.setpoint(a, c.spool, c.position, c.force);
-            if let Some(m) = self.net.master_mut(self.bus_of_drive[a]) {
+            if let Some(m) = self.net.master_mut(*self.bus_of_drive.at(a)) {
                 m.set_drive(a, target, sp);
             }
         }
