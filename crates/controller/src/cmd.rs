@@ -2,7 +2,10 @@
 
 use shaketable_kinematics::config::TableConfig;
 use shaketable_kinematics::workspace::{self, SweepOptions, AXES, PAPER_TABLE_1};
+use shaketable_runtime::deployment::Deployment;
 use std::path::Path;
+
+use crate::error::Error;
 
 fn unit(axis: usize, v: f64) -> f64 {
     if axis < 3 {
@@ -13,11 +16,9 @@ fn unit(axis: usize, v: f64) -> f64 {
 }
 
 /// `shaketable check`: validate the table and report its home pose.
-pub fn check(cfg: &TableConfig) -> Result<(), String> {
+pub fn check(cfg: &TableConfig) -> Result<(), Error> {
     let t = &cfg.table;
-    let legs = t
-        .check_pose(&t.home())
-        .map_err(|v| format!("home pose infeasible: {v}"))?;
+    let legs = t.check_pose(&t.home()).map_err(Error::HomeInfeasible)?;
     let l = legs.lengths();
     println!("table \"{}\": ok", cfg.file.name);
     println!(
@@ -34,7 +35,7 @@ pub fn workspace(
     json: bool,
     maps: Option<&Path>,
     grid: usize,
-) -> Result<(), String> {
+) -> Result<(), Error> {
     let t = &cfg.table;
     let opts = SweepOptions::default();
     let reach = workspace::table1(t, &opts);
@@ -51,10 +52,7 @@ pub fn workspace(
                 }),
             );
         }
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&obj).map_err(|e| e.to_string())?
-        );
+        println!("{}", serde_json::to_string_pretty(&obj)?);
     } else {
         println!("Table 1: extreme reach from home, other coordinates at home");
         println!(
@@ -93,10 +91,10 @@ pub fn workspace(
         );
     }
     if let Some(dir) = maps {
-        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
         for (name, m) in [("position_map.csv", &pos), ("orientation_map.csv", &ori)] {
             let p = dir.join(name);
-            std::fs::write(&p, m.to_csv()).map_err(|e| format!("{}: {e}", p.display()))?;
+            std::fs::write(&p, m.to_csv()).map_err(|e| Error::io(&p, e))?;
             if !json {
                 println!("wrote {}", p.display());
             }
@@ -112,41 +110,25 @@ pub fn check_profile(
     cfg: &TableConfig,
     profile: &Path,
     deployment: Option<&Path>,
-) -> Result<(), String> {
+) -> Result<(), Error> {
     use shaketable_dynamics::hydraulics::Hydraulics;
     use shaketable_dynamics::Dynamics;
     use shaketable_motion::control::ControllerConfig;
+    // Only the deployment's `[controller]` (its payload) matters here; `check --deployment`
+    // validates the rest on its own.
     let controller = match deployment {
-        Some(p) => {
-            let text = std::fs::read_to_string(p).map_err(|e| format!("{}: {e}", p.display()))?;
-            let doc: toml::Table =
-                toml::from_str(&text).map_err(|e| format!("{}: {e}", p.display()))?;
-            match doc.get("controller") {
-                Some(v) => {
-                    let c: ControllerConfig =
-                        v.clone().try_into().map_err(|e: toml::de::Error| {
-                            format!("{}: controller: {}", p.display(), e.message())
-                        })?;
-                    c.validate().map_err(|e| format!("{}: {e}", p.display()))?;
-                    c
-                }
-                None => ControllerConfig::default(),
-            }
-        }
+        Some(p) => shaketable_runtime::deployment::controller_section(p)?,
         None => ControllerConfig::default(),
     };
     let t = &cfg.table;
-    let traj = shaketable_motion::profile::load(profile, t.home().to_vector())
-        .map_err(|e| e.to_string())?;
-    let dynamics =
-        Dynamics::with_payload(t, controller.payload.payload()).map_err(|e| e.to_string())?;
-    let hydraulics = Hydraulics::from_config(cfg).map_err(|e| e.to_string())?;
+    let traj = shaketable_motion::profile::load(profile, t.home().to_vector())?;
+    let dynamics = Dynamics::with_payload(t, controller.payload.payload())?;
+    let hydraulics = Hydraulics::from_config(cfg).map_err(Error::Hydraulics)?;
     let file = profile.file_name().map_or_else(
         || profile.display().to_string(),
         |f| f.to_string_lossy().into_owned(),
     );
-    let peaks = shaketable_motion::precheck::precheck(&traj, &dynamics, &hydraulics, &file, 1e-3)
-        .map_err(|e| e.to_string())?;
+    let peaks = shaketable_motion::precheck::precheck(&traj, &dynamics, &hydraulics, &file, 1e-3)?;
     println!(
         "profile \"{}\" ({file}): ok, {:.2} s, {} samples checked, payload {:.0} kg",
         traj.name(),
@@ -179,29 +161,32 @@ pub fn check_profile(
 /// `shaketable check --config DEPLOYMENT`: the deployment parsed strictly (every error names
 /// its field), checked against the table, its CAN network planned and the per-bus worst-case
 /// load table printed; a bus over its limit is an error naming it.
-pub fn check_deployment(cfg: &TableConfig, path: &Path) -> Result<(), String> {
-    let dep =
-        shaketable_runtime::deployment::Deployment::from_path(path).map_err(|e| e.to_string())?;
-    dep.check_against_table(&cfg.table)
-        .map_err(|e| e.to_string())?;
-    let plan = dep
-        .network()
-        .map_err(|e| format!("{}: can: {e}", path.display()))?;
+pub fn check_deployment(cfg: &TableConfig, path: &Path) -> Result<(), Error> {
+    let dep = Deployment::from_path(path)?;
+    dep.check_against_table(&cfg.table).map_err(|e| {
+        shaketable_runtime::deployment::DeploymentError {
+            file: Some(path.to_path_buf()),
+            ..e
+        }
+    })?;
+    let plan = dep.network().map_err(|error| Error::Can {
+        file: Some(path.to_path_buf()),
+        error,
+    })?;
     let load = plan.load_report();
     print!("{load}");
-    let over: Vec<&str> = load
+    let over: Vec<String> = load
         .buses
         .iter()
         .filter(|b| !b.ok())
-        .map(|b| b.name.as_str())
+        .map(|b| b.name.clone())
         .collect();
     if !over.is_empty() {
-        return Err(format!(
-            "{}: can.bus {}: worst-case load over the limit at {} Hz",
-            path.display(),
-            over.join(", "),
-            load.rate_hz
-        ));
+        return Err(Error::BusLoad {
+            file: path.to_path_buf(),
+            buses: over,
+            rate_hz: load.rate_hz,
+        });
     }
     if let Some(w) = rate_warning(&dep)? {
         println!("deployment {}: warning: {w}", path.display());
@@ -226,11 +211,9 @@ pub const DEFAULT_GAINS_MIN_RATE_HZ: f64 = 500.0;
 /// A warning when the deployment runs the active law's default gains (tuned at 1 kHz, with
 /// one period of loop delay) at a rate where the loop delay makes them unreliable: at
 /// 100 Hz the defaults excite the oil column, docs/runtime.md.
-pub fn rate_warning(
-    dep: &shaketable_runtime::deployment::Deployment,
-) -> Result<Option<String>, String> {
+pub fn rate_warning(dep: &Deployment) -> Result<Option<String>, Error> {
     use shaketable_motion::control::{ControllerConfig, Law};
-    let c = dep.controller_config().map_err(|e| e.to_string())?;
+    let c = dep.controller_config()?;
     let d = ControllerConfig::default();
     let defaults = match c.law {
         Law::ThreeVariable => c.three_variable == d.three_variable,
@@ -251,15 +234,15 @@ pub fn rate_warning(
 /// `shaketable check --test T [--deployment D]`: parse the vibration test file (file, line
 /// and field on error) at the deployment's loop rate and check its response-limit channels
 /// against the sensor node's `specimen_channels`; prints what would run.
-pub fn check_test(test: &Path, deployment: Option<&Path>) -> Result<(), String> {
+pub fn check_test(test: &Path, deployment: Option<&Path>) -> Result<(), Error> {
     let dep = match deployment {
-        Some(p) => {
-            shaketable_runtime::deployment::Deployment::from_path(p).map_err(|e| e.to_string())?
-        }
-        None => shaketable_runtime::deployment::Deployment::default_deployment()
-            .map_err(|e| e.to_string())?,
+        Some(p) => Deployment::from_path(p)?,
+        None => Deployment::default_deployment()?,
     };
-    let plan = dep.network().map_err(|e| e.to_string())?;
+    let plan = dep.network().map_err(|error| Error::Can {
+        file: deployment.map(Path::to_path_buf),
+        error,
+    })?;
     let channels = crate::simulate::specimen_channels(&plan);
     let rate = dep.loop_.rate_hz;
     let t = shaketable_runtime::source::PreparedTest::load(
@@ -291,20 +274,19 @@ pub fn check_test(test: &Path, deployment: Option<&Path>) -> Result<(), String> 
 #[cfg(test)]
 mod rate_tests {
     use super::*;
-    use shaketable_runtime::deployment::Deployment;
 
     const DEP: &str = include_str!("../../../configs/deployment.toml");
 
     #[test]
     fn default_gains_at_a_low_rate_are_warned_about_and_retuned_ones_are_not() {
         let dep = Deployment::from_toml(DEP).unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(rate_warning(&dep), Ok(None));
+        assert_eq!(rate_warning(&dep).ok(), Some(None));
         let slow = DEP.replace("rate_hz = 1000", "rate_hz = 100");
         let dep = Deployment::from_toml(&slow).unwrap_or_else(|e| panic!("{e}"));
         let w = rate_warning(&dep).unwrap_or_default().unwrap_or_default();
         assert!(w.contains("computed_torque") && w.contains("100 Hz"), "{w}");
         let mut cfg = dep.clone();
         cfg.controller.computed_torque.kp *= 0.25;
-        assert_eq!(rate_warning(&cfg), Ok(None));
+        assert_eq!(rate_warning(&cfg).ok(), Some(None));
     }
 }

@@ -30,12 +30,14 @@ use shaketable_runtime::timing::Histogram;
 use shaketable_sim::nodes::{FaultAt, SimNodes};
 use shaketable_sim::{PlantModel, SensorModel};
 
+use crate::error::Error;
+
 /// Socket receive buffer asked for on every bus (a reader that falls behind loses nothing).
 const RX_BUFFER: usize = 1 << 20;
 
-fn load_table(p: Option<&Path>) -> Result<TableConfig, String> {
+fn load_table(p: Option<&Path>) -> Result<TableConfig, Error> {
     match p {
-        Some(p) => TableConfig::from_path(p).map_err(|e| e.to_string()),
+        Some(p) => Ok(TableConfig::from_path(p)?),
         None => Ok(TableConfig::reference()),
     }
 }
@@ -55,20 +57,16 @@ fn open_buses(
     plan: &NetworkPlan,
     clock: MonotonicClock,
     accept: impl Fn(&shaketable_canbus::config::BusPlan) -> Vec<u16>,
-) -> Result<Vec<SocketCanTransport>, String> {
+) -> Result<Vec<SocketCanTransport>, Error> {
     let mut v = Vec::new();
     for b in &plan.buses {
         let t =
             SocketCanTransport::open(&b.config.interface, b.is_fd(), &accept(b), b.index, clock)
-                .map_err(|e| {
-                    format!(
-                        "can.bus \"{}\": cannot open SocketCAN interface \"{}\" ({}): {e}; the \
-                     interface must exist and be up (`ip link show {}`)",
-                        b.config.name,
-                        b.config.interface,
-                        if b.is_fd() { "CAN FD" } else { "classic CAN" },
-                        b.config.interface
-                    )
+                .map_err(|source| Error::OpenBus {
+                    bus: b.config.name.clone(),
+                    interface: b.config.interface.clone(),
+                    fd: b.is_fd(),
+                    source,
                 })?;
         if let Err(e) = t.set_rx_buffer(RX_BUFFER) {
             tracing::warn!(bus = %b.config.name, "receive buffer not enlarged: {e}");
@@ -98,28 +96,28 @@ pub struct RunOptions {
 /// `shaketable run`: the controller on real CAN interfaces. Returns the final report and
 /// whether the run ended finalized without a fault; set-up failures are `Err`. Not real-time safe as
 /// a whole; the loop thread (the caller's) gets the deployment's real-time settings.
-pub fn run(o: &RunOptions) -> Result<(String, bool), String> {
+pub fn run(o: &RunOptions) -> Result<(String, bool), Error> {
     let table_cfg = load_table(o.table.as_deref())?;
     let table = table_cfg.table;
-    let dep = Deployment::from_path(&o.deployment).map_err(|e| e.to_string())?;
-    dep.check_against_table(&table).map_err(|e| e.to_string())?;
-    let plan = dep.network().map_err(|e| e.to_string())?;
-    let ccfg = dep.controller_config().map_err(|e| e.to_string())?;
-    let hyd = Hydraulics::from_config(&table_cfg).map_err(|e| e.to_string())?;
-    let ctrl =
-        build_controller(&ccfg, &table, &hyd, dep.can.command_mode).map_err(|e| e.to_string())?;
+    let dep = Deployment::from_path(&o.deployment)?;
+    dep.check_against_table(&table)?;
+    let plan = dep.network().map_err(|error| Error::Can {
+        file: Some(o.deployment.clone()),
+        error,
+    })?;
+    let ccfg = dep.controller_config()?;
+    let hyd = Hydraulics::from_config(&table_cfg).map_err(Error::Hydraulics)?;
+    let ctrl = build_controller(&ccfg, &table, &hyd, dep.can.command_mode)?;
     let home = table.home().to_vector();
     let channels = crate::simulate::specimen_channels(&plan);
     let (traj, prepared) = match (&o.profile, &o.test) {
         (Some(p), None) => {
-            let traj = shaketable_motion::profile::load(p, home).map_err(|e| e.to_string())?;
+            let traj = shaketable_motion::profile::load(p, home)?;
             // The profile is checked against the table and the payload before anything
             // moves.
-            let dynamics = Dynamics::with_payload(&table, ccfg.payload.payload())
-                .map_err(|e| e.to_string())?;
+            let dynamics = Dynamics::with_payload(&table, ccfg.payload.payload())?;
             let pname = p.display().to_string();
-            shaketable_motion::precheck::precheck(&traj, &dynamics, &hyd, &pname, 1e-3)
-                .map_err(|e| e.to_string())?;
+            shaketable_motion::precheck::precheck(&traj, &dynamics, &hyd, &pname, 1e-3)?;
             (Some(traj), None)
         }
         // A test's drive is only known as it runs: the limiter and the watchdogs hold it.
@@ -131,7 +129,7 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), String> {
                 channels,
             )?),
         ),
-        _ => return Err("run needs exactly one of --profile and --test".into()),
+        _ => return Err(Error::ProfileOrTest),
     };
 
     // Signals first: they must be blocked before any other thread exists.
@@ -178,7 +176,7 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), String> {
                 Some(run),
             )
         }
-        (None, None) => return Err("nothing to run".into()),
+        (None, None) => return Err(Error::ProfileOrTest),
     };
 
     let rtr = shaketable_runtime::rt::setup(
@@ -190,9 +188,7 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), String> {
         println!("{l}");
     }
     if rtr.degraded && dep.loop_.require_realtime {
-        return Err(
-            "loop.require_realtime = true and a real-time setting was refused (see above)".into(),
-        );
+        return Err(Error::Realtime);
     }
 
     let mut operator = if dep.operator.socket.is_empty() {
@@ -204,13 +200,11 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), String> {
         Some((s, rx))
     };
 
-    let n = hw
-        .commission(
-            dep.can.heartbeat_period_ms,
-            dep.can.heartbeat_timeout_ms,
-            5_000_000_000,
-        )
-        .map_err(|e| e.to_string())?;
+    let n = hw.commission(
+        dep.can.heartbeat_period_ms,
+        dep.can.heartbeat_timeout_ms,
+        5_000_000_000,
+    )?;
     println!("commissioned {n} nodes");
 
     let (ev_tx, mut ev_rx) = queue::bounded::<Event>(1024);
@@ -229,7 +223,10 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), String> {
             }
             v
         })
-        .map_err(|e| e.to_string())?;
+        .map_err(|source| Error::Thread {
+            name: "events",
+            source,
+        })?;
     let mut rt = Runtime::new(cfg, table, ctrl, source).with_events(ev_tx);
     let meta = serde_json::json!({
         "software": format!("shaketable {}", env!("CARGO_PKG_VERSION")),
@@ -252,7 +249,10 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), String> {
     } else {
         let (tx, w) =
             shaketable_runtime::telemetry::open(&tdir, "run", dep.telemetry.queue_capacity, meta)
-                .map_err(|e| format!("telemetry.directory {}: {e}", tdir.display()))?;
+                .map_err(|source| Error::Telemetry {
+                dir: tdir.clone(),
+                source,
+            })?;
         rt = rt.with_telemetry(tx);
         Some(w)
     };
@@ -319,7 +319,10 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), String> {
                 "cause": outcome.cause.map(|c| c.name()),
                 "cause_text": outcome.cause.map(|c| c.to_string()),
             }))
-            .map_err(|e| e.to_string())?;
+            .map_err(|source| Error::Telemetry {
+                dir: tdir.clone(),
+                source,
+            })?;
         text.push_str(&format!(
             "telemetry: {} records, {} dropped ({})\n",
             s.written,
@@ -353,26 +356,25 @@ pub struct DriveSimOptions {
 
 /// `shaketable-drive-sim`: every node of the deployment on its bus, over the simulated
 /// plant, until idle or `max_s`. Returns a summary.
-pub fn drive_sim(o: &DriveSimOptions) -> Result<String, String> {
+pub fn drive_sim(o: &DriveSimOptions) -> Result<String, Error> {
     let table_cfg = load_table(o.table.as_deref())?;
     let table = table_cfg.table;
     let dep = match &o.deployment {
-        Some(p) => Deployment::from_path(p).map_err(|e| e.to_string())?,
-        None => Deployment::default_deployment().map_err(|e| e.to_string())?,
+        Some(p) => Deployment::from_path(p)?,
+        None => Deployment::default_deployment()?,
     };
-    dep.check_against_table(&table).map_err(|e| e.to_string())?;
-    let plan = dep.network().map_err(|e| e.to_string())?;
-    let ccfg = dep.controller_config().map_err(|e| e.to_string())?;
-    let hyd = Hydraulics::from_config(&table_cfg).map_err(|e| e.to_string())?;
-    let truth =
-        Dynamics::with_payload(&table, ccfg.payload.payload()).map_err(|e| e.to_string())?;
+    dep.check_against_table(&table)?;
+    let plan = dep.network().map_err(|error| Error::Can {
+        file: o.deployment.clone(),
+        error,
+    })?;
+    let ccfg = dep.controller_config()?;
+    let hyd = Hydraulics::from_config(&table_cfg).map_err(Error::Hydraulics)?;
+    let truth = Dynamics::with_payload(&table, ccfg.payload.payload())?;
     let home = table.home().to_vector();
     // At rest 20 mm below home, as `shaketable simulate` starts; homing lifts it.
     let rest = Pose::from_vector(&(home + Vector6::new(0.0, 0.0, -0.02, 0.0, 0.0, 0.0)));
-    let plant = o
-        .plant
-        .build(truth, hyd, &rest, SensorModel::default())
-        .map_err(|e| e.to_string())?;
+    let plant = o.plant.build(truth, hyd, &rest, SensorModel::default())?;
     let clock = MonotonicClock::new();
     // Only what a node listens to: NMT, SYNC, the master heartbeat, its RPDOs and SDO.
     let transports = open_buses(&plan, clock, |b| {
@@ -406,7 +408,7 @@ pub fn drive_sim(o: &DriveSimOptions) -> Result<String, String> {
     for f in &o.faults {
         println!("drive-sim: fault {:?} at {:.3} s", f.kind, f.at);
     }
-    sim.boot().map_err(|e| e.to_string())?;
+    sim.boot()?;
     let ms = 1_000_000u64;
     let t0 = clock.now();
     let mut last_rx = None::<u64>;

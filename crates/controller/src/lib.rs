@@ -4,7 +4,10 @@
 #![doc = include_str!("../README.md")]
 
 pub mod cmd;
+pub mod error;
 #[cfg(target_os = "linux")]
 pub mod hardware;
 pub mod report;
 pub mod simulate;
+
+pub use error::Error;

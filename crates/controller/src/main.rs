@@ -1,11 +1,12 @@
 //! The `shaketable` binary: command-line entry point of the controller.
 
 use clap::{Parser, Subcommand};
-use shaketable_kinematics::config::TableConfig;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use shaketable_controller::cmd;
+use shaketable_controller::Error;
+use shaketable_kinematics::config::TableConfig;
 
 /// Control core of a 6-DOF hydraulic bell-crank shaking table.
 #[derive(Parser, Debug)]
@@ -157,9 +158,9 @@ impl TestArgs {
     }
 }
 
-fn load_table(path: Option<&PathBuf>) -> Result<TableConfig, String> {
+fn load_table(path: Option<&std::path::Path>) -> Result<TableConfig, Error> {
     match path {
-        Some(p) => TableConfig::from_path(p).map_err(|e| e.to_string()),
+        Some(p) => Ok(TableConfig::from_path(p)?),
         None => Ok(TableConfig::reference()),
     }
 }
@@ -171,7 +172,7 @@ fn run(
     table: Option<&PathBuf>,
     telemetry: Option<&PathBuf>,
     test: &TestArgs,
-) -> Result<(), String> {
+) -> Result<(), Error> {
     let _ = tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
         .with_ansi(false)
@@ -189,7 +190,7 @@ fn run(
     if ok {
         Ok(())
     } else {
-        Err("the run did not end in the finalized state (see the report above)".into())
+        Err(Error::NotFinalized)
     }
 }
 
@@ -206,8 +207,8 @@ fn main() -> ExitCode {
             plant,
             test,
         } => shaketable_controller::simulate::parse_faults(fault).and_then(|faults| {
-            let plant =
-                shaketable_sim::PlantModel::parse(plant).map_err(|e| format!("--plant: {e}"))?;
+            let plant = shaketable_sim::PlantModel::parse(plant)
+                .map_err(|e| Error::PlantSwitch(Box::new(e)))?;
             let o = shaketable_controller::simulate::SimOptions {
                 plant,
                 table: table.clone(),
@@ -221,7 +222,7 @@ fn main() -> ExitCode {
             };
             shaketable_controller::simulate::simulate(&o).map(|r| print!("{}", r.text))
         }),
-        Command::Geometry { table } => load_table(table.as_ref()).map(|t| {
+        Command::Geometry { table } => load_table(table.as_deref()).map(|t| {
             print!("{}", t.to_toml());
         }),
         Command::Check {
@@ -229,7 +230,7 @@ fn main() -> ExitCode {
             profile,
             test,
             deployment,
-        } => load_table(table.as_ref()).and_then(|t| {
+        } => load_table(table.as_deref()).and_then(|t| {
             cmd::check(&t)?;
             if let Some(d) = deployment {
                 cmd::check_deployment(&t, d)?;
@@ -269,14 +270,14 @@ fn main() -> ExitCode {
                 doc.as_deref(),
                 frf.as_deref(),
             ),
-            other => Err(format!("unknown report \"{other}\" (control, test)")),
+            other => Err(Error::UnknownReport { name: other.into() }),
         },
         Command::Workspace {
             table,
             json,
             maps,
             grid,
-        } => load_table(table.as_ref())
+        } => load_table(table.as_deref())
             .and_then(|t| cmd::workspace(&t, *json, maps.as_deref(), *grid)),
     };
     match result {

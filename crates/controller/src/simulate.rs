@@ -25,6 +25,8 @@ use shaketable_sim::hardware::SimHardware;
 use shaketable_sim::nodes::{FaultAt, SimNodes};
 use shaketable_sim::{PlantModel, SensorModel};
 
+use crate::error::{Error, FaultProblem};
+
 /// What to simulate.
 #[derive(Debug, Clone, Default)]
 pub struct SimOptions {
@@ -86,27 +88,27 @@ fn file_hash(p: Option<&Path>, embedded: &str) -> String {
 
 /// Runs the simulation and returns its report. Not real-time safe as a whole (the cycle
 /// inside is).
-pub fn simulate(o: &SimOptions) -> Result<RunReport, String> {
+pub fn simulate(o: &SimOptions) -> Result<RunReport, Error> {
     let table_cfg = match &o.table {
-        Some(p) => {
-            shaketable_kinematics::config::TableConfig::from_path(p).map_err(|e| e.to_string())?
-        }
+        Some(p) => shaketable_kinematics::config::TableConfig::from_path(p)?,
         None => shaketable_kinematics::config::TableConfig::reference(),
     };
     let table: Table = table_cfg.table;
     let dep = match &o.deployment {
-        Some(p) => Deployment::from_path(p).map_err(|e| e.to_string())?,
-        None => Deployment::default_deployment().map_err(|e| e.to_string())?,
+        Some(p) => Deployment::from_path(p)?,
+        None => Deployment::default_deployment()?,
     };
-    dep.check_against_table(&table).map_err(|e| e.to_string())?;
-    let plan = dep.network().map_err(|e| e.to_string())?;
-    let ccfg = dep.controller_config().map_err(|e| e.to_string())?;
-    let hyd = Hydraulics::from_config(&table_cfg).map_err(|e| e.to_string())?;
-    let ctrl =
-        build_controller(&ccfg, &table, &hyd, dep.can.command_mode).map_err(|e| e.to_string())?;
+    dep.check_against_table(&table)?;
+    let plan = dep.network().map_err(|error| Error::Can {
+        file: o.deployment.clone(),
+        error,
+    })?;
+    let ccfg = dep.controller_config()?;
+    let hyd = Hydraulics::from_config(&table_cfg).map_err(Error::Hydraulics)?;
+    let ctrl = build_controller(&ccfg, &table, &hyd, dep.can.command_mode)?;
     let home = table.home().to_vector();
     if o.test.is_some() && o.profile.is_some() {
-        return Err("--profile and --test exclude each other: run a profile or a test".into());
+        return Err(Error::ProfileAndTest);
     }
     let channels = specimen_channels(&plan);
     let prepared = match &o.test {
@@ -114,21 +116,15 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, String> {
         None => None,
     };
     let traj = match &o.profile {
-        Some(p) => shaketable_motion::profile::load(p, home).map_err(|e| e.to_string())?,
-        None => shaketable_motion::profile::default_profile(home).map_err(|e| e.to_string())?,
+        Some(p) => shaketable_motion::profile::load(p, home)?,
+        None => shaketable_motion::profile::default_profile(home)?,
     };
-    let truth =
-        Dynamics::with_payload(&table, ccfg.payload.payload()).map_err(|e| e.to_string())?;
+    let truth = Dynamics::with_payload(&table, ccfg.payload.payload())?;
     // At rest 20 mm below home, where the run starts; homing lifts it.
     let rest = Pose::from_vector(&(home + Vector6::new(0.0, 0.0, -0.02, 0.0, 0.0, 0.0)));
-    let mut plant = o
-        .plant
-        .build(truth, hyd, &rest, SensorModel::default())
-        .map_err(|e| e.to_string())?;
+    let mut plant = o.plant.build(truth, hyd, &rest, SensorModel::default())?;
     if let Some(t) = &prepared {
-        plant
-            .set_specimens(&t.spec.specimens)
-            .map_err(|e| e.to_string())?;
+        plant.set_specimens(&t.spec.specimens)?;
     }
 
     let clock = ManualClock::new();
@@ -151,14 +147,12 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, String> {
     )
     .with_faults(&o.faults);
     let decode = Decode::new(cfg.calibration(), cfg.sensor_frame(), &h);
-    let mut hw = SimHardware::new(&plan, master_ports, nodes, decode, cfg.mode, None)
-        .map_err(|e| e.to_string())?;
+    let mut hw = SimHardware::new(&plan, master_ports, nodes, decode, cfg.mode, None)?;
     hw.commission(
         dep.can.heartbeat_period_ms,
         dep.can.heartbeat_timeout_ms,
         2_000_000_000,
-    )
-    .map_err(|e| e.to_string())?;
+    )?;
     let (ev_tx, mut ev_rx) = queue::bounded::<Event>(1024);
     let (name, source, test) = match prepared {
         Some(t) => {
@@ -198,7 +192,10 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, String> {
                 dep.telemetry.queue_capacity,
                 meta.clone(),
             )
-            .map_err(|e| format!("{}: {e}", dir.display()))?;
+            .map_err(|source| Error::Telemetry {
+                dir: dir.clone(),
+                source,
+            })?;
             rt = rt.with_telemetry(tx);
             Some(w)
         }
@@ -263,7 +260,10 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, String> {
                 "cause": outcome.cause.map(|c| c.name()),
                 "cause_text": outcome.cause.map(|c| c.to_string()),
             }))
-            .map_err(|e| e.to_string())?;
+            .map_err(|source| Error::Telemetry {
+                dir: o.telemetry.clone().unwrap_or_default(),
+                source,
+            })?;
         text.push_str(&format!(
             "telemetry: {} records, {} dropped\n",
             s.written, s.dropped
@@ -313,15 +313,18 @@ impl Clock for Paced {
 }
 
 /// Parses `--fault T@FAULT` switches.
-pub fn parse_faults(v: &[String]) -> Result<Vec<FaultAt>, String> {
+pub fn parse_faults(v: &[String]) -> Result<Vec<FaultAt>, Error> {
     v.iter()
         .map(|s| {
-            let (t, f) = s
-                .split_once('@')
-                .ok_or_else(|| format!("--fault {s}: expected <seconds>@<fault>"))?;
+            let fail = |problem| Error::Fault {
+                switch: s.clone(),
+                problem,
+            };
+            let (t, f) = s.split_once('@').ok_or_else(|| fail(FaultProblem::NoAt))?;
             Ok(FaultAt {
-                at: t.parse().map_err(|e| format!("--fault {s}: {e}"))?,
-                kind: shaketable_sim::nodes::FaultKind::parse(f).map_err(|e| e.to_string())?,
+                at: t.parse().map_err(|e| fail(FaultProblem::Time(e)))?,
+                kind: shaketable_sim::nodes::FaultKind::parse(f)
+                    .map_err(|e| fail(FaultProblem::Kind(e)))?,
             })
         })
         .collect()

@@ -157,7 +157,8 @@ fn a_limit_channel_the_sensor_node_does_not_carry_is_refused_by_name() {
         4,
     )
     .err()
-    .unwrap();
+    .unwrap()
+    .to_string();
     assert!(e.contains("limit[0].channel = 5"), "{e}");
     assert!(e.contains("specimen_channels"), "{e}");
     let _ = std::fs::remove_dir_all(&d);

@@ -7,50 +7,236 @@
 //! loop starts.
 
 use std::fmt;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 use shaketable_canbus::config::{CanConfig, ConfigError, NetworkPlan};
 use shaketable_kinematics::{Actuator, Table};
 
-use shaketable_motion::control::config::ControllerConfig;
+use shaketable_motion::control::config::{ConfigError as ControllerConfigError, ControllerConfig};
 pub use shaketable_motion::safety::SafetyConfig;
 
 /// The schema version this build reads.
 pub const SCHEMA_VERSION: u32 = 1;
 
+/// Highest loop rate a deployment may ask for, Hz (the bus-load check decides what the
+/// buses allow below it).
+pub const MAX_RATE_HZ: f64 = 10_000.0;
+
 /// The default deployment (`configs/deployment.toml`), embedded.
 pub const DEFAULT_DEPLOYMENT: &str = include_str!("../../../configs/deployment.toml");
 
-/// A deployment error: which field, and what is wrong with it.
+/// A deployment error: the file, the line (when known), the dotted field, the value found
+/// and what is wrong, so that a message reads
+/// `deployment.toml: safety.velocity_fraction = 1.5: must be in (0, 1]`, like the test
+/// file's [`shaketable_vibration::spec::SpecError`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct DeploymentError {
-    /// File the error is in (empty for embedded text).
-    pub file: String,
-    /// Dotted field path, e.g. `safety.stale_cycles`.
+    /// File the error is in (`None` for embedded or in-memory text).
+    pub file: Option<PathBuf>,
+    /// 1-based line, when known (syntax and schema errors of the parser); `u32` keeps the
+    /// error within clippy's `result_large_err` size.
+    pub line: Option<u32>,
+    /// Dotted field path, e.g. `safety.stale_cycles`; empty when the parser's error names
+    /// no field or the whole file is at fault.
     pub field: String,
-    /// What is wrong and what would be accepted.
-    pub message: String,
+    /// The value found, as text; `None` when it is missing or not one value.
+    pub value: Option<String>,
+    /// What is wrong.
+    pub problem: Problem,
 }
 
 impl fmt::Display for DeploymentError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        if self.file.is_empty() {
-            write!(f, "deployment: {}: {}", self.field, self.message)
-        } else {
-            write!(f, "{}: {}: {}", self.file, self.field, self.message)
+        match &self.file {
+            Some(p) => write!(f, "{}", p.display())?,
+            None => f.write_str("deployment")?,
+        }
+        if let Some(l) = self.line {
+            write!(f, ":{l}")?;
+        }
+        if !self.field.is_empty() {
+            write!(f, ": {}", self.field)?;
+        }
+        match &self.value {
+            Some(v) => write!(f, " = {v}: {}", self.problem),
+            None => write!(f, ": {}", self.problem),
         }
     }
 }
 
-impl std::error::Error for DeploymentError {}
-
-fn derr(field: impl Into<String>, message: impl Into<String>) -> DeploymentError {
-    DeploymentError {
-        file: String::new(),
-        field: field.into(),
-        message: message.into(),
+impl std::error::Error for DeploymentError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match &self.problem {
+            Problem::Controller(e) => Some(e.as_ref()),
+            _ => None,
+        }
     }
+}
+
+/// What is wrong with a field of a deployment; `Display` reads as the end of a sentence
+/// about the field and its value ("must be …"), with the range that would be accepted.
+#[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum Problem {
+    /// The text is not TOML or does not fit the schema (the parser's own words).
+    Toml(String),
+    /// The file cannot be read.
+    Unreadable {
+        /// The I/O error's kind.
+        kind: std::io::ErrorKind,
+        /// The I/O error as the OS words it.
+        message: String,
+    },
+    /// Another schema version than this build reads.
+    SchemaVersion {
+        /// The version this build reads.
+        reads: u32,
+    },
+    /// A loop rate outside (0, `max`] Hz.
+    Rate {
+        /// Highest rate, Hz.
+        max: f64,
+    },
+    /// Outside the open interval (`low`, `high`).
+    Open {
+        /// Lower bound (excluded).
+        low: f64,
+        /// Upper bound (excluded).
+        high: f64,
+    },
+    /// Not in (0, 1].
+    Fraction,
+    /// A SCHED_FIFO priority outside `min…max`.
+    Priority {
+        /// Lowest priority.
+        min: u8,
+        /// Highest priority.
+        max: u8,
+    },
+    /// Not finite and positive.
+    NotPositive,
+    /// A count below `min`.
+    AtLeast {
+        /// Smallest allowed.
+        min: usize,
+    },
+    /// Not finite.
+    NotFinite,
+    /// Not exactly one calibration entry for an actuator.
+    Calibrations {
+        /// The actuator.
+        actuator: Actuator,
+        /// Entries found.
+        found: usize,
+    },
+    /// A calibration entry that names no actuator.
+    NotAnActuator,
+    /// A transducer zero whose range (±[`transducer_reach_m`] · span) does not cover the
+    /// actuator's stroke.
+    Stroke {
+        /// The entry's span.
+        span: f64,
+        /// The transducer's reach at span 1, m.
+        reach: f64,
+        /// The actuator's stroke, m.
+        stroke: (f64, f64),
+    },
+    /// The `[controller]` section is refused (the motion controller's own words, which are
+    /// about the field's value; the field is the error's). Boxed: every other problem is
+    /// small.
+    Controller(Box<ControllerConfigError>),
+}
+
+impl fmt::Display for Problem {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Problem::Toml(m) => f.write_str(m),
+            Problem::Unreadable { message, .. } => write!(f, "cannot be read: {message}"),
+            Problem::SchemaVersion { reads } => {
+                write!(f, "must be {reads}, the schema version this build reads")
+            }
+            Problem::Rate { max } => write!(f, "must be in (0, {max}] Hz"),
+            Problem::Open { low, high } => write!(f, "must be in ({low}, {high})"),
+            Problem::Fraction => f.write_str("must be in (0, 1]"),
+            Problem::Priority { min, max } => write!(f, "must be {min}…{max}"),
+            Problem::NotPositive => f.write_str("must be a positive number"),
+            Problem::AtLeast { min } => write!(f, "must be at least {min}"),
+            Problem::NotFinite => f.write_str("must be finite"),
+            Problem::Calibrations { actuator, found } => {
+                write!(f, "needs exactly one entry for {actuator} (found {found})")
+            }
+            Problem::NotAnActuator => f.write_str("is not an actuator (S1 … T3)"),
+            Problem::Stroke {
+                span,
+                reach,
+                stroke,
+            } => write!(
+                f,
+                "with span {span} the transducer's ±{reach} m range does not cover the stroke \
+                 {}…{} m",
+                stroke.0, stroke.1
+            ),
+            Problem::Controller(e) => f.write_str(&e.message),
+        }
+    }
+}
+
+/// An error about `field` with its `value`.
+fn bad(field: impl Into<String>, value: impl fmt::Display, problem: Problem) -> DeploymentError {
+    DeploymentError {
+        file: None,
+        line: None,
+        field: field.into(),
+        value: Some(value.to_string()),
+        problem,
+    }
+}
+
+/// An error about `field` as a whole (no one value to show).
+fn whole(field: impl Into<String>, problem: Problem) -> DeploymentError {
+    DeploymentError {
+        file: None,
+        line: None,
+        field: field.into(),
+        value: None,
+        problem,
+    }
+}
+
+/// The parser's error, at its line in `text`.
+fn toml_error(text: &str, e: &toml::de::Error) -> DeploymentError {
+    DeploymentError {
+        file: None,
+        line: e
+            .span()
+            .and_then(|s| text.get(..s.start))
+            .map(|before| u32::try_from(before.lines().count().max(1)).unwrap_or(u32::MAX)),
+        field: String::new(),
+        value: None,
+        problem: Problem::Toml(e.message().to_string()),
+    }
+}
+
+/// `path` cannot be read.
+fn unreadable(path: &Path, e: &std::io::Error) -> DeploymentError {
+    DeploymentError {
+        file: Some(path.to_path_buf()),
+        line: None,
+        field: String::new(),
+        value: None,
+        problem: Problem::Unreadable {
+            kind: e.kind(),
+            message: e.to_string(),
+        },
+    }
+}
+
+/// Reach of the position transducer at span 1 on either side of its zero, m (the drive
+/// profile's count range).
+pub fn transducer_reach_m() -> f64 {
+    shaketable_canbus::profile::POSITION_LIMIT as f64
+        * shaketable_canbus::profile::POSITION_M_PER_COUNT
 }
 
 /// `[loop]`: the fixed-rate loop and its real-time settings.
@@ -282,28 +468,17 @@ pub struct Calib {
 impl Deployment {
     /// Parses deployment TOML text (strict: unknown fields are errors) and validates it.
     pub fn from_toml(text: &str) -> Result<Deployment, DeploymentError> {
-        let d: Deployment = toml::from_str(text).map_err(|e| {
-            let field = e
-                .span()
-                .and_then(|s| text.get(..s.start))
-                .map(|before| format!("line {}", before.lines().count().max(1)))
-                .unwrap_or_else(|| "(file)".into());
-            derr(field, e.message().to_string())
-        })?;
+        let d: Deployment = toml::from_str(text).map_err(|e| toml_error(text, &e))?;
         d.validate()?;
         Ok(d)
     }
 
     /// Reads and validates a deployment file; errors name the file and the field.
     pub fn from_path(path: &Path) -> Result<Deployment, DeploymentError> {
-        let text = std::fs::read_to_string(path).map_err(|e| DeploymentError {
-            file: path.display().to_string(),
-            field: "(file)".into(),
-            message: e.to_string(),
-        })?;
-        Deployment::from_toml(&text).map_err(|mut e| {
-            e.file = path.display().to_string();
-            e
+        let text = std::fs::read_to_string(path).map_err(|e| unreadable(path, &e))?;
+        Deployment::from_toml(&text).map_err(|e| DeploymentError {
+            file: Some(path.to_path_buf()),
+            ..e
         })
     }
 
@@ -315,31 +490,46 @@ impl Deployment {
     /// Field-level validation beyond the types.
     pub fn validate(&self) -> Result<(), DeploymentError> {
         if self.schema_version != SCHEMA_VERSION {
-            return Err(derr(
+            return Err(bad(
                 "schema_version",
-                format!(
-                    "is {}, this build reads schema_version = {SCHEMA_VERSION}",
-                    self.schema_version
-                ),
+                self.schema_version,
+                Problem::SchemaVersion {
+                    reads: SCHEMA_VERSION,
+                },
             ));
         }
         let l = &self.loop_;
-        if !(l.rate_hz.is_finite() && l.rate_hz > 0.0 && l.rate_hz <= 10_000.0) {
-            return Err(derr("loop.rate_hz", "must be in (0, 10000] Hz"));
+        if !(l.rate_hz.is_finite() && l.rate_hz > 0.0 && l.rate_hz <= MAX_RATE_HZ) {
+            return Err(bad(
+                "loop.rate_hz",
+                l.rate_hz,
+                Problem::Rate { max: MAX_RATE_HZ },
+            ));
         }
         if !(l.feedback_fraction > 0.0 && l.feedback_fraction < 1.0) {
-            return Err(derr("loop.feedback_fraction", "must be in (0, 1)"));
+            return Err(bad(
+                "loop.feedback_fraction",
+                l.feedback_fraction,
+                Problem::Open {
+                    low: 0.0,
+                    high: 1.0,
+                },
+            ));
         }
         if let Some(p) = l.fifo_priority {
             if !(1..=99).contains(&p) {
-                return Err(derr("loop.fifo_priority", "must be 1…99"));
+                return Err(bad(
+                    "loop.fifo_priority",
+                    p,
+                    Problem::Priority { min: 1, max: 99 },
+                ));
             }
         }
         let pos = |field: &str, v: f64| {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(derr(field, format!("is {v}, must be a positive number")))
+                Err(bad(field, v, Problem::NotPositive))
             }
         };
         let lc = &self.lifecycle;
@@ -363,73 +553,95 @@ impl Deployment {
             ("safety.spool_limit", s.spool_limit),
         ] {
             if !(v > 0.0 && v <= 1.0) {
-                return Err(derr(f, format!("is {v}, must be in (0, 1]")));
+                return Err(bad(f, v, Problem::Fraction));
             }
         }
         if s.stale_cycles == 0 {
-            return Err(derr("safety.stale_cycles", "must be at least 1"));
+            return Err(bad(
+                "safety.stale_cycles",
+                s.stale_cycles,
+                Problem::AtLeast { min: 1 },
+            ));
         }
         pos("safety.platform_mismatch_m", s.platform_mismatch_m)?;
         pos("safety.platform_mismatch_rad", s.platform_mismatch_rad)?;
         pos("safety.tracking_error_m", s.tracking_error_m)?;
         let c = &self.calibration;
-        for (i, name) in NAMES.iter().enumerate() {
-            let n = c.actuator.iter().filter(|a| a.name == *name).count();
-            if n != 1 {
-                return Err(derr(
+        for actuator in Actuator::ALL {
+            let found = c
+                .actuator
+                .iter()
+                .filter(|a| a.name == actuator.name())
+                .count();
+            if found != 1 {
+                return Err(whole(
                     "calibration.actuator",
-                    format!("needs exactly one entry for {name} (found {n})"),
+                    Problem::Calibrations { actuator, found },
                 ));
             }
-            let _ = i;
         }
         for (i, a) in c.actuator.iter().enumerate() {
             if !NAMES.contains(&a.name.as_str()) {
-                return Err(derr(
+                return Err(bad(
                     format!("calibration.actuator[{i}].name"),
-                    format!("\"{}\" is not an actuator (S1 … T3)", a.name),
+                    format_args!("{:?}", a.name),
+                    Problem::NotAnActuator,
                 ));
             }
             if !a.zero.is_finite() {
-                return Err(derr(
+                return Err(bad(
                     format!("calibration.actuator[{i}].zero"),
-                    "must be finite",
+                    a.zero,
+                    Problem::NotFinite,
                 ));
             }
             if !(a.span.is_finite() && a.span > 0.5 && a.span < 2.0) {
-                return Err(derr(
+                return Err(bad(
                     format!("calibration.actuator[{i}].span"),
-                    format!("is {}, must be in (0.5, 2)", a.span),
+                    a.span,
+                    Problem::Open {
+                        low: 0.5,
+                        high: 2.0,
+                    },
                 ));
             }
-            if !(a.pressure_a_offset.is_finite() && a.pressure_b_offset.is_finite()) {
-                return Err(derr(
-                    format!("calibration.actuator[{i}].pressure_a_offset"),
-                    "offsets must be finite",
-                ));
+            for (name, v) in [
+                ("pressure_a_offset", a.pressure_a_offset),
+                ("pressure_b_offset", a.pressure_b_offset),
+            ] {
+                if !v.is_finite() {
+                    return Err(bad(
+                        format!("calibration.actuator[{i}].{name}"),
+                        v,
+                        Problem::NotFinite,
+                    ));
+                }
             }
         }
         let ps = &c.platform_sensor;
-        if !ps
-            .translation
-            .iter()
-            .chain(ps.rotation.iter())
-            .all(|v| v.is_finite())
-        {
-            return Err(derr("calibration.platform_sensor", "must be finite"));
+        for (name, v) in [("translation", ps.translation), ("rotation", ps.rotation)] {
+            if !v.iter().all(|x| x.is_finite()) {
+                return Err(bad(
+                    format!("calibration.platform_sensor.{name}"),
+                    format_args!("{v:?}"),
+                    Problem::NotFinite,
+                ));
+            }
         }
         self.controller_config()?;
         if self.telemetry.queue_capacity < 64 {
-            return Err(derr("telemetry.queue_capacity", "must be at least 64"));
+            return Err(bad(
+                "telemetry.queue_capacity",
+                self.telemetry.queue_capacity,
+                Problem::AtLeast { min: 64 },
+            ));
         }
         Ok(())
     }
 
     /// The validated `[controller]` section.
     pub fn controller_config(&self) -> Result<ControllerConfig, DeploymentError> {
-        self.controller
-            .validate()
-            .map_err(|e| derr(e.field, e.message))?;
+        self.controller.validate().map_err(controller_error)?;
         Ok(self.controller)
     }
 
@@ -461,23 +673,55 @@ impl Deployment {
     pub fn check_against_table(&self, table: &Table) -> Result<(), DeploymentError> {
         let cal = self.calibration();
         let limits = shaketable_motion::safety::stroke_of(table);
-        for (i, (c, (lo, hi))) in cal.iter().zip(limits).enumerate() {
-            let reach = shaketable_canbus::profile::POSITION_LIMIT as f64
-                * shaketable_canbus::profile::POSITION_M_PER_COUNT
-                * c.span;
-            if lo < c.zero - reach || hi > c.zero + reach {
-                return Err(derr(
-                    format!("calibration.actuator[{}].zero", NAMES[i]),
-                    format!(
-                        "{} m with span {}: the transducer's ±1 m range does not cover the \
-                         stroke {lo}…{hi} m",
-                        c.zero, c.span
-                    ),
+        let reach = transducer_reach_m();
+        for ((c, (lo, hi)), name) in cal.iter().zip(limits).zip(NAMES) {
+            let r = reach * c.span;
+            if lo < c.zero - r || hi > c.zero + r {
+                return Err(bad(
+                    format!("calibration.actuator[{name}].zero"),
+                    format_args!("{} m", c.zero),
+                    Problem::Stroke {
+                        span: c.span,
+                        reach,
+                        stroke: (lo, hi),
+                    },
                 ));
             }
         }
         Ok(())
     }
+}
+
+/// The motion controller's refusal of a `[controller]` field, as a deployment error.
+fn controller_error(e: ControllerConfigError) -> DeploymentError {
+    DeploymentError {
+        file: None,
+        line: None,
+        field: e.field.clone(),
+        value: None,
+        problem: Problem::Controller(Box::new(e)),
+    }
+}
+
+/// Reads only the `[controller]` section of the deployment file at `path` (its defaults when
+/// absent) and validates it, leaving the other sections unchecked: what the profile
+/// pre-check of `shaketable check` needs (the payload), even for a deployment that does not
+/// validate as a whole.
+pub fn controller_section(path: &Path) -> Result<ControllerConfig, DeploymentError> {
+    let at_file = |e: DeploymentError| DeploymentError {
+        file: Some(path.to_path_buf()),
+        ..e
+    };
+    let text = std::fs::read_to_string(path).map_err(|e| unreadable(path, &e))?;
+    let doc: toml::Table = toml::from_str(&text).map_err(|e| at_file(toml_error(&text, &e)))?;
+    let Some(v) = doc.get("controller") else {
+        return Ok(ControllerConfig::default());
+    };
+    let c: ControllerConfig = v.clone().try_into().map_err(|e: toml::de::Error| {
+        at_file(whole("controller", Problem::Toml(e.message().to_string())))
+    })?;
+    c.validate().map_err(|e| at_file(controller_error(e)))?;
+    Ok(c)
 }
 
 #[cfg(test)]
@@ -496,8 +740,11 @@ mod tests {
     fn unknown_field_is_an_error_with_its_line() {
         let text = DEFAULT_DEPLOYMENT.replace("[safety]", "[safety]\nbogus = 1");
         let e = Deployment::from_toml(&text).unwrap_err();
-        assert!(e.message.contains("bogus"), "{e}");
-        assert!(e.field.starts_with("line "), "{e}");
+        assert!(
+            matches!(&e.problem, Problem::Toml(m) if m.contains("bogus")),
+            "{e}"
+        );
+        assert!(e.line.is_some(), "{e}");
     }
 
     #[test]
@@ -505,6 +752,10 @@ mod tests {
         let text = DEFAULT_DEPLOYMENT.replace("stale_cycles = 5", "stale_cycles = 0");
         let e = Deployment::from_toml(&text).unwrap_err();
         assert_eq!(e.field, "safety.stale_cycles");
+        assert_eq!(
+            e.to_string(),
+            "deployment: safety.stale_cycles = 0: must be at least 1"
+        );
     }
 
     #[test]
@@ -512,6 +763,41 @@ mod tests {
         let text = DEFAULT_DEPLOYMENT.replace("name = \"T3\"\nzero", "name = \"T2\"\nzero");
         let e = Deployment::from_toml(&text).unwrap_err();
         assert_eq!(e.field, "calibration.actuator", "{e}");
+    }
+
+    #[test]
+    fn a_zero_whose_range_misses_the_stroke_names_the_actuator_and_the_stroke() {
+        let text = DEFAULT_DEPLOYMENT.replacen(
+            "name = \"S1\"\nzero = 2.0",
+            "name = \"S1\"\nzero = 5.0",
+            1,
+        );
+        let d = Deployment::from_toml(&text).unwrap();
+        let e = d.check_against_table(&Table::reference()).unwrap_err();
+        assert_eq!(e.field, "calibration.actuator[S1].zero");
+        assert!(matches!(e.problem, Problem::Stroke { .. }), "{e}");
+        let m = e.to_string();
+        assert!(
+            m.starts_with(
+                "deployment: calibration.actuator[S1].zero = 5 m: with span 1 the transducer's"
+            ),
+            "{m}"
+        );
+    }
+
+    #[test]
+    fn an_unknown_actuator_and_a_bad_controller_field_read_as_sentences() {
+        let text = DEFAULT_DEPLOYMENT.replacen("name = \"T3\"\nzero", "name = \"X9\"\nzero", 1);
+        let e = Deployment::from_toml(&text).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "deployment: calibration.actuator: needs exactly one entry for T3 (found 0)"
+        );
+        let mut d = Deployment::default_deployment().unwrap();
+        d.controller.computed_torque.kp = -1.0;
+        let e = d.validate().unwrap_err();
+        assert!(e.field.starts_with("controller."), "{e}");
+        assert!(std::error::Error::source(&e).is_some());
     }
 
     #[test]

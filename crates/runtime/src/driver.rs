@@ -197,13 +197,13 @@ fn drive<C: MotionController, R: Reference, H: Hardware, K: Clock>(
 /// thread and one thread waits for them (`sigwait`). First signal → abort (controlled stop),
 /// second → emergency stop. Call before spawning other threads.
 #[cfg(target_os = "linux")]
-pub fn install_signals(status: Arc<Status>) -> Result<(), String> {
+pub fn install_signals(status: Arc<Status>) -> Result<(), crate::error::Error> {
+    use crate::error::Error;
     use nix::sys::signal::{SigSet, Signal};
     let mut set = SigSet::empty();
     set.add(Signal::SIGINT);
     set.add(Signal::SIGTERM);
-    set.thread_block()
-        .map_err(|e| format!("blocking signals: {e}"))?;
+    set.thread_block().map_err(Error::Signals)?;
     std::thread::Builder::new()
         .name("signals".into())
         .spawn(move || loop {
@@ -226,6 +226,6 @@ pub fn install_signals(status: Arc<Status>) -> Result<(), String> {
                 );
             }
         })
-        .map_err(|e| e.to_string())?;
+        .map_err(|e| Error::thread("signals", e))?;
     Ok(())
 }

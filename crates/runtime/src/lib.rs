@@ -1,13 +1,14 @@
 //! The runtime: the fixed-rate loop and its real-time settings, the lifecycle and its
 //! watchdogs, calibration, the deployment file, telemetry, the operator socket, and what the
-//! running state plays (a profile or a live vibration test). docs/runtime.md and
-//! docs/safety.md describe it.
+//! running state plays (a profile or a live vibration test), with one error type for all of
+//! it outside the cycle ([`Error`]). docs/runtime.md and docs/safety.md describe it.
 #![doc = include_str!("../README.md")]
 
 pub mod calib;
 pub mod deployment;
 pub mod driver;
 pub mod engine;
+pub mod error;
 pub mod hardware;
 pub mod lifecycle;
 pub mod link;
@@ -20,3 +21,5 @@ pub mod rt;
 pub mod source;
 pub mod telemetry;
 pub mod timing;
+
+pub use error::Error;

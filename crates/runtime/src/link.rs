@@ -15,7 +15,8 @@ use shaketable_canbus::profile::{
     DriveTarget, IoOutputs, Setpoint as CanSetpoint, FORCE_LIMIT, FORCE_N_PER_COUNT,
     POSITION_LIMIT, POSITION_M_PER_COUNT, SPOOL_FULL_SCALE,
 };
-use shaketable_canbus::transport::{BusState, Transport};
+use shaketable_canbus::sdo::SdoError;
+use shaketable_canbus::transport::{BusState, Transport, TransportError};
 use shaketable_canbus::{Actuator, NodeRole};
 use shaketable_kinematics::nalgebra::Vector3;
 use shaketable_kinematics::Vector6;
@@ -59,20 +60,21 @@ impl Decode {
     }
 }
 
-/// Why commissioning failed (not real-time: it names nodes and carries the cause's text).
+/// Why commissioning failed (not real-time: it names the nodes that did not boot).
 #[derive(Debug, Clone, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum CommissionError {
     /// An NMT command could not be sent.
     Nmt {
         /// Which command.
         command: &'static str,
-        /// The transport's error.
-        error: String,
+        /// The transport's error (it names the bus).
+        error: TransportError,
     },
     /// Nodes that sent no boot-up in time.
     NoBootUp {
-        /// Their names.
-        missing: Vec<String>,
+        /// The nodes.
+        missing: Vec<NodeRole>,
         /// The time-out, ms.
         timeout_ms: u64,
     },
@@ -80,11 +82,11 @@ pub enum CommissionError {
     Node {
         /// The node.
         node: NodeRole,
-        /// What the SDO client reported.
-        error: String,
+        /// What the SDO client reported (it names the object).
+        error: SdoError,
     },
     /// Receiving failed.
-    Transport(String),
+    Transport(TransportError),
 }
 
 impl core::fmt::Display for CommissionError {
@@ -94,19 +96,35 @@ impl core::fmt::Display for CommissionError {
             CommissionError::NoBootUp {
                 missing,
                 timeout_ms,
-            } => write!(
-                f,
-                "no boot-up from {} within {timeout_ms} ms (are the drives powered and on the \
-                 bus the deployment names?)",
-                missing.join(", ")
-            ),
+            } => {
+                f.write_str("no boot-up from ")?;
+                for (i, r) in missing.iter().enumerate() {
+                    if i > 0 {
+                        f.write_str(", ")?;
+                    }
+                    write!(f, "{r}")?;
+                }
+                write!(
+                    f,
+                    " within {timeout_ms} ms (are the drives powered and on the bus the \
+                     deployment names?)"
+                )
+            }
             CommissionError::Node { node, error } => write!(f, "commissioning {node}: {error}"),
-            CommissionError::Transport(e) => f.write_str(e),
+            CommissionError::Transport(e) => write!(f, "{e}"),
         }
     }
 }
 
-impl std::error::Error for CommissionError {}
+impl std::error::Error for CommissionError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            CommissionError::Nmt { error, .. } | CommissionError::Transport(error) => Some(error),
+            CommissionError::Node { error, .. } => Some(error),
+            CommissionError::NoBootUp { .. } => None,
+        }
+    }
+}
 
 /// The project's own drive profile on a CANopen network.
 pub struct OwnProfile<T: Transport> {
@@ -176,9 +194,9 @@ impl<T: Transport> OwnProfile<T> {
         for (m, t) in self.net.buses_mut() {
             expected.extend(m.nodes().map(|n| n.role));
             m.nmt(t, NmtCommand::ResetNode, None)
-                .map_err(|e| CommissionError::Nmt {
+                .map_err(|error| CommissionError::Nmt {
                     command: "reset",
-                    error: e.to_string(),
+                    error,
                 })?;
         }
         let t0 = self.net.now();
@@ -186,10 +204,7 @@ impl<T: Transport> OwnProfile<T> {
         while booted.len() < expected.len() {
             for (m, t) in self.net.buses_mut() {
                 let now = t.now();
-                if let Some(r) = t
-                    .recv(now + MS)
-                    .map_err(|e| CommissionError::Transport(e.to_string()))?
-                {
+                if let Some(r) = t.recv(now + MS).map_err(CommissionError::Transport)? {
                     m.on_frame(&r);
                 }
                 while let Some(e) = m.pop_event() {
@@ -205,7 +220,7 @@ impl<T: Transport> OwnProfile<T> {
                     missing: expected
                         .iter()
                         .filter(|r| !booted.contains(r))
-                        .map(|r| r.to_string())
+                        .copied()
                         .collect(),
                     timeout_ms: timeout_ns / MS,
                 });
@@ -215,15 +230,12 @@ impl<T: Transport> OwnProfile<T> {
             let roles: Vec<NodeRole> = m.nodes().map(|n| n.role).collect();
             for role in roles {
                 m.commission(t, role, 500 * MS, hb_period_ms, hb_timeout_ms)
-                    .map_err(|e| CommissionError::Node {
-                        node: role,
-                        error: e.to_string(),
-                    })?;
+                    .map_err(|error| CommissionError::Node { node: role, error })?;
             }
             m.nmt(t, NmtCommand::Start, None)
-                .map_err(|e| CommissionError::Nmt {
+                .map_err(|error| CommissionError::Nmt {
                     command: "start",
-                    error: e.to_string(),
+                    error,
                 })?;
         }
         Ok(expected.len())

@@ -16,6 +16,7 @@ use std::time::Duration;
 
 use super::driver::Status;
 use super::queue;
+use crate::error::{Error, SocketProblem};
 use shaketable_motion::cycle::Request;
 
 /// Capacity of the operator → cycle queue; a full queue answers `busy`.
@@ -42,15 +43,15 @@ impl Drop for OperatorSocket {
 }
 
 /// Parses one command line into a request (`status` → `Ok(None)`).
-pub fn parse_command(line: &str) -> Result<Option<Request>, String> {
+pub fn parse_command(line: &str) -> Result<Option<Request>, Error> {
     match line.trim() {
         "status" => Ok(None),
         "pause" => Ok(Some(Request::Pause)),
         "resume" => Ok(Some(Request::Resume)),
         "abort" | "stop" => Ok(Some(Request::Abort)),
-        other => Err(format!(
-            "unknown command {other:?}; one of status, pause, resume, abort"
-        )),
+        other => Err(Error::UnknownCommand {
+            command: other.to_string(),
+        }),
     }
 }
 
@@ -87,23 +88,22 @@ fn serve(stream: UnixStream, status: &Status, tx: &mut queue::Tx<Request>) {
 pub fn start(
     path: &Path,
     status: Arc<Status>,
-) -> Result<(OperatorSocket, queue::Rx<Request>), String> {
+) -> Result<(OperatorSocket, queue::Rx<Request>), Error> {
     use std::os::unix::fs::FileTypeExt;
+    let fail = |problem: SocketProblem| Error::OperatorSocket {
+        path: path.to_path_buf(),
+        problem,
+    };
     if let Ok(m) = std::fs::symlink_metadata(path) {
         if m.file_type().is_socket() {
-            std::fs::remove_file(path)
-                .map_err(|e| format!("operator.socket {}: {e}", path.display()))?;
+            std::fs::remove_file(path).map_err(|e| fail(SocketProblem::Remove(Arc::new(e))))?;
         } else {
-            return Err(format!(
-                "operator.socket {}: exists and is not a socket",
-                path.display()
-            ));
+            return Err(fail(SocketProblem::NotASocket));
         }
     }
-    let listener =
-        UnixListener::bind(path).map_err(|e| format!("operator.socket {}: {e}", path.display()))?;
+    let listener = UnixListener::bind(path).map_err(|e| fail(SocketProblem::Bind(Arc::new(e))))?;
     std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o660))
-        .map_err(|e| format!("operator.socket {}: chmod 0660: {e}", path.display()))?;
+        .map_err(|e| fail(SocketProblem::Chmod(Arc::new(e))))?;
     let (mut tx, rx) = queue::bounded::<Request>(QUEUE_CAPACITY);
     let stop = Arc::new(AtomicBool::new(false));
     let stop2 = stop.clone();
@@ -119,7 +119,7 @@ pub fn start(
                 }
             }
         })
-        .map_err(|e| format!("operator thread: {e}"))?;
+        .map_err(|e| Error::thread("operator", e))?;
     Ok((
         OperatorSocket {
             path: path.to_path_buf(),

@@ -15,9 +15,11 @@ use shaketable_motion::profile::Trajectory;
 use shaketable_motion::safety::Cause;
 use shaketable_vibration::frf::Frf;
 use shaketable_vibration::online::{Link, LiveSource, StreamRig};
-use shaketable_vibration::rig::DRIVE_CORNER_HZ;
+use shaketable_vibration::rig::{RigFault, DRIVE_CORNER_HZ};
 use shaketable_vibration::sequence::{self, Ended, SpecRun, Writer};
 use shaketable_vibration::spec::{self, TestKind, TestSpec};
+
+use crate::error::Error;
 
 /// A profile or a live vibration test.
 pub enum Source {
@@ -94,34 +96,33 @@ pub struct PreparedTest {
 impl PreparedTest {
     /// Loads `o` for a loop at `rate` Hz whose sensor node carries `channels` specimen
     /// channels; every limit's channel must be one of them.
-    pub fn load(o: &TestOptions, rate: f64, channels: u8) -> Result<Self, String> {
-        let spec = spec::load(&o.spec, rate).map_err(|e| e.to_string())?;
+    pub fn load(o: &TestOptions, rate: f64, channels: u8) -> Result<Self, Error> {
+        let spec = spec::load(&o.spec, rate)?;
         let limits: Vec<usize> = match &spec.kind {
             TestKind::Random(c) => c.limits.iter().map(|l| l.channel).collect(),
             TestKind::Sine(c) => c.limits.iter().map(|l| l.channel).collect(),
             TestKind::Replication { .. } => Vec::new(),
         };
-        for (i, ch) in limits.iter().enumerate() {
-            if *ch >= usize::from(channels) {
-                return Err(format!(
-                    "{}: limit[{i}].channel = {ch}, but the deployment's sensor/I/O node carries \
-                     {channels} specimen channel(s) (`specimen_channels` of its [[can.node]])",
-                    o.spec.display()
-                ));
+        for (limit, &channel) in limits.iter().enumerate() {
+            if channel >= usize::from(channels) {
+                return Err(Error::LimitChannel {
+                    file: o.spec.clone(),
+                    limit,
+                    channel,
+                    channels,
+                });
             }
         }
         let frf = match &o.frf {
             Some(p) => {
-                let text =
-                    std::fs::read_to_string(p).map_err(|e| format!("{}: {e}", p.display()))?;
-                let f =
-                    Frf::from_csv(&text, &p.display().to_string()).map_err(|e| e.to_string())?;
+                let text = std::fs::read_to_string(p).map_err(|e| Error::io(p, e))?;
+                let f = Frf::from_csv(&text, &p.display().to_string())?;
                 if (f.fs - rate).abs() > 1e-9 * rate {
-                    return Err(format!(
-                        "{}: measured at {} Hz, the loop runs at {rate} Hz",
-                        p.display(),
-                        f.fs
-                    ));
+                    return Err(Error::FrfRate {
+                        file: p.clone(),
+                        measured: f.fs,
+                        rate,
+                    });
                 }
                 Some(f)
             }
@@ -174,7 +175,7 @@ impl PreparedTest {
         rate: f64,
         channels: u8,
         home: Vector6,
-    ) -> Result<(LiveSource, RunningTest), String> {
+    ) -> Result<(LiveSource, RunningTest), Error> {
         let link = Link::new(rate, usize::from(channels), TEST_LAG_S);
         let src = LiveSource::new(
             link.clone(),
@@ -187,7 +188,7 @@ impl PreparedTest {
         let handle = std::thread::Builder::new()
             .name("vibration-test".into())
             .spawn(move || worker(&self.spec, self.frf.as_ref(), &self.out, self.writer, &w))
-            .map_err(|e| format!("cannot start the vibration test thread: {e}"))?;
+            .map_err(|e| Error::thread("vibration test", e))?;
         Ok((src, RunningTest { link, handle }))
     }
 }
@@ -201,12 +202,12 @@ fn worker(
     out: &Path,
     writer: Writer,
     link: &Arc<Link>,
-) -> Result<SpecRun, String> {
+) -> Result<SpecRun, Error> {
     let mut rig = StreamRig::new(link.clone());
     let l2 = link.clone();
-    let mut make = move || -> Result<StreamRig, String> {
+    let mut make = move || -> Result<StreamRig, RigFault> {
         let mut r = StreamRig::new(l2.clone());
-        r.settle(PASS_REST_S).map_err(|e| e.to_string())?;
+        r.settle(PASS_REST_S)?;
         Ok(r)
     };
     let l3 = link.clone();
@@ -224,7 +225,7 @@ fn worker(
     let l4 = link.clone();
     let mut done = move |ended: Ended| l4.finish(ended);
     let r = sequence::run(spec, frf, &mut rig, &mut make, &mut hook, &mut done)
-        .map_err(|e| e.to_string())
+        .map_err(Error::from)
         .and_then(|s| {
             Ok(SpecRun {
                 summary: writer(spec, out, &s)?,
@@ -243,7 +244,7 @@ fn worker(
 /// The test controller's thread while the loop runs.
 pub struct RunningTest {
     link: Arc<Link>,
-    handle: JoinHandle<Result<SpecRun, String>>,
+    handle: JoinHandle<Result<SpecRun, Error>>,
 }
 
 /// How a live test ended, for the run report.
@@ -251,7 +252,7 @@ pub struct RunningTest {
 pub struct TestOutcome {
     /// The test controller's result (its summary, abort and headline figure), or why it
     /// failed.
-    pub result: Result<SpecRun, String>,
+    pub result: Result<SpecRun, Error>,
     /// Drive samples the loop played.
     pub streamed: u64,
     /// Cycles the loop rested the table waiting for the test controller between passes.
@@ -288,7 +289,7 @@ impl RunningTest {
         let (streamed, rest_cycles, late) = self.link.counters();
         let result = match self.handle.join() {
             Ok(r) => r,
-            Err(_) => Err("the test controller's thread panicked".into()),
+            Err(_) => Err(Error::TestPanicked),
         };
         TestOutcome {
             result,

@@ -82,9 +82,19 @@ pub struct SpecRun {
     pub figure: f64,
 }
 
+/// Why a [`Writer`] failed.
+///
+/// Boxed rather than an enum of this crate: the one writer is the binary's report module,
+/// whose failures (a file that cannot be written, a figure plotters cannot draw) are of
+/// crates above this one that it cannot name. A `ReportError` enum here would have to make
+/// [`Writer`] generic over the error, and with it the runtime's live test that carries a
+/// writer, or flatten the error to text; the box keeps the writer's own typed error (a
+/// caller can downcast it) and its `source` chain.
+pub type ReportError = Box<dyn std::error::Error + Send + Sync>;
+
 /// Writes what a run produced into `out/<test name>/` and returns its Markdown summary (the
 /// binary's report module is the one implementation: CSV, PNG and the summary).
-pub type Writer = fn(&TestSpec, &Path, &Sequence) -> Result<String, String>;
+pub type Writer = fn(&TestSpec, &Path, &Sequence) -> Result<String, ReportError>;
 
 /// Runs `spec` on `rig`: identification unless `stored` is given, then the test. `make`
 /// gives a rig at rest for each replication pass (or its own error, kept as text);

@@ -42,8 +42,8 @@ fn main() -> ExitCode {
         .with_ansi(false)
         .try_init();
     let r = shaketable_controller::simulate::parse_faults(&cli.fault).and_then(|faults| {
-        let plant =
-            shaketable_sim::PlantModel::parse(&cli.plant).map_err(|e| format!("--plant: {e}"))?;
+        let plant = shaketable_sim::PlantModel::parse(&cli.plant)
+            .map_err(|e| shaketable_controller::Error::PlantSwitch(Box::new(e)))?;
         run(&shaketable_controller::hardware::DriveSimOptions {
             plant,
             deployment: cli.config.clone(),
@@ -66,6 +66,8 @@ fn main() -> ExitCode {
 }
 
 #[cfg(target_os = "linux")]
-fn run(o: &shaketable_controller::hardware::DriveSimOptions) -> Result<String, String> {
+fn run(
+    o: &shaketable_controller::hardware::DriveSimOptions,
+) -> Result<String, shaketable_controller::Error> {
     shaketable_controller::hardware::drive_sim(o)
 }

@@ -1,0 +1,403 @@
+//! The binary's one error type: every way `shaketable` and `shaketable-drive-sim` can fail,
+//! each naming the file, field, bus, node or switch at fault. The errors of the crates below
+//! convert with `From` (the runtime's own [`shaketable_runtime::Error`] carries the
+//! deployment's, the test file's and the live test's); `main` prints
+//! `shaketable: error: {e}`, so every `Display` reads as a sentence about what is wrong.
+
+use std::path::PathBuf;
+
+use shaketable_canbus::config::ConfigError as CanConfigError;
+use shaketable_canbus::transport::TransportError;
+use shaketable_dynamics::{DynamicsError, ModelError};
+use shaketable_kinematics::config::GeometryError;
+use shaketable_kinematics::limits::Violation;
+use shaketable_motion::control::ConfigError as ControllerConfigError;
+use shaketable_motion::precheck::Rejection;
+use shaketable_motion::profile::ProfileError;
+use shaketable_runtime::deployment::DeploymentError;
+use shaketable_runtime::link::CommissionError;
+use shaketable_sim::error::{FaultSpecError, NodeError, SimError};
+use shaketable_vibration::error::FrfFileError;
+use shaketable_vibration::spec::SpecError;
+use shaketable_vibration::VibError;
+
+use crate::report::plot::PlotError;
+
+/// Why a command of the binary failed.
+#[derive(Debug)]
+#[non_exhaustive]
+pub enum Error {
+    /// The table file is unusable (the message names the file and the field).
+    Table(GeometryError),
+    /// The table's hydraulics do not build from it.
+    Hydraulics(GeometryError),
+    /// The table's home pose breaks a limit.
+    HomeInfeasible(Violation),
+    /// The inertial model (table and payload) cannot be used.
+    Model(ModelError),
+    /// The simulated plant cannot be put at rest at its start pose.
+    Plant(DynamicsError),
+    /// The controller does not build from the deployment's `[controller]`.
+    Controller(ControllerConfigError),
+    /// The deployment's `[can]` section does not plan at its loop rate.
+    Can {
+        /// The deployment file (`None`: the embedded default).
+        file: Option<PathBuf>,
+        /// What is wrong.
+        error: CanConfigError,
+    },
+    /// Buses whose worst-case load is over the limit.
+    BusLoad {
+        /// The deployment file.
+        file: PathBuf,
+        /// The buses' names.
+        buses: Vec<String>,
+        /// The loop rate, Hz.
+        rate_hz: f64,
+    },
+    /// The profile is unusable (boxed: it names file, line and field).
+    Profile(Box<ProfileError>),
+    /// The profile pre-check refused the profile before anything moved.
+    Precheck(Box<Rejection>),
+    /// The simulated table (its plant, rig, nodes or a closed-loop run) failed (boxed: it
+    /// may carry a whole deployment error).
+    Sim(Box<SimError>),
+    /// `--plant` names no plant model.
+    PlantSwitch(Box<SimError>),
+    /// A `--fault` switch does not parse.
+    Fault {
+        /// The switch's text.
+        switch: String,
+        /// What is wrong.
+        problem: FaultProblem,
+    },
+    /// A simulated bus's transport failed.
+    Transport(TransportError),
+    /// A SocketCAN interface the deployment names cannot be opened.
+    OpenBus {
+        /// The bus's name in the deployment.
+        bus: String,
+        /// Its interface.
+        interface: String,
+        /// True for CAN FD.
+        fd: bool,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The runtime refused the deployment, the test or its own set-up.
+    Runtime(shaketable_runtime::Error),
+    /// A file or directory cannot be read or written.
+    Io {
+        /// The file or directory.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The telemetry files cannot be opened or finished in their directory.
+    Telemetry {
+        /// The directory.
+        dir: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// A thread could not be started.
+    Thread {
+        /// Its name.
+        name: &'static str,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// JSON output could not be written.
+    Json(serde_json::Error),
+    /// A figure could not be drawn or written.
+    Plot(PlotError),
+    /// A test run's result is not of its test file's kind.
+    ResultKind {
+        /// The test's name.
+        test: String,
+    },
+    /// One of the default test files is unusable (run from elsewhere than the repository
+    /// root, most likely).
+    DefaultSpec(Box<SpecError>),
+    /// `loop.require_realtime` is set and a real-time setting was refused.
+    Realtime,
+    /// The run ended in another state than finalized, or with a fault.
+    NotFinalized,
+    /// Both `--profile` and `--test` were given to `simulate`.
+    ProfileAndTest,
+    /// `run` was given neither `--profile` nor `--test`, or both.
+    ProfileOrTest,
+    /// `shaketable report` names no report.
+    UnknownReport {
+        /// The name given.
+        name: String,
+    },
+}
+
+/// What is wrong with a `--fault` switch (`<seconds>@<fault>`).
+#[derive(Debug)]
+#[non_exhaustive]
+pub enum FaultProblem {
+    /// No `@` between time and fault.
+    NoAt,
+    /// The time is not a number.
+    Time(std::num::ParseFloatError),
+    /// The fault does not parse (it names its text and the column).
+    Kind(FaultSpecError),
+}
+
+impl Error {
+    /// `path` cannot be read or written.
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Error {
+        Error::Io {
+            path: path.into(),
+            source,
+        }
+    }
+}
+
+impl core::fmt::Display for Error {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Error::Table(e) => write!(f, "{e}"),
+            Error::Hydraulics(e) => write!(f, "hydraulics: {e}"),
+            Error::HomeInfeasible(v) => write!(f, "home pose infeasible: {v}"),
+            Error::Model(e) => write!(f, "{e}"),
+            Error::Plant(e) => write!(f, "plant at rest: {e}"),
+            Error::Controller(e) => write!(f, "{e}"),
+            Error::Can { file, error } => match file {
+                Some(p) => write!(f, "{}: can: {error}", p.display()),
+                None => write!(f, "deployment: can: {error}"),
+            },
+            Error::BusLoad {
+                file,
+                buses,
+                rate_hz,
+            } => write!(
+                f,
+                "{}: can.bus {}: worst-case load over the limit at {rate_hz} Hz",
+                file.display(),
+                buses.join(", ")
+            ),
+            Error::Profile(e) => write!(f, "{e}"),
+            Error::Precheck(e) => write!(f, "{e}"),
+            Error::Sim(e) => write!(f, "{e}"),
+            Error::PlantSwitch(e) => write!(f, "--plant: {e}"),
+            Error::Fault { switch, problem } => match problem {
+                FaultProblem::NoAt => {
+                    write!(f, "--fault {switch}: expected <seconds>@<fault>")
+                }
+                FaultProblem::Time(e) => write!(f, "--fault {switch}: {e}"),
+                // The fault's own error quotes the fault's text and the column.
+                FaultProblem::Kind(e) => write!(f, "{e}"),
+            },
+            Error::Transport(e) => write!(f, "simulated bus: {e}"),
+            Error::OpenBus {
+                bus,
+                interface,
+                fd,
+                source,
+            } => write!(
+                f,
+                "can.bus \"{bus}\": cannot open SocketCAN interface \"{interface}\" ({}): \
+                 {source}; the interface must exist and be up (`ip link show {interface}`)",
+                if *fd { "CAN FD" } else { "classic CAN" },
+            ),
+            Error::Runtime(e) => write!(f, "{e}"),
+            Error::Io { path, source } => write!(f, "{}: {source}", path.display()),
+            Error::Telemetry { dir, source } => {
+                write!(f, "telemetry directory {}: {source}", dir.display())
+            }
+            Error::Thread { name, source } => {
+                write!(f, "cannot start the {name} thread: {source}")
+            }
+            Error::Json(e) => write!(f, "JSON output: {e}"),
+            Error::Plot(e) => write!(f, "{e}"),
+            Error::ResultKind { test } => {
+                write!(f, "{test}: the run's result is not of the test file's kind")
+            }
+            Error::DefaultSpec(e) => write!(
+                f,
+                "{e} (run from the repository root, or name test files with --spec)"
+            ),
+            Error::Realtime => f.write_str(
+                "loop.require_realtime = true and a real-time setting was refused (see above)",
+            ),
+            Error::NotFinalized => {
+                f.write_str("the run did not end in the finalized state (see the report above)")
+            }
+            Error::ProfileAndTest => {
+                f.write_str("--profile and --test exclude each other: run a profile or a test")
+            }
+            Error::ProfileOrTest => f.write_str("run needs exactly one of --profile and --test"),
+            Error::UnknownReport { name } => {
+                write!(f, "unknown report \"{name}\" (control, test)")
+            }
+        }
+    }
+}
+
+impl std::error::Error for Error {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Error::Table(e) | Error::Hydraulics(e) => Some(e),
+            Error::Model(e) => Some(e),
+            Error::Plant(e) => Some(e),
+            Error::Controller(e) => Some(e),
+            Error::Can { error, .. } => Some(error),
+            Error::Profile(e) => Some(e.as_ref()),
+            Error::Sim(e) | Error::PlantSwitch(e) => Some(e.as_ref()),
+            Error::Fault {
+                problem: FaultProblem::Time(e),
+                ..
+            } => Some(e),
+            Error::Fault {
+                problem: FaultProblem::Kind(e),
+                ..
+            } => Some(e),
+            Error::Transport(e) => Some(e),
+            Error::OpenBus { source, .. }
+            | Error::Io { source, .. }
+            | Error::Telemetry { source, .. }
+            | Error::Thread { source, .. } => Some(source),
+            Error::Runtime(e) => Some(e),
+            Error::Json(e) => Some(e),
+            Error::Plot(e) => Some(e),
+            Error::DefaultSpec(e) => Some(e.as_ref()),
+            _ => None,
+        }
+    }
+}
+
+impl From<GeometryError> for Error {
+    /// A [`GeometryError`] met without other context is the table file's (the hydraulics'
+    /// is mapped to [`Error::Hydraulics`] where they are built).
+    fn from(e: GeometryError) -> Self {
+        Error::Table(e)
+    }
+}
+
+impl From<ModelError> for Error {
+    fn from(e: ModelError) -> Self {
+        Error::Model(e)
+    }
+}
+
+impl From<DynamicsError> for Error {
+    fn from(e: DynamicsError) -> Self {
+        Error::Plant(e)
+    }
+}
+
+impl From<ControllerConfigError> for Error {
+    fn from(e: ControllerConfigError) -> Self {
+        Error::Controller(e)
+    }
+}
+
+impl From<ProfileError> for Error {
+    fn from(e: ProfileError) -> Self {
+        Error::Profile(Box::new(e))
+    }
+}
+
+impl From<Rejection> for Error {
+    fn from(e: Rejection) -> Self {
+        Error::Precheck(Box::new(e))
+    }
+}
+
+impl From<SimError> for Error {
+    fn from(e: SimError) -> Self {
+        Error::Sim(Box::new(e))
+    }
+}
+
+impl From<NodeError> for Error {
+    fn from(e: NodeError) -> Self {
+        Error::Sim(Box::new(SimError::Node(e)))
+    }
+}
+
+impl From<TransportError> for Error {
+    fn from(e: TransportError) -> Self {
+        Error::Transport(e)
+    }
+}
+
+impl From<shaketable_runtime::Error> for Error {
+    fn from(e: shaketable_runtime::Error) -> Self {
+        Error::Runtime(e)
+    }
+}
+
+impl From<DeploymentError> for Error {
+    fn from(e: DeploymentError) -> Self {
+        Error::Runtime(e.into())
+    }
+}
+
+impl From<CommissionError> for Error {
+    fn from(e: CommissionError) -> Self {
+        Error::Runtime(e.into())
+    }
+}
+
+impl From<SpecError> for Error {
+    fn from(e: SpecError) -> Self {
+        Error::Runtime(e.into())
+    }
+}
+
+impl From<FrfFileError> for Error {
+    fn from(e: FrfFileError) -> Self {
+        Error::Runtime(e.into())
+    }
+}
+
+impl From<VibError> for Error {
+    fn from(e: VibError) -> Self {
+        Error::Runtime(e.into())
+    }
+}
+
+impl From<PlotError> for Error {
+    fn from(e: PlotError) -> Self {
+        Error::Plot(e)
+    }
+}
+
+impl From<serde_json::Error> for Error {
+    fn from(e: serde_json::Error) -> Self {
+        Error::Json(e)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn messages_keep_what_the_scripts_and_docs_quote() {
+        let e = Error::OpenBus {
+            bus: "can0".into(),
+            interface: "can0".into(),
+            fd: true,
+            source: std::io::Error::from_raw_os_error(19),
+        };
+        let m = e.to_string();
+        assert!(
+            m.starts_with("can.bus \"can0\": cannot open SocketCAN interface \"can0\" (CAN FD): "),
+            "{m}"
+        );
+        assert_eq!(
+            Error::NotFinalized.to_string(),
+            "the run did not end in the finalized state (see the report above)"
+        );
+        let e = Error::Fault {
+            switch: "x@drop:S1".into(),
+            problem: FaultProblem::Time("x".parse::<f64>().unwrap_err()),
+        };
+        assert!(e.to_string().starts_with("--fault x@drop:S1: "), "{e}");
+    }
+}
