@@ -243,7 +243,7 @@ pub fn check_test(test: &Path, deployment: Option<&Path>) -> Result<(), Error> {
         file: deployment.map(Path::to_path_buf),
         error,
     })?;
-    let channels = crate::simulate::specimen_channels(&plan);
+    let channels = crate::setup::specimen_channels(&plan);
     let rate = dep.loop_.rate_hz;
     let t = shaketable_runtime::source::PreparedTest::load(
         &shaketable_runtime::source::TestOptions {

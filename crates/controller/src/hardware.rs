@@ -11,70 +11,23 @@ use std::time::Instant;
 
 use shaketable_canbus::clock::{Clock, MonotonicClock};
 use shaketable_canbus::codec::MASTER_NODE_ID;
-use shaketable_canbus::config::NetworkPlan;
 use shaketable_canbus::master::{BusMaster, Network};
-use shaketable_canbus::transport::socketcan::SocketCanTransport;
-use shaketable_dynamics::hydraulics::Hydraulics;
-use shaketable_dynamics::Dynamics;
-use shaketable_kinematics::config::TableConfig;
-use shaketable_kinematics::{Pose, Vector6};
-use shaketable_runtime::link::{Decode, OwnProfile};
-use shaketable_runtime::queue;
-
-use shaketable_motion::control::build_controller;
-use shaketable_runtime::deployment::Deployment;
+use shaketable_canbus::transport::Transport;
 use shaketable_runtime::driver::{self, LoopOptions, Status};
-use shaketable_runtime::engine::{Event, Runtime, RuntimeConfig};
+use shaketable_runtime::engine::{Event, Runtime};
+use shaketable_runtime::link::OwnProfile;
+use shaketable_runtime::queue;
 use shaketable_runtime::rt::RtClock;
+use shaketable_runtime::source::TestOptions;
 use shaketable_runtime::timing::Histogram;
-use shaketable_sim::nodes::{FaultAt, SimNodes};
-use shaketable_sim::{PlantModel, SensorModel};
+use shaketable_sim::nodes::FaultAt;
+use shaketable_sim::PlantModel;
 
 use crate::error::Error;
+use crate::setup::{open_buses, Base, Headline, Inputs, Play, Setup, Telemetry};
 
-/// Socket receive buffer asked for on every bus (a reader that falls behind loses nothing).
-const RX_BUFFER: usize = 1 << 20;
-
-fn load_table(p: Option<&Path>) -> Result<TableConfig, Error> {
-    match p {
-        Some(p) => Ok(TableConfig::from_path(p)?),
-        None => Ok(TableConfig::reference()),
-    }
-}
-
-fn sha(p: Option<&Path>, embedded: &str) -> String {
-    match p {
-        Some(p) => std::fs::read(p)
-            .map(|b| shaketable_runtime::telemetry::sha256_hex(&b))
-            .unwrap_or_else(|e| format!("unreadable: {e}")),
-        None => shaketable_runtime::telemetry::sha256_hex(embedded.as_bytes()),
-    }
-}
-
-/// Opens one SocketCAN socket per bus of `plan`, each accepting `accept(bus)`. A bus that
-/// cannot be opened is an error naming the bus and its interface.
-fn open_buses(
-    plan: &NetworkPlan,
-    clock: MonotonicClock,
-    accept: impl Fn(&shaketable_canbus::config::BusPlan) -> Vec<u16>,
-) -> Result<Vec<SocketCanTransport>, Error> {
-    let mut v = Vec::new();
-    for b in &plan.buses {
-        let t =
-            SocketCanTransport::open(&b.config.interface, b.is_fd(), &accept(b), b.index, clock)
-                .map_err(|source| Error::OpenBus {
-                    bus: b.config.name.clone(),
-                    interface: b.config.interface.clone(),
-                    fd: b.is_fd(),
-                    source,
-                })?;
-        if let Err(e) = t.set_rx_buffer(RX_BUFFER) {
-            tracing::warn!(bus = %b.config.name, "receive buffer not enlarged: {e}");
-        }
-        v.push(t);
-    }
-    Ok(v)
-}
+/// Longest wait for every node's boot-up while commissioning, ns.
+const BOOT_TIMEOUT_NS: u64 = 5_000_000_000;
 
 /// What `shaketable run` runs.
 #[derive(Debug, Clone)]
@@ -84,7 +37,7 @@ pub struct RunOptions {
     /// Profile TOML (or `test`).
     pub profile: Option<PathBuf>,
     /// A vibration test to run live instead of a profile.
-    pub test: Option<shaketable_runtime::source::TestOptions>,
+    pub test: Option<TestOptions>,
     /// Table TOML (default: the embedded reference table).
     pub table: Option<PathBuf>,
     /// Telemetry directory (default: the deployment's `[telemetry] directory`).
@@ -94,51 +47,31 @@ pub struct RunOptions {
 }
 
 /// `shaketable run`: the controller on real CAN interfaces. Returns the final report and
-/// whether the run ended finalized without a fault; set-up failures are `Err`. Not real-time safe as
-/// a whole; the loop thread (the caller's) gets the deployment's real-time settings.
+/// whether the run ended finalized without a fault; set-up failures are `Err`. Not
+/// real-time safe as a whole; the loop thread (the caller's) gets the deployment's
+/// real-time settings.
 pub fn run(o: &RunOptions) -> Result<(String, bool), Error> {
-    let table_cfg = load_table(o.table.as_deref())?;
-    let table = table_cfg.table;
-    let dep = Deployment::from_path(&o.deployment)?;
-    dep.check_against_table(&table)?;
-    let plan = dep.network().map_err(|error| Error::Can {
-        file: Some(o.deployment.clone()),
-        error,
-    })?;
-    let ccfg = dep.controller_config()?;
-    let hyd = Hydraulics::from_config(&table_cfg).map_err(Error::Hydraulics)?;
-    let ctrl = build_controller(&ccfg, &table, &hyd, dep.can.command_mode)?;
-    let home = table.home().to_vector();
-    let channels = crate::simulate::specimen_channels(&plan);
-    let (traj, prepared) = match (&o.profile, &o.test) {
-        (Some(p), None) => {
-            let traj = shaketable_motion::profile::load(p, home)?;
-            // The profile is checked against the table and the payload before anything
-            // moves.
-            let dynamics = Dynamics::with_payload(&table, ccfg.payload.payload())?;
-            let pname = p.display().to_string();
-            shaketable_motion::precheck::precheck(&traj, &dynamics, &hyd, &pname, 1e-3)?;
-            (Some(traj), None)
-        }
-        // A test's drive is only known as it runs: the limiter and the watchdogs hold it.
-        (None, Some(t)) => (
-            None,
-            Some(shaketable_runtime::source::PreparedTest::load(
-                t,
-                dep.loop_.rate_hz,
-                channels,
-            )?),
-        ),
+    let play = match (&o.profile, &o.test) {
+        (Some(p), None) => Play::Profile(Some(p.clone())),
+        (None, Some(t)) => Play::Test(t.clone()),
         _ => return Err(Error::ProfileOrTest),
     };
+    // The profile is checked against the table and the payload before anything moves.
+    let setup = Setup::load(&Inputs {
+        table: o.table.clone(),
+        deployment: Some(o.deployment.clone()),
+        play,
+        precheck: true,
+    })?;
 
     // Signals first: they must be blocked before any other thread exists.
     let status = Status::shared();
     driver::install_signals(status.clone())?;
 
+    let plan = &setup.base.plan;
     let clock = RtClock::new();
-    let transports = open_buses(&plan, clock.transport_clock(), |b| {
-        BusMaster::new(&plan, b).accepted_cob_ids()
+    let transports = open_buses(plan, clock.transport_clock(), |b| {
+        BusMaster::new(plan, b).accepted_cob_ids()
     })?;
     for b in &plan.buses {
         println!(
@@ -154,30 +87,27 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), Error> {
             }
         );
     }
-    let cfg = RuntimeConfig::new(&dep, &table);
-    let h = [home[0], home[1], home[2], home[3], home[4], home[5]];
-    let decode = Decode::new(cfg.calibration(), cfg.sensor_frame(), &h);
-    let mut hw = OwnProfile::new(Network::new(&plan, transports), decode, cfg.mode);
+    let interfaces: Vec<String> = plan
+        .buses
+        .iter()
+        .map(|b| b.config.interface.clone())
+        .collect();
+    let meta = setup.metadata("run", Some(interfaces.clone()));
+    let Setup {
+        base,
+        controller,
+        what,
+        name,
+        ..
+    } = setup;
+    let dep = &base.deployment;
+    let cfg = base.runtime_config();
+    let decode = base.decode(&cfg);
+    let mut hw = OwnProfile::new(Network::new(&base.plan, transports), decode, cfg.mode);
 
     // The test controller's thread starts before the loop thread takes its real-time
     // settings, so it keeps normal scheduling and runs beside the loop, not on its core.
-    let (name, source, test) = match (traj, prepared) {
-        (Some(traj), _) => (
-            format!("profile \"{}\"", traj.name()),
-            shaketable_runtime::source::Source::Profile(traj),
-            None,
-        ),
-        (None, Some(t)) => {
-            let name = format!("test {}", t.spec.name);
-            let (src, run) = t.start(dep.loop_.rate_hz, channels, home)?;
-            (
-                name,
-                shaketable_runtime::source::Source::Test(Box::new(src)),
-                Some(run),
-            )
-        }
-        (None, None) => return Err(Error::ProfileOrTest),
-    };
+    let (source, test) = what.start(&base)?;
 
     let rtr = shaketable_runtime::rt::setup(
         dep.loop_.fifo_priority,
@@ -203,7 +133,7 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), Error> {
     let n = hw.commission(
         dep.can.heartbeat_period_ms,
         dep.can.heartbeat_timeout_ms,
-        5_000_000_000,
+        BOOT_TIMEOUT_NS,
     )?;
     println!("commissioned {n} nodes");
 
@@ -227,32 +157,16 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), Error> {
             name: "events",
             source,
         })?;
-    let mut rt = Runtime::new(cfg, table, ctrl, source).with_events(ev_tx);
-    let meta = serde_json::json!({
-        "software": format!("shaketable {}", env!("CARGO_PKG_VERSION")),
-        "mode": "run",
-        "rate_hz": dep.loop_.rate_hz,
-        "buses": plan.buses.iter().map(|b| b.config.interface.clone()).collect::<Vec<_>>(),
-        "table_sha256": sha(o.table.as_deref(), shaketable_kinematics::config::REFERENCE_TABLE_TOML),
-        "deployment_sha256": sha(Some(&o.deployment), ""),
-        "profile_sha256": sha(o.profile.as_deref().or(o.test.as_ref().map(|t| t.spec.as_path())), ""),
-        "profile": name,
-        "states": shaketable_runtime::lifecycle::STATES.iter().map(|s| s.name()).collect::<Vec<_>>(),
-        "causes": shaketable_motion::safety::Cause::NAMES.iter().map(|(c, n)| serde_json::json!({"code": c, "name": n})).collect::<Vec<_>>(),
-    });
+    let mut rt = Runtime::new(cfg, base.table, controller, source).with_events(ev_tx);
     let tdir = o
         .telemetry
         .clone()
         .unwrap_or_else(|| PathBuf::from(&dep.telemetry.directory));
-    let writer = if tdir.as_os_str().is_empty() {
+    // An empty `[telemetry] directory` writes none.
+    let telemetry = if tdir.as_os_str().is_empty() {
         None
     } else {
-        let (tx, w) =
-            shaketable_runtime::telemetry::open(&tdir, "run", dep.telemetry.queue_capacity, meta)
-                .map_err(|source| Error::Telemetry {
-                dir: tdir.clone(),
-                source,
-            })?;
+        let (tx, w) = Telemetry::open(&tdir, "run", dep.telemetry.queue_capacity, meta)?;
         rt = rt.with_telemetry(tx);
         Some(w)
     };
@@ -277,27 +191,14 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), Error> {
     bar.finish();
     let wall_s = wall.elapsed().as_secs_f64();
     drop(operator);
-    let mut text = format!(
-        "shaketable run: {} ({:.1} s), {} control, {} mode, {} Hz, buses {}\n",
-        name,
-        duration,
-        ccfg.law.name(),
-        dep.can.command_mode.name(),
-        dep.loop_.rate_hz,
-        plan.buses
-            .iter()
-            .map(|b| b.config.interface.as_str())
-            .collect::<Vec<_>>()
-            .join(", ")
-    );
-    text.push_str(&shaketable_runtime::report::final_report(
-        &rt, outcome, 0.0, wall_s,
-    ));
-    if let Some(t) = test {
-        text.push_str(&t.finish().text());
-    }
+    let test = test.map(|t| t.finish());
+    let head = Headline {
+        mode: "run",
+        name: &name,
+        place: format!("buses {}", interfaces.join(", ")),
+    };
+    let mut text = base.report(&head, &rt, outcome, (0.0, wall_s), test.as_ref());
     for (m, t) in hw.network().buses() {
-        use shaketable_canbus::transport::Transport;
         let c = t.counters();
         text.push_str(&format!(
             "bus {}: tx {} rx {} tx-queue-full {} error frames {}\n",
@@ -308,27 +209,13 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), Error> {
             c.error_frames
         ));
     }
+    // The events thread ends once the runtime's end of the queue is gone.
     drop(rt);
     if let Ok(ev) = events.join() {
         text.push_str(&format!("events: {}\n", ev.len()));
     }
-    if let Some(w) = writer {
-        let s = w
-            .finish(serde_json::json!({
-                "final_state": outcome.state.name(),
-                "cause": outcome.cause.map(|c| c.name()),
-                "cause_text": outcome.cause.map(|c| c.to_string()),
-            }))
-            .map_err(|source| Error::Telemetry {
-                dir: tdir.clone(),
-                source,
-            })?;
-        text.push_str(&format!(
-            "telemetry: {} records, {} dropped ({})\n",
-            s.written,
-            s.dropped,
-            tdir.display()
-        ));
+    if let Some(w) = telemetry {
+        text.push_str(&w.finish(&outcome)?);
     }
     let ok = outcome.state == shaketable_runtime::lifecycle::State::Finalized
         && outcome.cause.is_none_or(|c| c.is_normal());
@@ -354,47 +241,27 @@ pub struct DriveSimOptions {
     pub plant: PlantModel,
 }
 
+/// Transport errors printed before the rest are only counted (a broken bus would flood
+/// the terminal).
+const ERRORS_PRINTED: u64 = 10;
+
 /// `shaketable-drive-sim`: every node of the deployment on its bus, over the simulated
 /// plant, until idle or `max_s`. Returns a summary.
 pub fn drive_sim(o: &DriveSimOptions) -> Result<String, Error> {
-    let table_cfg = load_table(o.table.as_deref())?;
-    let table = table_cfg.table;
-    let dep = match &o.deployment {
-        Some(p) => Deployment::from_path(p)?,
-        None => Deployment::default_deployment()?,
-    };
-    dep.check_against_table(&table)?;
-    let plan = dep.network().map_err(|error| Error::Can {
-        file: o.deployment.clone(),
-        error,
-    })?;
-    let ccfg = dep.controller_config()?;
-    let hyd = Hydraulics::from_config(&table_cfg).map_err(Error::Hydraulics)?;
-    let truth = Dynamics::with_payload(&table, ccfg.payload.payload())?;
-    let home = table.home().to_vector();
-    // At rest 20 mm below home, as `shaketable simulate` starts; homing lifts it.
-    let rest = Pose::from_vector(&(home + Vector6::new(0.0, 0.0, -0.02, 0.0, 0.0, 0.0)));
-    let plant = o.plant.build(truth, hyd, &rest, SensorModel::default())?;
+    let base = Base::load(o.table.as_deref(), o.deployment.as_deref())?;
+    let plant = base.plant(o.plant)?;
+    let plan = &base.plan;
     let clock = MonotonicClock::new();
     // Only what a node listens to: NMT, SYNC, the master heartbeat, its RPDOs and SDO.
-    let transports = open_buses(&plan, clock, |b| {
+    let transports = open_buses(plan, clock, |b| {
         let mut a = vec![0x000, plan.sync_cob_id, 0x700 + u16::from(MASTER_NODE_ID)];
         for n in &b.nodes {
             a.extend([n.cobs.rpdo[0], n.cobs.rpdo[1], n.cobs.sdo_rx]);
         }
         a
     })?;
-    let cfg = RuntimeConfig::new(&dep, &table);
-    let h = [home[0], home[1], home[2], home[3], home[4], home[5]];
-    let mut sim = SimNodes::new(
-        &plan,
-        transports,
-        plant,
-        cfg.calibration(),
-        cfg.sensor_frame(),
-        h,
-    )
-    .with_faults(&o.faults);
+    let cfg = base.runtime_config();
+    let mut sim = base.sim_nodes(&cfg, transports, plant, &o.faults);
     for b in &plan.buses {
         let names: Vec<String> = b.nodes.iter().map(|n| n.role.to_string()).collect();
         println!(
@@ -421,7 +288,7 @@ pub fn drive_sim(o: &DriveSimOptions) -> Result<String, Error> {
             Ok(false) => {}
             Err(e) => {
                 errors += 1;
-                if errors < 10 {
+                if errors < ERRORS_PRINTED {
                     eprintln!("drive-sim: {e}");
                 }
             }
@@ -430,7 +297,7 @@ pub fn drive_sim(o: &DriveSimOptions) -> Result<String, Error> {
         let t_pump = Instant::now();
         if let Err(e) = sim.pump() {
             errors += 1;
-            if errors < 10 {
+            if errors < ERRORS_PRINTED {
                 eprintln!("drive-sim: {e}");
             }
         }

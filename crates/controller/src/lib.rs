@@ -1,6 +1,6 @@
 //! The `shaketable` binary's library: the command line's offline subcommands, the reports
-//! (run, control verification, vibration tests with their figures), and the entry points of
-//! `simulate`, `run` and `shaketable-drive-sim` with the set-up they share.
+//! (run, control verification, vibration tests with their figures), the entry points of
+//! `simulate`, `run` and `shaketable-drive-sim`, the set-up they share and the one error type.
 #![doc = include_str!("../README.md")]
 
 pub mod cmd;
@@ -8,6 +8,7 @@ pub mod error;
 #[cfg(target_os = "linux")]
 pub mod hardware;
 pub mod report;
+pub mod setup;
 pub mod simulate;
 
 pub use error::Error;

@@ -5,8 +5,8 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use shaketable_controller::cmd;
+use shaketable_controller::setup::load_table;
 use shaketable_controller::Error;
-use shaketable_kinematics::config::TableConfig;
 
 /// Control core of a 6-DOF hydraulic bell-crank shaking table.
 #[derive(Parser, Debug)]
@@ -155,13 +155,6 @@ impl TestArgs {
                     .clone()
                     .unwrap_or_else(|| PathBuf::from("vibration-test")),
             })
-    }
-}
-
-fn load_table(path: Option<&std::path::Path>) -> Result<TableConfig, Error> {
-    match path {
-        Some(p) => Ok(TableConfig::from_path(p)?),
-        None => Ok(TableConfig::reference()),
     }
 }
 

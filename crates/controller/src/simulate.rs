@@ -4,28 +4,30 @@
 //! sensor noise) and faster than real time; `realtime` paces it on CLOCK_MONOTONIC instead,
 //! for loop-timing figures.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use shaketable_canbus::clock::{Clock, ManualClock};
 use shaketable_canbus::transport::mem::{MemBus, MemPort};
-use shaketable_dynamics::hydraulics::Hydraulics;
-use shaketable_dynamics::Dynamics;
-use shaketable_kinematics::{Pose, Table, Vector6};
 
-use shaketable_motion::control::build_controller;
-use shaketable_runtime::deployment::Deployment;
 use shaketable_runtime::driver::{self, LoopOptions, Status};
-use shaketable_runtime::engine::{Event, Runtime, RuntimeConfig};
-use shaketable_runtime::link::Decode;
+use shaketable_runtime::engine::{Event, Runtime};
 use shaketable_runtime::queue;
 use shaketable_runtime::rt::RtClock;
-use shaketable_runtime::source::{PreparedTest, Source, TestOptions};
+use shaketable_runtime::source::TestOptions;
 use shaketable_sim::hardware::SimHardware;
-use shaketable_sim::nodes::{FaultAt, SimNodes};
-use shaketable_sim::{PlantModel, SensorModel};
+use shaketable_sim::nodes::FaultAt;
+use shaketable_sim::PlantModel;
 
 use crate::error::{Error, FaultProblem};
+use crate::setup::{Headline, Inputs, Play, Setup, Telemetry, What};
+
+/// Longest wait for every simulated node's boot-up while commissioning, ns.
+const BOOT_TIMEOUT_NS: u64 = 2_000_000_000;
+
+/// Simulated time the loop may run past the profile's end (homing, the stop and the
+/// depressurising), s: the bound on a run that never ends by itself.
+const OVERRUN_S: f64 = 120.0;
 
 /// What to simulate.
 #[derive(Debug, Clone, Default)]
@@ -51,15 +53,6 @@ pub struct SimOptions {
     pub test: Option<TestOptions>,
 }
 
-/// Specimen channels the sensor/I/O node of `plan` carries.
-pub fn specimen_channels(plan: &shaketable_canbus::config::NetworkPlan) -> u8 {
-    plan.buses
-        .iter()
-        .flat_map(|b| b.nodes.iter())
-        .find(|n| n.role == shaketable_canbus::NodeRole::SensorIo)
-        .map_or(0, |n| n.specimen_channels)
-}
-
 /// The final report of a run.
 #[derive(Debug, Clone)]
 pub struct RunReport {
@@ -77,53 +70,33 @@ pub struct RunReport {
     pub test: Option<shaketable_runtime::source::TestOutcome>,
 }
 
-fn file_hash(p: Option<&Path>, embedded: &str) -> String {
-    match p {
-        Some(p) => std::fs::read(p)
-            .map(|b| shaketable_runtime::telemetry::sha256_hex(&b))
-            .unwrap_or_else(|e| format!("unreadable: {e}")),
-        None => shaketable_runtime::telemetry::sha256_hex(embedded.as_bytes()),
-    }
-}
-
 /// Runs the simulation and returns its report. Not real-time safe as a whole (the cycle
 /// inside is).
 pub fn simulate(o: &SimOptions) -> Result<RunReport, Error> {
-    let table_cfg = match &o.table {
-        Some(p) => shaketable_kinematics::config::TableConfig::from_path(p)?,
-        None => shaketable_kinematics::config::TableConfig::reference(),
+    let play = match (&o.profile, &o.test) {
+        (Some(_), Some(_)) => return Err(Error::ProfileAndTest),
+        (_, Some(t)) => Play::Test(t.clone()),
+        (p, None) => Play::Profile(p.clone()),
     };
-    let table: Table = table_cfg.table;
-    let dep = match &o.deployment {
-        Some(p) => Deployment::from_path(p)?,
-        None => Deployment::default_deployment()?,
-    };
-    dep.check_against_table(&table)?;
-    let plan = dep.network().map_err(|error| Error::Can {
-        file: o.deployment.clone(),
-        error,
+    let setup = Setup::load(&Inputs {
+        table: o.table.clone(),
+        deployment: o.deployment.clone(),
+        play,
+        // No pre-check in simulation (yet): see `Inputs::precheck`.
+        precheck: false,
     })?;
-    let ccfg = dep.controller_config()?;
-    let hyd = Hydraulics::from_config(&table_cfg).map_err(Error::Hydraulics)?;
-    let ctrl = build_controller(&ccfg, &table, &hyd, dep.can.command_mode)?;
-    let home = table.home().to_vector();
-    if o.test.is_some() && o.profile.is_some() {
-        return Err(Error::ProfileAndTest);
-    }
-    let channels = specimen_channels(&plan);
-    let prepared = match &o.test {
-        Some(t) => Some(PreparedTest::load(t, dep.loop_.rate_hz, channels)?),
-        None => None,
-    };
-    let traj = match &o.profile {
-        Some(p) => shaketable_motion::profile::load(p, home)?,
-        None => shaketable_motion::profile::default_profile(home)?,
-    };
-    let truth = Dynamics::with_payload(&table, ccfg.payload.payload())?;
-    // At rest 20 mm below home, where the run starts; homing lifts it.
-    let rest = Pose::from_vector(&(home + Vector6::new(0.0, 0.0, -0.02, 0.0, 0.0, 0.0)));
-    let mut plant = o.plant.build(truth, hyd, &rest, SensorModel::default())?;
-    if let Some(t) = &prepared {
+    let meta = setup.metadata("simulate", None);
+    let Setup {
+        base,
+        controller,
+        what,
+        name,
+        ..
+    } = setup;
+    let dep = &base.deployment;
+    let plan = &base.plan;
+    let mut plant = base.plant(o.plant)?;
+    if let What::Test(t) = &what {
         plant.set_specimens(&t.spec.specimens)?;
     }
 
@@ -133,69 +106,31 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, Error> {
         .iter()
         .map(|b| MemBus::new(clock.clone(), b.index))
         .collect();
-    let master_ports: Vec<MemPort> = buses.iter().map(|b| b.port(b_fd(&plan, b))).collect();
-    let sim_ports: Vec<MemPort> = buses.iter().map(|b| b.port(b_fd(&plan, b))).collect();
-    let cfg = RuntimeConfig::new(&dep, &table);
-    let h = [home[0], home[1], home[2], home[3], home[4], home[5]];
-    let nodes = SimNodes::new(
-        &plan,
-        sim_ports,
-        plant,
-        cfg.calibration(),
-        cfg.sensor_frame(),
-        h,
-    )
-    .with_faults(&o.faults);
-    let decode = Decode::new(cfg.calibration(), cfg.sensor_frame(), &h);
-    let mut hw = SimHardware::new(&plan, master_ports, nodes, decode, cfg.mode, None)?;
+    // One frame format for every port: FD when any bus is (the in-memory bus carries both).
+    let fd = plan.buses.iter().any(|b| b.is_fd());
+    let master_ports: Vec<MemPort> = buses.iter().map(|b| b.port(fd)).collect();
+    let sim_ports: Vec<MemPort> = buses.iter().map(|b| b.port(fd)).collect();
+    let cfg = base.runtime_config();
+    let nodes = base.sim_nodes(&cfg, sim_ports, plant, &o.faults);
+    let decode = base.decode(&cfg);
+    let mut hw = SimHardware::new(plan, master_ports, nodes, decode, cfg.mode, None)?;
     hw.commission(
         dep.can.heartbeat_period_ms,
         dep.can.heartbeat_timeout_ms,
-        2_000_000_000,
+        BOOT_TIMEOUT_NS,
     )?;
     let (ev_tx, mut ev_rx) = queue::bounded::<Event>(1024);
-    let (name, source, test) = match prepared {
-        Some(t) => {
-            let name = format!("test {}", t.spec.name);
-            // On the simulated clock the loop waits for the test controller (deterministic);
-            // paced on the real clock it runs as on hardware.
-            let (src, run) = t.start(dep.loop_.rate_hz, channels, home)?;
-            (name, Source::Test(Box::new(src)), Some(run))
-        }
-        None => (
-            format!("profile \"{}\"", traj.name()),
-            Source::Profile(traj.clone()),
-            None,
-        ),
-    };
-    let mut rt = Runtime::new(cfg, table, ctrl, source).with_events(ev_tx);
+    // On the simulated clock the loop waits for a test's controller (deterministic); paced
+    // on the real clock it runs as on hardware.
+    let (source, test) = what.start(&base)?;
+    let mut rt = Runtime::new(cfg, base.table, controller, source).with_events(ev_tx);
     // The runtime's own cycle timing runs on the in-memory bus's clock, which only moves
     // between cycles (by hand, or paced on the real clock with `--realtime`): time the
     // cycles' own work on CLOCK_MONOTONIC in both modes.
     rt = rt.with_wall_compute();
-    let meta = serde_json::json!({
-        "software": format!("shaketable {}", env!("CARGO_PKG_VERSION")),
-        "mode": "simulate",
-        "rate_hz": dep.loop_.rate_hz,
-        "table_sha256": file_hash(o.table.as_deref(), shaketable_kinematics::config::REFERENCE_TABLE_TOML),
-        "deployment_sha256": file_hash(o.deployment.as_deref(), shaketable_runtime::deployment::DEFAULT_DEPLOYMENT),
-        "profile_sha256": file_hash(o.profile.as_deref(), shaketable_motion::profile::SINE6),
-        "profile": name,
-        "states": shaketable_runtime::lifecycle::STATES.iter().map(|s| s.name()).collect::<Vec<_>>(),
-        "causes": shaketable_motion::safety::Cause::NAMES.iter().map(|(c, n)| serde_json::json!({"code": c, "name": n})).collect::<Vec<_>>(),
-    });
-    let writer = match &o.telemetry {
+    let telemetry = match &o.telemetry {
         Some(dir) => {
-            let (tx, w) = shaketable_runtime::telemetry::open(
-                dir,
-                "simulate",
-                dep.telemetry.queue_capacity,
-                meta.clone(),
-            )
-            .map_err(|source| Error::Telemetry {
-                dir: dir.clone(),
-                source,
-            })?;
+            let (tx, w) = Telemetry::open(dir, "simulate", dep.telemetry.queue_capacity, meta)?;
             rt = rt.with_telemetry(tx);
             Some(w)
         }
@@ -206,10 +141,9 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, Error> {
     let duration = rt.profile_duration();
     let bar =
         shaketable_runtime::progress::Progress::start(o.progress && duration > 3.0, status.clone());
-    let mut events: Vec<String> = Vec::new();
     let mut on_cycle = |_: &Runtime<_, _>| {};
     let opts = LoopOptions {
-        max_cycles: ((duration + 120.0) * dep.loop_.rate_hz) as u64,
+        max_cycles: ((duration + OVERRUN_S) * dep.loop_.rate_hz) as u64,
         fault_hold_cycles: (dep.lifecycle.depressurise_s * dep.loop_.rate_hz) as u64,
     };
     let outcome = if o.realtime {
@@ -230,44 +164,22 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, Error> {
         driver::run_lockstep(&mut rt, &mut hw, &clock, &status, opts, &mut on_cycle)
     };
     bar.finish();
+    // A simulation logs its events once the loop has ended (the loop's thread is the only
+    // one; `run` logs them as they come from a thread of their own).
     while let Some(e) = ev_rx.try_recv() {
-        let line = shaketable_runtime::report::log_event(&e);
-        events.push(line);
+        shaketable_runtime::report::log_event(&e);
     }
     let wall_s = wall.elapsed().as_secs_f64();
     let sim_s = rt.timing.cycles as f64 / dep.loop_.rate_hz;
-    let mut text = String::new();
-    text.push_str(&format!(
-        "shaketable simulate: {} ({:.1} s), {} control, {} mode, {} Hz, {} plant\n",
-        name,
-        duration,
-        ccfg.law.name(),
-        dep.can.command_mode.name(),
-        dep.loop_.rate_hz,
-        o.plant.name()
-    ));
-    text.push_str(&shaketable_runtime::report::final_report(
-        &rt, outcome, sim_s, wall_s,
-    ));
     let test = test.map(|t| t.finish());
-    if let Some(t) = &test {
-        text.push_str(&t.text());
-    }
-    if let Some(w) = writer {
-        let s = w
-            .finish(serde_json::json!({
-                "final_state": outcome.state.name(),
-                "cause": outcome.cause.map(|c| c.name()),
-                "cause_text": outcome.cause.map(|c| c.to_string()),
-            }))
-            .map_err(|source| Error::Telemetry {
-                dir: o.telemetry.clone().unwrap_or_default(),
-                source,
-            })?;
-        text.push_str(&format!(
-            "telemetry: {} records, {} dropped\n",
-            s.written, s.dropped
-        ));
+    let head = Headline {
+        mode: "simulate",
+        name: &name,
+        place: format!("{} plant", o.plant.name()),
+    };
+    let mut text = base.report(&head, &rt, outcome, (sim_s, wall_s), test.as_ref());
+    if let Some(w) = telemetry {
+        text.push_str(&w.finish(&outcome)?);
     }
     if let Some(e) = hw.nodes().error() {
         text.push_str(&format!("simulated nodes: transport error {e}\n"));
@@ -277,7 +189,6 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, Error> {
     for (r, s) in rms_pose.iter_mut().zip(rt.tracking.sum_sq_pose.iter()) {
         *r = (s / n).sqrt();
     }
-    let _ = events;
     Ok(RunReport {
         text,
         final_state: outcome.state.name().into(),
@@ -286,10 +197,6 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, Error> {
         clipped: rt.clipped(),
         test,
     })
-}
-
-fn b_fd(plan: &shaketable_canbus::config::NetworkPlan, _b: &MemBus) -> bool {
-    plan.buses.iter().any(|b| b.is_fd())
 }
 
 /// The real clock driving the in-memory bus's clock (for real-time paced simulation).

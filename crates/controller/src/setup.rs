@@ -1,0 +1,501 @@
+//! The one set-up path of `shaketable run`, `shaketable simulate` and
+//! `shaketable-drive-sim`: the table, the deployment checked against it, the network plan,
+//! the controller configuration and the hydraulics ([`Base`], all three), then the
+//! controller, what to play (a profile with its pre-check, or a vibration test) and the
+//! telemetry metadata ([`Setup`], the two that run the controller), the runtime's
+//! configuration and decode, the simulated plant and nodes, the telemetry files and the
+//! final report. Each entry point keeps only what differs: its transport, its clock and its
+//! loop.
+//!
+//! Not real-time safe: everything here runs before the loop starts or after it ends.
+
+use std::path::{Path, PathBuf};
+
+use shaketable_canbus::config::NetworkPlan;
+use shaketable_canbus::transport::Transport;
+use shaketable_canbus::NodeRole;
+use shaketable_dynamics::hydraulics::Hydraulics;
+use shaketable_dynamics::Dynamics;
+use shaketable_kinematics::config::{TableConfig, REFERENCE_TABLE_TOML};
+use shaketable_kinematics::{Pose, Table, Vector6};
+use shaketable_motion::control::{build_controller, Controller, ControllerConfig};
+use shaketable_motion::cycle::Reference;
+use shaketable_motion::io::MotionController;
+use shaketable_motion::profile::Trajectory;
+use shaketable_runtime::deployment::{Deployment, DeploymentError, DEFAULT_DEPLOYMENT};
+use shaketable_runtime::engine::{Outcome, Runtime, RuntimeConfig};
+use shaketable_runtime::link::Decode;
+use shaketable_runtime::source::{PreparedTest, RunningTest, Source, TestOptions, TestOutcome};
+use shaketable_runtime::telemetry::{TelemetryTx, TelemetryWriter};
+use shaketable_sim::nodes::{FaultAt, SimNodes};
+use shaketable_sim::{PlantModel, SensorModel, TablePlant};
+
+use crate::error::Error;
+
+/// Where the simulated table rests before homing: 20 mm below home, m (homing lifts it).
+const REST_BELOW_HOME_M: f64 = 0.02;
+
+/// Specimen channels the sensor/I/O node of `plan` carries.
+pub fn specimen_channels(plan: &NetworkPlan) -> u8 {
+    plan.buses
+        .iter()
+        .flat_map(|b| b.nodes.iter())
+        .find(|n| n.role == NodeRole::SensorIo)
+        .map_or(0, |n| n.specimen_channels)
+}
+
+/// SHA-256 of the file at `p`, or of `embedded` when no file is named. A file that cannot be
+/// read is recorded as such rather than failing the run: the hash is a record, not a check.
+pub fn file_hash(p: Option<&Path>, embedded: &str) -> String {
+    match p {
+        Some(p) => std::fs::read(p)
+            .map(|b| shaketable_runtime::telemetry::sha256_hex(&b))
+            .unwrap_or_else(|e| format!("unreadable: {e}")),
+        None => shaketable_runtime::telemetry::sha256_hex(embedded.as_bytes()),
+    }
+}
+
+/// The table file at `p`, or the embedded reference table.
+pub fn load_table(p: Option<&Path>) -> Result<TableConfig, Error> {
+    match p {
+        Some(p) => Ok(TableConfig::from_path(p)?),
+        None => Ok(TableConfig::reference()),
+    }
+}
+
+/// What every entry point loads: the table, the deployment (checked against the table),
+/// its network plan, its controller configuration and the table's hydraulics.
+pub struct Base {
+    /// The table file as read.
+    pub table_config: TableConfig,
+    /// The validated table.
+    pub table: Table,
+    /// The deployment.
+    pub deployment: Deployment,
+    /// Its CAN network, planned at its loop rate.
+    pub plan: NetworkPlan,
+    /// Its validated `[controller]`.
+    pub controller: ControllerConfig,
+    /// The table's hydraulics.
+    pub hydraulics: Hydraulics,
+    table_file: Option<PathBuf>,
+    deployment_file: Option<PathBuf>,
+}
+
+impl Base {
+    /// Loads the table at `table` (default: the embedded reference table) and the
+    /// deployment at `deployment` (default: the embedded default deployment).
+    pub fn load(table: Option<&Path>, deployment: Option<&Path>) -> Result<Base, Error> {
+        let table_config = load_table(table)?;
+        let t = table_config.table;
+        let dep = match deployment {
+            Some(p) => Deployment::from_path(p)?,
+            None => Deployment::default_deployment()?,
+        };
+        // The calibration check is the deployment's, so its error names the file.
+        dep.check_against_table(&t).map_err(|e| DeploymentError {
+            file: deployment.map(Path::to_path_buf),
+            ..e
+        })?;
+        let plan = dep.network().map_err(|error| Error::Can {
+            file: deployment.map(Path::to_path_buf),
+            error,
+        })?;
+        let controller = dep.controller_config()?;
+        let hydraulics = Hydraulics::from_config(&table_config).map_err(Error::Hydraulics)?;
+        Ok(Base {
+            table_config,
+            table: t,
+            deployment: dep,
+            plan,
+            controller,
+            hydraulics,
+            table_file: table.map(Path::to_path_buf),
+            deployment_file: deployment.map(Path::to_path_buf),
+        })
+    }
+
+    /// The loop rate, Hz.
+    pub fn rate_hz(&self) -> f64 {
+        self.deployment.loop_.rate_hz
+    }
+
+    /// The home pose as a vector.
+    pub fn home(&self) -> Vector6 {
+        self.table.home().to_vector()
+    }
+
+    /// The home pose as the array the decode and the simulated nodes take.
+    pub fn home_array(&self) -> [f64; 6] {
+        let h = self.home();
+        [h[0], h[1], h[2], h[3], h[4], h[5]]
+    }
+
+    /// Specimen channels of the deployment's sensor/I/O node.
+    pub fn specimen_channels(&self) -> u8 {
+        specimen_channels(&self.plan)
+    }
+
+    /// The runtime's configuration, derived from the deployment and the table.
+    pub fn runtime_config(&self) -> RuntimeConfig {
+        RuntimeConfig::new(&self.deployment, &self.table)
+    }
+
+    /// The calibration and sensor frame the master applies to what it decodes.
+    pub fn decode(&self, cfg: &RuntimeConfig) -> Decode {
+        Decode::new(cfg.calibration(), cfg.sensor_frame(), &self.home_array())
+    }
+
+    /// The simulated table of `model`: the table with the deployment's payload on its
+    /// hydraulics, at rest below home as a real table starts.
+    pub fn plant(&self, model: PlantModel) -> Result<TablePlant, Error> {
+        let truth = Dynamics::with_payload(&self.table, self.controller.payload.payload())?;
+        let rest = Pose::from_vector(
+            &(self.home() + Vector6::new(0.0, 0.0, -REST_BELOW_HOME_M, 0.0, 0.0, 0.0)),
+        );
+        Ok(model.build(truth, self.hydraulics, &rest, SensorModel::default())?)
+    }
+
+    /// The deployment's drives and sensor/I/O node, simulated over `plant` on `transports`
+    /// (one per bus), with the deployment's calibration and `faults`.
+    pub fn sim_nodes<T: Transport>(
+        &self,
+        cfg: &RuntimeConfig,
+        transports: Vec<T>,
+        plant: TablePlant,
+        faults: &[FaultAt],
+    ) -> SimNodes<TablePlant, T> {
+        SimNodes::new(
+            &self.plan,
+            transports,
+            plant,
+            cfg.calibration(),
+            cfg.sensor_frame(),
+            self.home_array(),
+        )
+        .with_faults(faults)
+    }
+
+    /// The final report's common part: the headline (what ran, with which law and mode, at
+    /// what rate, `place`: the buses or the plant), the runtime's report and a live test's
+    /// outcome. `times` are the simulated and the wall-clock seconds.
+    pub fn report<C: MotionController, R: Reference>(
+        &self,
+        head: &Headline<'_>,
+        rt: &Runtime<C, R>,
+        outcome: Outcome,
+        times: (f64, f64),
+        test: Option<&TestOutcome>,
+    ) -> String {
+        let mut text = format!(
+            "shaketable {}: {} ({:.1} s), {} control, {} mode, {} Hz, {}\n",
+            head.mode,
+            head.name,
+            rt.profile_duration(),
+            self.controller.law.name(),
+            self.deployment.can.command_mode.name(),
+            self.rate_hz(),
+            head.place
+        );
+        text.push_str(&shaketable_runtime::report::final_report(
+            rt, outcome, times.0, times.1,
+        ));
+        if let Some(t) = test {
+            text.push_str(&t.text());
+        }
+        text
+    }
+}
+
+/// What the final report's headline names besides the deployment.
+pub struct Headline<'a> {
+    /// The subcommand: `run` or `simulate`.
+    pub mode: &'static str,
+    /// What ran: `profile "…"` or `test …`.
+    pub name: &'a str,
+    /// Where it ran: `buses can0, can1` or `full plant`.
+    pub place: String,
+}
+
+/// What to play in the running state, as the command line names it.
+#[derive(Debug, Clone)]
+pub enum Play {
+    /// A profile file; `None`: the embedded 6-DOF sine.
+    Profile(Option<PathBuf>),
+    /// A vibration test run live.
+    Test(TestOptions),
+}
+
+/// What [`Setup::load`] reads.
+#[derive(Debug, Clone)]
+pub struct Inputs {
+    /// Table TOML (default: the embedded reference table).
+    pub table: Option<PathBuf>,
+    /// Deployment TOML (default: the embedded default deployment).
+    pub deployment: Option<PathBuf>,
+    /// The profile or the test.
+    pub play: Play,
+    /// Pre-check a profile against the table, the payload and the hydraulics before
+    /// anything moves. `run` does; `simulate` does not today, so that it can show how the
+    /// runtime's limits and watchdogs stop a profile the pre-check would refuse (a later
+    /// issue makes both pre-check). A test's drive is only known as it runs: the limiter
+    /// and the watchdogs hold it, with or without this flag.
+    pub precheck: bool,
+}
+
+/// What plays, loaded.
+pub enum What {
+    /// A profile's trajectory.
+    Profile(Trajectory),
+    /// A vibration test, before its controller thread starts (boxed: it is much larger than
+    /// a profile).
+    Test(Box<PreparedTest>),
+}
+
+/// Everything `run` and `simulate` set up before they choose a transport, a clock and a
+/// loop.
+pub struct Setup {
+    /// Table, deployment, plan, controller configuration, hydraulics.
+    pub base: Base,
+    /// The deployment's motion controller.
+    pub controller: Controller,
+    /// What plays.
+    pub what: What,
+    /// What plays, as the reports name it: `profile "…"` or `test …`.
+    pub name: String,
+    /// The file that plays (`None`: the embedded profile), for its hash.
+    played_file: Option<PathBuf>,
+}
+
+impl Setup {
+    /// Loads `i`: [`Base::load`], the controller, then the profile (pre-checked when
+    /// `i.precheck`) or the test (its limit channels against the sensor node's).
+    pub fn load(i: &Inputs) -> Result<Setup, Error> {
+        let base = Base::load(i.table.as_deref(), i.deployment.as_deref())?;
+        let controller = build_controller(
+            &base.controller,
+            &base.table,
+            &base.hydraulics,
+            base.deployment.can.command_mode,
+        )?;
+        let (what, name, played_file) = match &i.play {
+            Play::Profile(p) => {
+                let traj = match p {
+                    Some(p) => shaketable_motion::profile::load(p, base.home())?,
+                    None => shaketable_motion::profile::default_profile(base.home())?,
+                };
+                if i.precheck {
+                    let dynamics =
+                        Dynamics::with_payload(&base.table, base.controller.payload.payload())?;
+                    let file = p.as_deref().map_or_else(
+                        || "(embedded profile)".to_string(),
+                        |p| p.display().to_string(),
+                    );
+                    shaketable_motion::precheck::precheck(
+                        &traj,
+                        &dynamics,
+                        &base.hydraulics,
+                        &file,
+                        1e-3,
+                    )?;
+                }
+                let name = format!("profile \"{}\"", traj.name());
+                (What::Profile(traj), name, p.clone())
+            }
+            Play::Test(t) => {
+                let prepared = PreparedTest::load(t, base.rate_hz(), base.specimen_channels())?;
+                let name = format!("test {}", prepared.spec.name);
+                (What::Test(Box::new(prepared)), name, Some(t.spec.clone()))
+            }
+        };
+        Ok(Setup {
+            base,
+            controller,
+            what,
+            name,
+            played_file,
+        })
+    }
+
+    /// The telemetry metadata: software, `mode`, rate, the `buses` opened (hardware only),
+    /// the hashes of the table, the deployment and what plays, the state and cause names.
+    pub fn metadata(&self, mode: &str, buses: Option<Vec<String>>) -> serde_json::Value {
+        let mut m = serde_json::Map::new();
+        m.insert(
+            "software".into(),
+            format!("shaketable {}", env!("CARGO_PKG_VERSION")).into(),
+        );
+        m.insert("mode".into(), mode.into());
+        m.insert("rate_hz".into(), self.base.rate_hz().into());
+        if let Some(b) = buses {
+            m.insert("buses".into(), b.into());
+        }
+        m.insert(
+            "table_sha256".into(),
+            file_hash(self.base.table_file.as_deref(), REFERENCE_TABLE_TOML).into(),
+        );
+        m.insert(
+            "deployment_sha256".into(),
+            file_hash(self.base.deployment_file.as_deref(), DEFAULT_DEPLOYMENT).into(),
+        );
+        m.insert(
+            "profile_sha256".into(),
+            file_hash(
+                self.played_file.as_deref(),
+                shaketable_motion::profile::SINE6,
+            )
+            .into(),
+        );
+        m.insert("profile".into(), self.name.clone().into());
+        m.insert(
+            "states".into(),
+            shaketable_runtime::lifecycle::STATES
+                .iter()
+                .map(|s| s.name())
+                .collect::<Vec<_>>()
+                .into(),
+        );
+        m.insert(
+            "causes".into(),
+            shaketable_motion::safety::Cause::NAMES
+                .iter()
+                .map(|(c, n)| serde_json::json!({"code": c, "name": n}))
+                .collect::<Vec<_>>()
+                .into(),
+        );
+        serde_json::Value::Object(m)
+    }
+}
+
+impl What {
+    /// The runtime's source: the profile, or the test with its controller thread started.
+    pub fn start(self, base: &Base) -> Result<(Source, Option<RunningTest>), Error> {
+        match self {
+            What::Profile(traj) => Ok((Source::Profile(traj), None)),
+            What::Test(t) => {
+                let (src, run) = t.start(base.rate_hz(), base.specimen_channels(), base.home())?;
+                Ok((Source::Test(Box::new(src)), Some(run)))
+            }
+        }
+    }
+}
+
+/// The telemetry files of a run, open.
+pub struct Telemetry {
+    dir: PathBuf,
+    writer: TelemetryWriter,
+}
+
+impl Telemetry {
+    /// Opens `<dir>/<stem>.npy` and its `.json` with `meta` for `capacity` queued records;
+    /// returns the loop's end and the files.
+    pub fn open(
+        dir: &Path,
+        stem: &str,
+        capacity: usize,
+        meta: serde_json::Value,
+    ) -> Result<(TelemetryTx, Telemetry), Error> {
+        let (tx, writer) =
+            shaketable_runtime::telemetry::open(dir, stem, capacity, meta).map_err(|source| {
+                Error::Telemetry {
+                    dir: dir.to_path_buf(),
+                    source,
+                }
+            })?;
+        Ok((
+            tx,
+            Telemetry {
+                dir: dir.to_path_buf(),
+                writer,
+            },
+        ))
+    }
+
+    /// Finishes the files with the run's outcome; returns the report's telemetry line.
+    pub fn finish(self, outcome: &Outcome) -> Result<String, Error> {
+        let s = self
+            .writer
+            .finish(serde_json::json!({
+                "final_state": outcome.state.name(),
+                "cause": outcome.cause.map(|c| c.name()),
+                "cause_text": outcome.cause.map(|c| c.to_string()),
+            }))
+            .map_err(|source| Error::Telemetry {
+                dir: self.dir.clone(),
+                source,
+            })?;
+        Ok(format!(
+            "telemetry: {} records, {} dropped ({})\n",
+            s.written,
+            s.dropped,
+            self.dir.display()
+        ))
+    }
+}
+
+/// Opens one SocketCAN socket per bus of `plan`, each accepting `accept(bus)`; a bus that
+/// cannot be opened is an error naming the bus and its interface. `run` and the drive
+/// simulator open their buses alike; only what each accepts differs.
+#[cfg(target_os = "linux")]
+pub fn open_buses(
+    plan: &NetworkPlan,
+    clock: shaketable_canbus::clock::MonotonicClock,
+    accept: impl Fn(&shaketable_canbus::config::BusPlan) -> Vec<u16>,
+) -> Result<Vec<shaketable_canbus::transport::socketcan::SocketCanTransport>, Error> {
+    use shaketable_canbus::transport::socketcan::SocketCanTransport;
+    /// Socket receive buffer asked for on every bus (a reader that falls behind loses
+    /// nothing).
+    const RX_BUFFER: usize = 1 << 20;
+    let mut v = Vec::new();
+    for b in &plan.buses {
+        let t =
+            SocketCanTransport::open(&b.config.interface, b.is_fd(), &accept(b), b.index, clock)
+                .map_err(|source| Error::OpenBus {
+                    bus: b.config.name.clone(),
+                    interface: b.config.interface.clone(),
+                    fd: b.is_fd(),
+                    source,
+                })?;
+        if let Err(e) = t.set_rx_buffer(RX_BUFFER) {
+            tracing::warn!(bus = %b.config.name, "receive buffer not enlarged: {e}");
+        }
+        v.push(t);
+    }
+    Ok(v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_embedded_defaults_set_up_a_profile_and_name_it() {
+        let s = Setup::load(&Inputs {
+            table: None,
+            deployment: None,
+            play: Play::Profile(None),
+            precheck: true,
+        })
+        .unwrap_or_else(|e| panic!("{e}"));
+        assert!(s.name.starts_with("profile \""), "{}", s.name);
+        let meta = s.metadata("simulate", None);
+        assert_eq!(meta["mode"], "simulate");
+        assert!(meta.get("buses").is_none());
+        assert_eq!(
+            meta["profile_sha256"],
+            file_hash(None, shaketable_motion::profile::SINE6)
+        );
+    }
+
+    #[test]
+    fn a_missing_deployment_is_an_error_naming_the_file() {
+        let e = Base::load(None, Some(Path::new("/nonexistent/deployment.toml")))
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        assert!(
+            e.starts_with("/nonexistent/deployment.toml: cannot be read: "),
+            "{e}"
+        );
+    }
+}
