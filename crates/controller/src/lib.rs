@@ -4,10 +4,12 @@
 #![doc = include_str!("../README.md")]
 
 pub mod cmd;
-pub mod error;
 #[cfg(target_os = "linux")]
-pub mod hardware;
+pub mod drive_sim;
+pub mod error;
 pub mod report;
+#[cfg(target_os = "linux")]
+pub mod run;
 pub mod setup;
 pub mod simulate;
 

@@ -170,7 +170,7 @@ fn run(
         .with_writer(std::io::stderr)
         .with_ansi(false)
         .try_init();
-    let o = shaketable_controller::hardware::RunOptions {
+    let o = shaketable_controller::run::RunOptions {
         deployment: config.to_path_buf(),
         profile: profile.cloned(),
         test: test.options(),
@@ -178,7 +178,7 @@ fn run(
         telemetry: telemetry.cloned(),
         progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
     };
-    let (text, ok) = shaketable_controller::hardware::run(&o)?;
+    let (text, ok) = shaketable_controller::run::run(&o)?;
     print!("{text}");
     if ok {
         Ok(())

@@ -44,7 +44,7 @@ fn main() -> ExitCode {
     let r = shaketable_controller::simulate::parse_faults(&cli.fault).and_then(|faults| {
         let plant = shaketable_sim::PlantModel::parse(&cli.plant)
             .map_err(|e| shaketable_controller::Error::PlantSwitch(Box::new(e)))?;
-        run(&shaketable_controller::hardware::DriveSimOptions {
+        run(&shaketable_controller::drive_sim::DriveSimOptions {
             plant,
             deployment: cli.config.clone(),
             table: cli.table.clone(),
@@ -67,7 +67,7 @@ fn main() -> ExitCode {
 
 #[cfg(target_os = "linux")]
 fn run(
-    o: &shaketable_controller::hardware::DriveSimOptions,
+    o: &shaketable_controller::drive_sim::DriveSimOptions,
 ) -> Result<String, shaketable_controller::Error> {
-    shaketable_controller::hardware::drive_sim(o)
+    shaketable_controller::drive_sim::drive_sim(o)
 }
