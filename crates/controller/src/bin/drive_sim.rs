@@ -42,9 +42,9 @@ fn main() -> ExitCode {
         .with_ansi(false)
         .try_init();
     let r = shaketable_controller::simulate::parse_faults(&cli.fault).and_then(|faults| {
-        let plant =
-            shaketable_sim::PlantModel::parse(&cli.plant).map_err(|e| format!("--plant: {e}"))?;
-        run(&shaketable_controller::hardware::DriveSimOptions {
+        let plant = shaketable_sim::PlantModel::parse(&cli.plant)
+            .map_err(|e| shaketable_controller::Error::PlantSwitch(Box::new(e)))?;
+        run(&shaketable_controller::drive_sim::DriveSimOptions {
             plant,
             deployment: cli.config.clone(),
             table: cli.table.clone(),
@@ -66,6 +66,8 @@ fn main() -> ExitCode {
 }
 
 #[cfg(target_os = "linux")]
-fn run(o: &shaketable_controller::hardware::DriveSimOptions) -> Result<String, String> {
-    shaketable_controller::hardware::drive_sim(o)
+fn run(
+    o: &shaketable_controller::drive_sim::DriveSimOptions,
+) -> Result<String, shaketable_controller::Error> {
+    shaketable_controller::drive_sim::drive_sim(o)
 }

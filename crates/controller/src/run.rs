@@ -1,0 +1,217 @@
+//! `shaketable run`: the controller on the table's hardware, over the SocketCAN interfaces
+//! the deployment names and nothing else (never a fallback to simulation), with the
+//! deployment's real-time settings, the operator socket, signals and telemetry.
+//!
+//! Set-up and tear-down here are not real-time safe; the loop inside is the runtime's
+//! real-time cycle ([`shaketable_runtime::driver::run_loop_with`]).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use shaketable_canbus::master::{BusMaster, Network};
+use shaketable_canbus::transport::Transport;
+use shaketable_runtime::driver::{self, LoopOptions, Status};
+use shaketable_runtime::engine::{Event, Runtime};
+use shaketable_runtime::link::OwnProfile;
+use shaketable_runtime::queue;
+use shaketable_runtime::rt::RtClock;
+use shaketable_runtime::source::TestOptions;
+
+use crate::error::Error;
+use crate::setup::{open_buses, Headline, Inputs, Play, Setup, Telemetry};
+
+/// Longest wait for every node's boot-up while commissioning, ns.
+const BOOT_TIMEOUT_NS: u64 = 5_000_000_000;
+
+/// What `shaketable run` runs.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Deployment TOML (required: it names the buses).
+    pub deployment: PathBuf,
+    /// Profile TOML (or `test`).
+    pub profile: Option<PathBuf>,
+    /// A vibration test to run live instead of a profile.
+    pub test: Option<TestOptions>,
+    /// Table TOML (default: the embedded reference table).
+    pub table: Option<PathBuf>,
+    /// Telemetry directory (default: the deployment's `[telemetry] directory`).
+    pub telemetry: Option<PathBuf>,
+    /// Show a progress bar.
+    pub progress: bool,
+}
+
+/// `shaketable run`: the controller on real CAN interfaces. Returns the final report and
+/// whether the run ended finalized without a fault; set-up failures are `Err`. Not
+/// real-time safe as a whole; the loop thread (the caller's) gets the deployment's
+/// real-time settings.
+pub fn run(o: &RunOptions) -> Result<(String, bool), Error> {
+    let play = match (&o.profile, &o.test) {
+        (Some(p), None) => Play::Profile(Some(p.clone())),
+        (None, Some(t)) => Play::Test(t.clone()),
+        _ => return Err(Error::ProfileOrTest),
+    };
+    // The profile is checked against the table and the payload before anything moves.
+    let setup = Setup::load(&Inputs {
+        table: o.table.clone(),
+        deployment: Some(o.deployment.clone()),
+        play,
+        precheck: true,
+    })?;
+
+    // Signals first: they must be blocked before any other thread exists.
+    let status = Status::shared();
+    driver::install_signals(status.clone())?;
+
+    let plan = &setup.base.plan;
+    let clock = RtClock::new();
+    let transports = open_buses(plan, clock.transport_clock(), |b| {
+        BusMaster::new(plan, b).accepted_cob_ids()
+    })?;
+    for b in &plan.buses {
+        println!(
+            "bus {} on {} ({}, {} kbit/s{})",
+            b.config.name,
+            b.config.interface,
+            if b.is_fd() { "CAN FD" } else { "classic" },
+            b.config.bitrate / 1000,
+            if b.is_fd() {
+                format!(", data {} kbit/s", b.data_bitrate() / 1000)
+            } else {
+                String::new()
+            }
+        );
+    }
+    let interfaces: Vec<String> = plan
+        .buses
+        .iter()
+        .map(|b| b.config.interface.clone())
+        .collect();
+    let meta = setup.metadata("run", Some(interfaces.clone()));
+    let Setup {
+        base,
+        controller,
+        what,
+        name,
+        ..
+    } = setup;
+    let dep = &base.deployment;
+    let cfg = base.runtime_config();
+    let decode = base.decode(&cfg);
+    let mut hw = OwnProfile::new(Network::new(&base.plan, transports), decode, cfg.mode);
+
+    // The test controller's thread starts before the loop thread takes its real-time
+    // settings, so it keeps normal scheduling and runs beside the loop, not on its core.
+    let (source, test) = what.start(&base)?;
+
+    let rtr = shaketable_runtime::rt::setup(
+        dep.loop_.fifo_priority,
+        &dep.loop_.cpu_affinity,
+        dep.loop_.mlockall,
+    );
+    for l in &rtr.lines {
+        println!("{l}");
+    }
+    if rtr.degraded && dep.loop_.require_realtime {
+        return Err(Error::Realtime);
+    }
+
+    let mut operator = if dep.operator.socket.is_empty() {
+        None
+    } else {
+        let (s, rx) =
+            shaketable_runtime::operator::start(Path::new(&dep.operator.socket), status.clone())?;
+        println!("operator socket: {} (mode 0660)", dep.operator.socket);
+        Some((s, rx))
+    };
+
+    let n = hw.commission(
+        dep.can.heartbeat_period_ms,
+        dep.can.heartbeat_timeout_ms,
+        BOOT_TIMEOUT_NS,
+    )?;
+    println!("commissioned {n} nodes");
+
+    let (ev_tx, mut ev_rx) = queue::bounded::<Event>(1024);
+    // The events thread polls the lock-free queue (the cycle never wakes a sleeper), and
+    // ends once the runtime has dropped its end and everything queued is logged.
+    let events = std::thread::Builder::new()
+        .name("events".into())
+        .spawn(move || {
+            let mut v = Vec::new();
+            loop {
+                match ev_rx.try_recv() {
+                    Some(e) => v.push(shaketable_runtime::report::log_event(&e)),
+                    None if ev_rx.is_abandoned() => break,
+                    None => std::thread::sleep(std::time::Duration::from_millis(5)),
+                }
+            }
+            v
+        })
+        .map_err(|source| Error::Thread {
+            name: "events",
+            source,
+        })?;
+    let mut rt = Runtime::new(cfg, base.table, controller, source).with_events(ev_tx);
+    let tdir = o
+        .telemetry
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(&dep.telemetry.directory));
+    // An empty `[telemetry] directory` writes none.
+    let telemetry = if tdir.as_os_str().is_empty() {
+        None
+    } else {
+        let (tx, w) = Telemetry::open(&tdir, "run", dep.telemetry.queue_capacity, meta)?;
+        rt = rt.with_telemetry(tx);
+        Some(w)
+    };
+
+    let duration = rt.profile_duration();
+    let bar =
+        shaketable_runtime::progress::Progress::start(o.progress && duration > 3.0, status.clone());
+    let opts = LoopOptions {
+        max_cycles: 0,
+        fault_hold_cycles: (dep.lifecycle.depressurise_s * dep.loop_.rate_hz) as u64,
+    };
+    let wall = Instant::now();
+    let outcome = driver::run_loop_with(
+        &mut rt,
+        &mut hw,
+        &clock,
+        &status,
+        operator.as_mut().map(|(_, rx)| rx),
+        opts,
+        &mut |_| {},
+    );
+    bar.finish();
+    let wall_s = wall.elapsed().as_secs_f64();
+    drop(operator);
+    let test = test.map(|t| t.finish());
+    let head = Headline {
+        mode: "run",
+        name: &name,
+        place: format!("buses {}", interfaces.join(", ")),
+    };
+    let mut text = base.report(&head, &rt, outcome, (0.0, wall_s), test.as_ref());
+    for (m, t) in hw.network().buses() {
+        let c = t.counters();
+        text.push_str(&format!(
+            "bus {}: tx {} rx {} tx-queue-full {} error frames {}\n",
+            m.bus_index(),
+            c.tx,
+            c.rx,
+            c.tx_queue_full,
+            c.error_frames
+        ));
+    }
+    // The events thread ends once the runtime's end of the queue is gone.
+    drop(rt);
+    if let Ok(ev) = events.join() {
+        text.push_str(&format!("events: {}\n", ev.len()));
+    }
+    if let Some(w) = telemetry {
+        text.push_str(&w.finish(&outcome)?);
+    }
+    let ok = outcome.state == shaketable_runtime::lifecycle::State::Finalized
+        && outcome.cause.is_none_or(|c| c.is_normal());
+    Ok((text, ok))
+}
