@@ -12,6 +12,7 @@ use shaketable_canbus::master::{BusMaster, Network};
 use shaketable_canbus::transport::Transport;
 use shaketable_runtime::driver::{self, LoopOptions, Status};
 use shaketable_runtime::engine::{Event, Runtime};
+use shaketable_runtime::hardware::{Commissioning, Hardware};
 use shaketable_runtime::link::OwnProfile;
 use shaketable_runtime::queue;
 use shaketable_runtime::rt::RtClock;
@@ -124,11 +125,11 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), Error> {
         Some((s, rx))
     };
 
-    let n = hw.commission(
-        dep.can.heartbeat_period_ms,
-        dep.can.heartbeat_timeout_ms,
-        BOOT_TIMEOUT_NS,
-    )?;
+    let n = hw.commission(&Commissioning {
+        heartbeat_period_ms: dep.can.heartbeat_period_ms,
+        heartbeat_timeout_ms: dep.can.heartbeat_timeout_ms,
+        timeout_ns: BOOT_TIMEOUT_NS,
+    })?;
     println!("commissioned {n} nodes");
 
     let (ev_tx, mut ev_rx) = queue::bounded::<Event>(1024);
@@ -182,6 +183,9 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), Error> {
         opts,
         &mut |_| {},
     );
+    // The loop has left the drives holding with the power unit off: stop the cyclic
+    // traffic before the process goes.
+    hw.shutdown();
     bar.finish();
     let wall_s = wall.elapsed().as_secs_f64();
     drop(operator);

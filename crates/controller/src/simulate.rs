@@ -12,6 +12,7 @@ use shaketable_canbus::transport::mem::{MemBus, MemPort};
 
 use shaketable_runtime::driver::{self, LoopOptions, Status};
 use shaketable_runtime::engine::{Event, Runtime};
+use shaketable_runtime::hardware::{Commissioning, Hardware};
 use shaketable_runtime::queue;
 use shaketable_runtime::rt::RtClock;
 use shaketable_runtime::source::TestOptions;
@@ -114,11 +115,11 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, Error> {
     let nodes = base.sim_nodes(&cfg, sim_ports, plant, &o.faults);
     let decode = base.decode(&cfg);
     let mut hw = SimHardware::new(plan, master_ports, nodes, decode, cfg.mode, None)?;
-    hw.commission(
-        dep.can.heartbeat_period_ms,
-        dep.can.heartbeat_timeout_ms,
-        BOOT_TIMEOUT_NS,
-    )?;
+    hw.commission(&Commissioning {
+        heartbeat_period_ms: dep.can.heartbeat_period_ms,
+        heartbeat_timeout_ms: dep.can.heartbeat_timeout_ms,
+        timeout_ns: BOOT_TIMEOUT_NS,
+    })?;
     let (ev_tx, mut ev_rx) = queue::bounded::<Event>(1024);
     // On the simulated clock the loop waits for a test's controller (deterministic); paced
     // on the real clock it runs as on hardware.
@@ -163,6 +164,7 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, Error> {
         // On the simulated clock: lock-step, deterministic, nothing dropped.
         driver::run_lockstep(&mut rt, &mut hw, &clock, &status, opts, &mut on_cycle)
     };
+    hw.shutdown();
     bar.finish();
     // A simulation logs its events once the loop has ended (the loop's thread is the only
     // one; `run` logs them as they come from a thread of their own).

@@ -16,6 +16,7 @@ use shaketable_motion::control::build_controller;
 use shaketable_runtime::deployment::Deployment;
 use shaketable_runtime::driver;
 use shaketable_runtime::engine::{Event, Runtime, RuntimeConfig};
+use shaketable_runtime::hardware::{Commissioning, Hardware};
 use shaketable_runtime::lifecycle::State;
 use shaketable_runtime::link::Decode;
 use shaketable_runtime::source::{PreparedTest, Source, TestOptions};
@@ -124,11 +125,11 @@ fn counted_run(make: &mut dyn FnMut(Vector6) -> Source) -> u64 {
     let decode = Decode::new(cfg.calibration(), cfg.sensor_frame(), &h);
     let mut hw =
         SimHardware::new(&plan, master_ports, sim, decode, cfg.mode, Some(around)).unwrap();
-    hw.commission(
-        dep.can.heartbeat_period_ms,
-        dep.can.heartbeat_timeout_ms,
-        2_000_000_000,
-    )
+    hw.commission(&Commissioning {
+        heartbeat_period_ms: dep.can.heartbeat_period_ms,
+        heartbeat_timeout_ms: dep.can.heartbeat_timeout_ms,
+        timeout_ns: 2_000_000_000,
+    })
     .unwrap();
     let (ev_tx, mut ev_rx) = shaketable_runtime::queue::bounded::<Event>(4096);
     // One directory per run: the tests run in parallel.

@@ -57,10 +57,31 @@ pub struct BusFault {
     pub bus: u8,
 }
 
+/// What commissioning takes from the deployment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Commissioning {
+    /// Heartbeat period every device produces, ms.
+    pub heartbeat_period_ms: u16,
+    /// Heartbeat consumer timeout (the master's and the devices'), ms.
+    pub heartbeat_timeout_ms: u16,
+    /// Longest wait for every device to come up, ns.
+    pub timeout_ns: Nanos,
+}
+
 /// The controller's view of the table's hardware. `read`, `write`, `poll_event` and `now`
 /// are called from the control cycle: real-time safe in every implementation (no
-/// allocation, no lock, no panic; `read` waits at most until its deadline).
+/// allocation, no lock, no panic; `read` waits at most until its deadline). `commission`
+/// and `shutdown` run before and after the loop and are not real-time safe.
 pub trait Hardware {
+    /// Why commissioning failed (naming the device and what it disagreed on).
+    type CommissionError: std::error::Error + Send + Sync + 'static;
+    /// Brings every device of the deployment from power-up to operational (identity checks,
+    /// PDO mapping, heartbeats, start) and returns how many there are. Before the loop.
+    fn commission(&mut self, c: &Commissioning) -> Result<usize, Self::CommissionError>;
+    /// After the loop: leaves the devices quiet and holding (no cyclic traffic expected from
+    /// the master any more). Best effort: what cannot be sent is reported by the devices'
+    /// own heartbeat consumers, which end in their safe state.
+    fn shutdown(&mut self);
     /// Starts the period (SYNC where the profile has one) and collects feedback until
     /// `deadline` on [`Hardware::now`]'s clock: `m.drives`, `m.platform` and `m.specimen` are
     /// updated where fresh, each with its `fresh` flag set for this period only.

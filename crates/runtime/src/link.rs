@@ -26,7 +26,7 @@ use shaketable_motion::io::{
 
 use crate::calib;
 use crate::deployment::Calib;
-use crate::hardware::{BusFault, Hardware, HardwareEvent, ReadStatus};
+use crate::hardware::{BusFault, Commissioning, Hardware, HardwareEvent, ReadStatus};
 
 const MS: Nanos = 1_000_000;
 /// Most buses a deployment has (the cycle reports per bus are kept in a fixed array).
@@ -180,7 +180,7 @@ impl<T: Transport> OwnProfile<T> {
 
     /// Commissioning: NMT reset of every node, wait for their boot-ups, SDO configuration of
     /// each, NMT start; returns the number of nodes. Not real-time safe.
-    pub fn commission(
+    fn commission_all(
         &mut self,
         hb_period_ms: u16,
         hb_timeout_ms: u16,
@@ -324,6 +324,23 @@ impl<T: Transport> OwnProfile<T> {
 }
 
 impl<T: Transport> Hardware for OwnProfile<T> {
+    type CommissionError = CommissionError;
+
+    fn commission(&mut self, c: &Commissioning) -> Result<usize, CommissionError> {
+        self.commission_all(c.heartbeat_period_ms, c.heartbeat_timeout_ms, c.timeout_ns)
+    }
+
+    /// NMT "enter pre-operational" to every node on every bus: the drives stop their PDOs
+    /// and keep answering SDO and sending heartbeats; the lifecycle has already left them
+    /// holding with the power unit off.
+    fn shutdown(&mut self) {
+        for (m, t) in self.net.buses_mut() {
+            if let Err(e) = m.nmt(t, NmtCommand::EnterPreOperational, None) {
+                tracing::warn!(bus = m.bus_index(), "NMT enter pre-operational: {e}");
+            }
+        }
+    }
+
     fn read(
         &mut self,
         deadline: Nanos,

@@ -16,7 +16,7 @@ use shaketable_canbus::profile::{DriveTarget, IoOutputs};
 use shaketable_canbus::transport::mem::{AroundPeers, MemPort, WithPeers};
 use shaketable_canbus::transport::TransportError;
 use shaketable_motion::io::{CommandMode, Commands, Measurements, Plant};
-use shaketable_runtime::hardware::{BusFault, Hardware, HardwareEvent, ReadStatus};
+use shaketable_runtime::hardware::{BusFault, Commissioning, Hardware, HardwareEvent, ReadStatus};
 use shaketable_runtime::link::{CommissionError, Decode, OwnProfile};
 
 use crate::nodes::SimNodes;
@@ -69,17 +69,6 @@ impl<P: Plant + 'static> SimHardware<P> {
         })
     }
 
-    /// Commissions the simulated nodes as `run` commissions real ones.
-    pub fn commission(
-        &mut self,
-        hb_period_ms: u16,
-        hb_timeout_ms: u16,
-        timeout_ns: Nanos,
-    ) -> Result<usize, CommissionError> {
-        self.link
-            .commission(hb_period_ms, hb_timeout_ms, timeout_ns)
-    }
-
     /// The simulated nodes (their plant, devices and any transport error they met).
     pub fn nodes(&self) -> Ref<'_, SimNodes<P, MemPort>> {
         self.nodes.borrow()
@@ -92,6 +81,17 @@ impl<P: Plant + 'static> SimHardware<P> {
 }
 
 impl<P: Plant> Hardware for SimHardware<P> {
+    type CommissionError = CommissionError;
+
+    /// Commissions the simulated nodes as `run` commissions real ones.
+    fn commission(&mut self, c: &Commissioning) -> Result<usize, CommissionError> {
+        self.link.commission(c)
+    }
+
+    fn shutdown(&mut self) {
+        self.link.shutdown();
+    }
+
     fn read(
         &mut self,
         deadline: Nanos,

@@ -18,6 +18,7 @@ use shaketable_motion::io::{
 use shaketable_runtime::deployment::Deployment;
 use shaketable_runtime::driver::{self, LoopOptions, Status};
 use shaketable_runtime::engine::{Outcome, Runtime, RuntimeConfig};
+use shaketable_runtime::hardware::{Commissioning, Hardware};
 use shaketable_runtime::link::Decode;
 use shaketable_sim::hardware::SimHardware;
 use shaketable_sim::nodes::{FaultAt, SimNodes};
@@ -273,11 +274,11 @@ pub fn run_with<R: Reference>(
     let d = &r.deployment;
     let decode = Decode::new(cfg.calibration(), cfg.sensor_frame(), &home);
     let mut hw = SimHardware::new(&r.plan, master_ports, sim, decode, cfg.mode, None).unwrap();
-    hw.commission(
-        d.can.heartbeat_period_ms,
-        d.can.heartbeat_timeout_ms,
-        2_000_000_000,
-    )
+    hw.commission(&Commissioning {
+        heartbeat_period_ms: d.can.heartbeat_period_ms,
+        heartbeat_timeout_ms: d.can.heartbeat_timeout_ms,
+        timeout_ns: 2_000_000_000,
+    })
     .unwrap();
     let mut rt = Runtime::new(cfg, r.table, ctrl, reference);
     let status = Status::default();
