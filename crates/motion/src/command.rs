@@ -10,20 +10,20 @@ use shaketable_kinematics::{IkError, Pose, Vector6};
 
 /// Actuator-space references for one cycle, S1–T3.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct JointReference {
+pub(crate) struct JointReference {
     /// Lengths l_d, m.
-    pub lengths: Vector6,
+    pub(crate) lengths: Vector6,
     /// Rates l̇_d = J ẋ_d, m/s.
-    pub rates: Vector6,
+    pub(crate) rates: Vector6,
     /// Accelerations l̈_d = J ẍ_d + J̇ ẋ_d, m/s².
-    pub accelerations: Vector6,
+    pub(crate) accelerations: Vector6,
     /// Feed-forward forces from the inverse dynamics, N.
-    pub forces: Vector6,
+    pub(crate) forces: Vector6,
 }
 
 impl JointReference {
     /// All zero.
-    pub const ZERO: Self = Self {
+    pub(crate) const ZERO: Self = Self {
         lengths: Vector6::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
         rates: Vector6::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
         accelerations: Vector6::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
@@ -32,7 +32,7 @@ impl JointReference {
 }
 
 /// Maps a dynamics failure to the runtime's fault.
-pub fn fault_of(e: DynamicsError) -> ControlFault {
+pub(crate) fn fault_of(e: DynamicsError) -> ControlFault {
     match e {
         DynamicsError::Ik(IkError { actuator, .. }) => ControlFault::Unreachable { actuator },
         DynamicsError::NonFinite => ControlFault::NonFinite { actuator: None },
@@ -42,25 +42,25 @@ pub fn fault_of(e: DynamicsError) -> ControlFault {
 
 /// The command generator: the model it evaluates (table + payload).
 #[derive(Clone, Copy, Debug)]
-pub struct CommandGenerator {
+pub(crate) struct CommandGenerator {
     dynamics: Dynamics,
 }
 
 impl CommandGenerator {
     /// A generator on `dynamics` (the table with the configured payload).
-    pub fn new(dynamics: Dynamics) -> Self {
+    pub(crate) fn new(dynamics: Dynamics) -> Self {
         Self { dynamics }
     }
 
     /// The model.
-    pub fn dynamics(&self) -> &Dynamics {
+    pub(crate) fn dynamics(&self) -> &Dynamics {
         &self.dynamics
     }
 
     /// The references for set-point `sp`.
     ///
     /// Real-time safe: no allocation, no lock, no panic (serial inverse dynamics).
-    pub fn generate(&self, sp: &Setpoint) -> Result<JointReference, ControlFault> {
+    pub(crate) fn generate(&self, sp: &Setpoint) -> Result<JointReference, ControlFault> {
         let finite = sp
             .pose
             .iter()

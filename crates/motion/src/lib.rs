@@ -3,8 +3,9 @@
 //! ([`cycle`]), stop causes and command limits ([`safety`]), test profiles and their
 //! pre-check, the Cartesian command generator and the joint-space control laws.
 #![doc = include_str!("../README.md")]
+#![warn(unreachable_pub)]
 
-pub mod command;
+mod command;
 pub mod control;
 pub mod cycle;
 pub mod io;

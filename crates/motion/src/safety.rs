@@ -124,7 +124,7 @@ pub enum NonFiniteIn {
 
 impl NonFiniteIn {
     /// Name for messages.
-    pub const fn name(self) -> &'static str {
+    const fn name(self) -> &'static str {
         match self {
             NonFiniteIn::Measurements => "measurements",
             NonFiniteIn::Setpoint => "set-point",
@@ -422,9 +422,9 @@ pub struct Limits {
     /// Highest commanded length, m.
     pub length_max: [f64; 6],
     /// Largest commanded velocity, m/s.
-    pub velocity: [f64; 6],
+    velocity: [f64; 6],
     /// Largest commanded acceleration, m/s².
-    pub acceleration: [f64; 6],
+    acceleration: [f64; 6],
     /// Largest |force| command, N.
     pub force: [f64; 6],
     /// Largest |spool|, fraction.
@@ -498,11 +498,6 @@ impl Limiter {
             primed: false,
             clipped: 0,
         }
-    }
-
-    /// The limits.
-    pub fn limits(&self) -> &Limits {
-        &self.limits
     }
 
     /// Starts the rate limits from the measured lengths at rest (bumpless).
@@ -657,7 +652,7 @@ mod tests {
     #[test]
     fn position_commands_are_held_to_stroke_velocity_and_acceleration() {
         let mut l = limiter();
-        let lim = *l.limits();
+        let lim = l.limits;
         let start = [2.0, 2.0, 2.0, 1.1, 1.1, 1.1];
         l.prime(&start);
         let mut cmd = Commands {
@@ -695,7 +690,7 @@ mod tests {
     #[test]
     fn spool_is_zeroed_towards_an_end_stop_and_nan_becomes_hold() {
         let mut l = limiter();
-        let lim = *l.limits();
+        let lim = l.limits;
         let mut lengths = [2.0, 2.0, 2.0, 1.1, 1.1, 1.1];
         lengths[0] = lim.length_max[0] + 0.001;
         let mut cmd = Commands {

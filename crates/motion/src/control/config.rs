@@ -35,19 +35,19 @@ impl Law {
 #[serde(default, deny_unknown_fields)]
 pub struct ThreeVariableGains {
     /// Displacement feedback: velocity command per metre of length error, 1/s.
-    pub kp: f64,
+    pub(crate) kp: f64,
     /// Velocity feedback on the velocity error, dimensionless.
-    pub kv: f64,
+    pub(crate) kv: f64,
     /// Acceleration feedback on the acceleration error, s.
-    pub ka: f64,
+    pub(crate) ka: f64,
     /// Velocity feed-forward gain on l̇_d, dimensionless (1 = ideal flow matching).
-    pub ff_velocity: f64,
+    pub(crate) ff_velocity: f64,
     /// Acceleration feed-forward on l̈_d, s (compensates the valve lag and the cycle delay).
-    pub ff_acceleration: f64,
+    pub(crate) ff_acceleration: f64,
     /// ΔP stabilisation: force-loop bandwidth on the high-passed load force, rad/s.
-    pub dp_gain: f64,
+    pub(crate) dp_gain: f64,
     /// Corner of the ΔP high-pass, Hz (below it the static load is not fed back).
-    pub dp_corner_hz: f64,
+    pub(crate) dp_corner_hz: f64,
 }
 
 impl Default for ThreeVariableGains {
@@ -71,9 +71,9 @@ pub struct ComputedTorqueGains {
     /// Stiffness ω_n², 1/s².
     pub kp: f64,
     /// Damping 2ζω_n, 1/s.
-    pub kd: f64,
+    pub(crate) kd: f64,
     /// Position correction added to the flow (velocity) feed-forward, 1/s.
-    pub kp_flow: f64,
+    pub(crate) kp_flow: f64,
 }
 
 impl Default for ComputedTorqueGains {
@@ -91,13 +91,13 @@ impl Default for ComputedTorqueGains {
 #[serde(default, deny_unknown_fields)]
 pub struct SlidingModeGains {
     /// Sliding-surface slope λ, 1/s.
-    pub lambda: f64,
+    pub(crate) lambda: f64,
     /// Switching gain (acceleration), m/s².
-    pub k: f64,
+    pub(crate) k: f64,
     /// Boundary-layer half-width φ on s, m/s.
-    pub boundary: f64,
+    pub(crate) boundary: f64,
     /// Position correction added to the flow (velocity) feed-forward, 1/s.
-    pub kp_flow: f64,
+    pub(crate) kp_flow: f64,
 }
 
 impl Default for SlidingModeGains {
@@ -117,13 +117,13 @@ impl Default for SlidingModeGains {
 #[serde(default, deny_unknown_fields)]
 pub struct InnerLoopGains {
     /// Force-loop bandwidth ω_f, rad/s (damps the oil column: ζ ≈ ω_f / 2ω_h).
-    pub force_bandwidth: f64,
+    pub(crate) force_bandwidth: f64,
     /// Feed the desired force's rate through the chamber compliance (1 = on, 0 = off).
-    pub force_rate_ff: f64,
+    pub(crate) force_rate_ff: f64,
     /// Acceleration feed-forward on l̈_d in the flow, s (valve lag and cycle delay).
-    pub ff_acceleration: f64,
+    pub(crate) ff_acceleration: f64,
     /// Least valve pressure drop used in the orifice inversion, fraction of p_s − p_t.
-    pub min_drop_fraction: f64,
+    pub(crate) min_drop_fraction: f64,
 }
 
 impl Default for InnerLoopGains {
@@ -186,13 +186,13 @@ impl PayloadConfig {
 #[serde(default, deny_unknown_fields)]
 pub struct EstimatorConfig {
     /// Low-pass corner of the actuator velocity estimate (difference of lengths), Hz.
-    pub velocity_cutoff_hz: f64,
+    pub(crate) velocity_cutoff_hz: f64,
     /// Low-pass corner of the actuator acceleration estimate, Hz.
-    pub acceleration_cutoff_hz: f64,
+    pub(crate) acceleration_cutoff_hz: f64,
     /// Newton steps of the per-cycle FK cross-check (warm-started from the last cycle).
-    pub fk_iterations: u32,
+    pub(crate) fk_iterations: u32,
     /// Use the platform sensor's pose for the model state (false: FK of the lengths).
-    pub use_platform_sensor: bool,
+    pub(crate) use_platform_sensor: bool,
 }
 
 impl Default for EstimatorConfig {
@@ -275,7 +275,8 @@ fn check(field: &str, v: f64, positive: bool) -> Result<(), ConfigError> {
 
 impl ControllerConfig {
     /// Parses a `[controller]` table given as TOML text (the section's body).
-    pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
+    #[cfg(test)]
+    fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
         let c: Self = toml::from_str(text).map_err(|e| ConfigError {
             field: "controller".into(),
             message: e.to_string(),

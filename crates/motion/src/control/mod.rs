@@ -22,23 +22,23 @@ use shaketable_kinematics::{Actuator, FkOptions, Pose, Table, Vector6};
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Diagnostics {
     /// The references of the last cycle.
-    pub reference: JointReference,
+    reference: JointReference,
     /// Length error l_d − l, m.
-    pub length_error: Vector6,
+    length_error: Vector6,
     /// Estimated actuator rates, m/s.
-    pub rates: Vector6,
+    rates: Vector6,
     /// Force the law asked of the inner loop, N.
-    pub desired_force: Vector6,
+    desired_force: Vector6,
     /// Force from the measured chamber pressures, N.
-    pub measured_force: Vector6,
+    measured_force: Vector6,
     /// FK of the measured lengths vs the platform sensor: largest translation difference, m.
     pub fk_translation: f64,
     /// … and largest rotation difference, rad.
     pub fk_rotation: f64,
     /// Pose from FK of the lengths (absolute).
-    pub fk_pose: Vector6,
+    fk_pose: Vector6,
     /// False when FK did not converge this cycle (the last pose is kept).
-    pub fk_converged: bool,
+    fk_converged: bool,
 }
 
 impl Diagnostics {
@@ -119,7 +119,7 @@ pub fn build_controller(
 
 impl Controller {
     /// The controller of `cfg` on an explicit model (robustness studies give it a wrong one).
-    pub fn with_dynamics(
+    fn with_dynamics(
         cfg: &ControllerConfig,
         dynamics: Dynamics,
         hydraulics: Hydraulics,
@@ -135,21 +135,6 @@ impl Controller {
             started: false,
             diag: Diagnostics::ZERO,
         }
-    }
-
-    /// The law that runs.
-    pub fn law(&self) -> Law {
-        self.cfg.law
-    }
-
-    /// The configuration.
-    pub fn config(&self) -> &ControllerConfig {
-        &self.cfg
-    }
-
-    /// The command generator (model with payload).
-    pub fn generator(&self) -> &CommandGenerator {
-        &self.generator
     }
 
     /// What the last update saw and decided. Real-time safe.

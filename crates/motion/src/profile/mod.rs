@@ -16,32 +16,33 @@ use signal::{PsdTable, Sampled, Signal, G};
 use std::path::{Path, PathBuf};
 
 /// The six DOFs in profile order.
-pub const DOFS: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
+const DOFS: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
 
 /// The profile file.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct ProfileFile {
+struct ProfileFile {
     /// Name for reports.
     #[serde(default)]
-    pub name: String,
-    /// Free text.
+    name: String,
+    /// Free text (docs/profiles.md): accepted, read by nothing.
     #[serde(default)]
-    pub description: String,
+    #[allow(dead_code)]
+    description: String,
     /// Length of the test, s (default: the longest channel).
-    pub duration: Option<f64>,
+    duration: Option<f64>,
     /// Raised-cosine fade-in, s.
     #[serde(default = "default_fade")]
-    pub fade_in: f64,
+    fade_in: f64,
     /// Raised-cosine fade-out, s.
     #[serde(default = "default_fade")]
-    pub fade_out: f64,
+    fade_out: f64,
     /// Rate of the generated (random, shock, time-history) signals, Hz.
     #[serde(default = "default_rate")]
-    pub sample_rate: f64,
+    sample_rate: f64,
     /// The channels, each on one DOF; several on one DOF add.
     #[serde(default)]
-    pub channel: Vec<ChannelFile>,
+    channel: Vec<ChannelFile>,
 }
 
 fn default_fade() -> f64 {
@@ -55,54 +56,54 @@ fn default_rate() -> f64 {
 /// `[[channel]]`: one signal on one DOF.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct ChannelFile {
+struct ChannelFile {
     /// `x`, `y`, `z`, `roll`, `pitch` or `yaw`.
-    pub dof: String,
+    dof: String,
     /// `sine`, `sweep`, `random`, `shock` or `time_history`.
     #[serde(rename = "type")]
-    pub kind: String,
+    kind: String,
     /// Delay from the start of the profile, s.
     #[serde(default)]
-    pub start: f64,
+    start: f64,
     /// Length of this channel, s (sine, random; default: the profile's duration).
-    pub duration: Option<f64>,
+    duration: Option<f64>,
     /// Displacement amplitude, m (translations) or rad (rotations).
-    pub displacement: Option<f64>,
+    displacement: Option<f64>,
     /// Rotation amplitude, degrees.
-    pub displacement_deg: Option<f64>,
+    displacement_deg: Option<f64>,
     /// Acceleration amplitude, m/s² or rad/s².
-    pub acceleration: Option<f64>,
+    acceleration: Option<f64>,
     /// Acceleration amplitude, g (translations).
-    pub acceleration_g: Option<f64>,
+    acceleration_g: Option<f64>,
     /// Sine frequency, Hz.
-    pub frequency: Option<f64>,
+    frequency: Option<f64>,
     /// Sine phase, degrees.
     #[serde(default)]
-    pub phase_deg: f64,
+    phase_deg: f64,
     /// Sweep start frequency, Hz.
-    pub f_start: Option<f64>,
+    f_start: Option<f64>,
     /// Sweep end frequency, Hz.
-    pub f_end: Option<f64>,
+    f_end: Option<f64>,
     /// Sweep rate, octaves per minute (alternative to `duration`).
-    pub octaves_per_minute: Option<f64>,
+    octaves_per_minute: Option<f64>,
     /// Random: PSD breakpoints [[Hz, g²/Hz]] (translations) or [[Hz, (rad/s²)²/Hz]].
-    pub psd: Option<Vec<[f64; 2]>>,
+    psd: Option<Vec<[f64; 2]>>,
     /// Random and time history: frequency band [low, high], Hz.
-    pub band: Option<[f64; 2]>,
+    band: Option<[f64; 2]>,
     /// Random: seed of the phases ([`signal::Noise`]: the same seed gives the same signal).
-    pub seed: Option<u64>,
+    seed: Option<u64>,
     /// Shock: pulse width, s.
-    pub pulse_width: Option<f64>,
+    pulse_width: Option<f64>,
     /// Shock: compensation pulse amplitude as a fraction of the peak.
-    pub compensation: Option<f64>,
+    compensation: Option<f64>,
     /// Time history: CSV file, relative to the profile.
-    pub file: Option<String>,
+    file: Option<String>,
     /// Time history: 0-based column of the values (time is column 0).
-    pub column: Option<usize>,
+    column: Option<usize>,
     /// Time history: `acceleration_g`, `acceleration` or `displacement`.
-    pub quantity: Option<String>,
+    quantity: Option<String>,
     /// Time history: scale applied to the values.
-    pub scale: Option<f64>,
+    scale: Option<f64>,
 }
 
 struct Ctx<'a> {

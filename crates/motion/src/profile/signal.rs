@@ -3,7 +3,7 @@
 //! they need — the seeded noise generator ([`Noise`], also the drive synthesis' and the
 //! simulated sensors'), real FFTs (realfft), Butterworth biquads and integration with
 //! baseline correction. Everything here runs before motion (not real-time) except
-//! [`Signal::eval`] and [`Noise`]'s draws, which are allocation-free.
+//! `Signal::eval` and [`Noise`]'s draws, which are allocation-free.
 // Negated comparisons reject NaN on purpose; the small dense solvers index by row and column.
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 
@@ -144,7 +144,8 @@ impl PsdTable {
     }
 
     /// RMS over [lo, hi] by numeric integration, unit.
-    pub fn rms(&self, lo: f64, hi: f64) -> f64 {
+    #[cfg(test)]
+    fn rms(&self, lo: f64, hi: f64) -> f64 {
         let n = 4000;
         let (a, b) = (lo.ln(), hi.ln());
         let mut s = 0.0;
@@ -161,23 +162,23 @@ impl PsdTable {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Sampled {
     /// Sample period, s.
-    pub dt: f64,
+    dt: f64,
     /// Displacement (m or rad).
-    pub x: Vec<f64>,
+    x: Vec<f64>,
     /// Velocity.
-    pub v: Vec<f64>,
+    v: Vec<f64>,
     /// Acceleration.
     pub a: Vec<f64>,
 }
 
 impl Sampled {
     /// Duration covered, s.
-    pub fn duration(&self) -> f64 {
+    fn duration(&self) -> f64 {
         self.x.len().saturating_sub(1) as f64 * self.dt
     }
 
     /// From a displacement series: velocity and acceleration by central differences.
-    pub fn from_displacement(x: Vec<f64>, dt: f64) -> Self {
+    pub(crate) fn from_displacement(x: Vec<f64>, dt: f64) -> Self {
         let n = x.len();
         let d = |y: &[f64]| -> Vec<f64> {
             (0..n)
@@ -201,7 +202,7 @@ impl Sampled {
 
     /// Linear interpolation at `t` (0 outside the record). Allocation-free.
     #[inline]
-    pub fn eval(&self, t: f64) -> (f64, f64, f64) {
+    fn eval(&self, t: f64) -> (f64, f64, f64) {
         if !(t >= 0.0) || self.x.len() < 2 {
             return (0.0, 0.0, 0.0);
         }
@@ -262,7 +263,7 @@ pub enum Signal {
 
 impl Signal {
     /// Duration of the signal, s.
-    pub fn duration(&self) -> f64 {
+    pub(crate) fn duration(&self) -> f64 {
         match self {
             Signal::Sine { duration, .. } | Signal::Sweep { duration, .. } => *duration,
             Signal::Sampled(s) => s.duration(),
@@ -272,7 +273,7 @@ impl Signal {
     /// (displacement, velocity, acceleration) at `t` s after the channel's start; zero
     /// before 0 and after the end. Allocation-free.
     #[inline]
-    pub fn eval(&self, t: f64) -> (f64, f64, f64) {
+    pub(crate) fn eval(&self, t: f64) -> (f64, f64, f64) {
         if !(t >= 0.0) || t > self.duration() {
             return (0.0, 0.0, 0.0);
         }
@@ -422,7 +423,7 @@ impl Biquad {
 
 /// Zero-phase (forward–backward) Butterworth band-pass [lo, hi] Hz: a second-order high-pass
 /// and low-pass, run twice (fourth order in magnitude, no phase shift).
-pub fn band_pass(x: &mut [f64], fs: f64, lo: f64, hi: f64) {
+pub(crate) fn band_pass(x: &mut [f64], fs: f64, lo: f64, hi: f64) {
     let hp = Biquad::butterworth(lo, fs, true);
     let lp = Biquad::butterworth(hi.min(0.45 * fs), fs, false);
     for _ in 0..2 {
@@ -433,7 +434,7 @@ pub fn band_pass(x: &mut [f64], fs: f64, lo: f64, hi: f64) {
 }
 
 /// Least-squares polynomial of degree `deg` (≤ 2) in t removed from `y`.
-pub fn detrend(y: &mut [f64], dt: f64, deg: usize) {
+fn detrend(y: &mut [f64], dt: f64, deg: usize) {
     let n = y.len();
     if n <= deg {
         return;
@@ -483,7 +484,7 @@ pub fn detrend(y: &mut [f64], dt: f64, deg: usize) {
 }
 
 /// Trapezoidal cumulative integral starting at 0.
-pub fn integrate(y: &[f64], dt: f64) -> Vec<f64> {
+fn integrate(y: &[f64], dt: f64) -> Vec<f64> {
     let mut out = Vec::with_capacity(y.len());
     let mut s = 0.0;
     let mut prev = None;
@@ -501,7 +502,7 @@ pub fn integrate(y: &[f64], dt: f64) -> Vec<f64> {
 /// integrate to velocity, remove its linear baseline, integrate to displacement, remove its
 /// quadratic baseline; velocity and acceleration then follow from the corrected
 /// displacement, so the three stay consistent and the motion ends where it began.
-pub fn double_integrate(a: &[f64], dt: f64) -> Sampled {
+pub(crate) fn double_integrate(a: &[f64], dt: f64) -> Sampled {
     let mut v = integrate(a, dt);
     detrend(&mut v, dt, 1);
     let mut x = integrate(&v, dt);
@@ -521,7 +522,7 @@ pub fn double_integrate(a: &[f64], dt: f64) -> Sampled {
 /// record, with the shaker's usual compensation: opposite half-sine pulses of
 /// `ratio`·`peak`, each carrying half the main pulse's velocity change, immediately before
 /// and after it, so velocity and displacement return to zero.
-pub fn half_sine_shock(peak: f64, width: f64, ratio: f64, fs: f64) -> Sampled {
+pub(crate) fn half_sine_shock(peak: f64, width: f64, ratio: f64, fs: f64) -> Sampled {
     let wc = width / (2.0 * ratio);
     let total = wc + width + wc;
     let n = (total * fs).ceil() as usize + 1;

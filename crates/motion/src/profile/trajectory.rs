@@ -13,7 +13,7 @@ pub struct Channel {
     /// DOF index 0–5 (x, y, z, roll, pitch, yaw).
     pub dof: usize,
     /// Delay from the start of the profile, s.
-    pub start: f64,
+    pub(crate) start: f64,
     /// The signal.
     pub signal: Signal,
 }
@@ -45,7 +45,7 @@ fn ramp(t: f64, len: f64) -> (f64, f64, f64) {
 
 impl Trajectory {
     /// A trajectory from its parts (the parser builds it; tests may too).
-    pub fn new(
+    pub(crate) fn new(
         name: String,
         home: Vector6,
         duration: f64,
@@ -81,22 +81,6 @@ impl Trajectory {
     /// The channels.
     pub fn channels(&self) -> &[Channel] {
         &self.channels
-    }
-
-    /// The same trajectory with every amplitude scaled by `k` (test levels).
-    pub fn scaled(&self, k: f64) -> Self {
-        let mut t = self.clone();
-        for c in &mut t.channels {
-            match &mut c.signal {
-                Signal::Sine { amplitude, .. } | Signal::Sweep { amplitude, .. } => *amplitude *= k,
-                Signal::Sampled(s) => {
-                    for v in s.x.iter_mut().chain(s.v.iter_mut()).chain(s.a.iter_mut()) {
-                        *v *= k;
-                    }
-                }
-            }
-        }
-        t
     }
 
     /// Offsets from home (displacement, velocity, acceleration per DOF) at `t` s, with the
