@@ -363,7 +363,7 @@ pub enum FrfFileProblem {
 }
 
 /// Columns of an FRF file: frequency, six coherences, 72 re/im.
-pub const FRF_COLUMNS: usize = 1 + 6 + 72;
+pub(crate) const FRF_COLUMNS: usize = 1 + 6 + 72;
 
 impl core::fmt::Display for FrfFileProblem {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {

@@ -7,7 +7,7 @@ use super::spectral::{hann, psd_scale, sine_window, CVector6, RealFft, SpectralE
 
 /// Amplitude of the FFT coefficient of one line that carries a one-sided PSD `s` (unit²/Hz)
 /// with line spacing `df` in an `n`-point frame: n/2 · √(2 s Δf).
-pub fn line_amplitude(s: f64, df: f64, n: usize) -> f64 {
+pub(crate) fn line_amplitude(s: f64, df: f64, n: usize) -> f64 {
     0.5 * n as f64 * (2.0 * s.max(0.0) * df).sqrt()
 }
 
@@ -15,7 +15,7 @@ pub fn line_amplitude(s: f64, df: f64, n: usize) -> f64 {
 /// lines (the spectrum of a real frame, Hermitian by construction), multiplied by the sine
 /// window and added to the previous frame's second half. Output comes a hop at a time.
 #[derive(Clone, Debug)]
-pub struct Synth {
+pub(crate) struct Synth {
     fft: RealFft,
     window: Vec<f64>,
     /// One channel's lines 0…n/2 and its time frame, reused channel by channel.
@@ -28,7 +28,7 @@ pub struct Synth {
 
 impl Synth {
     /// Synthesis of `n`-point frames.
-    pub fn new(n: usize) -> Result<Self, SpectralError> {
+    pub(crate) fn new(n: usize) -> Result<Self, SpectralError> {
         let fft = RealFft::new(n)?;
         Ok(Self {
             fft,
@@ -41,19 +41,14 @@ impl Synth {
         })
     }
 
-    /// Frame length.
-    pub fn n(&self) -> usize {
-        self.fft.len()
-    }
-
     /// True when the current hop is used up and [`Synth::push_frame`] must be called.
-    pub fn needs_frame(&self) -> bool {
+    pub(crate) fn needs_frame(&self) -> bool {
         self.pos >= self.out[0].len()
     }
 
     /// Adds the next frame: `lines[k]` is the six channels' FFT coefficient at line k
     /// (k = 0…n/2; DC and Nyquist are taken as real). Allocation-free.
-    pub fn push_frame(&mut self, lines: &[CVector6]) {
+    pub(crate) fn push_frame(&mut self, lines: &[CVector6]) {
         let n = self.fft.len();
         let hop = n / 2;
         for d in 0..6 {
@@ -83,7 +78,7 @@ impl Synth {
     }
 
     /// The next output sample of the six channels (zeros when no frame is pending).
-    pub fn next_sample(&mut self) -> [f64; 6] {
+    pub(crate) fn next_sample(&mut self) -> [f64; 6] {
         let i = self.pos;
         self.pos = self.pos.saturating_add(1);
         core::array::from_fn(|d| {
@@ -94,20 +89,12 @@ impl Synth {
                 .unwrap_or(0.0)
         })
     }
-
-    /// Fades the pending output out: the rest of the current hop is kept and the overlap tail
-    /// (what the next frame would have added to) is scaled by `k`.
-    pub fn scale_tail(&mut self, k: f64) {
-        for t in self.tail.iter_mut() {
-            t.iter_mut().for_each(|v| *v *= k);
-        }
-    }
 }
 
 /// The analyser: keeps the last `n` samples of six channels and, every hop, gives their
 /// Hann-windowed spectra.
 #[derive(Clone, Debug)]
-pub struct Analyzer {
+pub(crate) struct Analyzer {
     fft: RealFft,
     window: Vec<f64>,
     ring: [Vec<f64>; 6],
@@ -118,13 +105,13 @@ pub struct Analyzer {
     since: usize,
     /// Spectra of the last analysed frame, `spectrum[d][k]`, lines k = 0…n/2 (the upper half
     /// of a real frame's spectrum is their conjugate).
-    pub spectrum: [Vec<C>; 6],
+    pub(crate) spectrum: [Vec<C>; 6],
     scale: f64,
 }
 
 impl Analyzer {
     /// An analyser of `n`-point frames at `fs`.
-    pub fn new(n: usize, fs: f64) -> Result<Self, SpectralError> {
+    pub(crate) fn new(n: usize, fs: f64) -> Result<Self, SpectralError> {
         let fft = RealFft::new(n)?;
         let window = hann(n);
         let scale = psd_scale(&window, fs);
@@ -141,13 +128,8 @@ impl Analyzer {
         })
     }
 
-    /// Frame length.
-    pub fn n(&self) -> usize {
-        self.fft.len()
-    }
-
     /// PSD of line `k` of channel `d` of the last frame, unit²/Hz (one-sided).
-    pub fn psd(&self, d: usize, k: usize) -> f64 {
+    pub(crate) fn psd(&self, d: usize, k: usize) -> f64 {
         let n = self.fft.len();
         let edge = if k == 0 || k == n / 2 { 0.5 } else { 1.0 };
         self.spectrum
@@ -156,20 +138,9 @@ impl Analyzer {
             .map_or(0.0, |c| edge * self.scale * c.norm_sqr())
     }
 
-    /// Scale from |X|² to PSD for interior lines.
-    pub fn scale(&self) -> f64 {
-        self.scale
-    }
-
-    /// Forgets the history (the next frame needs `n` new samples).
-    pub fn reset(&mut self) {
-        self.filled = 0;
-        self.since = 0;
-    }
-
     /// Adds one sample; returns true when a new frame was analysed (every hop once the first
     /// `n` samples are in). Allocation-free.
-    pub fn push(&mut self, x: &[f64; 6]) -> bool {
+    pub(crate) fn push(&mut self, x: &[f64; 6]) -> bool {
         let n = self.fft.len();
         for (r, v) in self.ring.iter_mut().zip(x) {
             if let Some(s) = r.get_mut(self.head) {

@@ -15,7 +15,7 @@ use std::fmt::Write as _;
 
 /// Fewest frames of a 6×6 H1 estimate: twice the six inputs, so that the drive's averaged
 /// cross-spectral matrix is full rank with a margin.
-pub const MIN_FRAMES: usize = 12;
+pub(crate) const MIN_FRAMES: usize = 12;
 
 /// The pre-test.
 #[derive(Clone, Debug, PartialEq)]
@@ -53,7 +53,7 @@ pub struct Frf {
 
 impl Frf {
     /// H1 and coherence from accumulated cross-spectra; lines outside `band` are zero.
-    pub fn from_spectra(cs: &CrossSpectra, band: (f64, f64)) -> Self {
+    fn from_spectra(cs: &CrossSpectra, band: (f64, f64)) -> Self {
         let lines = cs.lines();
         let mut h = vec![CMatrix6::zeros(); lines];
         let mut coherence = vec![[0.0; 6]; lines];
@@ -106,12 +106,12 @@ impl Frf {
     }
 
     /// Line spacing, Hz.
-    pub fn df(&self) -> f64 {
+    pub(crate) fn df(&self) -> f64 {
         self.fs / self.frame as f64
     }
 
     /// H at `f` (complex linear interpolation between lines); `None` outside the band.
-    pub fn at(&self, f: f64) -> Option<CMatrix6> {
+    fn at(&self, f: f64) -> Option<CMatrix6> {
         if !(f >= self.band.0 && f <= self.band.1) {
             return None;
         }
@@ -140,7 +140,7 @@ impl Frf {
     /// per element, after taking out a known pure delay `delay_s` and putting it back): the
     /// estimate's line-to-line noise down by about √(2·half_width + 1) where the true
     /// response is smooth. Coherence is kept as measured.
-    pub fn smoothed(&self, half_width: usize, delay_s: f64) -> Frf {
+    pub(crate) fn smoothed(&self, half_width: usize, delay_s: f64) -> Frf {
         let turn = |f: f64, sign: f64| C::from_polar(1.0, sign * 2.0 * PI * f * delay_s);
         let flat: Vec<CMatrix6> = self
             .h
@@ -175,7 +175,7 @@ impl Frf {
     }
 
     /// H⁻¹ at `f` (SVD, relative tolerance 1e-6) and its condition number.
-    pub fn inverse_at(&self, f: f64) -> Option<(CMatrix6, f64)> {
+    pub(crate) fn inverse_at(&self, f: f64) -> Option<(CMatrix6, f64)> {
         self.at(f).map(|h| pinv6(&h, 1e-6))
     }
 

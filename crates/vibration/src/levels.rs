@@ -25,7 +25,8 @@ pub struct Schedule {
 
 impl Schedule {
     /// −12, −6, −3 dB for `step_s` each, then 0 dB for `full_s`.
-    pub fn standard(step_s: f64, full_s: f64) -> Self {
+    #[cfg(test)]
+    fn standard(step_s: f64, full_s: f64) -> Self {
         Self {
             steps: vec![
                 LevelStep {
@@ -58,7 +59,7 @@ impl Schedule {
 
 /// Where the test is.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Phase {
+pub(crate) enum Phase {
     /// At (or ramping to) step `step`.
     Running {
         /// Index into the schedule.
@@ -78,7 +79,8 @@ pub enum Phase {
     },
 }
 
-/// The level controller: call [`LevelControl::tick`] every cycle.
+/// The level controller: the test that owns it ticks it every cycle; a hook may pause, resume
+/// or abort it.
 #[derive(Clone, Debug)]
 pub struct LevelControl {
     schedule: Schedule,
@@ -91,7 +93,7 @@ pub struct LevelControl {
 
 impl LevelControl {
     /// At the first step, gain ramping up from zero.
-    pub fn new(schedule: Schedule) -> Self {
+    pub(crate) fn new(schedule: Schedule) -> Self {
         Self {
             schedule,
             phase: Phase::Running { step: 0 },
@@ -103,38 +105,30 @@ impl LevelControl {
     }
 
     /// The phase.
-    pub fn phase(&self) -> Phase {
+    pub(crate) fn phase(&self) -> Phase {
         self.phase
     }
 
     /// The current amplitude gain.
-    pub fn gain(&self) -> f64 {
+    pub(crate) fn gain(&self) -> f64 {
         self.gain
     }
 
     /// Target level of the current step, dB (None when paused, aborting or done).
-    pub fn level_db(&self) -> Option<f64> {
+    pub(crate) fn level_db(&self) -> Option<f64> {
         match self.phase {
             Phase::Running { step } => self.schedule.steps.get(step).map(|s| s.db),
             _ => None,
         }
     }
 
-    /// Index of the current step while running.
-    pub fn step(&self) -> Option<usize> {
-        match self.phase {
-            Phase::Running { step } => Some(step),
-            _ => None,
-        }
-    }
-
     /// True on the last step (the full level).
-    pub fn at_last_step(&self) -> bool {
+    pub(crate) fn at_last_step(&self) -> bool {
         matches!(self.phase, Phase::Running { step } if step + 1 == self.schedule.steps.len())
     }
 
     /// Time the gain has been constant at the current step's level, s.
-    pub fn stable_for(&self) -> f64 {
+    pub(crate) fn stable_for(&self) -> f64 {
         self.stable_for
     }
 
@@ -167,7 +161,7 @@ impl LevelControl {
 
     /// Ends the test normally: the gain ramps down at the level ramp's rate, then `Done`
     /// (not aborted). For tests whose end is not a time (a sweep reaching its end frequency).
-    pub fn finish(&mut self) {
+    pub(crate) fn finish(&mut self) {
         if matches!(self.phase, Phase::Done { .. } | Phase::Aborting) {
             return;
         }
@@ -178,7 +172,7 @@ impl LevelControl {
     }
 
     /// Advances by `dt`; returns the gain for this cycle.
-    pub fn tick(&mut self, dt: f64) -> f64 {
+    pub(crate) fn tick(&mut self, dt: f64) -> f64 {
         let ramp_rate = 1.0 / self.schedule.ramp_s.max(1e-6);
         match self.phase {
             Phase::Running { step } => {

@@ -7,6 +7,7 @@
 //! integrator of [`rig`] turns them into motion set-points) and six control accelerations.
 //! docs/vibration.md is the user's description.
 #![doc = include_str!("../README.md")]
+#![warn(unreachable_pub)]
 #![deny(clippy::unwrap_used, clippy::expect_used)]
 // Line-indexed spectral loops index several arrays of the same length on purpose; negated
 // comparisons reject NaN on purpose.
@@ -17,7 +18,7 @@
 )]
 
 pub mod error;
-pub mod frames;
+mod frames;
 pub mod frf;
 pub mod levels;
 pub mod online;
@@ -30,7 +31,7 @@ pub mod spectral;
 pub mod twr;
 
 pub use error::VibError;
-pub use shaketable_kinematics::Dof;
+use shaketable_kinematics::Dof;
 
 /// DOF names in order (the kinematics' [`Dof`] names).
 pub const DOF_NAMES: [&str; 6] = Dof::NAMES;

@@ -4,7 +4,7 @@
 //!
 //! The two meet in a [`Link`]: two fixed-capacity single-producer single-consumer rings of
 //! samples (drives towards the loop, responses back), lock-free and allocation-free, plus a
-//! few atomics (worker phase, operator requests, stop). The worker keeps [`Link::lag`]
+//! few atomics (worker phase, operator requests, stop). The worker keeps `lag`
 //! drives in flight, so its per-frame work (a 4096-point 6×6 equalisation update takes about
 //! a millisecond) never delays the cycle: the loop takes one drive and returns one response
 //! per cycle and waits for nothing. To the test controller the pipeline is a pure delay of
@@ -57,19 +57,19 @@ impl<const W: usize> Ring<W> {
     }
 
     /// Capacity in records.
-    pub fn capacity(&self) -> usize {
+    fn capacity(&self) -> usize {
         self.slots.len()
     }
 
     /// Records waiting.
-    pub fn len(&self) -> usize {
+    fn len(&self) -> usize {
         let h = self.head.load(Ordering::Acquire);
         let t = self.tail.load(Ordering::Acquire);
         h.wrapping_sub(t)
     }
 
     /// True when nothing waits.
-    pub fn is_empty(&self) -> bool {
+    fn is_empty(&self) -> bool {
         self.len() == 0
     }
 
@@ -187,7 +187,8 @@ impl Link {
     }
 
     /// Samples in flight between the worker and the loop.
-    pub fn lag(&self) -> usize {
+    #[cfg(test)]
+    fn lag(&self) -> usize {
         self.lag
     }
 
@@ -224,7 +225,7 @@ impl Link {
     }
 
     /// True once the loop side has stopped the test.
-    pub fn stopped(&self) -> bool {
+    fn stopped(&self) -> bool {
         self.stop.load(Ordering::Acquire)
     }
 
@@ -414,11 +415,6 @@ impl LiveSource {
             owed: false,
             estimate_s,
         }
-    }
-
-    /// The link (counters, phase).
-    pub fn link(&self) -> &Arc<Link> {
-        &self.link
     }
 
     /// Ramps the drive down for `c`; a broken stream (`stop_worker`) also stops the worker

@@ -114,7 +114,7 @@ pub enum AbortCause {
 
 impl AbortCause {
     /// The DOF to blame, when one is.
-    pub fn dof(&self) -> Option<usize> {
+    pub(crate) fn dof(&self) -> Option<usize> {
         match self {
             AbortCause::Lines { dof, .. } | AbortCause::Rms { dof, .. } => Some(*dof),
             AbortCause::Operator | AbortCause::Rig(_) => None,
@@ -339,12 +339,12 @@ impl RandomControl {
     }
 
     /// The level controller (pause, resume, abort).
-    pub fn level(&mut self) -> &mut LevelControl {
+    fn level(&mut self) -> &mut LevelControl {
         &mut self.level
     }
 
     /// True once the schedule has finished (normally or through an abort).
-    pub fn done(&self) -> bool {
+    fn done(&self) -> bool {
         matches!(self.level.phase(), Phase::Done { .. })
     }
 
@@ -406,7 +406,7 @@ impl RandomControl {
 
     /// The per-frame update (equalisation, notching, tolerance). `gmin`/`gmax`: the level
     /// gain's range over the frame's last hop. Allocation-free.
-    pub fn update_frame(&mut self, gmin: f64, gmax: f64) -> FrameRecord {
+    fn update_frame(&mut self, gmin: f64, gmax: f64) -> FrameRecord {
         let steady_gain = gmax > 0.0 && (gmax - gmin) <= 1e-9 * gmax;
         let running = matches!(self.level.phase(), Phase::Running { .. });
         if steady_gain && running && self.level.stable_for() * self.fs >= self.cfg.frame as f64 {
@@ -596,27 +596,22 @@ impl RandomControl {
 
 impl RandomControl {
     /// The abort that ended (or is ending) the test, with its time.
-    pub fn abort_cause(&self) -> Option<&(f64, AbortCause)> {
+    fn abort_cause(&self) -> Option<&(f64, AbortCause)> {
         self.pending_abort.as_ref()
     }
 
     /// Aborts on the operator's request (or the rig's failure).
-    pub fn abort(&mut self, cause: AbortCause) {
+    fn abort(&mut self, cause: AbortCause) {
         self.abort_with(cause);
     }
 
     /// Time since the start, s.
-    pub fn time(&self) -> f64 {
+    fn time(&self) -> f64 {
         self.time
     }
 
-    /// The current equalisation correction (amplitude) per line per DOF.
-    pub fn correction(&self) -> &[[f64; 6]] {
-        &self.g
-    }
-
     /// The result so far.
-    pub fn result(&self, frames: Vec<FrameRecord>, ramp_down_s: Option<f64>) -> RandomResult {
+    fn result(&self, frames: Vec<FrameRecord>, ramp_down_s: Option<f64>) -> RandomResult {
         let lines = self.g.len();
         let vf = self.ver_frames.max(1) as f64;
         RandomResult {

@@ -20,13 +20,13 @@ use shaketable_kinematics::nalgebra::{Matrix3, Vector3};
 use shaketable_motion::profile::signal::PsdTable;
 
 /// Largest integral gain of the amplitude loop, 1/s.
-pub const MAX_LOOP_RATE: f64 = 2.0;
+const MAX_LOOP_RATE: f64 = 2.0;
 
 /// Half-width of the FRF smoothing the sweep reads H⁻¹ from, Hz (rounded to lines: ±2
 /// lines at 2048-point frames and 1 kHz, where the worst amplitude error of the 2–50 Hz
 /// sweep falls from 6.4 % unsmoothed to 2.5 %; ±2 Hz flattens the table's ~38 Hz modes
 /// and the loop loses them).
-pub const FRF_SMOOTHING_HZ: f64 = 1.0;
+const FRF_SMOOTHING_HZ: f64 = 1.0;
 
 /// A response-limit channel of a sine test.
 #[derive(Clone, Debug, PartialEq)]
@@ -34,11 +34,11 @@ pub struct SineLimit {
     /// Channel index on the rig.
     pub channel: usize,
     /// Name for reports.
-    pub name: String,
+    pub(crate) name: String,
     /// DOF whose amplitude is reduced.
-    pub dof: usize,
+    pub(crate) dof: usize,
     /// Largest amplitude vs frequency (log-log breakpoints), m/s².
-    pub limit: PsdTable,
+    pub(crate) limit: PsdTable,
 }
 
 /// A sine sweep test.
@@ -100,7 +100,7 @@ pub struct SinePoint {
     /// Drive amplitude per DOF.
     pub drive: [f64; 6],
     /// Tracked limit-channel amplitudes.
-    pub channels: [f64; MAX_CHANNELS],
+    channels: [f64; MAX_CHANNELS],
     /// True when tolerance was checked (filters settled, level steady).
     pub checked: bool,
 }
@@ -138,7 +138,7 @@ pub enum SineAbort {
 
 impl SineAbort {
     /// The DOF to blame, when one is.
-    pub fn dof(&self) -> Option<usize> {
+    pub(crate) fn dof(&self) -> Option<usize> {
         match self {
             SineAbort::Amplitude { dof, .. } => Some(*dof),
             SineAbort::Rig(_) => None,

@@ -19,7 +19,7 @@ pub type C = Complex<f64>;
 /// 6×6 complex matrix (a cross-spectral density or an FRF at one line).
 pub type CMatrix6 = Matrix6<C>;
 /// Complex 6-vector (one line of six spectra).
-pub type CVector6 = Vector6<C>;
+pub(crate) type CVector6 = Vector6<C>;
 
 /// Why a spectral plan could not be made.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -102,16 +102,6 @@ impl Fft {
         })
     }
 
-    /// Length of the plan.
-    pub fn len(&self) -> usize {
-        self.n
-    }
-
-    /// Always false (a plan has at least 8 points).
-    pub fn is_empty(&self) -> bool {
-        false
-    }
-
     /// Forward transform X_k = Σ x_i e^{−2πjik/n}, in place. `buf` must have the plan's
     /// length (other lengths are left untouched: rustfft would panic on them).
     /// Allocation-free.
@@ -169,17 +159,12 @@ impl RealFft {
     }
 
     /// Length of the plan (real samples).
-    pub fn len(&self) -> usize {
+    pub(crate) fn len(&self) -> usize {
         self.n
     }
 
-    /// Always false (a plan has at least 8 points).
-    pub fn is_empty(&self) -> bool {
-        false
-    }
-
     /// Number of lines, n/2 + 1.
-    pub fn lines(&self) -> usize {
+    fn lines(&self) -> usize {
         self.n / 2 + 1
     }
 
@@ -222,7 +207,7 @@ impl RealFft {
 }
 
 /// Periodic Hann window of `n` points (the analysis window).
-pub fn hann(n: usize) -> Vec<f64> {
+pub(crate) fn hann(n: usize) -> Vec<f64> {
     (0..n)
         .map(|i| 0.5 - 0.5 * (2.0 * PI * i as f64 / n as f64).cos())
         .collect()
@@ -231,7 +216,7 @@ pub fn hann(n: usize) -> Vec<f64> {
 /// Sine window sin(π(i + ½)/n) of `n` points (the synthesis window): at 50 % overlap the
 /// squares of two neighbours sum to one, so overlap-added independent frames keep a constant
 /// variance.
-pub fn sine_window(n: usize) -> Vec<f64> {
+pub(crate) fn sine_window(n: usize) -> Vec<f64> {
     (0..n)
         .map(|i| (PI * (i as f64 + 0.5) / n as f64).sin())
         .collect()
@@ -239,7 +224,7 @@ pub fn sine_window(n: usize) -> Vec<f64> {
 
 /// Scale from |FFT|² of a windowed frame to a one-sided PSD line (unit²/Hz): 2 / (fs Σw²)
 /// (1 / (fs Σw²) at DC and Nyquist).
-pub fn psd_scale(window: &[f64], fs: f64) -> f64 {
+pub(crate) fn psd_scale(window: &[f64], fs: f64) -> f64 {
     let u: f64 = window.iter().map(|w| w * w).sum();
     2.0 / (fs * u.max(f64::MIN_POSITIVE))
 }
@@ -248,11 +233,11 @@ pub fn psd_scale(window: &[f64], fs: f64) -> f64 {
 /// frames: G_xx = Σ X Xᴴ, G_yx = Σ Y Xᴴ, G_yy = Σ Y Yᴴ per line (scaled to one-sided
 /// densities when read).
 #[derive(Clone, Debug)]
-pub struct CrossSpectra {
+pub(crate) struct CrossSpectra {
     /// Frame length.
-    pub n: usize,
+    pub(crate) n: usize,
     /// Sample rate, Hz.
-    pub fs: f64,
+    pub(crate) fs: f64,
     gxx: Vec<CMatrix6>,
     gyx: Vec<CMatrix6>,
     gyy: Vec<CMatrix6>,
@@ -262,7 +247,7 @@ pub struct CrossSpectra {
 
 impl CrossSpectra {
     /// Empty accumulators for frames of `n` at `fs` analysed with `window`.
-    pub fn new(n: usize, fs: f64, window: &[f64]) -> Self {
+    pub(crate) fn new(n: usize, fs: f64, window: &[f64]) -> Self {
         let lines = n / 2 + 1;
         Self {
             n,
@@ -276,7 +261,7 @@ impl CrossSpectra {
     }
 
     /// Adds one frame's spectra (`x[d][k]`, `y[d][k]`: DOF d, line k, windowed FFTs).
-    pub fn add(&mut self, x: &[Vec<C>; 6], y: &[Vec<C>; 6]) {
+    pub(crate) fn add(&mut self, x: &[Vec<C>; 6], y: &[Vec<C>; 6]) {
         for (k, ((gxx, gyx), gyy)) in self
             .gxx
             .iter_mut()
@@ -294,17 +279,17 @@ impl CrossSpectra {
     }
 
     /// Frames accumulated.
-    pub fn frames(&self) -> usize {
+    pub(crate) fn frames(&self) -> usize {
         self.frames
     }
 
     /// Number of lines (n/2 + 1).
-    pub fn lines(&self) -> usize {
+    pub(crate) fn lines(&self) -> usize {
         self.gxx.len()
     }
 
     /// Frequency of line `k`, Hz.
-    pub fn frequency(&self, k: usize) -> f64 {
+    pub(crate) fn frequency(&self, k: usize) -> f64 {
         k as f64 * self.fs / self.n as f64
     }
 
@@ -314,17 +299,17 @@ impl CrossSpectra {
     }
 
     /// Input cross-spectral density matrix at line `k`.
-    pub fn gxx(&self, k: usize) -> CMatrix6 {
+    pub(crate) fn gxx(&self, k: usize) -> CMatrix6 {
         self.gxx.get(k).copied().unwrap_or_else(CMatrix6::zeros) * C::from(self.density(k))
     }
 
     /// Output–input cross-spectral density matrix at line `k`.
-    pub fn gyx(&self, k: usize) -> CMatrix6 {
+    pub(crate) fn gyx(&self, k: usize) -> CMatrix6 {
         self.gyx.get(k).copied().unwrap_or_else(CMatrix6::zeros) * C::from(self.density(k))
     }
 
     /// Output cross-spectral density matrix at line `k`.
-    pub fn gyy(&self, k: usize) -> CMatrix6 {
+    pub(crate) fn gyy(&self, k: usize) -> CMatrix6 {
         self.gyy.get(k).copied().unwrap_or_else(CMatrix6::zeros) * C::from(self.density(k))
     }
 }
@@ -332,7 +317,7 @@ impl CrossSpectra {
 /// Moore–Penrose inverse of a 6×6 complex matrix by SVD, singular values below
 /// `rel_tol`·σ_max treated as zero. Returns the inverse and the condition number σ_max/σ_min
 /// (infinite when truncated).
-pub fn pinv6(m: &CMatrix6, rel_tol: f64) -> (CMatrix6, f64) {
+pub(crate) fn pinv6(m: &CMatrix6, rel_tol: f64) -> (CMatrix6, f64) {
     if !m.iter().all(|c| c.re.is_finite() && c.im.is_finite()) {
         return (CMatrix6::zeros(), f64::INFINITY);
     }

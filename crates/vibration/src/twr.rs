@@ -41,9 +41,9 @@ pub struct TwrIteration {
     /// RMS(reference − response) / RMS(reference) per DOF, band-limited.
     pub rms_error: [f64; 6],
     /// Drive RMS per DOF.
-    pub drive_rms: [f64; 6],
+    drive_rms: [f64; 6],
     /// Peak |response| per DOF.
-    pub response_peak: [f64; 6],
+    response_peak: [f64; 6],
     /// The run's rig counters.
     pub stats: RigStats,
 }
@@ -68,8 +68,6 @@ pub struct TwrResult {
     pub reference: Vec<[f64; 6]>,
     /// The last iteration's band-limited response over the same window.
     pub response: Vec<[f64; 6]>,
-    /// The final drive (whole padded run).
-    pub drive: Vec<[f64; 6]>,
     /// Every iteration.
     pub iterations: Vec<TwrIteration>,
     /// First iteration below the target.
@@ -212,12 +210,11 @@ pub fn run_twr<R: Rig, E: core::fmt::Display>(
     let mut iterations = Vec::new();
     let mut converged_at = None;
     let mut response = Vec::new();
-    let mut drive = Vec::new();
     for it in 0..cfg.iterations.max(1) {
         if it > 0 {
             rig = make_rig().map_err(|e| unavailable(it, e))?;
         }
-        drive = to_time(&mut fft, &dspec);
+        let drive = to_time(&mut fft, &dspec);
         let mut y = vec![[0.0; 6]; n];
         for (i, (x, yo)) in drive.iter().zip(y.iter_mut()).enumerate() {
             let r = rig.step(x).map_err(|fault| VibError::Rig {
@@ -272,7 +269,6 @@ pub fn run_twr<R: Rig, E: core::fmt::Display>(
         fs,
         reference: r_win,
         response,
-        drive,
         iterations,
         converged_at,
     })

@@ -18,8 +18,7 @@ mod record;
 mod validate;
 
 pub use error::{Problem, RecordError, RecordProblem, SpecError};
-pub use record::{load_record, parse_record};
-pub use validate::SCHEMA_VERSION;
+pub use record::load_record;
 
 use super::frf::IdentConfig;
 use super::random::RandomConfig;
@@ -121,6 +120,7 @@ pub fn load(path: &Path, fs: f64) -> Result<TestSpec, SpecError> {
 #[cfg(test)]
 #[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests {
+    use super::record::parse_record;
     use super::*;
     use crate::Tolerance;
     use shaketable_motion::profile::signal::G;

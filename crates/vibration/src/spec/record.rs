@@ -25,7 +25,7 @@ pub fn load_record(
 }
 
 /// [`load_record`] on text; `name` names it in errors.
-pub fn parse_record(
+pub(super) fn parse_record(
     text: &str,
     name: &str,
     translation_in_g: bool,

@@ -21,7 +21,7 @@ use shaketable_motion::profile::signal::{PsdTable, G};
 use std::path::{Path, PathBuf};
 
 /// The schema version this build reads.
-pub const SCHEMA_VERSION: u32 = 1;
+const SCHEMA_VERSION: u32 = 1;
 
 /// Fewest identification averages: the frames a 6×6 H1 needs.
 const MIN_AVERAGES: usize = crate::frf::MIN_FRAMES;
