@@ -22,7 +22,7 @@ use shaketable_runtime::link::{CommissionError, Decode, OwnProfile};
 use crate::nodes::SimNodes;
 
 /// The master's transport in a simulation.
-pub type SimTransport<P> = WithPeers<MemPort, SimNodes<P, MemPort>>;
+type SimTransport<P> = WithPeers<MemPort, SimNodes<P, MemPort>>;
 
 /// The simulated hardware: the own profile over the simulated nodes.
 pub struct SimHardware<P: Plant> {
@@ -83,11 +83,6 @@ impl<P: Plant + 'static> SimHardware<P> {
     /// The simulated nodes (their plant, devices and any transport error they met).
     pub fn nodes(&self) -> Ref<'_, SimNodes<P, MemPort>> {
         self.nodes.borrow()
-    }
-
-    /// The master side (tests).
-    pub fn link(&mut self) -> &mut OwnProfile<SimTransport<P>> {
-        &mut self.link
     }
 }
 

@@ -4,6 +4,7 @@
 //! cycle of latency. Deterministic; runs many times faster than real time. [`reduced`] is a
 //! reduced-fidelity variant for machines too slow to run this one in real time.
 #![doc = include_str!("../README.md")]
+#![warn(unreachable_pub)]
 #![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
 pub mod error;
@@ -13,11 +14,12 @@ pub mod nodes;
 pub mod reduced;
 pub mod rig;
 pub mod run;
-pub mod specimen;
+mod specimen;
 
 pub use error::{NodeError, SimError};
 pub use reduced::{PlantFault, PlantModel, ReducedPlant, TablePlant};
-pub use specimen::{Specimen, VibrationSensors};
+pub use specimen::Specimen;
+use specimen::VibrationSensors;
 
 use shaketable_canbus::profile::{
     ACCEL_MPS2_PER_COUNT, POSITION_M_PER_COUNT, PRESSURE_PA_PER_COUNT, ROTATION_RAD_PER_COUNT,
@@ -41,17 +43,17 @@ pub struct SensorModel {
     /// for bit).
     pub seed: u64,
     /// Position transducers, m.
-    pub length_noise: f64,
+    length_noise: f64,
     /// Chamber pressure transducers, Pa.
-    pub pressure_noise: f64,
+    pressure_noise: f64,
     /// Platform sensor translation, m.
-    pub translation_noise: f64,
+    translation_noise: f64,
     /// Platform sensor rotation, rad.
-    pub rotation_noise: f64,
+    rotation_noise: f64,
     /// Platform accelerometers, m/s².
-    pub accel_noise: f64,
+    accel_noise: f64,
     /// Quantise at the CAN scalings.
-    pub quantise: bool,
+    quantise: bool,
 }
 
 impl Default for SensorModel {
@@ -70,7 +72,8 @@ impl Default for SensorModel {
 
 impl SensorModel {
     /// Perfect sensors (no noise, no quantisation); latency stays.
-    pub fn ideal() -> Self {
+    #[cfg(test)]
+    fn ideal() -> Self {
         Self {
             seed: 0,
             length_noise: 0.0,
@@ -86,11 +89,11 @@ impl SensorModel {
 /// Gains of the drive's internal loop in [`CommandMode::PositionForce`]: flow from the
 /// position error plus a force loop on the force feed-forward.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct DriveLoop {
+struct DriveLoop {
     /// Position gain, 1/s.
-    pub kp: f64,
+    kp: f64,
     /// Force-loop bandwidth, rad/s.
-    pub force_bandwidth: f64,
+    force_bandwidth: f64,
 }
 
 impl Default for DriveLoop {
@@ -103,7 +106,7 @@ impl Default for DriveLoop {
 }
 
 #[inline]
-pub(crate) fn quantise(v: f64, step: f64, on: bool) -> f64 {
+fn quantise(v: f64, step: f64, on: bool) -> f64 {
     if on {
         (v / step).round() * step
     } else {
@@ -113,19 +116,19 @@ pub(crate) fn quantise(v: f64, step: f64, on: bool) -> f64 {
 
 /// The true state a simulated plant's sensors read.
 #[derive(Clone, Copy)]
-pub(crate) struct Truth<'a> {
+struct Truth<'a> {
     /// Plant time, s.
-    pub time: f64,
+    time: f64,
     /// The step just taken, s (0 before the first).
-    pub dt: f64,
+    dt: f64,
     /// Actuator lengths S1–T3, m.
-    pub lengths: &'a Vector6,
+    lengths: &'a Vector6,
     /// Cylinder states.
-    pub cylinders: &'a [CylinderState; 6],
+    cylinders: &'a [CylinderState; 6],
     /// Absolute platform pose.
-    pub pose: &'a Vector6,
+    pose: &'a Vector6,
     /// Pose-coordinate accelerations.
-    pub acceleration: &'a Vector6,
+    acceleration: &'a Vector6,
 }
 
 /// What the sensors report of a true state (actuator lengths, chamber pressures, platform
@@ -133,7 +136,7 @@ pub(crate) struct Truth<'a> {
 /// noise from `rng` in a fixed order (per actuator length, p_A, p_B; then the pose; then
 /// the linear acceleration), the angular accelerations and specimen channels from `vib`'s
 /// own stream, and quantisation at the CAN scalings. Shared by every simulated plant so they sense alike. Allocation-free.
-pub(crate) fn sense(
+fn sense(
     s: &SensorModel,
     rng: &mut Noise,
     vib: &mut VibrationSensors,
@@ -201,7 +204,7 @@ pub(crate) fn sense(
 /// drive's own loop at actuator length `l` (position gain plus a force loop on the force
 /// feed-forward, through the orifice-flow inversion); saturated to ±1 and quantised to the
 /// CAN spool scaling. Shared by every simulated plant.
-pub(crate) fn valve_spool(
+fn valve_spool(
     mode: CommandMode,
     c: &ActuatorCommand,
     drive: &DriveLoop,
@@ -282,44 +285,29 @@ impl SimPlant {
         Ok(s)
     }
 
-    /// Sets the drives' position-loop gains (position + force mode).
-    pub fn set_drive_loop(&mut self, drive: DriveLoop) {
-        self.drive = drive;
-    }
-
     /// Mounts simulated specimen accelerometers on the sensor node's channels 0.. .
     pub fn set_specimens(&mut self, specimens: &[Specimen]) -> Result<(), NodeError> {
         self.vib.set_specimens(specimens)
     }
 
     /// The true state.
-    pub fn state(&self) -> &PlantState {
+    fn state(&self) -> &PlantState {
         &self.state
     }
 
     /// The plant model (mechanics and hydraulics), for plant changes mid-run (valve gain,
     /// payload). The state is kept.
-    pub fn model_mut(&mut self) -> &mut hydraulics::Plant {
+    fn model_mut(&mut self) -> &mut hydraulics::Plant {
         &mut self.plant
     }
 
     /// The true platform pose (absolute).
-    pub fn pose(&self) -> Vector6 {
+    fn pose(&self) -> Vector6 {
         self.state.pose.to_vector()
     }
 
-    /// Simulated time, s.
-    pub fn time(&self) -> f64 {
-        self.time
-    }
-
-    /// Actuator forces of the last step, N.
-    pub fn forces(&self) -> Vector6 {
-        self.forces
-    }
-
     /// The first failure of the model (the state is frozen from then on).
-    pub fn fault(&self) -> Option<DynamicsError> {
+    fn fault(&self) -> Option<DynamicsError> {
         self.fault
     }
 
@@ -366,7 +354,7 @@ impl SimPlant {
 
 impl Plant for SimPlant {
     /// Advances the table by `dt` with the commands held (zero-order hold). After a model
-    /// failure the state stays frozen and [`SimPlant::fault`] says why. Allocation-free.
+    /// failure the state stays frozen and [`TablePlant::fault`] says why. Allocation-free.
     fn step(&mut self, commands: &Commands, dt: f64) {
         if self.fault.is_some() || !(dt > 0.0 && dt.is_finite()) {
             return;

@@ -11,7 +11,7 @@ use shaketable_motion::profile::signal::welch_psd;
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Tracking {
     /// RMS of the reference offsets (m, rad).
-    pub reference_rms: [f64; 6],
+    reference_rms: [f64; 6],
     /// RMS of the error (m, rad).
     pub rms: [f64; 6],
     /// Largest |error| (m, rad).
@@ -55,7 +55,7 @@ pub fn tracking(reference: &[[f64; 6]], actual: &[[f64; 6]]) -> Tracking {
 }
 
 /// Least-squares fit of c·sin(ωt) + s·cos(ωt) (+ offset): (amplitude, phase rad).
-pub fn fit_sine(t: &[f64], y: &[f64], f: f64) -> (f64, f64) {
+fn fit_sine(t: &[f64], y: &[f64], f: f64) -> (f64, f64) {
     let w = 2.0 * PI * f;
     // Normal equations of [sin, cos, 1].
     let mut m = [[0.0; 3]; 3];
@@ -106,7 +106,7 @@ fn solve3(mut m: [[f64; 3]; 3], mut b: [f64; 3]) -> [f64; 3] {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SineFigures {
     /// Frequency, Hz.
-    pub frequency: f64,
+    frequency: f64,
     /// Achieved / reference amplitude − 1.
     pub amplitude_error: f64,
     /// Achieved − reference phase, degrees.
@@ -116,7 +116,7 @@ pub struct SineFigures {
 }
 
 /// Amplitude, phase and THD of `actual` vs `reference` at `f`.
-pub fn sine_figures(t: &[f64], reference: &[f64], actual: &[f64], f: f64) -> SineFigures {
+pub(crate) fn sine_figures(t: &[f64], reference: &[f64], actual: &[f64], f: f64) -> SineFigures {
     let (ar, pr) = fit_sine(t, reference, f);
     let (aa, pa) = fit_sine(t, actual, f);
     let mut h2 = 0.0;
@@ -152,7 +152,7 @@ pub struct PsdFigures {
 
 /// PSD comparison of two acceleration series at `fs` over `band`, Welch with `nseg`-point
 /// segments.
-pub fn psd_figures(
+pub(crate) fn psd_figures(
     reference: &[f64],
     actual: &[f64],
     fs: f64,
@@ -180,7 +180,7 @@ pub fn psd_figures(
 }
 
 /// Acceleration by second differences of a uniformly sampled displacement.
-pub fn second_difference(x: &[f64], dt: f64) -> Vec<f64> {
+pub(crate) fn second_difference(x: &[f64], dt: f64) -> Vec<f64> {
     x.windows(3)
         .map(|w| (w[2] - 2.0 * w[1] + w[0]) / (dt * dt))
         .collect()

@@ -243,13 +243,6 @@ impl<P: Plant, T: Transport> SimNodes<P, T> {
         &self.plant
     }
 
-    /// The devices, for inspection.
-    pub fn devices(&self) -> impl Iterator<Item = &Device> {
-        self.buses
-            .iter()
-            .flat_map(|b| b.nodes.iter().map(|(_, d)| d))
-    }
-
     /// Powers every node up (boot-up messages).
     pub fn boot(&mut self) -> Result<(), TransportError> {
         for b in &mut self.buses {
@@ -512,11 +505,6 @@ impl<P: Plant, T: Transport> SimNodes<P, T> {
     /// Waits for the next frame on any bus until `deadline` (drive simulator's idle wait).
     pub fn wait(&self, deadline: Nanos) -> Result<bool, TransportError> {
         T::wait_any(self.buses.iter().map(|b| &b.t), deadline)
-    }
-
-    /// Current time on the first bus.
-    pub fn now(&self) -> Nanos {
-        self.buses.first().map_or(0, |b| b.t.now())
     }
 }
 

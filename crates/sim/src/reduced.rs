@@ -14,7 +14,7 @@
 //! closely: the tests below compare them open loop (lengths within 10 %, pressures within
 //! 0.3 MPa) and in closed loop (poses within 0.3 mm, tracking errors within half).
 //!
-//! Integration, per sub-step of at most [`ReducedPlant::DEFAULT_MAX_SUBSTEP`]: the spool by
+//! Integration, per sub-step of at most 0.5 ms (`DEFAULT_MAX_SUBSTEP`): the spool by
 //! the trapezoidal rule (solved exactly: its model is linear), each chamber pressure by
 //! backward Euler (a scalar Newton solve of the orifice law, so the stiff laminar core needs
 //! no small sub-step), then the actuators by symplectic Euler with the friction and end-stop
@@ -192,11 +192,11 @@ fn spool_step(cyl: &Cylinder, s: &mut CylinderState, u: f64, h: f64) {
 
 impl ReducedPlant {
     /// Largest sub-step, s (2 kHz).
-    pub const DEFAULT_MAX_SUBSTEP: f64 = 5.0e-4;
+    const DEFAULT_MAX_SUBSTEP: f64 = 5.0e-4;
 
     /// The table of `dynamics` (with its true payload) on `hydraulics`, linearised at home,
     /// at rest at `pose` with the pressures that hold the static load.
-    pub fn new(
+    fn new(
         dynamics: Dynamics,
         hydraulics: Hydraulics,
         pose: &Pose,
@@ -241,55 +241,44 @@ impl ReducedPlant {
         Ok(s)
     }
 
-    /// Sets the drives' position-loop gains (position + force mode).
-    pub fn set_drive_loop(&mut self, drive: DriveLoop) {
-        self.drive = drive;
-    }
-
-    /// Sets the largest sub-step, s (non-positive or non-finite values are ignored).
-    pub fn set_max_substep(&mut self, h: f64) {
-        if h.is_finite() && h > 0.0 {
-            self.max_substep = h;
-        }
-    }
-
     /// The joint-space mobility J M⁻¹ Jᵀ at home (l̈ per N), 1/kg.
-    pub fn mobility(&self) -> &Matrix6 {
+    #[cfg(test)]
+    fn mobility(&self) -> &Matrix6 {
         &self.mobility
     }
 
     /// The static load at home, N.
-    pub fn static_load(&self) -> &Vector6 {
+    #[cfg(test)]
+    fn static_load(&self) -> &Vector6 {
         &self.static_load
     }
 
     /// The true platform pose (absolute): FK of the true lengths.
-    pub fn pose(&self) -> Vector6 {
+    #[cfg(test)]
+    fn pose(&self) -> Vector6 {
         self.pose.to_vector()
     }
 
     /// True actuator lengths, m.
-    pub fn lengths(&self) -> Vector6 {
+    #[cfg(test)]
+    fn lengths(&self) -> Vector6 {
         self.lengths
     }
 
     /// True hydraulic states.
-    pub fn cylinders(&self) -> &[CylinderState; 6] {
+    #[cfg(test)]
+    fn cylinders(&self) -> &[CylinderState; 6] {
         &self.cylinders
     }
 
-    /// Actuator forces at the end of the last step, N.
-    pub fn forces(&self) -> Vector6 {
-        self.forces
-    }
-
     /// Simulated time, s.
-    pub fn time(&self) -> f64 {
+    #[cfg(test)]
+    fn time(&self) -> f64 {
         self.time
     }
 
     /// The first failure (the state is frozen from then on).
-    pub fn fault(&self) -> Option<ReducedFault> {
+    fn fault(&self) -> Option<ReducedFault> {
         self.fault
     }
 
@@ -400,15 +389,15 @@ impl ReducedPlant {
     }
 
     /// Mounts simulated specimen accelerometers on the sensor node's channels 0.. .
-    pub fn set_specimens(&mut self, specimens: &[super::Specimen]) -> Result<(), NodeError> {
+    fn set_specimens(&mut self, specimens: &[super::Specimen]) -> Result<(), NodeError> {
         self.vib.set_specimens(specimens)
     }
 }
 
 impl Plant for ReducedPlant {
     /// Advances the table by `dt` with the commands held (zero-order hold), in equal
-    /// sub-steps of at most [`ReducedPlant::DEFAULT_MAX_SUBSTEP`]. After a failure the state
-    /// stays frozen and [`ReducedPlant::fault`] says why. Allocation-free.
+    /// sub-steps of at most 0.5 ms. After a failure the state stays frozen and
+    /// [`TablePlant::fault`] says why. Allocation-free.
     fn step(&mut self, commands: &Commands, dt: f64) {
         if self.fault.is_some() || !(dt > 0.0 && dt.is_finite()) {
             return;
@@ -537,7 +526,8 @@ impl TablePlant {
     }
 
     /// Which one.
-    pub fn model(&self) -> PlantModel {
+    #[cfg(test)]
+    fn model(&self) -> PlantModel {
         match self {
             TablePlant::Full(_) => PlantModel::Full,
             TablePlant::Reduced(_) => PlantModel::Reduced,
@@ -553,7 +543,8 @@ impl TablePlant {
     }
 
     /// The true platform pose (absolute).
-    pub fn pose(&self) -> Vector6 {
+    #[cfg(test)]
+    fn pose(&self) -> Vector6 {
         match self {
             TablePlant::Full(p) => p.pose(),
             TablePlant::Reduced(p) => p.pose(),

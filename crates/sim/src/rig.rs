@@ -19,25 +19,25 @@ use shaketable_runtime::deployment::SafetyConfig;
 use shaketable_vibration::rig::{Response, Rig, RigFault, RigStats, DRIVE_CORNER_HZ, MAX_CHANNELS};
 
 use crate::specimen::Resonator;
-pub use crate::Specimen;
+use crate::Specimen;
 
 /// What the simulated rig is built from.
 #[derive(Clone, Debug)]
 pub struct SimRigConfig {
     /// The controller (law, gains, model payload).
-    pub controller: ControllerConfig,
+    controller: ControllerConfig,
     /// The true payload on the table.
-    pub payload: PayloadConfig,
+    payload: PayloadConfig,
     /// Limits of the runtime.
-    pub safety: SafetyConfig,
+    safety: SafetyConfig,
     /// Sensor models.
     pub sensors: SensorModel,
     /// Control accelerometer noise (1σ), m/s² (rotations: this / 0.5 m).
-    pub accel_noise: f64,
+    accel_noise: f64,
     /// Drive integrator corner, Hz.
-    pub corner_hz: f64,
+    corner_hz: f64,
     /// Control rate, Hz.
-    pub rate_hz: f64,
+    rate_hz: f64,
     /// Response-limit channels.
     pub specimens: Vec<Specimen>,
 }
@@ -95,7 +95,7 @@ impl SimRig {
     }
 
     /// `table` on `hyd` with `cfg`.
-    pub fn with(cfg: &SimRigConfig, table: Table, hyd: Hydraulics) -> Result<Self, SimError> {
+    fn with(cfg: &SimRigConfig, table: Table, hyd: Hydraulics) -> Result<Self, SimError> {
         if cfg.specimens.len() > MAX_CHANNELS {
             return Err(SimError::TooManyChannels {
                 channels: cfg.specimens.len(),
@@ -150,16 +150,6 @@ impl SimRig {
         Ok(s)
     }
 
-    /// The table.
-    pub fn table(&self) -> &Table {
-        &self.table
-    }
-
-    /// The limits commands are held to.
-    pub fn limits(&self) -> &Limits {
-        &self.limits
-    }
-
     /// The true platform offset from home.
     pub fn offset(&self) -> Vector6 {
         self.plant.pose() - self.home
@@ -168,19 +158,6 @@ impl SimRig {
     /// Scales every valve's flow gain by `k` (a plant change mid-test: 0.7 = −30 %).
     pub fn scale_valve_gain(&mut self, k: f64) {
         self.plant.model_mut().hydraulics.scale_valve_flow_gain(k);
-    }
-
-    /// Scales one actuator's valve flow gain by `k` (0–5 = S1–T3): a single degraded valve.
-    pub fn scale_valve_gain_of(&mut self, actuator: usize, k: f64) {
-        if let Some(c) = self
-            .plant
-            .model_mut()
-            .hydraulics
-            .cylinders
-            .get_mut(actuator)
-        {
-            c.orifice *= k;
-        }
     }
 
     /// Replaces the true payload (a payload shift mid-test); the controller's model keeps

@@ -21,17 +21,17 @@ use std::path::Path;
 #[derive(Clone, Debug, Default)]
 pub struct Record {
     /// Control period, s.
-    pub dt: f64,
+    dt: f64,
     /// Times, s.
-    pub time: Vec<f64>,
+    time: Vec<f64>,
     /// Reference offsets.
     pub reference: Vec<[f64; 6]>,
     /// True platform offsets.
     pub actual: Vec<[f64; 6]>,
     /// Cycles with a saturated spool.
-    pub saturated: usize,
+    saturated: usize,
     /// Largest FK vs platform sensor disagreement (translation m, rotation rad).
-    pub fk_disagreement: (f64, f64),
+    fk_disagreement: (f64, f64),
 }
 
 /// Why a run stopped.
@@ -123,7 +123,7 @@ impl TestProfile {
     }
 
     /// The profile TOML (`configs/profiles/verify-*.toml`).
-    pub fn toml(self) -> &'static str {
+    fn toml(self) -> &'static str {
         match self {
             TestProfile::Sine => include_str!("../../../configs/profiles/verify-sine.toml"),
             TestProfile::Sweep => include_str!("../../../configs/profiles/verify-sweep.toml"),
@@ -133,7 +133,7 @@ impl TestProfile {
 
     /// The trajectory about `table`'s home, its duration scaled to `duration` s when given
     /// (the random and sine profiles only; the sweep keeps its rate).
-    pub fn trajectory(self, table: &Table) -> Result<Trajectory, profile::ProfileError> {
+    fn trajectory(self, table: &Table) -> Result<Trajectory, profile::ProfileError> {
         profile::parse(
             self.toml(),
             &format!("verify-{}.toml", self.name()),
@@ -165,7 +165,7 @@ impl PayloadCase {
     }
 
     /// The payload.
-    pub fn payload(self) -> PayloadConfig {
+    fn payload(self) -> PayloadConfig {
         match self {
             PayloadCase::Bare => PayloadConfig::default(),
             PayloadCase::Rated => PayloadConfig::rated(),
@@ -238,7 +238,7 @@ pub fn run_case(
 }
 
 /// Figures of a recorded run, over the window between the fades.
-pub fn evaluate(
+fn evaluate(
     law: Law,
     payload: PayloadCase,
     profile: TestProfile,
@@ -292,4 +292,4 @@ pub fn evaluate(
 }
 
 /// The band of `verify-random.toml`, Hz.
-pub const RANDOM_BAND: (f64, f64) = (3.0, 20.0);
+const RANDOM_BAND: (f64, f64) = (3.0, 20.0);

@@ -14,7 +14,7 @@ use crate::error::{NodeError, NodeProblem};
 
 /// One resonator's state: relative displacement and velocity.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
-pub struct Resonator {
+pub(crate) struct Resonator {
     z: f64,
     zd: f64,
 }
@@ -22,7 +22,7 @@ pub struct Resonator {
 impl Resonator {
     /// Advances by `dt` under base acceleration `ab` (10 explicit sub-steps) and returns the
     /// absolute acceleration ab + z̈ of z̈ + 2ζω ż + ω² z = −ab.
-    pub fn step(&mut self, s: &Specimen, ab: f64, dt: f64) -> f64 {
+    pub(crate) fn step(&mut self, s: &Specimen, ab: f64, dt: f64) -> f64 {
         let sub = 10;
         let h = dt / sub as f64;
         let w = 2.0 * core::f64::consts::PI * s.frequency;
@@ -40,7 +40,7 @@ impl Resonator {
 const NODE: &str = "IO";
 
 /// Checks a specimen list against the channels the sensor/I/O node carries.
-pub fn check_specimens(specimens: &[Specimen]) -> Result<(), NodeError> {
+fn check_specimens(specimens: &[Specimen]) -> Result<(), NodeError> {
     let err = |problem| NodeError {
         node: NODE,
         problem,
@@ -67,7 +67,7 @@ pub fn check_specimens(specimens: &[Specimen]) -> Result<(), NodeError> {
 
 /// The angular-acceleration and specimen channels of a simulated sensor/I/O node.
 #[derive(Clone, Debug)]
-pub struct VibrationSensors {
+pub(crate) struct VibrationSensors {
     rng: Noise,
     specimens: [Option<(Specimen, Resonator)>; MAX_SPECIMEN_CHANNELS],
     channels: u8,
@@ -75,7 +75,7 @@ pub struct VibrationSensors {
 
 impl VibrationSensors {
     /// No specimens; noise seeded from `seed`.
-    pub fn new(seed: u64) -> Self {
+    pub(crate) fn new(seed: u64) -> Self {
         Self {
             rng: Noise::new(seed ^ 0x5EC1_3E45_0000_0001),
             specimens: [None; MAX_SPECIMEN_CHANNELS],
@@ -84,7 +84,7 @@ impl VibrationSensors {
     }
 
     /// Mounts `specimens` on channels 0.. (at rest).
-    pub fn set_specimens(&mut self, specimens: &[Specimen]) -> Result<(), NodeError> {
+    pub(crate) fn set_specimens(&mut self, specimens: &[Specimen]) -> Result<(), NodeError> {
         check_specimens(specimens)?;
         self.specimens = [None; MAX_SPECIMEN_CHANNELS];
         for (slot, s) in self.specimens.iter_mut().zip(specimens) {
@@ -94,15 +94,10 @@ impl VibrationSensors {
         Ok(())
     }
 
-    /// Channels fitted.
-    pub fn channels(&self) -> u8 {
-        self.channels
-    }
-
     /// Advances the specimens by `dt` under the platform's pose-coordinate accelerations
     /// `acc` and reads the angular accelerations and specimen channels with noise and CAN
     /// quantisation. Allocation-free.
-    pub fn sense(
+    pub(crate) fn sense(
         &mut self,
         m: &SensorModel,
         acc: &Vector6,
