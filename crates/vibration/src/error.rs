@@ -4,7 +4,7 @@
 //! are [`SpecError`]; each converts into [`VibError`] with `From`.
 
 use crate::rig::RigFault;
-use crate::spec::{RecordError, SpecError};
+use crate::spec::error::{RecordError, SpecError};
 use crate::spectral::SpectralError;
 use std::path::PathBuf;
 

@@ -12,7 +12,7 @@
 // is built once and ends the parse, so returning it by value costs nothing worth a box.
 #![allow(clippy::result_large_err)]
 
-mod error;
+pub(crate) mod error;
 mod file;
 mod record;
 mod validate;
