@@ -18,7 +18,7 @@ pub fn platform_to_sensor(p: &[f64; 6], rot: &[f64; 3], trans: &[f64; 3]) -> [f6
 }
 
 /// Pose of P in the base frame from the pose of S.
-pub fn sensor_to_platform(s: &[f64; 6], rot: &[f64; 3], trans: &[f64; 3]) -> [f64; 6] {
+pub(crate) fn sensor_to_platform(s: &[f64; 6], rot: &[f64; 3], trans: &[f64; 3]) -> [f64; 6] {
     let [x, y, z, a, b, c] = *s;
     let r_bs = rotation_matrix(a, b, c);
     let r_bp = r_bs * rotation_matrix(rot[0], rot[1], rot[2]).transpose();
@@ -28,7 +28,7 @@ pub fn sensor_to_platform(s: &[f64; 6], rot: &[f64; 3], trans: &[f64; 3]) -> [f6
 }
 
 /// Coordinate-wise `a + b`.
-pub fn add(a: &[f64; 6], b: &[f64; 6]) -> [f64; 6] {
+pub(crate) fn add(a: &[f64; 6], b: &[f64; 6]) -> [f64; 6] {
     let mut o = *a;
     for (x, y) in o.iter_mut().zip(b.iter()) {
         *x += y;

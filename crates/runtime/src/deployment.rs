@@ -17,11 +17,11 @@ use shaketable_motion::control::config::{ConfigError as ControllerConfigError, C
 pub use shaketable_motion::safety::SafetyConfig;
 
 /// The schema version this build reads.
-pub const SCHEMA_VERSION: u32 = 1;
+const SCHEMA_VERSION: u32 = 1;
 
 /// Highest loop rate a deployment may ask for, Hz (the bus-load check decides what the
 /// buses allow below it).
-pub const MAX_RATE_HZ: f64 = 10_000.0;
+const MAX_RATE_HZ: f64 = 10_000.0;
 
 /// The default deployment (`configs/deployment.toml`), embedded.
 pub const DEFAULT_DEPLOYMENT: &str = include_str!("../../../configs/deployment.toml");
@@ -234,7 +234,7 @@ fn unreadable(path: &Path, e: &std::io::Error) -> DeploymentError {
 
 /// Reach of the position transducer at span 1 on either side of its zero, m (the drive
 /// profile's count range).
-pub fn transducer_reach_m() -> f64 {
+fn transducer_reach_m() -> f64 {
     shaketable_canbus::profile::POSITION_LIMIT as f64
         * shaketable_canbus::profile::POSITION_M_PER_COUNT
 }
@@ -247,7 +247,7 @@ pub struct LoopConfig {
     pub rate_hz: f64,
     /// Part of the period the cycle waits for feedback after SYNC, 0 < f < 1 (default 0.5).
     #[serde(default = "d_feedback_fraction")]
-    pub feedback_fraction: f64,
+    pub(crate) feedback_fraction: f64,
     /// SCHED_FIFO priority 1–99 for the loop thread; absent = normal scheduling.
     #[serde(default)]
     pub fifo_priority: Option<u8>,
@@ -269,25 +269,25 @@ pub struct LoopConfig {
 pub struct LifecycleConfig {
     /// Time in the low-pressure stage before the high stage is switched on, s.
     #[serde(default = "d_low_s")]
-    pub low_pressure_s: f64,
+    pub(crate) low_pressure_s: f64,
     /// Longest wait for the power unit's "pressure ok" after the high stage, s.
     #[serde(default = "d_high_s")]
-    pub high_pressure_timeout_s: f64,
+    pub(crate) high_pressure_timeout_s: f64,
     /// Platform speed limit while homing and stopping, per coordinate, m/s (rad/s for angles).
     #[serde(default = "d_ramp_v")]
-    pub ramp_velocity: f64,
+    pub(crate) ramp_velocity: f64,
     /// Acceleration limit while homing and stopping, m/s² (rad/s²).
     #[serde(default = "d_ramp_a")]
-    pub ramp_acceleration: f64,
+    pub(crate) ramp_acceleration: f64,
     /// Home reached when every coordinate is within this of home, m (rad).
     #[serde(default = "d_home_tol")]
-    pub home_tolerance: f64,
+    pub(crate) home_tolerance: f64,
     /// Longest a drive may take to reach a requested state, s.
     #[serde(default = "d_state_timeout")]
-    pub drive_state_timeout_s: f64,
+    pub(crate) drive_state_timeout_s: f64,
     /// Time to ramp the profile clock to zero on pause (and back on resume), s.
     #[serde(default = "d_pause_ramp")]
-    pub pause_ramp_s: f64,
+    pub(crate) pause_ramp_s: f64,
     /// Time with the drives holding and the dump valve open before finalizing, s.
     #[serde(default = "d_depress_s")]
     pub depressurise_s: f64,
@@ -296,44 +296,44 @@ pub struct LifecycleConfig {
 /// One actuator's position transducer and pressure calibration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct ActuatorCalibration {
+struct ActuatorCalibration {
     /// Actuator name, S1 … T3.
-    pub name: String,
+    name: String,
     /// Actuator length at transducer reading zero, m.
-    pub zero: f64,
+    zero: f64,
     /// Metres of length per metre of transducer reading (nominally 1).
     #[serde(default = "d_one")]
-    pub span: f64,
+    span: f64,
     /// Added to the chamber A reading, Pa.
     #[serde(default)]
-    pub pressure_a_offset: f64,
+    pressure_a_offset: f64,
     /// Added to the chamber B reading, Pa.
     #[serde(default)]
-    pub pressure_b_offset: f64,
+    pressure_b_offset: f64,
 }
 
 /// Pose of the platform sensor's frame in the platform frame (translation m, roll/pitch/yaw
 /// rad).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
-pub struct SensorFrame {
+pub(crate) struct SensorFrame {
     /// Sensor origin in platform axes, m.
     #[serde(default)]
-    pub translation: [f64; 3],
+    pub(crate) translation: [f64; 3],
     /// Sensor axes relative to platform axes, roll/pitch/yaw, rad.
     #[serde(default)]
-    pub rotation: [f64; 3],
+    pub(crate) rotation: [f64; 3],
 }
 
 /// `[calibration]`: applied when frames are decoded.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct CalibrationConfig {
+pub(crate) struct CalibrationConfig {
     /// One entry per actuator, S1 … T3 (all six).
-    pub actuator: Vec<ActuatorCalibration>,
+    actuator: Vec<ActuatorCalibration>,
     /// The platform sensor's frame relative to the platform frame.
     #[serde(default)]
-    pub platform_sensor: SensorFrame,
+    pub(crate) platform_sensor: SensorFrame,
 }
 
 /// `[telemetry]`: the per-cycle record file.
@@ -362,7 +362,7 @@ pub struct OperatorConfig {
 #[serde(deny_unknown_fields)]
 pub struct Deployment {
     /// File schema version; this build reads [`SCHEMA_VERSION`].
-    pub schema_version: u32,
+    schema_version: u32,
     /// `[loop]`.
     #[serde(rename = "loop")]
     pub loop_: LoopConfig,
@@ -373,7 +373,7 @@ pub struct Deployment {
     #[serde(default = "SafetyConfig::default")]
     pub safety: SafetyConfig,
     /// `[calibration]`.
-    pub calibration: CalibrationConfig,
+    pub(crate) calibration: CalibrationConfig,
     /// `[telemetry]`.
     #[serde(default = "d_telemetry")]
     pub telemetry: TelemetryConfig,
@@ -452,7 +452,7 @@ fn d_operator() -> OperatorConfig {
 }
 
 /// Actuator names in order (the one [`Actuator`] type's).
-pub const NAMES: [&str; 6] = Actuator::NAMES;
+const NAMES: [&str; 6] = Actuator::NAMES;
 
 /// Calibration of one actuator in a form the cycle uses.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -488,7 +488,7 @@ impl Deployment {
     }
 
     /// Field-level validation beyond the types.
-    pub fn validate(&self) -> Result<(), DeploymentError> {
+    fn validate(&self) -> Result<(), DeploymentError> {
         if self.schema_version != SCHEMA_VERSION {
             return Err(bad(
                 "schema_version",

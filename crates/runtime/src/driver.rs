@@ -18,23 +18,23 @@ use shaketable_motion::io::MotionController;
 #[derive(Debug, Default)]
 pub struct Status {
     /// Lifecycle state code.
-    pub state: AtomicU8,
+    pub(crate) state: AtomicU8,
     /// Cause code in force (0 none).
-    pub cause: AtomicU16,
+    cause: AtomicU16,
     /// Paused.
-    pub paused: AtomicBool,
+    paused: AtomicBool,
     /// Profile time, f64 bits.
-    pub profile_t: AtomicU64,
+    pub(crate) profile_t: AtomicU64,
     /// Profile duration, f64 bits.
-    pub duration: AtomicU64,
+    pub(crate) duration: AtomicU64,
     /// Cycles run.
-    pub cycles: AtomicU64,
+    cycles: AtomicU64,
     /// Overruns.
-    pub overruns: AtomicU64,
+    overruns: AtomicU64,
     /// Pending request (lifecycle::Request code), taken by the loop.
     pub request: AtomicU8,
     /// Signals received (SIGINT/SIGTERM).
-    pub signals: AtomicU8,
+    signals: AtomicU8,
 }
 
 impl Status {
@@ -44,7 +44,7 @@ impl Status {
     }
 
     /// One line, as the operator socket's `status` answers it.
-    pub fn line(&self) -> String {
+    pub(crate) fn line(&self) -> String {
         let st = State::from_code(self.state.load(Ordering::Relaxed)).map_or("?", |s| s.name());
         let cause = self.cause.load(Ordering::Relaxed);
         let cname = shaketable_motion::safety::Cause::NAMES

@@ -72,15 +72,15 @@ pub struct RuntimeConfig {
     /// Loop period, ns.
     pub period_ns: u64,
     /// Feedback window after SYNC, ns.
-    pub feedback_ns: u64,
+    feedback_ns: u64,
     /// Command mode.
     pub mode: CommandMode,
     /// Lifecycle timings.
-    pub lifecycle: LifecycleConfig,
+    lifecycle: LifecycleConfig,
     /// Safety bounds.
-    pub safety: SafetyConfig,
+    safety: SafetyConfig,
     /// Command limits.
-    pub limits: Limits,
+    limits: Limits,
     calib: [Calib; 6],
     sensor_rotation: [f64; 3],
     sensor_translation: [f64; 3],
@@ -137,9 +137,9 @@ pub struct TrackingStats {
     /// Σ e² of the platform pose error (FK of the measured lengths vs the set-point).
     pub sum_sq_pose: [f64; 6],
     /// Peak |e| per pose coordinate.
-    pub peak_pose: [f64; 6],
+    pub(crate) peak_pose: [f64; 6],
     /// Σ r² of the set-point about home (for normalised errors).
-    pub sum_sq_ref: [f64; 6],
+    pub(crate) sum_sq_ref: [f64; 6],
 }
 
 /// A per-coordinate second-order ramp (velocity and acceleration limited) to a target pose.
@@ -335,17 +335,17 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
     }
 
     /// The cause in force, if any.
-    pub fn cause(&self) -> Option<Cause> {
+    pub(crate) fn cause(&self) -> Option<Cause> {
         self.cause
     }
 
     /// True while paused.
-    pub fn paused(&self) -> bool {
+    pub(crate) fn paused(&self) -> bool {
         self.paused
     }
 
     /// Profile time, s.
-    pub fn profile_time(&self) -> f64 {
+    pub(crate) fn profile_time(&self) -> f64 {
         self.profile_t
     }
 
@@ -360,7 +360,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
     }
 
     /// Events dropped because the event queue was full.
-    pub fn events_dropped(&self) -> u64 {
+    pub(crate) fn events_dropped(&self) -> u64 {
         self.events_dropped
     }
 
@@ -372,11 +372,6 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
     /// The last measurements.
     pub fn measurements(&self) -> &Measurements {
         &self.meas
-    }
-
-    /// The motion controller.
-    pub fn controller(&self) -> &C {
-        &self.ctrl
     }
 
     /// How the run ended so far.
@@ -456,7 +451,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
     }
 
     /// Applies an operator or signal request. Real-time safe.
-    pub fn request(&mut self, r: Request) {
+    pub(crate) fn request(&mut self, r: Request) {
         let t = self.now_s();
         match r {
             Request::None => {}

@@ -115,7 +115,7 @@ impl core::fmt::Display for SocketProblem {
 
 impl Error {
     /// `path` could not be read.
-    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Error {
+    pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Error {
         Error::Io {
             path: path.into(),
             source: Arc::new(source),
@@ -123,7 +123,7 @@ impl Error {
     }
 
     /// The thread `name` could not be started.
-    pub fn thread(name: &'static str, source: std::io::Error) -> Error {
+    pub(crate) fn thread(name: &'static str, source: std::io::Error) -> Error {
         Error::Thread {
             name,
             source: Arc::new(source),

@@ -16,11 +16,11 @@ use shaketable_motion::io::{Commands, Measurements};
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ReadStatus {
     /// The I/O node's input word, when it arrived fresh this period.
-    pub inputs: Option<IoInputs>,
+    pub(crate) inputs: Option<IoInputs>,
     /// Each drive's device state, as last reported (`None` before its first report).
-    pub drive_state: PerActuator<Option<DriveState>>,
+    pub(crate) drive_state: PerActuator<Option<DriveState>>,
     /// Slowest feedback round trip of this period over all buses, ns.
-    pub rtt_max_ns: u64,
+    pub(crate) rtt_max_ns: u64,
 }
 
 /// Something the hardware reports between cycles' feedback (heartbeats, emergencies, bus
@@ -54,7 +54,7 @@ pub enum HardwareEvent {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct BusFault {
     /// Bus index in the deployment.
-    pub bus: u8,
+    pub(crate) bus: u8,
 }
 
 /// What commissioning takes from the deployment.

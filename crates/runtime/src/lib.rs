@@ -3,6 +3,7 @@
 //! running state plays (a profile or a live vibration test), with one error type for all of
 //! it outside the cycle ([`Error`]). docs/runtime.md and docs/safety.md describe it.
 #![doc = include_str!("../README.md")]
+#![warn(unreachable_pub)]
 
 pub mod calib;
 pub mod deployment;

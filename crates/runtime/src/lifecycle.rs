@@ -62,12 +62,12 @@ impl State {
     }
 
     /// From the telemetry code.
-    pub fn from_code(c: u8) -> Option<State> {
+    pub(crate) fn from_code(c: u8) -> Option<State> {
         STATES.get(usize::from(c)).copied()
     }
 
     /// The CiA 408 state the drives are asked for.
-    pub const fn drive_target(self) -> DriveTarget {
+    pub(crate) const fn drive_target(self) -> DriveTarget {
         match self {
             State::Unconfigured | State::Commissioning | State::Finalized => DriveTarget::Init,
             State::Inactive | State::Pressurising | State::Fault => DriveTarget::Hold,
@@ -77,18 +77,13 @@ impl State {
     }
 
     /// True while the table may move under control (the controller runs).
-    pub const fn controlled(self) -> bool {
+    pub(crate) const fn controlled(self) -> bool {
         matches!(self, State::Homing | State::Running | State::Stopping)
     }
 
     /// True once the power unit has been asked for pressure and until it is switched off.
-    pub const fn pressurised(self) -> bool {
+    pub(crate) const fn pressurised(self) -> bool {
         matches!(self, State::Homing | State::Running | State::Stopping)
-    }
-
-    /// True for the two end states.
-    pub const fn terminal(self) -> bool {
-        matches!(self, State::Finalized | State::Fault)
     }
 }
 
@@ -99,7 +94,7 @@ impl core::fmt::Display for State {
 }
 
 /// Power-unit outputs for a state; `high` = the high-pressure stage is due.
-pub const fn io_outputs(state: State, high: bool) -> IoOutputs {
+pub(crate) const fn io_outputs(state: State, high: bool) -> IoOutputs {
     let low = IoOutputs::LOW_PRESSURE_STAGE | IoOutputs::DUMP_VALVE_CLOSED;
     IoOutputs(match state {
         State::Pressurising if !high => low,

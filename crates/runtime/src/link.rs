@@ -36,13 +36,13 @@ const MAX_BUSES: usize = 4;
 #[derive(Debug, Clone, Copy)]
 pub struct Decode {
     /// Per actuator.
-    pub calib: PerActuator<Calib>,
+    calib: PerActuator<Calib>,
     /// Sensor frame in platform axes (roll/pitch/yaw), rad.
-    pub rot: [f64; 3],
+    rot: [f64; 3],
     /// Sensor frame origin in platform axes, m.
-    pub trans: [f64; 3],
+    trans: [f64; 3],
     /// Pose of the sensor frame with the platform at home.
-    pub home_s: [f64; 6],
+    home_s: [f64; 6],
 }
 
 impl Decode {
@@ -171,11 +171,6 @@ impl<T: Transport> OwnProfile<T> {
     /// The network (tests, bus statistics for reports).
     pub fn network(&self) -> &Network<T> {
         &self.net
-    }
-
-    /// The network, mutable (tests).
-    pub fn network_mut(&mut self) -> &mut Network<T> {
-        &mut self.net
     }
 
     /// Commissioning: NMT reset of every node, wait for their boot-ups, SDO configuration of

@@ -20,7 +20,7 @@ use crate::error::{Error, SocketProblem};
 use shaketable_motion::cycle::Request;
 
 /// Capacity of the operator → cycle queue; a full queue answers `busy`.
-pub const QUEUE_CAPACITY: usize = 8;
+const QUEUE_CAPACITY: usize = 8;
 
 /// The running operator socket; dropping it stops the thread and removes the socket file.
 #[derive(Debug)]
@@ -43,7 +43,7 @@ impl Drop for OperatorSocket {
 }
 
 /// Parses one command line into a request (`status` → `Ok(None)`).
-pub fn parse_command(line: &str) -> Result<Option<Request>, Error> {
+fn parse_command(line: &str) -> Result<Option<Request>, Error> {
     match line.trim() {
         "status" => Ok(None),
         "pause" => Ok(Some(Request::Pause)),

@@ -62,7 +62,7 @@ impl Drop for Progress {
 }
 
 /// One line: `[####      ]  12.3/30.0 s running`.
-pub fn line(status: &Status) -> String {
+fn line(status: &Status) -> String {
     let t = f64::from_bits(status.profile_t.load(Ordering::Relaxed));
     let duration = f64::from_bits(status.duration.load(Ordering::Relaxed));
     let state = State::from_code(status.state.load(Ordering::Relaxed)).map_or("?", |s| s.name());

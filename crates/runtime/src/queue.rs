@@ -23,17 +23,17 @@ pub fn bounded<T>(capacity: usize) -> (Tx<T>, Rx<T>) {
 impl<T> Tx<T> {
     /// Queues `v`, or gives it back when the queue is full. Real-time safe: no allocation,
     /// no lock, no wait.
-    pub fn try_send(&mut self, v: T) -> Result<(), T> {
+    pub(crate) fn try_send(&mut self, v: T) -> Result<(), T> {
         self.ring.push(v).map_err(|rtrb::PushError::Full(v)| v)
     }
 
     /// Free slots now.
-    pub fn room(&self) -> usize {
+    pub(crate) fn room(&self) -> usize {
         self.ring.slots()
     }
 
     /// True once the consuming end has been dropped.
-    pub fn is_abandoned(&self) -> bool {
+    pub(crate) fn is_abandoned(&self) -> bool {
         self.ring.is_abandoned()
     }
 }

@@ -66,7 +66,7 @@ impl Reference for Source {
 
 /// Drive in flight between the test controller's thread and the loop, s (covers the
 /// longest per-frame update with a wide margin).
-pub const TEST_LAG_S: f64 = 0.032;
+const TEST_LAG_S: f64 = 0.032;
 
 /// A vibration test to run live.
 #[derive(Debug, Clone)]
@@ -86,11 +86,11 @@ pub struct PreparedTest {
     /// The parsed test.
     pub spec: TestSpec,
     /// The stored FRF, if any.
-    pub frf: Option<Frf>,
+    frf: Option<Frf>,
     /// Report directory.
-    pub out: PathBuf,
+    out: PathBuf,
     /// What writes the report files.
-    pub writer: Writer,
+    writer: Writer,
 }
 
 impl PreparedTest {
@@ -256,7 +256,7 @@ pub struct TestOutcome {
     /// Drive samples the loop played.
     pub streamed: u64,
     /// Cycles the loop rested the table waiting for the test controller between passes.
-    pub rest_cycles: u64,
+    rest_cycles: u64,
     /// Drive samples that were due and missing.
     pub late: u64,
 }

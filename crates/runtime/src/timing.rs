@@ -12,7 +12,6 @@ pub struct Histogram {
     bins: Box<[u64; BINS]>,
     count: u64,
     max: u64,
-    sum: f64,
 }
 
 impl Default for Histogram {
@@ -28,7 +27,6 @@ impl Histogram {
             bins: Box::new([0; BINS]),
             count: 0,
             max: 0,
-            sum: 0.0,
         }
     }
 
@@ -56,31 +54,21 @@ impl Histogram {
         }
         self.count += 1;
         self.max = self.max.max(ns);
-        self.sum += ns as f64;
     }
 
     /// Samples recorded.
-    pub fn count(&self) -> u64 {
+    fn count(&self) -> u64 {
         self.count
     }
 
     /// Largest sample, ns.
-    pub fn max(&self) -> u64 {
+    fn max(&self) -> u64 {
         self.max
-    }
-
-    /// Mean, ns.
-    pub fn mean(&self) -> f64 {
-        if self.count == 0 {
-            0.0
-        } else {
-            self.sum / self.count as f64
-        }
     }
 
     /// Upper edge of the bin holding quantile `q` (0…1), ns (1 µs resolution below 2 ms),
     /// never above the maximum.
-    pub fn quantile(&self, q: f64) -> u64 {
+    fn quantile(&self, q: f64) -> u64 {
         if self.count == 0 {
             return 0;
         }
@@ -110,14 +98,14 @@ impl Histogram {
 #[derive(Debug, Clone, Default)]
 pub struct LoopTiming {
     /// Wake-up lateness after each absolute deadline, ns.
-    pub jitter: Histogram,
+    pub(crate) jitter: Histogram,
     /// Wake-up to commands sent, ns.
-    pub compute: Histogram,
+    pub(crate) compute: Histogram,
     /// The cycle's own work on CLOCK_MONOTONIC, ns, without the simulated nodes' (recorded
     /// only by loops on a simulated clock, `Runtime::with_wall_compute`).
-    pub wall_compute: Histogram,
+    pub(crate) wall_compute: Histogram,
     /// Measured period between wake-ups, ns.
-    pub period: Histogram,
+    pub(crate) period: Histogram,
     /// Cycles whose work ran past the next deadline.
     pub overruns: u64,
     /// Cycles run.
@@ -129,7 +117,7 @@ impl LoopTiming {
     /// (`shaketable simulate` without `--realtime` advances time by hand), so it reads
     /// "not measured" rather than a misleading 0 µs; the compute time measured on the real
     /// clock follows when there is one.
-    pub fn describe(&self) -> String {
+    pub(crate) fn describe(&self) -> String {
         let mut s = format!(
             "cycles {}  overruns {}  wake-up jitter p50/p99/p99.9/max {}  cycle time p50/p99/p99.9/max {}",
             self.cycles,

@@ -20,62 +20,62 @@ use std::time::Duration;
 
 /// One cycle's record. Every field is 8 bytes (`<f8` or `<u8`), in [`FIELDS`] order.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Record {
+pub(crate) struct Record {
     /// Cycle number from 0.
-    pub cycle: u64,
+    pub(crate) cycle: u64,
     /// Loop time of the wake-up, s from the start of the loop.
-    pub t: f64,
+    pub(crate) t: f64,
     /// Lifecycle state code (runtime::lifecycle::State).
-    pub state: u64,
+    pub(crate) state: u64,
     /// Cause code of the stop/fault in force (0 none).
-    pub cause: u64,
+    pub(crate) cause: u64,
     /// Bit 0 paused, bit 1 previous cycle overran, bit 2 a command was clipped.
-    pub flags: u64,
+    pub(crate) flags: u64,
     /// Measured period since the previous wake-up, s.
-    pub period: f64,
+    pub(crate) period: f64,
     /// Wake-up lateness after the absolute deadline, s.
-    pub jitter: f64,
+    pub(crate) jitter: f64,
     /// Wake-up to commands sent, s.
-    pub compute: f64,
+    pub(crate) compute: f64,
     /// Profile time, s.
-    pub profile_t: f64,
+    pub(crate) profile_t: f64,
     /// Set-point pose x, y, z, roll, pitch, yaw (m, rad).
-    pub sp_pose: [f64; 6],
+    pub(crate) sp_pose: [f64; 6],
     /// Set-point pose rates.
-    pub sp_rates: [f64; 6],
+    pub(crate) sp_rates: [f64; 6],
     /// Reference actuator lengths (IK of the set-point), m.
-    pub ref_len: [f64; 6],
+    pub(crate) ref_len: [f64; 6],
     /// Measured (calibrated) actuator lengths, m.
-    pub len: [f64; 6],
+    pub(crate) len: [f64; 6],
     /// Chamber A pressures, Pa.
-    pub pa: [f64; 6],
+    pub(crate) pa: [f64; 6],
     /// Chamber B pressures, Pa.
-    pub pb: [f64; 6],
+    pub(crate) pb: [f64; 6],
     /// Bit i: node i (S1…T3, 6 = sensor/I/O) sent fresh feedback this cycle.
-    pub fresh: u64,
+    pub(crate) fresh: u64,
     /// Platform sensor pose in the platform frame (calibrated).
-    pub pf_pose: [f64; 6],
+    pub(crate) pf_pose: [f64; 6],
     /// Platform sensor acceleration, m/s².
-    pub pf_acc: [f64; 3],
+    pub(crate) pf_acc: [f64; 3],
     /// FK of the measured lengths.
-    pub fk_pose: [f64; 6],
+    pub(crate) fk_pose: [f64; 6],
     /// Spool commands sent, fraction.
-    pub spool: [f64; 6],
+    pub(crate) spool: [f64; 6],
     /// Position commands sent, m.
-    pub pos_cmd: [f64; 6],
+    pub(crate) pos_cmd: [f64; 6],
     /// Force commands sent, N.
-    pub force_cmd: [f64; 6],
+    pub(crate) force_cmd: [f64; 6],
     /// Digital inputs of the sensor/I/O node.
-    pub inputs: u64,
+    pub(crate) inputs: u64,
     /// Digital outputs sent to the sensor/I/O node.
-    pub outputs: u64,
+    pub(crate) outputs: u64,
     /// Slowest feedback arrival after SYNC over the buses, s.
-    pub rtt_max: f64,
+    pub(crate) rtt_max: f64,
 }
 
 /// Column kind.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Kind {
+enum Kind {
     /// `<f8`.
     F64,
     /// `<u8`.
@@ -83,7 +83,7 @@ pub enum Kind {
 }
 
 /// Columns: name, kind, element count, unit.
-pub const FIELDS: [(&str, Kind, usize, &str); 25] = [
+const FIELDS: [(&str, Kind, usize, &str); 25] = [
     ("cycle", Kind::U64, 1, ""),
     ("t", Kind::F64, 1, "s"),
     ("state", Kind::U64, 1, "code"),
@@ -112,11 +112,11 @@ pub const FIELDS: [(&str, Kind, usize, &str); 25] = [
 ];
 
 /// Bytes per record.
-pub const RECORD_BYTES: usize = 8 * 82;
+const RECORD_BYTES: usize = 8 * 82;
 
 impl Record {
     /// Little-endian bytes in [`FIELDS`] order. Allocation-free.
-    pub fn write_le(&self, out: &mut [u8; RECORD_BYTES]) {
+    fn write_le(&self, out: &mut [u8; RECORD_BYTES]) {
         let mut w = Words { out, at: 0 };
         w.u(self.cycle);
         w.f(self.t);
@@ -169,7 +169,7 @@ impl Words<'_> {
 }
 
 /// The NumPy dtype of a record, as the `.npy` header writes it.
-pub fn dtype_descr() -> String {
+fn dtype_descr() -> String {
     let mut s = String::from("[");
     for (name, kind, n, _) in FIELDS {
         let t = match kind {
@@ -209,11 +209,11 @@ fn npy_header(records: u64) -> Vec<u8> {
 
 /// Counters shared by the loop side and the writer.
 #[derive(Debug, Default)]
-pub struct TelemetryStats {
+struct TelemetryStats {
     /// Records written to the file.
-    pub written: AtomicU64,
+    written: AtomicU64,
     /// Records dropped because the queue was full.
-    pub dropped: AtomicU64,
+    dropped: AtomicU64,
 }
 
 /// The loop's end of the queue. `push` is real-time safe.
@@ -226,19 +226,20 @@ pub struct TelemetryTx {
 impl TelemetryTx {
     /// Hands a record to the writer; a full queue drops it and counts it. Real-time safe:
     /// no allocation, no lock, no wait.
-    pub fn push(&mut self, r: &Record) {
+    pub(crate) fn push(&mut self, r: &Record) {
         if self.tx.try_send(*r).is_err() {
             self.stats.dropped.fetch_add(1, Ordering::Relaxed);
         }
     }
 
     /// Free slots in the queue now.
-    pub fn room(&self) -> usize {
+    pub(crate) fn room(&self) -> usize {
         self.tx.room()
     }
 
     /// Records dropped so far.
-    pub fn dropped(&self) -> u64 {
+    #[cfg(test)]
+    fn dropped(&self) -> u64 {
         self.stats.dropped.load(Ordering::Relaxed)
     }
 }
@@ -249,10 +250,8 @@ pub struct TelemetryWriter {
     handle: Option<JoinHandle<std::io::Result<()>>>,
     stop: Arc<AtomicBool>,
     stats: Arc<TelemetryStats>,
-    /// The `.npy` file.
-    pub npy: PathBuf,
     /// The `.json` sidecar.
-    pub json: PathBuf,
+    json: PathBuf,
     meta: serde_json::Value,
 }
 
@@ -317,7 +316,6 @@ pub fn open(
             handle: Some(handle),
             stop,
             stats,
-            npy,
             json,
             meta,
         },
