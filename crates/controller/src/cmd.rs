@@ -206,12 +206,12 @@ pub fn check_deployment(cfg: &TableConfig, path: &Path) -> Result<(), Error> {
 }
 
 /// Below this loop rate the default gains (tuned at 1 kHz) are not trusted.
-pub const DEFAULT_GAINS_MIN_RATE_HZ: f64 = 500.0;
+const DEFAULT_GAINS_MIN_RATE_HZ: f64 = 500.0;
 
 /// A warning when the deployment runs the active law's default gains (tuned at 1 kHz, with
 /// one period of loop delay) at a rate where the loop delay makes them unreliable: at
 /// 100 Hz the defaults excite the oil column, docs/runtime.md.
-pub fn rate_warning(dep: &Deployment) -> Result<Option<String>, Error> {
+fn rate_warning(dep: &Deployment) -> Result<Option<String>, Error> {
     use shaketable_motion::control::{ControllerConfig, Law};
     let c = dep.controller_config()?;
     let d = ControllerConfig::default();

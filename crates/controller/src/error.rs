@@ -148,7 +148,7 @@ pub enum FaultProblem {
 
 impl Error {
     /// `path` cannot be read or written.
-    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Error {
+    pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Error {
         Error::Io {
             path: path.into(),
             source,

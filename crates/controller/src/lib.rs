@@ -2,6 +2,7 @@
 //! (run, control verification, vibration tests with their figures), the entry points of
 //! `simulate`, `run` and `shaketable-drive-sim`, the set-up they share and the one error type.
 #![doc = include_str!("../README.md")]
+#![warn(unreachable_pub)]
 
 pub mod cmd;
 #[cfg(target_os = "linux")]

@@ -36,7 +36,7 @@ use crate::error::Error;
 const REST_BELOW_HOME_M: f64 = 0.02;
 
 /// Specimen channels the sensor/I/O node of `plan` carries.
-pub fn specimen_channels(plan: &NetworkPlan) -> u8 {
+pub(crate) fn specimen_channels(plan: &NetworkPlan) -> u8 {
     plan.buses
         .iter()
         .flat_map(|b| b.nodes.iter())
@@ -46,7 +46,7 @@ pub fn specimen_channels(plan: &NetworkPlan) -> u8 {
 
 /// SHA-256 of the file at `p`, or of `embedded` when no file is named. A file that cannot be
 /// read is recorded as such rather than failing the run: the hash is a record, not a check.
-pub fn file_hash(p: Option<&Path>, embedded: &str) -> String {
+fn file_hash(p: Option<&Path>, embedded: &str) -> String {
     match p {
         Some(p) => std::fs::read(p)
             .map(|b| shaketable_runtime::telemetry::sha256_hex(&b))
@@ -65,19 +65,17 @@ pub fn load_table(p: Option<&Path>) -> Result<TableConfig, Error> {
 
 /// What every entry point loads: the table, the deployment (checked against the table),
 /// its network plan, its controller configuration and the table's hydraulics.
-pub struct Base {
-    /// The table file as read.
-    pub table_config: TableConfig,
+pub(crate) struct Base {
     /// The validated table.
-    pub table: Table,
+    pub(crate) table: Table,
     /// The deployment.
-    pub deployment: Deployment,
+    pub(crate) deployment: Deployment,
     /// Its CAN network, planned at its loop rate.
-    pub plan: NetworkPlan,
+    pub(crate) plan: NetworkPlan,
     /// Its validated `[controller]`.
-    pub controller: ControllerConfig,
+    controller: ControllerConfig,
     /// The table's hydraulics.
-    pub hydraulics: Hydraulics,
+    hydraulics: Hydraulics,
     table_file: Option<PathBuf>,
     deployment_file: Option<PathBuf>,
 }
@@ -85,7 +83,7 @@ pub struct Base {
 impl Base {
     /// Loads the table at `table` (default: the embedded reference table) and the
     /// deployment at `deployment` (default: the embedded default deployment).
-    pub fn load(table: Option<&Path>, deployment: Option<&Path>) -> Result<Base, Error> {
+    pub(crate) fn load(table: Option<&Path>, deployment: Option<&Path>) -> Result<Base, Error> {
         let table_config = load_table(table)?;
         let t = table_config.table;
         let dep = match deployment {
@@ -104,7 +102,6 @@ impl Base {
         let controller = dep.controller_config()?;
         let hydraulics = Hydraulics::from_config(&table_config).map_err(Error::Hydraulics)?;
         Ok(Base {
-            table_config,
             table: t,
             deployment: dep,
             plan,
@@ -116,39 +113,39 @@ impl Base {
     }
 
     /// The loop rate, Hz.
-    pub fn rate_hz(&self) -> f64 {
+    fn rate_hz(&self) -> f64 {
         self.deployment.loop_.rate_hz
     }
 
     /// The home pose as a vector.
-    pub fn home(&self) -> Vector6 {
+    fn home(&self) -> Vector6 {
         self.table.home().to_vector()
     }
 
     /// The home pose as the array the decode and the simulated nodes take.
-    pub fn home_array(&self) -> [f64; 6] {
+    fn home_array(&self) -> [f64; 6] {
         let h = self.home();
         [h[0], h[1], h[2], h[3], h[4], h[5]]
     }
 
     /// Specimen channels of the deployment's sensor/I/O node.
-    pub fn specimen_channels(&self) -> u8 {
+    fn specimen_channels(&self) -> u8 {
         specimen_channels(&self.plan)
     }
 
     /// The runtime's configuration, derived from the deployment and the table.
-    pub fn runtime_config(&self) -> RuntimeConfig {
+    pub(crate) fn runtime_config(&self) -> RuntimeConfig {
         RuntimeConfig::new(&self.deployment, &self.table)
     }
 
     /// The calibration and sensor frame the master applies to what it decodes.
-    pub fn decode(&self, cfg: &RuntimeConfig) -> Decode {
+    pub(crate) fn decode(&self, cfg: &RuntimeConfig) -> Decode {
         Decode::new(cfg.calibration(), cfg.sensor_frame(), &self.home_array())
     }
 
     /// The simulated table of `model`: the table with the deployment's payload on its
     /// hydraulics, at rest below home as a real table starts.
-    pub fn plant(&self, model: PlantModel) -> Result<TablePlant, Error> {
+    pub(crate) fn plant(&self, model: PlantModel) -> Result<TablePlant, Error> {
         let truth = Dynamics::with_payload(&self.table, self.controller.payload.payload())?;
         let rest = Pose::from_vector(
             &(self.home() + Vector6::new(0.0, 0.0, -REST_BELOW_HOME_M, 0.0, 0.0, 0.0)),
@@ -158,7 +155,7 @@ impl Base {
 
     /// The deployment's drives and sensor/I/O node, simulated over `plant` on `transports`
     /// (one per bus), with the deployment's calibration and `faults`.
-    pub fn sim_nodes<T: Transport>(
+    pub(crate) fn sim_nodes<T: Transport>(
         &self,
         cfg: &RuntimeConfig,
         transports: Vec<T>,
@@ -179,7 +176,7 @@ impl Base {
     /// The final report's common part: the headline (what ran, with which law and mode, at
     /// what rate, `place`: the buses or the plant), the runtime's report and a live test's
     /// outcome. `times` are the simulated and the wall-clock seconds.
-    pub fn report<C: MotionController, R: Reference>(
+    pub(crate) fn report<C: MotionController, R: Reference>(
         &self,
         head: &Headline<'_>,
         rt: &Runtime<C, R>,
@@ -208,18 +205,18 @@ impl Base {
 }
 
 /// What the final report's headline names besides the deployment.
-pub struct Headline<'a> {
+pub(crate) struct Headline<'a> {
     /// The subcommand: `run` or `simulate`.
-    pub mode: &'static str,
+    pub(crate) mode: &'static str,
     /// What ran: `profile "…"` or `test …`.
-    pub name: &'a str,
+    pub(crate) name: &'a str,
     /// Where it ran: `buses can0, can1` or `full plant`.
-    pub place: String,
+    pub(crate) place: String,
 }
 
 /// What to play in the running state, as the command line names it.
 #[derive(Debug, Clone)]
-pub enum Play {
+pub(crate) enum Play {
     /// A profile file; `None`: the embedded 6-DOF sine.
     Profile(Option<PathBuf>),
     /// A vibration test run live.
@@ -228,23 +225,23 @@ pub enum Play {
 
 /// What [`Setup::load`] reads.
 #[derive(Debug, Clone)]
-pub struct Inputs {
+pub(crate) struct Inputs {
     /// Table TOML (default: the embedded reference table).
-    pub table: Option<PathBuf>,
+    pub(crate) table: Option<PathBuf>,
     /// Deployment TOML (default: the embedded default deployment).
-    pub deployment: Option<PathBuf>,
+    pub(crate) deployment: Option<PathBuf>,
     /// The profile or the test.
-    pub play: Play,
+    pub(crate) play: Play,
     /// Pre-check a profile against the table, the payload and the hydraulics before
     /// anything moves. `run` does; `simulate` does not today, so that it can show how the
     /// runtime's limits and watchdogs stop a profile the pre-check would refuse (a later
     /// issue makes both pre-check). A test's drive is only known as it runs: the limiter
     /// and the watchdogs hold it, with or without this flag.
-    pub precheck: bool,
+    pub(crate) precheck: bool,
 }
 
 /// What plays, loaded.
-pub enum What {
+pub(crate) enum What {
     /// A profile's trajectory.
     Profile(Trajectory),
     /// A vibration test, before its controller thread starts (boxed: it is much larger than
@@ -254,15 +251,15 @@ pub enum What {
 
 /// Everything `run` and `simulate` set up before they choose a transport, a clock and a
 /// loop.
-pub struct Setup {
+pub(crate) struct Setup {
     /// Table, deployment, plan, controller configuration, hydraulics.
-    pub base: Base,
+    pub(crate) base: Base,
     /// The deployment's motion controller.
-    pub controller: Controller,
+    pub(crate) controller: Controller,
     /// What plays.
-    pub what: What,
+    pub(crate) what: What,
     /// What plays, as the reports name it: `profile "…"` or `test …`.
-    pub name: String,
+    pub(crate) name: String,
     /// The file that plays (`None`: the embedded profile), for its hash.
     played_file: Option<PathBuf>,
 }
@@ -270,7 +267,7 @@ pub struct Setup {
 impl Setup {
     /// Loads `i`: [`Base::load`], the controller, then the profile (pre-checked when
     /// `i.precheck`) or the test (its limit channels against the sensor node's).
-    pub fn load(i: &Inputs) -> Result<Setup, Error> {
+    pub(crate) fn load(i: &Inputs) -> Result<Setup, Error> {
         let base = Base::load(i.table.as_deref(), i.deployment.as_deref())?;
         let controller = build_controller(
             &base.controller,
@@ -319,7 +316,7 @@ impl Setup {
 
     /// The telemetry metadata: software, `mode`, rate, the `buses` opened (hardware only),
     /// the hashes of the table, the deployment and what plays, the state and cause names.
-    pub fn metadata(&self, mode: &str, buses: Option<Vec<String>>) -> serde_json::Value {
+    pub(crate) fn metadata(&self, mode: &str, buses: Option<Vec<String>>) -> serde_json::Value {
         let mut m = serde_json::Map::new();
         m.insert(
             "software".into(),
@@ -369,7 +366,7 @@ impl Setup {
 
 impl What {
     /// The runtime's source: the profile, or the test with its controller thread started.
-    pub fn start(self, base: &Base) -> Result<(Source, Option<RunningTest>), Error> {
+    pub(crate) fn start(self, base: &Base) -> Result<(Source, Option<RunningTest>), Error> {
         match self {
             What::Profile(traj) => Ok((Source::Profile(traj), None)),
             What::Test(t) => {
@@ -381,7 +378,7 @@ impl What {
 }
 
 /// The telemetry files of a run, open.
-pub struct Telemetry {
+pub(crate) struct Telemetry {
     dir: PathBuf,
     writer: TelemetryWriter,
 }
@@ -389,7 +386,7 @@ pub struct Telemetry {
 impl Telemetry {
     /// Opens `<dir>/<stem>.npy` and its `.json` with `meta` for `capacity` queued records;
     /// returns the loop's end and the files.
-    pub fn open(
+    pub(crate) fn open(
         dir: &Path,
         stem: &str,
         capacity: usize,
@@ -412,7 +409,7 @@ impl Telemetry {
     }
 
     /// Finishes the files with the run's outcome; returns the report's telemetry line.
-    pub fn finish(self, outcome: &Outcome) -> Result<String, Error> {
+    pub(crate) fn finish(self, outcome: &Outcome) -> Result<String, Error> {
         let s = self
             .writer
             .finish(serde_json::json!({
@@ -437,7 +434,7 @@ impl Telemetry {
 /// cannot be opened is an error naming the bus and its interface. `run` and the drive
 /// simulator open their buses alike; only what each accepts differs.
 #[cfg(target_os = "linux")]
-pub fn open_buses(
+pub(crate) fn open_buses(
     plan: &NetworkPlan,
     clock: shaketable_canbus::clock::MonotonicClock,
     accept: impl Fn(&shaketable_canbus::config::BusPlan) -> Vec<u16>,

@@ -63,8 +63,6 @@ pub struct RunReport {
     pub final_state: String,
     /// Cause name.
     pub cause: Option<String>,
-    /// Per-DOF RMS platform tracking error (m, rad).
-    pub rms_pose: [f64; 6],
     /// Commands the limiter clipped.
     pub clipped: u64,
     /// A live vibration test's outcome.
@@ -186,16 +184,10 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, Error> {
     if let Some(e) = hw.nodes().error() {
         text.push_str(&format!("simulated nodes: transport error {e}\n"));
     }
-    let mut rms_pose = [0.0; 6];
-    let n = rt.tracking.n.max(1) as f64;
-    for (r, s) in rms_pose.iter_mut().zip(rt.tracking.sum_sq_pose.iter()) {
-        *r = (s / n).sqrt();
-    }
     Ok(RunReport {
         text,
         final_state: outcome.state.name().into(),
         cause: outcome.cause.map(|c| c.name().to_string()),
-        rms_pose,
         clipped: rt.clipped(),
         test,
     })

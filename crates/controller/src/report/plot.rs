@@ -82,13 +82,13 @@ pub const PALETTE: [[u8; 3]; 7] = [
 ];
 
 /// Largest width or height of a rendered figure, in pixels.
-pub const MAX_SIDE: u32 = 16_384;
+const MAX_SIDE: u32 = 16_384;
 /// Largest number of pixels in a rendered figure (32 Mpx, 96 MiB of RGB).
-pub const MAX_PIXELS: u64 = 32 * 1024 * 1024;
+const MAX_PIXELS: u64 = 32 * 1024 * 1024;
 /// Smallest panel size (width, height) in pixels that still holds frame, ticks and labels.
-pub const MIN_PANEL_SIZE: (u32, u32) = (160, 120);
+const MIN_PANEL_SIZE: (u32, u32) = (160, 120);
 /// Widest line drawn, in pixels; wider [`Style::width`]s are drawn at this width.
-pub const MAX_LINE_WIDTH: u32 = 32;
+const MAX_LINE_WIDTH: u32 = 32;
 
 /// How an axis maps data to pixels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -104,13 +104,13 @@ pub enum Scale {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Style {
     /// RGB colour.
-    pub color: [u8; 3],
+    color: [u8; 3],
     /// Line width in pixels; 0 is drawn as 1, more than [`MAX_LINE_WIDTH`] as that.
-    pub width: u32,
+    width: u32,
     /// Dash pattern `(on, off)` in pixels along the line, `None` for a solid line. The pattern
     /// runs on across the segments of a line and starts anew after a gap in the data; an `on`
     /// of 0 is drawn as 1 px dashes, an `off` of 0 is solid.
-    pub dash: Option<(u32, u32)>,
+    dash: Option<(u32, u32)>,
 }
 
 impl Style {
@@ -124,7 +124,7 @@ impl Style {
     }
 
     /// A dashed line: `on` pixels drawn, `off` pixels skipped.
-    pub const fn dashed(color: [u8; 3], width: u32, on: u32, off: u32) -> Self {
+    pub(crate) const fn dashed(color: [u8; 3], width: u32, on: u32, off: u32) -> Self {
         Self {
             color,
             width,
@@ -145,11 +145,11 @@ impl Default for Style {
 pub struct Series {
     /// Legend text; an empty label leaves the series out of the legend. Entries with the same
     /// label and style (the upper and lower line of a tolerance band) are listed once.
-    pub label: String,
+    label: String,
     /// `(x, y)` data points, joined in order. Unplottable points break the line (module docs).
-    pub points: Vec<(f64, f64)>,
+    points: Vec<(f64, f64)>,
     /// How the line is drawn.
-    pub style: Style,
+    style: Style,
 }
 
 impl Series {
@@ -167,22 +167,22 @@ impl Series {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Panel {
     /// Title above the plot area.
-    pub title: String,
+    title: String,
     /// Label under the x axis.
-    pub x_label: String,
+    x_label: String,
     /// Label left of the y axis, reading upwards.
-    pub y_label: String,
+    y_label: String,
     /// Scale of the x axis.
-    pub x_scale: Scale,
+    x_scale: Scale,
     /// Scale of the y axis.
-    pub y_scale: Scale,
+    y_scale: Scale,
     /// Explicit x range `(min, max)`, `None` to fit the data. Must be finite with min < max,
     /// and min > 0 on a log axis.
-    pub x_range: Option<(f64, f64)>,
+    x_range: Option<(f64, f64)>,
     /// Explicit y range `(min, max)`, `None` to fit the data; same rules as `x_range`.
-    pub y_range: Option<(f64, f64)>,
+    y_range: Option<(f64, f64)>,
     /// The series, drawn in order (later ones on top).
-    pub series: Vec<Series>,
+    series: Vec<Series>,
 }
 
 impl Panel {
@@ -215,14 +215,15 @@ impl Panel {
 
     /// The panel with an explicit x range.
     #[must_use]
-    pub fn with_x_range(mut self, min: f64, max: f64) -> Self {
+    #[cfg(test)]
+    fn with_x_range(mut self, min: f64, max: f64) -> Self {
         self.x_range = Some((min, max));
         self
     }
 
     /// The panel with an explicit y range.
     #[must_use]
-    pub fn with_y_range(mut self, min: f64, max: f64) -> Self {
+    pub(crate) fn with_y_range(mut self, min: f64, max: f64) -> Self {
         self.y_range = Some((min, max));
         self
     }
@@ -232,25 +233,25 @@ impl Panel {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Figure {
     /// Title across the top; empty for none.
-    pub title: String,
+    title: String,
     /// Panels per row (at least 1); rows are added as needed, the last one may be partial.
-    pub columns: usize,
+    pub(crate) columns: usize,
     /// Size of each panel's cell `(width, height)` in pixels, at least [`MIN_PANEL_SIZE`]. The
     /// text size follows from it: 11 px up to 420×280 px panels, growing with them to 32 px.
-    pub panel_size: (u32, u32),
+    panel_size: (u32, u32),
     /// The panels, row by row.
-    pub panels: Vec<Panel>,
+    pub(crate) panels: Vec<Panel>,
 }
 
 /// An RGB raster, 8 bits a channel, rows top to bottom: the buffer plotters drew into.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Image {
+struct Image {
     /// Width in pixels.
-    pub width: u32,
+    width: u32,
     /// Height in pixels.
-    pub height: u32,
+    height: u32,
     /// `width × height × 3` bytes, R, G, B for each pixel, row after row.
-    pub rgb: Vec<u8>,
+    rgb: Vec<u8>,
 }
 
 /// Why a figure could not be rendered or written.
@@ -406,12 +407,13 @@ impl Figure {
     }
 
     /// The size `(width, height)` in pixels the figure renders at, or why it cannot.
-    pub fn size(&self) -> Result<(u32, u32), PlotError> {
+    #[cfg(test)]
+    fn size(&self) -> Result<(u32, u32), PlotError> {
         self.grid().map(|g| (g.width, g.height))
     }
 
     /// Renders the figure to an RGB raster.
-    pub fn render(&self) -> Result<Image, PlotError> {
+    fn render(&self) -> Result<Image, PlotError> {
         self.render_with_geometry().map(|(image, _)| image)
     }
 
@@ -421,7 +423,7 @@ impl Figure {
     }
 
     /// Renders the figure and writes it as a PNG file at `path`; an I/O error names the path.
-    pub fn write_png(&self, path: &Path) -> Result<(), PlotError> {
+    pub(crate) fn write_png(&self, path: &Path) -> Result<(), PlotError> {
         let png = self.to_png()?;
         std::fs::write(path, png).map_err(|source| PlotError::Io {
             path: path.to_path_buf(),
@@ -532,7 +534,8 @@ impl Figure {
 
 impl Image {
     /// The colour at `(x, y)`, `None` outside the image.
-    pub fn pixel(&self, x: u32, y: u32) -> Option<[u8; 3]> {
+    #[cfg(test)]
+    fn pixel(&self, x: u32, y: u32) -> Option<[u8; 3]> {
         if x >= self.width || y >= self.height {
             return None;
         }
@@ -544,7 +547,7 @@ impl Image {
     }
 
     /// Encodes the raster as a PNG (RGB, 8 bits a channel).
-    pub fn to_png(&self) -> Result<Vec<u8>, PlotError> {
+    fn to_png(&self) -> Result<Vec<u8>, PlotError> {
         let expected = self.width as usize * self.height as usize * 3;
         if self.width == 0 || self.height == 0 || self.rgb.len() != expected {
             return Err(PlotError::Encode {
