@@ -414,6 +414,14 @@ impl fmt::Display for Cause {
     }
 }
 
+/// `x` held to [lo, hi] without `f64::clamp`'s panic on inverted or NaN bounds: the cycle
+/// never panics whatever the configuration (validation keeps lo ≤ hi; if it ever did not,
+/// `hi` wins, the tighter side for an upper stroke end). A NaN `x` gives `lo`.
+#[inline]
+fn bound(x: f64, lo: f64, hi: f64) -> f64 {
+    x.max(lo).min(hi)
+}
+
 /// The limits every command is held to.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Limits {
@@ -543,7 +551,7 @@ impl Limiter {
             // Spool.
             let mut s = if a.spool.is_finite() { a.spool } else { 0.0 };
             let s0 = s;
-            s = s.clamp(-lim.spool, lim.spool);
+            s = bound(s, -lim.spool, lim.spool);
             if l.is_finite() {
                 if (l >= hi && s > 0.0) || (l <= lo && s < 0.0) {
                     s = 0.0;
@@ -563,7 +571,7 @@ impl Limiter {
                 *lp
             };
             let p0 = p;
-            p = p.clamp(lo, hi);
+            p = bound(p, lo, hi);
             let mut vel = (p - *lp) / dt;
             // Brake in time for the stroke ends: never faster than what can still stop there.
             // Discrete-time braking distance: from v, stopping at amax per step covers
@@ -575,8 +583,8 @@ impl Limiter {
             let room_lo = room(*lp - lo);
             let vel_lo = (*lv - amax * dt).max(-vmax).max(-room_lo);
             let vel_hi = (*lv + amax * dt).min(vmax).min(room_hi);
-            vel = vel.clamp(vel_lo.min(vel_hi), vel_hi);
-            p = (*lp + vel * dt).clamp(lo, hi);
+            vel = bound(vel, vel_lo.min(vel_hi), vel_hi);
+            p = bound(*lp + vel * dt, lo, hi);
             if (p - p0).abs() > 1e-12 && !spool_mode {
                 clipped += 1;
             }
@@ -585,7 +593,7 @@ impl Limiter {
             a.position = p;
             // Force.
             let f0 = if a.force.is_finite() { a.force } else { 0.0 };
-            a.force = f0.clamp(-fmax, fmax);
+            a.force = bound(f0, -fmax, fmax);
             if a.force != f0 && !spool_mode {
                 clipped += 1;
             }
@@ -595,7 +603,7 @@ impl Limiter {
             // switch of state starts from where the actuator is.
             for (a, l) in cmd.actuators.iter_mut().zip(lengths.iter()) {
                 if l.is_finite() {
-                    a.position = l.clamp(a.position - 1.0, a.position + 1.0);
+                    a.position = bound(*l, a.position - 1.0, a.position + 1.0);
                 }
             }
             for (p, l) in self.last_pos.iter_mut().zip(lengths.iter()) {
@@ -644,6 +652,41 @@ mod tests {
     use super::*;
     use crate::io::ActuatorCommand;
     use shaketable_kinematics::PerActuator;
+
+    /// Regression: a stroke margin of half the stroke or more (accepted by `check` once)
+    /// inverted the stroke bounds and `f64::clamp` panicked inside the cycle. Whatever the
+    /// limits, `apply` returns finite commands.
+    #[test]
+    fn inverted_or_nan_limits_never_panic_the_limiter() {
+        for margin in [0.6, 1e308, f64::NAN] {
+            let cfg = SafetyConfig {
+                stroke_margin: margin,
+                ..SafetyConfig::default()
+            };
+            let mut l = Limiter::new(Limits::new(&Table::reference(), &cfg));
+            let start = [1.0; 6];
+            l.prime(&start);
+            for mode in [CommandMode::Spool, CommandMode::PositionForce] {
+                let mut cmd = Commands {
+                    mode,
+                    actuators: PerActuator(
+                        [ActuatorCommand {
+                            spool: 0.5,
+                            position: 1.2,
+                            force: 1e3,
+                        }; 6],
+                    ),
+                };
+                l.apply(&mut cmd, &start, &[0.0; 6], 1e-3);
+                assert!(
+                    cmd.actuators
+                        .iter()
+                        .all(|a| a.spool.is_finite() && a.force.is_finite()),
+                    "margin {margin}: {cmd:?}"
+                );
+            }
+        }
+    }
 
     /// The defaults are the default deployment's `[safety]` (the runtime's tests hold it).
     fn limiter() -> Limiter {

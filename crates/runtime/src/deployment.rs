@@ -121,6 +121,13 @@ pub enum Problem {
         /// Smallest allowed.
         min: usize,
     },
+    /// A count outside `min…max`.
+    Between {
+        /// Smallest allowed.
+        min: usize,
+        /// Largest allowed.
+        max: usize,
+    },
     /// Not finite.
     NotFinite,
     /// Not exactly one calibration entry for an actuator.
@@ -162,6 +169,7 @@ impl fmt::Display for Problem {
             Problem::Priority { min, max } => write!(f, "must be {min}…{max}"),
             Problem::NotPositive => f.write_str("must be a positive number"),
             Problem::AtLeast { min } => write!(f, "must be at least {min}"),
+            Problem::Between { min, max } => write!(f, "must be between {min} and {max}"),
             Problem::NotFinite => f.write_str("must be finite"),
             Problem::Calibrations { actuator, found } => {
                 write!(f, "needs exactly one entry for {actuator} (found {found})")
@@ -451,6 +459,9 @@ fn d_operator() -> OperatorConfig {
     OperatorConfig { socket: d_sock() }
 }
 
+/// Largest `[telemetry] queue_capacity`, records.
+pub const MAX_TELEMETRY_QUEUE: usize = 1 << 17;
+
 /// Actuator names in order (the one [`Actuator`] type's).
 const NAMES: [&str; 6] = Actuator::NAMES;
 
@@ -629,11 +640,16 @@ impl Deployment {
             }
         }
         self.controller_config()?;
-        if self.telemetry.queue_capacity < 64 {
+        // The queue is allocated at start: bounded so that no value can exhaust memory
+        // (2^17 records of ~1 KiB, 131 s of loop at 1 kHz).
+        if !(64..=MAX_TELEMETRY_QUEUE).contains(&self.telemetry.queue_capacity) {
             return Err(bad(
                 "telemetry.queue_capacity",
                 self.telemetry.queue_capacity,
-                Problem::AtLeast { min: 64 },
+                Problem::Between {
+                    min: 64,
+                    max: MAX_TELEMETRY_QUEUE,
+                },
             ));
         }
         Ok(())
@@ -673,6 +689,25 @@ impl Deployment {
     pub fn check_against_table(&self, table: &Table) -> Result<(), DeploymentError> {
         let cal = self.calibration();
         let limits = table.strokes();
+        // The limiter holds positions to [min + margin, max − margin]: a margin of half the
+        // shortest stroke or more would leave no room (and once inverted the bounds).
+        let half = limits
+            .iter()
+            .map(|(lo, hi)| 0.5 * (hi - lo))
+            .fold(f64::INFINITY, f64::min);
+        // Down to whole micrometres, so the message states the bound that is applied.
+        let half = (half * 1e6).floor() / 1e6;
+        let m = self.safety.stroke_margin;
+        if !(m > 0.0 && m < half) {
+            return Err(bad(
+                "safety.stroke_margin",
+                format_args!("{m} m"),
+                Problem::Open {
+                    low: 0.0,
+                    high: half,
+                },
+            ));
+        }
         let reach = transducer_reach_m();
         for ((c, (lo, hi)), name) in cal.iter().zip(limits).zip(NAMES) {
             let r = reach * c.span;
@@ -798,6 +833,37 @@ mod tests {
         let e = d.validate().unwrap_err();
         assert!(e.field.starts_with("controller."), "{e}");
         assert!(std::error::Error::source(&e).is_some());
+    }
+
+    /// Regression (both accepted by `check` once): a stroke margin of half the stroke or
+    /// more panicked the cycle's limiter, and a huge telemetry queue aborted the process
+    /// allocating it. Both are refused naming the field, the value and the allowed range.
+    #[test]
+    fn a_stroke_margin_past_half_the_stroke_and_a_huge_queue_are_refused_with_the_range() {
+        for m in ["0.6", "1e308"] {
+            let text = DEFAULT_DEPLOYMENT
+                .replace("stroke_margin = 0.01 ", &format!("stroke_margin = {m} "));
+            let d = Deployment::from_toml(&text).unwrap();
+            let e = d.check_against_table(&Table::reference()).unwrap_err();
+            let msg = e.to_string();
+            assert!(
+                msg.contains("safety.stroke_margin") && msg.contains("must be in (0, "),
+                "{msg}"
+            );
+        }
+        let nan = DEFAULT_DEPLOYMENT.replace("stroke_margin = 0.01 ", "stroke_margin = nan ");
+        let msg = Deployment::from_toml(&nan).unwrap_err().to_string();
+        assert!(msg.contains("safety.stroke_margin"), "{msg}");
+        let text = DEFAULT_DEPLOYMENT.replace(
+            "queue_capacity = 8192",
+            "queue_capacity = 4611686018427387904",
+        );
+        assert_ne!(text, DEFAULT_DEPLOYMENT, "the default sets queue_capacity");
+        let msg = Deployment::from_toml(&text).unwrap_err().to_string();
+        assert!(
+            msg.contains("telemetry.queue_capacity") && msg.contains("between 64 and 131072"),
+            "{msg}"
+        );
     }
 
     #[test]
