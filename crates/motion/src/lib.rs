@@ -9,6 +9,7 @@ mod command;
 pub mod control;
 pub mod cycle;
 pub mod io;
+pub mod located;
 pub mod precheck;
 pub mod profile;
 pub mod safety;

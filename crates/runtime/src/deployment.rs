@@ -48,20 +48,18 @@ pub struct DeploymentError {
 
 impl fmt::Display for DeploymentError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match &self.file {
-            Some(p) => write!(f, "{}", p.display())?,
-            None => f.write_str("deployment")?,
-        }
-        if let Some(l) = self.line {
-            write!(f, ":{l}")?;
-        }
-        if !self.field.is_empty() {
-            write!(f, ": {}", self.field)?;
-        }
-        match &self.value {
-            Some(v) => write!(f, " = {v}: {}", self.problem),
-            None => write!(f, ": {}", self.problem),
-        }
+        let file: &dyn fmt::Display = match &self.file {
+            Some(p) => &p.display(),
+            None => &"deployment",
+        };
+        shaketable_motion::located::write_located(
+            f,
+            file,
+            self.line.map(u64::from),
+            &self.field,
+            self.value.as_deref(),
+            &self.problem,
+        )
     }
 }
 

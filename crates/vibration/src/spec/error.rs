@@ -22,17 +22,14 @@ pub struct SpecError {
 
 impl core::fmt::Display for SpecError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        write!(f, "{}", self.file.display())?;
-        if let Some(l) = self.line {
-            write!(f, ":{l}")?;
-        }
-        if !self.field.is_empty() {
-            write!(f, ": {}", self.field)?;
-        }
-        match &self.value {
-            Some(v) => write!(f, " = {v}: {}", self.problem),
-            None => write!(f, ": {}", self.problem),
-        }
+        shaketable_motion::located::write_located(
+            f,
+            &self.file.display(),
+            self.line.and_then(|l| u64::try_from(l).ok()),
+            &self.field,
+            self.value.as_deref(),
+            &self.problem,
+        )
     }
 }
 
