@@ -31,7 +31,9 @@ pub struct Status {
     cycles: AtomicU64,
     /// Overruns.
     overruns: AtomicU64,
-    /// Pending request (lifecycle::Request code), taken by the loop.
+    /// Pending stop request (`Request` code: abort or emergency), taken by the loop ahead
+    /// of the operator's queue; raised by the signal thread and the operator socket with
+    /// [`Status::raise`], so the most severe one pending is the one taken.
     pub request: AtomicU8,
     /// Signals received (SIGINT/SIGTERM).
     signals: AtomicU8,
@@ -41,6 +43,12 @@ impl Status {
     /// A shared status block.
     pub fn shared() -> Arc<Status> {
         Arc::new(Status::default())
+    }
+
+    /// Raises a stop request (abort or emergency) for the loop's next cycle, keeping a more
+    /// severe one already pending (an emergency is never replaced by an abort). Lock-free.
+    pub fn raise(&self, r: Request) {
+        self.request.fetch_max(r as u8, Ordering::AcqRel);
     }
 
     /// One line, as the operator socket's `status` answers it.
@@ -195,7 +203,9 @@ fn drive<C: MotionController, R: Reference, H: Hardware, K: Clock>(
 
 /// SIGINT/SIGTERM handling without an async-signal handler: the signals are blocked in every
 /// thread and one thread waits for them (`sigwait`). First signal → abort (controlled stop),
-/// second → emergency stop. Call before spawning other threads.
+/// second → emergency stop. Call before spawning other threads (a thread started earlier
+/// keeps the default action, which ends the process without a report): `shaketable`'s
+/// `main` calls it first thing for `run` and `simulate`.
 #[cfg(target_os = "linux")]
 pub fn install_signals(status: Arc<Status>) -> Result<(), crate::error::Error> {
     use crate::error::Error;
@@ -214,7 +224,7 @@ pub fn install_signals(status: Arc<Status>) -> Result<(), crate::error::Error> {
                 } else {
                     Request::Emergency
                 };
-                status.request.store(r as u8, Ordering::Release);
+                status.raise(r);
                 tracing::warn!(
                     signal = n,
                     "signal received: {}",

@@ -77,6 +77,16 @@ pub enum Error {
         /// What failed.
         problem: SocketProblem,
     },
+    /// Another live instance holds the lock on an output path (the telemetry files, the
+    /// operator socket).
+    InUse {
+        /// The path it guards.
+        path: PathBuf,
+        /// The lock file.
+        lock: PathBuf,
+        /// The holder's pid, as its lock file records it.
+        pid: Option<u32>,
+    },
     /// An operator command line that is none of the commands.
     UnknownCommand {
         /// The line, trimmed.
@@ -98,8 +108,18 @@ pub enum SocketProblem {
     Remove(Arc<std::io::Error>),
     /// Binding failed.
     Bind(Arc<std::io::Error>),
-    /// Mode 0660 could not be set.
+    /// Mode 0660 could not be set (in the private directory, before the socket is
+    /// reachable).
     Chmod(Arc<std::io::Error>),
+    /// The private directory the socket is bound in could not be made.
+    PrivateDir(Arc<std::io::Error>),
+    /// The bound socket could not be moved into place.
+    Rename(Arc<std::io::Error>),
+    /// Another live process answers on the socket.
+    Live {
+        /// Its pid (`SO_PEERCRED`), when the kernel gives it.
+        pid: Option<u32>,
+    },
 }
 
 impl core::fmt::Display for SocketProblem {
@@ -109,6 +129,17 @@ impl core::fmt::Display for SocketProblem {
             SocketProblem::Remove(e) => write!(f, "cannot remove the stale socket: {e}"),
             SocketProblem::Bind(e) => write!(f, "{e}"),
             SocketProblem::Chmod(e) => write!(f, "chmod 0660: {e}"),
+            SocketProblem::PrivateDir(e) => write!(f, "private directory to bind in: {e}"),
+            SocketProblem::Rename(e) => write!(f, "moving the bound socket into place: {e}"),
+            SocketProblem::Live { pid: Some(p) } => write!(
+                f,
+                "another process (pid {p}) is serving it; stop that instance or choose another \
+                 operator.socket"
+            ),
+            SocketProblem::Live { pid: None } => f.write_str(
+                "another process is serving it; stop that instance or choose another \
+                 operator.socket",
+            ),
         }
     }
 }
@@ -169,9 +200,22 @@ impl core::fmt::Display for Error {
             Error::OperatorSocket { path, problem } => {
                 write!(f, "operator.socket {}: {problem}", path.display())
             }
+            Error::InUse { path, lock, pid } => {
+                write!(f, "{}: in use by another shaketable instance", path.display())?;
+                match pid {
+                    Some(p) => write!(f, " (pid {p}")?,
+                    None => f.write_str(" (pid unknown")?,
+                }
+                write!(
+                    f,
+                    ", lock {}); stop it or choose another path",
+                    lock.display()
+                )
+            }
             Error::UnknownCommand { command } => write!(
                 f,
-                "unknown command {command:?}; one of status, pause, resume, abort"
+                "unknown command {command:?}; one of status, pause, resume, abort, stop, \
+                 emergency"
             ),
             Error::Report(e) => write!(f, "report: {e}"),
             Error::TestPanicked => f.write_str("the test controller's thread panicked"),
@@ -191,7 +235,12 @@ impl std::error::Error for Error {
             #[cfg(target_os = "linux")]
             Error::Signals(e) => Some(e),
             Error::OperatorSocket {
-                problem: SocketProblem::Remove(e) | SocketProblem::Bind(e) | SocketProblem::Chmod(e),
+                problem:
+                    SocketProblem::Remove(e)
+                    | SocketProblem::Bind(e)
+                    | SocketProblem::Chmod(e)
+                    | SocketProblem::PrivateDir(e)
+                    | SocketProblem::Rename(e),
                 ..
             } => Some(e.as_ref()),
             Error::Report(e) => Some(e.as_ref()),
@@ -255,7 +304,7 @@ mod tests {
         };
         assert_eq!(
             e.to_string(),
-            "unknown command \"bogus\"; one of status, pause, resume, abort"
+            "unknown command \"bogus\"; one of status, pause, resume, abort, stop, emergency"
         );
         let e = Error::io(
             "x.csv",

@@ -13,7 +13,8 @@ pub mod error;
 pub mod hardware;
 pub mod lifecycle;
 pub mod link;
-#[cfg(unix)]
+pub mod lock;
+#[cfg(target_os = "linux")]
 pub mod operator;
 pub mod progress;
 pub mod queue;

@@ -3,6 +3,8 @@
 //! loop timing, limiter and telemetry counters, the final state and its cause.
 
 use super::engine::{Outcome, Runtime};
+use super::lifecycle::State;
+use shaketable_motion::safety::Cause;
 use shaketable_motion::cycle::Reference;
 use shaketable_motion::io::MotionController;
 
@@ -82,6 +84,61 @@ pub fn final_report<C: MotionController, R: Reference>(
     s
 }
 
+/// How a run ended: the one rule behind the exit status of `shaketable run` and
+/// `shaketable simulate` (docs/runtime.md, "Exit status and records").
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ending {
+    /// Finalized at the profile's (or the test's) end, and its record, if one was written,
+    /// is whole.
+    Completed,
+    /// Finalized after a controlled stop an operator or a signal asked for.
+    Stopped,
+    /// Ended by an emergency stop, or stopped for a cause that is not a normal one.
+    Faulted,
+    /// The loop ended in another state (a simulation's cycle bound).
+    Unfinished,
+    /// Completed, but the telemetry recording stopped early (a full disk) or its sidecar
+    /// could not be finished.
+    Unrecorded,
+}
+
+impl Ending {
+    /// The ending of a run with `outcome`; `recorded`: its telemetry, if any, is whole.
+    pub fn of(outcome: &Outcome, recorded: bool) -> Ending {
+        match (outcome.state, outcome.cause) {
+            (State::Finalized, None | Some(Cause::ProfileEnd)) if recorded => Ending::Completed,
+            (State::Finalized, None | Some(Cause::ProfileEnd)) => Ending::Unrecorded,
+            (State::Finalized, Some(Cause::OperatorAbort | Cause::Signal)) => Ending::Stopped,
+            (State::Fault, _) => Ending::Faulted,
+            (_, Some(c)) if !c.is_normal() => Ending::Faulted,
+            _ => Ending::Unfinished,
+        }
+    }
+
+    /// The process's exit status (0 completed; 1 is a refusal before the loop and 2 a
+    /// command-line error, neither of which reaches here).
+    pub const fn exit_code(self) -> u8 {
+        match self {
+            Ending::Completed => 0,
+            Ending::Stopped => 3,
+            Ending::Faulted => 4,
+            Ending::Unfinished => 5,
+            Ending::Unrecorded => 6,
+        }
+    }
+
+    /// One sentence, as `shaketable` prints it after the report.
+    pub const fn describe(self) -> &'static str {
+        match self {
+            Ending::Completed => "the run completed",
+            Ending::Stopped => "the run was stopped before its end (operator or signal)",
+            Ending::Faulted => "the run ended in a fault (see the cause above)",
+            Ending::Unfinished => "the run did not reach the finalized state",
+            Ending::Unrecorded => "the run completed but its telemetry is incomplete",
+        }
+    }
+}
+
 /// Logs one event with `tracing` and returns its text.
 pub fn log_event(e: &super::engine::Event) -> String {
     let line = match *e {
@@ -99,4 +156,37 @@ pub fn log_event(e: &super::engine::Event) -> String {
         _ => tracing::info!("{line}"),
     }
     line
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn outcome(state: State, cause: Option<Cause>) -> Outcome {
+        Outcome {
+            state,
+            cause,
+            visited: 0,
+        }
+    }
+
+    #[test]
+    fn only_a_run_finalized_at_its_end_with_its_record_whole_exits_0() {
+        let f = State::Finalized;
+        let cases = [
+            (outcome(f, Some(Cause::ProfileEnd)), true, Ending::Completed, 0),
+            (outcome(f, Some(Cause::ProfileEnd)), false, Ending::Unrecorded, 6),
+            (outcome(f, Some(Cause::OperatorAbort)), true, Ending::Stopped, 3),
+            (outcome(f, Some(Cause::Signal)), true, Ending::Stopped, 3),
+            (outcome(State::Fault, Some(Cause::EstopOpen)), true, Ending::Faulted, 4),
+            (outcome(State::Fault, Some(Cause::EmergencyRequest)), true, Ending::Faulted, 4),
+            (outcome(f, Some(Cause::PowerUnitFault)), true, Ending::Faulted, 4),
+            (outcome(State::Running, None), true, Ending::Unfinished, 5),
+            (outcome(State::Stopping, Some(Cause::OperatorAbort)), true, Ending::Unfinished, 5),
+        ];
+        for (o, rec, e, code) in cases {
+            assert_eq!(Ending::of(&o, rec), e, "{o:?} recorded={rec}");
+            assert_eq!(e.exit_code(), code);
+        }
+    }
 }

@@ -207,13 +207,25 @@ fn npy_header(records: u64) -> Vec<u8> {
     h
 }
 
+/// How often the writer hands what it has to the OS and rewrites the header's record count:
+/// a process killed at any moment leaves a file whose header names every record written up to
+/// this long before (the data written after it stays on disk beyond the count).
+const COMMIT_PERIOD: Duration = Duration::from_millis(250);
+
+/// How often the writer rewrites the `.json` sidecar while recording (`"complete": false`,
+/// the records so far).
+const SIDECAR_PERIOD: Duration = Duration::from_secs(1);
+
 /// Counters shared by the loop side and the writer.
 #[derive(Debug, Default)]
 struct TelemetryStats {
-    /// Records written to the file.
+    /// Records in the file as its header counts them (committed).
     written: AtomicU64,
     /// Records dropped because the queue was full.
     dropped: AtomicU64,
+    /// Records taken from the queue but not in the file: a write failed (a full disk) and
+    /// the recording stopped; the writer keeps draining the queue so the loop never waits.
+    lost: AtomicU64,
 }
 
 /// The loop's end of the queue. `push` is real-time safe.
@@ -244,39 +256,201 @@ impl TelemetryTx {
     }
 }
 
-/// The writer thread and its files.
+/// What the record stream is written to: a file, or in the tests a writer that fails as a
+/// full disk does.
+pub(crate) trait Medium: Write + Seek + Send + 'static {
+    /// Makes the bytes durable at the end of the run (`fsync` for a file).
+    fn sync(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+impl Medium for File {
+    fn sync(&mut self) -> std::io::Result<()> {
+        self.sync_all()
+    }
+}
+
+/// The `.npy` stream: records appended through a buffer, the header's count rewritten in
+/// place at each commit (its shape field is padded to a fixed width, so the header never
+/// changes length).
+struct Stream<M: Medium> {
+    w: BufWriter<M>,
+}
+
+impl<M: Medium> Stream<M> {
+    fn append(&mut self, bytes: &[u8]) -> std::io::Result<()> {
+        self.w.write_all(bytes)
+    }
+
+    /// Hands the buffered records to the OS, then rewrites the header for `records`.
+    fn commit(&mut self, records: u64) -> std::io::Result<()> {
+        self.w.flush()?;
+        let m = self.w.get_mut();
+        m.seek(SeekFrom::Start(0))?;
+        m.write_all(&npy_header(records))?;
+        m.seek(SeekFrom::End(0))?;
+        Ok(())
+    }
+
+    /// After a failed write: the records wholly in the file (its length says how far the
+    /// buffer got, in order), at most `appended`, written into the header (an overwrite in
+    /// place, which needs no new space). Returns the count the header now holds: that, or
+    /// `committed` if the header cannot be rewritten either.
+    fn salvage(&mut self, appended: u64, committed: u64) -> u64 {
+        let m = self.w.get_mut();
+        let header = npy_header(0).len() as u64;
+        let Ok(len) = m.seek(SeekFrom::End(0)) else {
+            return committed;
+        };
+        let whole = (len.saturating_sub(header) / RECORD_BYTES as u64).min(appended);
+        let ok = m
+            .seek(SeekFrom::Start(0))
+            .and_then(|_| m.write_all(&npy_header(whole)))
+            .is_ok();
+        // Back to the end for whatever the buffer still flushes when it is dropped (it lies
+        // past the count, where no reader looks).
+        let _ = m.seek(SeekFrom::End(0));
+        if ok {
+            whole
+        } else {
+            committed
+        }
+    }
+}
+
+/// Why the recording stopped before the run did.
+#[derive(Debug, Clone)]
+pub struct WriteFailure {
+    /// Records in the file (its header's count) when it failed.
+    pub at_record: u64,
+    /// The OS error (`ENOSPC` for a full disk).
+    pub error: Arc<std::io::Error>,
+}
+
+impl core::fmt::Display for WriteFailure {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(
+            f,
+            "writing failed after {} records: {}; recording stopped, the run went on",
+            self.at_record, self.error
+        )
+    }
+}
+
+/// The sidecar, rewritten whole through a temporary file and a rename, so a reader (or a
+/// kill) never meets half of one.
 #[derive(Debug)]
-pub struct TelemetryWriter {
-    handle: Option<JoinHandle<std::io::Result<()>>>,
-    stop: Arc<AtomicBool>,
-    stats: Arc<TelemetryStats>,
-    /// The `.json` sidecar.
-    json: PathBuf,
+struct Sidecar {
+    path: PathBuf,
     meta: serde_json::Value,
 }
 
+impl Sidecar {
+    fn set(&mut self, key: &str, v: serde_json::Value) {
+        if let Some(m) = self.meta.as_object_mut() {
+            m.insert(key.into(), v);
+        }
+    }
+
+    fn write(&self) -> std::io::Result<()> {
+        let mut tmp = self.path.clone().into_os_string();
+        tmp.push(".tmp");
+        let text = serde_json::to_string_pretty(&self.meta).map_err(std::io::Error::other)?;
+        std::fs::write(&tmp, text)?;
+        std::fs::rename(&tmp, &self.path)
+    }
+}
+
+/// What the writer thread gives back when it ends.
+#[derive(Debug)]
+struct WriterEnd {
+    sidecar: Sidecar,
+    failure: Option<WriteFailure>,
+}
+
+/// The writer thread and its files.
+#[derive(Debug)]
+pub struct TelemetryWriter {
+    handle: Option<JoinHandle<WriterEnd>>,
+    stop: Arc<AtomicBool>,
+    stats: Arc<TelemetryStats>,
+    npy: PathBuf,
+    /// Held until the files are finished: a second instance on the same stem is refused.
+    _lock: crate::lock::InstanceLock,
+}
+
 /// Result of closing the telemetry.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone)]
 pub struct TelemetrySummary {
-    /// Records written.
+    /// Records in the file.
     pub written: u64,
-    /// Records dropped.
+    /// Records dropped because the queue was full.
     pub dropped: u64,
+    /// Records lost after the recording stopped on a write failure.
+    pub lost: u64,
+    /// Why the recording stopped early, if it did.
+    pub failure: Option<WriteFailure>,
+    /// The final sidecar could not be written (a full disk): the report still says it all.
+    pub sidecar_error: Option<Arc<std::io::Error>>,
+}
+
+impl TelemetrySummary {
+    /// True when every record the loop made is in the file and the sidecar is final.
+    pub fn complete(&self) -> bool {
+        self.dropped == 0 && self.lost == 0 && self.failure.is_none() && self.sidecar_error.is_none()
+    }
 }
 
 /// Opens `<dir>/<stem>.npy` and `.json` and starts the writer thread. Not real-time safe.
-/// `meta` is the run's metadata (version, hashes…); the field table is added here.
+/// `meta` is the run's metadata (version, hashes…); the field table is added here. A second
+/// instance on the same `<dir>/<stem>` is refused ([`crate::Error::InUse`], through the lock
+/// file `<stem>.lock`) before either file is touched.
 pub fn open(
     dir: &Path,
     stem: &str,
     capacity: usize,
-    mut meta: serde_json::Value,
-) -> std::io::Result<(TelemetryTx, TelemetryWriter)> {
-    std::fs::create_dir_all(dir)?;
+    meta: serde_json::Value,
+) -> Result<(TelemetryTx, TelemetryWriter), crate::Error> {
+    std::fs::create_dir_all(dir).map_err(|e| crate::Error::io(dir, e))?;
     let npy = dir.join(format!("{stem}.npy"));
+    let lock = crate::lock::InstanceLock::acquire(&dir.join(format!("{stem}.lock")), &npy)?;
+    let mut f = File::create(&npy).map_err(|e| crate::Error::io(&npy, e))?;
+    // A disk already full refuses the run here, before anything moves.
+    f.write_all(&npy_header(0))
+        .map_err(|e| crate::Error::io(&npy, e))?;
     let json = dir.join(format!("{stem}.json"));
-    let mut f = File::create(&npy)?;
-    f.write_all(&npy_header(0))?;
+    let sidecar = sidecar(json, meta);
+    sidecar.write().map_err(|e| crate::Error::io(&sidecar.path, e))?;
+    let (tx, rx) = crate::queue::bounded::<Record>(capacity);
+    let stats = Arc::new(TelemetryStats::default());
+    let stop = Arc::new(AtomicBool::new(false));
+    let (s2, st2) = (stats.clone(), stop.clone());
+    let stream = Stream {
+        w: BufWriter::with_capacity(1 << 20, f),
+    };
+    let path2 = npy.clone();
+    let handle = std::thread::Builder::new()
+        .name("telemetry".into())
+        .spawn(move || write_loop(stream, sidecar, &path2, rx, &s2, &st2))
+        .map_err(|e| crate::Error::thread("telemetry", e))?;
+    Ok((
+        TelemetryTx {
+            tx,
+            stats: stats.clone(),
+        },
+        TelemetryWriter {
+            handle: Some(handle),
+            stop,
+            stats,
+            npy,
+            _lock: lock,
+        },
+    ))
+}
+
+/// The sidecar at `path`: `meta` with the format, the field table and `"complete": false`.
+fn sidecar(path: PathBuf, mut meta: serde_json::Value) -> Sidecar {
     if let Some(m) = meta.as_object_mut() {
         m.insert(
             "format".into(),
@@ -295,102 +469,153 @@ pub fn open(
                     .collect(),
             ),
         );
+        // `complete` turns true only when the run's end has been written: a file left by a
+        // killed process says it was not finished.
+        m.insert("complete".into(), serde_json::json!(false));
+        m.insert("records".into(), serde_json::json!(0));
     }
-    std::fs::write(
-        &json,
-        serde_json::to_string_pretty(&meta).unwrap_or_default(),
-    )?;
-    let (tx, rx) = crate::queue::bounded::<Record>(capacity);
-    let stats = Arc::new(TelemetryStats::default());
-    let stop = Arc::new(AtomicBool::new(false));
-    let (s2, st2) = (stats.clone(), stop.clone());
-    let handle = std::thread::Builder::new()
-        .name("telemetry".into())
-        .spawn(move || write_loop(f, rx, s2, st2))?;
-    Ok((
-        TelemetryTx {
-            tx,
-            stats: stats.clone(),
-        },
-        TelemetryWriter {
-            handle: Some(handle),
-            stop,
-            stats,
-            json,
-            meta,
-        },
-    ))
+    Sidecar { path, meta }
 }
 
-fn write_loop(
-    f: File,
+/// The writer thread: drains the queue into the stream, commits the header's count every
+/// [`COMMIT_PERIOD`] and the sidecar every [`SIDECAR_PERIOD`], and on a write failure stops
+/// writing (logged at once) but keeps draining, so the loop never meets a full queue
+/// because of it.
+fn write_loop<M: Medium>(
+    mut stream: Stream<M>,
+    mut sidecar: Sidecar,
+    npy: &Path,
     mut rx: crate::queue::Rx<Record>,
-    stats: Arc<TelemetryStats>,
-    stop: Arc<AtomicBool>,
-) -> std::io::Result<()> {
-    let mut w = BufWriter::with_capacity(1 << 20, f);
+    stats: &TelemetryStats,
+    stop: &AtomicBool,
+) -> WriterEnd {
     let mut buf = [0u8; RECORD_BYTES];
+    // Records appended to the stream (committed or not) and committed (in the header).
+    let (mut appended, mut committed) = (0u64, 0u64);
+    let mut failure: Option<WriteFailure> = None;
+    let mut last_commit = std::time::Instant::now();
+    let mut last_sidecar = last_commit;
+    let mut sidecar_warned = false;
+    let fail = |e: std::io::Error, committed: u64| {
+        let f = WriteFailure {
+            at_record: committed,
+            error: Arc::new(e),
+        };
+        tracing::error!("telemetry {}: {f}", npy.display());
+        f
+    };
     loop {
-        let mut got = 0;
+        // The stop flag is read before draining: what was queued before it is written.
+        let stopping = stop.load(Ordering::Acquire) || rx.is_abandoned();
+        let mut got = 0u64;
         while let Some(r) = rx.try_recv() {
-            r.write_le(&mut buf);
-            w.write_all(&buf)?;
-            stats.written.fetch_add(1, Ordering::Relaxed);
             got += 1;
+            if failure.is_some() {
+                stats.lost.fetch_add(1, Ordering::Relaxed);
+                continue;
+            }
+            r.write_le(&mut buf);
+            match stream.append(&buf) {
+                Ok(()) => appended += 1,
+                Err(e) => {
+                    committed = stream.salvage(appended, committed);
+                    stats.written.store(committed, Ordering::Relaxed);
+                    // This record and what the buffer held past the end of the file.
+                    stats.lost.fetch_add(appended - committed + 1, Ordering::Relaxed);
+                    failure = Some(fail(e, committed));
+                }
+            }
         }
-        if got == 0 && rx.is_abandoned() {
-            return finish_file(w, &stats);
+        let now = std::time::Instant::now();
+        if failure.is_none() && (stopping || now - last_commit >= COMMIT_PERIOD) {
+            last_commit = now;
+            match stream.commit(appended) {
+                Ok(()) => {
+                    committed = appended;
+                    stats.written.store(committed, Ordering::Relaxed);
+                }
+                Err(e) => {
+                    committed = stream.salvage(appended, committed);
+                    stats.written.store(committed, Ordering::Relaxed);
+                    stats.lost.fetch_add(appended - committed, Ordering::Relaxed);
+                    failure = Some(fail(e, committed));
+                }
+            }
+        }
+        if stopping {
+            if failure.is_none() {
+                if let Err(e) = stream.w.get_mut().sync() {
+                    failure = Some(fail(e, committed));
+                }
+            }
+            return WriterEnd { sidecar, failure };
+        }
+        if now - last_sidecar >= SIDECAR_PERIOD {
+            last_sidecar = now;
+            sidecar.set("records", serde_json::json!(committed));
+            if let Some(f) = &failure {
+                sidecar.set("recording_error", serde_json::json!(f.to_string()));
+            }
+            if let Err(e) = sidecar.write() {
+                if !sidecar_warned {
+                    tracing::warn!("telemetry {}: {e}", sidecar.path.display());
+                    sidecar_warned = true;
+                }
+            }
         }
         if got == 0 {
-            if stop.load(Ordering::Acquire) {
-                // Drain once more after the stop flag, then close.
-                while let Some(r) = rx.try_recv() {
-                    r.write_le(&mut buf);
-                    w.write_all(&buf)?;
-                    stats.written.fetch_add(1, Ordering::Relaxed);
-                }
-                return finish_file(w, &stats);
-            }
             std::thread::sleep(Duration::from_millis(2));
         }
     }
 }
 
-fn finish_file(mut w: BufWriter<File>, stats: &TelemetryStats) -> std::io::Result<()> {
-    w.flush()?;
-    let mut f = w.into_inner().map_err(|e| e.into_error())?;
-    f.seek(SeekFrom::Start(0))?;
-    f.write_all(&npy_header(stats.written.load(Ordering::Relaxed)))?;
-    f.sync_all()
-}
-
 impl TelemetryWriter {
-    /// Stops the writer after the queue is drained, patches the record count into the
-    /// `.npy` header and rewrites the sidecar with `extra` merged in. Not real-time safe.
-    pub fn finish(mut self, extra: serde_json::Value) -> std::io::Result<TelemetrySummary> {
+    /// Stops the writer after the queue is drained (the header then counts every record in
+    /// the file) and rewrites the sidecar with `extra` merged in and `"complete": true`.
+    /// Never fails: what could not be written is in the summary, for the report. Not
+    /// real-time safe.
+    pub fn finish(mut self, extra: serde_json::Value) -> TelemetrySummary {
         self.stop.store(true, Ordering::Release);
-        if let Some(h) = self.handle.take() {
-            match h.join() {
-                Ok(r) => r?,
-                Err(_) => return Err(std::io::Error::other("telemetry writer panicked")),
-            }
-        }
-        let s = TelemetrySummary {
+        let end = self.handle.take().map(|h| h.join());
+        let mut s = TelemetrySummary {
             written: self.stats.written.load(Ordering::Relaxed),
             dropped: self.stats.dropped.load(Ordering::Relaxed),
+            lost: self.stats.lost.load(Ordering::Relaxed),
+            failure: None,
+            sidecar_error: None,
         };
-        if let (Some(m), Some(e)) = (self.meta.as_object_mut(), extra.as_object()) {
+        let Some(Ok(end)) = end else {
+            s.failure = Some(WriteFailure {
+                at_record: s.written,
+                error: Arc::new(std::io::Error::other("the telemetry writer thread panicked")),
+            });
+            return s;
+        };
+        let mut sidecar = end.sidecar;
+        s.failure = end.failure;
+        if let Some(e) = extra.as_object() {
             for (k, v) in e {
-                m.insert(k.clone(), v.clone());
+                sidecar.set(k, v.clone());
             }
-            m.insert("records".into(), serde_json::json!(s.written));
-            m.insert("dropped".into(), serde_json::json!(s.dropped));
         }
-        std::fs::write(
-            &self.json,
-            serde_json::to_string_pretty(&self.meta).unwrap_or_default(),
-        )?;
-        Ok(s)
+        sidecar.set("records", serde_json::json!(s.written));
+        sidecar.set("dropped", serde_json::json!(s.dropped));
+        sidecar.set("lost", serde_json::json!(s.lost));
+        sidecar.set(
+            "recording_error",
+            serde_json::json!(s.failure.as_ref().map(|f| f.to_string())),
+        );
+        sidecar.set("complete", serde_json::json!(true));
+        if let Err(e) = sidecar.write() {
+            tracing::error!("telemetry {}: {e}", sidecar.path.display());
+            s.sidecar_error = Some(Arc::new(e));
+        }
+        s
+    }
+
+    /// The `.npy` file.
+    pub fn npy(&self) -> &Path {
+        &self.npy
     }
 }
 
@@ -441,7 +666,7 @@ mod tests {
         }
         let dropped = tx.dropped();
         drop(tx);
-        let s = w.finish(serde_json::json!({})).unwrap();
+        let s = w.finish(serde_json::json!({}));
         assert_eq!(s.written + s.dropped, 100);
         assert_eq!(s.dropped, dropped);
         assert!(s.dropped > 0, "{s:?}");
@@ -463,22 +688,181 @@ mod tests {
             });
         }
         drop(tx);
-        let s = w
-            .finish(serde_json::json!({"final_state": "finalized"}))
-            .unwrap();
-        assert_eq!(
-            s,
-            TelemetrySummary {
-                written: 1000,
-                dropped: 0
-            }
-        );
+        let s = w.finish(serde_json::json!({"final_state": "finalized"}));
+        assert_eq!((s.written, s.dropped, s.lost), (1000, 0, 0));
+        assert!(s.complete(), "{s:?}");
         let bytes = std::fs::read(dir.join("t.npy")).unwrap();
         let h = npy_header(1000);
         assert_eq!(&bytes[..h.len()], &h[..]);
         assert_eq!(bytes.len(), h.len() + 1000 * RECORD_BYTES);
         let meta = std::fs::read_to_string(dir.join("t.json")).unwrap();
         assert!(meta.contains("\"records\": 1000"));
+        assert!(meta.contains("\"complete\": true"), "{meta}");
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    /// The header's record count in `bytes` (an `.npy` file as written here).
+    fn header_count(bytes: &[u8]) -> u64 {
+        let text = String::from_utf8_lossy(&bytes[..npy_header(0).len()]).into_owned();
+        let at = text.find("'shape': (").unwrap() + "'shape': (".len();
+        let end = text[at..].find(',').unwrap();
+        text[at..at + end].trim().parse().unwrap()
+    }
+
+    #[test]
+    fn the_header_and_the_sidecar_follow_the_records_while_the_run_goes_on() {
+        let dir = std::env::temp_dir().join(format!("st-tel-live-{}", std::process::id()));
+        let (mut tx, w) = open(&dir, "t", 64, serde_json::json!({})).unwrap();
+        for i in 0..500 {
+            while tx.room() == 0 {
+                std::thread::yield_now();
+            }
+            tx.push(&Record {
+                cycle: i,
+                ..Record::default()
+            });
+        }
+        // Within a commit and a sidecar period the files on disk say so, with the writer
+        // still running (as a killed process would leave them).
+        std::thread::sleep(COMMIT_PERIOD + SIDECAR_PERIOD + Duration::from_millis(300));
+        let bytes = std::fs::read(dir.join("t.npy")).unwrap();
+        assert_eq!(header_count(&bytes), 500);
+        assert_eq!(bytes.len(), npy_header(0).len() + 500 * RECORD_BYTES);
+        let meta: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("t.json")).unwrap()).unwrap();
+        assert_eq!(meta["complete"], serde_json::json!(false));
+        assert_eq!(meta["records"], serde_json::json!(500));
+        drop(tx);
+        let s = w.finish(serde_json::json!({}));
+        assert!(s.complete(), "{s:?}");
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    /// A medium that holds `limit` bytes, then fails as a full disk does (`ENOSPC`), the
+    /// bytes shared with the test.
+    struct Full {
+        bytes: Arc<std::sync::Mutex<Vec<u8>>>,
+        at: usize,
+        limit: usize,
+    }
+
+    impl Write for Full {
+        fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+            let mut v = self.bytes.lock().unwrap();
+            let room = self.limit.saturating_sub(self.at);
+            if room == 0 && !b.is_empty() {
+                return Err(std::io::Error::from_raw_os_error(28));
+            }
+            let n = b.len().min(room);
+            let end = self.at + n;
+            if v.len() < end {
+                v.resize(end, 0);
+            }
+            v[self.at..end].copy_from_slice(&b[..n]);
+            self.at = end;
+            Ok(n)
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+
+    impl Seek for Full {
+        fn seek(&mut self, p: SeekFrom) -> std::io::Result<u64> {
+            let len = self.bytes.lock().unwrap().len();
+            self.at = match p {
+                SeekFrom::Start(n) => n as usize,
+                SeekFrom::End(d) => (len as i64 + d) as usize,
+                SeekFrom::Current(d) => (self.at as i64 + d) as usize,
+            };
+            Ok(self.at as u64)
+        }
+    }
+
+    impl Medium for Full {}
+
+    #[test]
+    fn a_full_disk_stops_the_recording_keeps_what_is_on_disk_readable_and_never_stalls_the_loop()
+    {
+        let bytes = Arc::new(std::sync::Mutex::new(Vec::new()));
+        let header = npy_header(0).len();
+        // Room for the header and 1234.5 records.
+        let limit = header + 1234 * RECORD_BYTES + RECORD_BYTES / 2;
+        let mut medium = Full {
+            bytes: bytes.clone(),
+            at: 0,
+            limit,
+        };
+        medium.write_all(&npy_header(0)).unwrap();
+        let stream = Stream {
+            // A small buffer: the failure comes from an append, as well as from a commit.
+            w: BufWriter::with_capacity(8 * RECORD_BYTES, medium),
+        };
+        let dir = std::env::temp_dir().join(format!("st-tel-fulldisk-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let side = sidecar(dir.join("t.json"), serde_json::json!({}));
+        let (mut tx, rx) = crate::queue::bounded::<Record>(16);
+        let stats = Arc::new(TelemetryStats::default());
+        let stop = Arc::new(AtomicBool::new(false));
+        let (s2, st2) = (stats.clone(), stop.clone());
+        let h = std::thread::spawn(move || {
+            write_loop(stream, side, Path::new("t.npy"), rx, &s2, &st2)
+        });
+        let n = 5000u64;
+        let t0 = std::time::Instant::now();
+        for i in 0..n {
+            // The lock-step loop's wait for room: it must never wait long after the failure.
+            while tx.room() == 0 {
+                assert!(t0.elapsed() < Duration::from_secs(20), "the writer stopped draining");
+                std::thread::yield_now();
+            }
+            assert!(tx
+                .try_send(Record {
+                    cycle: i,
+                    ..Record::default()
+                })
+                .is_ok());
+        }
+        drop(tx);
+        stop.store(true, Ordering::Release);
+        let end = h.join().unwrap();
+        let f = end.failure.expect("the recording must report the full disk");
+        assert_eq!(f.error.raw_os_error(), Some(28), "{f}");
+        let written = stats.written.load(Ordering::Relaxed);
+        let lost = stats.lost.load(Ordering::Relaxed);
+        assert_eq!(f.at_record, written);
+        assert_eq!(written + lost, n, "every record is written or counted lost");
+        // Every record that fit is counted: the buffer's last partial record is not.
+        assert_eq!(written, 1234);
+        // The file up to the failure reads as a whole: its header counts only records that
+        // are all there, in order.
+        let b = bytes.lock().unwrap();
+        assert_eq!(header_count(&b), written);
+        assert!(b.len() >= header + written as usize * RECORD_BYTES);
+        for i in 0..written as usize {
+            let at = header + i * RECORD_BYTES;
+            let cycle = u64::from_le_bytes(b[at..at + 8].try_into().unwrap());
+            assert_eq!(cycle, i as u64);
+        }
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn a_second_writer_on_the_same_stem_is_refused_naming_the_file_and_the_pid() {
+        let dir = std::env::temp_dir().join(format!("st-tel-lock-{}", std::process::id()));
+        let (tx, w) = open(&dir, "t", 8, serde_json::json!({})).unwrap();
+        match open(&dir, "t", 8, serde_json::json!({})) {
+            Err(crate::Error::InUse { path, pid, .. }) => {
+                assert_eq!(path, dir.join("t.npy"));
+                assert_eq!(pid, Some(std::process::id()));
+            }
+            other => panic!("expected InUse, got {other:?}"),
+        }
+        // Another stem in the same directory is another recording.
+        let (tx2, w2) = open(&dir, "u", 8, serde_json::json!({})).unwrap();
+        drop((tx, tx2));
+        assert!(w.finish(serde_json::json!({})).complete());
+        assert!(w2.finish(serde_json::json!({})).complete());
         let _ = std::fs::remove_dir_all(dir);
     }
 }
