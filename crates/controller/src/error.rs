@@ -93,13 +93,6 @@ pub enum Error {
         /// The OS error.
         source: std::io::Error,
     },
-    /// The telemetry files cannot be opened or finished in their directory.
-    Telemetry {
-        /// The directory.
-        dir: PathBuf,
-        /// The OS error.
-        source: std::io::Error,
-    },
     /// A thread could not be started.
     Thread {
         /// Its name.
@@ -121,8 +114,6 @@ pub enum Error {
     DefaultSpec(Box<SpecError>),
     /// `loop.require_realtime` is set and a real-time setting was refused.
     Realtime,
-    /// The run ended in another state than finalized, or with a fault.
-    NotFinalized,
     /// Both `--profile` and `--test` were given to `simulate`.
     ProfileAndTest,
     /// `run` was given neither `--profile` nor `--test`, or both.
@@ -205,9 +196,6 @@ impl core::fmt::Display for Error {
             ),
             Error::Runtime(e) => write!(f, "{e}"),
             Error::Io { path, source } => write!(f, "{}: {source}", path.display()),
-            Error::Telemetry { dir, source } => {
-                write!(f, "telemetry directory {}: {source}", dir.display())
-            }
             Error::Thread { name, source } => {
                 write!(f, "cannot start the {name} thread: {source}")
             }
@@ -223,9 +211,6 @@ impl core::fmt::Display for Error {
             Error::Realtime => f.write_str(
                 "loop.require_realtime = true and a real-time setting was refused (see above)",
             ),
-            Error::NotFinalized => {
-                f.write_str("the run did not end in the finalized state (see the report above)")
-            }
             Error::ProfileAndTest => {
                 f.write_str("--profile and --test exclude each other: run a profile or a test")
             }
@@ -258,7 +243,6 @@ impl std::error::Error for Error {
             Error::Transport(e) => Some(e),
             Error::OpenBus { source, .. }
             | Error::Io { source, .. }
-            | Error::Telemetry { source, .. }
             | Error::Thread { source, .. } => Some(source),
             Error::Runtime(e) => Some(e),
             Error::Json(e) => Some(e),
@@ -389,10 +373,6 @@ mod tests {
         assert!(
             m.starts_with("can.bus \"can0\": cannot open SocketCAN interface \"can0\" (CAN FD): "),
             "{m}"
-        );
-        assert_eq!(
-            Error::NotFinalized.to_string(),
-            "the run did not end in the finalized state (see the report above)"
         );
         let e = Error::Fault {
             switch: "x@drop:S1".into(),

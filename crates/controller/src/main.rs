@@ -4,9 +4,13 @@ use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use std::sync::Arc;
+
 use shaketable_controller::cmd;
 use shaketable_controller::setup::load_table;
 use shaketable_controller::Error;
+use shaketable_runtime::driver::Status;
+use shaketable_runtime::report::Ending;
 
 /// Control core of a 6-DOF hydraulic bell-crank shaking table.
 #[derive(Parser, Debug)]
@@ -158,6 +162,31 @@ impl TestArgs {
     }
 }
 
+/// SIGINT/SIGTERM blocked and the signal thread started on a status block the loop will
+/// take stop requests from: first thing, before any other thread exists (a thread started
+/// before keeps the default action, which ends the process without a report).
+fn signals() -> Result<Option<Arc<Status>>, Error> {
+    #[cfg(target_os = "linux")]
+    {
+        let status = Status::shared();
+        shaketable_runtime::driver::install_signals(status.clone())?;
+        Ok(Some(status))
+    }
+    #[cfg(not(target_os = "linux"))]
+    Ok(None)
+}
+
+/// Prints a run's report and says how it ended: its exit status (docs/runtime.md, "Exit
+/// status and records").
+fn ended(text: &str, ending: Ending) -> u8 {
+    print!("{text}");
+    let code = ending.exit_code();
+    if ending != Ending::Completed {
+        eprintln!("shaketable: {} (exit status {code})", ending.describe());
+    }
+    code
+}
+
 #[cfg(target_os = "linux")]
 fn run(
     config: &std::path::Path,
@@ -165,7 +194,8 @@ fn run(
     table: Option<&PathBuf>,
     telemetry: Option<&PathBuf>,
     test: &TestArgs,
-) -> Result<(), Error> {
+) -> Result<u8, Error> {
+    let status = signals()?;
     let _ = tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
         .with_ansi(false)
@@ -177,14 +207,10 @@ fn run(
         table: table.cloned(),
         telemetry: telemetry.cloned(),
         progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+        status,
     };
-    let (text, ok) = shaketable_controller::run::run(&o)?;
-    print!("{text}");
-    if ok {
-        Ok(())
-    } else {
-        Err(Error::NotFinalized)
-    }
+    let (text, ending) = shaketable_controller::run::run(&o)?;
+    Ok(ended(&text, ending))
 }
 
 fn main() -> ExitCode {
@@ -199,7 +225,15 @@ fn main() -> ExitCode {
             realtime,
             plant,
             test,
-        } => shaketable_controller::simulate::parse_faults(fault).and_then(|faults| {
+        } => signals().and_then(|status| {
+            // Warnings and errors only (a fault's stop, a telemetry write failure): the
+            // report on stdout says the rest.
+            let _ = tracing_subscriber::fmt()
+                .with_writer(std::io::stderr)
+                .with_ansi(false)
+                .with_max_level(tracing::Level::WARN)
+                .try_init();
+            let faults = shaketable_controller::simulate::parse_faults(fault)?;
             let plant = shaketable_sim::PlantModel::parse(plant)
                 .map_err(|e| Error::PlantSwitch(Box::new(e)))?;
             let o = shaketable_controller::simulate::SimOptions {
@@ -212,11 +246,13 @@ fn main() -> ExitCode {
                 realtime: *realtime,
                 progress: true,
                 test: test.options(),
+                status,
             };
-            shaketable_controller::simulate::simulate(&o).map(|r| print!("{}", r.text))
+            shaketable_controller::simulate::simulate(&o).map(|r| ended(&r.text, r.ending))
         }),
         Command::Geometry { table } => load_table(table.as_deref()).map(|t| {
             print!("{}", t.to_toml());
+            0
         }),
         Command::Check {
             table,
@@ -231,10 +267,10 @@ fn main() -> ExitCode {
             if let Some(f) = test {
                 cmd::check_test(f, deployment.as_deref())?;
             }
-            match profile {
-                Some(p) => cmd::check_profile(&t, p, deployment.as_deref()),
-                None => Ok(()),
+            if let Some(p) = profile {
+                cmd::check_profile(&t, p, deployment.as_deref())?;
             }
+            Ok(0)
         }),
         Command::Run {
             config,
@@ -264,17 +300,19 @@ fn main() -> ExitCode {
                 frf.as_deref(),
             ),
             other => Err(Error::UnknownReport { name: other.into() }),
-        },
+        }
+        .map(|()| 0),
         Command::Workspace {
             table,
             json,
             maps,
             grid,
         } => load_table(table.as_deref())
-            .and_then(|t| cmd::workspace(&t, *json, maps.as_deref(), *grid)),
+            .and_then(|t| cmd::workspace(&t, *json, maps.as_deref(), *grid))
+            .map(|()| 0),
     };
     match result {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(code) => ExitCode::from(code),
         Err(e) => {
             eprintln!("shaketable: error: {e}");
             ExitCode::FAILURE

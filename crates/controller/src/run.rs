@@ -6,6 +6,7 @@
 //! real-time cycle ([`shaketable_runtime::driver::run_loop_with`]).
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
 use shaketable_canbus::master::{BusMaster, Network};
@@ -15,6 +16,7 @@ use shaketable_runtime::engine::{Event, Runtime};
 use shaketable_runtime::hardware::{Commissioning, Hardware};
 use shaketable_runtime::link::OwnProfile;
 use shaketable_runtime::queue;
+use shaketable_runtime::report::Ending;
 use shaketable_runtime::rt::RtClock;
 use shaketable_runtime::source::TestOptions;
 
@@ -39,13 +41,17 @@ pub struct RunOptions {
     pub telemetry: Option<PathBuf>,
     /// Show a progress bar.
     pub progress: bool,
+    /// The status block the signal thread raises SIGINT/SIGTERM on (`main` installs it
+    /// before any other thread exists); `None`: installed here, before the buses open.
+    pub status: Option<Arc<Status>>,
 }
 
 /// `shaketable run`: the controller on real CAN interfaces. Returns the final report and
-/// whether the run ended finalized without a fault; set-up failures are `Err`. Not
+/// how the run ended (its exit status, the rule `simulate` shares); set-up failures are
+/// `Err`. Not
 /// real-time safe as a whole; the loop thread (the caller's) gets the deployment's
 /// real-time settings.
-pub fn run(o: &RunOptions) -> Result<(String, bool), Error> {
+pub fn run(o: &RunOptions) -> Result<(String, Ending), Error> {
     let play = match (&o.profile, &o.test) {
         (Some(p), None) => Play::Profile(Some(p.clone())),
         (None, Some(t)) => Play::Test(t.clone()),
@@ -59,9 +65,15 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), Error> {
         precheck: true,
     })?;
 
-    // Signals first: they must be blocked before any other thread exists.
-    let status = Status::shared();
-    driver::install_signals(status.clone())?;
+    // Signals: blocked before any other thread exists (`main` does it first thing).
+    let status = match &o.status {
+        Some(s) => s.clone(),
+        None => {
+            let s = Status::shared();
+            driver::install_signals(s.clone())?;
+            s
+        }
+    };
 
     let plan = &setup.base.plan;
     let clock = RtClock::new();
@@ -212,10 +224,13 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), Error> {
     if let Ok(ev) = events.join() {
         text.push_str(&format!("events: {}\n", ev.len()));
     }
-    if let Some(w) = telemetry {
-        text.push_str(&w.finish(&outcome)?);
-    }
-    let ok = outcome.state == shaketable_runtime::lifecycle::State::Finalized
-        && outcome.cause.is_none_or(|c| c.is_normal());
-    Ok((text, ok))
+    let recorded = match telemetry {
+        Some(w) => {
+            let (lines, ok) = w.finish(&outcome, &text);
+            text.push_str(&lines);
+            ok
+        }
+        None => true,
+    };
+    Ok((text, Ending::of(&outcome, recorded)))
 }

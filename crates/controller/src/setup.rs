@@ -392,13 +392,8 @@ impl Telemetry {
         capacity: usize,
         meta: serde_json::Value,
     ) -> Result<(TelemetryTx, Telemetry), Error> {
-        let (tx, writer) =
-            shaketable_runtime::telemetry::open(dir, stem, capacity, meta).map_err(|source| {
-                Error::Telemetry {
-                    dir: dir.to_path_buf(),
-                    source,
-                }
-            })?;
+        // A second instance on the same files is refused here, naming the holder's pid.
+        let (tx, writer) = shaketable_runtime::telemetry::open(dir, stem, capacity, meta)?;
         Ok((
             tx,
             Telemetry {
@@ -408,25 +403,39 @@ impl Telemetry {
         ))
     }
 
-    /// Finishes the files with the run's outcome; returns the report's telemetry line.
-    pub(crate) fn finish(self, outcome: &Outcome) -> Result<String, Error> {
-        let s = self
-            .writer
-            .finish(serde_json::json!({
-                "final_state": outcome.state.name(),
-                "cause": outcome.cause.map(|c| c.name()),
-                "cause_text": outcome.cause.map(|c| c.to_string()),
-            }))
-            .map_err(|source| Error::Telemetry {
-                dir: self.dir.clone(),
-                source,
-            })?;
-        Ok(format!(
+    /// Finishes the files with the run's outcome and its report (`report`, kept in the
+    /// sidecar too); returns the report's telemetry lines and whether the record is whole.
+    /// Never fails: a file that cannot be finished (a full disk) is said in the lines, and
+    /// the report is printed whatever happened to the files.
+    pub(crate) fn finish(self, outcome: &Outcome, report: &str) -> (String, bool) {
+        let npy = self.writer.npy().to_path_buf();
+        let s = self.writer.finish(serde_json::json!({
+            "final_state": outcome.state.name(),
+            "cause": outcome.cause.map(|c| c.name()),
+            "cause_text": outcome.cause.map(|c| c.to_string()),
+            "report": report,
+        }));
+        let mut text = format!(
             "telemetry: {} records, {} dropped ({})\n",
             s.written,
             s.dropped,
             self.dir.display()
-        ))
+        );
+        if let Some(f) = &s.failure {
+            text.push_str(&format!(
+                "telemetry: {}: {f}; {} records lost; the file reads up to record {}\n",
+                npy.display(),
+                s.lost,
+                f.at_record
+            ));
+        }
+        if let Some(e) = &s.sidecar_error {
+            text.push_str(&format!(
+                "telemetry: the sidecar next to {} could not be finished: {e}\n",
+                npy.display()
+            ));
+        }
+        (text, s.recorded())
     }
 }
 

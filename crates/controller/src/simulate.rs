@@ -5,6 +5,7 @@
 //! for loop-timing figures.
 
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Instant;
 
 use shaketable_canbus::clock::{Clock, ManualClock};
@@ -14,6 +15,7 @@ use shaketable_runtime::driver::{self, LoopOptions, Status};
 use shaketable_runtime::engine::{Event, Runtime};
 use shaketable_runtime::hardware::{Commissioning, Hardware};
 use shaketable_runtime::queue;
+use shaketable_runtime::report::Ending;
 use shaketable_runtime::rt::RtClock;
 use shaketable_runtime::source::TestOptions;
 use shaketable_sim::hardware::SimHardware;
@@ -52,6 +54,10 @@ pub struct SimOptions {
     /// A vibration test file to run live instead of a profile (its simulated specimens
     /// behind the sensor node's channels).
     pub test: Option<TestOptions>,
+    /// The status block the loop publishes to and takes stop requests from; `shaketable`'s
+    /// `main` hands the one its signal thread raises SIGINT/SIGTERM on
+    /// ([`driver::install_signals`]). `None`: a fresh one, no signals (tests, the library).
+    pub status: Option<Arc<Status>>,
 }
 
 /// The final report of a run.
@@ -67,6 +73,8 @@ pub struct RunReport {
     pub clipped: u64,
     /// A live vibration test's outcome.
     pub test: Option<shaketable_runtime::source::TestOutcome>,
+    /// How the run ended, with its telemetry: the exit status ([`Ending::exit_code`]).
+    pub ending: Ending,
 }
 
 /// Runs the simulation and returns its report. Not real-time safe as a whole (the cycle
@@ -135,7 +143,7 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, Error> {
         }
         None => None,
     };
-    let status = Status::shared();
+    let status = o.status.clone().unwrap_or_else(Status::shared);
     let wall = Instant::now();
     let duration = rt.profile_duration();
     let bar =
@@ -178,13 +186,19 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, Error> {
         place: format!("{} plant", o.plant.name()),
     };
     let mut text = base.report(&head, &rt, outcome, (sim_s, wall_s), test.as_ref());
-    if let Some(w) = telemetry {
-        text.push_str(&w.finish(&outcome)?);
-    }
     if let Some(e) = hw.nodes().error() {
         text.push_str(&format!("simulated nodes: transport error {e}\n"));
     }
+    let recorded = match telemetry {
+        Some(w) => {
+            let (lines, ok) = w.finish(&outcome, &text);
+            text.push_str(&lines);
+            ok
+        }
+        None => true,
+    };
     Ok(RunReport {
+        ending: Ending::of(&outcome, recorded),
         text,
         final_state: outcome.state.name().into(),
         cause: outcome.cause.map(|c| c.name().to_string()),

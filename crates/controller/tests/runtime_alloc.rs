@@ -183,7 +183,7 @@ fn counted_run(make: &mut dyn FnMut(Vector6) -> Source) -> u64 {
     assert_eq!(hw.nodes().error(), None, "the simulated nodes' transport");
     let out = rt.outcome();
     drop(rt);
-    let summary = writer.finish(serde_json::json!({})).unwrap();
+    let summary = writer.finish(serde_json::json!({}));
     let _ = std::fs::remove_dir_all(&dir);
     assert_eq!(out.state, State::Finalized, "{:?}", out.cause);
     assert!(cycles > 10_000, "{cycles}");

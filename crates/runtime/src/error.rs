@@ -201,7 +201,11 @@ impl core::fmt::Display for Error {
                 write!(f, "operator.socket {}: {problem}", path.display())
             }
             Error::InUse { path, lock, pid } => {
-                write!(f, "{}: in use by another shaketable instance", path.display())?;
+                write!(
+                    f,
+                    "{}: in use by another shaketable instance",
+                    path.display()
+                )?;
                 match pid {
                     Some(p) => write!(f, " (pid {p}")?,
                     None => f.write_str(" (pid unknown")?,

@@ -222,12 +222,7 @@ impl Client {
 }
 
 /// The serving thread's loop: the listener and the clients in one `poll`.
-fn serve(
-    listener: &UnixListener,
-    status: &Status,
-    tx: &mut queue::Tx<Request>,
-    stop: &AtomicBool,
-) {
+fn serve(listener: &UnixListener, status: &Status, tx: &mut queue::Tx<Request>, stop: &AtomicBool) {
     use nix::poll::{poll, PollFd, PollFlags};
     let mut clients: Vec<Client> = Vec::with_capacity(MAX_CLIENTS);
     while !stop.load(Ordering::Acquire) {
@@ -517,7 +512,8 @@ mod tests {
         // The half line still completes for its own client.
         half.write_all(b"us\n").unwrap();
         let mut r2 = BufReader::new(half.try_clone().unwrap());
-        half.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+        half.set_read_timeout(Some(Duration::from_secs(10)))
+            .unwrap();
         assert!(line(&mut r2).starts_with("state="));
         drop(sock);
         let _ = std::fs::remove_dir_all(d);
@@ -534,7 +530,10 @@ mod tests {
         burst.push_str("abort\n");
         c.write_all(burst.as_bytes()).unwrap();
         let answers: Vec<String> = (0..51).map(|_| line(&mut r)).collect();
-        assert_eq!(answers.iter().filter(|a| *a == "ok pause").count(), QUEUE_CAPACITY);
+        assert_eq!(
+            answers.iter().filter(|a| *a == "ok pause").count(),
+            QUEUE_CAPACITY
+        );
         assert!(answers[..50]
             .iter()
             .skip(QUEUE_CAPACITY)

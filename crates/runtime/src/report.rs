@@ -4,9 +4,9 @@
 
 use super::engine::{Outcome, Runtime};
 use super::lifecycle::State;
-use shaketable_motion::safety::Cause;
 use shaketable_motion::cycle::Reference;
 use shaketable_motion::io::MotionController;
+use shaketable_motion::safety::Cause;
 
 const DOF: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
 const ACT: [&str; 6] = shaketable_canbus::Actuator::NAMES;
@@ -174,15 +174,50 @@ mod tests {
     fn only_a_run_finalized_at_its_end_with_its_record_whole_exits_0() {
         let f = State::Finalized;
         let cases = [
-            (outcome(f, Some(Cause::ProfileEnd)), true, Ending::Completed, 0),
-            (outcome(f, Some(Cause::ProfileEnd)), false, Ending::Unrecorded, 6),
-            (outcome(f, Some(Cause::OperatorAbort)), true, Ending::Stopped, 3),
+            (
+                outcome(f, Some(Cause::ProfileEnd)),
+                true,
+                Ending::Completed,
+                0,
+            ),
+            (
+                outcome(f, Some(Cause::ProfileEnd)),
+                false,
+                Ending::Unrecorded,
+                6,
+            ),
+            (
+                outcome(f, Some(Cause::OperatorAbort)),
+                true,
+                Ending::Stopped,
+                3,
+            ),
             (outcome(f, Some(Cause::Signal)), true, Ending::Stopped, 3),
-            (outcome(State::Fault, Some(Cause::EstopOpen)), true, Ending::Faulted, 4),
-            (outcome(State::Fault, Some(Cause::EmergencyRequest)), true, Ending::Faulted, 4),
-            (outcome(f, Some(Cause::PowerUnitFault)), true, Ending::Faulted, 4),
+            (
+                outcome(State::Fault, Some(Cause::EstopOpen)),
+                true,
+                Ending::Faulted,
+                4,
+            ),
+            (
+                outcome(State::Fault, Some(Cause::EmergencyRequest)),
+                true,
+                Ending::Faulted,
+                4,
+            ),
+            (
+                outcome(f, Some(Cause::PowerUnitFault)),
+                true,
+                Ending::Faulted,
+                4,
+            ),
             (outcome(State::Running, None), true, Ending::Unfinished, 5),
-            (outcome(State::Stopping, Some(Cause::OperatorAbort)), true, Ending::Unfinished, 5),
+            (
+                outcome(State::Stopping, Some(Cause::OperatorAbort)),
+                true,
+                Ending::Unfinished,
+                5,
+            ),
         ];
         for (o, rec, e, code) in cases {
             assert_eq!(Ending::of(&o, rec), e, "{o:?} recorded={rec}");

@@ -396,9 +396,11 @@ pub struct TelemetrySummary {
 }
 
 impl TelemetrySummary {
-    /// True when every record the loop made is in the file and the sidecar is final.
-    pub fn complete(&self) -> bool {
-        self.dropped == 0 && self.lost == 0 && self.failure.is_none() && self.sidecar_error.is_none()
+    /// True when every record the writer was handed is in the file and the sidecar is
+    /// final. Records the loop dropped on a full queue (counted, and said in the report) do
+    /// not count against it: that is the loop keeping its period, not the recording failing.
+    pub fn recorded(&self) -> bool {
+        self.lost == 0 && self.failure.is_none() && self.sidecar_error.is_none()
     }
 }
 
@@ -421,7 +423,9 @@ pub fn open(
         .map_err(|e| crate::Error::io(&npy, e))?;
     let json = dir.join(format!("{stem}.json"));
     let sidecar = sidecar(json, meta);
-    sidecar.write().map_err(|e| crate::Error::io(&sidecar.path, e))?;
+    sidecar
+        .write()
+        .map_err(|e| crate::Error::io(&sidecar.path, e))?;
     let (tx, rx) = crate::queue::bounded::<Record>(capacity);
     let stats = Arc::new(TelemetryStats::default());
     let stop = Arc::new(AtomicBool::new(false));
@@ -521,7 +525,9 @@ fn write_loop<M: Medium>(
                     committed = stream.salvage(appended, committed);
                     stats.written.store(committed, Ordering::Relaxed);
                     // This record and what the buffer held past the end of the file.
-                    stats.lost.fetch_add(appended - committed + 1, Ordering::Relaxed);
+                    stats
+                        .lost
+                        .fetch_add(appended - committed + 1, Ordering::Relaxed);
                     failure = Some(fail(e, committed));
                 }
             }
@@ -537,7 +543,9 @@ fn write_loop<M: Medium>(
                 Err(e) => {
                     committed = stream.salvage(appended, committed);
                     stats.written.store(committed, Ordering::Relaxed);
-                    stats.lost.fetch_add(appended - committed, Ordering::Relaxed);
+                    stats
+                        .lost
+                        .fetch_add(appended - committed, Ordering::Relaxed);
                     failure = Some(fail(e, committed));
                 }
             }
@@ -587,7 +595,9 @@ impl TelemetryWriter {
         let Some(Ok(end)) = end else {
             s.failure = Some(WriteFailure {
                 at_record: s.written,
-                error: Arc::new(std::io::Error::other("the telemetry writer thread panicked")),
+                error: Arc::new(std::io::Error::other(
+                    "the telemetry writer thread panicked",
+                )),
             });
             return s;
         };
@@ -690,7 +700,7 @@ mod tests {
         drop(tx);
         let s = w.finish(serde_json::json!({"final_state": "finalized"}));
         assert_eq!((s.written, s.dropped, s.lost), (1000, 0, 0));
-        assert!(s.complete(), "{s:?}");
+        assert!(s.recorded(), "{s:?}");
         let bytes = std::fs::read(dir.join("t.npy")).unwrap();
         let h = npy_header(1000);
         assert_eq!(&bytes[..h.len()], &h[..]);
@@ -734,7 +744,7 @@ mod tests {
         assert_eq!(meta["records"], serde_json::json!(500));
         drop(tx);
         let s = w.finish(serde_json::json!({}));
-        assert!(s.complete(), "{s:?}");
+        assert!(s.recorded(), "{s:?}");
         let _ = std::fs::remove_dir_all(dir);
     }
 
@@ -782,8 +792,7 @@ mod tests {
     impl Medium for Full {}
 
     #[test]
-    fn a_full_disk_stops_the_recording_keeps_what_is_on_disk_readable_and_never_stalls_the_loop()
-    {
+    fn a_full_disk_stops_the_recording_keeps_what_is_on_disk_readable_and_never_stalls_the_loop() {
         let bytes = Arc::new(std::sync::Mutex::new(Vec::new()));
         let header = npy_header(0).len();
         // Room for the header and 1234.5 records.
@@ -805,15 +814,17 @@ mod tests {
         let stats = Arc::new(TelemetryStats::default());
         let stop = Arc::new(AtomicBool::new(false));
         let (s2, st2) = (stats.clone(), stop.clone());
-        let h = std::thread::spawn(move || {
-            write_loop(stream, side, Path::new("t.npy"), rx, &s2, &st2)
-        });
+        let h =
+            std::thread::spawn(move || write_loop(stream, side, Path::new("t.npy"), rx, &s2, &st2));
         let n = 5000u64;
         let t0 = std::time::Instant::now();
         for i in 0..n {
             // The lock-step loop's wait for room: it must never wait long after the failure.
             while tx.room() == 0 {
-                assert!(t0.elapsed() < Duration::from_secs(20), "the writer stopped draining");
+                assert!(
+                    t0.elapsed() < Duration::from_secs(20),
+                    "the writer stopped draining"
+                );
                 std::thread::yield_now();
             }
             assert!(tx
@@ -826,7 +837,9 @@ mod tests {
         drop(tx);
         stop.store(true, Ordering::Release);
         let end = h.join().unwrap();
-        let f = end.failure.expect("the recording must report the full disk");
+        let f = end
+            .failure
+            .expect("the recording must report the full disk");
         assert_eq!(f.error.raw_os_error(), Some(28), "{f}");
         let written = stats.written.load(Ordering::Relaxed);
         let lost = stats.lost.load(Ordering::Relaxed);
@@ -861,8 +874,8 @@ mod tests {
         // Another stem in the same directory is another recording.
         let (tx2, w2) = open(&dir, "u", 8, serde_json::json!({})).unwrap();
         drop((tx, tx2));
-        assert!(w.finish(serde_json::json!({})).complete());
-        assert!(w2.finish(serde_json::json!({})).complete());
+        assert!(w.finish(serde_json::json!({})).recorded());
+        assert!(w2.finish(serde_json::json!({})).recorded());
         let _ = std::fs::remove_dir_all(dir);
     }
 }
