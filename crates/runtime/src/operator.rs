@@ -55,6 +55,9 @@ pub const MAX_LINE: usize = 256;
 /// Answers queued for a client that does not read them, bytes, before it is disconnected.
 pub const MAX_PENDING: usize = 4096;
 
+/// Reads of 1 KiB from one client per poll round.
+const READS_PER_ROUND: usize = 16;
+
 /// How often the serving thread looks at its stop flag, ms: the bound on a shutdown.
 pub const POLL_PERIOD_MS: u16 = 50;
 
@@ -164,10 +167,12 @@ impl Client {
         }
     }
 
-    /// Reads what is there and answers every complete line. False: the client is gone.
+    /// Reads what is there (at most [`READS_PER_ROUND`] reads, so a client that never
+    /// stops sending shares the thread with the others) and answers every complete line.
+    /// False: the client is gone.
     fn read(&mut self, status: &Status, tx: &mut queue::Tx<Request>) -> bool {
         let mut buf = [0u8; 1024];
-        loop {
+        for _ in 0..READS_PER_ROUND {
             match self.stream.read(&mut buf) {
                 Ok(0) => return false,
                 Ok(n) => {
@@ -202,6 +207,7 @@ impl Client {
                 Err(_) => return false,
             }
         }
+        true
     }
 
     /// Sends what it can of the pending answers. False: the client is gone.
@@ -577,6 +583,30 @@ mod tests {
         writeln!(c2, "status").unwrap();
         assert!(line(&mut r2).starts_with("state="));
         drop(sock);
+        let _ = std::fs::remove_dir_all(d);
+    }
+
+    #[test]
+    fn a_client_that_never_stops_sending_does_not_starve_an_abort() {
+        let d = dir();
+        let path = d.join("op.sock");
+        let status = Status::shared();
+        let (sock, _rx) = start(&path, status.clone()).unwrap();
+        let (mut flood, _) = client(&path);
+        let stop = Arc::new(AtomicBool::new(false));
+        let s2 = stop.clone();
+        // Empty lines get no answer, so nothing bounds them but the read budget.
+        let t = std::thread::spawn(move || {
+            let chunk = vec![b'\n'; 64 * 1024];
+            while !s2.load(Ordering::Acquire) && flood.write_all(&chunk).is_ok() {}
+        });
+        std::thread::sleep(Duration::from_millis(100));
+        let (mut c, mut r) = client(&path);
+        writeln!(c, "abort").unwrap();
+        assert_eq!(line(&mut r), "ok abort: controlled stop requested");
+        stop.store(true, Ordering::Release);
+        drop(sock);
+        t.join().unwrap();
         let _ = std::fs::remove_dir_all(d);
     }
 
