@@ -37,6 +37,11 @@ pub fn workspace(
     grid: usize,
 ) -> Result<(), Error> {
     let t = &cfg.table;
+    // The maps' size comes from the command line: bounded before anything is computed.
+    workspace::check_map_grid("grid", grid).map_err(|error| Error::Switch {
+        switch: "--grid",
+        error,
+    })?;
     let opts = SweepOptions::default();
     let reach = workspace::table1(t, &opts);
     if json {
@@ -128,7 +133,7 @@ pub fn check_profile(
         || profile.display().to_string(),
         |f| f.to_string_lossy().into_owned(),
     );
-    let peaks = shaketable_motion::precheck::precheck(&traj, &dynamics, &hydraulics, &file, 1e-3)?;
+    let peaks = crate::setup::precheck_profile(&traj, &dynamics, &hydraulics, &file)?;
     println!(
         "profile \"{}\" ({file}): ok, {:.2} s, {} samples checked, payload {:.0} kg",
         traj.name(),

@@ -127,6 +127,13 @@ pub enum Error {
     ProfileAndTest,
     /// `run` was given neither `--profile` nor `--test`, or both.
     ProfileOrTest,
+    /// A command-line size outside its stated range (`--grid`): the switch and the range.
+    Switch {
+        /// The switch, e.g. `--grid`.
+        switch: &'static str,
+        /// The value and its range.
+        error: shaketable_kinematics::workspace::SizeError,
+    },
     /// `shaketable report` names no report.
     UnknownReport {
         /// The name given.
@@ -233,6 +240,11 @@ impl core::fmt::Display for Error {
             Error::UnknownReport { name } => {
                 write!(f, "unknown report \"{name}\" (control, test)")
             }
+            Error::Switch { switch, error } => write!(
+                f,
+                "{switch} {}: must be in [{}, {}]",
+                error.value, error.min, error.max
+            ),
         }
     }
 }

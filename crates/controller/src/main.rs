@@ -121,7 +121,7 @@ enum Command {
         /// Write the Fig. 6 maps as CSV files into this directory.
         #[arg(long, value_name = "DIR")]
         maps: Option<PathBuf>,
-        /// Grid points per side of each Fig. 6 map.
+        /// Grid points per side of each Fig. 6 map, 2 to 1001.
         #[arg(long, default_value_t = 41)]
         grid: usize,
     },

@@ -56,7 +56,6 @@ pub fn run(o: &RunOptions) -> Result<(String, bool), Error> {
         table: o.table.clone(),
         deployment: Some(o.deployment.clone()),
         play,
-        precheck: true,
     })?;
 
     // Signals first: they must be blocked before any other thread exists.

@@ -230,15 +230,53 @@ pub(crate) struct Inputs {
     pub(crate) table: Option<PathBuf>,
     /// Deployment TOML (default: the embedded default deployment).
     pub(crate) deployment: Option<PathBuf>,
-    /// The profile or the test.
+    /// The profile or the test. A profile is always pre-checked against the table, the
+    /// payload and the hydraulics before anything moves, by `run` and `simulate` alike; a
+    /// test's drive is only known as it runs: the limiter and the watchdogs hold it.
     pub(crate) play: Play,
-    /// Pre-check a profile against the table, the payload and the hydraulics before
-    /// anything moves. `run` does; `simulate` does not today, so that it can show how the
-    /// runtime's limits and watchdogs stop a profile the pre-check would refuse (a later
-    /// issue makes both pre-check). A test's drive is only known as it runs: the limiter
-    /// and the watchdogs hold it, with or without this flag.
-    pub(crate) precheck: bool,
 }
+
+/// Wall-clock time a pre-check runs before it prints its progress, and between two lines.
+const PROGRESS_PERIOD: std::time::Duration = std::time::Duration::from_millis(500);
+
+/// The pre-check of `traj` at its 1 ms step ([`shaketable_motion::precheck`]) as every
+/// command runs it (`check --profile`, `simulate`, `run`): on long work a progress line on
+/// stderr at most twice a second (`pre-check: 120.0 of 3600.0 s of profile checked (3 %)`).
+pub(crate) fn precheck_profile(
+    traj: &Trajectory,
+    dynamics: &Dynamics,
+    hydraulics: &Hydraulics,
+    file: &str,
+) -> Result<shaketable_motion::precheck::Peaks, shaketable_motion::precheck::Rejection> {
+    let start = std::time::Instant::now();
+    let mut last = start;
+    let mut printed = false;
+    let r = shaketable_motion::precheck::precheck_with_progress(
+        traj,
+        dynamics,
+        hydraulics,
+        file,
+        PRECHECK_STEP_S,
+        &mut |t, total| {
+            let now = std::time::Instant::now();
+            if now.duration_since(last) >= PROGRESS_PERIOD {
+                last = now;
+                printed = true;
+                eprintln!(
+                    "pre-check: {t:.1} of {total:.1} s of profile checked ({:.0} %)",
+                    100.0 * t / total.max(f64::MIN_POSITIVE)
+                );
+            }
+        },
+    );
+    if printed {
+        eprintln!("pre-check: done in {:.1} s", start.elapsed().as_secs_f64());
+    }
+    r
+}
+
+/// The pre-check's sampling step, s.
+const PRECHECK_STEP_S: f64 = 1e-3;
 
 /// What plays, loaded.
 pub(crate) enum What {
@@ -265,8 +303,8 @@ pub(crate) struct Setup {
 }
 
 impl Setup {
-    /// Loads `i`: [`Base::load`], the controller, then the profile (pre-checked when
-    /// `i.precheck`) or the test (its limit channels against the sensor node's).
+    /// Loads `i`: [`Base::load`], the controller, then the profile (pre-checked) or the
+    /// test (its limit channels against the sensor node's).
     pub(crate) fn load(i: &Inputs) -> Result<Setup, Error> {
         let base = Base::load(i.table.as_deref(), i.deployment.as_deref())?;
         let controller = build_controller(
@@ -281,21 +319,13 @@ impl Setup {
                     Some(p) => shaketable_motion::profile::load(p, base.home())?,
                     None => shaketable_motion::profile::default_profile(base.home())?,
                 };
-                if i.precheck {
-                    let dynamics =
-                        Dynamics::with_payload(&base.table, base.controller.payload.payload())?;
-                    let file = p.as_deref().map_or_else(
-                        || "(embedded profile)".to_string(),
-                        |p| p.display().to_string(),
-                    );
-                    shaketable_motion::precheck::precheck(
-                        &traj,
-                        &dynamics,
-                        &base.hydraulics,
-                        &file,
-                        1e-3,
-                    )?;
-                }
+                let dynamics =
+                    Dynamics::with_payload(&base.table, base.controller.payload.payload())?;
+                let file = p.as_deref().map_or_else(
+                    || "(embedded profile)".to_string(),
+                    |p| p.display().to_string(),
+                );
+                precheck_profile(&traj, &dynamics, &base.hydraulics, &file)?;
                 let name = format!("profile \"{}\"", traj.name());
                 (What::Profile(traj), name, p.clone())
             }
@@ -471,7 +501,6 @@ mod tests {
             table: None,
             deployment: None,
             play: Play::Profile(None),
-            precheck: true,
         })
         .unwrap_or_else(|e| panic!("{e}"));
         assert!(s.name.starts_with("profile \""), "{}", s.name);
@@ -492,6 +521,33 @@ mod tests {
             .unwrap_or_default();
         assert!(
             e.starts_with("/nonexistent/deployment.toml: cannot be read: "),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn simulate_and_run_pre_check_a_profile_that_leaves_the_workspace() {
+        // Half its swing is outside: z ± 0.8 m. Before, `simulate` ran it for 7.2 s until
+        // the runtime's limits stopped it 5.1 mm short of S1–S3's end stops.
+        let dir = std::env::temp_dir().join(format!("sizes-setup-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
+        let p = dir.join("out.toml");
+        std::fs::write(
+            &p,
+            "duration = 10.0\n[[channel]]\ndof = \"z\"\ntype = \"sine\"\nfrequency = 0.1\ndisplacement = 0.8\n",
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        let e = Setup::load(&Inputs {
+            table: None,
+            deployment: None,
+            play: Play::Profile(Some(p.clone())),
+        })
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+        let _ = std::fs::remove_dir_all(&dir);
+        assert!(
+            e.contains("out.toml: at t = ") && e.contains("leaves the workspace"),
             "{e}"
         );
     }

@@ -81,8 +81,6 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, Error> {
         table: o.table.clone(),
         deployment: o.deployment.clone(),
         play,
-        // No pre-check in simulation (yet): see `Inputs::precheck`.
-        precheck: false,
     })?;
     let meta = setup.metadata("simulate", None);
     let Setup {

@@ -28,6 +28,52 @@ pub const PAPER_TABLE_1: [[Real; 2]; 6] = [
     ],
 ];
 
+/// Most grid points per side of a condition-number map (1001² ≈ 10⁶ poses).
+pub const MAX_MAP_GRID: usize = 1001;
+/// Most grid steps of one side of a reach sweep (extent / step).
+pub const MAX_SWEEP_STEPS: usize = 1_000_000;
+/// Most bisection halvings of a reach boundary (f64 runs out of digits long before).
+const MAX_BISECTIONS: usize = 200;
+
+/// A size or resolution argument outside its stated range, named as its caller names it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SizeError {
+    /// The argument, e.g. `step_translation`, `grid`.
+    pub field: &'static str,
+    /// Its value.
+    pub value: Real,
+    /// Smallest allowed.
+    pub min: Real,
+    /// Largest allowed.
+    pub max: Real,
+}
+
+impl core::fmt::Display for SizeError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(
+            f,
+            "{} = {}: must be in [{}, {}]",
+            self.field, self.value, self.min, self.max
+        )
+    }
+}
+
+impl std::error::Error for SizeError {}
+
+/// Checks a map's points per side against [`MAX_MAP_GRID`] (`field` names the argument).
+pub fn check_map_grid(field: &'static str, n: usize) -> Result<(), SizeError> {
+    if (2..=MAX_MAP_GRID).contains(&n) {
+        Ok(())
+    } else {
+        Err(SizeError {
+            field,
+            value: n as Real,
+            min: 2.0,
+            max: MAX_MAP_GRID as Real,
+        })
+    }
+}
+
 /// Sweep resolution and search extent.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SweepOptions {
@@ -41,6 +87,50 @@ pub struct SweepOptions {
     pub extent_rotation: Real,
     /// Bisection tolerance of the boundary, in the axis unit.
     pub tolerance: Real,
+}
+
+impl SweepOptions {
+    /// Checks the steps (at most [`MAX_SWEEP_STEPS`] per side), the extents and the
+    /// tolerance: finite and positive, each named as the field it is.
+    pub fn check(&self) -> Result<(), SizeError> {
+        for (field, v, max) in [
+            ("extent_translation", self.extent_translation, 10.0),
+            (
+                "extent_rotation",
+                self.extent_rotation,
+                core::f64::consts::PI,
+            ),
+            ("tolerance", self.tolerance, 1e-2),
+        ] {
+            if !(v.is_finite() && v > 0.0 && v <= max) {
+                return Err(SizeError {
+                    field,
+                    value: v,
+                    min: 0.0,
+                    max,
+                });
+            }
+        }
+        for (field, step, extent) in [
+            (
+                "step_translation",
+                self.step_translation,
+                self.extent_translation,
+            ),
+            ("step_rotation", self.step_rotation, self.extent_rotation),
+        ] {
+            let min = extent / MAX_SWEEP_STEPS as Real;
+            if !(step.is_finite() && step >= min && step <= extent) {
+                return Err(SizeError {
+                    field,
+                    value: step,
+                    min,
+                    max: extent,
+                });
+            }
+        }
+        Ok(())
+    }
 }
 
 impl Default for SweepOptions {
@@ -131,7 +221,10 @@ pub fn feasibility_along(
     })
 }
 
-/// Reach of one side: march a grid outward from home, then bisect the last step.
+/// Reach of one side: march a grid outward from home, then bisect the last step. Options
+/// that fail [`SweepOptions::check`] are held to its bounds (at most [`MAX_SWEEP_STEPS`]
+/// steps, at most 200 halvings), so nothing grows without bound; check them first for an
+/// error instead.
 pub fn reach_side(table: &Table, axis: usize, sign: Real, opts: &SweepOptions) -> Reach {
     reach_side_with(table, axis, sign, opts, Exec::default_for_build())
 }
@@ -149,7 +242,12 @@ pub fn reach_side_with(
     } else {
         (opts.step_rotation, opts.extent_rotation)
     };
-    let n = (extent / step).ceil() as usize;
+    let steps = (extent / step).ceil();
+    let n = if steps.is_finite() && steps >= 1.0 {
+        (steps as usize).min(MAX_SWEEP_STEPS)
+    } else {
+        1
+    };
     let offsets: Vec<Real> = (1..=n).map(|k| sign * step * k as Real).collect();
     let feas = feasibility_along(table, axis, &offsets, exec);
     let first_bad = feas.iter().position(Result::is_err);
@@ -161,8 +259,11 @@ pub fn reach_side_with(
     };
     let (mut good, mut bad) = (if k == 0 { 0.0 } else { offsets[k - 1] }, offsets[k]);
     let mut violation = feas[k].err();
-    while (bad - good).abs() > opts.tolerance {
+    for _ in 0..MAX_BISECTIONS {
         let mid = 0.5 * (good + bad);
+        if !((bad - good).abs() > opts.tolerance) || mid == good || mid == bad {
+            break;
+        }
         match table.check_pose(&offset_pose(table, axis, mid)) {
             Ok(_) => good = mid,
             Err(v) => {
@@ -237,7 +338,8 @@ impl ConditionMap {
     }
 }
 
-/// λ of the paper's J over a grid of (axis_u, axis_v) offsets, other coordinates at `fixed`.
+/// λ of the paper's J over a grid of (axis_u, axis_v) offsets, other coordinates at `fixed`;
+/// `n` points per side, held to 2…[`MAX_MAP_GRID`] ([`check_map_grid`] gives the error).
 pub fn condition_map(
     table: &Table,
     axes: [usize; 2],
@@ -247,7 +349,7 @@ pub fn condition_map(
     fixed: Vector6,
     exec: Exec,
 ) -> ConditionMap {
-    let n = n.max(2);
+    let n = n.clamp(2, MAX_MAP_GRID);
     let grid = |r: [Real; 2]| -> Vec<Real> {
         (0..n)
             .map(|k| r[0] + (r[1] - r[0]) * k as Real / (n - 1) as Real)

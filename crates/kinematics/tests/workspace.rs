@@ -118,3 +118,46 @@ fn parallel_and_serial_sweeps_are_identical() {
         workspace::sweep_box(&t, &lo, &(-lo), 4, Exec::Parallel)
     );
 }
+
+#[test]
+fn sweep_steps_and_map_grids_are_bounded_before_anything_is_allocated() {
+    let opts = SweepOptions {
+        step_translation: 1e-12,
+        ..SweepOptions::default()
+    };
+    let e = opts.check().err();
+    assert_eq!(
+        e.map(|e| (e.field, e.value, e.min)),
+        Some((
+            "step_translation",
+            1e-12,
+            1.0 / workspace::MAX_SWEEP_STEPS as f64
+        ))
+    );
+    assert_eq!(SweepOptions::default().check(), Ok(()));
+    assert_eq!(
+        workspace::check_map_grid("n", 1 << 32)
+            .err()
+            .map(|e| e.to_string()),
+        Some("n = 4294967296: must be in [2, 1001]".to_string())
+    );
+    assert_eq!(workspace::check_map_grid("n", 41), Ok(()));
+    assert!(workspace::check_map_grid("n", 1).is_err());
+}
+
+#[test]
+fn a_bisection_tolerance_below_f64_resolution_still_ends() {
+    // Before: `while |bad − good| > tolerance` never ended once the two were adjacent floats.
+    let t = Table::reference();
+    let opts = SweepOptions {
+        tolerance: 1e-300,
+        ..SweepOptions::default()
+    };
+    let tight = workspace::reach_side(&t, 0, 1.0, &opts);
+    let normal = workspace::reach_side(&t, 0, 1.0, &SweepOptions::default());
+    assert!(
+        (tight.value - normal.value).abs() <= 1e-7,
+        "{tight:?} {normal:?}"
+    );
+    assert_eq!(tight.limited_by, normal.limited_by);
+}

@@ -3,6 +3,11 @@
 //! force from the inverse dynamics with the configured payload, and valve flow at the load
 //! pressure. The first breach is reported with its time, actuator and limit:
 //! `random.toml: at t = 12.84 s actuator T2 needs 0.62 m/s, limit 0.50 m/s`.
+//!
+//! Its work is bounded: one sample per `step` of profile time, whatever the profile's
+//! sample rate (oversampling does not add work), at most [`MAX_SAMPLES`] of them (the
+//! longest profile, [`crate::profile::MAX_DURATION_S`], at the 1 ms step), and it reports
+//! its progress to a callback every [`PROGRESS_EVERY`] samples.
 
 use crate::profile::Trajectory;
 use shaketable_dynamics::hydraulics::Hydraulics;
@@ -10,6 +15,12 @@ use shaketable_dynamics::motion::PlatformMotion;
 use shaketable_dynamics::{Dynamics, DynamicsError};
 use shaketable_kinematics::limits::Violation;
 use shaketable_kinematics::{Actuator, Pose, ACTUATORS};
+
+/// Most samples one pre-check evaluates: the longest profile at the 1 ms step.
+pub const MAX_SAMPLES: usize = 3_600_001;
+
+/// Samples between two calls of the progress callback.
+pub const PROGRESS_EVERY: usize = 1000;
 
 /// What broke.
 #[derive(Clone, Debug, PartialEq)]
@@ -55,6 +66,14 @@ pub enum Breach {
         /// Available.
         limit: f64,
     },
+    /// More samples than [`MAX_SAMPLES`] (the profile validator bounds the duration, so
+    /// only a step or a trajectory built some other way gets here).
+    TooLong {
+        /// Samples the duration and step ask for.
+        samples: f64,
+        /// Most allowed.
+        max: usize,
+    },
 }
 
 /// A rejected profile: file, time and breach.
@@ -87,6 +106,10 @@ impl std::fmt::Display for Rejection {
                 "actuator {actuator} needs {:.1} kN, limit {:.1} kN",
                 value / 1e3,
                 limit / 1e3
+            ),
+            Breach::TooLong { samples, max } => write!(
+                f,
+                "the pre-check would take {samples:.0} samples, at most {max}"
             ),
             Breach::Flow { actuator, value, limit } => write!(
                 f,
@@ -124,6 +147,19 @@ pub fn precheck(
     file: &str,
     step: f64,
 ) -> Result<Peaks, Rejection> {
+    precheck_with_progress(traj, dynamics, hydraulics, file, step, &mut |_, _| {})
+}
+
+/// [`precheck`], calling `progress(t, duration)` (profile seconds checked, of how many)
+/// every [`PROGRESS_EVERY`] samples.
+pub fn precheck_with_progress(
+    traj: &Trajectory,
+    dynamics: &Dynamics,
+    hydraulics: &Hydraulics,
+    file: &str,
+    step: f64,
+    progress: &mut dyn FnMut(f64, f64),
+) -> Result<Peaks, Rejection> {
     let table = dynamics.table();
     let limits: [_; 6] = core::array::from_fn(|i| {
         if i < 3 {
@@ -139,15 +175,28 @@ pub fn precheck(
         flow_ratio: [(0.0, 0.0); 6],
         samples: 0,
     };
-    let n = (traj.duration() / step).ceil() as usize;
     let reject = |time: f64, breach: Breach| Rejection {
         file: file.to_string(),
         time,
         breach,
     };
+    let wanted = (traj.duration() / step).ceil();
+    if !(step > 0.0 && wanted < MAX_SAMPLES as f64) {
+        return Err(reject(
+            0.0,
+            Breach::TooLong {
+                samples: wanted + 1.0,
+                max: MAX_SAMPLES,
+            },
+        ));
+    }
+    let n = wanted as usize;
     let s = &hydraulics.supply;
     for k in 0..=n {
         let t = (k as f64 * step).min(traj.duration());
+        if k % PROGRESS_EVERY == 0 && k > 0 {
+            progress(t, traj.duration());
+        }
         let sp = traj.sample(t);
         let pose = Pose::from_vector(&sp.pose);
         let legs = table
@@ -281,5 +330,65 @@ mod tests {
             ),
             "{r:?}"
         );
+    }
+
+    fn parts() -> (Dynamics, Hydraulics) {
+        let table = shaketable_kinematics::Table::reference();
+        let d = Dynamics::new(&table).unwrap_or_else(|e| panic!("{e}"));
+        let h = Hydraulics::reference().unwrap_or_else(|e| panic!("{e}"));
+        (d, h)
+    }
+
+    #[test]
+    fn progress_is_reported_every_thousand_samples_up_to_the_end() {
+        let table = shaketable_kinematics::Table::reference();
+        let traj = profile::parse(
+            profile::SINE6,
+            "p.toml",
+            Path::new("."),
+            table.home().to_vector(),
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        let (d, h) = parts();
+        let mut calls = Vec::new();
+        let r = precheck_with_progress(&traj, &d, &h, "p.toml", 1e-3, &mut |t, total| {
+            calls.push((t, total))
+        });
+        let samples = r.map(|p| p.samples).unwrap_or_default();
+        assert_eq!(samples, (traj.duration() / 1e-3).ceil() as usize + 1);
+        assert_eq!(calls.len(), (samples - 1) / PROGRESS_EVERY);
+        assert!(calls.windows(2).all(|w| w[1].0 > w[0].0));
+        assert!(calls.iter().all(|c| c.1 == traj.duration()));
+    }
+
+    #[test]
+    fn a_step_that_asks_for_more_than_max_samples_is_refused_before_any_work() {
+        let table = shaketable_kinematics::Table::reference();
+        let traj = profile::parse(
+            profile::SINE6,
+            "p.toml",
+            Path::new("."),
+            table.home().to_vector(),
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        let (d, h) = parts();
+        for step in [1e-9, 0.0, f64::NAN, -1.0] {
+            let r = precheck(&traj, &d, &h, "p.toml", step);
+            assert!(
+                matches!(
+                    r,
+                    Err(Rejection {
+                        breach: Breach::TooLong {
+                            max: MAX_SAMPLES,
+                            ..
+                        },
+                        ..
+                    })
+                ),
+                "{step}: {r:?}"
+            );
+        }
+        // The longest profile the validator accepts fits the bound at the 1 ms step.
+        assert!(crate::profile::MAX_DURATION_S / 1e-3 < MAX_SAMPLES as f64);
     }
 }

@@ -330,6 +330,13 @@ pub enum FrfFileProblem {
         /// Frame length.
         frame: usize,
     },
+    /// The header's frame is not a power of two from 8 to `max`.
+    Frame {
+        /// The frame found.
+        frame: f64,
+        /// Longest allowed.
+        max: usize,
+    },
     /// No column header.
     NoColumnHeader,
     /// The column header has the wrong count.
@@ -374,6 +381,9 @@ impl core::fmt::Display for FrfFileProblem {
             FrfFileProblem::Band => f.write_str("`band = LOW..HIGH Hz` expected"),
             FrfFileProblem::Unusable { fs, frame } => {
                 write!(f, "fs = {fs} Hz and frame = {frame} are not usable")
+            }
+            FrfFileProblem::Frame { frame, max } => {
+                write!(f, "frame = {frame}: must be a power of two from 8 to {max}")
             }
             FrfFileProblem::NoColumnHeader => f.write_str("no column header"),
             FrfFileProblem::Columns { found } => write!(

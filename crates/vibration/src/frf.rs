@@ -228,6 +228,9 @@ impl Frf {
     }
 }
 
+/// Longest frame a stored FRF may have: the test file's largest `identification.frame`.
+pub const MAX_FILE_FRAME: usize = 65_536;
+
 impl Frf {
     /// Reads [`Frf::to_csv`]'s format back (an FRF stored with a test); `name` names the
     /// file in errors, which give the line.
@@ -254,7 +257,20 @@ impl Frf {
                 .map_err(|_| bad(1, FrfFileProblem::NotANumber { key }))
         };
         let fs = number("fs =")?;
-        let frame = number("frame =")? as usize;
+        // The frame sizes the FRF's lines: bounded before anything is allocated.
+        let frame = number("frame =")?;
+        if !(frame >= 8.0 && frame <= MAX_FILE_FRAME as f64 && (frame as usize).is_power_of_two())
+            || frame.fract() != 0.0
+        {
+            return Err(bad(
+                1,
+                FrfFileProblem::Frame {
+                    frame,
+                    max: MAX_FILE_FRAME,
+                },
+            ));
+        }
+        let frame = frame as usize;
         let averages = number("averages =")? as usize;
         let band = {
             let txt = head
@@ -608,5 +624,31 @@ mod tests {
         };
         let e = identify(&mut rig, &cfg).unwrap_err().to_string();
         assert!(e.contains("identification.averages"), "{e}");
+    }
+
+    #[test]
+    fn a_stored_frf_header_frame_of_2_to_the_40_is_refused_before_allocating() {
+        let head = |frame: &str| {
+            format!("# shaketable FRF (H1): fs = 1000 Hz, frame = {frame}, averages = 12, band = 2..100 Hz\nfrequency_hz\n")
+        };
+        for frame in ["1099511627776", "131072", "1000", "4.5", "4"] {
+            let e = Frf::from_csv(&head(frame), "frf.csv").unwrap_err();
+            assert_eq!(e.line, 1, "{e}");
+            assert!(
+                matches!(
+                    e.problem,
+                    FrfFileProblem::Frame {
+                        max: MAX_FILE_FRAME,
+                        ..
+                    }
+                ),
+                "{frame}: {e}"
+            );
+        }
+        let e = Frf::from_csv(&head("1099511627776"), "frf.csv").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "frf.csv:1: frame = 1099511627776: must be a power of two from 8 to 65536"
+        );
     }
 }

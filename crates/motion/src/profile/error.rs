@@ -20,15 +20,17 @@ pub struct ProfileError {
 }
 
 impl std::fmt::Display for ProfileError {
+    /// `file[:line][: field][ = value]: problem` ([`crate::located::write_located`]); the
+    /// value is written where the problem carries the one the file gave.
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}", self.file.display())?;
-        if let Some(l) = self.line {
-            write!(f, ":{l}")?;
-        }
-        if !self.field.is_empty() {
-            write!(f, ": {}", self.field)?;
-        }
-        write!(f, ": {}", self.problem)
+        crate::located::write_located(
+            f,
+            &self.file.display(),
+            self.line.map(|l| l as u64),
+            &self.field,
+            self.problem.value().as_deref(),
+            &self.problem,
+        )
     }
 }
 
@@ -121,6 +123,68 @@ pub enum ProfileProblem {
     },
     /// A CSV row whose cell is not a number.
     NotANumber(String),
+    /// A CSV cell that reads as a number but is NaN or infinite.
+    NotFinite(String),
+    /// A value outside its stated range (`low_open`: the low end is excluded).
+    Range {
+        /// The value found.
+        value: f64,
+        /// Lowest allowed.
+        low: f64,
+        /// Highest allowed.
+        high: f64,
+        /// `(low, high]` rather than `[low, high]`.
+        low_open: bool,
+        /// Unit of the three, e.g. `s`, `Hz`.
+        unit: &'static str,
+    },
+    /// A generated signal longer than the samples a channel may hold: its length ×
+    /// `sample_rate`, found before anything is allocated.
+    Samples {
+        /// What the value found asks for.
+        samples: f64,
+        /// Most allowed.
+        max: usize,
+    },
+    /// A time-history CSV with more rows than a channel may hold.
+    Rows {
+        /// Most allowed.
+        max: usize,
+    },
+    /// The set-point at the start (or end) of the profile is not home: the first (or the
+    /// first idle) cycle would step it (docs/profiles.md, "Start and end").
+    OffHome {
+        /// The fade at that end, s (0 or too short a ramp for the offset).
+        fade: f64,
+        /// Which end: `starts` or `ends`.
+        end: &'static str,
+        /// The DOF most off home.
+        dof: &'static str,
+        /// Its offset, m or rad.
+        offset: f64,
+        /// The tolerance, m or rad.
+        tolerance: f64,
+    },
+    /// A fade shorter than the pre-check resolves (0 is allowed: no fade).
+    ShortFade {
+        /// The fade, s.
+        value: f64,
+        /// Shortest non-zero fade, s.
+        min: f64,
+    },
+}
+
+impl ProfileProblem {
+    /// The value the file gave, for the `field = value` part of the message, where the
+    /// problem carries it and its text does not already say it.
+    pub fn value(&self) -> Option<String> {
+        match self {
+            ProfileProblem::Range { value, .. }
+            | ProfileProblem::ShortFade { value, .. }
+            | ProfileProblem::OffHome { fade: value, .. } => Some(format!("{value}")),
+            _ => None,
+        }
+    }
 }
 
 impl std::fmt::Display for ProfileProblem {
@@ -186,6 +250,51 @@ impl std::fmt::Display for ProfileProblem {
                 write!(f, "time {time} not after {previous}")
             }
             ProfileProblem::NotANumber(row) => write!(f, "not a number: {row:?}"),
+            ProfileProblem::NotFinite(row) => {
+                write!(f, "not a finite number (NaN or infinite): {row:?}")
+            }
+            ProfileProblem::Range {
+                low,
+                high,
+                low_open,
+                unit,
+                ..
+            } => {
+                let open = if *low_open { "(" } else { "[" };
+                write!(f, "out of range, allowed {open}{low}, {high}] {unit}")
+            }
+            ProfileProblem::Samples { samples, max } => write!(
+                f,
+                "needs {samples:.0} samples (length × sample_rate), at most {max}: \
+                 shorten the signal or lower sample_rate"
+            ),
+            ProfileProblem::Rows { max } => write!(f, "more than {max} rows"),
+            ProfileProblem::OffHome {
+                end,
+                dof,
+                offset,
+                tolerance,
+                ..
+            } => {
+                let (k, u) = if matches!(*dof, "x" | "y" | "z") {
+                    (1e3, "mm")
+                } else {
+                    (1e3, "mrad")
+                };
+                write!(
+                    f,
+                    "the profile {end} {:.1} {u} from home in {dof} (at most {} {u}): the \
+                     set-point would step there in one cycle; give a fade of at least {} s or a \
+                     signal that {end} at home",
+                    offset.abs() * k,
+                    tolerance * k,
+                    super::MIN_FADE_S
+                )
+            }
+            ProfileProblem::ShortFade { min, .. } => write!(
+                f,
+                "a fade must be 0 or at least {min} s, so the pre-check resolves its ramp"
+            ),
         }
     }
 }

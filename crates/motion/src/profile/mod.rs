@@ -18,6 +18,26 @@ use std::path::{Path, PathBuf};
 /// The six DOFs in profile order.
 const DOFS: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
 
+/// Longest profile, s (its `duration`, a channel's `start` + length, a sweep's length, a
+/// time history's span): the pre-check's work grows with it (docs/profiles.md, "Sizes").
+pub const MAX_DURATION_S: f64 = 3600.0;
+/// Highest `sample_rate` of the generated signals, Hz.
+pub const MAX_SAMPLE_RATE_HZ: f64 = 20_000.0;
+/// Most samples one generated (random, shock, time-history) channel holds: its length ×
+/// `sample_rate`, for a random one rounded up to the power of two it is synthesised at
+/// (2²³: an hour at 2 kHz; 200 MB of displacement, velocity and acceleration).
+pub const MAX_CHANNEL_SAMPLES: usize = 1 << 23;
+/// Most samples all generated channels of a profile hold together.
+pub const MAX_PROFILE_SAMPLES: usize = 16_000_000;
+/// Most data rows of a time-history CSV.
+pub const MAX_CSV_ROWS: usize = MAX_CHANNEL_SAMPLES;
+/// How far from home the set-point may be at the start and at the end of a profile, m
+/// (translations) and rad (rotations): the runtime holds home before and after it.
+pub const HOME_TOLERANCE: f64 = 1e-4;
+/// Shortest non-zero fade, s: ten of the pre-check's 1 ms steps, so it samples the ramp
+/// and bounds its rate and acceleration.
+pub const MIN_FADE_S: f64 = 0.01;
+
 /// The profile file.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -196,18 +216,76 @@ pub fn parse(
             Err(ctx.err(idx, k, ProfileProblem::NotPositive(v)))
         }
     };
-    let nonneg = |k: &str, v: f64, idx: Option<usize>| -> Result<f64, ProfileError> {
-        if v.is_finite() && v >= 0.0 {
+    // Every length and rate from the file, bounded before anything is sized from it.
+    let upto = |k: &str, v: f64, high: f64, unit: &'static str, idx: Option<usize>, low_open| {
+        let low_ok = if low_open { v > 0.0 } else { v >= 0.0 };
+        if v.is_finite() && low_ok && v <= high {
             Ok(v)
         } else {
-            Err(ctx.err(idx, k, ProfileProblem::Negative(v)))
+            Err(ctx.err(
+                idx,
+                k,
+                ProfileProblem::Range {
+                    value: v,
+                    low: 0.0,
+                    high,
+                    low_open,
+                    unit,
+                },
+            ))
         }
     };
-    nonneg("fade_in", pf.fade_in, None)?;
-    nonneg("fade_out", pf.fade_out, None)?;
-    let fs = pos("sample_rate", pf.sample_rate, None)?;
+    let length = |k: &str, v: f64, idx: Option<usize>| upto(k, v, MAX_DURATION_S, "s", idx, true);
+    // A generated signal of `len` s at the sample rate, before it is synthesised.
+    let mut generated = 0usize;
+    let mut samples = |k: &str, n: f64, idx: Option<usize>| {
+        let total = generated as f64 + n;
+        if !(n <= MAX_CHANNEL_SAMPLES as f64) {
+            return Err(ctx.err(
+                idx,
+                k,
+                ProfileProblem::Samples {
+                    samples: n,
+                    max: MAX_CHANNEL_SAMPLES,
+                },
+            ));
+        }
+        if !(total <= MAX_PROFILE_SAMPLES as f64) {
+            return Err(ctx.err(
+                idx,
+                k,
+                ProfileProblem::Samples {
+                    samples: total,
+                    max: MAX_PROFILE_SAMPLES,
+                },
+            ));
+        }
+        generated += n as usize;
+        Ok(())
+    };
+    for (k, v) in [("fade_in", pf.fade_in), ("fade_out", pf.fade_out)] {
+        upto(k, v, MAX_DURATION_S, "s", None, false)?;
+        if v > 0.0 && v < MIN_FADE_S {
+            return Err(ctx.err(
+                None,
+                k,
+                ProfileProblem::ShortFade {
+                    value: v,
+                    min: MIN_FADE_S,
+                },
+            ));
+        }
+    }
+    let fs = upto(
+        "sample_rate",
+        pf.sample_rate,
+        MAX_SAMPLE_RATE_HZ,
+        "Hz",
+        None,
+        true,
+    )?;
     if let Some(d) = pf.duration {
-        pos("duration", d, None)?;
+        length("duration", d, None)?;
     }
     if pf.channel.is_empty() {
         return Err(ctx.err(None, "channel", ProfileProblem::NoChannel));
@@ -220,7 +298,7 @@ pub fn parse(
             .position(|d| *d == c.dof)
             .ok_or_else(|| ctx.err(i, "dof", ProfileProblem::UnknownDof(c.dof.clone())))?;
         let rot = dof >= 3;
-        nonneg("start", c.start, i)?;
+        upto("start", c.start, MAX_DURATION_S, "s", i, false)?;
         let amplitude = |allow_disp: bool| -> Result<(f64, bool), ProfileError> {
             let mut given: Vec<(&str, f64, bool)> = Vec::new();
             if let Some(v) = c.displacement {
@@ -273,7 +351,7 @@ pub fn parse(
                     amplitude: if is_acc { amp / (w * w) } else { amp },
                     frequency: f,
                     phase: c.phase_deg.to_radians(),
-                    duration: pos("duration", duration, i)?,
+                    duration: length("duration", duration, i)?,
                 }
             }
             "sweep" => {
@@ -290,9 +368,25 @@ pub fn parse(
                     i,
                 )?;
                 let duration = match (c.duration, c.octaves_per_minute) {
-                    (Some(d), None) => pos("duration", d, i)?,
+                    (Some(d), None) => length("duration", d, i)?,
                     (None, Some(r)) => {
-                        (f1 / f0).log2().abs() / pos("octaves_per_minute", r, i)? * 60.0
+                        let d = (f1 / f0).log2().abs() / pos("octaves_per_minute", r, i)? * 60.0;
+                        // The rate sets the length: refused by the rate it came from.
+                        let slowest = (f1 / f0).log2().abs() / MAX_DURATION_S * 60.0;
+                        if !(d <= MAX_DURATION_S) {
+                            return Err(ctx.err(
+                                i,
+                                "octaves_per_minute",
+                                ProfileProblem::Range {
+                                    value: r,
+                                    low: slowest,
+                                    high: f64::INFINITY,
+                                    low_open: false,
+                                    unit: "octaves/min",
+                                },
+                            ));
+                        }
+                        d
                     }
                     _ => {
                         return Err(ctx.err(
@@ -358,15 +452,12 @@ pub fn parse(
                 let seed = c
                     .seed
                     .ok_or_else(|| ctx.err(i, "seed", ProfileProblem::MissingSeed))?;
+                let duration = length("duration", duration, i)?;
+                // The synthesis rounds the record up to a power of two.
+                samples("duration", (duration * fs + 1.0).log2().ceil().exp2(), i)?;
                 Signal::Sampled(
-                    signal::random(
-                        &table,
-                        (band[0], band[1]),
-                        pos("duration", duration, i)?,
-                        fs,
-                        seed,
-                    )
-                    .map_err(|e| ctx.err(i, "psd", ProfileProblem::Transform(e.to_string())))?,
+                    signal::random(&table, (band[0], band[1]), duration, fs, seed)
+                        .map_err(|e| ctx.err(i, "psd", ProfileProblem::Transform(e.to_string())))?,
                 )
             }
             "shock" => {
@@ -381,9 +472,29 @@ pub fn parse(
                 if !(ratio > 0.0 && ratio <= 1.0) {
                     return Err(ctx.err(i, "compensation", ProfileProblem::NotFraction(ratio)));
                 }
+                // Pre-pulse, pulse and post-pulse: width·(1 + 1/ratio).
+                let total = width * (1.0 + 1.0 / ratio);
+                length("pulse_width", total, i).map_err(|_| {
+                    ctx.err(
+                        i,
+                        "pulse_width",
+                        ProfileProblem::Range {
+                            value: width,
+                            low: 0.0,
+                            high: MAX_DURATION_S / (1.0 + 1.0 / ratio),
+                            low_open: true,
+                            unit: "s",
+                        },
+                    )
+                })?;
+                samples("pulse_width", total * fs, i)?;
                 Signal::Sampled(signal::half_sine_shock(peak, width, ratio, fs))
             }
-            "time_history" => Signal::Sampled(time_history(&ctx, k, c, dir, fs, rot)?),
+            "time_history" => {
+                let th = time_history(&ctx, k, c, dir, fs, rot)?;
+                samples("file", th.duration() * fs, i)?;
+                Signal::Sampled(th)
+            }
             other => return Err(ctx.err(i, "type", ProfileProblem::UnknownType(other.into()))),
         };
         channels.push(Channel {
@@ -398,10 +509,31 @@ pub fn parse(
             .map(|c| c.start + c.signal.duration())
             .fold(0.0, f64::max)
     });
+    if pf.duration.is_none() {
+        // The channels set the length: refused by the channel that makes it too long.
+        if let Some((k, _)) = channels
+            .iter()
+            .enumerate()
+            .find(|(_, c)| !(c.start + c.signal.duration() <= MAX_DURATION_S))
+        {
+            let c = &pf.channel[k];
+            return Err(ctx.err(
+                Some(k),
+                "start",
+                ProfileProblem::Range {
+                    value: c.start,
+                    low: 0.0,
+                    high: MAX_DURATION_S - channels[k].signal.duration(),
+                    low_open: false,
+                    unit: "s (start + the channel's length is the profile's)",
+                },
+            ));
+        }
+    }
     if pf.fade_in + pf.fade_out > duration {
         return Err(ctx.err(None, "fade_out", ProfileProblem::FadesExceed { duration }));
     }
-    Ok(Trajectory::new(
+    let traj = Trajectory::new(
         if pf.name.is_empty() {
             file.to_string()
         } else {
@@ -412,7 +544,44 @@ pub fn parse(
         pf.fade_in,
         pf.fade_out,
         channels,
-    ))
+    );
+    at_home(&ctx, &traj, pf.fade_in, pf.fade_out)?;
+    Ok(traj)
+}
+
+/// The start and end rule (docs/profiles.md): the set-point at t = 0 and at the end is home
+/// within [`HOME_TOLERANCE`], since the runtime holds home before and after the profile. A
+/// fade (≥ [`MIN_FADE_S`]) always meets it; without one the signals must start and end at
+/// rest at home themselves. Refused naming the fade that is missing.
+fn at_home(
+    ctx: &Ctx<'_>,
+    traj: &Trajectory,
+    fade_in: f64,
+    fade_out: f64,
+) -> Result<(), ProfileError> {
+    for (end, t, key, fade) in [
+        ("starts", 0.0, "fade_in", fade_in),
+        ("ends", traj.duration(), "fade_out", fade_out),
+    ] {
+        let (x, _, _) = traj.offsets(t);
+        let worst = (0..6).max_by(|a, b| x[*a].abs().total_cmp(&x[*b].abs()));
+        if let Some(d) = worst {
+            if !(x[d].abs() <= HOME_TOLERANCE) {
+                return Err(ctx.err(
+                    None,
+                    key,
+                    ProfileProblem::OffHome {
+                        fade,
+                        end,
+                        dof: DOFS[d],
+                        offset: x[d],
+                        tolerance: HOME_TOLERANCE,
+                    },
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 fn field_of_message(m: &str) -> String {
@@ -451,6 +620,13 @@ fn time_history(
     }
     let mut t = Vec::new();
     let mut y = Vec::new();
+    let at_line = |n: usize, field: String, problem: ProfileProblem| ProfileError {
+        file: path.clone(),
+        line: Some(n + 1),
+        field,
+        problem,
+    };
+    let mut last_line = 0;
     for (n, line) in text.lines().enumerate() {
         let l = line.trim();
         if l.is_empty() || l.starts_with('#') {
@@ -460,6 +636,21 @@ fn time_history(
         let parse = |j: usize| cells.get(j).and_then(|s| s.parse::<f64>().ok());
         match (parse(0), parse(col)) {
             (Some(a), Some(b)) => {
+                // "nan" and "inf" parse as floats: refused here, at their line, not
+                // later as a pose outside the workspace.
+                for (v, field) in [(a, "time".to_string()), (b, format!("column {col}"))] {
+                    if !v.is_finite() {
+                        return Err(at_line(n, field, ProfileProblem::NotFinite(l.to_string())));
+                    }
+                }
+                if t.len() >= MAX_CSV_ROWS {
+                    return Err(at_line(
+                        n,
+                        String::new(),
+                        ProfileProblem::Rows { max: MAX_CSV_ROWS },
+                    ));
+                }
+                last_line = n;
                 if let Some(prev) = t.last() {
                     if !(a > *prev) {
                         return Err(ProfileError {
@@ -511,10 +702,35 @@ fn time_history(
             ))
         }
     };
-    // Resample to the profile rate by linear interpolation.
+    // Resample to the profile rate by linear interpolation, its length bounded first (at
+    // the last row, whose time sets it).
     let t0 = t.first().copied().unwrap_or(0.0);
     let t1 = t.last().copied().unwrap_or(0.0);
-    let n = ((t1 - t0) * fs).floor() as usize + 1;
+    let span = t1 - t0;
+    if !(span <= MAX_DURATION_S) {
+        return Err(at_line(
+            last_line,
+            "time".into(),
+            ProfileProblem::Range {
+                value: t1,
+                low: t0,
+                high: t0 + MAX_DURATION_S,
+                low_open: false,
+                unit: "s (the record's span is the channel's length)",
+            },
+        ));
+    }
+    if !(span * fs <= MAX_CHANNEL_SAMPLES as f64) {
+        return Err(at_line(
+            last_line,
+            "time".into(),
+            ProfileProblem::Samples {
+                samples: span * fs,
+                max: MAX_CHANNEL_SAMPLES,
+            },
+        ));
+    }
+    let n = (span * fs).floor() as usize + 1;
     let mut j = 0;
     let mut r: Vec<f64> = (0..n)
         .map(|s| {
@@ -633,6 +849,136 @@ mod tests {
                     after: 5.0
                 }
             ))
+        );
+    }
+
+    fn message(text: &str) -> String {
+        parse(text, "p.toml", Path::new("."), home())
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default()
+    }
+
+    const RANDOM: &str = "[[channel]]\ndof = \"x\"\ntype = \"random\"\nseed = 1\npsd = [[5.0, 0.001], [50.0, 0.001]]\n";
+
+    #[test]
+    fn a_sample_rate_of_1e9_is_refused_before_synthesis_naming_line_value_and_range() {
+        let m = message(&format!("sample_rate = 1e9\nduration = 2.0\n{RANDOM}"));
+        assert_eq!(
+            m,
+            "p.toml:1: sample_rate = 1000000000: out of range, allowed (0, 20000] Hz"
+        );
+    }
+
+    #[test]
+    fn a_duration_of_1e7_is_refused_at_its_line() {
+        let m = message(&format!("duration = 1e7\n{RANDOM}"));
+        assert_eq!(
+            m,
+            "p.toml:1: duration = 10000000: out of range, allowed (0, 3600] s"
+        );
+        // Within the duration but past the samples a channel holds: 3000 s at 20 kHz.
+        let m = message(&format!(
+            "duration = 3000.0\nsample_rate = 20000.0\n{RANDOM}"
+        ));
+        assert!(
+            m.starts_with("p.toml:") && m.contains("channel[0].duration: needs 67108864 samples"),
+            "{m}"
+        );
+    }
+
+    #[test]
+    fn a_long_shock_pulse_and_a_late_start_are_refused() {
+        let shock =
+            "[[channel]]\ndof = \"z\"\ntype = \"shock\"\nacceleration_g = 0.5\npulse_width = 1e9\n";
+        let m = message(shock);
+        assert!(
+            m.starts_with(
+                "p.toml:5: channel[0].pulse_width = 1000000000: out of range, allowed (0, 600]"
+            ),
+            "{m}"
+        );
+        let late = "[[channel]]\ndof = \"x\"\ntype = \"sine\"\nfrequency = 1.0\ndisplacement = 0.01\nduration = 2.0\nstart = 1e12\n";
+        let m = message(late);
+        assert!(
+            m.starts_with(
+                "p.toml:7: channel[0].start = 1000000000000: out of range, allowed [0, 3600] s"
+            ),
+            "{m}"
+        );
+        let slow = "[[channel]]\ndof = \"x\"\ntype = \"sweep\"\nf_start = 1.0\nf_end = 10.0\ndisplacement = 0.001\noctaves_per_minute = 1e-9\n";
+        let m = message(slow);
+        assert!(
+            m.contains("channel[0].octaves_per_minute = 0.000000001: out of range"),
+            "{m}"
+        );
+    }
+
+    fn csv_profile(dir: &Path, csv: &str) -> String {
+        std::fs::create_dir_all(dir).unwrap_or_else(|e| panic!("{e}"));
+        std::fs::write(dir.join("rec.csv"), csv).unwrap_or_else(|e| panic!("{e}"));
+        let text = "[[channel]]\ndof = \"x\"\ntype = \"time_history\"\nfile = \"rec.csv\"\nband = [1.0, 20.0]\n";
+        parse(text, "p.toml", dir, home())
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default()
+    }
+
+    #[test]
+    fn a_csv_whose_last_time_is_1e12_is_refused_at_that_line_and_a_nan_at_its_line() {
+        let dir = std::env::temp_dir().join(format!("sizes-csv-{}", std::process::id()));
+        let m = csv_profile(&dir, "t,a\n0,0\n0.001,0.1\n0.002,0\n0.003,0\n1e12,0\n");
+        assert!(
+            m.ends_with("rec.csv:6: time = 1000000000000: out of range, allowed [0, 3600] s (the record's span is the channel's length)"),
+            "{m}"
+        );
+        let m = csv_profile(&dir, "t,a\n0,0\n0.001,0.1\n0.002,NaN\n0.003,0\n0.004,0\n");
+        assert!(
+            m.ends_with(
+                "rec.csv:4: column 1: not a finite number (NaN or infinite): \"0.002,NaN\""
+            ),
+            "{m}"
+        );
+        let m = csv_profile(&dir, "t,a\n0,0\ninf,0.1\n");
+        assert!(
+            m.ends_with("rec.csv:3: time: not a finite number (NaN or infinite): \"inf,0.1\""),
+            "{m}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_start_50_mm_off_home_without_a_fade_is_refused_and_with_one_accepted() {
+        let off = "duration = 2.0\nfade_in = 0.0\nfade_out = 0.0\n[[channel]]\ndof = \"x\"\ntype = \"sine\"\nfrequency = 0.5\nphase_deg = 90\ndisplacement = 0.05\n";
+        let m = message(off);
+        assert!(
+            m.starts_with(
+                "p.toml:2: fade_in = 0: the profile starts 50.0 mm from home in x (at most 0.1 mm)"
+            ),
+            "{m}"
+        );
+        // The same signal ending off home (cos(2π·0.5·2.0) = 1 at the end too): refused at
+        // the start first; with a fade-in, at the end.
+        let m = message(&off.replace("fade_in = 0.0", "fade_in = 0.5"));
+        assert!(
+            m.starts_with("p.toml:3: fade_out = 0: the profile ends 50.0 mm"),
+            "{m}"
+        );
+        let ok = off
+            .replace("fade_in = 0.0", "fade_in = 0.5")
+            .replace("fade_out = 0.0", "fade_out = 0.5");
+        let t = parse(&ok, "p.toml", Path::new("."), home()).map(|t| t.sample(0.0).pose);
+        assert_eq!(t.ok(), Some(home()));
+        // A sine from phase 0 starts at home by itself: no fade needed.
+        assert!(message(&off.replace("phase_deg = 90", "phase_deg = 0")).is_empty());
+    }
+
+    #[test]
+    fn a_fade_shorter_than_ten_precheck_steps_is_refused() {
+        let text = "duration = 2.0\nfade_in = 0.001\n[[channel]]\ndof = \"x\"\ntype = \"sine\"\nfrequency = 0.5\nphase_deg = 90\ndisplacement = 0.05\n";
+        assert_eq!(
+            message(text),
+            "p.toml:2: fade_in = 0.001: a fade must be 0 or at least 0.01 s, so the pre-check resolves its ramp"
         );
     }
 }

@@ -173,7 +173,7 @@ pub struct Sampled {
 
 impl Sampled {
     /// Duration covered, s.
-    fn duration(&self) -> f64 {
+    pub(crate) fn duration(&self) -> f64 {
         self.x.len().saturating_sub(1) as f64 * self.dt
     }
 

@@ -72,6 +72,13 @@ pub enum Problem {
         /// Largest allowed.
         max: usize,
     },
+    /// A time beyond the stated maximum (docs/vibration.md, "Sizes").
+    AtMost {
+        /// Longest allowed, s.
+        max_s: f64,
+        /// What the time is, e.g. `the level steps together`.
+        what: &'static str,
+    },
     /// A count below `min`.
     AtLeast {
         /// Smallest allowed.
@@ -170,6 +177,7 @@ impl core::fmt::Display for Problem {
             Problem::NotFraction => f.write_str("must be in (0, 1]"),
             Problem::Count { min, max } => write!(f, "must be {min}…{max}"),
             Problem::AtLeast { min } => write!(f, "must be at least {min}"),
+            Problem::AtMost { max_s, what } => write!(f, "{what} must be at most {max_s} s"),
             Problem::Averages { min } => write!(
                 f,
                 "must be at least {min}: a 6×6 H1 needs at least {min} frames"
@@ -288,6 +296,21 @@ pub enum RecordProblem {
     },
     /// Fewer than two samples.
     TooShort,
+    /// A record longer than a replication plays: its last time, found before the record
+    /// is resampled (and so before anything is sized from it).
+    TooLong {
+        /// The last time, s.
+        time: f64,
+        /// The first time, s.
+        first: f64,
+        /// Longest record, s.
+        max_s: f64,
+    },
+    /// More rows than a record may hold.
+    TooManyRows {
+        /// Most allowed.
+        max: usize,
+    },
 }
 
 impl core::fmt::Display for RecordProblem {
@@ -302,6 +325,12 @@ impl core::fmt::Display for RecordProblem {
             }
             RecordProblem::TimeNotIncreasing { time } => write!(f, "time {time} does not increase"),
             RecordProblem::TooShort => f.write_str("fewer than two samples"),
+            RecordProblem::TooLong { time, first, max_s } => write!(
+                f,
+                "time = {time}: the record spans {:.0} s from {first} s, at most {max_s} s",
+                time - first
+            ),
+            RecordProblem::TooManyRows { max } => write!(f, "more than {max} rows"),
         }
     }
 }

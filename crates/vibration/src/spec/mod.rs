@@ -269,4 +269,46 @@ mod tests {
             .to_string();
         assert!(e.contains("does not increase"), "{e}");
     }
+
+    #[test]
+    fn test_lengths_and_frame_counts_are_bounded_naming_field_value_and_maximum() {
+        let e = parse_err(&format!(
+            "{RANDOM}[levels]\nsteps = [[-12.0, 3000.0], [0.0, 1e7]]\n"
+        ));
+        assert_eq!(
+            e.to_string(),
+            "t.toml:9: levels.steps[1] = [0, 10000000]: the level steps together must be at most 3600 s"
+        );
+        let e = parse_err(&format!(
+            "{RANDOM}[identification]\naverages = 1000000000\n"
+        ));
+        assert_eq!(
+            e.to_string(),
+            "t.toml:9: identification.averages = 1000000000: must be 12…10000"
+        );
+        let e =
+            parse_err(&RANDOM.replace("[random]\n", "[random]\naveraging_frames = 4294967296\n"));
+        assert_eq!(
+            e.to_string(),
+            "t.toml:4: random.averaging_frames = 4294967296: must be 1…1000"
+        );
+        let e = parse_err(&RANDOM.replace("[random]\n", "[random]\nsettle_frames = 100000\n"));
+        assert_eq!(e.field, "random.settle_frames", "{e}");
+    }
+
+    #[test]
+    fn a_record_whose_last_time_is_1e12_is_refused_at_that_line_before_resampling() {
+        let e = parse_record(
+            "t,x,y,z,roll,pitch,yaw\n0,0,0,0,0,0,0\n0.001,0,0,0,0,0,0\n1e12,0,0,0,0,0,0\n",
+            "rec.csv",
+            true,
+            FS,
+        )
+        .unwrap_err()
+        .to_string();
+        assert_eq!(
+            e,
+            "rec.csv:4: time = 1000000000000: the record spans 1000000000000 s from 0 s, at most 3600 s"
+        );
+    }
 }

@@ -5,6 +5,12 @@ use super::error::{RecordError, RecordProblem};
 use shaketable_motion::profile::signal::G;
 use std::path::{Path, PathBuf};
 
+/// Longest record, s: a replication plays it in every iteration (docs/vibration.md,
+/// "Sizes").
+pub(crate) const MAX_RECORD_S: f64 = 3600.0;
+/// Most rows of a record, and most samples of the record resampled to the loop rate.
+pub(crate) const MAX_RECORD_SAMPLES: usize = 1 << 23;
+
 /// A recorded 6-DOF acceleration history resampled to `fs` (linear interpolation; the
 /// replication band-limits it afterwards). Columns: time, then x y z (unit `translation`)
 /// and roll pitch yaw (rad/s²). `#` lines are comments; the first other line is a header.
@@ -39,6 +45,7 @@ pub(super) fn parse_record(
     let mut t = Vec::new();
     let mut v: Vec<[f64; 6]> = Vec::new();
     let mut header = false;
+    let mut last_line = 0;
     for (i, line) in text.lines().enumerate() {
         let l = line.trim();
         if l.is_empty() || l.starts_with('#') {
@@ -52,6 +59,14 @@ pub(super) fn parse_record(
             {
                 continue;
             }
+        }
+        if t.len() >= MAX_RECORD_SAMPLES {
+            return Err(err(
+                Some(i + 1),
+                RecordProblem::TooManyRows {
+                    max: MAX_RECORD_SAMPLES,
+                },
+            ));
         }
         let cols: Vec<&str> = l.split(',').map(str::trim).collect();
         if cols.len() != 7 {
@@ -84,6 +99,7 @@ pub(super) fn parse_record(
                 ));
             }
         }
+        last_line = i + 1;
         t.push(row[0]);
         let k = if translation_in_g { G } else { 1.0 };
         v.push([row[1] * k, row[2] * k, row[3] * k, row[4], row[5], row[6]]);
@@ -92,6 +108,17 @@ pub(super) fn parse_record(
         return Err(err(None, RecordProblem::TooShort));
     }
     let (t0, t1) = (t[0], t[t.len() - 1]);
+    // Bounded at the last row, whose time sets the length, before it is resampled.
+    if !(t1 - t0 <= MAX_RECORD_S && (t1 - t0) * fs <= MAX_RECORD_SAMPLES as f64) {
+        return Err(err(
+            Some(last_line),
+            RecordProblem::TooLong {
+                time: t1,
+                first: t0,
+                max_s: MAX_RECORD_S.min(MAX_RECORD_SAMPLES as f64 / fs),
+            },
+        ));
+    }
     let m = ((t1 - t0) * fs).floor() as usize + 1;
     let mut out = Vec::with_capacity(m);
     let mut j = 0;

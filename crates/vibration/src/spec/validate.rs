@@ -25,6 +25,14 @@ const SCHEMA_VERSION: u32 = 1;
 
 /// Fewest identification averages: the frames a 6×6 H1 needs.
 const MIN_AVERAGES: usize = crate::frf::MIN_FRAMES;
+/// Most identification averages (the pre-test's length grows with them).
+const MAX_AVERAGES: usize = 10_000;
+/// Longest test at its levels (the level steps together, a sweep), s.
+pub(crate) const MAX_TEST_S: f64 = 3600.0;
+/// Most frames a random test averages or lets settle.
+const MAX_FRAMES: usize = 1000;
+/// Longest quiet lead-in and run-out of a replication, s.
+const MAX_PRE_POST_S: f64 = 60.0;
 
 /// Where a field is: `section` (`""`: top level; `a.b`: a table; `[[x]]`: the `index`-th),
 /// its `key`, and `item` for an element of an array value (`psd[2]`).
@@ -269,6 +277,16 @@ pub(super) fn identification(ctx: &Ctx, id: &IdentFile, fs: f64) -> Result<Ident
             Problem::Averages { min: MIN_AVERAGES },
         ));
     }
+    if id.averages > MAX_AVERAGES {
+        return Err(ctx.bad(
+            at(S, "averages"),
+            id.averages,
+            Problem::Count {
+                min: MIN_AVERAGES,
+                max: MAX_AVERAGES,
+            },
+        ));
+    }
     Ok(IdentConfig {
         frame,
         band,
@@ -288,9 +306,21 @@ pub(super) fn schedule(ctx: &Ctx, lv: &LevelsFile) -> Result<Schedule, SpecError
             Problem::Needs("at least one [dB, seconds] step"),
         ));
     }
+    let mut total = 0.0;
     for (i, p @ [db, s]) in lv.steps.iter().enumerate() {
         if !(db.is_finite() && *db <= 6.0 && *db >= -40.0 && s.is_finite() && *s > 0.0) {
             return Err(ctx.bad(at(S, "steps").item(i), pair(*p), Problem::LevelStep));
+        }
+        total += s;
+        if !(total <= MAX_TEST_S) {
+            return Err(ctx.bad(
+                at(S, "steps").item(i),
+                pair(*p),
+                Problem::AtMost {
+                    max_s: MAX_TEST_S,
+                    what: "the level steps together",
+                },
+            ));
         }
     }
     Ok(Schedule {
@@ -510,11 +540,24 @@ fn random(
     }
     let tolerance = tolerance(ctx, &r.tolerance)?;
     let gain = fraction(ctx, at(S, "equalisation_gain"), r.equalisation_gain)?;
-    if r.averaging_frames == 0 {
+    if r.averaging_frames == 0 || r.averaging_frames > MAX_FRAMES {
         return Err(ctx.bad(
             at(S, "averaging_frames"),
             r.averaging_frames,
-            Problem::AtLeast { min: 1 },
+            Problem::Count {
+                min: 1,
+                max: MAX_FRAMES,
+            },
+        ));
+    }
+    if r.settle_frames > MAX_FRAMES {
+        return Err(ctx.bad(
+            at(S, "settle_frames"),
+            r.settle_frames,
+            Problem::Count {
+                min: 0,
+                max: MAX_FRAMES,
+            },
         ));
     }
     let band = test_band(ctx, at(S, "band"), r.band, fs, ident.band)?;
@@ -568,6 +611,16 @@ fn sine(
     positive(ctx, at(S, "f_end"), s.f_end)?;
     positive(ctx, at(S, "octaves_per_minute"), s.octaves_per_minute)?;
     let (lo, hi) = (s.f_start.min(s.f_end), s.f_start.max(s.f_end));
+    if !((hi / lo).log2() / s.octaves_per_minute * 60.0 <= MAX_TEST_S) {
+        return Err(ctx.bad(
+            at(S, "octaves_per_minute"),
+            s.octaves_per_minute,
+            Problem::AtMost {
+                max_s: MAX_TEST_S,
+                what: "the sweep from f_start to f_end at this rate",
+            },
+        ));
+    }
     if lo < ident.band.0 || hi > ident.band.1 {
         return Err(ctx.bad(
             at(S, "f_end"),
@@ -682,6 +735,18 @@ fn replication(
         ));
     }
     let target = positive(ctx, at(S, "target"), r.target)?;
+    for (key, v) in [("pre_s", r.pre_s), ("post_s", r.post_s)] {
+        if !(v <= MAX_PRE_POST_S) {
+            return Err(ctx.bad(
+                at(S, key),
+                v,
+                Problem::AtMost {
+                    max_s: MAX_PRE_POST_S,
+                    what: "a replication's lead-in or run-out",
+                },
+            ));
+        }
+    }
     let path = dir.join(&r.file);
     let reference =
         load_record(&path, g, fs).map_err(|e| ctx.bad(at(S, "file"), quoted(&r.file), e.into()))?;
