@@ -9,7 +9,9 @@ Conventions shared by every function:
 * An argument is one row, shape ``(6,)``, or a batch, shape ``(N, 6)``, of float64, C- or
   F-ordered. NumPy arrays of another dtype raise ``TypeError``; other sequences are
   converted with ``numpy.asarray(..., dtype=float64)``; a wrong shape raises ``ValueError``.
-  Each message names the argument.
+  A batch of more than 4 194 304 rows (2**22) raises ``MemoryError`` from its shape, before
+  anything is copied or allocated (split it). Each message names the argument, its value
+  and the limit.
 * One row returns its result or raises a :class:`ShakeTableError`. A batch returns
   ``(values, status)``: ``values`` has NaN in the rows that failed, ``status`` is an int32
   array of :class:`shaketable.Status` codes (0 = OK). Batches release the GIL and run in
@@ -208,7 +210,7 @@ class Table:
             lengths: (6,) or (N, 6) actuator lengths, m.
             guess: starting pose, (6,) for every row or (N, 6) one per row; home when None.
             tolerance: converged when max |IK(x) - lengths| <= tolerance, m.
-            max_iterations: Newton steps allowed.
+            max_iterations: Newton steps allowed, 1 to 1000 (``ValueError`` otherwise).
 
         Returns:
             pose (6,); or ``(poses (N, 6), status (N,))`` with ``NOT_CONVERGED``,
@@ -262,6 +264,10 @@ class Table:
         """Table 1: the extreme reach from home along each pose coordinate (§2.5), with full
         feasibility (strokes, crank angles, joint tilt, collisions).
 
+        A step below 1/1 000 000 of the search extent (1 um for translations, 0.6 urad for
+        rotations) or above it, and a tolerance outside (0, 0.01], raise ``ValueError``
+        naming the argument, its value and the range.
+
         Returns:
             ``(reach, limited_by)``: ``reach`` (6, 2) is ``[min, max]`` offset from home per
             axis x, y, z, roll, pitch, yaw, m and rad; ``limited_by[i]`` names the limit
@@ -274,7 +280,8 @@ class Table:
         n: int = 41,
         half: float | None = None,
     ) -> tuple[_Array, _Array, _Array]:
-        """Fig. 6: the condition number over an n x n grid of offsets from home.
+        """Fig. 6: the condition number over an n x n grid of offsets from home; ``n`` is 2
+        to 1001 (``ValueError`` below, ``MemoryError`` above, before anything is allocated).
 
         ``"position"``: x and y in ``[-half, half]`` m (default 0.25) at heave z = +200 mm.
         ``"orientation"``: roll and pitch in ``[-half, half]`` rad (default 5 deg) at yaw

@@ -14,6 +14,11 @@ use std::borrow::Cow;
 /// overhead costs more than the kernel.
 const MIN_ROWS_PER_TASK: usize = 2048;
 
+/// Most rows one batch call takes: 2²² (4 194 304), so the largest result (a Jacobian per
+/// row, 36 values) stays near 1.2 GB and a copied input near 200 MB. Checked from the
+/// shape, before any copy, so a broadcast view of 10⁹ rows raises instead of aborting.
+pub const MAX_ROWS: usize = 1 << 22;
+
 /// A validated array argument of rows of `W` floats: shape (W,) or (N, W).
 pub struct Rows<'py> {
     array: PyReadonlyArrayDyn<'py, f64>,
@@ -66,6 +71,12 @@ impl<'py> Rows<'py> {
                 .into())
             }
         };
+        if n > MAX_ROWS {
+            return Err(Error::Memory(format!(
+                "{name} has {n} rows, at most {MAX_ROWS} per call: split the batch"
+            ))
+            .into());
+        }
         let typed = arr
             .cast_into::<PyArrayDyn<f64>>()
             .map_err(|_| Error::Type(format!("{name} must have dtype float64")))?;

@@ -5,7 +5,7 @@
 //! so the mapping from a Rust variant to an exception class and its attributes lives here and
 //! nowhere else (the layout of polars' `exceptions.rs` + `error.rs`).
 
-use pyo3::exceptions::{PyException, PyTypeError, PyValueError};
+use pyo3::exceptions::{PyException, PyMemoryError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::BoundObject;
 use shaketable_kinematics::config::GeometryError as RustGeometryError;
@@ -95,6 +95,9 @@ pub enum Error {
     Value(String),
     /// An argument has the wrong type or dtype (→ `TypeError`).
     Type(String),
+    /// An argument asks for more than a call computes or allocates (→ `MemoryError`,
+    /// raised before anything is allocated).
+    Memory(String),
 }
 
 impl From<IkError> for Error {
@@ -214,6 +217,7 @@ impl From<Error> for PyErr {
             }
             Error::Value(m) => PyValueError::new_err(m),
             Error::Type(m) => PyTypeError::new_err(m),
+            Error::Memory(m) => PyMemoryError::new_err(m),
         })
     }
 }

@@ -28,6 +28,9 @@ fn frame_arg(frame: &str) -> PyResult<Frame> {
     }
 }
 
+/// Most Newton iterations `fk` takes per row.
+const MAX_FK_ITERATIONS: u32 = 1000;
+
 fn pose_of(v: &[f64]) -> Pose {
     Pose::from_array([v[0], v[1], v[2], v[3], v[4], v[5]])
 }
@@ -280,6 +283,12 @@ impl PyTable {
         if !positive(tolerance) {
             return Err(Error::Value(format!("tolerance must be > 0, got {tolerance}")).into());
         }
+        if !(1..=MAX_FK_ITERATIONS).contains(&max_iterations) {
+            return Err(Error::Value(format!(
+                "max_iterations must be 1…{MAX_FK_ITERATIONS}, got {max_iterations}"
+            ))
+            .into());
+        }
         let opts = FkOptions {
             max_iterations,
             tolerance,
@@ -382,6 +391,8 @@ impl PyTable {
             tolerance,
             ..SweepOptions::default()
         };
+        // The steps set the sweep's size: bounded before anything is allocated.
+        opts.check().map_err(|e| Error::Value(e.to_string()))?;
         let table = *self.table();
         let reach = py.detach(|| workspace::table1(&table, &opts));
         let mut values = Vec::with_capacity(12);
@@ -408,6 +419,8 @@ impl PyTable {
         if n < 2 {
             return Err(Error::Value(format!("n must be ≥ 2, got {n}")).into());
         }
+        // n² poses: bounded before the grid is allocated.
+        workspace::check_map_grid("n", n).map_err(|e| Error::Memory(e.to_string()))?;
         if let Some(h) = half {
             if !positive(h) {
                 return Err(Error::Value(format!("half must be > 0, got {h}")).into());
