@@ -151,10 +151,11 @@ pub enum ProfileProblem {
         /// Most allowed.
         max: usize,
     },
-    /// The set-point at the start (or end) of the profile is not home: the first (or the
-    /// first idle) cycle would step it (docs/profiles.md, "Start and end").
+    /// The channels are off home at the start (or end) of the profile and no fade of at
+    /// least [`super::MIN_FADE_S`] ramps them from home: the first (or the first idle)
+    /// cycle would step the set-point (docs/profiles.md, "Start and end").
     OffHome {
-        /// The fade at that end, s (0 or too short a ramp for the offset).
+        /// The fade at that end, s (0, or too short to ramp the offset).
         fade: f64,
         /// Which end: `starts` or `ends`.
         end: &'static str,
@@ -165,13 +166,6 @@ pub enum ProfileProblem {
         /// The tolerance, m or rad.
         tolerance: f64,
     },
-    /// A fade shorter than the pre-check resolves (0 is allowed: no fade).
-    ShortFade {
-        /// The fade, s.
-        value: f64,
-        /// Shortest non-zero fade, s.
-        min: f64,
-    },
 }
 
 impl ProfileProblem {
@@ -179,9 +173,9 @@ impl ProfileProblem {
     /// problem carries it and its text does not already say it.
     pub fn value(&self) -> Option<String> {
         match self {
-            ProfileProblem::Range { value, .. }
-            | ProfileProblem::ShortFade { value, .. }
-            | ProfileProblem::OffHome { fade: value, .. } => Some(format!("{value}")),
+            ProfileProblem::Range { value, .. } | ProfileProblem::OffHome { fade: value, .. } => {
+                Some(format!("{value}"))
+            }
             _ => None,
         }
     }
@@ -270,31 +264,30 @@ impl std::fmt::Display for ProfileProblem {
             ),
             ProfileProblem::Rows { max } => write!(f, "more than {max} rows"),
             ProfileProblem::OffHome {
+                fade,
                 end,
                 dof,
                 offset,
                 tolerance,
-                ..
             } => {
-                let (k, u) = if matches!(*dof, "x" | "y" | "z") {
-                    (1e3, "mm")
-                } else {
-                    (1e3, "mrad")
-                };
+                let u = if matches!(*dof, "x" | "y" | "z") { "mm" } else { "mrad" };
                 write!(
                     f,
-                    "the profile {end} {:.1} {u} from home in {dof} (at most {} {u}): the \
-                     set-point would step there in one cycle; give a fade of at least {} s or a \
-                     signal that {end} at home",
-                    offset.abs() * k,
-                    tolerance * k,
+                    "the profile {end} {:.1} {u} from home in {dof} (at most {} {u}): ",
+                    offset.abs() * 1e3,
+                    tolerance * 1e3
+                )?;
+                if *fade > 0.0 {
+                    write!(f, "a {fade} s fade would ramp it there")?;
+                } else {
+                    f.write_str("the set-point would step there in one cycle")?;
+                }
+                write!(
+                    f,
+                    "; give a fade of at least {} s or a signal that {end} at home",
                     super::MIN_FADE_S
                 )
             }
-            ProfileProblem::ShortFade { min, .. } => write!(
-                f,
-                "a fade must be 0 or at least {min} s, so the pre-check resolves its ramp"
-            ),
         }
     }
 }

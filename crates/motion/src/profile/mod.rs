@@ -31,11 +31,11 @@ pub const MAX_CHANNEL_SAMPLES: usize = 1 << 23;
 pub const MAX_PROFILE_SAMPLES: usize = 16_000_000;
 /// Most data rows of a time-history CSV.
 pub const MAX_CSV_ROWS: usize = MAX_CHANNEL_SAMPLES;
-/// How far from home the set-point may be at the start and at the end of a profile, m
-/// (translations) and rad (rotations): the runtime holds home before and after it.
+/// How far from home the channels may be at the start and at the end of a profile without
+/// a fade, m (translations) and rad (rotations): the runtime holds home before and after.
 pub const HOME_TOLERANCE: f64 = 1e-4;
-/// Shortest non-zero fade, s: ten of the pre-check's 1 ms steps, so it samples the ramp
-/// and bounds its rate and acceleration.
+/// Shortest fade that may ramp an offset start or end from home, s: ten of the
+/// pre-check's 1 ms steps, so it samples the ramp and bounds its rate and acceleration.
 pub const MIN_FADE_S: f64 = 0.01;
 
 /// The profile file.
@@ -265,16 +265,6 @@ pub fn parse(
     };
     for (k, v) in [("fade_in", pf.fade_in), ("fade_out", pf.fade_out)] {
         upto(k, v, MAX_DURATION_S, "s", None, false)?;
-        if v > 0.0 && v < MIN_FADE_S {
-            return Err(ctx.err(
-                None,
-                k,
-                ProfileProblem::ShortFade {
-                    value: v,
-                    min: MIN_FADE_S,
-                },
-            ));
-        }
     }
     let fs = upto(
         "sample_rate",
@@ -549,10 +539,11 @@ pub fn parse(
     Ok(traj)
 }
 
-/// The start and end rule (docs/profiles.md): the set-point at t = 0 and at the end is home
-/// within [`HOME_TOLERANCE`], since the runtime holds home before and after the profile. A
-/// fade (≥ [`MIN_FADE_S`]) always meets it; without one the signals must start and end at
-/// rest at home themselves. Refused naming the fade that is missing.
+/// The start and end rule (docs/profiles.md, "Start and end"): the runtime holds home
+/// before and after a profile, so where the channels (before the fades) are more than
+/// [`HOME_TOLERANCE`] off home at t = 0 or at the end, that end needs a fade of at least
+/// [`MIN_FADE_S`] to ramp them from home (the pre-check then bounds the ramp's rate and
+/// acceleration); refused naming the fade that is missing or too short.
 fn at_home(
     ctx: &Ctx<'_>,
     traj: &Trajectory,
@@ -563,10 +554,10 @@ fn at_home(
         ("starts", 0.0, "fade_in", fade_in),
         ("ends", traj.duration(), "fade_out", fade_out),
     ] {
-        let (x, _, _) = traj.offsets(t);
+        let (x, _, _) = traj.unfaded(t);
         let worst = (0..6).max_by(|a, b| x[*a].abs().total_cmp(&x[*b].abs()));
         if let Some(d) = worst {
-            if !(x[d].abs() <= HOME_TOLERANCE) {
+            if !(x[d].abs() <= HOME_TOLERANCE) && !(fade >= MIN_FADE_S) {
                 return Err(ctx.err(
                     None,
                     key,
@@ -974,11 +965,18 @@ mod tests {
     }
 
     #[test]
-    fn a_fade_shorter_than_ten_precheck_steps_is_refused() {
+    fn a_fade_too_short_to_ramp_an_offset_start_is_refused_and_any_fade_at_home_accepted() {
         let text = "duration = 2.0\nfade_in = 0.001\n[[channel]]\ndof = \"x\"\ntype = \"sine\"\nfrequency = 0.5\nphase_deg = 90\ndisplacement = 0.05\n";
-        assert_eq!(
-            message(text),
-            "p.toml:2: fade_in = 0.001: a fade must be 0 or at least 0.01 s, so the pre-check resolves its ramp"
+        let m = message(text);
+        assert!(
+            m.starts_with("p.toml:2: fade_in = 0.001: the profile starts 50.0 mm from home in x (at most 0.1 mm): a 0.001 s fade would ramp it there"),
+            "{m}"
         );
+        // Starting at home (phase 0, cos at the end of a whole period: sin = 0), a fade of
+        // any length is harmless.
+        let home_start = text
+            .replace("phase_deg = 90", "phase_deg = 0")
+            .replace("0.001", "1e-300");
+        assert!(message(&home_start).is_empty(), "{}", message(&home_start));
     }
 }

@@ -86,22 +86,10 @@ impl Trajectory {
     /// Offsets from home (displacement, velocity, acceleration per DOF) at `t` s, with the
     /// fades applied. Real-time safe: no allocation, no panic.
     pub fn offsets(&self, t: f64) -> (Vector6, Vector6, Vector6) {
-        let mut x = Vector6::zeros();
-        let mut v = Vector6::zeros();
-        let mut a = Vector6::zeros();
         if !(t >= 0.0 && t <= self.duration) {
-            return (x, v, a);
+            return (Vector6::zeros(), Vector6::zeros(), Vector6::zeros());
         }
-        for c in &self.channels {
-            let (cx, cv, ca) = c.signal.eval(t - c.start);
-            if let (Some(px), Some(pv), Some(pa)) =
-                (x.get_mut(c.dof), v.get_mut(c.dof), a.get_mut(c.dof))
-            {
-                *px += cx;
-                *pv += cv;
-                *pa += ca;
-            }
-        }
+        let (x, v, a) = self.unfaded(t);
         // Envelope w = w_in(t)·w_out(T − t).
         let (wi, wid, widd) = ramp(t, self.fade_in);
         let (wo, wod, wodd) = ramp(self.duration - t, self.fade_out);
@@ -112,6 +100,25 @@ impl Trajectory {
         let vs = v * w + x * wd;
         let as_ = a * w + v * (2.0 * wd) + x * wdd;
         (xs, vs, as_)
+    }
+
+    /// The channels' sum at `t`, before the fades: what a fade must ramp from home.
+    /// Real-time safe: no allocation, no panic.
+    pub(crate) fn unfaded(&self, t: f64) -> (Vector6, Vector6, Vector6) {
+        let mut x = Vector6::zeros();
+        let mut v = Vector6::zeros();
+        let mut a = Vector6::zeros();
+        for c in &self.channels {
+            let (cx, cv, ca) = c.signal.eval(t - c.start);
+            if let (Some(px), Some(pv), Some(pa)) =
+                (x.get_mut(c.dof), v.get_mut(c.dof), a.get_mut(c.dof))
+            {
+                *px += cx;
+                *pv += cv;
+                *pa += ca;
+            }
+        }
+        (x, v, a)
     }
 
     /// The set-point at `t` s from the start: home plus the offsets; home at rest before 0
