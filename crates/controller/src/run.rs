@@ -62,7 +62,6 @@ pub fn run(o: &RunOptions) -> Result<(String, Ending), Error> {
         table: o.table.clone(),
         deployment: Some(o.deployment.clone()),
         play,
-        precheck: true,
     })?;
 
     // Signals: blocked before any other thread exists (`main` does it first thing).

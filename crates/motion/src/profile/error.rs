@@ -20,15 +20,17 @@ pub struct ProfileError {
 }
 
 impl std::fmt::Display for ProfileError {
+    /// `file[:line][: field][ = value]: problem` ([`crate::located::write_located`]); the
+    /// value is written where the problem carries the one the file gave.
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}", self.file.display())?;
-        if let Some(l) = self.line {
-            write!(f, ":{l}")?;
-        }
-        if !self.field.is_empty() {
-            write!(f, ": {}", self.field)?;
-        }
-        write!(f, ": {}", self.problem)
+        crate::located::write_located(
+            f,
+            &self.file.display(),
+            self.line.map(|l| l as u64),
+            &self.field,
+            self.problem.value().as_deref(),
+            &self.problem,
+        )
     }
 }
 
@@ -121,6 +123,62 @@ pub enum ProfileProblem {
     },
     /// A CSV row whose cell is not a number.
     NotANumber(String),
+    /// A CSV cell that reads as a number but is NaN or infinite.
+    NotFinite(String),
+    /// A value outside its stated range (`low_open`: the low end is excluded).
+    Range {
+        /// The value found.
+        value: f64,
+        /// Lowest allowed.
+        low: f64,
+        /// Highest allowed.
+        high: f64,
+        /// `(low, high]` rather than `[low, high]`.
+        low_open: bool,
+        /// Unit of the three, e.g. `s`, `Hz`.
+        unit: &'static str,
+    },
+    /// A generated signal longer than the samples a channel may hold: its length ×
+    /// `sample_rate`, found before anything is allocated.
+    Samples {
+        /// What the value found asks for.
+        samples: f64,
+        /// Most allowed.
+        max: usize,
+    },
+    /// A time-history CSV with more rows than a channel may hold.
+    Rows {
+        /// Most allowed.
+        max: usize,
+    },
+    /// The channels are off home at the start (or end) of the profile and no fade of at
+    /// least [`super::MIN_FADE_S`] ramps them from home: the first (or the first idle)
+    /// cycle would step the set-point (docs/profiles.md, "Start and end").
+    OffHome {
+        /// The fade at that end, s (0, or too short to ramp the offset).
+        fade: f64,
+        /// Which end: `starts` or `ends`.
+        end: &'static str,
+        /// The DOF most off home.
+        dof: &'static str,
+        /// Its offset, m or rad.
+        offset: f64,
+        /// The tolerance, m or rad.
+        tolerance: f64,
+    },
+}
+
+impl ProfileProblem {
+    /// The value the file gave, for the `field = value` part of the message, where the
+    /// problem carries it and its text does not already say it.
+    pub fn value(&self) -> Option<String> {
+        match self {
+            ProfileProblem::Range { value, .. } | ProfileProblem::OffHome { fade: value, .. } => {
+                Some(format!("{value}"))
+            }
+            _ => None,
+        }
+    }
 }
 
 impl std::fmt::Display for ProfileProblem {
@@ -186,6 +244,50 @@ impl std::fmt::Display for ProfileProblem {
                 write!(f, "time {time} not after {previous}")
             }
             ProfileProblem::NotANumber(row) => write!(f, "not a number: {row:?}"),
+            ProfileProblem::NotFinite(row) => {
+                write!(f, "not a finite number (NaN or infinite): {row:?}")
+            }
+            ProfileProblem::Range {
+                low,
+                high,
+                low_open,
+                unit,
+                ..
+            } => {
+                let open = if *low_open { "(" } else { "[" };
+                write!(f, "out of range, allowed {open}{low}, {high}] {unit}")
+            }
+            ProfileProblem::Samples { samples, max } => write!(
+                f,
+                "needs {samples:.0} samples (length × sample_rate), at most {max}: \
+                 shorten the signal or lower sample_rate"
+            ),
+            ProfileProblem::Rows { max } => write!(f, "more than {max} rows"),
+            ProfileProblem::OffHome {
+                fade,
+                end,
+                dof,
+                offset,
+                tolerance,
+            } => {
+                let u = if matches!(*dof, "x" | "y" | "z") { "mm" } else { "mrad" };
+                write!(
+                    f,
+                    "the profile {end} {:.1} {u} from home in {dof} (at most {} {u}): ",
+                    offset.abs() * 1e3,
+                    tolerance * 1e3
+                )?;
+                if *fade > 0.0 {
+                    write!(f, "a {fade} s fade would ramp it there")?;
+                } else {
+                    f.write_str("the set-point would step there in one cycle")?;
+                }
+                write!(
+                    f,
+                    "; give a fade of at least {} s or a signal that {end} at home",
+                    super::MIN_FADE_S
+                )
+            }
         }
     }
 }
