@@ -135,7 +135,7 @@ impl Base {
 
     /// The runtime's configuration, derived from the deployment and the table.
     pub(crate) fn runtime_config(&self) -> RuntimeConfig {
-        RuntimeConfig::new(&self.deployment, &self.table)
+        RuntimeConfig::new(&self.deployment, &self.table).with_hydraulics(&self.hydraulics)
     }
 
     /// The calibration and sensor frame the master applies to what it decodes.

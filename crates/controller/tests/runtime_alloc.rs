@@ -109,7 +109,8 @@ fn counted_run(make: &mut dyn FnMut(Vector6) -> Source) -> u64 {
         .map(|b| MemBus::new(clock.clone(), b.index))
         .collect();
     let master_ports: Vec<MemPort> = buses.iter().map(|b| b.port(fd)).collect();
-    let cfg = RuntimeConfig::new(&dep, &table);
+    // With the hydraulics: the valve-model and pressure checks run under the count too.
+    let cfg = RuntimeConfig::new(&dep, &table).with_hydraulics(&hyd);
     let h = [home[0], home[1], home[2], home[3], home[4], home[5]];
     let sim = SimNodes::new(
         &plan,

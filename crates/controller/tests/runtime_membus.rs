@@ -197,10 +197,13 @@ fn power_unit_fault_is_a_controlled_stop() {
     expect(&res, State::Finalized, "power_unit_fault");
 }
 
+/// One of the two position measurements is wrong and nothing says which: a controlled stop
+/// would servo on a sensor it has reason to distrust, so it is an emergency stop (was a
+/// controlled stop; a frozen length transducer then drove S1 182 mm).
 #[test]
-fn platform_sensor_disagreeing_with_fk_is_a_controlled_stop() {
+fn platform_sensor_disagreeing_with_fk_is_an_emergency_stop() {
     let (_, res) = scenario(&at(3.0, FaultKind::SensorOffset(0.02)), 20.0);
-    expect(&res, State::Finalized, "platform_mismatch");
+    expect(&res, State::Fault, "platform_mismatch");
 }
 
 #[test]

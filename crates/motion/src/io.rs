@@ -222,4 +222,24 @@ pub trait Plant {
     fn scale_valve_gain(&mut self, _k: f64) -> bool {
         false
     }
+
+    /// The power unit's outputs this step, as the sensor/I/O node drives them: `pump` (a
+    /// pressure stage energised) and `dump_closed` (the dump valve energised shut; open, its
+    /// fail-safe position, it vents the supply to tank). A plant without a power-unit model
+    /// ignores them.
+    fn power_unit(&mut self, _pump: bool, _dump_closed: bool) {}
+
+    /// A plant change for fault injection: the valve of actuator `index` (0–5, S1…T3) jams
+    /// with its spool at `spool` (±1) whatever it is commanded. Returns whether the plant
+    /// supports it.
+    fn stick_valve(&mut self, _index: usize, _spool: f64) -> bool {
+        false
+    }
+
+    /// A plant change for fault injection: the pump stops delivering (motor trip, broken
+    /// coupling) while the power unit's own pressure switch is not told; the supply decays
+    /// as the accumulator drains. Returns whether the plant supports it.
+    fn lose_supply(&mut self) -> bool {
+        false
+    }
 }

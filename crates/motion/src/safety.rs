@@ -48,6 +48,34 @@ pub struct SafetyConfig {
     /// Cycles the tracking error may exceed its bound before the stop (filters single spikes).
     #[serde(default = "d_track_cycles")]
     pub tracking_error_cycles: u32,
+    /// Length transducer vs the inverse kinematics of the platform sensor's pose: bound per
+    /// actuator, m (an emergency stop: one of the two position sensors is wrong).
+    #[serde(default = "d_len_mismatch")]
+    pub length_mismatch_m: f64,
+    /// Consecutive cycles a plausibility check (length vs platform sensor, chamber
+    /// pressures, supply) must fail before its emergency stop.
+    #[serde(default = "d_plaus_cycles")]
+    pub plausibility_cycles: u32,
+    /// Window over which the valve flow model's length change is compared with the
+    /// transducer's, s (spool mode).
+    #[serde(default = "d_vm_window")]
+    pub valve_model_window_s: f64,
+    /// Valve model check: the measured length change may differ from the predicted one by
+    /// this much plus `valve_model_gain_tolerance` of the prediction, m.
+    #[serde(default = "d_vm_tol")]
+    pub valve_model_tolerance_m: f64,
+    /// Valve model check: the fraction of the predicted length change the valve's flow gain
+    /// may be off by (wear, oil temperature) without a stop.
+    #[serde(default = "d_vm_gain")]
+    pub valve_model_gain_tolerance: f64,
+    /// Chamber pressures: an actuator's valve-balance pressure may differ from the others'
+    /// by this fraction of the supply-to-tank span.
+    #[serde(default = "d_p_balance")]
+    pub pressure_balance_tolerance: f64,
+    /// Supply pressure estimated from the chamber pressures below this fraction of the
+    /// nominal supply is an emergency stop (whatever the power unit's switch says).
+    #[serde(default = "d_supply_min")]
+    pub supply_pressure_min_fraction: f64,
 }
 
 impl Default for SafetyConfig {
@@ -64,8 +92,39 @@ impl Default for SafetyConfig {
             platform_mismatch_rad: d_fk_rad(),
             tracking_error_m: d_track(),
             tracking_error_cycles: d_track_cycles(),
+            length_mismatch_m: d_len_mismatch(),
+            plausibility_cycles: d_plaus_cycles(),
+            valve_model_window_s: d_vm_window(),
+            valve_model_tolerance_m: d_vm_tol(),
+            valve_model_gain_tolerance: d_vm_gain(),
+            pressure_balance_tolerance: d_p_balance(),
+            supply_pressure_min_fraction: d_supply_min(),
         }
     }
+}
+
+fn d_len_mismatch() -> f64 {
+    0.001
+}
+fn d_plaus_cycles() -> u32 {
+    5
+}
+fn d_vm_window() -> f64 {
+    0.1
+}
+fn d_vm_tol() -> f64 {
+    // The full simulated plant's model error at small predicted motion is up to ~0.5 mm
+    // over a window (runtime_alloc.rs' runs); three times that.
+    0.0015
+}
+fn d_vm_gain() -> f64 {
+    0.5
+}
+fn d_p_balance() -> f64 {
+    0.2
+}
+fn d_supply_min() -> f64 {
+    0.8
 }
 
 fn d_stroke_margin() -> f64 {
@@ -245,6 +304,40 @@ pub enum Cause {
         /// How.
         kind: TestControllerFault,
     },
+    /// An actuator's length transducer disagrees with the inverse kinematics of the
+    /// platform sensor's pose: one of the two is wrong, so neither is servoed on.
+    LengthMismatch {
+        /// The actuator.
+        actuator: Actuator,
+        /// Length from the platform sensor minus the transducer's, m.
+        error: f64,
+    },
+    /// An actuator's length change over the valve-model window does not follow its valve
+    /// command (a frozen transducer, a jammed or broken valve).
+    ValveModelMismatch {
+        /// The actuator.
+        actuator: Actuator,
+        /// Length change the valve flow model predicts from the spool commands sent, m.
+        predicted: f64,
+        /// Length change the transducer measured, m.
+        measured: f64,
+    },
+    /// An actuator's chamber pressures are implausible against the supply, the tank and
+    /// the other actuators (a failed pressure transducer).
+    PressureImplausible {
+        /// The actuator.
+        actuator: Actuator,
+        /// Chamber A reading, Pa.
+        pressure_a: f64,
+        /// Chamber B reading, Pa.
+        pressure_b: f64,
+    },
+    /// The supply pressure estimated from the chamber pressures is below its bound
+    /// (whatever the power unit's pressure switch says).
+    SupplyPressureLow {
+        /// The estimate (the median over the six actuators), Pa.
+        pressure: f64,
+    },
 }
 
 impl Cause {
@@ -255,7 +348,6 @@ impl Cause {
             | Cause::OperatorAbort
             | Cause::Signal
             | Cause::PowerUnitFault
-            | Cause::PlatformMismatch { .. }
             | Cause::TrackingError { .. }
             | Cause::Unreachable { .. }
             | Cause::TestAbort { .. }
@@ -297,6 +389,10 @@ impl Cause {
             Cause::TrackingErrorStopping { .. } => 25,
             Cause::TestAbort { .. } => 26,
             Cause::TestController { .. } => 27,
+            Cause::LengthMismatch { .. } => 28,
+            Cause::ValveModelMismatch { .. } => 29,
+            Cause::PressureImplausible { .. } => 30,
+            Cause::SupplyPressureLow { .. } => 31,
         }
     }
 
@@ -325,11 +421,15 @@ impl Cause {
             Cause::TrackingErrorStopping { .. } => "tracking_error_stopping",
             Cause::TestAbort { .. } => "test_abort",
             Cause::TestController { .. } => "test_controller",
+            Cause::LengthMismatch { .. } => "length_mismatch",
+            Cause::ValveModelMismatch { .. } => "valve_model_mismatch",
+            Cause::PressureImplausible { .. } => "pressure_implausible",
+            Cause::SupplyPressureLow { .. } => "supply_pressure_low",
         }
     }
 
     /// Cause names by code (index = code), for the telemetry metadata.
-    pub const NAMES: [(u16, &'static str); 22] = [
+    pub const NAMES: [(u16, &'static str); 26] = [
         (1, "profile_end"),
         (2, "operator_abort"),
         (3, "signal"),
@@ -352,6 +452,10 @@ impl Cause {
         (25, "tracking_error_stopping"),
         (26, "test_abort"),
         (27, "test_controller"),
+        (28, "length_mismatch"),
+        (29, "valve_model_mismatch"),
+        (30, "pressure_implausible"),
+        (31, "supply_pressure_low"),
     ];
 }
 
@@ -410,6 +514,36 @@ impl fmt::Display for Cause {
                 }
                 TestControllerFault::Failed => "vibration test controller failed",
             }),
+            Cause::LengthMismatch { actuator, error } => write!(
+                f,
+                "{actuator} length transducer and platform sensor disagree by {:.2} mm",
+                error * 1e3
+            ),
+            Cause::ValveModelMismatch {
+                actuator,
+                predicted,
+                measured,
+            } => write!(
+                f,
+                "{actuator} moved {:.2} mm where its valve commands predict {:.2} mm",
+                measured * 1e3,
+                predicted * 1e3
+            ),
+            Cause::PressureImplausible {
+                actuator,
+                pressure_a,
+                pressure_b,
+            } => write!(
+                f,
+                "{actuator} chamber pressures implausible (A {:.2} MPa, B {:.2} MPa)",
+                pressure_a * 1e-6,
+                pressure_b * 1e-6
+            ),
+            Cause::SupplyPressureLow { pressure } => write!(
+                f,
+                "supply pressure {:.2} MPa from the chamber pressures, below its bound",
+                pressure * 1e-6
+            ),
         }
     }
 }
@@ -758,6 +892,32 @@ mod tests {
             assert!(code > 0 && !name.is_empty());
         }
         assert_eq!(Cause::EstopOpen.reaction(), Reaction::EmergencyStop);
+        // A stop never servoes on a sensor it distrusts: every sensor disagreement and
+        // plausibility trip is an emergency stop (drives hold, dump valve open).
+        for c in [
+            Cause::PlatformMismatch {
+                axis: Dof::X,
+                error: 0.01,
+            },
+            Cause::LengthMismatch {
+                actuator: Actuator::S1,
+                error: 0.01,
+            },
+            Cause::ValveModelMismatch {
+                actuator: Actuator::S1,
+                predicted: 0.01,
+                measured: 0.0,
+            },
+            Cause::PressureImplausible {
+                actuator: Actuator::T1,
+                pressure_a: 0.0,
+                pressure_b: 1e7,
+            },
+            Cause::SupplyPressureLow { pressure: 1e7 },
+        ] {
+            assert_eq!(c.reaction(), Reaction::EmergencyStop, "{c}");
+            assert!(Cause::NAMES.contains(&(c.code(), c.name())), "{c}");
+        }
         assert_eq!(
             Cause::TrackingError {
                 actuator: Actuator::S1,

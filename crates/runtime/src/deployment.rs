@@ -128,6 +128,14 @@ pub enum Problem {
     },
     /// Not finite.
     NotFinite,
+    /// Outside the closed physical range [`min`, `max`] a plausibility check keeps its
+    /// meaning in.
+    Within {
+        /// Smallest allowed.
+        min: f64,
+        /// Largest allowed.
+        max: f64,
+    },
     /// Not exactly one calibration entry for an actuator.
     Calibrations {
         /// The actuator.
@@ -169,6 +177,7 @@ impl fmt::Display for Problem {
             Problem::AtLeast { min } => write!(f, "must be at least {min}"),
             Problem::Between { min, max } => write!(f, "must be between {min} and {max}"),
             Problem::NotFinite => f.write_str("must be finite"),
+            Problem::Within { min, max } => write!(f, "must be within {min} and {max}"),
             Problem::Calibrations { actuator, found } => {
                 write!(f, "needs exactly one entry for {actuator} (found {found})")
             }
@@ -497,6 +506,78 @@ impl Deployment {
     }
 
     /// Field-level validation beyond the types.
+    /// The plausibility checks' bounds (docs/safety.md, "Plausibility"): each within the
+    /// physical range it keeps its meaning in. Below a range's minimum a check trips on the
+    /// healthy rig's noise, latency and calibration; above its maximum it no longer sees the
+    /// fault it is there for before the excursion it is meant to prevent.
+    fn validate_plausibility(&self) -> Result<(), DeploymentError> {
+        let s = &self.safety;
+        for (field, v, min, max) in [
+            // A transducer reads to 0.1 µm and the platform sensor to ~10 µm; the pose check
+            // already takes 5 mm.
+            ("safety.length_mismatch_m", s.length_mismatch_m, 2e-4, 5e-3),
+            // At least a few cycles of 1 kHz; longer windows let a wrong gain add up.
+            (
+                "safety.valve_model_window_s",
+                s.valve_model_window_s,
+                0.01,
+                0.5,
+            ),
+            (
+                "safety.valve_model_tolerance_m",
+                s.valve_model_tolerance_m,
+                2e-4,
+                5e-3,
+            ),
+            (
+                "safety.valve_model_gain_tolerance",
+                s.valve_model_gain_tolerance,
+                0.1,
+                0.9,
+            ),
+            // The valve balance is within ~2 % on the healthy rig; a failed chamber
+            // transducer puts it half the span out.
+            (
+                "safety.pressure_balance_tolerance",
+                s.pressure_balance_tolerance,
+                0.05,
+                0.4,
+            ),
+            (
+                "safety.supply_pressure_min_fraction",
+                s.supply_pressure_min_fraction,
+                0.5,
+                0.95,
+            ),
+        ] {
+            if !(v >= min && v <= max) {
+                return Err(bad(field, v, Problem::Within { min, max }));
+            }
+        }
+        // At most 50 ms of persistence at the loop rate (validated before this).
+        let max = ((0.05 * self.loop_.rate_hz) as usize).max(1);
+        let n = s.plausibility_cycles as usize;
+        if !(1..=max).contains(&n) {
+            return Err(bad(
+                "safety.plausibility_cycles",
+                n,
+                Problem::Between { min: 1, max },
+            ));
+        }
+        let period = 1.0 / self.loop_.rate_hz;
+        if s.valve_model_window_s < 2.0 * period {
+            return Err(bad(
+                "safety.valve_model_window_s",
+                s.valve_model_window_s,
+                Problem::Within {
+                    min: 2.0 * period,
+                    max: 0.5,
+                },
+            ));
+        }
+        Ok(())
+    }
+
     fn validate(&self) -> Result<(), DeploymentError> {
         if self.schema_version != SCHEMA_VERSION {
             return Err(bad(
@@ -575,6 +656,7 @@ impl Deployment {
         pos("safety.platform_mismatch_m", s.platform_mismatch_m)?;
         pos("safety.platform_mismatch_rad", s.platform_mismatch_rad)?;
         pos("safety.tracking_error_m", s.tracking_error_m)?;
+        self.validate_plausibility()?;
         let c = &self.calibration;
         for actuator in Actuator::ALL {
             let found = c
@@ -760,6 +842,54 @@ pub fn controller_section(path: &Path) -> Result<ControllerConfig, DeploymentErr
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The plausibility checks' bounds are refused outside their physical ranges, naming
+    /// field, value and range; the defaults are inside.
+    #[test]
+    fn plausibility_bounds_outside_their_physical_range_are_refused() {
+        for (key, value, range) in [
+            (
+                "length_mismatch_m",
+                "1e308",
+                "must be within 0.0002 and 0.005",
+            ),
+            ("length_mismatch_m", "0", "must be within 0.0002 and 0.005"),
+            (
+                "plausibility_cycles",
+                "4294967295",
+                "must be between 1 and 50",
+            ),
+            ("valve_model_window_s", "nan", "must be within 0.01 and 0.5"),
+            (
+                "valve_model_tolerance_m",
+                "1.0",
+                "must be within 0.0002 and 0.005",
+            ),
+            (
+                "valve_model_gain_tolerance",
+                "0.99",
+                "must be within 0.1 and 0.9",
+            ),
+            (
+                "pressure_balance_tolerance",
+                "1e308",
+                "must be within 0.05 and 0.4",
+            ),
+            (
+                "supply_pressure_min_fraction",
+                "0.1",
+                "must be within 0.5 and 0.95",
+            ),
+        ] {
+            let text =
+                DEFAULT_DEPLOYMENT.replace("[safety]", &format!("[safety]\n{key} = {value}"));
+            let e = Deployment::from_toml(&text).unwrap_err();
+            assert_eq!(e.field, format!("safety.{key}"), "{e}");
+            assert!(e.to_string().ends_with(range), "{e}");
+        }
+        let d = Deployment::from_toml(DEFAULT_DEPLOYMENT).unwrap();
+        assert_eq!(d.safety, SafetyConfig::default());
+    }
 
     #[test]
     fn default_deployment_parses_and_validates() {

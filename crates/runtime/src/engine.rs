@@ -84,6 +84,93 @@ pub struct RuntimeConfig {
     calib: [Calib; 6],
     sensor_rotation: [f64; 3],
     sensor_translation: [f64; 3],
+    /// The table's hydraulics as the plausibility checks use them (`None`: no hydraulic
+    /// model given, so the valve-model and chamber-pressure checks are off).
+    hydraulics: Option<HydraulicModel>,
+}
+
+/// What the valve-model and chamber-pressure checks know of the hydraulics: nominal supply
+/// and tank pressure, and per actuator (S1…T3) the piston areas and the valves' orifice
+/// coefficient (`shaketable_dynamics::hydraulics`' critically centred four-way valve).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct HydraulicModel {
+    supply: f64,
+    tank: f64,
+    bulk_modulus: f64,
+    area_a: [f64; 6],
+    area_b: [f64; 6],
+    orifice: [f64; 6],
+    dead_a: [f64; 6],
+    dead_b: [f64; 6],
+    length_min: [f64; 6],
+    stroke: [f64; 6],
+}
+
+impl HydraulicModel {
+    /// The valve-balance pressure of actuator `i` and what it is with the supply at `ps`:
+    /// in steady flow through a critically centred valve with equal edges,
+    /// A_B²(p_s − p_A) = A_A²(p_B − p_t), so A_B²·p_A + A_A²·p_B = A_B²·p_s + A_A²·p_t
+    /// whatever the load and the flow (and at rest with the spool centred, from the
+    /// equilibrium); normalised so that it reads p_A + p_B for equal areas.
+    fn balance(&self, i: usize, pa: f64, pb: f64) -> Option<(f64, f64, f64)> {
+        let (a, b) = (*self.area_a.get(i)?, *self.area_b.get(i)?);
+        let n = a * a + b * b;
+        if !(n > 0.0) {
+            return None;
+        }
+        let (wa, wb) = (2.0 * b * b / n, 2.0 * a * a / n);
+        // (measured balance, its weight on p_s, its tank part).
+        Some((wa * pa + wb * pb, wa, wb * self.tank))
+    }
+
+    /// Length change the oil columns of actuator `i` at length `l` take up when its chamber
+    /// pressures change by `dpa`, `dpb` (compressibility: the valve's flow fills them
+    /// instead of moving the piston), m: (V_A·Δp_A − V_B·Δp_B) / (β·(A_A + A_B)).
+    fn compression(&self, i: usize, l: f64, dpa: f64, dpb: f64) -> f64 {
+        let (Some(&a), Some(&b), Some(&va), Some(&vb), Some(&l0), Some(&st)) = (
+            self.area_a.get(i),
+            self.area_b.get(i),
+            self.dead_a.get(i),
+            self.dead_b.get(i),
+            self.length_min.get(i),
+            self.stroke.get(i),
+        ) else {
+            return 0.0;
+        };
+        let y = (l - l0).max(0.0).min(st);
+        let c = ((va + a * y) * dpa - (vb + b * (st - y)) * dpb) / (self.bulk_modulus * (a + b));
+        if c.is_finite() {
+            c
+        } else {
+            0.0
+        }
+    }
+
+    /// Piston velocity the valve of actuator `i` gives at spool `x` with the nominal supply
+    /// and the measured load pressure, m/s (the orifice law with equal drops on both
+    /// edges, as `spool_for_flow` inverts it).
+    fn velocity(&self, i: usize, x: f64, pa: f64, pb: f64) -> f64 {
+        let (Some(&a), Some(&b), Some(&k)) =
+            (self.area_a.get(i), self.area_b.get(i), self.orifice.get(i))
+        else {
+            return 0.0;
+        };
+        let span = self.supply - self.tank;
+        let load = pa - pb;
+        let drop = if x >= 0.0 {
+            0.5 * (span - load)
+        } else {
+            0.5 * (span + load)
+        };
+        let drop = drop.clamp(0.05 * span, span);
+        let area = if x >= 0.0 { a } else { b };
+        let v = k * x * drop.sqrt() / area;
+        if v.is_finite() {
+            v
+        } else {
+            0.0
+        }
+    }
 }
 
 impl RuntimeConfig {
@@ -100,7 +187,27 @@ impl RuntimeConfig {
             calib: d.calibration(),
             sensor_rotation: d.calibration.platform_sensor.rotation,
             sensor_translation: d.calibration.platform_sensor.translation,
+            hydraulics: None,
         }
+    }
+
+    /// With the table's hydraulics: arms the valve-model check (spool mode) and the
+    /// chamber-pressure and supply checks (docs/safety.md). `run` and `simulate` always give
+    /// them; only tests on plants without hydraulics leave them out.
+    pub fn with_hydraulics(mut self, h: &shaketable_dynamics::hydraulics::Hydraulics) -> Self {
+        self.hydraulics = Some(HydraulicModel {
+            supply: h.supply.supply_pressure,
+            tank: h.supply.tank_pressure,
+            bulk_modulus: h.supply.bulk_modulus,
+            area_a: h.cylinders.map(|c| c.area_a),
+            area_b: h.cylinders.map(|c| c.area_b),
+            orifice: h.cylinders.map(|c| c.orifice),
+            dead_a: h.cylinders.map(|c| c.dead_volume_a),
+            dead_b: h.cylinders.map(|c| c.dead_volume_b),
+            length_min: h.cylinders.map(|c| c.length_min),
+            stroke: h.cylinders.map(|c| c.stroke()),
+        });
+        self
     }
 
     /// Calibration of S1…T3.
@@ -193,6 +300,51 @@ fn arr(v: &Vector6) -> [f64; 6] {
     [v[0], v[1], v[2], v[3], v[4], v[5]]
 }
 
+/// How far the measured length may lag the valve flow model's prediction, s: the command's
+/// and the feedback's latency on the bus, the spool's dynamics and the mechanics' (measured
+/// on the full simulated plant: up to ~15 ms at a reversal of the default profile). The
+/// valve-model check accepts a measured change anywhere between its prediction and its
+/// prediction this much later.
+const VALVE_MODEL_LAG_S: f64 = 0.02;
+
+/// Cycles of the valve model's prediction kept (the longest lag it allows, plus one).
+const VM_RING: usize = 64;
+
+/// The valve-model check's history (allocation-free: fixed arrays).
+#[derive(Debug, Clone, Copy)]
+struct ValveModelState {
+    /// Predicted valve displacement since the history started, m (S1…T3).
+    cum: [f64; 6],
+    /// Chamber pressures when it started (the compression's reference), Pa.
+    ref_p: [[f64; 2]; 6],
+    /// The last predictions (compression included), newest at `head`.
+    ring: [[f64; 6]; VM_RING],
+    head: usize,
+    len: usize,
+    /// Cycles into the current window; its start: measured lengths, prediction now and
+    /// late.
+    cycles: u32,
+    start_m: [f64; 6],
+    start_now: [f64; 6],
+    start_late: [f64; 6],
+}
+
+impl Default for ValveModelState {
+    fn default() -> Self {
+        ValveModelState {
+            cum: [0.0; 6],
+            ref_p: [[0.0; 2]; 6],
+            ring: [[0.0; 6]; VM_RING],
+            head: 0,
+            len: 0,
+            cycles: 0,
+            start_m: [0.0; 6],
+            start_now: [0.0; 6],
+            start_late: [0.0; 6],
+        }
+    }
+}
+
 const NODES: usize = 7;
 /// The sensor/I/O node's index in the per-node books (and its bit in telemetry's `fresh`).
 const IO: usize = 6;
@@ -223,6 +375,12 @@ pub struct Runtime<C: MotionController, R: Reference> {
     stale: [u32; NODES],
     seen: [bool; NODES],
     track_over: u32,
+    /// Consecutive cycles over the bound: length vs platform sensor, chamber pressures per
+    /// actuator, supply.
+    len_over: u32,
+    pressure_over: [u32; 6],
+    supply_over: u32,
+    vm: ValveModelState,
     fk_pose: Pose,
     ref_len: [f64; 6],
     cmd: Commands,
@@ -277,6 +435,10 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             stale: [0; NODES],
             seen: [false; NODES],
             track_over: 0,
+            len_over: 0,
+            pressure_over: [0; 6],
+            supply_over: 0,
+            vm: ValveModelState::default(),
             fk_pose: table.home(),
             ref_len: [f64::NAN; 6],
             cmd: Commands {
@@ -367,6 +529,11 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
     /// The configuration.
     pub fn config(&self) -> &RuntimeConfig {
         &self.cfg
+    }
+
+    /// The set-point in force (after an emergency stop, the one the table stopped at).
+    pub fn setpoint(&self) -> &Setpoint {
+        &self.setpoint
     }
 
     /// The last measurements.
@@ -631,6 +798,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             if let Some((axis, error)) = worst {
                 self.trip(Cause::PlatformMismatch { axis, error });
             }
+            self.length_check(&l);
         }
         let mut worst: Option<(Actuator, f64)> = None;
         for (a, (r, m)) in Actuator::ALL
@@ -660,6 +828,236 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             }
             None => self.track_over = 0,
         }
+    }
+
+    /// Each length transducer against the inverse kinematics of the platform sensor's pose
+    /// (fresh this cycle): a single transducer's error shows in its own actuator at full
+    /// size, where the pose check sees it only through FK. Real-time safe.
+    fn length_check(&mut self, l: &[f64; 6]) {
+        let Ok(r) = self
+            .table
+            .actuator_lengths(&Pose::from_vector(&self.meas.platform.pose))
+        else {
+            // A platform pose without IK is far from every measured length.
+            self.len_over = 0;
+            return;
+        };
+        let mut worst: Option<(Actuator, f64)> = None;
+        for (a, (ri, li)) in Actuator::ALL.into_iter().zip(r.iter().zip(l.iter())) {
+            let e = ri - li;
+            if e.abs() > self.cfg.safety.length_mismatch_m
+                && worst.is_none_or(|(_, w)| e.abs() > w.abs())
+            {
+                worst = Some((a, e));
+            }
+        }
+        match worst {
+            Some((actuator, error)) => {
+                self.len_over += 1;
+                if self.len_over >= self.cfg.safety.plausibility_cycles {
+                    self.trip(Cause::LengthMismatch { actuator, error });
+                }
+            }
+            None => self.len_over = 0,
+        }
+    }
+
+    /// Chamber pressures against the supply, the tank and the other actuators, and the
+    /// supply estimated from them (running and stopping: by then the valves have moved and
+    /// every chamber pair is in valve balance). Real-time safe.
+    fn pressures(&mut self) {
+        let Some(h) = self.cfg.hydraulics else {
+            return;
+        };
+        if !matches!(self.state, State::Running | State::Stopping)
+            || !self.meas.drives.iter().all(|d| d.fresh)
+        {
+            self.pressure_over = [0; 6];
+            self.supply_over = 0;
+            return;
+        }
+        let span = h.supply - h.tank;
+        let (min_fraction, tolerance, cycles) = (
+            self.cfg.safety.supply_pressure_min_fraction,
+            self.cfg.safety.pressure_balance_tolerance,
+            self.cfg.safety.plausibility_cycles,
+        );
+        // Per actuator: the supply its balance implies, and its deviation from nominal.
+        let mut implied = [h.supply; 6];
+        let mut dev = [0.0; 6];
+        for (i, d) in self.meas.drives.iter().enumerate() {
+            if let (Some((m, w, t)), Some(p), Some(e)) = (
+                h.balance(i, d.pressure_a, d.pressure_b),
+                implied.get_mut(i),
+                dev.get_mut(i),
+            ) {
+                *p = (m - t) / w;
+                *e = m - (w * h.supply + t);
+            }
+        }
+        let median = |mut v: [f64; 6]| {
+            v.sort_unstable_by(f64::total_cmp);
+            match (v.get(2), v.get(3)) {
+                (Some(a), Some(b)) => 0.5 * (a + b),
+                _ => f64::NAN,
+            }
+        };
+        let supply = median(implied);
+        let common = median(dev);
+        if supply < min_fraction * h.supply {
+            self.supply_over += 1;
+            if self.supply_over >= cycles {
+                self.trip(Cause::SupplyPressureLow { pressure: supply });
+            }
+        } else {
+            self.supply_over = 0;
+        }
+        // One actuator out of balance with the others, or a chamber outside what the
+        // supply and the tank allow.
+        let (lo, hi) = (0.5 * h.tank, h.supply + tolerance * span);
+        let mut worst: Option<(usize, f64)> = None;
+        for (i, (d, e)) in self.meas.drives.iter().zip(dev.iter()).enumerate() {
+            let off = (e - common).abs();
+            let outside = [d.pressure_a, d.pressure_b]
+                .iter()
+                .any(|p| !(*p >= lo && *p <= hi));
+            let bad = outside || off > tolerance * span;
+            let Some(c) = self.pressure_over.get_mut(i) else {
+                continue;
+            };
+            if bad {
+                *c += 1;
+                if *c >= cycles && worst.is_none_or(|(_, w)| off > w) {
+                    worst = Some((i, off));
+                }
+            } else {
+                *c = 0;
+            }
+        }
+        if let Some((i, _)) = worst {
+            if let (Some(actuator), Some(d)) = (Actuator::from_index(i), self.meas.drives.get(i)) {
+                self.trip(Cause::PressureImplausible {
+                    actuator,
+                    pressure_a: d.pressure_a,
+                    pressure_b: d.pressure_b,
+                });
+            }
+        }
+    }
+
+    /// The valve flow model against the transducers (spool mode, under control): the
+    /// length change the spool commands sent predict (orifice law at the nominal supply and
+    /// the measured load pressure, less what the oil columns' compressibility takes up at
+    /// the measured chamber pressures) against the measured change, over windows of
+    /// `valve_model_window_s`, checked every cycle. The measured change may lag the
+    /// prediction by up to [`VALVE_MODEL_LAG_S`]: it must lie between the prediction and
+    /// the prediction that late, widened by the tolerances. A frozen transducer measures
+    /// nothing where the model predicts motion; a jammed valve moves where it predicts none
+    /// or the other way. Real-time safe.
+    fn valve_model(&mut self, dt: f64) {
+        let l = self.lengths();
+        let Some(h) = self.cfg.hydraulics else {
+            return;
+        };
+        // Drives not yet (or no longer) active ignore their spool commands.
+        if !self.state.controlled()
+            || !self.all_drives(DriveState::Active)
+            || self.cfg.mode != CommandMode::Spool
+            || !l.iter().all(|v| v.is_finite())
+        {
+            self.vm_restart();
+            return;
+        }
+        if self.vm.len == 0 {
+            for (p, d) in self.vm.ref_p.iter_mut().zip(self.meas.drives.iter()) {
+                *p = [d.pressure_a, d.pressure_b];
+            }
+        }
+        // The prediction to now: the commands in force over the period just measured (last
+        // cycle's), less the compression since the reference.
+        let mut now = [0.0; 6];
+        for (i, ((n, cum), (c, d))) in now
+            .iter_mut()
+            .zip(self.vm.cum.iter_mut())
+            .zip(self.cmd.actuators.iter().zip(self.meas.drives.iter()))
+            .enumerate()
+        {
+            *cum += h.velocity(i, c.spool, d.pressure_a, d.pressure_b) * dt;
+            let p0 = self.vm.ref_p.get(i).copied().unwrap_or([0.0; 2]);
+            let li = l.get(i).copied().unwrap_or(0.0);
+            *n = *cum - h.compression(i, li, d.pressure_a - p0[0], d.pressure_b - p0[1]);
+        }
+        let lag = ((VALVE_MODEL_LAG_S * 1e9 / self.cfg.period_ns as f64).round() as usize)
+            .min(VM_RING - 1);
+        self.vm.head = (self.vm.head + 1) % VM_RING;
+        if let Some(slot) = self.vm.ring.get_mut(self.vm.head) {
+            *slot = now;
+        }
+        self.vm.len = (self.vm.len + 1).min(VM_RING);
+        let late = if self.vm.len > lag {
+            self.vm
+                .ring
+                .get((self.vm.head + VM_RING - lag) % VM_RING)
+                .copied()
+                .unwrap_or(now)
+        } else {
+            self.vm
+                .ring
+                .get((self.vm.head + VM_RING + 1 - self.vm.len) % VM_RING)
+                .copied()
+                .unwrap_or(now)
+        };
+        if self.vm.cycles == 0 {
+            self.vm.start_m = l;
+            self.vm.start_now = now;
+            self.vm.start_late = late;
+        }
+        self.vm.cycles += 1;
+        let sf = &self.cfg.safety;
+        let (tol, gain) = (sf.valve_model_tolerance_m, sf.valve_model_gain_tolerance);
+        let mut worst: Option<(Actuator, f64, f64, f64)> = None;
+        for (i, a) in Actuator::ALL.into_iter().enumerate() {
+            // Its prediction stands on the chamber pressures: while the pressure check
+            // doubts them, that check (a few cycles) has the word.
+            if self.pressure_over.get(i).is_some_and(|c| *c > 0) {
+                continue;
+            }
+            let (Some(li), Some(m0), Some(n), Some(n0), Some(t), Some(t0)) = (
+                l.get(i),
+                self.vm.start_m.get(i),
+                now.get(i),
+                self.vm.start_now.get(i),
+                late.get(i),
+                self.vm.start_late.get(i),
+            ) else {
+                continue;
+            };
+            let m = li - m0;
+            let (p, q) = (n - n0, t - t0);
+            let allow = tol + gain * p.abs().max(q.abs());
+            let off = (p.min(q) - allow - m).max(m - p.max(q) - allow);
+            if off > 0.0 && worst.is_none_or(|(_, _, _, w)| off > w) {
+                worst = Some((a, p, m, off));
+            }
+        }
+        let window = (sf.valve_model_window_s * 1e9 / self.cfg.period_ns as f64)
+            .round()
+            .max(1.0);
+        if f64::from(self.vm.cycles) >= window {
+            self.vm.cycles = 0;
+        }
+        if let Some((actuator, predicted, measured, _)) = worst {
+            self.trip(Cause::ValveModelMismatch {
+                actuator,
+                predicted,
+                measured,
+            });
+        }
+    }
+
+    /// Forgets the valve model's history (its next cycle starts a window).
+    fn vm_restart(&mut self) {
+        self.vm = ValveModelState::default();
     }
 
     fn all_drives(&self, want: DriveState) -> bool {
@@ -920,6 +1318,8 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
         // Update.
         self.watch(hw);
         self.cross_check();
+        self.pressures();
+        self.valve_model(dt);
         self.sequence(dt);
         self.update(dt);
 

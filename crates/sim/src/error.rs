@@ -249,6 +249,14 @@ pub enum FaultSpecProblem {
     Number(core::num::ParseFloatError),
     /// A valve-gain factor that is not finite and positive.
     Factor(f64),
+    /// A drift rate that is not finite.
+    Rate(f64),
+    /// A valve opening outside ±1.
+    Opening(f64),
+    /// Not a chamber (a or b).
+    UnknownChamber,
+    /// The fault is a drive's (S1…T3), not the sensor/I/O node's.
+    NeedsDrive,
 }
 
 impl core::fmt::Display for FaultSpecProblem {
@@ -256,13 +264,20 @@ impl core::fmt::Display for FaultSpecProblem {
         match self {
             FaultSpecProblem::UnknownFault => f.write_str(
                 "unknown fault; one of drop, delay, stale, emcy, heartbeat-loss, stuck, estop, \
-                 hpu-fault, sensor-nan, sensor-offset, valve-gain",
+                 hpu-fault, sensor-nan, sensor-offset, valve-gain, frozen, drift, \
+                 pressure-sensor, supply-lost, pressure-ok-drop, stuck-open",
             ),
             FaultSpecProblem::NeedsNode => f.write_str("needs a node (S1…T3 or IO)"),
             FaultSpecProblem::UnknownNode => f.write_str("unknown node (S1…T3 or IO)"),
             FaultSpecProblem::NeedsValue => f.write_str("needs a value"),
             FaultSpecProblem::Number(e) => write!(f, "not a number: {e}"),
             FaultSpecProblem::Factor(k) => write!(f, "factor {k} must be positive"),
+            FaultSpecProblem::Rate(r) => write!(f, "drift rate {r} m/s must be finite"),
+            FaultSpecProblem::Opening(x) => {
+                write!(f, "spool opening {x} must be within -1 and 1")
+            }
+            FaultSpecProblem::UnknownChamber => f.write_str("unknown chamber (a or b)"),
+            FaultSpecProblem::NeedsDrive => f.write_str("needs a drive (S1…T3), not IO"),
         }
     }
 }

@@ -11,6 +11,7 @@ pub mod error;
 pub mod hardware;
 pub mod metrics;
 pub mod nodes;
+mod power;
 pub mod reduced;
 pub mod rig;
 pub mod run;
@@ -251,6 +252,7 @@ pub struct SimPlant {
     last_dt: f64,
     forces: Vector6,
     fault: Option<DynamicsError>,
+    power: power::PowerUnit,
 }
 
 impl SimPlant {
@@ -264,6 +266,10 @@ impl SimPlant {
     ) -> Result<Self, DynamicsError> {
         let plant = hydraulics::Plant::new(dynamics, hydraulics);
         let state = plant.rest_state(pose)?;
+        let power = power::PowerUnit::new(
+            hydraulics.supply.supply_pressure,
+            hydraulics.supply.tank_pressure,
+        );
         let mut s = Self {
             plant,
             state,
@@ -279,6 +285,7 @@ impl SimPlant {
             last_dt: 0.0,
             forces: Vector6::zeros(),
             fault: None,
+            power,
         };
         s.sample();
         s.delayed = s.current;
@@ -304,6 +311,16 @@ impl SimPlant {
     /// The true platform pose (absolute).
     fn pose(&self) -> Vector6 {
         self.state.pose.to_vector()
+    }
+
+    /// The true platform pose (absolute) and actuator lengths S1…T3 (the lengths of the
+    /// last good sample when the pose has no IK).
+    fn truth(&self) -> (Vector6, Vector6) {
+        let l = self
+            .plant
+            .actuator_motion(&self.state)
+            .map_or_else(|_| self.current.lengths(), |(l, _)| l);
+        (self.pose(), l)
     }
 
     /// The first failure of the model (the state is frozen from then on).
@@ -347,7 +364,10 @@ impl SimPlant {
                 return 0.0;
             };
             let l = motion.map_or(c.position, |(l, _)| l.get(i).copied().unwrap_or(0.0));
-            valve_spool(commands.mode, c, &self.drive, cyl, &h.supply, st, l)
+            self.power.spool(
+                i,
+                valve_spool(commands.mode, c, &self.drive, cyl, &h.supply, st, l),
+            )
         })
     }
 }
@@ -359,6 +379,7 @@ impl Plant for SimPlant {
         if self.fault.is_some() || !(dt > 0.0 && dt.is_finite()) {
             return;
         }
+        self.plant.hydraulics.supply.supply_pressure = self.power.step(dt);
         let u = self.spools(commands);
         match self.plant.step(&mut self.state, &u, dt) {
             Ok(f) => self.forces = f,
@@ -383,6 +404,20 @@ impl Plant for SimPlant {
 
     fn scale_valve_gain(&mut self, k: f64) -> bool {
         self.plant.hydraulics.scale_valve_flow_gain(k);
+        true
+    }
+
+    fn power_unit(&mut self, pump: bool, dump_closed: bool) {
+        self.power.set_outputs(pump, dump_closed);
+    }
+
+    fn stick_valve(&mut self, index: usize, spool: f64) -> bool {
+        self.power.stick(index, spool);
+        true
+    }
+
+    fn lose_supply(&mut self) -> bool {
+        self.power.lose();
         true
     }
 }

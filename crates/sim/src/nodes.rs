@@ -12,7 +12,7 @@ use shaketable_canbus::config::NetworkPlan;
 use shaketable_canbus::device::{Device, ExternalFeedback, ExternalSensor};
 use shaketable_canbus::frame::CanFrame;
 use shaketable_canbus::profile::{
-    DriveState, FaultBits, IoInputs, Setpoint as CanSetpoint, ACCEL_MPS2_PER_COUNT,
+    DriveState, FaultBits, IoInputs, IoOutputs, Setpoint as CanSetpoint, ACCEL_MPS2_PER_COUNT,
     ANGULAR_ACCEL_LIMIT, ANGULAR_ACCEL_RADPS2_PER_COUNT, FORCE_N_PER_COUNT, POSITION_M_PER_COUNT,
     PRESSURE_PA_PER_COUNT, ROTATION_RAD_PER_COUNT, SPECIMEN_ACCEL_LIMIT, SPOOL_FULL_SCALE,
     TRANSLATION_M_PER_COUNT,
@@ -57,7 +57,34 @@ pub enum FaultKind {
     /// The plant changes: every servo valve's flow gain times this factor (e.g. 0.7 for
     /// −30 %), once, from the fault's time on.
     ValveGain(f64),
+    /// The drive's length transducer freezes at its reading at the fault's time (its TPDOs
+    /// go on, sequence counter advancing).
+    FrozenLength(Node),
+    /// The drive's length transducer drifts at this rate, m/s, from the fault's time on.
+    LengthDrift(Node, f64),
+    /// One chamber pressure transducer of the drive fails and reads 0 Pa.
+    PressureSensor(Node, Chamber),
+    /// The power unit's pump stops delivering while its pressure switch still reports
+    /// HPU_PRESSURE_OK: the supply decays as the accumulator drains (plant change, once).
+    SupplyLost,
+    /// The power unit's HPU_PRESSURE_OK input drops (the pressure switch opens).
+    PressureOkDrop,
+    /// The drive's servo valve jams with its spool at this opening (±1), whatever it is
+    /// commanded (plant change, once).
+    StuckOpen(Node, f64),
 }
+
+/// A cylinder chamber, for the pressure-transducer fault.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Chamber {
+    /// Cap side (extension chamber).
+    A,
+    /// Rod side.
+    B,
+}
+
+/// The spool opening a `stuck-open` fault jams at when the switch names none.
+const STUCK_OPEN_DEFAULT: f64 = 0.3;
 
 impl FaultKind {
     /// Parses `name[:node[:value]]` as the drive simulator's `--fault` switch takes it, e.g.
@@ -92,6 +119,14 @@ impl FaultKind {
                 .map(|x| (x, at))
                 .map_err(|e| err(at, FaultSpecProblem::Number(e)))
         };
+        // The transducer and valve faults are a drive's.
+        let drive = |v: Option<(&str, usize)>| -> Result<Node, FaultSpecError> {
+            let at = v.map_or(end, |(_, at)| at);
+            match node(v)? {
+                6 => Err(err(at, FaultSpecProblem::NeedsDrive)),
+                n => Ok(n),
+            }
+        };
         Ok(match name {
             "drop" => FaultKind::DropFeedback(node(parts.next())?),
             "delay" => {
@@ -112,6 +147,43 @@ impl FaultKind {
                     return Err(err(at, FaultSpecProblem::Factor(k)));
                 }
                 FaultKind::ValveGain(k)
+            }
+            "frozen" => FaultKind::FrozenLength(drive(parts.next())?),
+            "drift" => {
+                let n = drive(parts.next())?;
+                let (r, at) = num(parts.next())?;
+                if !r.is_finite() {
+                    return Err(err(at, FaultSpecProblem::Rate(r)));
+                }
+                FaultKind::LengthDrift(n, r)
+            }
+            "pressure-sensor" => {
+                let n = drive(parts.next())?;
+                let (c, at) = parts
+                    .next()
+                    .ok_or_else(|| err(end, FaultSpecProblem::NeedsValue))?;
+                let chamber = match c {
+                    "a" | "A" => Chamber::A,
+                    "b" | "B" => Chamber::B,
+                    _ => return Err(err(at, FaultSpecProblem::UnknownChamber)),
+                };
+                FaultKind::PressureSensor(n, chamber)
+            }
+            "supply-lost" => FaultKind::SupplyLost,
+            "pressure-ok-drop" => FaultKind::PressureOkDrop,
+            "stuck-open" => {
+                let n = drive(parts.next())?;
+                let x = match parts.next() {
+                    None => STUCK_OPEN_DEFAULT,
+                    Some(v) => {
+                        let (x, at) = num(Some(v))?;
+                        if !(x.is_finite() && x.abs() <= 1.0) {
+                            return Err(err(at, FaultSpecProblem::Opening(x)));
+                        }
+                        x
+                    }
+                };
+                FaultKind::StuckOpen(n, x)
             }
             _ => return Err(err(1, FaultSpecProblem::UnknownFault)),
         })
@@ -155,6 +227,10 @@ pub struct SimNodes<P: Plant, T: Transport> {
     pub steps: u64,
     /// The first transport error met while serving as [`Peers`] (which has no error path).
     error: Option<TransportError>,
+    /// Bus time of the last SYNC served, s (the sensor faults' clock).
+    now_s: f64,
+    /// The readings frozen length transducers hold, S1…T3.
+    frozen: [Option<f64>; 6],
 }
 
 fn node_index(role: NodeRole) -> usize {
@@ -220,6 +296,8 @@ impl<P: Plant, T: Transport> SimNodes<P, T> {
             applied: Vec::new(),
             steps: 0,
             error: None,
+            now_s: 0.0,
+            frozen: [None; 6],
         };
         s.publish();
         s
@@ -319,19 +397,43 @@ impl<P: Plant, T: Transport> SimNodes<P, T> {
             self.last_cmd = cmd;
             let now = at as f64 * 1e-9;
             for (f, done) in self.faults.iter().zip(self.applied.iter_mut()) {
-                if let (FaultKind::ValveGain(k), false) = (f.kind, *done) {
-                    if f.at <= now {
-                        // A plant without the change just runs on unchanged.
-                        let _ = self.plant.scale_valve_gain(k);
-                        *done = true;
-                    }
+                if *done || f.at > now {
+                    continue;
                 }
+                // A plant without the change just runs on unchanged.
+                match f.kind {
+                    FaultKind::ValveGain(k) => {
+                        let _ = self.plant.scale_valve_gain(k);
+                    }
+                    FaultKind::SupplyLost => {
+                        let _ = self.plant.lose_supply();
+                    }
+                    FaultKind::StuckOpen(n, x) => {
+                        let _ = self.plant.stick_valve(usize::from(n), x);
+                    }
+                    _ => continue,
+                }
+                *done = true;
+            }
+            // The power unit follows the I/O node's outputs (pressure stages, dump valve).
+            if let Some(o) = self
+                .buses
+                .iter()
+                .flat_map(|b| b.nodes.iter())
+                .find(|(i, _)| *i == 6)
+                .map(|(_, d)| d.io_outputs().0)
+            {
+                let pump =
+                    o & (IoOutputs::LOW_PRESSURE_STAGE | IoOutputs::HIGH_PRESSURE_STAGE) != 0;
+                self.plant
+                    .power_unit(pump, o & IoOutputs::DUMP_VALVE_CLOSED != 0);
             }
             self.plant.step(&cmd, dt.min(0.05));
             self.plant.measure(&mut self.meas);
             self.steps += 1;
         }
         self.last_sync = Some(at);
+        self.now_s = at as f64 * 1e-9;
         self.publish();
         // Faults that act on the devices.
         let nan = self.active(at, |k| *k == FaultKind::SensorNaN);
@@ -346,6 +448,7 @@ impl<P: Plant, T: Transport> SimNodes<P, T> {
             .sum();
         let estop = self.active(at, |k| *k == FaultKind::EstopOpen);
         let hpu = self.active(at, |k| *k == FaultKind::PowerUnitFault);
+        let ok_drop = self.active(at, |k| *k == FaultKind::PressureOkDrop);
         let t = at as f64 * 1e-9;
         let faults = self.faults.clone();
         for b in &mut self.buses {
@@ -375,6 +478,9 @@ impl<P: Plant, T: Transport> SimNodes<P, T> {
                     if hpu {
                         set |= IoInputs::HPU_FAULT;
                     }
+                    if ok_drop {
+                        clear |= IoInputs::HPU_PRESSURE_OK;
+                    }
                     d.force_inputs(set, clear);
                     if nan || offset != 0.0 {
                         let mut s =
@@ -399,10 +505,32 @@ impl<P: Plant, T: Transport> SimNodes<P, T> {
             pressure_a: 0,
             pressure_b: 0,
         }; 6];
+        let t = self.now_s;
         for (i, f) in fbs.iter_mut().enumerate() {
-            let Some(d) = self.meas.drives.get(i) else {
+            let Some(mut d) = self.meas.drives.get(i).copied() else {
                 continue;
             };
+            // Transducer faults change what the drive reports, not the plant.
+            for x in &self.faults {
+                if x.at > t {
+                    continue;
+                }
+                match x.kind {
+                    FaultKind::FrozenLength(n) if usize::from(n) == i => {
+                        if let Some(v) = self.frozen.get_mut(i) {
+                            d.length = *v.get_or_insert(d.length);
+                        }
+                    }
+                    FaultKind::LengthDrift(n, r) if usize::from(n) == i => {
+                        d.length += r * (t - x.at);
+                    }
+                    FaultKind::PressureSensor(n, c) if usize::from(n) == i => match c {
+                        Chamber::A => d.pressure_a = 0.0,
+                        Chamber::B => d.pressure_b = 0.0,
+                    },
+                    _ => {}
+                }
+            }
             let off = self.calib.get(i).map_or([0.0; 2], |c| c.pressure_offset);
             let p = |v: f64, o: f64| {
                 let c = ((v - o) / PRESSURE_PA_PER_COUNT).round();
@@ -612,6 +740,40 @@ mod tests {
         );
         let e = FaultKind::parse("valve-gain:-1").unwrap_err();
         assert_eq!((e.column, e.problem), (12, FaultSpecProblem::Factor(-1.0)));
+        assert_eq!(
+            FaultKind::parse("frozen:S1"),
+            Ok(FaultKind::FrozenLength(0))
+        );
+        assert_eq!(
+            FaultKind::parse("drift:S2:0.001"),
+            Ok(FaultKind::LengthDrift(1, 0.001))
+        );
+        assert_eq!(
+            FaultKind::parse("pressure-sensor:T1:a"),
+            Ok(FaultKind::PressureSensor(3, Chamber::A))
+        );
+        assert_eq!(FaultKind::parse("supply-lost"), Ok(FaultKind::SupplyLost));
+        assert_eq!(
+            FaultKind::parse("pressure-ok-drop"),
+            Ok(FaultKind::PressureOkDrop)
+        );
+        assert_eq!(
+            FaultKind::parse("stuck-open:S3"),
+            Ok(FaultKind::StuckOpen(2, STUCK_OPEN_DEFAULT))
+        );
+        assert_eq!(
+            FaultKind::parse("stuck-open:T2:-0.5"),
+            Ok(FaultKind::StuckOpen(4, -0.5))
+        );
+        let e = FaultKind::parse("frozen:IO").unwrap_err();
+        assert_eq!((e.column, e.problem), (8, FaultSpecProblem::NeedsDrive));
+        let e = FaultKind::parse("pressure-sensor:T1:c").unwrap_err();
+        assert_eq!(
+            (e.column, e.problem),
+            (20, FaultSpecProblem::UnknownChamber)
+        );
+        let e = FaultKind::parse("stuck-open:S3:2").unwrap_err();
+        assert_eq!((e.column, e.problem), (15, FaultSpecProblem::Opening(2.0)));
         let e = FaultKind::parse("quake").unwrap_err();
         assert_eq!((e.column, e.problem), (1, FaultSpecProblem::UnknownFault));
     }

@@ -101,6 +101,7 @@ pub struct ReducedPlant {
     delayed: Measurements,
     current: Measurements,
     fault: Option<ReducedFault>,
+    power: super::power::PowerUnit,
 }
 
 /// Forward kinematics of the lengths each step: warm-started from the last pose, converged
@@ -235,6 +236,10 @@ impl ReducedPlant {
             delayed: Measurements::zero(),
             current: Measurements::zero(),
             fault: None,
+            power: super::power::PowerUnit::new(
+                hydraulics.supply.supply_pressure,
+                hydraulics.supply.tank_pressure,
+            ),
         };
         s.sample();
         s.delayed = s.current;
@@ -277,6 +282,11 @@ impl ReducedPlant {
         self.time
     }
 
+    /// The true platform pose (absolute) and actuator lengths S1…T3.
+    fn truth(&self) -> (Vector6, Vector6) {
+        (self.pose.to_vector(), self.lengths)
+    }
+
     /// The first failure (the state is frozen from then on).
     fn fault(&self) -> Option<ReducedFault> {
         self.fault
@@ -295,7 +305,10 @@ impl ReducedPlant {
         ) else {
             return 0.0;
         };
-        valve_spool(commands.mode, c, &self.drive, cyl, &h.supply, st, l)
+        self.power.spool(
+            i,
+            valve_spool(commands.mode, c, &self.drive, cyl, &h.supply, st, l),
+        )
     }
 
     /// One sub-step of `h` seconds.
@@ -409,6 +422,7 @@ impl Plant for ReducedPlant {
             1
         };
         let h = dt / f64::from(n);
+        self.hydraulics.supply.supply_pressure = self.power.step(dt);
         let rates0 = self.rates;
         let lengths0 = self.lengths;
         for _ in 0..n {
@@ -453,6 +467,20 @@ impl Plant for ReducedPlant {
 
     fn scale_valve_gain(&mut self, k: f64) -> bool {
         self.hydraulics.scale_valve_flow_gain(k);
+        true
+    }
+
+    fn power_unit(&mut self, pump: bool, dump_closed: bool) {
+        self.power.set_outputs(pump, dump_closed);
+    }
+
+    fn stick_valve(&mut self, index: usize, spool: f64) -> bool {
+        self.power.stick(index, spool);
+        true
+    }
+
+    fn lose_supply(&mut self) -> bool {
+        self.power.lose();
         true
     }
 }
@@ -542,6 +570,15 @@ impl TablePlant {
         }
     }
 
+    /// The true state: the platform pose (absolute) and the actuator lengths S1…T3, for
+    /// tests that measure a fault's excursion (the sensors may be the fault).
+    pub fn truth(&self) -> (Vector6, Vector6) {
+        match self {
+            TablePlant::Full(p) => p.truth(),
+            TablePlant::Reduced(p) => p.truth(),
+        }
+    }
+
     /// The true platform pose (absolute).
     #[cfg(test)]
     fn pose(&self) -> Vector6 {
@@ -571,6 +608,27 @@ impl Plant for TablePlant {
         match self {
             TablePlant::Full(p) => p.scale_valve_gain(k),
             TablePlant::Reduced(p) => p.scale_valve_gain(k),
+        }
+    }
+
+    fn power_unit(&mut self, pump: bool, dump_closed: bool) {
+        match self {
+            TablePlant::Full(p) => p.power_unit(pump, dump_closed),
+            TablePlant::Reduced(p) => p.power_unit(pump, dump_closed),
+        }
+    }
+
+    fn stick_valve(&mut self, index: usize, spool: f64) -> bool {
+        match self {
+            TablePlant::Full(p) => p.stick_valve(index, spool),
+            TablePlant::Reduced(p) => p.stick_valve(index, spool),
+        }
+    }
+
+    fn lose_supply(&mut self) -> bool {
+        match self {
+            TablePlant::Full(p) => p.lose_supply(),
+            TablePlant::Reduced(p) => p.lose_supply(),
         }
     }
 }
