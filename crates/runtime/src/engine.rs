@@ -115,7 +115,7 @@ impl HydraulicModel {
     fn balance(&self, i: usize, pa: f64, pb: f64) -> Option<(f64, f64, f64)> {
         let (a, b) = (*self.area_a.get(i)?, *self.area_b.get(i)?);
         let n = a * a + b * b;
-        if !(n > 0.0) {
+        if n.is_nan() || n <= 0.0 {
             return None;
         }
         let (wa, wb) = (2.0 * b * b / n, 2.0 * a * a / n);
