@@ -109,6 +109,12 @@ pub struct Device {
     specimen_channels: u8,
     inputs_set: u8,
     inputs_clear: u8,
+    /// The input word last sent (sensor/I/O node), and a word frozen by fault injection.
+    inputs_sent: u8,
+    inputs_frozen: Option<u8>,
+    /// Interval between the last two SYNCs, and when the last command arrived.
+    sync_period: Option<Nanos>,
+    last_rpdo: Option<Nanos>,
     /// Last decode error of an RPDO.
     pub last_error: Option<DecodeError>,
     /// Counters.
@@ -141,6 +147,14 @@ pub struct ExternalSensor {
 }
 
 const RPDO_TIMEOUT_SYNCS: u32 = 3;
+/// Shortest time-based command deadline of a drive, ns. With no command for a quarter of
+/// its master-heartbeat consumer time (0x1016, as commissioned), but at least
+/// `RPDO_TIMEOUT_SYNCS + 1` SYNC periods and this long, an active or holding drive enters its
+/// fault reaction (valve to its fail-safe centre) even when no SYNC comes any more (the host
+/// stalled, the bus is off): RPDO deadline monitoring on the drive's own clock, not counted in
+/// SYNCs that may never arrive. Tied to the consumer time so that a deployment that allows
+/// the host long pauses (a VM) allows them here too.
+pub const COMMAND_DEADLINE_MIN_NS: Nanos = 10_000_000;
 
 impl Device {
     /// A node as configured; call [`Device::boot`] to power it up.
@@ -175,6 +189,10 @@ impl Device {
             specimen_channels: plan.specimen_channels,
             inputs_set: 0,
             inputs_clear: 0,
+            inputs_sent: 0,
+            inputs_frozen: None,
+            sync_period: None,
+            last_rpdo: None,
             last_error: None,
             stats: DeviceStats::default(),
         }
@@ -229,6 +247,12 @@ impl Device {
         self.inputs_clear = clear & 0x0F;
     }
 
+    /// Freezes the sensor/I/O node's input word at the value it last sent (fault injection: a
+    /// stuck input latch; the sequence counter goes on advancing), or releases it (`false`).
+    pub fn freeze_inputs(&mut self, frozen: bool) {
+        self.inputs_frozen = frozen.then_some(self.inputs_sent);
+    }
+
     /// Makes the next TPDO repeat the last sequence number (fault injection: a stale frame).
     pub fn repeat_sequence(&mut self) {
         self.tx_seq = self.tx_seq.wrapping_sub(1);
@@ -250,6 +274,8 @@ impl Device {
         self.last_cw = ControlWord(0);
         self.syncs_without_rpdo = 0;
         self.master_hb = None;
+        self.last_rpdo = None;
+        self.sync_period = None;
         self.next_hb = now;
         self.stats.boots += 1;
         let mut out = FrameBuf::default();
@@ -450,7 +476,7 @@ impl Device {
             return out;
         }
         if Some(cob) == self.pdo_cob(PdoDir::Rx, 0) {
-            self.on_rpdo1(frame);
+            self.on_rpdo1(now, frame);
         } else if Some(cob) == self.pdo_cob(PdoDir::Rx, 1) {
             self.on_rpdo2(frame);
         }
@@ -462,7 +488,7 @@ impl Device {
         self.last_error = Some(e);
     }
 
-    fn on_rpdo1(&mut self, frame: &CanFrame) {
+    fn on_rpdo1(&mut self, now: Nanos, frame: &CanFrame) {
         let node = self.role;
         if frame.is_fd() != self.fd {
             let message = if matches!(node, NodeRole::SensorIo) {
@@ -486,6 +512,7 @@ impl Device {
                     Ok(c) => {
                         self.rx_seq = Some(c.seq);
                         self.pending = Some(c);
+                        self.last_rpdo = Some(now);
                         self.stats.rpdo_ok += 1;
                     }
                     Err(e) => self.reject(e),
@@ -551,6 +578,9 @@ impl Device {
             Some(t) => ((now.saturating_sub(t)) as f64 * 1e-9).min(0.01),
             None => 0.0,
         };
+        if let Some(t) = self.last_sync {
+            self.sync_period = Some(now.saturating_sub(t));
+        }
         self.last_sync = Some(now);
         self.t += dt;
         if let NodeRole::Drive(_) = self.role {
@@ -568,14 +598,8 @@ impl Device {
             {
                 cause.0 |= FaultBits::COMMAND_TIMEOUT;
             }
-            let consumer = self.od_value(0x1016, 1);
-            let timeout_ms = u64::from(consumer & 0xFFFF);
-            if timeout_ms > 0 {
-                if let Some(t) = self.master_hb {
-                    if now.saturating_sub(t) > timeout_ms * 1_000_000 {
-                        cause.0 |= FaultBits::MASTER_HEARTBEAT;
-                    }
-                }
+            if self.master_heartbeat_lost(now) {
+                cause.0 |= FaultBits::MASTER_HEARTBEAT;
             }
             let in_fault = matches!(self.state, DriveState::FaultReaction | DriveState::Fault);
             if !cause.is_empty() && !in_fault && self.state != DriveState::NotReady {
@@ -610,6 +634,50 @@ impl Device {
             self.simulate(dt);
         }
         self.send_tpdo(out);
+    }
+
+    /// The master's heartbeat (consumer object 0x1016) is overdue.
+    fn master_heartbeat_lost(&self, now: Nanos) -> bool {
+        let timeout_ms = u64::from(self.od_value(0x1016, 1) & 0xFFFF);
+        timeout_ms > 0
+            && self
+                .master_hb
+                .is_some_and(|t| now.saturating_sub(t) > timeout_ms * 1_000_000)
+    }
+
+    /// The drive's own deadlines, on its own clock, between SYNCs: no command within the
+    /// command deadline ([`COMMAND_DEADLINE_MIN_NS`]: a quarter of the heartbeat consumer
+    /// time, at least four SYNC periods and 10 ms) or no master heartbeat within the consumer time, while active or holding →
+    /// fault reaction and EMCY, exactly as at a SYNC. What a drive does when the host falls
+    /// silent (stalled, bus-off): it no longer waits for a SYNC to notice. Allocation-free.
+    pub fn watch(&mut self, now: Nanos) -> FrameBuf {
+        let mut out = FrameBuf::default();
+        if !matches!(self.role, NodeRole::Drive(_))
+            || self.nmt != NmtState::Operational
+            || !matches!(self.state, DriveState::Active | DriveState::Hold)
+        {
+            return out;
+        }
+        let mut cause = FaultBits(0);
+        let consumer_ns = u64::from(self.od_value(0x1016, 1) & 0xFFFF) * 1_000_000;
+        let deadline = self
+            .sync_period
+            .map_or(0, |p| p.saturating_mul(Nanos::from(RPDO_TIMEOUT_SYNCS + 1)))
+            .max(consumer_ns / 4)
+            .max(COMMAND_DEADLINE_MIN_NS);
+        if self
+            .last_rpdo
+            .is_some_and(|t| now.saturating_sub(t) > deadline)
+        {
+            cause.0 |= FaultBits::COMMAND_TIMEOUT;
+        }
+        if self.master_heartbeat_lost(now) {
+            cause.0 |= FaultBits::MASTER_HEARTBEAT;
+        }
+        if !cause.is_empty() {
+            self.enter_fault(cause, &mut out);
+        }
+        out
     }
 
     fn simulate(&mut self, dt: f64) {
@@ -680,7 +748,14 @@ impl Device {
                 if pressure {
                     inputs |= IoInputs::HPU_PRESSURE_OK;
                 }
+                // The input scan latches the parity of the frame's sequence counter with the
+                // inputs: a latch that stops updating no longer follows the counter.
+                if self.tx_seq & 1 == 1 {
+                    inputs |= IoInputs::SEQ_PARITY;
+                }
                 let inputs = (inputs | self.inputs_set) & !self.inputs_clear;
+                let inputs = self.inputs_frozen.unwrap_or(inputs);
+                self.inputs_sent = inputs;
                 let mut s = SensorFeedback {
                     seq: self.tx_seq,
                     inputs: IoInputs(inputs),
@@ -737,7 +812,7 @@ impl Device {
 
     /// Time-driven work: the heartbeat producer. Allocation-free.
     pub fn tick(&mut self, now: Nanos) -> FrameBuf {
-        let mut out = FrameBuf::default();
+        let mut out = self.watch(now);
         let period_ms = u64::from(self.od_value(0x1017, 0));
         if period_ms > 0 && now >= self.next_hb && self.nmt != NmtState::BootUp {
             out.push(heartbeat_frame(self.cobs.heartbeat, self.nmt));

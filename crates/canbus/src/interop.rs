@@ -192,12 +192,13 @@ const fn accel(name: &'static str, start: u16) -> Signal {
 const fn pose(name: &'static str, start: u16, scale: f64, unit: &'static str) -> Signal {
     phys(name, start, 32, true, scale, unit, POSE_LIMIT as i64)
 }
-static SENSOR_FEEDBACK: [Signal; 14] = [
+static SENSOR_FEEDBACK: [Signal; 15] = [
     raw("Seq", 0, 8),
     raw("EstopChainClosed", 8, 1),
     raw("HpuReady", 9, 1),
     raw("HpuPressureOk", 10, 1),
     raw("HpuFault", 11, 1),
+    raw("SeqParity", 12, 1),
     accel("AccelX", 16),
     accel("AccelY", 32),
     accel("AccelZ", 48),

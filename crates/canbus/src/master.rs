@@ -16,6 +16,7 @@ use crate::codec::{
 use crate::config::{BusPlan, NetworkPlan, NodePlan};
 use crate::error::DecodeError;
 use crate::frame::CanFrame;
+use crate::message::MessageKind;
 use crate::node::{Actuator, NodeRole};
 use crate::od::{self, PdoDir};
 use crate::profile::{
@@ -49,6 +50,22 @@ pub enum MasterEvent {
     Decode(DecodeError),
     /// The bus state changed.
     Bus(BusState),
+    /// Two nodes answer on one node's TPDO1 COB-ID: in two consecutive cycles it arrived
+    /// more than once with sequence counters out of order (one behind, or one skipping
+    /// ahead) or with the same counter and other bytes. A node answers a SYNC exactly once; a
+    /// frame merely late arrives with its counter in order, and one received twice (CAN's
+    /// double reception) with the same counter and bytes.
+    DuplicateTpdo(NodeRole),
+}
+
+/// Consecutive cycles of duplicate evidence before [`MasterEvent::DuplicateTpdo`].
+const DUPLICATE_CYCLES: u8 = 2;
+
+/// FNV-1a over a payload (allocation-free): tells two frames' bytes apart.
+fn payload_sum(p: &[u8]) -> u32 {
+    p.iter().fold(0x811c_9dc5u32, |h, b| {
+        (h ^ u32::from(*b)).wrapping_mul(0x0100_0193)
+    })
 }
 
 const EVENTS: usize = 64;
@@ -116,6 +133,14 @@ struct Slot {
     /// TPDO2 arrived this cycle (nodes that send two, [`two_tpdos`]).
     fresh2: bool,
     missed: u64,
+    /// TPDO1 frames seen since the last SYNC (accepted or rejected as stale), and whether a
+    /// counter among them was out of order.
+    tpdo1_frames: u8,
+    tpdo1_disorder: bool,
+    /// FNV-1a sum of the last accepted TPDO1's payload.
+    tpdo1_sum: u32,
+    /// Consecutive cycles with more than one TPDO1 out of order.
+    duplicate_cycles: u8,
 }
 
 /// Counters of one bus.
@@ -211,6 +236,10 @@ impl BusMaster {
                 fresh: false,
                 fresh2: false,
                 missed: 0,
+                tpdo1_frames: 0,
+                tpdo1_disorder: false,
+                tpdo1_sum: 0,
+                duplicate_cycles: 0,
             })
             .collect();
         BusMaster {
@@ -379,6 +408,16 @@ impl BusMaster {
         for s in &mut self.slots {
             s.fresh = false;
             s.fresh2 = false;
+            if s.tpdo1_frames > 1 && s.tpdo1_disorder {
+                s.duplicate_cycles = s.duplicate_cycles.saturating_add(1);
+                if s.duplicate_cycles == DUPLICATE_CYCLES {
+                    self.events.push(MasterEvent::DuplicateTpdo(s.plan.role));
+                }
+            } else {
+                s.duplicate_cycles = 0;
+            }
+            s.tpdo1_frames = 0;
+            s.tpdo1_disorder = false;
         }
         self.report = CycleReport {
             missing: 0,
@@ -490,12 +529,32 @@ impl BusMaster {
 
     /// Handles one received frame. Real-time safe.
     pub fn on_frame(&mut self, r: &Received) {
+        let skipped = self.codec.skipped();
         let d = match self.codec.decode(&r.frame) {
             Ok(d) => d,
             Err(e) => {
                 self.stats.decode_errors += 1;
-                if matches!(e, DecodeError::StaleSequence { .. }) {
+                if let DecodeError::StaleSequence {
+                    node,
+                    message,
+                    last,
+                    got,
+                } = e
+                {
                     self.stats.stale += 1;
+                    if matches!(
+                        message,
+                        MessageKind::DriveFeedback | MessageKind::SensorFeedback
+                    ) {
+                        // The same counter and the same bytes again is CAN's double
+                        // reception of one frame (a retransmission after a late error), not
+                        // a second node; the same counter with other bytes is.
+                        let same = got == last
+                            && self
+                                .slot(node)
+                                .is_some_and(|s| s.tpdo1_sum == payload_sum(r.frame.payload()));
+                        self.note_tpdo1(node, !same);
+                    }
                 }
                 self.events.push(MasterEvent::Decode(e));
                 return;
@@ -529,6 +588,9 @@ impl BusMaster {
             Decoded::Emcy { node, emcy } => self.events.push(MasterEvent::Emcy(node, emcy)),
             Decoded::DriveFeedback { actuator, feedback } => {
                 self.note_rtt(rtt);
+                let ahead = self.codec.skipped() != skipped;
+                self.note_tpdo1(NodeRole::Drive(actuator), ahead);
+                self.accepted_tpdo1(NodeRole::Drive(actuator), r.frame.payload());
                 let mut change = None;
                 let fd = self.fd;
                 if let Some(s) = self.slot_mut(NodeRole::Drive(actuator)) {
@@ -571,6 +633,9 @@ impl BusMaster {
             }
             Decoded::SensorFeedback(sf) => {
                 self.note_rtt(rtt);
+                let ahead = self.codec.skipped() != skipped;
+                self.note_tpdo1(NodeRole::SensorIo, ahead);
+                self.accepted_tpdo1(NodeRole::SensorIo, r.frame.payload());
                 if let Some(s) = self.slot_mut(NodeRole::SensorIo) {
                     s.sensor = Some(sf);
                     s.fresh = true;
@@ -583,6 +648,23 @@ impl BusMaster {
                 }
             }
             _ => {}
+        }
+    }
+
+    /// Counts a TPDO1 of `node` since the last SYNC; `disorder`: its counter was out of order
+    /// or its bytes conflict with the accepted frame of the same counter.
+    fn note_tpdo1(&mut self, node: NodeRole, disorder: bool) {
+        if let Some(s) = self.slot_mut(node) {
+            s.tpdo1_frames = s.tpdo1_frames.saturating_add(1);
+            s.tpdo1_disorder |= disorder;
+        }
+    }
+
+    /// Remembers the accepted TPDO1's bytes (their sum) to tell a frame received twice from
+    /// a second node's.
+    fn accepted_tpdo1(&mut self, node: NodeRole, payload: &[u8]) {
+        if let Some(s) = self.slot_mut(node) {
+            s.tpdo1_sum = payload_sum(payload);
         }
     }
 

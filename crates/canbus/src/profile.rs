@@ -272,7 +272,11 @@ impl IoInputs {
     pub const HPU_PRESSURE_OK: u8 = 1 << 2;
     /// The HPU reports a fault.
     pub const HPU_FAULT: u8 = 1 << 3;
-    const DEFINED: u8 = 0x0F;
+    /// Parity of the frame's sequence counter, latched by the node's input scan with the
+    /// inputs (1 on odd counters): an input word that stops updating while the counter goes
+    /// on is seen within two frames (docs/safety.md, "stuck input word").
+    pub const SEQ_PARITY: u8 = 1 << 4;
+    const DEFINED: u8 = 0x1F;
 }
 
 /// Digital outputs of the sensor/I/O node.

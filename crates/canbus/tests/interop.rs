@@ -126,7 +126,7 @@ fn dbc_layouts_match_what_the_encoders_write() {
     let io = NodeRole::SensorIo;
     let s = SensorFeedback {
         seq: 9,
-        inputs: IoInputs(0b1011),
+        inputs: IoInputs(0b1_1011),
         accel: [-100, 200, 1000],
         pose: [-1, 2, -3, 400_000, -500_000, 600_000],
     };
@@ -140,6 +140,7 @@ fn dbc_layouts_match_what_the_encoders_write() {
             ("HpuReady", 1),
             ("HpuPressureOk", 0),
             ("HpuFault", 1),
+            ("SeqParity", 1),
             ("AccelX", -100),
             ("AccelY", 200),
             ("AccelZ", 1000),

@@ -5,7 +5,7 @@
 use shaketable_canbus::clock::{Clock, ManualClock};
 use shaketable_canbus::codec::NmtCommand;
 use shaketable_canbus::config::{check_deployment, NetworkPlan};
-use shaketable_canbus::device::{Device, ExternalSensor};
+use shaketable_canbus::device::{Device, ExternalFeedback, ExternalSensor};
 use shaketable_canbus::master::{CycleReport, MasterEvent, Network};
 use shaketable_canbus::profile::{DriveState, DriveTarget, FaultBits, MessageKind, Setpoint};
 use std::cell::RefCell;
@@ -377,6 +377,79 @@ fn duplicated_feedback_is_rejected_as_stale() {
         })
     )));
     assert_eq!(r.net.master_mut(1).unwrap().stats().stale, 2);
+}
+
+#[test]
+fn a_frame_received_twice_is_stale_and_no_duplicate_node() {
+    let mut r = activated();
+    r.buses[0].script(FaultRule {
+        cob_id: Some(0x181),
+        fault: Fault::Duplicate,
+        count: 5,
+    });
+    r.cycles(8);
+    let ev = r.events();
+    assert!(
+        !ev.iter()
+            .any(|e| matches!(e, MasterEvent::DuplicateTpdo(_))),
+        "{ev:?}"
+    );
+}
+
+#[test]
+fn a_second_node_answering_on_a_drives_cob_id_is_reported_after_two_cycles() {
+    for same_counter in [false, true] {
+        let mut r = activated();
+        // Another S2, configured as S2 is (a copy of it), on a port of its own: with its
+        // counter one behind, or with the same counter and a reading 20 mm off.
+        let i = r.device(NodeRole::Drive(Actuator::S2));
+        let mut dup = r.devices.borrow().0[i].0.clone();
+        if same_counter {
+            dup.set_external_feedback(Some(ExternalFeedback {
+                position: dup.position() + 200_000,
+                pressure_a: 10_000,
+                pressure_b: 10_000,
+            }));
+        } else {
+            dup.repeat_sequence();
+        }
+        let port = r.buses[0].port(true);
+        r.devices.borrow_mut().0.push((dup, port));
+        // One cycle with the second node answering is not yet a report.
+        r.cycles(1);
+        let ev = r.events();
+        assert!(
+            !ev.iter()
+                .any(|e| matches!(e, MasterEvent::DuplicateTpdo(_))),
+            "{ev:?}"
+        );
+        r.cycles(2);
+        let ev = r.events();
+        assert_eq!(
+            ev.iter()
+                .filter(|e| **e == MasterEvent::DuplicateTpdo(NodeRole::Drive(Actuator::S2)))
+                .count(),
+            1,
+            "same counter {same_counter}: {ev:?}"
+        );
+    }
+}
+
+#[test]
+fn a_drive_holds_on_its_own_clock_when_no_sync_comes() {
+    let mut r = activated();
+    // The master falls silent (no SYNC, no RPDO, no heartbeat); the drives' clock goes on.
+    let t0 = r.clock.now();
+    let i = r.device(NodeRole::Drive(Actuator::S1));
+    // A quarter of the 250 ms consumer time, then the drive faults on its own.
+    r.clock.advance_to(t0 + 60_000_000);
+    r.devices.borrow_mut().run();
+    assert_eq!(r.devices.borrow().0[i].0.state(), DriveState::Active);
+    r.clock.advance_to(t0 + 64_000_000);
+    r.devices.borrow_mut().run();
+    let d = &r.devices.borrow().0[i].0;
+    assert_eq!(d.state(), DriveState::FaultReaction);
+    assert_ne!(d.faults().0 & FaultBits::COMMAND_TIMEOUT, 0);
 }
 
 #[test]

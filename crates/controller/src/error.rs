@@ -144,6 +144,9 @@ pub enum FaultProblem {
     Time(std::num::ParseFloatError),
     /// The fault does not parse (it names its text and the column).
     Kind(FaultSpecError),
+    /// A fault of the host or its CAN controllers given to the drive simulator, which only
+    /// serves the nodes (`shaketable simulate` applies it).
+    HostFault,
 }
 
 impl Error {
@@ -190,6 +193,11 @@ impl core::fmt::Display for Error {
                 FaultProblem::Time(e) => write!(f, "--fault {switch}: {e}"),
                 // The fault's own error quotes the fault's text and the column.
                 FaultProblem::Kind(e) => write!(f, "{e}"),
+                FaultProblem::HostFault => write!(
+                    f,
+                    "--fault {switch}: a fault of the host or its CAN controllers; the drive \
+                     simulator serves only the nodes (use `shaketable simulate --fault`)"
+                ),
             },
             Error::Transport(e) => write!(f, "simulated bus: {e}"),
             Error::OpenBus {

@@ -33,7 +33,8 @@ enum Command {
         /// Write telemetry (simulate.npy, simulate.json) into this directory.
         #[arg(long, value_name = "DIR")]
         telemetry: Option<PathBuf>,
-        /// Inject a fault: `<seconds>@<fault>`, e.g. `5@heartbeat-loss:T2` (repeatable).
+        /// Inject a fault: `<seconds>@<fault>`, e.g. `5@heartbeat-loss:T2` (repeatable);
+        /// the host's own: `stall:SECONDS`, `error-passive:BUS`, `buses-off`.
         #[arg(long, value_name = "T@FAULT")]
         fault: Vec<String>,
         /// Pace the loop on the real clock (loop jitter figures) instead of simulated time.

@@ -245,6 +245,34 @@ pub enum Cause {
         /// How.
         kind: TestControllerFault,
     },
+    // Host and bus faults (issue #14).
+    /// The loop missed its period: this long between two wake-ups, beyond
+    /// `loop.max_period_ms` (the host stalled).
+    PeriodMissed {
+        /// The period measured, ms.
+        period_ms: f64,
+    },
+    /// A node sent a boot-up message mid-run: it reset, is pre-operational again and
+    /// sends no PDOs; it is not restarted.
+    NodeRebooted {
+        /// The node.
+        node: NodeRole,
+    },
+    /// A bus's CAN controller reached error-passive (an error counter ≥ 128): frames still
+    /// pass, but the bus is failing.
+    BusErrorPassive {
+        /// Bus index in the deployment.
+        bus: u8,
+    },
+    /// The sensor/I/O node's input word no longer follows its sequence counter (its
+    /// sequence-parity bit): the inputs, the E-stop chain's among them, are stuck.
+    IoInputsStuck,
+    /// Two nodes answer on one node's TPDO COB-ID (frames twice a cycle, counters out of
+    /// order).
+    DuplicateNode {
+        /// The node whose COB-ID is answered twice.
+        node: NodeRole,
+    },
 }
 
 impl Cause {
@@ -259,7 +287,8 @@ impl Cause {
             | Cause::TrackingError { .. }
             | Cause::Unreachable { .. }
             | Cause::TestAbort { .. }
-            | Cause::TestController { .. } => Reaction::ControlledStop,
+            | Cause::TestController { .. }
+            | Cause::BusErrorPassive { .. } => Reaction::ControlledStop,
             _ => Reaction::EmergencyStop,
         }
     }
@@ -297,6 +326,11 @@ impl Cause {
             Cause::TrackingErrorStopping { .. } => 25,
             Cause::TestAbort { .. } => 26,
             Cause::TestController { .. } => 27,
+            Cause::PeriodMissed { .. } => 40,
+            Cause::NodeRebooted { .. } => 41,
+            Cause::BusErrorPassive { .. } => 42,
+            Cause::IoInputsStuck => 43,
+            Cause::DuplicateNode { .. } => 44,
         }
     }
 
@@ -325,11 +359,16 @@ impl Cause {
             Cause::TrackingErrorStopping { .. } => "tracking_error_stopping",
             Cause::TestAbort { .. } => "test_abort",
             Cause::TestController { .. } => "test_controller",
+            Cause::PeriodMissed { .. } => "period_missed",
+            Cause::NodeRebooted { .. } => "node_rebooted",
+            Cause::BusErrorPassive { .. } => "bus_error_passive",
+            Cause::IoInputsStuck => "io_inputs_stuck",
+            Cause::DuplicateNode { .. } => "duplicate_node",
         }
     }
 
     /// Cause names by code (index = code), for the telemetry metadata.
-    pub const NAMES: [(u16, &'static str); 22] = [
+    pub const NAMES: [(u16, &'static str); 27] = [
         (1, "profile_end"),
         (2, "operator_abort"),
         (3, "signal"),
@@ -352,6 +391,11 @@ impl Cause {
         (25, "tracking_error_stopping"),
         (26, "test_abort"),
         (27, "test_controller"),
+        (40, "period_missed"),
+        (41, "node_rebooted"),
+        (42, "bus_error_passive"),
+        (43, "io_inputs_stuck"),
+        (44, "duplicate_node"),
     ];
 }
 
@@ -410,6 +454,25 @@ impl fmt::Display for Cause {
                 }
                 TestControllerFault::Failed => "vibration test controller failed",
             }),
+            Cause::PeriodMissed { period_ms } => write!(
+                f,
+                "loop period missed: {period_ms:.1} ms between two cycles (host stalled)"
+            ),
+            Cause::NodeRebooted { node } => {
+                write!(
+                    f,
+                    "{node} rebooted mid-run (boot-up message; not restarted)"
+                )
+            }
+            Cause::BusErrorPassive { bus } => {
+                write!(f, "bus {bus} error-passive (error counter at 128 or more)")
+            }
+            Cause::IoInputsStuck => f.write_str(
+                "sensor/I/O node's input word stuck (does not follow its sequence counter)",
+            ),
+            Cause::DuplicateNode { node } => {
+                write!(f, "a second node answers on {node}'s TPDO COB-ID")
+            }
         }
     }
 }

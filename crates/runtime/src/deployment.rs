@@ -128,6 +128,13 @@ pub enum Problem {
     },
     /// Not finite.
     NotFinite,
+    /// A period watchdog bound not above one loop period or above its maximum.
+    PeriodBound {
+        /// One loop period, ms (excluded).
+        period_ms: f64,
+        /// Largest allowed, ms.
+        max_ms: f64,
+    },
     /// Not exactly one calibration entry for an actuator.
     Calibrations {
         /// The actuator.
@@ -168,6 +175,10 @@ impl fmt::Display for Problem {
             Problem::NotPositive => f.write_str("must be a positive number"),
             Problem::AtLeast { min } => write!(f, "must be at least {min}"),
             Problem::Between { min, max } => write!(f, "must be between {min} and {max}"),
+            Problem::PeriodBound { period_ms, max_ms } => write!(
+                f,
+                "must be more than one loop period ({period_ms} ms) and at most {max_ms} ms"
+            ),
             Problem::NotFinite => f.write_str("must be finite"),
             Problem::Calibrations { actuator, found } => {
                 write!(f, "needs exactly one entry for {actuator} (found {found})")
@@ -267,6 +278,28 @@ pub struct LoopConfig {
     /// warn and go on; set true on the rack PC).
     #[serde(default)]
     pub require_realtime: bool,
+    /// Period watchdog: a period (wake-up to wake-up) longer than this is an emergency stop,
+    /// ms; (one period, [`MAX_PERIOD_MS`]]. Absent: three periods, within that range where
+    /// the rate allows ([`LoopConfig::max_period_s`]).
+    #[serde(default)]
+    pub(crate) max_period_ms: Option<f64>,
+}
+
+/// Largest `loop.max_period_ms`: with the loop silent this long the drives have long held
+/// on their own command deadline (`shaketable_canbus::device::COMMAND_DEADLINE_MIN_NS`),
+/// and a stall beyond it is no jitter.
+pub const MAX_PERIOD_MS: f64 = 50.0;
+
+impl LoopConfig {
+    /// The period watchdog's bound, s: `max_period_ms`, or by default three periods but no
+    /// more than [`MAX_PERIOD_MS`] (and never less than 1.5 periods).
+    pub fn max_period_s(&self) -> f64 {
+        let period = 1.0 / self.rate_hz;
+        match self.max_period_ms {
+            Some(ms) => ms * 1e-3,
+            None => (3.0 * period).min(MAX_PERIOD_MS * 1e-3).max(1.5 * period),
+        }
+    }
 }
 
 /// `[lifecycle]`: timings of the start-up and shut-down sequence.
@@ -534,6 +567,21 @@ impl Deployment {
                 ));
             }
         }
+        // The period watchdog's bound (#14 link faults): above one period, at most
+        // MAX_PERIOD_MS.
+        if let Some(ms) = l.max_period_ms {
+            let period_ms = 1e3 / l.rate_hz;
+            if !(ms.is_finite() && ms > period_ms && ms <= MAX_PERIOD_MS) {
+                return Err(bad(
+                    "loop.max_period_ms",
+                    ms,
+                    Problem::PeriodBound {
+                        period_ms,
+                        max_ms: MAX_PERIOD_MS,
+                    },
+                ));
+            }
+        }
         let pos = |field: &str, v: f64| {
             if v.is_finite() && v > 0.0 {
                 Ok(())
@@ -788,6 +836,34 @@ mod tests {
         assert_eq!(
             e.to_string(),
             "deployment: safety.stale_cycles = 0: must be at least 1"
+        );
+    }
+
+    #[test]
+    fn the_period_watchdog_bound_is_above_one_period_and_at_most_its_maximum() {
+        let d = Deployment::default_deployment().unwrap();
+        assert!(
+            (d.loop_.max_period_s() - 0.003).abs() < 1e-12,
+            "three periods"
+        );
+        let with = |v: &str| {
+            DEFAULT_DEPLOYMENT.replace("# max_period_ms = 3.0", &format!("max_period_ms = {v} #"))
+        };
+        let d = Deployment::from_toml(&with("5.0")).unwrap();
+        assert!((d.loop_.max_period_s() - 0.005).abs() < 1e-12);
+        for bad in ["1.0", "0.5", "50.5", "1e308", "nan", "-3.0"] {
+            let e = Deployment::from_toml(&with(bad)).unwrap_err();
+            assert_eq!(e.field, "loop.max_period_ms", "{bad}: {e}");
+            assert!(
+                matches!(e.problem, Problem::PeriodBound { .. }),
+                "{bad}: {e}"
+            );
+        }
+        let e = Deployment::from_toml(&with("60")).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "deployment: loop.max_period_ms = 60: must be more than one loop period (1 ms) \
+             and at most 50 ms"
         );
     }
 

@@ -73,6 +73,8 @@ pub struct RuntimeConfig {
     pub period_ns: u64,
     /// Feedback window after SYNC, ns.
     feedback_ns: u64,
+    /// Longest period between two wake-ups before the period watchdog stops the run, ns.
+    max_period_ns: u64,
     /// Command mode.
     pub mode: CommandMode,
     /// Lifecycle timings.
@@ -93,6 +95,7 @@ impl RuntimeConfig {
         RuntimeConfig {
             period_ns,
             feedback_ns: (period_ns as f64 * d.loop_.feedback_fraction) as u64,
+            max_period_ns: (d.loop_.max_period_s() * 1e9).round() as u64,
             mode: d.can.command_mode,
             lifecycle: d.lifecycle.clone(),
             safety: d.safety.clone(),
@@ -219,6 +222,10 @@ pub struct Runtime<C: MotionController, R: Reference> {
     vel: [f64; 6],
     inputs: IoInputs,
     io_fresh_seen: bool,
+    /// Last 8 fresh input words: bit set where the word's sequence parity was wrong.
+    inputs_parity_bad: u8,
+    /// The loop's last period exceeded `max_period_ns` (ns measured), for the watchdog.
+    missed_period: Option<u64>,
     read: ReadStatus,
     stale: [u32; NODES],
     seen: [bool; NODES],
@@ -273,6 +280,8 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             vel: [0.0; 6],
             inputs: IoInputs(0),
             io_fresh_seen: false,
+            inputs_parity_bad: 0,
+            missed_period: None,
             read: ReadStatus::default(),
             stale: [0; NODES],
             seen: [false; NODES],
@@ -486,6 +495,9 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
         if let Some(i) = self.read.inputs {
             self.inputs = i;
             self.io_fresh_seen = true;
+            let odd = self.read.inputs_seq & 1 == 1;
+            let bad = (i.0 & IoInputs::SEQ_PARITY != 0) != odd;
+            self.inputs_parity_bad = (self.inputs_parity_bad << 1) | u8::from(bad);
             if let Some(seen) = self.seen.get_mut(IO) {
                 *seen = true;
             }
@@ -502,6 +514,15 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
 
     /// Watchdogs over what was read. Real-time safe.
     fn watch<H: Hardware>(&mut self, hw: &mut H) {
+        // Period watchdog, first (a stall explains the drives' timeouts reported below): a
+        // wake-up this late means the host stalled; the drives held on their own command
+        // deadline meanwhile, and nothing the loop computed before is current. An
+        // emergency stop, never a catch-up of the reference.
+        if let Some(ns) = self.missed_period.take() {
+            self.trip(Cause::PeriodMissed {
+                period_ms: ns as f64 * 1e-6,
+            });
+        }
         // Hardware events: heartbeats, EMCY, bus state, drive states.
         let t = self.now_s();
         while let Some(ev) = hw.poll_event() {
@@ -512,7 +533,16 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
                 HardwareEvent::DriveState { actuator, to } => {
                     self.emit(Event::Drive { t, actuator, to });
                 }
+                HardwareEvent::NodeRebooted(node) => self.trip(Cause::NodeRebooted { node }),
+                HardwareEvent::BusErrorPassive { bus } => self.trip(Cause::BusErrorPassive { bus }),
+                HardwareEvent::DuplicateNode(node) => self.trip(Cause::DuplicateNode { node }),
             }
+        }
+        // The I/O word must follow the frame's sequence counter (its parity bit): two wrong
+        // in the last eight fresh words and the inputs are stuck. Checked before the E-stop
+        // and pressure bits below, which a stuck word would report wrongly.
+        if self.inputs_parity_bad.count_ones() >= 2 {
+            self.trip(Cause::IoInputsStuck);
         }
         // Stale or missing feedback, per node, once the node has answered at all (before
         // that the start-up timeout covers it).
@@ -885,8 +915,19 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
         self.timing.jitter.record(jitter);
         self.timing.period.record(period);
         self.timing.cycles += 1;
+        if self.cycle_no > 0 && period > self.cfg.max_period_ns {
+            self.missed_period = Some(period);
+        }
+        // Time the set-point advances by: never more than the watchdog's bound, so a late
+        // period below it moves the reference by at most that, and one beyond it (which
+        // stops the run) not at all further.
         let dt = if self.cycle_no == 0 {
             self.cfg.period_ns as f64 * 1e-9
+        } else {
+            period.min(self.cfg.max_period_ns) as f64 * 1e-9
+        };
+        let dt_measured = if self.cycle_no == 0 {
+            dt
         } else {
             period as f64 * 1e-9
         };
@@ -908,10 +949,10 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             .zip(self.prev_len.iter_mut())
             .zip(l.iter())
         {
-            if p.is_finite() && n.is_finite() && dt > 0.0 {
+            if p.is_finite() && n.is_finite() && dt_measured > 0.0 {
                 // First-order filtered difference (≈ 5 ms), for the limiter's guards.
-                let raw = (n - *p) / dt;
-                let k = (dt / 0.005).min(1.0);
+                let raw = (n - *p) / dt_measured;
+                let k = (dt_measured / 0.005).min(1.0);
                 *v += k * (raw - *v);
             }
             *p = *n;

@@ -21,6 +21,9 @@ pub struct ReadStatus {
     pub(crate) drive_state: PerActuator<Option<DriveState>>,
     /// Slowest feedback round trip of this period over all buses, ns.
     pub(crate) rtt_max_ns: u64,
+    /// The sequence counter of the frame that carried `inputs` (its parity is latched into
+    /// the word's `SEQ_PARITY` bit by the node).
+    pub(crate) inputs_seq: u8,
 }
 
 /// Something the hardware reports between cycles' feedback (heartbeats, emergencies, bus
@@ -48,6 +51,16 @@ pub enum HardwareEvent {
         /// Its new state.
         to: DriveState,
     },
+    /// A node sent a boot-up message (it reset: pre-operational, no PDOs).
+    NodeRebooted(NodeRole),
+    /// A bus's controller went error-passive (an error counter reached 128).
+    BusErrorPassive {
+        /// Bus index in the deployment.
+        bus: u8,
+    },
+    /// A node's TPDO arrives twice a cycle with its counters out of order: a second node
+    /// answers on its COB-ID.
+    DuplicateNode(NodeRole),
 }
 
 /// A transport failure in the cycle: the bus it happened on.

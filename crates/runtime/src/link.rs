@@ -229,6 +229,15 @@ impl<T: Transport> OwnProfile<T> {
                     error,
                 })?;
         }
+        // The boot-ups of commissioning's own reset (a node may send two: power-up and
+        // reset) are no reboot mid-run: the cycle's first events are its own.
+        for (m, _) in self.net.buses_mut() {
+            while let Some(e) = m.pop_event() {
+                if !matches!(e, MasterEvent::BootUp(_)) {
+                    tracing::debug!(bus = m.bus_index(), "event during commissioning: {e:?}");
+                }
+            }
+        }
         Ok(expected.len())
     }
 
@@ -267,6 +276,7 @@ impl<T: Transport> OwnProfile<T> {
             self.last_io_seq = Some(s.seq);
             if fresh {
                 status.inputs = Some(s.inputs);
+                status.inputs_seq = s.seq;
                 let rel = s.pose_si();
                 let acc = s.accel_mps2();
                 let d = &self.decode;
@@ -385,6 +395,11 @@ impl<T: Transport> Hardware for OwnProfile<T> {
                         Some(HardwareEvent::Emcy { node, code: e.code })
                     }
                     MasterEvent::Bus(BusState::BusOff) => Some(HardwareEvent::BusOff { bus }),
+                    MasterEvent::Bus(BusState::Passive) => {
+                        Some(HardwareEvent::BusErrorPassive { bus })
+                    }
+                    MasterEvent::BootUp(role) => Some(HardwareEvent::NodeRebooted(role)),
+                    MasterEvent::DuplicateTpdo(role) => Some(HardwareEvent::DuplicateNode(role)),
                     MasterEvent::DriveState { actuator, to, .. } => {
                         Some(HardwareEvent::DriveState { actuator, to })
                     }

@@ -249,6 +249,10 @@ pub enum FaultSpecProblem {
     Number(core::num::ParseFloatError),
     /// A valve-gain factor that is not finite and positive.
     Factor(f64),
+    /// A host stall that is not finite and positive, s, or longer than [`crate::nodes::MAX_STALL_S`].
+    Stall(f64),
+    /// Not a bus index of the deployment's (0, 1, …).
+    UnknownBus,
 }
 
 impl core::fmt::Display for FaultSpecProblem {
@@ -256,13 +260,20 @@ impl core::fmt::Display for FaultSpecProblem {
         match self {
             FaultSpecProblem::UnknownFault => f.write_str(
                 "unknown fault; one of drop, delay, stale, emcy, heartbeat-loss, stuck, estop, \
-                 hpu-fault, sensor-nan, sensor-offset, valve-gain",
+                 hpu-fault, sensor-nan, sensor-offset, valve-gain, stall, reboot, error-passive, \
+                 buses-off, stuck-inputs, duplicate",
             ),
             FaultSpecProblem::NeedsNode => f.write_str("needs a node (S1…T3 or IO)"),
             FaultSpecProblem::UnknownNode => f.write_str("unknown node (S1…T3 or IO)"),
             FaultSpecProblem::NeedsValue => f.write_str("needs a value"),
             FaultSpecProblem::Number(e) => write!(f, "not a number: {e}"),
             FaultSpecProblem::Factor(k) => write!(f, "factor {k} must be positive"),
+            FaultSpecProblem::Stall(s) => write!(
+                f,
+                "stall of {s} s must be positive and at most {} s",
+                crate::nodes::MAX_STALL_S
+            ),
+            FaultSpecProblem::UnknownBus => f.write_str("not a bus index (0, 1, …)"),
         }
     }
 }

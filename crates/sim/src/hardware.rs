@@ -19,7 +19,7 @@ use shaketable_motion::io::{CommandMode, Commands, Measurements, Plant};
 use shaketable_runtime::hardware::{BusFault, Commissioning, Hardware, HardwareEvent, ReadStatus};
 use shaketable_runtime::link::{CommissionError, Decode, OwnProfile};
 
-use crate::nodes::SimNodes;
+use crate::nodes::{FaultAt, FaultKind, SimNodes};
 
 /// The master's transport in a simulation.
 type SimTransport<P> = WithPeers<MemPort, SimNodes<P, MemPort>>;
@@ -29,6 +29,10 @@ pub struct SimHardware<P: Plant> {
     link: OwnProfile<SimTransport<P>>,
     nodes: Rc<RefCell<SimNodes<P, MemPort>>>,
     peer_ns: Rc<Cell<u64>>,
+    /// How the nodes are run (timed, and wrapped as the caller asked).
+    around: AroundPeers,
+    /// The host's and its CAN controllers' faults ([`FaultKind::on_host`]), each applied once.
+    host_faults: Vec<(FaultAt, bool)>,
 }
 
 impl<P: Plant + 'static> SimHardware<P> {
@@ -45,6 +49,12 @@ impl<P: Plant + 'static> SimHardware<P> {
     ) -> Result<Self, TransportError> {
         let mut nodes = nodes;
         nodes.boot()?;
+        let host_faults = nodes
+            .faults()
+            .iter()
+            .filter(|f| f.kind.on_host())
+            .map(|f| (*f, false))
+            .collect();
         let nodes = Rc::new(RefCell::new(nodes));
         let peer_ns = Rc::new(Cell::new(0u64));
         let acc = peer_ns.clone();
@@ -66,7 +76,63 @@ impl<P: Plant + 'static> SimHardware<P> {
             link: OwnProfile::new(net, decode, mode),
             nodes,
             peer_ns,
+            around: timed,
+            host_faults,
         })
+    }
+}
+
+impl<P: Plant> SimHardware<P> {
+    /// Runs the simulated nodes once on the bus clock as it is, the master sending nothing:
+    /// what the nodes and the plant do on their own (a test lets them run on after the loop).
+    pub fn nodes_run(&self) {
+        self.run_nodes();
+    }
+
+    /// Runs the nodes once, as the master's transport does.
+    fn run_nodes(&self) {
+        let Ok(mut n) = self.nodes.try_borrow_mut() else {
+            return;
+        };
+        (self.around)(&mut || {
+            if let Err(e) = n.pump() {
+                n.note_error(e);
+            }
+        });
+    }
+
+    /// Applies the host faults due by now of kinds `which` selects (allocation-free).
+    fn host_faults(&mut self, which: fn(&FaultKind) -> bool) {
+        let now = self.link.now() as f64 * 1e-9;
+        let net = self.link.network();
+        for (f, done) in &mut self.host_faults {
+            if *done || f.at > now || !which(&f.kind) {
+                continue;
+            }
+            *done = true;
+            let port = |i: usize| net.transport(i).map(|t| t.inner());
+            match f.kind {
+                FaultKind::HostStall(s) => {
+                    if let Some(p) = port(0) {
+                        p.bus().clock().advance((s * 1e9) as u64);
+                    }
+                }
+                FaultKind::ErrorPassive(b) => {
+                    if let Some(p) = port(usize::from(b)) {
+                        // SocketCAN's CAN_ERR_CRTL with CAN_ERR_CRTL_TX_PASSIVE.
+                        p.bus().error_frame(0x0004, [0, 0x20, 0, 0, 0, 0, 128, 0]);
+                    }
+                }
+                FaultKind::BusesOff => {
+                    for i in 0..net.len() {
+                        if let Some(p) = port(i) {
+                            p.bus().bus_off(p);
+                        }
+                    }
+                }
+                _ => {}
+            }
+        }
     }
 
     /// The simulated nodes (their plant, devices and any transport error they met).
@@ -93,7 +159,15 @@ impl<P: Plant> Hardware for SimHardware<P> {
         m: &mut Measurements,
         status: &mut ReadStatus,
     ) -> Result<(), BusFault> {
-        self.link.read(deadline, m, status)
+        self.host_faults(|k| matches!(k, FaultKind::ErrorPassive(_) | FaultKind::BusesOff));
+        let r = self.link.read(deadline, m, status);
+        if r.is_err() {
+            // The master could not reach a bus, so nothing ran the nodes from its
+            // transport; they live on their own clocks (their deadlines, the plant) all the
+            // same.
+            self.run_nodes();
+        }
+        r
     }
 
     fn write(
@@ -102,7 +176,10 @@ impl<P: Plant> Hardware for SimHardware<P> {
         target: DriveTarget,
         outputs: IoOutputs,
     ) -> Result<(), BusFault> {
-        self.link.write(cmd, target, outputs)
+        let r = self.link.write(cmd, target, outputs);
+        // A stall after the commands went out: the next wake-up is that much later.
+        self.host_faults(|k| matches!(k, FaultKind::HostStall(_)));
+        r
     }
 
     fn poll_event(&mut self) -> Option<HardwareEvent> {

@@ -57,6 +57,38 @@ pub enum FaultKind {
     /// The plant changes: every servo valve's flow gain times this factor (e.g. 0.7 for
     /// −30 %), once, from the fault's time on.
     ValveGain(f64),
+    // Host and bus faults (issue #14). The host's and the buses' own are applied on the
+    // host's side of the in-memory bus (`SimHardware`; [`FaultKind::on_host`]), the others by
+    // the nodes.
+    /// The host stalls this many seconds once (its loop thread does not run; the bus time
+    /// goes on).
+    HostStall(f64),
+    /// The node resets once: boot-up message (0x700 + id, 0x00), pre-operational, no PDOs.
+    Reboot(Node),
+    /// The master's CAN controller on this bus goes error-passive (an error counter at 128).
+    ErrorPassive(u8),
+    /// The master's CAN controllers on every bus go bus-off.
+    BusesOff,
+    /// The sensor/I/O node's input word freezes at its value then (the input latch stops);
+    /// its sequence counter goes on.
+    StuckInputs,
+    /// A second node answers on this node's TPDO COB-ID at every SYNC, with a counter of its
+    /// own and a position 20 mm off.
+    DuplicateNode(Node),
+}
+
+/// Longest host stall the `stall` fault takes, s.
+pub const MAX_STALL_S: f64 = 60.0;
+
+impl FaultKind {
+    /// True for a fault of the host or of the master's CAN controllers, which the host's
+    /// side applies (`SimHardware`); the nodes, and so the drive simulator, cannot.
+    pub fn on_host(&self) -> bool {
+        matches!(
+            self,
+            FaultKind::HostStall(_) | FaultKind::ErrorPassive(_) | FaultKind::BusesOff
+        )
+    }
 }
 
 impl FaultKind {
@@ -113,6 +145,26 @@ impl FaultKind {
                 }
                 FaultKind::ValveGain(k)
             }
+            "stall" => {
+                let (d, at) = num(parts.next())?;
+                if !(d > 0.0 && d <= MAX_STALL_S) {
+                    return Err(err(at, FaultSpecProblem::Stall(d)));
+                }
+                FaultKind::HostStall(d)
+            }
+            "reboot" => FaultKind::Reboot(node(parts.next())?),
+            "error-passive" => {
+                let (v, at) = parts
+                    .next()
+                    .ok_or_else(|| err(end, FaultSpecProblem::NeedsValue))?;
+                FaultKind::ErrorPassive(
+                    v.parse::<u8>()
+                        .map_err(|_| err(at, FaultSpecProblem::UnknownBus))?,
+                )
+            }
+            "buses-off" => FaultKind::BusesOff,
+            "stuck-inputs" => FaultKind::StuckInputs,
+            "duplicate" => FaultKind::DuplicateNode(node(parts.next())?),
             _ => return Err(err(1, FaultSpecProblem::UnknownFault)),
         })
     }
@@ -132,6 +184,8 @@ struct SimBus<T: Transport> {
     t: T,
     nodes: Vec<(usize, Device)>,
     delayed: Vec<(Nanos, CanFrame)>,
+    /// Second nodes answering on a node's COB-IDs (fault injection), with the fault's time.
+    duplicates: Vec<(usize, Device, f64)>,
 }
 
 /// The emulated nodes of every bus, coupled to a plant.
@@ -146,6 +200,9 @@ pub struct SimNodes<P: Plant, T: Transport> {
     sync_cob: u16,
     half_period: Nanos,
     last_sync: Option<Nanos>,
+    /// Bus time up to which the plant has been stepped.
+    last_step: Option<Nanos>,
+    plan: NetworkPlan,
     meas: Measurements,
     last_cmd: Commands,
     faults: Vec<FaultAt>,
@@ -192,6 +249,7 @@ impl<P: Plant, T: Transport> SimNodes<P, T> {
                     })
                     .collect(),
                 delayed: Vec::new(),
+                duplicates: Vec::new(),
             })
             .collect();
         let mut meas = Measurements::zero();
@@ -211,6 +269,8 @@ impl<P: Plant, T: Transport> SimNodes<P, T> {
             sync_cob: plan.sync_cob_id,
             half_period: (0.5e9 / plan.rate_hz) as Nanos,
             last_sync: None,
+            last_step: None,
+            plan: plan.clone(),
             meas,
             last_cmd: Commands {
                 mode: plan.mode,
@@ -229,7 +289,58 @@ impl<P: Plant, T: Transport> SimNodes<P, T> {
     pub fn with_faults(mut self, faults: &[FaultAt]) -> Self {
         self.faults.extend_from_slice(faults);
         self.applied.resize(self.faults.len(), false);
+        for f in faults {
+            let FaultKind::DuplicateNode(n) = f.kind else {
+                continue;
+            };
+            for (bp, b) in self.plan.buses.iter().zip(self.buses.iter_mut()) {
+                for np in &bp.nodes {
+                    if node_index(np.role) != usize::from(n) {
+                        continue;
+                    }
+                    // The same node plan (so the same COB-IDs), another serial number and
+                    // its own counters; started at once, like a node that was always there.
+                    let mut d = Device::new(np, bp.is_fd(), self.plan.sync_cob_id, 9000);
+                    let _ = d.boot(0);
+                    let start = shaketable_canbus::codec::nmt_frame(
+                        shaketable_canbus::codec::NmtCommand::Start,
+                        0,
+                    );
+                    let _ = d.handle(0, &start);
+                    b.duplicates.push((usize::from(n), d, f.at));
+                }
+            }
+        }
         self
+    }
+
+    /// Keeps the first transport error met while run from outside (see [`Self::error`]).
+    pub fn note_error(&mut self, e: TransportError) {
+        self.error.get_or_insert(e);
+    }
+
+    /// The faults scheduled.
+    pub fn faults(&self) -> &[FaultAt] {
+        &self.faults
+    }
+
+    /// The NMT state of node `n` (0–5 the drives S1–T3, 6 the sensor/I/O node) as the node
+    /// itself has it.
+    pub fn nmt_state(&self, n: Node) -> Option<shaketable_canbus::codec::NmtState> {
+        self.buses
+            .iter()
+            .flat_map(|b| b.nodes.iter())
+            .find(|(i, _)| *i == usize::from(n))
+            .map(|(_, d)| d.nmt())
+    }
+
+    /// The device state of drive `n` (0–5) as the drive itself has it.
+    pub fn drive_state(&self, n: Node) -> Option<DriveState> {
+        self.buses
+            .iter()
+            .flat_map(|b| b.nodes.iter())
+            .find(|(i, _)| *i == usize::from(n))
+            .map(|(_, d)| d.state())
     }
 
     /// The first transport error the nodes met while answering from the master's transport
@@ -296,28 +407,54 @@ impl<P: Plant, T: Transport> SimNodes<P, T> {
         }
     }
 
-    /// At a SYNC: step the plant under the latched commands, encode the new measurements.
-    fn on_sync(&mut self, at: Nanos) {
-        if let Some(last) = self.last_sync {
-            if at < last + self.half_period {
-                return;
+    /// The commands the drives execute now: the latched one of an active drive, else hold.
+    fn commands(&self) -> Commands {
+        let mut cmd = Commands {
+            mode: self.mode,
+            actuators: shaketable_kinematics::PerActuator([ActuatorCommand::hold(0.0); 6]),
+        };
+        for b in &self.buses {
+            for (i, d) in &b.nodes {
+                if *i < 6 {
+                    if let Some(slot) = cmd.actuators.get_mut(*i) {
+                        *slot = self.decode_command(*i, d);
+                    }
+                }
             }
-            let dt = (at - last) as f64 * 1e-9;
-            let mut cmd = Commands {
-                mode: self.mode,
-                actuators: shaketable_kinematics::PerActuator([ActuatorCommand::hold(0.0); 6]),
+        }
+        cmd
+    }
+
+    /// Steps the plant from where it was to bus time `to`, one loop period at a time, with
+    /// the drives' own deadlines checked at every step ([`Device::watch`]): when SYNCs stop
+    /// (the host stalled, its controllers bus-off) the drives go on executing their last
+    /// command until their command deadline, then hold, and the plant moves as they make it.
+    fn advance_plant(&mut self, to: Nanos) {
+        let Some(mut t) = self.last_step else {
+            self.last_step = Some(to);
+            return;
+        };
+        let nominal = (2 * self.half_period).max(1);
+        // A bound on the catch-up's work (60 s of periods); beyond it the plant jumps.
+        let mut left = (60_000_000_000 / nominal).max(1);
+        while to > t && left > 0 {
+            let next = if to - t > nominal + nominal / 2 {
+                t + nominal
+            } else {
+                to
             };
-            for b in &self.buses {
-                for (i, d) in &b.nodes {
+            for b in &mut self.buses {
+                for (i, d) in &mut b.nodes {
                     if *i < 6 {
-                        if let Some(slot) = cmd.actuators.get_mut(*i) {
-                            *slot = self.decode_command(*i, d);
+                        let out = d.watch(next);
+                        if let Err(e) = Device::send_all(&mut b.t, &out) {
+                            self.error.get_or_insert(e);
                         }
                     }
                 }
             }
-            self.last_cmd = cmd;
-            let now = at as f64 * 1e-9;
+            let cmd = self.commands();
+            let now = next as f64 * 1e-9;
             for (f, done) in self.faults.iter().zip(self.applied.iter_mut()) {
                 if let (FaultKind::ValveGain(k), false) = (f.kind, *done) {
                     if f.at <= now {
@@ -327,9 +464,25 @@ impl<P: Plant, T: Transport> SimNodes<P, T> {
                     }
                 }
             }
-            self.plant.step(&cmd, dt.min(0.05));
-            self.plant.measure(&mut self.meas);
+            self.last_cmd = cmd;
+            self.plant.step(&cmd, ((next - t) as f64 * 1e-9).min(0.05));
             self.steps += 1;
+            t = next;
+            left -= 1;
+        }
+        self.last_step = Some(to);
+        self.plant.measure(&mut self.meas);
+    }
+
+    /// At a SYNC: step the plant under the latched commands, encode the new measurements.
+    fn on_sync(&mut self, at: Nanos) {
+        if let Some(last) = self.last_sync {
+            if at < last + self.half_period {
+                return;
+            }
+            self.advance_plant(at);
+        } else {
+            self.last_step = Some(at);
         }
         self.last_sync = Some(at);
         self.publish();
@@ -433,6 +586,7 @@ impl<P: Plant, T: Transport> SimNodes<P, T> {
     /// Serves every bus once: answers what arrived, runs heartbeats, sends delayed frames.
     #[allow(clippy::while_let_loop)]
     pub fn pump(&mut self) -> Result<(), TransportError> {
+        self.one_shot_faults()?;
         for bi in 0..self.buses.len() {
             loop {
                 let Some(b) = self.buses.get_mut(bi) else {
@@ -460,6 +614,31 @@ impl<P: Plant, T: Transport> SimNodes<P, T> {
                 let Some(b) = self.buses.get_mut(bi) else {
                     break;
                 };
+                for (n, d, from) in &mut b.duplicates {
+                    let out = d.handle(r.at, &r.frame);
+                    if *from > t {
+                        continue;
+                    }
+                    // Its own counter, and a reading 20 mm off the real one's.
+                    if let Some(m) = self.meas.drives.get(*n) {
+                        let c = self.calib.get(*n).copied().unwrap_or(Calib {
+                            zero: 0.0,
+                            span: 1.0,
+                            pressure_offset: [0.0; 2],
+                        });
+                        let raw = (m.length + 0.02 - c.zero) / c.span / POSITION_M_PER_COUNT;
+                        d.set_external_feedback(Some(ExternalFeedback {
+                            position: raw.round().clamp(-1e9, 1e9) as i32,
+                            pressure_a: 10_000,
+                            pressure_b: 10_000,
+                        }));
+                    }
+                    for f in out.as_slice() {
+                        if (0x180..0x580).contains(&f.cob_id()) {
+                            send(&mut b.t, f)?;
+                        }
+                    }
+                }
                 for (i, d) in &mut b.nodes {
                     let out = d.handle(r.at, &r.frame);
                     for f in out.as_slice() {
@@ -494,8 +673,47 @@ impl<P: Plant, T: Transport> SimNodes<P, T> {
                     .faults
                     .iter()
                     .any(|f| f.at <= t && f.kind == FaultKind::HeartbeatLoss(*i as u8));
-                if !lost {
-                    Device::send_all(&mut b.t, &out)?;
+                for f in out.as_slice() {
+                    // A lost heartbeat loses only the heartbeat (an EMCY still goes out).
+                    if !(lost && (0x700..0x780).contains(&f.cob_id())) {
+                        send(&mut b.t, f)?;
+                    }
+                }
+            }
+        }
+        // No SYNC for two periods (the host stalled or cannot send): the drives and the
+        // plant go on on their own.
+        let now = self.buses.first().map(|b| b.t.now());
+        if let (Some(now), Some(last)) = (now, self.last_step) {
+            if now > last + 4 * self.half_period {
+                self.advance_plant(now);
+                self.publish();
+            }
+        }
+        Ok(())
+    }
+
+    /// Faults that happen once at their time: a node's reset, the I/O latch freezing.
+    fn one_shot_faults(&mut self) -> Result<(), TransportError> {
+        for (f, done) in self.faults.iter().zip(self.applied.iter_mut()) {
+            if *done || !matches!(f.kind, FaultKind::Reboot(_) | FaultKind::StuckInputs) {
+                continue;
+            }
+            for b in &mut self.buses {
+                let now = b.t.now();
+                if (now as f64) * 1e-9 < f.at {
+                    continue;
+                }
+                *done = true;
+                for (i, d) in &mut b.nodes {
+                    match f.kind {
+                        FaultKind::Reboot(n) if usize::from(n) == *i => {
+                            let out = d.boot(now);
+                            Device::send_all(&mut b.t, &out)?;
+                        }
+                        FaultKind::StuckInputs if *i == 6 => d.freeze_inputs(true),
+                        _ => {}
+                    }
                 }
             }
         }
@@ -612,6 +830,26 @@ mod tests {
         );
         let e = FaultKind::parse("valve-gain:-1").unwrap_err();
         assert_eq!((e.column, e.problem), (12, FaultSpecProblem::Factor(-1.0)));
+        // The host and bus faults (issue #14).
+        assert_eq!(FaultKind::parse("stall:2"), Ok(FaultKind::HostStall(2.0)));
+        assert_eq!(FaultKind::parse("reboot:S2"), Ok(FaultKind::Reboot(1)));
+        assert_eq!(
+            FaultKind::parse("error-passive:1"),
+            Ok(FaultKind::ErrorPassive(1))
+        );
+        assert_eq!(FaultKind::parse("buses-off"), Ok(FaultKind::BusesOff));
+        assert_eq!(FaultKind::parse("stuck-inputs"), Ok(FaultKind::StuckInputs));
+        assert_eq!(
+            FaultKind::parse("duplicate:T3"),
+            Ok(FaultKind::DuplicateNode(5))
+        );
+        assert!(FaultKind::HostStall(1.0).on_host() && !FaultKind::Reboot(0).on_host());
+        let e = FaultKind::parse("stall:0").unwrap_err();
+        assert_eq!((e.column, e.problem), (7, FaultSpecProblem::Stall(0.0)));
+        let e = FaultKind::parse("stall:1e9").unwrap_err();
+        assert_eq!(e.problem, FaultSpecProblem::Stall(1e9));
+        let e = FaultKind::parse("error-passive:x").unwrap_err();
+        assert_eq!((e.column, e.problem), (15, FaultSpecProblem::UnknownBus));
         let e = FaultKind::parse("quake").unwrap_err();
         assert_eq!((e.column, e.problem), (1, FaultSpecProblem::UnknownFault));
     }

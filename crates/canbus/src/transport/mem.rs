@@ -173,6 +173,13 @@ pub struct MemPort {
     id: usize,
 }
 
+impl MemPort {
+    /// The bus this port is on (a test or a simulation injects bus faults through it).
+    pub fn bus(&self) -> &MemBus {
+        &self.bus
+    }
+}
+
 impl Transport for MemPort {
     fn send(&mut self, frame: &CanFrame) -> Result<(), TransportError> {
         let now = self.bus.clock.now();

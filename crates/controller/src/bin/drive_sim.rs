@@ -18,7 +18,8 @@ struct Cli {
     table: Option<PathBuf>,
     /// Inject a fault `<seconds>@<fault>`, timed from the simulator's start (repeatable):
     /// drop:N, delay:N:SECONDS, stale:N, emcy:N, heartbeat-loss:N, stuck:N, estop, hpu-fault,
-    /// sensor-nan, sensor-offset:METRES (N = S1…T3 or IO).
+    /// sensor-nan, sensor-offset:METRES, reboot:N, stuck-inputs, duplicate:N (N = S1…T3 or
+    /// IO). The host's faults (stall, error-passive, buses-off) are `shaketable simulate`'s.
     #[arg(long, value_name = "T@FAULT")]
     fault: Vec<String>,
     /// Exit after this many seconds without a received frame once traffic has started
@@ -42,6 +43,18 @@ fn main() -> ExitCode {
         .with_ansi(false)
         .try_init();
     let r = shaketable_controller::simulate::parse_faults(&cli.fault).and_then(|faults| {
+        // The host's and its controllers' faults are `shaketable simulate`'s to apply.
+        if let Some((text, _)) = cli
+            .fault
+            .iter()
+            .zip(&faults)
+            .find(|(_, f)| f.kind.on_host())
+        {
+            return Err(shaketable_controller::Error::Fault {
+                switch: text.clone(),
+                problem: shaketable_controller::error::FaultProblem::HostFault,
+            });
+        }
         let plant = shaketable_sim::PlantModel::parse(&cli.plant)
             .map_err(|e| shaketable_controller::Error::PlantSwitch(Box::new(e)))?;
         run(&shaketable_controller::drive_sim::DriveSimOptions {
