@@ -81,6 +81,7 @@ stage_system() {
     -e 's/^tracking_error_m = 0.01 /tracking_error_m = 0.05 /' \
     -e 's/^tracking_error_cycles = 3/tracking_error_cycles = 25/' \
     -e 's/^heartbeat_timeout_ms = 250/heartbeat_timeout_ms = 1000/' \
+    -e 's/^# max_period_ms = 3.0 .*/max_period_ms = 250.0/' \
     configs/deployment.toml >"$out/files/deployment-vcan.toml"
   cat >>"$out/files/deployment-vcan.toml" <<'EOF'
 
@@ -95,7 +96,8 @@ dp_gain = 20.0
 ff_acceleration = 0.03
 EOF
   for k in 'rate_hz = 100' 'fifo_priority = 80' 'cpu_affinity = \[0\]' 'stale_cycles = 25' \
-    'platform_mismatch_m = 0.02' 'platform_mismatch_rad = 0.02' 'heartbeat_timeout_ms = 1000'; do
+    'platform_mismatch_m = 0.02' 'platform_mismatch_rad = 0.02' 'heartbeat_timeout_ms = 1000' \
+    'max_period_ms = 250.0'; do
     grep -q "^$k" "$out/files/deployment-vcan.toml" || { echo "system: VM deployment: '$k' not set (configs/deployment.toml changed?)"; return 1; }
   done
   cp configs/profiles/sine6.toml "$out/files/sine6.toml"

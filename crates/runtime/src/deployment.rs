@@ -279,25 +279,35 @@ pub struct LoopConfig {
     #[serde(default)]
     pub require_realtime: bool,
     /// Period watchdog: a period (wake-up to wake-up) longer than this is an emergency stop,
-    /// ms; (one period, [`MAX_PERIOD_MS`]]. Absent: three periods, within that range where
-    /// the rate allows ([`LoopConfig::max_period_s`]).
+    /// ms; more than one period, at most [`MAX_PERIOD_MS`] and a quarter of
+    /// `can.heartbeat_timeout_ms`. Absent: three periods, within that range where the rate
+    /// allows ([`Deployment::max_period_s`]).
     #[serde(default)]
     pub(crate) max_period_ms: Option<f64>,
 }
 
-/// Largest `loop.max_period_ms`: with the loop silent this long the drives have long held
-/// on their own command deadline (`shaketable_canbus::device::COMMAND_DEADLINE_MIN_NS`),
-/// and a stall beyond it is no jitter.
-pub const MAX_PERIOD_MS: f64 = 50.0;
+/// Largest `loop.max_period_ms` in any deployment, ms. Within it the bound is also at most
+/// the drives' own command deadline, a quarter of `can.heartbeat_timeout_ms`
+/// (`shaketable_canbus::device::COMMAND_DEADLINE_MIN_NS`): a longer silence has faulted the
+/// drives first, so a larger bound would mean nothing.
+pub const MAX_PERIOD_MS: f64 = 250.0;
 
-impl LoopConfig {
-    /// The period watchdog's bound, s: `max_period_ms`, or by default three periods but no
-    /// more than [`MAX_PERIOD_MS`] (and never less than 1.5 periods).
+impl Deployment {
+    /// The period watchdog's largest allowed bound here, ms: [`MAX_PERIOD_MS`], and no more
+    /// than a quarter of the heartbeat consumer time.
+    fn max_period_limit_ms(&self) -> f64 {
+        MAX_PERIOD_MS.min(f64::from(self.can.heartbeat_timeout_ms) / 4.0)
+    }
+
+    /// The period watchdog's bound, s: `loop.max_period_ms`, or by default three periods but
+    /// no more than [`Self::max_period_limit_ms`] (and never less than 1.5 periods).
     pub fn max_period_s(&self) -> f64 {
-        let period = 1.0 / self.rate_hz;
-        match self.max_period_ms {
+        let period = 1.0 / self.loop_.rate_hz;
+        match self.loop_.max_period_ms {
             Some(ms) => ms * 1e-3,
-            None => (3.0 * period).min(MAX_PERIOD_MS * 1e-3).max(1.5 * period),
+            None => (3.0 * period)
+                .min(self.max_period_limit_ms() * 1e-3)
+                .max(1.5 * period),
         }
     }
 }
@@ -568,17 +578,15 @@ impl Deployment {
             }
         }
         // The period watchdog's bound (#14 link faults): above one period, at most
-        // MAX_PERIOD_MS.
+        // MAX_PERIOD_MS and the drives' own command deadline.
         if let Some(ms) = l.max_period_ms {
             let period_ms = 1e3 / l.rate_hz;
-            if !(ms.is_finite() && ms > period_ms && ms <= MAX_PERIOD_MS) {
+            let max_ms = self.max_period_limit_ms();
+            if !(ms.is_finite() && ms > period_ms && ms <= max_ms) {
                 return Err(bad(
                     "loop.max_period_ms",
                     ms,
-                    Problem::PeriodBound {
-                        period_ms,
-                        max_ms: MAX_PERIOD_MS,
-                    },
+                    Problem::PeriodBound { period_ms, max_ms },
                 ));
             }
         }
@@ -842,16 +850,15 @@ mod tests {
     #[test]
     fn the_period_watchdog_bound_is_above_one_period_and_at_most_its_maximum() {
         let d = Deployment::default_deployment().unwrap();
-        assert!(
-            (d.loop_.max_period_s() - 0.003).abs() < 1e-12,
-            "three periods"
-        );
+        assert!((d.max_period_s() - 0.003).abs() < 1e-12, "three periods");
         let with = |v: &str| {
             DEFAULT_DEPLOYMENT.replace("# max_period_ms = 3.0", &format!("max_period_ms = {v} #"))
         };
         let d = Deployment::from_toml(&with("5.0")).unwrap();
-        assert!((d.loop_.max_period_s() - 0.005).abs() < 1e-12);
-        for bad in ["1.0", "0.5", "50.5", "1e308", "nan", "-3.0"] {
+        assert!((d.max_period_s() - 0.005).abs() < 1e-12);
+        // At most a quarter of the 250 ms heartbeat consumer time (the drives' deadline).
+        Deployment::from_toml(&with("62.5")).unwrap();
+        for bad in ["1.0", "0.5", "62.6", "1e308", "nan", "-3.0"] {
             let e = Deployment::from_toml(&with(bad)).unwrap_err();
             assert_eq!(e.field, "loop.max_period_ms", "{bad}: {e}");
             assert!(
@@ -859,12 +866,18 @@ mod tests {
                 "{bad}: {e}"
             );
         }
-        let e = Deployment::from_toml(&with("60")).unwrap_err();
+        let e = Deployment::from_toml(&with("100")).unwrap_err();
         assert_eq!(
             e.to_string(),
-            "deployment: loop.max_period_ms = 60: must be more than one loop period (1 ms) \
-             and at most 50 ms"
+            "deployment: loop.max_period_ms = 100: must be more than one loop period (1 ms) \
+             and at most 62.5 ms"
         );
+        // A VM's deployment with a 1 s consumer time may allow 250 ms, no more.
+        let vm = with("250").replace("heartbeat_timeout_ms = 250", "heartbeat_timeout_ms = 1000");
+        Deployment::from_toml(&vm).unwrap();
+        let e = Deployment::from_toml(&vm.replace("max_period_ms = 250", "max_period_ms = 251"))
+            .unwrap_err();
+        assert_eq!(e.field, "loop.max_period_ms", "{e}");
     }
 
     #[test]

@@ -95,7 +95,7 @@ impl RuntimeConfig {
         RuntimeConfig {
             period_ns,
             feedback_ns: (period_ns as f64 * d.loop_.feedback_fraction) as u64,
-            max_period_ns: (d.loop_.max_period_s() * 1e9).round() as u64,
+            max_period_ns: (d.max_period_s() * 1e9).round() as u64,
             mode: d.can.command_mode,
             lifecycle: d.lifecycle.clone(),
             safety: d.safety.clone(),
