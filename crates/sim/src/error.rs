@@ -257,6 +257,10 @@ pub enum FaultSpecProblem {
     UnknownChamber,
     /// The fault is a drive's (S1…T3), not the sensor/I/O node's.
     NeedsDrive,
+    /// A host stall that is not finite and positive, s, or longer than [`crate::nodes::MAX_STALL_S`].
+    Stall(f64),
+    /// Not a bus index of the deployment's (0, 1, …).
+    UnknownBus,
 }
 
 impl core::fmt::Display for FaultSpecProblem {
@@ -265,7 +269,8 @@ impl core::fmt::Display for FaultSpecProblem {
             FaultSpecProblem::UnknownFault => f.write_str(
                 "unknown fault; one of drop, delay, stale, emcy, heartbeat-loss, stuck, estop, \
                  hpu-fault, sensor-nan, sensor-offset, valve-gain, frozen, drift, \
-                 pressure-sensor, supply-lost, pressure-ok-drop, stuck-open",
+                 pressure-sensor, supply-lost, pressure-ok-drop, stuck-open, stall, reboot, \
+                 error-passive, buses-off, stuck-inputs, duplicate",
             ),
             FaultSpecProblem::NeedsNode => f.write_str("needs a node (S1…T3 or IO)"),
             FaultSpecProblem::UnknownNode => f.write_str("unknown node (S1…T3 or IO)"),
@@ -278,6 +283,12 @@ impl core::fmt::Display for FaultSpecProblem {
             }
             FaultSpecProblem::UnknownChamber => f.write_str("unknown chamber (a or b)"),
             FaultSpecProblem::NeedsDrive => f.write_str("needs a drive (S1…T3), not IO"),
+            FaultSpecProblem::Stall(s) => write!(
+                f,
+                "stall of {s} s must be positive and at most {} s",
+                crate::nodes::MAX_STALL_S
+            ),
+            FaultSpecProblem::UnknownBus => f.write_str("not a bus index (0, 1, …)"),
         }
     }
 }
