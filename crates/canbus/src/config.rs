@@ -165,6 +165,12 @@ pub struct CanConfig {
     pub nodes: Vec<NodeConfig>,
 }
 
+/// Longest heartbeat producer period, ms.
+pub const MAX_HEARTBEAT_PERIOD_MS: u16 = 500;
+/// Longest heartbeat consumer timeout, ms: a node silent for longer than a second is lost
+/// whatever the period (docs/safety.md).
+pub const MAX_HEARTBEAT_TIMEOUT_MS: u16 = 1000;
+
 fn default_sync() -> u16 {
     SYNC_DEFAULT
 }
@@ -537,15 +543,22 @@ impl CanConfig {
             return Err(err("loop.rate_hz", rate_hz, "must be in (0, 10000] Hz"));
         }
         check_cob("can.sync_cob_id", self.sync_cob_id)?;
-        if self.heartbeat_period_ms == 0 {
-            return Err(err("can.heartbeat_period_ms", 0, "must be at least 1 ms"));
+        if self.heartbeat_period_ms == 0 || self.heartbeat_period_ms > MAX_HEARTBEAT_PERIOD_MS {
+            return Err(err(
+                "can.heartbeat_period_ms",
+                self.heartbeat_period_ms,
+                format!("must be 1…{MAX_HEARTBEAT_PERIOD_MS} ms"),
+            ));
         }
-        if self.heartbeat_timeout_ms <= self.heartbeat_period_ms {
+        if self.heartbeat_timeout_ms <= self.heartbeat_period_ms
+            || self.heartbeat_timeout_ms > MAX_HEARTBEAT_TIMEOUT_MS
+        {
             return Err(err(
                 "can.heartbeat_timeout_ms",
                 self.heartbeat_timeout_ms,
                 format!(
-                    "must exceed can.heartbeat_period_ms ({})",
+                    "must exceed can.heartbeat_period_ms ({}) and be at most \
+                     {MAX_HEARTBEAT_TIMEOUT_MS} ms",
                     self.heartbeat_period_ms
                 ),
             ));
@@ -741,6 +754,14 @@ impl CanConfig {
                 "can.node",
                 format!("(no {missing})"),
                 format!("every actuator needs a drive node; {missing} has none"),
+            ));
+        }
+        if sensor.is_none() {
+            return Err(err(
+                "can.node",
+                "(no sensor/I/O node)",
+                "a sensor/I/O node (kind = \"sensor_io\") is required: the watchdogs read the \
+                 E-stop chain, the power unit and the platform sensor from it",
             ));
         }
         for b in &mut buses {

@@ -99,17 +99,18 @@ fn with(find: &str, replace: &str) -> String {
 
 #[test]
 fn six_drives_on_one_classic_bus_are_rejected_with_what_would_fit() {
+    // can0 classic with all six drives; the sensor/I/O node (required, CAN FD) stays on can1.
     let text = without_specimen_channels()
-        .replace(
+        .replacen(
             "kind = \"fd\"\nbitrate = 1_000_000\ndata_bitrate = 5_000_000",
             "kind = \"classic\"\nbitrate = 1_000_000",
+            1,
         )
-        .replace("bus = \"can1\"", "bus = \"can0\"");
-    let text = text.replacen(
-        "[[can.node]]\nname = \"IO\"\nkind = \"sensor_io\"\nnode_id = 16\nbus = \"can0\"\n",
-        "",
-        1,
-    );
+        .replace("bus = \"can1\"", "bus = \"can0\"")
+        .replace(
+            "kind = \"sensor_io\"\nnode_id = 16\nbus = \"can0\"",
+            "kind = \"sensor_io\"\nnode_id = 16\nbus = \"can1\"",
+        );
     let e = check_deployment(&text).unwrap_err();
     let msg = e.to_string();
     assert!(
@@ -117,6 +118,22 @@ fn six_drives_on_one_classic_bus_are_rejected_with_what_would_fit() {
         "{msg}"
     );
     assert!(msg.contains("at most") && msg.contains("CAN FD"), "{msg}");
+}
+
+/// The watchdogs read the E-stop chain, the power unit and the platform sensor from the
+/// sensor/I/O node: a deployment without one is refused naming the node list.
+#[test]
+fn a_deployment_without_the_sensor_io_node_is_refused() {
+    let text = without_specimen_channels().replacen(
+        "[[can.node]]\nname = \"IO\"\nkind = \"sensor_io\"\nnode_id = 16\nbus = \"can1\"\n",
+        "",
+        1,
+    );
+    let msg = check_deployment(&text).unwrap_err().to_string();
+    assert!(
+        msg.starts_with("can.node = (no sensor/I/O node): a sensor/I/O node"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -202,14 +219,11 @@ fn sensor_node_needs_fd() {
 
 #[test]
 fn classic_drives_fit_at_lower_rates() {
+    // The drives of can0 on a classic bus; the sensor/I/O node (required) needs CAN FD.
     let text = without_specimen_channels()
-        .replace(
+        .replacen(
             "kind = \"fd\"\nbitrate = 1_000_000\ndata_bitrate = 5_000_000",
             "kind = \"classic\"\nbitrate = 1_000_000",
-        )
-        .replacen(
-            "[[can.node]]\nname = \"IO\"\nkind = \"sensor_io\"\nnode_id = 16\nbus = \"can1\"\n",
-            "",
             1,
         )
         .replace("rate_hz = 1000", "rate_hz = 500");

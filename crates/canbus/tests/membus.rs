@@ -550,14 +550,11 @@ fn node_reset_sends_boot_up_and_is_commissioned_again() {
 
 #[test]
 fn classic_position_force_deployment_runs_two_frame_pdos() {
+    // can0 (S1–S3) classic; can1 stays CAN FD for the sensor/I/O node every deployment has.
     let text = without_specimen_channels()
-        .replace(
+        .replacen(
             "kind = \"fd\"\nbitrate = 1_000_000\ndata_bitrate = 5_000_000",
             "kind = \"classic\"\nbitrate = 1_000_000",
-        )
-        .replacen(
-            "[[can.node]]\nname = \"IO\"\nkind = \"sensor_io\"\nnode_id = 16\nbus = \"can1\"\n",
-            "",
             1,
         )
         .replace("rate_hz = 1000", "rate_hz = 400")
@@ -584,9 +581,9 @@ fn classic_position_force_deployment_runs_two_frame_pdos() {
         .all(|c| c[0].missing == 0 && c[1].missing == 0));
     let fb = r
         .net
-        .master_of(Actuator::T1)
+        .master_of(Actuator::S1)
         .unwrap()
-        .feedback(Actuator::T1)
+        .feedback(Actuator::S1)
         .unwrap();
     assert!((fb.position - 50_000).abs() < 100, "{}", fb.position);
     assert!(fb.pressure_a > 0);

@@ -142,6 +142,8 @@ pub enum FaultProblem {
     NoAt,
     /// The time is not a number.
     Time(std::num::ParseFloatError),
+    /// The time is not in [0, 1e6] s.
+    TimeRange(f64),
     /// The fault does not parse (it names its text and the column).
     Kind(FaultSpecError),
 }
@@ -188,8 +190,11 @@ impl core::fmt::Display for Error {
                     write!(f, "--fault {switch}: expected <seconds>@<fault>")
                 }
                 FaultProblem::Time(e) => write!(f, "--fault {switch}: {e}"),
+                FaultProblem::TimeRange(t) => {
+                    write!(f, "--fault {switch}: time {t} must be in [0, 1e6] s")
+                }
                 // The fault's own error quotes the fault's text and the column.
-                FaultProblem::Kind(e) => write!(f, "{e}"),
+                FaultProblem::Kind(e) => write!(f, "--fault {switch}: {e}"),
             },
             Error::Transport(e) => write!(f, "simulated bus: {e}"),
             Error::OpenBus {

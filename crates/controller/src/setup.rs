@@ -55,12 +55,26 @@ fn file_hash(p: Option<&Path>, embedded: &str) -> String {
     }
 }
 
-/// The table file at `p`, or the embedded reference table.
+/// The table file at `p`, or the embedded reference table: the one validator of the table
+/// file every command uses (`check`, `geometry`, `workspace`, `simulate`, `run`), its
+/// `[hydraulics]` included (required, every field within its physical range), so that a
+/// table `check` passes is one every command can use.
 pub fn load_table(p: Option<&Path>) -> Result<TableConfig, Error> {
-    match p {
-        Some(p) => Ok(TableConfig::from_path(p)?),
-        None => Ok(TableConfig::reference()),
-    }
+    let Some(p) = p else {
+        return Ok(TableConfig::reference());
+    };
+    let cfg = TableConfig::from_path(p)?;
+    let at_file = |mut e: shaketable_kinematics::config::GeometryError| {
+        e.message = format!("{}: {}", p.display(), e.message);
+        Error::Table(e)
+    };
+    // Its own parse of the section (lines and values of type errors), then the same
+    // validation every user of the hydraulics runs.
+    let text = std::fs::read_to_string(p).map_err(|e| Error::io(p, e))?;
+    shaketable_dynamics::hydraulics::config::HydraulicsFile::from_table_text(&text)
+        .map_err(at_file)?;
+    Hydraulics::from_config(&cfg).map_err(at_file)?;
+    Ok(cfg)
 }
 
 /// What every entry point loads: the table, the deployment (checked against the table),

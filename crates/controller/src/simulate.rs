@@ -222,8 +222,13 @@ pub fn parse_faults(v: &[String]) -> Result<Vec<FaultAt>, Error> {
                 problem,
             };
             let (t, f) = s.split_once('@').ok_or_else(|| fail(FaultProblem::NoAt))?;
+            let at: f64 = t.parse().map_err(|e| fail(FaultProblem::Time(e)))?;
+            // A time that never comes (NaN, infinite, negative) is a typo, not a fault.
+            if !(0.0..=1e6).contains(&at) {
+                return Err(fail(FaultProblem::TimeRange(at)));
+            }
             Ok(FaultAt {
-                at: t.parse().map_err(|e| fail(FaultProblem::Time(e)))?,
+                at,
                 kind: shaketable_sim::nodes::FaultKind::parse(f)
                     .map_err(|e| fail(FaultProblem::Kind(e)))?,
             })

@@ -312,7 +312,7 @@ fn bad_hydraulics_fields_are_named_with_their_value() {
     let e = Hydraulics::from_config(&cfg).unwrap_err();
     assert_eq!(
         e.to_string(),
-        "hydraulics.supply_pressure: must be > 0, got -1"
+        "hydraulics.supply_pressure: must be in [1e6, 1e8] Pa, got -1"
     );
     let text = shaketable_dynamics::kinematics::config::REFERENCE_TABLE_TOML
         .replace("bore_diameter = 0.100", "bore_diameter = 0.060");

@@ -17,6 +17,13 @@ pub const REFERENCE_TABLE_TOML: &str = include_str!("../../../configs/reference-
 /// Schema version this build reads.
 pub const SCHEMA_VERSION: u32 = 1;
 
+/// Largest rated actuator velocity a table may state, m/s.
+pub const MAX_VELOCITY: Real = 5.0;
+/// Largest rated actuator acceleration, m/s² (about 50 g).
+pub const MAX_ACCELERATION: Real = 500.0;
+/// Largest rated actuator force, N.
+pub const MAX_FORCE: Real = 1.0e7;
+
 /// A table file could not be used: the field (dotted path, `bell_crank[2].rod_length`) or the
 /// line, and why.
 #[derive(Clone, Debug, PartialEq)]
@@ -300,13 +307,65 @@ fn parse_error(text: &str, e: &toml::de::Error) -> GeometryError {
     let msg = e.message().to_string();
     match e.span() {
         Some(span) => {
-            let line = text
-                .get(..span.start)
-                .map_or(0, |s| s.matches('\n').count())
-                + 1;
-            err("", std::format!("line {line}: {msg}"))
+            let site = TomlSite::at(text, span.start);
+            let msg = match &site.value {
+                Some(v) => std::format!("line {}: {} = {v}: {msg}", site.line, site.field),
+                None => std::format!("line {}: {msg}", site.line),
+            };
+            err(site.field, msg)
         }
         None => err("", msg),
+    }
+}
+
+/// Where a TOML parser error points: its 1-based line and, when that line is a
+/// `key = value` line, the dotted field (the enclosing `[table]` and the key) and the value
+/// as written. The parser's own errors name neither ("invalid type: string, expected
+/// f64"): every file kind's reader adds them from here, so that a type error reads like a
+/// range error (file, line, field, value).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct TomlSite {
+    /// 1-based line.
+    pub line: usize,
+    /// Dotted field (`safety.stale_cycles`; array tables without an index); empty when the
+    /// line is not a `key = value` line.
+    pub field: String,
+    /// The value as written (comment removed), when the line has one.
+    pub value: Option<String>,
+}
+
+impl TomlSite {
+    /// The site of byte `offset` in `text`.
+    pub fn at(text: &str, offset: usize) -> TomlSite {
+        let mut start = offset.min(text.len());
+        while !text.is_char_boundary(start) {
+            start -= 1;
+        }
+        let before = &text[..start];
+        let line = before.matches('\n').count() + 1;
+        let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+        let this = text[line_start..].lines().next().unwrap_or("");
+        let section = before[..line_start]
+            .lines()
+            .rev()
+            .map(str::trim)
+            .find(|l| l.starts_with('['))
+            .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string())
+            .unwrap_or_default();
+        let (field, value) = match this.split_once('=') {
+            Some((k, v)) if !this.trim_start().starts_with('[') && !k.trim().is_empty() => {
+                let key = k.trim().trim_matches('"');
+                let v = v.split(" #").next().unwrap_or(v).trim();
+                let field = if section.is_empty() {
+                    key.to_string()
+                } else {
+                    std::format!("{section}.{key}")
+                };
+                (field, (!v.is_empty()).then(|| v.to_string()))
+            }
+            _ => (String::new(), None),
+        };
+        TomlSite { line, field, value }
     }
 }
 
@@ -439,13 +498,26 @@ impl V<'_> {
         }
         Ok(body)
     }
+    /// `v` in (0, `max`] `unit`.
+    fn at_most(&self, name: &str, v: Real, max: Real, unit: &str) -> Result<Real, GeometryError> {
+        if v.is_finite() && v > 0.0 && v <= max {
+            Ok(v)
+        } else {
+            Err(err(
+                self.f(name),
+                std::format!("must be in (0, {max}] {unit}, got {v}"),
+            ))
+        }
+    }
     fn limits(&self, l: &LimitsFile) -> Result<ActuatorLimits, GeometryError> {
         let path = self.f("limits");
         let v = V { path: &path };
+        // Rated values of a hydraulic actuator, not of a model: every command limit and the
+        // pre-check derive from them, so no value may be so large that it limits nothing.
         Ok(ActuatorLimits {
-            velocity: v.positive("velocity", l.velocity)?,
-            acceleration: v.positive("acceleration", l.acceleration)?,
-            force: v.positive("force", l.force)?,
+            velocity: v.at_most("velocity", l.velocity, MAX_VELOCITY, "m/s")?,
+            acceleration: v.at_most("acceleration", l.acceleration, MAX_ACCELERATION, "m/s²")?,
+            force: v.at_most("force", l.force, MAX_FORCE, "N")?,
         })
     }
     fn ujoint(&self, u: &UJointFile) -> Result<UJointLimits, GeometryError> {
@@ -505,6 +577,12 @@ impl TableFile {
         let top = V { path: "" };
         let gravity = top.vec3("gravity", &self.gravity)?;
         let clearance = top.non_negative("clearance", self.clearance)?;
+        if clearance > 0.2 {
+            return Err(err(
+                "clearance",
+                std::format!("must be in [0, 0.2] m, got {clearance}"),
+            ));
+        }
         let sv = V {
             path: "singularity",
         };
@@ -520,15 +598,17 @@ impl TableFile {
         }
         let condition_threshold =
             sv.positive("condition_threshold", self.singularity.condition_threshold)?;
-        if condition_threshold < 1.0 {
+        if !(1.0..=1e6).contains(&condition_threshold) {
             return Err(err(
                 "singularity.condition_threshold",
-                std::format!("must be >= 1, got {condition_threshold}"),
+                std::format!("must be in [1, 1e6], got {condition_threshold}"),
             ));
         }
-        let characteristic_length = sv.positive(
+        let characteristic_length = sv.at_most(
             "characteristic_length",
             self.singularity.characteristic_length,
+            10.0,
+            "m",
         )?;
 
         let pv = V { path: "platform" };
@@ -543,7 +623,7 @@ impl TableFile {
             }
         }
         let platform = Platform {
-            mass: pv.positive("mass", p.mass)?,
+            mass: pv.at_most("mass", p.mass, 1e5, "kg")?,
             inertia: pv.inertia("inertia", &p.inertia)?,
             home: Pose::from_array(home),
             size: [

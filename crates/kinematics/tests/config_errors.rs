@@ -58,7 +58,7 @@ fn negative_rod_length_names_field_and_value() {
 fn nan_is_rejected() {
     expect(
         &edit("mass", 0, "nan"),
-        &["platform.mass", "must be finite", "NaN"],
+        &["platform.mass", "must be in (0, 100000] kg", "NaN"],
     );
 }
 
@@ -89,7 +89,22 @@ fn unknown_field_is_rejected_with_line() {
 fn malformed_toml_gives_the_line() {
     let text = REFERENCE_TABLE_TOML.replace("clearance = 0.02", "clearance = = 0.02");
     let e = error_of(&text);
-    assert!(e.starts_with("line "), "{e}");
+    // The parser's error names the line; the line names the field and the value.
+    assert!(
+        e.starts_with("clearance: line 9: clearance = = 0.02: "),
+        "{e}"
+    );
+}
+
+/// Regression: a type error named only the line ("invalid type: string, expected f64");
+/// it names the field and the value as written too.
+#[test]
+fn a_type_error_names_the_field_and_the_value() {
+    let text = REFERENCE_TABLE_TOML.replace("mass = 1500.0", "mass = \"heavy\"");
+    expect(
+        &text,
+        &["platform.mass", "line", "\"heavy\"", "invalid type"],
+    );
 }
 
 #[test]
@@ -260,7 +275,10 @@ fn rate_limits_must_be_positive() {
     let text = REFERENCE_TABLE_TOML.replacen("velocity = 1.2", "velocity = -1.2", 1);
     expect(
         &text,
-        &["straight[0].limits.velocity", "must be > 0, got -1.2"],
+        &[
+            "straight[0].limits.velocity",
+            "must be in (0, 5] m/s, got -1.2",
+        ],
     );
 }
 

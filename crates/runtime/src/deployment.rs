@@ -23,6 +23,79 @@ const SCHEMA_VERSION: u32 = 1;
 /// buses allow below it).
 const MAX_RATE_HZ: f64 = 10_000.0;
 
+/// Lowest loop rate, Hz: below it the loop delay alone destabilises the oil column and
+/// the watchdogs' windows (below) hold fewer than five cycles.
+pub const MIN_RATE_HZ: f64 = 100.0;
+
+/// Longest feedback may be missing (`stale_cycles` periods) or the tracking error above
+/// its bound (`tracking_error_cycles` periods) before the stop, s. At 1.2 m/s, the
+/// reference table's rated velocity, 50 ms is 60 mm of travel without a valid reading.
+pub const MAX_WATCHDOG_WINDOW_S: f64 = 0.05;
+
+/// The accepted ranges of `[lifecycle]` and `[safety]` (docs/runtime.md, docs/safety.md):
+/// `(field, low, low excluded, high, unit)`. Each bound keeps a phase finite (every
+/// time-out at most a minute, ramps that reach home in bounded time) or a watchdog
+/// meaningful (bounds small against the stroke and the workspace).
+const RANGES: [(&str, f64, bool, f64, &str); 17] = [
+    ("lifecycle.low_pressure_s", 0.0, true, 30.0, "s"),
+    ("lifecycle.high_pressure_timeout_s", 0.0, true, 30.0, "s"),
+    ("lifecycle.ramp_velocity", 0.001, false, 0.5, "m/s (rad/s)"),
+    (
+        "lifecycle.ramp_acceleration",
+        0.01,
+        false,
+        10.0,
+        "m/s² (rad/s²)",
+    ),
+    ("lifecycle.home_tolerance", 1e-6, false, 0.01, "m (rad)"),
+    ("lifecycle.drive_state_timeout_s", 0.0, true, 10.0, "s"),
+    ("lifecycle.pause_ramp_s", 0.0, true, 10.0, "s"),
+    ("lifecycle.depressurise_s", 0.0, true, 60.0, "s"),
+    ("safety.velocity_fraction", 0.01, false, 1.0, ""),
+    ("safety.acceleration_fraction", 0.01, false, 1.0, ""),
+    ("safety.force_fraction", 0.01, false, 1.0, ""),
+    ("safety.spool_limit", 0.01, false, 1.0, ""),
+    ("safety.platform_mismatch_m", 1e-4, false, 0.05, "m"),
+    ("safety.platform_mismatch_rad", 1e-4, false, 0.05, "rad"),
+    ("safety.tracking_error_m", 1e-4, false, 0.05, "m"),
+    ("calibration.pressure_offset", -5e6, false, 5e6, "Pa"),
+    ("safety.stroke_margin", 0.001, false, 0.5, "m"),
+];
+
+/// The range of `field` in [`RANGES`].
+fn range_of(field: &str) -> Problem {
+    let (low, low_open, high, unit) = RANGES
+        .iter()
+        .find(|r| r.0 == field)
+        .map_or((0.0, true, f64::MAX, ""), |r| (r.1, r.2, r.3, r.4));
+    Problem::Range {
+        low,
+        low_open,
+        high,
+        unit,
+    }
+}
+
+/// `v` inside `field`'s range of [`RANGES`] (NaN is outside every range).
+fn in_range(field: &str, shown: &str, v: f64) -> Result<(), DeploymentError> {
+    let p = range_of(field);
+    let Problem::Range {
+        low,
+        low_open,
+        high,
+        ..
+    } = p
+    else {
+        return Ok(());
+    };
+    let above = if low_open { v > low } else { v >= low };
+    if above && v <= high {
+        Ok(())
+    } else {
+        Err(bad(shown, v, p))
+    }
+}
+
 /// The default deployment (`configs/deployment.toml`), embedded.
 pub const DEFAULT_DEPLOYMENT: &str = include_str!("../../../configs/deployment.toml");
 
@@ -91,8 +164,10 @@ pub enum Problem {
         /// The version this build reads.
         reads: u32,
     },
-    /// A loop rate outside (0, `max`] Hz.
+    /// A loop rate outside [`min`, `max`] Hz.
     Rate {
+        /// Lowest rate, Hz.
+        min: f64,
         /// Highest rate, Hz.
         max: f64,
     },
@@ -119,6 +194,15 @@ pub enum Problem {
         /// Smallest allowed.
         min: usize,
     },
+    /// A count of cycles outside `1…max`: more than the watchdog window at the loop rate.
+    Cycles {
+        /// Largest count at this rate.
+        max: usize,
+        /// The window, ms.
+        window_ms: f64,
+        /// The loop rate, Hz.
+        rate_hz: f64,
+    },
     /// A count outside `min…max`.
     Between {
         /// Smallest allowed.
@@ -128,6 +212,17 @@ pub enum Problem {
     },
     /// Not finite.
     NotFinite,
+    /// Outside `low…high` (`low` excluded when `low_open`), in `unit`.
+    Range {
+        /// Lower bound.
+        low: f64,
+        /// True when `low` itself is refused.
+        low_open: bool,
+        /// Upper bound (included).
+        high: f64,
+        /// Unit, for the message ("" when none).
+        unit: &'static str,
+    },
     /// Not exactly one calibration entry for an actuator.
     Calibrations {
         /// The actuator.
@@ -161,14 +256,32 @@ impl fmt::Display for Problem {
             Problem::SchemaVersion { reads } => {
                 write!(f, "must be {reads}, the schema version this build reads")
             }
-            Problem::Rate { max } => write!(f, "must be in (0, {max}] Hz"),
+            Problem::Rate { min, max } => write!(f, "must be in [{min}, {max}] Hz"),
             Problem::Open { low, high } => write!(f, "must be in ({low}, {high})"),
             Problem::Fraction => f.write_str("must be in (0, 1]"),
             Problem::Priority { min, max } => write!(f, "must be {min}…{max}"),
             Problem::NotPositive => f.write_str("must be a positive number"),
             Problem::AtLeast { min } => write!(f, "must be at least {min}"),
             Problem::Between { min, max } => write!(f, "must be between {min} and {max}"),
+            Problem::Cycles {
+                max,
+                window_ms,
+                rate_hz,
+            } => write!(
+                f,
+                "must be between 1 and {max} (at most {window_ms} ms at {rate_hz} Hz)"
+            ),
             Problem::NotFinite => f.write_str("must be finite"),
+            Problem::Range {
+                low,
+                low_open,
+                high,
+                unit,
+            } => {
+                let open = if *low_open { '(' } else { '[' };
+                let sep = if unit.is_empty() { "" } else { " " };
+                write!(f, "must be in {open}{low}, {high}]{sep}{unit}")
+            }
             Problem::Calibrations { actuator, found } => {
                 write!(f, "needs exactly one entry for {actuator} (found {found})")
             }
@@ -212,14 +325,17 @@ fn whole(field: impl Into<String>, problem: Problem) -> DeploymentError {
 
 /// The parser's error, at its line in `text`.
 fn toml_error(text: &str, e: &toml::de::Error) -> DeploymentError {
+    // The parser names neither the field nor the value of a type error: both from the line.
+    let site = e
+        .span()
+        .map(|s| shaketable_kinematics::config::TomlSite::at(text, s.start));
     DeploymentError {
         file: None,
-        line: e
-            .span()
-            .and_then(|s| text.get(..s.start))
-            .map(|before| u32::try_from(before.lines().count().max(1)).unwrap_or(u32::MAX)),
-        field: String::new(),
-        value: None,
+        line: site
+            .as_ref()
+            .map(|s| u32::try_from(s.line).unwrap_or(u32::MAX)),
+        field: site.as_ref().map(|s| s.field.clone()).unwrap_or_default(),
+        value: site.and_then(|s| s.value),
         problem: Problem::Toml(e.message().to_string()),
     }
 }
@@ -508,11 +624,14 @@ impl Deployment {
             ));
         }
         let l = &self.loop_;
-        if !(l.rate_hz.is_finite() && l.rate_hz > 0.0 && l.rate_hz <= MAX_RATE_HZ) {
+        if !(l.rate_hz >= MIN_RATE_HZ && l.rate_hz <= MAX_RATE_HZ) {
             return Err(bad(
                 "loop.rate_hz",
                 l.rate_hz,
-                Problem::Rate { max: MAX_RATE_HZ },
+                Problem::Rate {
+                    min: MIN_RATE_HZ,
+                    max: MAX_RATE_HZ,
+                },
             ));
         }
         if !(l.feedback_fraction > 0.0 && l.feedback_fraction < 1.0) {
@@ -534,47 +653,61 @@ impl Deployment {
                 ));
             }
         }
-        let pos = |field: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(bad(field, v, Problem::NotPositive))
-            }
-        };
         let lc = &self.lifecycle;
-        pos("lifecycle.low_pressure_s", lc.low_pressure_s)?;
-        pos(
-            "lifecycle.high_pressure_timeout_s",
-            lc.high_pressure_timeout_s,
-        )?;
-        pos("lifecycle.ramp_velocity", lc.ramp_velocity)?;
-        pos("lifecycle.ramp_acceleration", lc.ramp_acceleration)?;
-        pos("lifecycle.home_tolerance", lc.home_tolerance)?;
-        pos("lifecycle.drive_state_timeout_s", lc.drive_state_timeout_s)?;
-        pos("lifecycle.pause_ramp_s", lc.pause_ramp_s)?;
-        pos("lifecycle.depressurise_s", lc.depressurise_s)?;
         let s = &self.safety;
-        pos("safety.stroke_margin", s.stroke_margin)?;
+        for (f, v) in [
+            ("lifecycle.low_pressure_s", lc.low_pressure_s),
+            (
+                "lifecycle.high_pressure_timeout_s",
+                lc.high_pressure_timeout_s,
+            ),
+            ("lifecycle.ramp_velocity", lc.ramp_velocity),
+            ("lifecycle.ramp_acceleration", lc.ramp_acceleration),
+            ("lifecycle.home_tolerance", lc.home_tolerance),
+            ("lifecycle.drive_state_timeout_s", lc.drive_state_timeout_s),
+            ("lifecycle.pause_ramp_s", lc.pause_ramp_s),
+            ("lifecycle.depressurise_s", lc.depressurise_s),
+        ] {
+            in_range(f, f, v)?;
+        }
+        // The margin's upper bound is the table's (half the shortest stroke,
+        // `check_against_table`); here only that it is a margin at all.
+        in_range(
+            "safety.stroke_margin",
+            "safety.stroke_margin",
+            s.stroke_margin,
+        )?;
         for (f, v) in [
             ("safety.velocity_fraction", s.velocity_fraction),
             ("safety.acceleration_fraction", s.acceleration_fraction),
             ("safety.force_fraction", s.force_fraction),
             ("safety.spool_limit", s.spool_limit),
+            ("safety.platform_mismatch_m", s.platform_mismatch_m),
+            ("safety.platform_mismatch_rad", s.platform_mismatch_rad),
+            ("safety.tracking_error_m", s.tracking_error_m),
         ] {
-            if !(v > 0.0 && v <= 1.0) {
-                return Err(bad(f, v, Problem::Fraction));
+            in_range(f, f, v)?;
+        }
+        // Counts of cycles: at least one, and no longer than the watchdog window at this
+        // rate (5 cycles at 100 Hz, 50 at 1 kHz).
+        let max_cycles = (MAX_WATCHDOG_WINDOW_S * l.rate_hz + 1e-9).floor() as usize;
+        for (f, v) in [
+            ("safety.stale_cycles", s.stale_cycles),
+            ("safety.tracking_error_cycles", s.tracking_error_cycles),
+        ] {
+            let n = usize::try_from(v).unwrap_or(usize::MAX);
+            if !(1..=max_cycles).contains(&n) {
+                return Err(bad(
+                    f,
+                    v,
+                    Problem::Cycles {
+                        max: max_cycles,
+                        window_ms: MAX_WATCHDOG_WINDOW_S * 1e3,
+                        rate_hz: l.rate_hz,
+                    },
+                ));
             }
         }
-        if s.stale_cycles == 0 {
-            return Err(bad(
-                "safety.stale_cycles",
-                s.stale_cycles,
-                Problem::AtLeast { min: 1 },
-            ));
-        }
-        pos("safety.platform_mismatch_m", s.platform_mismatch_m)?;
-        pos("safety.platform_mismatch_rad", s.platform_mismatch_rad)?;
-        pos("safety.tracking_error_m", s.tracking_error_m)?;
         let c = &self.calibration;
         for actuator in Actuator::ALL {
             let found = c
@@ -618,13 +751,11 @@ impl Deployment {
                 ("pressure_a_offset", a.pressure_a_offset),
                 ("pressure_b_offset", a.pressure_b_offset),
             ] {
-                if !v.is_finite() {
-                    return Err(bad(
-                        format!("calibration.actuator[{i}].{name}"),
-                        v,
-                        Problem::NotFinite,
-                    ));
-                }
+                in_range(
+                    "calibration.pressure_offset",
+                    &format!("calibration.actuator[{i}].{name}"),
+                    v,
+                )?;
             }
         }
         let ps = &c.platform_sensor;
@@ -703,6 +834,21 @@ impl Deployment {
                 Problem::Open {
                     low: 0.0,
                     high: half,
+                },
+            ));
+        }
+        // The tracking bound small against the stroke: a tenth of the shortest one.
+        let tenth = (2.0 * half * 1e5).floor() / 1e6;
+        let e = self.safety.tracking_error_m;
+        if e > tenth {
+            return Err(bad(
+                "safety.tracking_error_m",
+                format_args!("{e} m"),
+                Problem::Range {
+                    low: 1e-4,
+                    low_open: false,
+                    high: tenth,
+                    unit: "m (a tenth of the shortest stroke)",
                 },
             ));
         }
@@ -787,7 +933,8 @@ mod tests {
         assert_eq!(e.field, "safety.stale_cycles");
         assert_eq!(
             e.to_string(),
-            "deployment: safety.stale_cycles = 0: must be at least 1"
+            "deployment: safety.stale_cycles = 0: must be between 1 and 50 (at most 50 ms at \
+             1000 Hz)"
         );
     }
 
@@ -838,17 +985,20 @@ mod tests {
     /// allocating it. Both are refused naming the field, the value and the allowed range.
     #[test]
     fn a_stroke_margin_past_half_the_stroke_and_a_huge_queue_are_refused_with_the_range() {
-        for m in ["0.6", "1e308"] {
-            let text = DEFAULT_DEPLOYMENT
-                .replace("stroke_margin = 0.01 ", &format!("stroke_margin = {m} "));
-            let d = Deployment::from_toml(&text).unwrap();
-            let e = d.check_against_table(&Table::reference()).unwrap_err();
-            let msg = e.to_string();
-            assert!(
-                msg.contains("safety.stroke_margin") && msg.contains("must be in (0, "),
-                "{msg}"
-            );
-        }
+        let text = DEFAULT_DEPLOYMENT.replace("stroke_margin = 0.01 ", "stroke_margin = 0.3 ");
+        let d = Deployment::from_toml(&text).unwrap();
+        let e = d.check_against_table(&Table::reference()).unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            msg.contains("safety.stroke_margin") && msg.contains("must be in (0, 0.25)"),
+            "{msg}"
+        );
+        let text = DEFAULT_DEPLOYMENT.replace("stroke_margin = 0.01 ", "stroke_margin = 1e308 ");
+        let msg = Deployment::from_toml(&text).unwrap_err().to_string();
+        assert!(
+            msg.contains("safety.stroke_margin") && msg.contains("must be in [0.001, 0.5] m"),
+            "{msg}"
+        );
         let nan = DEFAULT_DEPLOYMENT.replace("stroke_margin = 0.01 ", "stroke_margin = nan ");
         let msg = Deployment::from_toml(&nan).unwrap_err().to_string();
         assert!(msg.contains("safety.stroke_margin"), "{msg}");
@@ -860,6 +1010,70 @@ mod tests {
         let msg = Deployment::from_toml(&text).unwrap_err().to_string();
         assert!(
             msg.contains("telemetry.queue_capacity") && msg.contains("between 64 and 131072"),
+            "{msg}"
+        );
+    }
+
+    /// Regression (all accepted by `check` once, and each switched a watchdog off or kept a
+    /// phase going for ever): every `[lifecycle]` and `[safety]` value just past its range,
+    /// and the hostile ones, is refused naming the field, the value and the range.
+    #[test]
+    fn every_lifecycle_and_safety_value_past_its_range_is_refused_with_the_range() {
+        for (field, low, low_open, high, _) in RANGES {
+            let Some((section, key)) = field.split_once('.') else {
+                continue;
+            };
+            if section == "calibration" {
+                continue;
+            }
+            let below = if low_open { low } else { low * 0.5 };
+            for v in [below, high * 1.5, f64::NAN, 1e308, -1e308, 1e-300] {
+                let inside = if low_open { v > low } else { v >= low } && v <= high;
+                if inside {
+                    continue;
+                }
+                let text = DEFAULT_DEPLOYMENT.replace(
+                    &format!("[{section}]\n"),
+                    &format!("[{section}]\n{key} = {v:e}\n"),
+                );
+                // The default sets the key too: drop its own line.
+                let text: String = {
+                    let mut seen = false;
+                    text.lines()
+                        .filter(|l| {
+                            let hit = l.starts_with(&format!("{key} ="));
+                            let keep = !hit || !seen;
+                            seen |= hit;
+                            keep
+                        })
+                        .map(|l| format!("{l}\n"))
+                        .collect()
+                };
+                let v_text = if v.is_nan() {
+                    "nan".into()
+                } else {
+                    format!("{v:e}")
+                };
+                let text = text.replace(&format!("{key} = NaN"), &format!("{key} = {v_text}"));
+                let msg = match Deployment::from_toml(&text) {
+                    Ok(_) => panic!("{field} = {v} accepted"),
+                    Err(e) => e.to_string(),
+                };
+                assert!(
+                    msg.contains(&format!("{field} = {v}")) && msg.contains(&format!("{high}]")),
+                    "{field} = {v}: {msg}"
+                );
+            }
+        }
+        // Counts of cycles are bounded by the watchdog window at the rate.
+        let text = DEFAULT_DEPLOYMENT
+            .replace("rate_hz = 1000", "rate_hz = 100")
+            .replace("stale_cycles = 5 ", "stale_cycles = 6 ");
+        let msg = Deployment::from_toml(&text).unwrap_err().to_string();
+        assert!(
+            msg.contains(
+                "safety.stale_cycles = 6: must be between 1 and 5 (at most 50 ms at 100 Hz)"
+            ),
             "{msg}"
         );
     }

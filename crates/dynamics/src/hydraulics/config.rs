@@ -10,9 +10,11 @@ use std::format;
 use std::string::{String, ToString};
 
 /// `[hydraulics]`: the power unit, the integrator and the two actuator classes. Every field
-/// has a default (the values of [`Hydraulics::defaults_for`]).
+/// is required: a table's hydraulics are its own (the pre-check's valve-flow limit and the
+/// simulated plant use them), never silently another table's. [`Default`] gives the
+/// reference table's values ([`Hydraulics::defaults_for`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(deny_unknown_fields)]
 pub struct HydraulicsFile {
     /// Supply pressure at the valves, Pa.
     pub supply_pressure: Real,
@@ -122,27 +124,40 @@ fn err(field: &str, message: String) -> GeometryError {
     }
 }
 
-fn positive(field: &str, v: Real) -> Result<(), GeometryError> {
-    if v.is_finite() && v > 0.0 {
+/// `v` in `lo…hi` (`lo` excluded when `lo_open`) `unit`: the physical range of a
+/// hydraulic parameter (docs/dynamics.md).
+fn within(
+    field: &str,
+    v: Real,
+    lo: Real,
+    lo_open: bool,
+    hi: Real,
+    unit: &str,
+) -> Result<(), GeometryError> {
+    let above = if lo_open { v > lo } else { v >= lo };
+    if above && v <= hi {
         Ok(())
     } else {
-        Err(err(field, format!("must be > 0, got {v}")))
-    }
-}
-
-fn non_negative(field: &str, v: Real) -> Result<(), GeometryError> {
-    if v.is_finite() && v >= 0.0 {
-        Ok(())
-    } else {
-        Err(err(field, format!("must be >= 0, got {v}")))
+        let open = if lo_open { '(' } else { '[' };
+        Err(err(
+            field,
+            format!("must be in {open}{lo:e}, {hi:e}] {unit}, got {v}"),
+        ))
     }
 }
 
 impl ClassFile {
-    fn validate(&self, class: &str) -> Result<ClassParams, GeometryError> {
+    fn validate(&self, class: &str, supply: Real) -> Result<ClassParams, GeometryError> {
         let f = |name: &str| format!("{class}.{name}");
-        positive(&f("bore_diameter"), self.bore_diameter)?;
-        positive(&f("rod_diameter"), self.rod_diameter)?;
+        within(
+            &f("bore_diameter"),
+            self.bore_diameter,
+            1e-3,
+            false,
+            1.0,
+            "m",
+        )?;
+        within(&f("rod_diameter"), self.rod_diameter, 1e-3, false, 1.0, "m")?;
         if self.rod_diameter >= self.bore_diameter {
             return Err(err(
                 &f("rod_diameter"),
@@ -152,18 +167,81 @@ impl ClassFile {
                 ),
             ));
         }
-        positive(&f("dead_volume"), self.dead_volume)?;
-        positive(&f("rated_flow"), self.rated_flow)?;
-        positive(&f("rated_pressure_drop"), self.rated_pressure_drop)?;
-        positive(&f("spool_frequency"), self.spool_frequency)?;
-        positive(&f("spool_damping"), self.spool_damping)?;
-        non_negative(&f("internal_leakage"), self.internal_leakage)?;
-        non_negative(&f("external_leakage"), self.external_leakage)?;
-        non_negative(&f("coulomb_friction"), self.coulomb_friction)?;
-        positive(&f("friction_velocity"), self.friction_velocity)?;
-        non_negative(&f("viscous_friction"), self.viscous_friction)?;
-        non_negative(&f("stop_stiffness"), self.stop_stiffness)?;
-        non_negative(&f("stop_damping"), self.stop_damping)?;
+        within(&f("dead_volume"), self.dead_volume, 1e-5, true, 0.1, "m³")?;
+        within(&f("rated_flow"), self.rated_flow, 1e-6, true, 0.1, "m³/s")?;
+        within(
+            &f("rated_pressure_drop"),
+            self.rated_pressure_drop,
+            1e4,
+            true,
+            supply,
+            "Pa (at most supply_pressure)",
+        )?;
+        within(
+            &f("spool_frequency"),
+            self.spool_frequency,
+            1.0,
+            true,
+            1e3,
+            "Hz",
+        )?;
+        within(&f("spool_damping"), self.spool_damping, 0.05, true, 5.0, "")?;
+        within(
+            &f("internal_leakage"),
+            self.internal_leakage,
+            0.0,
+            false,
+            1e-8,
+            "m³/(s·Pa)",
+        )?;
+        within(
+            &f("external_leakage"),
+            self.external_leakage,
+            0.0,
+            false,
+            1e-8,
+            "m³/(s·Pa)",
+        )?;
+        within(
+            &f("coulomb_friction"),
+            self.coulomb_friction,
+            0.0,
+            false,
+            1e5,
+            "N",
+        )?;
+        within(
+            &f("friction_velocity"),
+            self.friction_velocity,
+            1e-6,
+            true,
+            1.0,
+            "m/s",
+        )?;
+        within(
+            &f("viscous_friction"),
+            self.viscous_friction,
+            0.0,
+            false,
+            1e5,
+            "N·s/m",
+        )?;
+        within(
+            &f("stop_stiffness"),
+            self.stop_stiffness,
+            0.0,
+            false,
+            1e10,
+            "N/m",
+        )?;
+        within(
+            &f("stop_damping"),
+            self.stop_damping,
+            0.0,
+            false,
+            1e7,
+            "N·s/m",
+        )?;
         Ok(ClassParams {
             bore_diameter: self.bore_diameter,
             rod_diameter: self.rod_diameter,
@@ -195,43 +273,81 @@ impl HydraulicsFile {
             })
     }
 
+    /// Parses the `[hydraulics]` section of the table file's `text` with its line: a type
+    /// error names the line, the field and the value ([`TableConfig`] keeps the section as a
+    /// plain TOML table, whose conversion knows neither). `Ok(None)` when the file has none.
+    pub fn from_table_text(text: &str) -> Result<Option<Self>, GeometryError> {
+        #[derive(Deserialize)]
+        struct Doc {
+            #[serde(default)]
+            hydraulics: Option<HydraulicsFile>,
+        }
+        toml::from_str::<Doc>(text)
+            .map(|d| d.hydraulics)
+            .map_err(|e| {
+                let site = e
+                    .span()
+                    .map(|s| shaketable_kinematics::config::TomlSite::at(text, s.start));
+                let field = match &site {
+                    Some(s) if s.field.starts_with("hydraulics") => s.field.clone(),
+                    _ => "hydraulics".to_string(),
+                };
+                let message = match &site {
+                    Some(s) => match &s.value {
+                        Some(v) => format!("line {}: {field} = {v}: {}", s.line, e.message()),
+                        None => format!("line {}: {}", s.line, e.message()),
+                    },
+                    None => e.message().to_string(),
+                };
+                GeometryError { field, message }
+            })
+    }
+
     /// Validates the section and builds the model for `table`'s strokes.
     pub fn validate(&self, table: &Table) -> Result<Hydraulics, GeometryError> {
-        positive("supply_pressure", self.supply_pressure)?;
-        non_negative("tank_pressure", self.tank_pressure)?;
-        if self.tank_pressure >= self.supply_pressure {
+        within(
+            "supply_pressure",
+            self.supply_pressure,
+            1e6,
+            false,
+            1e8,
+            "Pa",
+        )?;
+        within("min_pressure", self.min_pressure, 0.0, false, 1e6, "Pa")?;
+        if !(self.tank_pressure >= self.min_pressure
+            && self.tank_pressure < self.supply_pressure
+            && self.tank_pressure <= 2e6)
+        {
             return Err(err(
                 "tank_pressure",
                 format!(
-                    "must be < supply_pressure ({}), got {}",
-                    self.supply_pressure, self.tank_pressure
+                    "must be in [min_pressure ({}), 2e6] Pa and < supply_pressure ({}), got {}",
+                    self.min_pressure, self.supply_pressure, self.tank_pressure
                 ),
             ));
         }
-        positive("bulk_modulus", self.bulk_modulus)?;
-        positive("laminar_transition", self.laminar_transition)?;
-        non_negative("min_pressure", self.min_pressure)?;
-        if self.min_pressure > self.tank_pressure {
-            return Err(err(
-                "min_pressure",
-                format!(
-                    "must be <= tank_pressure ({}), got {}",
-                    self.tank_pressure, self.min_pressure
-                ),
-            ));
-        }
-        if !(self.relief_pressure.is_finite() && self.relief_pressure >= self.supply_pressure) {
-            return Err(err(
-                "relief_pressure",
-                format!(
-                    "must be >= supply_pressure ({}), got {}",
-                    self.supply_pressure, self.relief_pressure
-                ),
-            ));
-        }
-        positive("max_substep", self.max_substep)?;
-        let straight = self.straight.validate("straight")?;
-        let bell = self.bell_crank.validate("bell_crank")?;
+        within("bulk_modulus", self.bulk_modulus, 1e8, false, 1e10, "Pa")?;
+        within(
+            "laminar_transition",
+            self.laminar_transition,
+            1.0,
+            false,
+            1e6,
+            "Pa",
+        )?;
+        within(
+            "relief_pressure",
+            self.relief_pressure,
+            self.supply_pressure,
+            false,
+            2.0 * self.supply_pressure,
+            "Pa (supply_pressure to twice it)",
+        )?;
+        within("max_substep", self.max_substep, 1e-7, false, 1e-3, "s")?;
+        let straight = self.straight.validate("straight", self.supply_pressure)?;
+        let bell = self
+            .bell_crank
+            .validate("bell_crank", self.supply_pressure)?;
         let cylinders = core::array::from_fn(|i| {
             if i < 3 {
                 let l = &table.straight[i];
@@ -269,12 +385,18 @@ impl HydraulicsFile {
 }
 
 impl Hydraulics {
-    /// The hydraulics of a parsed table file: its `[hydraulics]` section validated, or the
-    /// documented defaults when the file has none.
+    /// The hydraulics of a parsed table file: its `[hydraulics]` section validated. A file
+    /// without one is refused: another table's valves and cylinders would make the
+    /// pre-check's flow limit and the simulated plant silently wrong.
     pub fn from_config(config: &TableConfig) -> Result<Self, GeometryError> {
         match &config.file.hydraulics {
             Some(t) => HydraulicsFile::from_toml_table(t)?.validate(&config.table),
-            None => Ok(Self::defaults_for(&config.table)),
+            None => Err(GeometryError {
+                field: "hydraulics".to_string(),
+                message: "section missing: every table file states its own [hydraulics], \
+                          [hydraulics.straight] and [hydraulics.bell_crank] (docs/dynamics.md)"
+                    .to_string(),
+            }),
         }
     }
 

@@ -258,16 +258,26 @@ impl std::fmt::Display for ConfigError {
 
 impl std::error::Error for ConfigError {}
 
+/// Largest gain, cut-off or size any `[controller]` field may take: past it the value only
+/// saturates the commands (the limiter holds them) or overflows the law's arithmetic.
+const MAX_VALUE: f64 = 1e7;
+/// Largest payload mass, kg (over three times the reference platform).
+const MAX_PAYLOAD_KG: f64 = 5000.0;
+
 fn check(field: &str, v: f64, positive: bool) -> Result<(), ConfigError> {
-    let ok = v.is_finite() && if positive { v > 0.0 } else { v >= 0.0 };
+    check_max(field, v, positive, MAX_VALUE)
+}
+
+fn check_max(field: &str, v: f64, positive: bool, max: f64) -> Result<(), ConfigError> {
+    let ok = v <= max && if positive { v > 0.0 } else { v >= 0.0 };
     if ok {
         Ok(())
     } else {
         Err(ConfigError {
             field: format!("controller.{field}"),
             message: format!(
-                "must be {} and finite, got {v}",
-                if positive { "> 0" } else { ">= 0" }
+                "must be in {}0, {max:e}], got {v}",
+                if positive { "(" } else { "[" }
             ),
         })
     }
@@ -309,17 +319,17 @@ impl ControllerConfig {
         check("inner.force_rate_ff", i.force_rate_ff, false)?;
         check("inner.ff_acceleration", i.ff_acceleration, false)?;
         check("inner.min_drop_fraction", i.min_drop_fraction, true)?;
-        check("payload.mass", self.payload.mass, false)?;
+        check_max("payload.mass", self.payload.mass, false, MAX_PAYLOAD_KG)?;
         for (k, v) in self.payload.com.iter().enumerate() {
-            if !v.is_finite() {
+            if !(v.abs() <= 10.0) {
                 return Err(ConfigError {
                     field: format!("controller.payload.com[{k}]"),
-                    message: format!("must be finite, got {v}"),
+                    message: format!("must be in [-10, 10] m, got {v}"),
                 });
             }
         }
         for (k, v) in self.payload.size.iter().enumerate() {
-            check(&format!("payload.size[{k}]"), *v, false)?;
+            check_max(&format!("payload.size[{k}]"), *v, false, 10.0)?;
         }
         let e = &self.estimator;
         check("estimator.velocity_cutoff_hz", e.velocity_cutoff_hz, true)?;

@@ -100,6 +100,17 @@ pub enum ProfileProblem {
     FadesExceed {
         /// The profile's duration, s.
         duration: f64,
+        /// The fade named by the error, s.
+        value: f64,
+    },
+    /// Above the largest value the table can play (`max`, in `unit`).
+    TooLarge {
+        /// The value.
+        value: f64,
+        /// Largest accepted.
+        max: f64,
+        /// Unit.
+        unit: &'static str,
     },
     /// A time history's column 0 (the time) as its value column.
     ColumnIsTime,
@@ -171,8 +182,12 @@ impl std::fmt::Display for ProfileProblem {
                 f,
                 "must be 0 < low < high < sample_rate/2, got [{a}, {b}]"
             ),
-            ProfileProblem::FadesExceed { duration } => {
-                write!(f, "fade_in + fade_out exceed the duration {duration} s")
+            ProfileProblem::FadesExceed { duration, value } => write!(
+                f,
+                "= {value}: fade_in + fade_out exceed the duration {duration} s"
+            ),
+            ProfileProblem::TooLarge { value, max, unit } => {
+                write!(f, "must be at most {max} {unit}, got {value}")
             }
             ProfileProblem::ColumnIsTime => f.write_str("column 0 is the time"),
             ProfileProblem::UnknownQuantity(q) => write!(

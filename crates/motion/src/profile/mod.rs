@@ -45,6 +45,13 @@ struct ProfileFile {
     channel: Vec<ChannelFile>,
 }
 
+/// Largest sine frequency of a profile, Hz (a hydraulic table's band ends far below).
+const MAX_FREQUENCY_HZ: f64 = 1000.0;
+/// Largest displacement amplitude, m (rad).
+const MAX_DISPLACEMENT: f64 = 10.0;
+/// Largest acceleration amplitude, m/s² (rad/s²).
+const MAX_ACCELERATION: f64 = 1000.0;
+
 fn default_fade() -> f64 {
     0.5
 }
@@ -179,14 +186,26 @@ pub fn parse(
 ) -> Result<Trajectory, ProfileError> {
     let ctx = Ctx { file, text };
     let pf: ProfileFile = toml::from_str(text).map_err(|e| {
-        let line = e
+        // The parser names neither the field nor the value of a type error: both from the
+        // line.
+        let site = e
             .span()
-            .map(|s| text.get(..s.start).map_or(0, |p| p.matches('\n').count()) + 1);
+            .map(|s| shaketable_kinematics::config::TomlSite::at(text, s.start));
+        // The field the message names (an unknown one), else the line's.
+        let named = e.message().contains(" field `");
+        let field = match &site {
+            Some(s) if !named && !s.field.is_empty() => s.field.clone(),
+            _ => field_of_message(e.message()),
+        };
+        let message = match site.as_ref().and_then(|s| s.value.as_ref()) {
+            Some(v) => format!("value {v}: {}", e.message()),
+            None => e.message().to_string(),
+        };
         ProfileError {
             file: PathBuf::from(file),
-            line,
-            field: field_of_message(e.message()),
-            problem: ProfileProblem::Toml(e.message().to_string()),
+            line: site.map(|s| s.line),
+            field,
+            problem: ProfileProblem::Toml(message),
         }
     })?;
     let pos = |k: &str, v: f64, idx: Option<usize>| -> Result<f64, ProfileError> {
@@ -249,6 +268,24 @@ pub fn parse(
                     if !(v.is_finite() && *v >= 0.0) {
                         return Err(ctx.err(i, name, ProfileProblem::Negative(*v)));
                     }
+                    // Far beyond any table's reach: refused here, naming the field, rather
+                    // than by the pre-check as a pose that leaves the workspace.
+                    let (max, unit) = if *is_acc {
+                        (MAX_ACCELERATION, "m/s² (rad/s²)")
+                    } else {
+                        (MAX_DISPLACEMENT, "m (rad)")
+                    };
+                    if *v > max {
+                        return Err(ctx.err(
+                            i,
+                            name,
+                            ProfileProblem::TooLarge {
+                                value: *v,
+                                max,
+                                unit,
+                            },
+                        ));
+                    }
                     Ok((*v, *is_acc))
                 }
                 [] => Err(ctx.err(i, "type", ProfileProblem::NoAmplitude)),
@@ -263,6 +300,17 @@ pub fn parse(
                         .ok_or_else(|| ctx.err(i, "frequency", ProfileProblem::Missing))?,
                     i,
                 )?;
+                if f > MAX_FREQUENCY_HZ {
+                    return Err(ctx.err(
+                        i,
+                        "frequency",
+                        ProfileProblem::TooLarge {
+                            value: f,
+                            max: MAX_FREQUENCY_HZ,
+                            unit: "Hz",
+                        },
+                    ));
+                }
                 let (amp, is_acc) = amplitude(true)?;
                 let w = 2.0 * core::f64::consts::PI * f;
                 let duration = c
@@ -399,7 +447,12 @@ pub fn parse(
             .fold(0.0, f64::max)
     });
     if pf.fade_in + pf.fade_out > duration {
-        return Err(ctx.err(None, "fade_out", ProfileProblem::FadesExceed { duration }));
+        let (name, value) = if pf.fade_in > duration {
+            ("fade_in", pf.fade_in)
+        } else {
+            ("fade_out", pf.fade_out)
+        };
+        return Err(ctx.err(None, name, ProfileProblem::FadesExceed { duration, value }));
     }
     Ok(Trajectory::new(
         if pf.name.is_empty() {

@@ -63,6 +63,18 @@ pub enum Problem {
     },
     /// Not finite and positive.
     NotPositive,
+    /// Outside `low…high` (`low` excluded when `low_open`), in `unit`: the bound that keeps
+    /// an abort limit, a ramp or a level meaningful (docs/vibration.md).
+    Within {
+        /// Lower bound.
+        low: f64,
+        /// True when `low` itself is refused.
+        low_open: bool,
+        /// Upper bound (included).
+        high: f64,
+        /// Unit ("" when none).
+        unit: &'static str,
+    },
     /// Not in (0, 1].
     NotFraction,
     /// A count outside `min…max`.
@@ -167,6 +179,16 @@ impl core::fmt::Display for Problem {
                 write!(f, "must be {reads}, the schema version this build reads")
             }
             Problem::NotPositive => f.write_str("must be finite and positive"),
+            Problem::Within {
+                low,
+                low_open,
+                high,
+                unit,
+            } => {
+                let open = if *low_open { '(' } else { '[' };
+                let sep = if unit.is_empty() { "" } else { " " };
+                write!(f, "must be in {open}{low}, {high}]{sep}{unit}")
+            }
             Problem::NotFraction => f.write_str("must be in (0, 1]"),
             Problem::Count { min, max } => write!(f, "must be {min}…{max}"),
             Problem::AtLeast { min } => write!(f, "must be at least {min}"),

@@ -66,15 +66,19 @@ pub struct TestSpec {
 pub fn parse(text: &str, file: &str, dir: &Path, fs: f64) -> Result<TestSpec, SpecError> {
     let ctx = Ctx { file, text };
     let f: file::File = toml::from_str(text).map_err(|e| {
-        let line = e.span().map(|s| {
-            text.get(..s.start)
-                .map_or(1, |t| t.matches('\n').count() + 1)
-        });
+        // The parser names neither the field nor the value of a type error: both from the
+        // line.
+        let site = e
+            .span()
+            .map(|s| shaketable_kinematics::config::TomlSite::at(text, s.start));
         SpecError {
             file: PathBuf::from(file),
-            line,
-            field: "toml".into(),
-            value: None,
+            line: site.as_ref().map(|s| s.line),
+            field: match &site {
+                Some(s) if !s.field.is_empty() => s.field.clone(),
+                _ => "toml".into(),
+            },
+            value: site.and_then(|s| s.value),
             problem: Problem::Toml(e.message().to_string()),
         }
     })?;

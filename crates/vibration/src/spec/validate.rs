@@ -156,6 +156,17 @@ fn dof_index(name: &str) -> Option<usize> {
 
 /// Breakpoints [[Hz, value]] → a table in SI (`scale` converts the value's unit).
 fn table(ctx: &Ctx, at: At, pts: &[[f64; 2]], scale: f64) -> Result<PsdTable, SpecError> {
+    table_max(ctx, at, pts, scale, (f64::MAX, ""))
+}
+
+/// [`table`] with every value at most `max.0` (in the file's unit `max.1`).
+fn table_max(
+    ctx: &Ctx,
+    at: At,
+    pts: &[[f64; 2]],
+    scale: f64,
+    max: (f64, &'static str),
+) -> Result<PsdTable, SpecError> {
     if pts.len() < 2 {
         return Err(ctx.err(
             at,
@@ -169,6 +180,18 @@ fn table(ctx: &Ctx, at: At, pts: &[[f64; 2]], scale: f64) -> Result<PsdTable, Sp
         let [f, v] = *p;
         if !(f.is_finite() && v.is_finite() && f > 0.0 && v > 0.0) {
             return Err(ctx.bad(at.item(i), pair(*p), Problem::Breakpoint));
+        }
+        if v > max.0 {
+            return Err(ctx.bad(
+                at.item(i),
+                pair(*p),
+                Problem::Within {
+                    low: 0.0,
+                    low_open: true,
+                    high: max.0,
+                    unit: max.1,
+                },
+            ));
         }
         if f <= last {
             return Err(ctx.bad(
@@ -185,6 +208,50 @@ fn table(ctx: &Ctx, at: At, pts: &[[f64; 2]], scale: f64) -> Result<PsdTable, Sp
     }
     Ok(PsdTable { points: out })
 }
+
+/// In `low…high` (`low` excluded when `low_open`).
+fn within(
+    ctx: &Ctx,
+    at: At,
+    v: f64,
+    (low, low_open, high, unit): (f64, bool, f64, &'static str),
+) -> Result<f64, SpecError> {
+    let above = if low_open { v > low } else { v >= low };
+    if above && v <= high {
+        Ok(v)
+    } else {
+        Err(ctx.bad(
+            at,
+            v,
+            Problem::Within {
+                low,
+                low_open,
+                high,
+                unit,
+            },
+        ))
+    }
+}
+
+/// Largest abort limit of a test's spectrum or sine amplitude, dB: past it the abort no
+/// longer protects the specimen (a factor 4 in amplitude).
+pub(super) const MAX_ABORT_DB: f64 = 12.0;
+/// Largest RMS abort limit of a random test, dB.
+pub(super) const MAX_RMS_ABORT_DB: f64 = 6.0;
+/// Longest abort ramp, s: the drive is down within it once a limit is exceeded.
+pub(super) const MAX_ABORT_RAMP_S: f64 = 10.0;
+/// Longest level ramp between schedule steps, s.
+pub(super) const MAX_RAMP_S: f64 = 60.0;
+/// Longest a sine test's abort limit may be exceeded before the abort, s.
+pub(super) const MAX_ABORT_AFTER_S: f64 = 10.0;
+/// Largest translational reference PSD, g²/Hz (and identification level).
+pub(super) const MAX_PSD_G2: f64 = 1.0;
+/// Largest rotational reference PSD, (rad/s²)²/Hz.
+pub(super) const MAX_PSD_ROT: f64 = 100.0;
+/// Largest translational sine amplitude, g.
+pub(super) const MAX_SINE_G: f64 = 5.0;
+/// Largest rotational sine amplitude, rad/s².
+pub(super) const MAX_SINE_ROT: f64 = 50.0;
 
 fn positive(ctx: &Ctx, at: At, v: f64) -> Result<f64, SpecError> {
     if v.is_finite() && v > 0.0 {
@@ -260,8 +327,19 @@ pub(super) fn identification(ctx: &Ctx, id: &IdentFile, fs: f64) -> Result<Ident
     const S: &str = "identification";
     let frame = frame(ctx, at(S, "frame"), id.frame)?;
     let band = band(ctx, at(S, "band"), id.band, fs)?;
-    let t = positive(ctx, at(S, "translation_psd_g2"), id.translation_psd_g2)? * G * G;
-    let r = positive(ctx, at(S, "rotation_psd"), id.rotation_psd)?;
+    let t = within(
+        ctx,
+        at(S, "translation_psd_g2"),
+        id.translation_psd_g2,
+        (0.0, true, MAX_PSD_G2, "g²/Hz"),
+    )? * G
+        * G;
+    let r = within(
+        ctx,
+        at(S, "rotation_psd"),
+        id.rotation_psd,
+        (0.0, true, MAX_PSD_ROT, "(rad/s²)²/Hz"),
+    )?;
     if id.averages < MIN_AVERAGES {
         return Err(ctx.bad(
             at(S, "averages"),
@@ -302,8 +380,18 @@ pub(super) fn schedule(ctx: &Ctx, lv: &LevelsFile) -> Result<Schedule, SpecError
                 duration: *s,
             })
             .collect(),
-        ramp_s: positive(ctx, at(S, "ramp_s"), lv.ramp_s)?,
-        abort_ramp_s: positive(ctx, at(S, "abort_ramp_s"), lv.abort_ramp_s)?,
+        ramp_s: within(
+            ctx,
+            at(S, "ramp_s"),
+            lv.ramp_s,
+            (0.0, true, MAX_RAMP_S, "s"),
+        )?,
+        abort_ramp_s: within(
+            ctx,
+            at(S, "abort_ramp_s"),
+            lv.abort_ramp_s,
+            (0.0, true, MAX_ABORT_RAMP_S, "s"),
+        )?,
     })
 }
 
@@ -499,7 +587,12 @@ fn random(
             )
         })?;
         let unit = if d < 3 { G * G } else { 1.0 };
-        reference[d] = Some(table(ctx, at_nth(SR, i, "psd"), p, unit)?);
+        let max = if d < 3 {
+            (MAX_PSD_G2, "g²/Hz")
+        } else {
+            (MAX_PSD_ROT, "(rad/s²)²/Hz")
+        };
+        reference[d] = Some(table_max(ctx, at_nth(SR, i, "psd"), p, unit, max)?);
     }
     if reference.iter().all(Option::is_none) {
         return Err(ctx.err(
@@ -541,14 +634,31 @@ fn tolerance(ctx: &Ctx, t: &ToleranceFile) -> Result<Tolerance, SpecError> {
         abort_lines_fraction: t.abort_lines_fraction,
         rms_abort_db: t.rms_abort_db,
     };
-    if !(tol.warning_db > 0.0
-        && tol.abort_db > tol.warning_db
-        && tol.rms_abort_db > 0.0
-        && (0.0..1.0).contains(&tol.abort_lines_fraction))
-    {
+    // Each limit named on its own; the abort limits no looser than a factor 4 (12 dB) on
+    // a line and 2 (6 dB) on the RMS.
+    const T: &str = "random.tolerance";
+    within(
+        ctx,
+        at(T, "warning_db"),
+        tol.warning_db,
+        (0.0, true, MAX_ABORT_DB, "dB"),
+    )?;
+    within(
+        ctx,
+        at(T, "abort_db"),
+        tol.abort_db,
+        (tol.warning_db, true, MAX_ABORT_DB, "dB (above warning_db)"),
+    )?;
+    within(
+        ctx,
+        at(T, "rms_abort_db"),
+        tol.rms_abort_db,
+        (0.0, true, MAX_RMS_ABORT_DB, "dB"),
+    )?;
+    if !(0.0..1.0).contains(&tol.abort_lines_fraction) {
         return Err(ctx.bad(
-            at("random.tolerance", "abort_db"),
-            tol.abort_db,
+            at(T, "abort_lines_fraction"),
+            tol.abort_lines_fraction,
             Problem::Tolerance,
         ));
     }
@@ -592,7 +702,7 @@ fn sine(
         phase_deg,
         warning_db: s.warning_db,
         abort_db: s.abort_db,
-        abort_after_s: s.abort_after_s.max(0.0),
+        abort_after_s: s.abort_after_s,
         tracking_bandwidth: s.tracking_bandwidth,
         compression: s.compression,
         update_s: s.update_s,
@@ -619,13 +729,28 @@ fn sine_reference(
         let d = reference_dof(ctx, SR, i, rf, &amplitude)?;
         let flat = |a: f64| [[lo * 0.5, a], [hi * 2.0, a]];
         let t = match (rf.amplitude_g, rf.amplitude, &rf.table) {
-            (Some(a), None, None) if d < 3 => {
-                table(ctx, at_nth(SR, i, "amplitude_g"), &flat(a), G)?
+            (Some(a), None, None) if d < 3 => table_max(
+                ctx,
+                at_nth(SR, i, "amplitude_g"),
+                &flat(a),
+                G,
+                (MAX_SINE_G, "g"),
+            )?,
+            (None, Some(a), None) => {
+                let max = if d < 3 {
+                    (MAX_SINE_G * G, "m/s²")
+                } else {
+                    (MAX_SINE_ROT, "rad/s²")
+                };
+                table_max(ctx, at_nth(SR, i, "amplitude"), &flat(a), 1.0, max)?
             }
-            (None, Some(a), None) => table(ctx, at_nth(SR, i, "amplitude"), &flat(a), 1.0)?,
             (None, None, Some(p)) => {
-                let unit = if d < 3 { G } else { 1.0 };
-                table(ctx, at_nth(SR, i, "table"), p, unit)?
+                let (unit, max) = if d < 3 {
+                    (G, (MAX_SINE_G, "g"))
+                } else {
+                    (1.0, (MAX_SINE_ROT, "rad/s²"))
+                };
+                table_max(ctx, at_nth(SR, i, "table"), p, unit, max)?
             }
             _ => return Err(ctx.err(at_nth(SR, i, "amplitude"), None, Problem::OneAmplitude)),
         };
@@ -646,9 +771,24 @@ fn sine_reference(
 
 /// The sine test's tolerance and abort band.
 fn sine_abort(ctx: &Ctx, s: &SineFile) -> Result<(), SpecError> {
-    if !(s.abort_db > s.warning_db && s.warning_db > 0.0) {
-        return Err(ctx.bad(at("sine", "abort_db"), s.abort_db, Problem::SineTolerance));
-    }
+    within(
+        ctx,
+        at("sine", "warning_db"),
+        s.warning_db,
+        (0.0, true, MAX_ABORT_DB, "dB"),
+    )?;
+    within(
+        ctx,
+        at("sine", "abort_db"),
+        s.abort_db,
+        (s.warning_db, true, MAX_ABORT_DB, "dB (above warning_db)"),
+    )?;
+    within(
+        ctx,
+        at("sine", "abort_after_s"),
+        s.abort_after_s,
+        (0.0, false, MAX_ABORT_AFTER_S, "s"),
+    )?;
     Ok(())
 }
 
