@@ -245,6 +245,12 @@ pub enum Cause {
         /// How.
         kind: TestControllerFault,
     },
+    /// Homing did not reach home within its time-out (twice the ramp's own time from where
+    /// the table rested, plus the drive-state time-out and a second).
+    HomingTimeout,
+    /// The controlled stop did not reach home within its time-out (twice the ramp's time
+    /// from the set-point in force, plus a second): the stop is not under control.
+    StopTimeout,
 }
 
 impl Cause {
@@ -297,6 +303,8 @@ impl Cause {
             Cause::TrackingErrorStopping { .. } => 25,
             Cause::TestAbort { .. } => 26,
             Cause::TestController { .. } => 27,
+            Cause::HomingTimeout => 40,
+            Cause::StopTimeout => 41,
         }
     }
 
@@ -325,11 +333,13 @@ impl Cause {
             Cause::TrackingErrorStopping { .. } => "tracking_error_stopping",
             Cause::TestAbort { .. } => "test_abort",
             Cause::TestController { .. } => "test_controller",
+            Cause::HomingTimeout => "homing_timeout",
+            Cause::StopTimeout => "stop_timeout",
         }
     }
 
     /// Cause names by code (index = code), for the telemetry metadata.
-    pub const NAMES: [(u16, &'static str); 22] = [
+    pub const NAMES: [(u16, &'static str); 24] = [
         (1, "profile_end"),
         (2, "operator_abort"),
         (3, "signal"),
@@ -352,6 +362,8 @@ impl Cause {
         (25, "tracking_error_stopping"),
         (26, "test_abort"),
         (27, "test_controller"),
+        (40, "homing_timeout"),
+        (41, "stop_timeout"),
     ];
 }
 
@@ -410,6 +422,10 @@ impl fmt::Display for Cause {
                 }
                 TestControllerFault::Failed => "vibration test controller failed",
             }),
+            Cause::HomingTimeout => f.write_str("homing did not reach home within its time-out"),
+            Cause::StopTimeout => {
+                f.write_str("the controlled stop did not reach home within its time-out")
+            }
         }
     }
 }

@@ -164,7 +164,8 @@ impl Ramp {
             // (√ of the distance, infinitely steep at the target) overshoots by about amax·dt
             // every step and chatters around the target for ever at low loop rates.
             let v_des = e.signum() * vmax.min((2.0 * amax * e.abs()).sqrt()).min(e.abs() / dt);
-            let dv = (v_des - *v).clamp(-amax * dt, amax * dt);
+            // Not `f64::clamp`: it panics on NaN bounds; the cycle never panics.
+            let dv = (v_des - *v).max(-amax * dt).min(amax * dt);
             *a = dv / dt;
             *v += dv;
             *p += *v * dt;
@@ -180,6 +181,25 @@ impl Ramp {
         }
     }
 
+    /// Time the ramp needs, at most, from where it is to `target` at `vmax` and `amax`:
+    /// braking its velocity, the distance at `vmax` and the two velocity ramps, per
+    /// coordinate. Non-finite for a non-finite start.
+    fn time_to(&self, target: &[f64; 6], vmax: f64, amax: f64) -> f64 {
+        self.pos
+            .iter()
+            .zip(self.vel.iter())
+            .zip(target.iter())
+            .map(|((p, v), t)| {
+                let brake = v.abs() / amax;
+                let d = (t - p).abs() + v * v / (2.0 * amax);
+                brake + d / vmax + 2.0 * vmax / amax
+            })
+            .fold(
+                0.0,
+                |a: f64, b| if b.is_nan() { f64::NAN } else { a.max(b) },
+            )
+    }
+
     fn reached(&self, target: &[f64; 6], tol: f64) -> bool {
         self.pos
             .iter()
@@ -191,6 +211,16 @@ impl Ramp {
 
 fn arr(v: &Vector6) -> [f64; 6] {
     [v[0], v[1], v[2], v[3], v[4], v[5]]
+}
+
+/// Longest homing or controlled stop whatever the ramp's own time (a non-finite start
+/// included), s: the lifecycle's ranges keep the computed time-outs far below it.
+const MAX_PHASE_S: f64 = 600.0;
+
+/// Time-out of a ramp phase (homing, controlled stop) that needs `ramp_s` by itself:
+/// twice that, plus `slack_s`, never more than [`MAX_PHASE_S`] (NaN gives the maximum).
+fn phase_timeout(ramp_s: f64, slack_s: f64) -> f64 {
+    (2.0 * ramp_s + slack_s).min(MAX_PHASE_S)
 }
 
 const NODES: usize = 7;
@@ -208,6 +238,8 @@ pub struct Runtime<C: MotionController, R: Reference> {
     state: State,
     visited: u16,
     state_since: f64,
+    /// Time-out of the ramp phase in force (homing, stopping), s in the state.
+    phase_limit_s: f64,
     cause: Option<Cause>,
     paused: bool,
     time_rate: f64,
@@ -259,6 +291,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
                 | (1 << State::Commissioning as u16)
                 | (1 << State::Inactive as u16),
             state_since: 0.0,
+            phase_limit_s: MAX_PHASE_S,
             cause: None,
             paused: false,
             time_rate: 1.0,
@@ -442,6 +475,13 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
                         pos: arr(&self.setpoint.pose),
                         vel: arr(&self.setpoint.rates),
                     };
+                    let lc = &self.cfg.lifecycle;
+                    let ramp_s = self.ramp.time_to(
+                        &self.home,
+                        lc.ramp_velocity,
+                        lc.ramp_acceleration.max(2.0),
+                    );
+                    self.phase_limit_s = phase_timeout(ramp_s, 1.0);
                     self.enter(State::Stopping);
                 }
                 State::Inactive | State::Pressurising => self.enter(State::Depressurised),
@@ -695,6 +735,10 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
                         pos: arr(&self.fk_pose.to_vector()),
                         vel: [0.0; 6],
                     };
+                    let ramp_s =
+                        self.ramp
+                            .time_to(&self.home, lc.ramp_velocity, lc.ramp_acceleration);
+                    self.phase_limit_s = phase_timeout(ramp_s, state_timeout + 1.0);
                     self.setpoint = Setpoint::hold(self.fk_pose.to_vector());
                     self.enter(State::Homing);
                     let l = self.lengths();
@@ -703,6 +747,14 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
                 } else if in_state > lc.low_pressure_s + lc.high_pressure_timeout_s {
                     self.trip(Cause::PressureTimeout);
                 }
+            }
+            State::Homing if in_state > self.phase_limit_s => {
+                // Never homing for ever: the ramp cannot take longer by itself.
+                self.trip(Cause::HomingTimeout);
+            }
+            State::Stopping if in_state > self.phase_limit_s => {
+                // A stop that does not arrive is not under control: emergency stop.
+                self.trip(Cause::StopTimeout);
             }
             State::Homing => {
                 if !self.all_drives(DriveState::Active) {
@@ -741,7 +793,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
                 let ramp = lc.pause_ramp_s;
                 let target = if self.paused { 0.0 } else { 1.0 };
                 let step = dt / ramp;
-                self.time_rate += (target - self.time_rate).clamp(-step, step);
+                self.time_rate += (target - self.time_rate).max(-step).min(step);
                 let r = self.time_rate;
                 self.profile_t += r * dt;
                 let dur = self.reference.duration();
@@ -1051,7 +1103,53 @@ fn role_of(i: usize) -> NodeRole {
 #[cfg(test)]
 #[allow(clippy::unwrap_used, clippy::indexing_slicing)]
 mod ramp_tests {
-    use super::Ramp;
+    use super::{phase_timeout, Ramp, MAX_PHASE_S};
+
+    /// Homing and the controlled stop cannot last for ever (#14: `ramp_acceleration =
+    /// 1e-300` once kept the table homing for ever): at the extremes of the accepted ramp
+    /// ranges the ramp arrives within the time `time_to` predicts, the phase's time-out is
+    /// longer than that, and a non-finite start gets the finite maximum.
+    #[test]
+    fn the_ramp_arrives_within_its_predicted_time_at_the_extremes_of_the_accepted_ranges() {
+        let dt = 1e-3;
+        // Homing starts at rest with the configured acceleration; the stop starts with the
+        // set-point's velocity and brakes with at least 2 m/s² (`sequence`).
+        let homing = [(0.02, 0.0), (-0.05, 0.0)];
+        let stopping = [(0.01, 0.3), (0.0, -0.2), (0.03, 1.2)];
+        for (vmax, amax) in [(0.001, 0.01), (0.5, 10.0), (0.001, 10.0), (0.5, 0.01)] {
+            let cases = homing
+                .iter()
+                .map(|c| (*c, amax))
+                .chain(stopping.iter().map(|c| (*c, f64::max(amax, 2.0))));
+            for ((e, v), amax) in cases {
+                let mut r = Ramp {
+                    pos: [e; 6],
+                    vel: [v; 6],
+                };
+                let target = [0.0; 6];
+                let predicted = r.time_to(&target, vmax, amax);
+                assert!(predicted.is_finite() && predicted < 400.0, "{predicted}");
+                let mut t = 0.0;
+                while !r.reached(&target, 1e-6) {
+                    r.step(&target, vmax, amax, dt);
+                    t += dt;
+                    assert!(
+                        t <= predicted + 2.0 * dt,
+                        "v {vmax} a {amax} from ({e}, {v}): not there after {t} s \
+                         (predicted {predicted} s)"
+                    );
+                }
+                assert!(phase_timeout(predicted, 1.0) > t);
+            }
+        }
+        let nan = Ramp {
+            pos: [f64::NAN; 6],
+            vel: [0.0; 6],
+        };
+        let t = nan.time_to(&[0.0; 6], 0.05, 0.2);
+        assert!(t.is_nan());
+        assert_eq!(phase_timeout(t, 1.0), MAX_PHASE_S);
+    }
 
     /// The controlled-stop ramp settles on its target from wherever a vibration test left
     /// the set-point, at any loop rate, within the acceleration limit (it once chattered
@@ -1094,5 +1192,179 @@ mod ramp_tests {
                 );
             }
         }
+    }
+}
+
+/// Every lifecycle phase ends in a safe state in bounded time, on a scripted rig (six
+/// drives that hold or activate as told, an I/O node with or without "pressure ok").
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::indexing_slicing)]
+mod phase_tests {
+    use super::*;
+    use crate::deployment::Deployment;
+
+    struct Scripted {
+        t: Nanos,
+        len: [f64; 6],
+        home: Vector6,
+        pressure_ok: bool,
+        activate: bool,
+        target: DriveTarget,
+    }
+
+    #[derive(Debug)]
+    struct Never;
+    impl core::fmt::Display for Never {
+        fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+            f.write_str("never")
+        }
+    }
+    impl std::error::Error for Never {}
+
+    impl Hardware for Scripted {
+        type CommissionError = Never;
+        fn commission(
+            &mut self,
+            _: &crate::hardware::Commissioning,
+        ) -> Result<usize, Self::CommissionError> {
+            Ok(0)
+        }
+        fn shutdown(&mut self) {}
+        fn read(
+            &mut self,
+            _deadline: Nanos,
+            m: &mut Measurements,
+            st: &mut ReadStatus,
+        ) -> Result<(), crate::hardware::BusFault> {
+            for (d, l) in m.drives.iter_mut().zip(self.len) {
+                d.length = l;
+                d.pressure_a = 1e7;
+                d.pressure_b = 1e7;
+                d.fresh = true;
+            }
+            m.platform.pose = self.home;
+            m.platform.fresh = true;
+            let ok = if self.pressure_ok {
+                IoInputs::HPU_PRESSURE_OK
+            } else {
+                0
+            };
+            st.inputs = Some(IoInputs(IoInputs::ESTOP_CHAIN_CLOSED | ok));
+            let s = match self.target {
+                DriveTarget::Active if self.activate => DriveState::Active,
+                _ => DriveState::Hold,
+            };
+            for d in st.drive_state.iter_mut() {
+                *d = Some(s);
+            }
+            Ok(())
+        }
+        fn write(
+            &mut self,
+            _: &Commands,
+            target: DriveTarget,
+            _: IoOutputs,
+        ) -> Result<(), crate::hardware::BusFault> {
+            self.target = target;
+            Ok(())
+        }
+        fn poll_event(&mut self) -> Option<HardwareEvent> {
+            None
+        }
+        fn now(&self) -> Nanos {
+            self.t
+        }
+    }
+
+    struct Hold;
+    impl MotionController for Hold {
+        fn update(
+            &mut self,
+            _: &Setpoint,
+            _: &Measurements,
+            _: f64,
+            _: &mut Commands,
+        ) -> Result<(), ControlFault> {
+            Ok(())
+        }
+        fn reset(&mut self, _: &Measurements) {}
+    }
+
+    struct AtHome(Vector6);
+    impl Reference for AtHome {
+        fn duration(&self) -> f64 {
+            0.5
+        }
+        fn sample(&self, _: f64) -> Setpoint {
+            Setpoint::hold(self.0)
+        }
+    }
+
+    /// Runs until finalized or fault (or 120 s): the outcome and the loop time, s.
+    fn run(pressure_ok: bool, activate: bool) -> (Outcome, f64) {
+        let d = Deployment::default_deployment().unwrap();
+        let table = Table::reference();
+        let home = table.home().to_vector();
+        let len = arr(&table.actuator_lengths(&table.home()).unwrap());
+        let cfg = RuntimeConfig::new(&d, &table);
+        let period = cfg.period_ns;
+        let mut rt = Runtime::new(cfg, table, Hold, AtHome(home));
+        let mut hw = Scripted {
+            t: 0,
+            len,
+            home,
+            pressure_ok,
+            activate,
+            target: DriveTarget::Hold,
+        };
+        for _ in 0..120_000 {
+            hw.t += period;
+            let now = hw.t;
+            rt.cycle(&mut hw, now, now);
+            if matches!(rt.state(), State::Finalized | State::Fault) {
+                break;
+            }
+        }
+        (rt.outcome(), hw.t as f64 * 1e-9)
+    }
+
+    #[test]
+    fn pressurising_without_pressure_ok_ends_in_fault_within_its_time_out() {
+        let (o, t) = run(false, true);
+        assert_eq!(
+            (o.state, o.cause),
+            (State::Fault, Some(Cause::PressureTimeout))
+        );
+        // low_pressure_s + high_pressure_timeout_s of the default deployment.
+        assert!(t <= 2.5 + 0.01, "{t} s");
+    }
+
+    #[test]
+    fn homing_with_drives_that_never_activate_ends_in_fault_within_the_state_time_out() {
+        let (o, t) = run(true, false);
+        assert_eq!(o.state, State::Fault, "{o:?}");
+        assert!(matches!(o.cause, Some(Cause::DriveFault { .. })), "{o:?}");
+        assert!(o.visited & (1 << State::Homing as u16) != 0);
+        // low_pressure_s + drive_state_timeout_s.
+        assert!(t <= 0.5 + 0.5 + 0.01, "{t} s");
+    }
+
+    #[test]
+    fn a_clean_sequence_stops_depressurises_and_finalizes_in_bounded_time() {
+        let (o, t) = run(true, true);
+        assert_eq!(
+            (o.state, o.cause),
+            (State::Finalized, Some(Cause::ProfileEnd))
+        );
+        for s in [
+            State::Homing,
+            State::Running,
+            State::Stopping,
+            State::Depressurised,
+        ] {
+            assert!(o.visited & (1 << s as u16) != 0, "never in {s}");
+        }
+        // Pressure stage, the profile, the stop (already home) and depressurise_s.
+        assert!(t <= 0.5 + 0.5 + 0.2 + 0.1, "{t} s");
     }
 }

@@ -321,7 +321,7 @@ impl ControllerConfig {
         check("inner.min_drop_fraction", i.min_drop_fraction, true)?;
         check_max("payload.mass", self.payload.mass, false, MAX_PAYLOAD_KG)?;
         for (k, v) in self.payload.com.iter().enumerate() {
-            if !(v.abs() <= 10.0) {
+            if v.is_nan() || v.abs() > 10.0 {
                 return Err(ConfigError {
                     field: format!("controller.payload.com[{k}]"),
                     message: format!("must be in [-10, 10] m, got {v}"),
