@@ -340,6 +340,37 @@ fn toml_error(text: &str, e: &toml::de::Error) -> DeploymentError {
     }
 }
 
+/// The 1-based line of the dotted `field` (`safety.stale_cycles`,
+/// `calibration.actuator[2].span`) in `text`, when the file sets it: validation errors come
+/// from the parsed values, which have forgotten their lines.
+fn line_of(text: &str, field: &str) -> Option<u32> {
+    let (section, key) = field.rsplit_once('.')?;
+    let (section, nth) = match section.split_once('[') {
+        Some((s, rest)) => (s, rest.trim_end_matches(']').parse::<usize>().ok()?),
+        None => (section, 0),
+    };
+    let mut seen = 0;
+    let mut inside = false;
+    for (i, l) in text.lines().enumerate() {
+        let t = l.trim();
+        if t.starts_with('[') {
+            let name = t.trim_matches(|c| c == '[' || c == ']').trim();
+            inside = name == section && {
+                seen += 1;
+                seen == nth + 1
+            };
+            continue;
+        }
+        let is_key = t
+            .strip_prefix(key)
+            .is_some_and(|r| r.trim_start().starts_with('='));
+        if inside && is_key {
+            return u32::try_from(i + 1).ok();
+        }
+    }
+    None
+}
+
 /// `path` cannot be read.
 fn unreadable(path: &Path, e: &std::io::Error) -> DeploymentError {
     DeploymentError {
@@ -594,7 +625,10 @@ impl Deployment {
     /// Parses deployment TOML text (strict: unknown fields are errors) and validates it.
     pub fn from_toml(text: &str) -> Result<Deployment, DeploymentError> {
         let d: Deployment = toml::from_str(text).map_err(|e| toml_error(text, &e))?;
-        d.validate()?;
+        d.validate().map_err(|e| DeploymentError {
+            line: e.line.or_else(|| line_of(text, &e.field)),
+            ..e
+        })?;
         Ok(d)
     }
 
@@ -933,7 +967,7 @@ mod tests {
         assert_eq!(e.field, "safety.stale_cycles");
         assert_eq!(
             e.to_string(),
-            "deployment: safety.stale_cycles = 0: must be between 1 and 50 (at most 50 ms at \
+            "deployment:32: safety.stale_cycles = 0: must be between 1 and 50 (at most 50 ms at \
              1000 Hz)"
         );
     }
