@@ -366,6 +366,12 @@ pub enum Cause {
         /// The node whose COB-ID is answered twice.
         node: NodeRole,
     },
+    /// Homing did not reach home within its time-out (twice the ramp's own time from where
+    /// the table rested, plus the drive-state time-out and a second).
+    HomingTimeout,
+    /// The controlled stop did not reach home within its time-out (twice the ramp's time
+    /// from the set-point in force, plus a second): the stop is not under control.
+    StopTimeout,
 }
 
 impl Cause {
@@ -427,6 +433,8 @@ impl Cause {
             Cause::BusErrorPassive { .. } => 42,
             Cause::IoInputsStuck => 43,
             Cause::DuplicateNode { .. } => 44,
+            Cause::HomingTimeout => 32,
+            Cause::StopTimeout => 33,
         }
     }
 
@@ -464,11 +472,13 @@ impl Cause {
             Cause::BusErrorPassive { .. } => "bus_error_passive",
             Cause::IoInputsStuck => "io_inputs_stuck",
             Cause::DuplicateNode { .. } => "duplicate_node",
+            Cause::HomingTimeout => "homing_timeout",
+            Cause::StopTimeout => "stop_timeout",
         }
     }
 
     /// Cause names by code (index = code), for the telemetry metadata.
-    pub const NAMES: [(u16, &'static str); 31] = [
+    pub const NAMES: [(u16, &'static str); 33] = [
         (1, "profile_end"),
         (2, "operator_abort"),
         (3, "signal"),
@@ -495,6 +505,8 @@ impl Cause {
         (29, "valve_model_mismatch"),
         (30, "pressure_implausible"),
         (31, "supply_pressure_low"),
+        (32, "homing_timeout"),
+        (33, "stop_timeout"),
         (40, "period_missed"),
         (41, "node_rebooted"),
         (42, "bus_error_passive"),
@@ -606,6 +618,10 @@ impl fmt::Display for Cause {
             ),
             Cause::DuplicateNode { node } => {
                 write!(f, "a second node answers on {node}'s TPDO COB-ID")
+            }
+            Cause::HomingTimeout => f.write_str("homing did not reach home within its time-out"),
+            Cause::StopTimeout => {
+                f.write_str("the controlled stop did not reach home within its time-out")
             }
         }
     }
