@@ -261,7 +261,7 @@ pub fn reach_side_with(
     let mut violation = feas[k].err();
     for _ in 0..MAX_BISECTIONS {
         let mid = 0.5 * (good + bad);
-        if !((bad - good).abs() > opts.tolerance) || mid == good || mid == bad {
+        if (bad - good).abs() <= opts.tolerance || mid == good || mid == bad {
             break;
         }
         match table.check_pose(&offset_pose(table, axis, mid)) {

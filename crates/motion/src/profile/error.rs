@@ -157,10 +157,10 @@ pub enum ProfileProblem {
     OffHome {
         /// The fade at that end, s (0, or too short to ramp the offset).
         fade: f64,
-        /// Which end: `starts` or `ends`.
-        end: &'static str,
-        /// The DOF most off home.
-        dof: &'static str,
+        /// The end: false the start, true the end.
+        at_end: bool,
+        /// The DOF most off home (0…5: x, y, z, roll, pitch, yaw).
+        dof: usize,
         /// Its offset, m or rad.
         offset: f64,
         /// The tolerance, m or rad.
@@ -265,12 +265,14 @@ impl std::fmt::Display for ProfileProblem {
             ProfileProblem::Rows { max } => write!(f, "more than {max} rows"),
             ProfileProblem::OffHome {
                 fade,
-                end,
+                at_end,
                 dof,
                 offset,
                 tolerance,
             } => {
-                let u = if matches!(*dof, "x" | "y" | "z") { "mm" } else { "mrad" };
+                let u = if *dof < 3 { "mm" } else { "mrad" };
+                let end = if *at_end { "ends" } else { "starts" };
+                let dof = super::DOFS.get(*dof).copied().unwrap_or("?");
                 write!(
                     f,
                     "the profile {end} {:.1} {u} from home in {dof} (at most {} {u}): ",

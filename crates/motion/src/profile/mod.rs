@@ -550,9 +550,9 @@ fn at_home(
     fade_in: f64,
     fade_out: f64,
 ) -> Result<(), ProfileError> {
-    for (end, t, key, fade) in [
-        ("starts", 0.0, "fade_in", fade_in),
-        ("ends", traj.duration(), "fade_out", fade_out),
+    for (at_end, t, key, fade) in [
+        (false, 0.0, "fade_in", fade_in),
+        (true, traj.duration(), "fade_out", fade_out),
     ] {
         let (x, _, _) = traj.unfaded(t);
         let worst = (0..6).max_by(|a, b| x[*a].abs().total_cmp(&x[*b].abs()));
@@ -563,8 +563,8 @@ fn at_home(
                     key,
                     ProfileProblem::OffHome {
                         fade,
-                        end,
-                        dof: DOFS[d],
+                        at_end,
+                        dof: d,
                         offset: x[d],
                         tolerance: HOME_TOLERANCE,
                     },
