@@ -5,10 +5,10 @@
 use crate::case::{Case, Expect};
 use crate::gen::{case, first, set, structural, Range};
 
-/// The default sine dwell, shortened to 2 s (the pre-check's cost grows with the duration).
+/// The default sine dwell: 10 s, whole periods of every channel, so it starts and ends at
+/// home and any fade (0 included) is accepted (docs/profiles.md, "Start and end").
 fn base() -> String {
     include_str!("../../../../configs/profiles/sine6.toml")
-        .replace("duration = 10.0", "duration = 2.0")
         .replace("fade_in = 1.0", "fade_in = 0.5")
         .replace("fade_out = 1.0", "fade_out = 0.5")
 }
