@@ -53,7 +53,30 @@ fn profile(d: &Path, seconds: f64) -> PathBuf {
     p
 }
 
+/// The default deployment with the period watchdog at its widest (62 ms: a quarter of the
+/// default heartbeat time-out): `--realtime` paces the loop on this test machine's clock,
+/// which is no real-time host (with the default 3 ms bound a loaded CI machine's scheduling
+/// latency is a `period_missed` emergency stop, as it must be on a rack PC).
+fn realtime_deployment() -> &'static str {
+    static PATH: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    PATH.get_or_init(|| {
+        let text = std::fs::read_to_string(repo().join("configs/deployment.toml")).unwrap();
+        let line = text
+            .lines()
+            .find(|l| l.trim_start().starts_with("# max_period_ms"))
+            .expect("configs/deployment.toml names max_period_ms");
+        let p =
+            std::env::temp_dir().join(format!("st-records-{}-deployment.toml", std::process::id()));
+        std::fs::write(&p, text.replace(line, "max_period_ms = 62.0")).unwrap();
+        p.to_str().unwrap().to_string()
+    })
+}
+
 fn spawn(args: &[&str]) -> Child {
+    let mut args = args.to_vec();
+    if args.contains(&"--realtime") {
+        args.extend(["--config", realtime_deployment()]);
+    }
     Command::new(bin())
         .args(args)
         .stdin(Stdio::null())

@@ -1153,7 +1153,7 @@ mod tests {
         assert_eq!(e.field, "safety.stale_cycles");
         assert_eq!(
             e.to_string(),
-            "deployment:32: safety.stale_cycles = 0: must be between 1 and 50 (at most 50 ms at \
+            "deployment:33: safety.stale_cycles = 0: must be between 1 and 50 (at most 50 ms at \
              1000 Hz)"
         );
     }
@@ -1180,7 +1180,7 @@ mod tests {
         let e = Deployment::from_toml(&with("100")).unwrap_err();
         assert_eq!(
             e.to_string(),
-            "deployment: loop.max_period_ms = 100: must be more than one loop period (1 ms) \
+            "deployment:13: loop.max_period_ms = 100: must be more than one loop period (1 ms) \
              and at most 62.5 ms"
         );
         // A VM's deployment with a 1 s consumer time may allow 250 ms, no more.

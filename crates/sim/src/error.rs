@@ -233,6 +233,9 @@ impl core::fmt::Display for FaultSpecError {
 
 impl std::error::Error for FaultSpecError {}
 
+/// Longest host stall the `stall` fault takes, s.
+pub const MAX_STALL_S: f64 = 60.0;
+
 /// What is wrong with a `--fault` switch.
 #[derive(Clone, Debug, PartialEq)]
 #[non_exhaustive]
@@ -257,7 +260,7 @@ pub enum FaultSpecProblem {
     UnknownChamber,
     /// The fault is a drive's (S1…T3), not the sensor/I/O node's.
     NeedsDrive,
-    /// A host stall that is not finite and positive, s, or longer than [`crate::nodes::MAX_STALL_S`].
+    /// A host stall that is not finite and positive, s, or longer than [`MAX_STALL_S`].
     Stall(f64),
     /// Not a bus index of the deployment's (0, 1, …).
     UnknownBus,
@@ -286,7 +289,7 @@ impl core::fmt::Display for FaultSpecProblem {
             FaultSpecProblem::Stall(s) => write!(
                 f,
                 "stall of {s} s must be positive and at most {} s",
-                crate::nodes::MAX_STALL_S
+                MAX_STALL_S
             ),
             FaultSpecProblem::UnknownBus => f.write_str("not a bus index (0, 1, …)"),
         }

@@ -92,8 +92,7 @@ pub enum FaultKind {
     DuplicateNode(Node),
 }
 
-/// Longest host stall the `stall` fault takes, s.
-pub const MAX_STALL_S: f64 = 60.0;
+pub use crate::error::MAX_STALL_S;
 
 impl FaultKind {
     /// True for a fault of the host or of the master's CAN controllers, which the host's
