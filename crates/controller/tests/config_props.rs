@@ -108,7 +108,7 @@ fn drawn() -> impl Strategy<Value = Drawn> {
         proptest::option::of((0.0..2.0f64, 0u8..8)),
     )
         .prop_map(|(rate, l, s, fs, ft, hp, ht, fault)| {
-            let max_cycles = (0.05 * rate + 1e-9).floor().max(1.0);
+            let max_cycles = (0.25 * rate + 1e-9).floor().max(1.0);
             let pick = |u: f64| (1.0 + (u * max_cycles).floor()).min(max_cycles) as u32;
             let hb_timeout = (f64::from(hp) + 1.0 + ht * (1000.0 - f64::from(hp) - 1.0)) as u16;
             let f = |v: f64| format!("{v:e}");

@@ -28,9 +28,13 @@ const MAX_RATE_HZ: f64 = 10_000.0;
 pub const MIN_RATE_HZ: f64 = 100.0;
 
 /// Longest feedback may be missing (`stale_cycles` periods) or the tracking error above
-/// its bound (`tracking_error_cycles` periods) before the stop, s. At 1.2 m/s, the
-/// reference table's rated velocity, 50 ms is 60 mm of travel without a valid reading.
-pub const MAX_WATCHDOG_WINDOW_S: f64 = 0.05;
+/// its bound (`tracking_error_cycles` periods) before the stop, s: the longest command
+/// deadline a drive can have (a quarter of the longest accepted `can.heartbeat_timeout_ms`,
+/// 1 s) and the longest period watchdog. A longer window would trip after the drives have
+/// gone to their fault reaction on their own, so it would mean nothing. The default (5
+/// cycles, 5 ms at 1 kHz) is what a real-time host should run; the wide end is for hosts
+/// that stall, such as the emulated VM of the system stage.
+pub const MAX_WATCHDOG_WINDOW_S: f64 = 0.25;
 
 /// The accepted ranges of `[lifecycle]` and `[safety]` (docs/runtime.md, docs/safety.md):
 /// `(field, low, low excluded, high, unit)`. Each bound keeps a phase finite (every
@@ -1153,7 +1157,7 @@ mod tests {
         assert_eq!(e.field, "safety.stale_cycles");
         assert_eq!(
             e.to_string(),
-            "deployment:33: safety.stale_cycles = 0: must be between 1 and 50 (at most 50 ms at \
+            "deployment:33: safety.stale_cycles = 0: must be between 1 and 250 (at most 250 ms at \
              1000 Hz)"
         );
     }
@@ -1321,11 +1325,11 @@ mod tests {
         // Counts of cycles are bounded by the watchdog window at the rate.
         let text = DEFAULT_DEPLOYMENT
             .replace("rate_hz = 1000", "rate_hz = 100")
-            .replace("stale_cycles = 5 ", "stale_cycles = 6 ");
+            .replace("stale_cycles = 5 ", "stale_cycles = 26 ");
         let msg = Deployment::from_toml(&text).unwrap_err().to_string();
         assert!(
             msg.contains(
-                "safety.stale_cycles = 6: must be between 1 and 5 (at most 50 ms at 100 Hz)"
+                "safety.stale_cycles = 26: must be between 1 and 25 (at most 250 ms at 100 Hz)"
             ),
             "{msg}"
         );
