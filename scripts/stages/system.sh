@@ -68,6 +68,12 @@ stage_system() {
   #    acceleration feed-forward (valve lag plus the loop delay) the in-memory run at 100 Hz
   #    tracks within 0.8 mm on either plant; it stays stable from kp 5 to 30 /s with ΔP 0 to
   #    40 rad/s (kp 40 needs ΔP 40; ΔP 60 oscillates).
+  #  - the valve-model check (docs/safety.md) at its widest accepted bounds (5 mm + 90 % of
+  #    the prediction): the drive simulator in the guest steps its plant under the last
+  #    command it latched when it catches up after a stall, while the host predicted each
+  #    command for its own period, so under TCG prediction and plant part by 2-7 mm; the
+  #    length cross-check at its widest (5 mm), for the same reason as the platform sensor's
+  #    (1.7 mm seen with the 1 mm default).
   sed -e 's/^interface = "can0"/interface = "vcan0"/' -e 's/^interface = "can1"/interface = "vcan1"/' \
     -e 's|^socket = ""|socket = "/tmp/shaketable.sock"|' \
     -e 's/^rate_hz = 1000/rate_hz = 100/' \
@@ -82,6 +88,7 @@ stage_system() {
     -e 's/^tracking_error_cycles = 3/tracking_error_cycles = 25/' \
     -e 's/^heartbeat_timeout_ms = 250/heartbeat_timeout_ms = 1000/' \
     -e 's/^# max_period_ms = 3.0 .*/max_period_ms = 250.0/' \
+    -e 's/^tracking_error_cycles = 25.*/&\nvalve_model_tolerance_m = 0.005\nvalve_model_gain_tolerance = 0.9\nlength_mismatch_m = 0.005/' \
     configs/deployment.toml >"$out/files/deployment-vcan.toml"
   cat >>"$out/files/deployment-vcan.toml" <<'EOF'
 
@@ -97,7 +104,7 @@ ff_acceleration = 0.03
 EOF
   for k in 'rate_hz = 100' 'fifo_priority = 80' 'cpu_affinity = \[0\]' 'stale_cycles = 25' \
     'platform_mismatch_m = 0.02' 'platform_mismatch_rad = 0.02' 'heartbeat_timeout_ms = 1000' \
-    'max_period_ms = 250.0'; do
+    'max_period_ms = 250.0' 'valve_model_tolerance_m = 0.005'; do
     grep -q "^$k" "$out/files/deployment-vcan.toml" || { echo "system: VM deployment: '$k' not set (configs/deployment.toml changed?)"; return 1; }
   done
   cp configs/profiles/sine6.toml "$out/files/sine6.toml"

@@ -1024,11 +1024,19 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
     /// the prediction that late, widened by the tolerances. A frozen transducer measures
     /// nothing where the model predicts motion; a jammed valve moves where it predicts none
     /// or the other way. Real-time safe.
-    fn valve_model(&mut self, dt: f64) {
+    fn valve_model(&mut self, dt: f64, period: Nanos) {
         let l = self.lengths();
         let Some(h) = self.cfg.hydraulics else {
             return;
         };
+        // After a late period (over 1.5 nominal ones) how long each drive held its last
+        // command is not known (a drive may have gone to its own deadline meanwhile): the
+        // prediction starts again rather than compare a guess. Each restart delays this
+        // check by one window; the platform and length cross-checks do not depend on timing.
+        if self.cycle_no > 0 && period.saturating_mul(2) > self.cfg.period_ns.saturating_mul(3) {
+            self.vm_restart();
+            return;
+        }
         // Drives not yet (or no longer) active ignore their spool commands.
         if !self.state.controlled()
             || !self.all_drives(DriveState::Active)
@@ -1412,7 +1420,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
         self.watch(hw);
         self.cross_check();
         self.pressures();
-        self.valve_model(dt);
+        self.valve_model(dt, period);
         self.sequence(dt);
         self.update(dt);
 
