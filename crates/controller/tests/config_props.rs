@@ -10,7 +10,7 @@ mod support;
 use proptest::prelude::*;
 use shaketable_canbus::config::NetworkPlan;
 use shaketable_canbus::frame::CanFrame;
-use shaketable_canbus::profile::{self, Setpoint as CanSetpoint};
+use shaketable_canbus::profile;
 use shaketable_canbus::NodeRole;
 use shaketable_motion::safety::Limits;
 use shaketable_runtime::deployment::{Deployment, DEFAULT_DEPLOYMENT};
@@ -197,24 +197,11 @@ fn commands_within_limits(
             let NodeRole::Drive(a) = node.role else {
                 continue;
             };
-            let i = a.index();
             for f in frames.iter().filter(|f| f.cob_id() == node.cobs.rpdo[0]) {
                 let c = profile::decode_drive_command(node.role, plan.mode, b.is_fd(), f.payload())
                     .map_err(|e| format!("{a}: {e:?}"))?;
-                match c.setpoint {
-                    CanSetpoint::Spool(s) => {
-                        let x = f64::from(s) / f64::from(profile::SPOOL_FULL_SCALE);
-                        if x.abs() > lim.spool + 1e-4 {
-                            return Err(format!("{a}: spool {x} beyond {}", lim.spool));
-                        }
-                    }
-                    CanSetpoint::PositionForce { position, .. } => {
-                        let l = cal[i].zero
-                            + cal[i].span * f64::from(position) * profile::POSITION_M_PER_COUNT;
-                        if l < lim.length_min[i] - 1e-6 || l > lim.length_max[i] + 1e-6 {
-                            return Err(format!("{a}: position {l}"));
-                        }
-                    }
+                if let Some(e) = beyond_limits(&lim, &cal, a, &c.setpoint) {
+                    return Err(e);
                 }
                 n += 1;
             }

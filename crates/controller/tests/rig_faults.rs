@@ -32,7 +32,7 @@ use shaketable_runtime::link::Decode;
 use shaketable_sim::hardware::SimHardware;
 use shaketable_sim::nodes::{FaultAt, FaultKind, SimNodes};
 use shaketable_sim::{PlantModel, SensorModel, TablePlant};
-use support::{rig, Rig, SineRef};
+use support::{beyond_limits, rig, Rig, SineRef};
 
 /// The simulated table with its true state shared with the test (the sensors may be the
 /// fault, so the excursion is measured on the truth).
@@ -125,7 +125,6 @@ fn check_frames(r: &Rig, frames: &[(u64, CanFrame)], after: Option<u64>) -> (usi
             let NodeRole::Drive(a) = node.role else {
                 continue;
             };
-            let i = a.index();
             for (at, f) in frames
                 .iter()
                 .filter(|(_, f)| f.cob_id() == node.cobs.rpdo[0])
@@ -133,23 +132,12 @@ fn check_frames(r: &Rig, frames: &[(u64, CanFrame)], after: Option<u64>) -> (usi
                 let c =
                     profile::decode_drive_command(node.role, r.plan.mode, b.is_fd(), f.payload())
                         .unwrap();
-                let ok = match c.setpoint {
-                    CanSetpoint::Spool(s) => {
-                        let x = f64::from(s) / f64::from(profile::SPOOL_FULL_SCALE);
-                        if after.is_some_and(|t| *at > t) && s != 0 {
-                            servoed += 1;
-                        }
-                        x.abs() <= lim.spool + 1e-4
+                if let CanSetpoint::Spool(s) = c.setpoint {
+                    if after.is_some_and(|t| *at > t) && s != 0 {
+                        servoed += 1;
                     }
-                    CanSetpoint::PositionForce { position, force } => {
-                        let l = cal[i].zero
-                            + cal[i].span * f64::from(position) * profile::POSITION_M_PER_COUNT;
-                        let fo = f64::from(force) * profile::FORCE_N_PER_COUNT;
-                        l >= lim.length_min[i] - 1e-6
-                            && l <= lim.length_max[i] + 1e-6
-                            && fo.abs() <= lim.force[i] + 0.1
-                    }
-                };
+                }
+                let ok = beyond_limits(&lim, &cal, a, &c.setpoint).is_none();
                 n += 1;
                 if !ok {
                     beyond += 1;

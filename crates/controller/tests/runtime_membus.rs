@@ -31,26 +31,12 @@ fn check_frames(r: &Rig, frames: &[CanFrame]) -> usize {
             let NodeRole::Drive(a) = node.role else {
                 continue;
             };
-            let i = a.index();
             for f in frames.iter().filter(|f| f.cob_id() == node.plan_rpdo()) {
                 let c =
                     profile::decode_drive_command(node.role, r.plan.mode, b.is_fd(), f.payload())
                         .unwrap();
-                match c.setpoint {
-                    CanSetpoint::Spool(s) => {
-                        let x = f64::from(s) / f64::from(profile::SPOOL_FULL_SCALE);
-                        assert!(x.abs() <= lim.spool + 1e-4, "{a}: spool {x}");
-                    }
-                    CanSetpoint::PositionForce { position, force } => {
-                        let l = cal[i].zero
-                            + cal[i].span * f64::from(position) * profile::POSITION_M_PER_COUNT;
-                        assert!(
-                            l >= lim.length_min[i] - 1e-6 && l <= lim.length_max[i] + 1e-6,
-                            "{a}: position {l}"
-                        );
-                        let fo = f64::from(force) * profile::FORCE_N_PER_COUNT;
-                        assert!(fo.abs() <= lim.force[i] + 0.1, "{a}: force {fo}");
-                    }
+                if let Some(e) = beyond_limits(&lim, &cal, a, &c.setpoint) {
+                    panic!("{e}");
                 }
                 n += 1;
             }

@@ -331,3 +331,39 @@ pub fn run_with<R: Reference>(
         peak_len: rt.tracking.peak_len,
     }
 }
+
+/// The first way a decoded drive command breaks the limits every command sent must keep
+/// (docs/safety.md, "Limits on every command sent"), naming the actuator and the value;
+/// `None` when it keeps them. The fault tests decode every RPDO and call this on each.
+pub fn beyond_limits(
+    lim: &shaketable_motion::safety::Limits,
+    cal: &[shaketable_runtime::deployment::Calib; 6],
+    a: shaketable_canbus::Actuator,
+    setpoint: &shaketable_canbus::profile::Setpoint,
+) -> Option<String> {
+    use shaketable_canbus::profile::{self, Setpoint};
+    let i = a.index();
+    match *setpoint {
+        Setpoint::Spool(s) => {
+            let x = f64::from(s) / f64::from(profile::SPOOL_FULL_SCALE);
+            (x.abs() > lim.spool + 1e-4).then(|| format!("{a}: spool {x} beyond {}", lim.spool))
+        }
+        Setpoint::PositionForce { position, force } => {
+            let c = cal.get(i)?;
+            let l = c.zero + c.span * f64::from(position) * profile::POSITION_M_PER_COUNT;
+            let fo = f64::from(force) * profile::FORCE_N_PER_COUNT;
+            let (lo, hi, fmax) = (
+                lim.length_min.get(i)?,
+                lim.length_max.get(i)?,
+                lim.force.get(i)?,
+            );
+            if l < lo - 1e-6 || l > hi + 1e-6 {
+                Some(format!("{a}: position {l} outside [{lo}, {hi}]"))
+            } else if fo.abs() > fmax + 0.1 {
+                Some(format!("{a}: force {fo} beyond {fmax}"))
+            } else {
+                None
+            }
+        }
+    }
+}
