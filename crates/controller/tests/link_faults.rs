@@ -14,7 +14,6 @@ use shaketable_canbus::clock::{Clock, ManualClock};
 use shaketable_canbus::codec::NmtState;
 use shaketable_canbus::frame::CanFrame;
 use shaketable_canbus::profile::{self, DriveState, Setpoint as CanSetpoint};
-use shaketable_canbus::transport::mem::MemPort;
 use shaketable_canbus::transport::Transport;
 use shaketable_canbus::{Actuator, NodeRole};
 use shaketable_motion::io::{Commands, Measurements, Plant};
@@ -22,12 +21,9 @@ use shaketable_motion::safety::{Cause, Limits, Reaction};
 use shaketable_runtime::deployment::Deployment;
 use shaketable_runtime::driver::{self, LoopOptions, Status};
 use shaketable_runtime::engine::{Event, Outcome, Runtime, RuntimeConfig};
-use shaketable_runtime::hardware::{Commissioning, Hardware};
 use shaketable_runtime::lifecycle::State;
-use shaketable_runtime::link::Decode;
 use shaketable_runtime::queue;
-use shaketable_sim::hardware::SimHardware;
-use shaketable_sim::nodes::{FaultAt, FaultKind, SimNodes};
+use shaketable_sim::nodes::{FaultAt, FaultKind};
 use support::*;
 
 /// Every plant step: bus time (s), actuator lengths (m), platform pose (m, rad).
@@ -79,31 +75,9 @@ fn scenario(faults: &[FaultAt], secs: f64) -> (Rig, Scenario) {
         clock: r.clock.clone(),
         trace: trace.clone(),
     };
-    let master_ports: Vec<MemPort> = r.buses.iter().map(|b| b.port(true)).collect();
-    let sim_ports: Vec<MemPort> = r.buses.iter().map(|b| b.port(true)).collect();
-    let home = {
-        let h = r.table.home().to_vector();
-        [h[0], h[1], h[2], h[3], h[4], h[5]]
-    };
+    let (mut hw, _) = commissioned_hardware(&r, plant, faults);
     let cfg = RuntimeConfig::new(&r.deployment, &r.table);
-    let sim = SimNodes::new(
-        &r.plan,
-        sim_ports,
-        plant,
-        cfg.calibration(),
-        cfg.sensor_frame(),
-        home,
-    )
-    .with_faults(faults);
     let d = &r.deployment;
-    let decode = Decode::new(cfg.calibration(), cfg.sensor_frame(), &home);
-    let mut hw = SimHardware::new(&r.plan, master_ports, sim, decode, cfg.mode, None).unwrap();
-    hw.commission(&Commissioning {
-        heartbeat_period_ms: d.can.heartbeat_period_ms,
-        heartbeat_timeout_ms: d.can.heartbeat_timeout_ms,
-        timeout_ns: 2_000_000_000,
-    })
-    .unwrap();
     let (tx, mut rx) = queue::bounded::<Event>(4096);
     let mut rt = Runtime::new(
         cfg,

@@ -242,18 +242,13 @@ pub fn run<R: Reference>(
 /// loop's start; the ports are clones of the master's (e.g. to put one bus-off).
 pub type CycleHook<'a, R> = dyn FnMut(f64, &Runtime<TestCtrl, R>, &[MemPort]) + 'a;
 
-/// [`run`] with `hook` called after every cycle.
-#[allow(clippy::too_many_arguments)]
-pub fn run_with<R: Reference>(
+/// The simulated nodes with `plant` and `faults` behind the rig's master, commissioned as
+/// the deployment says; with the master's bus ports (to read the frames it put on them).
+pub fn commissioned_hardware<P: shaketable_motion::io::Plant + 'static>(
     r: &Rig,
-    ctrl: TestCtrl,
-    reference: R,
+    plant: P,
     faults: &[FaultAt],
-    plant: TestPlant,
-    max_s: f64,
-    requests: &[(f64, u8)],
-    hook: &mut CycleHook<'_, R>,
-) -> RunResult {
+) -> (SimHardware<P>, Vec<MemPort>) {
     let master_ports: Vec<MemPort> = r.buses.iter().map(|b| b.port(true)).collect();
     let master_handles = master_ports.clone();
     let sim_ports: Vec<MemPort> = r.buses.iter().map(|b| b.port(true)).collect();
@@ -280,6 +275,24 @@ pub fn run_with<R: Reference>(
         timeout_ns: 2_000_000_000,
     })
     .unwrap();
+    (hw, master_handles)
+}
+
+/// [`run`] with `hook` called after every cycle.
+#[allow(clippy::too_many_arguments)]
+pub fn run_with<R: Reference>(
+    r: &Rig,
+    ctrl: TestCtrl,
+    reference: R,
+    faults: &[FaultAt],
+    plant: TestPlant,
+    max_s: f64,
+    requests: &[(f64, u8)],
+    hook: &mut CycleHook<'_, R>,
+) -> RunResult {
+    let (mut hw, master_handles) = commissioned_hardware(r, plant, faults);
+    let cfg = RuntimeConfig::new(&r.deployment, &r.table);
+    let d = &r.deployment;
     let mut rt = Runtime::new(cfg, r.table, ctrl, reference);
     let status = Status::default();
     let rate = d.loop_.rate_hz;
