@@ -21,4 +21,5 @@ pub mod clock;
 pub mod codec;
 pub mod od;
 pub mod sdo;
+pub mod standard;
 pub mod transport;

@@ -144,8 +144,12 @@ pub enum DriveState {
     Active = 4,
     /// A fault was detected; the drive moves the spool to fail-safe and sends EMCY.
     FaultReaction = 5,
-    /// Fault reaction done; waits for R with the cause cleared.
+    /// Fault reaction done; waits for R with the cause cleared (CiA 408 FAULT_DISABLED:
+    /// spool in its fail-safe position).
     Fault = 6,
+    /// A fault with the spool held at the hold set-point (CiA 408 FAULT_HOLD; the standard
+    /// profile only: the project's own status word has no code for it).
+    FaultHold = 7,
 }
 
 impl DriveState {
@@ -163,6 +167,14 @@ impl DriveState {
         }
     }
 
+    /// A fault state (the drive needs a reset).
+    pub const fn is_fault(self) -> bool {
+        matches!(
+            self,
+            DriveState::FaultReaction | DriveState::Fault | DriveState::FaultHold
+        )
+    }
+
     /// Name for logs.
     pub const fn name(self) -> &'static str {
         match self {
@@ -173,6 +185,7 @@ impl DriveState {
             DriveState::Active => "active",
             DriveState::FaultReaction => "fault-reaction",
             DriveState::Fault => "fault",
+            DriveState::FaultHold => "fault-hold",
         }
     }
 }

@@ -781,7 +781,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
         }
         // Drives in fault.
         for (a, s) in Actuator::ALL.into_iter().zip(self.read.drive_state) {
-            if let Some(s @ (DriveState::Fault | DriveState::FaultReaction)) = s {
+            if let Some(s @ (DriveState::Fault | DriveState::FaultReaction | DriveState::FaultHold)) = s {
                 self.trip(Cause::DriveFault {
                     actuator: a,
                     state: Some(s),
