@@ -703,7 +703,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             self.inputs = i;
             self.io_fresh_seen = true;
             let odd = self.read.inputs_seq & 1 == 1;
-            let bad = (i.0 & IoInputs::SEQ_PARITY != 0) != odd;
+            let bad = self.read.inputs_parity && (i.0 & IoInputs::SEQ_PARITY != 0) != odd;
             self.inputs_parity_bad = (self.inputs_parity_bad << 1) | u8::from(bad);
             if let Some(seen) = self.seen.get_mut(IO) {
                 *seen = true;
@@ -781,7 +781,10 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
         }
         // Drives in fault.
         for (a, s) in Actuator::ALL.into_iter().zip(self.read.drive_state) {
-            if let Some(s @ (DriveState::Fault | DriveState::FaultReaction | DriveState::FaultHold)) = s {
+            if let Some(
+                s @ (DriveState::Fault | DriveState::FaultReaction | DriveState::FaultHold),
+            ) = s
+            {
                 self.trip(Cause::DriveFault {
                     actuator: a,
                     state: Some(s),

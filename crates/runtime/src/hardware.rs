@@ -24,6 +24,16 @@ pub struct ReadStatus {
     /// The sequence counter of the frame that carried `inputs` (its parity is latched into
     /// the word's `SEQ_PARITY` bit by the node).
     pub(crate) inputs_seq: u8,
+    /// Whether the input word's `SEQ_PARITY` bit follows `inputs_seq` (the project's own
+    /// profile). False where the I/O module has no such bit (the standard profile: a module
+    /// that stops scanning is seen by its heartbeat and by the SYNC-timestamp freshness).
+    pub(crate) inputs_parity: bool,
+    /// Each valve's CiA 408 status-word flags this period (bits 4 local, 9 ramp running,
+    /// 10 limit touched, 11 control deviation; `cia::StatusFlags`); 0 on the own profile.
+    pub(crate) drive_flags: PerActuator<u16>,
+    /// Each valve's spool actual value (fraction of full opening) where the hardware reads
+    /// one and it arrived fresh this period.
+    pub(crate) spool_actual: PerActuator<Option<f64>>,
 }
 
 /// Something the hardware reports between cycles' feedback (heartbeats, emergencies, bus
@@ -116,6 +126,13 @@ pub trait Hardware {
     fn poll_event(&mut self) -> Option<HardwareEvent>;
     /// The hardware's clock, ns.
     fn now(&self) -> Nanos;
+    /// Whether `read` reports a platform pose sensor (`m.platform`). Without one (the
+    /// standard profile: CiA has no 6-DOF pose device) the engine estimates the platform pose
+    /// by FK of the measured lengths and the cross-checks that need an independent pose are
+    /// not available (docs/safety.md).
+    fn platform_sensor(&self) -> bool {
+        true
+    }
     /// Time this period spent running simulated peers on the caller's thread, ns, taken and
     /// reset by the call (a simulated bus; hardware: always 0). Lets a simulation time the
     /// controller's own work apart from its plant's.

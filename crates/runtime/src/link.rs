@@ -277,6 +277,7 @@ impl<T: Transport> OwnProfile<T> {
             if fresh {
                 status.inputs = Some(s.inputs);
                 status.inputs_seq = s.seq;
+                status.inputs_parity = true;
                 let rel = s.pose_si();
                 let acc = s.accel_mps2();
                 let d = &self.decode;
