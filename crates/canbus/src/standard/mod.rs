@@ -5,7 +5,9 @@
 //! (0x2000–0x5FFF) is used, and nothing here depends on a sequence byte.
 //!
 //! - [`cia`]: the device profiles' objects and the CiA 408 state machine as code;
-//! - [`eds`]: CiA 306 electronic data sheets.
+//! - [`eds`]: CiA 306 electronic data sheets;
+//! - [`plan`]: the standard deployment validated against the EDS files, PDO layouts, bus load.
 
 pub mod cia;
 pub mod eds;
+pub mod plan;
