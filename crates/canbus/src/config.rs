@@ -140,6 +140,94 @@ pub struct NodeConfig {
     /// only on `kind = "sensor_io"`. Its TPDO2 carries them, and is sent with 0 too.
     #[serde(default)]
     pub specimen_channels: Option<i64>,
+    /// Standard profile of the node ("cia408", "cia406", "cia401", "cia404"); absent for
+    /// the project's own drives. A deployment is standard when its nodes have one.
+    #[serde(default)]
+    pub profile: Option<String>,
+    /// Standard nodes: the vendor's EDS file, relative to the deployment file's directory.
+    #[serde(default)]
+    pub eds: Option<String>,
+    /// Standard nodes: expected vendor id (0x1018:01).
+    #[serde(default)]
+    pub vendor_id: Option<u32>,
+    /// Standard nodes: expected product code (0x1018:02).
+    #[serde(default)]
+    pub product_code: Option<u32>,
+    /// Standard nodes: expected revision (0x1018:03), compared when given.
+    #[serde(default)]
+    pub revision: Option<u32>,
+    /// Standard nodes: expected device type (0x1000); default the EDS's default value.
+    #[serde(default)]
+    pub device_type: Option<u32>,
+    /// CiA 408 valves: control mode written to 0x6043 (1 or 2; default 2).
+    #[serde(default)]
+    pub control_mode: Option<i64>,
+}
+
+/// Where a standard signal lives and how it scales (`{ node, object, sub, type, scale,
+/// offset }` or, for spool values, `full_scale` instead of scale/offset).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct SignalConfig {
+    /// Node name (`[[can.node]] name`); for the spool set-point the valve when absent.
+    #[serde(default)]
+    pub node: Option<String>,
+    /// Object index.
+    pub object: u16,
+    /// Sub-index (default 0).
+    #[serde(default)]
+    pub sub: u8,
+    /// Data type on the wire: i8, u8, i16, u16, i32, u32, f32.
+    #[serde(rename = "type", default)]
+    pub ty: Option<String>,
+    /// SI per count (m or Pa).
+    #[serde(default)]
+    pub scale: Option<f64>,
+    /// SI at count 0.
+    #[serde(default)]
+    pub offset: Option<f64>,
+    /// Spool values: the count of 100 % opening (default 16384).
+    #[serde(default)]
+    pub full_scale: Option<f64>,
+}
+
+/// `[[can.actuator]]` of a standard deployment: where one actuator's command goes and
+/// where each of its measurements comes from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct ActuatorConfig {
+    /// S1 … T3.
+    pub name: String,
+    /// Its CiA 408 valve node (control word, status word, EMCY).
+    #[serde(default)]
+    pub valve: Option<String>,
+    /// Spool set-point (default 0x6300:01 i16 on the valve, full scale 16384).
+    #[serde(default)]
+    pub spool: Option<SignalConfig>,
+    /// Spool actual value (optional).
+    #[serde(default)]
+    pub spool_actual: Option<SignalConfig>,
+    /// Cylinder length, m.
+    #[serde(default)]
+    pub position: Option<SignalConfig>,
+    /// Chamber A pressure, Pa.
+    #[serde(default)]
+    pub pressure_a: Option<SignalConfig>,
+    /// Chamber B pressure, Pa.
+    #[serde(default)]
+    pub pressure_b: Option<SignalConfig>,
+}
+
+/// `[can.io]` of a standard deployment: the power unit and E-stop chain.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct IoConfig {
+    /// The I/O node's name.
+    pub node: String,
+    /// Digital inputs (default type u8).
+    pub inputs: SignalConfig,
+    /// Digital outputs (default type u8).
+    pub outputs: SignalConfig,
 }
 
 /// The `[can]` section.
@@ -163,6 +251,15 @@ pub struct CanConfig {
     /// The nodes.
     #[serde(rename = "node")]
     pub nodes: Vec<NodeConfig>,
+    /// Standard deployments: SYNC counter overflow (0x1019): 0 = none, 2..=240.
+    #[serde(default)]
+    pub sync_counter: u8,
+    /// Standard deployments: one entry per actuator.
+    #[serde(rename = "actuator", default)]
+    pub actuators: Vec<ActuatorConfig>,
+    /// Standard deployments: the I/O node of the power unit and E-stop chain.
+    #[serde(default)]
+    pub io: Option<IoConfig>,
 }
 
 /// Longest heartbeat producer period, ms.
@@ -200,7 +297,7 @@ impl fmt::Display for ConfigError {
 
 impl std::error::Error for ConfigError {}
 
-fn err(
+pub(crate) fn err(
     field: impl Into<String>,
     value: impl fmt::Display,
     message: impl Into<String>,
@@ -472,7 +569,7 @@ pub struct LoadReport {
     pub buses: Vec<BusLoad>,
 }
 
-fn rate(bps: u32) -> String {
+pub(crate) fn rate(bps: u32) -> String {
     if bps.is_multiple_of(1_000_000) {
         format!("{}M", bps / 1_000_000)
     } else {
@@ -537,8 +634,95 @@ impl CanConfig {
             .map_err(|e| err("can", "{…}", e.to_string()))
     }
 
+    /// True when the deployment's nodes name a standard profile (`profile = "cia408"` …):
+    /// validate it with [`crate::standard::plan::StdPlan::build`], not [`CanConfig::validate`].
+    pub fn is_standard(&self) -> bool {
+        self.nodes.iter().any(|n| n.profile.is_some())
+    }
+
     /// Validates against the loop rate; the result drives masters and emulators.
     pub fn validate(&self, rate_hz: f64) -> Result<NetworkPlan, ConfigError> {
+        self.refuse_standard_fields()?;
+        let buses = self.validate_buses(rate_hz)?;
+        self.validate_own(rate_hz, buses)
+    }
+
+    /// An own-profile deployment with standard fields: refused by name (mixing the two
+    /// profiles is not supported).
+    fn refuse_standard_fields(&self) -> Result<(), ConfigError> {
+        if self.is_standard() {
+            return Err(self.mixed().unwrap_or_else(|| {
+                err(
+                    "can.node",
+                    "(standard nodes)",
+                    "a standard deployment is planned by standard::plan::StdPlan::build \
+                     (Deployment::plan), not as the own profile's network",
+                )
+            }));
+        }
+        for (i, n) in self.nodes.iter().enumerate() {
+            for (f, set) in [
+                ("eds", n.eds.is_some()),
+                ("vendor_id", n.vendor_id.is_some()),
+                ("product_code", n.product_code.is_some()),
+                ("revision", n.revision.is_some()),
+                ("device_type", n.device_type.is_some()),
+                ("control_mode", n.control_mode.is_some()),
+            ] {
+                if set {
+                    return Err(err(
+                        format!("can.node[{i}].{f}"),
+                        &n.name,
+                        "only standard nodes (with `profile = ...`) take this field",
+                    ));
+                }
+            }
+        }
+        if self.sync_counter != 0 {
+            return Err(err(
+                "can.sync_counter",
+                self.sync_counter,
+                "only standard deployments have a SYNC counter; the own profile's sequence \
+                 byte does its work",
+            ));
+        }
+        if !self.actuators.is_empty() {
+            return Err(err(
+                "can.actuator",
+                "[...]",
+                "[[can.actuator]] belongs to standard deployments (nodes with `profile`)",
+            ));
+        }
+        if self.io.is_some() {
+            return Err(err(
+                "can.io",
+                "{...}",
+                "[can.io] belongs to standard deployments (nodes with `profile`)",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The error for a deployment that mixes own-profile drives and standard nodes.
+    pub(crate) fn mixed(&self) -> Option<ConfigError> {
+        if !self.is_standard() {
+            return None;
+        }
+        let (i, n) = self
+            .nodes
+            .iter()
+            .enumerate()
+            .find(|(_, n)| n.profile.is_none())?;
+        Some(err(
+            format!("can.node[{i}].profile"),
+            format!("(missing, node {})", n.name),
+            "a deployment is either all the project's own drives (no `profile`) or all \
+             standard nodes (`profile = \"cia408\"` …); mixing them is not supported",
+        ))
+    }
+
+    /// The checks every deployment's timing and buses pass (own and standard profile).
+    pub(crate) fn validate_buses(&self, rate_hz: f64) -> Result<Vec<BusPlan>, ConfigError> {
         if !rate_hz.is_finite() || rate_hz <= 0.0 || rate_hz > 10_000.0 {
             return Err(err("loop.rate_hz", rate_hz, "must be in (0, 10000] Hz"));
         }
@@ -640,6 +824,14 @@ impl CanConfig {
                 nodes: Vec::new(),
             });
         }
+        Ok(buses)
+    }
+
+    fn validate_own(
+        &self,
+        rate_hz: f64,
+        mut buses: Vec<BusPlan>,
+    ) -> Result<NetworkPlan, ConfigError> {
         let mut seen_actuators: [Option<usize>; 6] = [None; 6];
         let mut sensor: Option<usize> = None;
         for (i, n) in self.nodes.iter().enumerate() {
@@ -788,7 +980,7 @@ impl CanConfig {
     }
 }
 
-fn check_cob(field: &str, c: u16) -> Result<(), ConfigError> {
+pub(crate) fn check_cob(field: &str, c: u16) -> Result<(), ConfigError> {
     if c == NMT || c > 0x7FF {
         Err(err(
             field,

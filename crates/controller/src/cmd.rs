@@ -174,12 +174,15 @@ pub fn check_deployment(cfg: &TableConfig, path: &Path) -> Result<(), Error> {
             ..e
         }
     })?;
-    let plan = dep.network().map_err(|error| Error::Can {
+    let plan = dep.plan().map_err(|error| Error::Can {
         file: Some(path.to_path_buf()),
         error,
     })?;
     let load = plan.load_report();
     print!("{load}");
+    if let shaketable_runtime::deployment::Plan::Standard(p) = &plan {
+        print_standard(p);
+    }
     let over: Vec<String> = load
         .buses
         .iter()
@@ -196,18 +199,54 @@ pub fn check_deployment(cfg: &TableConfig, path: &Path) -> Result<(), Error> {
     if let Some(w) = rate_warning(&dep)? {
         println!("deployment {}: warning: {w}", path.display());
     }
+    let buses = plan.bus_names();
     println!(
         "deployment {}: ok ({} Hz, {} buses: {})",
         path.display(),
         dep.loop_.rate_hz,
-        plan.buses.len(),
-        plan.buses
+        buses.len(),
+        buses
             .iter()
-            .map(|b| format!("{}={}", b.config.name, b.config.interface))
+            .map(|(n, i)| format!("{n}={i}"))
             .collect::<Vec<_>>()
             .join(", ")
     );
     Ok(())
+}
+
+/// The standard plan's nodes and PDO maps, as `check` prints them.
+fn print_standard(p: &shaketable_canbus::standard::plan::StdPlan) {
+    println!("standard devices (PDO maps the master writes at commissioning):");
+    for n in &p.nodes {
+        let bus = p.buses.get(n.bus).map_or("?", |b| b.name.as_str());
+        println!(
+            "  {:<9} {} id {:>3} on {bus}: vendor 0x{:08X} product 0x{:08X}, device type \
+             0x{:08X}, EDS {}",
+            n.name,
+            n.profile.name(),
+            n.node_id,
+            n.vendor_id,
+            n.product_code,
+            n.device_type,
+            n.eds_path.display()
+        );
+        for (what, pdos) in [("RPDO", &n.rpdos), ("TPDO", &n.tpdos)] {
+            for pdo in pdos {
+                let entries: Vec<String> = pdo
+                    .entries
+                    .iter()
+                    .map(|(i, s, t)| format!("0x{i:04X}:{s:02X} {}", t.name()))
+                    .collect();
+                println!(
+                    "            {what}{} 0x{:03X} {} B: {}",
+                    pdo.num + 1,
+                    pdo.cob_id,
+                    pdo.len(),
+                    entries.join(", ")
+                );
+            }
+        }
+    }
 }
 
 /// Below this loop rate the default gains (tuned at 1 kHz) are not trusted.

@@ -10,7 +10,8 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
-use shaketable_canbus::config::{CanConfig, ConfigError, NetworkPlan};
+use shaketable_canbus::config::{CanConfig, ConfigError, LoadReport, NetworkPlan};
+use shaketable_canbus::standard::plan::{SigType, StdPlan};
 use shaketable_kinematics::{Actuator, Table};
 
 use shaketable_motion::control::config::{ConfigError as ControllerConfigError, ControllerConfig};
@@ -265,6 +266,15 @@ pub enum Problem {
     /// about the field's value; the field is the error's). Boxed: every other problem is
     /// small.
     Controller(Box<ControllerConfigError>),
+    /// A standard position signal whose range does not cover the stroke.
+    StrokeCover {
+        /// What the signal can read, m.
+        range: (f64, f64),
+        /// The actuator's stroke, m.
+        stroke: (f64, f64),
+    },
+    /// Refused with a standard-profile deployment, and why.
+    Standard(&'static str),
 }
 
 impl fmt::Display for Problem {
@@ -321,6 +331,13 @@ impl fmt::Display for Problem {
                 stroke.0, stroke.1
             ),
             Problem::Controller(e) => f.write_str(&e.message),
+            Problem::Standard(m) => f.write_str(m),
+            Problem::StrokeCover { range, stroke } => write!(
+                f,
+                "the position signal reads {:.4}…{:.4} m (offset + scale · count over its \
+                 type), which does not cover the stroke {}…{} m",
+                range.0, range.1, stroke.0, stroke.1
+            ),
         }
     }
 }
@@ -535,10 +552,12 @@ pub(crate) struct SensorFrame {
 }
 
 /// `[calibration]`: applied when frames are decoded.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct CalibrationConfig {
-    /// One entry per actuator, S1 … T3 (all six).
+    /// One entry per actuator, S1 … T3 (all six); none with the standard profile (each
+    /// signal of `[[can.actuator]]` has its own scale and offset).
+    #[serde(default)]
     actuator: Vec<ActuatorCalibration>,
     /// The platform sensor's frame relative to the platform frame.
     #[serde(default)]
@@ -581,7 +600,8 @@ pub struct Deployment {
     /// `[safety]`.
     #[serde(default = "SafetyConfig::default")]
     pub safety: SafetyConfig,
-    /// `[calibration]`.
+    /// `[calibration]` (own profile; absent with the standard profile).
+    #[serde(default)]
     pub(crate) calibration: CalibrationConfig,
     /// `[telemetry]`.
     #[serde(default = "d_telemetry")]
@@ -594,6 +614,45 @@ pub struct Deployment {
     /// `[controller]`, the motion controller's section (its defaults when absent).
     #[serde(default)]
     pub controller: ControllerConfig,
+    /// The directory of the deployment file: a standard deployment's EDS paths are relative
+    /// to it (the working directory for in-memory text).
+    #[serde(skip)]
+    base_dir: Option<PathBuf>,
+}
+
+/// The validated network of a deployment: the project's own drive profile or the standard
+/// CiA 408 / 406 / 401 profile.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Plan {
+    /// The project's own drives and sensor/I/O node.
+    Own(NetworkPlan),
+    /// Standard devices, validated against their EDS files.
+    Standard(Box<StdPlan>),
+}
+
+impl Plan {
+    /// Worst-case load of every bus.
+    pub fn load_report(&self) -> LoadReport {
+        match self {
+            Plan::Own(p) => p.load_report(),
+            Plan::Standard(p) => p.load_report(),
+        }
+    }
+    /// `(name, interface)` of every bus, in deployment order.
+    pub fn bus_names(&self) -> Vec<(String, String)> {
+        match self {
+            Plan::Own(p) => p
+                .buses
+                .iter()
+                .map(|b| (b.config.name.clone(), b.config.interface.clone()))
+                .collect(),
+            Plan::Standard(p) => p
+                .buses
+                .iter()
+                .map(|b| (b.name.clone(), b.interface.clone()))
+                .collect(),
+        }
+    }
 }
 
 fn d_true() -> bool {
@@ -691,10 +750,32 @@ impl Deployment {
     /// Reads and validates a deployment file; errors name the file and the field.
     pub fn from_path(path: &Path) -> Result<Deployment, DeploymentError> {
         let text = std::fs::read_to_string(path).map_err(|e| unreadable(path, &e))?;
-        Deployment::from_toml(&text).map_err(|e| DeploymentError {
+        let mut d = Deployment::from_toml(&text).map_err(|e| DeploymentError {
             file: Some(path.to_path_buf()),
             ..e
-        })
+        })?;
+        d.base_dir = Some(
+            path.parent()
+                .map_or_else(|| PathBuf::from("."), Path::to_path_buf),
+        );
+        Ok(d)
+    }
+
+    /// True for a standard-profile deployment (its nodes name `profile = "cia408"` …).
+    pub fn is_standard(&self) -> bool {
+        self.can.is_standard()
+    }
+
+    /// Validates `[can]` against the loop rate (bus-load budget included) into the plan of
+    /// its profile: the own profile's network, or the standard plan validated against the
+    /// EDS files (relative to the deployment file's directory).
+    pub fn plan(&self) -> Result<Plan, ConfigError> {
+        if self.is_standard() {
+            let dir = self.base_dir.clone().unwrap_or_else(|| PathBuf::from("."));
+            StdPlan::build(&self.can, self.loop_.rate_hz, &dir).map(|p| Plan::Standard(Box::new(p)))
+        } else {
+            self.network().map(Plan::Own)
+        }
     }
 
     /// The embedded default deployment.
@@ -884,6 +965,48 @@ impl Deployment {
             }
         }
         self.validate_plausibility()?;
+        if self.is_standard() {
+            return self.validate_standard();
+        }
+        self.validate_calibration()?;
+        self.validate_tail()
+    }
+
+    /// What a standard deployment needs beyond the common checks: no `[[calibration.actuator]]`
+    /// (each signal has its scale and offset) and no platform sensor for the estimator.
+    fn validate_standard(&self) -> Result<(), DeploymentError> {
+        if let Some(a) = self.calibration.actuator.first() {
+            return Err(bad(
+                "calibration.actuator[0].name",
+                format_args!("{:?}", a.name),
+                Problem::Standard(
+                    "a standard deployment scales each signal of [[can.actuator]] itself \
+                     (SI = offset + scale · count): remove [[calibration.actuator]]",
+                ),
+            ));
+        }
+        let uses_sensor = toml::Value::try_from(self.controller)
+            .ok()
+            .and_then(|v| {
+                v.get("estimator")
+                    .and_then(|e| e.get("use_platform_sensor"))
+                    .and_then(toml::Value::as_bool)
+            })
+            .unwrap_or(true);
+        if uses_sensor {
+            return Err(bad(
+                "controller.estimator.use_platform_sensor",
+                true,
+                Problem::Standard(
+                    "must be false with standard devices: CiA has no 6-DOF pose sensor, the \
+                     platform estimate is the FK of the measured lengths",
+                ),
+            ));
+        }
+        self.validate_tail()
+    }
+
+    fn validate_calibration(&self) -> Result<(), DeploymentError> {
         let c = &self.calibration;
         for actuator in Actuator::ALL {
             let found = c
@@ -944,6 +1067,10 @@ impl Deployment {
                 ));
             }
         }
+        Ok(())
+    }
+
+    fn validate_tail(&self) -> Result<(), DeploymentError> {
         self.controller_config()?;
         // The queue is allocated at start: bounded so that no value can exhaust memory
         // (2^17 records of ~1 KiB, 131 s of loop at 1 kHz).
@@ -1028,6 +1155,9 @@ impl Deployment {
                 },
             ));
         }
+        if self.is_standard() {
+            return self.check_positions_cover(&limits);
+        }
         let reach = transducer_reach_m();
         for ((c, (lo, hi)), name) in cal.iter().zip(limits).zip(NAMES) {
             let r = reach * c.span;
@@ -1038,6 +1168,48 @@ impl Deployment {
                     Problem::Stroke {
                         span: c.span,
                         reach,
+                        stroke: (lo, hi),
+                    },
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Deployment {
+    /// Standard profile: each actuator's position signal (offset + scale · count over its
+    /// type's count range) covers the actuator's stroke.
+    fn check_positions_cover(&self, limits: &[(f64, f64)]) -> Result<(), DeploymentError> {
+        for (i, a) in self.can.actuators.iter().enumerate() {
+            let Some(idx) = NAMES.iter().position(|n| *n == a.name) else {
+                continue;
+            };
+            let (Some(p), Some(&(lo, hi))) = (&a.position, limits.get(idx)) else {
+                continue;
+            };
+            let (Some(ty), Some(scale)) = (p.ty.as_deref().and_then(SigType::from_name), p.scale)
+            else {
+                continue;
+            };
+            let (cmin, cmax) = match ty {
+                SigType::I8 => (f64::from(i8::MIN), f64::from(i8::MAX)),
+                SigType::U8 => (0.0, f64::from(u8::MAX)),
+                SigType::I16 => (f64::from(i16::MIN), f64::from(i16::MAX)),
+                SigType::U16 => (0.0, f64::from(u16::MAX)),
+                SigType::I32 => (f64::from(i32::MIN), f64::from(i32::MAX)),
+                SigType::U32 => (0.0, f64::from(u32::MAX)),
+                SigType::F32 => (f64::from(f32::MIN), f64::from(f32::MAX)),
+            };
+            let off = p.offset.unwrap_or(0.0);
+            let (a0, a1) = (off + scale * cmin, off + scale * cmax);
+            let (rlo, rhi) = (a0.min(a1), a0.max(a1));
+            if lo < rlo || hi > rhi {
+                return Err(bad(
+                    format!("can.actuator[{i}].position.offset"),
+                    format_args!("{off} m"),
+                    Problem::StrokeCover {
+                        range: (rlo, rhi),
                         stroke: (lo, hi),
                     },
                 ));
