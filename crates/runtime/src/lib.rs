@@ -21,6 +21,7 @@ pub mod queue;
 pub mod report;
 pub mod rt;
 pub mod source;
+pub mod standard;
 pub mod telemetry;
 pub mod timing;
 

@@ -6,8 +6,12 @@
 //!
 //! - [`cia`]: the device profiles' objects and the CiA 408 state machine as code;
 //! - [`eds`]: CiA 306 electronic data sheets;
-//! - [`plan`]: the standard deployment validated against the EDS files, PDO layouts, bus load.
+//! - [`plan`]: the standard deployment validated against the EDS files, PDO layouts, bus load;
+//! - [`sdo_client`]: expedited and segmented SDO transfers for commissioning;
+//! - [`master`]: the real-time bus side (SYNC, heartbeats, EMCY, PDOs, freshness).
 
 pub mod cia;
 pub mod eds;
+pub mod master;
 pub mod plan;
+pub mod sdo_client;
