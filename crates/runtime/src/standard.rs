@@ -757,3 +757,27 @@ impl<T: Transport> Hardware for StandardProfile<T> {
         false
     }
 }
+
+/// Read-only views of what [`Hardware::read`] reported (tests and tools outside the crate).
+impl ReadStatus {
+    /// The I/O node's input word, when fresh this period.
+    pub fn inputs(&self) -> Option<IoInputs> {
+        self.inputs
+    }
+    /// Whether the input word carries the own profile's sequence parity bit.
+    pub fn inputs_parity(&self) -> bool {
+        self.inputs_parity
+    }
+    /// Each drive's last reported state.
+    pub fn drive_state(&self) -> &PerActuator<Option<DriveState>> {
+        &self.drive_state
+    }
+    /// Each valve's CiA 408 status flags (bits 4, 9, 10, 11) this period.
+    pub fn drive_flags(&self) -> &PerActuator<u16> {
+        &self.drive_flags
+    }
+    /// Each valve's spool actual value, when fresh this period.
+    pub fn spool_actual(&self) -> &PerActuator<Option<f64>> {
+        &self.spool_actual
+    }
+}
