@@ -56,7 +56,10 @@ fn bad_eds_path_names_node_field_and_path() {
         1,
     );
     let e = build(&t).unwrap_err();
-    assert!(e.contains("can.node[0].eds") && e.contains("eds/no-such.eds"), "{e}");
+    assert!(
+        e.contains("can.node[0].eds") && e.contains("eds/no-such.eds"),
+        "{e}"
+    );
     assert!(e.contains("S1.valve") && e.contains("cannot read"), "{e}");
 }
 
@@ -151,7 +154,10 @@ fn fd_bus_mixing_and_missing_signals_are_refused() {
         1,
     );
     let e = build(&no_pb).unwrap_err();
-    assert!(e.contains("can.actuator[0].pressure_b") && e.contains("(missing)"), "{e}");
+    assert!(
+        e.contains("can.actuator[0].pressure_b") && e.contains("(missing)"),
+        "{e}"
+    );
     let wrong_vendor_field = default_text().replacen("vendor_id = 0x0000_02AB\n", "", 1);
     let e = build(&wrong_vendor_field).unwrap_err();
     assert!(e.contains("vendor_id") && e.contains("S1.valve"), "{e}");

@@ -352,6 +352,12 @@ impl From<CommissionError> for Error {
     }
 }
 
+impl From<shaketable_runtime::standard::StdCommissionError> for Error {
+    fn from(e: shaketable_runtime::standard::StdCommissionError) -> Self {
+        Error::Runtime(e.into())
+    }
+}
+
 impl From<SpecError> for Error {
     fn from(e: SpecError) -> Self {
         Error::Runtime(e.into())

@@ -19,6 +19,7 @@ use shaketable_runtime::queue;
 use shaketable_runtime::report::Ending;
 use shaketable_runtime::rt::RtClock;
 use shaketable_runtime::source::TestOptions;
+use shaketable_runtime::standard::StandardProfile;
 
 use crate::error::Error;
 use crate::setup::{open_buses, Headline, Inputs, Play, Setup, Telemetry};
@@ -74,8 +75,40 @@ pub fn run(o: &RunOptions) -> Result<(String, Ending), Error> {
         }
     };
 
-    let plan = &setup.base.plan;
     let clock = RtClock::new();
+    if let Some(sp) = setup.base.standard.clone() {
+        // Standard devices: SocketCAN only, never a simulation.
+        let transports = crate::setup::open_std_buses(&sp, clock.transport_clock())?;
+        for b in &sp.buses {
+            println!(
+                "bus {} on {} (classic, {} kbit/s, standard profile)",
+                b.name,
+                b.interface,
+                b.bitrate / 1000
+            );
+        }
+        let interfaces: Vec<String> = sp.buses.iter().map(|b| b.interface.clone()).collect();
+        let hw = StandardProfile::new(*sp, transports);
+        return drive(o, setup, status, clock, hw, interfaces, &|hw| {
+            let mut text = String::new();
+            for (i, n) in hw.plan().nodes.iter().enumerate() {
+                if let Some(Some(id)) = hw.identities().get(i) {
+                    text.push_str(&format!(
+                        "node {}: vendor 0x{:08X} product 0x{:08X} revision {} serial {}, \
+                         commissioned in {} ms\n",
+                        n.name,
+                        id.vendor_id,
+                        id.product_code,
+                        id.revision.map_or("?".into(), |r| format!("0x{r:08X}")),
+                        id.serial.map_or("?".into(), |s| format!("0x{s:08X}")),
+                        id.commission_ns / 1_000_000
+                    ));
+                }
+            }
+            text
+        });
+    }
+    let plan = &setup.base.plan;
     let transports = open_buses(plan, clock.transport_clock(), |b| {
         BusMaster::new(plan, b).accepted_cob_ids()
     })?;
@@ -98,6 +131,40 @@ pub fn run(o: &RunOptions) -> Result<(String, Ending), Error> {
         .iter()
         .map(|b| b.config.interface.clone())
         .collect();
+    let cfg = setup.base.runtime_config();
+    let decode = setup.base.decode(&cfg);
+    let hw = OwnProfile::new(Network::new(&setup.base.plan, transports), decode, cfg.mode);
+    drive(o, setup, status, clock, hw, interfaces, &|hw| {
+        let mut text = String::new();
+        for (m, t) in hw.network().buses() {
+            let c = t.counters();
+            text.push_str(&format!(
+                "bus {}: tx {} rx {} tx-queue-full {} error frames {}\n",
+                m.bus_index(),
+                c.tx,
+                c.rx,
+                c.tx_queue_full,
+                c.error_frames
+            ));
+        }
+        text
+    })
+}
+
+/// The run on hardware `hw`: commissioning, the loop, shutdown and the report; `bus_lines`
+/// adds the hardware's own lines to the report.
+fn drive<H: Hardware>(
+    o: &RunOptions,
+    setup: Setup,
+    status: Arc<Status>,
+    clock: RtClock,
+    mut hw: H,
+    interfaces: Vec<String>,
+    bus_lines: &dyn Fn(&H) -> String,
+) -> Result<(String, Ending), Error>
+where
+    Error: From<H::CommissionError>,
+{
     let meta = setup.metadata("run", Some(interfaces.clone()));
     let Setup {
         base,
@@ -108,8 +175,6 @@ pub fn run(o: &RunOptions) -> Result<(String, Ending), Error> {
     } = setup;
     let dep = &base.deployment;
     let cfg = base.runtime_config();
-    let decode = base.decode(&cfg);
-    let mut hw = OwnProfile::new(Network::new(&base.plan, transports), decode, cfg.mode);
 
     // The test controller's thread starts before the loop thread takes its real-time
     // settings, so it keeps normal scheduling and runs beside the loop, not on its core.
@@ -207,17 +272,7 @@ pub fn run(o: &RunOptions) -> Result<(String, Ending), Error> {
         place: format!("buses {}", interfaces.join(", ")),
     };
     let mut text = base.report(&head, &rt, outcome, (0.0, wall_s), test.as_ref());
-    for (m, t) in hw.network().buses() {
-        let c = t.counters();
-        text.push_str(&format!(
-            "bus {}: tx {} rx {} tx-queue-full {} error frames {}\n",
-            m.bus_index(),
-            c.tx,
-            c.rx,
-            c.tx_queue_full,
-            c.error_frames
-        ));
-    }
+    text.push_str(&bus_lines(&hw));
     // The events thread ends once the runtime's end of the queue is gone.
     drop(rt);
     if let Ok(ev) = events.join() {

@@ -22,7 +22,7 @@ use shaketable_motion::control::{build_controller, Controller, ControllerConfig}
 use shaketable_motion::cycle::Reference;
 use shaketable_motion::io::MotionController;
 use shaketable_motion::profile::Trajectory;
-use shaketable_runtime::deployment::{Deployment, DeploymentError, DEFAULT_DEPLOYMENT};
+use shaketable_runtime::deployment::{Deployment, DeploymentError, Plan, DEFAULT_DEPLOYMENT};
 use shaketable_runtime::engine::{Outcome, Runtime, RuntimeConfig};
 use shaketable_runtime::link::Decode;
 use shaketable_runtime::source::{PreparedTest, RunningTest, Source, TestOptions, TestOutcome};
@@ -84,8 +84,11 @@ pub(crate) struct Base {
     pub(crate) table: Table,
     /// The deployment.
     pub(crate) deployment: Deployment,
-    /// Its CAN network, planned at its loop rate.
+    /// Its CAN network, planned at its loop rate (own profile; a standard deployment has an
+    /// empty one here and its plan in `standard`).
     pub(crate) plan: NetworkPlan,
+    /// A standard deployment's plan, validated against its EDS files.
+    pub(crate) standard: Option<Box<shaketable_canbus::standard::plan::StdPlan>>,
     /// Its validated `[controller]`.
     controller: ControllerConfig,
     /// The table's hydraulics.
@@ -109,16 +112,30 @@ impl Base {
             file: deployment.map(Path::to_path_buf),
             ..e
         })?;
-        let plan = dep.network().map_err(|error| Error::Can {
+        let (plan, standard) = match dep.plan().map_err(|error| Error::Can {
             file: deployment.map(Path::to_path_buf),
             error,
-        })?;
+        })? {
+            Plan::Own(p) => (p, None),
+            Plan::Standard(s) => (
+                NetworkPlan {
+                    rate_hz: s.rate_hz,
+                    mode: dep.can.command_mode,
+                    sync_cob_id: s.sync_cob_id,
+                    heartbeat_period_ms: s.heartbeat_period_ms,
+                    heartbeat_timeout_ms: s.heartbeat_timeout_ms,
+                    buses: Vec::new(),
+                },
+                Some(s),
+            ),
+        };
         let controller = dep.controller_config()?;
         let hydraulics = Hydraulics::from_config(&table_config).map_err(Error::Hydraulics)?;
         Ok(Base {
             table: t,
             deployment: dep,
             plan,
+            standard,
             controller,
             hydraulics,
             table_file: table.map(Path::to_path_buf),
@@ -508,6 +525,32 @@ pub(crate) fn open_buses(
                 })?;
         if let Err(e) = t.set_rx_buffer(RX_BUFFER) {
             tracing::warn!(bus = %b.config.name, "receive buffer not enlarged: {e}");
+        }
+        v.push(t);
+    }
+    Ok(v)
+}
+
+/// Opens the SocketCAN interface of every bus of a standard plan (classic CAN), each
+/// filtered to what its nodes send.
+#[cfg(target_os = "linux")]
+pub(crate) fn open_std_buses(
+    plan: &shaketable_canbus::standard::plan::StdPlan,
+    clock: shaketable_canbus::clock::MonotonicClock,
+) -> Result<Vec<shaketable_canbus::transport::socketcan::SocketCanTransport>, Error> {
+    use shaketable_canbus::transport::socketcan::SocketCanTransport;
+    const RX_BUFFER: usize = 1 << 20;
+    let mut v = Vec::new();
+    for (i, b) in plan.buses.iter().enumerate() {
+        let t = SocketCanTransport::open(&b.interface, false, &plan.accepted_cob_ids(i), i, clock)
+            .map_err(|source| Error::OpenBus {
+                bus: b.name.clone(),
+                interface: b.interface.clone(),
+                fd: false,
+                source,
+            })?;
+        if let Err(e) = t.set_rx_buffer(RX_BUFFER) {
+            tracing::warn!(bus = %b.name, "receive buffer not enlarged: {e}");
         }
         v.push(t);
     }

@@ -26,6 +26,8 @@ pub enum Error {
     Deployment(Box<DeploymentError>),
     /// Commissioning the nodes failed.
     Commission(CommissionError),
+    /// Commissioning the standard-profile devices failed.
+    StdCommission(crate::standard::StdCommissionError),
     /// The vibration test file is unusable (boxed: it carries the file, the field and its
     /// value).
     Spec(Box<SpecError>),
@@ -167,6 +169,7 @@ impl core::fmt::Display for Error {
         match self {
             Error::Deployment(e) => write!(f, "{e}"),
             Error::Commission(e) => write!(f, "{e}"),
+            Error::StdCommission(e) => write!(f, "{e}"),
             Error::Spec(e) => write!(f, "{e}"),
             Error::FrfFile(e) => write!(f, "{e}"),
             Error::Vibration(e) => write!(f, "{e}"),
@@ -232,6 +235,7 @@ impl std::error::Error for Error {
         match self {
             Error::Deployment(e) => Some(e.as_ref()),
             Error::Commission(e) => Some(e),
+            Error::StdCommission(e) => Some(e),
             Error::Spec(e) => Some(e.as_ref()),
             Error::FrfFile(e) => Some(e),
             Error::Vibration(e) => Some(e),
@@ -262,6 +266,12 @@ impl From<DeploymentError> for Error {
 impl From<CommissionError> for Error {
     fn from(e: CommissionError) -> Self {
         Error::Commission(e)
+    }
+}
+
+impl From<crate::standard::StdCommissionError> for Error {
+    fn from(e: crate::standard::StdCommissionError) -> Self {
+        Error::StdCommission(e)
     }
 }
 

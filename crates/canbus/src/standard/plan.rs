@@ -743,6 +743,18 @@ impl StdPlan {
         }
     }
 
+    /// The COB-IDs the master receives on bus `bus` (the kernel filter): each node's EMCY,
+    /// heartbeat / boot-up, SDO answers and mapped TPDOs.
+    pub fn accepted_cob_ids(&self, bus: usize) -> Vec<u16> {
+        let mut v = Vec::new();
+        for (_, n) in self.nodes_on(bus) {
+            let id = u16::from(n.node_id);
+            v.extend([0x80 + id, 0x700 + id, 0x580 + id]);
+            v.extend(n.tpdos.iter().map(|p| p.cob_id));
+        }
+        v
+    }
+
     /// The actuator whose valve is node `node`, if any.
     pub fn valve_of(&self, node: usize) -> Option<Actuator> {
         Actuator::ALL
