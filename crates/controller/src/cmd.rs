@@ -283,11 +283,15 @@ pub fn check_test(test: &Path, deployment: Option<&Path>) -> Result<(), Error> {
         Some(p) => Deployment::from_path(p)?,
         None => Deployment::default_deployment()?,
     };
-    let plan = dep.network().map_err(|error| Error::Can {
+    let plan = dep.plan().map_err(|error| Error::Can {
         file: deployment.map(Path::to_path_buf),
         error,
     })?;
-    let channels = crate::setup::specimen_channels(&plan);
+    // The standard profile has no specimen channels (no sensor/I/O node of the project's).
+    let channels = match &plan {
+        shaketable_runtime::deployment::Plan::Own(p) => crate::setup::specimen_channels(p),
+        shaketable_runtime::deployment::Plan::Standard(_) => 0,
+    };
     let rate = dep.loop_.rate_hz;
     let t = shaketable_runtime::source::PreparedTest::load(
         &shaketable_runtime::source::TestOptions {

@@ -44,6 +44,8 @@ struct Quirks {
     missing: Option<(u16, u8)>,
     map_capacity: Option<u8>,
     local_mode: bool,
+    /// Goes silent once started (heartbeat and PDOs), and sends an EMCY first.
+    dies_when_started: bool,
 }
 
 /// A minimal CiA 301 device: OD from the EDS defaults, expedited SDO server, NMT, heartbeat,
@@ -96,6 +98,9 @@ impl Dev {
     }
 
     fn send(&mut self, id: u16, d: &[u8]) {
+        if self.q.dies_when_started && self.operational {
+            return;
+        }
         self.port.send(&CanFrame::classic(id, d).unwrap()).unwrap();
     }
 
@@ -206,7 +211,16 @@ impl Dev {
                         self.booted = false;
                         self.state = ValveState::Init;
                     }
-                    Some(NmtCommand::Start) => self.operational = true,
+                    Some(NmtCommand::Start) => {
+                        if self.q.dies_when_started {
+                            // EMCY 0x5000 (device hardware), error register 0x01.
+                            self.send(
+                                0x80 + u16::from(self.id),
+                                &[0x00, 0x50, 0x01, 0, 0, 0, 0, 0],
+                            );
+                        }
+                        self.operational = true;
+                    }
                     Some(_) => self.operational = false,
                     None => {}
                 }
@@ -237,7 +251,7 @@ impl Dev {
         }
         for s in 1..=12u8 {
             if let Some(v) = self.od.get_mut(&(0x6401, s)) {
-                v.0 = u32::from((1000 * u16::from(s)) as u16);
+                v.0 = u32::from(1000 * u16::from(s));
             }
         }
         if let Some(v) = self.od.get_mut(&(0x6000, 1)) {
@@ -452,4 +466,42 @@ fn valve_staying_in_local_mode_is_refused_by_name() {
     );
     assert!(m.contains("S3.valve") && m.contains("0x6042:00"), "{m}");
     assert!(m.contains("local mode") && m.contains("has 0"), "{m}");
+}
+
+#[test]
+fn heartbeat_loss_and_emcy_become_events_of_the_actuator() {
+    let plan = plan();
+    let (mut hw, clock) = rig(
+        &plan,
+        &[(
+            "T2.pos",
+            Quirks {
+                dies_when_started: true,
+                ..Quirks::default()
+            },
+        )],
+    );
+    hw.commission(&commissioning()).expect("commissioning");
+    let mut m = Measurements::zero();
+    let mut st = ReadStatus::default();
+    let mut events = Vec::new();
+    for _ in 0..40 {
+        let t0 = hw.now();
+        hw.read(t0 + 700_000, &mut m, &mut st).unwrap();
+        assert!(!m.drives.at(Actuator::T2).fresh);
+        hw.write(&commands(0.0), DriveTarget::Hold, IoOutputs(0))
+            .unwrap();
+        while let Some(e) = hw.poll_event() {
+            events.push(e);
+        }
+        clock.advance(10 * MS);
+    }
+    assert!(
+        events.contains(&HardwareEvent::HeartbeatLost(
+            shaketable_canbus::NodeRole::Drive(Actuator::T2)
+        )),
+        "{events:?}"
+    );
+    // The EMCY sent at start was drained by commissioning; every other actuator is fresh.
+    assert!(m.drives.at(Actuator::T1).fresh);
 }

@@ -386,8 +386,9 @@ impl<T: Transport> StdBus<T> {
                     .last_heartbeat
                     .is_none_or(|t| now.saturating_sub(t) > timeout);
                 if silent && !n.lost {
-                    n.lost = true;
+                    // Reported next tick when more than 8 go at once.
                     if let Some(s) = lost.get_mut(k) {
+                        n.lost = true;
                         *s = Some(n.plan_index);
                         k += 1;
                     }
