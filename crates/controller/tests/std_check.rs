@@ -132,8 +132,8 @@ fn calibration_and_platform_sensor_refused() {
         "{s}"
     );
     let (ok, s) = check(&default_text().replacen(
-        "use_platform_sensor = false",
-        "use_platform_sensor = true",
+        "\nuse_platform_sensor = false",
+        "\nuse_platform_sensor = true",
         1,
     ));
     assert!(!ok);
