@@ -57,6 +57,16 @@ pub enum Event {
         /// New state.
         to: DriveState,
     },
+    /// A valve's CiA 408 status-word flags changed (standard profile: bit 4 local mode, 9
+    /// ramp running, 10 limit touched, 11 control deviation).
+    DriveFlags {
+        /// Loop time, s.
+        t: f64,
+        /// Actuator.
+        actuator: Actuator,
+        /// The flags now (`cia::StatusFlags` bits).
+        flags: u16,
+    },
     /// Pause or resume took effect.
     Request {
         /// Loop time, s.
@@ -406,6 +416,10 @@ pub struct Runtime<C: MotionController, R: Reference> {
     vel: [f64; 6],
     inputs: IoInputs,
     io_fresh_seen: bool,
+    /// The hardware has a platform pose sensor (`Hardware::platform_sensor`, read each cycle).
+    platform_sensor: bool,
+    /// Each valve's status-word flags last reported (`ReadStatus::drive_flags`).
+    drive_flags: [u16; 6],
     /// Last 8 fresh input words: bit set where the word's sequence parity was wrong.
     inputs_parity_bad: u8,
     /// The loop's last period exceeded `max_period_ns` (ns measured), for the watchdog.
@@ -471,6 +485,8 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             vel: [0.0; 6],
             inputs: IoInputs(0),
             io_fresh_seen: false,
+            platform_sensor: true,
+            drive_flags: [0; 6],
             inputs_parity_bad: 0,
             missed_period: None,
             read: ReadStatus::default(),
@@ -696,6 +712,20 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
     /// After the hardware's read: which nodes have answered at all, the I/O word. Real-time
     /// safe.
     fn books(&mut self) {
+        let t = self.now_s();
+        for (a, now) in Actuator::ALL.into_iter().zip(self.read.drive_flags.0) {
+            let Some(last) = self.drive_flags.get_mut(a.index()) else {
+                continue;
+            };
+            if *last != now {
+                *last = now;
+                self.emit(Event::DriveFlags {
+                    t,
+                    actuator: a,
+                    flags: now,
+                });
+            }
+        }
         for (seen, d) in self.seen.iter_mut().zip(self.meas.drives.iter()) {
             *seen |= d.fresh;
         }
@@ -758,8 +788,11 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
         for node in 0..NODES {
             let fresh = if node < 6 {
                 self.meas.drives.get(node).is_some_and(|d| d.fresh)
-            } else {
+            } else if self.platform_sensor {
                 self.meas.platform.fresh
+            } else {
+                // Without a pose sensor the I/O node's freshness is its input word's.
+                self.read.inputs.is_some()
             };
             let Some(c) = self.stale.get_mut(node) else {
                 continue;
@@ -850,6 +883,13 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             },
         ) {
             self.fk_pose = sol.pose;
+        }
+        if !self.platform_sensor {
+            // No pose sensor (the standard profile): the platform pose is the FK of the
+            // lengths, never fresh, so the cross-checks against an independent pose below
+            // do not run (there is none to check against).
+            self.meas.platform.pose = self.fk_pose.to_vector();
+            self.meas.platform.fresh = false;
         }
         if !self.state.controlled() {
             return;
@@ -1402,6 +1442,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             self.trip(Cause::BusOff { bus: e.bus });
         }
         self.read = read;
+        self.platform_sensor = hw.platform_sensor();
         self.books();
         let l = self.lengths();
         for ((v, p), n) in self

@@ -149,6 +149,37 @@ pub fn log_event(e: &super::engine::Event) -> String {
         super::engine::Event::Drive { t, actuator, to } => {
             format!("t={t:.3} s drive {actuator} → {to}")
         }
+        super::engine::Event::DriveFlags { t, actuator, flags } => {
+            let f = shaketable_canbus::standard::cia::StatusFlags(flags);
+            let mut names = Vec::new();
+            for (bit, name) in [
+                (
+                    shaketable_canbus::standard::cia::StatusFlags::LOCAL,
+                    "local mode",
+                ),
+                (
+                    shaketable_canbus::standard::cia::StatusFlags::RAMP_RUNNING,
+                    "ramp running",
+                ),
+                (
+                    shaketable_canbus::standard::cia::StatusFlags::LIMIT_TOUCHED,
+                    "limit touched",
+                ),
+                (
+                    shaketable_canbus::standard::cia::StatusFlags::CONTROL_DEVIATION,
+                    "control deviation",
+                ),
+            ] {
+                if f.has(bit) {
+                    names.push(name);
+                }
+            }
+            if names.is_empty() {
+                format!("t={t:.3} s drive {actuator} status flags clear")
+            } else {
+                format!("t={t:.3} s drive {actuator} status: {}", names.join(", "))
+            }
+        }
         super::engine::Event::Request { t, request } => format!("t={t:.3} s request {request:?}"),
     };
     match e {
