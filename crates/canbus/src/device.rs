@@ -1,6 +1,13 @@
 //! Device side: a CiA 408-style valve drive and the sensor/I/O node, as the drive simulator and
-//! the tests run them. NMT slave, SDO server over the object dictionary of [`crate::od`],
-//! synchronous PDOs, heartbeat producer and master-heartbeat consumer, EMCY on fault reaction.
+//! the tests run them. A CiA 301 slave: NMT, SDO server over the object dictionary of
+//! [`crate::od`] (sub-index 0 of every record and array included), PDOs with dynamic mapping
+//! of any mappable object within the mapping capacity and the CiA 301 transmission types,
+//! heartbeat producer and master-heartbeat consumer, EMCY on fault reaction.
+//!
+//! A PDO whose mapping is the project's own default ([`od::pdo_set`]) is encoded and decoded
+//! by [`crate::profile`] exactly as before (sequence bytes, range checks): the own master's
+//! wire traffic does not change. Any other mapping packs the mapped objects' dictionary values
+//! LSB first, in mapping order (TPDO), or writes them (RPDO).
 //!
 //! `handle` and `tick` allocate nothing (the object dictionary is allocated once, at boot).
 // The control cycle runs this module's code: no panicking indexing, unwrap or expect.
@@ -21,6 +28,10 @@ use crate::profile::{
 };
 use crate::sdo::{self, abort, ObjAddr, SdoRequest, SdoResponse};
 use crate::transport::{Transport, TransportError};
+
+mod pdo;
+
+use pdo::{Mapping, Param, RxBuf, TxState};
 
 /// Up to 8 frames a device emits in answer to one input; fixed capacity, no allocation.
 #[derive(Debug, Clone, Copy)]
@@ -115,6 +126,16 @@ pub struct Device {
     /// Interval between the last two SYNCs, and when the last command arrived.
     sync_period: Option<Nanos>,
     last_rpdo: Option<Nanos>,
+    /// Resolved mappings of RPDO1..4 and TPDO1..4.
+    rx_map: [Mapping; 4],
+    tx_map: [Mapping; 4],
+    /// Transmission state of TPDO1..4; synchronous RPDOs waiting for the next SYNC.
+    tx_state: [TxState; 4],
+    rx_buf: [RxBuf; 4],
+    /// The feedback published at the last SYNC (the own encoders' input).
+    fb_drive: DriveFeedback,
+    fb_sensor: SensorFeedback,
+    fb_accel: SensorAccel,
     /// Last decode error of an RPDO.
     pub last_error: Option<DecodeError>,
     /// Counters.
@@ -193,6 +214,35 @@ impl Device {
             inputs_frozen: None,
             sync_period: None,
             last_rpdo: None,
+            rx_map: [Mapping::default(); 4],
+            tx_map: [Mapping::default(); 4],
+            tx_state: [TxState::new(0); 4],
+            rx_buf: [RxBuf::EMPTY; 4],
+            fb_drive: DriveFeedback {
+                status: StatusWord {
+                    state: DriveState::NotReady,
+                    warning: false,
+                    limited: false,
+                    pressure_ok: true,
+                },
+                seq: 0,
+                position: 0,
+                pressure_a: 0,
+                pressure_b: 0,
+                faults: FaultBits(0),
+            },
+            fb_sensor: SensorFeedback {
+                seq: 0,
+                inputs: IoInputs(0),
+                accel: [0; 3],
+                pose: [0; 6],
+            },
+            fb_accel: SensorAccel {
+                seq: 0,
+                channels: 0,
+                angular: [0; 3],
+                specimen: [0; MAX_SPECIMEN_CHANNELS],
+            },
             last_error: None,
             stats: DeviceStats::default(),
         }
@@ -261,10 +311,10 @@ impl Device {
     /// Power-on or reset: object dictionary to defaults, pre-operational, boot-up message.
     pub fn boot(&mut self, now: Nanos) -> FrameBuf {
         self.od = od::default_od(self.role, self.id.get(), self.serial);
-        let channels = u32::from(self.specimen_channels);
-        if let Some(e) = self.od.iter_mut().find(|e| e.addr == od::SPECIMEN_CHANNELS) {
-            e.value = channels;
-        }
+        self.od_set(od::SPECIMEN_CHANNELS, u32::from(self.specimen_channels));
+        self.rebuild_mappings();
+        self.tx_state = [TxState::new(now); 4];
+        self.rx_buf = [RxBuf::EMPTY; 4];
         self.nmt = NmtState::PreOperational;
         self.state = DriveState::NotReady;
         self.faults = FaultBits(0);
@@ -295,13 +345,18 @@ impl Device {
     }
 
     fn od_get(&self, a: ObjAddr) -> Option<&OdEntry> {
-        self.od.iter().find(|e| e.addr == a)
+        pdo::find(&self.od, a).and_then(|i| self.od.get(i))
     }
 
     fn od_value(&self, index: u16, sub: u8) -> u32 {
-        self.od_get(ObjAddr { index, sub })
-            .map(|e| e.value)
-            .unwrap_or(0)
+        pdo::value(&self.od, index, sub)
+    }
+
+    /// Sets an existing entry (the value cut to its size); absent entries are left alone.
+    fn od_set(&mut self, a: ObjAddr, value: u32) {
+        if let Some(e) = pdo::find(&self.od, a).and_then(|i| self.od.get_mut(i)) {
+            e.value = pdo::masked(value, e.size);
+        }
     }
 
     fn mode(&self) -> CommandMode {
@@ -316,19 +371,29 @@ impl Device {
 
     /// COB-ID of an enabled PDO (`None` if disabled).
     fn pdo_cob(&self, dir: PdoDir, num: u8) -> Option<u16> {
-        let base = match dir {
-            PdoDir::Rx => 0x1400,
-            PdoDir::Tx => 0x1800,
-        };
-        let v = self.od_value(base + u16::from(num), 1);
-        if v & 0x8000_0000 != 0 {
+        let v = self.od_value(pdo::comm_index(dir, num), 1);
+        if v & pdo::INVALID != 0 {
             None
         } else {
             Some((v & 0x7FF) as u16)
         }
     }
 
-    fn mapping_matches(&self, dir: PdoDir, num: u8) -> bool {
+    fn transmission_type(&self, dir: PdoDir, num: u8) -> u32 {
+        self.od_value(pdo::comm_index(dir, num), 2)
+    }
+
+    fn mapping(&self, dir: PdoDir, num: u8) -> Mapping {
+        let maps = match dir {
+            PdoDir::Rx => &self.rx_map,
+            PdoDir::Tx => &self.tx_map,
+        };
+        maps.get(usize::from(num)).copied().unwrap_or_default()
+    }
+
+    /// True if the mapping object of PDO `num` holds the own default mapping for the current
+    /// command mode and bus kind.
+    fn mapping_is_own(&self, dir: PdoDir, num: u8) -> bool {
         let (set, _) = od::pdo_set(self.role, self.mode(), self.fd);
         let Some(spec) = set.iter().flatten().find(|s| s.dir == dir && s.num == num) else {
             return false;
@@ -342,11 +407,30 @@ impl Device {
                 .all(|(i, e)| self.od_value(mi, i as u8 + 1) == *e)
     }
 
-    fn pdo_enabled(&self, dir: PdoDir, num: u8) -> bool {
-        self.pdo_cob(dir, num).is_some()
+    /// Resolves the mapping of one PDO from its mapping object (after a write to it or to the
+    /// control mode). A mapping the checks would refuse (never stored) resolves empty.
+    fn rebuild_mapping(&mut self, dir: PdoDir, num: u8) {
+        let mi = pdo::map_index(dir, num);
+        let count = self.od_value(mi, 0);
+        let mut m = Mapping::resolve(&self.od, dir, mi, count).unwrap_or_default();
+        m.own = self.mapping_is_own(dir, num);
+        let maps = match dir {
+            PdoDir::Rx => &mut self.rx_map,
+            PdoDir::Tx => &mut self.tx_map,
+        };
+        if let Some(slot) = maps.get_mut(usize::from(num)) {
+            *slot = m;
+        }
     }
 
-    fn sdo(&mut self, data: &[u8; 8]) -> SdoResponse {
+    fn rebuild_mappings(&mut self) {
+        for num in 0..4 {
+            self.rebuild_mapping(PdoDir::Rx, num);
+            self.rebuild_mapping(PdoDir::Tx, num);
+        }
+    }
+
+    fn sdo(&mut self, now: Nanos, data: &[u8; 8]) -> SdoResponse {
         self.stats.sdo_requests += 1;
         match sdo::parse_request(data) {
             SdoRequest::Upload(a) => match self.od_get(a) {
@@ -360,10 +444,12 @@ impl Device {
                     code: self.missing(a),
                 },
             },
-            SdoRequest::Download { addr, value, size } => match self.write(addr, value, size) {
-                Ok(()) => SdoResponse::Downloaded(addr),
-                Err(code) => SdoResponse::Abort { addr, code },
-            },
+            SdoRequest::Download { addr, value, size } => {
+                match self.write(now, addr, value, size) {
+                    Ok(()) => SdoResponse::Downloaded(addr),
+                    Err(code) => SdoResponse::Abort { addr, code },
+                }
+            }
             SdoRequest::Unsupported(a) => SdoResponse::Abort {
                 addr: a,
                 code: abort::UNKNOWN_COMMAND,
@@ -379,46 +465,21 @@ impl Device {
         }
     }
 
-    fn write(&mut self, a: ObjAddr, value: u32, size: u8) -> Result<(), u32> {
+    /// An SDO download: access and length, then the CiA 301 rules of the PDO parameters, the
+    /// control mode's range and state; then the value is stored and acted on.
+    fn write(&mut self, now: Nanos, a: ObjAddr, value: u32, size: u8) -> Result<(), u32> {
         let e = *self.od_get(a).ok_or_else(|| self.missing(a))?;
-        if e.access == Access::Ro {
+        if e.access != Access::Rw {
             return Err(abort::READ_ONLY);
         }
         if e.size != size {
             return Err(abort::LENGTH);
         }
-        let is = |lo: u16, hi: u16| a.index >= lo && a.index <= hi;
-        if is(0x1400, 0x1403) || is(0x1800, 0x1803) {
-            let dir = if a.index < 0x1800 {
-                PdoDir::Rx
-            } else {
-                PdoDir::Tx
-            };
-            let num = (a.index & 0x3) as u8;
-            if a.sub == 1 && value & 0x8000_0000 == 0 {
-                if value & 0x7FF == 0 || value & 0x3FFF_F800 != 0 {
-                    return Err(abort::RANGE);
-                }
-                if !self.mapping_matches(dir, num) {
-                    return Err(abort::CANNOT_MAP);
-                }
-            }
-            if a.sub == 2 && !(value == 1 || value >= 0xFE) {
-                return Err(abort::RANGE);
-            }
-        }
-        if is(0x1600, 0x1603) || is(0x1A00, 0x1A03) {
-            let dir = if a.index < 0x1A00 {
-                PdoDir::Rx
-            } else {
-                PdoDir::Tx
-            };
-            if self.pdo_enabled(dir, (a.index & 0x3) as u8) {
-                return Err(abort::STATE);
-            }
-            if a.sub == 0 && value > u32::from(od::mapping_capacity(self.role)) {
-                return Err(abort::RANGE);
-            }
+        let param = pdo::pdo_param(a.index);
+        match param {
+            Some((Param::Comm, dir, num)) => self.check_comm(dir, num, a.sub, value)?,
+            Some((Param::Map, dir, num)) => self.check_map(dir, num, a.sub, value)?,
+            None => {}
         }
         if a == od::CONTROL_MODE {
             if value != 1 && value != 9 {
@@ -428,10 +489,133 @@ impl Device {
                 return Err(abort::STATE);
             }
         }
-        if let Some(slot) = self.od.iter_mut().find(|x| x.addr == a) {
-            slot.value = value;
+        let was_valid = param.and_then(|(_, dir, num)| self.pdo_cob(dir, num)).is_some();
+        self.od_set(a, value);
+        match param {
+            Some((Param::Map, dir, num)) => self.rebuild_mapping(dir, num),
+            Some((Param::Comm, dir, num)) => {
+                let now_valid = self.pdo_cob(dir, num).is_some();
+                if a.sub == 1 && now_valid && !was_valid || a.sub == 2 {
+                    // A PDO that became valid, or changed its type, starts counting afresh.
+                    if dir == PdoDir::Tx {
+                        if let Some(st) = self.tx_state.get_mut(usize::from(num)) {
+                            *st = TxState::new(now);
+                        }
+                    } else if let Some(b) = self.rx_buf.get_mut(usize::from(num)) {
+                        b.full = false;
+                    }
+                }
+            }
+            None if a == od::CONTROL_MODE => self.rebuild_mappings(),
+            None => self.application_write(a),
         }
         Ok(())
+    }
+
+    /// Sub-index `sub` of the communication parameter of PDO `num` takes `value`.
+    fn check_comm(&self, dir: PdoDir, num: u8, sub: u8, value: u32) -> Result<(), u32> {
+        let valid = self.pdo_cob(dir, num).is_some();
+        match sub {
+            1 => pdo::check_cob_id(
+                self.od_value(pdo::comm_index(dir, num), 1),
+                value,
+                self.mapping(dir, num).bytes,
+                od::pdo_max_bytes(self.fd),
+            ),
+            2 if !pdo::transmission_type_supported(value) => Err(abort::RANGE),
+            // CiA 301: the inhibit time is not changed while the PDO exists.
+            3 if valid => Err(abort::STATE),
+            _ => Ok(()),
+        }
+    }
+
+    /// Sub-index `sub` of the mapping parameter of PDO `num` takes `value` (CiA 301: PDO
+    /// invalid, sub 0 = 0, entries, sub 0 = n, valid again).
+    fn check_map(&self, dir: PdoDir, num: u8, sub: u8, value: u32) -> Result<(), u32> {
+        if self.pdo_cob(dir, num).is_some() {
+            return Err(abort::STATE);
+        }
+        let mi = pdo::map_index(dir, num);
+        if sub == 0 {
+            if value > u32::from(od::mapping_capacity(self.role)) {
+                return Err(abort::MAP_LEN);
+            }
+            let m = Mapping::resolve(&self.od, dir, mi, value)?;
+            if m.bytes > od::pdo_max_bytes(self.fd) {
+                return Err(abort::MAP_LEN);
+            }
+            return Ok(());
+        }
+        if self.od_value(mi, 0) != 0 {
+            return Err(abort::STATE);
+        }
+        if value != 0 {
+            pdo::entry_slot(&self.od, dir, value)?;
+        }
+        Ok(())
+    }
+
+    /// The application acts on a command object written by SDO (as on an RPDO): the drive's
+    /// control word and set-points become its next command, the I/O node's outputs switch.
+    fn application_write(&mut self, a: ObjAddr) {
+        match self.role {
+            NodeRole::Drive(_) => {
+                if matches!(
+                    (a.index, a.sub),
+                    (0x6040, 0) | (0x6300, 1) | (0x6380, 1) | (0x6390, 1)
+                ) {
+                    self.pending = Some(self.command_from_od());
+                }
+            }
+            NodeRole::SensorIo => {
+                if a == (ObjAddr { index: 0x6200, sub: 1 }) {
+                    self.io_outputs = self.outputs_from_od();
+                }
+            }
+        }
+    }
+
+    /// The drive command the dictionary's command objects hold (control word 0x6040, spool
+    /// set-point 0x6300:01 or position/force 0x6380:01/0x6390:01 by the control mode,
+    /// sequence 0x2001:01); the spool set-point limited to ±100 %, as a valve limits it.
+    fn command_from_od(&self) -> DriveCommand {
+        let fs = profile::SPOOL_FULL_SCALE;
+        let setpoint = match self.mode() {
+            CommandMode::Spool => {
+                Setpoint::Spool((self.od_value(0x6300, 1) as u16 as i16).clamp(-fs, fs))
+            }
+            CommandMode::PositionForce => Setpoint::PositionForce {
+                position: self.od_value(0x6380, 1) as i32,
+                force: self.od_value(0x6390, 1) as i32,
+            },
+        };
+        DriveCommand {
+            control: ControlWord(self.od_value(0x6040, 0) as u16),
+            seq: self.od_value(0x2001, 1) as u8,
+            setpoint,
+        }
+    }
+
+    fn outputs_from_od(&self) -> IoOutputs {
+        let defined = IoOutputs::LOW_PRESSURE_STAGE
+            | IoOutputs::HIGH_PRESSURE_STAGE
+            | IoOutputs::DUMP_VALVE_CLOSED;
+        IoOutputs(self.od_value(0x6200, 1) as u8 & defined)
+    }
+
+    /// Keeps the dictionary's command objects in step with a command the own decoder
+    /// accepted, so an SDO read or a foreign TPDO mapping sees it.
+    fn store_command(&mut self, c: &DriveCommand) {
+        let at = |index, sub| ObjAddr { index, sub };
+        self.od_set(at(0x6040, 0), u32::from(c.control.0));
+        self.od_set(at(0x2001, 1), u32::from(c.seq));
+        match c.setpoint {
+            Setpoint::Spool(s) => self.od_set(at(0x6300, 1), u32::from(s as u16)),
+            Setpoint::PositionForce { position, force } => {
+                self.od_set(at(0x6380, 1), position as u32);
+                self.od_set(at(0x6390, 1), force as u32);
+            }
+        }
     }
 
     /// Handles one received frame; returns what the node sends in answer. Allocation-free.
@@ -443,7 +627,14 @@ impl Device {
             if let [cs, target] = b {
                 if *target == 0 || *target == self.id.get() {
                     match NmtCommand::from_code(*cs) {
-                        Some(NmtCommand::Start) => self.nmt = NmtState::Operational,
+                        Some(NmtCommand::Start) => {
+                            if self.nmt != NmtState::Operational {
+                                // The PDOs start afresh: type counters, event timers, and
+                                // an event-driven TPDO goes out once with its current data.
+                                self.tx_state = [TxState::new(now); 4];
+                            }
+                            self.nmt = NmtState::Operational
+                        }
                         Some(NmtCommand::Stop) => self.nmt = NmtState::Stopped,
                         Some(NmtCommand::EnterPreOperational) => {
                             self.nmt = NmtState::PreOperational
@@ -463,9 +654,11 @@ impl Device {
         }
         if cob == self.cobs.sdo_rx && self.nmt != NmtState::Stopped {
             if let Ok(data) = <[u8; 8]>::try_from(b) {
-                let r = self.sdo(&data);
+                let r = self.sdo(now, &data);
                 out.push(sdo::response_frame(self.cobs.sdo_tx, &r));
             }
+            // A write may have changed what an event-driven TPDO maps.
+            self.event_tpdos(now, &mut out);
             return out;
         }
         if self.nmt != NmtState::Operational {
@@ -475,12 +668,82 @@ impl Device {
             self.on_sync(now, &mut out);
             return out;
         }
-        if Some(cob) == self.pdo_cob(PdoDir::Rx, 0) {
-            self.on_rpdo1(now, frame);
-        } else if Some(cob) == self.pdo_cob(PdoDir::Rx, 1) {
-            self.on_rpdo2(frame);
+        if let Some(num) = (0..4u8).find(|n| self.pdo_cob(PdoDir::Rx, *n) == Some(cob)) {
+            self.on_rpdo(num, now, frame);
+            self.event_tpdos(now, &mut out);
         }
         out
+    }
+
+    /// An RPDO on PDO `num`: the own decoder for the own default mapping (command latched at
+    /// the next SYNC, as ever), else the mapped objects are written — at once for types
+    /// 254/255, at the next SYNC for the synchronous types 0..=240 — and acted on.
+    fn on_rpdo(&mut self, num: u8, now: Nanos, frame: &CanFrame) {
+        let m = self.mapping(PdoDir::Rx, num);
+        if m.own {
+            match num {
+                0 => self.on_rpdo1(now, frame),
+                _ => self.on_rpdo2(frame),
+            }
+            return;
+        }
+        if m.len() == 0 {
+            return;
+        }
+        let data = frame.payload();
+        if data.len() < m.bytes {
+            let message = match self.role {
+                NodeRole::Drive(_) => MessageKind::DriveCommand,
+                NodeRole::SensorIo => MessageKind::IoCommand,
+            };
+            return self.reject(DecodeError::WrongLength {
+                node: self.role,
+                message,
+                expected: m.bytes,
+                got: data.len(),
+            });
+        }
+        if self.transmission_type(PdoDir::Rx, num) >= 254 {
+            m.unpack(&mut self.od, data);
+            self.apply_rpdo(now);
+        } else if let Some(buf) = self.rx_buf.get_mut(usize::from(num)) {
+            if let Some(to) = buf.data.get_mut(..data.len()) {
+                to.copy_from_slice(data);
+            }
+            buf.full = true;
+        }
+    }
+
+    /// The objects a foreign RPDO mapping wrote become the node's command.
+    fn apply_rpdo(&mut self, now: Nanos) {
+        match self.role {
+            NodeRole::Drive(_) => {
+                self.pending = Some(self.command_from_od());
+                self.last_rpdo = Some(now);
+            }
+            NodeRole::SensorIo => {
+                self.io_outputs = self.outputs_from_od();
+                self.syncs_without_rpdo = 0;
+            }
+        }
+        self.stats.rpdo_ok += 1;
+    }
+
+    /// Synchronous RPDOs received since the last SYNC take effect now.
+    fn apply_synchronous_rpdos(&mut self, now: Nanos) {
+        for num in 0..4u8 {
+            let Some(buf) = self.rx_buf.get_mut(usize::from(num)) else {
+                continue;
+            };
+            if !buf.full {
+                continue;
+            }
+            buf.full = false;
+            let data = buf.data;
+            let m = self.mapping(PdoDir::Rx, num);
+            m.unpack(&mut self.od, &data);
+            self.apply_rpdo(now);
+        }
     }
 
     fn reject(&mut self, e: DecodeError) {
@@ -512,6 +775,7 @@ impl Device {
                     Ok(c) => {
                         self.rx_seq = Some(c.seq);
                         self.pending = Some(c);
+                        self.store_command(&c);
                         self.last_rpdo = Some(now);
                         self.stats.rpdo_ok += 1;
                     }
@@ -525,6 +789,8 @@ impl Device {
                     Ok(c) => {
                         self.rx_seq = Some(c.seq);
                         self.io_outputs = c.outputs;
+                        self.od_set(ObjAddr { index: 0x2001, sub: 1 }, u32::from(c.seq));
+                        self.od_set(ObjAddr { index: 0x6200, sub: 1 }, u32::from(c.outputs.0));
                         self.syncs_without_rpdo = 0;
                         self.stats.rpdo_ok += 1;
                     }
@@ -545,8 +811,13 @@ impl Device {
                 {
                     if *s == seq {
                         *f = force;
+                    } else {
+                        return;
                     }
+                } else {
+                    return;
                 }
+                self.od_set(ObjAddr { index: 0x6390, sub: 1 }, force as u32);
             }
             Err(e) => self.reject(e),
         }
@@ -574,6 +845,7 @@ impl Device {
 
     fn on_sync(&mut self, now: Nanos, out: &mut FrameBuf) {
         self.stats.syncs += 1;
+        self.apply_synchronous_rpdos(now);
         let dt = match self.last_sync {
             Some(t) => ((now.saturating_sub(t)) as f64 * 1e-9).min(0.01),
             None => 0.0,
@@ -633,7 +905,13 @@ impl Device {
             self.last_cw = cw;
             self.simulate(dt);
         }
-        self.send_tpdo(out);
+        if self.pdo_cob(PdoDir::Tx, 0).is_some() {
+            // One sequence number per SYNC (TPDO1 and TPDO2 of one SYNC carry the same).
+            self.tx_seq = self.tx_seq.wrapping_add(1);
+        }
+        self.publish();
+        self.sync_tpdos(now, out);
+        self.event_tpdos(now, out);
     }
 
     /// The master's heartbeat (consumer object 0x1016) is overdue.
@@ -699,13 +977,12 @@ impl Device {
         self.position = self.position.clamp(-lim, lim);
     }
 
-    fn send_tpdo(&mut self, out: &mut FrameBuf) {
-        let Some(cob1) = self.pdo_cob(PdoDir::Tx, 0) else {
-            return;
-        };
-        self.tx_seq = self.tx_seq.wrapping_add(1);
-        let mut b1 = [0u8; 64];
-        let mut b2 = [0u8; 64];
+    /// This SYNC's feedback: computed once, kept for the own encoders and written to the
+    /// dictionary (status word, position, pressures, fault bits, sequence counter; the
+    /// sensor/I/O node's inputs, accelerations and pose), which SDO reads and foreign TPDO
+    /// mappings serve.
+    fn publish(&mut self) {
+        let at = |index, sub| ObjAddr { index, sub };
         match self.role {
             NodeRole::Drive(_) => {
                 let s = self.spool.clamp(-1.0, 1.0);
@@ -727,16 +1004,13 @@ impl Device {
                     fb.pressure_a = e.pressure_a;
                     fb.pressure_b = e.pressure_b;
                 }
-                if let Ok((l1, l2)) =
-                    profile::encode_drive_feedback(self.role, &fb, self.fd, &mut b1, &mut b2)
-                {
-                    self.push_pdo(out, cob1, &b1, l1);
-                    if l2 > 0 {
-                        if let Some(cob2) = self.pdo_cob(PdoDir::Tx, 1) {
-                            self.push_pdo(out, cob2, &b2, l2);
-                        }
-                    }
-                }
+                self.fb_drive = fb;
+                self.od_set(at(0x6041, 0), u32::from(fb.status.bits()));
+                self.od_set(at(0x2001, 2), u32::from(fb.seq));
+                self.od_set(at(0x6381, 1), fb.position as u32);
+                self.od_set(at(0x6382, 1), u32::from(fb.pressure_a));
+                self.od_set(at(0x6382, 2), u32::from(fb.pressure_b));
+                self.od_set(at(0x2002, 0), u32::from(fb.faults.0));
             }
             NodeRole::SensorIo => {
                 let w = 2.0 * core::f64::consts::PI * 0.5 * self.t;
@@ -773,9 +1047,6 @@ impl Device {
                     s.pose = e.pose;
                     s.accel = e.accel;
                 }
-                if let Ok(l) = profile::encode_sensor_feedback(self.role, &s, &mut b1) {
-                    self.push_pdo(out, cob1, &b1, l);
-                }
                 let channels = usize::from(self.specimen_channels).min(MAX_SPECIMEN_CHANNELS);
                 let mut a = SensorAccel {
                     seq: self.tx_seq,
@@ -790,12 +1061,154 @@ impl Device {
                         *to = *from;
                     }
                 }
-                if let Some(cob2) = self.pdo_cob(PdoDir::Tx, 1) {
-                    if let Ok(l) = profile::encode_sensor_accel(self.role, &a, &mut b2) {
-                        self.push_pdo(out, cob2, &b2, l);
+                self.fb_sensor = s;
+                self.fb_accel = a;
+                self.od_set(at(0x2001, 2), u32::from(s.seq));
+                self.od_set(at(0x6000, 1), u32::from(s.inputs.0));
+                for (k, v) in (1u8..).zip(s.accel) {
+                    self.od_set(at(0x2100, k), u32::from(v as u16));
+                }
+                for (k, v) in (1u8..).zip(s.pose) {
+                    self.od_set(at(0x2101, k), v as u32);
+                }
+                for (k, v) in (1u8..).zip(a.angular) {
+                    self.od_set(at(0x2102, k), u32::from(v as u16));
+                }
+                for (k, v) in (1u8..).zip(a.specimen) {
+                    self.od_set(at(0x2103, k), u32::from(v as u16));
+                }
+            }
+        }
+    }
+
+    /// The TPDOs this SYNC triggers: type 0 when its data changed since it was last sent,
+    /// types 1..=240 on every n-th SYNC; 254/255 never on SYNC ([`Device::event_tpdos`]).
+    fn sync_tpdos(&mut self, now: Nanos, out: &mut FrameBuf) {
+        for num in 0..4u8 {
+            if self.pdo_cob(PdoDir::Tx, num).is_none() {
+                continue;
+            }
+            let due = match self.transmission_type(PdoDir::Tx, num) {
+                0 => self.tpdo_changed(num),
+                n @ 1..=240 => match self.tx_state.get_mut(usize::from(num)) {
+                    Some(st) => {
+                        st.syncs += 1;
+                        let due = st.syncs >= n;
+                        if due {
+                            st.syncs = 0;
+                        }
+                        due
+                    }
+                    None => false,
+                },
+                _ => false,
+            };
+            if due {
+                self.send_tpdo(num, now, out);
+            }
+        }
+    }
+
+    /// The event-driven TPDOs (types 254/255): sent when the mapped data changed since the
+    /// last transmission (the first time, once with the current data) or when the event
+    /// timer (0x18xx:05, ms, 0 = off) elapsed, never sooner than the inhibit time
+    /// (0x18xx:03, 100 µs) after the last one. Checked after every frame the node acts on and
+    /// on every [`Device::tick`].
+    fn event_tpdos(&mut self, now: Nanos, out: &mut FrameBuf) {
+        if self.nmt != NmtState::Operational {
+            return;
+        }
+        for num in 0..4u8 {
+            if self.pdo_cob(PdoDir::Tx, num).is_none()
+                || self.transmission_type(PdoDir::Tx, num) < 254
+            {
+                continue;
+            }
+            let ci = pdo::comm_index(PdoDir::Tx, num);
+            let inhibit = Nanos::from(self.od_value(ci, 3)) * 100_000;
+            let timer = Nanos::from(self.od_value(ci, 5)) * 1_000_000;
+            let Some(st) = self.tx_state.get(usize::from(num)).copied() else {
+                continue;
+            };
+            if st
+                .last_sent
+                .is_some_and(|t| now.saturating_sub(t) < inhibit)
+            {
+                continue;
+            }
+            let timer_due = timer > 0 && now.saturating_sub(st.timer_from) >= timer;
+            if timer_due || self.tpdo_changed(num) {
+                self.send_tpdo(num, now, out);
+            }
+        }
+    }
+
+    /// The mapped data of TPDO `num` (sequence counter left out) differs from what it last
+    /// sent, or it has sent nothing yet.
+    fn tpdo_changed(&self, num: u8) -> bool {
+        let mut now = [0u8; 64];
+        let len = self.mapping(PdoDir::Tx, num).pack(&self.od, &mut now, true);
+        match self.tx_state.get(usize::from(num)).and_then(|st| st.sent) {
+            Some((sent, n)) => n != len || sent.get(..len) != now.get(..len),
+            None => true,
+        }
+    }
+
+    /// Sends TPDO `num`: the own encoder's frame for the own default mapping, else the
+    /// mapped objects packed from the dictionary. A TPDO with nothing mapped sends nothing.
+    fn send_tpdo(&mut self, num: u8, now: Nanos, out: &mut FrameBuf) {
+        let Some(cob) = self.pdo_cob(PdoDir::Tx, num) else {
+            return;
+        };
+        let m = self.mapping(PdoDir::Tx, num);
+        if m.len() == 0 {
+            return;
+        }
+        let mut buf = [0u8; 64];
+        let len = if m.own {
+            self.own_tpdo(num, &mut buf)
+        } else {
+            Some(m.pack(&self.od, &mut buf, false))
+        };
+        let Some(len) = len else {
+            return;
+        };
+        self.push_pdo(out, cob, &buf, len);
+        let mut sent = [0u8; 64];
+        let n = m.pack(&self.od, &mut sent, true);
+        if let Some(st) = self.tx_state.get_mut(usize::from(num)) {
+            st.last_sent = Some(now);
+            st.timer_from = now;
+            st.sent = Some((sent, n));
+        }
+    }
+
+    /// The own encoders' frame for TPDO `num` from this SYNC's feedback (`None` if the
+    /// encoder refuses the values or has no frame of that number).
+    fn own_tpdo(&self, num: u8, buf: &mut [u8; 64]) -> Option<usize> {
+        match self.role {
+            NodeRole::Drive(_) => {
+                let mut second = [0u8; 64];
+                let (l1, l2) = profile::encode_drive_feedback(
+                    self.role,
+                    &self.fb_drive,
+                    self.fd,
+                    buf,
+                    &mut second,
+                )
+                .ok()?;
+                match num {
+                    0 => Some(l1),
+                    _ => {
+                        *buf = second;
+                        (l2 > 0).then_some(l2)
                     }
                 }
             }
+            NodeRole::SensorIo => match num {
+                0 => profile::encode_sensor_feedback(self.role, &self.fb_sensor, buf).ok(),
+                _ => profile::encode_sensor_accel(self.role, &self.fb_accel, buf).ok(),
+            },
         }
     }
 
@@ -813,6 +1226,7 @@ impl Device {
     /// Time-driven work: the heartbeat producer. Allocation-free.
     pub fn tick(&mut self, now: Nanos) -> FrameBuf {
         let mut out = self.watch(now);
+        self.event_tpdos(now, &mut out);
         let period_ms = u64::from(self.od_value(0x1017, 0));
         if period_ms > 0 && now >= self.next_hb && self.nmt != NmtState::BootUp {
             out.push(heartbeat_frame(self.cobs.heartbeat, self.nmt));

@@ -11,7 +11,7 @@ use core::fmt::Write as _;
 use crate::codec::MASTER_NODE_ID;
 use crate::config::NodePlan;
 use crate::node::NodeRole;
-use crate::od::{self, Access, DataType, PdoDir};
+use crate::od::{self, Access, PdoDir};
 use crate::profile::{
     len, CommandMode, MessageKind, ACCEL_LIMIT, ACCEL_MPS2_PER_COUNT, ANGULAR_ACCEL_LIMIT,
     ANGULAR_ACCEL_RADPS2_PER_COUNT, FORCE_LIMIT, FORCE_N_PER_COUNT, MAX_SPECIMEN_CHANNELS,
@@ -564,47 +564,43 @@ pub fn eds(role: NodeRole) -> String {
     }
     for index in indices {
         let subs: Vec<&od::OdEntry> = entries.iter().filter(|e| e.addr.index == index).collect();
-        let obj = od::describe(index, 0);
+        let code = od::object_code(&entries, index);
         let var = |out: &mut String, e: &od::OdEntry, section: &str, name: &str| {
             let d = od::describe(e.addr.index, e.addr.sub);
             let _ = write!(
                 out,
                 "[{section}]\nParameterName={name}\nObjectType=0x7\nDataType=0x{:04X}\n\
-                 AccessType={}\nDefaultValue={}\nPDOMapping={}\n\n",
+                 AccessType={}\nDefaultValue={}\nPDOMapping={}\n",
                 d.data_type as u16,
                 match e.access {
                     Access::Ro => "ro",
                     Access::Rw => "rw",
+                    Access::Const => "const",
                 },
                 eds_value(e),
                 u8::from(d.mappable),
             );
+            if e.addr.sub == 0 && od::is_mapping_index(e.addr.index) {
+                // The mapping capacity: how many entries the object holds.
+                let _ = write!(out, "LowLimit=0\nHighLimit={}\n", subs.len() - 1);
+            }
+            out.push('\n');
         };
-        if subs.len() == 1 && subs[0].addr.sub == 0 {
-            var(&mut out, subs[0], &format!("{index:04X}"), obj.name);
+        if code == od::ObjectCode::Var {
+            if let Some(e) = subs.first() {
+                var(&mut out, e, &format!("{index:04X}"), od::object_name(index));
+            }
             continue;
         }
-        // Arrays and records: sub 0 is the highest sub-index (a constant unless the
-        // dictionary holds it, as the mapping objects do).
-        let highest = subs.iter().map(|e| e.addr.sub).max().unwrap_or(0);
-        let has_sub0 = subs.iter().any(|e| e.addr.sub == 0);
-        let record = matches!(index, 0x1018 | 0x1400..=0x1403 | 0x1800..=0x1803);
+        // Records and arrays: every entry, sub-index 0 included, is in the dictionary.
         let _ = write!(
             out,
-            "[{index:04X}]\nParameterName={}\nObjectType=0x{}\nSubNumber={}\n\n",
-            obj.name,
-            if record { 9 } else { 8 },
-            subs.len() + usize::from(!has_sub0),
+            "[{index:04X}]\nParameterName={}\nObjectType=0x{:X}\nSubNumber={}\n\n",
+            od::object_name(index),
+            code.eds_code(),
+            subs.len(),
         );
-        if !has_sub0 {
-            let _ = write!(
-                out,
-                "[{index:04X}sub0]\nParameterName=Highest sub-index supported\nObjectType=0x7\n\
-                 DataType=0x{:04X}\nAccessType=const\nDefaultValue={highest}\nPDOMapping=0\n\n",
-                DataType::Unsigned8 as u16
-            );
-        }
-        for e in subs {
+        for e in &subs {
             let d = od::describe(index, e.addr.sub);
             var(
                 &mut out,

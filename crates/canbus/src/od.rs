@@ -162,6 +162,19 @@ pub const fn mapping_capacity(role: NodeRole) -> u8 {
     }
 }
 
+/// The largest [`mapping_capacity`] of any node type: the device side sizes its mapping
+/// tables with it.
+pub const MAX_MAPPING_CAPACITY: usize = 13;
+
+/// Bytes a PDO carries at most: 8 on classic CAN, 64 on CAN FD.
+pub const fn pdo_max_bytes(fd: bool) -> usize {
+    if fd {
+        64
+    } else {
+        8
+    }
+}
+
 /// The PDOs a node runs for this mode and bus kind (at most 4).
 pub fn pdo_set(role: NodeRole, mode: CommandMode, fd: bool) -> ([Option<PdoSpec>; 4], usize) {
     let rx = |num, entries| {
@@ -221,6 +234,8 @@ pub enum Access {
     Ro,
     /// Read/write.
     Rw,
+    /// Constant (read only, never changes): sub-index 0 of the fixed records and arrays.
+    Const,
 }
 
 /// One object dictionary entry of the device side.
@@ -280,6 +295,9 @@ pub fn default_od(role: NodeRole, node_id: u8, serial: u32) -> Vec<OdEntry> {
             Access::Rw,
         ));
         v.push(e(0x1800 + n, 2, 0xFF, 1, Access::Rw));
+        // Inhibit time (100 µs) and event timer (ms) of the event-driven types 254/255.
+        v.push(e(0x1800 + n, 3, 0, 2, Access::Rw));
+        v.push(e(0x1800 + n, 5, 0, 2, Access::Rw));
         for base in [0x1600u16, 0x1A00] {
             v.push(e(base + n, 0, 0, 1, Access::Rw));
             for s in 1..=mapping_capacity(role) {
@@ -306,7 +324,65 @@ pub fn default_od(role: NodeRole, node_id: u8, serial: u32) -> Vec<OdEntry> {
     {
         v.push(e(p.index, p.sub, p.default, p.data_type.size(), p.access));
     }
+    // Sub-index 0 of every record and array: the highest sub-index supported (the mapping
+    // objects hold theirs above: the number of mapped entries, writable).
+    let mut composite: Vec<(u16, u8)> = Vec::new();
+    for x in v.iter().filter(|x| x.addr.sub > 0) {
+        match composite.iter_mut().find(|(i, _)| *i == x.addr.index) {
+            Some((_, hi)) => *hi = (*hi).max(x.addr.sub),
+            None => composite.push((x.addr.index, x.addr.sub)),
+        }
+    }
+    for (index, highest) in composite {
+        if !v.iter().any(|x| x.addr == ObjAddr { index, sub: 0 }) {
+            v.push(e(index, 0, u32::from(highest), 1, Access::Const));
+        }
+    }
+    // Ascending (index, sub-index): the device side finds entries by binary search, the EDS
+    // lists them in this order.
+    v.sort_by_key(|x| x.addr);
     v
+}
+
+/// True for the PDO mapping parameters 0x1600..=0x1603 and 0x1A00..=0x1A03.
+pub const fn is_mapping_index(index: u16) -> bool {
+    matches!(index, 0x1600..=0x1603 | 0x1A00..=0x1A03)
+}
+
+/// How an object is structured (EDS `ObjectType`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ObjectCode {
+    /// A single value at sub-index 0 (0x7).
+    Var,
+    /// Sub-entries of one data type after sub-index 0 (0x8).
+    Array,
+    /// Sub-entries of several data types after sub-index 0 (0x9): identity, PDO
+    /// communication and mapping parameters.
+    Record,
+}
+
+impl ObjectCode {
+    /// The EDS `ObjectType` code.
+    pub const fn eds_code(self) -> u8 {
+        match self {
+            ObjectCode::Var => 0x7,
+            ObjectCode::Array => 0x8,
+            ObjectCode::Record => 0x9,
+        }
+    }
+}
+
+/// The object code of `index` in a dictionary: a record for the identity and the PDO
+/// parameters, an array for any other object with sub-entries, else a variable.
+pub fn object_code(entries: &[OdEntry], index: u16) -> ObjectCode {
+    if matches!(index, 0x1018 | 0x1400..=0x1403 | 0x1600..=0x1603 | 0x1800..=0x1803 | 0x1A00..=0x1A03)
+    {
+        ObjectCode::Record
+    } else if entries.iter().any(|x| x.addr.index == index && x.addr.sub > 0) {
+        ObjectCode::Array
+    } else {
+        ObjectCode::Var
+    }
 }
 
 /// CiA 301 data types used in the dictionaries (EDS `DataType` codes).
@@ -357,6 +433,7 @@ struct Profile {
     data_type: DataType,
     access: Access,
     default: u32,
+    mappable: bool,
 }
 
 const fn p(
@@ -377,6 +454,7 @@ const fn p(
         data_type,
         access,
         default: 0,
+        mappable: true,
     }
 }
 
@@ -421,8 +499,11 @@ static PROFILE: [Profile; 37] = [
         U16,
         Access::Ro,
     ),
+    // Not mappable: a PDO must not switch the control mode under a running drive (an SDO
+    // write is refused while holding or active).
     Profile {
         default: 1,
+        mappable: false,
         ..p(
             true,
             CONTROL_MODE.index,
@@ -690,8 +771,29 @@ static PROFILE: [Profile; 37] = [
     ),
 ];
 
-/// Name, data type and mappability of object `index`, sub-index `sub` (sub 0 of an array or
-/// record names the object itself).
+/// Name of object `index` (the EDS `ParameterName` of the object; of a variable, the
+/// variable's).
+pub fn object_name(index: u16) -> &'static str {
+    if let Some(p) = PROFILE.iter().find(|p| p.index == index) {
+        return p.obj;
+    }
+    match index {
+        0x1000 => "Device type",
+        0x1001 => "Error register",
+        0x1016 => "Consumer heartbeat time",
+        0x1017 => "Producer heartbeat time",
+        0x1018 => "Identity object",
+        0x1400..=0x1403 => "RPDO communication parameter",
+        0x1800..=0x1803 => "TPDO communication parameter",
+        0x1600..=0x1603 => "RPDO mapping parameter",
+        0x1A00..=0x1A03 => "TPDO mapping parameter",
+        _ => "Object",
+    }
+}
+
+/// Name, data type and mappability of the entry at `index`, sub-index `sub`. Sub-index 0 of
+/// a record or array is its highest sub-index supported (UNSIGNED8; of a mapping object, the
+/// number of mapped objects).
 pub fn describe(index: u16, sub: u8) -> ObjDesc {
     let d = |name, data_type, mappable| ObjDesc {
         name,
@@ -700,30 +802,23 @@ pub fn describe(index: u16, sub: u8) -> ObjDesc {
     };
     use DataType::Unsigned32 as U32;
     if let Some(p) = PROFILE.iter().find(|p| p.index == index && p.sub == sub) {
-        return d(p.name, p.data_type, true);
-    }
-    if let Some(p) = PROFILE.iter().find(|p| p.index == index) {
-        if sub == 0 {
-            return d(p.obj, p.data_type, false);
-        }
+        return d(p.name, p.data_type, p.mappable);
     }
     match (index, sub) {
-        (0x1000, _) => d("Device type", U32, false),
-        (0x1001, _) => d("Error register", U8, false),
-        (0x1016, 0) => d("Consumer heartbeat time", U32, false),
+        (0x1600..=0x1603 | 0x1A00..=0x1A03, 0) => d("Number of mapped objects", U8, false),
+        (0x1000, 0) => d("Device type", U32, false),
+        (0x1001, 0) => d("Error register", U8, false),
+        (0x1017, 0) => d("Producer heartbeat time", U16, false),
+        (_, 0) => d("Highest sub-index supported", U8, false),
         (0x1016, _) => d("Consumer heartbeat time 1", U32, false),
-        (0x1017, _) => d("Producer heartbeat time", U16, false),
-        (0x1018, 0) => d("Identity object", U32, false),
         (0x1018, 1) => d("Vendor-ID", U32, false),
         (0x1018, 2) => d("Product code", U32, false),
         (0x1018, 3) => d("Revision number", U32, false),
         (0x1018, _) => d("Serial number", U32, false),
-        (0x1400..=0x1403, 0) => d("RPDO communication parameter", U32, false),
-        (0x1800..=0x1803, 0) => d("TPDO communication parameter", U32, false),
         (0x1400..=0x1403 | 0x1800..=0x1803, 1) => d("COB-ID used by PDO", U32, false),
-        (0x1400..=0x1403 | 0x1800..=0x1803, _) => d("Transmission type", U8, false),
-        (0x1600..=0x1603, 0) => d("RPDO mapping parameter", U8, false),
-        (0x1A00..=0x1A03, 0) => d("TPDO mapping parameter", U8, false),
+        (0x1400..=0x1403 | 0x1800..=0x1803, 2) => d("Transmission type", U8, false),
+        (0x1800..=0x1803, 3) => d("Inhibit time", U16, false),
+        (0x1800..=0x1803, 5) => d("Event timer", U16, false),
         (0x1600..=0x1603 | 0x1A00..=0x1A03, s) => {
             d(MAPPED[usize::from(s).min(MAPPED.len() - 1)], U32, false)
         }

@@ -18,6 +18,8 @@ pub mod abort {
     pub const NO_OBJECT: u32 = 0x0602_0000;
     /// Object cannot be mapped to the PDO.
     pub const CANNOT_MAP: u32 = 0x0604_0041;
+    /// The number and length of the objects to be mapped would exceed the PDO length.
+    pub const MAP_LEN: u32 = 0x0604_0042;
     /// Data type/length does not match.
     pub const LENGTH: u32 = 0x0607_0010;
     /// Sub-index does not exist.
