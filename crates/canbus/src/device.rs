@@ -489,7 +489,9 @@ impl Device {
                 return Err(abort::STATE);
             }
         }
-        let was_valid = param.and_then(|(_, dir, num)| self.pdo_cob(dir, num)).is_some();
+        let was_valid = param
+            .and_then(|(_, dir, num)| self.pdo_cob(dir, num))
+            .is_some();
         self.od_set(a, value);
         match param {
             Some((Param::Map, dir, num)) => self.rebuild_mapping(dir, num),
@@ -568,7 +570,10 @@ impl Device {
                 }
             }
             NodeRole::SensorIo => {
-                if a == (ObjAddr { index: 0x6200, sub: 1 }) {
+                if a == (ObjAddr {
+                    index: 0x6200,
+                    sub: 1,
+                }) {
                     self.io_outputs = self.outputs_from_od();
                 }
             }
@@ -789,8 +794,20 @@ impl Device {
                     Ok(c) => {
                         self.rx_seq = Some(c.seq);
                         self.io_outputs = c.outputs;
-                        self.od_set(ObjAddr { index: 0x2001, sub: 1 }, u32::from(c.seq));
-                        self.od_set(ObjAddr { index: 0x6200, sub: 1 }, u32::from(c.outputs.0));
+                        self.od_set(
+                            ObjAddr {
+                                index: 0x2001,
+                                sub: 1,
+                            },
+                            u32::from(c.seq),
+                        );
+                        self.od_set(
+                            ObjAddr {
+                                index: 0x6200,
+                                sub: 1,
+                            },
+                            u32::from(c.outputs.0),
+                        );
                         self.syncs_without_rpdo = 0;
                         self.stats.rpdo_ok += 1;
                     }
@@ -817,7 +834,13 @@ impl Device {
                 } else {
                     return;
                 }
-                self.od_set(ObjAddr { index: 0x6390, sub: 1 }, force as u32);
+                self.od_set(
+                    ObjAddr {
+                        index: 0x6390,
+                        sub: 1,
+                    },
+                    force as u32,
+                );
             }
             Err(e) => self.reject(e),
         }

@@ -378,7 +378,10 @@ pub fn object_code(entries: &[OdEntry], index: u16) -> ObjectCode {
     if matches!(index, 0x1018 | 0x1400..=0x1403 | 0x1600..=0x1603 | 0x1800..=0x1803 | 0x1A00..=0x1A03)
     {
         ObjectCode::Record
-    } else if entries.iter().any(|x| x.addr.index == index && x.addr.sub > 0) {
+    } else if entries
+        .iter()
+        .any(|x| x.addr.index == index && x.addr.sub > 0)
+    {
         ObjectCode::Array
     } else {
         ObjectCode::Var

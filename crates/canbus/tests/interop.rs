@@ -2,7 +2,11 @@
 //! mappings of the object dictionary, and the files in `interop/` are exactly what
 //! `shaketable_canbus::interop` generates (run with `UPDATE_INTEROP=1` to rewrite them).
 
+use std::collections::BTreeSet;
 use std::path::Path;
+
+#[path = "common/eds.rs"]
+mod eds;
 
 use shaketable_canbus::config::check_deployment;
 use shaketable_canbus::interop::{self, extract, layouts, Layout};
@@ -275,4 +279,56 @@ fn interop_files_are_generated_from_the_rust_definitions() {
         "interop files differ from the Rust definitions: {stale:?}; regenerate with \
          `UPDATE_INTEROP=1 cargo test -p shaketable-canbus --test interop` and commit them"
     );
+}
+
+/// The EDS declares exactly the entries the device boots with, sub-index 0 of every record
+/// and array included, with their size, access and value: one source, no entry made up for
+/// the EDS alone (the device aborted with 0x06090011 on sub-indices 0 the EDS declared).
+#[test]
+fn the_eds_declares_exactly_the_dictionary_the_device_boots_with() {
+    for role in [NodeRole::Drive(Actuator::S1), NodeRole::SensorIo] {
+        let declared = eds::eds_entries(&interop::eds(role));
+        let dict = od::default_od(role, 0, 0);
+        let in_od: BTreeSet<(u16, u8)> = dict.iter().map(|e| (e.addr.index, e.addr.sub)).collect();
+        let in_eds: BTreeSet<(u16, u8)> = declared.keys().copied().collect();
+        let only_eds: Vec<_> = in_eds.difference(&in_od).collect();
+        let only_od: Vec<_> = in_od.difference(&in_eds).collect();
+        assert!(
+            only_eds.is_empty() && only_od.is_empty(),
+            "{role}: only in the EDS {only_eds:X?}, only in the dictionary {only_od:X?}"
+        );
+        for e in &dict {
+            let d = &declared[&(e.addr.index, e.addr.sub)];
+            let what = format!("{role}: {}", e.addr);
+            assert_eq!(eds::type_size(d.data_type), e.size, "{what} size");
+            let access = match e.access {
+                od::Access::Ro => "ro",
+                od::Access::Rw => "rw",
+                od::Access::Const => "const",
+            };
+            assert_eq!(d.access, access, "{what} access");
+            let default = match d.default.strip_prefix("$NODEID+") {
+                Some(rest) => eds::parse_int(rest),
+                None => eds::parse_int(&d.default),
+            };
+            assert_eq!(default, u64::from(e.value), "{what} default");
+            let mappable = od::describe(e.addr.index, e.addr.sub).mappable;
+            assert_eq!(d.mappable, mappable, "{what} PDOMapping");
+            if e.addr.sub > 0 {
+                assert!(in_od.contains(&(e.addr.index, 0)), "{what}: no sub-index 0");
+            }
+            if e.addr.sub == 0 && in_od.contains(&(e.addr.index, 1)) {
+                let highest = in_od
+                    .iter()
+                    .filter(|k| k.0 == e.addr.index)
+                    .map(|k| k.1)
+                    .max();
+                if od::is_mapping_index(e.addr.index) {
+                    assert_eq!(e.access, od::Access::Rw, "{what}: number of mapped objects");
+                } else {
+                    assert_eq!(Some(e.value as u8), highest, "{what}: highest sub-index");
+                }
+            }
+        }
+    }
 }

@@ -163,7 +163,11 @@ pub(super) fn entry_slot(od: &[OdEntry], dir: PdoDir, entry: u32) -> Result<Slot
     Ok(Slot {
         pos: Some(pos),
         bytes: e.size,
-        seq_tx: a == ObjAddr { index: 0x2001, sub: 2 },
+        seq_tx: a
+            == ObjAddr {
+                index: 0x2001,
+                sub: 2,
+            },
     })
 }
 
