@@ -497,8 +497,8 @@ impl Device {
             Some((Param::Map, dir, num)) => self.rebuild_mapping(dir, num),
             Some((Param::Comm, dir, num)) => {
                 let now_valid = self.pdo_cob(dir, num).is_some();
-                if a.sub == 1 && now_valid && !was_valid || a.sub == 2 {
-                    // A PDO that became valid, or changed its type, starts counting afresh.
+                if (a.sub == 1 && now_valid != was_valid) || a.sub == 2 {
+                    // A PDO made valid or invalid, or given another type, starts afresh.
                     if dir == PdoDir::Tx {
                         if let Some(st) = self.tx_state.get_mut(usize::from(num)) {
                             *st = TxState::new(now);
