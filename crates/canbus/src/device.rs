@@ -439,6 +439,12 @@ impl Device {
                     value: e.value,
                     size: e.size,
                 },
+                // The data types dummy entries map: their length in bits (CiA 301).
+                None if a.sub == 0 && od::dummy_bits(a.index).is_some() => SdoResponse::Uploaded {
+                    addr: a,
+                    value: u32::from(od::dummy_bits(a.index).unwrap_or(0)),
+                    size: 4,
+                },
                 None => SdoResponse::Abort {
                     addr: a,
                     code: self.missing(a),
@@ -468,6 +474,9 @@ impl Device {
     /// An SDO download: access and length, then the CiA 301 rules of the PDO parameters, the
     /// control mode's range and state; then the value is stored and acted on.
     fn write(&mut self, now: Nanos, a: ObjAddr, value: u32, size: u8) -> Result<(), u32> {
+        if a.sub == 0 && od::dummy_bits(a.index).is_some() {
+            return Err(abort::READ_ONLY);
+        }
         let e = *self.od_get(a).ok_or_else(|| self.missing(a))?;
         if e.access != Access::Rw {
             return Err(abort::READ_ONLY);

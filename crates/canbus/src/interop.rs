@@ -533,15 +533,21 @@ pub fn eds(role: NodeRole) -> String {
          BaudRate_10=0\nBaudRate_20=0\nBaudRate_50=0\nBaudRate_125=0\nBaudRate_250=0\n\
          BaudRate_500=0\nBaudRate_800=0\nBaudRate_1000=1\nSimpleBootUpMaster=0\n\
          SimpleBootUpSlave=1\nGranularity=8\nDynamicChannelsSupported=0\nGroupMessaging=0\n\
-         NrOfRXPDO=4\nNrOfTXPDO=4\nLSS_Supported=0\n\n\
-         [DummyUsage]\nDummy0001=0\nDummy0002=1\nDummy0003=1\nDummy0004=1\nDummy0005=1\n\
-         Dummy0006=1\nDummy0007=1\n\n",
+         NrOfRXPDO=4\nNrOfTXPDO=4\nLSS_Supported=0\n\n[DummyUsage]\n",
         match role {
             NodeRole::Drive(_) => "valve-drive",
             NodeRole::SensorIo => "sensor-io",
         },
         od::VENDOR_ID,
     );
+    for i in 1..=7u16 {
+        let _ = writeln!(
+            out,
+            "Dummy{i:04X}={}",
+            u8::from(od::dummy_bits(i).is_some())
+        );
+    }
+    out.push('\n');
     let mut indices: Vec<u16> = entries.iter().map(|e| e.addr.index).collect();
     indices.dedup();
     let class = |i: u16| match i {

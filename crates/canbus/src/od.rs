@@ -344,6 +344,18 @@ pub fn default_od(role: NodeRole, node_id: u8, serial: u32) -> Vec<OdEntry> {
     v
 }
 
+/// Bit length of the data type a dummy mapping entry names: the CiA 301 data type indices
+/// 0x0002..=0x0007 (INTEGER8/16/32, UNSIGNED8/16/32; EDS `[DummyUsage]`). BOOLEAN (0x0001) is
+/// not supported. An SDO read of such an index answers this length as UNSIGNED32 (CiA 301).
+pub const fn dummy_bits(index: u16) -> Option<u8> {
+    match index {
+        0x0002 | 0x0005 => Some(8),
+        0x0003 | 0x0006 => Some(16),
+        0x0004 | 0x0007 => Some(32),
+        _ => None,
+    }
+}
+
 /// True for the PDO mapping parameters 0x1600..=0x1603 and 0x1A00..=0x1A03.
 pub const fn is_mapping_index(index: u16) -> bool {
     matches!(index, 0x1600..=0x1603 | 0x1A00..=0x1A03)

@@ -19,7 +19,7 @@ const MS: u64 = 1_000_000;
 #[path = "common/eds.rs"]
 mod eds;
 
-use eds::{eds_entries, parse_int, type_size};
+use eds::{dummy_usage, eds_entries, parse_int, type_size};
 
 // --- the foreign master ----------------------------------------------------------------------
 
@@ -207,6 +207,18 @@ fn every_object_the_eds_declares_readable_is_read_without_abort() {
                 }
             }
             read += 1;
+        }
+        // The data types of the dummy entries: readable, their length in bits.
+        let dummies = dummy_usage(text);
+        assert_eq!(dummies, [2, 3, 4, 5, 6, 7], "{role}");
+        for i in dummies {
+            let bits = match i {
+                2 | 5 => 8,
+                3 | 6 => 16,
+                _ => 32,
+            };
+            assert_eq!(m.read(at(i, 0)), Ok((bits, 4)), "{role}: dummy 0x{i:04X}");
+            assert_eq!(m.write(at(i, 0), 1, 4), Err(sdo::abort::READ_ONLY));
         }
         assert!(read > 100, "{role}: only {read} entries read");
         // 0x1016, 0x1018, 4+4 PDO communication and 4+4 mapping records, the profile arrays.

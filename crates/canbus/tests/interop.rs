@@ -287,7 +287,10 @@ fn interop_files_are_generated_from_the_rust_definitions() {
 #[test]
 fn the_eds_declares_exactly_the_dictionary_the_device_boots_with() {
     for role in [NodeRole::Drive(Actuator::S1), NodeRole::SensorIo] {
-        let declared = eds::eds_entries(&interop::eds(role));
+        let text = interop::eds(role);
+        let dummies: Vec<u16> = (1..=7).filter(|i| od::dummy_bits(*i).is_some()).collect();
+        assert_eq!(eds::dummy_usage(&text), dummies, "{role}: [DummyUsage]");
+        let declared = eds::eds_entries(&text);
         let dict = od::default_od(role, 0, 0);
         let in_od: BTreeSet<(u16, u8)> = dict.iter().map(|e| (e.addr.index, e.addr.sub)).collect();
         let in_eds: BTreeSet<(u16, u8)> = declared.keys().copied().collect();

@@ -133,13 +133,8 @@ pub(super) fn entry_slot(od: &[OdEntry], dir: PdoDir, entry: u32) -> Result<Slot
     let index = (entry >> 16) as u16;
     let sub = (entry >> 8) as u8;
     let bits = entry as u8;
-    let size = match index {
-        0x0002 | 0x0005 => Some(1u8),
-        0x0003 | 0x0006 => Some(2),
-        0x0004 | 0x0007 => Some(4),
-        _ => None,
-    };
-    if let Some(size) = size {
+    if let Some(dummy) = od::dummy_bits(index) {
+        let size = dummy / 8;
         return if sub == 0 && bits == size * 8 {
             Ok(Slot {
                 pos: None,

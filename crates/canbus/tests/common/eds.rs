@@ -77,3 +77,21 @@ pub fn type_size(data_type: u16) -> u8 {
         t => panic!("data type 0x{t:04X} not expected in these EDS files"),
     }
 }
+
+/// The data type indices `[DummyUsage]` declares usable as dummy mapping entries
+/// (`DummyXXXX=1`); CiA 301 lets a master read each one (its length in bits, UNSIGNED32).
+pub fn dummy_usage(text: &str) -> Vec<u16> {
+    let mut in_section = false;
+    let mut out = Vec::new();
+    for line in text.lines().map(str::trim) {
+        if line.starts_with('[') {
+            in_section = line.eq_ignore_ascii_case("[DummyUsage]");
+        } else if let (true, Some((k, v))) = (in_section, line.split_once('=')) {
+            if v.trim() == "1" {
+                let index = k.trim().trim_start_matches("Dummy");
+                out.push(u16::from_str_radix(index, 16).unwrap());
+            }
+        }
+    }
+    out
+}
