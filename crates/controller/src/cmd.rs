@@ -287,10 +287,12 @@ pub fn check_test(test: &Path, deployment: Option<&Path>) -> Result<(), Error> {
         file: deployment.map(Path::to_path_buf),
         error,
     })?;
-    // The standard profile has no specimen channels (no sensor/I/O node of the project's).
+    // The standard profile has no platform sensor: a vibration test cannot run on it.
     let channels = match &plan {
         shaketable_runtime::deployment::Plan::Own(p) => crate::setup::specimen_channels(p),
-        shaketable_runtime::deployment::Plan::Standard(_) => 0,
+        shaketable_runtime::deployment::Plan::Standard(_) => {
+            return Err(Error::TestNeedsPlatformSensor)
+        }
     };
     let rate = dep.loop_.rate_hz;
     let t = shaketable_runtime::source::PreparedTest::load(

@@ -118,6 +118,8 @@ pub enum Error {
     ProfileAndTest,
     /// `run` was given neither `--profile` nor `--test`, or both.
     ProfileOrTest,
+    /// A vibration test on a deployment without a platform sensor (the standard profile).
+    TestNeedsPlatformSensor,
     /// A command-line size outside its stated range (`--grid`): the switch and the range.
     Switch {
         /// The switch, e.g. `--grid`.
@@ -235,6 +237,13 @@ impl core::fmt::Display for Error {
                 f.write_str("--profile and --test exclude each other: run a profile or a test")
             }
             Error::ProfileOrTest => f.write_str("run needs exactly one of --profile and --test"),
+            Error::TestNeedsPlatformSensor => f.write_str(
+                "a vibration test controls the platform's accelerations and needs the platform \
+                 sensor of the project's own sensor/I/O node (configs/deployment.toml); this \
+                 deployment's standard devices (CiA 408 valves, CiA 406 position sensors, \
+                 CiA 401/404 modules) measure no platform acceleration: run profiles on it \
+                 (--profile), or add the platform sensor node",
+            ),
             Error::UnknownReport { name } => {
                 write!(f, "unknown report \"{name}\" (control, test)")
             }

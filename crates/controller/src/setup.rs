@@ -361,6 +361,9 @@ impl Setup {
                 (What::Profile(traj), name, p.clone())
             }
             Play::Test(t) => {
+                if base.standard.is_some() {
+                    return Err(Error::TestNeedsPlatformSensor);
+                }
                 let prepared = PreparedTest::load(t, base.rate_hz(), base.specimen_channels())?;
                 let name = format!("test {}", prepared.spec.name);
                 (What::Test(Box::new(prepared)), name, Some(t.spec.clone()))
