@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Runs one program inside a throwaway qemu VM with Debian's own kernel, `vcan0` and `vcan1`
-# (CAN FD MTU), and returns the program's exit status. The host kernel has no AF_CAN; this VM
+# (CAN FD MTU; more buses with VCAN_VM_BUSES), and returns the program's exit status. The host kernel has no AF_CAN; this VM
 # has. Usable as cargo's runner:
 #   CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUNNER=scripts/vcan-vm.sh cargo test --test vcan ...
 # A dynamic (glibc) program brings its `ldd` libraries along at their host paths; static works too.
@@ -14,6 +14,15 @@
 #                  `ldd` libraries (a PROGRAM that is a shell script starts them)
 #   VCAN_VM_SMP    guest CPUs (default 2: the test and its drive emulation run side by side)
 #   VCAN_VM_TIMEOUT seconds before the VM is killed (default 300)
+#   VCAN_VM_BUSES  number of vcan interfaces, vcan0..vcanN-1 (default 2, at most 8): the first
+#                  two with the CAN FD MTU (72), the others classic (MTU 16)
+#   VCAN_VM_DIRS   space-separated host folders copied into the VM as /data/<folder name>
+#   VCAN_VM_PYTHON a Python venv (python3 -m venv) whose interpreter runs in the VM: its base
+#                  CPython (binary, `ldd` libraries, standard library without tests, IDLE,
+#                  tkinter) at its host paths, `python3` on the PATH, and the venv's packages
+#                  named in VCAN_VM_PYPKGS (default: python-canopen and python-can with their
+#                  dependencies) on the guest's PYTHONPATH. can-bcm is loaded for python-can's
+#                  send_periodic.
 # Facts behind the choices: shared/vcan-vm.md (TCG, PVH vmlinux, plain .ko modules, reboot -f).
 set -euo pipefail
 
@@ -27,6 +36,8 @@ cache=${VCAN_VM_CACHE:-$here/target/vcan-vm-kernel}
 out=${VCAN_VM_OUT:-$here/target/vcan-vm}
 smp=${VCAN_VM_SMP:-2}
 vm_timeout=${VCAN_VM_TIMEOUT:-300}
+buses=${VCAN_VM_BUSES:-2}
+case "$buses" in [1-8]) ;; *) die "VCAN_VM_BUSES=$buses: allowed 1..8" ;; esac
 mkdir -p "$cache" "$out"
 
 for tool in qemu-system-x86_64 busybox xz dpkg-deb apt-get cpio; do
@@ -35,7 +46,7 @@ done
 busybox_bin=$(command -v busybox)
 
 # --- kernel: resolved through the meta package, downloaded (never installed), cached -------
-kernel_ready() { [ -f "$cache/vmlinux" ] && [ -f "$cache/kver" ] && [ -d "$cache/modules" ]; }
+kernel_ready() { [ -f "$cache/vmlinux" ] && [ -f "$cache/kver" ] && [ -f "$cache/modules/can-bcm.ko" ]; }
 if ! kernel_ready; then
   t_kernel=$SECONDS
   pkg=$(apt-cache depends linux-image-amd64 2>/dev/null | awk '/Depends: linux-image-[0-9]/{print $2; exit}')
@@ -54,7 +65,7 @@ if ! kernel_ready; then
   fi
   rm -rf "$cache/modules"; mkdir -p "$cache/modules"
   mdir="$work/x/lib/modules/$kver/kernel"
-  for m in net/can/can.ko net/can/can-raw.ko drivers/net/can/dev/can-dev.ko drivers/net/can/vcan.ko; do
+  for m in net/can/can.ko net/can/can-raw.ko net/can/can-bcm.ko drivers/net/can/dev/can-dev.ko drivers/net/can/vcan.ko; do
     [ -f "$mdir/$m" ] || die "module $m not in $pkg"
     cp "$mdir/$m" "$cache/modules/"
   done
@@ -68,7 +79,8 @@ root=$(mktemp -d)
 trap 'rm -rf "$root"' EXIT
 mkdir -p "$root"/{bin,sbin,proc,sys,dev,tmp,data,lib/modules,usr/bin}
 cp "$busybox_bin" "$root/bin/busybox"
-for a in sh mount insmod ip sleep cat echo stty sync reboot ls mkdir kill grep tail wc gzip; do ln -s busybox "$root/bin/$a"; done
+for a in sh mount insmod ip sleep cat echo stty sync reboot ls mkdir kill grep tail wc gzip \
+  head cut tr sed awk date timeout rm cp touch sort env; do ln -s busybox "$root/bin/$a"; done
 cp "$cache"/modules/*.ko "$root/lib/modules/"
 cp "$prog" "$root/bin/program"
 # A dynamically linked program brings its libraries along at their host paths.
@@ -85,6 +97,45 @@ if [ -n "$candump_bin" ]; then
   done
 fi
 for f in ${VCAN_VM_FILES:-}; do cp "$f" "$root/data/"; done
+for d in ${VCAN_VM_DIRS:-}; do
+  [ -d "$d" ] || die "VCAN_VM_DIRS: not a folder: $d"
+  cp -r "$d" "$root/data/$(basename "$d")"
+done
+# copy_libs FILE...: the `ldd` libraries of dynamic executables and shared objects, at their
+# host paths.
+copy_libs() {
+  local f lib
+  for f in "$@"; do
+    ldd "$f" >/dev/null 2>&1 || continue
+    for lib in $(ldd "$f" | grep -o '/[^ ]*'); do
+      [ -e "$root$lib" ] && continue
+      mkdir -p "$root$(dirname "$lib")"; cp -L "$lib" "$root$lib"
+    done
+  done
+}
+pypath=
+if [ -n "${VCAN_VM_PYTHON:-}" ]; then
+  venv=$(readlink -f "$VCAN_VM_PYTHON")
+  [ -x "$venv/bin/python" ] || die "VCAN_VM_PYTHON=$VCAN_VM_PYTHON: no bin/python (a venv?)"
+  pyexe=$(readlink -f "$venv/bin/python")
+  read -r pystd pysite < <("$venv/bin/python" -c 'import sysconfig as s; print(s.get_paths(vars={"base": s.get_config_var("installed_base")})["stdlib"], s.get_paths()["purelib"])')
+  [ -d "$pystd" ] && [ -d "$pysite" ] || die "VCAN_VM_PYTHON: no standard library ($pystd) or site-packages ($pysite)"
+  mkdir -p "$root$(dirname "$pyexe")" "$root$pystd" "$root/opt/pysite"
+  cp -L "$pyexe" "$root$pyexe"
+  ln -sf "$pyexe" "$root/usr/bin/python3"
+  # The standard library with its bytecode (compiling it under emulation costs seconds),
+  # without what a headless test never imports.
+  tar -C "$pystd" --exclude=./test --exclude=./idlelib --exclude=./tkinter --exclude=./turtledemo \
+    --exclude=./ensurepip --exclude=./lib2to3 --exclude=./pydoc_data --exclude=./distutils \
+    --exclude=./site-packages --exclude=./dist-packages --exclude='./config-*' -cf - . |
+    tar -C "$root$pystd" -xf -
+  for pkg in ${VCAN_VM_PYPKGS:-can canopen packaging wrapt typing_extensions.py}; do
+    [ -e "$pysite/$pkg" ] || die "VCAN_VM_PYTHON: $pkg not in $pysite (pip install it into the venv)"
+    cp -r "$pysite/$pkg" "$root/opt/pysite/"
+  done
+  copy_libs "$pyexe" $(find "$root$pystd/lib-dynload" "$root/opt/pysite" -name '*.so' 2>/dev/null)
+  pypath=/opt/pysite
+fi
 for b in ${VCAN_VM_BINS:-}; do
   cp "$b" "$root/bin/"
   if ldd "$b" >/dev/null 2>&1; then
@@ -95,17 +146,26 @@ for b in ${VCAN_VM_BINS:-}; do
 done
 {
   printf 'export PATH=/bin:/usr/bin\n'
+  printf 'VCAN_VM_BUSES=%s\n' "$buses"
+  [ -n "$pypath" ] && printf 'export PYTHONPATH=%s PYTHONDONTWRITEBYTECODE=1\n' "$pypath"
   for kv in ${VCAN_VM_ENV:-}; do printf 'export %q\n' "$kv"; done
   printf 'set --'; for a in "$@"; do printf ' %q' "$a"; done; printf '\n'
 } >"$root/env.sh"
 cat >"$root/init" <<'EOF'
 #!/bin/sh
 mount -t proc proc /proc; mount -t sysfs sys /sys; mount -t devtmpfs dev /dev
-for m in can can-raw can-dev vcan; do insmod /lib/modules/$m.ko || echo "VCAN-VM: insmod $m failed"; done
+for m in can can-raw can-bcm can-dev vcan; do insmod /lib/modules/$m.ko || echo "VCAN-VM: insmod $m failed"; done
 ip link set lo up
-for i in 0 1; do ip link add dev vcan$i type vcan && ip link set vcan$i mtu 72 && ip link set up vcan$i; done
 stty -F /dev/ttyS1 raw -echo; stty -F /dev/ttyS2 raw -echo
 . /env.sh
+i=0
+while [ "$i" -lt "$VCAN_VM_BUSES" ]; do
+  ip link add dev vcan$i type vcan
+  # The first two carry CAN FD (the project's own drives); the others are classic buses.
+  [ "$i" -lt 2 ] && ip link set vcan$i mtu 72
+  ip link set up vcan$i
+  i=$((i + 1))
+done
 cd /data
 # candump logs into guest RAM with a large socket buffer and is copied out after the program:
 # writing to an emulated serial port while the test runs costs the guest CPU it needs.
