@@ -228,6 +228,7 @@ def commission(a):
         boot[c["name"]] = threading.Event()
         net.subscribe(0x700 + rn.id, lambda cid, d, t, n=c["name"]: boot[n].set())
     t0 = time.monotonic()
+    say("MASTER", "waiting for boot-ups")
     try:
         rc = _commission(a, dep, can, nodes, nets, boot)
     except Refused as e:
@@ -397,10 +398,15 @@ def _commission(a, dep, can, nodes, nets, boot):
     def faulted():
         return {x: s for x, s in states().items() if s.startswith("FAULT")}
 
-    cycle(3)
-    missing = [k for k in [(x, w) for x in acts for w in ("status", "position", "pressure_a", "pressure_b")] if k not in values]
-    if missing:
-        raise Refused(f"no TPDO data for {missing[:4]} after 3 SYNCs")
+    need = [(x, w) for x in acts for w in ("status", "position", "pressure_a", "pressure_b")]
+    for k in range(1, 51):
+        cycle()
+        missing = [n for n in need if n not in values]
+        if not missing:
+            say("MASTER", f"TPDOs of every node after {k} SYNCs")
+            break
+    else:
+        raise Refused(f"no TPDO data for {missing[:6]} ({len(missing)} signals) after 50 SYNCs")
     # Power unit: low stage + dump valve closed, then high stage.
     cmd[("io", "outputs")] = 0b101
     cycle(3)
@@ -470,8 +476,36 @@ def main():
     cm.add_argument("--seconds", type=float, default=2.0)
     cm.add_argument("--boot-timeout", type=float, default=20.0)
     cm.add_argument("--sdo-timeout", type=float, default=2.0)
+    sv = sp.add_parser("serve", help="read probe/commission command lines from a FIFO (one import of canopen for many runs)")
+    sv.add_argument("--ctl", required=True)
     a = p.parse_args()
-    sys.exit(probe(a) if a.cmd == "probe" else commission(a))
+    if a.cmd != "serve":
+        sys.exit(probe(a) if a.cmd == "probe" else commission(a))
+    if not os.path.exists(a.ctl):
+        os.mkfifo(a.ctl)
+    say("MASTER", "listening")
+    while True:
+        with open(a.ctl) as f:
+            while True:
+                line = f.readline()
+                if not line:
+                    break
+                words = line.split()
+                if not words:
+                    continue
+                if words[0] == "quit":
+                    return
+                name, argv = words[0], words[1:]
+                say("MASTER-BEGIN", name)
+                try:
+                    b = p.parse_args(argv)
+                    rc = probe(b) if b.cmd == "probe" else commission(b)
+                except SystemExit as e:
+                    rc = e.code if isinstance(e.code, int) else 2
+                except Exception as e:
+                    say("MASTER", f"error: {type(e).__name__}: {e}")
+                    rc = 2
+                say("MASTER-END", f"{name} rc={rc}")
 
 
 if __name__ == "__main__":

@@ -184,6 +184,8 @@ class Device:
                     rec[0].max = cap
                     rec[0].default = min(rec[0].default or 0, cap)
         self.od = od
+        self._objs = {}
+        self._defaults = {}
         self.node = canopen.LocalNode(self.id, od)
         self.node._write_callbacks = [self.on_write]      # replaces NmtSlave.on_write (0x1017)
         self.node.add_read_callback(self.on_read)
@@ -216,21 +218,40 @@ class Device:
 
     # --- object dictionary access ---------------------------------------------------------
     def obj(self, idx, sub):
-        o = self.od.get(idx)
-        if o is None:
-            return None
-        if isinstance(o, odmod.ODVariable):
-            return o if sub == 0 else None
-        return o.get(sub)
+        key = (idx, sub)
+        o = self._objs.get(key, self)
+        if o is self:
+            o = self.od.get(idx)
+            if o is not None and not isinstance(o, odmod.ODVariable):
+                o = o.get(sub)
+            elif o is not None and sub != 0:
+                o = None
+            self._objs[key] = o
+        return o
+
+    def raw(self, idx, sub):
+        """The stored bytes of an object, else its EDS value (the per-SYNC fast path: no
+        read callbacks, no abort)."""
+        d = self.node.data_store.get(idx)
+        if d is not None:
+            r = d.get(sub)
+            if r is not None:
+                return r
+        key = (idx, sub)
+        r = self._defaults.get(key)
+        if r is None:
+            o = self.obj(idx, sub)
+            v = None if o is None else o.value if o.value is not None else o.default
+            r = b"" if v is None else o.encode_raw(v)
+            self._defaults[key] = r
+        return r
 
     def get(self, idx, sub=0):
         o = self.obj(idx, sub)
         if o is None:
             return None
-        try:
-            return o.decode_raw(self.node.get_data(idx, sub))
-        except SdoAbortedError:
-            return None
+        r = self.raw(idx, sub)
+        return o.decode_raw(r) if r else None
 
     def put(self, idx, sub, value):
         """Stores a value the device itself produces (no write checks)."""
@@ -568,9 +589,12 @@ class Device:
                 ps = self.plant.supply_pressure()
                 inputs = 0b0011 | (0b0100 if ps >= 0.9 * SUPPLY else 0)
                 self.put(self.dep["io_inputs"][0], self.dep["io_inputs"][1], inputs)
+            cache = {}
             for (idx, sub), (what, act, scale, offset, ty) in self.roles.items():
                 if what in ("pressure_a", "pressure_b"):
-                    pa, pb = self.plant.pressures(act)
+                    if act not in cache:
+                        cache[act] = self.plant.pressures(act)
+                    pa, pb = cache[act]
                     p = pa if what == "pressure_a" else pb
                     self.put(idx, sub, int(max(-32768, min(32767, round((p - offset) / scale)))))
 
@@ -584,6 +608,7 @@ class Device:
             if cob is None or cob & 0x80000000:
                 continue
             entries = [self.get(0x1A00 + n, s) or 0 for s in range(1, (self.get(0x1A00 + n, 0) or 0) + 1)]
+            entries = [(e >> 16, (e >> 8) & 0xFF, (e & 0xFF) // 8) for e in entries]
             tpdos.append((n, cob & 0x7FF, self.get(0x1800 + n, 2), entries))
         self.tpdos = tpdos
         for cob, cb in self.rpdo_subs:
@@ -632,15 +657,7 @@ class Device:
                 pass
 
     def pack_tpdo(self, entries):
-        out = bytearray()
-        for e in entries:
-            idx, sub, bits = e >> 16, (e >> 8) & 0xFF, e & 0xFF
-            try:
-                raw = self.node.get_data(idx, sub)
-            except SdoAbortedError:
-                raw = bytes(bits // 8)
-            out += raw[:bits // 8]
-        return bytes(out)
+        return b"".join(self.raw(idx, sub)[:nbytes] for idx, sub, nbytes in entries)
 
     def on_sync(self, can_id, data, timestamp):
         if self.state not in (5, 127) or not self.booted:
@@ -836,7 +853,10 @@ def main():
     log("listening")
     while True:
         with open(opts.ctl) as f:
-            for line in f:
+            while True:
+                line = f.readline()
+                if not line:
+                    break
                 words = line.split()
                 if not words:
                     continue

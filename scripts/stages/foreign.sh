@@ -1,0 +1,109 @@
+# Foreign devices over real SocketCAN (issue #15, "Tests (in CI)"): python-canopen 2.4.1
+# LocalNodes built from EDS files hand-written from the public CiA 408 / 406 / 401 object lists
+# (scripts/foreign/eds, fictional vendor 0x000A11CE) on four classic buses in the qemu VM of
+# the canbus stage, against a master: the profile to `finalized`, four refusals at
+# commissioning (wrong vendor id, missing object, mapping over capacity, valve left in local
+# mode) and a foreign valve's fault mid-run; and python-canopen as a foreign master against
+# `shaketable-drive-sim` (today's profile; `--profile cia408` where the build has it): every
+# readable object read, a foreign mapping read back, transmission type 255 not sent on SYNC.
+# scripts/foreign/in-vm.sh runs the scenarios in one boot; this stage fails on any FAIL.
+#
+# The master is `shaketable run` when this build's `shaketable check` accepts the standard
+# deployment (scripts/foreign/deployment-vm.toml), and always python-canopen's (master.py
+# commission), which proves the nodes and the VM plumbing on its own.
+# Installs what it needs as root on a fresh Debian machine (the canbus stage's packages).
+stage_foreign() {
+  export DEBIAN_FRONTEND=noninteractive
+  local need=()
+  for c in qemu-system-x86_64:qemu-system-x86 busybox:busybox-static xz:xz-utils candump:can-utils; do
+    command -v "${c%%:*}" >/dev/null || need+=("${c#*:}")
+  done
+  command -v python3 >/dev/null || need+=(python3)
+  python3 -c 'import ensurepip' 2>/dev/null || need+=(python3-venv)
+  if [ "${#need[@]}" -gt 0 ] || ! apt-cache depends linux-image-amd64 2>/dev/null | grep -q 'Depends: linux-image-[0-9]'; then
+    apt-get update -qq
+  fi
+  if [ "${#need[@]}" -gt 0 ]; then
+    apt-get install -y -qq --no-install-recommends "${need[@]}" >/dev/null
+  fi
+
+  local t_stage=$SECONDS
+  local target_dir=${CARGO_TARGET_DIR:-$PWD/target}
+  local out=$target_dir/foreign-vm
+  rm -rf "$out"; mkdir -p "$out/bin"
+  # The venv whose interpreter and packages vcan-vm.sh carries into the guest.
+  local venv=$target_dir/foreign-venv
+  [ -x "$venv/bin/python" ] || python3 -m venv "$venv"
+  "$venv/bin/python" -c 'import canopen, can' 2>/dev/null ||
+    "$venv/bin/pip" install -q --no-cache-dir --disable-pip-version-check -r scripts/canbus/requirements.txt
+  local t0=$SECONDS
+  cargo build --locked --profile test -p shaketable-controller --bins
+  echo "foreign: binaries built in $((SECONDS - t0)) s"
+  for b in shaketable shaketable-drive-sim; do
+    strip -o "$out/bin/$b" "$target_dir/debug/$b" 2>/dev/null || cp "$target_dir/debug/$b" "$out/bin/$b"
+  done
+
+  # What the guest gets: scripts/foreign (EDS, nodes, master, deployment, profile) and the
+  # project's EDS files for the probes, under /data/foreign.
+  local f=$out/foreign
+  cp -r scripts/foreign "$f"
+  mkdir -p "$f/own"
+  cp crates/canbus/interop/valve-drive.eds crates/canbus/interop/sensor-io.eds "$f/own/"
+  # Today's profile for the drive simulator: the default deployment on vcan0/vcan1 (CAN FD).
+  sed -e 's/^interface = "can0"/interface = "vcan0"/' -e 's/^interface = "can1"/interface = "vcan1"/' \
+    -e 's/^heartbeat_timeout_ms = 250/heartbeat_timeout_ms = 1000/' \
+    configs/deployment.toml >"$f/own/deployment-own.toml"
+
+  # python-canopen's master runs every scenario when it is the only one; beside
+  # `shaketable run` (VM time) it runs the nominal and the fault scenario.
+  local masters=python
+  if "$out/bin/shaketable" check --config "$f/deployment-vm.toml" --profile "$f/short.toml" >"$out/check.log" 2>&1; then
+    masters="python=nominal,fault shaketable"
+  else
+    echo "foreign: shaketable run skipped: this build's \`shaketable check\` refuses the standard deployment:"
+    sed 's/^/foreign:   /' "$out/check.log" | head -5
+  fi
+  echo "$masters" >"$f/masters"
+  {
+    echo "own-valve|--config /data/foreign/own/deployment-own.toml|probe --bus vcan0 --fd --node 1=/data/foreign/own/valve-drive.eds --map 1=0x6041,0x6381:01"
+    echo "own-sensor-io|--config /data/foreign/own/deployment-own.toml|probe --bus vcan1 --fd --node 16=/data/foreign/own/sensor-io.eds"
+  } >"$f/probes"
+  # The standard profile of the drive simulator, once the build has it, probed with the
+  # project's own EDS files of its standard devices (configs/eds).
+  local sv sp si
+  sv=$(ls configs/eds/*valve*.eds 2>/dev/null | head -1)
+  sp=$(ls configs/eds/*pos*.eds configs/eds/*406*.eds 2>/dev/null | head -1)
+  si=$(ls configs/eds/*io*.eds configs/eds/*401*.eds 2>/dev/null | head -1)
+  if "$out/bin/shaketable-drive-sim" --help 2>&1 | grep -q -- '--profile' && [ -n "$sv" ] && [ -n "$sp" ] && [ -n "$si" ]; then
+    mkdir -p "$f/std"
+    cp "$sv" "$f/std/valve.eds"; cp "$sp" "$f/std/position.eds"; cp "$si" "$f/std/io.eds"
+    echo "std-valve-position|--config /data/foreign/deployment-vm.toml --profile cia408|probe --bus vcan0 --node 1=/data/foreign/std/valve.eds --map 1=0x6041,0x6381:01 --node 11=/data/foreign/std/position.eds" >>"$f/probes"
+    echo "std-io|--config /data/foreign/deployment-vm.toml --profile cia408|probe --bus vcan3 --node 20=/data/foreign/std/io.eds" >>"$f/probes"
+  else
+    echo "foreign: drive-sim --profile cia408 probes skipped: no --profile in this build's shaketable-drive-sim or no configs/eds/{valve,position,io} EDS"
+  fi
+
+  export VCAN_VM_OUT=$out
+  export VCAN_VM_CACHE=${VCAN_VM_CACHE:-$target_dir/vcan-vm-kernel}
+  export VCAN_VM_TIMEOUT=${VCAN_VM_TIMEOUT:-600}
+  export VCAN_VM_SMP=2
+  export VCAN_VM_BUSES=4
+  export VCAN_VM_PYTHON=$venv
+  export VCAN_VM_DIRS=$f
+  export VCAN_VM_BINS="$out/bin/shaketable $out/bin/shaketable-drive-sim"
+  t0=$SECONDS
+  local vmrc=0
+  scripts/vcan-vm.sh scripts/foreign/in-vm.sh >"$out/foreign.log" 2>&1 || vmrc=$?
+  tr -d '\r' <"$out/foreign.log" >"$out/foreign.txt"
+  echo "foreign: VM run in $((SECONDS - t0)) s (status $vmrc); log: $out/foreign.txt"
+  grep -E '^(FOREIGN-VERDICT|FOREIGN-TIME|foreign: )' "$out/foreign.txt"
+  local summary
+  summary=$(grep -E '^foreign: [0-9]+ passed, [0-9]+ failed$' "$out/foreign.txt" | tail -1)
+  echo "foreign: stage took $((SECONDS - t_stage)) s"
+  if [ "$vmrc" -ne 0 ] || [ -z "$summary" ] || grep -q '^FOREIGN-VERDICT FAIL' "$out/foreign.txt" ||
+    ! grep -q '^FOREIGN-VERDICT ok' "$out/foreign.txt"; then
+    echo "foreign: FAILED (see $out/foreign.txt)"
+    tail -40 "$out/foreign.txt"
+    return 1
+  fi
+}
