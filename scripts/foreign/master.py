@@ -7,6 +7,7 @@ probe: against any CiA 301 slave (the project's `shaketable-drive-sim`, today's 
   sub 0 = n, COB-ID valid) and read back, then with transmission type 255 the TPDO must NOT
   follow the SYNCs, with type 1 it must.
     master.py probe --bus vcan0 [--fd] --node 1=valve.eds [--map 1=0x6041,0x6381:01] ...
+  (--node ID@BUS=EDS: a node on another bus than --bus)
   --map ID=auto (default) picks the first mappable readable objects of the profile area.
 
 commission: a small standard master over a standard deployment (the schema of
@@ -98,8 +99,13 @@ def parse_entries(od, spec):
 
 
 def probe(a):
-    net = canopen.Network()
-    net.connect(interface=IFACE, channel=a.bus, fd=a.fd)
+    nets = {}
+
+    def network(bus):
+        if bus not in nets:
+            nets[bus] = canopen.Network()
+            nets[bus].connect(interface=IFACE, channel=bus, fd=a.fd)
+        return nets[bus]
     passed = failed = 0
 
     def check(ok, what):
@@ -110,9 +116,13 @@ def probe(a):
         else:
             failed += 1
     maps = dict(m.split("=", 1) for m in a.map)
+    for spec in a.node:
+        network(spec.split("=", 1)[0].partition("@")[2] or a.bus)
     time.sleep(0.5)
     for spec in a.node:
         nid, eds = spec.split("=", 1)
+        nid, _, bus = nid.partition("@")
+        net = network(bus or a.bus)
         nid = int(nid, 0)
         node = canopen.RemoteNode(nid, eds)
         node.sdo.RESPONSE_TIMEOUT = a.sdo_timeout
@@ -192,7 +202,8 @@ def probe(a):
                 check(cnt.n >= syncs - 1, f"{tag}: type 1: TPDO1 sent {cnt.n} times on {syncs} SYNCs")
         node.nmt.send_command(0x80)
         net.unsubscribe(cob, cnt)
-    net.disconnect()
+    for net in nets.values():
+        net.disconnect()
     print(f"probe: {passed} passed, {failed} failed", flush=True)
     return 1 if failed else 0
 
@@ -349,10 +360,13 @@ def _commission(a, dep, can, nodes, nets, boot):
     emcy = []
     lock = threading.Lock()
 
+    rounds = {"frames": 0, "complete": 0, "cycles": 0}
+
     def on_tpdo(cob, data, timestamp):
         name, lay = layouts[cob]
         off = 0
         with lock:
+            rounds["frames"] += 1
             for ty, key in lay:
                 fmt, b = TYPES[ty]
                 if off + b // 8 <= len(data):
@@ -386,6 +400,13 @@ def _commission(a, dep, can, nodes, nets, boot):
 
     def cycle(n=1):
         for _ in range(n):
+            with lock:
+                # Every TPDO of the last SYNC in before this one (what a master's
+                # freshness check by SYNC needs).
+                if rounds["cycles"]:
+                    rounds["complete"] += rounds["frames"] >= len(layouts)
+                rounds["cycles"] += 1
+                rounds["frames"] = 0
             send_rpdos()
             for net in nets.values():
                 net.send_message(0x80, b"")
@@ -435,6 +456,7 @@ def _commission(a, dep, can, nodes, nets, boot):
     for x in acts:
         cmd[(x, "spool")] = 0
     cycle(2)
+    say("MASTER", f"SYNC rounds with every TPDO in within the period: {rounds['complete']}/{rounds['cycles'] - 1}")
     f = faulted()
     if f:
         for x in acts:
@@ -465,7 +487,7 @@ def main():
     pr = sp.add_parser("probe")
     pr.add_argument("--bus", required=True)
     pr.add_argument("--fd", action="store_true")
-    pr.add_argument("--node", action="append", required=True, help="ID=EDS")
+    pr.add_argument("--node", action="append", required=True, help="ID[@BUS]=EDS")
     pr.add_argument("--map", action="append", default=[], help="ID=auto|0xIDX[:SUB],...")
     pr.add_argument("--syncs", type=int, default=8)
     pr.add_argument("--rate", type=float, default=10.0)

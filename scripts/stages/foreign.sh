@@ -55,18 +55,17 @@ stage_foreign() {
     configs/deployment.toml >"$f/own/deployment-own.toml"
 
   # python-canopen's master runs every scenario when it is the only one; beside
-  # `shaketable run` (VM time) it runs the nominal and the fault scenario.
+  # `shaketable run` (VM time) it runs the nominal scenario.
   local masters=python
   if "$out/bin/shaketable" check --config "$f/deployment-vm.toml" --profile "$f/short.toml" >"$out/check.log" 2>&1; then
-    masters="python=nominal,fault shaketable"
+    masters="python=nominal shaketable"
   else
     echo "foreign: shaketable run skipped: this build's \`shaketable check\` refuses the standard deployment:"
     sed 's/^/foreign:   /' "$out/check.log" | head -5
   fi
   echo "$masters" >"$f/masters"
   {
-    echo "own-valve|--config /data/foreign/own/deployment-own.toml|probe --bus vcan0 --fd --node 1=/data/foreign/own/valve-drive.eds --map 1=0x6041,0x6381:01"
-    echo "own-sensor-io|--config /data/foreign/own/deployment-own.toml|probe --bus vcan1 --fd --node 16=/data/foreign/own/sensor-io.eds"
+    echo "own|--config /data/foreign/own/deployment-own.toml|probe --bus vcan0 --fd --node 1=/data/foreign/own/valve-drive.eds --map 1=0x6041,0x6381:01 --node 16@vcan1=/data/foreign/own/sensor-io.eds"
   } >"$f/probes"
   # The standard profile of the drive simulator, once the build has it, probed with the
   # project's own EDS files of its standard devices (configs/eds).
@@ -77,8 +76,7 @@ stage_foreign() {
   if "$out/bin/shaketable-drive-sim" --help 2>&1 | grep -q -- '--profile' && [ -n "$sv" ] && [ -n "$sp" ] && [ -n "$si" ]; then
     mkdir -p "$f/std"
     cp "$sv" "$f/std/valve.eds"; cp "$sp" "$f/std/position.eds"; cp "$si" "$f/std/io.eds"
-    echo "std-valve-position|--config /data/foreign/deployment-vm.toml --profile cia408|probe --bus vcan0 --node 1=/data/foreign/std/valve.eds --map 1=0x6041,0x6381:01 --node 11=/data/foreign/std/position.eds" >>"$f/probes"
-    echo "std-io|--config /data/foreign/deployment-vm.toml --profile cia408|probe --bus vcan3 --node 20=/data/foreign/std/io.eds" >>"$f/probes"
+    echo "std|--config /data/foreign/deployment-vm.toml --profile cia408|probe --bus vcan0 --node 1=/data/foreign/std/valve.eds --map 1=0x6041,0x6381:01 --node 11=/data/foreign/std/position.eds --node 20@vcan3=/data/foreign/std/io.eds" >>"$f/probes"
   else
     echo "foreign: drive-sim --profile cia408 probes skipped: no --profile in this build's shaketable-drive-sim or no configs/eds/{valve,position,io} EDS"
   fi
