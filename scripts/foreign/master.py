@@ -263,10 +263,18 @@ def _commission(a, dep, can, nodes, nets, boot):
             raise Refused(f"node {name}: no boot-up within {a.boot_timeout} s")
     say("MASTER", f"{len(boot)} boot-ups")
 
+    def retried(f):
+        # One retry after a timeout: an emulated guest on a loaded host can stall a
+        # Python SDO server for seconds.
+        try:
+            return f()
+        except SdoCommunicationError:
+            return f()
+
     def up(name, i, s, fmt):
         c, rn, _ = nodes[name]
         try:
-            return struct.unpack(fmt, rn.sdo.upload(i, s))[0]
+            return struct.unpack(fmt, retried(lambda: rn.sdo.upload(i, s)))[0]
         except SdoAbortedError as e:
             raise Refused(f"node {name}, object 0x{i:04X}:{s:02X}: SDO abort 0x{e.code:08X}")
         except SdoCommunicationError as e:
@@ -275,7 +283,7 @@ def _commission(a, dep, can, nodes, nets, boot):
     def down(name, i, s, fmt, v, check=True):
         c, rn, _ = nodes[name]
         try:
-            rn.sdo.download(i, s, struct.pack(fmt, v))
+            retried(lambda: rn.sdo.download(i, s, struct.pack(fmt, v)))
         except SdoAbortedError as e:
             raise Refused(f"node {name}, object 0x{i:04X}:{s:02X}: writing 0x{v:X}: SDO abort 0x{e.code:08X}")
         except SdoCommunicationError as e:
@@ -491,13 +499,13 @@ def main():
     pr.add_argument("--map", action="append", default=[], help="ID=auto|0xIDX[:SUB],...")
     pr.add_argument("--syncs", type=int, default=8)
     pr.add_argument("--rate", type=float, default=10.0)
-    pr.add_argument("--sdo-timeout", type=float, default=2.0)
+    pr.add_argument("--sdo-timeout", type=float, default=5.0)
     cm = sp.add_parser("commission")
     cm.add_argument("--deployment", required=True)
     cm.add_argument("--rate", type=float, default=10.0)
     cm.add_argument("--seconds", type=float, default=2.0)
     cm.add_argument("--boot-timeout", type=float, default=20.0)
-    cm.add_argument("--sdo-timeout", type=float, default=2.0)
+    cm.add_argument("--sdo-timeout", type=float, default=5.0)
     sv = sp.add_parser("serve", help="read probe/commission command lines from a FIFO (one import of canopen for many runs)")
     sv.add_argument("--ctl", required=True)
     a = p.parse_args()
