@@ -70,9 +70,9 @@ stage_foreign() {
   # The standard profile of the drive simulator, once the build has it, probed with the
   # project's own EDS files of its standard devices (configs/eds).
   local sv sp si
-  sv=$(ls configs/eds/*valve*.eds 2>/dev/null | head -1)
-  sp=$(ls configs/eds/*pos*.eds configs/eds/*406*.eds 2>/dev/null | head -1)
-  si=$(ls configs/eds/*io*.eds configs/eds/*401*.eds 2>/dev/null | head -1)
+  sv=$(ls configs/eds/*valve*.eds 2>/dev/null | head -1 || true)
+  sp=$(ls configs/eds/*pos*.eds configs/eds/*406*.eds 2>/dev/null | head -1 || true)
+  si=$(ls configs/eds/*io*.eds configs/eds/*401*.eds 2>/dev/null | head -1 || true)
   if "$out/bin/shaketable-drive-sim" --help 2>&1 | grep -q -- '--profile' && [ -n "$sv" ] && [ -n "$sp" ] && [ -n "$si" ]; then
     mkdir -p "$f/std"
     cp "$sv" "$f/std/valve.eds"; cp "$sp" "$f/std/position.eds"; cp "$si" "$f/std/io.eds"
