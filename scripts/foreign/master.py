@@ -4,8 +4,9 @@ probe: against any CiA 301 slave (the project's `shaketable-drive-sim`, today's 
   `--profile cia408`, or the foreign nodes of nodes.py): RemoteNodes from the EDS files given,
   every readable object of each EDS read by SDO (counts of answers and aborts), a foreign
   mapping written to TPDO1 by the CiA 301 procedure (COB-ID invalid, sub 0 = 0, entries,
-  sub 0 = n, COB-ID valid) and read back, then with transmission type 255 the TPDO must NOT
-  follow the SYNCs, with type 1 it must.
+  sub 0 = n, COB-ID valid) and read back, then with transmission type 255 (event timer 0) the
+  TPDO must NOT follow the SYNCs (no frame repeating unchanged data: a device may send on a
+  change of the mapped data), with type 1 it must follow every SYNC.
     master.py probe --bus vcan0 [--fd] --node 1=valve.eds [--map 1=0x6041,0x6381:01] ...
   (--node ID@BUS=EDS: a node on another bus than --bus)
   --map ID=auto (default) picks the first mappable readable objects of the profile area.
@@ -52,11 +53,18 @@ def say(prefix, msg):
 
 
 class Counter:
+    """Frames of one COB-ID, and how many repeated the previous frame's data."""
+
     def __init__(self, cob):
-        self.cob, self.n, self.last = cob, 0, None
+        self.cob, self.n, self.last, self.repeats = cob, 0, None, 0
+
+    def reset(self):
+        self.n, self.repeats = 0, 0
 
     def __call__(self, can_id, data, timestamp):
         self.n += 1
+        if bytes(data) == self.last:
+            self.repeats += 1
         self.last = bytes(data)
 
 
@@ -191,13 +199,18 @@ def probe(a):
                 check(False, f"{tag}: transmission type {ttype}: SDO abort 0x{e.code:08X}")
                 continue
             time.sleep(0.3)
-            cnt.n = 0
+            cnt.reset()
             for _ in range(syncs):
                 net.send_message(0x80, b"")
                 time.sleep(1.0 / a.rate)
             time.sleep(0.3)
             if ttype == 255:
-                check(cnt.n <= syncs // 2, f"{tag}: type 255, event timer 0: TPDO1 sent {cnt.n} times on {syncs} SYNCs (not on SYNC)")
+                # Event-driven (CiA 301): never because of a SYNC; a device may send on a
+                # change of the mapped data (a plant stepping on SYNC changes it every
+                # period), so a frame is wrong only when it repeats unchanged data.
+                check(cnt.repeats == 0,
+                      f"{tag}: type 255, event timer 0: TPDO1 sent {cnt.n} times on {syncs} SYNCs, "
+                      f"{cnt.repeats} with unchanged data (not sent because of the SYNC)")
             else:
                 check(cnt.n >= syncs - 1, f"{tag}: type 1: TPDO1 sent {cnt.n} times on {syncs} SYNCs")
         node.nmt.send_command(0x80)
@@ -440,20 +453,25 @@ def _commission(a, dep, can, nodes, nets, boot):
     cmd[("io", "outputs")] = 0b101
     cycle(3)
     cmd[("io", "outputs")] = 0b111
-    cycle(4)
+    for k in range(30):
+        cycle()
+        if values.get(("io", "inputs"), 0) & 0b100:
+            break
     if not values.get(("io", "inputs"), 0) & 0b100:
         raise Refused(f"node {io['node']}, object 0x{io['inputs']['object']:04X}: inputs 0x{values.get(('io', 'inputs'), 0):02X}, pressure ok (bit 2) never set")
     for cw, want in ((0x1, "DISABLED"), (0x3, "HOLD"), (0x7, "ACTIVE")):
         for x in acts:
             cmd[(x, "control")] = cw
-        cycle(3)
-        st = states()
-        bad = {x: s for x, s in st.items() if s != want}
-        if bad:
-            if faulted():
+        for k in range(1, 31):
+            cycle()
+            bad = {x: s for x, s in states().items() if s != want}
+            if not bad or faulted():
                 break
-            raise Refused(f"control word 0x{cw:04X}: states {bad}, expected {want}")
-        say("MASTER", f"all valves {want}")
+        if faulted():
+            break
+        if bad:
+            raise Refused(f"control word 0x{cw:04X}: states {bad} after 30 SYNCs, expected {want}")
+        say("MASTER", f"all valves {want} after {k} SYNCs")
     # Spool steps: +5 % on the first half of the actuators, then hold.
     x0 = {x: values.get((x, "position")) for x in acts}
     t_end = time.monotonic() + a.seconds

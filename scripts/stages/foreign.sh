@@ -61,7 +61,7 @@ stage_foreign() {
     masters="python=nominal shaketable"
   else
     echo "foreign: shaketable run skipped: this build's \`shaketable check\` refuses the standard deployment:"
-    sed 's/^/foreign:   /' "$out/check.log" | head -5
+    { grep -i 'error' "$out/check.log" || tail -3 "$out/check.log"; } | head -3 | sed 's/^/foreign:   /'
   fi
   echo "$masters" >"$f/masters"
   {
