@@ -48,6 +48,7 @@ import threading
 import time
 import tomllib
 
+import can
 import canopen
 
 # python-can interface: socketcan (the VM); "virtual" for an in-process run on a host without AF_CAN.
@@ -310,7 +311,8 @@ class Device:
 
     def send(self, cob, data):
         try:
-            self.net.send_message(cob, bytes(data))
+            # Straight to the bus (python-canopen's send_message adds a lock and a check).
+            self.net.bus.send(can.Message(arbitration_id=cob, data=data, is_extended_id=False))
         except Exception as e:  # a full queue on vcan must not kill the notifier thread
             log(f"{self.name}: send 0x{cob:03X} failed: {e}")
 
@@ -560,9 +562,10 @@ class Device:
         if limited != getattr(self, "limited", False):
             self.limited = limited
             self.update_status()
-        self.put(0x6310, 1, eff)
-        self.put(0x6301, 1, eff)
-        self.put(0x6350, 1, 0)
+        if eff != getattr(self, "eff", None):
+            self.eff = eff
+            self.put(0x6310, 1, eff)
+            self.put(0x6301, 1, eff)
         if self.actuator:
             self.plant.step(self.actuator, eff / fs)
             pa, pb = self.plant.pressures(self.actuator)
@@ -663,7 +666,8 @@ class Device:
         if self.state not in (5, 127) or not self.booted:
             return
         with self.lock:
-            self.check_consumers()
+            if self.consumer:
+                self.check_consumers()
             if self.state != 5:
                 return
             if self.tpdo_dirty:
