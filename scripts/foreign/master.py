@@ -275,6 +275,17 @@ def _commission(a, dep, can, nodes, nets, boot):
         if not ev.wait(max(0.0, deadline - time.monotonic())):
             raise Refused(f"node {name}: no boot-up within {a.boot_timeout} s")
     say("MASTER", f"{len(boot)} boot-ups")
+    # From here on each bus's socket receives only the SDO answers, TPDOs and EMCYs of its
+    # nodes: the nodes' heartbeats (10 Hz each) would cost this Python process most of its
+    # time under emulation (this stand-in does not consume them).
+    for bus, net in nets.items():
+        ids = [rn.id for c, rn, n in nodes.values() if n is net]
+        cobs = sorted({0x80 + i for i in ids} | {0x580 + i for i in ids}
+                      | {0x180 + 0x100 * k + i for i in ids for k in range(4)})
+        try:
+            net.bus.set_filters([{"can_id": c, "can_mask": 0x7FF, "extended": False} for c in cobs])
+        except Exception as e:
+            say("MASTER", f"filters not set: {e}")
 
     def retried(f):
         # One retry after a timeout: an emulated guest on a loaded host can stall a

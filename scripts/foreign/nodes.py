@@ -197,6 +197,7 @@ class Device:
         self.hb_task = None
         self.consumer = {}      # node id -> [timeout s, last seen or None]
         self.subs = []          # (cob, callback) subscribed on the network
+        self.filters = None     # the bus's kernel filter set (shared by its nodes)
         self.rpdo_subs = []
         self.pending = {}       # RPDO number -> data, applied at the next SYNC
         self.sync_count = 0
@@ -434,6 +435,9 @@ class Device:
                 if nid and ms:
                     self.consumer[nid] = [ms / 1000.0, None, subindex]
                     self.subscribe(0x700 + nid, self.on_heartbeat)
+                    if self.filters is not None and 0x700 + nid not in self.filters:
+                        self.filters.add(0x700 + nid)
+                        set_filters(self.net, self.filters)
             elif index == 0x1019:
                 if value == 1 or value > 240:
                     raise SdoAbortedError(ABORT_VALUE_RANGE)
@@ -713,6 +717,15 @@ def _patch_local_node():
 _patch_local_node()
 
 
+def set_filters(net, cobs):
+    """Receive only these 11-bit COB-IDs on this network's bus (a no-op where the
+    interface has no kernel filters)."""
+    try:
+        net.bus.set_filters([{"can_id": c, "can_mask": 0x7FF, "extended": False} for c in sorted(cobs)])
+    except Exception as e:
+        log(f"filters not set: {e}")
+
+
 # --- the deployment ------------------------------------------------------------------------
 def load_deployment(path):
     with open(path, "rb") as f:
@@ -770,6 +783,18 @@ class Farm:
             d = Device(self.nets[cfg["bus"]], cfg, opts, plant, self.dep)
             d.attach()
             self.devices.append(d)
+        # Kernel filters: each bus's socket receives only what its nodes listen to (NMT,
+        # SYNC, their SDO requests and RPDOs, the heartbeats they consume), not the other
+        # nodes' heartbeats and TPDOs: received frames cost the Python process most of
+        # its time under emulation.
+        for bus, net in self.nets.items():
+            cobs = {0x000, 0x080}
+            for d in self.devices:
+                if d.net is net:
+                    d.filters = cobs
+                    cobs.add(0x600 + d.id)
+                    cobs.update(0x200 + 0x100 * n + d.id for n in range(4))
+            set_filters(net, cobs)
         assign_roles(self.devices, self.dep, plant)
         for d in self.devices:
             d.tick_sensor() if d.profile != "cia408" else d.update_status()
