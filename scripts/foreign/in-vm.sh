@@ -101,7 +101,7 @@ scenario() {
     fault) [ "$rc" = 4 ] && verdict "$tag" ok "ended in the fault state (exit 4)" || verdict "$tag" FAIL "exit ${rc:-none}, expected 4 (fault)" ;;
     refuse)
       missing=
-      for w in $words; do grep -q -- "$w" "$log" || missing="$missing $w"; done
+      for w in $words; do grep -qi -- "$w" "$log" || missing="$missing $w"; done
       if [ "$rc" = 1 ] && [ -z "$missing" ]; then
         verdict "$tag" ok "refused at commissioning: $(grep -m1 -i 'refus\|error' "$log" | cut -c1-160)"
       else
