@@ -18,7 +18,7 @@
 #             8): refused naming IO1 and 0x1A0x
 #   local     T2.valve stays in local mode (0x6042 write accepted, reads back 2): refused
 #             naming T2.valve and 0x6042
-#   fault     S3.valve faults 4 s after going ACTIVE (EMCY 0x5080, FAULT_REACTION, then
+#   fault     S3.valve faults 2 s after going ACTIVE (EMCY 0x5080, FAULT_REACTION, then
 #             FAULT_HOLD): the run ends in the fault state (exit 4)
 # Probes ($F/probes, one "NAME|DRIVE-SIM ARGS|MASTER.PY PROBE ARGS" a line): drive-sim started
 # with its arguments, master.py probe run against it.
@@ -122,7 +122,7 @@ for spec in $masters; do
   want missing && scenario $m missing refuse "--eds T1.valve=$F/eds/broken-valve-408-no6301.eds" "T1.valve 6301"
   want capacity && scenario $m capacity refuse "--eds IO1=$F/eds/broken-io-401-cap1.eds" "IO1 1A0"
   want local && scenario $m local refuse "--local-mode T2.valve=ignore" "T2.valve 6042"
-  want fault && scenario $m fault fault "--fault S3.valve=4:0x5080:hold" ""
+  want fault && scenario $m fault fault "--fault S3.valve=2:0x5080:hold" ""
 done
 echo quit >&3
 

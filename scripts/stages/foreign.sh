@@ -63,6 +63,8 @@ stage_foreign() {
     echo "foreign: shaketable run skipped: this build's \`shaketable check\` refuses the standard deployment:"
     { grep -i 'error' "$out/check.log" || tail -3 "$out/check.log"; } | head -3 | sed 's/^/foreign:   /'
   fi
+  # FOREIGN_MASTERS overrides the choice, e.g. "python=nominal,fault" for a shorter run.
+  masters=${FOREIGN_MASTERS:-$masters}
   echo "$masters" >"$f/masters"
   {
     echo "own|--config /data/foreign/own/deployment-own.toml|probe --bus vcan0 --fd --node 1=/data/foreign/own/valve-drive.eds --map 1=0x6041,0x6381:01 --node 16@vcan1=/data/foreign/own/sensor-io.eds"
