@@ -494,12 +494,13 @@ def _commission(a, dep, can, nodes, nets, boot):
         cmd[(x, "spool")] = 0
     # Until the positions settle: nodes that lag a few periods report the steps late.
     last, same = None, 0
-    for k in range(40):
+    start = [x0[x] for x in acts]
+    for k in range(60):
         cycle()
         now = [values.get((x, "position")) for x in acts]
         same = same + 1 if now == last else 0
         last = now
-        if same >= 3 or faulted():
+        if (same >= 3 and now != start) or faulted():
             break
     say("MASTER", f"SYNC rounds with every TPDO in within the period: {rounds['complete']}/{rounds['cycles'] - 1}")
     f = faulted()
