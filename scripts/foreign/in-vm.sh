@@ -5,6 +5,8 @@
 # `shaketable-drive-sim`. One python process per side for the whole VM (importing canopen
 # takes 10-25 s under emulation): nodes.py and master.py read their commands from FIFOs.
 #
+# The python stand-in SYNCs at 5 Hz (FOREIGN_PY_RATE): at 10 Hz the 14 Python nodes of one
+# process fell behind by several periods in a guest on a loaded host.
 # Masters ($F/masters, space-separated words MASTER or MASTER=SCENARIO,...; default python): `python` (master.py commission, the stand-in
 # that proves the nodes and the VM plumbing) and `shaketable` (`shaketable run`: the project's
 # standard master; the stage passes it only when `shaketable check` accepts the deployment).
@@ -73,7 +75,7 @@ scenario() {
   if [ "$m" = python ]; then
     mends=$((mends + 1))
     ml0=$(wc -l </tmp/master.log)
-    echo "$name commission --deployment $DEP --rate 10 --seconds 2" >&4
+    echo "$name commission --deployment $DEP --rate ${FOREIGN_PY_RATE:-5} --seconds 3" >&4
     wait_for /tmp/master.log 'MASTER waiting for boot-ups' 60 $mends
     echo boot >&3
     wait_for /tmp/master.log "MASTER-END $name " 150
