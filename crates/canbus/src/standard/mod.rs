@@ -5,7 +5,10 @@
 //! (0x2000–0x5FFF) is used, and nothing here depends on a sequence byte.
 //!
 //! - [`cia`]: the device profiles' objects and the CiA 408 state machine as code;
-//! - [`eds`]: CiA 306 electronic data sheets.
+//! - [`eds`]: CiA 306 electronic data sheets;
+//! - [`slave`]: a generic CiA 301 slave on an EDS-built object dictionary (the simulated
+//!   standard devices).
 
 pub mod cia;
 pub mod eds;
+pub mod slave;
