@@ -6,9 +6,11 @@
 //!
 //! - [`cia`]: the device profiles' objects and the CiA 408 state machine as code;
 //! - [`eds`]: CiA 306 electronic data sheets;
+//! - [`plan`]: the standard deployment validated against the EDS files, PDO layouts, bus load;
 //! - [`slave`]: a generic CiA 301 slave on an EDS-built object dictionary (the simulated
 //!   standard devices).
 
 pub mod cia;
 pub mod eds;
+pub mod plan;
 pub mod slave;
