@@ -3,7 +3,9 @@
 //! ([`WithPeers`]) so that nothing in the runtime takes a simulation callback, and the
 //! project's own drive profile ([`OwnProfile`]) on the master's ports, exactly as `shaketable
 //! run` has it on SocketCAN. The time the nodes and the plant take is kept apart, so the
-//! controller's own compute can be timed on a simulated clock.
+//! controller's own compute can be timed on a simulated clock. [`SimStdHardware`] is the
+//! same for a standard deployment: the standard profile over the simulated CiA 408 / 406 /
+//! 401 devices ([`StdNodes`]).
 
 use std::cell::{Cell, Ref, RefCell};
 use std::rc::Rc;
@@ -19,7 +21,11 @@ use shaketable_motion::io::{CommandMode, Commands, Measurements, Plant};
 use shaketable_runtime::hardware::{BusFault, Commissioning, Hardware, HardwareEvent, ReadStatus};
 use shaketable_runtime::link::{CommissionError, Decode, OwnProfile};
 
+use shaketable_canbus::standard::plan::StdPlan;
+use shaketable_runtime::standard::{StandardProfile, StdCommissionError};
+
 use crate::nodes::{FaultAt, FaultKind, SimNodes};
+use crate::std_nodes::StdNodes;
 
 /// The master's transport in a simulation.
 type SimTransport<P> = WithPeers<MemPort, SimNodes<P, MemPort>>;
@@ -180,6 +186,130 @@ impl<P: Plant> Hardware for SimHardware<P> {
         // A stall after the commands went out: the next wake-up is that much later.
         self.host_faults(|k| matches!(k, FaultKind::HostStall(_)));
         r
+    }
+
+    fn poll_event(&mut self) -> Option<HardwareEvent> {
+        self.link.poll_event()
+    }
+
+    fn now(&self) -> Nanos {
+        self.link.now()
+    }
+
+    fn take_peer_time_ns(&mut self) -> u64 {
+        self.peer_ns.replace(0)
+    }
+}
+
+// --- the standard profile ---------------------------------------------------------------------
+
+/// The master's transport in a simulation of a standard deployment.
+type StdTransport<P> = WithPeers<MemPort, StdNodes<P, MemPort>>;
+
+/// The simulated hardware of a standard deployment: [`StandardProfile`] on the master's ports
+/// of the in-memory bus, the simulated CiA 408 / 406 / 401 devices ([`StdNodes`]) answering
+/// from its transports, as [`SimHardware`] has it for the project's own drives.
+pub struct SimStdHardware<P: Plant> {
+    link: StandardProfile<StdTransport<P>>,
+    nodes: Rc<RefCell<StdNodes<P, MemPort>>>,
+    peer_ns: Rc<Cell<u64>>,
+    around: AroundPeers,
+}
+
+impl<P: Plant + 'static> SimStdHardware<P> {
+    /// The standard master of `plan` on `master_ports` (one per bus, in order) with `nodes`
+    /// behind them; `around` wraps every run of the nodes. Boots the nodes. Not real-time
+    /// safe.
+    pub fn new(
+        plan: &StdPlan,
+        master_ports: Vec<MemPort>,
+        nodes: StdNodes<P, MemPort>,
+        around: Option<AroundPeers>,
+    ) -> Result<Self, TransportError> {
+        let mut nodes = nodes;
+        nodes.boot()?;
+        let nodes = Rc::new(RefCell::new(nodes));
+        let peer_ns = Rc::new(Cell::new(0u64));
+        let acc = peer_ns.clone();
+        let timed: AroundPeers = Rc::new(move |run: &mut dyn FnMut()| {
+            let t = Instant::now();
+            match &around {
+                Some(a) => a(run),
+                None => run(),
+            }
+            let ns = u64::try_from(t.elapsed().as_nanos()).unwrap_or(u64::MAX);
+            acc.set(acc.get().saturating_add(ns));
+        });
+        let ports = master_ports
+            .into_iter()
+            .map(|p| WithPeers::new(p, nodes.clone()).with_around(timed.clone()))
+            .collect();
+        Ok(Self {
+            link: StandardProfile::new(plan.clone(), ports),
+            nodes,
+            peer_ns,
+            around: timed,
+        })
+    }
+}
+
+impl<P: Plant> SimStdHardware<P> {
+    /// Runs the simulated devices once on the bus clock as it is, the master sending nothing.
+    pub fn nodes_run(&self) {
+        let Ok(mut n) = self.nodes.try_borrow_mut() else {
+            return;
+        };
+        (self.around)(&mut || {
+            if let Err(e) = n.pump() {
+                n.note_error(e);
+            }
+        });
+    }
+
+    /// The simulated devices (their plant, states and any transport error they met).
+    pub fn nodes(&self) -> Ref<'_, StdNodes<P, MemPort>> {
+        self.nodes.borrow()
+    }
+
+    /// The standard master.
+    pub fn link(&self) -> &StandardProfile<StdTransport<P>> {
+        &self.link
+    }
+}
+
+impl<P: Plant> Hardware for SimStdHardware<P> {
+    type CommissionError = StdCommissionError;
+
+    /// Commissions the simulated devices as `run` commissions real ones (SDO: identity,
+    /// device and control modes, hold set-points, PDO maps, heartbeats; NMT start).
+    fn commission(&mut self, c: &Commissioning) -> Result<usize, StdCommissionError> {
+        self.link.commission(c)
+    }
+
+    fn shutdown(&mut self) {
+        self.link.shutdown();
+    }
+
+    fn read(
+        &mut self,
+        deadline: Nanos,
+        m: &mut Measurements,
+        status: &mut ReadStatus,
+    ) -> Result<(), BusFault> {
+        let r = self.link.read(deadline, m, status);
+        if r.is_err() {
+            self.nodes_run();
+        }
+        r
+    }
+
+    fn write(
+        &mut self,
+        cmd: &Commands,
+        target: DriveTarget,
+        outputs: IoOutputs,
+    ) -> Result<(), BusFault> {
+        self.link.write(cmd, target, outputs)
     }
 
     fn poll_event(&mut self) -> Option<HardwareEvent> {

@@ -16,6 +16,7 @@ pub mod reduced;
 pub mod rig;
 pub mod run;
 mod specimen;
+pub mod std_nodes;
 
 pub use error::{NodeError, SimError};
 pub use reduced::{PlantFault, PlantModel, ReducedPlant, TablePlant};

@@ -1,0 +1,217 @@
+//! The simulated standard devices behind the standard master, in memory: the default
+//! standard deployment (configs/deployment-cia408.toml) commissions by SDO (identity, device
+//! and control modes, hold set-points, PDO maps built from standard objects only), the valves
+//! follow the control word to ACTIVE and the spool set-point moves the plant; a wrong vendor
+//! id and a valve stuck in local mode are refused at commissioning by name; a valve fault
+//! mid-run sends EMCY and ends in FAULT_HOLD through FAULT_REACTION.
+
+use std::path::Path;
+
+use shaketable_canbus::clock::{Clock, ManualClock};
+use shaketable_canbus::profile::{DriveState, DriveTarget, IoOutputs};
+use shaketable_canbus::standard::cia::{self, ValveState};
+use shaketable_canbus::standard::plan::StdPlan;
+use shaketable_canbus::transport::mem::{MemBus, MemPort};
+use shaketable_canbus::Actuator;
+use shaketable_kinematics::PerActuator;
+use shaketable_motion::io::{ActuatorCommand, CommandMode, Commands, Measurements, Plant};
+use shaketable_runtime::deployment::{Deployment, Plan};
+use shaketable_runtime::hardware::{Commissioning, Hardware, HardwareEvent, ReadStatus};
+use shaketable_sim::hardware::SimStdHardware;
+use shaketable_sim::std_nodes::{StdFault, StdFaultAt, StdNodes, REACTION_SYNCS};
+
+/// Six cylinders whose length integrates the spool (0.1 m/s at full opening).
+struct Cylinders {
+    len: [f64; 6],
+}
+
+impl Plant for Cylinders {
+    fn step(&mut self, c: &Commands, dt: f64) {
+        for (l, a) in self.len.iter_mut().zip(c.actuators.0.iter()) {
+            *l += 0.1 * a.spool * dt;
+        }
+    }
+    fn measure(&mut self, out: &mut Measurements) {
+        for (d, l) in out.drives.0.iter_mut().zip(self.len) {
+            d.length = l;
+            d.pressure_a = 8.0e6;
+            d.pressure_b = 6.0e6;
+        }
+    }
+}
+
+fn plan() -> StdPlan {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/deployment-cia408.toml");
+    let d = Deployment::from_path(&p).unwrap();
+    match d.plan().unwrap() {
+        Plan::Standard(p) => *p,
+        Plan::Own(_) => panic!("not a standard deployment"),
+    }
+}
+
+struct Rig {
+    hw: SimStdHardware<Cylinders>,
+    clock: ManualClock,
+    plan: StdPlan,
+}
+
+fn rig(faults: &[StdFaultAt]) -> (Rig, Result<usize, String>) {
+    let plan = plan();
+    let clock = ManualClock::new();
+    let buses: Vec<MemBus> = (0..plan.buses.len())
+        .map(|i| MemBus::new(clock.clone(), i))
+        .collect();
+    let master: Vec<MemPort> = buses.iter().map(|b| b.port(false)).collect();
+    let sim: Vec<MemPort> = buses.iter().map(|b| b.port(false)).collect();
+    let nodes = StdNodes::new(&plan, sim, Cylinders { len: [1.0; 6] })
+        .unwrap()
+        .with_faults(faults);
+    let mut hw = SimStdHardware::new(&plan, master, nodes, None).unwrap();
+    let r = hw
+        .commission(&Commissioning {
+            heartbeat_period_ms: 100,
+            heartbeat_timeout_ms: 250,
+            timeout_ns: 2_000_000_000,
+        })
+        .map_err(|e| e.to_string());
+    (Rig { hw, clock, plan }, r)
+}
+
+/// One loop period: read, write `spool` to every actuator with `target`.
+fn cycle(r: &mut Rig, target: DriveTarget, spool: f64, events: &mut Vec<HardwareEvent>) {
+    let period = (1e9 / r.plan.rate_hz) as u64;
+    let mut m = Measurements::zero();
+    let mut st = ReadStatus::default();
+    let deadline = r.clock.now() + period * 7 / 10;
+    r.hw.read(deadline, &mut m, &mut st).unwrap();
+    while let Some(e) = r.hw.poll_event() {
+        events.push(e);
+    }
+    let cmd = Commands {
+        mode: CommandMode::Spool,
+        actuators: PerActuator(
+            [ActuatorCommand {
+                spool,
+                position: 0.0,
+                force: 0.0,
+            }; 6],
+        ),
+    };
+    let out = IoOutputs(IoOutputs::LOW_PRESSURE_STAGE | IoOutputs::DUMP_VALVE_CLOSED);
+    r.hw.write(&cmd, target, out).unwrap();
+    let next = r.clock.now().max(deadline) + period * 3 / 10;
+    r.clock.advance(next.saturating_sub(r.clock.now()));
+    r.hw.nodes_run();
+}
+
+#[test]
+fn commissions_and_drives_the_valves_to_active() {
+    let (mut r, ok) = rig(&[]);
+    assert_eq!(ok, Ok(r.plan.nodes.len()));
+    // Commissioning wrote device mode 1, the control mode and the hold set-point.
+    let s1 = r.plan.actuators[0].valve;
+    let n = r.hw.nodes();
+    assert_eq!(n.od_value(s1, cia::DEVICE_MODE), Some(1));
+    assert_eq!(n.od_value(s1, cia::CONTROL_MODE), Some(2));
+    assert_eq!(n.od_value(s1, cia::SPOOL_HOLD_SET_POINT), Some(0));
+    drop(n);
+    let mut ev = Vec::new();
+    for _ in 0..20 {
+        cycle(&mut r, DriveTarget::Active, 0.0, &mut ev);
+    }
+    for a in Actuator::ALL {
+        assert_eq!(r.hw.nodes().valve_state(a), Some(ValveState::Active), "{a}");
+    }
+    assert!(ev.iter().any(|e| matches!(
+        e,
+        HardwareEvent::DriveState {
+            to: DriveState::Active,
+            ..
+        }
+    )));
+    // The spool set-point moves the plant (only in ACTIVE with device mode 1).
+    let before = r.hw.nodes().plant().len;
+    for _ in 0..100 {
+        cycle(&mut r, DriveTarget::Active, 0.5, &mut ev);
+    }
+    let after = r.hw.nodes().plant().len;
+    for (b, a) in before.iter().zip(after) {
+        let moved = a - b;
+        assert!(moved > 0.003 && moved < 0.01, "moved {moved}");
+    }
+    assert!(r.hw.nodes().error().is_none());
+}
+
+#[test]
+fn wrong_vendor_and_local_mode_are_refused_at_commissioning() {
+    let plan = plan();
+    let pos = plan.actuators[2].position.node;
+    let name = plan.nodes[pos].name.clone();
+    let (_, e) = rig(&[StdFaultAt {
+        at: 0.0,
+        kind: StdFault::WrongVendor(pos),
+    }]);
+    let e = e.unwrap_err();
+    assert!(e.contains(&name) && e.contains("0x1018"), "{e}");
+    let (_, e) = rig(&[StdFaultAt {
+        at: 0.0,
+        kind: StdFault::LocalMode(Actuator::T1),
+    }]);
+    let e = e.unwrap_err();
+    let valve = &plan.nodes[plan.actuators[3].valve].name;
+    assert!(e.contains(valve.as_str()) && e.contains("0x6042"), "{e}");
+}
+
+#[test]
+fn a_valve_fault_mid_run_sends_emcy_and_ends_in_fault_hold() {
+    let (mut r, ok) = rig(&[StdFaultAt {
+        at: 1.0,
+        kind: StdFault::ValveFault(Actuator::S2),
+    }]);
+    ok.unwrap();
+    let mut ev = Vec::new();
+    let mut seen = Vec::new();
+    let mut reacting = 0u32;
+    let period = 1.0 / r.plan.rate_hz;
+    let cycles = (1.5 / period) as usize;
+    for _ in 0..cycles {
+        cycle(&mut r, DriveTarget::Active, 0.1, &mut ev);
+        let s = r.hw.nodes().valve_state(Actuator::S2).unwrap();
+        if s == ValveState::FaultReaction {
+            reacting += 1;
+        }
+        if seen.last() != Some(&s) {
+            seen.push(s);
+        }
+    }
+    assert_eq!(
+        &seen[seen.len() - 3..],
+        [
+            ValveState::Active,
+            ValveState::FaultReaction,
+            ValveState::FaultHold
+        ]
+    );
+    assert!(
+        ev.iter()
+            .any(|e| matches!(e, HardwareEvent::Emcy { code: 0x5000, .. })),
+        "{ev:?}"
+    );
+    assert!(ev.iter().any(|e| matches!(
+        e,
+        HardwareEvent::DriveState {
+            actuator: Actuator::S2,
+            to: DriveState::FaultHold
+        }
+    )));
+    // The device's own reaction lasts its SYNCs (one per cycle here).
+    assert!(
+        (REACTION_SYNCS - 1..=REACTION_SYNCS).contains(&reacting),
+        "{reacting}"
+    );
+    // The others stay active.
+    assert_eq!(
+        r.hw.nodes().valve_state(Actuator::S1),
+        Some(ValveState::Active)
+    );
+}
