@@ -73,6 +73,9 @@ pub enum Error {
     },
     /// A simulated bus's transport failed.
     Transport(TransportError),
+    /// The simulated standard devices cannot be set up or commissioned (the message names
+    /// the file, node, object or switch).
+    Standard(String),
     /// A SocketCAN interface the deployment names cannot be opened.
     OpenBus {
         /// The bus's name in the deployment.
@@ -203,6 +206,7 @@ impl core::fmt::Display for Error {
                 ),
             },
             Error::Transport(e) => write!(f, "simulated bus: {e}"),
+            Error::Standard(m) => f.write_str(m),
             Error::OpenBus {
                 bus,
                 interface,

@@ -247,3 +247,89 @@ pub fn parse_faults(v: &[String]) -> Result<Vec<FaultAt>, Error> {
         })
         .collect()
 }
+
+/// Where the simulated table of a standard deployment rests before homing, m below home.
+const STD_REST_BELOW_HOME_M: f64 = 0.02;
+
+/// The standard plan of the deployment at `deployment` (a standard deployment: its nodes
+/// have `profile = ...`) and the simulated table of `model` under it, for the simulated
+/// standard devices (`shaketable-drive-sim --profile cia408`, `simulate` of a standard
+/// deployment). Errors name the file.
+pub(crate) fn standard_setup(
+    table: Option<&std::path::Path>,
+    deployment: Option<&std::path::Path>,
+    model: PlantModel,
+) -> Result<
+    (
+        shaketable_canbus::standard::plan::StdPlan,
+        shaketable_sim::TablePlant,
+    ),
+    Error,
+> {
+    use shaketable_dynamics::hydraulics::Hydraulics;
+    use shaketable_dynamics::Dynamics;
+    use shaketable_kinematics::{Pose, Vector6};
+    use shaketable_runtime::deployment::{Deployment, Plan};
+
+    let table_config = crate::setup::load_table(table)?;
+    let t = table_config.table;
+    let Some(path) = deployment else {
+        return Err(Error::Standard(
+            "the standard devices need a standard deployment: --config \
+             configs/deployment-cia408.toml (the embedded default is the project's own drives)"
+                .into(),
+        ));
+    };
+    let dep = Deployment::from_path(path)?;
+    let plan = match dep.plan().map_err(|error| Error::Can {
+        file: Some(path.to_path_buf()),
+        error,
+    })? {
+        Plan::Standard(p) => *p,
+        Plan::Own(_) => {
+            return Err(Error::Standard(format!(
+                "{}: not a standard deployment (no [[can.node]] has `profile = ...`); \
+                 the project's own drives are served with --profile own",
+                path.display()
+            )))
+        }
+    };
+    let controller = dep.controller_config()?;
+    let hydraulics = Hydraulics::from_config(&table_config).map_err(Error::Hydraulics)?;
+    let truth = Dynamics::with_payload(&t, controller.payload.payload())?;
+    let home = t.home().to_vector();
+    let rest =
+        Pose::from_vector(&(home + Vector6::new(0.0, 0.0, -STD_REST_BELOW_HOME_M, 0.0, 0.0, 0.0)));
+    let plant = model.build(
+        truth,
+        hydraulics,
+        &rest,
+        shaketable_sim::SensorModel::default(),
+    )?;
+    Ok((plan, plant))
+}
+
+/// Parses the standard devices' `--fault` switches (`<seconds>@<fault>`, see
+/// [`shaketable_sim::std_nodes::StdFault::parse`]) against `plan`.
+pub fn parse_std_faults(
+    v: &[String],
+    plan: &shaketable_canbus::standard::plan::StdPlan,
+) -> Result<Vec<shaketable_sim::std_nodes::StdFaultAt>, Error> {
+    use shaketable_sim::std_nodes::{StdFault, StdFaultAt};
+    v.iter()
+        .map(|s| {
+            let fail = |problem| Error::Fault {
+                switch: s.clone(),
+                problem,
+            };
+            let (t, f) = s.split_once('@').ok_or_else(|| fail(FaultProblem::NoAt))?;
+            let at: f64 = t.parse().map_err(|e| fail(FaultProblem::Time(e)))?;
+            if !(0.0..=1e6).contains(&at) {
+                return Err(fail(FaultProblem::TimeRange(at)));
+            }
+            let kind = StdFault::parse(f, plan)
+                .map_err(|m| Error::Standard(format!("--fault {s}: {m}")))?;
+            Ok(StdFaultAt { at, kind })
+        })
+        .collect()
+}

@@ -34,6 +34,14 @@ struct Cli {
     /// home, for machines too slow to run the full one in real time, e.g. an emulated VM).
     #[arg(long, default_value = "full", value_name = "MODEL")]
     plant: String,
+    /// The devices served: `own` (the project's own drive profile and sensor/I/O node) or
+    /// `cia408` (the standard CiA 408 valves, CiA 406 position sensors and CiA 401 I/O
+    /// modules of a standard deployment, e.g. configs/deployment-cia408.toml, each a CiA 301
+    /// slave on its EDS). With `cia408` the faults are valve-fault:S1, valve-glitch:S1,
+    /// heartbeat-loss:NODE, silent:NODE, drop:NODE, local:S1, vendor:NODE, estop, hpu-fault
+    /// (NODE = a node's name in the deployment, or S1…T3 for its valve).
+    #[arg(long, default_value = "own", value_name = "PROFILE")]
+    profile: String,
 }
 
 fn main() -> ExitCode {
@@ -42,11 +50,23 @@ fn main() -> ExitCode {
         .with_writer(std::io::stderr)
         .with_ansi(false)
         .try_init();
-    let r = shaketable_controller::simulate::parse_faults(&cli.fault).and_then(|faults| {
+    let Some(profile) = shaketable_controller::drive_sim::SimProfile::parse(&cli.profile) else {
+        eprintln!(
+            "shaketable-drive-sim: error: --profile {}: expected `own` or `cia408`",
+            cli.profile
+        );
+        return ExitCode::FAILURE;
+    };
+    let own = profile == shaketable_controller::drive_sim::SimProfile::Own;
+    // The standard devices' faults are parsed against the deployment's plan (node names).
+    let own_faults = if own { cli.fault.clone() } else { Vec::new() };
+    let std_faults = if own { Vec::new() } else { cli.fault.clone() };
+    let r = shaketable_controller::simulate::parse_faults(&own_faults).and_then(|faults| {
         // The host's and its controllers' faults are `shaketable simulate`'s to apply.
         if let Some((text, _)) = cli
             .fault
             .iter()
+            .filter(|_| own)
             .zip(&faults)
             .find(|(_, f)| f.kind.on_host())
         {
@@ -64,6 +84,8 @@ fn main() -> ExitCode {
             faults,
             idle_exit_s: cli.idle_exit,
             max_s: cli.max_time,
+            profile,
+            std_faults: std_faults.clone(),
         })
     });
     match r {
