@@ -320,6 +320,10 @@ impl<P: Plant> Hardware for SimStdHardware<P> {
         self.link.now()
     }
 
+    fn platform_sensor(&self) -> bool {
+        self.link.platform_sensor()
+    }
+
     fn take_peer_time_ns(&mut self) -> u64 {
         self.peer_ns.replace(0)
     }
