@@ -23,8 +23,8 @@ use shaketable_motion::safety::Limits;
 use shaketable_runtime::deployment::{Deployment, Plan};
 use shaketable_runtime::driver::{self, LoopOptions, Status};
 use shaketable_runtime::engine::{Outcome, Runtime, RuntimeConfig};
-use shaketable_runtime::lifecycle::State;
 use shaketable_runtime::hardware::{Commissioning, Hardware};
+use shaketable_runtime::lifecycle::State;
 use shaketable_sim::hardware::SimStdHardware;
 use shaketable_sim::std_nodes::{StdFault, StdFaultAt, StdNodes};
 
@@ -113,7 +113,10 @@ fn check_commands(r: &Res) -> usize {
         let (pdo, (at, _)) = node
             .rpdos
             .iter()
-            .find_map(|p| p.offset_of(cia::SPOOL_SET_POINT.index, cia::SPOOL_SET_POINT.sub).map(|o| (p, o)))
+            .find_map(|p| {
+                p.offset_of(cia::SPOOL_SET_POINT.index, cia::SPOOL_SET_POINT.sub)
+                    .map(|o| (p, o))
+            })
             .expect("the spool set-point is mapped");
         for f in &r.frames[node.bus] {
             if f.cob_id() != pdo.cob_id {
@@ -172,30 +175,23 @@ fn a_foreign_valve_fault_mid_run_is_an_emergency_stop_within_limits() {
     let tpdo = valve
         .tpdos
         .iter()
-        .find_map(|p| p.offset_of(cia::STATUS_WORD.index, 0).map(|o| (p.cob_id, o.0)))
+        .find_map(|p| {
+            p.offset_of(cia::STATUS_WORD.index, 0)
+                .map(|o| (p.cob_id, o.0))
+        })
         .unwrap();
     let states: Vec<u16> = frames
         .iter()
         .filter(|f| f.cob_id() == tpdo.0)
         .map(|f| u16::from_le_bytes([f.payload()[tpdo.1], f.payload()[tpdo.1 + 1]]) & 0xF)
         .collect();
-    let reaction = states.iter().position(|s| *s == 0b0111).expect("FAULT_REACTION sent");
-    assert!(states[reaction..].contains(&0b0011), "FAULT_HOLD after the reaction");
+    let reaction = states
+        .iter()
+        .position(|s| *s == 0b0111)
+        .expect("FAULT_REACTION sent");
+    assert!(
+        states[reaction..].contains(&0b0011),
+        "FAULT_HOLD after the reaction"
+    );
     assert!(check_commands(&r) > 0);
-}
-
-#[test]
-fn debug_counts() {
-    let r = run(&[], 3.0);
-    eprintln!("{:?}", r.outcome);
-    for (bi, fr) in r.frames.iter().enumerate() {
-        let mut m = std::collections::BTreeMap::new();
-        for f in fr {
-            *m.entry(f.cob_id()).or_insert(0usize) += 1;
-        }
-        eprintln!("bus {bi}: {:x?}", m);
-    }
-    for n in &r.plan.nodes {
-        eprintln!("{} {:?}", n.name, n.tpdos);
-    }
 }
