@@ -98,7 +98,6 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, Error> {
         name,
         ..
     } = setup;
-    let dep = &base.deployment;
     let plan = &base.plan;
     let mut plant = base.plant(o.plant)?;
     if let What::Test(t) = &what {
@@ -106,6 +105,39 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, Error> {
     }
 
     let clock = ManualClock::new();
+    if let Some(sp) = base.standard.clone() {
+        // A standard deployment: the standard profile over the simulated CiA 408 / 406 / 401
+        // devices, each a CiA 301 slave on its EDS, on classic in-memory buses.
+        if !o.faults.is_empty() {
+            return Err(Error::Standard(
+                "simulate: the --fault switches are the project's own drives'; a standard \
+                 deployment's devices take theirs in shaketable-drive-sim --profile cia408"
+                    .into(),
+            ));
+        }
+        let buses: Vec<MemBus> = (0..sp.buses.len())
+            .map(|i| MemBus::new(clock.clone(), i))
+            .collect();
+        let master_ports: Vec<MemPort> = buses.iter().map(|b| b.port(false)).collect();
+        let sim_ports: Vec<MemPort> = buses.iter().map(|b| b.port(false)).collect();
+        let nodes = shaketable_sim::std_nodes::StdNodes::new(&sp, sim_ports, plant)
+            .map_err(|e| Error::Standard(e.to_string()))?;
+        let hw = shaketable_sim::hardware::SimStdHardware::new(&sp, master_ports, nodes, None)?;
+        let played = Played {
+            base,
+            controller,
+            what,
+            name,
+            meta,
+            clock,
+        };
+        return run_on(
+            o,
+            played,
+            hw,
+            &|h: &shaketable_sim::hardware::SimStdHardware<_>| h.nodes().error(),
+        );
+    }
     let buses: Vec<MemBus> = plan
         .buses
         .iter()
@@ -118,7 +150,49 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, Error> {
     let cfg = base.runtime_config();
     let nodes = base.sim_nodes(&cfg, sim_ports, plant, &o.faults);
     let decode = base.decode(&cfg);
-    let mut hw = SimHardware::new(plan, master_ports, nodes, decode, cfg.mode, None)?;
+    let hw = SimHardware::new(plan, master_ports, nodes, decode, cfg.mode, None)?;
+    let played = Played {
+        base,
+        controller,
+        what,
+        name,
+        meta,
+        clock,
+    };
+    run_on(o, played, hw, &|h: &SimHardware<_>| h.nodes().error())
+}
+
+/// What `simulate` set up before its hardware: handed to [`run_on`].
+struct Played {
+    base: crate::setup::Base,
+    controller: shaketable_motion::control::Controller,
+    what: What,
+    name: String,
+    meta: serde_json::Value,
+    clock: ManualClock,
+}
+
+/// Commissions `hw`, runs the loop on the in-memory bus and reports: the same for the own
+/// profile's simulated drives and a standard deployment's simulated devices.
+fn run_on<H: Hardware>(
+    o: &SimOptions,
+    p: Played,
+    mut hw: H,
+    nodes_error: &dyn Fn(&H) -> Option<shaketable_canbus::transport::TransportError>,
+) -> Result<RunReport, Error>
+where
+    Error: From<H::CommissionError>,
+{
+    let Played {
+        base,
+        controller,
+        what,
+        name,
+        meta,
+        clock,
+    } = p;
+    let dep = &base.deployment;
+    let cfg = base.runtime_config();
     hw.commission(&Commissioning {
         heartbeat_period_ms: dep.can.heartbeat_period_ms,
         heartbeat_timeout_ms: dep.can.heartbeat_timeout_ms,
@@ -184,7 +258,7 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, Error> {
         place: format!("{} plant", o.plant.name()),
     };
     let mut text = base.report(&head, &rt, outcome, (sim_s, wall_s), test.as_ref());
-    if let Some(e) = hw.nodes().error() {
+    if let Some(e) = nodes_error(&hw) {
         text.push_str(&format!("simulated nodes: transport error {e}\n"));
     }
     let recorded = match telemetry {
