@@ -8,10 +8,13 @@
 //! - [`eds`]: CiA 306 electronic data sheets;
 //! - [`plan`]: the standard deployment validated against the EDS files, PDO layouts, bus load;
 //! - [`sdo_client`]: expedited and segmented SDO transfers for commissioning;
-//! - [`master`]: the real-time bus side (SYNC, heartbeats, EMCY, PDOs, freshness).
+//! - [`master`]: the real-time bus side (SYNC, heartbeats, EMCY, PDOs, freshness);
+//! - [`slave`]: a generic CiA 301 slave on an EDS-built object dictionary (the simulated
+//!   standard devices).
 
 pub mod cia;
 pub mod eds;
 pub mod master;
 pub mod plan;
 pub mod sdo_client;
+pub mod slave;
