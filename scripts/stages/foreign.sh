@@ -8,9 +8,10 @@
 # readable object read, a foreign mapping read back, transmission type 255 not sent on SYNC.
 # scripts/foreign/in-vm.sh runs the scenarios in one boot; this stage fails on any FAIL.
 #
-# The master is `shaketable run` when this build's `shaketable check` accepts the standard
-# deployment (scripts/foreign/deployment-vm.toml), and always python-canopen's (master.py
-# commission), which proves the nodes and the VM plumbing on its own.
+# The master under test is `shaketable run` on scripts/foreign/deployment-vm.toml (the layout
+# of configs/deployment-cia408.toml at 10 Hz with the foreign vendor's EDS files and
+# identities); python-canopen's own master (master.py commission) runs its nominal scenario
+# beside it as a cross-check of the nodes.
 # Installs what it needs as root on a fresh Debian machine (the canbus stage's packages).
 stage_foreign() {
   export DEBIAN_FRONTEND=noninteractive
@@ -54,34 +55,30 @@ stage_foreign() {
     -e 's/^heartbeat_timeout_ms = 250/heartbeat_timeout_ms = 1000/' \
     configs/deployment.toml >"$f/own/deployment-own.toml"
 
-  # python-canopen's master runs every scenario when it is the only one; beside
-  # `shaketable run` (VM time) it runs the nominal scenario.
-  local masters=python
-  if "$out/bin/shaketable" check --config "$f/deployment-vm.toml" --profile "$f/short.toml" >"$out/check.log" 2>&1; then
-    masters="python=nominal shaketable"
-  else
-    echo "foreign: shaketable run skipped: this build's \`shaketable check\` refuses the standard deployment:"
-    { grep -i 'error' "$out/check.log" || tail -3 "$out/check.log"; } | head -3 | sed 's/^/foreign:   /'
+  # The master under test is `shaketable run` (every scenario); python-canopen's own master
+  # (master.py commission) runs the nominal scenario beside it, a cross-check of the nodes.
+  # The standard deployment must pass `shaketable check` first.
+  if ! "$out/bin/shaketable" check --config "$f/deployment-vm.toml" --profile "$f/short.toml" >"$out/check.log" 2>&1; then
+    echo "foreign: FAILED: \`shaketable check\` refuses the VM's standard deployment:"
+    cat "$out/check.log"
+    return 1
   fi
-  # FOREIGN_MASTERS overrides the choice, e.g. "python=nominal,fault" for a shorter run.
-  masters=${FOREIGN_MASTERS:-$masters}
+  # FOREIGN_MASTERS overrides the choice, e.g. "shaketable=nominal,fault" for a shorter run.
+  local masters=${FOREIGN_MASTERS:-"shaketable python=nominal"}
   echo "$masters" >"$f/masters"
+  # python-canopen as a foreign master against the drive simulator: today's profile (CAN FD,
+  # the EDS files of crates/canbus/interop) and the standard profile (`--profile cia408` on
+  # configs/deployment-cia408.toml's layout, the EDS files of configs/eds).
+  mkdir -p "$f/std"
+  cp -r configs/eds "$f/std/eds"
+  sed -e 's/^interface = "can\([0-3]\)"/interface = "vcan\1"/' \
+    -e 's/^heartbeat_timeout_ms = 250/heartbeat_timeout_ms = 1000/' \
+    configs/deployment-cia408.toml >"$f/std/deployment-std.toml"
+  grep -q '^interface = "vcan3"' "$f/std/deployment-std.toml" || { echo "foreign: deployment-std.toml: interfaces not set (configs/deployment-cia408.toml changed?)"; return 1; }
   {
     echo "own|--config /data/foreign/own/deployment-own.toml|probe --bus vcan0 --fd --node 1=/data/foreign/own/valve-drive.eds --map 1=0x6041,0x6381:01 --node 16@vcan1=/data/foreign/own/sensor-io.eds"
+    echo "std|--config /data/foreign/std/deployment-std.toml --profile cia408|probe --bus vcan0 --node 1=/data/foreign/std/eds/valve-408.eds --map 1=0x6041,0x6381:01 --node 11=/data/foreign/std/eds/position-406.eds --node 21=/data/foreign/std/eds/io-401.eds"
   } >"$f/probes"
-  # The standard profile of the drive simulator, once the build has it, probed with the
-  # project's own EDS files of its standard devices (configs/eds).
-  local sv sp si
-  sv=$(ls configs/eds/*valve*.eds 2>/dev/null | head -1 || true)
-  sp=$(ls configs/eds/*pos*.eds configs/eds/*406*.eds 2>/dev/null | head -1 || true)
-  si=$(ls configs/eds/*io*.eds configs/eds/*401*.eds 2>/dev/null | head -1 || true)
-  if "$out/bin/shaketable-drive-sim" --help 2>&1 | grep -q -- '--profile' && [ -n "$sv" ] && [ -n "$sp" ] && [ -n "$si" ]; then
-    mkdir -p "$f/std"
-    cp "$sv" "$f/std/valve.eds"; cp "$sp" "$f/std/position.eds"; cp "$si" "$f/std/io.eds"
-    echo "std|--config /data/foreign/deployment-vm.toml --profile cia408|probe --bus vcan0 --node 1=/data/foreign/std/valve.eds --map 1=0x6041,0x6381:01 --node 11=/data/foreign/std/position.eds --node 20@vcan3=/data/foreign/std/io.eds" >>"$f/probes"
-  else
-    echo "foreign: drive-sim --profile cia408 probes skipped: no --profile in this build's shaketable-drive-sim or no configs/eds/{valve,position,io} EDS"
-  fi
 
   export VCAN_VM_OUT=$out
   export VCAN_VM_CACHE=${VCAN_VM_CACHE:-$target_dir/vcan-vm-kernel}
@@ -100,8 +97,14 @@ stage_foreign() {
   local summary
   summary=$(grep -E '^foreign: [0-9]+ passed, [0-9]+ failed$' "$out/foreign.txt" | tail -1)
   echo "foreign: stage took $((SECONDS - t_stage)) s"
+  # Unless overridden: six scenarios with shaketable run, the python master's nominal one and
+  # the two probes; fewer verdicts means something did not run.
+  local want=9 got
+  [ -n "${FOREIGN_MASTERS:-}" ] && want=1
+  got=$(grep -c '^FOREIGN-VERDICT ok' "$out/foreign.txt" || true)
   if [ "$vmrc" -ne 0 ] || [ -z "$summary" ] || grep -q '^FOREIGN-VERDICT FAIL' "$out/foreign.txt" ||
-    ! grep -q '^FOREIGN-VERDICT ok' "$out/foreign.txt"; then
+    [ "$got" -lt "$want" ]; then
+    echo "foreign: $got of $want verdicts ok" 
     echo "foreign: FAILED (see $out/foreign.txt)"
     tail -40 "$out/foreign.txt"
     return 1
