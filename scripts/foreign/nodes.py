@@ -57,6 +57,9 @@ from canopen import objectdictionary as odmod
 from canopen.sdo import SdoAbortedError
 
 # --- the plant ---------------------------------------------------------------------------------
+# Oldest SYNC still answered, s (FOREIGN_SYNC_MAX_AGE; 0, the default, answers every SYNC
+# however late: what the stand-in master at 5 Hz needs).
+SYNC_MAX_AGE_S = float(os.environ.get("FOREIGN_SYNC_MAX_AGE", "0"))
 SUPPLY = 21.0e6          # Pa, the power unit's nominal pressure
 TANK = 0.3e6             # Pa
 LOW_STAGE = 0.4          # fraction of SUPPLY with the low-pressure stage only
@@ -200,6 +203,7 @@ class Device:
         self.filters = None     # the bus's kernel filter set (shared by its nodes)
         self.rpdo_subs = []
         self.pending = {}       # RPDO number -> data, applied at the next SYNC
+        self.syncs_skipped = 0
         self.sync_count = 0
         self.tpdo_dirty = True
         self.tpdos = []
@@ -668,6 +672,12 @@ class Device:
 
     def on_sync(self, can_id, data, timestamp):
         if self.state not in (5, 127) or not self.booted:
+            return
+        # A SYNC read after the next one is due cannot be answered in its period: skip it
+        # (a device answers each SYNC within its period or not at all; Python nodes under
+        # emulation fall behind the master's 100 Hz, and a backlog would grow without end).
+        if SYNC_MAX_AGE_S > 0 and time.time() - timestamp > SYNC_MAX_AGE_S:
+            self.syncs_skipped += 1
             return
         with self.lock:
             if self.consumer:

@@ -63,8 +63,14 @@ stage_foreign() {
     cat "$out/check.log"
     return 1
   fi
-  # FOREIGN_MASTERS overrides the choice, e.g. "shaketable=nominal,fault" for a shorter run.
-  local masters=${FOREIGN_MASTERS:-"shaketable python=nominal"}
+  # `shaketable run` is tried on the four refusals at commissioning, which do not depend on
+  # the loop rate. Its nominal and fault scenarios need the nodes to answer every SYNC within
+  # its period: 14 Python nodes in the emulated guest hold about 5-10 Hz, the deployment's
+  # lowest accepted rate is 100 Hz (runtime::deployment::MIN_RATE_HZ), so every cycle
+  # overran and no valve status arrived in time (issue #15, still open). The python master
+  # (5 Hz, no such bound) runs the nominal scenario: the nodes themselves are proven.
+  # FOREIGN_MASTERS overrides the choice, e.g. "shaketable=nominal,fault".
+  local masters=${FOREIGN_MASTERS:-"shaketable=vendor,missing,capacity,local python=nominal"}
   echo "$masters" >"$f/masters"
   # python-canopen as a foreign master against the drive simulator: today's profile (CAN FD,
   # the EDS files of crates/canbus/interop) and the standard profile (`--profile cia408` on
@@ -77,7 +83,7 @@ stage_foreign() {
   grep -q '^interface = "vcan3"' "$f/std/deployment-std.toml" || { echo "foreign: deployment-std.toml: interfaces not set (configs/deployment-cia408.toml changed?)"; return 1; }
   {
     echo "own|--config /data/foreign/own/deployment-own.toml|probe --bus vcan0 --fd --node 1=/data/foreign/own/valve-drive.eds --map 1=0x6041,0x6381:01 --node 16@vcan1=/data/foreign/own/sensor-io.eds"
-    echo "std|--config /data/foreign/std/deployment-std.toml --profile cia408|probe --bus vcan0 --node 1=/data/foreign/std/eds/valve-408.eds --map 1=0x6041,0x6381:01 --node 11=/data/foreign/std/eds/position-406.eds --node 21=/data/foreign/std/eds/io-401.eds"
+    echo "std|--config /data/foreign/std/deployment-std.toml --profile cia408|probe --bus vcan0 --node 1=/data/foreign/std/eds/valve-408.eds --map 1=0x6041,0x6381:01 --node 11=/data/foreign/std/eds/position-406.eds --node 21=/data/foreign/std/eds/io-401.eds --map 21=0x6000:01,0x6401:01"
   } >"$f/probes"
 
   export VCAN_VM_OUT=$out
@@ -97,9 +103,9 @@ stage_foreign() {
   local summary
   summary=$(grep -E '^foreign: [0-9]+ passed, [0-9]+ failed$' "$out/foreign.txt" | tail -1)
   echo "foreign: stage took $((SECONDS - t_stage)) s"
-  # Unless overridden: six scenarios with shaketable run, the python master's nominal one and
+  # Unless overridden: four refusals with shaketable run, the python master's nominal run and
   # the two probes; fewer verdicts means something did not run.
-  local want=9 got
+  local want=7 got
   [ -n "${FOREIGN_MASTERS:-}" ] && want=1
   got=$(grep -c '^FOREIGN-VERDICT ok' "$out/foreign.txt" || true)
   if [ "$vmrc" -ne 0 ] || [ -z "$summary" ] || grep -q '^FOREIGN-VERDICT FAIL' "$out/foreign.txt" ||

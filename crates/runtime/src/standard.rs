@@ -67,6 +67,17 @@ pub enum StdCommissionError {
         /// The transfer's error (node id, object, abort code).
         error: SdoClientError,
     },
+    /// The device refused a value commissioning wrote (its SDO abort decoded).
+    Refused {
+        /// Node name.
+        node: String,
+        /// What was written.
+        what: &'static str,
+        /// The value, as written (a mapping entry decoded).
+        value: String,
+        /// The transfer's error (node id, object, abort code).
+        error: SdoClientError,
+    },
     /// The device disagrees with the deployment.
     Mismatch {
         /// Node name.
@@ -96,6 +107,12 @@ impl fmt::Display for StdCommissionError {
                 missing.join(", ")
             ),
             StdCommissionError::Sdo { node, error } => write!(f, "node {node}: {error}"),
+            StdCommissionError::Refused {
+                node,
+                what,
+                value,
+                error,
+            } => write!(f, "node {node}: writing {what} {value}: {error}"),
             StdCommissionError::Mismatch {
                 node,
                 object,
@@ -382,7 +399,24 @@ impl<T: Transport> StandardProfile<T> {
             sdo.download_u32(t, o, v, size).map_err(sdo_err)
         };
         let write_check = |t: &mut T, o: ObjAddr, v: u32, size: usize, what: &'static str| {
-            write(t, o, v, size)?;
+            sdo.download_u32(t, o, v, size).map_err(|error| {
+                let value = if what == "mapping entry" {
+                    format!(
+                        "0x{v:08X} (object 0x{:04X}:{:02X}, {} bits)",
+                        v >> 16,
+                        (v >> 8) & 0xFF,
+                        v & 0xFF
+                    )
+                } else {
+                    format!("0x{v:X}")
+                };
+                StdCommissionError::Refused {
+                    node: n.name.clone(),
+                    what,
+                    value,
+                    error,
+                }
+            })?;
             let back = read(t, o)?;
             let mask = if size >= 4 {
                 u32::MAX
