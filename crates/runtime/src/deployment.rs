@@ -273,7 +273,7 @@ pub enum Problem {
         /// The actuator's stroke, m.
         stroke: (f64, f64),
     },
-    /// Refused with a standard-profile deployment, and why.
+    /// Refused with one profile's deployment (standard or own), and why.
     Standard(&'static str),
 }
 
@@ -1008,6 +1008,16 @@ impl Deployment {
 
     fn validate_calibration(&self) -> Result<(), DeploymentError> {
         let c = &self.calibration;
+        if c.actuator.is_empty() {
+            return Err(whole(
+                "calibration",
+                Problem::Standard(
+                    "missing section `calibration`: the project's own drives need one \
+                     [[calibration.actuator]] per actuator S1 … T3 (zero, span, pressure \
+                     offsets)",
+                ),
+            ));
+        }
         for actuator in Actuator::ALL {
             let found = c
                 .actuator
