@@ -85,17 +85,21 @@ impl StdFault {
     /// `--profile cia408`: `valve-fault:S1`, `valve-glitch:S1`, `heartbeat-loss:<node>`,
     /// `silent:<node>`, `drop:<node>`, `local:S1`, `vendor:<node>`, `estop`, `hpu-fault`,
     /// where `<node>` is a node's name in the deployment or an actuator (its valve).
-    pub fn parse(s: &str, plan: &StdPlan) -> Result<StdFault, String> {
+    pub fn parse(s: &str, plan: &StdPlan) -> Result<StdFault, StdFaultError> {
         let (name, arg) = match s.split_once(':') {
             Some((n, a)) => (n, Some(a)),
             None => (s, None),
         };
-        let actuator = |a: Option<&str>| -> Result<Actuator, String> {
-            let a = a.ok_or_else(|| format!("fault `{s}`: needs an actuator (S1…T3)"))?;
-            Actuator::from_name(a).ok_or_else(|| format!("fault `{s}`: `{a}` is not S1…T3"))
+        let fail = |problem: StdFaultProblem| StdFaultError {
+            spec: s.to_string(),
+            problem,
         };
-        let node = |a: Option<&str>| -> Result<usize, String> {
-            let a = a.ok_or_else(|| format!("fault `{s}`: needs a node name"))?;
+        let actuator = |a: Option<&str>| -> Result<Actuator, StdFaultError> {
+            let a = a.ok_or_else(|| fail(StdFaultProblem::NeedsActuator))?;
+            Actuator::from_name(a).ok_or_else(|| fail(StdFaultProblem::NotAnActuator(a.into())))
+        };
+        let node = |a: Option<&str>| -> Result<usize, StdFaultError> {
+            let a = a.ok_or_else(|| fail(StdFaultProblem::NeedsNode))?;
             if let Some(i) = plan.nodes.iter().position(|n| n.name == a) {
                 return Ok(i);
             }
@@ -103,11 +107,10 @@ impl StdFault {
                 .and_then(|x| plan.actuators.get(x.index()))
                 .map(|x| x.valve)
                 .ok_or_else(|| {
-                    let names: Vec<&str> = plan.nodes.iter().map(|n| n.name.as_str()).collect();
-                    format!(
-                        "fault `{s}`: no node `{a}` (nodes: {}; or S1…T3)",
-                        names.join(", ")
-                    )
+                    fail(StdFaultProblem::NoNode {
+                        name: a.into(),
+                        nodes: plan.nodes.iter().map(|n| n.name.clone()).collect(),
+                    })
                 })
         };
         Ok(match name {
@@ -120,15 +123,62 @@ impl StdFault {
             "vendor" => StdFault::WrongVendor(node(arg)?),
             "estop" => StdFault::EstopOpen,
             "hpu-fault" => StdFault::PowerUnitFault,
-            _ => {
-                return Err(format!(
-                    "fault `{s}`: unknown (valve-fault, valve-glitch, heartbeat-loss, silent, \
-                     drop, local, vendor, estop, hpu-fault)"
-                ))
-            }
+            _ => return Err(fail(StdFaultProblem::Unknown)),
         })
     }
 }
+
+/// Why a `--fault` switch of the standard devices does not parse.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct StdFaultError {
+    /// The switch's value, as given.
+    pub spec: String,
+    /// What is wrong with it.
+    pub problem: StdFaultProblem,
+}
+
+/// What is wrong with a standard-device fault switch.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum StdFaultProblem {
+    /// The fault takes an actuator and none was given.
+    NeedsActuator,
+    /// The name given is not S1…T3.
+    NotAnActuator(String),
+    /// The fault takes a node and none was given.
+    NeedsNode,
+    /// No node of that name in the deployment.
+    NoNode {
+        /// The name given.
+        name: String,
+        /// The deployment's node names.
+        nodes: Vec<String>,
+    },
+    /// Not a fault the standard devices know.
+    Unknown,
+}
+
+impl core::fmt::Display for StdFaultError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let s = &self.spec;
+        match &self.problem {
+            StdFaultProblem::NeedsActuator => write!(f, "fault `{s}`: needs an actuator (S1…T3)"),
+            StdFaultProblem::NotAnActuator(a) => write!(f, "fault `{s}`: `{a}` is not S1…T3"),
+            StdFaultProblem::NeedsNode => write!(f, "fault `{s}`: needs a node name"),
+            StdFaultProblem::NoNode { name, nodes } => write!(
+                f,
+                "fault `{s}`: no node `{name}` (nodes: {}; or S1…T3)",
+                nodes.join(", ")
+            ),
+            StdFaultProblem::Unknown => write!(
+                f,
+                "fault `{s}`: unknown (valve-fault, valve-glitch, heartbeat-loss, silent, \
+                 drop, local, vendor, estop, hpu-fault)"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for StdFaultError {}
 
 /// A scheduled fault.
 #[derive(Debug, Clone, Copy, PartialEq)]
