@@ -299,6 +299,21 @@ impl Clock for Paced {
     }
 }
 
+/// The `<seconds>@` part of a `--fault` switch: the time and the fault's text.
+fn fault_time(s: &str) -> Result<(f64, &str), Error> {
+    let fail = |problem| Error::Fault {
+        switch: s.to_string(),
+        problem,
+    };
+    let (t, f) = s.split_once('@').ok_or_else(|| fail(FaultProblem::NoAt))?;
+    let at: f64 = t.parse().map_err(|e| fail(FaultProblem::Time(e)))?;
+    // A time that never comes (NaN, infinite, negative) is a typo, not a fault.
+    if !(0.0..=1e6).contains(&at) {
+        return Err(fail(FaultProblem::TimeRange(at)));
+    }
+    Ok((at, f))
+}
+
 /// Parses `--fault T@FAULT` switches.
 pub fn parse_faults(v: &[String]) -> Result<Vec<FaultAt>, Error> {
     v.iter()
@@ -307,12 +322,7 @@ pub fn parse_faults(v: &[String]) -> Result<Vec<FaultAt>, Error> {
                 switch: s.clone(),
                 problem,
             };
-            let (t, f) = s.split_once('@').ok_or_else(|| fail(FaultProblem::NoAt))?;
-            let at: f64 = t.parse().map_err(|e| fail(FaultProblem::Time(e)))?;
-            // A time that never comes (NaN, infinite, negative) is a typo, not a fault.
-            if !(0.0..=1e6).contains(&at) {
-                return Err(fail(FaultProblem::TimeRange(at)));
-            }
+            let (at, f) = fault_time(s)?;
             Ok(FaultAt {
                 at,
                 kind: shaketable_sim::nodes::FaultKind::parse(f)
@@ -392,15 +402,7 @@ pub fn parse_std_faults(
     use shaketable_sim::std_nodes::{StdFault, StdFaultAt};
     v.iter()
         .map(|s| {
-            let fail = |problem| Error::Fault {
-                switch: s.clone(),
-                problem,
-            };
-            let (t, f) = s.split_once('@').ok_or_else(|| fail(FaultProblem::NoAt))?;
-            let at: f64 = t.parse().map_err(|e| fail(FaultProblem::Time(e)))?;
-            if !(0.0..=1e6).contains(&at) {
-                return Err(fail(FaultProblem::TimeRange(at)));
-            }
+            let (at, f) = fault_time(s)?;
             let kind = StdFault::parse(f, plan)
                 .map_err(|m| Error::Standard(format!("--fault {s}: {m}")))?;
             Ok(StdFaultAt { at, kind })
