@@ -173,11 +173,15 @@ fn simulator(plan: &NetworkPlan, clock: MonotonicClock, ctl: Arc<SimCtl>) -> Sim
                     bits => d.inject_fault(bits),
                 }
             }
-            // A node's heartbeat timer runs beside its frame handling, so the simulator
-            // ticks after every frame: a backlog after a guest stall must not hold it back.
+            // A node's timers run beside its frame handling, so the simulator ticks after
+            // every frame. While a backlog is drained (the simulator thread was descheduled,
+            // the master was not) it ticks at the frame's kernel arrival time, as a device
+            // that had kept up would have; at the clock only once the queue is empty. Ticking
+            // at the clock mid-backlog faulted every drive of a bus on a command timeout
+            // (last command "older" than 250 ms) whenever this thread stalled that long.
             for _ in 0..64 {
                 let r = t.try_recv().unwrap();
-                let now = t.now();
+                let now = r.as_ref().map_or_else(|| t.now(), |r| r.at);
                 for d in devices.iter_mut() {
                     let silent = ctl.node(d.role()).silent.load(Ordering::Relaxed);
                     if let Some(r) = &r {
@@ -659,9 +663,20 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
                 (Some(Hold), Active),
             ]);
         }
+        let seen = transitions(a);
         check(
-            transitions(a) == want,
-            format!("{a}: every state transition seen, in order"),
+            seen == want,
+            if seen == want {
+                format!("{a}: every state transition seen, in order")
+            } else {
+                format!(
+                    "{a}: every state transition seen, in order (seen: {})",
+                    seen.iter()
+                        .map(|(_, to)| to.name())
+                        .collect::<Vec<_>>()
+                        .join(" -> ")
+                )
+            },
         );
     }
     // EMCY: S2's fault reaction and its error reset, nothing else (no drive faulted on a
@@ -675,7 +690,15 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
             ),
             (NodeRole::Drive(Actuator::S2), 0x0000, 0),
         ],
-        "EMCY from S2 on fault reaction and on reset, no other EMCY".into(),
+        format!(
+            "EMCY from S2 on fault reaction and on reset, no other EMCY (seen {}; longest \
+             simulator pass gap {:.1} ms)",
+            emcy.iter()
+                .map(|(r, c, f)| format!("{r} {c:04X} {f:04X}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            sim.max_pass_gap as f64 / 1e6
+        ),
     );
     // Heartbeat consumer: T3's silence detected once and its return too.
     let t3 = NodeRole::Drive(Actuator::T3);
