@@ -195,3 +195,84 @@ fn a_foreign_valve_fault_mid_run_is_an_emergency_stop_within_limits() {
     );
     assert!(check_commands(&r) > 0);
 }
+
+/// Every fault the simulated standard devices can raise mid-run, on the standard deployment:
+/// each ends safe with the cause the fault should give and no command on the wire beyond the
+/// limits. An emergency stop ends in the fault state (valves to their hold or fail-safe
+/// position, the power unit's dump valve open); the power unit's own fault is a controlled
+/// stop home (`Cause::reaction`), which ends finalized as with the own drives
+/// (rig_faults.rs). The cause names are the engine's (`Cause::name`).
+#[test]
+fn every_standard_device_fault_mid_run_ends_safe_with_its_cause() {
+    let (_, plan) = deployment();
+    let sensor = plan.actuators[1].position.node;
+    let valve = plan.actuators[4].valve;
+    let io = plan.io.inputs.node;
+    use shaketable_motion::safety::Reaction;
+    let cases: [(&str, StdFault, &[&str]); 8] = [
+        (
+            "valve fault (cause stays)",
+            StdFault::ValveFault(Actuator::S1),
+            &["emcy", "drive_fault"],
+        ),
+        (
+            "valve glitch (cause gone next SYNC)",
+            StdFault::ValveGlitch(Actuator::T3),
+            &["emcy", "drive_fault"],
+        ),
+        (
+            "position sensor's heartbeat lost",
+            StdFault::HeartbeatSilence(sensor),
+            &["heartbeat_lost"],
+        ),
+        (
+            "position sensor silent",
+            StdFault::Silent(sensor),
+            &["heartbeat_lost", "feedback_stale"],
+        ),
+        (
+            "valve TPDOs lost",
+            StdFault::DropTpdo(valve),
+            &["feedback_stale"],
+        ),
+        (
+            "I/O module silent",
+            StdFault::Silent(io),
+            &["heartbeat_lost", "feedback_stale"],
+        ),
+        ("E-stop chain opens", StdFault::EstopOpen, &["estop_open"]),
+        (
+            "power unit fault",
+            StdFault::PowerUnitFault,
+            &["power_unit_fault"],
+        ),
+    ];
+    let mut table = Vec::new();
+    for (what, kind, causes) in cases {
+        let r = run(&[StdFaultAt { at: 3.0, kind }], 20.0);
+        let cause = r.outcome.cause.map(|c| c.name()).unwrap_or("none");
+        let controlled = r
+            .outcome
+            .cause
+            .is_some_and(|c| c.reaction() == Reaction::ControlledStop);
+        let n = check_commands(&r);
+        println!(
+            "std fault: {what:<38} → {:?}, cause {cause}, {n} commands within limits",
+            r.outcome.state
+        );
+        table.push((what, r.outcome.state, cause, causes, n, controlled));
+    }
+    for (what, state, cause, causes, n, controlled) in table {
+        let want = if controlled {
+            State::Finalized
+        } else {
+            State::Fault
+        };
+        assert_eq!(state, want, "{what}: final state");
+        assert!(
+            causes.contains(&cause),
+            "{what}: cause {cause}, expected one of {causes:?}"
+        );
+        assert!(n > 6 * 1000, "{what}: {n} commands checked");
+    }
+}

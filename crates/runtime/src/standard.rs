@@ -570,7 +570,6 @@ impl<T: Transport> StandardProfile<T> {
                     _ => all = false,
                 }
             }
-            d.fresh = all;
             *status.spool_actual.at_mut(a) = match read(&self.buses, &at.spool_actual) {
                 Some((x, true)) => Some(x),
                 _ => None,
@@ -578,6 +577,10 @@ impl<T: Transport> StandardProfile<T> {
             let sw = at
                 .status
                 .and_then(|(b, h)| self.buses.get(b).and_then(|bus| bus.read(h)));
+            // The valve's status word is part of the drive's feedback: a valve whose TPDO
+            // stopped arriving may have faulted unseen, so its lengths and pressures do not
+            // make the drive fresh on their own (the stale-cycle watchdog counts it).
+            d.fresh = all && matches!(sw, Some((_, true)));
             if let Some((raw, _)) = sw {
                 let w = StatusWord::decode(raw as u16);
                 let state = w.state.map_or(DriveState::Fault, |s| s.drive_state());

@@ -215,3 +215,168 @@ fn a_valve_fault_mid_run_sends_emcy_and_ends_in_fault_hold() {
         Some(ValveState::Active)
     );
 }
+
+/// One phase of the state-machine walk: the target the master asks for, for this many cycles.
+struct Phase {
+    target: DriveTarget,
+    cycles: usize,
+}
+
+/// Runs `phases` with `faults` scheduled at cycle numbers (counted from the first cycle after
+/// commissioning; the bus time is found by a dry commissioning, which is deterministic on the
+/// manual clock); returns S2's states as its status word said (node side) and as the master
+/// decoded them (the `DriveState` events), each a list of changes.
+fn walk(
+    phases: &[Phase],
+    faults: &[(usize, StdFault)],
+) -> (Vec<ValveState>, Vec<DriveState>, Vec<HardwareEvent>) {
+    let (dry, ok) = rig(&[]);
+    ok.unwrap();
+    let t0 = dry.clock.now() as f64 * 1e-9;
+    let period = 1.0 / dry.plan.rate_hz;
+    let at: Vec<StdFaultAt> = faults
+        .iter()
+        .map(|(c, kind)| StdFaultAt {
+            at: t0 + (*c as f64 + 0.5) * period,
+            kind: *kind,
+        })
+        .collect();
+    let (mut r, ok) = rig(&at);
+    ok.unwrap();
+    assert_eq!(
+        r.clock.now() as f64 * 1e-9,
+        t0,
+        "commissioning is deterministic"
+    );
+    let mut ev = Vec::new();
+    let mut node_side = Vec::new();
+    for p in phases {
+        for _ in 0..p.cycles {
+            cycle(&mut r, p.target, 0.0, &mut ev);
+            let s = r.hw.nodes().valve_state(Actuator::S2).unwrap();
+            if node_side.last() != Some(&s) {
+                node_side.push(s);
+            }
+        }
+    }
+    let master_side = ev
+        .iter()
+        .filter_map(|e| match e {
+            HardwareEvent::DriveState {
+                actuator: Actuator::S2,
+                to,
+            } => Some(*to),
+            _ => None,
+        })
+        .collect();
+    (node_side, master_side, ev)
+}
+
+#[test]
+fn every_cia408_transition_and_fault_sub_state_through_the_master() {
+    use DriveTarget as T;
+    use ValveState as V;
+    let ph = |target, cycles| Phase { target, cycles };
+    // The normal states: up through HOLD to ACTIVE, down one step at a time, down from
+    // ACTIVE to DISABLED at once, back to INIT; then each fault sub-state entered from the
+    // state it belongs to (a glitch: the cause is gone by the next SYNC) and left by the R
+    // edge the master sends while the target is not ACTIVE, to DISABLED.
+    let phases = [
+        ph(T::Init, 10),     // 0..10: INIT (after the boot-up's NOT_READY)
+        ph(T::Disabled, 10), // 10..20: INIT → DISABLED
+        ph(T::Hold, 10),     // 20..30: DISABLED → HOLD
+        ph(T::Active, 10),   // 30..40: HOLD → ACTIVE
+        ph(T::Hold, 10),     // 40..50: ACTIVE → HOLD
+        ph(T::Disabled, 10), // 50..60: HOLD → DISABLED
+        ph(T::Init, 10),     // 60..70: DISABLED → INIT
+        ph(T::Active, 20),   // 70..90: INIT → HOLD → ACTIVE (ACTIVE only through HOLD)
+        ph(T::Disabled, 20), // 90..110: ACTIVE → DISABLED; glitch at 100: FAULT_DISABLED, R edge → DISABLED
+        ph(T::Hold, 20),     // 110..130: HOLD; glitch at 120: FAULT_HOLD, R edge → DISABLED, → HOLD
+        ph(T::Active, 20),   // 130..150: ACTIVE; glitch at 140: FAULT_REACTION → FAULT_HOLD
+        ph(T::Disabled, 20), // 150..170: R edge → DISABLED
+        ph(T::Active, 20),   // 170..190: HOLD → ACTIVE; glitch at 180: FAULT_REACTION → FAULT_HOLD
+        ph(T::Init, 20),     // 190..210: R edge → DISABLED → INIT
+    ];
+    let faults = [
+        (100, StdFault::ValveGlitch(Actuator::S2)),
+        (120, StdFault::ValveGlitch(Actuator::S2)),
+        (140, StdFault::ValveGlitch(Actuator::S2)),
+        (180, StdFault::ValveGlitch(Actuator::S2)),
+    ];
+    let (node_side, master_side, ev) = walk(&phases, &faults);
+    // Sampled once per cycle: where a device makes two steps within one period (INIT →
+    // HOLD → ACTIVE when asked for ACTIVE; the reset's DISABLED on the way to HOLD or INIT),
+    // one period's status word shows only where it arrived.
+    let want = [
+        V::Init,
+        V::Disabled,
+        V::Hold,
+        V::Active,
+        V::Hold,
+        V::Disabled,
+        V::Init,
+        V::Active,
+        V::Disabled,
+        V::FaultDisabled,
+        V::Disabled,
+        V::Hold,
+        V::FaultHold,
+        V::Hold,
+        V::Active,
+        V::FaultReaction,
+        V::FaultHold,
+        V::Disabled,
+        V::Active,
+        V::FaultReaction,
+        V::FaultHold,
+        V::Init,
+    ];
+    assert_eq!(node_side, want, "the valve's own states");
+    // The master decoded every change the valve made, in order (its first decoded state
+    // is the valve's first one, so it reports changes from there).
+    let node_as_drive: Vec<DriveState> = node_side.iter().map(|s| s.drive_state()).collect();
+    assert_eq!(
+        master_side.as_slice(),
+        &node_as_drive[node_as_drive.len() - master_side.len()..],
+        "master-side DriveState events vs the valve's status words"
+    );
+    assert!(master_side.len() >= want.len() - 1, "{master_side:?}");
+    // Every state of the table but NOT_READY (the self test, before the first SYNC) seen.
+    for s in ValveState::ALL {
+        if s != V::NotReady {
+            assert!(node_side.contains(&s), "{s} never entered");
+        }
+    }
+    // Four EMCYs on entering the faults (and "no error" EMCYs on the resets, CiA 301).
+    let emcy: Vec<u16> = ev
+        .iter()
+        .filter_map(|e| match e {
+            HardwareEvent::Emcy { code, .. } => Some(*code),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(emcy.iter().filter(|c| **c != 0).count(), 4, "{emcy:?}");
+}
+
+#[test]
+fn a_persistent_valve_fault_is_not_reset_by_the_r_edge() {
+    use DriveTarget as T;
+    use ValveState as V;
+    let phases = [
+        Phase {
+            target: T::Active,
+            cycles: 40,
+        },
+        Phase {
+            target: T::Hold,
+            cycles: 40,
+        },
+    ];
+    let (node_side, master_side, _) = walk(&phases, &[(30, StdFault::ValveFault(Actuator::S2))]);
+    assert_eq!(
+        node_side,
+        [V::Init, V::Active, V::FaultReaction, V::FaultHold],
+        "the cause stays: R edges every other cycle for 40 cycles leave it in FAULT_HOLD"
+    );
+    assert_eq!(master_side.last(), Some(&DriveState::FaultHold));
+}
