@@ -10,6 +10,8 @@
 # Masters ($F/masters, space-separated words MASTER or MASTER=SCENARIO,...; default python): `python` (master.py commission, the stand-in
 # that proves the nodes and the VM plumbing) and `shaketable` (`shaketable run`: the project's
 # standard master; the stage passes it only when `shaketable check` accepts the deployment).
+# `commission` (`shaketable commission`: the project's master commissions every foreign node as
+# `run` does before its loop, then leaves them pre-operational; one scenario, `all`).
 # Scenarios per master:
 #   nominal   the profile through running to finalized (exit 0)
 #   vendor    S2.valve reports vendor id 0x00000028: refused at commissioning (exit 1),
@@ -82,7 +84,11 @@ scenario() {
     tail -n +$((ml0 + 1)) /tmp/master.log >"$log"
     rc=$(sed -n "s/^MASTER-END $name rc=\([0-9]*\)$/\1/p" "$log" | tail -1)
   else
-    /bin/shaketable run --config $DEP --profile $PROFILE --telemetry /tmp/tel-$name >"$log" 2>&1 &
+    if [ "$m" = commission ]; then
+      /bin/shaketable commission --config $DEP >"$log" 2>&1 &
+    else
+      /bin/shaketable run --config $DEP --profile $PROFILE --telemetry /tmp/tel-$name >"$log" 2>&1 &
+    fi
     rpid=$!
     (sleep 150; kill -TERM $rpid 2>/dev/null) &
     wpid=$!
@@ -100,6 +106,14 @@ scenario() {
   echo "FOREIGN-TIME $tag $(awk "BEGIN{print $te - $ts}") s"
   case $expect in
     ok) [ "$rc" = 0 ] && verdict "$tag" ok "finalized (exit 0)" || verdict "$tag" FAIL "exit ${rc:-none}, expected 0" ;;
+    commissioned)
+      nodes=$(grep -c '^\[\[can.node\]\]' $DEP)
+      got=$(grep -c "^node .*vendor 0x000A11CE product .*commissioned in" "$log")
+      if [ "$rc" = 0 ] && [ "$got" = "$nodes" ]; then
+        verdict "$tag" ok "all $got foreign nodes commissioned (identity compared, modes and PDO maps read back): $(tail -1 "$log" | cut -c1-120)"
+      else
+        verdict "$tag" FAIL "exit ${rc:-none} (expected 0), $got of $nodes nodes commissioned"
+      fi ;;
     fault) [ "$rc" = 4 ] && verdict "$tag" ok "ended in the fault state (exit 4)" || verdict "$tag" FAIL "exit ${rc:-none}, expected 4 (fault)" ;;
     refuse)
       missing=
@@ -119,6 +133,7 @@ masters=python
 want() { case ",$only," in ,,|*",$1,"*) return 0 ;; *) return 1 ;; esac; }
 for spec in $masters; do
   m=${spec%%=*}; only=; [ "$m" = "$spec" ] || only=${spec#*=}
+  if [ "$m" = commission ]; then scenario $m all commissioned ""; continue; fi
   want nominal && scenario $m nominal ok ""
   want vendor && scenario $m vendor refuse "--vendor-id S2.valve=0x00000028" "S2.valve 1018 28"
   want missing && scenario $m missing refuse "--eds T1.valve=$F/eds/broken-valve-408-no6301.eds" "T1.valve 6301"

@@ -63,14 +63,19 @@ stage_foreign() {
     cat "$out/check.log"
     return 1
   fi
-  # `shaketable run` is tried on the four refusals at commissioning, which do not depend on
-  # the loop rate. Its nominal and fault scenarios need the nodes to answer every SYNC within
-  # its period: 14 Python nodes in the emulated guest hold about 5-10 Hz, the deployment's
-  # lowest accepted rate is 100 Hz (runtime::deployment::MIN_RATE_HZ), so every cycle
-  # overran and no valve status arrived in time (issue #15, still open). The python master
-  # (5 Hz, no such bound) runs the nominal scenario: the nodes themselves are proven.
+  # `shaketable commission` commissions all 14 foreign nodes (what `run` does before its loop:
+  # identities compared, device and control modes, hold set-points, PDO maps read back,
+  # heartbeats) and `shaketable run` is tried on the four refusals at commissioning; neither
+  # depends on the loop rate. Run's nominal and fault scenarios need the nodes to answer every
+  # SYNC within its period: 14 Python nodes in the emulated guest hold about 5-10 Hz (a raw
+  # socket responder, no python-canopen in the path, completed 0 of 801 rounds of 16 answers
+  # at 100 Hz and 7 of 161 at 20 Hz on this guest), the deployment's lowest accepted rate is
+  # 100 Hz (runtime::deployment::MIN_RATE_HZ, the oil column's loop delay), so every cycle
+  # overran. The python master (5 Hz, no such bound) runs the nominal scenario: the nodes'
+  # cycle behaviour is proven by it; the project's cycle on the standard profile runs in
+  # memory (crates/controller/tests/std_membus.rs).
   # FOREIGN_MASTERS overrides the choice, e.g. "shaketable=nominal,fault".
-  local masters=${FOREIGN_MASTERS:-"shaketable=vendor,missing,capacity,local python=nominal"}
+  local masters=${FOREIGN_MASTERS:-"commission shaketable=vendor,missing,capacity,local python=nominal"}
   echo "$masters" >"$f/masters"
   # python-canopen as a foreign master against the drive simulator: today's profile (CAN FD,
   # the EDS files of crates/canbus/interop) and the standard profile (`--profile cia408` on
@@ -105,7 +110,7 @@ stage_foreign() {
   echo "foreign: stage took $((SECONDS - t_stage)) s"
   # Unless overridden: four refusals with shaketable run, the python master's nominal run and
   # the two probes; fewer verdicts means something did not run.
-  local want=7 got
+  local want=8 got
   [ -n "${FOREIGN_MASTERS:-}" ] && want=1
   got=$(grep -c '^FOREIGN-VERDICT ok' "$out/foreign.txt" || true)
   if [ "$vmrc" -ne 0 ] || [ -z "$summary" ] || grep -q '^FOREIGN-VERDICT FAIL' "$out/foreign.txt" ||

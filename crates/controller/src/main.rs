@@ -93,6 +93,17 @@ enum Command {
         #[command(flatten)]
         test: TestArgs,
     },
+    /// Commission the devices on the buses the deployment names (SocketCAN only), as `run`
+    /// does before its loop, and leave them pre-operational: identities compared, modes and
+    /// PDO maps written and read back. Nothing moves; exit status 0 or 1 (refused, by name).
+    Commission {
+        /// Deployment TOML (names the CAN interfaces and the nodes).
+        #[arg(long)]
+        config: PathBuf,
+        /// Table TOML; default: the embedded reference table.
+        #[arg(long)]
+        table: Option<PathBuf>,
+    },
     /// Regenerate a report: `control` (closed-loop verification table → docs/control.md) or
     /// `test` (vibration tests in simulation: FRF, PSD, sine and replication plots and CSV
     /// into --out; without --spec the four configs/tests/ files, summary → docs/vibration.md).
@@ -286,6 +297,16 @@ fn main() -> ExitCode {
             telemetry.as_ref(),
             test,
         ),
+        Command::Commission { config, table } => {
+            let _ = tracing_subscriber::fmt()
+                .with_writer(std::io::stderr)
+                .with_ansi(false)
+                .try_init();
+            shaketable_controller::run::commission(config, table.as_deref()).map(|t| {
+                print!("{t}");
+                0
+            })
+        }
         Command::Report {
             kind,
             doc,

@@ -151,6 +151,76 @@ pub fn run(o: &RunOptions) -> Result<(String, Ending), Error> {
     })
 }
 
+/// `shaketable commission`: commissioning only, on the deployment's SocketCAN interfaces
+/// (never a simulation), as `run` does it before its loop: every node's boot-up, identity
+/// compared, modes and PDO maps written and read back, heartbeats; then every node back to
+/// NMT pre-operational. Nothing is driven: no SYNC, no PDO, the power unit untouched. What a
+/// commissioning engineer runs after wiring a new valve or sensor. Returns the per-node
+/// lines (identity, time); a refusal is `Err` with the node, object and value. Not real-time
+/// safe.
+pub fn commission(deployment: &Path, table: Option<&Path>) -> Result<String, Error> {
+    let base = crate::setup::Base::load(table, Some(deployment))?;
+    let dep = &base.deployment;
+    let c = Commissioning {
+        heartbeat_period_ms: dep.can.heartbeat_period_ms,
+        heartbeat_timeout_ms: dep.can.heartbeat_timeout_ms,
+        timeout_ns: BOOT_TIMEOUT_NS,
+    };
+    let clock = RtClock::new();
+    let t0 = Instant::now();
+    let mut text = String::new();
+    if let Some(sp) = base.standard.clone() {
+        let transports = crate::setup::open_std_buses(&sp, clock.transport_clock())?;
+        for b in &sp.buses {
+            println!(
+                "bus {} on {} (classic, {} kbit/s, standard profile)",
+                b.name,
+                b.interface,
+                b.bitrate / 1000
+            );
+        }
+        let mut hw = StandardProfile::new(*sp, transports);
+        let n = hw.commission(&c)?;
+        for (i, node) in hw.plan().nodes.iter().enumerate() {
+            if let Some(Some(id)) = hw.identities().get(i) {
+                text.push_str(&format!(
+                    "node {} ({} id {} on {}): vendor 0x{:08X} product 0x{:08X} revision {} \
+                     serial {}, commissioned in {} ms\n",
+                    node.name,
+                    node.profile.name(),
+                    node.node_id,
+                    hw.plan().buses[node.bus].name,
+                    id.vendor_id,
+                    id.product_code,
+                    id.revision.map_or("?".into(), |r| format!("0x{r:08X}")),
+                    id.serial.map_or("?".into(), |s| format!("0x{s:08X}")),
+                    id.commission_ns / 1_000_000
+                ));
+            }
+        }
+        hw.shutdown();
+        text.push_str(&format!(
+            "commissioned {n} standard nodes in {:.1} s; all back in NMT pre-operational\n",
+            t0.elapsed().as_secs_f64()
+        ));
+        return Ok(text);
+    }
+    let plan = &base.plan;
+    let transports = open_buses(plan, clock.transport_clock(), |b| {
+        BusMaster::new(plan, b).accepted_cob_ids()
+    })?;
+    let cfg = base.runtime_config();
+    let decode = base.decode(&cfg);
+    let mut hw = OwnProfile::new(Network::new(plan, transports), decode, cfg.mode);
+    let n = hw.commission(&c)?;
+    hw.shutdown();
+    text.push_str(&format!(
+        "commissioned {n} nodes (own drive profile) in {:.1} s; all back in NMT pre-operational\n",
+        t0.elapsed().as_secs_f64()
+    ));
+    Ok(text)
+}
+
 /// The run on hardware `hw`: commissioning, the loop, shutdown and the report; `bus_lines`
 /// adds the hardware's own lines to the report.
 fn drive<H: Hardware>(
