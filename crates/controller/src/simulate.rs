@@ -226,6 +226,20 @@ where
         fault_hold_cycles: (dep.lifecycle.depressurise_s * dep.loop_.rate_hz) as u64,
     };
     let outcome = if o.realtime {
+        // Paced on the real clock, the loop thread (this one: it also steps the plant) takes
+        // the deployment's `[loop]` real-time settings exactly as `run` does, so the jitter a
+        // paced simulation reports is the one the rack PC's loop would see.
+        let rtr = shaketable_runtime::rt::setup(
+            dep.loop_.fifo_priority,
+            &dep.loop_.cpu_affinity,
+            dep.loop_.mlockall,
+        );
+        for l in &rtr.lines {
+            println!("{l}");
+        }
+        if rtr.degraded && dep.loop_.require_realtime {
+            return Err(Error::Realtime);
+        }
         let rc = RtClock::new();
         let base = rc.now();
         // Real-time pacing: the in-memory bus's clock follows the real one every cycle.
