@@ -189,7 +189,7 @@ fn drive_sim_standard(o: &DriveSimOptions) -> Result<String, Error> {
         transports.push(t);
     }
     let mut sim = StdNodes::new(&plan, transports, plant)
-        .map_err(|e| Error::Standard(e.to_string()))?
+        .map_err(|e| Error::Standard(crate::error::StandardSetup::Devices(e)))?
         .with_faults(&faults);
     for (bi, b) in plan.buses.iter().enumerate() {
         let names: Vec<String> = plan

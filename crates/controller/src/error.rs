@@ -73,9 +73,8 @@ pub enum Error {
     },
     /// A simulated bus's transport failed.
     Transport(TransportError),
-    /// The simulated standard devices cannot be set up or commissioned (the message names
-    /// the file, node, object or switch).
-    Standard(String),
+    /// The simulated standard devices cannot be set up (names the file, node or switch).
+    Standard(StandardSetup),
     /// A SocketCAN interface the deployment names cannot be opened.
     OpenBus {
         /// The bus's name in the deployment.
@@ -208,7 +207,7 @@ impl core::fmt::Display for Error {
                 ),
             },
             Error::Transport(e) => write!(f, "simulated bus: {e}"),
-            Error::Standard(m) => f.write_str(m),
+            Error::Standard(e) => e.fmt(f),
             Error::OpenBus {
                 bus,
                 interface,
@@ -423,5 +422,53 @@ mod tests {
             problem: FaultProblem::Time("x".parse::<f64>().unwrap_err()),
         };
         assert!(e.to_string().starts_with("--fault x@drop:S1: "), "{e}");
+    }
+}
+
+/// Why the simulated standard devices cannot be set up (`simulate` and
+/// `shaketable-drive-sim --profile cia408` on a standard deployment).
+#[derive(Debug)]
+pub enum StandardSetup {
+    /// `simulate --fault` takes the own drives' faults; a standard deployment's devices take
+    /// theirs in `shaketable-drive-sim --profile cia408`.
+    OwnFaultsOnStandard,
+    /// `--profile cia408` without `--config`: the embedded default is the own drives'.
+    NeedsDeployment,
+    /// The deployment given has no standard node.
+    NotStandard {
+        /// The deployment file.
+        file: PathBuf,
+    },
+    /// A node's EDS cannot be served as a slave.
+    Devices(shaketable_canbus::standard::slave::SlaveError),
+    /// A `--fault` switch of the standard devices is malformed.
+    Fault {
+        /// The switch as given.
+        switch: String,
+        /// What is wrong.
+        error: shaketable_sim::std_nodes::StdFaultError,
+    },
+}
+
+impl std::fmt::Display for StandardSetup {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            StandardSetup::OwnFaultsOnStandard => f.write_str(
+                "simulate: the --fault switches are the project's own drives'; a standard \
+                 deployment's devices take theirs in shaketable-drive-sim --profile cia408",
+            ),
+            StandardSetup::NeedsDeployment => f.write_str(
+                "the standard devices need a standard deployment: --config \
+                 configs/deployment-cia408.toml (the embedded default is the project's own drives)",
+            ),
+            StandardSetup::NotStandard { file } => write!(
+                f,
+                "{}: not a standard deployment (no [[can.node]] has `profile = ...`); \
+                 the project's own drives are served with --profile own",
+                file.display()
+            ),
+            StandardSetup::Devices(e) => write!(f, "simulated standard devices: {e}"),
+            StandardSetup::Fault { switch, error } => write!(f, "--fault {switch}: {error}"),
+        }
     }
 }

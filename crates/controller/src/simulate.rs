@@ -22,7 +22,7 @@ use shaketable_sim::hardware::SimHardware;
 use shaketable_sim::nodes::FaultAt;
 use shaketable_sim::PlantModel;
 
-use crate::error::{Error, FaultProblem};
+use crate::error::{Error, FaultProblem, StandardSetup};
 use crate::setup::{Headline, Inputs, Play, Setup, Telemetry, What};
 
 /// Longest wait for every simulated node's boot-up while commissioning, ns.
@@ -109,11 +109,7 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, Error> {
         // A standard deployment: the standard profile over the simulated CiA 408 / 406 / 401
         // devices, each a CiA 301 slave on its EDS, on classic in-memory buses.
         if !o.faults.is_empty() {
-            return Err(Error::Standard(
-                "simulate: the --fault switches are the project's own drives'; a standard \
-                 deployment's devices take theirs in shaketable-drive-sim --profile cia408"
-                    .into(),
-            ));
+            return Err(Error::Standard(StandardSetup::OwnFaultsOnStandard));
         }
         let buses: Vec<MemBus> = (0..sp.buses.len())
             .map(|i| MemBus::new(clock.clone(), i))
@@ -121,7 +117,7 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, Error> {
         let master_ports: Vec<MemPort> = buses.iter().map(|b| b.port(false)).collect();
         let sim_ports: Vec<MemPort> = buses.iter().map(|b| b.port(false)).collect();
         let nodes = shaketable_sim::std_nodes::StdNodes::new(&sp, sim_ports, plant)
-            .map_err(|e| Error::Standard(e.to_string()))?;
+            .map_err(|e| Error::Standard(StandardSetup::Devices(e)))?;
         let hw = shaketable_sim::hardware::SimStdHardware::new(&sp, master_ports, nodes, None)?;
         let played = Played {
             base,
@@ -372,11 +368,7 @@ pub(crate) fn standard_setup(
     let table_config = crate::setup::load_table(table)?;
     let t = table_config.table;
     let Some(path) = deployment else {
-        return Err(Error::Standard(
-            "the standard devices need a standard deployment: --config \
-             configs/deployment-cia408.toml (the embedded default is the project's own drives)"
-                .into(),
-        ));
+        return Err(Error::Standard(StandardSetup::NeedsDeployment));
     };
     let dep = Deployment::from_path(path)?;
     let plan = match dep.plan().map_err(|error| Error::Can {
@@ -385,11 +377,9 @@ pub(crate) fn standard_setup(
     })? {
         Plan::Standard(p) => *p,
         Plan::Own(_) => {
-            return Err(Error::Standard(format!(
-                "{}: not a standard deployment (no [[can.node]] has `profile = ...`); \
-                 the project's own drives are served with --profile own",
-                path.display()
-            )))
+            return Err(Error::Standard(StandardSetup::NotStandard {
+                file: path.to_path_buf(),
+            }))
         }
     };
     let controller = dep.controller_config()?;
@@ -417,8 +407,12 @@ pub fn parse_std_faults(
     v.iter()
         .map(|s| {
             let (at, f) = fault_time(s)?;
-            let kind = StdFault::parse(f, plan)
-                .map_err(|m| Error::Standard(format!("--fault {s}: {m}")))?;
+            let kind = StdFault::parse(f, plan).map_err(|error| {
+                Error::Standard(StandardSetup::Fault {
+                    switch: s.clone(),
+                    error,
+                })
+            })?;
             Ok(StdFaultAt { at, kind })
         })
         .collect()
