@@ -609,7 +609,7 @@ impl<T: Transport> StandardProfile<T> {
         }) {
             status.inputs = Some(IoInputs((v as u8) & 0x0F));
         }
-        status.rtt_max_ns = 0;
+        status.rtt_max_ns = self.buses.iter().map(StdBus::rtt_max_ns).max().unwrap_or(0);
     }
 }
 
@@ -816,5 +816,10 @@ impl ReadStatus {
     /// Each valve's spool actual value, when fresh this period.
     pub fn spool_actual(&self) -> &PerActuator<Option<f64>> {
         &self.spool_actual
+    }
+    /// The slowest feedback round trip of this period over all buses, ns (SYNC to the last
+    /// fresh TPDO on the standard profile).
+    pub fn rtt_max_ns(&self) -> u64 {
+        self.rtt_max_ns
     }
 }

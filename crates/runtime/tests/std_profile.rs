@@ -260,10 +260,15 @@ impl Dev {
     }
 }
 
-struct Devs(Vec<Dev>);
+/// The devices; with `delay`, each answers a SYNC that long after it (the bus clock moves
+/// on by that much before they run once a SYNC is pending), so round trips are measurable.
+struct Devs(Vec<Dev>, Option<(ManualClock, u64)>);
 
 impl Peers for Devs {
     fn run(&mut self) {
+        if let Some((clock, delay)) = &self.1 {
+            clock.advance(*delay);
+        }
         for d in &mut self.0 {
             d.run();
         }
@@ -273,6 +278,14 @@ impl Peers for Devs {
 type Port = WithPeers<MemPort, Devs>;
 
 fn rig(plan: &StdPlan, quirks: &[(&str, Quirks)]) -> (StandardProfile<Port>, ManualClock) {
+    let (hw, clock, _) = rig_devs(plan, quirks);
+    (hw, clock)
+}
+
+type Rig = (StandardProfile<Port>, ManualClock, Rc<RefCell<Devs>>);
+
+/// As [`rig`], with the devices at hand.
+fn rig_devs(plan: &StdPlan, quirks: &[(&str, Quirks)]) -> Rig {
     let clock = ManualClock::new();
     let buses: Vec<MemBus> = (0..plan.buses.len())
         .map(|i| MemBus::new(clock.clone(), i))
@@ -290,7 +303,7 @@ fn rig(plan: &StdPlan, quirks: &[(&str, Quirks)]) -> (StandardProfile<Port>, Man
             Dev::new(plan, i, buses[n.bus].port(false), q)
         })
         .collect();
-    let devs = Rc::new(RefCell::new(Devs(devs)));
+    let devs = Rc::new(RefCell::new(Devs(devs, None)));
     let ports: Vec<Port> = masters
         .into_iter()
         .map(|m| WithPeers::new(m, devs.clone()))
@@ -298,6 +311,7 @@ fn rig(plan: &StdPlan, quirks: &[(&str, Quirks)]) -> (StandardProfile<Port>, Man
     (
         StandardProfile::new(plan.clone(), ports).with_sdo_timeout(50 * MS),
         clock,
+        devs,
     )
 }
 
@@ -396,6 +410,8 @@ fn stale_without_a_tpdo_after_this_sync() {
     hw.read(t0 + 700_000, &mut m, &mut st).unwrap();
     assert!(m.drives.at(Actuator::S1).fresh);
     assert!(st.inputs().is_some());
+    // The round trip: SYNC to the last TPDO of the period, within the read's deadline.
+    assert!(st.rtt_max_ns() <= 700_000, "{}", st.rtt_max_ns());
     // Every node pre-operational: the next period's SYNC finds no TPDO, and last period's
     // values are not taken as this period's.
     hw.shutdown();
@@ -404,6 +420,7 @@ fn stale_without_a_tpdo_after_this_sync() {
     hw.read(t1 + 700_000, &mut m, &mut st).unwrap();
     assert!(Actuator::ALL.iter().all(|a| !m.drives.at(*a).fresh));
     assert!(st.inputs().is_none());
+    assert_eq!(st.rtt_max_ns(), 0, "no TPDO after this period's SYNC");
 }
 
 fn refused(quirks: Quirks, node: &str) -> String {
@@ -504,4 +521,30 @@ fn heartbeat_loss_and_emcy_become_events_of_the_actuator() {
     );
     // The EMCY sent at start was drained by commissioning; every other actuator is fresh.
     assert!(m.drives.at(Actuator::T1).fresh);
+}
+
+#[test]
+fn the_round_trip_is_sync_to_the_last_tpdo_of_the_period() {
+    let plan = plan();
+    let (mut hw, clock, devs) = rig_devs(&plan, &[]);
+    hw.commission(&commissioning()).expect("commissioning");
+    let mut m = Measurements::zero();
+    let mut st = ReadStatus::default();
+    // Answered at the SYNC's own instant on the manual clock: a round trip of 0.
+    let t0 = hw.now();
+    hw.read(t0 + 700_000, &mut m, &mut st).unwrap();
+    assert!(m.drives.at(Actuator::S1).fresh);
+    assert_eq!(st.rtt_max_ns(), 0);
+    // The bus clock moves 40 µs each time the devices run: the round trip is what the
+    // receive timestamps give, a multiple of it, within the read's deadline.
+    devs.borrow_mut().1 = Some((clock.clone(), 40_000));
+    clock.advance(1_000_000);
+    let t1 = hw.now();
+    hw.read(t1 + 700_000, &mut m, &mut st).unwrap();
+    assert!(m.drives.at(Actuator::S1).fresh);
+    let rtt = st.rtt_max_ns();
+    assert!(
+        (40_000..=700_000).contains(&rtt) && rtt % 40_000 == 0,
+        "{rtt}"
+    );
 }

@@ -230,6 +230,22 @@ impl<T: Transport> StdBus<T> {
         self.tpdos.iter().all(|s| self.is_fresh_at(s.at))
     }
 
+    /// The longest time from this period's SYNC to a TPDO that arrived after it, ns (0 when
+    /// none has): the bus's round trip, SYNC to the slowest device's answer, as the receive
+    /// timestamps give it. Allocation-free.
+    pub fn rtt_max_ns(&self) -> Nanos {
+        let Some(s) = self.sync_at else {
+            return 0;
+        };
+        self.tpdos
+            .iter()
+            .filter_map(|p| p.at)
+            .filter(|a| *a >= s)
+            .map(|a| a - s)
+            .max()
+            .unwrap_or(0)
+    }
+
     fn is_fresh_at(&self, at: Option<Nanos>) -> bool {
         matches!((at, self.sync_at), (Some(a), Some(s)) if a >= s)
     }
