@@ -68,7 +68,8 @@ stage_foreign() {
   # heartbeats) and `shaketable run` is tried on the four refusals at commissioning; neither
   # depends on the loop rate. Run's nominal and fault scenarios need the nodes to answer every
   # SYNC within its period: 14 Python nodes in the emulated guest hold about 5-10 Hz (a raw
-  # socket responder, no python-canopen in the path, completed 0 of 801 rounds of 16 answers
+  # socket responder, no python-canopen in the path, scripts/foreign/responder-bench.sh,
+  # completed 0 of 801 rounds of 16 answers
   # at 100 Hz and 7 of 161 at 20 Hz on this guest), the deployment's lowest accepted rate is
   # 100 Hz (runtime::deployment::MIN_RATE_HZ, the oil column's loop delay), so every cycle
   # overran. The python master (5 Hz, no such bound) runs the nominal scenario: the nodes'
