@@ -144,6 +144,8 @@ pub fn equaliser(frame: usize) -> shaketable_vibration::random::RandomControl {
             abort_ramp_s: 1.0,
         },
         seed: 1,
+        matrix: Default::default(),
+        shaping: Default::default(),
     };
     RandomControl::new(cfg, &frf, fs).unwrap_or_else(|e| panic!("{e}"))
 }

@@ -188,6 +188,8 @@ fn random_cfg(frame: usize, full_s: f64) -> RandomConfig {
             abort_ramp_s: 1.0,
         },
         seed: 5,
+        matrix: Default::default(),
+        shaping: Default::default(),
     }
 }
 
@@ -560,5 +562,184 @@ fn sine_sweep_holds_amplitude_through_a_pure_delay() {
     assert!(n > 100, "{n} fits");
     for d in 0..6 {
         assert!(e[d] <= 0.03, "{}: {:.4}", DOF_NAMES[d], e[d]);
+    }
+}
+
+/// The simulated rig with every drive and control sample recorded (for independent
+/// recomputation of what the controller reports).
+struct Recording {
+    rig: SimRig,
+    drive: Vec<[f64; 6]>,
+    control: Vec<[f64; 6]>,
+}
+
+impl shaketable_vibration::rig::Rig for Recording {
+    fn rate(&self) -> f64 {
+        self.rig.rate()
+    }
+    fn channels(&self) -> usize {
+        self.rig.channels()
+    }
+    fn step(
+        &mut self,
+        drive: &[f64; 6],
+    ) -> Result<shaketable_vibration::rig::Response, shaketable_vibration::rig::RigFault> {
+        let r = self.rig.step(drive)?;
+        self.drive.push(*drive);
+        self.control.push(r.control);
+        Ok(r)
+    }
+}
+
+/// The samples of the verification frames' hops (each frame's last n/2 samples).
+fn verified_samples(res: &shaketable_vibration::random::RandomResult, rec: &[[f64; 6]], hop: usize) -> Vec<[f64; 6]> {
+    let mut out = Vec::new();
+    for f in res.frames.iter().filter(|f| f.verified) {
+        let end = (f.time * 1000.0).round() as usize;
+        out.extend_from_slice(&rec[end - hop..end]);
+    }
+    out
+}
+
+/// Kurtosis and crest factor by the direct two-pass formulas.
+fn kurtosis_crest(x: &[f64]) -> (f64, f64) {
+    let n = x.len() as f64;
+    let m = x.iter().sum::<f64>() / n;
+    let m2 = x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / n;
+    let m4 = x.iter().map(|v| (v - m).powi(4)).sum::<f64>() / n;
+    let peak = x.iter().map(|v| (v - m).abs()).fold(0.0, f64::max);
+    (m4 / (m2 * m2), peak / m2.sqrt())
+}
+
+#[test]
+fn a_correlated_sdm_is_met_within_its_coherence_and_phase_tolerances() {
+    use shaketable_vibration::random::wrap_deg;
+    use shaketable_vibration::sdm::{measured_sdm, Breakpoints, PairReference};
+    let mut r = rig();
+    let h = frf(&mut r, 1024);
+    let mut cfg = random_cfg(1024, 60.0);
+    // z–pitch: ordinary coherence 0.8 at +30° over 5–30 Hz, uncorrelated elsewhere; every
+    // other pair uncorrelated.
+    cfg.matrix.pairs = vec![PairReference {
+        a: 2,
+        b: 4,
+        coherence: Breakpoints {
+            points: vec![(5.0, 0.8), (30.0, 0.8)],
+        },
+        phase_deg: Breakpoints {
+            points: vec![(5.0, 30.0)],
+        },
+    }];
+    cfg.shaping.clip_sigma = Some(5.0);
+    let mut rec = Recording {
+        rig: r,
+        drive: vec![],
+        control: vec![],
+    };
+    let res = run_random(&mut rec, &h, &cfg, &mut |_, _, _| {}).unwrap();
+    let dev = res.max_deviation_db();
+    let p = &res.pairs[0];
+    println!(
+        "abort {:?}; verification frames {} (ν = {:.0}); max dev {dev:?}; coherence error {:.3}, phase error {:.1}°",
+        res.abort,
+        res.verification_frames,
+        res.verification_dof(),
+        p.max_coherence_error(),
+        p.max_phase_error_deg()
+    );
+    assert!(res.abort.is_none(), "{:?}", res.abort);
+    assert!(res.verification_frames >= 60);
+    for d in 0..6 {
+        assert!(dev[d] <= 3.0, "{}: {:.2} dB", DOF_NAMES[d], dev[d]);
+    }
+    // Tolerances: |γ̂² − γ²| ≤ 0.1 on every line of the band (0.8 inside 5–30 Hz, 0 outside),
+    // phase within ±10° where the reference coherence is 0.8. With ν ≈ 120 the estimate's own
+    // standard deviation is √2·γ(1−γ²)/√(ν/2) ≈ 0.033 at γ² = 0.8, 4.3° in phase.
+    let mut inside = 0;
+    for (i, f) in res.frequency.iter().enumerate() {
+        let (c, rc) = (p.coherence[i], p.reference_coherence[i]);
+        assert!((c - rc).abs() <= 0.1, "{f:.2} Hz: γ² {c:.3} vs {rc}");
+        if rc > 0.5 {
+            inside += 1;
+            let e = wrap_deg(p.phase_deg[i] - 30.0);
+            assert!(e.abs() <= 10.0, "{f:.2} Hz: phase {:.1}°", p.phase_deg[i]);
+        }
+    }
+    assert!(inside >= 20, "{inside} lines at 0.8");
+    // Independently: the Welch SDM of the recorded control over the verification frames.
+    let hop = cfg.frame / 2;
+    let first = res.frames.iter().find(|f| f.verified).unwrap();
+    let last = res.frames.iter().rev().find(|f| f.verified).unwrap();
+    let (s, e) = (
+        (first.time * 1000.0).round() as usize - cfg.frame,
+        (last.time * 1000.0).round() as usize,
+    );
+    let k0 = (res.frequency[0] / (1000.0 / cfg.frame as f64)).round() as usize;
+    let m = measured_sdm(
+        &rec.control[s..e],
+        cfg.frame,
+        1000.0,
+        (k0, k0 + res.frequency.len() - 1),
+        12,
+    )
+    .unwrap();
+    assert_eq!(m.frames, res.verification_frames);
+    let zp = m.pairs.iter().find(|q| (q.a, q.b) == (2, 4)).unwrap();
+    for (i, f) in res.frequency.iter().enumerate() {
+        let (g2, ph) = zp.at(*f);
+        assert!((g2 - p.coherence[i]).abs() < 1e-6, "{f} Hz: {g2} vs {}", p.coherence[i]);
+        if p.reference_coherence[i] > 0.5 {
+            assert!(wrap_deg(ph.to_degrees() - p.phase_deg[i]).abs() < 1e-4);
+        }
+    }
+    // The drive was clipped at 5σ: no drive sample beyond 5 of its DOF's standard deviations
+    // over the full-level part (the σ recomputed from the samples; 1 % slack for the
+    // estimate).
+    let full = &rec.drive[s..e];
+    for d in 0..6 {
+        let x: Vec<f64> = full.iter().map(|v| v[d]).collect();
+        let sd = (x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64).sqrt();
+        let peak = x.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        assert!(peak <= 5.0 * 1.01 * sd, "{}: peak {peak} vs σ {sd}", DOF_NAMES[d]);
+    }
+    // The reported kurtosis and crest factor are those of the verification samples.
+    let v = verified_samples(&res, &rec.control, hop);
+    assert_eq!(v.len(), res.samples);
+    for d in 0..6 {
+        let x: Vec<f64> = v.iter().map(|s| s[d]).collect();
+        let (k, c) = kurtosis_crest(&x);
+        assert!((k - res.kurtosis[d]).abs() < 1e-6 * k, "{}: {k} vs {}", DOF_NAMES[d], res.kurtosis[d]);
+        assert!((c - res.crest[d]).abs() < 1e-6 * c);
+    }
+}
+
+#[test]
+fn kurtosis_control_reaches_its_target_and_keeps_the_psd() {
+    let mut r = rig();
+    let h = frf(&mut r, 1024);
+    let mut cfg = random_cfg(1024, 60.0);
+    cfg.shaping.kurtosis = Some(5.0);
+    let mut rec = Recording {
+        rig: r,
+        drive: vec![],
+        control: vec![],
+    };
+    let res = run_random(&mut rec, &h, &cfg, &mut |_, _, _| {}).unwrap();
+    let dev = res.max_deviation_db();
+    println!(
+        "abort {:?}; max dev {dev:?}; kurtosis {:?}; crest {:?}",
+        res.abort, res.kurtosis, res.crest
+    );
+    assert!(res.abort.is_none(), "{:?}", res.abort);
+    // Independently: the kurtosis of the recorded control samples over the second half of
+    // the full level (the loop has converged), by the direct formula.
+    let hop = cfg.frame / 2;
+    let v = verified_samples(&res, &rec.control, hop);
+    let half = &v[v.len() / 2..];
+    for d in 0..6 {
+        assert!(dev[d] <= 3.0, "{}: {:.2} dB", DOF_NAMES[d], dev[d]);
+        let x: Vec<f64> = half.iter().map(|s| s[d]).collect();
+        let (k, _) = kurtosis_crest(&x);
+        assert!((k - 5.0).abs() <= 0.5, "{}: kurtosis {k:.2}", DOF_NAMES[d]);
     }
 }

@@ -153,12 +153,46 @@ pub enum VibError {
         /// What the maker said.
         reason: String,
     },
+    /// The random reference's spectral density matrix is not positive semi-definite:
+    /// pair a–b (with the pairs before it) makes it indefinite at `frequency`.
+    NotPositiveSemidefinite {
+        /// First DOF of the pair.
+        a: usize,
+        /// Second DOF.
+        b: usize,
+        /// Line frequency, Hz.
+        frequency: f64,
+        /// Smallest eigenvalue of the normalised matrix (coherences and phases) there.
+        eigenvalue: f64,
+    },
+    /// A pair of the random reference cannot be used.
+    PairUnusable {
+        /// First DOF.
+        a: usize,
+        /// Second DOF.
+        b: usize,
+        /// Why.
+        why: &'static str,
+    },
 }
 
 impl core::fmt::Display for VibError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             VibError::Spec(e) => write!(f, "{e}"),
+            VibError::NotPositiveSemidefinite {
+                a,
+                b,
+                frequency,
+                eigenvalue,
+            } => write!(
+                f,
+                "random.pair {}: the reference spectral density matrix is not positive semi-definite at {frequency:.3} Hz (smallest eigenvalue of its coherence matrix {eigenvalue:.4})",
+                crate::sdm::pair_name(*a, *b)
+            ),
+            VibError::PairUnusable { a, b, why } => {
+                write!(f, "random.pair {}: {why}", crate::sdm::pair_name(*a, *b))
+            }
             VibError::Record(e) => write!(f, "{e}"),
             VibError::FrfFile(e) => write!(f, "{e}"),
             VibError::NotPositive { field, value } => {

@@ -24,6 +24,12 @@ pub(crate) struct Synth {
     tail: [Vec<f64>; 6],
     out: [Vec<f64>; 6],
     pos: usize,
+    /// Hard clip of the output at this many standard deviations (`None`: off).
+    clip: Option<f64>,
+    /// Mean square of each channel's previous frame (before windowing).
+    last_ms: [f64; 6],
+    /// Output samples clipped per channel.
+    clipped: [u64; 6],
 }
 
 impl Synth {
@@ -38,7 +44,24 @@ impl Synth {
             tail: core::array::from_fn(|_| vec![0.0; n / 2]),
             out: core::array::from_fn(|_| vec![0.0; n / 2]),
             pos: n / 2,
+            clip: None,
+            last_ms: [0.0; 6],
+            clipped: [0; 6],
         })
+    }
+
+    /// Clips every output sample at `sigma` times the channel's standard deviation at that
+    /// sample (`None`: no clipping). The standard deviation is the expected one, not an
+    /// estimate: a frame of random-phase lines has the mean square Σ|x_i|²/n that Parseval
+    /// gives its lines, and at sample i of a hop the two overlapping frames contribute
+    /// w_late² ms_prev + w_early² ms_new.
+    pub(crate) fn set_clip(&mut self, sigma: Option<f64>) {
+        self.clip = sigma;
+    }
+
+    /// Output samples clipped so far per channel.
+    pub(crate) fn clipped(&self) -> [u64; 6] {
+        self.clipped
     }
 
     /// True when the current hop is used up and [`Synth::push_frame`] must be called.
@@ -65,13 +88,31 @@ impl Synth {
             // The real inverse implies the conjugate upper half and drops the imaginary
             // parts of DC and Nyquist.
             self.fft.inverse(&mut self.lines, &mut self.frame);
+            let ms = self.frame.iter().map(|v| v * v).sum::<f64>() / n.max(1) as f64;
+            let prev = self.last_ms.get(d).copied().unwrap_or(0.0);
+            let mut clipped = 0u64;
             for (i, (o, t)) in out.iter_mut().zip(tail.iter_mut()).enumerate() {
                 let w0 = self.window.get(i).copied().unwrap_or(0.0);
                 let w1 = self.window.get(i + hop).copied().unwrap_or(0.0);
                 let a = self.frame.get(i).copied().unwrap_or(0.0);
                 let b = self.frame.get(i + hop).copied().unwrap_or(0.0);
                 *o = *t + w0 * a;
+                if let Some(k) = self.clip {
+                    // w0 rises and w1 = w0 of the previous frame's second half falls:
+                    // the previous frame's weight at sample i is cos² = 1 − w0².
+                    let lim = k * ((1.0 - w0 * w0) * prev + w0 * w0 * ms).max(0.0).sqrt();
+                    if o.abs() > lim {
+                        *o = o.signum() * lim;
+                        clipped += 1;
+                    }
+                }
                 *t = w1 * b;
+            }
+            if let Some(m) = self.last_ms.get_mut(d) {
+                *m = ms;
+            }
+            if let Some(c) = self.clipped.get_mut(d) {
+                *c += clipped;
             }
         }
         self.pos = 0;
@@ -136,6 +177,21 @@ impl Analyzer {
             .get(d)
             .and_then(|s| s.get(k))
             .map_or(0.0, |c| edge * self.scale * c.norm_sqr())
+    }
+
+    /// Cross-spectral density G_ij of line `k` of the last frame, unit²/Hz (one-sided):
+    /// the scaled Y_i Y_j*.
+    pub(crate) fn cross(&self, i: usize, j: usize, k: usize) -> C {
+        let n = self.fft.len();
+        let edge = if k == 0 || k == n / 2 { 0.5 } else { 1.0 };
+        let y = |d: usize| {
+            self.spectrum
+                .get(d)
+                .and_then(|s| s.get(k))
+                .copied()
+                .unwrap_or_default()
+        };
+        y(i) * y(j).conj() * (edge * self.scale)
     }
 
     /// Adds one sample; returns true when a new frame was analysed (every hop once the first

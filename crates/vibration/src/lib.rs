@@ -24,6 +24,7 @@ pub mod levels;
 pub mod online;
 pub mod random;
 pub mod rig;
+pub mod sdm;
 pub mod sequence;
 pub mod sine;
 pub mod spec;

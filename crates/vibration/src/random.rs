@@ -20,7 +20,8 @@ use super::frames::{line_amplitude, Analyzer, Synth};
 use super::frf::Frf;
 use super::levels::{LevelControl, Phase, Schedule};
 use super::rig::{Rig, RigFault};
-use super::spectral::{CMatrix6, CVector6, C};
+use super::sdm::{self, ReferenceMatrix, MAX_PAIRS, MIN_PHASE_COHERENCE};
+use super::spectral::{CMatrix6, CVector6, RealFft, C};
 use super::{Tolerance, VibError, DOF_NAMES};
 use core::f64::consts::PI;
 use shaketable_motion::profile::signal::{Noise, PsdTable};
@@ -64,6 +65,33 @@ pub struct RandomConfig {
     pub schedule: Schedule,
     /// Seed of the phases ([`Noise`]: the same seed gives the same drive).
     pub seed: u64,
+    /// The reference's coherence and phase per DOF pair, with their tolerances (default:
+    /// none, a diagonal reference).
+    pub matrix: ReferenceMatrix,
+    /// Drive clipping and kurtosis control (default: off).
+    pub shaping: DriveShaping,
+}
+
+/// Drive sigma clipping and kurtosis control of a random test.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct DriveShaping {
+    /// Clip each drive channel at this many of its standard deviations (`None`: off).
+    pub clip_sigma: Option<f64>,
+    /// Target kurtosis of the control accelerations (`None`: Gaussian drive, kurtosis 3).
+    pub kurtosis: Option<f64>,
+}
+
+/// The coherence and phase check of one pair on one frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PairFrame {
+    /// Largest |γ̂² − γ²_ref| over the band.
+    pub coherence_dev: f64,
+    /// Largest |phase error| over the lines with γ²_ref ≥ [`MIN_PHASE_COHERENCE`], degrees.
+    pub phase_dev_deg: f64,
+    /// Lines beyond the coherence or phase warning band.
+    pub warnings: usize,
+    /// Lines beyond the coherence or phase abort band.
+    pub aborts: usize,
 }
 
 /// One analysed frame.
@@ -85,6 +113,13 @@ pub struct FrameRecord {
     pub aborts: [usize; 6],
     /// True when the tolerance was checked (level steady).
     pub checked: bool,
+    /// True when the frame is part of the verification average (checked at full level).
+    pub verified: bool,
+    /// Kurtosis of each DOF's control acceleration over the frame's hop (the n/2 samples
+    /// since the previous frame).
+    pub kurtosis: [f64; 6],
+    /// The specified pairs' check, in their order (the first `matrix.pairs.len()` used).
+    pub pairs: [PairFrame; MAX_PAIRS],
 }
 
 /// Why a test ended early.
@@ -106,6 +141,17 @@ pub enum AbortCause {
         /// Deviation, dB.
         db: f64,
     },
+    /// Too many lines of a pair beyond its coherence or phase abort band.
+    Pair {
+        /// First DOF.
+        a: usize,
+        /// Second DOF.
+        b: usize,
+        /// Lines beyond.
+        lines: usize,
+        /// Lines checked.
+        of: usize,
+    },
     /// The operator.
     Operator,
     /// The rig failed.
@@ -117,6 +163,7 @@ impl AbortCause {
     pub(crate) fn dof(&self) -> Option<usize> {
         match self {
             AbortCause::Lines { dof, .. } | AbortCause::Rms { dof, .. } => Some(*dof),
+            AbortCause::Pair { a, .. } => Some(*a),
             AbortCause::Operator | AbortCause::Rig(_) => None,
         }
     }
@@ -138,6 +185,11 @@ impl core::fmt::Display for AbortCause {
                     name(dof)
                 )
             }
+            AbortCause::Pair { a, b, lines, of } => write!(
+                f,
+                "{}: {lines} of {of} lines beyond the coherence or phase abort band",
+                sdm::pair_name(*a, *b)
+            ),
             AbortCause::Operator => f.write_str("aborted by the operator"),
             AbortCause::Rig(m) => write!(f, "rig fault: {m}"),
         }
@@ -168,6 +220,87 @@ pub struct RandomResult {
     pub ramp_down_s: Option<f64>,
     /// Time run, s.
     pub duration: f64,
+    /// Each specified pair's reference and achieved (verification average) coherence and
+    /// phase per line.
+    pub pairs: Vec<PairResult>,
+    /// Kurtosis m₄/m₂² of each DOF's control acceleration over the verification frames'
+    /// samples (3 for a Gaussian signal; NaN without a verification frame).
+    pub kurtosis: [f64; 6],
+    /// Crest factor (largest |y − mean| / standard deviation) over the same samples.
+    pub crest: [f64; 6],
+    /// Samples in those statistics.
+    pub samples: usize,
+    /// Drive samples clipped per DOF over the whole test.
+    pub clipped: [u64; 6],
+    /// Drive samples per DOF over the whole test.
+    pub drive_samples: u64,
+    /// Frame length, for the degrees of freedom.
+    pub frame: usize,
+    /// The run-time check's exponential average, frames.
+    pub averaging_frames: usize,
+}
+
+/// A specified pair's coherence and phase, reference and achieved, per line.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PairResult {
+    /// First DOF.
+    pub a: usize,
+    /// Second DOF.
+    pub b: usize,
+    /// Reference γ² per line.
+    pub reference_coherence: Vec<f64>,
+    /// Reference phase per line, degrees.
+    pub reference_phase_deg: Vec<f64>,
+    /// Achieved γ̂² per line (verification average).
+    pub coherence: Vec<f64>,
+    /// Achieved phase per line, degrees.
+    pub phase_deg: Vec<f64>,
+}
+
+impl PairResult {
+    /// Largest |γ̂² − γ²_ref| over the band.
+    pub fn max_coherence_error(&self) -> f64 {
+        self.coherence
+            .iter()
+            .zip(&self.reference_coherence)
+            .map(|(c, r)| (c - r).abs())
+            .fold(0.0, f64::max)
+    }
+
+    /// Largest |phase error| over the lines with γ²_ref ≥ [`MIN_PHASE_COHERENCE`], degrees.
+    pub fn max_phase_error_deg(&self) -> f64 {
+        self.phase_deg
+            .iter()
+            .zip(&self.reference_phase_deg)
+            .zip(&self.reference_coherence)
+            .filter(|(_, g)| **g >= MIN_PHASE_COHERENCE)
+            .map(|((p, r), _)| wrap_deg(p - r).abs())
+            .fold(0.0, f64::max)
+    }
+}
+
+/// An angle in degrees wrapped to (−180, 180].
+pub fn wrap_deg(x: f64) -> f64 {
+    let y = (x + 180.0).rem_euclid(360.0) - 180.0;
+    if y == -180.0 {
+        180.0
+    } else {
+        y
+    }
+}
+
+/// The run-time (per-frame) tolerance history of one DOF over the checked frames at full
+/// level: what the 8-frame check the controller warns on saw, next to the long average.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FrameHistory {
+    /// Checked frames at full level.
+    pub frames: usize,
+    /// Of them, with every line within ±3 dB.
+    pub within_3_db: usize,
+    /// Of them, with every line within ±6 dB.
+    pub within_6_db: usize,
+    /// The worst frame's largest |deviation|, dB, and its time, s.
+    pub worst: (f64, f64),
 }
 
 impl RandomResult {
@@ -183,6 +316,33 @@ impl RandomResult {
             }
         }
         m
+    }
+
+    /// The run-time tolerance history per DOF ([`FrameHistory`]).
+    pub fn frame_history(&self) -> [FrameHistory; 6] {
+        let mut h = [FrameHistory::default(); 6];
+        for f in self.frames.iter().filter(|f| f.verified) {
+            for (d, hd) in h.iter_mut().enumerate() {
+                let v = f.max_dev_db[d];
+                hd.frames += 1;
+                hd.within_3_db += usize::from(v <= 3.0);
+                hd.within_6_db += usize::from(v <= 6.0);
+                if v > hd.worst.0 {
+                    hd.worst = (v, f.time);
+                }
+            }
+        }
+        h
+    }
+
+    /// Statistical degrees of freedom of each line of the verification PSD ([`sdm::welch_dof`]).
+    pub fn verification_dof(&self) -> f64 {
+        sdm::welch_dof(self.verification_frames, self.frame)
+    }
+
+    /// Degrees of freedom of the run-time check's exponential average ([`sdm::ema_dof`]).
+    pub fn running_dof(&self) -> f64 {
+        sdm::ema_dof(self.averaging_frames, self.frame)
     }
 }
 
@@ -221,7 +381,58 @@ pub struct RandomControl {
     frames_steady: usize,
     time: f64,
     last_gain: f64,
+    /// DOFs with a reference.
+    active: [bool; 6],
+    /// Cross-spectrum equalisation on (the test specifies pairs).
+    cross: bool,
+    /// Per line (cross only): the reference's normalised matrix C, the asked-for one, its
+    /// factor, the exponential average of (measured − asked) normalised cross-spectra, the
+    /// response SDM (exponential average, full level) and its verification sum.
+    cref: Vec<CMatrix6>,
+    cask: Vec<CMatrix6>,
+    fac: Vec<CMatrix6>,
+    coff: Vec<CMatrix6>,
+    pavg: Vec<CMatrix6>,
+    pver: Vec<CMatrix6>,
+    cbuf: Vec<C>,
+    csmooth: Vec<C>,
+    /// Each specified pair's (γ², φ rad) per line.
+    pref: Vec<Vec<(f64, f64)>>,
+    /// Moments of the control over the current hop per DOF: n, Σy, Σy², Σy³, Σy⁴, max, min.
+    hop: [[f64; 7]; 6],
+    /// The same over the verification frames' hops.
+    ver_mom: [[f64; 7]; 6],
+    /// Kurtosis control: coefficient c of the sources' shaping u + c·u³ per DOF.
+    kc: [f64; 6],
+    /// Kurtosis control's transform and buffers (only when on).
+    shape: Option<(RealFft, Vec<f64>, Vec<C>)>,
+    drive_samples: u64,
 }
+
+/// Moments as kept per hop, empty.
+const NO_MOMENTS: [f64; 7] = [0.0, 0.0, 0.0, 0.0, 0.0, f64::NEG_INFINITY, f64::INFINITY];
+
+/// Kurtosis m₄/m₂² (central moments) and crest factor max|y − mean| / σ from raw moments.
+fn kurtosis_crest(m: &[f64; 7]) -> (f64, f64) {
+    let n = m[0];
+    if n < 2.0 {
+        return (f64::NAN, f64::NAN);
+    }
+    let mu = m[1] / n;
+    let (e2, e3, e4) = (m[2] / n, m[3] / n, m[4] / n);
+    let c2 = e2 - mu * mu;
+    let c4 = e4 - 4.0 * mu * e3 + 6.0 * mu * mu * e2 - 3.0 * mu.powi(4);
+    if !(c2 > 0.0) {
+        return (f64::NAN, f64::NAN);
+    }
+    (c4 / (c2 * c2), (m[5] - mu).max(mu - m[6]) / c2.sqrt())
+}
+
+/// Gain of the kurtosis loop: change of the shaping coefficient per frame per unit of
+/// kurtosis error.
+const KURTOSIS_GAIN: f64 = 0.006;
+/// Largest shaping coefficient (u + 0.5 u³ gives a kurtosis far beyond the 8 allowed).
+const MAX_SHAPING: f64 = 0.5;
 
 impl RandomControl {
     /// A controller for `cfg` from `frf` (measured at the same rate) at rate `fs`.
@@ -300,10 +511,94 @@ impl RandomControl {
             }
             *z = inv;
         }
+        let active: [bool; 6] =
+            core::array::from_fn(|d| sref.iter().any(|s| s.get(d).is_some_and(|v| *v > 0.0)));
+        let pairs = &cfg.matrix.pairs;
+        if pairs.len() > MAX_PAIRS {
+            return Err(VibError::PairUnusable {
+                a: 0,
+                b: 0,
+                why: "more than 15 pairs (each pair of the six DOFs once)",
+            });
+        }
+        for (i, p) in pairs.iter().enumerate() {
+            let why = if p.a >= 6 || p.b >= 6 || p.a == p.b {
+                Some("its DOFs must be two different DOFs")
+            } else if !(active[p.a] && active[p.b]) {
+                Some("both DOFs need a reference PSD")
+            } else if pairs
+                .iter()
+                .take(i)
+                .any(|q| (q.a.min(q.b), q.a.max(q.b)) == (p.a.min(p.b), p.a.max(p.b)))
+            {
+                Some("the pair is given twice")
+            } else {
+                None
+            };
+            if let Some(why) = why {
+                return Err(VibError::PairUnusable { a: p.a, b: p.b, why });
+            }
+        }
+        let freqs = |i: usize| (k0 + i) as f64 * df;
+        sdm::check_psd(pairs, &active, (0..lines).map(freqs)).map_err(|e| {
+            VibError::NotPositiveSemidefinite {
+                a: e.a,
+                b: e.b,
+                frequency: e.frequency,
+                eigenvalue: e.eigenvalue,
+            }
+        })?;
+        let cross = !pairs.is_empty();
+        let cl = if cross { lines } else { 0 };
+        let cref: Vec<CMatrix6> = (0..cl)
+            .map(|i| sdm::normalised(pairs, pairs.len(), &active, freqs(i)))
+            .collect();
+        let mut fac = Vec::with_capacity(cl);
+        for (i, c) in cref.iter().enumerate() {
+            fac.push(sdm::factor(c).ok_or(VibError::NotPositiveSemidefinite {
+                a: 0,
+                b: 0,
+                frequency: freqs(i),
+                eigenvalue: f64::NAN,
+            })?);
+        }
+        let pref = pairs
+            .iter()
+            .map(|p| (0..lines).map(|i| p.at(freqs(i))).collect())
+            .collect();
+        let mut syn = syn;
+        syn.set_clip(cfg.shaping.clip_sigma);
+        let shape = match cfg.shaping.kurtosis {
+            Some(_) => Some((
+                RealFft::new(n).map_err(|error| VibError::Spectral {
+                    field: "random.frame",
+                    error,
+                })?,
+                vec![0.0; n],
+                vec![C::default(); n / 2 + 1],
+            )),
+            None => None,
+        };
         let nch = cfg.limits.len();
         let rng = Noise::new(cfg.seed);
         let level = LevelControl::new(cfg.schedule.clone());
         Ok(Self {
+            active,
+            cross,
+            cask: cref.clone(),
+            cref,
+            fac,
+            coff: vec![CMatrix6::zeros(); cl],
+            pavg: vec![CMatrix6::zeros(); cl],
+            pver: vec![CMatrix6::zeros(); cl],
+            cbuf: vec![C::default(); cl],
+            csmooth: vec![C::default(); cl],
+            pref,
+            hop: [NO_MOMENTS; 6],
+            ver_mom: [NO_MOMENTS; 6],
+            kc: [0.0; 6],
+            shape,
+            drive_samples: 0,
             fs,
             df,
             k0,
@@ -359,6 +654,7 @@ impl RandomControl {
         self.gain_min = self.gain_min.min(g);
         self.gain_max = self.gain_max.max(g);
         self.time += dt;
+        self.drive_samples += 1;
         self.syn.next_sample().map(|v| v * g)
     }
 
@@ -366,6 +662,10 @@ impl RandomControl {
     fn synthesise(&mut self) {
         for l in self.lines_buf.iter_mut() {
             *l = CVector6::zeros();
+        }
+        if self.cross || self.shape.is_some() {
+            self.synthesise_matrix();
+            return;
         }
         for (i, ((a, g), (nt, z))) in self
             .amp
@@ -385,6 +685,87 @@ impl RandomControl {
         self.syn.push_frame(&self.lines_buf);
     }
 
+    /// Synthesis from the full matrix: six unit sources η per line (kurtosis-shaped when on),
+    /// X_k = Z_k · diag(a g √n) · L_k · η_k with L_k Lᴴ_k the asked-for normalised matrix.
+    /// Allocation-free.
+    fn synthesise_matrix(&mut self) {
+        let lines = self.amp.len();
+        for i in 0..lines {
+            if let Some(l) = self.lines_buf.get_mut(self.k0 + i) {
+                *l = CVector6::from_fn(|_, _| C::from_polar(1.0, 2.0 * PI * self.rng.uniform()));
+            }
+        }
+        if self.shape.is_some() {
+            for d in 0..6 {
+                if self.active[d] && self.kc[d] > 0.0 {
+                    self.shape_source(d);
+                }
+            }
+        }
+        for i in 0..lines {
+            let (Some(a), Some(g), Some(nt), Some(z)) = (
+                self.amp.get(i),
+                self.g.get(i),
+                self.notch.get(i),
+                self.zinv.get(i),
+            ) else {
+                continue;
+            };
+            let Some(l) = self.lines_buf.get_mut(self.k0 + i) else {
+                continue;
+            };
+            let eta = match self.fac.get(i) {
+                Some(f) => f * *l,
+                None => *l,
+            };
+            let base = CVector6::from_fn(|d, _| eta[d] * (a[d] * g[d] * nt[d].sqrt()));
+            *l = z * base;
+        }
+        self.syn.push_frame(&self.lines_buf);
+    }
+
+    /// Kurtosis shaping of source `d` (its unit-magnitude band lines in `lines_buf`): the
+    /// source's time frame through the memoryless u + c·u³ (u = x/σ), back to lines with
+    /// their magnitudes reset to one — twice. The frame's spectrum (and so the PSD and every
+    /// cross-spectrum the mixing gives) is exactly what it was; only the phases change, and
+    /// with them the amplitude distribution (the bursts the cubic term makes survive the
+    /// projection in part; the loop on the measured kurtosis sets c). Allocation-free.
+    fn shape_source(&mut self, d: usize) {
+        let Some((fft, frame, lines)) = self.shape.as_mut() else {
+            return;
+        };
+        let c = self.kc[d];
+        let band = self.k0..self.k0 + self.amp.len();
+        for pass in 0..2 {
+            lines.iter_mut().for_each(|v| *v = C::default());
+            for k in band.clone() {
+                if let (Some(v), Some(l)) = (lines.get_mut(k), self.lines_buf.get(k)) {
+                    *v = l[d];
+                }
+            }
+            fft.inverse(lines, frame);
+            let ms = frame.iter().map(|v| v * v).sum::<f64>() / frame.len().max(1) as f64;
+            if !(ms > 0.0) {
+                return;
+            }
+            let s = ms.sqrt();
+            frame.iter_mut().for_each(|x| {
+                let u = *x / s;
+                *x = s * (u + c * u * u * u);
+            });
+            fft.forward(frame, lines);
+            for k in band.clone() {
+                if let (Some(v), Some(l)) = (lines.get(k), self.lines_buf.get_mut(k)) {
+                    let m = v.norm();
+                    if m > 0.0 && m.is_finite() {
+                        l[d] = v / m;
+                    }
+                }
+            }
+            let _ = pass;
+        }
+    }
+
     /// Feeds this cycle's response; on a new analysis frame runs the equalisation update and
     /// the tolerance check and returns the frame's record.
     pub fn observe(&mut self, control: &[f64; 6], channels: &[f64]) -> Option<FrameRecord> {
@@ -395,18 +776,41 @@ impl RandomControl {
             }
             a.push(&c);
         }
+        for (h, v) in self.hop.iter_mut().zip(control) {
+            let v = if v.is_finite() { *v } else { 0.0 };
+            let v2 = v * v;
+            h[0] += 1.0;
+            h[1] += v;
+            h[2] += v2;
+            h[3] += v2 * v;
+            h[4] += v2 * v2;
+            h[5] = h[5].max(v);
+            h[6] = h[6].min(v);
+        }
         if !self.an.push(control) {
             return None;
         }
         let (gmin, gmax) = (self.gain_min, self.gain_max);
         self.gain_min = f64::INFINITY;
         self.gain_max = 0.0;
-        Some(self.update_frame(gmin, gmax))
+        let kurt: [f64; 6] = core::array::from_fn(|d| kurtosis_crest(&self.hop[d]).0);
+        let rec = self.update_frame(gmin, gmax, kurt);
+        if rec.verified {
+            for (v, h) in self.ver_mom.iter_mut().zip(&self.hop) {
+                for j in 0..5 {
+                    v[j] += h[j];
+                }
+                v[5] = v[5].max(h[5]);
+                v[6] = v[6].min(h[6]);
+            }
+        }
+        self.hop = [NO_MOMENTS; 6];
+        Some(rec)
     }
 
     /// The per-frame update (equalisation, notching, tolerance). `gmin`/`gmax`: the level
     /// gain's range over the frame's last hop. Allocation-free.
-    fn update_frame(&mut self, gmin: f64, gmax: f64) -> FrameRecord {
+    fn update_frame(&mut self, gmin: f64, gmax: f64, kurt: [f64; 6]) -> FrameRecord {
         let steady_gain = gmax > 0.0 && (gmax - gmin) <= 1e-9 * gmax;
         let running = matches!(self.level.phase(), Phase::Running { .. });
         if steady_gain && running && self.level.stable_for() * self.fs >= self.cfg.frame as f64 {
@@ -442,6 +846,9 @@ impl RandomControl {
                     let ta = &mut self.tavg[i][d];
                     *ta += alpha * (self.sref[i][d] * self.notch[i][d] - *ta);
                 }
+            }
+            if self.cross {
+                self.average_cross(alpha, l2);
             }
             // Limit channels: transmissibility from the DOF's control to the channel.
             if let Some(a) = self.an_ch.as_ref() {
@@ -480,6 +887,17 @@ impl RandomControl {
                     *g = next.clamp(*g * 0.707, *g * 1.414).clamp(0.1, 10.0);
                 }
             }
+            if self.cross {
+                self.correct_cross();
+            }
+            if let Some(target) = self.cfg.shaping.kurtosis {
+                for d in 0..6 {
+                    if self.active[d] && kurt[d].is_finite() {
+                        self.kc[d] = (self.kc[d] + KURTOSIS_GAIN * (target - kurt[d]))
+                            .clamp(0.0, MAX_SHAPING);
+                    }
+                }
+            }
             // Notches: the channel's PSD predicted at full level vs its limit.
             for (c, lim) in self.cfg.limits.iter().enumerate() {
                 for i in 0..lines {
@@ -513,7 +931,24 @@ impl RandomControl {
         }
         // Verification average at the full level.
         let checked = update && self.frames_steady > self.cfg.settle_frames;
-        if checked && self.level.at_last_step() {
+        let verified = checked && self.level.at_last_step();
+        if verified {
+            for (i, pv) in self.pver.iter_mut().enumerate() {
+                let k = self.k0 + i;
+                for a in 0..6 {
+                    for b in a..6 {
+                        if self.active[a] && self.active[b] {
+                            let v = self.an.cross(a, b, k) / l2;
+                            pv[(a, b)] += v;
+                            if a != b {
+                                pv[(b, a)] += v.conj();
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        if verified {
             self.ver_frames += 1;
             for i in 0..lines {
                 let k = self.k0 + i;
@@ -539,7 +974,11 @@ impl RandomControl {
             warnings: [0; 6],
             aborts: [0; 6],
             checked,
+            verified,
+            kurtosis: kurt,
+            pairs: [PairFrame::default(); MAX_PAIRS],
         };
+        self.check_pairs(&mut rec.pairs);
         let tol = self.cfg.tolerance;
         for d in 0..6 {
             let (mut pc, mut pr) = (0.0, 0.0);
@@ -582,8 +1021,144 @@ impl RandomControl {
                     break;
                 }
             }
+            for (q, pf) in rec.pairs.iter().enumerate().take(self.pref.len()) {
+                if pf.aborts as f64 > tol.abort_lines_fraction * lines as f64 {
+                    let (a, b) = self
+                        .cfg
+                        .matrix
+                        .pairs
+                        .get(q)
+                        .map_or((0, 0), |p| (p.a, p.b));
+                    self.abort_with(AbortCause::Pair {
+                        a,
+                        b,
+                        lines: pf.aborts,
+                        of: lines,
+                    });
+                    break;
+                }
+            }
         }
         rec
+    }
+
+    /// Adds this frame's response SDM (normalised to full level `l2`) to the exponential
+    /// average and the offset of its normalised cross-spectra from the asked-for ones.
+    /// Allocation-free.
+    fn average_cross(&mut self, alpha: f64, l2: f64) {
+        let a_ = C::from(alpha);
+        for i in 0..self.pavg.len() {
+            let k = self.k0 + i;
+            let mut p = CMatrix6::zeros();
+            for a in 0..6 {
+                for b in a..6 {
+                    if self.active[a] && self.active[b] {
+                        let v = self.an.cross(a, b, k) / l2;
+                        p[(a, b)] = v;
+                        p[(b, a)] = v.conj();
+                    }
+                }
+            }
+            let (Some(pa), Some(co), Some(ca)) = (
+                self.pavg.get_mut(i),
+                self.coff.get_mut(i),
+                self.cask.get(i),
+            ) else {
+                continue;
+            };
+            *pa += (p - *pa) * a_;
+            for a in 0..6 {
+                for b in a + 1..6 {
+                    let s = (pa[(a, a)].re * pa[(b, b)].re).sqrt();
+                    if self.active[a] && self.active[b] && s > 0.0 {
+                        let m = p[(a, b)] / s;
+                        let o = &mut co[(a, b)];
+                        *o += (m - ca[(a, b)] - *o) * a_;
+                    }
+                }
+            }
+        }
+    }
+
+    /// The cross equalisation: per pair of referenced DOFs, the offset (measured − asked)
+    /// smoothed over ±`smoothing` lines; the asked-for normalised cross-spectrum moves by
+    /// β_c towards reference − offset; the asked matrix is kept a valid correlation matrix
+    /// (|ρ| ≤ 1, projected when not definite) and re-factored. Allocation-free.
+    fn correct_cross(&mut self) {
+        let beta = self.cfg.matrix.gain.clamp(0.0, 1.0);
+        let m = self.cfg.smoothing;
+        let lines = self.cask.len();
+        for a in 0..6 {
+            for b in a + 1..6 {
+                if !(self.active[a] && self.active[b]) {
+                    continue;
+                }
+                for (c, o) in self.cbuf.iter_mut().zip(&self.coff) {
+                    *c = o[(a, b)];
+                }
+                for i in 0..lines {
+                    let (lo, hi) = (i.saturating_sub(m), (i + m + 1).min(lines));
+                    let sum: C = self.cbuf.get(lo..hi).map_or(C::default(), |v| v.iter().sum());
+                    if let Some(s) = self.csmooth.get_mut(i) {
+                        *s = sum / (hi - lo) as f64;
+                    }
+                }
+                for ((ca, cr), s) in self.cask.iter_mut().zip(&self.cref).zip(&self.csmooth) {
+                    let target = cr[(a, b)] - s;
+                    let mut v = ca[(a, b)] * (1.0 - beta) + target * beta;
+                    let r = v.norm();
+                    if r > 1.0 {
+                        v /= r;
+                    }
+                    if v.re.is_finite() && v.im.is_finite() {
+                        ca[(a, b)] = v;
+                        ca[(b, a)] = v.conj();
+                    }
+                }
+            }
+        }
+        for (ca, f) in self.cask.iter_mut().zip(self.fac.iter_mut()) {
+            if let Some(ch) = shaketable_kinematics::nalgebra::Cholesky::new(*ca) {
+                *f = ch.l();
+            } else if let Some(p) = sdm::project_correlation(ca, 1e-4) {
+                if let Some(l) = sdm::factor(&p) {
+                    *ca = p;
+                    *f = l;
+                }
+            }
+        }
+    }
+
+    /// The specified pairs' coherence and phase against the run-time (exponentially
+    /// averaged) response SDM. Allocation-free.
+    fn check_pairs(&self, out: &mut [PairFrame; MAX_PAIRS]) {
+        let tol = self.cfg.matrix.tolerance;
+        for ((pf, p), pr) in out
+            .iter_mut()
+            .zip(&self.cfg.matrix.pairs)
+            .zip(&self.pref)
+        {
+            for (pa, (g2r, phr)) in self.pavg.iter().zip(pr) {
+                let (paa, pbb, pab) = (pa[(p.a, p.a)].re, pa[(p.b, p.b)].re, pa[(p.a, p.b)]);
+                if !(paa > 0.0 && pbb > 0.0) {
+                    continue;
+                }
+                let dc = (pab.norm_sqr() / (paa * pbb) - g2r).abs();
+                let dp = if *g2r >= MIN_PHASE_COHERENCE {
+                    wrap_deg((pab.arg() - phr).to_degrees()).abs()
+                } else {
+                    0.0
+                };
+                pf.coherence_dev = pf.coherence_dev.max(dc);
+                pf.phase_dev_deg = pf.phase_dev_deg.max(dp);
+                if dc > tol.coherence_warning || dp > tol.phase_warning_deg {
+                    pf.warnings += 1;
+                }
+                if dc > tol.coherence_abort || dp > tol.phase_abort_deg {
+                    pf.aborts += 1;
+                }
+            }
+        }
     }
 
     fn abort_with(&mut self, cause: AbortCause) {
@@ -629,6 +1204,42 @@ impl RandomControl {
             abort: self.pending_abort.clone(),
             ramp_down_s,
             duration: self.time,
+            pairs: self
+                .cfg
+                .matrix
+                .pairs
+                .iter()
+                .zip(&self.pref)
+                .map(|(p, pr)| {
+                    let (mut coherence, mut phase_deg) = (Vec::new(), Vec::new());
+                    for pv in &self.pver {
+                        let (paa, pbb, pab) =
+                            (pv[(p.a, p.a)].re, pv[(p.b, p.b)].re, pv[(p.a, p.b)]);
+                        let ok = paa > 0.0 && pbb > 0.0;
+                        coherence.push(if ok {
+                            pab.norm_sqr() / (paa * pbb)
+                        } else {
+                            f64::NAN
+                        });
+                        phase_deg.push(if ok { pab.arg().to_degrees() } else { f64::NAN });
+                    }
+                    PairResult {
+                        a: p.a,
+                        b: p.b,
+                        reference_coherence: pr.iter().map(|v| v.0).collect(),
+                        reference_phase_deg: pr.iter().map(|v| wrap_deg(v.1.to_degrees())).collect(),
+                        coherence,
+                        phase_deg,
+                    }
+                })
+                .collect(),
+            kurtosis: core::array::from_fn(|d| kurtosis_crest(&self.ver_mom[d]).0),
+            crest: core::array::from_fn(|d| kurtosis_crest(&self.ver_mom[d]).1),
+            samples: self.ver_mom[0][0] as usize,
+            clipped: self.syn.clipped(),
+            drive_samples: self.drive_samples,
+            frame: self.cfg.frame,
+            averaging_frames: self.cfg.averaging_frames,
         }
     }
 }

@@ -1,7 +1,9 @@
 //! The random controller's per-cycle and per-frame work (drive synthesis, analysis,
 //! equalisation, notching, tolerance) allocates nothing: a counting global allocator over
-//! 40 frames of 6×6 MIMO random control with a response-limit channel; and the planned FFTs
-//! (rustfft, realfft) run on the scratch they were planned with.
+//! 40 frames of 6×6 MIMO random control with a response-limit channel, and again with a
+//! correlated reference matrix (cross equalisation, pair checks), kurtosis control and drive
+//! clipping; and the planned FFTs (rustfft, realfft) run on the scratch they were planned
+//! with.
 
 use shaketable_motion::profile::signal::PsdTable;
 use shaketable_vibration::frf::Frf;
@@ -15,6 +17,15 @@ static ALLOC: shaketable_testkit::CountingAllocator = shaketable_testkit::Counti
 
 #[test]
 fn random_control_cycles_and_frames_do_not_allocate() {
+    cycles_and_frames_do_not_allocate(false);
+}
+
+#[test]
+fn matrix_random_with_kurtosis_and_clipping_does_not_allocate() {
+    cycles_and_frames_do_not_allocate(true);
+}
+
+fn cycles_and_frames_do_not_allocate(matrix: bool) {
     let (fs, frame) = (1000.0, 512usize);
     let h = CMatrix6::from_fn(|i, j| {
         if i == j {
@@ -68,7 +79,28 @@ fn random_control_cycles_and_frames_do_not_allocate() {
             abort_ramp_s: 0.5,
         },
         seed: 3,
+        matrix: Default::default(),
+        shaping: Default::default(),
     };
+    let mut cfg = cfg;
+    if matrix {
+        use shaketable_vibration::sdm::{Breakpoints, PairReference};
+        let pair = |a, b, g2, ph| PairReference {
+            a,
+            b,
+            coherence: Breakpoints {
+                points: vec![(5.0, g2), (60.0, g2)],
+            },
+            phase_deg: Breakpoints {
+                points: vec![(5.0, ph)],
+            },
+        };
+        // The third pair makes the asked-for matrix singular (coherence 1): the eigen
+        // fallback and the projection run too.
+        cfg.matrix.pairs = vec![pair(2, 4, 0.8, 30.0), pair(0, 1, 0.5, -60.0), pair(3, 5, 1.0, 0.0)];
+        cfg.shaping.kurtosis = Some(5.0);
+        cfg.shaping.clip_sigma = Some(4.0);
+    }
     let mut rc = RandomControl::new(cfg, &frf, fs).unwrap_or_else(|e| panic!("{e}"));
     let mut frames = 0usize;
     let mut checked = 0usize;

@@ -334,8 +334,13 @@ fn random_files(
     for d in DOF_NAMES {
         let _ = write!(
             fr,
-            ",rms_{d},ref_rms_{d},max_dev_db_{d},warn_lines_{d},abort_lines_{d}"
+            ",rms_{d},ref_rms_{d},max_dev_db_{d},warn_lines_{d},abort_lines_{d},kurtosis_{d}"
         );
+    }
+    fr.push_str(",verified");
+    for p in &r.pairs {
+        let n = format!("{}_{}", DOF_NAMES[p.a], DOF_NAMES[p.b]);
+        let _ = write!(fr, ",coherence_dev_{n},phase_dev_deg_{n},pair_warn_lines_{n},pair_abort_lines_{n}");
     }
     fr.push('\n');
     for f in &r.frames {
@@ -349,13 +354,27 @@ fn random_files(
         for d in 0..6 {
             let _ = write!(
                 fr,
-                ",{:.5e},{:.5e},{:.3},{},{}",
-                f.rms[d], f.reference_rms[d], f.max_dev_db[d], f.warnings[d], f.aborts[d]
+                ",{:.5e},{:.5e},{:.3},{},{},{:.3}",
+                f.rms[d],
+                f.reference_rms[d],
+                f.max_dev_db[d],
+                f.warnings[d],
+                f.aborts[d],
+                f.kurtosis[d]
+            );
+        }
+        let _ = write!(fr, ",{}", u8::from(f.verified));
+        for q in f.pairs.iter().take(r.pairs.len()) {
+            let _ = write!(
+                fr,
+                ",{:.4},{:.2},{},{}",
+                q.coherence_dev, q.phase_dev_deg, q.warnings, q.aborts
             );
         }
         fr.push('\n');
     }
     write(&dir.join("random-frames.csv"), &fr)?;
+    random_pair_files(r, dir)?;
     if r.verification_frames == 0 {
         // Stopped before a verification average at full level: the CSV files say what
         // happened; there is no control PSD to draw.
@@ -445,6 +464,145 @@ fn random_files(
     Ok(fig.write_png(&dir.join("random-psd.png"))?)
 }
 
+/// `random-pairs.csv`: each specified pair's reference and achieved coherence and phase per
+/// line (nothing without pairs).
+fn random_pair_files(r: &RandomResult, dir: &Path) -> Result<(), Error> {
+    if r.pairs.is_empty() {
+        return Ok(());
+    }
+    let mut csv = String::from("frequency_hz");
+    for p in &r.pairs {
+        let n = format!("{}_{}", DOF_NAMES[p.a], DOF_NAMES[p.b]);
+        let _ = write!(
+            csv,
+            ",ref_coherence_{n},coherence_{n},ref_phase_deg_{n},phase_deg_{n}"
+        );
+    }
+    csv.push('\n');
+    for (i, f) in r.frequency.iter().enumerate() {
+        let _ = write!(csv, "{f:.4}");
+        for p in &r.pairs {
+            let g = |v: &Vec<f64>| v.get(i).copied().unwrap_or(f64::NAN);
+            let _ = write!(
+                csv,
+                ",{:.4},{:.4},{:.2},{:.2}",
+                g(&p.reference_coherence),
+                g(&p.coherence),
+                g(&p.reference_phase_deg),
+                g(&p.phase_deg)
+            );
+        }
+        csv.push('\n');
+    }
+    write(&dir.join("random-pairs.csv"), &csv)
+}
+
+/// The test-grade part of a random summary: degrees of freedom, the run-time check's
+/// history, kurtosis, crest factor and clipping per DOF, and each pair's coherence and
+/// phase against its reference.
+fn random_grade_summary(md: &mut String, r: &RandomResult, rc: &shaketable_vibration::random::RandomConfig) {
+    use shaketable_vibration::sdm::{overlap_correlation, MIN_PHASE_COHERENCE};
+    let rho = overlap_correlation(r.frame);
+    let _ = writeln!(
+        md,
+        "Statistical degrees of freedom per line (Hann, 50 % overlap, overlap correlation ρ = {rho:.4}): verification average of K = {} frames ν = 2K/(1 + 2ρ(K−1)/K) = {:.0}; the run-time check's exponential average over {} frames ν = 2(2−α)/(α(1 + 2ρ(1−α))) = {:.1} (α = 1/{}). Kurtosis and crest factor over the {} samples of the verification frames ({:.1} s).\n",
+        r.verification_frames,
+        r.verification_dof(),
+        r.averaging_frames,
+        r.running_dof(),
+        r.averaging_frames,
+        r.samples,
+        r.samples as f64 * r.duration / r.drive_samples.max(1) as f64,
+    );
+    let hist = r.frame_history();
+    let _ = writeln!(
+        md,
+        "| DOF | run-time frames within ±3 dB | within ±6 dB | worst frame | kurtosis | crest factor | drive samples clipped |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|");
+    for d in 0..6 {
+        if r.reference.iter().all(|v| v[d] == 0.0) {
+            continue;
+        }
+        let h = hist[d];
+        let pct = |k: usize| {
+            if h.frames == 0 {
+                "n/a".to_string()
+            } else {
+                format!("{k}/{} ({:.0} %)", h.frames, 100.0 * k as f64 / h.frames as f64)
+            }
+        };
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} | {:.2} | {:.2} | {} |",
+            DOF_NAMES[d],
+            pct(h.within_3_db),
+            pct(h.within_6_db),
+            if h.frames == 0 {
+                "n/a".to_string()
+            } else {
+                format!("{:.2} dB at {:.1} s", h.worst.0, h.worst.1)
+            },
+            r.kurtosis[d],
+            r.crest[d],
+            match rc.shaping.clip_sigma {
+                Some(k) => format!("{} at {k}σ", r.clipped[d]),
+                None => "off".into(),
+            }
+        );
+    }
+    if let Some(k) = rc.shaping.kurtosis {
+        let _ = writeln!(md, "\nKurtosis control on, target {k}.");
+    }
+    if r.pairs.is_empty() {
+        md.push('\n');
+        return;
+    }
+    let t = rc.matrix.tolerance;
+    let _ = writeln!(
+        md,
+        "\nCoherence and phase per specified pair (verification average; tolerance ±{} coherence, ±{}° phase on lines with reference coherence ≥ {MIN_PHASE_COHERENCE}):\n",
+        t.coherence_warning, t.phase_warning_deg
+    );
+    let _ = writeln!(
+        md,
+        "| pair | reference | achieved coherence (mean where correlated) | largest coherence error | achieved phase (mean) | largest phase error |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|");
+    for p in &r.pairs {
+        let corr: Vec<usize> = (0..r.frequency.len())
+            .filter(|&i| p.reference_coherence[i] >= MIN_PHASE_COHERENCE)
+            .collect();
+        let (f0, f1) = (
+            corr.first().map_or(f64::NAN, |&i| r.frequency[i]),
+            corr.last().map_or(f64::NAN, |&i| r.frequency[i]),
+        );
+        let mean = |v: &Vec<f64>| corr.iter().map(|&i| v[i]).sum::<f64>() / corr.len().max(1) as f64;
+        let rmax = p.reference_coherence.iter().copied().fold(0.0, f64::max);
+        let (coh, ph, perr) = if r.verification_frames == 0 {
+            ("n/a".to_string(), "n/a".to_string(), "n/a".to_string())
+        } else {
+            (
+                format!("{:.3}", mean(&p.coherence)),
+                format!("{:.1}°", mean(&p.phase_deg)),
+                format!("{:.1}°", p.max_phase_error_deg()),
+            )
+        };
+        let _ = writeln!(
+            md,
+            "| {} | coherence up to {rmax:.2} over {f0:.2}–{f1:.2} Hz at {:.1}° | {coh} | {} | {ph} | {perr} |",
+            shaketable_vibration::sdm::pair_name(p.a, p.b),
+            mean(&p.reference_phase_deg),
+            if r.verification_frames == 0 {
+                "n/a".to_string()
+            } else {
+                format!("{:.3}", p.max_coherence_error())
+            }
+        );
+    }
+    md.push('\n');
+}
+
 fn random_summary(
     md: &mut String,
     r: &RandomResult,
@@ -506,9 +664,11 @@ fn random_summary(
             u = DOF_UNITS[d]
         );
     }
+    md.push('\n');
+    random_grade_summary(md, r, rc);
     let _ = writeln!(
         md,
-        "\n{}{}.\n",
+        "{}{}.\n",
         match &r.abort {
             Some((t, c)) => format!("Aborted at {t:.2} s: {c}"),
             None => format!("Completed the schedule ({:.1} s)", r.duration),

@@ -163,6 +163,31 @@ pub enum Problem {
     OneAmplitude,
     /// A translation unit other than g or m/s².
     TranslationUnit,
+    /// A random pair that does not name two different DOFs with a reference.
+    PairDofs,
+    /// A random pair given twice.
+    DuplicatePair,
+    /// A random pair that, with the pairs before it, makes the reference spectral density
+    /// matrix indefinite at a control line.
+    NotPsd {
+        /// The pair, "z–pitch".
+        pair: String,
+        /// The pairs before it, "x–y, y–z" (empty: none).
+        earlier: String,
+        /// Line frequency, Hz.
+        frequency: f64,
+        /// Smallest eigenvalue of the normalised matrix there.
+        eigenvalue: f64,
+    },
+    /// A measured reference record shorter than the frames its SDM needs.
+    RecordFrames {
+        /// Frames it gives.
+        frames: usize,
+        /// Fewest.
+        min: usize,
+        /// Frame length.
+        frame: usize,
+    },
     /// A breakpoint whose frequency or value is not finite and positive.
     Breakpoint,
     /// A breakpoint that does not increase in frequency.
@@ -256,6 +281,28 @@ impl core::fmt::Display for Problem {
                  table = [[Hz, g or rad/s²], …]",
             ),
             Problem::TranslationUnit => f.write_str("must be \"g\" or \"m/s2\""),
+            Problem::PairDofs => f.write_str(
+                "must name two different DOFs, each with a [[random.reference]]",
+            ),
+            Problem::DuplicatePair => f.write_str("names a pair given already"),
+            Problem::NotPsd {
+                pair,
+                earlier,
+                frequency,
+                eigenvalue,
+            } => write!(
+                f,
+                "pair {pair}{} makes the reference spectral density matrix not positive semi-definite at {frequency:.3} Hz (smallest eigenvalue of its coherence matrix {eigenvalue:.4}); no set of signals has these coherences and phases",
+                if earlier.is_empty() {
+                    String::new()
+                } else {
+                    format!(" with {earlier}")
+                }
+            ),
+            Problem::RecordFrames { frames, min, frame } => write!(
+                f,
+                "gives {frames} frames of {frame} samples at 50 % overlap, the reference spectral density matrix needs at least {min}"
+            ),
             Problem::Breakpoint => f.write_str("frequency and value must be finite and positive"),
             Problem::NotIncreasing { frequency, after } => write!(
                 f,

@@ -78,6 +78,21 @@ pub(super) struct ToleranceFile {
     pub(super) abort_lines_fraction: f64,
     #[serde(default = "d3")]
     pub(super) rms_abort_db: f64,
+    #[serde(default = "d01")]
+    pub(super) coherence_warning: f64,
+    #[serde(default = "d03")]
+    pub(super) coherence_abort: f64,
+    #[serde(default = "d10")]
+    pub(super) phase_warning_deg: f64,
+    #[serde(default = "d30")]
+    pub(super) phase_abort_deg: f64,
+}
+
+fn d10() -> f64 {
+    10.0
+}
+fn d30() -> f64 {
+    30.0
 }
 
 fn d3() -> f64 {
@@ -98,6 +113,10 @@ impl Default for ToleranceFile {
             abort_db: t.abort_db,
             abort_lines_fraction: t.abort_lines_fraction,
             rms_abort_db: t.rms_abort_db,
+            coherence_warning: d01(),
+            coherence_abort: d03(),
+            phase_warning_deg: d10(),
+            phase_abort_deg: d30(),
         }
     }
 }
@@ -120,7 +139,36 @@ pub(super) struct RandomFile {
     pub(super) seed: u64,
     #[serde(default)]
     pub(super) tolerance: ToleranceFile,
+    #[serde(default)]
     pub(super) reference: Vec<RefFile>,
+    /// Coherence and phase per DOF pair.
+    #[serde(default)]
+    pub(super) pair: Vec<PairFile>,
+    /// Gain of the cross-spectrum equalisation.
+    #[serde(default = "d03")]
+    pub(super) cross_equalisation_gain: f64,
+    /// Drive clipping, standard deviations.
+    pub(super) clip_sigma: Option<f64>,
+    /// Target kurtosis of the control accelerations.
+    pub(super) kurtosis: Option<f64>,
+    /// The reference SDM measured from a six-channel record (instead of `reference`).
+    pub(super) reference_record: Option<String>,
+    /// Unit of the record's translations.
+    #[serde(default = "d_g")]
+    pub(super) record_translation_unit: String,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct PairFile {
+    /// The two DOFs.
+    pub(super) dofs: Vec<String>,
+    /// Coherence γ² breakpoints [[Hz, γ²]].
+    pub(super) coherence: Vec<[f64; 2]>,
+    /// Constant phase, degrees.
+    pub(super) phase_deg: Option<f64>,
+    /// Phase breakpoints [[Hz, degrees]].
+    pub(super) phase: Option<Vec<[f64; 2]>>,
 }
 
 fn d_frame() -> usize {

@@ -137,7 +137,13 @@ mod tests {
 
     #[test]
     fn the_shipped_test_files_parse() {
-        for f in ["random-6dof", "random-notch", "sine-6dof", "replicate-6dof"] {
+        for f in [
+            "random-6dof",
+            "random-notch",
+            "random-correlated",
+            "sine-6dof",
+            "replicate-6dof",
+        ] {
             let p = dir().join(format!("{f}.toml"));
             let s = load(&p, FS).unwrap_or_else(|e| panic!("{e}"));
             assert_eq!(s.name, f);
@@ -247,6 +253,99 @@ mod tests {
             matches!(r.problem, RecordProblem::Unreadable { kind, .. } if kind == std::io::ErrorKind::NotFound),
             "{e}"
         );
+    }
+
+    /// Three DOFs with a reference and three pairs between them.
+    fn correlated(pairs: &str) -> String {
+        let mut t = RANDOM.to_string();
+        for d in ["y", "z"] {
+            t.push_str(&format!(
+                "[[random.reference]]\ndof = \"{d}\"\npsd = [[3.0, 0.002], [40.0, 0.002]]\n"
+            ));
+        }
+        t + pairs
+    }
+
+    #[test]
+    fn a_correlated_reference_is_read_with_its_pairs_and_tolerances() {
+        let t = correlated(
+            "[[random.pair]]\ndofs = [\"x\", \"z\"]\ncoherence = [[5.0, 0.8], [30.0, 0.8]]\nphase_deg = 30.0\n",
+        )
+        .replace("[random]\n", "[random]\nclip_sigma = 4.0\nkurtosis = 5.0\n");
+        let s = parse(&t, "t.toml", Path::new("."), FS).unwrap_or_else(|e| panic!("{e}"));
+        let TestKind::Random(r) = s.kind else {
+            panic!()
+        };
+        assert_eq!(r.matrix.pairs.len(), 1);
+        let p = &r.matrix.pairs[0];
+        assert_eq!((p.a, p.b), (0, 2));
+        let (g2, ph) = p.at(10.0);
+        assert!((g2 - 0.8).abs() < 1e-12 && (ph.to_degrees() - 30.0).abs() < 1e-12);
+        assert_eq!(p.at(31.0).0, 0.0);
+        assert_eq!(r.shaping.clip_sigma, Some(4.0));
+        assert_eq!(r.shaping.kurtosis, Some(5.0));
+        assert_eq!(r.matrix.tolerance, crate::sdm::PairTolerance::default());
+    }
+
+    #[test]
+    fn an_infeasible_reference_matrix_is_refused_with_the_pair_and_the_frequency() {
+        // x–y and y–z in phase at 0.45, x–z in anti-phase at 0.45 from 12 Hz: no three
+        // signals have these coherences (the coherence matrix has the eigenvalue
+        // 1 − 2√0.45 < 0; without x–z its smallest is 1 − √0.9 > 0).
+        let e = parse_err(&correlated(
+            "[[random.pair]]\ndofs = [\"x\", \"y\"]\ncoherence = [[3.0, 0.45], [40.0, 0.45]]\n\
+             [[random.pair]]\ndofs = [\"y\", \"z\"]\ncoherence = [[3.0, 0.45], [40.0, 0.45]]\n\
+             [[random.pair]]\ndofs = [\"x\", \"z\"]\ncoherence = [[12.0, 0.45], [40.0, 0.45]]\nphase_deg = 180.0\n",
+        ));
+        assert_eq!(e.field, "random.pair[2].coherence", "{e}");
+        assert_eq!(e.line, Some(22), "{e}");
+        let Problem::NotPsd {
+            pair, frequency, eigenvalue, earlier,
+        } = &e.problem
+        else {
+            panic!("{e:?}")
+        };
+        assert_eq!(pair, "x–z");
+        assert_eq!(earlier, "x–y, y–z");
+        // The first control line at or above 12 Hz (1024-point frames at 1 kHz: 0.977 Hz).
+        let df = FS / 1024.0;
+        assert!((frequency - (12.0 / df).ceil() * df).abs() < 1e-9, "{e}");
+        assert!((eigenvalue - (1.0 - 2.0 * 0.45f64.sqrt())).abs() < 1e-9, "{e}");
+        let msg = e.to_string();
+        assert!(
+            msg.starts_with("t.toml:22: random.pair[2].coherence = 0.4500 at 12.695 Hz (phase 180.0°): pair x–z with x–y, y–z makes the reference spectral density matrix not positive semi-definite at 12.695 Hz"),
+            "{msg}"
+        );
+        // Pairs that do not name two referenced DOFs, twice the same pair, out-of-range
+        // coherence, phase and settings.
+        let e = parse_err(&correlated(
+            "[[random.pair]]\ndofs = [\"x\", \"roll\"]\ncoherence = [[3.0, 0.5]]\n",
+        ));
+        assert_eq!((e.field.as_str(), e.problem.clone()), ("random.pair[0].dofs", Problem::PairDofs), "{e}");
+        let e = parse_err(&correlated(
+            "[[random.pair]]\ndofs = [\"x\", \"y\"]\ncoherence = [[3.0, 0.5]]\n[[random.pair]]\ndofs = [\"y\", \"x\"]\ncoherence = [[3.0, 0.5]]\n",
+        ));
+        assert_eq!((e.field.as_str(), e.problem.clone()), ("random.pair[1].dofs", Problem::DuplicatePair), "{e}");
+        let e = parse_err(&correlated(
+            "[[random.pair]]\ndofs = [\"x\", \"y\"]\ncoherence = [[3.0, 1.5]]\n",
+        ));
+        assert_eq!(e.field, "random.pair[0].coherence[0]", "{e}");
+        let e = parse_err(&correlated(
+            "[[random.pair]]\ndofs = [\"x\", \"y\"]\ncoherence = [[3.0, 0.5]]\nphase_deg = 270.0\n",
+        ));
+        assert_eq!(e.field, "random.pair[0].phase_deg", "{e}");
+        for (key, bad) in [
+            ("clip_sigma", "1.5"),
+            ("kurtosis", "12.0"),
+            ("cross_equalisation_gain", "0.0"),
+        ] {
+            let e = parse_err(&RANDOM.replace("[random]\n", &format!("[random]\n{key} = {bad}\n")));
+            assert_eq!((e.field.as_str(), e.line), (format!("random.{key}").as_str(), Some(4)), "{e}");
+        }
+        let e = parse_err(&format!(
+            "{RANDOM}[random.tolerance]\ncoherence_warning = 0.4\ncoherence_abort = 0.2\n"
+        ));
+        assert_eq!(e.field, "random.tolerance.coherence_abort", "{e}");
     }
 
     #[test]

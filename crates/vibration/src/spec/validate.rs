@@ -4,7 +4,7 @@
 //! that names the field, its line and its value.
 
 use super::error::{Problem, SpecError};
-use super::file::{File, RandomFile};
+use super::file::{File, PairFile, RandomFile};
 use super::file::{
     IdentFile, LevelsFile, LimitFile, RefFile, ResonanceFile, SineFile, ToleranceFile, TwrFile,
 };
@@ -12,7 +12,8 @@ use super::record::load_record;
 use super::TestKind;
 use crate::frf::IdentConfig;
 use crate::levels::{LevelStep, Schedule};
-use crate::random::{RandomConfig, RandomLimit};
+use crate::random::{DriveShaping, RandomConfig, RandomLimit};
+use crate::sdm::{self, Breakpoints, PairReference, PairTolerance, ReferenceMatrix};
 use crate::rig::{Specimen, MAX_CHANNELS};
 use crate::sine::{SineConfig, SineLimit};
 use crate::twr::TwrConfig;
@@ -575,6 +576,7 @@ pub(super) fn kind(
             ident,
             schedule,
             limits.random,
+            dir,
             fs,
         )?)),
         "sine" => Ok(TestKind::Sine(sine(
@@ -602,11 +604,24 @@ fn random(
     ident: &IdentConfig,
     schedule: Schedule,
     limits: Vec<RandomLimit>,
+    dir: &Path,
     fs: f64,
 ) -> Result<RandomConfig, SpecError> {
     const S: &str = "random";
     const SR: &str = "random.reference";
     let mut reference: [Option<PsdTable>; 6] = Default::default();
+    let n = frame(ctx, at(S, "frame"), r.frame)?;
+    let band = test_band(ctx, at(S, "band"), r.band, fs, ident.band)?;
+    // The control lines, as the controller takes them.
+    let df = fs / n as f64;
+    let (k0, k1) = (
+        (band.0 / df).ceil() as usize,
+        ((band.1 / df).floor() as usize).min(n / 2 - 1),
+    );
+    let mut measured = None;
+    if let Some(file) = &r.reference_record {
+        measured = Some(measured_reference(ctx, r, file, n, (k0, k1), dir, fs)?);
+    }
     for (i, rf) in r.reference.iter().enumerate() {
         let d = reference_dof(ctx, SR, i, rf, &reference)?;
         let p = rf.psd.as_ref().ok_or_else(|| {
@@ -623,6 +638,11 @@ fn random(
             (MAX_PSD_ROT, "(rad/s²)²/Hz")
         };
         reference[d] = Some(table_max(ctx, at_nth(SR, i, "psd"), p, unit, max)?);
+    }
+    let mut pairs = pairs(ctx, &r.pair, &reference)?;
+    if let Some(m) = measured {
+        reference = m.psd;
+        pairs = m.pairs;
     }
     if reference.iter().all(Option::is_none) {
         return Err(ctx.err(
@@ -653,9 +673,68 @@ fn random(
             },
         ));
     }
-    let band = test_band(ctx, at(S, "band"), r.band, fs, ident.band)?;
+    let active: [bool; 6] = core::array::from_fn(|d| reference[d].is_some());
+    if k1 >= k0 {
+        sdm::check_psd(&pairs, &active, (k0..=k1).map(|k| k as f64 * df)).map_err(|e| {
+            let p = pairs.get(e.pair);
+            let earlier = pairs
+                .iter()
+                .take(e.pair)
+                .map(PairReference::name)
+                .collect::<Vec<_>>()
+                .join(", ");
+            let value = p.map(|p| {
+                let (g2, ph) = p.at(e.frequency);
+                format!(
+                    "{:.4} at {:.3} Hz (phase {:.1}°)",
+                    g2,
+                    e.frequency,
+                    ph.to_degrees()
+                )
+            });
+            ctx.err(
+                at_nth("random.pair", e.pair, "coherence"),
+                value,
+                Problem::NotPsd {
+                    pair: sdm::pair_name(e.a, e.b),
+                    earlier,
+                    frequency: e.frequency,
+                    eigenvalue: e.eigenvalue,
+                },
+            )
+        })?;
+    }
+    let matrix = ReferenceMatrix {
+        pairs,
+        tolerance: pair_tolerance(ctx, &r.tolerance)?,
+        gain: fraction(
+            ctx,
+            at(S, "cross_equalisation_gain"),
+            r.cross_equalisation_gain,
+        )?,
+    };
+    let shaping = DriveShaping {
+        clip_sigma: match r.clip_sigma {
+            Some(v) => Some(within(
+                ctx,
+                at(S, "clip_sigma"),
+                v,
+                (MIN_CLIP_SIGMA, false, MAX_CLIP_SIGMA, "standard deviations"),
+            )?),
+            None => None,
+        },
+        kurtosis: match r.kurtosis {
+            Some(v) => Some(within(
+                ctx,
+                at(S, "kurtosis"),
+                v,
+                (3.0, false, MAX_KURTOSIS, ""),
+            )?),
+            None => None,
+        },
+    };
     Ok(RandomConfig {
-        frame: frame(ctx, at(S, "frame"), r.frame)?,
+        frame: n,
         band,
         reference,
         tolerance,
@@ -666,7 +745,241 @@ fn random(
         limits,
         schedule,
         seed: r.seed,
+        matrix,
+        shaping,
     })
+}
+
+/// Smallest drive clip, standard deviations: below it the clipped drive no longer has the
+/// PSD the equaliser asks for (clipping at 2.5σ removes 1.2 % of the samples' tails).
+pub(super) const MIN_CLIP_SIGMA: f64 = 2.5;
+/// Largest drive clip, standard deviations.
+pub(super) const MAX_CLIP_SIGMA: f64 = 10.0;
+/// Largest target kurtosis (3: Gaussian).
+pub(super) const MAX_KURTOSIS: f64 = 8.0;
+/// Fewest frames of a measured reference record (ν ≈ 23 per PSD line).
+pub(super) const MIN_RECORD_FRAMES: usize = 12;
+
+/// `[[random.pair]]`: coherence and phase per DOF pair.
+fn pairs(
+    ctx: &Ctx,
+    pf: &[PairFile],
+    reference: &[Option<PsdTable>; 6],
+) -> Result<Vec<PairReference>, SpecError> {
+    const SP: &str = "random.pair";
+    let mut out: Vec<PairReference> = Vec::new();
+    for (i, p) in pf.iter().enumerate() {
+        let at_d = at_nth(SP, i, "dofs");
+        let shown = format!("{:?}", p.dofs);
+        let (a, b) = match p.dofs.as_slice() {
+            [x, y] => match (dof_index(x), dof_index(y)) {
+                (Some(a), Some(b))
+                    if a != b
+                        && reference.get(a).is_some_and(Option::is_some)
+                        && reference.get(b).is_some_and(Option::is_some) =>
+                {
+                    (a, b)
+                }
+                _ => return Err(ctx.bad(at_d, shown, Problem::PairDofs)),
+            },
+            _ => return Err(ctx.bad(at_d, shown, Problem::PairDofs)),
+        };
+        if out
+            .iter()
+            .any(|q| (q.a.min(q.b), q.a.max(q.b)) == (a.min(b), a.max(b)))
+        {
+            return Err(ctx.bad(at_d, shown, Problem::DuplicatePair));
+        }
+        let coherence = linear_table(ctx, at_nth(SP, i, "coherence"), &p.coherence, (0.0, 1.0, ""))?;
+        let phase_deg = match (&p.phase_deg, &p.phase) {
+            (Some(v), None) => {
+                within(
+                    ctx,
+                    at_nth(SP, i, "phase_deg"),
+                    *v,
+                    (-180.0, false, 180.0, "°"),
+                )?;
+                Breakpoints {
+                    points: vec![(1.0, *v)],
+                }
+            }
+            (None, Some(t)) => {
+                linear_table(ctx, at_nth(SP, i, "phase"), t, (-180.0, 180.0, "°"))?
+            }
+            (None, None) => Breakpoints {
+                points: vec![(1.0, 0.0)],
+            },
+            (Some(_), Some(_)) => {
+                return Err(ctx.err(
+                    at_nth(SP, i, "phase"),
+                    None,
+                    Problem::Needs("one of phase_deg or phase, not both"),
+                ))
+            }
+        };
+        out.push(PairReference {
+            a,
+            b,
+            coherence,
+            phase_deg,
+        });
+    }
+    Ok(out)
+}
+
+/// Breakpoints [[Hz, value]] with increasing positive frequencies and values in
+/// `low…high` (both included), interpolated linearly.
+fn linear_table(
+    ctx: &Ctx,
+    at: At,
+    pts: &[[f64; 2]],
+    (low, high, unit): (f64, f64, &'static str),
+) -> Result<Breakpoints, SpecError> {
+    if pts.is_empty() {
+        return Err(ctx.err(at, None, Problem::Needs("at least one breakpoint [Hz, value]")));
+    }
+    let mut last = 0.0;
+    let mut out = Vec::with_capacity(pts.len());
+    for (i, p) in pts.iter().enumerate() {
+        let [f, v] = *p;
+        if !(f.is_finite() && f > 0.0 && v.is_finite()) {
+            return Err(ctx.bad(at.item(i), pair(*p), Problem::Breakpoint));
+        }
+        if !(v >= low && v <= high) {
+            return Err(ctx.bad(
+                at.item(i),
+                pair(*p),
+                Problem::Within {
+                    low,
+                    low_open: false,
+                    high,
+                    unit,
+                },
+            ));
+        }
+        if f <= last {
+            return Err(ctx.bad(
+                at.item(i),
+                pair(*p),
+                Problem::NotIncreasing {
+                    frequency: f,
+                    after: last,
+                },
+            ));
+        }
+        last = f;
+        out.push((f, v));
+    }
+    Ok(Breakpoints { points: out })
+}
+
+/// The coherence and phase tolerances of `[random.tolerance]`.
+fn pair_tolerance(ctx: &Ctx, t: &ToleranceFile) -> Result<PairTolerance, SpecError> {
+    const T: &str = "random.tolerance";
+    let cw = within(
+        ctx,
+        at(T, "coherence_warning"),
+        t.coherence_warning,
+        (0.0, true, 1.0, ""),
+    )?;
+    let ca = within(
+        ctx,
+        at(T, "coherence_abort"),
+        t.coherence_abort,
+        (cw, true, 1.0, "(above coherence_warning)"),
+    )?;
+    let pw = within(
+        ctx,
+        at(T, "phase_warning_deg"),
+        t.phase_warning_deg,
+        (0.0, true, 180.0, "°"),
+    )?;
+    let pa = within(
+        ctx,
+        at(T, "phase_abort_deg"),
+        t.phase_abort_deg,
+        (pw, true, 180.0, "° (above phase_warning_deg)"),
+    )?;
+    Ok(PairTolerance {
+        coherence_warning: cw,
+        coherence_abort: ca,
+        phase_warning_deg: pw,
+        phase_abort_deg: pa,
+    })
+}
+
+/// `reference_record`: the reference SDM measured from a six-channel record by Welch's
+/// method at the test's frame (Hann, 50 % overlap) on the control lines k0…k1.
+fn measured_reference(
+    ctx: &Ctx,
+    r: &RandomFile,
+    file: &str,
+    n: usize,
+    lines: (usize, usize),
+    dir: &Path,
+    fs: f64,
+) -> Result<sdm::MeasuredSdm, SpecError> {
+    const S: &str = "random";
+    if !r.reference.is_empty() || !r.pair.is_empty() {
+        return Err(ctx.bad(
+            at(S, "reference_record"),
+            quoted(file),
+            Problem::Needs("no [[random.reference]] or [[random.pair]] beside it (the record gives every PSD and pair)"),
+        ));
+    }
+    let g = match r.record_translation_unit.as_str() {
+        "g" => true,
+        "m/s2" | "m/s²" => false,
+        other => {
+            return Err(ctx.bad(
+                at(S, "record_translation_unit"),
+                quoted(other),
+                Problem::TranslationUnit,
+            ))
+        }
+    };
+    let path = dir.join(file);
+    let rec = load_record(&path, g, fs)
+        .map_err(|e| ctx.bad(at(S, "reference_record"), quoted(file), e.into()))?;
+    let frames = if rec.len() >= n {
+        (rec.len() - n) / (n / 2) + 1
+    } else {
+        0
+    };
+    let m = sdm::measured_sdm(&rec, n, fs, lines, MIN_RECORD_FRAMES).ok_or_else(|| {
+        ctx.bad(
+            at(S, "reference_record"),
+            quoted(file),
+            Problem::RecordFrames {
+                frames,
+                min: MIN_RECORD_FRAMES,
+                frame: n,
+            },
+        )
+    })?;
+    // A measured PSD above the test file's bounds is refused as a written one would be.
+    for (d, p) in m.psd.iter().enumerate() {
+        let (max, unit, scale) = if d < 3 {
+            (MAX_PSD_G2, "g²/Hz", G * G)
+        } else {
+            (MAX_PSD_ROT, "(rad/s²)²/Hz", 1.0)
+        };
+        if let Some(t) = p {
+            if let Some((f, v)) = t.points.iter().find(|(_, v)| *v / scale > max) {
+                return Err(ctx.bad(
+                    at(S, "reference_record"),
+                    format!("{} at {f:.3} Hz in {}", v / scale, DOF_NAMES[d]),
+                    Problem::Within {
+                        low: 0.0,
+                        low_open: true,
+                        high: max,
+                        unit,
+                    },
+                ));
+            }
+        }
+    }
+    Ok(m)
 }
 
 /// `[random.tolerance]`: the warning and abort limits of a random test.
