@@ -575,16 +575,16 @@ struct Recording {
 
 impl shaketable_vibration::rig::Rig for Recording {
     fn rate(&self) -> f64 {
-        self.rig.rate()
+        shaketable_vibration::rig::Rig::rate(&self.rig)
     }
     fn channels(&self) -> usize {
-        self.rig.channels()
+        shaketable_vibration::rig::Rig::channels(&self.rig)
     }
     fn step(
         &mut self,
         drive: &[f64; 6],
     ) -> Result<shaketable_vibration::rig::Response, shaketable_vibration::rig::RigFault> {
-        let r = self.rig.step(drive)?;
+        let r = shaketable_vibration::rig::Rig::step(&mut self.rig, drive)?;
         self.drive.push(*drive);
         self.control.push(r.control);
         Ok(r)
@@ -630,7 +630,8 @@ fn a_correlated_sdm_is_met_within_its_coherence_and_phase_tolerances() {
             points: vec![(5.0, 30.0)],
         },
     }];
-    cfg.shaping.clip_sigma = Some(5.0);
+    // A 3σ clip: about 0.3 % of a Gaussian drive's samples are beyond it, so it acts.
+    cfg.shaping.clip_sigma = Some(3.0);
     let mut rec = Recording {
         rig: r,
         drive: vec![],
@@ -692,15 +693,18 @@ fn a_correlated_sdm_is_met_within_its_coherence_and_phase_tolerances() {
             assert!(wrap_deg(ph.to_degrees() - p.phase_deg[i]).abs() < 1e-4);
         }
     }
-    // The drive was clipped at 5σ: no drive sample beyond 5 of its DOF's standard deviations
-    // over the full-level part (the σ recomputed from the samples; 1 % slack for the
-    // estimate).
+    // The drive was clipped at 3σ: no drive sample beyond 3 of its DOF's standard deviations
+    // over the full-level part (σ recomputed from the samples; 5 % slack for the frame-to-frame
+    // change of the expected σ the clip uses), and it did clip (a Gaussian drive's peak over
+    // 60 000 samples would be about 4.4σ).
     let full = &rec.drive[s..e];
     for d in 0..6 {
         let x: Vec<f64> = full.iter().map(|v| v[d]).collect();
         let sd = (x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64).sqrt();
         let peak = x.iter().map(|v| v.abs()).fold(0.0, f64::max);
-        assert!(peak <= 5.0 * 1.01 * sd, "{}: peak {peak} vs σ {sd}", DOF_NAMES[d]);
+        println!("{}: drive peak {:.2}σ, {} clipped", DOF_NAMES[d], peak / sd, res.clipped[d]);
+        assert!(peak <= 3.0 * 1.05 * sd, "{}: peak {peak} vs σ {sd}", DOF_NAMES[d]);
+        assert!(res.clipped[d] > 20, "{}: {} clipped", DOF_NAMES[d], res.clipped[d]);
     }
     // The reported kurtosis and crest factor are those of the verification samples.
     let v = verified_samples(&res, &rec.control, hop);

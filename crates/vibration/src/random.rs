@@ -736,7 +736,7 @@ impl RandomControl {
         };
         let c = self.kc[d];
         let band = self.k0..self.k0 + self.amp.len();
-        for pass in 0..2 {
+        for _ in 0..2 {
             lines.iter_mut().for_each(|v| *v = C::default());
             for k in band.clone() {
                 if let (Some(v), Some(l)) = (lines.get_mut(k), self.lines_buf.get(k)) {
@@ -762,7 +762,6 @@ impl RandomControl {
                     }
                 }
             }
-            let _ = pass;
         }
     }
 

@@ -516,7 +516,7 @@ mod tests {
     #[test]
     fn a_measured_record_gives_the_coherence_and_phase_of_its_channels() {
         // z white; pitch = √0.5·(z delayed by 2 samples) + √0.5·independent white: γ² = 0.5 on
-        // every line, phase −2·2πf/fs.
+        // every line; G_z,pitch = Z·conj(Z e^{−2jω/fs}) √0.5 has the phase +2·2πf/fs.
         let (fs, n) = (1000.0, 256usize);
         let mut rng = shaketable_motion::profile::signal::Noise::new(3);
         let len = 400 * n / 2 + n;
@@ -540,7 +540,7 @@ mod tests {
             // 400 frames, ν ≈ 758: the coherence estimate's standard deviation is
             // √2 γ (1−γ²)/√(ν/2) ≈ 0.026 at γ² = 0.5: 5 σ.
             assert!((g2 - 0.5).abs() < 0.13, "{f} Hz: γ² {g2}");
-            let expect = -2.0 * core::f64::consts::TAU * f / fs;
+            let expect = 2.0 * core::f64::consts::TAU * f / fs;
             let e = (ph - expect + core::f64::consts::PI).rem_euclid(core::f64::consts::TAU)
                 - core::f64::consts::PI;
             assert!(e.abs() < 0.2, "{f} Hz: phase error {e} rad");

@@ -845,7 +845,7 @@ fn linear_table(
         if !(f.is_finite() && f > 0.0 && v.is_finite()) {
             return Err(ctx.bad(at.item(i), pair(*p), Problem::Breakpoint));
         }
-        if !(v >= low && v <= high) {
+        if !(low..=high).contains(&v) {
             return Err(ctx.bad(
                 at.item(i),
                 pair(*p),
