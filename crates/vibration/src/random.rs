@@ -536,7 +536,11 @@ impl RandomControl {
                 None
             };
             if let Some(why) = why {
-                return Err(VibError::PairUnusable { a: p.a, b: p.b, why });
+                return Err(VibError::PairUnusable {
+                    a: p.a,
+                    b: p.b,
+                    why,
+                });
             }
         }
         let freqs = |i: usize| (k0 + i) as f64 * df;
@@ -1022,12 +1026,7 @@ impl RandomControl {
             }
             for (q, pf) in rec.pairs.iter().enumerate().take(self.pref.len()) {
                 if pf.aborts as f64 > tol.abort_lines_fraction * lines as f64 {
-                    let (a, b) = self
-                        .cfg
-                        .matrix
-                        .pairs
-                        .get(q)
-                        .map_or((0, 0), |p| (p.a, p.b));
+                    let (a, b) = self.cfg.matrix.pairs.get(q).map_or((0, 0), |p| (p.a, p.b));
                     self.abort_with(AbortCause::Pair {
                         a,
                         b,
@@ -1058,11 +1057,9 @@ impl RandomControl {
                     }
                 }
             }
-            let (Some(pa), Some(co), Some(ca)) = (
-                self.pavg.get_mut(i),
-                self.coff.get_mut(i),
-                self.cask.get(i),
-            ) else {
+            let (Some(pa), Some(co), Some(ca)) =
+                (self.pavg.get_mut(i), self.coff.get_mut(i), self.cask.get(i))
+            else {
                 continue;
             };
             *pa += (p - *pa) * a_;
@@ -1097,7 +1094,10 @@ impl RandomControl {
                 }
                 for i in 0..lines {
                     let (lo, hi) = (i.saturating_sub(m), (i + m + 1).min(lines));
-                    let sum: C = self.cbuf.get(lo..hi).map_or(C::default(), |v| v.iter().sum());
+                    let sum: C = self
+                        .cbuf
+                        .get(lo..hi)
+                        .map_or(C::default(), |v| v.iter().sum());
                     if let Some(s) = self.csmooth.get_mut(i) {
                         *s = sum / (hi - lo) as f64;
                     }
@@ -1132,11 +1132,7 @@ impl RandomControl {
     /// averaged) response SDM. Allocation-free.
     fn check_pairs(&self, out: &mut [PairFrame; MAX_PAIRS]) {
         let tol = self.cfg.matrix.tolerance;
-        for ((pf, p), pr) in out
-            .iter_mut()
-            .zip(&self.cfg.matrix.pairs)
-            .zip(&self.pref)
-        {
+        for ((pf, p), pr) in out.iter_mut().zip(&self.cfg.matrix.pairs).zip(&self.pref) {
             for (pa, (g2r, phr)) in self.pavg.iter().zip(pr) {
                 let (paa, pbb, pab) = (pa[(p.a, p.a)].re, pa[(p.b, p.b)].re, pa[(p.a, p.b)]);
                 if !(paa > 0.0 && pbb > 0.0) {
@@ -1226,7 +1222,10 @@ impl RandomControl {
                         a: p.a,
                         b: p.b,
                         reference_coherence: pr.iter().map(|v| v.0).collect(),
-                        reference_phase_deg: pr.iter().map(|v| wrap_deg(v.1.to_degrees())).collect(),
+                        reference_phase_deg: pr
+                            .iter()
+                            .map(|v| wrap_deg(v.1.to_degrees()))
+                            .collect(),
                         coherence,
                         phase_deg,
                     }

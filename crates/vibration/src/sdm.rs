@@ -363,7 +363,10 @@ pub fn measured_sdm(
         for (i, a) in acc.iter_mut().enumerate() {
             let k = k0 + i;
             let y = crate::spectral::CVector6::from_fn(|d, _| {
-                spec.get(d).and_then(|s| s.get(k)).copied().unwrap_or_default()
+                spec.get(d)
+                    .and_then(|s| s.get(k))
+                    .copied()
+                    .unwrap_or_default()
             });
             *a += y * y.adjoint();
         }
@@ -525,7 +528,14 @@ mod tests {
             .map(|i| {
                 let d = if i >= 2 { z[i - 2] } else { 0.0 };
                 let p = 0.5f64.sqrt() * d + 0.5f64.sqrt() * rng.normal();
-                [rng.normal(), rng.normal(), z[i], rng.normal(), p, rng.normal()]
+                [
+                    rng.normal(),
+                    rng.normal(),
+                    z[i],
+                    rng.normal(),
+                    p,
+                    rng.normal(),
+                ]
             })
             .collect();
         let (k0, k1) = (10, 60);

@@ -97,7 +97,11 @@ fn cycles_and_frames_do_not_allocate(matrix: bool) {
         };
         // The third pair makes the asked-for matrix singular (coherence 1): the eigen
         // fallback and the projection run too.
-        cfg.matrix.pairs = vec![pair(2, 4, 0.8, 30.0), pair(0, 1, 0.5, -60.0), pair(3, 5, 1.0, 0.0)];
+        cfg.matrix.pairs = vec![
+            pair(2, 4, 0.8, 30.0),
+            pair(0, 1, 0.5, -60.0),
+            pair(3, 5, 1.0, 0.0),
+        ];
         cfg.shaping.kurtosis = Some(5.0);
         cfg.shaping.clip_sigma = Some(4.0);
     }

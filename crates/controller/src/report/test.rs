@@ -340,7 +340,10 @@ fn random_files(
     fr.push_str(",verified");
     for p in &r.pairs {
         let n = format!("{}_{}", DOF_NAMES[p.a], DOF_NAMES[p.b]);
-        let _ = write!(fr, ",coherence_dev_{n},phase_dev_deg_{n},pair_warn_lines_{n},pair_abort_lines_{n}");
+        let _ = write!(
+            fr,
+            ",coherence_dev_{n},phase_dev_deg_{n},pair_warn_lines_{n},pair_abort_lines_{n}"
+        );
     }
     fr.push('\n');
     for f in &r.frames {
@@ -500,7 +503,11 @@ fn random_pair_files(r: &RandomResult, dir: &Path) -> Result<(), Error> {
 /// The test-grade part of a random summary: degrees of freedom, the run-time check's
 /// history, kurtosis, crest factor and clipping per DOF, and each pair's coherence and
 /// phase against its reference.
-fn random_grade_summary(md: &mut String, r: &RandomResult, rc: &shaketable_vibration::random::RandomConfig) {
+fn random_grade_summary(
+    md: &mut String,
+    r: &RandomResult,
+    rc: &shaketable_vibration::random::RandomConfig,
+) {
     use shaketable_vibration::sdm::{overlap_correlation, MIN_PHASE_COHERENCE};
     let rho = overlap_correlation(r.frame);
     let _ = writeln!(
@@ -529,7 +536,11 @@ fn random_grade_summary(md: &mut String, r: &RandomResult, rc: &shaketable_vibra
             if h.frames == 0 {
                 "n/a".to_string()
             } else {
-                format!("{k}/{} ({:.0} %)", h.frames, 100.0 * k as f64 / h.frames as f64)
+                format!(
+                    "{k}/{} ({:.0} %)",
+                    h.frames,
+                    100.0 * k as f64 / h.frames as f64
+                )
             }
         };
         let _ = writeln!(
@@ -577,7 +588,8 @@ fn random_grade_summary(md: &mut String, r: &RandomResult, rc: &shaketable_vibra
             corr.first().map_or(f64::NAN, |&i| r.frequency[i]),
             corr.last().map_or(f64::NAN, |&i| r.frequency[i]),
         );
-        let mean = |v: &Vec<f64>| corr.iter().map(|&i| v[i]).sum::<f64>() / corr.len().max(1) as f64;
+        let mean =
+            |v: &Vec<f64>| corr.iter().map(|&i| v[i]).sum::<f64>() / corr.len().max(1) as f64;
         let rmax = p.reference_coherence.iter().copied().fold(0.0, f64::max);
         let (coh, ph, perr) = if r.verification_frames == 0 {
             ("n/a".to_string(), "n/a".to_string(), "n/a".to_string())

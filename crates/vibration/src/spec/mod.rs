@@ -300,7 +300,10 @@ mod tests {
         assert_eq!(e.field, "random.pair[2].coherence", "{e}");
         assert_eq!(e.line, Some(22), "{e}");
         let Problem::NotPsd {
-            pair, frequency, eigenvalue, earlier,
+            pair,
+            frequency,
+            eigenvalue,
+            earlier,
         } = &e.problem
         else {
             panic!("{e:?}")
@@ -310,7 +313,10 @@ mod tests {
         // The first control line at or above 12 Hz (1024-point frames at 1 kHz: 0.977 Hz).
         let df = FS / 1024.0;
         assert!((frequency - (12.0 / df).ceil() * df).abs() < 1e-9, "{e}");
-        assert!((eigenvalue - (1.0 - 2.0 * 0.45f64.sqrt())).abs() < 1e-9, "{e}");
+        assert!(
+            (eigenvalue - (1.0 - 2.0 * 0.45f64.sqrt())).abs() < 1e-9,
+            "{e}"
+        );
         let msg = e.to_string();
         assert!(
             msg.starts_with("t.toml:22: random.pair[2].coherence = 0.4500 at 12.695 Hz (phase 180.0°): pair x–z with x–y, y–z makes the reference spectral density matrix not positive semi-definite at 12.695 Hz"),
@@ -321,11 +327,19 @@ mod tests {
         let e = parse_err(&correlated(
             "[[random.pair]]\ndofs = [\"x\", \"roll\"]\ncoherence = [[3.0, 0.5]]\n",
         ));
-        assert_eq!((e.field.as_str(), e.problem.clone()), ("random.pair[0].dofs", Problem::PairDofs), "{e}");
+        assert_eq!(
+            (e.field.as_str(), e.problem.clone()),
+            ("random.pair[0].dofs", Problem::PairDofs),
+            "{e}"
+        );
         let e = parse_err(&correlated(
             "[[random.pair]]\ndofs = [\"x\", \"y\"]\ncoherence = [[3.0, 0.5]]\n[[random.pair]]\ndofs = [\"y\", \"x\"]\ncoherence = [[3.0, 0.5]]\n",
         ));
-        assert_eq!((e.field.as_str(), e.problem.clone()), ("random.pair[1].dofs", Problem::DuplicatePair), "{e}");
+        assert_eq!(
+            (e.field.as_str(), e.problem.clone()),
+            ("random.pair[1].dofs", Problem::DuplicatePair),
+            "{e}"
+        );
         let e = parse_err(&correlated(
             "[[random.pair]]\ndofs = [\"x\", \"y\"]\ncoherence = [[3.0, 1.5]]\n",
         ));
@@ -340,7 +354,11 @@ mod tests {
             ("cross_equalisation_gain", "0.0"),
         ] {
             let e = parse_err(&RANDOM.replace("[random]\n", &format!("[random]\n{key} = {bad}\n")));
-            assert_eq!((e.field.as_str(), e.line), (format!("random.{key}").as_str(), Some(4)), "{e}");
+            assert_eq!(
+                (e.field.as_str(), e.line),
+                (format!("random.{key}").as_str(), Some(4)),
+                "{e}"
+            );
         }
         let e = parse_err(&format!(
             "{RANDOM}[random.tolerance]\ncoherence_warning = 0.4\ncoherence_abort = 0.2\n"

@@ -13,8 +13,8 @@ use super::TestKind;
 use crate::frf::IdentConfig;
 use crate::levels::{LevelStep, Schedule};
 use crate::random::{DriveShaping, RandomConfig, RandomLimit};
-use crate::sdm::{self, Breakpoints, PairReference, PairTolerance, ReferenceMatrix};
 use crate::rig::{Specimen, MAX_CHANNELS};
+use crate::sdm::{self, Breakpoints, PairReference, PairTolerance, ReferenceMatrix};
 use crate::sine::{SineConfig, SineLimit};
 use crate::twr::TwrConfig;
 use crate::{Tolerance, DOF_NAMES};
@@ -790,7 +790,12 @@ fn pairs(
         {
             return Err(ctx.bad(at_d, shown, Problem::DuplicatePair));
         }
-        let coherence = linear_table(ctx, at_nth(SP, i, "coherence"), &p.coherence, (0.0, 1.0, ""))?;
+        let coherence = linear_table(
+            ctx,
+            at_nth(SP, i, "coherence"),
+            &p.coherence,
+            (0.0, 1.0, ""),
+        )?;
         let phase_deg = match (&p.phase_deg, &p.phase) {
             (Some(v), None) => {
                 within(
@@ -803,9 +808,7 @@ fn pairs(
                     points: vec![(1.0, *v)],
                 }
             }
-            (None, Some(t)) => {
-                linear_table(ctx, at_nth(SP, i, "phase"), t, (-180.0, 180.0, "°"))?
-            }
+            (None, Some(t)) => linear_table(ctx, at_nth(SP, i, "phase"), t, (-180.0, 180.0, "°"))?,
             (None, None) => Breakpoints {
                 points: vec![(1.0, 0.0)],
             },
@@ -836,7 +839,11 @@ fn linear_table(
     (low, high, unit): (f64, f64, &'static str),
 ) -> Result<Breakpoints, SpecError> {
     if pts.is_empty() {
-        return Err(ctx.err(at, None, Problem::Needs("at least one breakpoint [Hz, value]")));
+        return Err(ctx.err(
+            at,
+            None,
+            Problem::Needs("at least one breakpoint [Hz, value]"),
+        ));
     }
     let mut last = 0.0;
     let mut out = Vec::with_capacity(pts.len());
