@@ -727,25 +727,26 @@ fn a_correlated_sdm_is_met_within_its_coherence_and_phase_tolerances() {
             assert!(wrap_deg(ph.to_degrees() - p.phase_deg[i]).abs() < 1e-4);
         }
     }
-    // The drive was clipped at 3σ: no drive sample beyond 3 of its DOF's standard deviations
-    // over the full-level part, σ recomputed from the samples. The clip uses each frame's own
-    // expected σ, which varies by about ±10 % from frame to frame (H⁻¹ mixes the six random
-    // sources, so a frame's line magnitudes are random): 15 % slack. It did clip (a Gaussian
-    // drive's peak over 60 000 samples would be about 4.4σ).
+    // The drive was clipped at 3σ of each frame's expected σ: in every hop of the full-level
+    // part no drive sample is beyond 3 of that hop's own standard deviation, with 25 % slack
+    // (the clip's σ moves between two frames' across a hop, and a frame's σ is random: H⁻¹
+    // mixes the six random sources). It did clip (a Gaussian drive's peak over 60 000
+    // samples would be about 4.4σ).
     let full = &rec.drive[s..e];
     for d in 0..6 {
-        let x: Vec<f64> = full.iter().map(|v| v[d]).collect();
-        let sd = (x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64).sqrt();
-        let peak = x.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        let mut worst: f64 = 0.0;
+        for h in full.chunks(hop) {
+            let sd = (h.iter().map(|v| v[d] * v[d]).sum::<f64>() / h.len() as f64).sqrt();
+            let peak = h.iter().map(|v| v[d].abs()).fold(0.0, f64::max);
+            worst = worst.max(peak / sd);
+        }
         println!(
-            "{}: drive peak {:.2}σ, {} clipped",
-            DOF_NAMES[d],
-            peak / sd,
-            res.clipped[d]
+            "{}: worst hop peak {worst:.2}σ, {} clipped",
+            DOF_NAMES[d], res.clipped[d]
         );
         assert!(
-            peak <= 3.0 * 1.15 * sd,
-            "{}: peak {peak} vs σ {sd}",
+            worst <= 3.0 * 1.25,
+            "{}: hop peak {worst:.2}σ",
             DOF_NAMES[d]
         );
         assert!(
