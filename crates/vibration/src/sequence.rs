@@ -17,6 +17,9 @@ use crate::twr::{run_twr, TwrResult};
 use crate::VibError;
 
 /// The result of the test proper.
+// One per test, built at its end and read by the report: the random result's per-DOF
+// statistics make it the largest variant, and boxing it would buy nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug)]
 pub enum TestResult {
     /// MIMO random.
