@@ -188,6 +188,8 @@ fn random_cfg(frame: usize, full_s: f64) -> RandomConfig {
             abort_ramp_s: 1.0,
         },
         seed: 5,
+        matrix: Default::default(),
+        shaping: Default::default(),
     }
 }
 
@@ -560,5 +562,250 @@ fn sine_sweep_holds_amplitude_through_a_pure_delay() {
     assert!(n > 100, "{n} fits");
     for d in 0..6 {
         assert!(e[d] <= 0.03, "{}: {:.4}", DOF_NAMES[d], e[d]);
+    }
+}
+
+/// The simulated rig with every drive and control sample recorded (for independent
+/// recomputation of what the controller reports).
+struct Recording {
+    rig: SimRig,
+    drive: Vec<[f64; 6]>,
+    control: Vec<[f64; 6]>,
+}
+
+impl shaketable_vibration::rig::Rig for Recording {
+    fn rate(&self) -> f64 {
+        shaketable_vibration::rig::Rig::rate(&self.rig)
+    }
+    fn channels(&self) -> usize {
+        shaketable_vibration::rig::Rig::channels(&self.rig)
+    }
+    fn step(
+        &mut self,
+        drive: &[f64; 6],
+    ) -> Result<shaketable_vibration::rig::Response, shaketable_vibration::rig::RigFault> {
+        let r = shaketable_vibration::rig::Rig::step(&mut self.rig, drive)?;
+        self.drive.push(*drive);
+        self.control.push(r.control);
+        Ok(r)
+    }
+}
+
+/// The samples of the verification frames' hops (each frame's last n/2 samples).
+fn verified_samples(
+    res: &shaketable_vibration::random::RandomResult,
+    rec: &[[f64; 6]],
+    hop: usize,
+) -> Vec<[f64; 6]> {
+    let mut out = Vec::new();
+    for f in res.frames.iter().filter(|f| f.verified) {
+        let end = (f.time * 1000.0).round() as usize;
+        out.extend_from_slice(&rec[end - hop..end]);
+    }
+    out
+}
+
+/// Kurtosis and crest factor by the direct two-pass formulas.
+fn kurtosis_crest(x: &[f64]) -> (f64, f64) {
+    let n = x.len() as f64;
+    let m = x.iter().sum::<f64>() / n;
+    let m2 = x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / n;
+    let m4 = x.iter().map(|v| (v - m).powi(4)).sum::<f64>() / n;
+    let peak = x.iter().map(|v| (v - m).abs()).fold(0.0, f64::max);
+    (m4 / (m2 * m2), peak / m2.sqrt())
+}
+
+#[test]
+fn a_correlated_sdm_is_met_within_its_coherence_and_phase_tolerances() {
+    use shaketable_vibration::random::wrap_deg;
+    use shaketable_vibration::sdm::{measured_sdm, Breakpoints, PairReference};
+    let mut r = rig();
+    let h = frf(&mut r, 1024);
+    let mut cfg = random_cfg(1024, 60.0);
+    // z–pitch: ordinary coherence 0.8 at +30° over 5–30 Hz, uncorrelated elsewhere; every
+    // other pair uncorrelated.
+    cfg.matrix.pairs = vec![PairReference {
+        a: 2,
+        b: 4,
+        coherence: Breakpoints {
+            points: vec![(5.0, 0.8), (30.0, 0.8)],
+        },
+        phase_deg: Breakpoints {
+            points: vec![(5.0, 30.0)],
+        },
+    }];
+    // A 3σ clip: about 0.3 % of a Gaussian drive's samples are beyond it, so it acts.
+    cfg.shaping.clip_sigma = Some(3.0);
+    let mut rec = Recording {
+        rig: r,
+        drive: vec![],
+        control: vec![],
+    };
+    let res = run_random(&mut rec, &h, &cfg, &mut |_, _, _| {}).unwrap();
+    let dev = res.max_deviation_db();
+    let p = &res.pairs[0];
+    println!(
+        "abort {:?}; verification frames {} (ν = {:.0}); max dev {dev:?}; coherence error {:.3}, phase error {:.1}°",
+        res.abort,
+        res.verification_frames,
+        res.verification_dof(),
+        p.max_coherence_error(),
+        p.max_phase_error_deg()
+    );
+    for (d, h) in res.frame_history().iter().enumerate() {
+        println!(
+            "{}: run-time frames within ±3 dB {}/{}, ±6 dB {}/{}, worst {:.2} dB at {:.1} s; kurtosis {:.2}, crest {:.2}, clipped {}",
+            DOF_NAMES[d], h.within_3_db, h.frames, h.within_6_db, h.frames, h.worst.0, h.worst.1,
+            res.kurtosis[d], res.crest[d], res.clipped[d]
+        );
+    }
+    println!(
+        "run-time ν {:.1}; samples {}",
+        res.running_dof(),
+        res.samples
+    );
+    assert!(res.abort.is_none(), "{:?}", res.abort);
+    assert!(res.verification_frames >= 60);
+    for d in 0..6 {
+        assert!(dev[d] <= 3.0, "{}: {:.2} dB", DOF_NAMES[d], dev[d]);
+    }
+    // Tolerances: |γ̂² − γ²| ≤ 0.1 on every line of the band (0.8 inside 5–30 Hz, 0 outside)
+    // more than `smoothing` + 1 lines from the reference's steps at 5 and 30 Hz, and phase
+    // within ±10° on every line where the reference coherence is 0.8. With ν ≈ 200 the
+    // estimate's own standard deviation is √2·γ(1−γ²)/√(ν/2) ≈ 0.025 at γ² = 0.8, 2° in
+    // phase. Next to a step the equaliser's offset, smoothed over ±`smoothing` lines, mixes
+    // both sides: those lines are printed and bounded at 0.4, not held to the tolerance.
+    let mut inside = 0;
+    let step = |f: f64| (f - 5.0).abs().min((f - 30.0).abs());
+    let df = 1000.0 / cfg.frame as f64;
+    let near = (cfg.smoothing + 1) as f64 * df + 1e-9;
+    for (i, f) in res.frequency.iter().enumerate() {
+        let (c, rc) = (p.coherence[i], p.reference_coherence[i]);
+        println!(
+            "{f:6.2} Hz: coherence {c:.3} (ref {rc:.1}), phase {:6.1}°",
+            p.phase_deg[i]
+        );
+        if step(*f) > near {
+            assert!((c - rc).abs() <= 0.1, "{f:.2} Hz: γ² {c:.3} vs {rc}");
+        } else {
+            assert!((c - rc).abs() <= 0.4, "{f:.2} Hz: γ² {c:.3} vs {rc}");
+        }
+        if rc > 0.5 {
+            inside += 1;
+            let e = wrap_deg(p.phase_deg[i] - 30.0);
+            assert!(e.abs() <= 10.0, "{f:.2} Hz: phase {:.1}°", p.phase_deg[i]);
+        }
+    }
+    assert!(inside >= 20, "{inside} lines at 0.8");
+    // Independently: the Welch SDM of the recorded control over the verification frames.
+    let hop = cfg.frame / 2;
+    let first = res.frames.iter().find(|f| f.verified).unwrap();
+    let last = res.frames.iter().rev().find(|f| f.verified).unwrap();
+    let (s, e) = (
+        (first.time * 1000.0).round() as usize - cfg.frame,
+        (last.time * 1000.0).round() as usize,
+    );
+    let k0 = (res.frequency[0] / (1000.0 / cfg.frame as f64)).round() as usize;
+    let m = measured_sdm(
+        &rec.control[s..e],
+        cfg.frame,
+        1000.0,
+        (k0, k0 + res.frequency.len() - 1),
+        12,
+    )
+    .unwrap();
+    assert_eq!(m.frames, res.verification_frames);
+    let zp = m.pairs.iter().find(|q| (q.a, q.b) == (2, 4)).unwrap();
+    for (i, f) in res.frequency.iter().enumerate() {
+        let (g2, ph) = zp.at(*f);
+        assert!(
+            (g2 - p.coherence[i]).abs() < 1e-6,
+            "{f} Hz: {g2} vs {}",
+            p.coherence[i]
+        );
+        if p.reference_coherence[i] > 0.5 {
+            assert!(wrap_deg(ph.to_degrees() - p.phase_deg[i]).abs() < 1e-4);
+        }
+    }
+    // The drive was clipped at 3σ of each frame's expected σ: in every hop of the full-level
+    // part no drive sample is beyond 3 of that hop's own standard deviation, with 25 % slack
+    // (the clip's σ moves between two frames' across a hop, and a frame's σ is random: H⁻¹
+    // mixes the six random sources). It did clip (a Gaussian drive's peak over 60 000
+    // samples would be about 4.4σ).
+    let full = &rec.drive[s..e];
+    for d in 0..6 {
+        let mut worst: f64 = 0.0;
+        for h in full.chunks(hop) {
+            let sd = (h.iter().map(|v| v[d] * v[d]).sum::<f64>() / h.len() as f64).sqrt();
+            let peak = h.iter().map(|v| v[d].abs()).fold(0.0, f64::max);
+            worst = worst.max(peak / sd);
+        }
+        println!(
+            "{}: worst hop peak {worst:.2}σ, {} clipped",
+            DOF_NAMES[d], res.clipped[d]
+        );
+        assert!(
+            worst <= 3.0 * 1.25,
+            "{}: hop peak {worst:.2}σ",
+            DOF_NAMES[d]
+        );
+        assert!(
+            res.clipped[d] > 20,
+            "{}: {} clipped",
+            DOF_NAMES[d],
+            res.clipped[d]
+        );
+    }
+    // The reported kurtosis and crest factor are those of the verification samples.
+    let v = verified_samples(&res, &rec.control, hop);
+    assert_eq!(v.len(), res.samples);
+    for d in 0..6 {
+        let x: Vec<f64> = v.iter().map(|s| s[d]).collect();
+        let (k, c) = kurtosis_crest(&x);
+        assert!(
+            (k - res.kurtosis[d]).abs() < 1e-6 * k,
+            "{}: {k} vs {}",
+            DOF_NAMES[d],
+            res.kurtosis[d]
+        );
+        assert!((c - res.crest[d]).abs() < 1e-6 * c);
+    }
+}
+
+#[test]
+fn kurtosis_control_reaches_its_target_and_keeps_the_psd() {
+    let mut r = rig();
+    let h = frf(&mut r, 1024);
+    let mut cfg = random_cfg(1024, 60.0);
+    cfg.shaping.kurtosis = Some(5.0);
+    let mut rec = Recording {
+        rig: r,
+        drive: vec![],
+        control: vec![],
+    };
+    let res = run_random(&mut rec, &h, &cfg, &mut |_, _, _| {}).unwrap();
+    let dev = res.max_deviation_db();
+    println!(
+        "abort {:?}; max dev {dev:?}; kurtosis {:?}; crest {:?}",
+        res.abort, res.kurtosis, res.crest
+    );
+    assert!(res.abort.is_none(), "{:?}", res.abort);
+    // The loop raises the kurtosis well above a Gaussian drive's 3 (whose estimate over these
+    // 60 000 samples would be within ±0.1) with the PSD still within ±3 dB; the reported
+    // kurtosis is the direct formula's on the recorded samples. The loop overshoots the
+    // target (it measures each hop's kurtosis, which is biased low for a heavy-tailed
+    // signal): docs/vibration.md gives the figures.
+    let hop = cfg.frame / 2;
+    let v = verified_samples(&res, &rec.control, hop);
+    for d in 0..6 {
+        assert!(dev[d] <= 3.0, "{}: {:.2} dB", DOF_NAMES[d], dev[d]);
+        let x: Vec<f64> = v.iter().map(|s| s[d]).collect();
+        let (k, _) = kurtosis_crest(&x);
+        assert!(
+            (k - res.kurtosis[d]).abs() < 1e-6 * k,
+            "{}: {k}",
+            DOF_NAMES[d]
+        );
+        assert!(k >= 4.5, "{}: kurtosis {k:.2}", DOF_NAMES[d]);
     }
 }
