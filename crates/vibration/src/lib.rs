@@ -17,6 +17,7 @@
     clippy::neg_cmp_op_on_partial_ord
 )]
 
+pub mod array;
 pub mod error;
 mod frames;
 pub mod frf;
