@@ -74,6 +74,8 @@ pub fn load_table(p: Option<&Path>) -> Result<TableConfig, Error> {
     shaketable_dynamics::hydraulics::config::HydraulicsFile::from_table_text(&text)
         .map_err(at_file)?;
     Hydraulics::from_config(&cfg).map_err(at_file)?;
+    // The platform's flexible modes (the simulated plant's), with their lines.
+    shaketable_dynamics::flex::FlexModes::check_table_text(&text, &cfg).map_err(at_file)?;
     Ok(cfg)
 }
 
@@ -93,6 +95,8 @@ pub(crate) struct Base {
     controller: ControllerConfig,
     /// The table's hydraulics.
     hydraulics: Hydraulics,
+    /// The platform's flexible modes (the simulated plant's).
+    flex: shaketable_dynamics::flex::FlexModes,
     table_file: Option<PathBuf>,
     deployment_file: Option<PathBuf>,
 }
@@ -131,6 +135,8 @@ impl Base {
         };
         let controller = dep.controller_config()?;
         let hydraulics = Hydraulics::from_config(&table_config).map_err(Error::Hydraulics)?;
+        let flex = shaketable_dynamics::flex::FlexModes::from_config(&table_config)
+            .map_err(Error::Table)?;
         Ok(Base {
             table: t,
             deployment: dep,
@@ -138,6 +144,7 @@ impl Base {
             standard,
             controller,
             hydraulics,
+            flex,
             table_file: table.map(Path::to_path_buf),
             deployment_file: deployment.map(Path::to_path_buf),
         })
@@ -181,7 +188,21 @@ impl Base {
         let rest = Pose::from_vector(
             &(self.home() + Vector6::new(0.0, 0.0, -REST_BELOW_HOME_M, 0.0, 0.0, 0.0)),
         );
-        Ok(model.build(truth, self.hydraulics, &rest, SensorModel::default())?)
+        let sensors = SensorModel::default();
+        let mut plant = model.build(truth, self.hydraulics, &rest, sensors)?;
+        // The deployment's accelerometer array on the table's flexible platform.
+        plant.set_control_sensor(
+            self.deployment.accelerometer_array()?,
+            self.flex,
+            &shaketable_sim::ArrayNoise {
+                density: shaketable_sim::CHANNEL_NOISE_DENSITY,
+                misalignment_rad: shaketable_sim::MISALIGNMENT_RAD,
+                seed: sensors.seed,
+            },
+            self.deployment.loop_.rate_hz,
+            self.table.gravity,
+        );
+        Ok(plant)
     }
 
     /// The deployment's drives and sensor/I/O node, simulated over `plant` on `transports`

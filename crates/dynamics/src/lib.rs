@@ -13,6 +13,8 @@ pub mod batch;
 mod body;
 pub mod energy;
 mod error;
+#[cfg(feature = "std")]
+pub mod flex;
 pub mod forward;
 pub mod hydraulics;
 pub mod inverse;

@@ -245,6 +245,10 @@ pub struct TableFile {
     /// Hydraulic parameters, validated by `shaketable-dynamics`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hydraulics: Option<toml::Table>,
+    /// `[[flexible_mode]]`: the platform's first elastic modes, validated by `shaketable-sim`
+    /// (the simulated plant's sensors see them; no model of the controller uses them).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub flexible_mode: Option<Vec<toml::Table>>,
 }
 
 /// A parsed and validated table file: the file as written and the model built from it.

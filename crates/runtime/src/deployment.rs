@@ -12,7 +12,8 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use shaketable_canbus::config::{CanConfig, ConfigError, LoadReport, NetworkPlan};
 use shaketable_canbus::standard::plan::{SigType, StdPlan};
-use shaketable_kinematics::{Actuator, Table};
+use shaketable_kinematics::{Actuator, Table, Vector3};
+use shaketable_vibration::array::{Array, ArrayError, Channel, AXIS_TOLERANCE};
 
 use shaketable_motion::control::config::{ConfigError as ControllerConfigError, ControllerConfig};
 pub use shaketable_motion::safety::SafetyConfig;
@@ -275,6 +276,9 @@ pub enum Problem {
     },
     /// Refused with one profile's deployment (standard or own), and why.
     Standard(&'static str),
+    /// The control accelerometer array is refused (`vibration::array`'s words: a count, a
+    /// non-unit axis, a rank-deficient or ill-conditioned geometry with its singular value).
+    Array(ArrayError),
 }
 
 impl fmt::Display for Problem {
@@ -332,6 +336,7 @@ impl fmt::Display for Problem {
             ),
             Problem::Controller(e) => f.write_str(&e.message),
             Problem::Standard(m) => f.write_str(m),
+            Problem::Array(e) => write!(f, "{e}"),
             Problem::StrokeCover { range, stroke } => write!(
                 f,
                 "the position signal reads {:.4}…{:.4} m (offset + scale · count over its \
@@ -585,6 +590,21 @@ pub struct OperatorConfig {
     pub socket: String,
 }
 
+/// One `[[accelerometer]]`: a single-axis channel of the control accelerometer array.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AccelerometerConfig {
+    /// Position from P in the platform frame, m (each component within ±[`MAX_ARRAY_REACH_M`]).
+    pub position: [f64; 3],
+    /// Sensitive axis in the platform frame: a unit vector within
+    /// [`shaketable_vibration::array::AXIS_TOLERANCE`] (normalised).
+    pub axis: [f64; 3],
+}
+
+/// Largest |component| of an accelerometer position, m: beyond it the sensor is not on a
+/// platform of this class.
+pub const MAX_ARRAY_REACH_M: f64 = 5.0;
+
 /// The whole deployment file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -614,6 +634,11 @@ pub struct Deployment {
     /// `[controller]`, the motion controller's section (its defaults when absent).
     #[serde(default)]
     pub controller: ControllerConfig,
+    /// `[[accelerometer]]`: the control accelerometer array (docs/vibration.md, "Control
+    /// sensor and plant"). None: the platform sensor's six pose accelerations are the
+    /// control point's (the 6-channel case).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub accelerometer: Vec<AccelerometerConfig>,
     /// The directory of the deployment file: a standard deployment's EDS paths are relative
     /// to it (the working directory for in-memory text).
     #[serde(skip)]
@@ -965,11 +990,58 @@ impl Deployment {
             }
         }
         self.validate_plausibility()?;
+        self.accelerometer_array()?;
         if self.is_standard() {
             return self.validate_standard();
         }
         self.validate_calibration()?;
         self.validate_tail()
+    }
+
+    /// The control accelerometer array of `[[accelerometer]]`, validated and factored
+    /// (`None` without one: the 6-channel case). Errors name the channel's field.
+    pub fn accelerometer_array(&self) -> Result<Option<Array>, DeploymentError> {
+        if self.accelerometer.is_empty() {
+            return Ok(None);
+        }
+        let mut channels = Vec::with_capacity(self.accelerometer.len());
+        for (i, a) in self.accelerometer.iter().enumerate() {
+            let show = |v: &[f64; 3]| format!("[{}, {}, {}]", v[0], v[1], v[2]);
+            if !a
+                .position
+                .iter()
+                .all(|v| v.is_finite() && v.abs() <= MAX_ARRAY_REACH_M)
+            {
+                return Err(bad(
+                    format!("accelerometer[{i}].position"),
+                    show(&a.position),
+                    Problem::Within {
+                        min: -MAX_ARRAY_REACH_M,
+                        max: MAX_ARRAY_REACH_M,
+                    },
+                ));
+            }
+            let c = Channel {
+                position: Vector3::from(a.position),
+                axis: Vector3::from(a.axis),
+            };
+            let norm = c.axis.norm();
+            if !(norm.is_finite() && (norm - 1.0).abs() <= AXIS_TOLERANCE) {
+                return Err(bad(
+                    format!("accelerometer[{i}].axis"),
+                    show(&a.axis),
+                    Problem::Array(ArrayError::Axis { channel: i, norm }),
+                ));
+            }
+            channels.push(c);
+        }
+        Array::new(&channels).map(Some).map_err(|e| {
+            bad(
+                "accelerometer",
+                format_args!("{} channels", channels.len()),
+                Problem::Array(e),
+            )
+        })
     }
 
     /// What a standard deployment needs beyond the common checks: no `[[calibration.actuator]]`
@@ -1311,6 +1383,56 @@ mod tests {
         }
         let d = Deployment::from_toml(DEFAULT_DEPLOYMENT).unwrap();
         assert_eq!(d.safety, SafetyConfig::default());
+    }
+
+    /// The default array is four triaxial corner accelerometers of full rank; an array
+    /// the geometry check refuses names its field, line, value and the singular value.
+    #[test]
+    fn the_accelerometer_array_is_validated_with_field_line_and_singular_value() {
+        let d = Deployment::default_deployment().unwrap();
+        let a = d.accelerometer_array().unwrap().unwrap();
+        assert_eq!(a.count(), 12);
+        assert!(a.condition() < 5.0, "{}", a.condition());
+        // Only vertical axes: x, y and yaw unobservable.
+        let vertical = DEFAULT_DEPLOYMENT
+            .replace("axis = [1.0, 0.0, 0.0]", "axis = [0.0, 0.0, 1.0]")
+            .replace("axis = [0.0, 1.0, 0.0]", "axis = [0.0, 0.0, 1.0]");
+        let e = Deployment::from_toml(&vertical).unwrap_err();
+        assert_eq!(e.field, "accelerometer");
+        assert!(
+            matches!(
+                e.problem,
+                Problem::Array(ArrayError::RankDeficient { rank: 3, .. })
+            ),
+            "{e}"
+        );
+        let text = e.to_string();
+        assert!(
+            text.contains("rank 3 of 6, smallest singular value"),
+            "{text}"
+        );
+        // A non-unit axis, with its line.
+        let bad =
+            DEFAULT_DEPLOYMENT.replacen("axis = [0.0, 1.0, 0.0]", "axis = [0.0, 1.2, 0.0]", 1);
+        let e = Deployment::from_toml(&bad).unwrap_err();
+        assert_eq!(e.field, "accelerometer[1].axis");
+        assert_eq!(e.value.as_deref(), Some("[0, 1.2, 0]"));
+        let line = e.line.unwrap() as usize;
+        assert_eq!(bad.lines().nth(line - 1), Some("axis = [0.0, 1.2, 0.0]"));
+        assert!(e.to_string().contains("its norm is 1.2"), "{e}");
+        // A position beyond the reach.
+        let far = DEFAULT_DEPLOYMENT.replacen(
+            "position = [0.85, 0.85, 0.15]",
+            "position = [0.85, 0.85, 50.0]",
+            1,
+        );
+        let e = Deployment::from_toml(&far).unwrap_err();
+        assert_eq!(e.field, "accelerometer[0].position");
+        assert!(e.to_string().ends_with("must be within -5 and 5"), "{e}");
+        // Without [[accelerometer]]: the 6-channel case.
+        let cut = DEFAULT_DEPLOYMENT.find("\n[[accelerometer]]").unwrap();
+        let none = Deployment::from_toml(&DEFAULT_DEPLOYMENT[..cut]).unwrap();
+        assert!(none.accelerometer_array().unwrap().is_none());
     }
 
     #[test]

@@ -7,6 +7,7 @@
 #![warn(unreachable_pub)]
 #![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
+mod control_sensor;
 pub mod error;
 pub mod hardware;
 pub mod metrics;
@@ -18,15 +19,18 @@ pub mod run;
 mod specimen;
 pub mod std_nodes;
 
+pub use control_sensor::{ArrayNoise, CHANNEL_NOISE_DENSITY, MISALIGNMENT_RAD};
 pub use error::{NodeError, SimError};
 pub use reduced::{PlantFault, PlantModel, ReducedPlant, TablePlant};
 pub use specimen::Specimen;
 use specimen::VibrationSensors;
 
+use control_sensor::ControlSensor;
 use shaketable_canbus::profile::{
     ACCEL_MPS2_PER_COUNT, POSITION_M_PER_COUNT, PRESSURE_PA_PER_COUNT, ROTATION_RAD_PER_COUNT,
     SPOOL_FULL_SCALE, TRANSLATION_M_PER_COUNT,
 };
+use shaketable_dynamics::flex::FlexModes;
 use shaketable_dynamics::hydraulics::{
     self, Cylinder, CylinderState, Hydraulics, PlantState, Supply,
 };
@@ -37,6 +41,7 @@ use shaketable_motion::io::{
     ActuatorCommand, CommandMode, Commands, DriveFeedback, Measurements, Plant, PlatformFeedback,
 };
 use shaketable_motion::profile::signal::Noise;
+use shaketable_vibration::array::Array;
 
 /// Sensor noise (standard deviations, before quantisation) and the drives' position loop.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -131,6 +136,9 @@ struct Truth<'a> {
     pose: &'a Vector6,
     /// Pose-coordinate accelerations.
     acceleration: &'a Vector6,
+    /// The control accelerometer array's reconstruction of them (with its own noise), which
+    /// the node then reports instead of `acceleration` plus noise; `None`: the 6-channel case.
+    control: Option<&'a Vector6>,
 }
 
 /// What the sensors report of a true state (actuator lengths, chamber pressures, platform
@@ -151,6 +159,7 @@ fn sense(
         cylinders,
         pose,
         acceleration,
+        control,
     } = *truth;
     let q = s.quantise;
     let mut drives = [DriveFeedback::ZERO; 6];
@@ -181,14 +190,13 @@ fn sense(
         )
     });
     let linear = Vector3::from_fn(|i, _| {
-        quantise(
-            acceleration.get(i).copied().unwrap_or(0.0) + s.accel_noise * rng.normal(),
-            ACCEL_MPS2_PER_COUNT,
-            q,
-        )
+        // The noise is drawn either way, so the other sensors' sequence stays as it was.
+        let direct = acceleration.get(i).copied().unwrap_or(0.0) + s.accel_noise * rng.normal();
+        let v = control.and_then(|c| c.get(i).copied()).unwrap_or(direct);
+        quantise(v, ACCEL_MPS2_PER_COUNT, q)
     });
     // The vibration channels draw on their own noise stream (the order above is kept).
-    let (angular_acceleration, specimen) = vib.sense(s, acceleration, dt);
+    let (angular_acceleration, specimen) = vib.sense(s, acceleration, control, dt);
     Measurements {
         time,
         drives: PerActuator(drives),
@@ -254,6 +262,9 @@ pub struct SimPlant {
     forces: Vector6,
     fault: Option<DynamicsError>,
     power: power::PowerUnit,
+    /// The control accelerometer array on the flexible platform (none: the 6-channel case).
+    control: Option<ControlSensor>,
+    control_acc: Vector6,
 }
 
 impl SimPlant {
@@ -287,6 +298,8 @@ impl SimPlant {
             forces: Vector6::zeros(),
             fault: None,
             power,
+            control: None,
+            control_acc: Vector6::zeros(),
         };
         s.sample();
         s.delayed = s.current;
@@ -296,6 +309,23 @@ impl SimPlant {
     /// Mounts simulated specimen accelerometers on the sensor node's channels 0.. .
     pub fn set_specimens(&mut self, specimens: &[Specimen]) -> Result<(), NodeError> {
         self.vib.set_specimens(specimens)
+    }
+
+    /// Puts the control accelerometer `array` on the platform with its flexible modes
+    /// `flex` and channel errors `noise` (at `rate_hz`, under `gravity`, base frame): the
+    /// sensor node then reports the array's reconstruction as its six accelerations. `None`
+    /// keeps the six pose accelerations measured directly.
+    pub fn set_control_sensor(
+        &mut self,
+        array: Option<Array>,
+        flex: FlexModes,
+        noise: &ArrayNoise,
+        rate_hz: f64,
+        gravity: Vector3,
+    ) {
+        self.control = array
+            .is_some()
+            .then(|| ControlSensor::new(array, flex, noise, rate_hz, gravity));
     }
 
     /// The true state.
@@ -347,6 +377,7 @@ impl SimPlant {
                 cylinders: &self.state.cylinders,
                 pose: &pose,
                 acceleration: &self.acceleration,
+                control: self.control.is_some().then_some(&self.control_acc),
             },
         );
     }
@@ -392,6 +423,11 @@ impl Plant for SimPlant {
         self.time += dt;
         let r = self.state.rates;
         self.acceleration = (r - self.last_rates) / dt;
+        if let Some(c) = self.control.as_mut() {
+            if let Some(a) = c.sense(&self.state.pose, &r, &self.acceleration, dt) {
+                self.control_acc = Vector6::from(a);
+            }
+        }
         self.last_dt = dt;
         self.last_rates = r;
         self.delayed = self.current;

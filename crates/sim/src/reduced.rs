@@ -397,6 +397,7 @@ impl ReducedPlant {
                 cylinders: &self.cylinders,
                 pose: &pose,
                 acceleration: &self.acceleration,
+                control: None,
             },
         );
     }
@@ -550,6 +551,26 @@ impl TablePlant {
         match self {
             TablePlant::Full(p) => p.set_specimens(specimens),
             TablePlant::Reduced(p) => p.set_specimens(specimens),
+        }
+    }
+
+    /// Puts the control accelerometer array on the full plant's flexible platform
+    /// ([`SimPlant::set_control_sensor`]); the reduced plant keeps the six pose
+    /// accelerations measured directly (false).
+    pub fn set_control_sensor(
+        &mut self,
+        array: Option<shaketable_vibration::array::Array>,
+        flex: shaketable_dynamics::flex::FlexModes,
+        noise: &crate::ArrayNoise,
+        rate_hz: f64,
+        gravity: shaketable_kinematics::Vector3,
+    ) -> bool {
+        match self {
+            TablePlant::Full(p) => {
+                p.set_control_sensor(array, flex, noise, rate_hz, gravity);
+                true
+            }
+            TablePlant::Reduced(_) => false,
         }
     }
 

@@ -1,8 +1,16 @@
 //! The simulated vibration rig: the motion-control issue's closed loop (the controller of the
 //! deployment on [`crate::SimPlant`]) with every command passed through the runtime's
-//! limiter, control accelerometers (the platform accelerometer array resolved to the six
-//! pose-coordinate accelerations, with noise) and simulated specimen accelerometers
-//! (single-DOF resonators on the platform) for response limiting.
+//! limiter, the control sensor and simulated specimen accelerometers (single-DOF resonators
+//! on the platform) for response limiting.
+//!
+//! The control sensor is the deployment's accelerometer array when it has one: each channel
+//! reads the specific force of its point of the platform along its own, slightly misaligned
+//! axis (seeded), plus the platform's flexible modes ([`shaketable_dynamics::flex`]) and white noise of a
+//! stated density; the six control accelerations are the array's least-squares
+//! reconstruction ([`shaketable_vibration::array`], with the nominal axes, ω and gravity of
+//! the kinematic estimate — here the true state), turned into pose-coordinate
+//! accelerations. Without an array the six pose accelerations are measured directly with
+//! noise (the 6-channel case).
 
 use crate::{SensorModel, SimError, SimPlant};
 use shaketable_dynamics::hydraulics::Hydraulics;
@@ -18,8 +26,11 @@ use shaketable_motion::safety::{within_limits, Limiter, Limits};
 use shaketable_runtime::deployment::SafetyConfig;
 use shaketable_vibration::rig::{Response, Rig, RigFault, RigStats, DRIVE_CORNER_HZ, MAX_CHANNELS};
 
+use crate::control_sensor::{ArrayNoise, ControlSensor, CHANNEL_NOISE_DENSITY, MISALIGNMENT_RAD};
 use crate::specimen::Resonator;
 use crate::Specimen;
+use shaketable_dynamics::flex::FlexModes;
+use shaketable_vibration::array::Array;
 
 /// What the simulated rig is built from.
 #[derive(Clone, Debug)]
@@ -40,6 +51,15 @@ pub struct SimRigConfig {
     rate_hz: f64,
     /// Response-limit channels.
     pub specimens: Vec<Specimen>,
+    /// The control accelerometer array (the deployment's; `None`: the 6-channel case).
+    pub array: Option<Array>,
+    /// The platform's flexible modes (the table file's).
+    pub flex: FlexModes,
+    /// Noise density of each array channel, m/s²/√Hz (white up to the loop's Nyquist).
+    pub channel_noise_density: f64,
+    /// Misalignment of each channel's sensitive axis: 1σ of each rotation-vector
+    /// component, rad (seeded from the sensor seed).
+    pub misalignment_rad: f64,
 }
 
 impl SimRigConfig {
@@ -58,7 +78,19 @@ impl SimRigConfig {
             corner_hz: DRIVE_CORNER_HZ,
             rate_hz: dep.loop_.rate_hz,
             specimens: Vec::new(),
+            array: dep.accelerometer_array()?,
+            flex: FlexModes::reference()?,
+            channel_noise_density: CHANNEL_NOISE_DENSITY,
+            misalignment_rad: MISALIGNMENT_RAD,
         })
+    }
+
+    /// The same on a rigid platform with the six pose accelerations measured directly
+    /// (no array, no flexible modes): the plant before the accelerometer array.
+    pub fn rigid(mut self) -> Self {
+        self.array = None;
+        self.flex = FlexModes::rigid([0.9, 0.9]);
+        self
     }
 }
 
@@ -80,6 +112,7 @@ pub struct SimRig {
     rng: Noise,
     accel_noise: f64,
     specimens: Vec<(Specimen, Resonator)>,
+    sensor: ControlSensor,
     meas: Measurements,
     cmd: Commands,
     /// Counters.
@@ -113,6 +146,17 @@ impl SimRig {
         let home_pose = table.home();
         let plant = SimPlant::new(truth, hyd, &home_pose, cfg.sensors)?;
         let limits = Limits::new(&table, &cfg.safety);
+        let sensor = ControlSensor::new(
+            cfg.array,
+            cfg.flex,
+            &ArrayNoise {
+                density: cfg.channel_noise_density,
+                misalignment_rad: cfg.misalignment_rad,
+                seed: cfg.sensors.seed,
+            },
+            cfg.rate_hz,
+            table.gravity,
+        );
         let mut s = Self {
             table,
             ctrl,
@@ -134,6 +178,7 @@ impl SimRig {
                 .iter()
                 .map(|s| (*s, Resonator::default()))
                 .collect(),
+            sensor,
             meas: Measurements::zero(),
             cmd: Commands {
                 mode,
@@ -153,6 +198,11 @@ impl SimRig {
     /// The true platform offset from home.
     pub fn offset(&self) -> Vector6 {
         self.plant.pose() - self.home
+    }
+
+    /// The platform's flexible modes (to start a free decay in a plant study or a test).
+    pub fn flex_mut(&mut self) -> &mut FlexModes {
+        self.sensor.flex_mut()
     }
 
     /// Scales every valve's flow gain by `k` (a plant change mid-test: 0.7 = −30 %).
@@ -243,13 +293,17 @@ impl Rig for SimRig {
         let a = (r - self.last_rates) / dt;
         self.last_rates = r;
         let mut out = Response::ZERO;
-        for (i, c) in out.control.iter_mut().enumerate() {
-            let sd = if i < 3 {
-                self.accel_noise
-            } else {
-                self.accel_noise / 0.5
-            };
-            *c = a.get(i).copied().unwrap_or(0.0) + sd * self.rng.normal();
+        if let Some(c) = self.sensor.sense(&self.plant.state().pose, &r, &a, dt) {
+            out.control = c;
+        } else {
+            for (i, c) in out.control.iter_mut().enumerate() {
+                let sd = if i < 3 {
+                    self.accel_noise
+                } else {
+                    self.accel_noise / 0.5
+                };
+                *c = a.get(i).copied().unwrap_or(0.0) + sd * self.rng.normal();
+            }
         }
         // Specimens: z̈ + 2ζω ż + ω² z = −a_base; absolute acceleration a_base + z̈.
         for ((s, r), o) in self.specimens.iter_mut().zip(out.channels.iter_mut()) {

@@ -95,21 +95,24 @@ impl VibrationSensors {
     }
 
     /// Advances the specimens by `dt` under the platform's pose-coordinate accelerations
-    /// `acc` and reads the angular accelerations and specimen channels with noise and CAN
+    /// `acc` and reads the angular accelerations (the array's reconstruction `control`
+    /// instead, when there is one) and specimen channels with noise and CAN
     /// quantisation. Allocation-free.
     pub(crate) fn sense(
         &mut self,
         m: &SensorModel,
         acc: &Vector6,
+        control: Option<&Vector6>,
         dt: f64,
     ) -> (Vector3, SpecimenFeedback) {
         let q = m.quantise;
         let angular = Vector3::from_fn(|i, _| {
-            quantise(
-                acc.get(3 + i).copied().unwrap_or(0.0) + m.accel_noise / 0.5 * self.rng.normal(),
-                ANGULAR_ACCEL_RADPS2_PER_COUNT,
-                q,
-            )
+            let direct =
+                acc.get(3 + i).copied().unwrap_or(0.0) + m.accel_noise / 0.5 * self.rng.normal();
+            let v = control
+                .and_then(|c| c.get(3 + i).copied())
+                .unwrap_or(direct);
+            quantise(v, ANGULAR_ACCEL_RADPS2_PER_COUNT, q)
         });
         let mut out = SpecimenFeedback {
             channels: self.channels,

@@ -152,7 +152,11 @@ impl Array {
         let mut positions = [Vector3::zeros(); MAX_ARRAY_CHANNELS];
         let mut axes = [Vector3::zeros(); MAX_ARRAY_CHANNELS];
         for (i, c) in channels.iter().enumerate() {
-            let finite = c.position.iter().chain(c.axis.iter()).all(|v| v.is_finite());
+            let finite = c
+                .position
+                .iter()
+                .chain(c.axis.iter())
+                .all(|v| v.is_finite());
             if !finite || c.position.norm() > 10.0 {
                 return Err(ArrayError::Position { channel: i });
             }
@@ -207,13 +211,13 @@ impl Array {
                 max: MAX_CONDITION,
             });
         }
-        let pinv_s = svd
-            .pseudo_inverse(RANK_TOLERANCE * largest)
-            .map_err(|_| ArrayError::RankDeficient {
+        let pinv_s = svd.pseudo_inverse(RANK_TOLERANCE * largest).map_err(|_| {
+            ArrayError::RankDeficient {
                 rank,
                 singular: smallest,
                 largest,
-            })?;
+            }
+        })?;
         // G = G_s D with D = diag(1, 1, 1, L, L, L), full column rank: G⁺ = D⁻¹ G_s⁺.
         let mut pinv = pinv_s;
         for j in 3..6 {

@@ -54,7 +54,10 @@ fn reconstructs_a_known_rigid_motion_at_random_layouts_to_1e_9() {
         let (ra, ral) = array.reconstruct(&y, &w, &Vector3::zeros());
         worst = worst.max((ra - a).amax()).max((ral - al).amax());
     }
-    assert!(accepted >= 150, "only {accepted} of 300 random layouts accepted");
+    assert!(
+        accepted >= 150,
+        "only {accepted} of 300 random layouts accepted"
+    );
     assert!(worst < 1e-9, "largest reconstruction error {worst:e}");
 }
 
@@ -112,7 +115,10 @@ fn a_rank_deficient_array_is_refused_with_its_singular_value() {
         })
         .collect();
     let e = Array::new(&vertical).unwrap_err();
-    assert!(matches!(e, ArrayError::RankDeficient { rank: 3, .. }), "{e:?}");
+    assert!(
+        matches!(e, ArrayError::RankDeficient { rank: 3, .. }),
+        "{e:?}"
+    );
     let text = e.to_string();
     assert!(
         text.contains("rank-deficient") && text.contains("rank 3 of 6"),
