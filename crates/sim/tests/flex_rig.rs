@@ -78,18 +78,23 @@ fn the_corner_array_does_not_see_the_twist_mode() {
 
 #[test]
 fn the_array_noise_reaches_the_control_point_at_the_stated_density() {
-    let mut rig = settled_rig();
+    // Two rigs on the same seed, one with noiseless channels: the table's own motion at
+    // rest (about as large as the noise, and resonating in the bending modes) is the same
+    // in both, so their difference is the reconstructed channel noise alone.
+    let mut quiet_cfg = SimRigConfig::reference().unwrap();
+    quiet_cfg.channel_noise_density = 0.0;
+    let mut noisy = SimRig::new(&SimRigConfig::reference().unwrap()).unwrap();
+    let mut quiet = SimRig::new(&quiet_cfg).unwrap();
     let n = 4000;
-    let z: Vec<f64> = (0..n)
-        .map(|_| rig.step(&[0.0; 6]).unwrap().control[2])
-        .collect();
-    let mean = z.iter().sum::<f64>() / n as f64;
-    let rms = (z.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64).sqrt();
-    // Four z channels average: σ_ch / 2, σ_ch = density · √(fs/2); the table at rest adds
-    // its own little motion.
-    let expected = CHANNEL_NOISE_DENSITY * (rig.rate() / 2.0).sqrt() / 2.0;
-    assert!(
-        rms > 0.9 * expected && rms < 1.3 * expected,
-        "{rms} vs {expected}"
-    );
+    let mut sum2 = 0.0;
+    for _ in 0..n {
+        let a = noisy.step(&[0.0; 6]).unwrap().control[2];
+        let b = quiet.step(&[0.0; 6]).unwrap().control[2];
+        sum2 += (a - b).powi(2);
+    }
+    let rms = (sum2 / n as f64).sqrt();
+    // Four z channels average: σ_ch / 2, σ_ch = density · √(fs/2). 4000 samples: the RMS
+    // estimate's own spread is 1.1 %.
+    let expected = CHANNEL_NOISE_DENSITY * (noisy.rate() / 2.0).sqrt() / 2.0;
+    assert!((rms / expected - 1.0).abs() < 0.05, "{rms} vs {expected}");
 }
