@@ -216,6 +216,9 @@ fn sine_cfg(f_start: f64, f_end: f64, opm: f64) -> shaketable_vibration::sine::S
         tracking_bandwidth: 0.1,
         compression: 0.3,
         update_s: 0.01,
+        converge_db: 0.5,
+        converge_time_constants: 5.0,
+        converge_timeout_s: 20.0,
         limits: vec![],
         schedule: Schedule {
             steps: vec![
@@ -411,6 +414,7 @@ fn report_test_writes_plots_and_csv_for_each_kind() {
                 "sine.csv",
                 "sine-fits.csv",
                 "sine-amplitude.png",
+                "sine-quality.png",
             ],
         ),
         (
@@ -454,6 +458,12 @@ fn report_test_writes_plots_and_csv_for_each_kind() {
     let spec = parse(&sine, "t.toml", &dir, 1000.0).unwrap();
     let md = run_spec(&spec, &out, Some(&frf)).unwrap();
     assert!(md.contains("Stored FRF"), "{md}");
+    // The sine summary states f_start and f_end, the start and the distortion.
+    for want in ["Sine 10 → 20 Hz", "first second at level", "THD", "started on convergence"] {
+        assert!(md.contains(want), "{want}: {md}");
+    }
+    let fits = std::fs::read_to_string(out.join("s").join("sine-fits.csv")).unwrap();
+    assert!(fits.starts_with("# independent least-squares fits"), "{fits}");
     let _ = std::fs::remove_dir_all(&out);
 }
 
@@ -463,6 +473,8 @@ struct PureDelay {
     lag: usize,
     known: bool,
     sent: std::collections::VecDeque<[f64; 6]>,
+    /// Gain of each DOF (1: the pure delay; changed after identification, the FRF is wrong).
+    gain: [f64; 6],
 }
 
 impl PureDelay {
@@ -471,6 +483,7 @@ impl PureDelay {
             lag,
             known,
             sent: std::collections::VecDeque::new(),
+            gain: [1.0; 6],
         }
     }
 }
@@ -489,7 +502,8 @@ impl shaketable_vibration::rig::Rig for PureDelay {
         self.sent.push_back(*drive);
         let mut r = shaketable_vibration::rig::Response::ZERO;
         if self.sent.len() > self.lag {
-            r.control = self.sent.pop_front().unwrap();
+            let x = self.sent.pop_front().unwrap();
+            r.control = core::array::from_fn(|d| x[d] * self.gain[d]);
         }
         Ok(r)
     }
@@ -561,4 +575,253 @@ fn sine_sweep_holds_amplitude_through_a_pure_delay() {
     for d in 0..6 {
         assert!(e[d] <= 0.03, "{}: {:.4}", DOF_NAMES[d], e[d]);
     }
+}
+
+/// A rig that records what the control sensor measured every cycle (the telemetry an
+/// independent check reads), around the simulated table.
+struct Recording {
+    rig: SimRig,
+    control: Vec<[f64; 6]>,
+}
+
+impl shaketable_vibration::rig::Rig for Recording {
+    fn rate(&self) -> f64 {
+        self.rig.rate()
+    }
+    fn channels(&self) -> usize {
+        self.rig.channels()
+    }
+    fn step(
+        &mut self,
+        drive: &[f64; 6],
+    ) -> Result<shaketable_vibration::rig::Response, shaketable_vibration::rig::RigFault> {
+        let r = self.rig.step(drive)?;
+        self.control.push(r.control);
+        Ok(r)
+    }
+    fn latency(&self) -> usize {
+        self.rig.latency()
+    }
+    fn stats(&self) -> shaketable_vibration::rig::RigStats {
+        self.rig.stats()
+    }
+}
+
+/// Amplitude of y ≈ a cos 2πft + b sin 2πft + c by least squares (3×3 normal equations,
+/// Cramer's rule), written apart from the controller's fit.
+fn ls_amplitude(y: &[f64], fs: f64, f: f64) -> f64 {
+    let mut n = [[0.0f64; 3]; 3];
+    let mut r = [0.0f64; 3];
+    for (i, v) in y.iter().enumerate() {
+        let w = 2.0 * std::f64::consts::PI * f * i as f64 / fs;
+        let b = [w.cos(), w.sin(), 1.0];
+        for j in 0..3 {
+            for k in 0..3 {
+                n[j][k] += b[j] * b[k];
+            }
+            r[j] += b[j] * v;
+        }
+    }
+    let det = |m: &[[f64; 3]; 3]| {
+        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+    };
+    let d = det(&n);
+    let coef = |c: usize| {
+        let mut m = n;
+        for j in 0..3 {
+            m[j][c] = r[j];
+        }
+        det(&m) / d
+    };
+    coef(0).hypot(coef(1))
+}
+
+/// The frequency of a window, found without the controller: the one that maximises the
+/// fitted sine power summed over the driven DOFs (each normalised by its reference), on a
+/// 0.5 % grid over [lo, hi] refined by golden section.
+fn ls_frequency(win: &[[f64; 6]], fs: f64, refs: &[f64; 6], lo: f64, hi: f64) -> f64 {
+    let power = |f: f64| -> f64 {
+        (0..6)
+            .filter(|d| refs[*d] > 0.0)
+            .map(|d| {
+                let y: Vec<f64> = win.iter().map(|r| r[d]).collect();
+                (ls_amplitude(&y, fs, f) / refs[d]).powi(2)
+            })
+            .sum()
+    };
+    let mut best = (lo, f64::MIN);
+    let mut f = lo;
+    while f <= hi {
+        let p = power(f);
+        if p > best.1 {
+            best = (f, p);
+        }
+        f *= 1.005;
+    }
+    let (mut a, mut b) = (best.0 / 1.005, best.0 * 1.005);
+    let g = 0.5 * (5f64.sqrt() - 1.0);
+    for _ in 0..40 {
+        let (c, d) = (b - g * (b - a), a + g * (b - a));
+        if power(c) > power(d) {
+            b = d;
+        } else {
+            a = c;
+        }
+    }
+    0.5 * (a + b)
+}
+
+/// The requirement: the sine start within ±10 % from t = 0 at full level, measured
+/// by an independent least-squares fit of the recorded control accelerations (1 s windows,
+/// 2 periods at f_start, stepped by 0.5 s from the first sample at full level, the
+/// frequency searched for, not taken from the controller), every DOF, on the rated payload,
+/// the level steps of configs/tests/sine-6dof.toml. The controller's own fits must agree:
+/// every full-level window from the first, the dwell at f_start included.
+#[test]
+fn sine_start_holds_10_percent_from_the_first_second_at_full_level() {
+    use shaketable_vibration::sine::run_sine;
+    let mut rig = Recording {
+        rig: rig(),
+        control: Vec::new(),
+    };
+    let h = frf(&mut rig.rig, 1024);
+    rig.control.clear();
+    let mut cfg = sine_cfg(2.0, 4.0, 1.0);
+    cfg.schedule.steps = vec![
+        LevelStep {
+            db: -12.0,
+            duration: 2.0,
+        },
+        LevelStep {
+            db: -6.0,
+            duration: 2.0,
+        },
+        LevelStep {
+            db: 0.0,
+            duration: 1.0,
+        },
+    ];
+    let res = run_sine(&mut rig, &h, &cfg, &mut |_, _, _| {}).unwrap();
+    assert!(res.abort.is_none(), "{:?}", res.abort);
+    let t_full = res.full_level_at.expect("reached the full level");
+    // The schedule: 2 + 2 s of dwell, then the 0.5 s ramp's last quarter to 0 dB.
+    assert!((4.0..4.6).contains(&t_full), "full level at {t_full}");
+    let ts = res.sweep_start.expect("the sweep started");
+    println!("full level at {t_full:.3} s, sweep from {ts:.3} s");
+    let fs = 1000.0;
+    let refs = cfg.amplitude.clone().map(|a| a.map_or(0.0, |t| t.at(2.0)));
+    let i0 = (t_full * fs).round() as usize;
+    // The last window ends before the final ramp-down (the sweep's end at 4 Hz).
+    let i_end = (res.duration * fs) as usize - 600;
+    let mut worst = [0.0f64; 6];
+    let mut windows = 0;
+    let mut i = i0;
+    while i + 1000 <= i_end {
+        let win = &rig.control[i..i + 1000];
+        let f = ls_frequency(win, fs, &refs, 1.9, 4.2);
+        for d in 0..6 {
+            let y: Vec<f64> = win.iter().map(|r| r[d]).collect();
+            let e = ls_amplitude(&y, fs, f) / refs[d] - 1.0;
+            if windows < 4 || e.abs() > worst[d] {
+                println!(
+                    "  t {:6.2} s f {f:.3} Hz {} {:+.2} %",
+                    i as f64 / fs,
+                    DOF_NAMES[d],
+                    100.0 * e
+                );
+            }
+            worst[d] = worst[d].max(e.abs());
+        }
+        windows += 1;
+        i += 500;
+    }
+    println!("independent: {windows} windows, worst per DOF {worst:?}");
+    assert!(windows >= 100, "{windows} windows");
+    for d in 0..6 {
+        assert!(worst[d] <= 0.10, "{}: {:.3}", DOF_NAMES[d], worst[d]);
+    }
+    // The controller's fits say the same, from the first window at level.
+    let first = res.fits.iter().find(|f| f.full_level).unwrap();
+    assert!((first.t_start - t_full).abs() < 2e-3, "{first:?}");
+    assert!(!first.sweeping && (first.frequency - 2.0).abs() < 1e-12);
+    let start = res.start_amplitude_error(1.0);
+    let all = res.max_amplitude_error();
+    println!("controller fits: first second {start:?}, whole test {all:?}");
+    for d in 0..6 {
+        assert!(start[d] <= 0.10 && all[d] <= 0.10, "{}", DOF_NAMES[d]);
+        // Independent and controller fits agree within 2 % of the reference.
+        assert!((all[d] - worst[d]).abs() < 0.02, "{}", DOF_NAMES[d]);
+    }
+}
+
+/// The sweep starts on measured convergence, not on a timer: a table whose z response is
+/// 0.8 of the identified one (−1.9 dB) starts the sweep only when every DOF's tracked
+/// amplitude has been within ±0.5 dB for 5 filter time constants; with a loop too slow to
+/// correct it (compression 0.001) the test aborts on the time-out naming z and its error,
+/// without sweeping; with z at 0.5 (−6 dB) the abort limit ends it during the first
+/// low-level step.
+#[test]
+fn the_sweep_starts_on_convergence_and_a_loop_that_cannot_converge_aborts_by_name() {
+    use shaketable_vibration::sine::{run_sine, SineAbort};
+    let h = identify(&mut PureDelay::new(32, true), &delay_ident()).unwrap();
+    let mut cfg = sine_cfg(2.0, 3.0, 2.0);
+    let tau = 1.0 / (2.0 * std::f64::consts::PI * 0.5);
+    // Converging.
+    let mut rig = PureDelay::new(32, true);
+    rig.gain[2] = 0.8;
+    let res = run_sine(&mut rig, &h, &cfg, &mut |_, _, _| {}).unwrap();
+    assert!(res.abort.is_none(), "{:?}", res.abort);
+    let ts = res.sweep_start.unwrap();
+    let before: Vec<_> = res.points.iter().filter(|p| p.time < ts - 1e-9).collect();
+    assert!(before.iter().all(|p| p.frequency == 2.0));
+    let hold: Vec<_> = before
+        .iter()
+        .filter(|p| p.time > ts - 5.0 * tau + 0.011)
+        .collect();
+    assert!(hold.len() >= 150, "{}", hold.len());
+    for p in &hold {
+        for d in 0..6 {
+            // The criterion as stated …
+            assert!(p.checked && p.error_db[d].abs() <= 0.5, "{p:?}");
+            // … and against the unfiltered reference (the level's last step still in the
+            // filtered gain adds a little).
+            let db = 20.0 * (p.control[d] / p.reference[d]).log10();
+            assert!(db.abs() <= 0.75, "{:.3} s {}: {db:.2} dB", p.time, DOF_NAMES[d]);
+        }
+    }
+    // Before the hold, z was outside the band (the sweep waited for it).
+    assert!(before.iter().any(|p| p.checked && p.error_db[2].abs() > 0.5));
+    println!(
+        "converged: full level {:?}, sweep from {ts:.3} s",
+        res.full_level_at
+    );
+    assert!(ts >= res.full_level_at.unwrap() + 5.0 * tau - 0.011);
+    // Not converging: the time-out names z.
+    cfg.compression = 0.001;
+    cfg.converge_timeout_s = 3.0;
+    let mut rig = PureDelay::new(32, true);
+    rig.gain[2] = 0.8;
+    let res = run_sine(&mut rig, &h, &cfg, &mut |_, _, _| {}).unwrap();
+    let (ta, why) = res.abort.clone().expect("no convergence must abort");
+    println!("abort at {ta:.2} s: {why}");
+    let SineAbort::NotConverged { dof, db, after_s, .. } = why.clone() else {
+        panic!("{why}")
+    };
+    assert_eq!(dof, 2);
+    assert!((db - 20.0 * 0.8f64.log10()).abs() < 0.1, "{db}");
+    assert!((after_s - 3.0).abs() < 0.011, "{after_s}");
+    assert!(why.to_string().starts_with("z: amplitude -1.9"), "{why}");
+    assert!(res.sweep_start.is_none());
+    assert!(res.points.iter().all(|p| p.frequency == 2.0));
+    assert!(res.fits.iter().all(|f| !f.sweeping));
+    // The abort limits act during the start: −6 dB in z aborts in the first step.
+    let mut rig = PureDelay::new(32, true);
+    rig.gain[2] = 0.5;
+    let res = run_sine(&mut rig, &h, &cfg, &mut |_, _, _| {}).unwrap();
+    let (ta, why) = res.abort.clone().expect("−6 dB must abort");
+    println!("abort at {ta:.2} s: {why}");
+    assert!(matches!(why, SineAbort::Amplitude { dof: 2, .. }), "{why}");
+    assert!(ta < 2.0, "{ta}");
 }

@@ -109,7 +109,8 @@ impl LevelControl {
         self.phase
     }
 
-    /// The current amplitude gain.
+    /// The current amplitude gain (the tests read it; a test reads the gain `tick` returns).
+    #[cfg(test)]
     pub(crate) fn gain(&self) -> f64 {
         self.gain
     }

@@ -1,14 +1,23 @@
 //! Sine control: a logarithmic sweep (octaves per minute) with the acceleration amplitude of
-//! every DOF controlled at the sweep frequency.
+//! every DOF controlled at the sweep frequency from the first moment of drive.
 //!
 //! The drive is x_d = Re(X_d e^{jφ}) with φ the sweep phase and X = H⁻¹(f) W: the identified
 //! FRF's inverse at the current frequency (feed-forward that follows the table's response as
 //! the frequency moves) times the corrected target W in response space. Tracking filters per
 //! DOF demodulate the measured control accelerations, Y_d = LP(2 y_d e^{−jφ}) (two one-pole
-//! stages at a bandwidth proportional to the frequency), and every update period
-//! W ← W + μ (R − Y/L), with R the reference phasors and L the level gain, so the loop removes
-//! what the FRF gets wrong. Amplitude tolerance and abort limits are checked on |Y_d| against
-//! |R_d|; response-limit channels reduce R where the specimen would exceed its limit.
+//! stages at a bandwidth proportional to the frequency), and the level gain L goes through
+//! the same filter (L_f), so Y/L_f is the response per unit level whatever the level does:
+//! every update period W ← W + μ (R − Y/L_f) from the first filter time constants of drive,
+//! through the low-level steps and the ramps between them (bumpless: W carries over). The
+//! sweep starts on measured convergence at f_start at full level (every driven DOF within
+//! `converge_db` for `converge_time_constants` filter time constants) and the test aborts,
+//! naming the DOF and its error, when that does not happen within `converge_timeout_s`.
+//! Abort limits are checked on |Y_d| against L_f |R_d| from the moment the loop acts.
+//! Response-limit channels reduce R where the specimen would exceed its limit.
+//!
+//! [`HarmonicFit`] is the independent verification: a least-squares fit of the fundamental
+//! and its harmonics over windows of whole periods, giving amplitude, phase, total harmonic
+//! distortion and the IEC 60068-2-6 distortion ratio of every DOF.
 
 use super::frf::Frf;
 use super::levels::{LevelControl, Phase, Schedule};
@@ -16,7 +25,7 @@ use super::rig::{Rig, RigFault, MAX_CHANNELS};
 use super::spectral::{CVector6, C};
 use super::{VibError, DOF_NAMES};
 use core::f64::consts::PI;
-use shaketable_kinematics::nalgebra::{Matrix3, Vector3};
+use shaketable_kinematics::nalgebra::{SMatrix, SVector};
 use shaketable_motion::profile::signal::PsdTable;
 
 /// Largest integral gain of the amplitude loop, 1/s.
@@ -27,6 +36,25 @@ const MAX_LOOP_RATE: f64 = 2.0;
 /// sweep falls from 6.4 % unsmoothed to 2.5 %; ±2 Hz flattens the table's ~38 Hz modes
 /// and the loop loses them).
 const FRF_SMOOTHING_HZ: f64 = 1.0;
+
+/// Tracking-filter time constants from the first drive before the loop acts and the abort
+/// limits apply: the filters' start-up transient (both Y and L_f start from zero, but the
+/// table's own start transient is in Y only).
+const START_TIME_CONSTANTS: f64 = 2.0;
+
+/// Most harmonics a [`HarmonicFit`] resolves, the fundamental included.
+pub const MAX_HARMONICS: usize = 8;
+/// Basis size of a [`HarmonicFit`]: the mean and a cos/sin pair per harmonic.
+const NB: usize = 2 * MAX_HARMONICS + 1;
+
+/// Analysis limit of the fits as a fraction of the loop rate (400 Hz at 1 kHz): a window
+/// resolves harmonics 2..N with N = min([`MAX_HARMONICS`], ⌊limit / highest frequency⌋).
+pub const ANALYSIS_FRACTION: f64 = 0.4;
+
+/// A fit window spans whole periods of the sweep, at least this many …
+pub const FIT_MIN_PERIODS: f64 = 2.0;
+/// … and at least this long, s (2 periods = 1 s at 2 Hz, 25 periods at 50 Hz).
+pub const FIT_MIN_S: f64 = 0.5;
 
 /// A response-limit channel of a sine test.
 #[derive(Clone, Debug, PartialEq)]
@@ -64,11 +92,19 @@ pub struct SineConfig {
     /// Tracking-filter bandwidth as a fraction of the frequency (with a 0.5 Hz floor).
     pub tracking_bandwidth: f64,
     /// Correction loop gain as a fraction of the tracking filter's bandwidth (0, 1]: the
-    /// integral loop W ← W + μ(R − Y/L) runs at μ = compression · 2π·bw·update_s, slow
+    /// integral loop W ← W + μ(R − Y/L_f) runs at μ = compression · 2π·bw·update_s, slow
     /// enough for the filter's lag.
     pub compression: f64,
     /// Update period, s.
     pub update_s: f64,
+    /// Convergence band at f_start at full level before the sweep starts, ±dB.
+    pub converge_db: f64,
+    /// How long every driven DOF must stay within `converge_db` before the sweep starts, in
+    /// tracking-filter time constants (1/(2π·bw) at f_start).
+    pub converge_time_constants: f64,
+    /// Longest time on the last (full-level) step, its ramp included, before the sweep must
+    /// have started, s; then the test aborts naming the DOF furthest from its reference.
+    pub converge_timeout_s: f64,
     /// Response-limit channels.
     pub limits: Vec<SineLimit>,
     /// Level steps: every step but the last dwells at `f_start`; the last one holds
@@ -99,24 +135,51 @@ pub struct SinePoint {
     pub control: [f64; 6],
     /// Drive amplitude per DOF.
     pub drive: [f64; 6],
+    /// Tracked control against the reference through the same filter (L_f |R_d|), dB: what
+    /// the abort limits and the convergence criterion read (0 for DOFs without reference).
+    pub error_db: [f64; 6],
     /// Tracked limit-channel amplitudes.
     channels: [f64; MAX_CHANNELS],
-    /// True when tolerance was checked (filters settled, level steady).
+    /// True when the loop acted and the abort limits were checked (from
+    /// `START_TIME_CONSTANTS` filter time constants after the first drive).
     pub checked: bool,
 }
 
-/// An independent amplitude measurement: a least-squares sine fit (a cos φ + b sin φ + c)
-/// of the control acceleration over a window of whole periods, not the tracking filter.
+/// An independent measurement over one window of whole periods: a least-squares fit of the
+/// fundamental and its harmonics ([`HarmonicFit`]) to the control accelerations, not the
+/// tracking filter.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SineFit {
+    /// Time at the window's first sample, s.
+    pub t_start: f64,
+    /// Window length, s.
+    pub duration: f64,
+    /// Periods of the sweep in the window.
+    pub periods: f64,
+    /// Frequency at the window's first and last sample, Hz.
+    pub f_low: f64,
+    /// See `f_low`.
+    pub f_high: f64,
     /// Mean frequency of the window, Hz.
     pub frequency: f64,
-    /// Fitted amplitude per DOF.
+    /// Harmonics resolved (the fundamental included).
+    pub harmonics: usize,
+    /// Fitted fundamental amplitude per DOF.
     pub amplitude: [f64; 6],
+    /// Fundamental phase per DOF against the sweep phase, degrees.
+    pub phase_deg: [f64; 6],
+    /// Total harmonic distortion per DOF (harmonics 2..`harmonics` over the fundamental).
+    pub thd: [f64; 6],
+    /// IEC 60068-2-6 distortion ratio per DOF: √(a_tot² − a₁²) / a₁ with a_tot the RMS of
+    /// everything up to Nyquist (mean removed) and a₁ the fundamental's RMS.
+    pub distortion: [f64; 6],
     /// Reference amplitude per DOF (mean over the window, after notching).
     pub reference: [f64; 6],
-    /// True when the window lies in the sweep at full level.
+    /// True when every sample of the window is at the full level, steady (the dwell at
+    /// f_start before the sweep included).
     pub full_level: bool,
+    /// True when the window lies in the sweep (false: a dwell at f_start).
+    pub sweeping: bool,
 }
 
 /// Why a sine test ended early. Not `Copy`, so that a cause with more to say can join it.
@@ -132,6 +195,20 @@ pub enum SineAbort {
         /// Sweep frequency, Hz.
         frequency: f64,
     },
+    /// The amplitude loop did not converge at f_start within the time-out: the sweep never
+    /// started. `dof` is the DOF furthest from its reference.
+    NotConverged {
+        /// DOF, 0–5.
+        dof: usize,
+        /// Its control amplitude against the reference, dB.
+        db: f64,
+        /// The convergence band, ±dB.
+        band_db: f64,
+        /// Time on the full-level step, s.
+        after_s: f64,
+        /// f_start, Hz.
+        frequency: f64,
+    },
     /// The rig failed.
     Rig(RigFault),
 }
@@ -140,7 +217,7 @@ impl SineAbort {
     /// The DOF to blame, when one is.
     pub(crate) fn dof(&self) -> Option<usize> {
         match self {
-            SineAbort::Amplitude { dof, .. } => Some(*dof),
+            SineAbort::Amplitude { dof, .. } | SineAbort::NotConverged { dof, .. } => Some(*dof),
             SineAbort::Rig(_) => None,
         }
     }
@@ -154,6 +231,18 @@ impl core::fmt::Display for SineAbort {
                 "{}: amplitude {db:+.2} dB from the reference at {frequency:.2} Hz",
                 DOF_NAMES.get(*dof).copied().unwrap_or("?")
             ),
+            SineAbort::NotConverged {
+                dof,
+                db,
+                band_db,
+                after_s,
+                frequency,
+            } => write!(
+                f,
+                "{}: amplitude {db:+.2} dB from the reference at {frequency:.2} Hz, not within \
+                 ±{band_db} dB after {after_s:.1} s at full level; the sweep did not start",
+                DOF_NAMES.get(*dof).copied().unwrap_or("?")
+            ),
             SineAbort::Rig(e) => write!(f, "rig fault: {e}"),
         }
     }
@@ -164,7 +253,7 @@ impl core::fmt::Display for SineAbort {
 pub struct SineResult {
     /// Every update.
     pub points: Vec<SinePoint>,
-    /// Independent fits.
+    /// Independent fits, in time order, over the whole test.
     pub fits: Vec<SineFit>,
     /// When (s) and why it ended early.
     pub abort: Option<(f64, SineAbort)>,
@@ -172,16 +261,80 @@ pub struct SineResult {
     pub ramp_down_s: Option<f64>,
     /// Time run, s.
     pub duration: f64,
+    /// When the gain first stood at the full level, s.
+    pub full_level_at: Option<f64>,
+    /// When the sweep started (on convergence), s.
+    pub sweep_start: Option<f64>,
+    /// The specified phase of each DOF, degrees.
+    pub specified_phase_deg: [f64; 6],
+    /// The DOFs with a reference amplitude.
+    pub driven: [bool; 6],
 }
 
 impl SineResult {
-    /// Largest |fitted / reference − 1| per DOF over the fits at full level.
+    /// Largest |fitted / reference − 1| per DOF over the fits at full level (dwell at
+    /// f_start and sweep).
     pub fn max_amplitude_error(&self) -> [f64; 6] {
+        self.max_over(|f, d| {
+            (f.reference[d] > 0.0).then(|| (f.amplitude[d] / f.reference[d] - 1.0).abs())
+        })
+    }
+
+    /// Largest |fitted / reference − 1| per DOF over the full-level fits that begin within
+    /// `within_s` of the full level (the start of the test at level).
+    pub fn start_amplitude_error(&self, within_s: f64) -> [f64; 6] {
+        let t0 = self.full_level_at.unwrap_or(f64::INFINITY);
+        self.max_over(|f, d| {
+            (f.t_start < t0 + within_s && f.reference[d] > 0.0)
+                .then(|| (f.amplitude[d] / f.reference[d] - 1.0).abs())
+        })
+    }
+
+    /// The DOF the relative phases are measured against: the first driven one.
+    pub fn phase_reference_dof(&self) -> Option<usize> {
+        self.driven.iter().position(|d| *d)
+    }
+
+    /// Phase of every driven DOF relative to the phase reference DOF, minus the specified
+    /// relative phase, wrapped to (−180, 180] degrees (NaN for DOFs without reference).
+    pub fn phase_error_deg(&self, fit: &SineFit) -> [f64; 6] {
+        let Some(r) = self.phase_reference_dof() else {
+            return [f64::NAN; 6];
+        };
+        core::array::from_fn(|d| {
+            if !self.driven[d] {
+                return f64::NAN;
+            }
+            let measured = fit.phase_deg[d] - fit.phase_deg[r];
+            let want = self.specified_phase_deg[d] - self.specified_phase_deg[r];
+            wrap_deg(measured - want)
+        })
+    }
+
+    /// Largest |relative phase error| per DOF over the full-level fits, degrees.
+    pub fn max_phase_error_deg(&self) -> [f64; 6] {
+        self.max_over(|f, d| {
+            let e = self.phase_error_deg(f)[d];
+            e.is_finite().then(|| e.abs())
+        })
+    }
+
+    /// Largest THD per driven DOF over the full-level fits.
+    pub fn max_thd(&self) -> [f64; 6] {
+        self.max_over(|f, d| self.driven[d].then_some(f.thd[d]))
+    }
+
+    /// Largest IEC 60068-2-6 distortion ratio per driven DOF over the full-level fits.
+    pub fn max_distortion(&self) -> [f64; 6] {
+        self.max_over(|f, d| self.driven[d].then_some(f.distortion[d]))
+    }
+
+    fn max_over(&self, v: impl Fn(&SineFit, usize) -> Option<f64>) -> [f64; 6] {
         let mut m = [0.0f64; 6];
         for f in self.fits.iter().filter(|f| f.full_level) {
-            for d in 0..6 {
-                if f.reference[d] > 0.0 {
-                    m[d] = m[d].max((f.amplitude[d] / f.reference[d] - 1.0).abs());
+            for (d, md) in m.iter_mut().enumerate() {
+                if let Some(x) = v(f, d) {
+                    *md = md.max(x);
                 }
             }
         }
@@ -189,47 +342,219 @@ impl SineResult {
     }
 }
 
-/// Least-squares fit of y ≈ a cos φ + b sin φ + c over a window: the normal equations
-/// matrix Σ bᵢbⱼ (the same for every DOF) and Σ y·b per DOF.
-struct Fit {
-    normal: Matrix3<f64>,
-    rhs: [Vector3<f64>; 6],
-    n: usize,
-    f_sum: f64,
-    r_sum: [f64; 6],
-    cycles: f64,
-    all_full: bool,
+fn wrap_deg(x: f64) -> f64 {
+    let y = x.rem_euclid(360.0);
+    if y > 180.0 {
+        y - 360.0
+    } else {
+        y
+    }
 }
 
-impl Fit {
-    fn new() -> Self {
+/// One DOF's fitted waveform: y ≈ c + Σₖ Re(Pₖ e^{jkφ}), k = 1..`count`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Harmonics {
+    /// Phasor of harmonic k + 1 (index 0: the fundamental); zero beyond `count`.
+    pub phasor: [C; MAX_HARMONICS],
+    /// Harmonics resolved, the fundamental included.
+    pub count: usize,
+    /// RMS of the samples about their mean: everything up to Nyquist.
+    pub rms: f64,
+}
+
+impl Harmonics {
+    /// Amplitude of the fundamental.
+    pub fn amplitude(&self) -> f64 {
+        self.phasor[0].norm()
+    }
+
+    /// Phase of the fundamental against φ, degrees.
+    pub fn phase_deg(&self) -> f64 {
+        self.phasor[0].arg().to_degrees()
+    }
+
+    /// Total harmonic distortion: √(Σ_{k=2..count} |Pₖ|²) / |P₁| (NaN without a
+    /// fundamental).
+    pub fn thd(&self) -> f64 {
+        let h: f64 = self
+            .phasor
+            .iter()
+            .take(self.count)
+            .skip(1)
+            .map(|p| p.norm_sqr())
+            .sum();
+        h.sqrt() / self.amplitude()
+    }
+
+    /// The IEC 60068-2-6 distortion ratio √(a_tot² − a₁²) / a₁ (RMS values; a_tot of
+    /// everything the samples hold, harmonics and noise up to Nyquist; NaN without a
+    /// fundamental).
+    pub fn distortion_ratio(&self) -> f64 {
+        let a1 = self.amplitude() / 2f64.sqrt();
+        (self.rms * self.rms - a1 * a1).max(0.0).sqrt() / a1
+    }
+}
+
+/// Least-squares fit of the mean, the fundamental and its harmonics,
+/// y ≈ c + Σₖ (aₖ cos kφ + bₖ sin kφ), to six signals at once: the normal equations Σ bbᵀ
+/// (the same for every signal) and Σ y·b per signal, accumulated sample by sample.
+/// Allocation-free (fixed-size matrices on the stack).
+#[derive(Clone, Debug)]
+pub struct HarmonicFit {
+    normal: SMatrix<f64, NB, NB>,
+    rhs: [SVector<f64, NB>; 6],
+    sum: [f64; 6],
+    sum_sq: [f64; 6],
+    n: usize,
+}
+
+impl Default for HarmonicFit {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl HarmonicFit {
+    /// Empty.
+    pub fn new() -> Self {
         Self {
-            normal: Matrix3::zeros(),
-            rhs: [Vector3::zeros(); 6],
+            normal: SMatrix::zeros(),
+            rhs: [SVector::zeros(); 6],
+            sum: [0.0; 6],
+            sum_sq: [0.0; 6],
             n: 0,
-            f_sum: 0.0,
-            r_sum: [0.0; 6],
-            cycles: 0.0,
-            all_full: true,
         }
     }
 
-    fn add(&mut self, phi: f64, y: &[f64; 6]) {
-        let b = Vector3::new(phi.cos(), phi.sin(), 1.0);
+    /// Samples added.
+    pub fn samples(&self) -> usize {
+        self.n
+    }
+
+    /// Adds one sample of the six signals at fundamental phase `phi`, rad. Real-time safe:
+    /// no allocation, no panic.
+    pub fn add(&mut self, phi: f64, y: &[f64; 6]) {
+        let b = basis(phi);
         self.normal += b * b.transpose();
-        for (r, v) in self.rhs.iter_mut().zip(y) {
-            *r += b * *v;
+        for d in 0..6 {
+            self.rhs[d] += b * y[d];
+            self.sum[d] += y[d];
+            self.sum_sq[d] += y[d] * y[d];
         }
         self.n += 1;
     }
 
-    /// Fitted amplitude √(a² + b²) per DOF.
-    fn amplitudes(&self) -> Option<[f64; 6]> {
-        let inv = self.normal.try_inverse()?;
-        Some(core::array::from_fn(|d| {
-            let p = inv * self.rhs[d];
-            p[0].hypot(p[1])
-        }))
+    /// Solves with `harmonics` harmonics (clamped to 1..=[`MAX_HARMONICS`]). `None` without
+    /// samples or when the window is too short for the basis (singular normal equations).
+    pub fn solve(&self, harmonics: usize) -> Option<[Harmonics; 6]> {
+        let h = harmonics.clamp(1, MAX_HARMONICS);
+        let m = 2 * h + 1;
+        if self.n < m {
+            return None;
+        }
+        // The unused harmonics' rows and columns become identity with zero right-hand side,
+        // so their coefficients solve to zero and the rest is the fit with `h` harmonics.
+        let mut a = self.normal;
+        for i in m..NB {
+            for j in 0..NB {
+                a[(i, j)] = 0.0;
+                a[(j, i)] = 0.0;
+            }
+            a[(i, i)] = 1.0;
+        }
+        let chol = a.cholesky()?;
+        let n = self.n as f64;
+        let mut out = [Harmonics {
+            phasor: [C::default(); MAX_HARMONICS],
+            count: h,
+            rms: 0.0,
+        }; 6];
+        for (d, o) in out.iter_mut().enumerate() {
+            let mut r = self.rhs[d];
+            for i in m..NB {
+                r[i] = 0.0;
+            }
+            let p = chol.solve(&r);
+            for k in 0..h {
+                // a cos kφ + b sin kφ = Re((a − jb) e^{jkφ})
+                o.phasor[k] = C::new(p[1 + 2 * k], -p[2 + 2 * k]);
+            }
+            let mean = self.sum[d] / n;
+            o.rms = (self.sum_sq[d] / n - mean * mean).max(0.0).sqrt();
+        }
+        Some(out)
+    }
+}
+
+/// [1, cos φ, sin φ, cos 2φ, sin 2φ, …] by the angle-addition recurrence.
+fn basis(phi: f64) -> SVector<f64, NB> {
+    let (s1, c1) = phi.sin_cos();
+    let mut b = SVector::<f64, NB>::zeros();
+    b[0] = 1.0;
+    let (mut c, mut s) = (c1, s1);
+    for k in 0..MAX_HARMONICS {
+        b[1 + 2 * k] = c;
+        b[2 + 2 * k] = s;
+        (c, s) = (c * c1 - s * s1, s * c1 + c * s1);
+    }
+    b
+}
+
+/// The window being accumulated by [`run_sine`].
+struct Window {
+    fit: HarmonicFit,
+    t_start: f64,
+    f_low: f64,
+    f_high: f64,
+    f_sum: f64,
+    r_sum: [f64; 6],
+    cycles: f64,
+    target: f64,
+    full: bool,
+    sweeping: bool,
+}
+
+impl Window {
+    fn open(t: f64, f: f64, full: bool, sweeping: bool) -> Self {
+        Self {
+            fit: HarmonicFit::new(),
+            t_start: t,
+            f_low: f,
+            f_high: f,
+            f_sum: 0.0,
+            r_sum: [0.0; 6],
+            cycles: 0.0,
+            target: FIT_MIN_PERIODS.max(FIT_MIN_S * f).ceil(),
+            full,
+            sweeping,
+        }
+    }
+
+    /// The fit of a window of at least one period, else `None` (dropped).
+    fn close(&self, fs: f64) -> Option<SineFit> {
+        if self.cycles < 0.999 {
+            return None;
+        }
+        let n = self.fit.samples() as f64;
+        let f_top = self.f_low.max(self.f_high);
+        let harmonics = ((ANALYSIS_FRACTION * fs / f_top).floor() as usize).clamp(1, MAX_HARMONICS);
+        let h = self.fit.solve(harmonics)?;
+        Some(SineFit {
+            t_start: self.t_start,
+            duration: n / fs,
+            periods: self.cycles,
+            f_low: self.f_low,
+            f_high: self.f_high,
+            frequency: self.f_sum / n,
+            harmonics,
+            amplitude: h.map(|x| x.amplitude()),
+            phase_deg: h.map(|x| x.phase_deg()),
+            thd: h.map(|x| x.thd()),
+            distortion: h.map(|x| x.distortion_ratio()),
+            reference: self.r_sum.map(|v| v / n),
+            full_level: self.full,
+            sweeping: self.sweeping,
+        })
     }
 }
 
@@ -299,43 +624,51 @@ pub fn run_sine<R: Rig>(
             phases[d] * a
         })
     };
+    let driven: [bool; 6] = core::array::from_fn(|d| reference_at(cfg.f_start)[d].norm() > 0.0);
     let mut w = reference_at(cfg.f_start);
     let mut notch = [1.0f64; 6];
     let mut y = [C::default(); 6];
     let mut y1 = [C::default(); 6];
     let mut ch = [C::default(); MAX_CHANNELS];
     let mut ch1 = [C::default(); MAX_CHANNELS];
+    // The level gain through the tracking filter: Y / L_f is the response per unit level.
+    let (mut gf1, mut gf) = (0.0f64, 0.0f64);
     let mut phi = 0.0f64;
     let mut t = 0.0f64;
     let mut f = cfg.f_start;
     let mut since_update = 0.0;
-    let mut settled_for = 0.0f64;
+    let mut drive_for = 0.0f64;
+    let mut at_full_for = 0.0f64;
+    let mut within_for = 0.0f64;
     let mut beyond_for = [0.0f64; 6];
-    let mut points = Vec::new();
-    let mut fits = Vec::new();
-    let mut fit = Fit::new();
+    let limit_t =
+        dwell_s + sweep_s + cfg.converge_timeout_s + 60.0 + 20.0 * cfg.schedule.ramp_s;
+    // Reserved up front so that the cycle's records do not grow the vectors in a nominal run.
+    let mut points = Vec::with_capacity((limit_t / cfg.update_s).min(1e6) as usize + 8);
+    let mut fits = Vec::with_capacity((limit_t / FIT_MIN_S).min(1e5) as usize + 16);
+    let mut win = Window::open(0.0, f, false, false);
     let mut abort: Option<(f64, SineAbort)> = None;
+    let mut full_level_at: Option<f64> = None;
+    let mut sweep_start: Option<f64> = None;
     // The frequency `hinv` was evaluated at (NaN would never compare as moved).
     let mut last_f_for_inv = f;
-    let mut sweep_started = false;
     let mut hinv = frf
         .inverse_at(f)
         .map(|v| v.0)
         .ok_or(VibError::FrfNoLine { frequency: f })?;
-    let limit_t = dwell_s + sweep_s + 60.0 + 20.0 * cfg.schedule.ramp_s;
     while !matches!(level.phase(), Phase::Done { .. }) && t < limit_t {
         hook(t, rig, &mut level);
-        // The sweep starts once the amplitude has converged at the start frequency at the
-        // full level (the first settled update of the last step).
-        let sweeping = level.at_last_step() && sweep_started;
-        let prev_gain = level.gain();
+        // The sweep runs once the amplitude has converged at f_start at the full level.
+        let sweeping = level.at_last_step() && sweep_start.is_some();
         let gain = level.tick(dt);
+        let mut reached_end = false;
         if sweeping {
             let r = cfg.octaves_per_minute / 60.0;
             let dir = if cfg.f_end >= cfg.f_start { 1.0 } else { -1.0 };
             f = (f * 2f64.powf(dir * r * dt)).clamp(lo, hi);
             if f == cfg.f_end.clamp(lo, hi) {
                 level.finish();
+                reached_end = true;
             }
         }
         if (f - last_f_for_inv).abs() > 1e-4 * f {
@@ -354,8 +687,9 @@ pub fn run_sine<R: Rig>(
                 break;
             }
         };
-        // Tracking filters (two one-pole stages).
+        // Tracking filters (two one-pole stages), the level gain through the same filter.
         let bw = (cfg.tracking_bandwidth * f).max(0.5);
+        let tau = 1.0 / (2.0 * PI * bw);
         let a = 1.0 - (-2.0 * PI * bw * dt).exp();
         let ec = e.conj();
         for d in 0..6 {
@@ -368,58 +702,56 @@ pub fn run_sine<R: Rig>(
             ch1[c] += (z - ch1[c]) * a;
             ch[c] += (ch1[c] - ch[c]) * a;
         }
+        gf1 += (gain - gf1) * a;
+        gf += (gf1 - gf) * a;
+        if gain > 0.0 {
+            drive_for += dt;
+        }
         let r_full = reference_at(f);
         let r_eff = CVector6::from_fn(|d, _| r_full[d] * notch[d]);
-        // Independent fit over windows of ≥ 10 periods and ≥ 0.2 s.
-        let full = sweeping && gain > 0.0 && (gain - prev_gain).abs() < 1e-12;
-        fit.add(phi, &resp.control);
-        fit.f_sum += f;
-        for d in 0..6 {
-            fit.r_sum[d] += r_eff[d].norm() * gain;
+        // Independent fits over windows of whole periods; a window never straddles a change
+        // of full level or the start of the sweep.
+        let full = level.at_last_step() && level.stable_for() > 0.0;
+        if full && full_level_at.is_none() {
+            full_level_at = Some(t);
         }
-        fit.cycles += f * dt;
-        fit.all_full &= full && settled_for > 1.0;
-        if fit.cycles >= 10.0 && fit.n as f64 * dt >= 0.2 {
-            let n = fit.n as f64;
-            if let Some(amp) = fit.amplitudes() {
-                fits.push(SineFit {
-                    frequency: fit.f_sum / n,
-                    amplitude: amp,
-                    reference: fit.r_sum.map(|v| v / n),
-                    full_level: fit.all_full,
-                });
+        if (full, sweeping) != (win.full, win.sweeping) {
+            if let Some(ft) = win.close(fs) {
+                fits.push(ft);
             }
-            fit = Fit::new();
+            win = Window::open(t, f, full, sweeping);
+        }
+        win.fit.add(phi, &resp.control);
+        win.f_sum += f;
+        win.f_high = f;
+        for d in 0..6 {
+            win.r_sum[d] += r_eff[d].norm() * gain;
+        }
+        win.cycles += f * dt;
+        if win.cycles + 0.5 * f * dt >= win.target || reached_end {
+            if let Some(ft) = win.close(fs) {
+                fits.push(ft);
+            }
+            win = Window::open(t + dt, f, full, sweeping);
         }
         phi = (phi + 2.0 * PI * f * dt) % (2.0 * PI);
         t += dt;
-        // Settling: the filters need a few time constants after a level change or a start.
-        let steady = gain > 0.0 && (gain - prev_gain).abs() < 1e-12;
-        if steady {
-            settled_for += dt;
-        } else {
-            settled_for = 0.0;
-        }
         since_update += dt;
         if since_update + 0.5 * dt >= cfg.update_s {
             since_update = 0.0;
-            // Tolerances apply once the filters have settled and the loop has had three
-            // of its time constants to converge (after the start and every level change).
+            // The loop acts, and the abort limits apply, from a few filter time constants
+            // after the first drive: through the low-level steps, their ramps and the dwell.
+            let live = gain > 0.0 && gf > 1e-3 && drive_for > START_TIME_CONSTANTS * tau;
             let rate = (cfg.compression.clamp(0.0, 1.0) * 2.0 * PI * bw).min(MAX_LOOP_RATE);
-            let tau = 3.0 / (2.0 * PI * bw) + 3.0 / rate.max(1e-3);
-            let settled = steady && settled_for > tau;
-            if settled && level.at_last_step() {
-                sweep_started = true;
-            }
-            if settled && gain > 0.0 {
+            if live {
                 // Notches from the limit channels.
                 for lim in &cfg.limits {
                     let (Some(c), Some(yd)) = (ch.get(lim.channel), y.get(lim.dof)) else {
                         continue;
                     };
-                    let rd = r_full[lim.dof].norm() * gain;
+                    let rd = r_full[lim.dof].norm() * gf;
                     let tr = c.norm() / yd.norm().max(1e-12);
-                    let lm = lim.limit.at(f) * gain;
+                    let lm = lim.limit.at(f) * gf;
                     if rd > 0.0 && tr > 0.0 && lm > 0.0 {
                         let nt = (lm / (tr * rd)).min(1.0);
                         let old = notch[lim.dof];
@@ -432,7 +764,7 @@ pub fn run_sine<R: Rig>(
                 // modes are slower than a filter that scales with frequency).
                 let mu = rate * cfg.update_s;
                 for d in 0..6 {
-                    w[d] += (r_eff[d] - y[d] / gain) * mu;
+                    w[d] += (r_eff[d] - y[d] / gf) * mu;
                 }
             }
             let mut rec = SinePoint {
@@ -442,24 +774,32 @@ pub fn run_sine<R: Rig>(
                 reference: [0.0; 6],
                 control: [0.0; 6],
                 drive: [0.0; 6],
+                error_db: [0.0; 6],
                 channels: [0.0; MAX_CHANNELS],
-                checked: settled,
+                checked: live,
             };
+            // Control against the reference through the same filter as the control.
+            let mut ratio_db = [0.0f64; 6];
             for d in 0..6 {
                 rec.reference[d] = r_eff[d].norm() * gain;
                 rec.control[d] = y[d].norm();
                 rec.drive[d] = x[d].norm() * gain;
+                let rf = r_eff[d].norm() * gf;
+                ratio_db[d] = if rf > 0.0 {
+                    20.0 * (rec.control[d] / rf).log10()
+                } else {
+                    0.0
+                };
             }
+            rec.error_db = ratio_db;
             for c in 0..nch.min(MAX_CHANNELS) {
                 rec.channels[c] = ch[c].norm();
             }
-            if settled && abort.is_none() {
-                for d in 0..6 {
-                    let r = rec.reference[d];
-                    if r <= 0.0 {
+            if live && abort.is_none() {
+                for (d, db) in ratio_db.iter().enumerate() {
+                    if r_eff[d].norm() <= 0.0 {
                         continue;
                     }
-                    let db = 20.0 * (rec.control[d] / r).log10();
                     if db.abs() > cfg.abort_db {
                         beyond_for[d] += cfg.update_s;
                         if beyond_for[d] >= cfg.abort_after_s {
@@ -467,7 +807,7 @@ pub fn run_sine<R: Rig>(
                                 t,
                                 SineAbort::Amplitude {
                                     dof: d,
-                                    db,
+                                    db: *db,
                                     frequency: f,
                                 },
                             ));
@@ -478,8 +818,46 @@ pub fn run_sine<R: Rig>(
                     }
                 }
             }
+            // Convergence at f_start at full level starts the sweep; the time-out aborts.
+            if sweep_start.is_none() && level.at_last_step() && abort.is_none() {
+                at_full_for += cfg.update_s;
+                let (worst, worst_db) = ratio_db
+                    .iter()
+                    .enumerate()
+                    .filter(|(d, _)| r_eff[*d].norm() > 0.0)
+                    .fold((0usize, 0.0f64), |(wd, wv), (d, v)| {
+                        if v.abs() > wv.abs() {
+                            (d, *v)
+                        } else {
+                            (wd, wv)
+                        }
+                    });
+                if live && full && worst_db.abs() <= cfg.converge_db {
+                    within_for += cfg.update_s;
+                } else {
+                    within_for = 0.0;
+                }
+                if within_for + 0.5 * cfg.update_s >= cfg.converge_time_constants * tau {
+                    sweep_start = Some(t);
+                } else if at_full_for + 0.5 * cfg.update_s >= cfg.converge_timeout_s {
+                    abort = Some((
+                        t,
+                        SineAbort::NotConverged {
+                            dof: worst,
+                            db: worst_db,
+                            band_db: cfg.converge_db,
+                            after_s: at_full_for,
+                            frequency: f,
+                        },
+                    ));
+                    level.abort();
+                }
+            }
             points.push(rec);
         }
+    }
+    if let Some(ft) = win.close(fs) {
+        fits.push(ft);
     }
     let ramp_down_s = abort.as_ref().map(|(ta, _)| t - ta);
     Ok(SineResult {
@@ -488,12 +866,66 @@ pub fn run_sine<R: Rig>(
         abort,
         ramp_down_s,
         duration: t,
+        full_level_at,
+        sweep_start,
+        specified_phase_deg: cfg.phase_deg,
+        driven,
     })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// y = c + sin φ + 0.1 sin 3φ + 0.05 cos 5φ over three periods: amplitude 1, phase −90°,
+    /// THD and distortion ratio √(0.1² + 0.05²); with two harmonics resolved the THD no
+    /// longer sees the 3rd and 5th, the distortion ratio (total RMS) still does.
+    #[test]
+    fn a_known_distorted_signal_gives_its_thd_and_distortion_ratio() {
+        let (fs, f) = (1000.0, 10.0);
+        let mut fit = HarmonicFit::new();
+        for i in 0..300 {
+            let phi = 2.0 * PI * f * i as f64 / fs;
+            let v = 0.3 + phi.sin() + 0.1 * (3.0 * phi).sin() + 0.05 * (5.0 * phi).cos();
+            fit.add(phi, &[v, 2.0 * v, -v, 0.0, v, v]);
+        }
+        let want = (0.1f64 * 0.1 + 0.05 * 0.05).sqrt();
+        let h = fit.solve(MAX_HARMONICS).unwrap();
+        assert!((h[0].amplitude() - 1.0).abs() < 1e-9, "{}", h[0].amplitude());
+        assert!((h[0].phase_deg() + 90.0).abs() < 1e-7, "{}", h[0].phase_deg());
+        assert!((h[2].phase_deg() - 90.0).abs() < 1e-7, "{}", h[2].phase_deg());
+        assert!((h[1].amplitude() - 2.0).abs() < 1e-9);
+        for d in [0, 1, 2, 4] {
+            assert!((h[d].thd() - want).abs() < 1e-9, "{}", h[d].thd());
+            assert!((h[d].distortion_ratio() - want).abs() < 1e-9);
+        }
+        assert!((h[0].phasor[2].norm() - 0.1).abs() < 1e-9);
+        assert!(h[3].thd().is_nan(), "no fundamental: THD undefined");
+        let two = fit.solve(2).unwrap();
+        assert!(two[0].thd() < 1e-9, "{}", two[0].thd());
+        assert!((two[0].distortion_ratio() - want).abs() < 1e-9);
+        // A window shorter than the basis is refused, not solved.
+        let mut short = HarmonicFit::new();
+        short.add(0.0, &[1.0; 6]);
+        assert!(short.solve(MAX_HARMONICS).is_none());
+    }
+
+    #[test]
+    fn a_not_converged_abort_names_its_dof_and_error() {
+        let a = SineAbort::NotConverged {
+            dof: 2,
+            db: -1.94,
+            band_db: 0.5,
+            after_s: 3.0,
+            frequency: 2.0,
+        };
+        assert_eq!(a.dof(), Some(2));
+        assert_eq!(
+            a.to_string(),
+            "z: amplitude -1.94 dB from the reference at 2.00 Hz, not within ±0.5 dB after \
+             3.0 s at full level; the sweep did not start"
+        );
+    }
 
     #[test]
     fn a_sine_abort_names_its_dof_without_its_text() {

@@ -1,7 +1,9 @@
 //! The random controller's per-cycle and per-frame work (drive synthesis, analysis,
 //! equalisation, notching, tolerance) allocates nothing: a counting global allocator over
 //! 40 frames of 6×6 MIMO random control with a response-limit channel; and the planned FFTs
-//! (rustfft, realfft) run on the scratch they were planned with.
+//! (rustfft, realfft) run on the scratch they were planned with. The sine controller's
+//! cycles (tracking filters, amplitude loop, convergence, harmonic fits) allocate nothing
+//! either: a sweep three times as long makes exactly as many allocations (the set-up's).
 
 use shaketable_motion::profile::signal::PsdTable;
 use shaketable_vibration::frf::Frf;
@@ -108,4 +110,87 @@ fn planned_ffts_do_not_allocate() {
     });
     assert_eq!(allocations, 0);
     assert!(buf.iter().chain(&lines).all(|c| c.re.is_finite()));
+}
+
+/// A rig that returns its drive as the control response (an identity table).
+struct Mirror;
+
+impl shaketable_vibration::rig::Rig for Mirror {
+    fn rate(&self) -> f64 {
+        1000.0
+    }
+    fn channels(&self) -> usize {
+        0
+    }
+    fn step(
+        &mut self,
+        drive: &[f64; 6],
+    ) -> Result<shaketable_vibration::rig::Response, shaketable_vibration::rig::RigFault> {
+        let mut r = shaketable_vibration::rig::Response::ZERO;
+        r.control = *drive;
+        Ok(r)
+    }
+}
+
+#[test]
+fn sine_cycles_and_fits_do_not_allocate() {
+    use shaketable_vibration::sine::{run_sine, HarmonicFit, SineConfig, MAX_HARMONICS};
+    let frf = Frf::constant(1000.0, 512, (1.0, 250.0), CMatrix6::identity());
+    let amp = |a: f64| {
+        Some(PsdTable {
+            points: vec![(1.0, a), (300.0, a)],
+        })
+    };
+    let cfg = |f_end: f64| SineConfig {
+        f_start: 10.0,
+        f_end,
+        octaves_per_minute: 6.0,
+        amplitude: [amp(2.0), amp(2.0), amp(2.0), amp(1.0), None, amp(1.0)],
+        phase_deg: [0.0, 30.0, 60.0, 90.0, 0.0, 150.0],
+        warning_db: 1.0,
+        abort_db: 3.0,
+        abort_after_s: 0.5,
+        tracking_bandwidth: 0.1,
+        compression: 0.3,
+        update_s: 0.01,
+        converge_db: 0.5,
+        converge_time_constants: 5.0,
+        converge_timeout_s: 10.0,
+        limits: vec![],
+        schedule: Schedule {
+            steps: vec![
+                LevelStep {
+                    db: -6.0,
+                    duration: 1.0,
+                },
+                LevelStep {
+                    db: 0.0,
+                    duration: 1.0,
+                },
+            ],
+            ramp_s: 0.2,
+            abort_ramp_s: 0.5,
+        },
+    };
+    let count = |f_end: f64| {
+        shaketable_testkit::count_allocations(|| {
+            run_sine(&mut Mirror, &frf, &cfg(f_end), &mut |_, _, _| {})
+                .unwrap_or_else(|e| panic!("{e}"))
+        })
+    };
+    let (short, a_short) = count(20.0);
+    let (long, a_long) = count(80.0);
+    assert!(short.abort.is_none() && long.abort.is_none());
+    assert!(long.duration > 2.5 * short.duration, "{} {}", long.duration, short.duration);
+    assert!(long.fits.len() > 2 * short.fits.len());
+    assert_eq!(a_short, a_long, "allocations grow with the sweep's cycles");
+    let mut fit = HarmonicFit::new();
+    let ((), allocations) = shaketable_testkit::count_allocations(|| {
+        for i in 0..1000 {
+            let phi = 0.05 * i as f64;
+            fit.add(phi, &[phi.sin(); 6]);
+        }
+        assert!(fit.solve(MAX_HARMONICS).is_some());
+    });
+    assert_eq!(allocations, 0);
 }

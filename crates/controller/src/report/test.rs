@@ -12,7 +12,9 @@ use shaketable_vibration::levels::LevelControl;
 use shaketable_vibration::random::RandomResult;
 use shaketable_vibration::rig::Rig;
 use shaketable_vibration::sequence::{self, Ended, Sequence, SpecRun, TestResult};
-use shaketable_vibration::sine::SineResult;
+use shaketable_vibration::sine::{
+    SineConfig, SineResult, ANALYSIS_FRACTION, FIT_MIN_PERIODS, FIT_MIN_S, MAX_HARMONICS,
+};
 use shaketable_vibration::spec::{self, TestKind, TestSpec};
 use shaketable_vibration::twr::TwrResult;
 use shaketable_vibration::{DOF_NAMES, DOF_UNITS};
@@ -153,8 +155,8 @@ fn write_files(spec: &TestSpec, out: &Path, s: &Sequence) -> Result<String, Erro
             let TestResult::Sine(r) = &s.result else {
                 return Err(mismatch(spec));
             };
-            sine_files(r, sc.warning_db, &spec.name, &dir)?;
-            sine_summary(&mut md, r, s);
+            sine_files(r, sc, s.rate, &spec.name, &dir)?;
+            sine_summary(&mut md, r, sc, s);
         }
         TestKind::Replication {
             config,
@@ -517,10 +519,28 @@ fn random_summary(
     );
 }
 
-fn sine_files(r: &SineResult, warn_db: f64, name: &str, dir: &Path) -> Result<(), Error> {
+/// How the independent sine fits are made, for the CSV header and the summary.
+fn sine_fit_rule(fs: f64) -> String {
+    format!(
+        "windows of whole periods, at least {} periods and {} s (never across a level change or the sweep start); harmonics 1..N with N = min({}, floor({:.0} Hz / f))",
+        FIT_MIN_PERIODS,
+        FIT_MIN_S,
+        MAX_HARMONICS,
+        ANALYSIS_FRACTION * fs
+    )
+}
+
+fn sine_files(
+    r: &SineResult,
+    sc: &SineConfig,
+    fs: f64,
+    name: &str,
+    dir: &Path,
+) -> Result<(), Error> {
+    let warn_db = sc.warning_db;
     let mut csv = String::from("time_s,frequency_hz,level_db,checked");
     for d in DOF_NAMES {
-        let _ = write!(csv, ",ref_{d},control_{d},drive_{d}");
+        let _ = write!(csv, ",ref_{d},control_{d},drive_{d},error_db_{d}");
     }
     csv.push('\n');
     for p in &r.points {
@@ -535,27 +555,59 @@ fn sine_files(r: &SineResult, warn_db: f64, name: &str, dir: &Path) -> Result<()
         for d in 0..6 {
             let _ = write!(
                 csv,
-                ",{:.5e},{:.5e},{:.5e}",
-                p.reference[d], p.control[d], p.drive[d]
+                ",{:.5e},{:.5e},{:.5e},{:.3}",
+                p.reference[d], p.control[d], p.drive[d], p.error_db[d]
             );
         }
         csv.push('\n');
     }
     write(&dir.join("sine.csv"), &csv)?;
-    let mut fits = String::from("frequency_hz,full_level");
+    let pref = r.phase_reference_dof().map_or("-", |d| DOF_NAMES[d]);
+    let mut fits = format!(
+        "# independent least-squares fits of the control accelerations, {}\n# error = fit/ref - 1; phase_err_deg = phase relative to {pref} minus the specified relative phase; thd = sqrt(sum_(k=2..N) A_k^2) / A_1; distortion = IEC 60068-2-6 ratio sqrt(a_tot^2 - a_1^2) / a_1 (RMS, a_tot up to Nyquist)\n",
+        sine_fit_rule(fs)
+    );
+    fits.push_str(
+        "t_start_s,duration_s,periods,f_low_hz,f_high_hz,frequency_hz,full_level,sweeping,harmonics",
+    );
     for d in DOF_NAMES {
-        let _ = write!(fits, ",fit_{d},ref_{d}");
+        let _ = write!(
+            fits,
+            ",fit_{d},ref_{d},error_{d},phase_err_deg_{d},thd_{d},distortion_{d}"
+        );
     }
     fits.push('\n');
     for f in &r.fits {
-        let _ = write!(fits, "{:.4},{}", f.frequency, u8::from(f.full_level));
+        let _ = write!(
+            fits,
+            "{:.3},{:.3},{:.2},{:.4},{:.4},{:.4},{},{},{}",
+            f.t_start,
+            f.duration,
+            f.periods,
+            f.f_low,
+            f.f_high,
+            f.frequency,
+            u8::from(f.full_level),
+            u8::from(f.sweeping),
+            f.harmonics
+        );
+        let pe = r.phase_error_deg(f);
         for d in 0..6 {
-            let _ = write!(fits, ",{:.5e},{:.5e}", f.amplitude[d], f.reference[d]);
+            let err = if f.reference[d] > 0.0 {
+                f.amplitude[d] / f.reference[d] - 1.0
+            } else {
+                f64::NAN
+            };
+            let _ = write!(
+                fits,
+                ",{:.5e},{:.5e},{:.5},{:.3},{:.5},{:.5}",
+                f.amplitude[d], f.reference[d], err, pe[d], f.thd[d], f.distortion[d]
+            );
         }
         fits.push('\n');
     }
     write(&dir.join("sine-fits.csv"), &fits)?;
-    let mut fig = Figure::new(format!("{name}: control amplitude vs frequency (independent sine fits), +/-10 % and +/-{warn_db} dB"), 3, PANEL);
+    let mut fig = Figure::new(format!("{name}: control amplitude vs frequency (independent sine fits, full level), +/-10 % and +/-{warn_db} dB"), 3, PANEL);
     let w = 10f64.powf(warn_db / 20.0);
     for d in 0..6 {
         let full: Vec<_> = r
@@ -612,27 +664,168 @@ fn sine_files(r: &SineResult, warn_db: f64, name: &str, dir: &Path) -> Result<()
         return Ok(());
     }
     fit_columns(&mut fig);
-    Ok(fig.write_png(&dir.join("sine-amplitude.png"))?)
+    fig.write_png(&dir.join("sine-amplitude.png"))?;
+    sine_quality_figure(r, sc, name).write_png(&dir.join("sine-quality.png"))?;
+    Ok(())
 }
 
-fn sine_summary(md: &mut String, r: &SineResult, seq: &Sequence) {
-    let e = r.max_amplitude_error();
+/// Amplitude error against frequency and against time from the full level (the start),
+/// relative phase error and THD / distortion ratio, per driven DOF over the full-level fits.
+fn sine_quality_figure(r: &SineResult, sc: &SineConfig, name: &str) -> Figure {
+    let full: Vec<_> = r.fits.iter().filter(|f| f.full_level).collect();
+    let t0 = r.full_level_at.unwrap_or(0.0);
+    let pref = r.phase_reference_dof().map_or("-", |d| DOF_NAMES[d]);
+    let mut err_f = Panel::new(
+        "amplitude error vs frequency",
+        "frequency, Hz",
+        "fit / reference - 1, %",
+        Scale::Log10,
+        Scale::Linear,
+    );
+    let mut err_t = Panel::new(
+        "amplitude error from the full level",
+        "time at full level, s",
+        "fit / reference - 1, %",
+        Scale::Linear,
+        Scale::Linear,
+    );
+    let mut phase = Panel::new(
+        format!("phase relative to {pref} minus specified"),
+        "frequency, Hz",
+        "degrees",
+        Scale::Log10,
+        Scale::Linear,
+    );
+    let mut thd = Panel::new(
+        "THD (solid) and IEC distortion ratio (dashed)",
+        "frequency, Hz",
+        "%",
+        Scale::Log10,
+        Scale::Linear,
+    );
+    for d in (0..6).filter(|d| r.driven[*d]) {
+        let c = PALETTE[d % PALETTE.len()];
+        let err: Vec<_> = full
+            .iter()
+            .map(|f| (f, 100.0 * (f.amplitude[d] / f.reference[d] - 1.0)))
+            .collect();
+        err_f = err_f.with_series(Series::new(
+            DOF_NAMES[d],
+            err.iter().map(|(f, e)| (f.frequency, *e)).collect(),
+            Style::solid(c, 1),
+        ));
+        err_t = err_t.with_series(Series::new(
+            DOF_NAMES[d],
+            err.iter()
+                .map(|(f, e)| (f.t_start + 0.5 * f.duration - t0, *e))
+                .collect(),
+            Style::solid(c, 1),
+        ));
+        if Some(d) != r.phase_reference_dof() {
+            phase = phase.with_series(Series::new(
+                DOF_NAMES[d],
+                full.iter()
+                    .map(|f| (f.frequency, r.phase_error_deg(f)[d]))
+                    .collect(),
+                Style::solid(c, 1),
+            ));
+        }
+        thd = thd
+            .with_series(Series::new(
+                format!("{} THD", DOF_NAMES[d]),
+                full.iter().map(|f| (f.frequency, 100.0 * f.thd[d])).collect(),
+                Style::solid(c, 1),
+            ))
+            .with_series(Series::new(
+                format!("{} ratio", DOF_NAMES[d]),
+                full.iter()
+                    .map(|f| (f.frequency, 100.0 * f.distortion[d]))
+                    .collect(),
+                Style::dashed(c, 1, 4, 3),
+            ));
+    }
+    for k in [1.0, -1.0] {
+        let band = |panel: Panel, x: Vec<f64>| {
+            panel.with_series(Series::new(
+                "+/-10 %",
+                x.into_iter().map(|v| (v, 10.0 * k)).collect(),
+                Style::dashed(GREY, 1, 6, 4),
+            ))
+        };
+        err_f = band(err_f, vec![sc.f_start.min(sc.f_end), sc.f_start.max(sc.f_end)]);
+        let t1 = full.last().map_or(1.0, |f| f.t_start + f.duration - t0);
+        err_t = band(err_t, vec![0.0, t1]);
+    }
+    Figure::new(
+        format!(
+            "{name}: independent fits at full level, {} to {} Hz",
+            sc.f_start, sc.f_end
+        ),
+        2,
+        PANEL,
+    )
+    .with_panel(err_f)
+    .with_panel(err_t)
+    .with_panel(phase)
+    .with_panel(thd)
+}
+
+fn sine_summary(md: &mut String, r: &SineResult, sc: &SineConfig, seq: &Sequence) {
     let n = r.fits.iter().filter(|f| f.full_level).count();
     let (f0, f1) = r
         .fits
         .iter()
         .filter(|f| f.full_level)
         .fold((f64::INFINITY, 0.0f64), |(a, b), f| {
-            (a.min(f.frequency), b.max(f.frequency))
+            (a.min(f.f_low.min(f.f_high)), b.max(f.f_low.max(f.f_high)))
         });
+    let tau = 1.0 / (2.0 * std::f64::consts::PI * (sc.tracking_bandwidth * sc.f_start).max(0.5));
     let _ = writeln!(
         md,
-        "Sine: {n} independent amplitude fits at full level over {f0:.2}–{f1:.2} Hz; largest |amplitude error| per DOF: {}.\n",
-        DOF_NAMES.iter().zip(e).map(|(d, v)| format!("{d} {:.1} %", 100.0 * v)).collect::<Vec<_>>().join(", ")
+        "Sine {} → {} Hz at {} oct/min. Full level from {}; the sweep {} (criterion: every driven DOF within ±{} dB for {} tracking-filter time constants, {:.2} s at f_start; time-out {} s). {n} independent fits at full level cover {f0:.2}–{f1:.2} Hz, the dwell at f_start included ({}).\n",
+        sc.f_start,
+        sc.f_end,
+        sc.octaves_per_minute,
+        r.full_level_at.map_or("—".into(), |t| format!("{t:.2} s")),
+        match (r.sweep_start, r.full_level_at) {
+            (Some(ts), Some(tf)) => format!("started on convergence at {ts:.2} s ({:.2} s at full level)", ts - tf),
+            _ => "did not start".into(),
+        },
+        sc.converge_db,
+        sc.converge_time_constants,
+        sc.converge_time_constants * tau,
+        sc.converge_timeout_s,
+        sine_fit_rule(seq.rate)
     );
+    let e = r.max_amplitude_error();
+    let e1 = r.start_amplitude_error(1.0);
+    let ph = r.max_phase_error_deg();
+    let thd = r.max_thd();
+    let dist = r.max_distortion();
+    let pref = r.phase_reference_dof().map_or("-", |d| DOF_NAMES[d]);
     let _ = writeln!(
         md,
-        "{}{}.\n",
+        "| DOF | largest \\|amplitude error\\| | in the first second at level | largest \\|phase error\\| (relative to {pref}) | largest THD | largest distortion ratio |\n|---|---|---|---|---|---|"
+    );
+    for d in (0..6).filter(|d| r.driven[*d]) {
+        let _ = writeln!(
+            md,
+            "| {} | {:.1} % | {:.1} % | {} | {:.1} % | {:.1} % |",
+            DOF_NAMES[d],
+            100.0 * e[d],
+            100.0 * e1[d],
+            if Some(d) == r.phase_reference_dof() {
+                "—".into()
+            } else {
+                format!("{:.1}°", ph[d])
+            },
+            100.0 * thd[d],
+            100.0 * dist[d]
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\n{}{}.\n",
         match &r.abort {
             Some((t, c)) => format!("Aborted at {t:.2} s: {c}"),
             None => format!("Completed ({:.1} s)", r.duration),

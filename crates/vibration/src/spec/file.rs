@@ -176,7 +176,20 @@ pub(super) struct SineFile {
     pub(super) compression: f64,
     #[serde(default = "d001")]
     pub(super) update_s: f64,
+    #[serde(default = "d05")]
+    pub(super) converge_db: f64,
+    #[serde(default = "d_converge_tc")]
+    pub(super) converge_time_constants: f64,
+    #[serde(default = "d_converge_timeout")]
+    pub(super) converge_timeout_s: f64,
     pub(super) reference: Vec<RefFile>,
+}
+
+fn d_converge_tc() -> f64 {
+    5.0
+}
+fn d_converge_timeout() -> f64 {
+    20.0
 }
 
 fn d1() -> f64 {

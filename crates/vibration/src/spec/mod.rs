@@ -158,6 +158,31 @@ mod tests {
         assert_eq!(reference.len(), 9999);
     }
 
+    const SINE: &str = "schema_version = 1\ntype = \"sine\"\n[sine]\nf_start = 2.0\nf_end = 50.0\noctaves_per_minute = 1.0\n[[sine.reference]]\ndof = \"z\"\namplitude_g = 0.2\n";
+
+    #[test]
+    fn the_sine_convergence_criterion_takes_defaults_and_refuses_what_is_out_of_range() {
+        let s = parse(SINE, "t.toml", Path::new("."), FS).unwrap();
+        let TestKind::Sine(c) = s.kind else {
+            panic!("sine")
+        };
+        assert_eq!(
+            (c.converge_db, c.converge_time_constants, c.converge_timeout_s),
+            (0.5, 5.0, 20.0)
+        );
+        let with = |k: &str| SINE.replace("[[sine.reference]]", &format!("{k}\n[[sine.reference]]"));
+        let e = parse_err(&with("converge_db = 1.5"));
+        assert_eq!((e.field.as_str(), e.line), ("sine.converge_db", Some(7)), "{e}");
+        assert!(e.to_string().contains("warning_db"), "{e}");
+        let e = parse_err(&with("converge_db = 0.0"));
+        assert_eq!(e.field, "sine.converge_db", "{e}");
+        let e = parse_err(&with("converge_time_constants = 0.5"));
+        assert_eq!(e.field, "sine.converge_time_constants", "{e}");
+        let e = parse_err(&with("converge_timeout_s = 601.0"));
+        assert_eq!(e.field, "sine.converge_timeout_s", "{e}");
+        assert_eq!(e.value.as_deref(), Some("601"), "{e}");
+    }
+
     fn parse_err(text: &str) -> SpecError {
         parse(text, "t.toml", Path::new("."), FS).unwrap_err()
     }

@@ -747,6 +747,7 @@ fn sine(
     positive(ctx, at(S, "update_s"), s.update_s)?;
     positive(ctx, at(S, "tracking_bandwidth"), s.tracking_bandwidth)?;
     fraction(ctx, at(S, "compression"), s.compression)?;
+    sine_convergence(ctx, s)?;
     Ok(SineConfig {
         f_start: s.f_start,
         f_end: s.f_end,
@@ -759,9 +760,40 @@ fn sine(
         tracking_bandwidth: s.tracking_bandwidth,
         compression: s.compression,
         update_s: s.update_s,
+        converge_db: s.converge_db,
+        converge_time_constants: s.converge_time_constants,
+        converge_timeout_s: s.converge_timeout_s,
         limits,
         schedule,
     })
+}
+
+/// Most tracking-filter time constants a sine test may ask its convergence to hold for.
+pub(super) const MAX_CONVERGE_TIME_CONSTANTS: f64 = 100.0;
+/// Longest convergence time-out of a sine test, s.
+pub(super) const MAX_CONVERGE_TIMEOUT_S: f64 = 600.0;
+
+/// The sine test's convergence criterion before the sweep and its time-out.
+fn sine_convergence(ctx: &Ctx, s: &SineFile) -> Result<(), SpecError> {
+    within(
+        ctx,
+        at("sine", "converge_db"),
+        s.converge_db,
+        (0.0, true, s.warning_db, "dB (at most warning_db)"),
+    )?;
+    within(
+        ctx,
+        at("sine", "converge_time_constants"),
+        s.converge_time_constants,
+        (1.0, false, MAX_CONVERGE_TIME_CONSTANTS, "tracking-filter time constants"),
+    )?;
+    within(
+        ctx,
+        at("sine", "converge_timeout_s"),
+        s.converge_timeout_s,
+        (0.0, true, MAX_CONVERGE_TIMEOUT_S, "s"),
+    )?;
+    Ok(())
 }
 
 /// Amplitude tables of the sweep from `lo` to `hi` Hz (a constant amplitude becomes a flat
