@@ -459,11 +459,19 @@ fn report_test_writes_plots_and_csv_for_each_kind() {
     let md = run_spec(&spec, &out, Some(&frf)).unwrap();
     assert!(md.contains("Stored FRF"), "{md}");
     // The sine summary states f_start and f_end, the start and the distortion.
-    for want in ["Sine 10 → 20 Hz", "first second at level", "THD", "started on convergence"] {
+    for want in [
+        "Sine 10 → 20 Hz",
+        "first second at level",
+        "THD",
+        "started on convergence",
+    ] {
         assert!(md.contains(want), "{want}: {md}");
     }
     let fits = std::fs::read_to_string(out.join("s").join("sine-fits.csv")).unwrap();
-    assert!(fits.starts_with("# independent least-squares fits"), "{fits}");
+    assert!(
+        fits.starts_with("# independent least-squares fits"),
+        "{fits}"
+    );
     let _ = std::fs::remove_dir_all(&out);
 }
 
@@ -783,16 +791,26 @@ fn the_sweep_starts_on_convergence_and_a_loop_that_cannot_converge_aborts_by_nam
     assert!(hold.len() >= 150, "{}", hold.len());
     for p in &hold {
         for d in 0..6 {
-            // The criterion as stated …
+            // The criterion as stated, on every update of the hold …
             assert!(p.checked && p.error_db[d].abs() <= 0.5, "{p:?}");
-            // … and against the unfiltered reference (the level's last step still in the
-            // filtered gain adds a little).
-            let db = 20.0 * (p.control[d] / p.reference[d]).log10();
-            assert!(db.abs() <= 0.75, "{:.3} s {}: {db:.2} dB", p.time, DOF_NAMES[d]);
         }
     }
+    // … and, when the sweep starts, against the unfiltered reference too (the tracked
+    // amplitude lags the level's last ramp by the filter; 5 τ later that is ~2 %).
+    let last = before.last().unwrap();
+    for d in 0..6 {
+        let db = 20.0 * (last.control[d] / last.reference[d]).log10();
+        assert!(
+            db.abs() <= 0.75,
+            "{:.3} s {}: {db:.2} dB",
+            last.time,
+            DOF_NAMES[d]
+        );
+    }
     // Before the hold, z was outside the band (the sweep waited for it).
-    assert!(before.iter().any(|p| p.checked && p.error_db[2].abs() > 0.5));
+    assert!(before
+        .iter()
+        .any(|p| p.checked && p.error_db[2].abs() > 0.5));
     println!(
         "converged: full level {:?}, sweep from {ts:.3} s",
         res.full_level_at
@@ -806,7 +824,10 @@ fn the_sweep_starts_on_convergence_and_a_loop_that_cannot_converge_aborts_by_nam
     let res = run_sine(&mut rig, &h, &cfg, &mut |_, _, _| {}).unwrap();
     let (ta, why) = res.abort.clone().expect("no convergence must abort");
     println!("abort at {ta:.2} s: {why}");
-    let SineAbort::NotConverged { dof, db, after_s, .. } = why.clone() else {
+    let SineAbort::NotConverged {
+        dof, db, after_s, ..
+    } = why.clone()
+    else {
         panic!("{why}")
     };
     assert_eq!(dof, 2);
@@ -824,4 +845,46 @@ fn the_sweep_starts_on_convergence_and_a_loop_that_cannot_converge_aborts_by_nam
     println!("abort at {ta:.2} s: {why}");
     assert!(matches!(why, SineAbort::Amplitude { dof: 2, .. }), "{why}");
     assert!(ta < 2.0, "{ta}");
+}
+
+/// The shipped sine-6dof.toml through the report (`shaketable report test`'s path), on the
+/// rated payload: every full-level fit from the first at f_start to the last at 50 Hz within
+/// ±10 %, and the summary states the start, the phase and the distortion. Prints the
+/// summary docs/vibration.md quotes.
+#[test]
+fn the_shipped_sine_test_holds_10_percent_from_its_first_second_and_reports_distortion() {
+    use shaketable_controller::report::test::run_spec;
+    use shaketable_vibration::spec::load;
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let spec = load(&root.join("configs/tests/sine-6dof.toml"), 1000.0).unwrap();
+    let out = std::env::temp_dir().join(format!("shaketable-sine-6dof-{}", std::process::id()));
+    let md = run_spec(&spec, &out, None).unwrap();
+    println!("{md}");
+    let fits = std::fs::read_to_string(out.join("sine-6dof").join("sine-fits.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = fits
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .map(|l| l.split(',').collect())
+        .collect();
+    let col = |name: &str| rows[0].iter().position(|c| *c == name).unwrap();
+    let (full, f_low, f_high) = (col("full_level"), col("f_low_hz"), col("f_high_hz"));
+    let full_rows: Vec<_> = rows[1..].iter().filter(|r| r[full] == "1").collect();
+    let lo = full_rows
+        .iter()
+        .map(|r| r[f_low].parse::<f64>().unwrap())
+        .fold(f64::MAX, f64::min);
+    let hi = full_rows
+        .iter()
+        .map(|r| r[f_high].parse::<f64>().unwrap())
+        .fold(0.0, f64::max);
+    assert!(lo == 2.0 && hi > 49.9, "fits cover {lo}..{hi} Hz");
+    for d in DOF_NAMES {
+        let e = col(&format!("error_{d}"));
+        let worst = full_rows
+            .iter()
+            .map(|r| r[e].parse::<f64>().unwrap().abs())
+            .fold(0.0, f64::max);
+        assert!(worst <= 0.10, "{d}: {worst:.3}");
+    }
+    let _ = std::fs::remove_dir_all(&out);
 }

@@ -118,8 +118,18 @@ impl Frf {
         let x = f / self.df();
         let k = x.floor() as usize;
         let t = x - k as f64;
-        let a = self.h.get(k)?;
-        let b = self.h.get(k + 1).unwrap_or(a);
+        let estimated = |k: usize| {
+            self.frequency
+                .get(k)
+                .is_some_and(|f| *f >= self.band.0 && *f <= self.band.1)
+        };
+        // Between the band's edge and the first (last) estimated line, that line: its
+        // neighbour outside the band holds no estimate.
+        let (a, b) = match (estimated(k), estimated(k + 1)) {
+            (false, true) => (self.h.get(k + 1)?, self.h.get(k + 1)?),
+            (true, false) | (false, false) => (self.h.get(k)?, self.h.get(k)?),
+            (true, true) => (self.h.get(k)?, self.h.get(k + 1)?),
+        };
         // Interpolate in magnitude and phase per element: a linear complex interpolation
         // would shrink the magnitude between lines where the phase turns quickly.
         Some(CMatrix6::from_fn(|i, j| {
@@ -150,10 +160,14 @@ impl Frf {
             .collect();
         let mut out = self.clone();
         let n = flat.len();
+        // Exactly the lines `from_spectra` estimated: a line up to half a line below the band
+        // (which an earlier tolerance let in) holds H = 0, and averaging it into the lines at
+        // the band's lower edge made H⁻¹ there 25 % high (±2 lines: 4/5 of H): the audit's
+        // sine start 20–27 % high at 2 Hz with a 1 Hz identification band.
         let inside = |k: usize| {
             self.frequency
                 .get(k)
-                .is_some_and(|f| *f >= self.band.0 - 0.5 * self.df() && *f <= self.band.1)
+                .is_some_and(|f| *f >= self.band.0 && *f <= self.band.1)
         };
         for (k, (h, f)) in out.h.iter_mut().zip(&self.frequency).enumerate() {
             if !inside(k) {
@@ -504,6 +518,23 @@ pub fn identify<R: Rig>(rig: &mut R, cfg: &IdentConfig) -> Result<Frf, VibError>
 mod tests {
     use super::*;
     use crate::rig::{Response, RigFault};
+
+    /// Regression: smoothing averaged the zero line just below the band (0.977 Hz for a
+    /// 1 Hz band at 0.488 Hz lines) into the lines at its edge, H at 2 Hz 0.8 of the truth.
+    #[test]
+    fn smoothing_at_the_band_edge_averages_only_estimated_lines() {
+        let mut frf = Frf::constant(1000.0, 2048, (1.0, 80.0), CMatrix6::identity());
+        for (h, f) in frf.h.iter_mut().zip(&frf.frequency) {
+            if *f < 1.0 || *f > 80.0 {
+                *h = CMatrix6::zeros();
+            }
+        }
+        let s = frf.smoothed(2, 0.032);
+        for f in [1.0, 1.5, 2.0, 2.5, 79.5] {
+            let h = s.at(f).unwrap_or_else(|| panic!("{f}"));
+            assert!((h - CMatrix6::identity()).norm() < 1e-9, "{f} Hz: {h}");
+        }
+    }
 
     /// A known linear 6×6 system: y = G x with G a fixed coupling and a one-sample delay per
     /// channel through first-order filters.

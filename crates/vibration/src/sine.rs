@@ -7,7 +7,8 @@
 //! DOF demodulate the measured control accelerations, Y_d = LP(2 y_d e^{−jφ}) (two one-pole
 //! stages at a bandwidth proportional to the frequency), and the level gain L goes through
 //! the same filter (L_f), so Y/L_f is the response per unit level whatever the level does:
-//! every update period W ← W + μ (R − Y/L_f) from the first filter time constants of drive,
+//! every update period W ← W + μ (R − Y/L_f) from two filter time constants after the first
+//! level is reached,
 //! through the low-level steps and the ramps between them (bumpless: W carries over). The
 //! sweep starts on measured convergence at f_start at full level (every driven DOF within
 //! `converge_db` for `converge_time_constants` filter time constants) and the test aborts,
@@ -37,9 +38,9 @@ const MAX_LOOP_RATE: f64 = 2.0;
 /// and the loop loses them).
 const FRF_SMOOTHING_HZ: f64 = 1.0;
 
-/// Tracking-filter time constants from the first drive before the loop acts and the abort
-/// limits apply: the filters' start-up transient (both Y and L_f start from zero, but the
-/// table's own start transient is in Y only).
+/// Tracking-filter time constants from the first level reached (the end of the ramp from
+/// rest) before the loop acts and the abort limits apply: the filters' start-up transient
+/// (both Y and L_f start from zero, but the table's own start transient is in Y only).
 const START_TIME_CONSTANTS: f64 = 2.0;
 
 /// Most harmonics a [`HarmonicFit`] resolves, the fundamental included.
@@ -141,7 +142,7 @@ pub struct SinePoint {
     /// Tracked limit-channel amplitudes.
     channels: [f64; MAX_CHANNELS],
     /// True when the loop acted and the abort limits were checked (from
-    /// `START_TIME_CONSTANTS` filter time constants after the first drive).
+    /// `START_TIME_CONSTANTS` filter time constants after the first level is reached).
     pub checked: bool,
 }
 
@@ -641,8 +642,7 @@ pub fn run_sine<R: Rig>(
     let mut at_full_for = 0.0f64;
     let mut within_for = 0.0f64;
     let mut beyond_for = [0.0f64; 6];
-    let limit_t =
-        dwell_s + sweep_s + cfg.converge_timeout_s + 60.0 + 20.0 * cfg.schedule.ramp_s;
+    let limit_t = dwell_s + sweep_s + cfg.converge_timeout_s + 60.0 + 20.0 * cfg.schedule.ramp_s;
     // Reserved up front so that the cycle's records do not grow the vectors in a nominal run.
     let mut points = Vec::with_capacity((limit_t / cfg.update_s).min(1e6) as usize + 8);
     let mut fits = Vec::with_capacity((limit_t / FIT_MIN_S).min(1e5) as usize + 16);
@@ -704,7 +704,8 @@ pub fn run_sine<R: Rig>(
         }
         gf1 += (gain - gf1) * a;
         gf += (gf1 - gf) * a;
-        if gain > 0.0 {
+        // Counted from the first level reached (the ramp from rest is at no level).
+        if gain > 0.0 && (drive_for > 0.0 || level.stable_for() > 0.0) {
             drive_for += dt;
         }
         let r_full = reference_at(f);
@@ -740,7 +741,8 @@ pub fn run_sine<R: Rig>(
         if since_update + 0.5 * dt >= cfg.update_s {
             since_update = 0.0;
             // The loop acts, and the abort limits apply, from a few filter time constants
-            // after the first drive: through the low-level steps, their ramps and the dwell.
+            // after the first level is reached: through the low-level steps, their ramps and
+            // the dwell.
             let live = gain > 0.0 && gf > 1e-3 && drive_for > START_TIME_CONSTANTS * tau;
             let rate = (cfg.compression.clamp(0.0, 1.0) * 2.0 * PI * bw).min(MAX_LOOP_RATE);
             if live {
@@ -891,9 +893,21 @@ mod tests {
         }
         let want = (0.1f64 * 0.1 + 0.05 * 0.05).sqrt();
         let h = fit.solve(MAX_HARMONICS).unwrap();
-        assert!((h[0].amplitude() - 1.0).abs() < 1e-9, "{}", h[0].amplitude());
-        assert!((h[0].phase_deg() + 90.0).abs() < 1e-7, "{}", h[0].phase_deg());
-        assert!((h[2].phase_deg() - 90.0).abs() < 1e-7, "{}", h[2].phase_deg());
+        assert!(
+            (h[0].amplitude() - 1.0).abs() < 1e-9,
+            "{}",
+            h[0].amplitude()
+        );
+        assert!(
+            (h[0].phase_deg() + 90.0).abs() < 1e-7,
+            "{}",
+            h[0].phase_deg()
+        );
+        assert!(
+            (h[2].phase_deg() - 90.0).abs() < 1e-7,
+            "{}",
+            h[2].phase_deg()
+        );
         assert!((h[1].amplitude() - 2.0).abs() < 1e-9);
         for d in [0, 1, 2, 4] {
             assert!((h[d].thd() - want).abs() < 1e-9, "{}", h[d].thd());

@@ -181,7 +181,12 @@ fn sine_cycles_and_fits_do_not_allocate() {
     let (short, a_short) = count(20.0);
     let (long, a_long) = count(80.0);
     assert!(short.abort.is_none() && long.abort.is_none());
-    assert!(long.duration > 2.5 * short.duration, "{} {}", long.duration, short.duration);
+    assert!(
+        long.duration > 2.5 * short.duration,
+        "{} {}",
+        long.duration,
+        short.duration
+    );
     assert!(long.fits.len() > 2 * short.fits.len());
     assert_eq!(a_short, a_long, "allocations grow with the sweep's cycles");
     let mut fit = HarmonicFit::new();

@@ -733,7 +733,9 @@ fn sine_quality_figure(r: &SineResult, sc: &SineConfig, name: &str) -> Figure {
         thd = thd
             .with_series(Series::new(
                 format!("{} THD", DOF_NAMES[d]),
-                full.iter().map(|f| (f.frequency, 100.0 * f.thd[d])).collect(),
+                full.iter()
+                    .map(|f| (f.frequency, 100.0 * f.thd[d]))
+                    .collect(),
                 Style::solid(c, 1),
             ))
             .with_series(Series::new(
@@ -752,11 +754,14 @@ fn sine_quality_figure(r: &SineResult, sc: &SineConfig, name: &str) -> Figure {
                 Style::dashed(GREY, 1, 6, 4),
             ))
         };
-        err_f = band(err_f, vec![sc.f_start.min(sc.f_end), sc.f_start.max(sc.f_end)]);
+        err_f = band(
+            err_f,
+            vec![sc.f_start.min(sc.f_end), sc.f_start.max(sc.f_end)],
+        );
         let t1 = full.last().map_or(1.0, |f| f.t_start + f.duration - t0);
         err_t = band(err_t, vec![0.0, t1]);
     }
-    Figure::new(
+    let mut fig = Figure::new(
         format!(
             "{name}: independent fits at full level, {} to {} Hz",
             sc.f_start, sc.f_end
@@ -765,9 +770,12 @@ fn sine_quality_figure(r: &SineResult, sc: &SineConfig, name: &str) -> Figure {
         PANEL,
     )
     .with_panel(err_f)
-    .with_panel(err_t)
-    .with_panel(phase)
-    .with_panel(thd)
+    .with_panel(err_t);
+    // One driven DOF has no relative phase.
+    if r.driven.iter().filter(|d| **d).count() > 1 {
+        fig = fig.with_panel(phase);
+    }
+    fig.with_panel(thd)
 }
 
 fn sine_summary(md: &mut String, r: &SineResult, sc: &SineConfig, seq: &Sequence) {

@@ -167,12 +167,21 @@ mod tests {
             panic!("sine")
         };
         assert_eq!(
-            (c.converge_db, c.converge_time_constants, c.converge_timeout_s),
+            (
+                c.converge_db,
+                c.converge_time_constants,
+                c.converge_timeout_s
+            ),
             (0.5, 5.0, 20.0)
         );
-        let with = |k: &str| SINE.replace("[[sine.reference]]", &format!("{k}\n[[sine.reference]]"));
+        let with =
+            |k: &str| SINE.replace("[[sine.reference]]", &format!("{k}\n[[sine.reference]]"));
         let e = parse_err(&with("converge_db = 1.5"));
-        assert_eq!((e.field.as_str(), e.line), ("sine.converge_db", Some(7)), "{e}");
+        assert_eq!(
+            (e.field.as_str(), e.line),
+            ("sine.converge_db", Some(7)),
+            "{e}"
+        );
         assert!(e.to_string().contains("warning_db"), "{e}");
         let e = parse_err(&with("converge_db = 0.0"));
         assert_eq!(e.field, "sine.converge_db", "{e}");

@@ -785,7 +785,12 @@ fn sine_convergence(ctx: &Ctx, s: &SineFile) -> Result<(), SpecError> {
         ctx,
         at("sine", "converge_time_constants"),
         s.converge_time_constants,
-        (1.0, false, MAX_CONVERGE_TIME_CONSTANTS, "tracking-filter time constants"),
+        (
+            1.0,
+            false,
+            MAX_CONVERGE_TIME_CONSTANTS,
+            "tracking-filter time constants",
+        ),
     )?;
     within(
         ctx,
