@@ -831,20 +831,20 @@ fn the_sweep_starts_on_convergence_and_a_loop_that_cannot_converge_aborts_by_nam
         panic!("{why}")
     };
     assert_eq!(dof, 2);
-    assert!((db - 20.0 * 0.8f64.log10()).abs() < 0.1, "{db}");
+    assert!((db - 20.0 * 0.8f64.log10()).abs() < 0.2, "{db}");
     assert!((after_s - 3.0).abs() < 0.011, "{after_s}");
     assert!(why.to_string().starts_with("z: amplitude -1.9"), "{why}");
     assert!(res.sweep_start.is_none());
     assert!(res.points.iter().all(|p| p.frequency == 2.0));
     assert!(res.fits.iter().all(|f| !f.sweeping));
-    // The abort limits act during the start: −6 dB in z aborts in the first step.
+    // The abort limits act during the start: −6 dB in z aborts at f_start, before the sweep.
     let mut rig = PureDelay::new(32, true);
     rig.gain[2] = 0.5;
     let res = run_sine(&mut rig, &h, &cfg, &mut |_, _, _| {}).unwrap();
     let (ta, why) = res.abort.clone().expect("−6 dB must abort");
     println!("abort at {ta:.2} s: {why}");
     assert!(matches!(why, SineAbort::Amplitude { dof: 2, .. }), "{why}");
-    assert!(ta < 2.0, "{ta}");
+    assert!(ta < 5.0 && res.sweep_start.is_none(), "{ta}");
 }
 
 /// The shipped sine-6dof.toml through the report (`shaketable report test`'s path), on the

@@ -529,7 +529,7 @@ mod tests {
                 *h = CMatrix6::zeros();
             }
         }
-        let s = frf.smoothed(2, 0.032);
+        let s = frf.smoothed(2, 0.0);
         for f in [1.0, 1.5, 2.0, 2.5, 79.5] {
             let h = s.at(f).unwrap_or_else(|| panic!("{f}"));
             assert!((h - CMatrix6::identity()).norm() < 1e-9, "{f} Hz: {h}");

@@ -797,7 +797,11 @@ pub fn run_sine<R: Rig>(
             for c in 0..nch.min(MAX_CHANNELS) {
                 rec.channels[c] = ch[c].norm();
             }
-            if live && abort.is_none() {
+            // The abort limits apply once the loop has also had three of its own time
+            // constants to correct the FRF's error (still during the start: 4.0 s at 2 Hz
+            // with the default steps, before the full level).
+            let guarded = live && drive_for > START_TIME_CONSTANTS * tau + 3.0 / rate.max(1e-3);
+            if guarded && abort.is_none() {
                 for (d, db) in ratio_db.iter().enumerate() {
                     if r_eff[d].norm() <= 0.0 {
                         continue;
