@@ -798,9 +798,11 @@ pub fn run_sine<R: Rig>(
                 rec.channels[c] = ch[c].norm();
             }
             // The abort limits apply once the loop has also had three of its own time
-            // constants to correct the FRF's error (still during the start: 4.0 s at 2 Hz
+            // constants to correct the FRF's error (still during the start: 3.8 s at 2 Hz
             // with the default steps, before the full level).
-            let guarded = live && drive_for > START_TIME_CONSTANTS * tau + 3.0 / rate.max(1e-3);
+            // (At most 3 s of it: a slow loop does not put the limits off.)
+            let guarded =
+                live && drive_for > START_TIME_CONSTANTS * tau + (3.0 / rate.max(1e-3)).min(3.0);
             if guarded && abort.is_none() {
                 for (d, db) in ratio_db.iter().enumerate() {
                     if r_eff[d].norm() <= 0.0 {
