@@ -277,8 +277,10 @@ fn rate_warning(dep: &Deployment) -> Result<Option<String>, Error> {
 
 /// `shaketable check --test T [--deployment D]`: parse the vibration test file (file, line
 /// and field on error) at the deployment's loop rate and check its response-limit channels
-/// against the sensor node's `specimen_channels`; prints what would run.
-pub fn check_test(test: &Path, deployment: Option<&Path>) -> Result<(), Error> {
+/// against the sensor node's `specimen_channels`, then pre-check its drive as the run would
+/// before anything moves (a replication's record, with the deployment's payload, on the
+/// table `cfg`); prints what would run.
+pub fn check_test(cfg: &TableConfig, test: &Path, deployment: Option<&Path>) -> Result<(), Error> {
     let dep = match deployment {
         Some(p) => Deployment::from_path(p)?,
         None => Deployment::default_deployment()?,
@@ -295,7 +297,7 @@ pub fn check_test(test: &Path, deployment: Option<&Path>) -> Result<(), Error> {
         }
     };
     let rate = dep.loop_.rate_hz;
-    let t = shaketable_runtime::source::PreparedTest::load(
+    let mut t = shaketable_runtime::source::PreparedTest::load(
         &shaketable_runtime::source::TestOptions {
             spec: test.to_path_buf(),
             frf: None,
@@ -305,6 +307,12 @@ pub fn check_test(test: &Path, deployment: Option<&Path>) -> Result<(), Error> {
         rate,
         channels,
     )?;
+    let controller = dep.controller_config()?;
+    let dynamics =
+        shaketable_dynamics::Dynamics::with_payload(&cfg.table, controller.payload.payload())?;
+    let hydraulics =
+        shaketable_dynamics::hydraulics::Hydraulics::from_config(cfg).map_err(Error::Hydraulics)?;
+    crate::setup::precheck_test(&mut t.spec, test, rate, &dynamics, &hydraulics, false)?;
     let kind = match &t.spec.kind {
         shaketable_vibration::spec::TestKind::Random(_) => "random",
         shaketable_vibration::spec::TestKind::Sine(_) => "sine",

@@ -266,7 +266,7 @@ fn main() -> ExitCode {
                 cmd::check_deployment(&t, d)?;
             }
             if let Some(f) = test {
-                cmd::check_test(f, deployment.as_deref())?;
+                cmd::check_test(&t, f, deployment.as_deref())?;
             }
             if let Some(p) = profile {
                 cmd::check_profile(&t, p, deployment.as_deref())?;

@@ -261,9 +261,11 @@ pub(crate) struct Inputs {
     pub(crate) table: Option<PathBuf>,
     /// Deployment TOML (default: the embedded default deployment).
     pub(crate) deployment: Option<PathBuf>,
-    /// The profile or the test. A profile is always pre-checked against the table, the
-    /// payload and the hydraulics before anything moves, by `run` and `simulate` alike; a
-    /// test's drive is only known as it runs: the limiter and the watchdogs hold it.
+    /// The profile or the test. A profile, and a replication's record and each of its
+    /// iterations' drives, are pre-checked against the table, the payload and the
+    /// hydraulics before they move it, by `run` and `simulate` alike ([`precheck_test`]);
+    /// a random or sine drive is only known as it runs: the limiter and the watchdogs hold
+    /// it.
     pub(crate) play: Play,
 }
 
@@ -308,6 +310,52 @@ pub(crate) fn precheck_profile(
 
 /// The pre-check's sampling step, s.
 const PRECHECK_STEP_S: f64 = 1e-3;
+
+/// A vibration test's drive pre-checked before anything moves, as a profile is
+/// (`check --test`, `simulate --test`, `run --test` alike). A replication: the motion its
+/// record asks of the table ([`shaketable_vibration::twr::requested_motion`], band-limited
+/// and padded as each pass plays it) through the drive integrator, by the profile
+/// pre-check with the payload; a breach refuses the test naming `replication.file`, every
+/// breach and the largest scale of the record that passes. With `live`, each iteration's
+/// drive is pre-checked again before it plays (`TwrConfig::limits`).
+pub(crate) fn precheck_test(
+    spec: &mut shaketable_vibration::spec::TestSpec,
+    test: &Path,
+    rate: f64,
+    dynamics: &Dynamics,
+    hydraulics: &Hydraulics,
+    live: bool,
+) -> Result<(), Error> {
+    use shaketable_vibration::drive_limits::DriveLimits;
+    use shaketable_vibration::spec::TestKind;
+    let TestKind::Replication {
+        config,
+        reference,
+        file,
+    } = &mut spec.kind
+    else {
+        return Ok(());
+    };
+    let record = file.file_name().map_or_else(
+        || file.display().to_string(),
+        |f| f.to_string_lossy().into_owned(),
+    );
+    let limits = DriveLimits {
+        dynamics: *dynamics,
+        hydraulics: *hydraulics,
+        file: test.display().to_string(),
+    };
+    let motion = shaketable_vibration::twr::requested_motion(reference, config, rate)?;
+    limits.check(
+        &motion,
+        rate,
+        &format!("replication.file = \"{record}\": the motion the record asks of the table"),
+    )?;
+    if live {
+        config.limits = Some(limits);
+    }
+    Ok(())
+}
 
 /// What plays, loaded.
 pub(crate) enum What {
@@ -364,7 +412,17 @@ impl Setup {
                 if base.standard.is_some() {
                     return Err(Error::TestNeedsPlatformSensor);
                 }
-                let prepared = PreparedTest::load(t, base.rate_hz(), base.specimen_channels())?;
+                let mut prepared = PreparedTest::load(t, base.rate_hz(), base.specimen_channels())?;
+                let dynamics =
+                    Dynamics::with_payload(&base.table, base.controller.payload.payload())?;
+                precheck_test(
+                    &mut prepared.spec,
+                    &t.spec,
+                    base.rate_hz(),
+                    &dynamics,
+                    &base.hydraulics,
+                    true,
+                )?;
                 let name = format!("test {}", prepared.spec.name);
                 (What::Test(Box::new(prepared)), name, Some(t.spec.clone()))
             }

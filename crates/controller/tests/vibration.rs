@@ -113,6 +113,7 @@ fn replication_reaches_10_percent_within_6_iterations() {
         target: 0.10,
         pre_s: 1.0,
         post_s: 2.0,
+        limits: None,
     };
     // Each pass on a rig at rest with its own sensor noise: noise that repeated from pass to
     // pass would be iterated away, which no real table allows.

@@ -25,19 +25,26 @@ pub fn final_report<C: MotionController, R: Reference>(
     if tr.n == 0 {
         s.push_str("per DOF (running state): the run never reached the running state, no tracking figures\n");
     } else {
-        s.push_str("per DOF (running state): RMS error, peak error, RMS reference, RMS error / RMS reference\n");
+        s.push_str("per DOF (running state): RMS error, peak error, RMS reference, RMS error / RMS reference (n/a: a reference below 0.010 mm or mrad RMS, a DOF the run holds at rest)\n");
     }
+    // Below this RMS the DOF has no reference of its own (held at rest, e.g. z of a
+    // two-component record): a ratio to it would only magnify the noise.
+    const NO_REFERENCE: f64 = 1e-5;
     for i in (0..6).filter(|_| tr.n > 0) {
         let (k, u) = if i < 3 { (1e3, "mm") } else { (1e3, "mrad") };
         let rms = (tr.sum_sq_pose[i] / n).sqrt();
         let rref = (tr.sum_sq_ref[i] / n).sqrt();
+        let ratio = if rref >= NO_REFERENCE {
+            format!("{:>7.3}", rms / rref)
+        } else {
+            format!("{:>7}", "n/a")
+        };
         s.push_str(&format!(
-            "  {:<5} {:>9.3} {u:<4} {:>9.3} {u:<4} {:>9.3} {u:<4} {:>7.3}\n",
+            "  {:<5} {:>9.3} {u:<4} {:>9.3} {u:<4} {:>9.3} {u:<4} {ratio}\n",
             DOF[i],
             rms * k,
             tr.peak_pose[i] * k,
             rref * k,
-            if rref > 0.0 { rms / rref } else { 0.0 }
         ));
     }
     if tr.n > 0 {

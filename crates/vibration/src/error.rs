@@ -134,6 +134,14 @@ pub enum VibError {
         /// Why.
         error: SpectralError,
     },
+    /// A replication drive the table cannot play (the profile pre-check refused it): the
+    /// test stopped before the drive moved the table.
+    DriveRefused {
+        /// The iteration whose drive it was.
+        iteration: usize,
+        /// The pre-check's rejection (boxed: it carries every breach).
+        rejection: Box<shaketable_motion::precheck::Rejection>,
+    },
     /// The rig failed.
     Rig {
         /// Which phase.
@@ -235,6 +243,13 @@ impl core::fmt::Display for VibError {
                 "frf: is singular at {frequency:.3} Hz (a DOF does not respond): identify again"
             ),
             VibError::Spectral { field, error } => write!(f, "{field}: {error}"),
+            VibError::DriveRefused {
+                iteration,
+                rejection,
+            } => write!(
+                f,
+                "the replication drive of iteration {iteration} is beyond the table; stopped before it played: {rejection}"
+            ),
             VibError::Rig {
                 phase,
                 time,

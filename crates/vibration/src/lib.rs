@@ -17,6 +17,7 @@
     clippy::neg_cmp_op_on_partial_ord
 )]
 
+pub mod drive_limits;
 pub mod error;
 mod frames;
 pub mod frf;
@@ -28,6 +29,7 @@ pub mod sequence;
 pub mod sine;
 pub mod spec;
 pub mod spectral;
+pub mod srs;
 pub mod twr;
 
 pub use error::VibError;

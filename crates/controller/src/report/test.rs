@@ -165,52 +165,7 @@ fn write_files(spec: &TestSpec, out: &Path, s: &Sequence) -> Result<String, Erro
                 return Err(mismatch(spec));
             };
             twr_files(r, &spec.name, &dir)?;
-            let _ = writeln!(
-                md,
-                "Replication of `{}` ({:.1} s), band {:.1}–{:.1} Hz, α = {}:\n",
-                file.file_name().map_or_else(
-                    || file.display().to_string(),
-                    |f| f.to_string_lossy().into_owned()
-                ),
-                reference.len() as f64 / s.rate,
-                config.band.0,
-                config.band.1,
-                config.alpha
-            );
-            let _ = writeln!(md, "| iteration | {} | worst |", DOF_NAMES.join(" | "));
-            let _ = writeln!(md, "|---|{}---|", "---|".repeat(6));
-            for it in &r.iterations {
-                let _ = writeln!(
-                    md,
-                    "| {} | {} | {:.1} % |",
-                    it.index,
-                    it.rms_error
-                        .map(|v| format!("{:.1} %", 100.0 * v))
-                        .join(" | "),
-                    100.0 * it.worst()
-                );
-            }
-            let counted = r.iterations.iter().any(|i| i.stats.cycles > 0);
-            let _ = writeln!(
-                md,
-                "\n{} (target {:.0} %){}.\n",
-                match r.converged_at {
-                    Some(k) => format!("Below the target after iteration {k}"),
-                    None => "Not below the target".into(),
-                },
-                100.0 * config.target,
-                if counted {
-                    format!(
-                        "; commands beyond a limit: {}",
-                        r.iterations
-                            .iter()
-                            .map(|i| i.stats.beyond_limits)
-                            .sum::<u64>()
-                    )
-                } else {
-                    String::new()
-                }
-            );
+            twr_summary(&mut md, r, config, reference.len() as f64 / s.rate, file);
         }
     }
     let _ = writeln!(
@@ -641,18 +596,192 @@ fn sine_summary(md: &mut String, r: &SineResult, seq: &Sequence) {
     );
 }
 
+/// `v` as a percentage, or "n/a" (a DOF without reference).
+fn pct_or_na(v: f64) -> String {
+    if v.is_finite() {
+        format!("{:.1} %", 100.0 * v)
+    } else {
+        "n/a".into()
+    }
+}
+
+/// The replication's summary: per iteration the in-band and full-band errors, then the last
+/// iteration per DOF (in band, full band, out-of-band residual, peak ratio, SRS ratios), with
+/// the bands, window and frequencies named; "n/a" for a DOF without reference.
+fn twr_summary(
+    md: &mut String,
+    r: &TwrResult,
+    config: &shaketable_vibration::twr::TwrConfig,
+    seconds: f64,
+    file: &Path,
+) {
+    let (f0, f1) = r.full_band;
+    let _ = writeln!(
+        md,
+        "Replication of `{}` ({seconds:.1} s), band {:.1}–{:.1} Hz, α = {}; errors are RMS(reference − \
+         response) / RMS(reference) over the record's whole window (every sample), the reference \
+         band-limited to the replication band, the response either band-limited the same way \
+         (**in band**) or over the **full measured band** {f0:.1}–{f1:.0} Hz (Nyquist/2):\n",
+        file.file_name().map_or_else(
+            || file.display().to_string(),
+            |f| f.to_string_lossy().into_owned()
+        ),
+        config.band.0,
+        config.band.1,
+        config.alpha
+    );
+    let _ = writeln!(
+        md,
+        "| iteration | {} | worst in band | worst full band |",
+        DOF_NAMES.map(|d| format!("{d} in / full")).join(" | ")
+    );
+    let _ = writeln!(md, "|---|{}---|---|", "---|".repeat(6));
+    for it in &r.iterations {
+        let _ = writeln!(
+            md,
+            "| {} | {} | {:.1} % | {:.1} % |",
+            it.index,
+            (0..6)
+                .map(|d| if it.rms_error[d].is_finite() {
+                    format!(
+                        "{} / {}",
+                        pct_or_na(it.rms_error[d]),
+                        pct_or_na(it.full_error[d])
+                    )
+                } else {
+                    "n/a".into()
+                })
+                .collect::<Vec<_>>()
+                .join(" | "),
+            100.0 * it.worst(),
+            100.0 * it.worst_full()
+        );
+    }
+    let counted = r.iterations.iter().any(|i| i.stats.cycles > 0);
+    let last = r.iterations.last();
+    let _ = writeln!(
+        md,
+        "\n{} (target {:.0} %, in band){}.\n",
+        match r.converged_at {
+            Some(k) => format!("Below the target after iteration {k}"),
+            None => format!(
+                "Not below the target after {} iteration(s): {}",
+                r.iterations.len(),
+                twr_reason(r)
+            ),
+        },
+        100.0 * config.target,
+        if counted {
+            format!(
+                "; commands beyond a limit: {}",
+                r.iterations
+                    .iter()
+                    .map(|i| i.stats.beyond_limits)
+                    .sum::<u64>()
+            )
+        } else {
+            String::new()
+        }
+    );
+    let Some(last) = last else { return };
+    let freqs = &r.srs_frequencies;
+    let srs = r.srs_ratio_range();
+    let _ = writeln!(
+        md,
+        "Last iteration ({}) per DOF: out-of-band residual = RMS of the response over {f0:.1}–{f1:.0} Hz \
+         outside the replication band / RMS(reference); peak ratio = peak |response, full band| / \
+         peak |reference|; SRS ratio = response / reference of the 5 %-damped maximax acceleration \
+         response spectrum at {} natural frequencies, 1/6 octave from {:.2} to {:.2} Hz (smallest–largest):\n",
+        last.index,
+        freqs.len(),
+        freqs.first().copied().unwrap_or(f64::NAN),
+        freqs.last().copied().unwrap_or(f64::NAN)
+    );
+    let _ = writeln!(
+        md,
+        "| DOF | error in band | error full band | out-of-band residual | peak ratio | SRS ratio | record outside the band (not asked) |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|");
+    for d in 0..6 {
+        if last.rms_error[d].is_finite() {
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {} | {:.3} | {:.3}–{:.3} | {} |",
+                DOF_NAMES[d],
+                pct_or_na(last.rms_error[d]),
+                pct_or_na(last.full_error[d]),
+                pct_or_na(last.out_of_band[d]),
+                last.peak_ratio[d],
+                srs[d].0,
+                srs[d].1,
+                pct_or_na(r.record_out_of_band[d])
+            );
+        } else {
+            let _ = writeln!(
+                md,
+                "| {} | n/a (no reference: held at rest; residual {:.4} {} RMS over the full band) | n/a | n/a | n/a | n/a | n/a |",
+                DOF_NAMES[d], last.residual_rms[d], DOF_UNITS[d]
+            );
+        }
+    }
+    md.push('\n');
+}
+
+/// Why a replication did not reach its target, from its figures: still falling (more
+/// iterations), stalled, or growing.
+fn twr_reason(r: &TwrResult) -> String {
+    let w: Vec<f64> = r.iterations.iter().map(|i| i.worst()).collect();
+    match w.as_slice() {
+        [.., a, b] if *b > *a => format!(
+            "the worst error grew from {:.1} % to {:.1} % in the last iteration (the gain α is too high for this FRF's accuracy, or the table is not linear at this level)",
+            100.0 * a,
+            100.0 * b
+        ),
+        [.., a, b] if *b > 0.9 * *a => format!(
+            "the worst error stalled at {:.1} % (down {:.1} % relative in the last iteration): the residual is what the iteration cannot correct (measurement noise, or a response the FRF does not predict)",
+            100.0 * b,
+            100.0 * (1.0 - b / a)
+        ),
+        [.., a, b] => format!(
+            "the worst error was still falling ({:.1} % → {:.1} %): more iterations would continue",
+            100.0 * a,
+            100.0 * b
+        ),
+        _ => "a single iteration was run".into(),
+    }
+}
+
 fn twr_files(r: &TwrResult, name: &str, dir: &Path) -> Result<(), Error> {
     let mut csv = String::from("iteration");
     for d in DOF_NAMES {
         let _ = write!(csv, ",rms_error_{d}");
     }
-    csv.push_str(",worst,beyond_limits\n");
+    for key in ["full_error", "out_of_band", "residual_rms", "peak_ratio"] {
+        for d in DOF_NAMES {
+            let _ = write!(csv, ",{key}_{d}");
+        }
+    }
+    csv.push_str(",worst,worst_full,beyond_limits\n");
     for it in &r.iterations {
         let _ = write!(csv, "{}", it.index);
-        for v in it.rms_error {
-            let _ = write!(csv, ",{v:.5}");
+        for a in [
+            it.rms_error,
+            it.full_error,
+            it.out_of_band,
+            it.residual_rms,
+            it.peak_ratio,
+        ] {
+            for v in a {
+                let _ = write!(csv, ",{v:.5}");
+            }
         }
-        let _ = writeln!(csv, ",{:.5},{}", it.worst(), it.stats.beyond_limits);
+        let _ = writeln!(
+            csv,
+            ",{:.5},{:.5},{}",
+            it.worst(),
+            it.worst_full(),
+            it.stats.beyond_limits
+        );
     }
     write(&dir.join("replication-error.csv"), &csv)?;
     let mut ts = String::from("time_s");
@@ -675,14 +804,24 @@ fn twr_files(r: &TwrResult, name: &str, dir: &Path) -> Result<(), Error> {
         Scale::Linear,
         Scale::Log10,
     );
-    for d in 0..6 {
+    // A DOF without reference has no relative error: left out (a series of NaN has no
+    // point to plot), as the summary says n/a.
+    for d in (0..6).filter(|&d| r.iterations.iter().any(|it| it.rms_error[d] > 0.0)) {
         err_panel = err_panel.with_series(Series::new(
-            DOF_NAMES[d],
+            format!("{} in band", DOF_NAMES[d]),
             r.iterations
                 .iter()
                 .map(|it| (it.index as f64, it.rms_error[d]))
                 .collect(),
             Style::solid(PALETTE[d % PALETTE.len()], 2),
+        ));
+        err_panel = err_panel.with_series(Series::new(
+            format!("{} full band", DOF_NAMES[d]),
+            r.iterations
+                .iter()
+                .map(|it| (it.index as f64, it.full_error[d]))
+                .collect(),
+            Style::dashed(PALETTE[d % PALETTE.len()], 1, 6, 4),
         ));
     }
     let target = r.iterations.first().map_or(0.1, |_| 0.1);
@@ -738,7 +877,66 @@ fn twr_files(r: &TwrResult, name: &str, dir: &Path) -> Result<(), Error> {
             )),
         );
     }
-    Ok(fig.write_png(&dir.join("replication-time.png"))?)
+    fig.write_png(&dir.join("replication-time.png"))?;
+    twr_srs_files(r, name, dir)
+}
+
+/// `replication-srs.csv` and `.png`: the 5 %-damped acceleration SRS of reference and
+/// full-band response per DOF (DOFs with a reference).
+fn twr_srs_files(r: &TwrResult, name: &str, dir: &Path) -> Result<(), Error> {
+    let mut csv = String::from("frequency_hz");
+    for d in DOF_NAMES {
+        let _ = write!(csv, ",reference_{d},response_{d}");
+    }
+    csv.push('\n');
+    for (k, f) in r.srs_frequencies.iter().enumerate() {
+        let _ = write!(csv, "{f:.4}");
+        for d in 0..6 {
+            let a = r.srs_reference.get(k).map_or(f64::NAN, |v| v[d]);
+            let b = r.srs_response.get(k).map_or(f64::NAN, |v| v[d]);
+            let _ = write!(csv, ",{a:.5e},{b:.5e}");
+        }
+        csv.push('\n');
+    }
+    write(&dir.join("replication-srs.csv"), &csv)?;
+    let dofs: Vec<usize> = (0..6).filter(|&d| r.reference_rms[d] > 0.0).collect();
+    if dofs.is_empty() || r.srs_frequencies.is_empty() {
+        return Ok(());
+    }
+    let mut fig = Figure::new(
+        format!("{name}: 5 %-damped acceleration response spectrum (last iteration, full band)"),
+        2,
+        (700, 300),
+    );
+    for d in dofs {
+        let pts = |v: &[[f64; 6]]| -> Vec<(f64, f64)> {
+            r.srs_frequencies
+                .iter()
+                .zip(v)
+                .map(|(f, s)| (*f, s[d]))
+                .collect()
+        };
+        fig = fig.with_panel(
+            Panel::new(
+                DOF_NAMES[d],
+                "natural frequency, Hz",
+                format!("peak acceleration, {}", DOF_UNITS[d]),
+                Scale::Log10,
+                Scale::Log10,
+            )
+            .with_series(Series::new(
+                "reference",
+                pts(&r.srs_reference),
+                Style::solid(GREY, 2),
+            ))
+            .with_series(Series::new(
+                "response",
+                pts(&r.srs_response),
+                Style::solid(BLUE, 2),
+            )),
+        );
+    }
+    Ok(fig.write_png(&dir.join("replication-srs.png"))?)
 }
 
 /// `shaketable report test`: runs `specs` (default: [`DEFAULT_SPECS`]) into `out` (default

@@ -163,6 +163,20 @@ pub enum Problem {
     OneAmplitude,
     /// A translation unit other than g or m/s².
     TranslationUnit,
+    /// A random band that holds too few lines at the frame's resolution (the run would
+    /// refuse it after identification moved the table).
+    TooFewLines {
+        /// Lines the band holds.
+        lines: usize,
+        /// Fewest allowed.
+        min: usize,
+        /// Line spacing: loop rate / `random.frame`, Hz.
+        resolution: f64,
+        /// `random.frame`.
+        frame: usize,
+    },
+    /// `replication.columns` empty, or naming a DOF twice or a name that is not a DOF.
+    RecordColumns,
     /// A breakpoint whose frequency or value is not finite and positive.
     Breakpoint,
     /// A breakpoint that does not increase in frequency.
@@ -181,6 +195,18 @@ impl core::fmt::Display for Problem {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             Problem::Toml(m) => f.write_str(m),
+            Problem::TooFewLines {
+                lines,
+                min,
+                resolution,
+                frame,
+            } => write!(
+                f,
+                "holds {lines} line(s) at {resolution:.3} Hz resolution (random.frame = {frame} at this loop rate), at least {min}: widen the band or lengthen the frame"
+            ),
+            Problem::RecordColumns => f.write_str(
+                "must list the record's DOF columns after time, each once, from x, y, z, roll, pitch, yaw",
+            ),
             Problem::Unreadable { message, .. } => write!(f, "cannot be read: {message}"),
             Problem::SchemaVersion { reads } => {
                 write!(f, "must be {reads}, the schema version this build reads")
@@ -299,10 +325,12 @@ pub enum RecordProblem {
         /// The I/O error as the OS words it.
         message: String,
     },
-    /// A row without time and six DOFs.
+    /// A row without time and the record's DOFs (six, or `replication.columns`).
     Columns {
         /// Columns found.
         found: usize,
+        /// Columns expected: time and one per DOF.
+        expected: usize,
     },
     /// A cell that is not a finite number.
     NotFinite {
@@ -339,9 +367,11 @@ impl core::fmt::Display for RecordProblem {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             RecordProblem::Unreadable { message, .. } => write!(f, "cannot be read: {message}"),
-            RecordProblem::Columns { found } => {
-                write!(f, "{found} columns, expected 7 (time and six DOFs)")
-            }
+            RecordProblem::Columns { found, expected } => write!(
+                f,
+                "{found} columns, expected {expected} (time and {} DOF(s))",
+                expected - 1
+            ),
             RecordProblem::NotFinite { column, text } => {
                 write!(f, "column {column} is not a finite number: {text:?}")
             }

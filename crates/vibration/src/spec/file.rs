@@ -211,6 +211,9 @@ pub(super) struct TwrFile {
     pub(super) pre_s: f64,
     #[serde(default = "d2")]
     pub(super) post_s: f64,
+    /// The record's DOF columns after time (default: all six in order).
+    #[serde(default)]
+    pub(super) columns: Option<Vec<String>>,
 }
 
 fn d_g() -> String {

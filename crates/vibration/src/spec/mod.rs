@@ -18,7 +18,7 @@ mod record;
 mod validate;
 
 pub use error::{Problem, RecordError, RecordProblem, SpecError};
-pub use record::load_record;
+pub use record::{load_record, load_record_columns, ALL_DOFS};
 
 use super::frf::IdentConfig;
 use super::random::RandomConfig;

@@ -11,6 +11,9 @@ pub(crate) const MAX_RECORD_S: f64 = 3600.0;
 /// Most rows of a record, and most samples of the record resampled to the loop rate.
 pub(crate) const MAX_RECORD_SAMPLES: usize = 1 << 23;
 
+/// All six DOFs, in order: the columns of a 6-DOF record.
+pub const ALL_DOFS: [usize; 6] = [0, 1, 2, 3, 4, 5];
+
 /// A recorded 6-DOF acceleration history resampled to `fs` (linear interpolation; the
 /// replication band-limits it afterwards). Columns: time, then x y z (unit `translation`)
 /// and roll pitch yaw (rad/s²). `#` lines are comments; the first other line is a header.
@@ -18,6 +21,18 @@ pub fn load_record(
     path: &Path,
     translation_in_g: bool,
     fs: f64,
+) -> Result<Vec<[f64; 6]>, RecordError> {
+    load_record_columns(path, translation_in_g, fs, &ALL_DOFS)
+}
+
+/// [`load_record`] of a record whose columns after time are the DOFs `dofs` (indices
+/// x = 0 … yaw = 5, e.g. `[0, 1]` for a two-component earthquake record); the DOFs it
+/// does not carry are zero (held at rest by the replication, reported as "n/a").
+pub fn load_record_columns(
+    path: &Path,
+    translation_in_g: bool,
+    fs: f64,
+    dofs: &[usize],
 ) -> Result<Vec<[f64; 6]>, RecordError> {
     let text = std::fs::read_to_string(path).map_err(|e| RecordError {
         file: path.to_path_buf(),
@@ -27,16 +42,35 @@ pub fn load_record(
             message: e.to_string(),
         },
     })?;
-    parse_record(&text, &path.display().to_string(), translation_in_g, fs)
+    parse_record_columns(
+        &text,
+        &path.display().to_string(),
+        translation_in_g,
+        fs,
+        dofs,
+    )
 }
 
 /// [`load_record`] on text; `name` names it in errors.
+#[cfg(test)]
 pub(super) fn parse_record(
     text: &str,
     name: &str,
     translation_in_g: bool,
     fs: f64,
 ) -> Result<Vec<[f64; 6]>, RecordError> {
+    parse_record_columns(text, name, translation_in_g, fs, &ALL_DOFS)
+}
+
+/// [`load_record_columns`] on text.
+pub(super) fn parse_record_columns(
+    text: &str,
+    name: &str,
+    translation_in_g: bool,
+    fs: f64,
+    dofs: &[usize],
+) -> Result<Vec<[f64; 6]>, RecordError> {
+    let expected = 1 + dofs.len();
     let err = |line: Option<usize>, problem: RecordProblem| RecordError {
         file: PathBuf::from(name),
         line,
@@ -69,10 +103,13 @@ pub(super) fn parse_record(
             ));
         }
         let cols: Vec<&str> = l.split(',').map(str::trim).collect();
-        if cols.len() != 7 {
+        if cols.len() != expected {
             return Err(err(
                 Some(i + 1),
-                RecordProblem::Columns { found: cols.len() },
+                RecordProblem::Columns {
+                    found: cols.len(),
+                    expected,
+                },
             ));
         }
         let mut row = [0.0; 7];
@@ -102,7 +139,13 @@ pub(super) fn parse_record(
         last_line = i + 1;
         t.push(row[0]);
         let k = if translation_in_g { G } else { 1.0 };
-        v.push([row[1] * k, row[2] * k, row[3] * k, row[4], row[5], row[6]]);
+        let mut dof = [0.0; 6];
+        for (j, &d) in dofs.iter().enumerate() {
+            if let (Some(o), Some(&x)) = (dof.get_mut(d), row.get(j + 1)) {
+                *o = if d < 3 { x * k } else { x };
+            }
+        }
+        v.push(dof);
     }
     if t.len() < 2 {
         return Err(err(None, RecordProblem::TooShort));

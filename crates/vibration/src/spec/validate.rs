@@ -8,7 +8,7 @@ use super::file::{File, RandomFile};
 use super::file::{
     IdentFile, LevelsFile, LimitFile, RefFile, ResonanceFile, SineFile, ToleranceFile, TwrFile,
 };
-use super::record::load_record;
+use super::record::{load_record_columns, ALL_DOFS};
 use super::TestKind;
 use crate::frf::IdentConfig;
 use crate::levels::{LevelStep, Schedule};
@@ -654,8 +654,30 @@ fn random(
         ));
     }
     let band = test_band(ctx, at(S, "band"), r.band, fs, ident.band)?;
+    let n = frame(ctx, at(S, "frame"), r.frame)?;
+    // The same count the random controller makes (`random.rs`), here where the file can
+    // still be refused before identification moves the table.
+    let df = fs / n as f64;
+    let (k0, k1) = (
+        (band.0 / df).ceil() as usize,
+        ((band.1 / df).floor() as usize).min(n / 2 - 1),
+    );
+    const MIN_LINES: usize = 5;
+    let lines = (k1 + 1).saturating_sub(k0);
+    if lines < MIN_LINES {
+        return Err(ctx.bad(
+            at(S, "band"),
+            pair(r.band),
+            Problem::TooFewLines {
+                lines,
+                min: MIN_LINES,
+                resolution: df,
+                frame: n,
+            },
+        ));
+    }
     Ok(RandomConfig {
-        frame: frame(ctx, at(S, "frame"), r.frame)?,
+        frame: n,
         band,
         reference,
         tolerance,
@@ -887,9 +909,31 @@ fn replication(
             ));
         }
     }
+    let dofs: Vec<usize> = match &r.columns {
+        None => ALL_DOFS.to_vec(),
+        Some(c) => {
+            let mut v = Vec::new();
+            for name in c {
+                match dof_index(name) {
+                    Some(d) if !v.contains(&d) => v.push(d),
+                    _ => {
+                        return Err(ctx.bad(
+                            at(S, "columns"),
+                            format!("{c:?}"),
+                            Problem::RecordColumns,
+                        ))
+                    }
+                }
+            }
+            if v.is_empty() {
+                return Err(ctx.bad(at(S, "columns"), "[]", Problem::RecordColumns));
+            }
+            v
+        }
+    };
     let path = dir.join(&r.file);
-    let reference =
-        load_record(&path, g, fs).map_err(|e| ctx.bad(at(S, "file"), quoted(&r.file), e.into()))?;
+    let reference = load_record_columns(&path, g, fs, &dofs)
+        .map_err(|e| ctx.bad(at(S, "file"), quoted(&r.file), e.into()))?;
     Ok(TestKind::Replication {
         config: TwrConfig {
             band,
@@ -899,6 +943,7 @@ fn replication(
             target,
             pre_s: r.pre_s.max(0.0),
             post_s: r.post_s.max(0.0),
+            limits: None,
         },
         reference,
         file: path,
