@@ -352,7 +352,7 @@ pub(crate) fn precheck_test(
         &format!("replication.file = \"{record}\": the motion the record asks of the table"),
     )?;
     if live {
-        config.limits = Some(limits);
+        config.limits = Some(Box::new(limits));
     }
     Ok(())
 }

@@ -1,7 +1,7 @@
 //! Replication reported honestly and pre-checked before it moves the table: a
 //! two-component record (x and y only, as every earthquake record without vertical) runs
 //! and writes its summary and every figure with "n/a" for the DOFs it does not carry; a
-//! record × 3 that the profile pre-check refuses is refused by `check --test` and by
+//! record × 10 that the profile pre-check refuses is refused by `check --test` and by
 //! `simulate --test` before anything moves (no telemetry record, no lifecycle); the
 //! vm-random test, valid at the VM's 100 Hz, is refused by `check --test` at the default
 //! 1 kHz in the file:line:field form instead of failing after identification moved the
@@ -88,7 +88,7 @@ fn a_two_component_record_runs_and_reports_every_figure_with_na_for_the_missing_
         );
     }
     assert!(md.contains("| x | ") && md.contains("| y | "), "{md}");
-    assert!(md.contains("full measured band 0.1–250 Hz"), "{md}");
+    assert!(md.contains("full measured band** 0.1–250 Hz"), "{md}");
     for f in [
         "replication-error.csv",
         "replication-error.png",
@@ -107,13 +107,13 @@ fn a_two_component_record_runs_and_reports_every_figure_with_na_for_the_missing_
 }
 
 #[test]
-fn a_record_times_three_is_refused_by_check_test_and_by_simulate_before_anything_moves() {
+fn a_record_beyond_the_table_is_refused_by_check_test_and_by_simulate_before_anything_moves() {
     let d = dir("x3");
-    scaled_record(&d, "x3.csv", 3.0);
+    scaled_record(&d, "x3.csv", 10.0);
     scaled_record(&d, "x1.csv", 1.0);
     let bad = test_file(&d, "x3", "x3.csv", "");
     let good = test_file(&d, "x1", "x1.csv", "");
-    // The record as shipped passes `check --test`; × 3 it is refused, naming the test file,
+    // The record as shipped passes `check --test`; × 10 it is refused, naming the test file,
     // the field, the breach with its margin and the largest scale that would pass.
     let check = |p: &Path| {
         Command::new(env!("CARGO_BIN_EXE_shaketable"))
@@ -143,8 +143,9 @@ fn a_record_times_three_is_refused_by_check_test_and_by_simulate_before_anything
         .and_then(|t| t.split_whitespace().next())
         .and_then(|t| t.parse().ok())
         .unwrap_or_else(|| panic!("no scale in: {err}"));
-    // × 3 fails and × 1 passes: the largest scale lies between 1/3 and 1 of × 3.
-    assert!(scale > 1.0 / 3.0 && scale < 1.0, "{scale}");
+    // × 10 fails and × 1 passes: the largest scale lies between 1/10 and 1 of × 10 (the
+    // shipped record passes up to × 6.03 on the bare table, docs/vibration.md).
+    assert!(scale > 0.1 && scale < 1.0, "{scale}");
     // `simulate --test` refuses it in its set-up, before the loop starts: no telemetry was
     // opened, so not one cycle (no lifecycle state, no motion) was recorded.
     let tel = d.join("telemetry");

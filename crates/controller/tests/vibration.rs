@@ -3,7 +3,12 @@
 //! amplitude within ±10 %, time-waveform replication below 10 % RMS error in 6 iterations,
 //! response limiting, and the abort paths. Short durations; `shaketable report test` runs
 //! the full figures.
-#![allow(clippy::unwrap_used, clippy::indexing_slicing, clippy::expect_used)]
+#![allow(
+    clippy::unwrap_used,
+    clippy::indexing_slicing,
+    clippy::expect_used,
+    clippy::needless_range_loop
+)]
 
 use shaketable_motion::profile::signal::{PsdTable, G};
 use shaketable_sim::rig::{SimRig, SimRigConfig};
@@ -144,7 +149,46 @@ fn replication_reaches_10_percent_within_6_iterations() {
         "{:?}",
         res.iterations.last()
     );
+    // Over the full measured band (0.1 Hz to Nyquist/2 = 250 Hz), not only the replication
+    // band: the table's own motion outside 1.5–30 Hz counts against it. Bound from the
+    // measured figures (docs/vibration.md) with a margin; the out-of-band residual is part of
+    // the full-band error and named on its own.
+    let last = res.iterations.last().unwrap();
+    assert_eq!(res.full_band, (0.1, 250.0));
+    println!(
+        "full band {:?}\nout of band {:?}\npeak ratio {:?}\nSRS ratio {:?}",
+        last.full_error.map(|v| (v * 1000.0).round() / 1000.0),
+        last.out_of_band.map(|v| (v * 1000.0).round() / 1000.0),
+        last.peak_ratio.map(|v| (v * 1000.0).round() / 1000.0),
+        res.srs_ratio_range()
+    );
+    for d in 0..6 {
+        assert!(
+            last.full_error[d] < FULL_BAND_BOUND,
+            "{}: full band {:.3}",
+            DOF_NAMES[d],
+            last.full_error[d]
+        );
+        // In band plus out of band make the full band (orthogonal spectra, the tapers' overlap
+        // aside): within 2 % of the reference RMS.
+        let sum = (last.rms_error[d].powi(2) + last.out_of_band[d].powi(2)).sqrt();
+        assert!(
+            (sum - last.full_error[d]).abs() < 0.02,
+            "{}: {sum} vs {}",
+            DOF_NAMES[d],
+            last.full_error[d]
+        );
+        let (lo, hi) = res.srs_ratio_range()[d];
+        assert!(
+            lo > 0.7 && hi < 1.4,
+            "{}: SRS ratio {lo}..{hi}",
+            DOF_NAMES[d]
+        );
+    }
 }
+
+/// Largest full-band (0.1–250 Hz) replication error of any DOF on the rated payload.
+const FULL_BAND_BOUND: f64 = 0.25;
 
 fn random_cfg(frame: usize, full_s: f64) -> RandomConfig {
     let band = (3.0, 40.0);

@@ -107,6 +107,13 @@ pub struct Rejection {
     pub time: f64,
     /// The breach.
     pub breach: Breach,
+    /// Every breach and the largest scale (boxed: a rejection travels in `Result`s).
+    pub detail: Box<Detail>,
+}
+
+/// A rejection's every breach and the largest scale that passes.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct Detail {
     /// Every breach, grouped by limit and actuator, in order of first occurrence (at most
     /// [`MAX_GROUPS`]; `more_groups` counts the rest).
     pub groups: Vec<BreachGroup>,
@@ -234,14 +241,14 @@ impl std::fmt::Display for Rejection {
             self.time,
             self.breach.describe()
         )?;
-        let total = self.groups.len() + self.more_groups;
-        if total > 1 || self.groups.first().is_some_and(|g| g.samples > 1) {
-            let samples: usize = self.groups.iter().map(|g| g.samples).sum();
+        let total = self.detail.groups.len() + self.detail.more_groups;
+        if total > 1 || self.detail.groups.first().is_some_and(|g| g.samples > 1) {
+            let samples: usize = self.detail.groups.iter().map(|g| g.samples).sum();
             write!(
                 f,
                 "\n  every breach ({total} limit(s), {samples} sample(s) listed):"
             )?;
-            for g in &self.groups {
+            for g in &self.detail.groups {
                 write!(
                     f,
                     "\n  - {} sample(s) from t = {:.3} s, worst at t = {:.3} s: {}",
@@ -251,11 +258,11 @@ impl std::fmt::Display for Rejection {
                     g.worst.describe()
                 )?;
             }
-            if self.more_groups > 0 {
-                write!(f, "\n  - and {} more limit(s)", self.more_groups)?;
+            if self.detail.more_groups > 0 {
+                write!(f, "\n  - and {} more limit(s)", self.detail.more_groups)?;
             }
         }
-        match self.largest_scale {
+        match self.detail.largest_scale {
             Some(s) => write!(
                 f,
                 "\n  largest permissible scale: {s:.4} (the amplitudes × {s:.4} pass the pre-check)"
@@ -345,9 +352,7 @@ pub fn precheck_reference(
         file: file.to_string(),
         time,
         breach,
-        groups: Vec::new(),
-        more_groups: 0,
-        largest_scale: None,
+        detail: Box::default(),
     };
     let wanted = (traj.duration() / step).ceil();
     if !(step > 0.0 && wanted < MAX_SAMPLES as f64) {
@@ -431,9 +436,11 @@ pub fn precheck_reference(
         file: file.to_string(),
         time,
         breach,
-        groups,
-        more_groups: more.len(),
-        largest_scale,
+        detail: Box::new(Detail {
+            groups,
+            more_groups: more.len(),
+            largest_scale,
+        }),
     })
 }
 
@@ -641,10 +648,10 @@ mod tests {
             .unwrap_or_else(|| panic!("passed"));
         let msg = e.to_string();
         assert!(msg.contains("% over the limit"), "{msg}");
-        assert!(e.groups.len() > 1, "{msg}");
+        assert!(e.detail.groups.len() > 1, "{msg}");
         assert!(msg.contains("every breach"), "{msg}");
-        assert!(e.groups.len() <= MAX_GROUPS);
-        let s = e.largest_scale.unwrap_or_else(|| panic!("{msg}"));
+        assert!(e.detail.groups.len() <= MAX_GROUPS);
+        let s = e.detail.largest_scale.unwrap_or_else(|| panic!("{msg}"));
         assert!(s > 0.0 && s < 1.0, "{msg}");
         assert!(
             msg.contains(&format!("largest permissible scale: {s:.4}")),

@@ -154,7 +154,10 @@ mod tests {
         let msg = e.to_string();
         assert!(msg.starts_with("t.toml (drive): at t = "), "{msg}");
         assert!(msg.contains("% over the limit"), "{msg}");
-        let s = e.largest_scale.unwrap_or_else(|| panic!("no scale: {msg}"));
+        let s = e
+            .detail
+            .largest_scale
+            .unwrap_or_else(|| panic!("no scale: {msg}"));
         assert!(s > 0.0 && s < 1.0, "{s}");
         let scaled = |k: f64| -> Vec<[f64; 6]> { drive.iter().map(|v| v.map(|x| x * k)).collect() };
         // The largest scale passes; 0.1 % more does not.

@@ -40,7 +40,7 @@ pub struct TwrConfig {
     pub post_s: f64,
     /// The table every drive is pre-checked against before it plays (`None`: the caller's
     /// rig holds its own limits, e.g. a bare simulation).
-    pub limits: Option<DriveLimits>,
+    pub limits: Option<Box<DriveLimits>>,
 }
 
 /// Lower edge of the full measured band, Hz; its upper edge is a quarter of the loop rate.
