@@ -270,9 +270,14 @@ fn start_cases(out: &mut Vec<Case>) {
 }
 
 /// A random test file (the system stage's, 100 Hz lines at 1 kHz here) with `from`
-/// replaced by `to`.
+/// replaced by `to`. Its 2–10 Hz band holds only 2 lines at 1 kHz / 256 and is refused
+/// by itself (`random.band`); 2–30 Hz holds 7, so each case is refused for its own value.
 fn test_file(from: &str, to: &str) -> String {
-    let base = include_str!("../../../../configs/tests/vm-random.toml");
+    let base = include_str!("../../../../configs/tests/vm-random.toml").replacen(
+        "band = [2.0, 10.0]",
+        "band = [2.0, 30.0]",
+        1,
+    );
     assert!(base.contains(from), "{from}");
     base.replacen(from, to, 1)
 }
