@@ -18,6 +18,7 @@
 )]
 
 pub mod array;
+pub mod drive_limits;
 pub mod error;
 mod frames;
 pub mod frf;
@@ -30,6 +31,7 @@ pub mod sequence;
 pub mod sine;
 pub mod spec;
 pub mod spectral;
+pub mod srs;
 pub mod twr;
 
 pub use error::VibError;

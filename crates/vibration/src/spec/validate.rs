@@ -8,7 +8,7 @@ use super::file::{File, PairFile, RandomFile};
 use super::file::{
     IdentFile, LevelsFile, LimitFile, RefFile, ResonanceFile, SineFile, ToleranceFile, TwrFile,
 };
-use super::record::load_record;
+use super::record::{load_record_columns, ALL_DOFS};
 use super::TestKind;
 use crate::frf::IdentConfig;
 use crate::levels::{LevelStep, Schedule};
@@ -618,6 +618,22 @@ fn random(
         (band.0 / df).ceil() as usize,
         ((band.1 / df).floor() as usize).min(n / 2 - 1),
     );
+    // The same count the random controller makes (`random.rs`), here where the file can
+    // still be refused before identification moves the table.
+    const MIN_LINES: usize = 5;
+    let lines = (k1 + 1).saturating_sub(k0);
+    if lines < MIN_LINES {
+        return Err(ctx.bad(
+            at(S, "band"),
+            pair(r.band),
+            Problem::TooFewLines {
+                lines,
+                min: MIN_LINES,
+                resolution: df,
+                frame: n,
+            },
+        ));
+    }
     let mut measured = None;
     if let Some(file) = &r.reference_record {
         measured = Some(measured_reference(ctx, r, file, n, (k0, k1), dir, fs)?);
@@ -1244,9 +1260,31 @@ fn replication(
             ));
         }
     }
+    let dofs: Vec<usize> = match &r.columns {
+        None => ALL_DOFS.to_vec(),
+        Some(c) => {
+            let mut v = Vec::new();
+            for name in c {
+                match dof_index(name) {
+                    Some(d) if !v.contains(&d) => v.push(d),
+                    _ => {
+                        return Err(ctx.bad(
+                            at(S, "columns"),
+                            format!("{c:?}"),
+                            Problem::RecordColumns,
+                        ))
+                    }
+                }
+            }
+            if v.is_empty() {
+                return Err(ctx.bad(at(S, "columns"), "[]", Problem::RecordColumns));
+            }
+            v
+        }
+    };
     let path = dir.join(&r.file);
-    let reference =
-        load_record(&path, g, fs).map_err(|e| ctx.bad(at(S, "file"), quoted(&r.file), e.into()))?;
+    let reference = load_record_columns(&path, g, fs, &dofs)
+        .map_err(|e| ctx.bad(at(S, "file"), quoted(&r.file), e.into()))?;
     Ok(TestKind::Replication {
         config: TwrConfig {
             band,
@@ -1256,6 +1294,7 @@ fn replication(
             target,
             pre_s: r.pre_s.max(0.0),
             post_s: r.post_s.max(0.0),
+            limits: None,
         },
         reference,
         file: path,
