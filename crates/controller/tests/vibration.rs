@@ -884,6 +884,7 @@ fn kurtosis_control_reaches_its_target_and_keeps_the_psd() {
         );
         assert!(k >= 4.5, "{}: kurtosis {k:.2}", DOF_NAMES[d]);
     }
+}
 
 /// Amplitude of y ≈ a cos 2πft + b sin 2πft + c by least squares (3×3 normal equations,
 /// Cramer's rule), written apart from the controller's fit.

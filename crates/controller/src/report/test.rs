@@ -719,7 +719,7 @@ fn sine_files(
             f.harmonics
         );
         let pe = r.phase_error_deg(f);
-        for d in 0..6 {
+        for (d, pe) in pe.iter().enumerate() {
             let err = if f.reference[d] > 0.0 {
                 f.amplitude[d] / f.reference[d] - 1.0
             } else {
@@ -728,7 +728,7 @@ fn sine_files(
             let _ = write!(
                 fits,
                 ",{:.5e},{:.5e},{:.5},{:.3},{:.5},{:.5}",
-                f.amplitude[d], f.reference[d], err, pe[d], f.thd[d], f.distortion[d]
+                f.amplitude[d], f.reference[d], err, pe, f.thd[d], f.distortion[d]
             );
         }
         fits.push('\n');

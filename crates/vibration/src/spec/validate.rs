@@ -8,7 +8,7 @@ use super::file::{File, PairFile, RandomFile};
 use super::file::{
     IdentFile, LevelsFile, LimitFile, RefFile, ResonanceFile, SineFile, ToleranceFile, TwrFile,
 };
-use super::record::{load_record_columns, ALL_DOFS};
+use super::record::{load_record, load_record_columns, ALL_DOFS};
 use super::TestKind;
 use crate::frf::IdentConfig;
 use crate::levels::{LevelStep, Schedule};
