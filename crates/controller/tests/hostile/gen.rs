@@ -190,6 +190,20 @@ pub fn case(
     }
 }
 
+/// The byte offset of the last `=` in `text` that assigns a key (not one inside a comment).
+fn last_assignment(text: &str) -> Option<usize> {
+    let mut line_start = 0;
+    let mut found = None;
+    for (i, c) in text.char_indices() {
+        match c {
+            '\n' => line_start = i + 1,
+            '=' if !text[line_start..i].contains('#') => found = Some(i),
+            _ => {}
+        }
+    }
+    found
+}
+
 /// Structural damage to a file: empty, truncated at several points, binary garbage, not
 /// UTF-8, a NUL byte, a wrong schema version and an unknown top-level key. Each refusal
 /// must name the file.
@@ -198,10 +212,17 @@ pub fn structural(kind: &str, file: &str, base: &str, args: &[&str], schema: boo
     let f = |t: String| vec![(file.to_string(), t)];
     let named = || Expect::Refused(vec![file.to_string()]);
     out.push(case(kind, "empty file", args, f(String::new()), named()));
+    // Each cut moves back to just after the last `=` before it, so a key is left without
+    // its value: a cut that landed in a comment or between two whole entries would leave a
+    // shorter file that may well be valid (the optional sections at a file's end), which is
+    // not damage a reader can detect.
     for pct in [10, 33, 50, 66, 90] {
         let mut cut = base.len() * pct / 100;
         while !base.is_char_boundary(cut) {
             cut -= 1;
+        }
+        if let Some(eq) = last_assignment(&base[..cut]) {
+            cut = eq + 1;
         }
         out.push(case(
             kind,

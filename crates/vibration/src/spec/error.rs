@@ -245,7 +245,12 @@ impl core::fmt::Display for Problem {
             } => {
                 let open = if *low_open { '(' } else { '[' };
                 let sep = if unit.is_empty() { "" } else { " " };
-                write!(f, "must be in {open}{low}, {high}]{sep}{unit}")
+                write!(
+                    f,
+                    "must be in {open}{}, {}]{sep}{unit}",
+                    compact(*low),
+                    compact(*high)
+                )
             }
             Problem::NotFraction => f.write_str("must be in (0, 1]"),
             Problem::Count { min, max } => write!(f, "must be {min}…{max}"),
@@ -437,5 +442,15 @@ impl core::fmt::Display for RecordProblem {
 impl From<RecordError> for Problem {
     fn from(e: RecordError) -> Self {
         Problem::Record(Box::new(e))
+    }
+}
+
+/// A bound as a reader takes it in: plain for ordinary magnitudes, in scientific notation
+/// for the extremes (a bound of 1e-300 is not written as 300 zeros).
+fn compact(x: f64) -> String {
+    if x != 0.0 && x.is_finite() && !(1e-4..1e9).contains(&x.abs()) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
     }
 }

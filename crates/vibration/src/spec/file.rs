@@ -224,8 +224,9 @@ pub(super) struct SineFile {
     pub(super) compression: f64,
     #[serde(default = "d001")]
     pub(super) update_s: f64,
-    #[serde(default = "d05")]
-    pub(super) converge_db: f64,
+    /// Absent: half of `warning_db`, at most 0.5 dB.
+    #[serde(default)]
+    pub(super) converge_db: Option<f64>,
     #[serde(default = "d_converge_tc")]
     pub(super) converge_time_constants: f64,
     #[serde(default = "d_converge_timeout")]

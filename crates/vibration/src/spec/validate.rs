@@ -1083,7 +1083,7 @@ fn sine(
     positive(ctx, at(S, "update_s"), s.update_s)?;
     positive(ctx, at(S, "tracking_bandwidth"), s.tracking_bandwidth)?;
     fraction(ctx, at(S, "compression"), s.compression)?;
-    sine_convergence(ctx, s)?;
+    let converge_db = sine_convergence(ctx, s)?;
     Ok(SineConfig {
         f_start: s.f_start,
         f_end: s.f_end,
@@ -1096,7 +1096,7 @@ fn sine(
         tracking_bandwidth: s.tracking_bandwidth,
         compression: s.compression,
         update_s: s.update_s,
-        converge_db: s.converge_db,
+        converge_db,
         converge_time_constants: s.converge_time_constants,
         converge_timeout_s: s.converge_timeout_s,
         limits,
@@ -1109,14 +1109,22 @@ pub(super) const MAX_CONVERGE_TIME_CONSTANTS: f64 = 100.0;
 /// Longest convergence time-out of a sine test, s.
 pub(super) const MAX_CONVERGE_TIMEOUT_S: f64 = 600.0;
 
-/// The sine test's convergence criterion before the sweep and its time-out.
-fn sine_convergence(ctx: &Ctx, s: &SineFile) -> Result<(), SpecError> {
-    within(
-        ctx,
-        at("sine", "converge_db"),
-        s.converge_db,
-        (0.0, true, s.warning_db, "dB (at most warning_db)"),
-    )?;
+/// Default convergence band before the sweep, dB (a test with a tighter warning band
+/// converges to half of it).
+pub(super) const DEFAULT_CONVERGE_DB: f64 = 0.5;
+
+/// The sine test's convergence criterion before the sweep and its time-out; returns the
+/// convergence band (given, or half the warning band and at most [`DEFAULT_CONVERGE_DB`]).
+fn sine_convergence(ctx: &Ctx, s: &SineFile) -> Result<f64, SpecError> {
+    let converge_db = match s.converge_db {
+        Some(v) => within(
+            ctx,
+            at("sine", "converge_db"),
+            v,
+            (0.0, true, s.warning_db, "dB (at most warning_db)"),
+        )?,
+        None => DEFAULT_CONVERGE_DB.min(s.warning_db / 2.0),
+    };
     within(
         ctx,
         at("sine", "converge_time_constants"),
@@ -1134,7 +1142,7 @@ fn sine_convergence(ctx: &Ctx, s: &SineFile) -> Result<(), SpecError> {
         s.converge_timeout_s,
         (0.0, true, MAX_CONVERGE_TIMEOUT_S, "s"),
     )?;
-    Ok(())
+    Ok(converge_db)
 }
 
 /// Amplitude tables of the sweep from `lo` to `hi` Hz (a constant amplitude becomes a flat
