@@ -250,17 +250,7 @@ where
     // settings, so it keeps normal scheduling and runs beside the loop, not on its core.
     let (source, test) = what.start(&base)?;
 
-    let rtr = shaketable_runtime::rt::setup(
-        dep.loop_.fifo_priority,
-        &dep.loop_.cpu_affinity,
-        dep.loop_.mlockall,
-    );
-    for l in &rtr.lines {
-        println!("{l}");
-    }
-    if rtr.degraded && dep.loop_.require_realtime {
-        return Err(Error::Realtime);
-    }
+    crate::setup::apply_realtime(&dep.loop_)?;
 
     let mut operator = if dep.operator.socket.is_empty() {
         None

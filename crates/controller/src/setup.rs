@@ -639,6 +639,21 @@ pub(crate) fn open_std_buses(
     Ok(v)
 }
 
+/// Gives the calling thread (the loop's) the deployment's `[loop]` real-time settings —
+/// SCHED_FIFO priority, CPU affinity, mlockall — printing what each achieved; with
+/// `require_realtime = true` a setting that could not be applied is an error. `run` and
+/// `simulate --realtime` both call it. Not real-time safe (once, before the loop).
+pub(crate) fn apply_realtime(l: &shaketable_runtime::deployment::LoopConfig) -> Result<(), Error> {
+    let rtr = shaketable_runtime::rt::setup(l.fifo_priority, &l.cpu_affinity, l.mlockall);
+    for line in &rtr.lines {
+        println!("{line}");
+    }
+    if rtr.degraded && l.require_realtime {
+        return Err(Error::Realtime);
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

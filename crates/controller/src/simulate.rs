@@ -225,17 +225,7 @@ where
         // Paced on the real clock, the loop thread (this one: it also steps the plant) takes
         // the deployment's `[loop]` real-time settings exactly as `run` does, so the jitter a
         // paced simulation reports is the one the rack PC's loop would see.
-        let rtr = shaketable_runtime::rt::setup(
-            dep.loop_.fifo_priority,
-            &dep.loop_.cpu_affinity,
-            dep.loop_.mlockall,
-        );
-        for l in &rtr.lines {
-            println!("{l}");
-        }
-        if rtr.degraded && dep.loop_.require_realtime {
-            return Err(Error::Realtime);
-        }
+        crate::setup::apply_realtime(&dep.loop_)?;
         let rc = RtClock::new();
         let base = rc.now();
         // Real-time pacing: the in-memory bus's clock follows the real one every cycle.
