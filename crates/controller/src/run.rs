@@ -79,14 +79,7 @@ pub fn run(o: &RunOptions) -> Result<(String, Ending), Error> {
     if let Some(sp) = setup.base.standard.clone() {
         // Standard devices: SocketCAN only, never a simulation.
         let transports = crate::setup::open_std_buses(&sp, clock.transport_clock())?;
-        for b in &sp.buses {
-            println!(
-                "bus {} on {} (classic, {} kbit/s, standard profile)",
-                b.name,
-                b.interface,
-                b.bitrate / 1000
-            );
-        }
+        print_std_buses(&sp);
         let interfaces: Vec<String> = sp.buses.iter().map(|b| b.interface.clone()).collect();
         let hw = StandardProfile::new(*sp, transports);
         return drive(o, setup, status, clock, hw, interfaces, &|hw| {
@@ -151,6 +144,18 @@ pub fn run(o: &RunOptions) -> Result<(String, Ending), Error> {
     })
 }
 
+/// One line per bus of a standard deployment, as `run` and `commission` open them.
+fn print_std_buses(sp: &shaketable_canbus::standard::plan::StdPlan) {
+    for b in &sp.buses {
+        println!(
+            "bus {} on {} (classic, {} kbit/s, standard profile)",
+            b.name,
+            b.interface,
+            b.bitrate / 1000
+        );
+    }
+}
+
 /// `shaketable commission`: commissioning only, on the deployment's SocketCAN interfaces
 /// (never a simulation), as `run` does it before its loop: every node's boot-up, identity
 /// compared, modes and PDO maps written and read back, heartbeats; then every node back to
@@ -171,14 +176,7 @@ pub fn commission(deployment: &Path, table: Option<&Path>) -> Result<String, Err
     let mut text = String::new();
     if let Some(sp) = base.standard.clone() {
         let transports = crate::setup::open_std_buses(&sp, clock.transport_clock())?;
-        for b in &sp.buses {
-            println!(
-                "bus {} on {} (classic, {} kbit/s, standard profile)",
-                b.name,
-                b.interface,
-                b.bitrate / 1000
-            );
-        }
+        print_std_buses(&sp);
         let mut hw = StandardProfile::new(*sp, transports);
         let n = hw.commission(&c)?;
         for (i, node) in hw.plan().nodes.iter().enumerate() {

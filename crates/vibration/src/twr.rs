@@ -159,6 +159,29 @@ fn taper(f: f64, band: (f64, f64), w: f64) -> f64 {
     s(a) * s(b)
 }
 
+/// A record's rest before and after (`pre_s`, `post_s`, in samples) and the power-of-two
+/// length (at least 1024) every pass is padded to, with its planned FFT: one rule for the
+/// requested motion and the iterations.
+struct Padded {
+    pre: usize,
+    post: usize,
+    n: usize,
+    fft: Fft,
+}
+
+impl Padded {
+    fn new(cfg: &TwrConfig, len: usize, fs: f64) -> Result<Padded, VibError> {
+        let pre = (cfg.pre_s.max(0.0) * fs).round() as usize;
+        let post = (cfg.post_s.max(0.0) * fs).round() as usize;
+        let n = (pre + len + post).next_power_of_two().max(1024);
+        let fft = Fft::new(n).map_err(|error| VibError::Spectral {
+            field: "twr",
+            error,
+        })?;
+        Ok(Padded { pre, post, n, fft })
+    }
+}
+
 /// The acceleration a converged replication asks of the table: `reference` band-limited
 /// with the replication's tapers, with `pre_s` of rest before and `post_s` after, padded as
 /// each pass plays it. Whatever the FRF, the table's motion then is this; its set-point
@@ -169,13 +192,12 @@ pub fn requested_motion(
     cfg: &TwrConfig,
     fs: f64,
 ) -> Result<Vec<[f64; 6]>, VibError> {
-    let pre = (cfg.pre_s.max(0.0) * fs).round() as usize;
-    let post = (cfg.post_s.max(0.0) * fs).round() as usize;
-    let n = (pre + reference.len() + post).next_power_of_two().max(1024);
-    let mut fft = Fft::new(n).map_err(|error| VibError::Spectral {
-        field: "twr",
-        error,
-    })?;
+    let Padded {
+        pre,
+        post,
+        n,
+        mut fft,
+    } = Padded::new(cfg, reference.len(), fs)?;
     let df = fs / n as f64;
     let mut out = vec![[0.0; 6]; pre + reference.len() + post];
     for d in 0..6 {
@@ -236,13 +258,12 @@ pub fn run_twr<R: Rig, E: core::fmt::Display>(
     if reference.is_empty() {
         return Err(VibError::EmptyRecord);
     }
-    let pre = (cfg.pre_s.max(0.0) * fs).round() as usize;
-    let post = (cfg.post_s.max(0.0) * fs).round() as usize;
-    let n = (pre + reference.len() + post).next_power_of_two().max(1024);
-    let mut fft = Fft::new(n).map_err(|error| VibError::Spectral {
-        field: "twr",
-        error,
-    })?;
+    let Padded {
+        pre,
+        post: _,
+        n,
+        mut fft,
+    } = Padded::new(cfg, reference.len(), fs)?;
     let df = fs / n as f64;
     let half = n / 2;
     // Band-limited reference spectrum and the inverse FRF per bin.
