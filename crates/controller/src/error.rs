@@ -134,6 +134,11 @@ pub enum Error {
         /// The name given.
         name: String,
     },
+    /// `shaketable report test --payload` names no payload.
+    UnknownPayload {
+        /// The value given.
+        value: String,
+    },
 }
 
 /// What is wrong with a `--fault` switch (`<seconds>@<fault>`).
@@ -249,6 +254,9 @@ impl core::fmt::Display for Error {
             ),
             Error::UnknownReport { name } => {
                 write!(f, "unknown report \"{name}\" (control, test)")
+            }
+            Error::UnknownPayload { value } => {
+                write!(f, "--payload \"{value}\": must be rated, none or both")
             }
             Error::Switch { switch, error } => write!(
                 f,

@@ -124,6 +124,11 @@ enum Command {
         /// pre-test.
         #[arg(long, value_name = "FILE")]
         frf: Option<PathBuf>,
+        /// `test`: the simulated table's payload: `rated` (1 t, the controller's model told
+        /// so), `none` (the bare table) or `both` (each test twice; bare-table files under
+        /// `--out`/bare/).
+        #[arg(long, default_value = "both")]
+        payload: String,
     },
     /// Table 1 (extreme reach per axis and the limit that ends it) beside the paper's values,
     /// and the Fig. 6 condition-number maps.
@@ -313,14 +318,18 @@ fn main() -> ExitCode {
             spec,
             out,
             frf,
+            payload,
         } => match kind.as_str() {
             "control" => shaketable_controller::report::control::run(doc.as_deref()),
-            "test" => shaketable_controller::report::test::run(
-                spec,
-                out.as_deref(),
-                doc.as_deref(),
-                frf.as_deref(),
-            ),
+            "test" => shaketable_controller::report::test::Plant::parse(payload).and_then(|p| {
+                shaketable_controller::report::test::run(
+                    spec,
+                    out.as_deref(),
+                    doc.as_deref(),
+                    frf.as_deref(),
+                    &p,
+                )
+            }),
             other => Err(Error::UnknownReport { name: other.into() }),
         }
         .map(|()| 0),

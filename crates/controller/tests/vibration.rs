@@ -112,6 +112,9 @@ fn replication_reaches_10_percent_within_6_iterations() {
     let rec = load_record(&path, true, 1000.0).unwrap();
     let cfg = TwrConfig {
         band: (1.5, 30.0),
+        // Corrected up to the FRF's edge: the table's own motion above the band is
+        // iterated away too, which the full-band bound below counts.
+        correction: (1.5, 80.0),
         taper_hz: 0.5,
         alpha: 0.8,
         iterations: 6,
@@ -187,8 +190,10 @@ fn replication_reaches_10_percent_within_6_iterations() {
     }
 }
 
-/// Largest full-band (0.1–250 Hz) replication error of any DOF on the rated payload.
-const FULL_BAND_BOUND: f64 = 0.25;
+/// Largest full-band (0.1–250 Hz) replication error of any DOF on the rated payload, the
+/// drive corrected over 1.5–80 Hz (measured 16 %, docs/vibration.md; 23.9 % corrected over
+/// the replication band only).
+const FULL_BAND_BOUND: f64 = 0.20;
 
 fn random_cfg(frame: usize, full_s: f64) -> RandomConfig {
     let band = (3.0, 40.0);

@@ -24,8 +24,12 @@ use super::VibError;
 /// A replication.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TwrConfig {
-    /// Replication band, Hz.
+    /// Replication band, Hz: the record is asked of the table band-limited to it.
     pub band: (f64, f64),
+    /// Correction band, Hz, containing `band`: the drive is corrected over it, so beyond
+    /// `band` the iterations cancel the table's own motion (its distortion, towards the
+    /// band-limited record's zero there). Equal to `band`: only the replication band.
+    pub correction: (f64, f64),
     /// Width of the cosine tapers inside the band edges, Hz.
     pub taper_hz: f64,
     /// Iteration gain α (0, 1].
@@ -249,6 +253,15 @@ pub fn run_twr<R: Rig, E: core::fmt::Display>(
             sweep: false,
         });
     }
+    let cb = cfg.correction;
+    if cb.0 < frf.band.0 || cb.1 > frf.band.1 || cb.0 > cfg.band.0 || cb.1 < cfg.band.1 {
+        return Err(VibError::OutsideFrfBand {
+            field: "twr.correction_band",
+            band: cb,
+            identified: frf.band,
+            sweep: false,
+        });
+    }
     if !(cfg.alpha > 0.0 && cfg.alpha <= 1.0) {
         return Err(VibError::NotFraction {
             field: "twr.alpha",
@@ -278,10 +291,14 @@ pub fn run_twr<R: Rig, E: core::fmt::Display>(
     }
     let mut hinv = vec![CMatrix6::zeros(); half + 1];
     let mut wt = vec![0.0; half + 1];
+    // The correction's weight: the band's tapers where the correction band shares an edge
+    // with it, its own beyond.
+    let mut wc = vec![0.0; half + 1];
     for k in 0..=half {
         let f = k as f64 * df;
         wt[k] = taper(f, cfg.band, cfg.taper_hz);
-        if wt[k] > 0.0 {
+        wc[k] = taper(f, cb, cfg.taper_hz);
+        if wc[k] > 0.0 {
             let (m, cond) = frf
                 .inverse_at(f)
                 .ok_or(VibError::FrfNoLine { frequency: f })?;
@@ -296,6 +313,16 @@ pub fn run_twr<R: Rig, E: core::fmt::Display>(
             for k in 0..n {
                 let kk = if k <= half { k } else { n - k };
                 if let (Some(v), Some(w)) = (ch.get_mut(k), wt.get(kk)) {
+                    *v *= *w;
+                }
+            }
+        }
+    };
+    let correction_limit = |s: &mut [Vec<C>; 6]| {
+        for ch in s.iter_mut() {
+            for k in 0..n {
+                let kk = if k <= half { k } else { n - k };
+                if let (Some(v), Some(w)) = (ch.get_mut(k), wc.get(kk)) {
                     *v *= *w;
                 }
             }
@@ -407,6 +434,8 @@ pub fn run_twr<R: Rig, E: core::fmt::Display>(
         }
         let mut yfull = yspec.clone();
         full_limit(&mut yfull);
+        let mut ycorr = yspec.clone();
+        correction_limit(&mut ycorr);
         band_limit(&mut yspec);
         let y_time = to_time(&mut fft, &yspec);
         let y_win: Vec<[f64; 6]> = y_time
@@ -451,8 +480,11 @@ pub fn run_twr<R: Rig, E: core::fmt::Display>(
             converged_at = Some(it);
             break;
         }
+        // The error over the correction band: the band-limited record against the response
+        // there (beyond the replication band the record asks nothing: the error is the
+        // table's own motion).
         let e: [Vec<C>; 6] =
-            core::array::from_fn(|d| rspec[d].iter().zip(&yspec[d]).map(|(r, y)| r - y).collect());
+            core::array::from_fn(|d| rspec[d].iter().zip(&ycorr[d]).map(|(r, y)| r - y).collect());
         apply(&mut dspec, &e, cfg.alpha);
     }
     let srs_frequencies = super::srs::frequencies(cfg.band.0, cfg.band.1, super::srs::PER_OCTAVE);

@@ -75,6 +75,11 @@ pub enum Problem {
         /// Unit ("" when none).
         unit: &'static str,
     },
+    /// A replication's correction band that does not contain its band.
+    CorrectionBand {
+        /// The replication band.
+        band: (f64, f64),
+    },
     /// Not in (0, 1].
     NotFraction,
     /// A count outside `min…max`.
@@ -253,6 +258,11 @@ impl core::fmt::Display for Problem {
                 )
             }
             Problem::NotFraction => f.write_str("must be in (0, 1]"),
+            Problem::CorrectionBand { band } => write!(
+                f,
+                "must contain the replication band [{}, {}] Hz",
+                band.0, band.1
+            ),
             Problem::Count { min, max } => write!(f, "must be {min}…{max}"),
             Problem::AtLeast { min } => write!(f, "must be at least {min}"),
             Problem::AtMost { max_s, what } => write!(f, "{what} must be at most {max_s} s"),

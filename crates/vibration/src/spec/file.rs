@@ -261,6 +261,10 @@ pub(super) struct TwrFile {
     #[serde(default = "d_g")]
     pub(super) translation_unit: String,
     pub(super) band: [f64; 2],
+    /// The band the drive is corrected over (default: `band`): wider, the iterations also
+    /// cancel the table's own motion there (its distortion), towards the band-limited record.
+    #[serde(default)]
+    pub(super) correction_band: Option<[f64; 2]>,
     #[serde(default = "d05")]
     pub(super) taper_hz: f64,
     #[serde(default = "d08")]

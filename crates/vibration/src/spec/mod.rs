@@ -289,6 +289,45 @@ mod tests {
         );
     }
 
+    #[test]
+    fn a_replication_correction_band_and_taper_are_range_checked_by_line_and_field() {
+        // The shipped record's directory, so the file loads and the band checks decide.
+        let base = "schema_version = 1\ntype = \"replication\"\n[identification]\nband = [1.0, 80.0]\n[replication]\nfile = \"../profiles/records/synthetic-6dof.csv\"\nband = [1.5, 30.0]\n";
+        let run = |extra: &str| parse(&format!("{base}{extra}"), "t.toml", &dir(), FS);
+        let ok = run("correction_band = [1.0, 80.0]\n").unwrap_or_else(|e| panic!("{e}"));
+        let TestKind::Replication { config, .. } = ok.kind else {
+            panic!("replication")
+        };
+        assert_eq!((config.band, config.correction), ((1.5, 30.0), (1.0, 80.0)));
+        // Absent: the replication band itself.
+        let TestKind::Replication { config, .. } = run("").unwrap().kind else {
+            panic!("replication")
+        };
+        assert_eq!(config.correction, (1.5, 30.0));
+        for (extra, field, says) in [
+            (
+                "correction_band = [2.0, 80.0]\n",
+                "replication.correction_band",
+                "must contain the replication band [1.5, 30] Hz",
+            ),
+            (
+                "correction_band = [1.0, 120.0]\n",
+                "replication.correction_band",
+                "identification",
+            ),
+            ("taper_hz = -0.5\n", "replication.taper_hz", "[0, 14.25] Hz"),
+            ("taper_hz = 20.0\n", "replication.taper_hz", "[0, 14.25] Hz"),
+            ("taper_hz = nan\n", "replication.taper_hz", "[0, 14.25] Hz"),
+        ] {
+            let e = run(extra)
+                .err()
+                .unwrap_or_else(|| panic!("{extra} accepted"));
+            assert_eq!((e.field.as_str(), e.line), (field, Some(8)), "{e}");
+            assert!(e.to_string().starts_with("t.toml:8: "), "{e}");
+            assert!(e.to_string().contains(says), "{extra}: {e}");
+        }
+    }
+
     /// Three DOFs with a reference and three pairs between them.
     fn correlated(pairs: &str) -> String {
         let mut t = RANDOM.to_string();

@@ -1247,6 +1247,34 @@ fn replication(
         }
     };
     let band = test_band(ctx, at(S, "band"), r.band, fs, ident.band)?;
+    let correction = match r.correction_band {
+        None => band,
+        Some(c) => {
+            let cb = test_band(ctx, at(S, "correction_band"), c, fs, ident.band)?;
+            if cb.0 > band.0 || cb.1 < band.1 {
+                return Err(ctx.bad(
+                    at(S, "correction_band"),
+                    pair(c),
+                    Problem::CorrectionBand { band },
+                ));
+            }
+            cb
+        }
+    };
+    // At most half the band: the two edge tapers never overlap.
+    let half = 0.5 * (band.1 - band.0);
+    if !(r.taper_hz >= 0.0 && r.taper_hz <= half) {
+        return Err(ctx.bad(
+            at(S, "taper_hz"),
+            r.taper_hz,
+            Problem::Within {
+                low: 0.0,
+                low_open: false,
+                high: half,
+                unit: "Hz",
+            },
+        ));
+    }
     let alpha = fraction(ctx, at(S, "alpha"), r.alpha)?;
     if r.iterations == 0 || r.iterations > 50 {
         return Err(ctx.bad(
@@ -1296,7 +1324,8 @@ fn replication(
     Ok(TestKind::Replication {
         config: TwrConfig {
             band,
-            taper_hz: r.taper_hz.max(0.0),
+            correction,
+            taper_hz: r.taper_hz,
             alpha,
             iterations: r.iterations,
             target,
