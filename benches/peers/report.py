@@ -83,9 +83,10 @@ def main() -> None:
             **{f"{p[0]}_ns": p[1] for p in peers}, **{f"{p[0]}_rel": p[2] for p in peers},
             "ratio_vs_faster_peer": ratio, "goal": goal, "goal_met": (ratio >= goal) if goal and ratio else None,
         })
-    print(f"MuJoCo FD at rest (rates zero) against Pinocchio: {pe['mujoco_fd_rest_rel']:.1e} of peak "
-          "(the softness alone: impedance 0.9999 = mjMAXIMP); with rates the rest is the J̇·q̇ term "
-          "MuJoCo's constraint model leaves out (aref = −b·J·q̇ − k·r).")
+    print(f"MuJoCo FD: {pe['mujoco_fd_rel']:.1e} of peak against the project with rates, "
+          f"{pe['mujoco_fd_rest_rel']:.1e} against Pinocchio at rest (rates zero): its soft constraints "
+          "at their hardest (impedance 0.9999 = mjMAXIMP) leave a 1e-4 share of the constraint "
+          "acceleration unenforced, so 1e-6 is out of its reach; not gated.")
     print(f"project FD self-check (FD of the ID forces against the input accelerations): {pr['fd_self_check_rel']:.1e}")
     with open(out / "peers.csv", "w", newline="") as f:
         keys = sorted({k for r in records for k in r})

@@ -13,7 +13,8 @@ root=$(cd "$(dirname "$0")/../.." && pwd)
 table="$root/configs/reference-table.toml"
 states=1000
 repeats=30
-out="${CARGO_TARGET_DIR:-$root/target}/peers"
+target="${CARGO_TARGET_DIR:-$root/target}"
+out=""
 smoke=""
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -26,7 +27,8 @@ while [ $# -gt 0 ]; do
   esac
   shift
 done
-mkdir -p "$out"
+[ -n "$out" ] || out="$target/peers${smoke:+-smoke}"
+mkdir -p "$out" "$target/peers-cpp"
 
 # The wheels' headers and libraries.
 mj=$(python3 -c 'import mujoco, os; print(os.path.dirname(mujoco.__file__))') \
@@ -40,7 +42,7 @@ mjlib=$(ls "$mj"/libmujoco.so* | head -n 1)
 # The C++ peers: Pinocchio header-only (no explicit template instantiation, so every
 # algorithm is compiled here with these flags), MuJoCo through its C API.
 cxx="${CXX:-g++}"
-bin="$out/peers-cpp"
+bin="$target/peers-cpp/peers"
 if [ ! -x "$bin" ] || [ "$root/benches/peers/peers.cpp" -nt "$bin" ]; then
   echo "building $bin (Pinocchio headers: a few minutes)" >&2
   "$cxx" -std=c++17 -O3 -DNDEBUG -Wno-deprecated-declarations \
@@ -53,7 +55,7 @@ fi
 
 # The project's kernels (release profile) and the model and states for the peers.
 (cd "$root" && cargo build --release --quiet -p shaketable-benches --bin peers)
-proj="${CARGO_TARGET_DIR:-$root/target}/release/peers"
+proj="$target/release/peers"
 
 # One core: the last one, every program in turn (NumPy single-threaded too).
 export OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
