@@ -691,14 +691,22 @@ fn kurtosis_crest(x: &[f64]) -> (f64, f64) {
     (m4 / (m2 * m2), peak / m2.sqrt())
 }
 
-#[test]
-fn a_correlated_sdm_is_met_within_its_coherence_and_phase_tolerances() {
+/// Lowest coherence on the first and last line of the pair's band (reference 0.8, next to
+/// the reference's steps to 0). The analysis spreads each line over its neighbours — the
+/// Hann frame of the check over the sine-windowed, independently phased synthesis frames
+/// weighs lines k±1 by 0.22 each against 0.53 for line k (computed from the two windows) —
+/// so a line next to a step from 0 to 0.8 measures about 0.47 when every line is asked for
+/// its reference, and no asked-for coherence exceeds 1. These two lines measure 0.43–0.52
+/// (rated payload and bare table); ±0.1 is out of reach there (docs/vibration.md).
+const EDGE_BOUND: f64 = 0.4;
+
+/// The correlated test (z–pitch γ² = 0.8 at +30° over 5–30 Hz, 60 s at full level, 3σ
+/// clip) on the flexible platform with the corner accelerometer array (`plant`), checked
+/// against the coherence, phase and PSD tolerances and the run-time (8-frame) history.
+fn correlated_sdm_on(plant: SimRigConfig, label: &str) {
     use shaketable_vibration::random::wrap_deg;
     use shaketable_vibration::sdm::{measured_sdm, Breakpoints, PairReference};
-    // On the rigid plant (six accelerations measured at P). On the flexible platform with the
-    // corner accelerometer array the same test aborts at 33.8 s on yaw's RMS (+3.36 dB): the
-    // cross equalisation of the yaw pairs is the suspect (issue #16 stays open on it).
-    let mut r = SimRig::new(&SimRigConfig::reference().unwrap().rigid()).unwrap();
+    let mut r = SimRig::new(&plant).unwrap();
     let h = frf(&mut r, 1024);
     let mut cfg = random_cfg(1024, 60.0);
     // z–pitch: ordinary coherence 0.8 at +30° over 5–30 Hz, uncorrelated elsewhere; every
@@ -724,58 +732,78 @@ fn a_correlated_sdm_is_met_within_its_coherence_and_phase_tolerances() {
     let dev = res.max_deviation_db();
     let p = &res.pairs[0];
     println!(
-        "abort {:?}; verification frames {} (ν = {:.0}); max dev {dev:?}; coherence error {:.3}, phase error {:.1}°",
+        "{label}: abort {:?}; verification frames {} (ν = {:.0}); max dev {dev:?}; coherence error {:.3}, phase error {:.1}°",
         res.abort,
         res.verification_frames,
         res.verification_dof(),
         p.max_coherence_error(),
         p.max_phase_error_deg()
     );
-    for (d, h) in res.frame_history().iter().enumerate() {
+    let history = res.frame_history();
+    for (d, h) in history.iter().enumerate() {
         println!(
-            "{}: run-time frames within ±3 dB {}/{}, ±6 dB {}/{}, worst {:.2} dB at {:.1} s; kurtosis {:.2}, crest {:.2}, clipped {}",
+            "{label} {}: run-time frames within ±3 dB {}/{}, ±6 dB {}/{}, worst {:.2} dB at {:.1} s; kurtosis {:.2}, crest {:.2}, clipped {}",
             DOF_NAMES[d], h.within_3_db, h.frames, h.within_6_db, h.frames, h.worst.0, h.worst.1,
             res.kurtosis[d], res.crest[d], res.clipped[d]
         );
     }
     println!(
-        "run-time ν {:.1}; samples {}",
+        "{label}: run-time ν {:.1}; samples {}",
         res.running_dof(),
         res.samples
     );
-    assert!(res.abort.is_none(), "{:?}", res.abort);
-    assert!(res.verification_frames >= 60);
+    assert!(res.abort.is_none(), "{label}: {:?}", res.abort);
+    assert!(res.verification_frames >= 100, "{label}");
     for d in 0..6 {
-        assert!(dev[d] <= 3.0, "{}: {:.2} dB", DOF_NAMES[d], dev[d]);
+        assert!(dev[d] <= 3.0, "{label} {}: {:.2} dB", DOF_NAMES[d], dev[d]);
+        // The run-time check (ν = 28.6 per line, the largest of 37 lines) within ±3 dB on
+        // at least 90 % of the full-level frames, and never beyond ±6 dB.
+        let h = history[d];
+        assert!(
+            h.within_3_db as f64 >= 0.9 * h.frames as f64,
+            "{label} {}: {}/{} frames within ±3 dB",
+            DOF_NAMES[d],
+            h.within_3_db,
+            h.frames
+        );
+        assert_eq!(h.within_6_db, h.frames, "{label} {}", DOF_NAMES[d]);
     }
-    // Tolerances: |γ̂² − γ²| ≤ 0.1 on every line of the band (0.8 inside 5–30 Hz, 0 outside)
-    // more than `smoothing` + 1 lines from the reference's steps at 5 and 30 Hz, and phase
+    // Tolerances: |γ̂² − γ²| ≤ 0.1 on every line of the band 3–40 Hz (0.8 inside 5–30 Hz, 0
+    // outside) but the first and last line of the pair's band (EDGE_BOUND), and the phase
     // within ±10° on every line where the reference coherence is 0.8. With ν ≈ 200 the
     // estimate's own standard deviation is √2·γ(1−γ²)/√(ν/2) ≈ 0.025 at γ² = 0.8, 2° in
-    // phase. Next to a step the equaliser's offset, smoothed over ±`smoothing` lines, mixes
-    // both sides: those lines are printed and bounded at 0.4, not held to the tolerance.
-    let mut inside = 0;
-    let step = |f: f64| (f - 5.0).abs().min((f - 30.0).abs());
-    let df = 1000.0 / cfg.frame as f64;
-    let near = (cfg.smoothing + 1) as f64 * df + 1e-9;
+    // phase.
+    let inside: Vec<usize> = (0..res.frequency.len())
+        .filter(|&i| p.reference_coherence[i] > 0.5)
+        .collect();
+    let edges = [inside[0], *inside.last().unwrap()];
     for (i, f) in res.frequency.iter().enumerate() {
         let (c, rc) = (p.coherence[i], p.reference_coherence[i]);
         println!(
-            "{f:6.2} Hz: coherence {c:.3} (ref {rc:.1}), phase {:6.1}°",
+            "{label} {f:6.2} Hz: coherence {c:.3} (ref {rc:.1}), phase {:6.1}°",
             p.phase_deg[i]
         );
-        if step(*f) > near {
-            assert!((c - rc).abs() <= 0.1, "{f:.2} Hz: γ² {c:.3} vs {rc}");
+        if edges.contains(&i) {
+            assert!(
+                c >= EDGE_BOUND,
+                "{label} {f:.2} Hz (edge): γ² {c:.3} vs {rc}"
+            );
         } else {
-            assert!((c - rc).abs() <= 0.4, "{f:.2} Hz: γ² {c:.3} vs {rc}");
+            assert!(
+                (c - rc).abs() <= 0.1,
+                "{label} {f:.2} Hz: γ² {c:.3} vs {rc}"
+            );
         }
         if rc > 0.5 {
-            inside += 1;
             let e = wrap_deg(p.phase_deg[i] - 30.0);
-            assert!(e.abs() <= 10.0, "{f:.2} Hz: phase {:.1}°", p.phase_deg[i]);
+            assert!(
+                e.abs() <= 10.0,
+                "{label} {f:.2} Hz: phase {:.1}°",
+                p.phase_deg[i]
+            );
         }
     }
-    assert!(inside >= 20, "{inside} lines at 0.8");
+    assert!(inside.len() >= 20, "{} lines at 0.8", inside.len());
     // Independently: the Welch SDM of the recorded control over the verification frames.
     let hop = cfg.frame / 2;
     let first = res.frames.iter().find(|f| f.verified).unwrap();
@@ -852,7 +880,19 @@ fn a_correlated_sdm_is_met_within_its_coherence_and_phase_tolerances() {
 }
 
 #[test]
+fn a_correlated_sdm_is_met_within_its_coherence_and_phase_tolerances() {
+    // The flexible platform with the corner accelerometer array, rated 1 t payload.
+    correlated_sdm_on(SimRigConfig::reference().unwrap(), "rated payload");
+}
+
+#[test]
+fn a_correlated_sdm_is_met_on_the_bare_flexible_table() {
+    correlated_sdm_on(SimRigConfig::reference().unwrap().bare(), "bare table");
+}
+
+#[test]
 fn kurtosis_control_reaches_its_target_and_keeps_the_psd() {
+    use shaketable_vibration::random::KURTOSIS_FRAMES;
     let mut r = rig();
     let h = frf(&mut r, 1024);
     let mut cfg = random_cfg(1024, 60.0);
@@ -865,18 +905,36 @@ fn kurtosis_control_reaches_its_target_and_keeps_the_psd() {
     let res = run_random(&mut rec, &h, &cfg, &mut |_, _, _| {}).unwrap();
     let dev = res.max_deviation_db();
     println!(
-        "abort {:?}; max dev {dev:?}; kurtosis {:?}; crest {:?}",
-        res.abort, res.kurtosis, res.crest
+        "abort {:?}; max dev {dev:?}; kurtosis {:?}; crest {:?}; samples {}",
+        res.abort, res.kurtosis, res.crest, res.samples
     );
     assert!(res.abort.is_none(), "{:?}", res.abort);
-    // The loop raises the kurtosis well above a Gaussian drive's 3 (whose estimate over these
-    // 60 000 samples would be within ±0.1) with the PSD still within ±3 dB; the reported
-    // kurtosis is the direct formula's on the recorded samples. The loop overshoots the
-    // target (it measures each hop's kurtosis, which is biased low for a heavy-tailed
-    // signal): docs/vibration.md gives the figures.
+    // The loop closes on the kurtosis of the central moments pooled over the last
+    // KURTOSIS_FRAMES hops; over the full-level frames that estimate's mean and spread (its
+    // standard deviation across frames: the uncertainty of the pooled estimate the loop
+    // acts on).
+    let pooled: Vec<[f64; 6]> = res
+        .frames
+        .iter()
+        .filter(|f| f.verified)
+        .map(|f| f.kurtosis_pooled)
+        .collect();
     let hop = cfg.frame / 2;
     let v = verified_samples(&res, &rec.control, hop);
     for d in 0..6 {
+        let xs: Vec<f64> = pooled.iter().map(|p| p[d]).collect();
+        let m = xs.iter().sum::<f64>() / xs.len() as f64;
+        let sd = (xs.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (xs.len() - 1) as f64).sqrt();
+        println!(
+            "{}: kurtosis {:.2} (target 5), crest {:.2}; pooled over {KURTOSIS_FRAMES} hops: mean {m:.2}, sd {sd:.2} over {} frames",
+            DOF_NAMES[d],
+            res.kurtosis[d],
+            res.crest[d],
+            xs.len()
+        );
+        // The PSD within ±3 dB; the kurtosis over every sample of the full-level part
+        // (53 760 samples) within ±0.5 of the target (a Gaussian drive gives 3.0 ± 0.1); the
+        // reported figure is the direct formula's on the recorded samples.
         assert!(dev[d] <= 3.0, "{}: {:.2} dB", DOF_NAMES[d], dev[d]);
         let x: Vec<f64> = v.iter().map(|s| s[d]).collect();
         let (k, _) = kurtosis_crest(&x);
@@ -885,7 +943,7 @@ fn kurtosis_control_reaches_its_target_and_keeps_the_psd() {
             "{}: {k}",
             DOF_NAMES[d]
         );
-        assert!(k >= 4.5, "{}: kurtosis {k:.2}", DOF_NAMES[d]);
+        assert!((k - 5.0).abs() <= 0.5, "{}: kurtosis {k:.2}", DOF_NAMES[d]);
     }
 }
 

@@ -92,6 +92,14 @@ impl SimRigConfig {
         self.flex = FlexModes::rigid([0.9, 0.9]);
         self
     }
+
+    /// The same without a payload: the bare table, with a controller whose model assumes
+    /// none (as a deployment for an empty table would be configured).
+    pub fn bare(mut self) -> Self {
+        self.payload = PayloadConfig::default();
+        self.controller.payload = PayloadConfig::default();
+        self
+    }
 }
 
 /// The simulated table behind the vibration controller.

@@ -1,11 +1,13 @@
 //! MIMO random control in DOF space.
 //!
 //! Drive synthesis, every hop of n/2 samples: for each line k of the control band,
-//! X_k = Z_k · diag(a_d,k g_d,k n_d,k) · η_k, where a is the line amplitude of the reference
-//! PSD (cross-spectra zero: the reference SDM's Cholesky factor is its diagonal square
-//! root), η_k six independent unit phasors (fresh random phases every frame), Z_k = H_k⁻¹
-//! from the identified FRF, g the equalisation correction and n the response-limit notch.
-//! Frames are inverse-FFT'd, sine-windowed and overlap-added (constant variance).
+//! X_k = Z_k · diag(a_d,k g_d,k n_d,k) · L_k · η_k, where a is the line amplitude of the
+//! reference PSD, L_k a factor of the asked-for normalised SDM (the identity without pairs;
+//! moved by the cross equalisation, [`sdm::cholesky`] or the projection), η_k six
+//! independent unit phasors (fresh random phases every frame; kurtosis-shaped when on),
+//! Z_k = H_k⁻¹ from the identified FRF, g the equalisation correction and n the
+//! response-limit notch. Frames are inverse-FFT'd, sine-windowed and overlap-added
+//! (constant variance).
 //!
 //! Equalisation, every analysed response frame (Hann, 50 % overlap): the ratio of the
 //! control PSD to the PSD the drive was synthesised for, K_d,k = P_y / (S_ref g² n² L²), is
@@ -118,6 +120,11 @@ pub struct FrameRecord {
     /// Kurtosis of each DOF's control acceleration over the frame's hop (the n/2 samples
     /// since the previous frame).
     pub kurtosis: [f64; 6],
+    /// Kurtosis of each DOF's control from its central moments pooled over the last
+    /// [`KURTOSIS_FRAMES`] hops at a steady level (exponentially; each hop's moments
+    /// normalised by the level): what the kurtosis loop closes on (NaN before the first
+    /// steady hop).
+    pub kurtosis_pooled: [f64; 6],
     /// The specified pairs' check, in their order (the first `matrix.pairs.len()` used).
     pub pairs: [PairFrame; MAX_PAIRS],
 }
@@ -386,13 +393,15 @@ pub struct RandomControl {
     /// Cross-spectrum equalisation on (the test specifies pairs).
     cross: bool,
     /// Per line (cross only): the reference's normalised matrix C, the asked-for one, its
-    /// factor, the exponential average of (measured − asked) normalised cross-spectra, the
-    /// response SDM (exponential average, full level) and its verification sum.
+    /// factor, the asked-for one averaged over [`CROSS_AVERAGING`] × `averaging_frames`, the
+    /// response SDM (exponential average over `averaging_frames`, full level: the run-time
+    /// check's), the same over the longer average (the offset's) and its verification sum.
     cref: Vec<CMatrix6>,
     cask: Vec<CMatrix6>,
     fac: Vec<CMatrix6>,
     coff: Vec<CMatrix6>,
     pavg: Vec<CMatrix6>,
+    plong: Vec<CMatrix6>,
     pver: Vec<CMatrix6>,
     cbuf: Vec<C>,
     csmooth: Vec<C>,
@@ -404,8 +413,14 @@ pub struct RandomControl {
     ver_mom: [[f64; 7]; 6],
     /// Kurtosis control: coefficient c of the sources' shaping u + c·u³ per DOF.
     kc: [f64; 6],
-    /// Kurtosis control's transform and buffers (only when on).
-    shape: Option<(RealFft, Vec<f64>, Vec<C>)>,
+    /// Kurtosis control's transform, buffers and calibration (only when on).
+    shape: Option<Shaping>,
+    /// Kurtosis control: the kurtosis asked of the calibration per DOF (the target, trimmed
+    /// by the loop), the pooled normalised central moments (m₂, m₄) of the last hops and
+    /// how many hops are in them.
+    kask: [f64; 6],
+    kmom: [[f64; 2]; 6],
+    kframes: usize,
     drive_samples: u64,
 }
 
@@ -428,11 +443,191 @@ fn kurtosis_crest(m: &[f64; 7]) -> (f64, f64) {
     (c4 / (c2 * c2), (m[5] - mu).max(mu - m[6]) / c2.sqrt())
 }
 
-/// Gain of the kurtosis loop: change of the shaping coefficient per frame per unit of
-/// kurtosis error.
-const KURTOSIS_GAIN: f64 = 0.006;
+/// The cross equalisation's offset is averaged over this many times `averaging_frames`
+/// (linearly at first, then exponentially): it is a property of the plant and the FRF's
+/// error, so it can be averaged long; for an uncorrelated pair one frame's normalised
+/// cross-spectrum has unit magnitude, and over 8 frames the offset's noise (|ρ̂| ≈ 0.27)
+/// moved the asked-for matrix, and with the plant's small cross-coupling the auto-spectra,
+/// from frame to frame.
+const CROSS_AVERAGING: usize = 4;
+
+/// A change of the reference's normalised cross-spectrum between neighbouring lines beyond
+/// this is a step: the cross equalisation's smoothing does not reach across it.
+const CROSS_STEP: f64 = 0.1;
+
+/// Hops whose central moments the kurtosis loop pools (exponential average with weight
+/// 1/16): 16 × n/2 samples, 8.2 s of 1024-point frames at 1 kHz.
+pub const KURTOSIS_FRAMES: usize = 16;
+/// Gain of the kurtosis loop's trim: change of the kurtosis asked of the calibration per
+/// frame per unit of error of the pooled estimate. With the pooling's lag of 16 frames this
+/// is a damping ratio near 0.9 (the trim corrects only what the plant and the mixing do
+/// to the calibrated kurtosis).
+const KURTOSIS_TRIM: f64 = 0.02;
 /// Largest shaping coefficient (u + 0.5 u³ gives a kurtosis far beyond the 8 allowed).
 const MAX_SHAPING: f64 = 0.5;
+/// Points of the shaping's calibration, c = 0 … [`MAX_SHAPING`] evenly.
+const CAL_POINTS: usize = 26;
+/// Frames of unit sources shaped and overlap-added per calibration point.
+const CAL_FRAMES: usize = 48;
+
+/// Kurtosis control's transform and buffers, and the calibration of the shaping: the
+/// kurtosis of the overlap-added output of unit sources shaped with c (common random
+/// phases for every c, so the curve is smooth; made non-decreasing).
+struct Shaping {
+    fft: RealFft,
+    frame: Vec<f64>,
+    work: Vec<C>,
+    src: Vec<C>,
+    table: [f64; CAL_POINTS],
+}
+
+impl Shaping {
+    /// The transform and buffers for `n`-point frames, calibrated on the lines `band` with
+    /// phases from `seed`. Allocates (construction only).
+    fn new(n: usize, band: core::ops::Range<usize>, seed: u64) -> Result<Self, VibError> {
+        let fft = RealFft::new(n).map_err(|error| VibError::Spectral {
+            field: "random.frame",
+            error,
+        })?;
+        let mut s = Self {
+            fft,
+            frame: vec![0.0; n],
+            work: vec![C::default(); n / 2 + 1],
+            src: vec![C::default(); n / 2 + 1],
+            table: [3.0; CAL_POINTS],
+        };
+        let win = super::spectral::sine_window(n);
+        let hop = n / 2;
+        let mut tail = vec![0.0; hop];
+        for j in 0..CAL_POINTS {
+            let c = MAX_SHAPING * j as f64 / (CAL_POINTS - 1) as f64;
+            let mut rng = Noise::new(seed);
+            tail.iter_mut().for_each(|v| *v = 0.0);
+            let mut m = NO_MOMENTS;
+            for f in 0..CAL_FRAMES {
+                s.src.iter_mut().for_each(|v| *v = C::default());
+                for k in band.clone() {
+                    if let Some(v) = s.src.get_mut(k) {
+                        *v = C::from_polar(1.0, 2.0 * PI * rng.uniform());
+                    }
+                }
+                if c > 0.0 {
+                    shape_lines(
+                        &mut s.fft,
+                        &mut s.frame,
+                        &mut s.work,
+                        &mut s.src,
+                        band.clone(),
+                        c,
+                    );
+                }
+                s.work.copy_from_slice(&s.src);
+                s.fft.inverse(&mut s.work, &mut s.frame);
+                for (i, t) in tail.iter_mut().enumerate() {
+                    let at = |v: &[f64], j: usize| v.get(j).copied().unwrap_or(0.0);
+                    let y = *t + at(&win, i) * at(&s.frame, i);
+                    *t = at(&win, i + hop) * at(&s.frame, i + hop);
+                    if f > 0 {
+                        add_moment(&mut m, y);
+                    }
+                }
+            }
+            s.table[j] = kurtosis_crest(&m).0;
+        }
+        for j in 1..CAL_POINTS {
+            s.table[j] = s.table[j].max(s.table[j - 1]);
+        }
+        Ok(s)
+    }
+
+    /// The shaping coefficient whose calibrated kurtosis is `k` (linear between the
+    /// calibration points; 0 below the first, [`MAX_SHAPING`] above the last).
+    fn coefficient(&self, k: f64) -> f64 {
+        let t = &self.table;
+        let step = MAX_SHAPING / (CAL_POINTS - 1) as f64;
+        if !(k > t[0]) {
+            return 0.0;
+        }
+        for j in 1..CAL_POINTS {
+            if k <= t[j] {
+                let span = t[j] - t[j - 1];
+                let x = if span > 0.0 {
+                    (k - t[j - 1]) / span
+                } else {
+                    1.0
+                };
+                return step * ((j - 1) as f64 + x);
+            }
+        }
+        MAX_SHAPING
+    }
+}
+
+/// Adds the sample `v` to raw moments kept as n, Σy, Σy², Σy³, Σy⁴, max, min.
+fn add_moment(h: &mut [f64; 7], v: f64) {
+    let v2 = v * v;
+    h[0] += 1.0;
+    h[1] += v;
+    h[2] += v2;
+    h[3] += v2 * v;
+    h[4] += v2 * v2;
+    h[5] = h[5].max(v);
+    h[6] = h[6].min(v);
+}
+
+/// Central moments (m₂, m₄) from raw moments (zeros for fewer than two samples).
+fn central_moments(m: &[f64; 7]) -> (f64, f64) {
+    let n = m[0];
+    if n < 2.0 {
+        return (0.0, 0.0);
+    }
+    let mu = m[1] / n;
+    let (e2, e3, e4) = (m[2] / n, m[3] / n, m[4] / n);
+    (
+        e2 - mu * mu,
+        e4 - 4.0 * mu * e3 + 6.0 * mu * mu * e2 - 3.0 * mu.powi(4),
+    )
+}
+
+/// Kurtosis shaping of one source's unit-magnitude band lines `src` (0…n/2): its time
+/// frame through the memoryless u + c·u³ (u = x/σ), back to lines with their magnitudes
+/// reset to one — twice. Allocation-free.
+fn shape_lines(
+    fft: &mut RealFft,
+    frame: &mut [f64],
+    work: &mut [C],
+    src: &mut [C],
+    band: core::ops::Range<usize>,
+    c: f64,
+) {
+    for _ in 0..2 {
+        work.iter_mut().for_each(|v| *v = C::default());
+        for k in band.clone() {
+            if let (Some(v), Some(l)) = (work.get_mut(k), src.get(k)) {
+                *v = *l;
+            }
+        }
+        fft.inverse(work, frame);
+        let ms = frame.iter().map(|v| v * v).sum::<f64>() / frame.len().max(1) as f64;
+        if !(ms > 0.0) {
+            return;
+        }
+        let s = ms.sqrt();
+        frame.iter_mut().for_each(|x| {
+            let u = *x / s;
+            *x = s * (u + c * u * u * u);
+        });
+        fft.forward(frame, work);
+        for k in band.clone() {
+            if let (Some(v), Some(l)) = (work.get(k), src.get_mut(k)) {
+                let m = v.norm();
+                if m > 0.0 && m.is_finite() {
+                    *l = v / m;
+                }
+            }
+        }
+    }
+}
 
 impl RandomControl {
     /// A controller for `cfg` from `frf` (measured at the same rate) at rate `fs`.
@@ -573,15 +768,19 @@ impl RandomControl {
         let mut syn = syn;
         syn.set_clip(cfg.shaping.clip_sigma);
         let shape = match cfg.shaping.kurtosis {
-            Some(_) => Some((
-                RealFft::new(n).map_err(|error| VibError::Spectral {
-                    field: "random.frame",
-                    error,
-                })?,
-                vec![0.0; n],
-                vec![C::default(); n / 2 + 1],
-            )),
+            Some(_) => Some(Shaping::new(n, k0..k0 + lines, cfg.seed ^ 0x6B75_7274)?),
             None => None,
+        };
+        let target = cfg.shaping.kurtosis.unwrap_or(3.0);
+        let kc = match shape.as_ref() {
+            Some(sh) => core::array::from_fn(|d| {
+                if active[d] {
+                    sh.coefficient(target)
+                } else {
+                    0.0
+                }
+            }),
+            None => [0.0; 6],
         };
         let nch = cfg.limits.len();
         let rng = Noise::new(cfg.seed);
@@ -594,14 +793,18 @@ impl RandomControl {
             fac,
             coff: vec![CMatrix6::zeros(); cl],
             pavg: vec![CMatrix6::zeros(); cl],
+            plong: vec![CMatrix6::zeros(); cl],
             pver: vec![CMatrix6::zeros(); cl],
             cbuf: vec![C::default(); cl],
             csmooth: vec![C::default(); cl],
             pref,
             hop: [NO_MOMENTS; 6],
             ver_mom: [NO_MOMENTS; 6],
-            kc: [0.0; 6],
+            kc,
             shape,
+            kask: [target; 6],
+            kmom: [[0.0; 2]; 6],
+            kframes: 0,
             drive_samples: 0,
             fs,
             df,
@@ -728,43 +931,33 @@ impl RandomControl {
         self.syn.push_frame(&self.lines_buf);
     }
 
-    /// Kurtosis shaping of source `d` (its unit-magnitude band lines in `lines_buf`): the
-    /// source's time frame through the memoryless u + c·u³ (u = x/σ), back to lines with
-    /// their magnitudes reset to one — twice. The frame's spectrum (and so the PSD and every
-    /// cross-spectrum the mixing gives) is exactly what it was; only the phases change, and
-    /// with them the amplitude distribution (the bursts the cubic term makes survive the
-    /// projection in part; the loop on the measured kurtosis sets c). Allocation-free.
+    /// Kurtosis shaping of source `d` (its unit-magnitude band lines in `lines_buf`) by
+    /// [`shape_lines`]. The frame's spectrum (and so the PSD and every cross-spectrum the
+    /// mixing gives) is exactly what it was; only the phases change, and with them the
+    /// amplitude distribution (the bursts the cubic term makes survive the projection in
+    /// part; the calibration and the loop on the pooled kurtosis set c). Allocation-free.
     fn shape_source(&mut self, d: usize) {
-        let Some((fft, frame, lines)) = self.shape.as_mut() else {
+        let Some(sh) = self.shape.as_mut() else {
             return;
         };
-        let c = self.kc[d];
         let band = self.k0..self.k0 + self.amp.len();
-        for _ in 0..2 {
-            lines.iter_mut().for_each(|v| *v = C::default());
-            for k in band.clone() {
-                if let (Some(v), Some(l)) = (lines.get_mut(k), self.lines_buf.get(k)) {
-                    *v = l[d];
-                }
+        sh.src.iter_mut().for_each(|v| *v = C::default());
+        for k in band.clone() {
+            if let (Some(v), Some(l)) = (sh.src.get_mut(k), self.lines_buf.get(k)) {
+                *v = l[d];
             }
-            fft.inverse(lines, frame);
-            let ms = frame.iter().map(|v| v * v).sum::<f64>() / frame.len().max(1) as f64;
-            if !(ms > 0.0) {
-                return;
-            }
-            let s = ms.sqrt();
-            frame.iter_mut().for_each(|x| {
-                let u = *x / s;
-                *x = s * (u + c * u * u * u);
-            });
-            fft.forward(frame, lines);
-            for k in band.clone() {
-                if let (Some(v), Some(l)) = (lines.get(k), self.lines_buf.get_mut(k)) {
-                    let m = v.norm();
-                    if m > 0.0 && m.is_finite() {
-                        l[d] = v / m;
-                    }
-                }
+        }
+        shape_lines(
+            &mut sh.fft,
+            &mut sh.frame,
+            &mut sh.work,
+            &mut sh.src,
+            band.clone(),
+            self.kc[d],
+        );
+        for k in band {
+            if let (Some(v), Some(l)) = (sh.src.get(k), self.lines_buf.get_mut(k)) {
+                l[d] = *v;
             }
         }
     }
@@ -780,15 +973,7 @@ impl RandomControl {
             a.push(&c);
         }
         for (h, v) in self.hop.iter_mut().zip(control) {
-            let v = if v.is_finite() { *v } else { 0.0 };
-            let v2 = v * v;
-            h[0] += 1.0;
-            h[1] += v;
-            h[2] += v2;
-            h[3] += v2 * v;
-            h[4] += v2 * v2;
-            h[5] = h[5].max(v);
-            h[6] = h[6].min(v);
+            add_moment(h, if v.is_finite() { *v } else { 0.0 });
         }
         if !self.an.push(control) {
             return None;
@@ -851,7 +1036,19 @@ impl RandomControl {
                 }
             }
             if self.cross {
-                self.average_cross(alpha, l2);
+                let long = self.cfg.averaging_frames.max(1) * CROSS_AVERAGING;
+                let alpha_c = 1.0 / self.avg_count.min(long).max(1) as f64;
+                self.average_cross(alpha, alpha_c, l2);
+            }
+            // The hop's central moments, normalised to full level, pooled over the last
+            // `KURTOSIS_FRAMES` steady hops (a ratio of pooled moments, not an average of
+            // each hop's kurtosis, which is biased low for a heavy-tailed signal).
+            self.kframes += 1;
+            let ak = 1.0 / self.kframes.min(KURTOSIS_FRAMES) as f64;
+            for (km, h) in self.kmom.iter_mut().zip(&self.hop) {
+                let (m2, m4) = central_moments(h);
+                km[0] += ak * (m2 / l2 - km[0]);
+                km[1] += ak * (m4 / (l2 * l2) - km[1]);
             }
             // Limit channels: transmissibility from the DOF's control to the channel.
             if let Some(a) = self.an_ch.as_ref() {
@@ -893,11 +1090,16 @@ impl RandomControl {
             if self.cross {
                 self.correct_cross();
             }
-            if let Some(target) = self.cfg.shaping.kurtosis {
-                for d in 0..6 {
-                    if self.active[d] && kurt[d].is_finite() {
-                        self.kc[d] = (self.kc[d] + KURTOSIS_GAIN * (target - kurt[d]))
-                            .clamp(0.0, MAX_SHAPING);
+            if let (Some(target), Some(sh)) = (self.cfg.shaping.kurtosis, self.shape.as_ref()) {
+                if self.kframes >= KURTOSIS_FRAMES / 2 {
+                    for d in 0..6 {
+                        let (m2, m4) = (self.kmom[d][0], self.kmom[d][1]);
+                        if self.active[d] && m2 > 0.0 {
+                            let k = m4 / (m2 * m2);
+                            self.kask[d] = (self.kask[d] + KURTOSIS_TRIM * (target - k))
+                                .clamp(3.0, 2.0 * target);
+                            self.kc[d] = sh.coefficient(self.kask[d]);
+                        }
                     }
                 }
             }
@@ -979,6 +1181,14 @@ impl RandomControl {
             checked,
             verified,
             kurtosis: kurt,
+            kurtosis_pooled: core::array::from_fn(|d| {
+                let (m2, m4) = (self.kmom[d][0], self.kmom[d][1]);
+                if m2 > 0.0 {
+                    m4 / (m2 * m2)
+                } else {
+                    f64::NAN
+                }
+            }),
             pairs: [PairFrame::default(); MAX_PAIRS],
         };
         self.check_pairs(&mut rec.pairs);
@@ -1043,8 +1253,8 @@ impl RandomControl {
     /// Adds this frame's response SDM (normalised to full level `l2`) to the exponential
     /// average and the offset of its normalised cross-spectra from the asked-for ones.
     /// Allocation-free.
-    fn average_cross(&mut self, alpha: f64, l2: f64) {
-        let a_ = C::from(alpha);
+    fn average_cross(&mut self, alpha: f64, alpha_c: f64, l2: f64) {
+        let (a_, ac) = (C::from(alpha), C::from(alpha_c));
         for i in 0..self.pavg.len() {
             let k = self.k0 + i;
             let mut p = CMatrix6::zeros();
@@ -1057,27 +1267,30 @@ impl RandomControl {
                     }
                 }
             }
-            let (Some(pa), Some(co), Some(ca)) =
-                (self.pavg.get_mut(i), self.coff.get_mut(i), self.cask.get(i))
-            else {
+            let (Some(pa), Some(pl), Some(co), Some(ca)) = (
+                self.pavg.get_mut(i),
+                self.plong.get_mut(i),
+                self.coff.get_mut(i),
+                self.cask.get(i),
+            ) else {
                 continue;
             };
+            // The asked-for normalised matrix averaged over the same frames as the response
+            // SDM: the offset (measured − asked) is formed from the two averages in
+            // `correct_cross`. Normalising each frame's cross-spectrum by the averaged
+            // auto-spectra instead (which hold the frame itself) biases the offset low in
+            // magnitude — a frame with large auto-spectra has a large cross-spectrum and is
+            // divided by a larger number — and the loop then asks for too much (γ̂² 0.87–0.93
+            // for a reference of 0.8).
             *pa += (p - *pa) * a_;
-            for a in 0..6 {
-                for b in a + 1..6 {
-                    let s = (pa[(a, a)].re * pa[(b, b)].re).sqrt();
-                    if self.active[a] && self.active[b] && s > 0.0 {
-                        let m = p[(a, b)] / s;
-                        let o = &mut co[(a, b)];
-                        *o += (m - ca[(a, b)] - *o) * a_;
-                    }
-                }
-            }
+            *pl += (p - *pl) * ac;
+            *co += (*ca - *co) * ac;
         }
     }
 
-    /// The cross equalisation: per pair of referenced DOFs, the offset (measured − asked)
-    /// smoothed over ±`smoothing` lines; the asked-for normalised cross-spectrum moves by
+    /// The cross equalisation: per pair of referenced DOFs, the offset (measured − asked,
+    /// each averaged over the same frames) smoothed over ±`smoothing` lines, never across a
+    /// step of the reference; the asked-for normalised cross-spectrum moves by
     /// β_c towards reference − offset; the asked matrix is kept a valid correlation matrix
     /// (|ρ| ≤ 1, projected when not definite) and re-factored. Allocation-free.
     fn correct_cross(&mut self) {
@@ -1089,11 +1302,32 @@ impl RandomControl {
                 if !(self.active[a] && self.active[b]) {
                     continue;
                 }
-                for (c, o) in self.cbuf.iter_mut().zip(&self.coff) {
-                    *c = o[(a, b)];
+                for ((c, o), pa) in self.cbuf.iter_mut().zip(&self.coff).zip(&self.plong) {
+                    let s = (pa[(a, a)].re * pa[(b, b)].re).sqrt();
+                    *c = if s > 0.0 {
+                        pa[(a, b)] / s - o[(a, b)]
+                    } else {
+                        C::default()
+                    };
                 }
+                // The window stops at a step of the reference (the offset next to a step is
+                // the analysis window's leakage across it, not a smooth plant error).
+                // A line next to a step smooths no line beyond itself: its offset is mostly
+                // the analysis window's leakage across the step.
+                let jump = |j: usize| match (self.cref.get(j), self.cref.get(j + 1)) {
+                    (Some(x), Some(y)) => (x[(a, b)] - y[(a, b)]).norm() > CROSS_STEP,
+                    _ => false,
+                };
+                let at_step = |j: usize| (j > 0 && jump(j - 1)) || jump(j);
                 for i in 0..lines {
-                    let (lo, hi) = (i.saturating_sub(m), (i + m + 1).min(lines));
+                    let (mut lo, mut hi) = (i, i + 1);
+                    let own = at_step(i);
+                    while lo > i.saturating_sub(m) && !jump(lo - 1) && (own || !at_step(lo - 1)) {
+                        lo -= 1;
+                    }
+                    while hi < (i + m + 1).min(lines) && !jump(hi - 1) && (own || !at_step(hi)) {
+                        hi += 1;
+                    }
                     let sum: C = self
                         .cbuf
                         .get(lo..hi)
@@ -1117,8 +1351,10 @@ impl RandomControl {
             }
         }
         for (ca, f) in self.cask.iter_mut().zip(self.fac.iter_mut()) {
-            if let Some(ch) = shaketable_kinematics::nalgebra::Cholesky::new(*ca) {
-                *f = ch.l();
+            // Not nalgebra's Cholesky: for complex matrices it never refuses an indefinite
+            // one ([`sdm::cholesky`]), and its "factor" then blows the drive up.
+            if let Some(l) = sdm::cholesky(ca) {
+                *f = l;
             } else if let Some(p) = sdm::project_correlation(ca, 1e-4) {
                 if let Some(l) = sdm::factor(&p) {
                     *ca = p;

@@ -14,7 +14,7 @@
 
 use crate::spectral::{hann, CMatrix6, C};
 use crate::DOF_NAMES;
-use shaketable_kinematics::nalgebra::{Cholesky, SymmetricEigen};
+use shaketable_kinematics::nalgebra::SymmetricEigen;
 use shaketable_motion::profile::signal::PsdTable;
 
 /// Most DOF pairs (every pair of six DOFs once).
@@ -234,8 +234,8 @@ pub fn check_psd(
 /// every semi-definite matrix. `None` only for a matrix with non-finite entries.
 /// Allocation-free.
 pub fn factor(c: &CMatrix6) -> Option<CMatrix6> {
-    if let Some(ch) = Cholesky::new(*c) {
-        return Some(ch.l());
+    if let Some(l) = cholesky(c) {
+        return Some(l);
     }
     let e = eigen(c)?;
     let mut l = e.eigenvectors;
@@ -244,6 +244,53 @@ pub fn factor(c: &CMatrix6) -> Option<CMatrix6> {
         for i in 0..6 {
             if let Some(v) = l.get_mut((i, j)) {
                 *v *= s;
+            }
+        }
+    }
+    Some(l)
+}
+
+/// Smallest Cholesky pivot (relative to the largest diagonal entry) taken as definite.
+const MIN_PIVOT: f64 = 1e-12;
+
+/// The lower-triangular Cholesky factor L (L Lᴴ = `c`, real positive diagonal) of a
+/// Hermitian positive definite `c` (its lower triangle is read), or `None` when a pivot
+/// c_jj − Σ_k |L_jk|² is not above 10⁻¹² of the largest diagonal entry, or not finite:
+/// the matrix is not (numerically) positive definite. nalgebra's `Cholesky::new` is not
+/// this test for complex matrices: its pivot square root is the complex one, which always
+/// exists, so an indefinite Hermitian matrix gets a "factor" with a complex diagonal whose
+/// L Lᴴ is not the matrix. Allocation-free.
+pub fn cholesky(c: &CMatrix6) -> Option<CMatrix6> {
+    let scale = (0..6)
+        .map(|i| c.get((i, i)).map_or(0.0, |v| v.re))
+        .fold(0.0f64, f64::max);
+    if !(scale > 0.0 && scale.is_finite()) {
+        return None;
+    }
+    let mut l = CMatrix6::zeros();
+    for j in 0..6 {
+        let mut d = c.get((j, j)).map_or(0.0, |v| v.re);
+        for k in 0..j {
+            d -= l.get((j, k)).map_or(0.0, |v| v.norm_sqr());
+        }
+        if !(d > MIN_PIVOT * scale && d.is_finite()) {
+            return None;
+        }
+        let djj = d.sqrt();
+        if let Some(v) = l.get_mut((j, j)) {
+            *v = C::from(djj);
+        }
+        for i in j + 1..6 {
+            let mut s = c.get((i, j)).copied().unwrap_or_default();
+            for k in 0..j {
+                let (a, b) = (
+                    l.get((i, k)).copied().unwrap_or_default(),
+                    l.get((j, k)).copied().unwrap_or_default(),
+                );
+                s -= a * b.conj();
+            }
+            if let Some(v) = l.get_mut((i, j)) {
+                *v = s / djj;
             }
         }
     }
@@ -460,11 +507,55 @@ mod tests {
         assert_eq!(normalised(&p, 1, &act, 40.0), CMatrix6::identity());
     }
 
+    /// The yaw bursts of the correlated random test on the flexible plant: the cross
+    /// equalisation's asked-for matrix, clamped pair by pair, was jointly indefinite;
+    /// nalgebra's complex Cholesky "factored" it (complex pivots), the projection never ran,
+    /// and the last rows of the bogus factor reached |L_ij| ≈ 49 on some lines.
+    #[test]
+    fn an_indefinite_hermitian_matrix_has_no_cholesky_factor_and_factor_reproduces_its_projection()
+    {
+        use shaketable_kinematics::nalgebra::Cholesky;
+        // Three DOFs: 0–1 and 1–2 at ρ = 0.9 e^{j·30°}, 0–2 at 0.9 e^{j·240°} (in anti-phase
+        // with the 60° the first two imply): each pair valid, the whole indefinite
+        // (eigenvalue 1 − 1.8 = −0.8).
+        let mut c = CMatrix6::identity();
+        for (a, b, deg) in [(0, 1, 30.0f64), (1, 2, 30.0), (0, 2, 240.0)] {
+            let r = C::from_polar(0.9, deg.to_radians());
+            c[(a, b)] = r;
+            c[(b, a)] = r.conj();
+        }
+        assert!(min_eigenvalue(&c) < -0.7);
+        // What nalgebra does: a "factor" that does not reproduce the matrix.
+        let bogus = Cholesky::new(c).map(|ch| ch.l());
+        if let Some(l) = bogus {
+            assert!((l * l.adjoint() - c).norm() > 0.1);
+        }
+        assert!(cholesky(&c).is_none());
+        let p = project_correlation(&c, 1e-4).unwrap();
+        assert!(min_eigenvalue(&p) > 0.0);
+        let l = factor(&p).unwrap();
+        assert!((l * l.adjoint() - p).norm() < 1e-12);
+        for i in 0..6 {
+            assert!((p[(i, i)].re - 1.0).abs() < 1e-12);
+            for j in 0..6 {
+                assert!(
+                    l[(i, j)].norm() <= 1.0 + 1e-12,
+                    "|L_{i}{j}| = {}",
+                    l[(i, j)].norm()
+                );
+            }
+        }
+        // A positive definite one: the same factor as nalgebra's (real positive pivots).
+        let q = normalised(&[pair(2, 4, 0.8, 30.0)], 1, &[true; 6], 10.0);
+        let (mine, theirs) = (cholesky(&q).unwrap(), Cholesky::new(q).unwrap().l());
+        assert!((mine - theirs).norm() < 1e-14);
+    }
+
     #[test]
     fn a_coherence_of_one_is_semidefinite_and_factored_by_the_eigen_fallback() {
         let p = vec![pair(0, 1, 1.0, 90.0)];
         let c = normalised(&p, 1, &[true; 6], 10.0);
-        assert!(Cholesky::new(c).is_none() || min_eigenvalue(&c) >= -PSD_TOLERANCE);
+        assert!(cholesky(&c).is_none());
         assert!(check_psd(&p, &[true; 6], [10.0].into_iter()).is_ok());
         let l = factor(&c).unwrap();
         assert!((l * l.adjoint() - c).norm() < 1e-12);
@@ -502,7 +593,7 @@ mod tests {
         for i in 0..6 {
             assert!((p[(i, i)].re - 1.0).abs() < 1e-12);
         }
-        assert!(Cholesky::new(p).is_some());
+        assert!(cholesky(&p).is_some());
     }
 
     #[test]
