@@ -85,18 +85,6 @@ impl SimRigConfig {
         })
     }
 
-    /// The same without a payload: the bare table, the controller's model told so.
-    pub fn bare(mut self) -> Self {
-        self.payload = PayloadConfig::default();
-        self.controller.payload = PayloadConfig::default();
-        self
-    }
-
-    /// The true payload's mass, kg (0: the bare table).
-    pub fn payload_mass(&self) -> f64 {
-        self.payload.mass
-    }
-
     /// The same on a rigid platform with the six pose accelerations measured directly
     /// (no array, no flexible modes): the plant before the accelerometer array.
     pub fn rigid(mut self) -> Self {
