@@ -10,6 +10,7 @@
 extern crate std;
 
 mod actuator;
+pub mod batch;
 pub mod condition;
 #[cfg(feature = "std")]
 pub mod config;
@@ -27,6 +28,7 @@ mod table;
 pub mod workspace;
 
 pub use actuator::{Actuator, PerActuator, ACTUATORS};
+pub use batch::{BatchLengthMismatch, IkJacobianRow, IkRow, PoseRow};
 pub use dof::Dof;
 pub use error::{FkError, IkError, IkErrorKind};
 pub use fk::FkOptions;
