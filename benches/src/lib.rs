@@ -18,7 +18,8 @@ pub fn seeded_offsets(n: usize, seed: u64) -> Vec<Vector6> {
 /// machine. Use it for single-threaded kernels; parallel speed-ups need wall time.
 pub struct ThreadCpuTime;
 
-fn thread_cpu_ns() -> u64 {
+/// The calling thread's CPU time, ns (0 if the clock cannot be read).
+pub fn thread_cpu_ns() -> u64 {
     use nix::time::{clock_gettime, ClockId};
     clock_gettime(ClockId::CLOCK_THREAD_CPUTIME_ID)
         .map(|t| t.tv_sec() as u64 * 1_000_000_000 + t.tv_nsec() as u64)
