@@ -6,8 +6,9 @@
 //! [`Table::solve_into`] with the vector `sin_cos`, `atan2` and `sqrt` of `wide`, and writes the
 //! same rows back. A lane whose pose fails, or comes within [`SIMD_MARGIN`] of any limit or of
 //! the rod-reach condition, is solved again by the scalar kernel, so every error (and every
-//! decision at a limit) is the scalar kernel's own; the tail of fewer than four poses is scalar
-//! too.
+//! decision at a limit) is the scalar kernel's own. A tail of fewer than four poses fills its
+//! group's spare lanes with its last pose, so a pose's result is the same bits wherever it
+//! sits in a batch.
 //!
 //! Which instructions the lanes use is fixed when the crate is compiled, by the target features
 //! `wide` sees: the default x86-64 build uses SSE2 (a lane group is two 128-bit halves), a build
@@ -91,6 +92,13 @@ pub const fn simd_backend() -> &'static str {
     }
 }
 
+/// A group of up to [`SIMD_LANES`] poses, the last repeated into the unused lanes: a tail is
+/// solved in lanes too, so a pose's result never depends on where it sits in the batch.
+#[inline(always)]
+fn padded(p: &[PoseRow]) -> [PoseRow; SIMD_LANES] {
+    core::array::from_fn(|l| p[l.min(p.len() - 1)])
+}
+
 fn check(poses: usize, out: usize) -> Result<(), BatchLengthMismatch> {
     if poses == out {
         Ok(())
@@ -148,10 +156,8 @@ impl Table {
         let k = SoaTable::new(self);
         // One group's lanes, reused: filled anew for every four poses.
         let mut g = Group::new();
-        let mut groups = poses.chunks_exact(SIMD_LANES);
-        let mut outs = out.chunks_exact_mut(SIMD_LANES);
-        for (p, o) in (&mut groups).zip(&mut outs) {
-            k.solve::<false>(p, &mut g);
+        for (p, o) in poses.chunks(SIMD_LANES).zip(out.chunks_mut(SIMD_LANES)) {
+            k.solve::<false>(&padded(p), &mut g);
             for (l, (o, p)) in o.iter_mut().zip(p).enumerate() {
                 *o = if g.ok & (1 << l) != 0 {
                     Ok(g.ik_row(l))
@@ -159,9 +165,6 @@ impl Table {
                     self.ik_row(p)
                 };
             }
-        }
-        for (p, o) in groups.remainder().iter().zip(outs.into_remainder()) {
-            *o = self.ik_row(p);
         }
         Ok(())
     }
@@ -203,10 +206,8 @@ impl Table {
         check(poses.len(), out.len())?;
         let k = SoaTable::new(self);
         let mut g = Group::new();
-        let mut groups = poses.chunks_exact(SIMD_LANES);
-        let mut outs = out.chunks_exact_mut(SIMD_LANES);
-        for (p, o) in (&mut groups).zip(&mut outs) {
-            k.solve::<true>(p, &mut g);
+        for (p, o) in poses.chunks(SIMD_LANES).zip(out.chunks_mut(SIMD_LANES)) {
+            k.solve::<true>(&padded(p), &mut g);
             let j = k.jacobian(&g);
             for (l, (o, p)) in o.iter_mut().zip(p).enumerate() {
                 *o = if g.ok & (1 << l) != 0 {
@@ -218,9 +219,6 @@ impl Table {
                     self.ik_jacobian_row(p)
                 };
             }
-        }
-        for (p, o) in groups.remainder().iter().zip(outs.into_remainder()) {
-            *o = self.ik_jacobian_row(p);
         }
         Ok(())
     }

@@ -232,6 +232,30 @@ fn soa_lanes_solve_feasible_poses_themselves_and_hand_only_edges_to_the_scalar_k
 }
 
 #[test]
+fn a_poses_soa_result_does_not_depend_on_its_place_in_the_batch() {
+    let t = Table::reference();
+    // 4k + 3 poses: reversed, every pose changes lane and the tail holds other poses.
+    let mut poses = pose_set(&t, 1_000, 20, 41);
+    while poses.len() % SIMD_LANES != 3 {
+        poses.push(home(&t));
+    }
+    let rev: Vec<PoseRow> = poses.iter().rev().copied().collect();
+    let mut a = vec![Ok(IkRow::default_nan()); poses.len()];
+    let mut b = a.clone();
+    t.ik_batch_simd(&poses, &mut a).unwrap();
+    t.ik_batch_simd(&rev, &mut b).unwrap();
+    for (i, (x, y)) in a.iter().zip(b.iter().rev()).enumerate() {
+        // Bit for bit (Debug prints every f64 exactly, NaN included).
+        assert_eq!(
+            format!("{x:?}"),
+            format!("{y:?}"),
+            "pose {i} {:?}",
+            poses[i]
+        );
+    }
+}
+
+#[test]
 fn batch_kernels_reject_an_output_of_the_wrong_length() {
     let t = Table::reference();
     let poses = vec![home(&t); 5];
