@@ -253,7 +253,7 @@ fn main() {
     let (copy_all, triad_all) = stream(cores, n, 7);
     println!(
         "stream ({} MiB per array, best of 7): copy {copy1:.1} GB/s, triad {triad1:.1} GB/s on 1 core; copy {copy_all:.1}, triad {triad_all:.1} GB/s on {cores}",
-        n * 8 >> 20
+        (n * 8) >> 20
     );
     let bw = triad1.max(copy1);
     println!(
