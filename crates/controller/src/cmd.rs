@@ -278,8 +278,9 @@ fn rate_warning(dep: &Deployment) -> Result<Option<String>, Error> {
 /// `shaketable check --test T [--deployment D]`: parse the vibration test file (file, line
 /// and field on error) at the deployment's loop rate and check its response-limit channels
 /// against the sensor node's `specimen_channels`, then pre-check its drive as the run would
-/// before anything moves (a replication's record, with the deployment's payload, on the
-/// table `cfg`); prints what would run.
+/// before anything moves (a replication's record; a random or sine test's drive at its top
+/// level, nominal; with the deployment's payload, on the table `cfg`); prints what would run
+/// and the drive's margin.
 pub fn check_test(cfg: &TableConfig, test: &Path, deployment: Option<&Path>) -> Result<(), Error> {
     let dep = match deployment {
         Some(p) => Deployment::from_path(p)?,
@@ -312,7 +313,8 @@ pub fn check_test(cfg: &TableConfig, test: &Path, deployment: Option<&Path>) -> 
         shaketable_dynamics::Dynamics::with_payload(&cfg.table, controller.payload.payload())?;
     let hydraulics =
         shaketable_dynamics::hydraulics::Hydraulics::from_config(cfg).map_err(Error::Hydraulics)?;
-    crate::setup::precheck_test(&mut t.spec, test, rate, &dynamics, &hydraulics, false)?;
+    let drive =
+        crate::setup::precheck_test(&mut t.spec, test, rate, &dynamics, &hydraulics, false)?;
     let kind = match &t.spec.kind {
         shaketable_vibration::spec::TestKind::Random(_) => "random",
         shaketable_vibration::spec::TestKind::Sine(_) => "sine",
@@ -326,6 +328,9 @@ pub fn check_test(cfg: &TableConfig, test: &Path, deployment: Option<&Path>) -> 
         channels,
         t.abort_ramp_s()
     );
+    if !drive.is_empty() {
+        println!("drive pre-check: {drive}");
+    }
     Ok(())
 }
 

@@ -282,11 +282,12 @@ pub(crate) struct Inputs {
     pub(crate) table: Option<PathBuf>,
     /// Deployment TOML (default: the embedded default deployment).
     pub(crate) deployment: Option<PathBuf>,
-    /// The profile or the test. A profile, and a replication's record and each of its
-    /// iterations' drives, are pre-checked against the table, the payload and the
-    /// hydraulics before they move it, by `run` and `simulate` alike ([`precheck_test`]);
-    /// a random or sine drive is only known as it runs: the limiter and the watchdogs hold
-    /// it.
+    /// The profile or the test. A profile, a replication's record and each of its
+    /// iterations' drives, and a random or sine test's drive at its top level (nominal, and
+    /// again from the identified FRF before the level schedule starts) are pre-checked
+    /// against the table, the payload and the hydraulics before they move it, by `run` and
+    /// `simulate` alike ([`precheck_test`]); what the equalisation makes of a random or
+    /// sine drive as it runs, the limiter and the watchdogs hold.
     pub(crate) play: Play,
 }
 
@@ -333,12 +334,19 @@ pub(crate) fn precheck_profile(
 const PRECHECK_STEP_S: f64 = 1e-3;
 
 /// A vibration test's drive pre-checked before anything moves, as a profile is
-/// (`check --test`, `simulate --test`, `run --test` alike). A replication: the motion its
-/// record asks of the table ([`shaketable_vibration::twr::requested_motion`], band-limited
-/// and padded as each pass plays it) through the drive integrator, by the profile
-/// pre-check with the payload; a breach refuses the test naming `replication.file`, every
-/// breach and the largest scale of the record that passes. With `live`, each iteration's
-/// drive is pre-checked again before it plays (`TwrConfig::limits`).
+/// (`check --test`, `simulate --test`, `run --test` alike); returns what was checked with
+/// its margin. A replication: the motion its record asks of the table
+/// ([`shaketable_vibration::twr::requested_motion`], band-limited and padded as each pass
+/// plays it) through the drive integrator, by the profile pre-check with the payload; a
+/// breach refuses the test naming `replication.file`, every breach and the largest scale of
+/// the record that passes. With `live`, each iteration's drive is pre-checked again before
+/// it plays (`TwrConfig::limits`). A random or sine test: its drive at the top of its level
+/// schedule on a table that tracks its reference
+/// ([`shaketable_vibration::drive_limits::LevelCheck`]); a breach refuses it at the level
+/// step (`file:line: levels.steps[i] = [dB, s]`) with every breach, its margin and the
+/// largest permissible level. With `live`, the drive the identified FRF predicts is checked
+/// the same way after identification, before the level schedule starts
+/// (`TestSpec::drive_check`).
 pub(crate) fn precheck_test(
     spec: &mut shaketable_vibration::spec::TestSpec,
     test: &Path,
@@ -346,36 +354,57 @@ pub(crate) fn precheck_test(
     dynamics: &Dynamics,
     hydraulics: &Hydraulics,
     live: bool,
-) -> Result<(), Error> {
-    use shaketable_vibration::drive_limits::DriveLimits;
+) -> Result<String, Error> {
+    use shaketable_vibration::drive_limits::{DriveLimits, LevelCheck, LevelSite};
     use shaketable_vibration::spec::TestKind;
-    let TestKind::Replication {
-        config,
-        reference,
-        file,
-    } = &mut spec.kind
-    else {
-        return Ok(());
-    };
-    let record = file.file_name().map_or_else(
-        || file.display().to_string(),
-        |f| f.to_string_lossy().into_owned(),
-    );
     let limits = DriveLimits {
         dynamics: *dynamics,
         hydraulics: *hydraulics,
         file: test.display().to_string(),
     };
-    let motion = shaketable_vibration::twr::requested_motion(reference, config, rate)?;
-    limits.check(
-        &motion,
-        rate,
-        &format!("replication.file = \"{record}\": the motion the record asks of the table"),
-    )?;
+    let schedule = match &mut spec.kind {
+        TestKind::Replication {
+            config,
+            reference,
+            file,
+        } => {
+            let record = file.file_name().map_or_else(
+                || file.display().to_string(),
+                |f| f.to_string_lossy().into_owned(),
+            );
+            let motion = shaketable_vibration::twr::requested_motion(reference, config, rate)?;
+            let what =
+                format!("replication.file = \"{record}\": the motion the record asks of the table");
+            let peaks = limits.check(&motion, rate, &what)?;
+            let margin = peaks.margin(dynamics);
+            if live {
+                config.limits = Some(Box::new(limits));
+            }
+            return Ok(format!(
+                "{what}: margin {:.2} % to the nearest actuator rate, force or valve-flow limit",
+                100.0 * margin
+            ));
+        }
+        TestKind::Random(c) => c.schedule.clone(),
+        TestKind::Sine(c) => c.schedule.clone(),
+    };
+    // The line of `steps =`: the file was read a moment ago; unreadable now, the message
+    // goes without its line.
+    let line = std::fs::read_to_string(test)
+        .ok()
+        .and_then(|t| shaketable_vibration::spec::field_line(&t, "levels", "steps"));
+    let site = LevelSite::top(&test.display().to_string(), line, &schedule)
+        .ok_or(shaketable_vibration::VibError::NoLevelStep)?;
+    let check = LevelCheck { limits, site };
+    let pass = match &spec.kind {
+        TestKind::Random(c) => check.random(c, None, rate)?,
+        TestKind::Sine(c) => check.sine(c, None, rate, 0)?,
+        TestKind::Replication { .. } => return Ok(String::new()),
+    };
     if live {
-        config.limits = Some(Box::new(limits));
+        spec.drive_check = Some(Box::new(check));
     }
-    Ok(())
+    Ok(pass.to_string())
 }
 
 /// What plays, loaded.

@@ -376,9 +376,14 @@ pub fn precheck_reference(
     let mut keys: Vec<(u8, String)> = Vec::new();
     let mut more = std::collections::BTreeSet::new();
     let mut first: Option<(f64, Breach)> = None;
-    let peaks = sc.run(1.0, progress, &mut |t, b: &Breach| {
+    // The samples that broke a limit at full scale, in order, once each.
+    let mut broke: Vec<usize> = Vec::new();
+    let peaks = sc.run(None, 1.0, progress, &mut |k, t, b: &Breach| {
         if first.is_none() {
             first = Some((t, b.clone()));
+        }
+        if broke.last() != Some(&k) {
+            broke.push(k);
         }
         let k = b.key();
         match keys.iter().position(|x| *x == k) {
@@ -409,26 +414,37 @@ pub fn precheck_reference(
     let Some((time, breach)) = first else {
         return Ok(peaks);
     };
-    // Bisection on the scale: 0 is the table at rest at home; the lower end always passes.
-    let passes = |s: f64| {
+    // Bisection on the scale: 0 is the table at rest at home (every sample the same, so one
+    // tells); the lower end always passes. It runs on the samples that broke at full scale
+    // first (a long drive's bisection costs their number, not the drive's), then the whole
+    // drive is checked at the scale found; should another sample break there, the bisection
+    // runs again on every sample below it.
+    let passes = |only: Option<&[usize]>, s: f64| {
         let mut broke = false;
-        sc.run(s, &mut |_, _| {}, &mut |_, _| {
+        sc.run(only, s, &mut |_, _| {}, &mut |_, _, _| {
             broke = true;
             false
         });
         !broke
     };
-    let largest_scale = if passes(0.0) {
-        let (mut lo, mut hi) = (0.0f64, 1.0f64);
+    let bisect = |only: Option<&[usize]>, mut lo: f64, mut hi: f64| {
         while hi - lo > 1e-4 * hi.max(1e-6) {
             let mid = 0.5 * (lo + hi);
-            if passes(mid) {
+            if passes(only, mid) {
                 lo = mid;
             } else {
                 hi = mid;
             }
         }
-        Some(lo)
+        lo
+    };
+    let largest_scale = if passes(Some(&[0]), 0.0) {
+        let lo = bisect(Some(&broke), 0.0, 1.0);
+        Some(if passes(None, lo) {
+            lo
+        } else {
+            bisect(None, 0.0, lo)
+        })
     } else {
         None
     };
@@ -455,13 +471,15 @@ struct Scan<'a> {
 }
 
 impl Scan<'_> {
-    /// Every sample at amplitude `scale` about home; each breach goes to `found`, which
-    /// returns false to stop the pass.
+    /// Every sample (or the samples `only`, by index) at amplitude `scale` about home;
+    /// each breach goes to `found` with the sample's index and time, which returns false to
+    /// stop the pass.
     fn run(
         &self,
+        only: Option<&[usize]>,
         scale: f64,
         progress: &mut dyn FnMut(f64, f64),
-        found: &mut dyn FnMut(f64, &Breach) -> bool,
+        found: &mut dyn FnMut(usize, f64, &Breach) -> bool,
     ) -> Peaks {
         let table = self.dynamics.table();
         let limits: [_; 6] = core::array::from_fn(|i| {
@@ -480,7 +498,12 @@ impl Scan<'_> {
         };
         let s = &self.hydraulics.supply;
         let duration = self.traj.duration();
-        'samples: for k in 0..=self.n {
+        let n = self.n;
+        let samples: Box<dyn Iterator<Item = usize> + '_> = match only {
+            Some(o) => Box::new(o.iter().copied().filter(move |k| *k <= n)),
+            None => Box::new(0..=n),
+        };
+        'samples: for k in samples {
             let t = (k as f64 * self.step).min(duration);
             if k % PROGRESS_EVERY == 0 && k > 0 {
                 progress(t, duration);
@@ -495,7 +518,7 @@ impl Scan<'_> {
             let legs = match table.check_pose(&pose) {
                 Ok(l) => l,
                 Err(v) => {
-                    if !found(t, &Breach::Workspace(v)) {
+                    if !found(k, t, &Breach::Workspace(v)) {
                         break 'samples;
                     }
                     peaks.samples += 1;
@@ -507,7 +530,7 @@ impl Scan<'_> {
             let id = match self.dynamics.inverse_dynamics_at(&legs, &pm) {
                 Ok(id) => id,
                 Err(e) => {
-                    if !found(t, &Breach::Dynamics(e)) {
+                    if !found(k, t, &Breach::Dynamics(e)) {
                         break 'samples;
                     }
                     peaks.samples += 1;
@@ -575,7 +598,7 @@ impl Scan<'_> {
                     });
                 }
                 for b in breaches.iter().flatten() {
-                    if !found(t, b) {
+                    if !found(k, t, b) {
                         break 'samples;
                     }
                 }

@@ -142,6 +142,10 @@ pub enum VibError {
         /// The pre-check's rejection (boxed: it carries every breach).
         rejection: Box<shaketable_motion::precheck::Rejection>,
     },
+    /// A random or sine test's drive at the top of its level schedule is beyond the table
+    /// (the drive pre-check, [`crate::drive_limits`]): refused before the schedule starts,
+    /// located at the level step (boxed: it carries every breach).
+    DriveBeyondTable(Box<LevelRefusal>),
     /// The rig failed.
     Rig {
         /// Which phase.
@@ -284,6 +288,7 @@ impl core::fmt::Display for VibError {
                 f,
                 "the replication drive of iteration {iteration} is beyond the table; stopped before it played: {rejection}"
             ),
+            VibError::DriveBeyondTable(r) => write!(f, "{r}"),
             VibError::Rig {
                 phase,
                 time,
@@ -327,6 +332,89 @@ impl From<RecordError> for VibError {
         VibError::Record(e)
     }
 }
+
+/// A random or sine test refused by the drive pre-check: where its top level is written,
+/// what was checked (nominal or from the identified FRF, how the drive was made), the
+/// pre-check's rejection (every breach with its margin, and the largest scale of the drive
+/// that passes), and the largest permissible level that scale gives.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LevelRefusal {
+    /// The test file.
+    pub file: String,
+    /// 1-based line of the level step (`None`: not written, the default schedule).
+    pub line: Option<usize>,
+    /// The field, e.g. `levels.steps[3]`.
+    pub field: String,
+    /// Its value as the file writes it, e.g. `[0, 120]`.
+    pub value: String,
+    /// The top level, dB.
+    pub top_db: f64,
+    /// `random` or `sine`.
+    pub test: &'static str,
+    /// True when the drive was predicted from the identified (or stored) FRF.
+    pub identified: bool,
+    /// The DOF whose drive the FRF raises most against the nominal drive, and by how much
+    /// (identified only).
+    pub cause: Option<(usize, f64)>,
+    /// The pre-check's rejection; its `file` says what drive was checked.
+    pub rejection: shaketable_motion::precheck::Rejection,
+}
+
+impl LevelRefusal {
+    /// The largest level whose drive passes, dB: the top level plus 20·log10 of the
+    /// largest scale, rounded down to 0.001 dB (so that the printed level itself passes);
+    /// `None` when no scale passes.
+    pub fn largest_level_db(&self) -> Option<f64> {
+        self.rejection
+            .detail
+            .largest_scale
+            .filter(|s| *s > 0.0)
+            .map(|s| ((self.top_db + 20.0 * s.log10()) * 1e3).floor() / 1e3)
+    }
+}
+
+impl core::fmt::Display for LevelRefusal {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        struct Problem<'a>(&'a LevelRefusal);
+        impl core::fmt::Display for Problem<'_> {
+            fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+                let r = self.0;
+                write!(f, "{}", r.rejection)?;
+                if let Some((d, k)) = r.cause {
+                    write!(
+                        f,
+                        "\n  cause: the identified FRF asks most of {}: its drive is {k:.3}× the drive of a table that tracks its reference",
+                        crate::DOF_NAMES.get(d).copied().unwrap_or("?")
+                    )?;
+                }
+                match (r.largest_level_db(), r.rejection.detail.largest_scale) {
+                    (Some(l), Some(s)) => {
+                        write!(
+                            f,
+                            "\n  largest permissible level: {l:.3} dB (this step's {:.3} dB with the reference's amplitudes × {s:.4}",
+                            r.top_db
+                        )?;
+                        if r.test == "random" {
+                            write!(f, ", its PSDs × {:.4}", s * s)?;
+                        }
+                        f.write_str(")")
+                    }
+                    _ => f.write_str("\n  no level of this drive passes"),
+                }
+            }
+        }
+        shaketable_motion::located::write_located(
+            f,
+            &self.file,
+            self.line.and_then(|l| u64::try_from(l).ok()),
+            &self.field,
+            Some(&self.value),
+            &Problem(self),
+        )
+    }
+}
+
+impl std::error::Error for LevelRefusal {}
 
 impl From<FrfFileError> for VibError {
     fn from(e: FrfFileError) -> Self {

@@ -428,6 +428,24 @@ fn kurtosis_crest(m: &[f64; 7]) -> (f64, f64) {
     (c4 / (c2 * c2), (m[5] - mu).max(mu - m[6]) / c2.sqrt())
 }
 
+impl RandomControl {
+    /// The drive this controller synthesises before it has observed a response (no
+    /// equalisation correction, no notch, no kurtosis shaping; the clip as set): `samples`
+    /// at the constant level gain `gain`, from the first hop. What the drive pre-check
+    /// ([`crate::drive_limits`]) checks before the test plays; the loop's own synthesis, not
+    /// a second one. Not real-time safe (it allocates the result).
+    pub(crate) fn open_loop_drive(&mut self, samples: usize, gain: f64) -> Vec<[f64; 6]> {
+        let mut out = Vec::with_capacity(samples);
+        for _ in 0..samples {
+            if self.syn.needs_frame() {
+                self.synthesise();
+            }
+            out.push(self.syn.next_sample().map(|v| v * gain));
+        }
+        out
+    }
+}
+
 /// Gain of the kurtosis loop: change of the shaping coefficient per frame per unit of
 /// kurtosis error.
 const KURTOSIS_GAIN: f64 = 0.006;

@@ -1,6 +1,8 @@
 //! The identify → run → done sequence of one test file on any [`Rig`]: the identification
-//! pre-test (or a stored FRF), then the file's random, sine or replication test, with the
-//! operator hook before every control cycle and `done` as soon as the test itself has ended.
+//! pre-test (or a stored FRF), the pre-check of the drive that FRF predicts for a random or
+//! sine test at its top level ([`TestSpec::drive_check`]), then the file's random, sine or
+//! replication test, with the operator hook before every control cycle and `done` as soon
+//! as the test itself has ended.
 //! The simulated rig (`shaketable report test`, `shaketable simulate --test`) and the running
 //! table's test controller thread (the runtime's live source) both call [`run`]; what is
 //! written of a run (files, plots, summary) is the caller's [`Writer`].
@@ -117,6 +119,19 @@ pub fn run<R: Rig, E: core::fmt::Display>(
         Some(f) => f.clone(),
         None => identify(rig, &spec.identification)?,
     };
+    // The drive this FRF predicts at the top level, pre-checked before the schedule starts:
+    // a table that needs more drive than it can take is refused here, at rest.
+    if let Some(c) = &spec.drive_check {
+        match &spec.kind {
+            TestKind::Random(rc) => {
+                c.random(rc, Some(&frf), rig.rate())?;
+            }
+            TestKind::Sine(sc) => {
+                c.sine(sc, Some(&frf), rig.rate(), rig.latency())?;
+            }
+            TestKind::Replication { .. } => {}
+        }
+    }
     let (result, abort, figure) = match &spec.kind {
         TestKind::Random(rc) => {
             let r = run_random(rig, &frf, rc, hook)?;

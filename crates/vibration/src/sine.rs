@@ -881,6 +881,80 @@ pub fn run_sine<R: Rig>(
     })
 }
 
+/// The drive the sweep plays before its amplitude loop has corrected anything (W = R, no
+/// notch): x_d = g·Re((H⁻¹(f) R(f))_d e^{jφ}), H⁻¹ read from the FRF smoothed as
+/// [`run_sine`] reads it (`latency` samples of pure delay taken out first), from rest: the
+/// gain ramps to `gain` at the schedule's ramp rate at f_start, dwells there `dwell_s`, then
+/// the sweep runs to f_end at the file's rate, the phase advanced as the loop advances it.
+/// What the drive pre-check ([`crate::drive_limits`]) checks. Not real-time safe.
+pub(crate) fn open_loop_drive(
+    cfg: &SineConfig,
+    frf: &Frf,
+    fs: f64,
+    latency: usize,
+    gain: f64,
+    dwell_s: f64,
+) -> Result<Vec<[f64; 6]>, VibError> {
+    let dt = 1.0 / fs;
+    let (lo, hi) = (cfg.f_start.min(cfg.f_end), cfg.f_start.max(cfg.f_end));
+    if !(lo > 0.0 && hi < 0.5 * fs && cfg.octaves_per_minute > 0.0) {
+        return Err(VibError::Sweep {
+            low: lo,
+            high: hi,
+            octaves_per_minute: cfg.octaves_per_minute,
+            rate: fs,
+        });
+    }
+    let half = (FRF_SMOOTHING_HZ / frf.df()).round() as usize;
+    let frf = frf.smoothed(half, latency as f64 / fs);
+    let ramp_s = cfg.schedule.ramp_s.max(dt);
+    let total_s = ramp_s + dwell_s.max(0.0) + cfg.sweep_duration();
+    let n = (total_s * fs).ceil() as usize + 1;
+    let phases: [C; 6] =
+        core::array::from_fn(|d| C::from_polar(1.0, cfg.phase_deg[d].to_radians()));
+    let reference_at = |f: f64| -> CVector6 {
+        CVector6::from_fn(|d, _| {
+            let a = cfg
+                .amplitude
+                .get(d)
+                .and_then(|t| t.as_ref())
+                .map_or(0.0, |t| t.at(f));
+            phases[d] * a
+        })
+    };
+    let mut f = cfg.f_start;
+    let mut last_f = f;
+    let mut hinv = frf
+        .inverse_at(f)
+        .map(|v| v.0)
+        .ok_or(VibError::FrfNoLine { frequency: f })?;
+    let (mut g, mut phi) = (0.0f64, 0.0f64);
+    let rate = cfg.octaves_per_minute / 60.0;
+    let dir = if cfg.f_end >= cfg.f_start { 1.0 } else { -1.0 };
+    let mut out = Vec::with_capacity(n);
+    for i in 0..n {
+        let t = i as f64 * dt;
+        g = (g + gain * dt / ramp_s).min(gain);
+        if t > ramp_s + dwell_s {
+            f = (f * 2f64.powf(dir * rate * dt)).clamp(lo, hi);
+        }
+        if (f - last_f).abs() > 1e-4 * f {
+            if let Some((m, _)) = frf.inverse_at(f) {
+                hinv = m;
+            }
+            last_f = f;
+        }
+        let x = hinv * reference_at(f);
+        let e = C::from_polar(1.0, phi);
+        out.push(core::array::from_fn(|d| g * (x[d] * e).re));
+        phi = (phi + 2.0 * PI * f * dt) % (2.0 * PI);
+        if f == cfg.f_end.clamp(lo, hi) && t > ramp_s + dwell_s {
+            break;
+        }
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

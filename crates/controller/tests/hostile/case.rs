@@ -16,4 +16,8 @@ pub enum Expect {
     Refused(Vec<String>),
     /// Exits 0.
     Accepted,
+    /// A valid value the table may not be able to play (a random or sine reference level):
+    /// exits 0, or is refused by the drive pre-check with every listed text in stderr (the
+    /// file, the level step, the largest permissible level).
+    AcceptedOrBeyondTable(Vec<String>),
 }

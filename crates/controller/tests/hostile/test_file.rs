@@ -64,7 +64,18 @@ pub fn cases() -> Vec<Case> {
             }
         }
     }
-    // Reference levels: the first DOF's PSD (g²/Hz) and the first sine amplitude (g).
+    // Reference levels: the first DOF's PSD (g²/Hz) and the first sine amplitude (g). A
+    // valid level may be beyond the table: the drive pre-check then refuses it at the level
+    // step with the largest level that passes.
+    let beyond_table = |e: crate::case::Expect| match e {
+        crate::case::Expect::Accepted => crate::case::Expect::AcceptedOrBeyondTable(vec![
+            FILE.into(),
+            "levels.steps[".into(),
+            "% over the limit".into(),
+            "largest permissible level: ".into(),
+        ]),
+        other => other,
+    };
     let psd = Range::left_open(0.0, 1.0);
     for v in psd.values() {
         let t = first(
@@ -77,7 +88,7 @@ pub fn cases() -> Vec<Case> {
             &format!("random: random.reference[0].psd={v}"),
             &ARGS,
             file(t),
-            psd.expect(FILE, &["random.reference", "psd"], &v),
+            beyond_table(psd.expect(FILE, &["random.reference", "psd"], &v)),
         ));
     }
     let amp = Range::left_open(0.0, 5.0);
@@ -88,7 +99,7 @@ pub fn cases() -> Vec<Case> {
             &format!("sine: sine.reference[0].amplitude_g={v}"),
             &ARGS,
             file(t),
-            amp.expect(FILE, &["sine.reference", "amplitude_g"], &v),
+            beyond_table(amp.expect(FILE, &["sine.reference", "amplitude_g"], &v)),
         ));
     }
     for (base, kind) in [(RANDOM, "random"), (SINE, "sine")] {

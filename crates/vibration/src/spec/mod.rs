@@ -59,6 +59,17 @@ pub struct TestSpec {
     pub kind: TestKind,
     /// Specimens behind the limit channels (simulation).
     pub specimens: Vec<Specimen>,
+    /// The table a random or sine test's drive is pre-checked against once the FRF is
+    /// known, before the level schedule starts ([`crate::sequence::run`]); set by the caller
+    /// that knows the table (the controller's set-up), `None` from [`parse`].
+    pub drive_check: Option<Box<crate::drive_limits::LevelCheck>>,
+}
+
+/// The line of `key =` in `[section]` of a test file's `text` (the section's header when
+/// the key is not written, `None` without either): for a message about a field found after
+/// the parse, as the drive pre-check's.
+pub fn field_line(text: &str, section: &str, key: &str) -> Option<usize> {
+    Ctx { file: "", text }.line(section, None, key)
 }
 
 /// Parses and validates a test file's text; `file` names it in errors, `dir` resolves the
@@ -98,6 +109,7 @@ pub fn parse(text: &str, file: &str, dir: &Path, fs: f64) -> Result<TestSpec, Sp
         identification,
         kind,
         specimens,
+        drive_check: None,
     })
 }
 

@@ -96,7 +96,7 @@ pub(super) struct Ctx<'a> {
 impl Ctx<'_> {
     /// Line of `key =` in section `section` (`""`: top level; `a.b`: a table; `[[x]]` #k);
     /// the section's header when the key is not written (a default or a missing key).
-    fn line(&self, section: &str, index: Option<usize>, key: &str) -> Option<usize> {
+    pub(super) fn line(&self, section: &str, index: Option<usize>, key: &str) -> Option<usize> {
         let mut in_section = section.is_empty();
         let mut seen = 0usize;
         let mut header_line = None;
