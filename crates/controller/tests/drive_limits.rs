@@ -139,7 +139,7 @@ fn a_random_level_beyond_the_table_is_refused_by_check_and_simulate_before_anyth
 
 #[test]
 fn a_sine_level_beyond_the_table_is_refused_by_check_and_simulate_before_anything_moves() {
-    refused_before_anything_moves("sin", &|db| sine_text("sin", 1.0, db), "sine");
+    refused_before_anything_moves("sin", &|db| sine_text("sin", 3.0, db), "sine");
 }
 
 #[test]
@@ -176,7 +176,7 @@ fn a_table_whose_frf_needs_more_drive_than_it_takes_is_refused_after_identificat
     // naming z, and no drive sample is played.
     let d = dir("frf");
     let p = d.join("weak.toml");
-    std::fs::write(&p, random_text("weak", 0.01, 0.0)).unwrap();
+    std::fs::write(&p, random_text("weak", 0.004, 0.0)).unwrap();
     let out = check(&p);
     assert!(
         out.status.success(),

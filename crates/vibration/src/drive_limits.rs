@@ -24,7 +24,7 @@ use shaketable_dynamics::Dynamics;
 use shaketable_kinematics::Vector6;
 use shaketable_motion::cycle::Reference;
 use shaketable_motion::io::Setpoint;
-use shaketable_motion::precheck::{precheck_reference, Peaks, Rejection, MAX_SAMPLES};
+use shaketable_motion::precheck::{precheck_reference, Peaks, Rejection};
 
 use crate::error::LevelRefusal;
 use crate::frf::Frf;
@@ -32,7 +32,7 @@ use crate::levels::Schedule;
 use crate::random::{RandomConfig, RandomControl};
 use crate::rig::DRIVE_CORNER_HZ;
 use crate::sine::SineConfig;
-use crate::spectral::CMatrix6;
+use crate::spectral::{CMatrix6, C};
 use crate::{VibError, DOF_NAMES};
 
 /// A drive as set-points about home: the drive integrator's offset, rate and acceleration
@@ -137,6 +137,21 @@ impl DriveLimits {
 /// the test's time at its top level): 60 s is 10⁴ periods at 3 Hz and 1.5·10⁵ zero
 /// crossings of a 3–40 Hz drive, and 6·10⁴ samples through the pre-check at 1 kHz.
 pub const RANDOM_REALISATION_MAX_S: f64 = 60.0;
+
+/// Seconds of a sine sweep (after the hold at f_start) checked sample by sample through the
+/// drive integrator, as the loop plays them: five of the integrator's time constants
+/// (1/(ζ ω_c) = 0.9 s at its 0.25 Hz corner), so the start transient has died out where
+/// the steady state takes over.
+pub const SINE_TIME_DOMAIN_SWEEP_S: f64 = 5.0;
+
+/// Frequencies per octave at which the rest of a sweep is checked in steady state: 0.72 %
+/// apart, so a lightly damped feature of the identified FRF (2 % damping: ±2 % half-power
+/// band) is read within 1.6 % of its peak.
+pub const SINE_STEPS_PER_OCTAVE: f64 = 96.0;
+
+/// Phases per cycle of each steady-state frequency: the peak of a sinusoid read within
+/// 1 − cos(π/32) = 0.48 % (finer than the loop's own 20 samples per cycle at 50 Hz and 1 kHz).
+pub const SINE_SAMPLES_PER_CYCLE: usize = 32;
 
 /// The Euler–Mascheroni constant γ of [`gaussian_peak_factor`].
 const EULER_GAMMA: f64 = 0.577_215_664_901_532_9;
@@ -335,11 +350,16 @@ impl LevelCheck {
             n as f64 / fs,
             cfg.seed
         );
-        self.finish(&drive, fs, 1.0 / fs, what, "random", frf.is_some(), cause)
+        self.finish(&drive, fs, what, "random", frf.is_some(), cause)
     }
 
     /// `cfg`'s sweep at its top level: nominal without `frf`, else predicted from it with
-    /// the rig's `latency` (samples).
+    /// the rig's `latency` (samples). The start from rest (ramp, the hold at f_start and the
+    /// first [`SINE_TIME_DOMAIN_SWEEP_S`] of sweep) goes through the drive integrator sample
+    /// by sample as the loop plays it; the rest of the sweep as its steady state at
+    /// [`SINE_STEPS_PER_OCTAVE`] frequencies per octave, [`SINE_SAMPLES_PER_CYCLE`] phases
+    /// each (the integrator's response to the drive phasor): its cost is the octaves swept,
+    /// not the sweep's duration. Breach times are the sweep's own.
     pub fn sine(
         &self,
         cfg: &SineConfig,
@@ -347,28 +367,63 @@ impl LevelCheck {
         fs: f64,
         latency: usize,
     ) -> Result<LevelPass, VibError> {
+        use core::f64::consts::PI;
         let db = self.site.db;
         let gain = 10f64.powf(db / 20.0);
         // The shortest hold at f_start before the sweep: convergence held for
         // `converge_time_constants` tracking-filter time constants.
         let bw = (cfg.tracking_bandwidth * cfg.f_start).max(0.5);
-        let dwell = cfg.converge_time_constants / (2.0 * core::f64::consts::PI * bw);
+        let dwell = cfg.converge_time_constants / (2.0 * PI * bw);
         let (lo, hi) = (cfg.f_start.min(cfg.f_end), cfg.f_start.max(cfg.f_end));
         let identity = Frf::constant(fs, 4096, (lo, hi), CMatrix6::identity());
-        let nominal = crate::sine::open_loop_drive(cfg, &identity, fs, 0, gain, dwell)?;
-        let peaks = |x: &[[f64; 6]]| -> [f64; 6] {
-            core::array::from_fn(|d| x.iter().map(|v| v[d].abs()).fold(0.0, f64::max))
-        };
-        let (drive, cause) = match frf {
-            None => (nominal, None),
-            Some(h) => {
-                let d = crate::sine::open_loop_drive(cfg, h, fs, latency, gain, dwell)?;
-                let c = cause(&peaks(&d), &peaks(&nominal));
-                (d, c)
+        let h = frf.unwrap_or(&identity);
+        let lat = if frf.is_some() { latency } else { 0 };
+        let sweep_t0 = cfg.schedule.ramp_s.max(1.0 / fs) + dwell;
+        let td_s = sweep_t0 + SINE_TIME_DOMAIN_SWEEP_S;
+        let drive = crate::sine::open_loop_drive(cfg, h, fs, lat, gain, dwell, td_s)?;
+        let home = self.limits.dynamics.table().home().to_vector();
+        let mut sp = DriveSetpoints::new(&drive, fs, home);
+        let mut times: Vec<f64> = (0..sp.setpoints.len()).map(|i| i as f64 / fs).collect();
+        // The rest of the sweep, in steady state.
+        let rate = cfg.octaves_per_minute / 60.0;
+        let dir = if cfg.f_end >= cfg.f_start { 1.0 } else { -1.0 };
+        let f_td = (cfg.f_start * 2f64.powf(dir * rate * SINE_TIME_DOMAIN_SWEEP_S)).clamp(lo, hi);
+        let octaves = (cfg.f_end.clamp(lo, hi) / f_td).log2();
+        let steps = (octaves.abs() * SINE_STEPS_PER_OCTAVE).ceil() as usize;
+        let freqs: Vec<f64> = (0..=steps)
+            .map(|i| f_td * 2f64.powf(octaves * i as f64 / steps.max(1) as f64))
+            .collect();
+        let x = crate::sine::open_loop_phasors(cfg, h, fs, lat, &freqs)?;
+        let wc = 2.0 * PI * DRIVE_CORNER_HZ;
+        if steps > 0 {
+            for (f, xf) in freqs.iter().zip(&x) {
+                let w = 2.0 * PI * f;
+                let g = C::new(wc * wc - w * w, core::f64::consts::SQRT_2 * wc * w).inv();
+                let t_f = sweep_t0 + (f / cfg.f_start).log2().abs() / rate;
+                for m in 0..SINE_SAMPLES_PER_CYCLE {
+                    let th = 2.0 * PI * m as f64 / SINE_SAMPLES_PER_CYCLE as f64;
+                    let e = C::from_polar(gain, th) * g;
+                    let d: [f64; 6] = core::array::from_fn(|k| (xf[k] * e).re);
+                    let v: [f64; 6] = core::array::from_fn(|k| (xf[k] * e * C::new(0.0, w)).re);
+                    sp.setpoints.push(Setpoint {
+                        pose: home + Vector6::from(d),
+                        rates: Vector6::from(v),
+                        accel: Vector6::from(d) * (-w * w),
+                    });
+                    times.push(t_f + m as f64 / (SINE_SAMPLES_PER_CYCLE as f64 * f));
+                }
+            }
+        }
+        let cause = match frf {
+            None => None,
+            Some(_) => {
+                let nominal = crate::sine::open_loop_phasors(cfg, &identity, fs, 0, &freqs)?;
+                let peak = |v: &[crate::spectral::CVector6]| -> [f64; 6] {
+                    core::array::from_fn(|d| v.iter().map(|p| p[d].norm()).fold(0.0, f64::max))
+                };
+                cause(&peak(&x), &peak(&nominal))
             }
         };
-        // Every sample, unless the sweep is longer than the pre-check's bound.
-        let every = drive.len().div_ceil(MAX_SAMPLES - 1).max(1);
         let basis = match frf {
             None => format!(
                 "the sine drive at {db:.3} dB, nominal (a table that tracks its reference: drive = reference)"
@@ -382,36 +437,70 @@ impl LevelCheck {
             .map(|d| format!("{} {}°", DOF_NAMES[d], cfg.phase_deg[d]))
             .collect();
         let what = format!(
-            "{basis}: from rest, {:.2} s ramp and {dwell:.2} s at {} Hz, then the sweep to {} Hz ({:.1} s), phases {}",
+            "{basis}: from rest, {:.2} s ramp and {dwell:.2} s at {} Hz, then the sweep to {} Hz ({:.1} s; its first {SINE_TIME_DOMAIN_SWEEP_S:.0} s sample by sample, then its steady state at {} frequencies), phases {}",
             cfg.schedule.ramp_s,
             cfg.f_start,
             cfg.f_end,
             cfg.sweep_duration(),
+            if steps > 0 { steps + 1 } else { 0 },
             phases.join(", ")
         );
-        self.finish(
-            &drive,
-            fs,
-            every as f64 / fs,
-            what,
-            "sine",
-            frf.is_some(),
-            cause,
-        )
+        let r = self.finish_setpoints(&sp, fs, what, "sine", frf.is_some(), cause);
+        // Breach times of the steady-state part are the sweep's own.
+        let at = |t: f64| {
+            times
+                .get((t * fs).round().max(0.0) as usize)
+                .copied()
+                .unwrap_or(t)
+        };
+        r.map_err(|e| match e {
+            VibError::DriveBeyondTable(mut b) => {
+                b.rejection.time = at(b.rejection.time);
+                for g in b.rejection.detail.groups.iter_mut() {
+                    g.first_time = at(g.first_time);
+                    g.worst_time = at(g.worst_time);
+                }
+                VibError::DriveBeyondTable(b)
+            }
+            other => other,
+        })
     }
 
-    /// The pre-check of `drive`, and the refusal at the level step.
+    /// The pre-check of `drive` (every sample, at `fs`), and the refusal at the level step.
     fn finish(
         &self,
         drive: &[[f64; 6]],
         fs: f64,
-        step: f64,
         what: String,
         test: &'static str,
         identified: bool,
         cause: Option<(usize, f64)>,
     ) -> Result<LevelPass, VibError> {
-        match self.limits.check_every(drive, fs, step, &what) {
+        let home = self.limits.dynamics.table().home().to_vector();
+        let sp = DriveSetpoints::new(drive, fs, home);
+        self.finish_setpoints(&sp, fs, what, test, identified, cause)
+    }
+
+    /// The pre-check of set-points `sp` (every one, at `fs`), and the refusal at the level
+    /// step.
+    fn finish_setpoints(
+        &self,
+        sp: &DriveSetpoints,
+        fs: f64,
+        what: String,
+        test: &'static str,
+        identified: bool,
+        cause: Option<(usize, f64)>,
+    ) -> Result<LevelPass, VibError> {
+        let l = &self.limits;
+        match precheck_reference(
+            sp,
+            &l.dynamics,
+            &l.hydraulics,
+            &what,
+            1.0 / fs,
+            &mut |_, _| {},
+        ) {
             Ok(peaks) => Ok(LevelPass {
                 margin: peaks.margin(&self.limits.dynamics),
                 what,

@@ -885,8 +885,9 @@ pub fn run_sine<R: Rig>(
 /// notch): x_d = g·Re((H⁻¹(f) R(f))_d e^{jφ}), H⁻¹ read from the FRF smoothed as
 /// [`run_sine`] reads it (`latency` samples of pure delay taken out first), from rest: the
 /// gain ramps to `gain` at the schedule's ramp rate at f_start, dwells there `dwell_s`, then
-/// the sweep runs to f_end at the file's rate, the phase advanced as the loop advances it.
-/// What the drive pre-check ([`crate::drive_limits`]) checks. Not real-time safe.
+/// the sweep runs to f_end at the file's rate, the phase advanced as the loop advances it;
+/// at most `max_s`. What the drive pre-check ([`crate::drive_limits`]) checks. Not
+/// real-time safe.
 pub(crate) fn open_loop_drive(
     cfg: &SineConfig,
     frf: &Frf,
@@ -894,6 +895,7 @@ pub(crate) fn open_loop_drive(
     latency: usize,
     gain: f64,
     dwell_s: f64,
+    max_s: f64,
 ) -> Result<Vec<[f64; 6]>, VibError> {
     let dt = 1.0 / fs;
     let (lo, hi) = (cfg.f_start.min(cfg.f_end), cfg.f_start.max(cfg.f_end));
@@ -908,7 +910,7 @@ pub(crate) fn open_loop_drive(
     let half = (FRF_SMOOTHING_HZ / frf.df()).round() as usize;
     let frf = frf.smoothed(half, latency as f64 / fs);
     let ramp_s = cfg.schedule.ramp_s.max(dt);
-    let total_s = ramp_s + dwell_s.max(0.0) + cfg.sweep_duration();
+    let total_s = (ramp_s + dwell_s.max(0.0) + cfg.sweep_duration()).min(max_s);
     let n = (total_s * fs).ceil() as usize + 1;
     let phases: [C; 6] =
         core::array::from_fn(|d| C::from_polar(1.0, cfg.phase_deg[d].to_radians()));
@@ -953,6 +955,37 @@ pub(crate) fn open_loop_drive(
         }
     }
     Ok(out)
+}
+
+/// The drive phasors X = H⁻¹(f) R(f) of the open-loop sweep ([`open_loop_drive`]) at
+/// `frequencies`, from the FRF smoothed as [`run_sine`] reads it.
+pub(crate) fn open_loop_phasors(
+    cfg: &SineConfig,
+    frf: &Frf,
+    fs: f64,
+    latency: usize,
+    frequencies: &[f64],
+) -> Result<Vec<CVector6>, VibError> {
+    let half = (FRF_SMOOTHING_HZ / frf.df()).round() as usize;
+    let frf = frf.smoothed(half, latency as f64 / fs);
+    frequencies
+        .iter()
+        .map(|&f| {
+            let hinv = frf
+                .inverse_at(f)
+                .map(|v| v.0)
+                .ok_or(VibError::FrfNoLine { frequency: f })?;
+            let r = CVector6::from_fn(|d, _| {
+                let a = cfg
+                    .amplitude
+                    .get(d)
+                    .and_then(|t| t.as_ref())
+                    .map_or(0.0, |t| t.at(f));
+                C::from_polar(a, cfg.phase_deg[d].to_radians())
+            });
+            Ok(hinv * r)
+        })
+        .collect()
 }
 
 #[cfg(test)]
