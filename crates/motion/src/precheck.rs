@@ -376,14 +376,17 @@ pub fn precheck_reference(
     let mut keys: Vec<(u8, String)> = Vec::new();
     let mut more = std::collections::BTreeSet::new();
     let mut first: Option<(f64, Breach)> = None;
-    // The samples that broke a limit at full scale, in order, once each.
-    let mut broke: Vec<usize> = Vec::new();
+    // The samples that broke a limit at full scale, once each, with their worst ratio
+    // (workspace and dynamics breaches: infinite).
+    let mut broke: Vec<(usize, f64)> = Vec::new();
     let peaks = sc.run(None, 1.0, progress, &mut |k, t, b: &Breach| {
         if first.is_none() {
             first = Some((t, b.clone()));
         }
-        if broke.last() != Some(&k) {
-            broke.push(k);
+        let r = b.ratio().unwrap_or(f64::INFINITY);
+        match broke.last_mut() {
+            Some(last) if last.0 == k => last.1 = last.1.max(r),
+            _ => broke.push((k, r)),
         }
         let k = b.key();
         match keys.iter().position(|x| *x == k) {
@@ -415,10 +418,12 @@ pub fn precheck_reference(
         return Ok(peaks);
     };
     // Bisection on the scale: 0 is the table at rest at home (every sample the same, so one
-    // tells); the lower end always passes. It runs on the samples that broke at full scale
-    // first (a long drive's bisection costs their number, not the drive's), then the whole
-    // drive is checked at the scale found; should another sample break there, the bisection
-    // runs again on every sample below it.
+    // tells); the lower end always passes. It runs on a few samples first, the worst at
+    // full scale; the whole input is then checked at the scale found, and every sample that
+    // breaks there joins the few for the next round (a long drive's bisection costs a
+    // pass or two over it, not fourteen). After `ROUNDS` rounds it runs on every sample.
+    const FIRST: usize = 256;
+    const ROUNDS: usize = 6;
     let passes = |only: Option<&[usize]>, s: f64| {
         let mut broke = false;
         sc.run(only, s, &mut |_, _| {}, &mut |_, _, _| {
@@ -439,12 +444,27 @@ pub fn precheck_reference(
         lo
     };
     let largest_scale = if passes(Some(&[0]), 0.0) {
-        let lo = bisect(Some(&broke), 0.0, 1.0);
-        Some(if passes(None, lo) {
-            lo
-        } else {
-            bisect(None, 0.0, lo)
-        })
+        broke.sort_by(|a, b| b.1.total_cmp(&a.1));
+        let mut few: Vec<usize> = broke.iter().take(FIRST).map(|b| b.0).collect();
+        let mut found = None;
+        for _ in 0..ROUNDS {
+            few.sort_unstable();
+            few.dedup();
+            let lo = bisect(Some(&few), 0.0, 1.0);
+            let mut more = Vec::new();
+            sc.run(None, lo, &mut |_, _| {}, &mut |k, _, _| {
+                if more.last() != Some(&k) {
+                    more.push(k);
+                }
+                true
+            });
+            if more.is_empty() {
+                found = Some(lo);
+                break;
+            }
+            few.extend(more);
+        }
+        Some(found.unwrap_or_else(|| bisect(None, 0.0, 1.0)))
     } else {
         None
     };
