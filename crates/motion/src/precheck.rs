@@ -376,9 +376,17 @@ pub fn precheck_reference(
     let mut keys: Vec<(u8, String)> = Vec::new();
     let mut more = std::collections::BTreeSet::new();
     let mut first: Option<(f64, Breach)> = None;
-    let peaks = sc.run(1.0, progress, &mut |t, b: &Breach| {
+    // The samples that broke a limit at full scale, once each, with their worst ratio
+    // (workspace and dynamics breaches: infinite).
+    let mut broke: Vec<(usize, f64)> = Vec::new();
+    let peaks = sc.run(None, 1.0, progress, &mut |k, t, b: &Breach| {
         if first.is_none() {
             first = Some((t, b.clone()));
+        }
+        let r = b.ratio().unwrap_or(f64::INFINITY);
+        match broke.last_mut() {
+            Some(last) if last.0 == k => last.1 = last.1.max(r),
+            _ => broke.push((k, r)),
         }
         let k = b.key();
         match keys.iter().position(|x| *x == k) {
@@ -409,26 +417,54 @@ pub fn precheck_reference(
     let Some((time, breach)) = first else {
         return Ok(peaks);
     };
-    // Bisection on the scale: 0 is the table at rest at home; the lower end always passes.
-    let passes = |s: f64| {
+    // Bisection on the scale: 0 is the table at rest at home (every sample the same, so one
+    // tells); the lower end always passes. It runs on a few samples first, the worst at
+    // full scale; the whole input is then checked at the scale found, and every sample that
+    // breaks there joins the few for the next round (a long drive's bisection costs a
+    // pass or two over it, not fourteen). After `ROUNDS` rounds it runs on every sample.
+    const FIRST: usize = 256;
+    const ROUNDS: usize = 6;
+    let passes = |only: Option<&[usize]>, s: f64| {
         let mut broke = false;
-        sc.run(s, &mut |_, _| {}, &mut |_, _| {
+        sc.run(only, s, &mut |_, _| {}, &mut |_, _, _| {
             broke = true;
             false
         });
         !broke
     };
-    let largest_scale = if passes(0.0) {
-        let (mut lo, mut hi) = (0.0f64, 1.0f64);
+    let bisect = |only: Option<&[usize]>, mut lo: f64, mut hi: f64| {
         while hi - lo > 1e-4 * hi.max(1e-6) {
             let mid = 0.5 * (lo + hi);
-            if passes(mid) {
+            if passes(only, mid) {
                 lo = mid;
             } else {
                 hi = mid;
             }
         }
-        Some(lo)
+        lo
+    };
+    let largest_scale = if passes(Some(&[0]), 0.0) {
+        broke.sort_by(|a, b| b.1.total_cmp(&a.1));
+        let mut few: Vec<usize> = broke.iter().take(FIRST).map(|b| b.0).collect();
+        let mut found = None;
+        for _ in 0..ROUNDS {
+            few.sort_unstable();
+            few.dedup();
+            let lo = bisect(Some(&few), 0.0, 1.0);
+            let mut more = Vec::new();
+            sc.run(None, lo, &mut |_, _| {}, &mut |k, _, _| {
+                if more.last() != Some(&k) {
+                    more.push(k);
+                }
+                true
+            });
+            if more.is_empty() {
+                found = Some(lo);
+                break;
+            }
+            few.extend(more);
+        }
+        Some(found.unwrap_or_else(|| bisect(None, 0.0, 1.0)))
     } else {
         None
     };
@@ -455,13 +491,15 @@ struct Scan<'a> {
 }
 
 impl Scan<'_> {
-    /// Every sample at amplitude `scale` about home; each breach goes to `found`, which
-    /// returns false to stop the pass.
+    /// Every sample (or the samples `only`, by index) at amplitude `scale` about home;
+    /// each breach goes to `found` with the sample's index and time, which returns false to
+    /// stop the pass.
     fn run(
         &self,
+        only: Option<&[usize]>,
         scale: f64,
         progress: &mut dyn FnMut(f64, f64),
-        found: &mut dyn FnMut(f64, &Breach) -> bool,
+        found: &mut dyn FnMut(usize, f64, &Breach) -> bool,
     ) -> Peaks {
         let table = self.dynamics.table();
         let limits: [_; 6] = core::array::from_fn(|i| {
@@ -480,7 +518,12 @@ impl Scan<'_> {
         };
         let s = &self.hydraulics.supply;
         let duration = self.traj.duration();
-        'samples: for k in 0..=self.n {
+        let n = self.n;
+        let samples: Box<dyn Iterator<Item = usize> + '_> = match only {
+            Some(o) => Box::new(o.iter().copied().filter(move |k| *k <= n)),
+            None => Box::new(0..=n),
+        };
+        'samples: for k in samples {
             let t = (k as f64 * self.step).min(duration);
             if k % PROGRESS_EVERY == 0 && k > 0 {
                 progress(t, duration);
@@ -495,7 +538,7 @@ impl Scan<'_> {
             let legs = match table.check_pose(&pose) {
                 Ok(l) => l,
                 Err(v) => {
-                    if !found(t, &Breach::Workspace(v)) {
+                    if !found(k, t, &Breach::Workspace(v)) {
                         break 'samples;
                     }
                     peaks.samples += 1;
@@ -507,7 +550,7 @@ impl Scan<'_> {
             let id = match self.dynamics.inverse_dynamics_at(&legs, &pm) {
                 Ok(id) => id,
                 Err(e) => {
-                    if !found(t, &Breach::Dynamics(e)) {
+                    if !found(k, t, &Breach::Dynamics(e)) {
                         break 'samples;
                     }
                     peaks.samples += 1;
@@ -575,7 +618,7 @@ impl Scan<'_> {
                     });
                 }
                 for b in breaches.iter().flatten() {
-                    if !found(t, b) {
+                    if !found(k, t, b) {
                         break 'samples;
                     }
                 }

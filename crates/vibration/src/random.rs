@@ -463,6 +463,26 @@ pub const KURTOSIS_FRAMES: usize = 16;
 /// is a damping ratio near 0.9 (the trim corrects only what the plant and the mixing do
 /// to the calibrated kurtosis).
 const KURTOSIS_TRIM: f64 = 0.02;
+
+impl RandomControl {
+    /// The drive this controller synthesises before it has observed a response (no
+    /// equalisation correction, no notch; the kurtosis shaping as calibrated for the first frame
+    /// and the clip as set): `samples`
+    /// at the constant level gain `gain`, from the first hop. What the drive pre-check
+    /// ([`crate::drive_limits`]) checks before the test plays; the loop's own synthesis, not
+    /// a second one. Not real-time safe (it allocates the result).
+    pub(crate) fn open_loop_drive(&mut self, samples: usize, gain: f64) -> Vec<[f64; 6]> {
+        let mut out = Vec::with_capacity(samples);
+        for _ in 0..samples {
+            if self.syn.needs_frame() {
+                self.synthesise();
+            }
+            out.push(self.syn.next_sample().map(|v| v * gain));
+        }
+        out
+    }
+}
+
 /// Largest shaping coefficient (u + 0.5 u³ gives a kurtosis far beyond the 8 allowed).
 const MAX_SHAPING: f64 = 0.5;
 /// Points of the shaping's calibration, c = 0 … [`MAX_SHAPING`] evenly.
