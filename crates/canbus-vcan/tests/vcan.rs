@@ -628,10 +628,11 @@ fn vcan_commissioning_cycles_faults_and_heartbeat() {
                 d.stats.rpdo_rejected
             ),
         );
-        // CAN FD: one TPDO per SYNC from a drive, TPDO1 and TPDO2 from the sensor/I/O node.
+        // CAN FD: one TPDO per SYNC from a drive, TPDO1, TPDO2 and (with the shipped
+        // deployment's 12 raw array channels) TPDO3 from the sensor/I/O node.
         let per_sync = match d.role() {
             NodeRole::Drive(_) => 1,
-            NodeRole::SensorIo => 2,
+            NodeRole::SensorIo => 3,
         };
         check(
             d.stats.tpdo_sent == per_sync * d.stats.syncs,

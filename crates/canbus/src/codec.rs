@@ -12,7 +12,7 @@ use crate::frame::CanFrame;
 use crate::node::{Actuator, NodeId, NodeRole};
 use crate::profile::{
     self, check_sequence, CommandMode, DriveCommand, DriveFeedback, FaultBits, IoCommand,
-    MessageKind, SensorAccel, SensorFeedback,
+    ArrayAccel, MessageKind, SensorAccel, SensorFeedback,
 };
 
 /// Most nodes on one bus (six drives and the sensor/I/O node fit with room to spare).
@@ -188,6 +188,8 @@ pub enum Decoded {
     SensorFeedback(SensorFeedback),
     /// Sensor/I/O accelerations (TPDO2), with the channel count the deployment configures.
     SensorAccel(SensorAccel),
+    /// Raw control-array channels (TPDO3), the deployment's `array_channels` of them.
+    ArrayAccel(ArrayAccel),
     /// I/O command.
     IoCommand(IoCommand),
 }
@@ -213,9 +215,12 @@ pub struct BusCodec {
     ids: [u8; MAX_NODES],
     /// Specimen channels each node's plan configures (sensor/I/O node; 0 for drives).
     channels: [u8; MAX_NODES],
-    /// Last sequence counter per node and PDO: RPDO1, RPDO2 (master's), TPDO1, TPDO2 (node's).
-    /// Each direction counts on its own, so a bus monitor decoding both sees no false stale.
-    seq: [[Option<u8>; 4]; MAX_NODES],
+    /// Raw array channels each node's plan configures (sensor/I/O node; 0 for drives).
+    array_channels: [u8; MAX_NODES],
+    /// Last sequence counter per node and PDO: RPDO1, RPDO2 (master's), TPDO1, TPDO2, TPDO3
+    /// (node's). Each direction counts on its own, so a bus monitor decoding both sees no
+    /// false stale.
+    seq: [[Option<u8>; 5]; MAX_NODES],
     skipped: u64,
     check_sequence: bool,
 }
@@ -242,16 +247,23 @@ impl BusCodec {
             roles: [None; MAX_NODES],
             ids: [0; MAX_NODES],
             channels: [0; MAX_NODES],
-            seq: [[None; 4]; MAX_NODES],
+            array_channels: [0; MAX_NODES],
+            seq: [[None; 5]; MAX_NODES],
             skipped: 0,
             check_sequence: true,
         };
         // Zipping with the per-node arrays takes at most MAX_NODES nodes.
-        let per_node = c.roles.iter_mut().zip(&mut c.ids).zip(&mut c.channels);
-        for (i, (n, ((role, id), channels))) in bus.nodes.iter().zip(per_node).enumerate() {
+        let per_node = c
+            .roles
+            .iter_mut()
+            .zip(&mut c.ids)
+            .zip(c.channels.iter_mut().zip(&mut c.array_channels));
+        for (i, (n, ((role, id), (channels, array)))) in bus.nodes.iter().zip(per_node).enumerate()
+        {
             *role = Some(n.role);
             *id = n.id.get();
             *channels = n.specimen_channels;
+            *array = n.array_channels;
             let node = i as u8;
             let mut add = |cob: u16, kind: MessageKind| {
                 if let (Some(entry), Some(slot)) = (
@@ -287,6 +299,9 @@ impl BusCodec {
                     add(n.cobs.rpdo[0], MessageKind::IoCommand);
                     add(n.cobs.tpdo[0], MessageKind::SensorFeedback);
                     add(n.cobs.tpdo[1], MessageKind::SensorAccel);
+                    if n.array_channels > 0 {
+                        add(n.cobs.tpdo[2], MessageKind::ArrayAccel);
+                    }
                 }
             }
         }
@@ -327,7 +342,7 @@ impl BusCodec {
     /// Forgets a node's sequence counters (after it reset).
     pub fn reset_sequence(&mut self, role: NodeRole) {
         if let Some(seq) = self.node_index(role).and_then(|i| self.seq.get_mut(i)) {
-            *seq = [None; 4];
+            *seq = [None; 5];
         }
     }
 
@@ -335,7 +350,7 @@ impl BusCodec {
         if !self.check_sequence {
             return Ok(());
         }
-        // Entries are only made for the first MAX_NODES nodes and `slot` is 0..4, so a cell
+        // Entries are only made for the first MAX_NODES nodes and `slot` is 0..5, so a cell
         // is always found.
         let Some(cell) = self
             .seq
@@ -398,6 +413,7 @@ impl BusCodec {
                 | MessageKind::DriveFeedbackPressure
                 | MessageKind::SensorFeedback
                 | MessageKind::SensorAccel
+                | MessageKind::ArrayAccel
                 | MessageKind::IoCommand
         );
         // Service frames (NMT, heartbeat, EMCY, SDO) are classic on every bus; PDOs follow the bus.
@@ -509,6 +525,16 @@ impl BusCodec {
                 }
                 self.seq(e, 3, s.seq)?;
                 Ok(Decoded::SensorAccel(s))
+            }
+            (MessageKind::ArrayAccel, None) => {
+                let configured = self
+                    .array_channels
+                    .get(usize::from(e.node))
+                    .copied()
+                    .unwrap_or(0);
+                let a = profile::decode_array_accel(node, b, configured)?;
+                self.seq(e, 4, a.seq)?;
+                Ok(Decoded::ArrayAccel(a))
             }
             (MessageKind::IoCommand, None) => {
                 let c = profile::decode_io_command(node, b)?;

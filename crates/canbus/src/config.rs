@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use crate::budget::WireFrame;
 use crate::cob::{NodeCobIds, NMT, SYNC_DEFAULT};
 use crate::node::{Actuator, NodeId, NodeRole};
-use crate::profile::{len, CommandMode, MAX_SPECIMEN_CHANNELS};
+use crate::profile::{len, CommandMode, MAX_ARRAY_LINK_CHANNELS, MAX_SPECIMEN_CHANNELS};
 
 /// Classic CAN or CAN FD.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -140,6 +140,11 @@ pub struct NodeConfig {
     /// only on `kind = "sensor_io"`. Its TPDO2 carries them, and is sent with 0 too.
     #[serde(default)]
     pub specimen_channels: Option<i64>,
+    /// Raw channels of the control accelerometer array the sensor/I/O node sends in its
+    /// TPDO3, 0..=12 (absent = 0: no TPDO3); only on `kind = "sensor_io"`. The deployment
+    /// requires it to equal its `[[accelerometer]]` count.
+    #[serde(default)]
+    pub array_channels: Option<i64>,
     /// Standard profile of the node ("cia408", "cia406", "cia401", "cia404"); absent for
     /// the project's own drives. A deployment is standard when its nodes have one.
     #[serde(default)]
@@ -322,6 +327,8 @@ pub struct NodePlan {
     pub cobs: NodeCobIds,
     /// Specimen accelerometer channels its TPDO2 carries (sensor/I/O node; 0 for drives).
     pub specimen_channels: u8,
+    /// Raw control-array channels its TPDO3 carries (sensor/I/O node; 0 = no TPDO3).
+    pub array_channels: u8,
 }
 
 /// One frame of the cyclic message set.
@@ -492,6 +499,9 @@ fn cyclic_frames(
                 push("RPDO1", n.cobs.rpdo[0], pdo(len::IO_COMMAND), 1.0);
                 push("TPDO1", n.cobs.tpdo[0], pdo(len::SENSOR_FEEDBACK), 1.0);
                 push("TPDO2", n.cobs.tpdo[1], pdo(len::SENSOR_ACCEL), 1.0);
+                if n.array_channels > 0 {
+                    push("TPDO3", n.cobs.tpdo[2], pdo(len::ARRAY_ACCEL), 1.0);
+                }
             }
         }
         push(
@@ -926,6 +936,26 @@ impl CanConfig {
                         )
                     })?,
             };
+            let array_channels = match (role, n.array_channels) {
+                (_, None) => 0,
+                (NodeRole::Drive(_), Some(c)) => {
+                    return Err(err(
+                        format!("{at}.array_channels"),
+                        c,
+                        "only the sensor/I/O node (kind = \"sensor_io\") has array channels",
+                    ))
+                }
+                (NodeRole::SensorIo, Some(c)) => u8::try_from(c)
+                    .ok()
+                    .filter(|c| usize::from(*c) <= MAX_ARRAY_LINK_CHANNELS)
+                    .ok_or_else(|| {
+                        err(
+                            format!("{at}.array_channels"),
+                            c,
+                            format!("must be 0..={MAX_ARRAY_LINK_CHANNELS}"),
+                        )
+                    })?,
+            };
             let cobs = n.cob_id.apply(NodeCobIds::predefined(id));
             for (name, c) in cobs.all() {
                 check_cob(&format!("{at}.cob_id.{name}"), c)?;
@@ -936,6 +966,7 @@ impl CanConfig {
                 id,
                 cobs,
                 specimen_channels,
+                array_channels,
             });
         }
         if let Some(missing) = Actuator::ALL

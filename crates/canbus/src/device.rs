@@ -23,8 +23,9 @@ use crate::node::{NodeId, NodeRole};
 use crate::od::{self, Access, OdEntry, PdoDir};
 use crate::profile::{
     self, check_sequence, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState,
-    DriveTarget, FaultBits, IoInputs, IoOutputs, MessageKind, SensorAccel, SensorFeedback,
-    Setpoint, StatusWord, MAX_SPECIMEN_CHANNELS,
+    ArrayAccel, DriveTarget, FaultBits, IoInputs, IoOutputs, MessageKind, SensorAccel,
+    SensorFeedback,
+    Setpoint, StatusWord, MAX_ARRAY_LINK_CHANNELS, MAX_SPECIMEN_CHANNELS,
 };
 use crate::sdo::{self, abort, ObjAddr, SdoRequest, SdoResponse};
 use crate::transport::{Transport, TransportError};
@@ -118,6 +119,7 @@ pub struct Device {
     external: Option<ExternalFeedback>,
     external_sensor: Option<ExternalSensor>,
     specimen_channels: u8,
+    array_channels: u8,
     inputs_set: u8,
     inputs_clear: u8,
     /// The input word last sent (sensor/I/O node), and a word frozen by fault injection.
@@ -136,6 +138,7 @@ pub struct Device {
     fb_drive: DriveFeedback,
     fb_sensor: SensorFeedback,
     fb_accel: SensorAccel,
+    fb_array: ArrayAccel,
     /// Last decode error of an RPDO.
     pub last_error: Option<DecodeError>,
     /// Counters.
@@ -165,6 +168,9 @@ pub struct ExternalSensor {
     /// Specimen accelerometers 1..8, counts of 1 mg (TPDO2); only the node plan's
     /// `specimen_channels` first ones are sent, the rest go out as 0.
     pub specimen: [i16; MAX_SPECIMEN_CHANNELS],
+    /// Raw control-array channels 1..12, counts of 1 mg (TPDO3); only the node plan's
+    /// `array_channels` first ones are sent, the rest go out as 0.
+    pub array: [i16; MAX_ARRAY_LINK_CHANNELS],
 }
 
 const RPDO_TIMEOUT_SYNCS: u32 = 3;
@@ -208,6 +214,7 @@ impl Device {
             external: None,
             external_sensor: None,
             specimen_channels: plan.specimen_channels,
+            array_channels: plan.array_channels,
             inputs_set: 0,
             inputs_clear: 0,
             inputs_sent: 0,
@@ -242,6 +249,10 @@ impl Device {
                 channels: 0,
                 angular: [0; 3],
                 specimen: [0; MAX_SPECIMEN_CHANNELS],
+            },
+            fb_array: ArrayAccel {
+                seq: 0,
+                channels: [0; MAX_ARRAY_LINK_CHANNELS],
             },
             last_error: None,
             stats: DeviceStats::default(),
@@ -1093,8 +1104,19 @@ impl Device {
                         *to = *from;
                     }
                 }
+                let fitted = usize::from(self.array_channels).min(MAX_ARRAY_LINK_CHANNELS);
+                let mut r = ArrayAccel {
+                    seq: self.tx_seq,
+                    channels: [0; MAX_ARRAY_LINK_CHANNELS],
+                };
+                if let Some(e) = self.external_sensor {
+                    for (to, from) in r.channels.iter_mut().zip(&e.array).take(fitted) {
+                        *to = *from;
+                    }
+                }
                 self.fb_sensor = s;
                 self.fb_accel = a;
+                self.fb_array = r;
                 self.od_set(at(0x2001, 2), u32::from(s.seq));
                 self.od_set(at(0x6000, 1), u32::from(s.inputs.0));
                 for (k, v) in (1u8..).zip(s.accel) {
@@ -1108,6 +1130,9 @@ impl Device {
                 }
                 for (k, v) in (1u8..).zip(a.specimen) {
                     self.od_set(at(0x2103, k), u32::from(v as u16));
+                }
+                for (k, v) in (1u8..).zip(r.channels) {
+                    self.od_set(at(0x2105, k), u32::from(v as u16));
                 }
             }
         }
@@ -1239,7 +1264,16 @@ impl Device {
             }
             NodeRole::SensorIo => match num {
                 0 => profile::encode_sensor_feedback(self.role, &self.fb_sensor, buf).ok(),
-                _ => profile::encode_sensor_accel(self.role, &self.fb_accel, buf).ok(),
+                1 => profile::encode_sensor_accel(self.role, &self.fb_accel, buf).ok(),
+                // No array channels configured: the node sends no TPDO3.
+                _ if self.array_channels == 0 => None,
+                _ => profile::encode_array_accel(
+                    self.role,
+                    &self.fb_array,
+                    self.array_channels,
+                    buf,
+                )
+                .ok(),
             },
         }
     }

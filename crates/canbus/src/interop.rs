@@ -254,6 +254,21 @@ static SENSOR_ACCEL: [Signal; 13] = [
     specimen("Specimen7", 160),
     specimen("Specimen8", 176),
 ];
+static ARRAY_ACCEL: [Signal; 13] = [
+    raw("Seq", 0, 8),
+    specimen("Array1", 8),
+    specimen("Array2", 24),
+    specimen("Array3", 40),
+    specimen("Array4", 56),
+    specimen("Array5", 72),
+    specimen("Array6", 88),
+    specimen("Array7", 104),
+    specimen("Array8", 120),
+    specimen("Array9", 136),
+    specimen("Array10", 152),
+    specimen("Array11", 168),
+    specimen("Array12", 184),
+];
 static IO_COMMAND: [Signal; 4] = [
     raw("Seq", 0, 8),
     raw("LowPressureStage", 8, 1),
@@ -305,6 +320,7 @@ pub fn layouts(role: NodeRole, mode: CommandMode, fd: bool) -> Vec<Layout> {
                 &SENSOR_FEEDBACK[..],
             ),
             l(K::SensorAccel, Tx, 1, len::SENSOR_ACCEL, &SENSOR_ACCEL[..]),
+            l(K::ArrayAccel, Tx, 2, len::ARRAY_ACCEL, &ARRAY_ACCEL[..]),
         ],
         (NodeRole::Drive(_), _, _) => {
             let mut v = vec![match (mode, fd) {
@@ -393,6 +409,7 @@ fn suffix(kind: MessageKind) -> &'static str {
         MessageKind::DriveFeedbackPressure => "PressureFeedback",
         MessageKind::SensorFeedback => "Feedback",
         MessageKind::SensorAccel => "AccelFeedback",
+        MessageKind::ArrayAccel => "ArrayFeedback",
         MessageKind::IoCommand => "Command",
         MessageKind::Heartbeat => "Heartbeat",
         MessageKind::Emcy => "Emcy",

@@ -21,7 +21,7 @@ use crate::node::{Actuator, NodeRole};
 use crate::od::{self, PdoDir};
 use crate::profile::{
     self, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState, DriveTarget,
-    IoCommand, IoOutputs, SensorAccel, SensorFeedback, Setpoint,
+    ArrayAccel, IoCommand, IoOutputs, SensorAccel, SensorFeedback, Setpoint,
 };
 use crate::sdo::{self, ObjAddr, SdoError, SdoResponse};
 use crate::transport::{BusState, Received, Transport, TransportError, TransportErrorKind};
@@ -128,10 +128,14 @@ struct Slot {
     state: Option<DriveState>,
     sensor: Option<SensorFeedback>,
     sensor_accel: Option<SensorAccel>,
+    array_accel: Option<ArrayAccel>,
     /// TPDO1 arrived this cycle.
     fresh: bool,
     /// TPDO2 arrived this cycle (nodes that send two, [`two_tpdos`]).
     fresh2: bool,
+    /// TPDO3 (the raw array channels) arrived this cycle (a sensor node with
+    /// `array_channels` > 0).
+    fresh3: bool,
     missed: u64,
     /// TPDO1 frames seen since the last SYNC (accepted or rejected as stale), and whether a
     /// counter among them was out of order.
@@ -233,8 +237,10 @@ impl BusMaster {
                 state: None,
                 sensor: None,
                 sensor_accel: None,
+                array_accel: None,
                 fresh: false,
                 fresh2: false,
+                fresh3: false,
                 missed: 0,
                 tpdo1_frames: 0,
                 tpdo1_disorder: false,
@@ -335,6 +341,11 @@ impl BusMaster {
         self.slot(NodeRole::SensorIo).and_then(|s| s.sensor_accel)
     }
 
+    /// The sensor/I/O node's latest raw array channels (TPDO3), if it sends them.
+    pub fn array_accel(&self) -> Option<ArrayAccel> {
+        self.slot(NodeRole::SensorIo).and_then(|s| s.array_accel)
+    }
+
     /// Latest NMT state a node reported.
     pub fn nmt_state(&self, role: NodeRole) -> Option<NmtState> {
         self.slot(role).and_then(|s| s.nmt)
@@ -408,6 +419,7 @@ impl BusMaster {
         for s in &mut self.slots {
             s.fresh = false;
             s.fresh2 = false;
+            s.fresh3 = false;
             if s.tpdo1_frames > 1 && s.tpdo1_disorder {
                 s.duplicate_cycles = s.duplicate_cycles.saturating_add(1);
                 if s.duplicate_cycles == DUPLICATE_CYCLES {
@@ -517,7 +529,7 @@ impl BusMaster {
     }
 
     fn complete_slot(&self, s: &Slot) -> bool {
-        s.fresh && (!two_tpdos(self.fd, s.plan.role) || s.fresh2)
+        feedback_complete(self.fd, s)
     }
 
     /// True when every node that should answer this cycle has.
@@ -647,6 +659,12 @@ impl BusMaster {
                     s.fresh2 = true;
                 }
             }
+            Decoded::ArrayAccel(aa) => {
+                if let Some(s) = self.slot_mut(NodeRole::SensorIo) {
+                    s.array_accel = Some(aa);
+                    s.fresh3 = true;
+                }
+            }
             _ => {}
         }
     }
@@ -698,8 +716,7 @@ impl BusMaster {
         for (i, s) in self.slots.iter_mut().enumerate() {
             let expects =
                 s.nmt == Some(NmtState::Operational) && !s.needs_commissioning && !s.hb_lost;
-            let two = two_tpdos(fd, s.plan.role);
-            if expects && !(s.fresh && (!two || s.fresh2)) {
+            if expects && !feedback_complete(fd, s) {
                 missing |= 1 << i.min(15);
                 s.missed += 1;
                 self.stats.missed_frames += 1;
@@ -910,6 +927,14 @@ impl BusMaster {
 
 /// True if the node answers each SYNC with two TPDOs: a drive on classic CAN (feedback and
 /// pressures) and the sensor/I/O node (feedback and accelerations).
+/// The node's feedback of this cycle is whole: TPDO1, TPDO2 where it sends two, TPDO3 where
+/// the sensor node sends the raw array channels.
+fn feedback_complete(fd: bool, s: &Slot) -> bool {
+    s.fresh
+        && (!two_tpdos(fd, s.plan.role) || s.fresh2)
+        && (s.plan.array_channels == 0 || s.fresh3)
+}
+
 fn two_tpdos(fd: bool, role: NodeRole) -> bool {
     match role {
         NodeRole::Drive(_) => !fd,

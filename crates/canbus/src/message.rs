@@ -31,6 +31,8 @@ pub enum MessageKind {
     SensorFeedback,
     /// Sensor/I/O TPDO2: platform angular accelerations and specimen accelerometers.
     SensorAccel,
+    /// Sensor/I/O TPDO3: the raw channels of the control accelerometer array.
+    ArrayAccel,
     /// Sensor/I/O RPDO1: digital outputs.
     IoCommand,
 }
@@ -51,6 +53,7 @@ impl MessageKind {
             MessageKind::DriveFeedbackPressure => "drive pressure feedback (TPDO2)",
             MessageKind::SensorFeedback => "sensor feedback (TPDO1)",
             MessageKind::SensorAccel => "sensor accelerations (TPDO2)",
+            MessageKind::ArrayAccel => "array channels (TPDO3)",
             MessageKind::IoCommand => "I/O command (RPDO1)",
         }
     }

@@ -145,6 +145,22 @@ static SENSOR_TPDO2: [u32; 13] = [
     map(0x2103, 7, 16),
     map(0x2103, 8, 16),
 ];
+/// TPDO3: the counter and the 12 raw array channels (sent only with `array_channels` > 0).
+static SENSOR_TPDO3: [u32; 13] = [
+    SEQ_TX,
+    map(0x2105, 1, 16),
+    map(0x2105, 2, 16),
+    map(0x2105, 3, 16),
+    map(0x2105, 4, 16),
+    map(0x2105, 5, 16),
+    map(0x2105, 6, 16),
+    map(0x2105, 7, 16),
+    map(0x2105, 8, 16),
+    map(0x2105, 9, 16),
+    map(0x2105, 10, 16),
+    map(0x2105, 11, 16),
+    map(0x2105, 12, 16),
+];
 static SENSOR_RPDO: [u32; 2] = [SEQ_RX, map(0x6200, 1, 8)];
 
 /// Specimen channels fitted (0x2104:00), mapped into the sensor/I/O node's TPDO2.
@@ -220,7 +236,7 @@ pub fn pdo_set(role: NodeRole, mode: CommandMode, fd: bool) -> ([Option<PdoSpec>
             rx(0, &SENSOR_RPDO[..]),
             tx(0, &SENSOR_TPDO[..]),
             tx(1, &SENSOR_TPDO2[..]),
-            None,
+            tx(2, &SENSOR_TPDO3[..]),
         ],
     };
     let n = v.iter().filter(|p| p.is_some()).count();
@@ -476,7 +492,7 @@ const fn p(
 use DataType::{Integer16 as I16, Integer32 as I32, Unsigned16 as U16, Unsigned8 as U8};
 
 /// The application objects of each node type (`drive` = valve drive, else sensor/I/O).
-static PROFILE: [Profile; 37] = [
+static PROFILE: [Profile; 49] = [
     p(
         true,
         0x2001,
@@ -754,6 +770,114 @@ static PROFILE: [Profile; 37] = [
         8,
         "Specimen acceleration",
         "Specimen acceleration 8",
+        I16,
+        Access::Ro,
+    ),
+    p(
+        false,
+        0x2105,
+        1,
+        "Array acceleration",
+        "Array acceleration 1",
+        I16,
+        Access::Ro,
+    ),
+    p(
+        false,
+        0x2105,
+        2,
+        "Array acceleration",
+        "Array acceleration 2",
+        I16,
+        Access::Ro,
+    ),
+    p(
+        false,
+        0x2105,
+        3,
+        "Array acceleration",
+        "Array acceleration 3",
+        I16,
+        Access::Ro,
+    ),
+    p(
+        false,
+        0x2105,
+        4,
+        "Array acceleration",
+        "Array acceleration 4",
+        I16,
+        Access::Ro,
+    ),
+    p(
+        false,
+        0x2105,
+        5,
+        "Array acceleration",
+        "Array acceleration 5",
+        I16,
+        Access::Ro,
+    ),
+    p(
+        false,
+        0x2105,
+        6,
+        "Array acceleration",
+        "Array acceleration 6",
+        I16,
+        Access::Ro,
+    ),
+    p(
+        false,
+        0x2105,
+        7,
+        "Array acceleration",
+        "Array acceleration 7",
+        I16,
+        Access::Ro,
+    ),
+    p(
+        false,
+        0x2105,
+        8,
+        "Array acceleration",
+        "Array acceleration 8",
+        I16,
+        Access::Ro,
+    ),
+    p(
+        false,
+        0x2105,
+        9,
+        "Array acceleration",
+        "Array acceleration 9",
+        I16,
+        Access::Ro,
+    ),
+    p(
+        false,
+        0x2105,
+        10,
+        "Array acceleration",
+        "Array acceleration 10",
+        I16,
+        Access::Ro,
+    ),
+    p(
+        false,
+        0x2105,
+        11,
+        "Array acceleration",
+        "Array acceleration 11",
+        I16,
+        Access::Ro,
+    ),
+    p(
+        false,
+        0x2105,
+        12,
+        "Array acceleration",
+        "Array acceleration 12",
         I16,
         Access::Ro,
     ),

@@ -69,6 +69,11 @@ pub const ANGULAR_ACCEL_LIMIT: i16 = 32_000;
 pub const SPECIMEN_ACCEL_LIMIT: i16 = 32_000;
 /// Specimen accelerometer channels the sensor/I/O node's TPDO2 carries at most.
 pub const MAX_SPECIMEN_CHANNELS: usize = 8;
+/// Most raw control-array channels the sensor/I/O node's TPDO3 carries (four triaxial
+/// accelerometers; the 13 mapping entries of the node hold its counter and 12 channels).
+pub const MAX_ARRAY_LINK_CHANNELS: usize = 12;
+/// |array channel| limit in counts (1 mg): 32 g, as the specimen channels.
+pub const ARRAY_ACCEL_LIMIT: i16 = 32_000;
 
 // --- control and status words ---------------------------------------------------------------
 
@@ -489,6 +494,28 @@ impl SensorAccel {
     }
 }
 
+/// Sensor/I/O TPDO3 content: the raw channels of the control accelerometer array (the
+/// deployment's `[[accelerometer]]` entries, in their order), from which the controller
+/// reconstructs the control point (`shaketable_vibration::array`).
+///
+/// Sent every SYNC right after TPDO2, with the same sequence number, when the deployment
+/// configures `array_channels` > 0; the master checks its counter in a slot of its own.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct ArrayAccel {
+    /// Node's sequence counter, the same as the TPDO1 of this SYNC.
+    pub seq: u8,
+    /// Channels 1..12, counts of 1 mg (specific force along each sensitive axis); those
+    /// beyond the configured `array_channels` are 0.
+    pub channels: [i16; MAX_ARRAY_LINK_CHANNELS],
+}
+
+impl ArrayAccel {
+    /// The channels in m/s² (specific force along each channel's axis).
+    pub fn channels_mps2(&self) -> [f64; MAX_ARRAY_LINK_CHANNELS] {
+        self.channels.map(|a| f64::from(a) * ACCEL_MPS2_PER_COUNT)
+    }
+}
+
 /// Sensor/I/O RPDO content.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct IoCommand {
@@ -522,6 +549,8 @@ pub mod len {
     pub const SENSOR_ACCEL: usize = 24;
     /// I/O command.
     pub const IO_COMMAND: usize = 2;
+    /// Raw array channels, TPDO3 (CAN FD only; 1 + 24 used, padded to the FD length 32).
+    pub const ARRAY_ACCEL: usize = 32;
 }
 
 // The decoders read the payload as its layout's fixed-size array (`need`) and the encoders
@@ -1015,6 +1044,88 @@ pub fn decode_sensor_accel(node: NodeRole, b: &[u8]) -> Result<SensorAccel, Deco
         channels,
         angular,
         specimen,
+    })
+}
+
+/// Field names of the raw array channels, numbered from 1 as the `[[accelerometer]]`
+/// entries (and the sub-indices of object 0x2105 and the DBC signals `Array1` … `Array12`).
+pub const ARRAY_FIELDS: [&str; MAX_ARRAY_LINK_CHANNELS] = [
+    "array_1", "array_2", "array_3", "array_4", "array_5", "array_6", "array_7", "array_8",
+    "array_9", "array_10", "array_11", "array_12",
+];
+
+/// Encodes the raw array channels (TPDO3, 32 bytes, CAN FD) of a node configured with
+/// `channels` array channels: checks `channels` ≤ [`MAX_ARRAY_LINK_CHANNELS`], each fitted
+/// channel's range and that those beyond are 0. Allocation-free.
+pub fn encode_array_accel(
+    node: NodeRole,
+    a: &ArrayAccel,
+    channels: u8,
+    out: &mut [u8; 64],
+) -> Result<usize, EncodeError> {
+    if usize::from(channels) > MAX_ARRAY_LINK_CHANNELS {
+        return Err(EncodeError::OutOfRange {
+            node,
+            field: "array_channels",
+            value: f64::from(channels),
+        });
+    }
+    out[..len::ARRAY_ACCEL].fill(0);
+    out[0] = a.seq;
+    let fields = a.channels.iter().zip(ARRAY_FIELDS).enumerate();
+    for (dst, (i, (v, field))) in out[1..25].as_chunks_mut::<2>().0.iter_mut().zip(fields) {
+        let limit = if i < usize::from(channels) {
+            i64::from(ARRAY_ACCEL_LIMIT)
+        } else {
+            0
+        };
+        check_range_err(node, field, i64::from(*v), limit)?;
+        *dst = v.to_le_bytes();
+    }
+    Ok(len::ARRAY_ACCEL)
+}
+
+/// Decodes the raw array channels (TPDO3) of a node configured with `channels` array
+/// channels: each fitted channel within ±[`ARRAY_ACCEL_LIMIT`] (field `array_<n>`), a
+/// channel beyond `channels` or a padding byte (25..32) that is not 0 is
+/// [`DecodeError::Reserved`] naming it; a `channels` above [`MAX_ARRAY_LINK_CHANNELS`] is
+/// out of range (`array_channels`). Allocation-free.
+pub fn decode_array_accel(
+    node: NodeRole,
+    b: &[u8],
+    channels: u8,
+) -> Result<ArrayAccel, DecodeError> {
+    let b: &[u8; len::ARRAY_ACCEL] = need(node, MessageKind::ArrayAccel, b)?;
+    range_i(
+        node,
+        "array_channels",
+        i64::from(channels),
+        MAX_ARRAY_LINK_CHANNELS as i64,
+    )?;
+    let mut out = [0i16; MAX_ARRAY_LINK_CHANNELS];
+    let fields = out.iter_mut().zip(ARRAY_FIELDS).enumerate();
+    for (bytes, (i, (a, field))) in b[1..25].as_chunks::<2>().0.iter().zip(fields) {
+        *a = i16::from_le_bytes(*bytes);
+        if i < usize::from(channels) {
+            range_i(node, field, i64::from(*a), i64::from(ARRAY_ACCEL_LIMIT))?;
+        } else if *a != 0 {
+            return Err(DecodeError::Reserved {
+                node,
+                field,
+                value: u32::from(u16::from_le_bytes(*bytes)),
+            });
+        }
+    }
+    if let Some(p) = b[25..].iter().find(|p| **p != 0) {
+        return Err(DecodeError::Reserved {
+            node,
+            field: "padding",
+            value: u32::from(*p),
+        });
+    }
+    Ok(ArrayAccel {
+        seq: b[0],
+        channels: out,
     })
 }
 

@@ -1,6 +1,6 @@
 //! Property tests of the codec: every message type survives encode → frame → decode unchanged
 //! (both command modes, classic and CAN FD), and decoding arbitrary bytes never panics; each
-//! rejection of the sensor accelerations frame names its field.
+//! rejection of the sensor accelerations and array channels frames names its field.
 
 use proptest::prelude::*;
 
@@ -9,10 +9,11 @@ use shaketable_canbus::codec::{
 };
 use shaketable_canbus::config::{check_deployment, BusPlan};
 use shaketable_canbus::profile::{
-    self, len, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState, FaultBits,
+    self, len, ArrayAccel, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState, FaultBits,
     IoCommand, IoInputs, IoOutputs, MessageKind, SensorAccel, SensorFeedback, Setpoint, StatusWord,
     ACCEL_LIMIT, ANGULAR_ACCEL_LIMIT, FORCE_LIMIT, MAX_SPECIMEN_CHANNELS, POSE_LIMIT,
-    POSITION_LIMIT, PRESSURE_LIMIT, SPECIMEN_ACCEL_LIMIT, SPOOL_FULL_SCALE,
+    POSITION_LIMIT, PRESSURE_LIMIT, SPECIMEN_ACCEL_LIMIT, SPOOL_FULL_SCALE, ARRAY_ACCEL_LIMIT,
+    MAX_ARRAY_LINK_CHANNELS,
 };
 use shaketable_canbus::sdo::{self, ObjAddr, SdoRequest, SdoResponse};
 use shaketable_canbus::{Actuator, CanFrame, NodeRole};
@@ -528,4 +529,157 @@ fn sensor_accel_with_another_channel_count_than_configured_is_rejected() {
             ..
         })
     ));
+}
+
+// --- the raw control-array channels (sensor/I/O TPDO3) ----------------------------------------
+
+/// The FD bus with the sensor/I/O node configured for `channels` raw array channels.
+fn bus_with_array(channels: u8) -> BusPlan {
+    let mut b = bus(true);
+    for n in &mut b.nodes {
+        if n.role == NodeRole::SensorIo {
+            n.array_channels = channels;
+        }
+    }
+    b
+}
+
+fn array_accel() -> impl Strategy<Value = (ArrayAccel, u8)> {
+    (
+        any::<u8>(),
+        0..=MAX_ARRAY_LINK_CHANNELS as u8,
+        prop::array::uniform12(-ARRAY_ACCEL_LIMIT..=ARRAY_ACCEL_LIMIT),
+    )
+        .prop_map(|(seq, n, mut channels)| {
+            for c in channels.iter_mut().skip(usize::from(n)) {
+                *c = 0;
+            }
+            (ArrayAccel { seq, channels }, n)
+        })
+}
+
+proptest! {
+    /// encode → decode (profile and the bus codec with the deployment's `array_channels`)
+    /// gives the frame back, every channel exactly 1 mg per count.
+    #[test]
+    fn array_accel_round_trips((a, n) in array_accel()) {
+        let io = NodeRole::SensorIo;
+        let mut b = [0u8; 64];
+        let l = profile::encode_array_accel(io, &a, n, &mut b).unwrap();
+        prop_assert_eq!(l, len::ARRAY_ACCEL);
+        prop_assert_eq!(profile::decode_array_accel(io, &b[..l], n).unwrap(), a);
+        // TPDO3 of node 16: 0x380 + 16. Without channels the codec has no TPDO3 at all.
+        let got = BusCodec::new(&bus_with_array(n), CommandMode::Spool, 0x080)
+            .without_sequence_check()
+            .decode(&frame(0x390, &b[..l], true));
+        if n > 0 {
+            prop_assert_eq!(got.unwrap(), Decoded::ArrayAccel(a));
+        } else {
+            prop_assert_eq!(got, Err(DecodeError::UnknownCobId { cob_id: 0x390 }));
+        }
+        for (v, c) in a.channels_mps2().iter().zip(a.channels) {
+            prop_assert_eq!(*v, f64::from(c) * profile::ACCEL_MPS2_PER_COUNT);
+        }
+    }
+
+    /// Arbitrary bytes never panic the TPDO3 decoder, at any configured count.
+    #[test]
+    fn array_accel_decode_never_panics(b in prop::collection::vec(any::<u8>(), 0..=64), n in any::<u8>()) {
+        let _ = profile::decode_array_accel(NodeRole::SensorIo, &b, n);
+    }
+}
+
+/// Every out-of-range field of TPDO3 is refused by its name: each of the 12 channels past
+/// ±32 g, each channel beyond the configured count that is not 0, the padding, the length,
+/// a configured count past 12 (decode and encode alike).
+#[test]
+fn array_accel_errors_name_their_field() {
+    let io = NodeRole::SensorIo;
+    let put = |b: &mut [u8; 64], k: usize, v: i16| {
+        b[1 + 2 * k..3 + 2 * k].copy_from_slice(&v.to_le_bytes())
+    };
+    let ok = [0u8; 64];
+    assert!(profile::decode_array_accel(io, &ok[..32], 12).is_ok());
+    for k in 0..MAX_ARRAY_LINK_CHANNELS {
+        let field = profile::ARRAY_FIELDS[k];
+        assert_eq!(field, format!("array_{}", k + 1));
+        for v in [ARRAY_ACCEL_LIMIT + 1, -ARRAY_ACCEL_LIMIT - 1] {
+            let mut b = ok;
+            put(&mut b, k, v);
+            assert_eq!(
+                profile::decode_array_accel(io, &b[..32], 12),
+                Err(DecodeError::OutOfRange {
+                    node: io,
+                    field,
+                    value: i64::from(v)
+                })
+            );
+            let mut a = ArrayAccel {
+                seq: 0,
+                channels: [0; 12],
+            };
+            a.channels[k] = v;
+            let mut out = [0u8; 64];
+            assert!(matches!(
+                profile::encode_array_accel(io, &a, 12, &mut out),
+                Err(EncodeError::OutOfRange { field: f, .. }) if f == field
+            ));
+        }
+        // Beyond the configured count (k channels fitted): must be 0.
+        let mut b = ok;
+        put(&mut b, k, 5);
+        assert_eq!(
+            profile::decode_array_accel(io, &b[..32], k as u8),
+            Err(DecodeError::Reserved {
+                node: io,
+                field,
+                value: 5
+            })
+        );
+        // Within the range limit exactly: taken.
+        let mut b = ok;
+        put(&mut b, k, -ARRAY_ACCEL_LIMIT);
+        assert!(profile::decode_array_accel(io, &b[..32], 12).is_ok());
+    }
+    let mut b = ok;
+    b[31] = 1;
+    assert_eq!(
+        profile::decode_array_accel(io, &b[..32], 12),
+        Err(DecodeError::Reserved {
+            node: io,
+            field: "padding",
+            value: 1
+        })
+    );
+    assert_eq!(
+        profile::decode_array_accel(io, &ok[..24], 12),
+        Err(DecodeError::WrongLength {
+            node: io,
+            message: MessageKind::ArrayAccel,
+            expected: 32,
+            got: 24
+        })
+    );
+    assert!(matches!(
+        profile::decode_array_accel(io, &ok[..32], 13),
+        Err(DecodeError::OutOfRange {
+            field: "array_channels",
+            value: 13,
+            ..
+        })
+    ));
+    let a = ArrayAccel {
+        seq: 0,
+        channels: [0; 12],
+    };
+    let mut out = [0u8; 64];
+    assert!(matches!(
+        profile::encode_array_accel(io, &a, 13, &mut out),
+        Err(EncodeError::OutOfRange {
+            field: "array_channels",
+            ..
+        })
+    ));
+    let e = profile::decode_array_accel(io, &ok[..24], 12).unwrap_err();
+    assert!(e.to_string().contains("array channels (TPDO3)"), "{e}");
 }

@@ -83,6 +83,44 @@ fn specimen_channels_are_read_and_checked() {
     }
 }
 
+/// `array_channels` (the raw control-array channels on the sensor node's TPDO3): read,
+/// 0..=12, only on the sensor/I/O node; with channels the bus-load table has the 32-byte
+/// TPDO3, without them it has none.
+#[test]
+fn array_channels_are_read_and_checked() {
+    let set = |n: &str| with("array_channels = 12\n", &format!("array_channels = {n}\n"));
+    let tpdo3 = |plan: &shaketable_canbus::config::NetworkPlan| {
+        plan.cyclic_frames(&plan.buses[1])
+            .iter()
+            .filter(|f| f.label == "IO TPDO3")
+            .count()
+    };
+    let (plan, load) = check_deployment(DEFAULT).unwrap();
+    let io = plan.buses[1].nodes.iter().find(|n| n.name == "IO").unwrap();
+    assert_eq!(io.array_channels, 12);
+    assert!(plan.buses[0].nodes.iter().all(|n| n.array_channels == 0));
+    assert_eq!(tpdo3(&plan), 1);
+    // 32 bytes at 1M/5M: 33 nominal bits + 359 data bits = 104.8 µs a cycle on can1.
+    let with_array = load.buses[1].busy_us_per_cycle;
+    let (plan, load) = check_deployment(&with("array_channels = 12\n", "")).unwrap();
+    let io = plan.buses[1].nodes.iter().find(|n| n.name == "IO").unwrap();
+    assert_eq!(io.array_channels, 0, "absent = 0");
+    assert_eq!(tpdo3(&plan), 0);
+    let d = with_array - load.buses[1].busy_us_per_cycle;
+    assert!((d - 104.8).abs() < 1e-9, "TPDO3 costs {d} µs");
+    for (text, want) in [
+        (set("13"), "can.node[6].array_channels = 13: must be 0..=12"),
+        (set("-1"), "can.node[6].array_channels = -1: must be 0..=12"),
+        (
+            with("node_id = 1\n", "node_id = 1\narray_channels = 6\n"),
+            "can.node[0].array_channels = 6: only the sensor/I/O node",
+        ),
+    ] {
+        let e = check_deployment(&text).unwrap_err().to_string();
+        assert!(e.starts_with(want), "want {want:?} in {e:?}");
+    }
+}
+
 /// The default with one edit in its `[can]` part (other sections, owned by other crates,
 /// may hold the same text: `name = "S1"` is also an actuator's calibration). `rate_hz` and
 /// `schema_version` come before `[can]`.

@@ -13,7 +13,7 @@ use shaketable_canbus::interop::{self, extract, layouts, Layout};
 use shaketable_canbus::od;
 use shaketable_canbus::profile::{
     self, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState, FaultBits, IoCommand,
-    IoInputs, IoOutputs, MessageKind, SensorAccel, SensorFeedback, Setpoint, StatusWord,
+    ArrayAccel, IoInputs, IoOutputs, MessageKind, SensorAccel, SensorFeedback, Setpoint, StatusWord,
 };
 use shaketable_canbus::{Actuator, NodeRole};
 
@@ -182,6 +182,27 @@ fn dbc_layouts_match_what_the_encoders_write() {
                 ("Specimen7", 32_000),
                 ("Specimen8", -32_000),
             ],
+        );
+    }
+    let r = ArrayAccel {
+        seq: 11,
+        channels: [1, -2, 3, -4, 5, -6, 7, -8, 9, -10, 32_000, -32_000],
+    };
+    let l = profile::encode_array_accel(io, &r, 12, &mut b1).unwrap();
+    let want: Vec<(String, i64)> = std::iter::once(("Seq".to_string(), 11))
+        .chain(
+            r.channels
+                .iter()
+                .enumerate()
+                .map(|(k, v)| (format!("Array{}", k + 1), i64::from(*v))),
+        )
+        .collect();
+    let want: Vec<(&str, i64)> = want.iter().map(|(n, v)| (n.as_str(), *v)).collect();
+    for mode in [CommandMode::Spool, CommandMode::PositionForce] {
+        check(
+            &layout(io, mode, true, MessageKind::ArrayAccel),
+            &b1[..l],
+            &want,
         );
     }
     let c = IoCommand {

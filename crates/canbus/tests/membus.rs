@@ -225,6 +225,7 @@ fn sensor_accelerations_arrive_with_the_configured_channels() {
             angular: [1500, -2500, 31_000],
             // Channels 4..8 are not fitted: the node sends 0 there whatever the model says.
             specimen: [100, -200, 30_000, 7, 7, 7, 7, 7],
+            array: [0; 12],
         }));
     let reports = r.cycles(5);
     assert!(reports.iter().all(|c| c[1].missing == 0));
@@ -322,6 +323,52 @@ fn dropped_sensor_accelerations_are_counted_as_a_miss() {
     let mut r = activated();
     r.buses[1].script(FaultRule {
         cob_id: Some(0x290),
+        fault: Fault::Drop,
+        count: 2,
+    });
+    let reports = r.cycles(6);
+    let missed: u32 = reports
+        .iter()
+        .map(|c| u32::from((c[1].missing >> 3) & 1))
+        .sum();
+    assert_eq!(missed, 2);
+    assert_eq!(r.net.master_mut(1).unwrap().missed(NodeRole::SensorIo), 2);
+    assert_eq!(r.net.master_mut(1).unwrap().sequence_gaps(), 2);
+}
+
+/// The shipped deployment's sensor node sends the control array's 12 raw channels in
+/// TPDO3 (0x390) with TPDO1's counter; a model's values arrive as set.
+#[test]
+fn array_channels_arrive_in_tpdo3() {
+    let mut r = activated();
+    let i = r.device(NodeRole::SensorIo);
+    let array: [i16; 12] = core::array::from_fn(|k| (k as i16 - 6) * 2500);
+    r.devices.borrow_mut().0[i]
+        .0
+        .set_external_sensor(Some(ExternalSensor {
+            pose: [0; 6],
+            accel: [0; 3],
+            angular: [0; 3],
+            specimen: [0; 8],
+            array,
+        }));
+    let reports = r.cycles(5);
+    assert!(reports.iter().all(|c| c[1].missing == 0), "{reports:?}");
+    let m = r.net.master(1).unwrap();
+    let a = m.array_accel().unwrap();
+    assert_eq!(a.channels, array);
+    assert_eq!(a.seq, m.sensor().unwrap().seq, "TPDO3 carries TPDO1's counter");
+    assert_eq!(m.stats().decode_errors, 0);
+    assert_eq!(m.sequence_gaps(), 0);
+}
+
+/// A missing TPDO3 (raw array channels) makes the sensor node's feedback incomplete: a
+/// miss, counted as a missing TPDO2 is, and the skipped counter as a sequence gap.
+#[test]
+fn dropped_array_channels_are_counted_as_a_miss() {
+    let mut r = activated();
+    r.buses[1].script(FaultRule {
+        cob_id: Some(0x390),
         fault: Fault::Drop,
         count: 2,
     });

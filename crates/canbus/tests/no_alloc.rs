@@ -12,7 +12,7 @@ use shaketable_canbus::device::Device;
 use shaketable_canbus::master::{CycleReport, Network};
 use shaketable_canbus::profile::{
     self, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState, DriveTarget,
-    FaultBits, IoCommand, IoInputs, IoOutputs, SensorAccel, SensorFeedback, Setpoint, StatusWord,
+    ArrayAccel, FaultBits, IoCommand, IoInputs, IoOutputs, SensorAccel, SensorFeedback, Setpoint, StatusWord,
 };
 use shaketable_canbus::transport::mem::{Peers, WithPeers};
 use shaketable_canbus::transport::{
@@ -217,6 +217,17 @@ fn encode_and_decode_of_every_message_allocate_nothing() {
             assert!(profile::decode_sensor_accel(NodeRole::SensorIo, &b1[..l]).is_err());
             a.specimen[7] = i16::MAX;
             assert!(profile::encode_sensor_accel(NodeRole::SensorIo, &a, &mut b1).is_err());
+            // TPDO3: the raw array channels (12 in the shipped deployment) through the codec,
+            // and a refusal.
+            let r = ArrayAccel {
+                seq,
+                channels: [1, -2, 3, -4, 5, -6, 7, -8, 9, -10, 11, -12],
+            };
+            let l = profile::encode_array_accel(NodeRole::SensorIo, &r, 12, &mut b1).unwrap();
+            codec
+                .decode(&CanFrame::new_for_bus(0x390, &b1[..l], true).unwrap())
+                .unwrap();
+            assert!(profile::decode_array_accel(NodeRole::SensorIo, &b1[..l], 11).is_err());
             let c = IoCommand {
                 seq,
                 outputs: IoOutputs(3),

@@ -178,7 +178,14 @@ impl Base {
 
     /// The calibration and sensor frame the master applies to what it decodes.
     pub(crate) fn decode(&self, cfg: &RuntimeConfig) -> Decode {
-        Decode::new(cfg.calibration(), cfg.sensor_frame(), &self.home_array())
+        let d = Decode::new(cfg.calibration(), cfg.sensor_frame(), &self.home_array());
+        // The array was validated with the deployment (`Deployment::validate`); its raw
+        // channels arrive on the sensor node's TPDO3 (`array_channels`, checked equal to
+        // the `[[accelerometer]]` count) and the runtime reconstructs the control point.
+        match self.deployment.accelerometer_array() {
+            Ok(Some(a)) => d.with_array(a, self.table.gravity, self.deployment.loop_.rate_hz),
+            _ => d,
+        }
     }
 
     /// The simulated table of `model`: the table with the deployment's payload on its

@@ -1,8 +1,9 @@
 //! The runtime's cycle allocates nothing: a counting global allocator, armed only inside
 //! `Runtime::cycle` on the loop thread, over a whole simulated run (commissioning done, then
 //! every lifecycle state of the default 6-DOF sine with the real controller, plant, telemetry
-//! and event queues on the in-memory bus, about 11 000 cycles). The simulated drives, called
-//! back from the cycle, are paused out of the count.
+//! and event queues on the in-memory bus, about 11 000 cycles; the control point
+//! reconstructed from the accelerometer array's raw TPDO3 channels each cycle). The simulated
+//! drives, called back from the cycle, are paused out of the count.
 
 use shaketable_canbus::clock::{Clock, ManualClock};
 use std::rc::Rc;
@@ -11,7 +12,10 @@ use shaketable_canbus::transport::mem::MemBus;
 use shaketable_canbus::transport::mem::{AroundPeers, MemPort};
 use shaketable_dynamics::hydraulics::Hydraulics;
 use shaketable_dynamics::Dynamics;
+use shaketable_kinematics::pose::angular_rate_matrix;
 use shaketable_kinematics::{Pose, Table, Vector6};
+use shaketable_motion::io::Measurements;
+use shaketable_vibration::array::Array;
 use shaketable_motion::control::build_controller;
 use shaketable_runtime::deployment::Deployment;
 use shaketable_runtime::driver;
@@ -29,10 +33,50 @@ static ALLOC: shaketable_testkit::CountingAllocator = shaketable_testkit::Counti
 
 #[test]
 fn the_cycle_allocates_nothing_over_a_whole_simulated_run() {
-    let running = counted_run(&mut |home| {
+    let (running, _) = counted_run(SensorModel::default(), &mut |home| {
         Source::Profile(shaketable_motion::profile::default_profile(home).unwrap())
     });
     assert!(running > 9_000, "{running} running cycles");
+}
+
+/// The control point the runtime reconstructs each cycle from the array's raw channels as
+/// they cross the CAN link (TPDO3, 1 mg per count) equals the simulation's own
+/// reconstruction of the same sample (the same `Array::pose_accelerations` on the unrounded
+/// channels with the true rates) to the link's quantisation: a channel rounded by at most
+/// half a count moves coordinate j by at most ½ mg · Σ_k |(T G⁺)_jk| (T the platform-to-base
+/// rotation, for the angles also E⁻¹); the bound asserted is a whole count (1 mg per
+/// channel through G⁺), the other half left to the runtime's rate estimate (the pose's
+/// difference quotient: the centripetal term). Exact plant sensors, so only the wire
+/// rounds; the flexible platform, the channels' noise and misalignment are on.
+#[test]
+fn the_control_point_through_can_is_the_direct_reconstruction_to_the_quantisation() {
+    let (_, c) = counted_run(SensorModel::exact(3), &mut |home| {
+        Source::Profile(shaketable_motion::profile::default_profile(home).unwrap())
+    });
+    assert!(c.compared > 9_000, "{} cycles compared", c.compared);
+    eprintln!(
+        "array through CAN: worst |runtime - direct| / (1/2 count through |T G+|) per coordinate \
+         {:?}, worst raw channel difference {:.3} counts, over {} running cycles; \
+         worst error x y z {:?} m/s2, roll pitch yaw {:?} rad/s2",
+        c.ratio, c.raw_counts, c.compared, &c.worst[..3], &c.worst[3..]
+    );
+    assert!(c.raw_counts <= 0.5 + 1e-9, "{}", c.raw_counts);
+    for (j, r) in c.ratio.iter().enumerate() {
+        assert!(*r <= 2.0, "coordinate {j}: {r} x the half-count bound");
+    }
+}
+
+/// How the runtime's control point compared with the plant's own reconstruction.
+#[derive(Default)]
+struct Compared {
+    /// Running cycles compared.
+    compared: u64,
+    /// Worst |runtime − direct| / (½ count through |T G⁺|), per coordinate.
+    ratio: [f64; 6],
+    /// Worst |runtime − direct| per coordinate.
+    worst: [f64; 6],
+    /// Worst difference of a raw channel, counts (the wire's rounding: at most ½).
+    raw_counts: f64,
 }
 
 /// A live vibration test (identification, then random with a response limit on a specimen
@@ -54,7 +98,7 @@ fn a_live_vibration_test_allocates_nothing_in_the_cycle() {
     )
     .unwrap();
     let mut test = None;
-    let running = counted_run(&mut |home| {
+    let (running, _) = counted_run(SensorModel::default(), &mut |home| {
         let t = PreparedTest::load(
             &TestOptions {
                 writer: shaketable_controller::report::test::write_spec,
@@ -80,7 +124,7 @@ fn a_live_vibration_test_allocates_nothing_in_the_cycle() {
 
 /// Runs the source `make(home)` gives through a whole simulated run with the allocation
 /// counter armed inside `Runtime::cycle`; returns the running cycles.
-fn counted_run(make: &mut dyn FnMut(Vector6) -> Source) -> u64 {
+fn counted_run(sensors: SensorModel, make: &mut dyn FnMut(Vector6) -> Source) -> (u64, Compared) {
     let table_cfg = shaketable_kinematics::config::TableConfig::reference();
     let table: Table = table_cfg.table;
     let dep = Deployment::default_deployment().unwrap();
@@ -92,7 +136,7 @@ fn counted_run(make: &mut dyn FnMut(Vector6) -> Source) -> u64 {
     let source = make(home);
     let truth = Dynamics::with_payload(&table, ccfg.payload.payload()).unwrap();
     let rest = Pose::from_vector(&(home + Vector6::new(0.0, 0.0, -0.02, 0.0, 0.0, 0.0)));
-    let mut plant = SimPlant::new(truth, hyd, &rest, SensorModel::default()).unwrap();
+    let mut plant = SimPlant::new(truth, hyd, &rest, sensors).unwrap();
     plant
         .set_specimens(&[shaketable_sim::Specimen {
             dof: 0,
@@ -100,6 +144,22 @@ fn counted_run(make: &mut dyn FnMut(Vector6) -> Source) -> u64 {
             damping: 0.05,
         }])
         .unwrap();
+    // The deployment's control array on the flexible platform: the simulated sensor node
+    // sends its raw channels (TPDO3) and the runtime reconstructs the control point from
+    // them in the cycle (`Decode::with_array`), under the count.
+    let array = dep.accelerometer_array().unwrap();
+    assert!(array.is_some(), "the default deployment has an array");
+    plant.set_control_sensor(
+        array,
+        shaketable_dynamics::flex::FlexModes::from_config(&table_cfg).unwrap(),
+        &shaketable_sim::ArrayNoise {
+            density: shaketable_sim::CHANNEL_NOISE_DENSITY,
+            misalignment_rad: shaketable_sim::MISALIGNMENT_RAD,
+            seed: 7,
+        },
+        dep.loop_.rate_hz,
+        table.gravity,
+    );
 
     let clock = ManualClock::new();
     let fd = plan.buses.iter().any(|b| b.is_fd());
@@ -123,7 +183,11 @@ fn counted_run(make: &mut dyn FnMut(Vector6) -> Source) -> u64 {
     // The simulated drives answer from the master's transport inside the cycle: they are not
     // the controller's cycle, so they are paused out of the count.
     let around: AroundPeers = Rc::new(|run: &mut dyn FnMut()| shaketable_testkit::paused(run));
-    let decode = Decode::new(cfg.calibration(), cfg.sensor_frame(), &h);
+    let decode = Decode::new(cfg.calibration(), cfg.sensor_frame(), &h).with_array(
+        array.expect("an array"),
+        table.gravity,
+        dep.loop_.rate_hz,
+    );
     let mut hw =
         SimHardware::new(&plan, master_ports, sim, decode, cfg.mode, Some(around)).unwrap();
     hw.commission(&Commissioning {
@@ -157,6 +221,8 @@ fn counted_run(make: &mut dyn FnMut(Vector6) -> Source) -> u64 {
     // (cycle, state after it, allocations in it): named in the failure message.
     let mut at: Vec<(u64, State, usize)> = Vec::new();
     let mut allocations = 0usize;
+    let mut compared = Compared::default();
+    let array = array.unwrap();
     for _ in 0..200_000u64 {
         clock.sleep_until(next);
         let wake = clock.now();
@@ -173,6 +239,7 @@ fn counted_run(make: &mut dyn FnMut(Vector6) -> Source) -> u64 {
         cycles += 1;
         if rt.state() == State::Running {
             running += 1;
+            compare(&mut compared, rt.measurements(), hw.nodes().measurements(), &array);
         }
         // The event queue is drained off the cycle, as the event thread does.
         while ev_rx.try_recv().is_some() {}
@@ -197,5 +264,35 @@ fn counted_run(make: &mut dyn FnMut(Vector6) -> Source) -> u64 {
         allocations, 0,
         "allocations inside Runtime::cycle over {cycles} cycles, at (cycle, state, n): {at:?}"
     );
-    running
+    (running, compared)
+}
+
+/// One cycle's comparison: the runtime's measurements `got` (through CAN) against the
+/// sample the nodes sent, `sent` (the plant's direct reconstruction, unrounded).
+fn compare(c: &mut Compared, got: &Measurements, sent: &Measurements, array: &Array) {
+    if !got.array.fresh {
+        return;
+    }
+    let count = shaketable_canbus::profile::ACCEL_MPS2_PER_COUNT;
+    for (g, s) in got.array.values.iter().zip(&sent.array.values) {
+        c.raw_counts = c.raw_counts.max((g - s).abs() / count);
+    }
+    let pose = Pose::from_vector(&sent.platform.pose);
+    let rot = pose.rotation();
+    let e_inv = angular_rate_matrix(&pose.angles).try_inverse().unwrap();
+    let gain = array.pseudo_inverse();
+    // ½ count on every channel through |T G⁺|, T = R for a_P, E⁻¹ R for α.
+    let mut bound = [0.0; 6];
+    for (i, b) in bound.iter_mut().enumerate() {
+        let t = if i < 3 { rot } else { e_inv * rot };
+        let row = t.row(i % 3) * gain.fixed_rows::<3>(if i < 3 { 0 } else { 3 });
+        *b = 0.5 * count * row.iter().map(|v| v.abs()).sum::<f64>();
+    }
+    let (g, s) = (got.control_accelerations(), sent.control_accelerations());
+    for j in 0..6 {
+        let e = (g[j] - s[j]).abs();
+        c.worst[j] = c.worst[j].max(e);
+        c.ratio[j] = c.ratio[j].max(e / bound[j]);
+    }
+    c.compared += 1;
 }

@@ -69,6 +69,31 @@ impl SpecimenFeedback {
     };
 }
 
+/// Most raw control-array channels the sensor/I/O node carries (its TPDO3, the wire
+/// format's constant).
+pub use shaketable_canbus::profile::MAX_ARRAY_LINK_CHANNELS;
+
+/// The raw channels of the control accelerometer array for one cycle (specific force along
+/// each channel's sensitive axis, in the deployment's `[[accelerometer]]` order).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ArrayFeedback {
+    /// Channel readings, m/s²; the first `channels` are fitted, the rest read 0.
+    pub values: [f64; MAX_ARRAY_LINK_CHANNELS],
+    /// Channels fitted (the deployment's `array_channels`).
+    pub channels: u8,
+    /// True when a new frame arrived this cycle.
+    pub fresh: bool,
+}
+
+impl ArrayFeedback {
+    /// No channels, nothing fresh.
+    pub const NONE: Self = Self {
+        values: [0.0; MAX_ARRAY_LINK_CHANNELS],
+        channels: 0,
+        fresh: false,
+    };
+}
+
 /// Everything a cycle measured.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Measurements {
@@ -80,6 +105,8 @@ pub struct Measurements {
     pub platform: PlatformFeedback,
     /// Specimen accelerometers.
     pub specimen: SpecimenFeedback,
+    /// Raw channels of the control accelerometer array (none without one).
+    pub array: ArrayFeedback,
 }
 
 impl Measurements {
@@ -95,6 +122,7 @@ impl Measurements {
                 fresh: false,
             },
             specimen: SpecimenFeedback::NONE,
+            array: ArrayFeedback::NONE,
         }
     }
 

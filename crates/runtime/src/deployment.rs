@@ -279,6 +279,11 @@ pub enum Problem {
     /// The control accelerometer array is refused (`vibration::array`'s words: a count, a
     /// non-unit axis, a rank-deficient or ill-conditioned geometry with its singular value).
     Array(ArrayError),
+    /// The sensor node's `array_channels` is not the `[[accelerometer]]` count.
+    ArrayChannels {
+        /// `[[accelerometer]]` entries.
+        accelerometers: usize,
+    },
 }
 
 impl fmt::Display for Problem {
@@ -337,6 +342,12 @@ impl fmt::Display for Problem {
             Problem::Controller(e) => f.write_str(&e.message),
             Problem::Standard(m) => f.write_str(m),
             Problem::Array(e) => write!(f, "{e}"),
+            Problem::ArrayChannels { accelerometers } => write!(
+                f,
+                "must equal the [[accelerometer]] count, {accelerometers}: the sensor node \
+                 sends the array's raw channels in its TPDO3 and the controller reconstructs \
+                 the control point from them (0 = no array)"
+            ),
             Problem::StrokeCover { range, stroke } => write!(
                 f,
                 "the position signal reads {:.4}…{:.4} m (offset + scale · count over its \
@@ -994,8 +1005,40 @@ impl Deployment {
         if self.is_standard() {
             return self.validate_standard();
         }
+        self.validate_array_channels()?;
+        if self.is_standard() {
+            return self.validate_standard();
+        }
         self.validate_calibration()?;
         self.validate_tail()
+    }
+
+    /// The own profile's sensor node carries the array's raw channels (TPDO3): its
+    /// `array_channels` must be the `[[accelerometer]]` count, so that the controller
+    /// reconstructs the control point from every channel of the array and from nothing else.
+    fn validate_array_channels(&self) -> Result<(), DeploymentError> {
+        let n = self.accelerometer.len();
+        let sensor = self
+            .can
+            .nodes
+            .iter()
+            .enumerate()
+            .find(|(_, c)| c.kind == shaketable_canbus::config::NodeKind::SensorIo);
+        let Some((i, c)) = sensor else {
+            return Ok(());
+        };
+        let configured = c.array_channels.unwrap_or(0);
+        if usize::try_from(configured).ok() != Some(n) {
+            let value = c
+                .array_channels
+                .map_or_else(|| "absent (0)".to_string(), |v| v.to_string());
+            return Err(bad(
+                format!("can.node[{i}].array_channels"),
+                value,
+                Problem::ArrayChannels { accelerometers: n },
+            ));
+        }
+        Ok(())
     }
 
     /// The control accelerometer array of `[[accelerometer]]`, validated and factored
@@ -1429,10 +1472,47 @@ mod tests {
         let e = Deployment::from_toml(&far).unwrap_err();
         assert_eq!(e.field, "accelerometer[0].position");
         assert!(e.to_string().ends_with("must be within -5 and 5"), "{e}");
-        // Without [[accelerometer]]: the 6-channel case.
+        // Without [[accelerometer]] (and no raw channels on the link): the 6-channel case.
         let cut = DEFAULT_DEPLOYMENT.find("\n[[accelerometer]]").unwrap();
-        let none = Deployment::from_toml(&DEFAULT_DEPLOYMENT[..cut]).unwrap();
+        let none = DEFAULT_DEPLOYMENT[..cut].replace("array_channels = 12\n", "");
+        let none = Deployment::from_toml(&none).unwrap();
         assert!(none.accelerometer_array().unwrap().is_none());
+    }
+
+    /// The sensor node's `array_channels` must be the `[[accelerometer]]` count: another
+    /// number, or none with an array, or one without, is refused by field, line and value.
+    #[test]
+    fn array_channels_other_than_the_accelerometer_count_are_refused_by_field_and_line() {
+        let d = Deployment::default_deployment().unwrap();
+        assert_eq!(d.accelerometer.len(), 12);
+        let eleven = DEFAULT_DEPLOYMENT.replacen("array_channels = 12", "array_channels = 11", 1);
+        let e = Deployment::from_toml(&eleven).unwrap_err();
+        assert_eq!(e.field, "can.node[6].array_channels");
+        assert_eq!(e.value.as_deref(), Some("11"));
+        assert!(
+            matches!(e.problem, Problem::ArrayChannels { accelerometers: 12 }),
+            "{e}"
+        );
+        let line = e.line.unwrap() as usize;
+        assert_eq!(eleven.lines().nth(line - 1), Some("array_channels = 11"));
+        assert!(
+            e.to_string()
+                .contains("must equal the [[accelerometer]] count, 12"),
+            "{e}"
+        );
+        // Absent with an array: refused (the array would not be applied).
+        let absent = DEFAULT_DEPLOYMENT.replacen("array_channels = 12\n", "", 1);
+        let e = Deployment::from_toml(&absent).unwrap_err();
+        assert_eq!(e.field, "can.node[6].array_channels");
+        assert_eq!(e.value.as_deref(), Some("absent (0)"));
+        // Channels on the link but no [[accelerometer]]: refused.
+        let cut = DEFAULT_DEPLOYMENT.find("\n[[accelerometer]]").unwrap();
+        let e = Deployment::from_toml(&DEFAULT_DEPLOYMENT[..cut]).unwrap_err();
+        assert_eq!(e.field, "can.node[6].array_channels");
+        assert!(
+            matches!(e.problem, Problem::ArrayChannels { accelerometers: 0 }),
+            "{e}"
+        );
     }
 
     #[test]

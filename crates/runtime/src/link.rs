@@ -19,10 +19,12 @@ use shaketable_canbus::sdo::SdoError;
 use shaketable_canbus::transport::{BusState, Transport, TransportError};
 use shaketable_canbus::{Actuator, NodeRole};
 use shaketable_kinematics::nalgebra::Vector3;
-use shaketable_kinematics::{PerActuator, Vector6};
+use shaketable_kinematics::{PerActuator, Pose, Vector6};
 use shaketable_motion::io::{
-    CommandMode, Commands, DriveFeedback, Measurements, PlatformFeedback, SpecimenFeedback,
+    ArrayFeedback, CommandMode, Commands, DriveFeedback, Measurements, PlatformFeedback,
+    SpecimenFeedback,
 };
+use shaketable_vibration::array::{Array, MAX_ARRAY_CHANNELS};
 
 use crate::calib;
 use crate::deployment::Calib;
@@ -43,6 +45,20 @@ pub struct Decode {
     trans: [f64; 3],
     /// Pose of the sensor frame with the platform at home.
     home_s: [f64; 6],
+    /// The control accelerometer array the control point is reconstructed from (the
+    /// deployment's `[[accelerometer]]`, channels on the sensor node's TPDO3).
+    array: Option<ControlArray>,
+}
+
+/// The control array with what its reconstruction needs besides the channels.
+#[derive(Debug, Clone, Copy)]
+struct ControlArray {
+    array: Array,
+    /// Gravity, base frame, m/s² (the sensors are DC-coupled: they read it).
+    gravity: Vector3,
+    /// The loop period, s: the pose rates are the backward difference of the platform
+    /// sensor's poses over the SYNCs between them.
+    period_s: f64,
 }
 
 impl Decode {
@@ -54,7 +70,21 @@ impl Decode {
             rot,
             trans,
             home_s: calib::platform_to_sensor(home, &rot, &trans),
+            array: None,
         }
+    }
+
+    /// The same, with the control point reconstructed each cycle from the control array's
+    /// raw channels (the sensor node's TPDO3) through `array` ([`Array::pose_accelerations`],
+    /// the simulation's own reconstruction) under `gravity` (base frame) at `rate_hz`; the
+    /// node's six accelerations (TPDO1, TPDO2) are then not the control point's.
+    pub fn with_array(mut self, array: Array, gravity: Vector3, rate_hz: f64) -> Decode {
+        self.array = Some(ControlArray {
+            array,
+            gravity,
+            period_s: 1.0 / rate_hz,
+        });
+        self
     }
 }
 
@@ -134,6 +164,13 @@ pub struct OwnProfile<T: Transport> {
     last_seq: PerActuator<Option<u8>>,
     last_io_seq: Option<u8>,
     last_accel_seq: Option<u8>,
+    last_array_seq: Option<u8>,
+    /// The platform pose of the last sensor frame and its counter: the pose rates of the
+    /// array's reconstruction are their backward difference.
+    last_pose: Option<(Vector6, u8)>,
+    rates: Vector6,
+    /// The last reconstructed pose accelerations.
+    pose_acc: Vector6,
     reports: [CycleReport; MAX_BUSES],
     /// Bus whose events are being drained, and whether its bus-off state was reported.
     event_bus: usize,
@@ -162,6 +199,10 @@ impl<T: Transport> OwnProfile<T> {
             last_seq: PerActuator([None; 6]),
             last_io_seq: None,
             last_accel_seq: None,
+            last_array_seq: None,
+            last_pose: None,
+            rates: Vector6::zeros(),
+            pose_acc: Vector6::zeros(),
             reports: [CycleReport::default(); MAX_BUSES],
             event_bus: 0,
             bus_off_told: [false; MAX_BUSES],
@@ -283,9 +324,31 @@ impl<T: Transport> OwnProfile<T> {
                 let d = &self.decode;
                 let abs = calib::add(&rel, &d.home_s);
                 let p = calib::sensor_to_platform(&abs, &d.rot, &d.trans);
+                let pose = Vector6::from_row_slice(&p);
+                if let Some(ca) = &d.array {
+                    // The difference quotient over the SYNCs since the last frame (a missed
+                    // frame counts its period) is the rate half-way; the last reconstructed
+                    // acceleration carries it to now (second order in the period). None
+                    // yet: at rest.
+                    self.rates = match self.last_pose {
+                        Some((last, seq)) => {
+                            let h = f64::from(s.seq.wrapping_sub(seq).max(1)) * ca.period_s;
+                            (pose - last) / h + self.pose_acc * (0.5 * h)
+                        }
+                        None => Vector6::zeros(),
+                    };
+                    self.last_pose = Some((pose, s.seq));
+                }
+                // With the array the control point comes from TPDO3 alone (the last one
+                // until the next arrives), never from the node's own estimate.
+                let acceleration = if d.array.is_some() {
+                    m.platform.acceleration
+                } else {
+                    Vector3::new(acc[0], acc[1], acc[2])
+                };
                 m.platform = PlatformFeedback {
-                    pose: Vector6::from_row_slice(&p),
-                    acceleration: Vector3::new(acc[0], acc[1], acc[2]),
+                    pose,
+                    acceleration,
                     angular_acceleration: m.platform.angular_acceleration,
                     fresh: true,
                 };
@@ -296,11 +359,40 @@ impl<T: Transport> OwnProfile<T> {
         if let Some(a) = master.and_then(|m| m.sensor_accel()) {
             if self.last_accel_seq != Some(a.seq) {
                 self.last_accel_seq = Some(a.seq);
-                let w = a.angular_radps2();
-                m.platform.angular_acceleration = Vector3::new(w[0], w[1], w[2]);
+                if self.decode.array.is_none() {
+                    let w = a.angular_radps2();
+                    m.platform.angular_acceleration = Vector3::new(w[0], w[1], w[2]);
+                }
                 m.specimen = SpecimenFeedback {
                     values: a.specimen_mps2(),
                     channels: a.channels,
+                    fresh: true,
+                };
+            }
+        }
+        // The sensor node's third TPDO: the control array's raw channels, reconstructed here.
+        m.array.fresh = false;
+        let Some(ca) = &self.decode.array else {
+            return;
+        };
+        if let Some(a) = master.and_then(|m| m.array_accel()) {
+            if self.last_array_seq != Some(a.seq) {
+                self.last_array_seq = Some(a.seq);
+                let values = a.channels_mps2();
+                let mut readings = [0.0; MAX_ARRAY_CHANNELS];
+                for (r, v) in readings.iter_mut().zip(&values) {
+                    *r = *v;
+                }
+                let pose = Pose::from_vector(&m.platform.pose);
+                let acc = ca
+                    .array
+                    .pose_accelerations(&readings, &pose, &self.rates, &ca.gravity);
+                self.pose_acc = Vector6::from(acc);
+                m.platform.acceleration = Vector3::new(acc[0], acc[1], acc[2]);
+                m.platform.angular_acceleration = Vector3::new(acc[3], acc[4], acc[5]);
+                m.array = ArrayFeedback {
+                    values,
+                    channels: ca.array.count().min(values.len()) as u8,
                     fresh: true,
                 };
             }

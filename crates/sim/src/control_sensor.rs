@@ -3,14 +3,13 @@
 //! own, slightly misaligned axis (seeded), plus the platform's flexible modes
 //! ([`shaketable_dynamics::flex`]) and white noise of a stated density; the six control
 //! accelerations are the array's least-squares reconstruction
-//! ([`shaketable_vibration::array`], with the nominal axes and the ω and gravity of the
-//! kinematic estimate — here the true state) turned into pose-coordinate accelerations.
+//! ([`shaketable_vibration::array::Array::pose_accelerations`], with the nominal axes and
+//! the ω and gravity of the kinematic estimate — here the true state), the same code the
+//! runtime applies to the raw channels the simulated sensor node sends in its TPDO3.
 
 use shaketable_dynamics::flex::FlexModes;
 use shaketable_kinematics::nalgebra::Rotation3;
-use shaketable_kinematics::pose::{
-    angular_rate_bias, angular_rate_matrix, twist, twist_derivative,
-};
+use shaketable_kinematics::pose::{twist, twist_derivative};
 use shaketable_kinematics::{Pose, Vector3, Vector6};
 use shaketable_motion::profile::signal::Noise;
 use shaketable_vibration::array::{Array, MAX_ARRAY_CHANNELS};
@@ -51,6 +50,9 @@ pub(crate) struct ControlSensor {
     flex: FlexModes,
     gravity: Vector3,
     rng: Noise,
+    /// The channels' readings of the last [`ControlSensor::sense`], m/s² (first
+    /// `Array::count` used): what the sensor node sends raw in its TPDO3.
+    readings: [f64; MAX_ARRAY_CHANNELS],
 }
 
 impl ControlSensor {
@@ -82,7 +84,15 @@ impl ControlSensor {
             flex,
             gravity,
             rng,
+            readings: [0.0; MAX_ARRAY_CHANNELS],
         }
+    }
+
+    /// The channels' readings of the last [`ControlSensor::sense`] and their count (0
+    /// without an array).
+    pub(crate) fn readings(&self) -> (&[f64; MAX_ARRAY_CHANNELS], usize) {
+        let n = self.array.as_ref().map_or(0, |a| a.array.count());
+        (&self.readings, n)
     }
 
     /// The flexible modes.
@@ -102,8 +112,7 @@ impl ControlSensor {
     ) -> Option<[f64; 6]> {
         self.flex.step(accel, dt);
         let sa = self.array.as_ref()?;
-        let rot = pose.rotation();
-        let rt = rot.transpose();
+        let rt = pose.rotation().transpose();
         let (a_base, dw_base) = twist_derivative(pose, rates, accel);
         let (_, w_base) = twist(pose, rates);
         let (a, dw, w) = (rt * a_base, rt * dw_base, rt * w_base);
@@ -118,15 +127,29 @@ impl ControlSensor {
             let elastic = Vector3::new(0.0, 0.0, self.flex.elastic_acceleration(&r));
             *yi = m.dot(&(rigid + elastic)) + sa.sigma * self.rng.normal();
         }
-        let (ap, alp) = sa.array.reconstruct(&y, &w, &g);
-        let (lin, ang) = (rot * ap, rot * alp);
-        // ω̇ = E θ̈ + Ė θ̇ → θ̈ = E⁻¹ (ω̇ − Ė θ̇).
-        let ang_rates: Vector3 = rates.fixed_rows::<3>(3).into_owned();
-        let theta_dd = angular_rate_matrix(&pose.angles)
-            .try_inverse()
-            .map_or(ang, |e| {
-                e * (ang - angular_rate_bias(&pose.angles, &ang_rates))
-            });
-        Some([lin.x, lin.y, lin.z, theta_dd.x, theta_dd.y, theta_dd.z])
+        self.readings = y;
+        Some(sa.array.pose_accelerations(&y, pose, rates, &self.gravity))
     }
+}
+
+/// What the channels of `array` (nominal axes, no noise) read of the rigid motion at `pose`
+/// with pose rates `rates` and accelerations `accel` under `gravity` (base frame): the raw
+/// channels of a plant without flexible modes (the reduced plant). Allocation-free.
+pub(crate) fn rigid_readings(
+    array: &Array,
+    pose: &Pose,
+    rates: &Vector6,
+    accel: &Vector6,
+    gravity: &Vector3,
+) -> [f64; MAX_ARRAY_CHANNELS] {
+    let rt = pose.rotation().transpose();
+    let (a_base, dw_base) = twist_derivative(pose, rates, accel);
+    let (_, w_base) = twist(pose, rates);
+    let (a, dw, w) = (rt * a_base, rt * dw_base, rt * w_base);
+    let specific = a - rt * gravity;
+    let mut y = [0.0; MAX_ARRAY_CHANNELS];
+    for (i, yi) in y.iter_mut().enumerate() {
+        *yi = array.rigid_reading(i, &specific, &dw, &w);
+    }
+    y
 }

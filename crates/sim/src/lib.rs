@@ -38,7 +38,8 @@ use shaketable_dynamics::hydraulics::{hydraulic_stiffness, spool_for_flow};
 use shaketable_dynamics::{Dynamics, DynamicsError};
 use shaketable_kinematics::{PerActuator, Pose, Vector3, Vector6};
 use shaketable_motion::io::{
-    ActuatorCommand, CommandMode, Commands, DriveFeedback, Measurements, Plant, PlatformFeedback,
+    ActuatorCommand, ArrayFeedback, CommandMode, Commands, DriveFeedback, Measurements, Plant,
+    PlatformFeedback, MAX_ARRAY_LINK_CHANNELS,
 };
 use shaketable_motion::profile::signal::Noise;
 use shaketable_vibration::array::Array;
@@ -61,6 +62,23 @@ pub struct SensorModel {
     accel_noise: f64,
     /// Quantise at the CAN scalings.
     quantise: bool,
+}
+
+impl SensorModel {
+    /// Exact sensors: no noise, no quantisation (only the wire's scaling quantises what the
+    /// simulated nodes send); a test's reference. The control array's own channel noise
+    /// ([`ArrayNoise`]) is apart.
+    pub fn exact(seed: u64) -> Self {
+        Self {
+            seed,
+            length_noise: 0.0,
+            pressure_noise: 0.0,
+            translation_noise: 0.0,
+            rotation_noise: 0.0,
+            accel_noise: 0.0,
+            quantise: false,
+        }
+    }
 }
 
 impl Default for SensorModel {
@@ -139,6 +157,9 @@ struct Truth<'a> {
     /// The control accelerometer array's reconstruction of them (with its own noise), which
     /// the node then reports instead of `acceleration` plus noise; `None`: the 6-channel case.
     control: Option<&'a Vector6>,
+    /// The control array's raw channel readings and their count (what the sensor node sends
+    /// in its TPDO3); `None` without an array.
+    array: Option<(&'a [f64; shaketable_vibration::array::MAX_ARRAY_CHANNELS], usize)>,
 }
 
 /// What the sensors report of a true state (actuator lengths, chamber pressures, platform
@@ -160,6 +181,7 @@ fn sense(
         pose,
         acceleration,
         control,
+        array,
     } = *truth;
     let q = s.quantise;
     let mut drives = [DriveFeedback::ZERO; 6];
@@ -207,6 +229,18 @@ fn sense(
             fresh: true,
         },
         specimen,
+        array: array.map_or(ArrayFeedback::NONE, |(y, n)| {
+            let n = n.min(MAX_ARRAY_LINK_CHANNELS);
+            let mut values = [0.0; MAX_ARRAY_LINK_CHANNELS];
+            for (v, r) in values.iter_mut().zip(y.iter()).take(n) {
+                *v = quantise(*r, ACCEL_MPS2_PER_COUNT, q);
+            }
+            ArrayFeedback {
+                values,
+                channels: n as u8,
+                fresh: true,
+            }
+        }),
     }
 }
 
@@ -378,6 +412,7 @@ impl SimPlant {
                 pose: &pose,
                 acceleration: &self.acceleration,
                 control: self.control.is_some().then_some(&self.control_acc),
+                array: self.control.as_ref().map(|c| c.readings()),
             },
         );
     }

@@ -14,7 +14,7 @@ use shaketable_canbus::frame::CanFrame;
 use shaketable_canbus::profile::{
     DriveState, FaultBits, IoInputs, IoOutputs, Setpoint as CanSetpoint, ACCEL_MPS2_PER_COUNT,
     ANGULAR_ACCEL_LIMIT, ANGULAR_ACCEL_RADPS2_PER_COUNT, FORCE_N_PER_COUNT, POSITION_M_PER_COUNT,
-    PRESSURE_PA_PER_COUNT, ROTATION_RAD_PER_COUNT, SPECIMEN_ACCEL_LIMIT, SPOOL_FULL_SCALE,
+    PRESSURE_PA_PER_COUNT, ROTATION_RAD_PER_COUNT, SPECIMEN_ACCEL_LIMIT, ARRAY_ACCEL_LIMIT, SPOOL_FULL_SCALE,
     TRANSLATION_M_PER_COUNT,
 };
 use shaketable_canbus::transport::mem::Peers;
@@ -424,6 +424,12 @@ impl<P: Plant, T: Transport> SimNodes<P, T> {
     /// ([`Peers`]), if any.
     pub fn error(&self) -> Option<TransportError> {
         self.error
+    }
+
+    /// The plant's measurements the nodes published at the last SYNC (what this period's
+    /// TPDOs carry, before the wire's scaling).
+    pub fn measurements(&self) -> &Measurements {
+        &self.meas
     }
 
     /// The plant.
@@ -913,6 +919,11 @@ fn sensor_of(
         },
         specimen: m.specimen.values.map(|v| {
             let lim = f64::from(SPECIMEN_ACCEL_LIMIT);
+            (v / ACCEL_MPS2_PER_COUNT).round().clamp(-lim, lim) as i16
+        }),
+        // The control array's raw channels (TPDO3): the runtime reconstructs from them.
+        array: m.array.values.map(|v| {
+            let lim = f64::from(ARRAY_ACCEL_LIMIT);
             (v / ACCEL_MPS2_PER_COUNT).round().clamp(-lim, lim) as i16
         }),
     }

@@ -24,12 +24,14 @@
 //! panics.
 #![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
+use crate::control_sensor::rigid_readings;
+use shaketable_vibration::array::{Array, MAX_ARRAY_CHANNELS};
 use super::error::{NodeError, SimError};
 use super::{sense, valve_spool, DriveLoop, SensorModel, SimPlant};
 use shaketable_dynamics::hydraulics::{signed_sqrt, Cylinder, CylinderState, Hydraulics, Supply};
 use shaketable_dynamics::{Dynamics, DynamicsError};
 use shaketable_kinematics::nalgebra::Cholesky;
-use shaketable_kinematics::{FkError, FkOptions, Matrix6, Pose, PoseRates, Table, Vector6};
+use shaketable_kinematics::{FkError, FkOptions, Matrix6, Pose, PoseRates, Table, Vector3, Vector6};
 use shaketable_motion::io::{Commands, Measurements, Plant};
 use shaketable_motion::profile::signal::Noise;
 
@@ -102,6 +104,10 @@ pub struct ReducedPlant {
     current: Measurements,
     fault: Option<ReducedFault>,
     power: super::power::PowerUnit,
+    /// The deployment's control array and gravity (base frame): its channels read the rigid
+    /// motion exactly (no flexible modes, noise or misalignment), the raw TPDO3 channels.
+    array: Option<(Array, Vector3)>,
+    array_readings: [f64; MAX_ARRAY_CHANNELS],
 }
 
 /// Forward kinematics of the lengths each step: warm-started from the last pose, converged
@@ -240,6 +246,8 @@ impl ReducedPlant {
                 hydraulics.supply.supply_pressure,
                 hydraulics.supply.tank_pressure,
             ),
+            array: None,
+            array_readings: [0.0; MAX_ARRAY_CHANNELS],
         };
         s.sample();
         s.delayed = s.current;
@@ -386,6 +394,11 @@ impl ReducedPlant {
 
     fn sample(&mut self) {
         let pose = self.pose.to_vector();
+        if let Some((a, g)) = &self.array {
+            let rates = self.jacobian_inverse * self.rates;
+            self.array_readings =
+                rigid_readings(a, &self.pose, &rates, &self.acceleration, g);
+        }
         self.current = sense(
             &self.sensors,
             &mut self.rng,
@@ -398,6 +411,10 @@ impl ReducedPlant {
                 pose: &pose,
                 acceleration: &self.acceleration,
                 control: None,
+                array: self
+                    .array
+                    .as_ref()
+                    .map(|(a, _)| (&self.array_readings, a.count())),
             },
         );
     }
@@ -556,7 +573,8 @@ impl TablePlant {
 
     /// Puts the control accelerometer array on the full plant's flexible platform
     /// ([`SimPlant::set_control_sensor`]); the reduced plant keeps the six pose
-    /// accelerations measured directly (false).
+    /// accelerations measured directly (false) and its array channels read the rigid
+    /// motion exactly (the raw TPDO3 channels the runtime reconstructs from).
     pub fn set_control_sensor(
         &mut self,
         array: Option<shaketable_vibration::array::Array>,
@@ -570,7 +588,10 @@ impl TablePlant {
                 p.set_control_sensor(array, flex, noise, rate_hz, gravity);
                 true
             }
-            TablePlant::Reduced(_) => false,
+            TablePlant::Reduced(p) => {
+                p.array = array.map(|a| (a, gravity));
+                false
+            }
         }
     }
 

@@ -23,7 +23,8 @@
 //! fixed-size 6 × [`MAX_ARRAY_CHANNELS`] product per cycle: allocation-free, no panic.
 
 use shaketable_kinematics::nalgebra::{SMatrix, SVector};
-use shaketable_kinematics::Vector3;
+use shaketable_kinematics::pose::{angular_rate_bias, angular_rate_matrix, twist};
+use shaketable_kinematics::{Pose, Vector3, Vector6};
 
 /// Most channels an array holds (eight triaxial accelerometers).
 pub const MAX_ARRAY_CHANNELS: usize = 24;
@@ -316,6 +317,46 @@ impl Array {
             Vector3::new(x[0], x[1], x[2]),
             Vector3::new(x[3], x[4], x[5]),
         )
+    }
+
+    /// The six pose-coordinate accelerations [ẍ, ÿ, z̈, α̈, β̈, γ̈] of P (base frame, m/s²
+    /// and rad/s²) from the channels' `readings` at the kinematic estimate `pose` with pose
+    /// rates `rates` under `gravity` (base frame; zero for AC-coupled sensors):
+    /// [`Array::reconstruct`] in the platform frame, rotated into the base frame, the
+    /// angular part turned into pose-coordinate accelerations θ̈ = E⁻¹ (ω̇ − Ė θ̇). The one
+    /// reconstruction of the simulated sensor and of the runtime (which reads the raw
+    /// channels from the sensor node's TPDO3). Real-time safe: allocation-free, no panic.
+    pub fn pose_accelerations(
+        &self,
+        readings: &[f64; MAX_ARRAY_CHANNELS],
+        pose: &Pose,
+        rates: &Vector6,
+        gravity: &Vector3,
+    ) -> [f64; 6] {
+        let rot = pose.rotation();
+        let rt = rot.transpose();
+        let (_, w_base) = twist(pose, rates);
+        let (ap, alp) = self.reconstruct(readings, &(rt * w_base), &(rt * gravity));
+        let (lin, ang) = (rot * ap, rot * alp);
+        let ang_rates: Vector3 = rates.fixed_rows::<3>(3).into_owned();
+        let theta_dd = angular_rate_matrix(&pose.angles)
+            .try_inverse()
+            .map_or(ang, |e| {
+                e * (ang - angular_rate_bias(&pose.angles, &ang_rates))
+            });
+        [lin.x, lin.y, lin.z, theta_dd.x, theta_dd.y, theta_dd.z]
+    }
+
+    /// Row sums Σ_k |G⁺_jk| of the pseudo-inverse (platform frame; a_P in m/s² per m/s²,
+    /// α in rad/s² per m/s²): an error of at most ε on every channel moves component j of
+    /// the reconstruction by at most ε times row sum j (the quantisation bound of the raw
+    /// channels on the CAN link, docs/can-protocol.md).
+    pub fn error_gain(&self) -> [f64; 6] {
+        let mut g = [0.0; 6];
+        for (j, gj) in g.iter_mut().enumerate() {
+            *gj = self.pinv.row(j).iter().map(|v| v.abs()).sum();
+        }
+        g
     }
 }
 

@@ -257,3 +257,43 @@ fn the_per_cycle_reconstruction_allocates_nothing() {
     });
     assert_eq!(n, 0, "reconstruct allocated {n} times");
 }
+
+/// `Array::error_gain` of the corner array is the row sums of |G⁺| computed independently
+/// (numpy's `pinv` of the same 12 × 6 G: 20/17 for x, y and the angles, 1 for z), the
+/// quantisation bound of the raw channels on the CAN link.
+#[test]
+fn the_corner_arrays_error_gain_is_the_row_sums_of_the_pseudo_inverse() {
+    let a = Array::corners(0.85, 0.15).unwrap();
+    let want = [20.0 / 17.0, 20.0 / 17.0, 1.0, 20.0 / 17.0, 20.0 / 17.0, 20.0 / 17.0];
+    for (g, w) in a.error_gain().iter().zip(want) {
+        assert!((g - w).abs() < 1e-9, "{:?}", a.error_gain());
+    }
+}
+
+/// `Array::pose_accelerations` gives back the pose-coordinate accelerations of a known
+/// rigid motion (tilted, turning, under gravity) from what its channels read of it: the
+/// readings are built point by point in the platform frame from the twist, independently of
+/// the reconstruction's G⁺.
+#[test]
+fn pose_accelerations_give_back_a_known_rigid_motion() {
+    use shaketable_kinematics::pose::{twist, twist_derivative};
+    use shaketable_kinematics::{Pose, Vector6};
+    let a = Array::corners(0.85, 0.15).unwrap();
+    let pose = Pose::from_vector(&Vector6::new(0.01, -0.02, 1.3, 0.05, -0.03, 0.08));
+    let rates = Vector6::new(0.1, 0.2, -0.1, 0.4, -0.3, 0.25);
+    let accel = Vector6::new(1.5, -2.0, 3.0, 4.0, -6.0, 2.5);
+    let g = Vector3::new(0.0, 0.0, -9.80665);
+    let rt = pose.rotation().transpose();
+    let (a_b, dw_b) = twist_derivative(&pose, &rates, &accel);
+    let (_, w_b) = twist(&pose, &rates);
+    let (ap, dw, w) = (rt * a_b, rt * dw_b, rt * w_b);
+    let mut y = [0.0; MAX_ARRAY_CHANNELS];
+    for (i, yi) in y.iter_mut().enumerate().take(a.count()) {
+        let c = a.channel(i).unwrap();
+        *yi = point_reading(&c.position, &c.axis, &(ap - rt * g), &dw, &w);
+    }
+    let got = a.pose_accelerations(&y, &pose, &rates, &g);
+    for (x, w) in got.iter().zip(accel.iter()) {
+        assert!((x - w).abs() < 1e-9, "{got:?} vs {accel:?}");
+    }
+}

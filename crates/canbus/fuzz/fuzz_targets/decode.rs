@@ -44,6 +44,10 @@ fuzz_target!(|data: &[u8]| {
     let _ = profile::decode_drive_pressure(node, p);
     let _ = profile::decode_sensor_feedback(node, p);
     let _ = profile::decode_sensor_accel(node, p);
+    // Every configured array channel count, the refused 13 and 255 too.
+    for channels in (0..=13).chain([255]) {
+        let _ = profile::decode_array_accel(node, p, channels);
+    }
     let _ = profile::decode_io_command(node, p);
     if let Ok(d) = <[u8; 8]>::try_from(p) {
         let _ = sdo::parse_request(&d);

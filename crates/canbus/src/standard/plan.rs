@@ -793,11 +793,11 @@ fn node_plan(
             format!("can.node[{j}] has this name already"),
         ));
     }
-    if n.kind != NodeKind::Drive || n.specimen_channels.is_some() {
+    if n.kind != NodeKind::Drive || n.specimen_channels.is_some() || n.array_channels.is_some() {
         return Err(err(
             format!("{at}.kind"),
             &n.name,
-            "standard nodes take `profile`, not `kind` or `specimen_channels`",
+            "standard nodes take `profile`, not `kind`, `specimen_channels` or `array_channels`",
         ));
     }
     if n.cob_id != CobIdOverrides::default() {
