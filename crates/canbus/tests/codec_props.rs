@@ -9,11 +9,11 @@ use shaketable_canbus::codec::{
 };
 use shaketable_canbus::config::{check_deployment, BusPlan};
 use shaketable_canbus::profile::{
-    self, len, ArrayAccel, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState, FaultBits,
-    IoCommand, IoInputs, IoOutputs, MessageKind, SensorAccel, SensorFeedback, Setpoint, StatusWord,
-    ACCEL_LIMIT, ANGULAR_ACCEL_LIMIT, FORCE_LIMIT, MAX_SPECIMEN_CHANNELS, POSE_LIMIT,
-    POSITION_LIMIT, PRESSURE_LIMIT, SPECIMEN_ACCEL_LIMIT, SPOOL_FULL_SCALE, ARRAY_ACCEL_LIMIT,
-    MAX_ARRAY_LINK_CHANNELS,
+    self, len, ArrayAccel, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState,
+    FaultBits, IoCommand, IoInputs, IoOutputs, MessageKind, SensorAccel, SensorFeedback, Setpoint,
+    StatusWord, ACCEL_LIMIT, ANGULAR_ACCEL_LIMIT, ARRAY_ACCEL_LIMIT, FORCE_LIMIT,
+    MAX_ARRAY_LINK_CHANNELS, MAX_SPECIMEN_CHANNELS, POSE_LIMIT, POSITION_LIMIT, PRESSURE_LIMIT,
+    SPECIMEN_ACCEL_LIMIT, SPOOL_FULL_SCALE,
 };
 use shaketable_canbus::sdo::{self, ObjAddr, SdoRequest, SdoResponse};
 use shaketable_canbus::{Actuator, CanFrame, NodeRole};

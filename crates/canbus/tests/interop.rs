@@ -12,8 +12,8 @@ use shaketable_canbus::config::check_deployment;
 use shaketable_canbus::interop::{self, extract, layouts, Layout};
 use shaketable_canbus::od;
 use shaketable_canbus::profile::{
-    self, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState, FaultBits, IoCommand,
-    ArrayAccel, IoInputs, IoOutputs, MessageKind, SensorAccel, SensorFeedback, Setpoint, StatusWord,
+    self, ArrayAccel, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState, FaultBits,
+    IoCommand, IoInputs, IoOutputs, MessageKind, SensorAccel, SensorFeedback, Setpoint, StatusWord,
 };
 use shaketable_canbus::{Actuator, NodeRole};
 

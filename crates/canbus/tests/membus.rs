@@ -357,7 +357,11 @@ fn array_channels_arrive_in_tpdo3() {
     let m = r.net.master(1).unwrap();
     let a = m.array_accel().unwrap();
     assert_eq!(a.channels, array);
-    assert_eq!(a.seq, m.sensor().unwrap().seq, "TPDO3 carries TPDO1's counter");
+    assert_eq!(
+        a.seq,
+        m.sensor().unwrap().seq,
+        "TPDO3 carries TPDO1's counter"
+    );
     assert_eq!(m.stats().decode_errors, 0);
     assert_eq!(m.sequence_gaps(), 0);
 }

@@ -11,8 +11,9 @@ use shaketable_canbus::config::check_deployment;
 use shaketable_canbus::device::Device;
 use shaketable_canbus::master::{CycleReport, Network};
 use shaketable_canbus::profile::{
-    self, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState, DriveTarget,
-    ArrayAccel, FaultBits, IoCommand, IoInputs, IoOutputs, SensorAccel, SensorFeedback, Setpoint, StatusWord,
+    self, ArrayAccel, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState,
+    DriveTarget, FaultBits, IoCommand, IoInputs, IoOutputs, SensorAccel, SensorFeedback, Setpoint,
+    StatusWord,
 };
 use shaketable_canbus::transport::mem::{Peers, WithPeers};
 use shaketable_canbus::transport::{

@@ -14,9 +14,8 @@ use shaketable_dynamics::hydraulics::Hydraulics;
 use shaketable_dynamics::Dynamics;
 use shaketable_kinematics::pose::angular_rate_matrix;
 use shaketable_kinematics::{Pose, Table, Vector6};
-use shaketable_motion::io::Measurements;
-use shaketable_vibration::array::Array;
 use shaketable_motion::control::build_controller;
+use shaketable_motion::io::Measurements;
 use shaketable_runtime::deployment::Deployment;
 use shaketable_runtime::driver;
 use shaketable_runtime::engine::{Event, Runtime, RuntimeConfig};
@@ -27,6 +26,7 @@ use shaketable_runtime::source::{PreparedTest, Source, TestOptions};
 use shaketable_sim::hardware::SimHardware;
 use shaketable_sim::nodes::SimNodes;
 use shaketable_sim::{SensorModel, SimPlant};
+use shaketable_vibration::array::Array;
 
 #[global_allocator]
 static ALLOC: shaketable_testkit::CountingAllocator = shaketable_testkit::CountingAllocator;
@@ -44,10 +44,10 @@ fn the_cycle_allocates_nothing_over_a_whole_simulated_run() {
 /// reconstruction of the same sample (the same `Array::pose_accelerations` on the unrounded
 /// channels with the true rates) to the link's quantisation: a channel rounded by at most
 /// half a count moves coordinate j by at most ½ mg · Σ_k |(T G⁺)_jk| (T the platform-to-base
-/// rotation, for the angles also E⁻¹); the bound asserted is a whole count (1 mg per
-/// channel through G⁺), the other half left to the runtime's rate estimate (the pose's
-/// difference quotient: the centripetal term). Exact plant sensors, so only the wire
-/// rounds; the flexible platform, the channels' noise and misalignment are on.
+/// rotation, for the angles also E⁻¹), and that half-count bound is what is asserted: the
+/// runtime's rate estimate (the poses' difference quotient carried to now, in the
+/// centripetal term) stays within it. Exact plant sensors, so only the wire rounds; the
+/// flexible platform, the channels' noise and misalignment are on.
 #[test]
 fn the_control_point_through_can_is_the_direct_reconstruction_to_the_quantisation() {
     let (_, c) = counted_run(SensorModel::exact(3), &mut |home| {
@@ -58,11 +58,16 @@ fn the_control_point_through_can_is_the_direct_reconstruction_to_the_quantisatio
         "array through CAN: worst |runtime - direct| / (1/2 count through |T G+|) per coordinate \
          {:?}, worst raw channel difference {:.3} counts, over {} running cycles; \
          worst error x y z {:?} m/s2, roll pitch yaw {:?} rad/s2",
-        c.ratio, c.raw_counts, c.compared, &c.worst[..3], &c.worst[3..]
+        c.ratio,
+        c.raw_counts,
+        c.compared,
+        &c.worst[..3],
+        &c.worst[3..]
     );
     assert!(c.raw_counts <= 0.5 + 1e-9, "{}", c.raw_counts);
+    // Measured: 0.73–0.93 of the half-count bound (the rate estimate's share is small).
     for (j, r) in c.ratio.iter().enumerate() {
-        assert!(*r <= 2.0, "coordinate {j}: {r} x the half-count bound");
+        assert!(*r <= 1.0, "coordinate {j}: {r} x the half-count bound");
     }
 }
 
@@ -239,7 +244,12 @@ fn counted_run(sensors: SensorModel, make: &mut dyn FnMut(Vector6) -> Source) ->
         cycles += 1;
         if rt.state() == State::Running {
             running += 1;
-            compare(&mut compared, rt.measurements(), hw.nodes().measurements(), &array);
+            compare(
+                &mut compared,
+                rt.measurements(),
+                hw.nodes().measurements(),
+                &array,
+            );
         }
         // The event queue is drained off the cycle, as the event thread does.
         while ev_rx.try_recv().is_some() {}

@@ -1006,9 +1006,6 @@ impl Deployment {
             return self.validate_standard();
         }
         self.validate_array_channels()?;
-        if self.is_standard() {
-            return self.validate_standard();
-        }
         self.validate_calibration()?;
         self.validate_tail()
     }

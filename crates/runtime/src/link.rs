@@ -18,7 +18,7 @@ use shaketable_canbus::profile::{
 use shaketable_canbus::sdo::SdoError;
 use shaketable_canbus::transport::{BusState, Transport, TransportError};
 use shaketable_canbus::{Actuator, NodeRole};
-use shaketable_kinematics::nalgebra::Vector3;
+use shaketable_kinematics::Vector3;
 use shaketable_kinematics::{PerActuator, Pose, Vector6};
 use shaketable_motion::io::{
     ArrayFeedback, CommandMode, Commands, DriveFeedback, Measurements, PlatformFeedback,

@@ -264,7 +264,14 @@ fn the_per_cycle_reconstruction_allocates_nothing() {
 #[test]
 fn the_corner_arrays_error_gain_is_the_row_sums_of_the_pseudo_inverse() {
     let a = Array::corners(0.85, 0.15).unwrap();
-    let want = [20.0 / 17.0, 20.0 / 17.0, 1.0, 20.0 / 17.0, 20.0 / 17.0, 20.0 / 17.0];
+    let want = [
+        20.0 / 17.0,
+        20.0 / 17.0,
+        1.0,
+        20.0 / 17.0,
+        20.0 / 17.0,
+        20.0 / 17.0,
+    ];
     for (g, w) in a.error_gain().iter().zip(want) {
         assert!((g - w).abs() < 1e-9, "{:?}", a.error_gain());
     }

@@ -176,7 +176,8 @@ pub fn cases() -> Vec<Case> {
         "[[can.node]]\nname = \"IO\"\nkind = \"sensor_io\"\nnode_id = 16\nbus = \"can1\"\n",
         "",
     )
-    .replace("specimen_channels = 4\n", "");
+    .replace("specimen_channels = 4\n", "")
+    .replace("array_channels = 12\n", "");
     out.push(case(
         "deployment",
         "no sensor/I/O node",
