@@ -263,10 +263,16 @@ fn bad_profile_leaving_the_workspace_is_a_controlled_stop() {
 
 #[test]
 fn position_force_mode_commands_stay_in_limits() {
-    let text = DEFAULT_DEPLOYMENT.replace(
-        "command_mode = \"spool\"",
-        "command_mode = \"position_force\"",
-    );
+    // Without the control array: position/force's 12-byte drive commands and the sensor
+    // node's 32-byte TPDO3 load can1 to 80.7 % at 1 kHz, over its 80 % limit
+    // (docs/can-protocol.md, "Bus-load budget"); these commands are what this test checks.
+    let cut = DEFAULT_DEPLOYMENT.find("\n[[accelerometer]]").unwrap();
+    let text = DEFAULT_DEPLOYMENT[..cut]
+        .replace("array_channels = 12\n", "")
+        .replace(
+            "command_mode = \"spool\"",
+            "command_mode = \"position_force\"",
+        );
     let r = rig(Deployment::from_toml(&text).unwrap());
     let res = run(
         &r,
