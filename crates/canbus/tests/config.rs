@@ -18,8 +18,9 @@ fn shipped_default_passes_and_prints_table() {
     assert!(report.buses[0].load_percent > 30.0);
 }
 
-/// The figures docs/can-protocol.md quotes: can0 44.0 %, can1 67.85 % (59.0 % before the
-/// sensor node's 24-byte TPDO2, +88.8 µs per cycle); both within the 80 % budget.
+/// The figures docs/can-protocol.md quotes: can0 44.0 %, can1 78.33 % (67.85 % before the
+/// sensor node's 32-byte TPDO3, +104.8 µs per cycle; 59.0 % before its 24-byte TPDO2, +88.8
+/// µs); both within the 80 % budget.
 #[test]
 fn shipped_default_load_figures() {
     let (plan, report) = check_deployment(DEFAULT).unwrap();
@@ -33,12 +34,12 @@ fn shipped_default_load_figures() {
         can0.load_percent
     );
     assert!(
-        near(can1.load_percent, 67.85, 0.01),
+        near(can1.load_percent, 78.33, 0.01),
         "{}",
         can1.load_percent
     );
-    assert!(near(can1.busy_us_per_cycle, 678.5, 0.05));
-    assert!(near(can1.frames_per_cycle, 10.05, 1e-9));
+    assert!(near(can1.busy_us_per_cycle, 783.3, 0.05));
+    assert!(near(can1.frames_per_cycle, 11.05, 1e-9));
     assert!(can1.ok() && can1.limit_percent == 80.0);
     let frames = plan.cyclic_frames(&plan.buses[1]);
     let tpdo2 = frames.iter().find(|f| f.label == "IO TPDO2").unwrap();
@@ -162,11 +163,13 @@ fn six_drives_on_one_classic_bus_are_rejected_with_what_would_fit() {
 /// sensor/I/O node: a deployment without one is refused naming the node list.
 #[test]
 fn a_deployment_without_the_sensor_io_node_is_refused() {
-    let text = without_specimen_channels().replacen(
-        "[[can.node]]\nname = \"IO\"\nkind = \"sensor_io\"\nnode_id = 16\nbus = \"can1\"\n",
-        "",
-        1,
-    );
+    let text = without_specimen_channels()
+        .replacen(
+            "[[can.node]]\nname = \"IO\"\nkind = \"sensor_io\"\nnode_id = 16\nbus = \"can1\"\n",
+            "",
+            1,
+        )
+        .replace("array_channels = 12\n", "");
     let msg = check_deployment(&text).unwrap_err().to_string();
     assert!(
         msg.starts_with("can.node = (no sensor/I/O node): a sensor/I/O node"),

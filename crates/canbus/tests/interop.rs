@@ -245,7 +245,15 @@ fn dbc_layouts_match_the_pdo_mappings_of_the_object_dictionary() {
                         .flatten()
                         .find(|p| p.dir == l.dir && p.num == l.num)
                         .unwrap();
-                    assert_eq!(spec.bytes(), l.len, "{role} {:?} length", l.kind);
+                    // CAN FD has no 25-byte frame: the sensor node's TPDO3 maps 25 bytes
+                    // (the node's 13 entries) into the 32-byte frame, the rest padding.
+                    let frame_len = |n: usize| {
+                        [8usize, 12, 16, 20, 24, 32, 48, 64]
+                            .into_iter()
+                            .find(|l| *l >= n)
+                            .map_or(n, |l| if n <= 8 { n } else { l })
+                    };
+                    assert_eq!(frame_len(spec.bytes()), l.len, "{role} {:?} length", l.kind);
                     let mut at = 0u16;
                     let mut objects = Vec::new();
                     for e in spec.entries {
