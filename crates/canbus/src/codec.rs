@@ -11,8 +11,8 @@ use crate::error::DecodeError;
 use crate::frame::CanFrame;
 use crate::node::{Actuator, NodeId, NodeRole};
 use crate::profile::{
-    self, check_sequence, CommandMode, DriveCommand, DriveFeedback, FaultBits, IoCommand,
-    ArrayAccel, MessageKind, SensorAccel, SensorFeedback,
+    self, check_sequence, ArrayAccel, CommandMode, DriveCommand, DriveFeedback, FaultBits,
+    IoCommand, MessageKind, SensorAccel, SensorFeedback,
 };
 
 /// Most nodes on one bus (six drives and the sensor/I/O node fit with room to spare).

@@ -22,10 +22,9 @@ use crate::frame::CanFrame;
 use crate::node::{NodeId, NodeRole};
 use crate::od::{self, Access, OdEntry, PdoDir};
 use crate::profile::{
-    self, check_sequence, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState,
-    ArrayAccel, DriveTarget, FaultBits, IoInputs, IoOutputs, MessageKind, SensorAccel,
-    SensorFeedback,
-    Setpoint, StatusWord, MAX_ARRAY_LINK_CHANNELS, MAX_SPECIMEN_CHANNELS,
+    self, check_sequence, ArrayAccel, CommandMode, ControlWord, DriveCommand, DriveFeedback,
+    DriveState, DriveTarget, FaultBits, IoInputs, IoOutputs, MessageKind, SensorAccel,
+    SensorFeedback, Setpoint, StatusWord, MAX_ARRAY_LINK_CHANNELS, MAX_SPECIMEN_CHANNELS,
 };
 use crate::sdo::{self, abort, ObjAddr, SdoRequest, SdoResponse};
 use crate::transport::{Transport, TransportError};
@@ -1267,13 +1266,10 @@ impl Device {
                 1 => profile::encode_sensor_accel(self.role, &self.fb_accel, buf).ok(),
                 // No array channels configured: the node sends no TPDO3.
                 _ if self.array_channels == 0 => None,
-                _ => profile::encode_array_accel(
-                    self.role,
-                    &self.fb_array,
-                    self.array_channels,
-                    buf,
-                )
-                .ok(),
+                _ => {
+                    profile::encode_array_accel(self.role, &self.fb_array, self.array_channels, buf)
+                        .ok()
+                }
             },
         }
     }

@@ -20,8 +20,8 @@ use crate::message::MessageKind;
 use crate::node::{Actuator, NodeRole};
 use crate::od::{self, PdoDir};
 use crate::profile::{
-    self, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState, DriveTarget,
-    ArrayAccel, IoCommand, IoOutputs, SensorAccel, SensorFeedback, Setpoint,
+    self, ArrayAccel, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState,
+    DriveTarget, IoCommand, IoOutputs, SensorAccel, SensorFeedback, Setpoint,
 };
 use crate::sdo::{self, ObjAddr, SdoError, SdoResponse};
 use crate::transport::{BusState, Received, Transport, TransportError, TransportErrorKind};
@@ -930,9 +930,7 @@ impl BusMaster {
 /// The node's feedback of this cycle is whole: TPDO1, TPDO2 where it sends two, TPDO3 where
 /// the sensor node sends the raw array channels.
 fn feedback_complete(fd: bool, s: &Slot) -> bool {
-    s.fresh
-        && (!two_tpdos(fd, s.plan.role) || s.fresh2)
-        && (s.plan.array_channels == 0 || s.fresh3)
+    s.fresh && (!two_tpdos(fd, s.plan.role) || s.fresh2) && (s.plan.array_channels == 0 || s.fresh3)
 }
 
 fn two_tpdos(fd: bool, role: NodeRole) -> bool {

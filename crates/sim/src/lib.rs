@@ -159,7 +159,10 @@ struct Truth<'a> {
     control: Option<&'a Vector6>,
     /// The control array's raw channel readings and their count (what the sensor node sends
     /// in its TPDO3); `None` without an array.
-    array: Option<(&'a [f64; shaketable_vibration::array::MAX_ARRAY_CHANNELS], usize)>,
+    array: Option<(
+        &'a [f64; shaketable_vibration::array::MAX_ARRAY_CHANNELS],
+        usize,
+    )>,
 }
 
 /// What the sensors report of a true state (actuator lengths, chamber pressures, platform

@@ -13,9 +13,9 @@ use shaketable_canbus::device::{Device, ExternalFeedback, ExternalSensor};
 use shaketable_canbus::frame::CanFrame;
 use shaketable_canbus::profile::{
     DriveState, FaultBits, IoInputs, IoOutputs, Setpoint as CanSetpoint, ACCEL_MPS2_PER_COUNT,
-    ANGULAR_ACCEL_LIMIT, ANGULAR_ACCEL_RADPS2_PER_COUNT, FORCE_N_PER_COUNT, POSITION_M_PER_COUNT,
-    PRESSURE_PA_PER_COUNT, ROTATION_RAD_PER_COUNT, SPECIMEN_ACCEL_LIMIT, ARRAY_ACCEL_LIMIT, SPOOL_FULL_SCALE,
-    TRANSLATION_M_PER_COUNT,
+    ANGULAR_ACCEL_LIMIT, ANGULAR_ACCEL_RADPS2_PER_COUNT, ARRAY_ACCEL_LIMIT, FORCE_N_PER_COUNT,
+    POSITION_M_PER_COUNT, PRESSURE_PA_PER_COUNT, ROTATION_RAD_PER_COUNT, SPECIMEN_ACCEL_LIMIT,
+    SPOOL_FULL_SCALE, TRANSLATION_M_PER_COUNT,
 };
 use shaketable_canbus::transport::mem::Peers;
 use shaketable_canbus::transport::{Transport, TransportError};

@@ -24,16 +24,18 @@
 //! panics.
 #![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
-use crate::control_sensor::rigid_readings;
-use shaketable_vibration::array::{Array, MAX_ARRAY_CHANNELS};
 use super::error::{NodeError, SimError};
 use super::{sense, valve_spool, DriveLoop, SensorModel, SimPlant};
+use crate::control_sensor::rigid_readings;
 use shaketable_dynamics::hydraulics::{signed_sqrt, Cylinder, CylinderState, Hydraulics, Supply};
 use shaketable_dynamics::{Dynamics, DynamicsError};
 use shaketable_kinematics::nalgebra::Cholesky;
-use shaketable_kinematics::{FkError, FkOptions, Matrix6, Pose, PoseRates, Table, Vector3, Vector6};
+use shaketable_kinematics::{
+    FkError, FkOptions, Matrix6, Pose, PoseRates, Table, Vector3, Vector6,
+};
 use shaketable_motion::io::{Commands, Measurements, Plant};
 use shaketable_motion::profile::signal::Noise;
+use shaketable_vibration::array::{Array, MAX_ARRAY_CHANNELS};
 
 /// Why the reduced plant stopped (its state is frozen from then on).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -396,8 +398,7 @@ impl ReducedPlant {
         let pose = self.pose.to_vector();
         if let Some((a, g)) = &self.array {
             let rates = self.jacobian_inverse * self.rates;
-            self.array_readings =
-                rigid_readings(a, &self.pose, &rates, &self.acceleration, g);
+            self.array_readings = rigid_readings(a, &self.pose, &rates, &self.acceleration, g);
         }
         self.current = sense(
             &self.sensors,
