@@ -350,8 +350,9 @@ impl SimPlant {
 
     /// Puts the control accelerometer `array` on the platform with its flexible modes
     /// `flex` and channel errors `noise` (at `rate_hz`, under `gravity`, base frame): the
-    /// sensor node then reports the array's reconstruction as its six accelerations. `None`
-    /// keeps the six pose accelerations measured directly.
+    /// sensor node then reports the array's reconstruction as its six accelerations and the
+    /// raw channels (`Measurements::array`, its TPDO3), from which the runtime reconstructs
+    /// the control point itself. `None` keeps the six pose accelerations measured directly.
     pub fn set_control_sensor(
         &mut self,
         array: Option<Array>,
