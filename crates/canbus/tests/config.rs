@@ -18,8 +18,9 @@ fn shipped_default_passes_and_prints_table() {
     assert!(report.buses[0].load_percent > 30.0);
 }
 
-/// The figures docs/can-protocol.md quotes: can0 44.0 %, can1 67.85 % (59.0 % before the
-/// sensor node's 24-byte TPDO2, +88.8 µs per cycle); both within the 80 % budget.
+/// The figures docs/can-protocol.md quotes: can0 44.0 %, can1 78.33 % (67.85 % before the
+/// sensor node's 32-byte TPDO3, +104.8 µs per cycle; 59.0 % before its 24-byte TPDO2, +88.8
+/// µs); both within the 80 % budget.
 #[test]
 fn shipped_default_load_figures() {
     let (plan, report) = check_deployment(DEFAULT).unwrap();
@@ -33,12 +34,12 @@ fn shipped_default_load_figures() {
         can0.load_percent
     );
     assert!(
-        near(can1.load_percent, 67.85, 0.01),
+        near(can1.load_percent, 78.33, 0.01),
         "{}",
         can1.load_percent
     );
-    assert!(near(can1.busy_us_per_cycle, 678.5, 0.05));
-    assert!(near(can1.frames_per_cycle, 10.05, 1e-9));
+    assert!(near(can1.busy_us_per_cycle, 783.3, 0.05));
+    assert!(near(can1.frames_per_cycle, 11.05, 1e-9));
     assert!(can1.ok() && can1.limit_percent == 80.0);
     let frames = plan.cyclic_frames(&plan.buses[1]);
     let tpdo2 = frames.iter().find(|f| f.label == "IO TPDO2").unwrap();
@@ -76,6 +77,44 @@ fn specimen_channels_are_read_and_checked() {
         (
             with("node_id = 1\n", "node_id = 1\nspecimen_channels = 2\n"),
             "can.node[0].specimen_channels = 2: only the sensor/I/O node",
+        ),
+    ] {
+        let e = check_deployment(&text).unwrap_err().to_string();
+        assert!(e.starts_with(want), "want {want:?} in {e:?}");
+    }
+}
+
+/// `array_channels` (the raw control-array channels on the sensor node's TPDO3): read,
+/// 0..=12, only on the sensor/I/O node; with channels the bus-load table has the 32-byte
+/// TPDO3, without them it has none.
+#[test]
+fn array_channels_are_read_and_checked() {
+    let set = |n: &str| with("array_channels = 12\n", &format!("array_channels = {n}\n"));
+    let tpdo3 = |plan: &shaketable_canbus::config::NetworkPlan| {
+        plan.cyclic_frames(&plan.buses[1])
+            .iter()
+            .filter(|f| f.label == "IO TPDO3")
+            .count()
+    };
+    let (plan, load) = check_deployment(DEFAULT).unwrap();
+    let io = plan.buses[1].nodes.iter().find(|n| n.name == "IO").unwrap();
+    assert_eq!(io.array_channels, 12);
+    assert!(plan.buses[0].nodes.iter().all(|n| n.array_channels == 0));
+    assert_eq!(tpdo3(&plan), 1);
+    // 32 bytes at 1M/5M: 33 nominal bits + 359 data bits = 104.8 µs a cycle on can1.
+    let with_array = load.buses[1].busy_us_per_cycle;
+    let (plan, load) = check_deployment(&with("array_channels = 12\n", "")).unwrap();
+    let io = plan.buses[1].nodes.iter().find(|n| n.name == "IO").unwrap();
+    assert_eq!(io.array_channels, 0, "absent = 0");
+    assert_eq!(tpdo3(&plan), 0);
+    let d = with_array - load.buses[1].busy_us_per_cycle;
+    assert!((d - 104.8).abs() < 1e-9, "TPDO3 costs {d} µs");
+    for (text, want) in [
+        (set("13"), "can.node[6].array_channels = 13: must be 0..=12"),
+        (set("-1"), "can.node[6].array_channels = -1: must be 0..=12"),
+        (
+            with("node_id = 1\n", "node_id = 1\narray_channels = 6\n"),
+            "can.node[0].array_channels = 6: only the sensor/I/O node",
         ),
     ] {
         let e = check_deployment(&text).unwrap_err().to_string();
@@ -124,11 +163,13 @@ fn six_drives_on_one_classic_bus_are_rejected_with_what_would_fit() {
 /// sensor/I/O node: a deployment without one is refused naming the node list.
 #[test]
 fn a_deployment_without_the_sensor_io_node_is_refused() {
-    let text = without_specimen_channels().replacen(
-        "[[can.node]]\nname = \"IO\"\nkind = \"sensor_io\"\nnode_id = 16\nbus = \"can1\"\n",
-        "",
-        1,
-    );
+    let text = without_specimen_channels()
+        .replacen(
+            "[[can.node]]\nname = \"IO\"\nkind = \"sensor_io\"\nnode_id = 16\nbus = \"can1\"\n",
+            "",
+            1,
+        )
+        .replace("array_channels = 12\n", "");
     let msg = check_deployment(&text).unwrap_err().to_string();
     assert!(
         msg.starts_with("can.node = (no sensor/I/O node): a sensor/I/O node"),

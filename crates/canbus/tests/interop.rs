@@ -12,8 +12,8 @@ use shaketable_canbus::config::check_deployment;
 use shaketable_canbus::interop::{self, extract, layouts, Layout};
 use shaketable_canbus::od;
 use shaketable_canbus::profile::{
-    self, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState, FaultBits, IoCommand,
-    IoInputs, IoOutputs, MessageKind, SensorAccel, SensorFeedback, Setpoint, StatusWord,
+    self, ArrayAccel, CommandMode, ControlWord, DriveCommand, DriveFeedback, DriveState, FaultBits,
+    IoCommand, IoInputs, IoOutputs, MessageKind, SensorAccel, SensorFeedback, Setpoint, StatusWord,
 };
 use shaketable_canbus::{Actuator, NodeRole};
 
@@ -184,6 +184,27 @@ fn dbc_layouts_match_what_the_encoders_write() {
             ],
         );
     }
+    let r = ArrayAccel {
+        seq: 11,
+        channels: [1, -2, 3, -4, 5, -6, 7, -8, 9, -10, 32_000, -32_000],
+    };
+    let l = profile::encode_array_accel(io, &r, 12, &mut b1).unwrap();
+    let want: Vec<(String, i64)> = std::iter::once(("Seq".to_string(), 11))
+        .chain(
+            r.channels
+                .iter()
+                .enumerate()
+                .map(|(k, v)| (format!("Array{}", k + 1), i64::from(*v))),
+        )
+        .collect();
+    let want: Vec<(&str, i64)> = want.iter().map(|(n, v)| (n.as_str(), *v)).collect();
+    for mode in [CommandMode::Spool, CommandMode::PositionForce] {
+        check(
+            &layout(io, mode, true, MessageKind::ArrayAccel),
+            &b1[..l],
+            &want,
+        );
+    }
     let c = IoCommand {
         seq: 200,
         outputs: IoOutputs(0b101),
@@ -224,7 +245,15 @@ fn dbc_layouts_match_the_pdo_mappings_of_the_object_dictionary() {
                         .flatten()
                         .find(|p| p.dir == l.dir && p.num == l.num)
                         .unwrap();
-                    assert_eq!(spec.bytes(), l.len, "{role} {:?} length", l.kind);
+                    // CAN FD has no 25-byte frame: the sensor node's TPDO3 maps 25 bytes
+                    // (the node's 13 entries) into the 32-byte frame, the rest padding.
+                    let frame_len = |n: usize| {
+                        [8usize, 12, 16, 20, 24, 32, 48, 64]
+                            .into_iter()
+                            .find(|l| *l >= n)
+                            .map_or(n, |l| if n <= 8 { n } else { l })
+                    };
+                    assert_eq!(frame_len(spec.bytes()), l.len, "{role} {:?} length", l.kind);
                     let mut at = 0u16;
                     let mut objects = Vec::new();
                     for e in spec.entries {
