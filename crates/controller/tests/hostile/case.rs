@@ -16,8 +16,10 @@ pub enum Expect {
     Refused(Vec<String>),
     /// Exits 0.
     Accepted,
-    /// A valid value the table may not be able to play (a random or sine reference level):
-    /// exits 0, or is refused by the drive pre-check with every listed text in stderr (the
-    /// file, the level step, the largest permissible level).
-    AcceptedOrBeyondTable(Vec<String>),
+    /// A valid value the hardware may not take with the rest of the file: a random or sine
+    /// reference level the table cannot play, or a period the bus cannot carry. Exits 0, or is
+    /// refused by the check that knows (the drive pre-check: the file, the level step, the
+    /// largest permissible level; the bus-load check: the bus, its load and the most it fits)
+    /// with every listed text in stderr.
+    AcceptedOrBeyondHardware(Vec<String>),
 }

@@ -74,6 +74,21 @@ const CONTROLLER: &[(&str, &str, Range)] = &[
     ("controller.payload", "mass", Range::closed(0.0, 5000.0)),
 ];
 
+/// A valid heartbeat period may be too short for a bus of the shipped deployment (the
+/// heartbeats add to the sensor node's three TPDOs on can1): then the bus-load check refuses
+/// it, naming the bus, the load and the most the bus fits.
+fn bus_load(key: &str, e: Expect) -> Expect {
+    match e {
+        Expect::Accepted if key == "heartbeat_period_ms" => Expect::AcceptedOrBeyondHardware(vec![
+            FILE.into(),
+            "worst-case load".into(),
+            "exceeds the limit 80 %".into(),
+            "this bus fits at most".into(),
+        ]),
+        other => other,
+    }
+}
+
 pub fn cases() -> Vec<Case> {
     let mut out = Vec::new();
     let file = |t: String| vec![(FILE.to_string(), t)];
@@ -86,7 +101,7 @@ pub fn cases() -> Vec<Case> {
                 &format!("{dotted}={v}"),
                 &ARGS,
                 file(text),
-                range.expect(FILE, &[&dotted], &v),
+                bus_load(key, range.expect(FILE, &[&dotted], &v)),
             ));
         }
     }

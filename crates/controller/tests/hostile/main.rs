@@ -128,7 +128,7 @@ fn run(case: &Case, dir: &Path) -> (Outcome, String) {
         return (Outcome::Accepted, stderr);
     }
     let clear = match &case.expect {
-        Expect::Refused(texts) | Expect::AcceptedOrBeyondTable(texts) => {
+        Expect::Refused(texts) | Expect::AcceptedOrBeyondHardware(texts) => {
             texts.iter().all(|t| stderr.contains(t.as_str()))
         }
         Expect::Accepted => false,
@@ -148,7 +148,7 @@ fn failure(case: &Case, o: &Outcome) -> Option<String> {
             Some(format!("refused without a clear error (wanted {t:?})"))
         }
         (Outcome::Refused(_), Expect::Accepted) => Some("refused, expected accepted".into()),
-        (Outcome::Refused(false), Expect::AcceptedOrBeyondTable(t)) => Some(format!(
+        (Outcome::Refused(false), Expect::AcceptedOrBeyondHardware(t)) => Some(format!(
             "refused, expected accepted or the drive pre-check's refusal (wanted {t:?})"
         )),
         _ => None,

@@ -68,7 +68,7 @@ pub fn cases() -> Vec<Case> {
     // valid level may be beyond the table: the drive pre-check then refuses it at the level
     // step with the largest level that passes.
     let beyond_table = |e: crate::case::Expect| match e {
-        crate::case::Expect::Accepted => crate::case::Expect::AcceptedOrBeyondTable(vec![
+        crate::case::Expect::Accepted => crate::case::Expect::AcceptedOrBeyondHardware(vec![
             FILE.into(),
             "levels.steps[".into(),
             "% over the limit".into(),
