@@ -3,13 +3,12 @@
 
 use crate::arrays::{batch_result, finite, run_batch, single_result, Rows};
 use crate::dynamics::{self, PyPayload};
-use crate::errors::{fk_status, ik_status, Error, OK};
+use crate::errors::{fk_status, ik_status, Error};
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
-use rayon::prelude::*;
 use shaketable_kinematics::config::TableConfig;
 use shaketable_kinematics::workspace::{self, SweepOptions};
-use shaketable_kinematics::{FkOptions, IkRow, Pose, Table, Vector6};
+use shaketable_kinematics::{FkOptions, Pose, Table, Vector6};
 
 /// Which Jacobian `jacobian(frame=…)` returns.
 #[derive(Clone, Copy)]
@@ -27,43 +26,6 @@ fn frame_arg(frame: &str) -> PyResult<Frame> {
         ))
         .into()),
     }
-}
-
-/// Rows per rayon task of the SoA batch IK: a multiple of its lane count, and large enough
-/// that the task overhead is small beside the kernel.
-const SOA_ROWS_PER_TASK: usize = 2048;
-
-/// Batch IK of the `n` rows of `v` on the SoA kernel (`Table::ik_batch_simd`, the same
-/// values and errors as `Table::ik`), rayon across chunks: row i's `OUT` values from `pick`,
-/// or NaN and the failure's status code, as `run_batch` gives them.
-fn ik_rows<const OUT: usize>(
-    table: &Table,
-    v: &[f64],
-    n: usize,
-    pick: fn(&IkRow) -> [f64; OUT],
-) -> (Vec<f64>, Vec<i32>) {
-    let (poses, _) = v[..6 * n].as_chunks::<6>();
-    let zero = IkRow {
-        lengths: Vector6::zeros(),
-        crank_angles: [0.0; 3],
-    };
-    let mut res = vec![Ok(zero); n];
-    poses
-        .par_chunks(SOA_ROWS_PER_TASK)
-        .zip(res.par_chunks_mut(SOA_ROWS_PER_TASK))
-        .for_each(|(p, o)| {
-            // Chunks of equal slices have equal lengths: the length check cannot fail.
-            let _ = table.ik_batch_simd(p, o);
-        });
-    let mut out = vec![f64::NAN; n * OUT];
-    let mut status = vec![OK; n];
-    for ((r, o), s) in res.iter().zip(out.chunks_mut(OUT)).zip(status.iter_mut()) {
-        match r {
-            Ok(r) => o.copy_from_slice(&pick(r)),
-            Err(e) => *s = ik_status(e),
-        }
-    }
-    (out, status)
 }
 
 /// Most Newton iterations `fk` takes per row.
@@ -204,7 +166,18 @@ impl PyTable {
             let ik = table.ik(&pose_of(&v)).map_err(Error::from)?;
             return single_result(py, ik.lengths.as_slice().to_vec(), &[6]);
         }
-        let (out, status) = py.detach(|| ik_rows::<6>(&table, &v, rows.n, |r| r.lengths.into()));
+        let (out, status) = py.detach(|| {
+            run_batch::<6, _, _>(
+                rows.n,
+                |_| true,
+                |i| {
+                    table
+                        .ik(&pose_of(&v[6 * i..]))
+                        .map(|ik| ik.lengths.into())
+                        .map_err(|e| ik_status(&e))
+                },
+            )
+        });
         tuple(py, batch_result(py, out, status, &[6])?)
     }
 
@@ -222,7 +195,18 @@ impl PyTable {
             let ik = table.ik(&pose_of(&v)).map_err(Error::from)?;
             return single_result(py, ik.crank_angles.to_vec(), &[3]);
         }
-        let (out, status) = py.detach(|| ik_rows::<3>(&table, &v, rows.n, |r| r.crank_angles));
+        let (out, status) = py.detach(|| {
+            run_batch::<3, _, _>(
+                rows.n,
+                |_| true,
+                |i| {
+                    table
+                        .ik(&pose_of(&v[6 * i..]))
+                        .map(|ik| ik.crank_angles)
+                        .map_err(|e| ik_status(&e))
+                },
+            )
+        });
         tuple(py, batch_result(py, out, status, &[3])?)
     }
 

@@ -31,6 +31,10 @@ pub const SIMD_LANES: usize = 4;
 /// far below any limit's meaning.
 pub const SIMD_MARGIN: Real = 1e-9;
 
+/// Largest |roll|, |pitch|, |yaw| (rad) a SoA lane solves itself (NaN never): 4π, beyond
+/// every pose the table reaches; a lane past it is solved by the scalar kernel.
+pub const LANE_ANGLE_MAX: Real = 4.0 * core::f64::consts::PI;
+
 /// Smallest joint distance (m) or ρ a SoA lane accepts without the scalar kernel's check.
 const TINY: Real = 1e-9;
 
@@ -420,12 +424,16 @@ impl SoaTable {
             z: lane(2),
         };
         let (alpha, beta, gamma) = (lane(3), lane(4), lane(5));
+        // Angles beyond ±LANE_ANGLE_MAX go to the scalar kernel: the vector sin_cos reduces
+        // its argument less exactly than libm far from zero, and a far-out angle must get
+        // the scalar kernel's verdict (Python's property test found 1.8e308 rad).
+        let amax = f64x4::splat(LANE_ANGLE_MAX);
         let mut ok = pos.x.is_finite()
             & pos.y.is_finite()
             & pos.z.is_finite()
-            & alpha.is_finite()
-            & beta.is_finite()
-            & gamma.is_finite();
+            & alpha.abs().simd_le(amax)
+            & beta.abs().simd_le(amax)
+            & gamma.abs().simd_le(amax);
         let (sa, ca) = alpha.sin_cos();
         let (sb, cb) = beta.sin_cos();
         let (sg, cg) = gamma.sin_cos();

@@ -285,3 +285,34 @@ impl NanRow for IkRow {
         }
     }
 }
+
+#[test]
+fn far_out_angles_get_the_scalar_kernels_verdict_and_values() {
+    // Python's property test fed the batch NumPy's nan_to_num of ±inf (±1.8e308 rad): the
+    // vector sin_cos is not libm's far from zero, so such lanes go to the scalar kernel.
+    let t = Table::reference();
+    let h = home(&t);
+    let mut poses = Vec::new();
+    for a in [
+        1.0e308,
+        -1.7e308,
+        1.0e6,
+        -3.0e4,
+        13.0,
+        4.0 * core::f64::consts::PI + 1e-9,
+    ] {
+        for j in 3..6 {
+            let mut p = h;
+            p[j] = a;
+            poses.push(p);
+        }
+    }
+    let mut scalar = vec![Ok(IkRow::default_nan()); poses.len()];
+    let mut soa = scalar.clone();
+    t.ik_batch(&poses, &mut scalar).unwrap();
+    t.ik_batch_simd(&poses, &mut soa).unwrap();
+    for (i, ((p, s), v)) in poses.iter().zip(&scalar).zip(&soa).enumerate() {
+        // The same path, so the same bits, not only the same verdict.
+        assert_eq!(format!("{s:?}"), format!("{v:?}"), "pose {i} {p:?}");
+    }
+}
