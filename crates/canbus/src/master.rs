@@ -279,6 +279,11 @@ impl BusMaster {
         for s in &self.slots {
             let c = s.plan.cobs;
             v.extend([c.emcy, c.heartbeat, c.sdo_tx, c.tpdo[0], c.tpdo[1]]);
+            // The sensor node's raw array channels (TPDO3), when the deployment carries them:
+            // a kernel filter without it drops every such frame before the master sees it.
+            if s.plan.role == NodeRole::SensorIo && s.plan.array_channels > 0 {
+                v.push(c.tpdo[2]);
+            }
         }
         v
     }

@@ -366,6 +366,23 @@ fn array_channels_arrive_in_tpdo3() {
     assert_eq!(m.sequence_gaps(), 0);
 }
 
+#[test]
+fn the_kernel_filter_lets_the_array_channels_through() {
+    // SocketCAN's receive filters are built from `accepted_cob_ids`: without TPDO3 there the
+    // kernel dropped every array frame (the VM test saw one frame per SYNC missing).
+    let r = activated();
+    let m = r.net.master(1).unwrap();
+    let io = m
+        .nodes()
+        .find(|n| n.role == NodeRole::SensorIo)
+        .expect("the sensor node is on bus 1");
+    assert!(io.array_channels > 0);
+    let ids = m.accepted_cob_ids();
+    for c in [io.cobs.tpdo[0], io.cobs.tpdo[1], io.cobs.tpdo[2]] {
+        assert!(ids.contains(&c), "{c:#x} not in {ids:x?}");
+    }
+}
+
 /// A missing TPDO3 (raw array channels) makes the sensor node's feedback incomplete: a
 /// miss, counted as a missing TPDO2 is, and the skipped counter as a sequence gap.
 #[test]
