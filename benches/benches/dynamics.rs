@@ -7,44 +7,12 @@
 use criterion::measurement::Measurement;
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use rayon::prelude::*;
-use shaketable_benches::ThreadCpuTime;
+use shaketable_benches::{bench_model as model, seeded_states, ThreadCpuTime};
 use shaketable_dynamics::hydraulics::{Hydraulics, Plant};
-use shaketable_dynamics::kinematics::{Pose, Table, Vector3, Vector6};
-use shaketable_dynamics::{Dynamics, DynamicsError, Payload};
-use shaketable_motion::profile::signal::Noise;
+use shaketable_dynamics::kinematics::Vector6;
+use shaketable_dynamics::DynamicsError;
 use std::hint::black_box;
 use std::time::Duration;
-
-/// `n` seeded states (pose, rates, accelerations) inside the reference workspace (the
-/// workspace's seeded `Noise`).
-fn seeded_states(t: &Table, n: usize, seed: u64) -> Vec<(Pose, Vector6, Vector6)> {
-    let mut rng = Noise::new(seed);
-    let mut next = move || rng.uniform() * 2.0 - 1.0;
-    let scale = [0.15, 0.15, 0.3, 0.05, 0.05, 0.1];
-    let mut out = Vec::with_capacity(n);
-    while out.len() < n {
-        let d = Vector6::from_fn(|i, _| next() * scale[i]);
-        let xd = Vector6::from_fn(|_, _| next());
-        let xdd = Vector6::from_fn(|i, _| next() * if i < 3 { 10.0 } else { 20.0 });
-        let p = t.home().offset(&d);
-        if t.check_pose(&p).is_ok() {
-            out.push((p, xd, xdd));
-        }
-    }
-    out
-}
-
-fn model() -> Dynamics {
-    let payload = Payload::solid_box(
-        1000.0,
-        Vector3::new(1.2, 1.2, 0.6),
-        Vector3::new(0.3, 0.0, 0.45),
-    );
-    match Dynamics::with_payload(&Table::reference(), payload) {
-        Ok(d) => d,
-        Err(e) => panic!("reference model: {e}"),
-    }
-}
 
 /// Single-threaded per-pose kernels.
 fn kernels<M: Measurement>(c: &mut Criterion<M>, group: &str) {

@@ -10,10 +10,10 @@
 //! ("Batch kernels against the machine's limit").
 
 use rayon::prelude::*;
-use shaketable_benches::{seeded_offsets, thread_cpu_ns};
+use shaketable_benches::{bench_model as model, seeded_offsets, thread_cpu_ns};
 use shaketable_dynamics::kinematics::batch::{simd_backend, SIMD_LANES};
 use shaketable_dynamics::kinematics::{IkError, IkJacobianRow, IkRow, Matrix6, PoseRow, Table};
-use shaketable_dynamics::{Dynamics, DynamicsError, InverseDynamics, Payload, Vector3, Vector6};
+use shaketable_dynamics::{DynamicsError, InverseDynamics, Vector6};
 use std::hint::black_box;
 use std::time::Instant;
 use wide::f64x4;
@@ -169,18 +169,6 @@ fn stream(threads: usize, n: usize, repeats: usize) -> (f64, f64) {
         16.0 * n as f64 / copy * 1e-9,
         24.0 * n as f64 / triad * 1e-9,
     )
-}
-
-fn model() -> Dynamics {
-    let payload = Payload::solid_box(
-        1000.0,
-        Vector3::new(1.2, 1.2, 0.6),
-        Vector3::new(0.3, 0.0, 0.45),
-    );
-    match Dynamics::with_payload(&Table::reference(), payload) {
-        Ok(d) => d,
-        Err(e) => panic!("reference model: {e}"),
-    }
 }
 
 struct Row {

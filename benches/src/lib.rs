@@ -13,6 +13,51 @@ pub fn seeded_offsets(n: usize, seed: u64) -> Vec<Vector6> {
         .collect()
 }
 
+/// `n` seeded states (pose, rates, accelerations) inside `t`'s workspace: offsets scaled as
+/// [`seeded_offsets`], rates up to 1 m/s and 1 rad/s, accelerations up to 10 m/s² and
+/// 20 rad/s² (so the velocity-product terms matter). The dynamics benches and the peers use it.
+pub fn seeded_states(
+    t: &shaketable_kinematics::Table,
+    n: usize,
+    seed: u64,
+) -> Vec<(shaketable_kinematics::Pose, Vector6, Vector6)> {
+    let mut rng = shaketable_motion::profile::signal::Noise::new(seed);
+    let mut next = move || rng.uniform() * 2.0 - 1.0;
+    let scale = [0.15, 0.15, 0.3, 0.05, 0.05, 0.1];
+    let mut out = Vec::with_capacity(n);
+    while out.len() < n {
+        let d = Vector6::from_fn(|i, _| next() * scale[i]);
+        let xd = Vector6::from_fn(|_, _| next());
+        let xdd = Vector6::from_fn(|i, _| next() * if i < 3 { 10.0 } else { 20.0 });
+        let p = t.home().offset(&d);
+        if t.check_pose(&p).is_ok() {
+            out.push((p, xd, xdd));
+        }
+    }
+    out
+}
+
+/// The payload every dynamics bench carries: a 1 t box off-centre, so the platform's centre
+/// of mass is not at P.
+pub fn bench_payload() -> shaketable_dynamics::Payload {
+    shaketable_dynamics::Payload::solid_box(
+        1000.0,
+        shaketable_kinematics::Vector3::new(1.2, 1.2, 0.6),
+        shaketable_kinematics::Vector3::new(0.3, 0.0, 0.45),
+    )
+}
+
+/// The reference table with [`bench_payload`].
+pub fn bench_model() -> shaketable_dynamics::Dynamics {
+    match shaketable_dynamics::Dynamics::with_payload(
+        &shaketable_kinematics::Table::reference(),
+        bench_payload(),
+    ) {
+        Ok(d) => d,
+        Err(e) => panic!("reference model: {e}"),
+    }
+}
+
 /// Criterion measurement of the calling thread's CPU time (`CLOCK_THREAD_CPUTIME_ID`): what
 /// one core spends on a kernel, unaffected by other processes taking turns on a shared
 /// machine. Use it for single-threaded kernels; parallel speed-ups need wall time.

@@ -21,10 +21,9 @@
 //!   constraint for both peers; the actuator forces are unchanged.
 
 use shaketable_dynamics::kinematics::config::TableConfig;
-use shaketable_dynamics::kinematics::{Pose, Table, Vector3, Vector6};
+use shaketable_dynamics::kinematics::{Table, Vector3};
 use shaketable_dynamics::motion::PlatformMotion;
-use shaketable_dynamics::{Dynamics, Matrix3, Payload};
-use shaketable_motion::profile::signal::Noise;
+use shaketable_dynamics::{Dynamics, Matrix3};
 use std::fmt::Write as _;
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -58,26 +57,6 @@ fn parse_args() -> Result<Args, String> {
         return Err("--states and --repeats must be at least 1".into());
     }
     Ok(a)
-}
-
-/// Seeded states inside the workspace: the same generator and scales as
-/// `benches/benches/dynamics.rs` (rates up to 1 m/s and 1 rad/s, accelerations up to 10 m/s²
-/// and 20 rad/s², so the velocity-product terms matter).
-fn seeded_states(t: &Table, n: usize, seed: u64) -> Vec<(Pose, Vector6, Vector6)> {
-    let mut rng = Noise::new(seed);
-    let mut next = move || rng.uniform() * 2.0 - 1.0;
-    let scale = [0.15, 0.15, 0.3, 0.05, 0.05, 0.1];
-    let mut out = Vec::with_capacity(n);
-    while out.len() < n {
-        let d = Vector6::from_fn(|i, _| next() * scale[i]);
-        let xd = Vector6::from_fn(|_, _| next());
-        let xdd = Vector6::from_fn(|i, _| next() * if i < 3 { 10.0 } else { 20.0 });
-        let p = t.home().offset(&d);
-        if t.check_pose(&p).is_ok() {
-            out.push((p, xd, xdd));
-        }
-    }
-    out
 }
 
 fn unit(v: Vector3) -> Vector3 {
@@ -315,14 +294,9 @@ fn run() -> Result<(), String> {
     let args = parse_args()?;
     let cfg = TableConfig::from_path(&args.table).map_err(|e| e.to_string())?;
     let table = cfg.table;
-    // The payload of benches/benches/dynamics.rs: a 1 t box off-centre, so the platform's
-    // centre of mass is not at P.
-    let payload = Payload::solid_box(
-        1000.0,
-        Vector3::new(1.2, 1.2, 0.6),
-        Vector3::new(0.3, 0.0, 0.45),
-    );
-    let d = Dynamics::with_payload(&table, payload).map_err(|e| e.to_string())?;
+    // The dynamics benches' payload, on the table given.
+    let d = Dynamics::with_payload(&table, shaketable_benches::bench_payload())
+        .map_err(|e| e.to_string())?;
     std::fs::create_dir_all(&args.out).map_err(|e| format!("{}: {e}", args.out.display()))?;
     let write = |name: &str, text: &str| {
         let p = args.out.join(name);
@@ -331,7 +305,7 @@ fn run() -> Result<(), String> {
     write("model.txt", &model_text(&d)?)?;
     write("geometry.txt", &geometry_text(&table))?;
 
-    let states = seeded_states(&table, args.states, 7);
+    let states = shaketable_benches::seeded_states(&table, args.states, 7);
     let mut forces = Vec::with_capacity(states.len());
     let mut text = String::new();
     let mut fd_err: f64 = 0.0;
