@@ -293,11 +293,14 @@ pub enum Cause {
     PressureTimeout,
     /// A node stopped answering during commissioning or start-up.
     StartupTimeout,
-    /// A vibration test's abort limit was exceeded on a DOF (`None`: the test's overall
-    /// level); its drive was ramped down within the abort time first.
+    /// A vibration test was aborted: its abort limit was exceeded on a DOF (`None`: the
+    /// test's overall level), or the operator aborted it (socket, console or signal-free
+    /// request); its drive was ramped down within the abort time first.
     TestAbort {
         /// The DOF to blame, if one.
         dof: Option<Dof>,
+        /// The operator asked for it (no limit was exceeded).
+        by_operator: bool,
     },
     /// The vibration test controller failed the loop; the drive was ramped down first.
     TestController {
@@ -395,7 +398,13 @@ impl Cause {
     pub const fn is_normal(self) -> bool {
         matches!(
             self,
-            Cause::ProfileEnd | Cause::OperatorAbort | Cause::Signal
+            Cause::ProfileEnd
+                | Cause::OperatorAbort
+                | Cause::Signal
+                | Cause::TestAbort {
+                    by_operator: true,
+                    ..
+                }
         )
     }
 
@@ -557,7 +566,10 @@ impl fmt::Display for Cause {
                 "{actuator} tracking error {:.2} mm during the controlled stop",
                 error * 1e3
             ),
-            Cause::TestAbort { dof } => match dof {
+            Cause::TestAbort {
+                by_operator: true, ..
+            } => f.write_str("vibration test aborted by the operator (drive ramped down)"),
+            Cause::TestAbort { dof, .. } => match dof {
                 Some(d) => write!(f, "vibration test abort limit exceeded on {d}"),
                 None => f.write_str("vibration test abort limit exceeded on the test level"),
             },

@@ -115,7 +115,17 @@ impl Ending {
         match (outcome.state, outcome.cause) {
             (State::Finalized, None | Some(Cause::ProfileEnd)) if recorded => Ending::Completed,
             (State::Finalized, None | Some(Cause::ProfileEnd)) => Ending::Unrecorded,
-            (State::Finalized, Some(Cause::OperatorAbort | Cause::Signal)) => Ending::Stopped,
+            (
+                State::Finalized,
+                Some(
+                    Cause::OperatorAbort
+                    | Cause::Signal
+                    | Cause::TestAbort {
+                        by_operator: true,
+                        ..
+                    },
+                ),
+            ) => Ending::Stopped,
             (State::Fault, _) => Ending::Faulted,
             (_, Some(c)) if !c.is_normal() => Ending::Faulted,
             _ => Ending::Unfinished,

@@ -487,7 +487,15 @@ impl Reference for LiveSource {
         match r {
             Request::Abort => {
                 self.link.request.store(r as u8, Ordering::Release);
-                self.begin_ramp(Cause::OperatorAbort, false);
+                // The test's own abort: its drive ramps down over the abort ramp and the run
+                // ends with the test's cause, marked as the operator's (a normal stop).
+                self.begin_ramp(
+                    Cause::TestAbort {
+                        dof: None,
+                        by_operator: true,
+                    },
+                    false,
+                );
             }
             Request::Pause | Request::Resume => {
                 self.link.request.store(r as u8, Ordering::Release);
@@ -570,6 +578,7 @@ impl Reference for LiveSource {
             return Some(match phase {
                 WorkerPhase::Aborted => Cause::TestAbort {
                     dof: Dof::from_index(usize::from(self.link.abort_dof.load(Ordering::Acquire))),
+                    by_operator: false,
                 },
                 WorkerPhase::Failed => Cause::TestController {
                     kind: TestControllerFault::Failed,
@@ -718,7 +727,13 @@ mod tests {
             end = lockstep(&mut src, 0.0);
             cycles += 1;
         }
-        assert_eq!(end, Some(Cause::OperatorAbort));
+        assert_eq!(
+            end,
+            Some(Cause::TestAbort {
+                dof: None,
+                by_operator: true
+            })
+        );
         assert!(
             (499..=501).contains(&cycles),
             "{cycles} cycles to zero drive"
@@ -768,7 +783,8 @@ mod tests {
         assert_eq!(
             src.advance(0.0, 1e-3, &m),
             Some(Cause::TestAbort {
-                dof: Some(Dof::Roll)
+                dof: Some(Dof::Roll),
+                by_operator: false,
             })
         );
     }
