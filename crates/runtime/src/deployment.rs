@@ -1,5 +1,5 @@
 //! The deployment TOML as one strict struct: `schema_version`, `[loop]`, `[lifecycle]`,
-//! `[safety]`, `[calibration]`, `[telemetry]`, `[operator]`, the canbus crate's `[can]` and
+//! `[safety]`, `[calibration]`, `[telemetry]`, `[operator]`, `[console]`, the canbus crate's `[can]` and
 //! the motion controller's `[controller]`. Unknown fields are errors; every error names the
 //! field.
 //!
@@ -279,6 +279,8 @@ pub enum Problem {
     /// The control accelerometer array is refused (`vibration::array`'s words: a count, a
     /// non-unit axis, a rank-deficient or ill-conditioned geometry with its singular value).
     Array(ArrayError),
+    /// Not a socket address `IP:PORT` (an IPv4 or bracketed IPv6 literal; no host names).
+    SocketAddress,
     /// The sensor node's `array_channels` is not the `[[accelerometer]]` count.
     ArrayChannels {
         /// `[[accelerometer]]` entries.
@@ -342,6 +344,10 @@ impl fmt::Display for Problem {
             Problem::Controller(e) => f.write_str(&e.message),
             Problem::Standard(m) => f.write_str(m),
             Problem::Array(e) => write!(f, "{e}"),
+            Problem::SocketAddress => f.write_str(
+                "must be a socket address IP:PORT such as \"127.0.0.1:8080\" (an IP literal, \
+                 not a host name; port 0 picks a free port)",
+            ),
             Problem::ArrayChannels { accelerometers } => write!(
                 f,
                 "must equal the [[accelerometer]] count, {accelerometers}: the sensor node \
@@ -601,6 +607,93 @@ pub struct OperatorConfig {
     pub socket: String,
 }
 
+/// `[console]`: the live web console (docs/console.md). Off unless `listen` is set.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConsoleConfig {
+    /// Socket address `IP:PORT` the console listens on, e.g. `"127.0.0.1:8080"` (the
+    /// documented value; port 0 picks a free one). Absent or empty: no console. A
+    /// non-loopback address is taken only as written, with a warning at start.
+    #[serde(default)]
+    pub listen: String,
+    /// Frames per second the page gets, Hz ([`CONSOLE_UPDATE_HZ`]); at most the loop rate.
+    #[serde(default = "d_console_hz")]
+    pub update_hz: f64,
+    /// Where the operator token is written (mode 0600). Empty: `console.token` in the run's
+    /// telemetry directory, or `shaketable-console-<pid>.token` in the temporary directory
+    /// when the run writes no telemetry.
+    #[serde(default)]
+    pub token_file: String,
+    /// Viewers streaming at once ([`CONSOLE_MAX_VIEWERS`]); one more is refused with 503.
+    #[serde(default = "d_console_viewers")]
+    pub max_viewers: usize,
+}
+
+impl Default for ConsoleConfig {
+    fn default() -> Self {
+        ConsoleConfig {
+            listen: String::new(),
+            update_hz: d_console_hz(),
+            token_file: String::new(),
+            max_viewers: d_console_viewers(),
+        }
+    }
+}
+
+/// The range of `[console] update_hz`, Hz: the page needs 20 updates/s for a live view;
+/// above 100 a browser redraws no faster.
+pub const CONSOLE_UPDATE_HZ: (f64, f64) = (20.0, 100.0);
+
+/// The range of `[console] max_viewers`.
+pub const CONSOLE_MAX_VIEWERS: (usize, usize) = (1, 64);
+
+/// The documented `[console] listen` value: loopback only.
+pub const CONSOLE_DEFAULT_LISTEN: &str = "127.0.0.1:8080";
+
+impl ConsoleConfig {
+    /// The validated listen address (`None`: no console).
+    pub fn address(&self) -> Result<Option<std::net::SocketAddr>, DeploymentError> {
+        if self.listen.trim().is_empty() {
+            return Ok(None);
+        }
+        self.listen
+            .trim()
+            .parse::<std::net::SocketAddr>()
+            .map(Some)
+            .map_err(|_| bad("console.listen", &self.listen, Problem::SocketAddress))
+    }
+
+    /// Checks every field against its range; `rate_hz` is the loop rate.
+    pub fn validate(&self, rate_hz: f64) -> Result<(), DeploymentError> {
+        self.address()?;
+        let (lo, hi) = CONSOLE_UPDATE_HZ;
+        let hi = hi.min(rate_hz.max(lo));
+        if !(lo..=hi).contains(&self.update_hz) {
+            return Err(bad(
+                "console.update_hz",
+                self.update_hz,
+                Problem::Within { min: lo, max: hi },
+            ));
+        }
+        let (lo, hi) = CONSOLE_MAX_VIEWERS;
+        if !(lo..=hi).contains(&self.max_viewers) {
+            return Err(bad(
+                "console.max_viewers",
+                self.max_viewers,
+                Problem::Between { min: lo, max: hi },
+            ));
+        }
+        if self.token_file.contains('\0') {
+            return Err(bad(
+                "console.token_file",
+                &self.token_file,
+                Problem::Standard("must be a path without NUL bytes"),
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// One `[[accelerometer]]`: a single-axis channel of the control accelerometer array.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -640,6 +733,9 @@ pub struct Deployment {
     /// `[operator]`.
     #[serde(default = "d_operator")]
     pub operator: OperatorConfig,
+    /// `[console]`, the live web console (off when absent).
+    #[serde(default)]
+    pub console: ConsoleConfig,
     /// `[can]`, read by the canbus crate.
     pub can: CanConfig,
     /// `[controller]`, the motion controller's section (its defaults when absent).
@@ -732,6 +828,12 @@ fn d_tel_cap() -> usize {
 }
 fn d_sock() -> String {
     String::new()
+}
+fn d_console_hz() -> f64 {
+    50.0
+}
+fn d_console_viewers() -> usize {
+    32
 }
 fn d_lifecycle() -> LifecycleConfig {
     LifecycleConfig {
@@ -1194,6 +1296,7 @@ impl Deployment {
 
     fn validate_tail(&self) -> Result<(), DeploymentError> {
         self.controller_config()?;
+        self.console.validate(self.loop_.rate_hz)?;
         // The queue is allocated at start: bounded so that no value can exhaust memory
         // (2^17 records of ~1 KiB, 131 s of loop at 1 kHz).
         if !(64..=MAX_TELEMETRY_QUEUE).contains(&self.telemetry.queue_capacity) {

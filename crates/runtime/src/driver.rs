@@ -51,6 +51,17 @@ impl Status {
         self.request.fetch_max(r as u8, Ordering::AcqRel);
     }
 
+    /// The lifecycle state the loop last published (`None` before its first cycle's code
+    /// is one this build knows). Lock-free.
+    pub fn state(&self) -> Option<State> {
+        State::from_code(self.state.load(Ordering::Relaxed))
+    }
+
+    /// True while the loop is paused. Lock-free.
+    pub fn is_paused(&self) -> bool {
+        self.paused.load(Ordering::Relaxed)
+    }
+
     /// One line, as the operator socket's `status` answers it.
     pub(crate) fn line(&self) -> String {
         let st = State::from_code(self.state.load(Ordering::Relaxed)).map_or("?", |s| s.name());

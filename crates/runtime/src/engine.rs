@@ -19,6 +19,7 @@ use super::timing::LoopTiming;
 use crate::deployment::{Calib, Deployment, LifecycleConfig, SafetyConfig};
 use crate::hardware::{Hardware, HardwareEvent, ReadStatus};
 use crate::queue;
+use crate::tap::{Frame, TapTx};
 use crate::telemetry::{Record, TelemetryTx};
 use shaketable_motion::cycle::{Reference, Request};
 use shaketable_motion::io::{
@@ -444,6 +445,10 @@ pub struct Runtime<C: MotionController, R: Reference> {
     events: Option<queue::Tx<Event>>,
     events_dropped: u64,
     telemetry: Option<TelemetryTx>,
+    /// The console tap (one frame every k-th cycle).
+    tap: Option<TapTx>,
+    /// Last EMCY code of each node (S1…T3, IO), for the console.
+    emcy: [u16; NODES],
     /// Also time each cycle's own work on CLOCK_MONOTONIC (loops on a simulated clock).
     wall_compute: bool,
     /// Loop timing.
@@ -510,6 +515,8 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             events: None,
             events_dropped: 0,
             telemetry: None,
+            tap: None,
+            emcy: [0; NODES],
             wall_compute: false,
             timing: LoopTiming::default(),
             tracking: TrackingStats::default(),
@@ -528,6 +535,13 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
     /// Sends one record per cycle to `tx`.
     pub fn with_telemetry(mut self, tx: TelemetryTx) -> Self {
         self.telemetry = Some(tx);
+        self
+    }
+
+    /// Sends one [`Frame`] every k-th cycle to the console's tap (fixed capacity,
+    /// lock-free; full = dropped and counted in the tap's stats).
+    pub fn with_console(mut self, tx: TapTx) -> Self {
+        self.tap = Some(tx);
         self
     }
 
@@ -765,7 +779,16 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
         while let Some(ev) = hw.poll_event() {
             match ev {
                 HardwareEvent::HeartbeatLost(node) => self.trip(Cause::HeartbeatLost { node }),
-                HardwareEvent::Emcy { node, code } => self.trip(Cause::Emcy { node, code }),
+                HardwareEvent::Emcy { node, code } => {
+                    let i = match node {
+                        NodeRole::Drive(a) => a.index(),
+                        NodeRole::SensorIo => IO,
+                    };
+                    if let Some(e) = self.emcy.get_mut(i) {
+                        *e = code;
+                    }
+                    self.trip(Cause::Emcy { node, code });
+                }
                 HardwareEvent::BusOff { bus } => self.trip(Cause::BusOff { bus }),
                 HardwareEvent::DriveState { actuator, to } => {
                     self.emit(Event::Drive { t, actuator, to });
@@ -1486,6 +1509,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
         }
         self.account(l);
         self.record(period, jitter, compute);
+        self.tap_frame(period, jitter);
         self.overran = overran;
         self.cycle_no += 1;
     }
@@ -1584,6 +1608,72 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             }
         }
         tx.push(&r);
+    }
+}
+
+impl<C: MotionController, R: Reference> Runtime<C, R> {
+    /// The console's frame, every k-th cycle. Real-time safe: fills a `Copy` frame on the
+    /// stack and `try_send`s it.
+    fn tap_frame(&mut self, period: u64, jitter: u64) {
+        let Some(tx) = &mut self.tap else {
+            return;
+        };
+        if !tx.due() {
+            return;
+        }
+        let reference = arr(&self.setpoint.pose);
+        let measured = arr(&self.fk_pose.to_vector());
+        let mut f = Frame {
+            cycle: self.cycle_no,
+            t: self.meas.time,
+            state: self.state as u8,
+            cause: self.cause.map_or(0, |c| c.code()),
+            paused: self.paused,
+            profile_t: self.profile_t,
+            duration: self.reference.duration(),
+            reference,
+            measured,
+            ref_len: self.ref_len,
+            clipped: self.limiter.clipped,
+            period: period as f64 * 1e-9,
+            jitter: jitter as f64 * 1e-9,
+            jitter_max: self.timing.jitter.max_ns() as f64 * 1e-9,
+            overruns: self.timing.overruns,
+            cycles: self.timing.cycles,
+            stale: self.stale,
+            emcy: self.emcy,
+            outputs: self.outputs.0,
+            inputs: self.inputs.0,
+            events_dropped: self.events_dropped,
+            ..Frame::default()
+        };
+        let mut fresh = 0u8;
+        for (i, d) in self.meas.drives.iter().enumerate() {
+            if let (Some(l), Some(a), Some(b)) =
+                (f.len.get_mut(i), f.pa.get_mut(i), f.pb.get_mut(i))
+            {
+                *l = d.length;
+                *a = d.pressure_a;
+                *b = d.pressure_b;
+            }
+            if d.fresh {
+                fresh |= 1 << i;
+            }
+        }
+        if self.meas.platform.fresh {
+            fresh |= 1 << IO;
+        }
+        f.fresh = fresh;
+        for (i, c) in self.cmd.actuators.iter().enumerate() {
+            if let (Some(s), Some(fo)) = (f.spool.get_mut(i), f.force.get_mut(i)) {
+                *s = c.spool;
+                *fo = c.force;
+            }
+        }
+        for (o, s) in f.drive.iter_mut().zip(self.read.drive_state.0.iter()) {
+            *o = s.map_or(crate::tap::NO_DRIVE_STATE, |s| s as u8);
+        }
+        tx.push(&f);
     }
 }
 

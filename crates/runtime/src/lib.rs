@@ -22,6 +22,7 @@ pub mod report;
 pub mod rt;
 pub mod source;
 pub mod standard;
+pub mod tap;
 pub mod telemetry;
 pub mod timing;
 

@@ -62,7 +62,7 @@ impl State {
     }
 
     /// From the telemetry code.
-    pub(crate) fn from_code(c: u8) -> Option<State> {
+    pub fn from_code(c: u8) -> Option<State> {
         STATES.get(usize::from(c)).copied()
     }
 

@@ -22,8 +22,9 @@ pub fn bounded<T>(capacity: usize) -> (Tx<T>, Rx<T>) {
 
 impl<T> Tx<T> {
     /// Queues `v`, or gives it back when the queue is full. Real-time safe: no allocation,
-    /// no lock, no wait.
-    pub(crate) fn try_send(&mut self, v: T) -> Result<(), T> {
+    /// no lock, no wait. (Public for the console's command path, which feeds the loop's
+    /// request queue from outside this crate.)
+    pub fn try_send(&mut self, v: T) -> Result<(), T> {
         self.ring.push(v).map_err(|rtrb::PushError::Full(v)| v)
     }
 
@@ -33,7 +34,7 @@ impl<T> Tx<T> {
     }
 
     /// True once the consuming end has been dropped.
-    pub(crate) fn is_abandoned(&self) -> bool {
+    pub fn is_abandoned(&self) -> bool {
         self.ring.is_abandoned()
     }
 }

@@ -48,6 +48,11 @@ impl Histogram {
     }
 
     /// Adds one sample. Real-time safe.
+    /// The largest value recorded, ns (0 before any).
+    pub fn max_ns(&self) -> u64 {
+        self.max
+    }
+
     pub fn record(&mut self, ns: u64) {
         if let Some(b) = self.bins.get_mut(Self::bin(ns)) {
             *b += 1;
