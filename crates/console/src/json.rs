@@ -132,6 +132,9 @@ mod tests {
         assert_eq!(v["nodes"][6]["fresh"], true);
         assert!((v["nodes"][2]["heartbeat_age"].as_f64().unwrap() - 0.005).abs() < 1e-15);
         assert_eq!(v["tap_dropped"], 3);
-        assert_eq!(cause_name(Cause::OperatorAbort.code()), Some("operator_abort"));
+        assert_eq!(
+            cause_name(Cause::OperatorAbort.code()),
+            Some("operator_abort")
+        );
     }
 }

@@ -364,9 +364,11 @@ impl Console {
             stop: AtomicBool::new(false),
             stats: Stats::default(),
         });
-        shared
-            .log
-            .push("info", "console", &format!("console listening on http://{addr}/"));
+        shared.log.push(
+            "info",
+            "console",
+            &format!("console listening on http://{addr}/"),
+        );
         let mut threads = Vec::new();
         let s2 = shared.clone();
         threads.push(
@@ -439,8 +441,7 @@ impl Drop for Console {
             let _ = t.join();
         }
         let t0 = Instant::now();
-        while self.shared.connections.load(Ordering::Acquire) > 0 && t0.elapsed() < SHUTDOWN_WAIT
-        {
+        while self.shared.connections.load(Ordering::Acquire) > 0 && t0.elapsed() < SHUTDOWN_WAIT {
             std::thread::sleep(Duration::from_millis(10));
         }
     }
@@ -542,9 +543,9 @@ fn accept_loop(sh: &Arc<Shared>, listener: &TcpListener) {
                     sh.connections.fetch_sub(1, Ordering::AcqRel);
                 }
             }
-            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => std::thread::sleep(
-                Duration::from_millis(20),
-            ),
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                std::thread::sleep(Duration::from_millis(20))
+            }
             Err(_) => std::thread::sleep(Duration::from_millis(20)),
         }
     }
@@ -557,6 +558,7 @@ fn handle(sh: &Shared, mut s: TcpStream, peer: SocketAddr) {
         Ok(r) => r,
         Err(http::ReadError::Status(code, why)) => {
             http::respond_error(&mut s, code, why);
+            linger(&mut s);
             return;
         }
         Err(http::ReadError::Gone) => return,
@@ -581,6 +583,24 @@ fn handle(sh: &Shared, mut s: TcpStream, peer: SocketAddr) {
             http::respond_error(&mut s, 405, "method not allowed");
         }
         _ => http::respond_error(&mut s, 404, "not found"),
+    }
+}
+
+/// A lingering close after a refused request: the answer is sent, the write side shut, and
+/// what the client still sends is read and dropped (at most 64 KiB, at most 200 ms), so its
+/// unread bytes do not turn the close into a reset that loses the answer.
+fn linger(s: &mut TcpStream) {
+    use std::io::Read;
+    let _ = s.shutdown(std::net::Shutdown::Write);
+    let _ = s.set_read_timeout(Some(Duration::from_millis(200)));
+    let t0 = Instant::now();
+    let mut buf = [0u8; 4096];
+    let mut n = 0usize;
+    while n < 64 * 1024 && t0.elapsed() < Duration::from_millis(200) {
+        match s.read(&mut buf) {
+            Ok(0) | Err(_) => break,
+            Ok(k) => n += k,
+        }
     }
 }
 
@@ -718,7 +738,10 @@ fn decide(sh: &Shared, req: &http::Request, name: &str) -> (u16, String) {
         Some(_) => {}
     }
     let Some(cmd) = parse_command(name) else {
-        return (404, "no such command (the console cannot start motion)".into());
+        return (
+            404,
+            "no such command (the console cannot start motion)".into(),
+        );
     };
     let Ok(mut tx) = sh.requests.lock() else {
         return (503, "request path unavailable".into());
@@ -744,9 +767,7 @@ fn decide(sh: &Shared, req: &http::Request, name: &str) -> (u16, String) {
             }
         }
         Command::Stop(r) => {
-            if r == Request::Abort
-                && matches!(state, Some(State::Fault | State::Depressurised))
-            {
+            if r == Request::Abort && matches!(state, Some(State::Fault | State::Depressurised)) {
                 return (
                     409,
                     format!("already stopped (state {})", state.map_or("?", State::name)),
@@ -779,7 +800,11 @@ fn command(sh: &Shared, s: &mut TcpStream, req: &http::Request, peer: SocketAddr
         sh.log.push("info", "console", &line);
     }
     if code == 200 {
-        http::respond_json(s, 200, &json!({"ok": true, "command": name, "result": what}));
+        http::respond_json(
+            s,
+            200,
+            &json!({"ok": true, "command": name, "result": what}),
+        );
     } else {
         http::respond_json(
             s,
@@ -795,8 +820,14 @@ mod tests {
 
     #[test]
     fn commands_are_the_four_of_the_operator_socket_and_no_start() {
-        assert_eq!(parse_command("pause"), Some(Command::Queued(Request::Pause)));
-        assert_eq!(parse_command("resume"), Some(Command::Queued(Request::Resume)));
+        assert_eq!(
+            parse_command("pause"),
+            Some(Command::Queued(Request::Pause))
+        );
+        assert_eq!(
+            parse_command("resume"),
+            Some(Command::Queued(Request::Resume))
+        );
         assert_eq!(parse_command("stop"), Some(Command::Stop(Request::Abort)));
         assert_eq!(parse_command("abort"), Some(Command::Stop(Request::Abort)));
         assert_eq!(

@@ -66,9 +66,10 @@ impl Token {
             Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
             _ => PathBuf::from("."),
         };
-        let name = path
-            .file_name()
-            .map_or_else(|| "console.token".into(), |n| n.to_string_lossy().into_owned());
+        let name = path.file_name().map_or_else(
+            || "console.token".into(),
+            |n| n.to_string_lossy().into_owned(),
+        );
         let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
         // One left by a killed process with this pid goes first.
         let _ = std::fs::remove_file(&tmp);

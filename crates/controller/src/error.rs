@@ -104,6 +104,8 @@ pub enum Error {
     },
     /// JSON output could not be written.
     Json(serde_json::Error),
+    /// The live console did not start (its address, its token file or a thread).
+    Console(shaketable_console::Error),
     /// A figure could not be drawn or written.
     Plot(PlotError),
     /// A test run's result is not of its test file's kind.
@@ -230,6 +232,7 @@ impl core::fmt::Display for Error {
                 write!(f, "cannot start the {name} thread: {source}")
             }
             Error::Json(e) => write!(f, "JSON output: {e}"),
+            Error::Console(e) => write!(f, "{e}"),
             Error::Plot(e) => write!(f, "{e}"),
             Error::ResultKind { test } => {
                 write!(f, "{test}: the run's result is not of the test file's kind")
@@ -291,6 +294,7 @@ impl std::error::Error for Error {
             | Error::Thread { source, .. } => Some(source),
             Error::Runtime(e) => Some(e),
             Error::Json(e) => Some(e),
+            Error::Console(e) => Some(e),
             Error::Plot(e) => Some(e),
             Error::DefaultSpec(e) => Some(e.as_ref()),
             _ => None,

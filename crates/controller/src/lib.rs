@@ -5,6 +5,7 @@
 #![warn(unreachable_pub)]
 
 pub mod cmd;
+pub mod console;
 #[cfg(target_os = "linux")]
 pub mod drive_sim;
 pub mod error;

@@ -48,6 +48,11 @@ enum Command {
         /// actuators) or `reduced` (the same actuators on the dynamics linearised at home).
         #[arg(long, default_value = "full", value_name = "MODEL")]
         plant: String,
+        /// Serve the live console on this address (e.g. 127.0.0.1:0 for a free port), over
+        /// the deployment's `[console] listen`; a lock-step run is then paced to real time.
+        /// Prints `console: http://ADDR/ token file PATH` on stderr.
+        #[arg(long, value_name = "ADDR")]
+        console: Option<std::net::SocketAddr>,
         #[command(flatten)]
         test: TestArgs,
     },
@@ -90,6 +95,10 @@ enum Command {
         /// Telemetry directory; default: the deployment's `[telemetry] directory`.
         #[arg(long, value_name = "DIR")]
         telemetry: Option<PathBuf>,
+        /// Serve the live console on this address, over the deployment's `[console]
+        /// listen`. Prints `console: http://ADDR/ token file PATH` on stderr.
+        #[arg(long, value_name = "ADDR")]
+        console: Option<std::net::SocketAddr>,
         #[command(flatten)]
         test: TestArgs,
     },
@@ -210,6 +219,7 @@ fn run(
     profile: Option<&PathBuf>,
     table: Option<&PathBuf>,
     telemetry: Option<&PathBuf>,
+    console: Option<std::net::SocketAddr>,
     test: &TestArgs,
 ) -> Result<u8, Error> {
     let status = signals()?;
@@ -225,6 +235,7 @@ fn run(
         telemetry: telemetry.cloned(),
         progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
         status,
+        console,
     };
     let (text, ending) = shaketable_controller::run::run(&o)?;
     Ok(ended(&text, ending))
@@ -241,6 +252,7 @@ fn main() -> ExitCode {
             fault,
             realtime,
             plant,
+            console,
             test,
         } => signals().and_then(|status| {
             // Warnings and errors only (a fault's stop, a telemetry write failure): the
@@ -264,6 +276,7 @@ fn main() -> ExitCode {
                 progress: true,
                 test: test.options(),
                 status,
+                console: *console,
             };
             shaketable_controller::simulate::simulate(&o).map(|r| ended(&r.text, r.ending))
         }),
@@ -294,12 +307,14 @@ fn main() -> ExitCode {
             profile,
             table,
             telemetry,
+            console,
             test,
         } => run(
             config,
             profile.as_ref(),
             table.as_ref(),
             telemetry.as_ref(),
+            *console,
             test,
         ),
         Command::Commission { config, table } => {

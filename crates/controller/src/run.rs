@@ -45,6 +45,9 @@ pub struct RunOptions {
     /// The status block the signal thread raises SIGINT/SIGTERM on (`main` installs it
     /// before any other thread exists); `None`: installed here, before the buses open.
     pub status: Option<Arc<Status>>,
+    /// Start the live console on this address (`--console`), whatever the deployment's
+    /// `[console] listen` says; `None`: the deployment's (off when absent).
+    pub console: Option<std::net::SocketAddr>,
 }
 
 /// `shaketable run`: the controller on real CAN interfaces. Returns the final report and
@@ -244,6 +247,21 @@ where
     let dep = &base.deployment;
     let cfg = base.runtime_config();
 
+    let tdir = o
+        .telemetry
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(&dep.telemetry.directory));
+    // The live console's threads, like the test controller's, start before the loop thread
+    // takes its real-time settings: they keep normal scheduling.
+    let mut live = crate::console::start(
+        dep,
+        o.console,
+        Some(tdir.as_path()),
+        &meta,
+        &what,
+        "run",
+        status.clone(),
+    )?;
     // The test controller's thread starts before the loop thread takes its real-time
     // settings, so it keeps normal scheduling and runs beside the loop, not on its core.
     let (source, test) = what.start(&base)?;
@@ -266,31 +284,15 @@ where
     })?;
     println!("commissioned {n} nodes");
 
-    let (ev_tx, mut ev_rx) = queue::bounded::<Event>(1024);
+    let (ev_tx, ev_rx) = queue::bounded::<Event>(1024);
     // The events thread polls the lock-free queue (the cycle never wakes a sleeper), and
-    // ends once the runtime has dropped its end and everything queued is logged.
-    let events = std::thread::Builder::new()
-        .name("events".into())
-        .spawn(move || {
-            let mut v = Vec::new();
-            loop {
-                match ev_rx.try_recv() {
-                    Some(e) => v.push(shaketable_runtime::report::log_event(&e)),
-                    None if ev_rx.is_abandoned() => break,
-                    None => std::thread::sleep(std::time::Duration::from_millis(5)),
-                }
-            }
-            v
-        })
-        .map_err(|source| Error::Thread {
-            name: "events",
-            source,
-        })?;
+    // ends once the runtime has dropped its end and everything queued is logged; with a
+    // console it also feeds the console's event log.
+    let events = crate::console::events_thread(ev_rx, live.as_ref().map(|l| l.console.log()))?;
     let mut rt = Runtime::new(cfg, base.table, controller, source).with_events(ev_tx);
-    let tdir = o
-        .telemetry
-        .clone()
-        .unwrap_or_else(|| PathBuf::from(&dep.telemetry.directory));
+    if let Some(t) = live.as_mut().and_then(|l| l.tap.take()) {
+        rt = rt.with_console(t);
+    }
     // An empty `[telemetry] directory` writes none.
     let telemetry = if tdir.as_os_str().is_empty() {
         None
@@ -308,15 +310,22 @@ where
         fault_hold_cycles: (dep.lifecycle.depressurise_s * dep.loop_.rate_hz) as u64,
     };
     let wall = Instant::now();
-    let outcome = driver::run_loop_with(
+    let mut requests: Vec<&mut queue::Rx<shaketable_motion::cycle::Request>> = operator
+        .as_mut()
+        .map(|(_, rx)| rx)
+        .into_iter()
+        .chain(live.as_mut().map(|l| &mut l.requests))
+        .collect();
+    let outcome = driver::run_loop_queues(
         &mut rt,
         &mut hw,
         &clock,
         &status,
-        operator.as_mut().map(|(_, rx)| rx),
+        &mut requests,
         opts,
         &mut |_| {},
     );
+    drop(requests);
     // The loop has left the drives holding with the power unit off: stop the cyclic
     // traffic before the process goes.
     hw.shutdown();
@@ -336,6 +345,7 @@ where
     if let Ok(ev) = events.join() {
         text.push_str(&format!("events: {}\n", ev.len()));
     }
+    drop(live);
     let recorded = match telemetry {
         Some(w) => {
             let (lines, ok) = w.finish(&outcome, &text);

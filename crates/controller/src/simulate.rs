@@ -58,6 +58,10 @@ pub struct SimOptions {
     /// `main` hands the one its signal thread raises SIGINT/SIGTERM on
     /// ([`driver::install_signals`]). `None`: a fresh one, no signals (tests, the library).
     pub status: Option<Arc<Status>>,
+    /// Start the live console on this address (`--console`), whatever the deployment's
+    /// `[console] listen` says; `None`: the deployment's (off when absent). A lock-step run
+    /// with a console is paced to real time for the viewer.
+    pub console: Option<std::net::SocketAddr>,
 }
 
 /// The final report of a run.
@@ -194,11 +198,36 @@ where
         heartbeat_timeout_ms: dep.can.heartbeat_timeout_ms,
         timeout_ns: BOOT_TIMEOUT_NS,
     })?;
-    let (ev_tx, mut ev_rx) = queue::bounded::<Event>(1024);
+    let (ev_tx, ev_rx) = queue::bounded::<Event>(1024);
+    let status = o.status.clone().unwrap_or_else(Status::shared);
+    // The live console (off unless `--console` or `[console] listen` names an address).
+    let mut live = crate::console::start(
+        dep,
+        o.console,
+        o.telemetry.as_deref(),
+        &meta,
+        &what,
+        "simulate",
+        status.clone(),
+    )?;
     // On the simulated clock the loop waits for a test's controller (deterministic); paced
     // on the real clock it runs as on hardware.
     let (source, test) = what.start(&base)?;
     let mut rt = Runtime::new(cfg, base.table, controller, source).with_events(ev_tx);
+    // With a console the events are drained while the loop runs (into its event log);
+    // without, once the loop has ended, as before.
+    let (events, mut ev_rx) = match &mut live {
+        Some(l) => {
+            if let Some(t) = l.tap.take() {
+                rt = rt.with_console(t);
+            }
+            (
+                Some(crate::console::events_thread(ev_rx, Some(l.console.log()))?),
+                None,
+            )
+        }
+        None => (None, Some(ev_rx)),
+    };
     // The runtime's own cycle timing runs on the in-memory bus's clock, which only moves
     // between cycles (by hand, or paced on the real clock with `--realtime`): time the
     // cycles' own work on CLOCK_MONOTONIC in both modes.
@@ -211,7 +240,6 @@ where
         }
         None => None,
     };
-    let status = o.status.clone().unwrap_or_else(Status::shared);
     let wall = Instant::now();
     let duration = rt.profile_duration();
     let bar =
@@ -221,6 +249,9 @@ where
         max_cycles: ((duration + OVERRUN_S) * dep.loop_.rate_hz) as u64,
         fault_hold_cycles: (dep.lifecycle.depressurise_s * dep.loop_.rate_hz) as u64,
     };
+    let paced_for_viewer = live.is_some();
+    let mut requests: Vec<&mut queue::Rx<shaketable_motion::cycle::Request>> =
+        live.as_mut().map(|l| &mut l.requests).into_iter().collect();
     let outcome = if o.realtime {
         // Paced on the real clock, the loop thread (this one: it also steps the plant) takes
         // the deployment's `[loop]` real-time settings exactly as `run` does, so the jitter a
@@ -237,17 +268,38 @@ where
             bus: c2,
             off,
         };
-        driver::run_loop(&mut rt, &mut hw, &pace, &status, opts, &mut on_cycle)
+        driver::run_loop_queues(
+            &mut rt,
+            &mut hw,
+            &pace,
+            &status,
+            &mut requests,
+            opts,
+            &mut on_cycle,
+        )
     } else {
-        // On the simulated clock: lock-step, deterministic, nothing dropped.
-        driver::run_lockstep(&mut rt, &mut hw, &clock, &status, opts, &mut on_cycle)
+        // On the simulated clock: lock-step, deterministic, nothing dropped (with a
+        // console, held to real time between cycles so a viewer can follow it).
+        driver::run_lockstep_with(
+            &mut rt,
+            &mut hw,
+            &clock,
+            &status,
+            &mut requests,
+            paced_for_viewer,
+            opts,
+            &mut on_cycle,
+        )
     };
+    drop(requests);
     hw.shutdown();
     bar.finish();
     // A simulation logs its events once the loop has ended (the loop's thread is the only
     // one; `run` logs them as they come from a thread of their own).
-    while let Some(e) = ev_rx.try_recv() {
-        shaketable_runtime::report::log_event(&e);
+    if let Some(rx) = ev_rx.as_mut() {
+        while let Some(e) = rx.try_recv() {
+            shaketable_runtime::report::log_event(&e);
+        }
     }
     let wall_s = wall.elapsed().as_secs_f64();
     let sim_s = rt.timing.cycles as f64 / dep.loop_.rate_hz;
@@ -269,12 +321,19 @@ where
         }
         None => true,
     };
+    let clipped = rt.clipped();
+    // The events thread ends once the runtime's end of the queue is gone.
+    drop(rt);
+    if let Some(h) = events {
+        let _ = h.join();
+    }
+    drop(live);
     Ok(RunReport {
         ending: Ending::of(&outcome, recorded),
         text,
         final_state: outcome.state.name().into(),
         cause: outcome.cause.map(|c| c.name().to_string()),
-        clipped: rt.clipped(),
+        clipped,
         test,
     })
 }

@@ -2,8 +2,10 @@
 //! `Runtime::cycle` on the loop thread, over a whole simulated run (commissioning done, then
 //! every lifecycle state of the default 6-DOF sine with the real controller, plant, telemetry
 //! and event queues on the in-memory bus, about 11 000 cycles; the control point
-//! reconstructed from the accelerometer array's raw TPDO3 channels each cycle). The simulated
-//! drives, called back from the cycle, are paused out of the count.
+//! reconstructed from the accelerometer array's raw TPDO3 channels each cycle; the live
+//! console's tap enabled at 50 frames/s, read for half of each 5 s and left full for the
+//! other half, so both its send and its drop are counted). The simulated drives, called back
+//! from the cycle, are paused out of the count.
 
 use shaketable_canbus::clock::{Clock, ManualClock};
 use std::rc::Rc;
@@ -214,9 +216,12 @@ fn counted_run(sensors: SensorModel, make: &mut dyn FnMut(Vector6) -> Source) ->
     )
     .unwrap();
     // As `shaketable simulate` runs it: the cycles also timed on CLOCK_MONOTONIC.
+    let every = shaketable_runtime::tap::decimation(dep.loop_.rate_hz, 50.0);
+    let (tap_tx, mut tap_rx) = shaketable_runtime::tap::tap(every);
     let mut rt = Runtime::new(cfg, table, ctrl, source)
         .with_events(ev_tx)
         .with_telemetry(tel_tx)
+        .with_console(tap_tx)
         .with_wall_compute();
 
     let period = rt.config().period_ns;
@@ -251,8 +256,12 @@ fn counted_run(sensors: SensorModel, make: &mut dyn FnMut(Vector6) -> Source) ->
                 &array,
             );
         }
-        // The event queue is drained off the cycle, as the event thread does.
+        // The event queue is drained off the cycle, as the event thread does; the console's
+        // tap for half of every 5000 cycles (the other half it fills and drops).
         while ev_rx.try_recv().is_some() {}
+        if cycles % 5000 < 2500 {
+            while tap_rx.rx.try_recv().is_some() {}
+        }
         if matches!(rt.state(), State::Finalized | State::Fault) {
             break;
         }
@@ -274,6 +283,16 @@ fn counted_run(sensors: SensorModel, make: &mut dyn FnMut(Vector6) -> Source) ->
         allocations, 0,
         "allocations inside Runtime::cycle over {cycles} cycles, at (cycle, state, n): {at:?}"
     );
+    // The tap ran: one frame every `every` cycles, each either queued or dropped.
+    use std::sync::atomic::Ordering;
+    let sent = tap_rx.stats.sent.load(Ordering::Relaxed);
+    let dropped = tap_rx.stats.dropped.load(Ordering::Relaxed);
+    assert_eq!(
+        sent + dropped,
+        cycles.div_ceil(u64::from(every)),
+        "console frames"
+    );
+    assert!(dropped > 0 && sent > 0, "sent {sent}, dropped {dropped}");
     (running, compared)
 }
 

@@ -57,6 +57,12 @@ impl Status {
         State::from_code(self.state.load(Ordering::Relaxed))
     }
 
+    /// Publishes `s` as the loop's state (the loop does it after every cycle; a test of a
+    /// status reader may too). Lock-free.
+    pub fn set_state(&self, s: State) {
+        self.state.store(s as u8, Ordering::Relaxed);
+    }
+
     /// True while the loop is paused. Lock-free.
     pub fn is_paused(&self) -> bool {
         self.paused.load(Ordering::Relaxed)
@@ -118,6 +124,23 @@ pub fn run_loop_with<C: MotionController, R: Reference, H: Hardware, K: Clock>(
     opts: LoopOptions,
     on_cycle: &mut dyn FnMut(&Runtime<C, R>),
 ) -> Outcome {
+    let mut qs: Vec<&mut queue::Rx<Request>> = requests.into_iter().collect();
+    drive(rt, hw, clock, status, &mut qs, opts, on_cycle, &mut |_| {})
+}
+
+/// [`run_loop_with`] over several request queues (the operator socket's and the console's):
+/// one `try_recv` per queue per cycle, in order, until one gives a request (the others wait
+/// a cycle). Never waits.
+#[allow(clippy::too_many_arguments)]
+pub fn run_loop_queues<C: MotionController, R: Reference, H: Hardware, K: Clock>(
+    rt: &mut Runtime<C, R>,
+    hw: &mut H,
+    clock: &K,
+    status: &Status,
+    requests: &mut [&mut queue::Rx<Request>],
+    opts: LoopOptions,
+    on_cycle: &mut dyn FnMut(&Runtime<C, R>),
+) -> Outcome {
     drive(rt, hw, clock, status, requests, opts, on_cycle, &mut |_| {})
 }
 
@@ -138,12 +161,39 @@ pub fn run_lockstep<C: MotionController, R: Reference, H: Hardware>(
     opts: LoopOptions,
     on_cycle: &mut dyn FnMut(&Runtime<C, R>),
 ) -> Outcome {
-    drive(rt, hw, clock, status, None, opts, on_cycle, &mut |rt| {
+    run_lockstep_with(rt, hw, clock, status, &mut [], false, opts, on_cycle)
+}
+
+/// [`run_lockstep`] that also takes requests from `requests` (the console's queue), and with
+/// `pace` holds each cycle until the wall clock has caught up with the simulated one (so a
+/// viewer of the console sees the run in real time; the run stays the same deterministic
+/// run, only slower). Waits only between cycles, never inside one.
+#[allow(clippy::too_many_arguments)]
+pub fn run_lockstep_with<C: MotionController, R: Reference, H: Hardware>(
+    rt: &mut Runtime<C, R>,
+    hw: &mut H,
+    clock: &ManualClock,
+    status: &Status,
+    requests: &mut [&mut queue::Rx<Request>],
+    pace: bool,
+    opts: LoopOptions,
+    on_cycle: &mut dyn FnMut(&Runtime<C, R>),
+) -> Outcome {
+    let wall0 = std::time::Instant::now();
+    let sim0 = clock.now();
+    drive(rt, hw, clock, status, requests, opts, on_cycle, &mut |rt| {
         let t0 = std::time::Instant::now();
         let mut nap = std::time::Duration::from_micros(20);
         while !rt.ready() && t0.elapsed() < LOCKSTEP_TIMEOUT {
             std::thread::sleep(nap);
             nap = (nap * 2).min(std::time::Duration::from_millis(1));
+        }
+        if pace {
+            let due = wall0 + std::time::Duration::from_nanos(clock.now().saturating_sub(sim0));
+            let now = std::time::Instant::now();
+            if due > now {
+                std::thread::sleep(due - now);
+            }
         }
     })
 }
@@ -154,7 +204,7 @@ fn drive<C: MotionController, R: Reference, H: Hardware, K: Clock>(
     hw: &mut H,
     clock: &K,
     status: &Status,
-    mut requests: Option<&mut queue::Rx<Request>>,
+    requests: &mut [&mut queue::Rx<Request>],
     opts: LoopOptions,
     on_cycle: &mut dyn FnMut(&Runtime<C, R>),
     before_cycle: &mut dyn FnMut(&Runtime<C, R>),
@@ -170,9 +220,13 @@ fn drive<C: MotionController, R: Reference, H: Hardware, K: Clock>(
         clock.sleep_until(next);
         let wake = clock.now();
         let req = Request::from_code(status.request.swap(0, Ordering::AcqRel));
-        let req = match (req, requests.as_deref_mut()) {
-            (Request::None, Some(q)) => q.try_recv().unwrap_or(Request::None),
-            (r, _) => r,
+        let req = if req == Request::None {
+            requests
+                .iter_mut()
+                .find_map(|q| q.try_recv())
+                .unwrap_or(Request::None)
+        } else {
+            req
         };
         rt.request(req);
         before_cycle(rt);

@@ -170,7 +170,7 @@ pub fn decimation(rate_hz: f64, update_hz: f64) -> u32 {
 impl TapTx {
     /// True when this cycle's frame is due (counts down; call once per cycle). Real-time
     /// safe.
-    pub(crate) fn due(&mut self) -> bool {
+    pub fn due(&mut self) -> bool {
         if self.countdown == 0 {
             self.countdown = self.every - 1;
             true
@@ -182,7 +182,7 @@ impl TapTx {
 
     /// Queues `f`, or drops it and counts it. Real-time safe: no allocation, no lock, no
     /// wait.
-    pub(crate) fn push(&mut self, f: &Frame) {
+    pub fn push(&mut self, f: &Frame) {
         if self.tx.try_send(*f).is_ok() {
             self.stats.sent.fetch_add(1, Ordering::Relaxed);
         } else {

@@ -145,6 +145,66 @@ pub fn cases() -> Vec<Case> {
             ));
         }
     }
+    // `[console]` (absent from the shipped file: off), added as a section of its own: the
+    // ranges of update_hz and max_viewers, and listen only as a socket address IP:PORT.
+    for (key, range) in [
+        ("update_hz", Range::closed(20.0, 100.0)),
+        ("max_viewers", Range::I(1, 64)),
+    ] {
+        let dotted = format!("console.{key}");
+        for v in range.values() {
+            let text = format!("{BASE}\n[console]\nlisten = \"127.0.0.1:0\"\n{key} = {v}\n");
+            out.push(case(
+                "deployment",
+                &format!("{dotted}={v}"),
+                &ARGS,
+                file(text),
+                range.expect(FILE, &[&dotted], &v),
+            ));
+        }
+    }
+    for (v, ok) in [
+        ("127.0.0.1:8080", true),
+        ("[::1]:0", true),
+        ("0.0.0.0:8080", true),
+        ("", true),
+        ("localhost:8080", false),
+        ("127.0.0.1", false),
+        ("127.0.0.1:99999", false),
+        ("http://127.0.0.1:8080/", false),
+        ("999.0.0.1:80", false),
+    ] {
+        let text = format!("{BASE}\n[console]\nlisten = \"{v}\"\n");
+        out.push(case(
+            "deployment",
+            &format!("console.listen={v}"),
+            &ARGS,
+            file(text),
+            if ok {
+                Expect::Accepted
+            } else {
+                Expect::Refused(vec![
+                    FILE.into(),
+                    "console.listen".into(),
+                    v.into(),
+                    "IP:PORT".into(),
+                ])
+            },
+        ));
+    }
+    for (text, what) in [
+        (format!("{BASE}\n[console]\nlisten = 8080\n"), "listen"),
+        (format!("{BASE}\n[console]\ntoken_file = 1\n"), "token_file"),
+        (format!("{BASE}\n[console]\nbogus_key = 1\n"), "bogus_key"),
+    ] {
+        out.push(case(
+            "deployment",
+            &format!("console {what} of the wrong kind"),
+            &ARGS,
+            file(text),
+            Expect::Refused(vec![FILE.into(), what.into()]),
+        ));
+    }
     // Sections: the required ones missing are refused naming them; the others take the
     // documented defaults.
     for (section, required) in [

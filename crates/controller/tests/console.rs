@@ -1,0 +1,235 @@
+//! `shaketable simulate --console 127.0.0.1:0` end to end, over real TCP (no browser): the
+//! stable start line on stderr, the token file (mode 0600), `/api/info`, the stream's rate
+//! (≥ 20 frames/s), the lifecycle advancing on it, pause and resume with the token (the
+//! profile clock stops and moves again, read back from the frames),
+//! refused commands with no effect, and a run that ends as without a console.
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::{SocketAddr, TcpStream};
+use std::os::unix::fs::PermissionsExt;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+fn post(addr: SocketAddr, name: &str, headers: &[(&str, &str)]) -> u16 {
+    let mut s = TcpStream::connect(addr).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    let mut req = format!("POST /api/command/{name} HTTP/1.1\r\nHost: {addr}\r\n");
+    for (k, v) in headers {
+        req.push_str(&format!("{k}: {v}\r\n"));
+    }
+    req.push_str("Content-Length: 0\r\n\r\n");
+    s.write_all(req.as_bytes()).unwrap();
+    let mut out = String::new();
+    let _ = s.read_to_string(&mut out);
+    out.split_whitespace()
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .unwrap_or(0)
+}
+
+fn get(addr: SocketAddr, path: &str) -> String {
+    let mut s = TcpStream::connect(addr).unwrap();
+    s.write_all(format!("GET {path} HTTP/1.1\r\nHost: {addr}\r\n\r\n").as_bytes())
+        .unwrap();
+    let mut out = String::new();
+    s.read_to_string(&mut out).unwrap();
+    out.split_once("\r\n\r\n").unwrap().1.to_string()
+}
+
+/// The stream's frames, read on a thread into a channel.
+fn stream(addr: SocketAddr) -> std::sync::mpsc::Receiver<(Instant, Value)> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    let mut s = TcpStream::connect(addr).unwrap();
+    s.write_all(format!("GET /api/stream HTTP/1.1\r\nHost: {addr}\r\n\r\n").as_bytes())
+        .unwrap();
+    std::thread::spawn(move || {
+        let r = BufReader::new(s);
+        let mut kind = String::new();
+        for line in r.lines() {
+            let Ok(line) = line else { return };
+            if let Some(k) = line.strip_prefix("event: ") {
+                kind = k.to_string();
+            } else if let Some(d) = line.strip_prefix("data: ") {
+                if kind == "frame" {
+                    let v: Value = serde_json::from_str(d).unwrap();
+                    if tx.send((Instant::now(), v)).is_err() {
+                        return;
+                    }
+                }
+            }
+        }
+    });
+    rx
+}
+
+/// Frames until `pred` holds (or the deadline).
+fn until(
+    rx: &std::sync::mpsc::Receiver<(Instant, Value)>,
+    deadline: Duration,
+    pred: &dyn Fn(&Value) -> bool,
+) -> Option<Value> {
+    let t0 = Instant::now();
+    while t0.elapsed() < deadline {
+        if let Ok((_, v)) = rx.recv_timeout(Duration::from_millis(500)) {
+            if pred(&v) {
+                return Some(v);
+            }
+        }
+    }
+    None
+}
+
+#[test]
+fn simulate_with_a_console_streams_the_run_and_obeys_pause_and_resume_with_the_token() {
+    let dir = std::env::temp_dir().join(format!("st-console-sim-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut child = Command::new(env!("CARGO_BIN_EXE_shaketable"))
+        .args(["simulate", "--console", "127.0.0.1:0", "--telemetry"])
+        .arg(&dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The start line, then stderr drained on a thread (the run must never block on it).
+    let mut err = BufReader::new(child.stderr.take().unwrap());
+    let mut banner = String::new();
+    loop {
+        banner.clear();
+        assert!(err.read_line(&mut banner).unwrap() > 0, "no console line");
+        if banner.starts_with("console: ") {
+            break;
+        }
+    }
+    let stderr_rest = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = err.read_to_string(&mut s);
+        s
+    });
+    let rest = banner.trim().strip_prefix("console: http://").unwrap();
+    let (addr, token_file) = rest.split_once("/ token file ").unwrap();
+    let addr: SocketAddr = addr.parse().unwrap();
+    assert!(addr.ip().is_loopback());
+    assert_eq!(
+        std::path::Path::new(token_file),
+        dir.join("console.token"),
+        "the default token file is in the telemetry directory"
+    );
+    let mode = std::fs::metadata(token_file).unwrap().permissions().mode();
+    assert_eq!(mode & 0o777, 0o600);
+    let token = std::fs::read_to_string(token_file)
+        .unwrap()
+        .trim()
+        .to_string();
+
+    let info: Value = serde_json::from_str(&get(addr, "/api/info")).unwrap();
+    assert_eq!(info["rate_hz"], 1000.0);
+    assert_eq!(info["update_hz"], 50.0);
+    assert_eq!(info["mode"], "simulate");
+
+    let rx = stream(addr);
+    // The rate: ≥ 20 frames/s over 2 s (50/s served; the lock-step run is paced to real
+    // time).
+    let t0 = Instant::now();
+    let mut n = 0;
+    let mut states = Vec::<String>::new();
+    while t0.elapsed() < Duration::from_secs(2) {
+        if let Ok((_, v)) = rx.recv_timeout(Duration::from_millis(500)) {
+            n += 1;
+            let s = v["state"].as_str().unwrap().to_string();
+            if states.last() != Some(&s) {
+                states.push(s);
+            }
+        }
+    }
+    let rate = f64::from(n) / t0.elapsed().as_secs_f64();
+    println!("frames/s over 2 s: {rate:.1}; states {states:?}");
+    assert!(rate >= 20.0, "{rate} frames/s");
+
+    let running = until(&rx, Duration::from_secs(30), &|v| v["state"] == "running")
+        .expect("the run reaches the running state");
+    assert_eq!(running["paused"], false);
+    let own = format!("http://{addr}");
+    // Refused: no effect.
+    assert_eq!(post(addr, "pause", &[]), 401);
+    assert_eq!(
+        post(addr, "pause", &[("X-Shaketable-Token", &"f".repeat(64))]),
+        401
+    );
+    assert_eq!(
+        post(
+            addr,
+            "pause",
+            &[
+                ("X-Shaketable-Token", &token),
+                ("Origin", "http://evil.example")
+            ]
+        ),
+        403
+    );
+    assert_eq!(post(addr, "start", &[("X-Shaketable-Token", &token)]), 404);
+    std::thread::sleep(Duration::from_millis(500));
+    let f = until(&rx, Duration::from_secs(2), &|_| true).unwrap();
+    assert_eq!(f["paused"], false, "a refused command had an effect");
+
+    assert_eq!(
+        post(
+            addr,
+            "pause",
+            &[("X-Shaketable-Token", &token), ("Origin", &own)]
+        ),
+        200
+    );
+    until(&rx, Duration::from_secs(3), &|v| v["paused"] == true).expect("paused");
+    // The pause ramps the profile clock to zero (pause_ramp_s = 1 s): then it stands.
+    std::thread::sleep(Duration::from_millis(1500));
+    let a = until(&rx, Duration::from_secs(2), &|_| true).unwrap();
+    std::thread::sleep(Duration::from_millis(1000));
+    let b = until(&rx, Duration::from_secs(2), &|_| true).unwrap();
+    let (pa, pb) = (
+        a["profile_t"].as_f64().unwrap(),
+        b["profile_t"].as_f64().unwrap(),
+    );
+    assert!(
+        (pb - pa).abs() < 1e-9,
+        "profile clock moved while paused: {pa} → {pb}"
+    );
+    assert_eq!(b["state"], "running");
+
+    assert_eq!(
+        post(
+            addr,
+            "resume",
+            &[("X-Shaketable-Token", &token), ("Origin", &own)]
+        ),
+        200
+    );
+    until(&rx, Duration::from_secs(3), &|v| v["paused"] == false).expect("resumed");
+    std::thread::sleep(Duration::from_millis(1500));
+    let c = until(&rx, Duration::from_secs(2), &|_| true).unwrap();
+    assert!(
+        c["profile_t"].as_f64().unwrap() > pb + 0.2,
+        "profile clock did not move again: {pb} → {}",
+        c["profile_t"]
+    );
+
+    let status = child.wait().unwrap();
+    let mut out = String::new();
+    child
+        .stdout
+        .take()
+        .unwrap()
+        .read_to_string(&mut out)
+        .unwrap();
+    let err = stderr_rest.join().unwrap();
+    assert!(status.success(), "{out}\n{err}");
+    assert!(
+        out.contains("final state: finalized; cause: profile completed"),
+        "{out}"
+    );
+    // Both accepted commands are logged with their source.
+    assert!(err.contains("command pause from 127.0.0.1:"), "{err}");
+    assert!(err.contains("command resume from 127.0.0.1:"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
