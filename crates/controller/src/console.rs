@@ -33,6 +33,9 @@ pub struct Live {
     pub requests: queue::Rx<Request>,
     /// The live test's figures.
     pub vib: Arc<VibBoard>,
+    /// `<token file>.lock`: a second instance on the same token file is refused before it
+    /// replaces this one's token.
+    _lock: shaketable_runtime::lock::InstanceLock,
 }
 
 /// The token file: `[console] token_file`, else `console.token` in the telemetry
@@ -114,6 +117,9 @@ pub(crate) fn start(
             })?;
         }
     }
+    let mut lock_path = token_file.as_os_str().to_owned();
+    lock_path.push(".lock");
+    let lock = shaketable_runtime::lock::InstanceLock::acquire(Path::new(&lock_path), &token_file)?;
     let every = tap::decimation(dep.loop_.rate_hz, dep.console.update_hz);
     let (tap_tx, tap_rx) = tap::tap(every);
     let (req_tx, req_rx) = queue::bounded::<Request>(REQUEST_QUEUE);
@@ -147,6 +153,7 @@ pub(crate) fn start(
         tap: Some(tap_tx),
         requests: req_rx,
         vib,
+        _lock: lock,
     }))
 }
 

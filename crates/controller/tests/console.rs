@@ -81,6 +81,18 @@ fn until(
     None
 }
 
+/// The newest frame: what is queued is skipped (it is older), else the next one.
+fn latest(rx: &std::sync::mpsc::Receiver<(Instant, Value)>) -> Value {
+    let mut last = None;
+    while let Ok((_, v)) = rx.try_recv() {
+        last = Some(v);
+    }
+    match last {
+        Some(v) => v,
+        None => rx.recv_timeout(Duration::from_secs(2)).unwrap().1,
+    }
+}
+
 #[test]
 fn simulate_with_a_console_streams_the_run_and_obeys_pause_and_resume_with_the_token() {
     let dir = std::env::temp_dir().join(format!("st-console-sim-{}", std::process::id()));
@@ -170,7 +182,7 @@ fn simulate_with_a_console_streams_the_run_and_obeys_pause_and_resume_with_the_t
     );
     assert_eq!(post(addr, "start", &[("X-Shaketable-Token", &token)]), 404);
     std::thread::sleep(Duration::from_millis(500));
-    let f = until(&rx, Duration::from_secs(2), &|_| true).unwrap();
+    let f = latest(&rx);
     assert_eq!(f["paused"], false, "a refused command had an effect");
 
     assert_eq!(
@@ -184,9 +196,9 @@ fn simulate_with_a_console_streams_the_run_and_obeys_pause_and_resume_with_the_t
     until(&rx, Duration::from_secs(3), &|v| v["paused"] == true).expect("paused");
     // The pause ramps the profile clock to zero (pause_ramp_s = 1 s): then it stands.
     std::thread::sleep(Duration::from_millis(1500));
-    let a = until(&rx, Duration::from_secs(2), &|_| true).unwrap();
+    let a = latest(&rx);
     std::thread::sleep(Duration::from_millis(1000));
-    let b = until(&rx, Duration::from_secs(2), &|_| true).unwrap();
+    let b = latest(&rx);
     let (pa, pb) = (
         a["profile_t"].as_f64().unwrap(),
         b["profile_t"].as_f64().unwrap(),
@@ -207,7 +219,7 @@ fn simulate_with_a_console_streams_the_run_and_obeys_pause_and_resume_with_the_t
     );
     until(&rx, Duration::from_secs(3), &|v| v["paused"] == false).expect("resumed");
     std::thread::sleep(Duration::from_millis(1500));
-    let c = until(&rx, Duration::from_secs(2), &|_| true).unwrap();
+    let c = latest(&rx);
     assert!(
         c["profile_t"].as_f64().unwrap() > pb + 0.2,
         "profile clock did not move again: {pb} → {}",
