@@ -139,6 +139,17 @@ pub enum Error {
         /// The value given.
         value: String,
     },
+    /// `shaketable report run DIR`: a file of the directory is missing or unusable.
+    RunReport {
+        /// The directory.
+        dir: PathBuf,
+        /// The file in it.
+        file: &'static str,
+        /// What is wrong.
+        problem: String,
+    },
+    /// `shaketable report run` without its directory.
+    RunReportDir,
 }
 
 /// What is wrong with a `--fault` switch (`<seconds>@<fault>`).
@@ -253,8 +264,15 @@ impl core::fmt::Display for Error {
                  (--profile), or add the platform sensor node",
             ),
             Error::UnknownReport { name } => {
-                write!(f, "unknown report \"{name}\" (control, test)")
+                write!(f, "unknown report \"{name}\" (control, test, run)")
             }
+            Error::RunReport { dir, file, problem } => {
+                write!(f, "report run {}: {file}: {problem}", dir.display())
+            }
+            Error::RunReportDir => write!(
+                f,
+                "report run: name the telemetry (or test report) directory: shaketable report run DIR"
+            ),
             Error::UnknownPayload { value } => {
                 write!(f, "--payload \"{value}\": must be rated, none or both")
             }

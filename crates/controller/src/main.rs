@@ -104,12 +104,17 @@ enum Command {
         #[arg(long)]
         table: Option<PathBuf>,
     },
-    /// Regenerate a report: `control` (closed-loop verification table → docs/control.md) or
+    /// Regenerate a report: `control` (closed-loop verification table → docs/control.md),
     /// `test` (vibration tests in simulation: FRF, PSD, sine and replication plots and CSV
-    /// into --out; without --spec the four configs/tests/ files, summary → docs/vibration.md).
+    /// into --out; without --spec the four configs/tests/ files, summary → docs/vibration.md)
+    /// or `run DIR` (a run's report.html again from the report.json in its telemetry or test
+    /// directory; --out FILE, default DIR/report.html).
     Report {
-        /// Which report: `control` or `test`.
+        /// Which report: `control`, `test` or `run`.
         kind: String,
+        /// `run`: the telemetry directory (or a vibration test's report directory).
+        #[arg(value_name = "DIR")]
+        dir: Option<PathBuf>,
         /// Markdown file whose generated part is replaced; default docs/control.md
         /// (`control`) or docs/vibration.md (`test` on the default test files).
         #[arg(long)]
@@ -118,7 +123,8 @@ enum Command {
         #[arg(long, value_name = "FILE")]
         spec: Vec<PathBuf>,
         /// `test`: output directory for the PNG and CSV files; default target/vibration-report.
-        #[arg(long, value_name = "DIR")]
+        /// `run`: the report file to write; default DIR/report.html.
+        #[arg(long, value_name = "PATH")]
         out: Option<PathBuf>,
         /// `test`: a stored FRF (an earlier run's frf.csv) instead of the identification
         /// pre-test.
@@ -314,6 +320,7 @@ fn main() -> ExitCode {
         }
         Command::Report {
             kind,
+            dir,
             doc,
             spec,
             out,
@@ -330,6 +337,11 @@ fn main() -> ExitCode {
                     &p,
                 )
             }),
+            "run" => dir
+                .as_deref()
+                .ok_or(Error::RunReportDir)
+                .and_then(|d| shaketable_controller::report::run::regenerate(d, out.as_deref()))
+                .map(|p| eprintln!("wrote {}", p.display())),
             other => Err(Error::UnknownReport { name: other.into() }),
         }
         .map(|()| 0),

@@ -234,6 +234,7 @@ where
     Error: From<H::CommissionError>,
 {
     let meta = setup.metadata("run", Some(interfaces.clone()));
+    let record_head = setup.record_head("run");
     let Setup {
         base,
         controller,
@@ -246,6 +247,7 @@ where
 
     // The test controller's thread starts before the loop thread takes its real-time
     // settings, so it keeps normal scheduling and runs beside the loop, not on its core.
+    let test_dir = crate::simulate::test_dir(&what, o.test.as_ref());
     let (source, test) = what.start(&base)?;
 
     crate::setup::apply_realtime(&dep.loop_)?;
@@ -275,7 +277,10 @@ where
             let mut v = Vec::new();
             loop {
                 match ev_rx.try_recv() {
-                    Some(e) => v.push(shaketable_runtime::report::log_event(&e)),
+                    Some(e) => {
+                        shaketable_runtime::report::log_event(&e);
+                        v.push(e);
+                    }
                     None if ev_rx.is_abandoned() => break,
                     None => std::thread::sleep(std::time::Duration::from_millis(5)),
                 }
@@ -292,6 +297,7 @@ where
         .clone()
         .unwrap_or_else(|| PathBuf::from(&dep.telemetry.directory));
     // An empty `[telemetry] directory` writes none.
+    let telemetry_dir = (!tdir.as_os_str().is_empty()).then(|| tdir.clone());
     let telemetry = if tdir.as_os_str().is_empty() {
         None
     } else {
@@ -331,11 +337,16 @@ where
     };
     let mut text = base.report(&head, &rt, outcome, (0.0, wall_s), test.as_ref());
     text.push_str(&bus_lines(&hw));
+    let facts = crate::report::run::Facts::of(&rt, dep.loop_.rate_hz);
     // The events thread ends once the runtime's end of the queue is gone.
     drop(rt);
-    if let Ok(ev) = events.join() {
-        text.push_str(&format!("events: {}\n", ev.len()));
-    }
+    let events = match events.join() {
+        Ok(ev) => {
+            text.push_str(&format!("events: {}\n", ev.len()));
+            ev
+        }
+        Err(_) => Vec::new(),
+    };
     let recorded = match telemetry {
         Some(w) => {
             let (lines, ok) = w.finish(&outcome, &text);
@@ -344,5 +355,17 @@ where
         }
         None => true,
     };
-    Ok((text, Ending::of(&outcome, recorded)))
+    let ending = Ending::of(&outcome, recorded);
+    // report.html, after the loop, on this thread.
+    crate::report::run::finish(
+        record_head,
+        facts,
+        &outcome,
+        &events,
+        ending,
+        &mut text,
+        telemetry_dir.as_deref(),
+        test.as_ref().zip(test_dir),
+    );
+    Ok((text, ending))
 }

@@ -436,6 +436,8 @@ pub(crate) struct Setup {
     pub(crate) name: String,
     /// The file that plays (`None`: the embedded profile), for its hash.
     played_file: Option<PathBuf>,
+    /// The pre-check's result, one sentence (a refused pre-check never gets this far).
+    pub(crate) precheck: String,
 }
 
 impl Setup {
@@ -449,7 +451,7 @@ impl Setup {
             &base.hydraulics,
             base.deployment.can.command_mode,
         )?;
-        let (what, name, played_file) = match &i.play {
+        let (what, name, played_file, precheck) = match &i.play {
             Play::Profile(p) => {
                 let traj = match p {
                     Some(p) => shaketable_motion::profile::load(p, base.home())?,
@@ -461,9 +463,16 @@ impl Setup {
                     || "(embedded profile)".to_string(),
                     |p| p.display().to_string(),
                 );
-                precheck_profile(&traj, &dynamics, &base.hydraulics, &file)?;
+                let peaks = precheck_profile(&traj, &dynamics, &base.hydraulics, &file)?;
+                let precheck = format!(
+                    "passed: {} samples of {file} checked ({:.2} s), margin {:.2} % to the \
+                     nearest actuator velocity, acceleration, force or valve-flow limit",
+                    peaks.samples,
+                    traj.duration(),
+                    100.0 * peaks.margin(&dynamics)
+                );
                 let name = format!("profile \"{}\"", traj.name());
-                (What::Profile(traj), name, p.clone())
+                (What::Profile(traj), name, p.clone(), precheck)
             }
             Play::Test(t) => {
                 if base.standard.is_some() {
@@ -472,7 +481,7 @@ impl Setup {
                 let mut prepared = PreparedTest::load(t, base.rate_hz(), base.specimen_channels())?;
                 let dynamics =
                     Dynamics::with_payload(&base.table, base.controller.payload.payload())?;
-                precheck_test(
+                let drive = precheck_test(
                     &mut prepared.spec,
                     &t.spec,
                     base.rate_hz(),
@@ -480,8 +489,18 @@ impl Setup {
                     &base.hydraulics,
                     true,
                 )?;
+                let precheck = if drive.is_empty() {
+                    "passed".to_string()
+                } else {
+                    format!("passed: {drive}")
+                };
                 let name = format!("test {}", prepared.spec.name);
-                (What::Test(Box::new(prepared)), name, Some(t.spec.clone()))
+                (
+                    What::Test(Box::new(prepared)),
+                    name,
+                    Some(t.spec.clone()),
+                    precheck,
+                )
             }
         };
         Ok(Setup {
@@ -490,7 +509,57 @@ impl Setup {
             what,
             name,
             played_file,
+            precheck,
         })
+    }
+
+    /// The run report's head: the files with the hashes [`Setup::metadata`] gives the
+    /// telemetry, and the pre-check's result.
+    pub(crate) fn record_head(&self, command: &'static str) -> crate::report::run::RecordHead {
+        use crate::report::run::FileHash;
+        let path = |p: Option<&Path>, embedded: &str| {
+            p.map_or_else(|| embedded.to_string(), |p| p.display().to_string())
+        };
+        let played_role = if self.name.starts_with("test ") {
+            "test"
+        } else {
+            "profile"
+        };
+        let files = vec![
+            FileHash {
+                role: "table".into(),
+                path: path(
+                    self.base.table_file.as_deref(),
+                    "(embedded reference table)",
+                ),
+                sha256: file_hash(self.base.table_file.as_deref(), REFERENCE_TABLE_TOML),
+            },
+            FileHash {
+                role: "deployment".into(),
+                path: path(
+                    self.base.deployment_file.as_deref(),
+                    "(embedded default deployment)",
+                ),
+                sha256: file_hash(self.base.deployment_file.as_deref(), DEFAULT_DEPLOYMENT),
+            },
+            FileHash {
+                role: played_role.into(),
+                path: path(
+                    self.played_file.as_deref(),
+                    "(embedded profile configs/profiles/sine6.toml)",
+                ),
+                sha256: file_hash(
+                    self.played_file.as_deref(),
+                    shaketable_motion::profile::SINE6,
+                ),
+            },
+        ];
+        crate::report::run::RecordHead {
+            command,
+            what: self.name.clone(),
+            files,
+            precheck: self.precheck.clone(),
+        }
     }
 
     /// The telemetry metadata: software, `mode`, rate, the `buses` opened (hardware only),

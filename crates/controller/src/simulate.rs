@@ -91,6 +91,7 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, Error> {
         play,
     })?;
     let meta = setup.metadata("simulate", None);
+    let head = setup.record_head("simulate");
     let Setup {
         base,
         controller,
@@ -125,6 +126,7 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, Error> {
             what,
             name,
             meta,
+            head,
             clock,
         };
         return run_on(
@@ -153,6 +155,7 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, Error> {
         what,
         name,
         meta,
+        head,
         clock,
     };
     run_on(o, played, hw, &|h: &SimHardware<_>| h.nodes().error())
@@ -165,6 +168,7 @@ struct Played {
     what: What,
     name: String,
     meta: serde_json::Value,
+    head: crate::report::run::RecordHead,
     clock: ManualClock,
 }
 
@@ -185,6 +189,7 @@ where
         what,
         name,
         meta,
+        head: record_head,
         clock,
     } = p;
     let dep = &base.deployment;
@@ -197,6 +202,7 @@ where
     let (ev_tx, mut ev_rx) = queue::bounded::<Event>(1024);
     // On the simulated clock the loop waits for a test's controller (deterministic); paced
     // on the real clock it runs as on hardware.
+    let test_dir = test_dir(&what, o.test.as_ref());
     let (source, test) = what.start(&base)?;
     let mut rt = Runtime::new(cfg, base.table, controller, source).with_events(ev_tx);
     // The runtime's own cycle timing runs on the in-memory bus's clock, which only moves
@@ -246,8 +252,10 @@ where
     bar.finish();
     // A simulation logs its events once the loop has ended (the loop's thread is the only
     // one; `run` logs them as they come from a thread of their own).
+    let mut events = Vec::new();
     while let Some(e) = ev_rx.try_recv() {
         shaketable_runtime::report::log_event(&e);
+        events.push(e);
     }
     let wall_s = wall.elapsed().as_secs_f64();
     let sim_s = rt.timing.cycles as f64 / dep.loop_.rate_hz;
@@ -269,14 +277,37 @@ where
         }
         None => true,
     };
+    let ending = Ending::of(&outcome, recorded);
+    // report.html, after the loop, on this thread.
+    crate::report::run::finish(
+        record_head,
+        crate::report::run::Facts::of(&rt, dep.loop_.rate_hz),
+        &outcome,
+        &events,
+        ending,
+        &mut text,
+        o.telemetry.as_deref(),
+        test.as_ref().zip(test_dir),
+    );
     Ok(RunReport {
-        ending: Ending::of(&outcome, recorded),
+        ending,
         text,
         final_state: outcome.state.name().into(),
         cause: outcome.cause.map(|c| c.name().to_string()),
         clipped: rt.clipped(),
         test,
     })
+}
+
+/// A live test's name and report directory (`<--out>/<name>/`), before it starts.
+pub(crate) fn test_dir(
+    what: &What,
+    options: Option<&TestOptions>,
+) -> Option<crate::report::run::TestDir> {
+    match (what, options) {
+        (What::Test(t), Some(o)) => Some((t.spec.name.clone(), o.out.join(&t.spec.name))),
+        _ => None,
+    }
 }
 
 /// The real clock driving the in-memory bus's clock (for real-time paced simulation).

@@ -11,8 +11,96 @@ use shaketable_motion::safety::Cause;
 const DOF: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
 const ACT: [&str; 6] = shaketable_canbus::Actuator::NAMES;
 
+/// Below this RMS a DOF has no reference of its own (held at rest, e.g. z of a two-component
+/// record): a ratio to it would only magnify the noise.
+const NO_REFERENCE: f64 = 1e-5;
+
+/// One DOF's row of the tracking table, in the report's units (mm for x, y, z; mrad for
+/// roll, pitch, yaw).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct DofRow {
+    /// `x` … `yaw`.
+    pub dof: String,
+    /// `mm` or `mrad`.
+    pub unit: String,
+    /// RMS of the pose error (FK of the measured lengths against the set-point).
+    pub rms: f64,
+    /// Peak |pose error|.
+    pub peak: f64,
+    /// RMS of the reference about home.
+    pub rms_reference: f64,
+    /// RMS error / RMS reference; `None` for a reference below 0.010 mm or mrad RMS.
+    pub ratio: Option<f64>,
+}
+
+/// One actuator's row of the tracking table, mm.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ActuatorRow {
+    /// `S1` … `T3`.
+    pub actuator: String,
+    /// RMS length error, mm.
+    pub rms_mm: f64,
+    /// Peak |length error|, mm.
+    pub peak_mm: f64,
+}
+
+/// The tracking figures of the running state, as the text report and the HTML report print
+/// them: one computation from [`super::engine::TrackingStats`] for both.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TrackingTable {
+    /// Samples (cycles in the running state).
+    pub samples: u64,
+    /// x … yaw.
+    pub dof: Vec<DofRow>,
+    /// S1 … T3.
+    pub actuators: Vec<ActuatorRow>,
+}
+
+/// The tracking table of `tr`; `None` when the run never reached the running state.
+pub fn tracking_table(tr: &super::engine::TrackingStats) -> Option<TrackingTable> {
+    if tr.n == 0 {
+        return None;
+    }
+    let n = tr.n as f64;
+    let dof = (0..6)
+        .map(|i| {
+            let (k, u) = if i < 3 { (1e3, "mm") } else { (1e3, "mrad") };
+            let rms = (tr.sum_sq_pose[i] / n).sqrt();
+            let rref = (tr.sum_sq_ref[i] / n).sqrt();
+            DofRow {
+                dof: DOF[i].to_string(),
+                unit: u.to_string(),
+                rms: rms * k,
+                peak: tr.peak_pose[i] * k,
+                rms_reference: rref * k,
+                ratio: (rref >= NO_REFERENCE).then(|| rms / rref),
+            }
+        })
+        .collect();
+    let actuators = (0..6)
+        .map(|i| ActuatorRow {
+            actuator: ACT[i].to_string(),
+            rms_mm: (tr.sum_sq_len[i] / n).sqrt() * 1e3,
+            peak_mm: tr.peak_len[i] * 1e3,
+        })
+        .collect();
+    Some(TrackingTable {
+        samples: tr.n,
+        dof,
+        actuators,
+    })
+}
+
+/// The lifecycle states bit `visited` names, in lifecycle order.
+pub fn visited_states(visited: u16) -> Vec<&'static str> {
+    super::lifecycle::STATES
+        .iter()
+        .filter(|st| visited & (1 << (**st as u16)) != 0)
+        .map(|st| st.name())
+        .collect()
+}
+
 /// The report text.
-#[allow(clippy::needless_range_loop)]
 pub fn final_report<C: MotionController, R: Reference>(
     rt: &Runtime<C, R>,
     outcome: Outcome,
@@ -20,46 +108,33 @@ pub fn final_report<C: MotionController, R: Reference>(
     wall_s: f64,
 ) -> String {
     let mut s = String::new();
-    let tr = &rt.tracking;
-    let n = tr.n.max(1) as f64;
-    if tr.n == 0 {
-        s.push_str("per DOF (running state): the run never reached the running state, no tracking figures\n");
-    } else {
-        s.push_str("per DOF (running state): RMS error, peak error, RMS reference, RMS error / RMS reference (n/a: a reference below 0.010 mm or mrad RMS, a DOF the run holds at rest)\n");
-    }
-    // Below this RMS the DOF has no reference of its own (held at rest, e.g. z of a
-    // two-component record): a ratio to it would only magnify the noise.
-    const NO_REFERENCE: f64 = 1e-5;
-    for i in (0..6).filter(|_| tr.n > 0) {
-        let (k, u) = if i < 3 { (1e3, "mm") } else { (1e3, "mrad") };
-        let rms = (tr.sum_sq_pose[i] / n).sqrt();
-        let rref = (tr.sum_sq_ref[i] / n).sqrt();
-        let ratio = if rref >= NO_REFERENCE {
-            format!("{:>7.3}", rms / rref)
-        } else {
-            format!("{:>7}", "n/a")
-        };
-        s.push_str(&format!(
-            "  {:<5} {:>9.3} {u:<4} {:>9.3} {u:<4} {:>9.3} {u:<4} {ratio}\n",
-            DOF[i],
-            rms * k,
-            tr.peak_pose[i] * k,
-            rref * k,
-        ));
-    }
-    if tr.n > 0 {
-        s.push_str("per actuator: RMS / peak length error\n  ");
-    }
-    for i in (0..6).filter(|_| tr.n > 0) {
-        s.push_str(&format!(
-            "{} {:.3}/{:.3} mm  ",
-            ACT[i],
-            (tr.sum_sq_len[i] / n).sqrt() * 1e3,
-            tr.peak_len[i] * 1e3
-        ));
-    }
-    if tr.n > 0 {
-        s.push('\n');
+    match tracking_table(&rt.tracking) {
+        None => s.push_str("per DOF (running state): the run never reached the running state, no tracking figures\n"),
+        Some(t) => {
+            s.push_str("per DOF (running state): RMS error, peak error, RMS reference, RMS error / RMS reference (n/a: a reference below 0.010 mm or mrad RMS, a DOF the run holds at rest)\n");
+            for r in &t.dof {
+                let ratio = match r.ratio {
+                    Some(x) => format!("{x:>7.3}"),
+                    None => format!("{:>7}", "n/a"),
+                };
+                s.push_str(&format!(
+                    "  {:<5} {:>9.3} {u:<4} {:>9.3} {u:<4} {:>9.3} {u:<4} {ratio}\n",
+                    r.dof,
+                    r.rms,
+                    r.peak,
+                    r.rms_reference,
+                    u = r.unit
+                ));
+            }
+            s.push_str("per actuator: RMS / peak length error\n  ");
+            for a in &t.actuators {
+                s.push_str(&format!(
+                    "{} {:.3}/{:.3} mm  ",
+                    a.actuator, a.rms_mm, a.peak_mm
+                ));
+            }
+            s.push('\n');
+        }
     }
     s.push_str(&format!("loop: {}\n", rt.timing.describe()));
     s.push_str(&format!(
@@ -75,11 +150,7 @@ pub fn final_report<C: MotionController, R: Reference>(
     } else if wall_s > 0.0 {
         s.push_str(&format!("ran {wall_s:.2} s\n"));
     }
-    let states: Vec<&str> = super::lifecycle::STATES
-        .iter()
-        .filter(|st| outcome.visited & (1 << (**st as u16)) != 0)
-        .map(|st| st.name())
-        .collect();
+    let states = visited_states(outcome.visited);
     s.push_str(&format!("states visited: {}\n", states.join(" → ")));
     s.push_str(&format!(
         "final state: {}; cause: {}\n",

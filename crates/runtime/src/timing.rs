@@ -57,13 +57,33 @@ impl Histogram {
     }
 
     /// Samples recorded.
-    fn count(&self) -> u64 {
+    pub fn count(&self) -> u64 {
         self.count
     }
 
     /// Largest sample, ns.
-    fn max(&self) -> u64 {
+    pub fn max(&self) -> u64 {
         self.max
+    }
+
+    /// The bins that hold a sample: `(lower edge, upper edge, count)`, edges in µs, in
+    /// order (1 µs bins below 2 ms, 100 µs bins up to 100 ms, then the overflow bin, whose
+    /// upper edge is the largest sample). For reports; not real-time safe (allocates).
+    pub fn occupied_bins_us(&self) -> Vec<(f64, f64, u64)> {
+        let mut v = Vec::new();
+        let mut lower = 0u64;
+        for (i, n) in self.bins.iter().enumerate() {
+            let upper = if i + 1 == BINS {
+                self.max.max(lower)
+            } else {
+                Self::bin_upper_ns(i)
+            };
+            if *n > 0 {
+                v.push((lower as f64 / 1e3, upper as f64 / 1e3, *n));
+            }
+            lower = upper;
+        }
+        v
     }
 
     /// Upper edge of the bin holding quantile `q` (0…1), ns (1 µs resolution below 2 ms),
@@ -113,11 +133,25 @@ pub struct LoopTiming {
 }
 
 impl LoopTiming {
+    /// The histograms a report draws: `(name, histogram)` for the wake-up jitter, the cycle
+    /// time, the real-clock compute time of a simulated-clock loop and the measured period.
+    pub fn histograms(&self) -> [(&'static str, &Histogram); 4] {
+        [
+            ("wake-up jitter", &self.jitter),
+            ("cycle time (wake-up to commands sent)", &self.compute),
+            (
+                "compute (CLOCK_MONOTONIC, simulated drives excluded)",
+                &self.wall_compute,
+            ),
+            ("measured period", &self.period),
+        ]
+    }
+
     /// One line for reports. A histogram that saw only zeros was taken on a simulated clock
     /// (`shaketable simulate` without `--realtime` advances time by hand), so it reads
     /// "not measured" rather than a misleading 0 µs; the compute time measured on the real
     /// clock follows when there is one.
-    pub(crate) fn describe(&self) -> String {
+    pub fn describe(&self) -> String {
         let mut s = format!(
             "cycles {}  overruns {}  wake-up jitter p50/p99/p99.9/max {}  cycle time p50/p99/p99.9/max {}",
             self.cycles,
@@ -187,6 +221,25 @@ mod tests {
             ),
             "{line}"
         );
+    }
+
+    #[test]
+    fn occupied_bins_hold_every_sample_between_their_edges() {
+        let mut h = Histogram::new();
+        for ns in [500, 999, 1_000, 2_500_000, 2_599_999, 250_000_000] {
+            h.record(ns);
+        }
+        let b = h.occupied_bins_us();
+        assert_eq!(
+            b,
+            vec![
+                (0.0, 1.0, 2),
+                (1.0, 2.0, 1),
+                (2500.0, 2600.0, 2),
+                (100_000.0, 250_000.0, 1)
+            ]
+        );
+        assert_eq!(b.iter().map(|x| x.2).sum::<u64>(), h.count());
     }
 
     #[test]

@@ -2,4 +2,5 @@
 
 pub mod control;
 pub mod plot;
+pub mod run;
 pub mod test;

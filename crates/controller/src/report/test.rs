@@ -278,6 +278,9 @@ fn write_files(spec: &TestSpec, out: &Path, s: &Sequence) -> Result<String, Erro
             twr_summary(&mut md, r, config, reference.len() as f64 / s.rate, file);
         }
     }
+    let rows = verdict(spec, s);
+    let vp = dir.join(super::run::VERDICT_FILE);
+    write(&vp, &serde_json::to_string_pretty(&rows)?)?;
     let _ = writeln!(
         md,
         "Files: `{}/` (PNG and CSV); computed in {:.1} s.\n",
@@ -285,6 +288,173 @@ fn write_files(spec: &TestSpec, out: &Path, s: &Sequence) -> Result<String, Erro
         s.elapsed_s
     );
     Ok(md)
+}
+
+/// The test's pass/fail rows against the tolerances of its file, from the figures its
+/// summary prints: random, per driven DOF the largest line deviation of the verification
+/// average against `warning_db` and the control RMS against `rms_abort_db`, per specified
+/// pair the largest coherence and phase errors against the pair tolerance; sine, per driven
+/// DOF the largest amplitude error against `warning_db` (as the tighter side of the band,
+/// 1 − 10^(−dB/20)); replication, per DOF with a reference the last iteration's in-band error
+/// against `target`; and for every test that it ran to its end without an abort. Without a
+/// verification average (stopped before the full level) a row is a fail: nothing was
+/// measured.
+fn verdict(spec: &TestSpec, s: &Sequence) -> Vec<super::run::Verdict> {
+    use super::run::Verdict;
+    let mut v = Vec::new();
+    let row =
+        |criterion: &str, dof: &str, measured: String, tolerance: String, pass: bool| Verdict {
+            criterion: criterion.into(),
+            dof: dof.into(),
+            measured,
+            tolerance,
+            pass,
+        };
+    let end = |abort: Option<String>| match abort {
+        Some(a) => row(
+            "ran to its end",
+            "test",
+            format!("aborted: {a}"),
+            "no abort".into(),
+            false,
+        ),
+        None => row(
+            "ran to its end",
+            "test",
+            "completed".into(),
+            "no abort".into(),
+            true,
+        ),
+    };
+    match (&spec.kind, &s.result) {
+        (TestKind::Random(rc), TestResult::Random(r)) => {
+            let measured = r.verification_frames > 0;
+            let dev = r.max_deviation_db();
+            let df = r
+                .frequency
+                .get(1)
+                .zip(r.frequency.first())
+                .map_or(0.0, |(a, b)| a - b);
+            let w = rc.tolerance.warning_db;
+            for d in 0..6 {
+                if r.reference.iter().all(|x| x[d] == 0.0) {
+                    continue;
+                }
+                let na = || "n/a (no verification average)".to_string();
+                v.push(row(
+                    &format!(
+                        "largest PSD line deviation, {:.1}–{:.1} Hz, verification average of {} frames",
+                        rc.band.0, rc.band.1, r.verification_frames
+                    ),
+                    DOF_NAMES[d],
+                    if measured { format!("{:.2} dB", dev[d]) } else { na() },
+                    format!("±{w} dB"),
+                    measured && dev[d] <= w,
+                ));
+                let rr: f64 = r
+                    .reference
+                    .iter()
+                    .zip(&r.notch)
+                    .map(|(x, n)| x[d] * n[d])
+                    .sum::<f64>()
+                    * df;
+                let cr: f64 = r.control.iter().map(|x| x[d]).sum::<f64>() * df;
+                let e = (10.0 * (cr / rr).log10()).abs();
+                v.push(row(
+                    "control RMS against reference RMS",
+                    DOF_NAMES[d],
+                    if measured && e.is_finite() {
+                        format!("{e:.2} dB")
+                    } else {
+                        na()
+                    },
+                    format!("±{} dB", rc.tolerance.rms_abort_db),
+                    measured && e <= rc.tolerance.rms_abort_db,
+                ));
+            }
+            let t = rc.matrix.tolerance;
+            for p in &r.pairs {
+                let name = shaketable_vibration::sdm::pair_name(p.a, p.b);
+                let (c, ph) = (p.max_coherence_error(), p.max_phase_error_deg());
+                v.push(row(
+                    "largest coherence error",
+                    &name,
+                    if measured {
+                        format!("{c:.3}")
+                    } else {
+                        "n/a".into()
+                    },
+                    format!("±{}", t.coherence_warning),
+                    measured && c <= t.coherence_warning,
+                ));
+                v.push(row(
+                    "largest phase error",
+                    &name,
+                    if measured {
+                        format!("{ph:.1}°")
+                    } else {
+                        "n/a".into()
+                    },
+                    format!("±{}°", t.phase_warning_deg),
+                    measured && ph <= t.phase_warning_deg,
+                ));
+            }
+            v.push(end(r
+                .abort
+                .as_ref()
+                .map(|(t, c)| format!("{c} at {t:.2} s"))));
+        }
+        (TestKind::Sine(sc), TestResult::Sine(r)) => {
+            let e = r.max_amplitude_error();
+            let allowed = 1.0 - 10f64.powf(-sc.warning_db / 20.0);
+            for d in (0..6).filter(|d| r.driven[*d]) {
+                v.push(row(
+                    "largest |amplitude error| at full level",
+                    DOF_NAMES[d],
+                    if e[d].is_finite() {
+                        format!("{:.1} %", 100.0 * e[d])
+                    } else {
+                        "n/a".into()
+                    },
+                    format!("±{} dB (≤ {:.1} %)", sc.warning_db, 100.0 * allowed),
+                    e[d] <= allowed,
+                ));
+            }
+            v.push(end(r
+                .abort
+                .as_ref()
+                .map(|(t, c)| format!("{c} at {t:.2} s"))));
+        }
+        (TestKind::Replication { config, .. }, TestResult::Replication(r)) => {
+            if let Some(last) = r.iterations.last() {
+                for d in 0..6 {
+                    let e = last.rms_error[d];
+                    if !e.is_finite() {
+                        continue;
+                    }
+                    v.push(row(
+                        &format!("in-band RMS error, iteration {}", last.index),
+                        DOF_NAMES[d],
+                        format!("{:.1} %", 100.0 * e),
+                        format!("≤ {:.0} %", 100.0 * config.target),
+                        e <= config.target,
+                    ));
+                }
+            }
+            v.push(row(
+                "below the target",
+                "test",
+                r.converged_at.map_or_else(
+                    || format!("not after {} iteration(s)", r.iterations.len()),
+                    |k| format!("after iteration {k}"),
+                ),
+                format!("{:.0} % in band", 100.0 * config.target),
+                r.converged_at.is_some(),
+            ));
+        }
+        _ => {}
+    }
+    v
 }
 
 fn mismatch(spec: &TestSpec) -> Error {
@@ -1426,6 +1596,45 @@ fn twr_srs_files(r: &TwrResult, name: &str, dir: &Path) -> Result<(), Error> {
     Ok(fig.write_png(&dir.join("replication-srs.png"))?)
 }
 
+/// The `report.html` of one test of `report test` in its directory `dir`: the test file's
+/// hash, its figures, its pass/fail table and its summary `md` (no lifecycle and no loop:
+/// the test ran on the simulated rig, not through the runtime).
+fn offline_report(
+    file: &Path,
+    name: &str,
+    plant: &str,
+    dir: &Path,
+    md: &str,
+) -> Result<PathBuf, Error> {
+    use super::run::{FileHash, RunRecord};
+    let bytes = std::fs::read(file).map_err(|e| Error::io(file, e))?;
+    let section = super::run::test_section(
+        name,
+        dir,
+        format!("Simulated on the vibration rig ({plant})."),
+        md.to_string(),
+    )?;
+    let record = RunRecord {
+        schema: super::run::RECORD_SCHEMA,
+        software: format!("shaketable {}", env!("CARGO_PKG_VERSION")),
+        command: "report test".into(),
+        what: format!("test {name} ({plant})"),
+        written_utc: super::run::utc_now(),
+        files: vec![FileHash {
+            role: "test".into(),
+            path: file.display().to_string(),
+            sha256: shaketable_runtime::telemetry::sha256_hex(&bytes),
+        }],
+        precheck: "not run: `report test` simulates the vibration rig without the runtime (`simulate --test` pre-checks the drive)".into(),
+        lifecycle: None,
+        tracking: None,
+        timing: None,
+        test: Some(section),
+        text: String::new(),
+    };
+    super::run::write_one(&record, dir)
+}
+
 /// `shaketable report test`: runs `specs` (default: [`DEFAULT_SPECS`]) into `out` (default
 /// `target/vibration-report`) and, when run on the defaults, writes the summary between the
 /// markers of `doc` (default docs/vibration.md).
@@ -1469,6 +1678,9 @@ pub fn run(
             eprintln!("report test: {} ({}) …", spec.name, plant.label().0);
             let s = run_spec_with(&spec, &out, stored.as_ref(), *plant)?;
             print!("{s}");
+            let dir = out.join(plant.label().1).join(&spec.name);
+            let html = offline_report(p, &spec.name, plant.label().0, &dir, &s)?;
+            eprintln!("wrote {}", html.display());
             md.push_str(&s);
         }
     }
