@@ -358,3 +358,96 @@ fn a_vibration_tests_report_embeds_every_png_and_its_pass_fail_table() {
     assert!(html.contains("ran to its end"));
     let _ = std::fs::remove_dir_all(&d);
 }
+
+#[test]
+fn report_test_writes_a_report_per_test_with_the_verdict_of_its_own_summary() {
+    let d = dir("offline");
+    let short = "[identification]\nframe = 512\naverages = 16\n[levels]\nsteps = [[-6.0, 2.0], [0.0, 12.0]]\n";
+    let sine = format!("schema_version = 1\nname = \"s\"\ntype = \"sine\"\n{short}[sine]\nf_start = 10.0\nf_end = 20.0\noctaves_per_minute = 6.0\n[[sine.reference]]\ndof = \"x\"\namplitude_g = 0.1\n");
+    let record = repo().join("configs/profiles/records/synthetic-6dof.csv");
+    let twr = format!("schema_version = 1\nname = \"w\"\ntype = \"replication\"\n[identification]\nframe = 512\naverages = 16\n[replication]\nfile = \"{}\"\nband = [2.0, 30.0]\niterations = 2\n", s(&record));
+    let (sp, wp) = (d.join("s.toml"), d.join("w.toml"));
+    std::fs::write(&sp, sine).unwrap();
+    std::fs::write(&wp, twr).unwrap();
+    let out = d.join("out");
+    let r = shaketable(&[
+        "report",
+        "test",
+        "--spec",
+        s(&sp),
+        "--spec",
+        s(&wp),
+        "--payload",
+        "rated",
+        "--out",
+        s(&out),
+        "--doc",
+        s(&d.join("doc.md")),
+    ]);
+    let md = String::from_utf8(r.stdout).unwrap();
+    assert!(
+        r.status.success(),
+        "{md}{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    for name in ["s", "w"] {
+        let td = out.join(name);
+        let html = std::fs::read_to_string(td.join("report.html")).unwrap();
+        let n = assert_self_contained(&html);
+        let pngs = std::fs::read_dir(&td)
+            .unwrap()
+            .filter(|e| {
+                e.as_ref()
+                    .unwrap()
+                    .path()
+                    .extension()
+                    .is_some_and(|x| x == "png")
+            })
+            .count();
+        assert!(pngs >= 2);
+        assert_eq!(
+            n, pngs,
+            "{name}: every PNG, and no loop figure (no loop ran)"
+        );
+        assert!(!html.contains("id=\"lifecycle\"") && !html.contains("id=\"timing\""));
+        let rows: Vec<serde_json::Value> =
+            serde_json::from_str(&std::fs::read_to_string(td.join("verdict.json")).unwrap())
+                .unwrap();
+        assert_eq!(
+            html.matches("<tr class=\"pass\">").count()
+                + html.matches("<tr class=\"fail\">").count(),
+            rows.len()
+        );
+        for v in &rows {
+            let (crit, dof, measured) = (
+                v["criterion"].as_str().unwrap(),
+                v["dof"].as_str().unwrap(),
+                v["measured"].as_str().unwrap(),
+            );
+            assert!(html.contains(&format!("<td>{dof}</td><td class=\"num\">{measured}</td>")));
+            if dof == "test" {
+                continue;
+            }
+            // The figure is the one the summary prints in its DOF row.
+            let line = md
+                .lines()
+                .find(|l| {
+                    l.starts_with(&format!("| {dof} | ")) && l.contains(&format!("| {measured} |"))
+                })
+                .unwrap_or_else(|| panic!("{crit} {dof} {measured} not in the summary:\n{md}"));
+            let pct: f64 = measured.trim_end_matches(" %").parse().unwrap();
+            let limit = if name == "s" {
+                100.0 * (1.0 - 10f64.powf(-3.0 / 20.0))
+            } else {
+                10.0
+            };
+            assert_eq!(v["pass"].as_bool().unwrap(), pct <= limit + 0.05, "{line}");
+        }
+        if name == "s" {
+            assert_eq!(rows.len(), 2, "x and the end: {rows:?}");
+        } else {
+            assert!(rows.len() >= 3, "{rows:?}");
+        }
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}

@@ -213,11 +213,15 @@ pub(crate) struct Facts {
 impl Facts {
     /// The tracking table and the loop timing of `rt`. Not real-time safe; after the loop.
     pub(crate) fn of<C: MotionController, R: Reference>(rt: &Runtime<C, R>, rate_hz: f64) -> Facts {
-        let histograms = rt
-            .timing
-            .histograms()
+        let all = rt.timing.histograms();
+        // On a simulated clock the wake-up jitter reads zero and the period is the clock's
+        // own step: neither is measured (the text report says "not measured").
+        let simulated = all.first().is_some_and(|(_, h)| h.max() == 0);
+        let histograms = all
             .iter()
-            .filter(|(_, h)| h.max() > 0)
+            .enumerate()
+            .filter(|(i, (_, h))| h.max() > 0 && !(simulated && *i == all.len() - 1))
+            .map(|(_, x)| x)
             .map(|(name, h)| HistogramRow {
                 name: (*name).into(),
                 samples: h.count(),
@@ -721,7 +725,7 @@ pub fn render(r: &RunRecord) -> Result<String, Error> {
             let png = timing_figure(&t.histograms)?;
             let _ = writeln!(
                 h,
-                "<figure><img id=\"timing-figure\" alt=\"loop timing histograms\" src=\"data:image/png;base64,{}\"><figcaption>Loop timing histograms (1 µs bins below 2 ms, 100 µs bins to 100 ms; log-log axes, each occupied bin a segment at its count, the [0, 1) µs bin drawn from 0.5 µs). A histogram a simulated clock leaves at zero is not drawn.</figcaption></figure>",
+                "<figure><img id=\"timing-figure\" alt=\"loop timing histograms\" src=\"data:image/png;base64,{}\"><figcaption>Loop timing histograms (1 µs bins below 2 ms, 100 µs bins to 100 ms; log-log axes, each occupied bin a segment at its count, the [0, 1) µs bin drawn from 0.5 µs). On a simulated clock the wake-up jitter, cycle time and period are not measured and not drawn.</figcaption></figure>",
                 base64(&png)
             );
         } else {
