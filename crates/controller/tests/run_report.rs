@@ -68,7 +68,7 @@ fn unbase64(t: &str) -> Option<Vec<u8>> {
         } as u32)
     };
     let b = t.as_bytes();
-    if b.len() % 4 != 0 {
+    if !b.len().is_multiple_of(4) {
         return None;
     }
     let mut out = Vec::new();
@@ -115,9 +115,13 @@ fn assert_self_contained(html: &str) -> usize {
     srcs.len()
 }
 
-/// The text report's tracking lines: per DOF `[rms, peak, rms ref, ratio]` as printed, and
-/// per actuator `(name, rms, peak)`.
-fn text_tracking(text: &str) -> (Vec<(String, [String; 4])>, Vec<(String, String, String)>) {
+/// Per DOF: name and `[rms, peak, rms ref, ratio]` as the text report prints them.
+type DofLines = Vec<(String, [String; 4])>;
+/// Per actuator: `(name, rms, peak)` as printed.
+type ActuatorLines = Vec<(String, String, String)>;
+
+/// The text report's tracking lines.
+fn text_tracking(text: &str) -> (DofLines, ActuatorLines) {
     let mut dof = Vec::new();
     let mut act = Vec::new();
     let mut lines = text.lines();

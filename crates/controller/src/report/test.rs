@@ -427,8 +427,7 @@ fn verdict(spec: &TestSpec, s: &Sequence) -> Vec<super::run::Verdict> {
         }
         (TestKind::Replication { config, .. }, TestResult::Replication(r)) => {
             if let Some(last) = r.iterations.last() {
-                for d in 0..6 {
-                    let e = last.rms_error[d];
+                for (d, &e) in last.rms_error.iter().enumerate() {
                     if !e.is_finite() {
                         continue;
                     }
