@@ -853,6 +853,78 @@ mod tests {
     }
 
     #[test]
+    fn hostile_names_and_messages_reach_the_page_as_text() {
+        let bad = "<script>alert('x')</script>&\"";
+        let v = Verdict {
+            criterion: bad.into(),
+            dof: bad.into(),
+            measured: bad.into(),
+            tolerance: bad.into(),
+            pass: false,
+        };
+        let r = RunRecord {
+            schema: RECORD_SCHEMA,
+            software: bad.into(),
+            command: bad.into(),
+            what: bad.into(),
+            written_utc: bad.into(),
+            files: vec![FileHash {
+                role: bad.into(),
+                path: bad.into(),
+                sha256: bad.into(),
+            }],
+            precheck: bad.into(),
+            lifecycle: Some(Lifecycle {
+                visited: vec![bad.into()],
+                transitions: vec![Transition {
+                    t: 1.0,
+                    from: bad.into(),
+                    to: bad.into(),
+                }],
+                stops: vec![StopRow {
+                    t: 1.0,
+                    cause: bad.into(),
+                    text: bad.into(),
+                    reaction: bad.into(),
+                }],
+                final_state: bad.into(),
+                cause: Some(bad.into()),
+                cause_text: Some(bad.into()),
+                ending: bad.into(),
+                exit_status: 4,
+            }),
+            tracking: None,
+            timing: None,
+            test: Some(TestSection {
+                name: bad.into(),
+                directory: bad.into(),
+                outcome: bad.into(),
+                summary: bad.into(),
+                verdict: vec![v],
+                figures: vec![FigureFile {
+                    name: bad.into(),
+                    sha256: bad.into(),
+                    png_base64: String::new(),
+                }],
+            }),
+            text: bad.into(),
+        };
+        let h = render(&r).unwrap_or_default();
+        assert!(!h.contains("<script") && !h.contains("'x'"), "{h}");
+        // Every place the text goes, escaped: the title twice with command and what (4),
+        // software, time, ending (3), the file row (3), pre-check (1), visited, final state,
+        // cause text and name (4), a transition (2), a stop (3), test name, outcome,
+        // directory (3), the verdict row (4), a figure's alt, caption and hash (3), the
+        // summary and the text report (2).
+        assert_eq!(
+            h.matches("&lt;script&gt;alert(&#39;x&#39;)&lt;/script&gt;&amp;&quot;")
+                .count(),
+            32,
+            "{h}"
+        );
+    }
+
+    #[test]
     fn every_markup_character_is_escaped() {
         assert_eq!(
             esc("<img src=\"x\" onerror='a&b'>"),
