@@ -159,11 +159,12 @@ pub(crate) fn start(
 
 /// The events thread: drains the runtime's event queue (the cycle never waits on it), logs
 /// each event and, with a console, adds it to the console's event log; ends once the
-/// runtime's end is gone and everything queued is logged. Returns the lines.
+/// runtime's end is gone and everything queued is logged. Returns the events (for the run
+/// report).
 pub(crate) fn events_thread(
     mut rx: queue::Rx<Event>,
     log: Option<Arc<LogBook>>,
-) -> Result<std::thread::JoinHandle<Vec<String>>, Error> {
+) -> Result<std::thread::JoinHandle<Vec<Event>>, Error> {
     std::thread::Builder::new()
         .name("events".into())
         .spawn(move || {
@@ -175,7 +176,7 @@ pub(crate) fn events_thread(
                         if let Some(l) = &log {
                             l.push_event(&e, &line);
                         }
-                        v.push(line);
+                        v.push(e);
                     }
                     None if rx.is_abandoned() => break,
                     None => std::thread::sleep(std::time::Duration::from_millis(5)),

@@ -95,6 +95,7 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, Error> {
         play,
     })?;
     let meta = setup.metadata("simulate", None);
+    let head = setup.record_head("simulate");
     let Setup {
         base,
         controller,
@@ -129,6 +130,7 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, Error> {
             what,
             name,
             meta,
+            head,
             clock,
         };
         return run_on(
@@ -157,6 +159,7 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, Error> {
         what,
         name,
         meta,
+        head,
         clock,
     };
     run_on(o, played, hw, &|h: &SimHardware<_>| h.nodes().error())
@@ -169,6 +172,7 @@ struct Played {
     what: What,
     name: String,
     meta: serde_json::Value,
+    head: crate::report::run::RecordHead,
     clock: ManualClock,
 }
 
@@ -189,6 +193,7 @@ where
         what,
         name,
         meta,
+        head: record_head,
         clock,
     } = p;
     let dep = &base.deployment;
@@ -212,11 +217,12 @@ where
     )?;
     // On the simulated clock the loop waits for a test's controller (deterministic); paced
     // on the real clock it runs as on hardware.
+    let test_dir = test_dir(&what, o.test.as_ref());
     let (source, test) = what.start(&base)?;
     let mut rt = Runtime::new(cfg, base.table, controller, source).with_events(ev_tx);
     // With a console the events are drained while the loop runs (into its event log);
     // without, once the loop has ended, as before.
-    let (events, mut ev_rx) = match &mut live {
+    let (events_thread, mut ev_rx) = match &mut live {
         Some(l) => {
             if let Some(t) = l.tap.take() {
                 rt = rt.with_console(t);
@@ -296,9 +302,11 @@ where
     bar.finish();
     // A simulation logs its events once the loop has ended (the loop's thread is the only
     // one; `run` logs them as they come from a thread of their own).
+    let mut events = Vec::new();
     if let Some(rx) = ev_rx.as_mut() {
         while let Some(e) = rx.try_recv() {
             shaketable_runtime::report::log_event(&e);
+            events.push(e);
         }
     }
     let wall_s = wall.elapsed().as_secs_f64();
@@ -322,20 +330,46 @@ where
         None => true,
     };
     let clipped = rt.clipped();
+    let facts = crate::report::run::Facts::of(&rt, dep.loop_.rate_hz);
     // The events thread ends once the runtime's end of the queue is gone.
     drop(rt);
-    if let Some(h) = events {
-        let _ = h.join();
+    if let Some(h) = events_thread {
+        if let Ok(v) = h.join() {
+            events.extend(v);
+        }
     }
     drop(live);
+    let ending = Ending::of(&outcome, recorded);
+    // report.html, after the loop, on this thread.
+    crate::report::run::finish(
+        record_head,
+        facts,
+        &outcome,
+        &events,
+        ending,
+        &mut text,
+        o.telemetry.as_deref(),
+        test.as_ref().zip(test_dir),
+    );
     Ok(RunReport {
-        ending: Ending::of(&outcome, recorded),
+        ending,
         text,
         final_state: outcome.state.name().into(),
         cause: outcome.cause.map(|c| c.name().to_string()),
         clipped,
         test,
     })
+}
+
+/// A live test's name and report directory (`<--out>/<name>/`), before it starts.
+pub(crate) fn test_dir(
+    what: &What,
+    options: Option<&TestOptions>,
+) -> Option<crate::report::run::TestDir> {
+    match (what, options) {
+        (What::Test(t), Some(o)) => Some((t.spec.name.clone(), o.out.join(&t.spec.name))),
+        _ => None,
+    }
 }
 
 /// The real clock driving the in-memory bus's clock (for real-time paced simulation).
