@@ -31,6 +31,7 @@ __all__ = [
     "STATUS_CODES",
     "ShakeTableError",
     "SingularPose",
+    "Study",
     "Table",
     "UnreachablePose",
     "__version__",
@@ -291,6 +292,101 @@ class Table:
             ``(u, v, values)``: the grid axes (n,) and ``values`` (n, n) with
             ``values[j, i]`` at ``(u[i], v[j])``; NaN where the pose is infeasible.
         """
+
+
+@final
+class Study:
+    """A design study file (``configs/studies/*.toml``, ``schema = 1``): the parametric
+    table family and its bounds, the required workspace box, the test envelope,
+    constraints, objectives, the search and the robustness settings. docs/design.md
+    describes every field.
+
+    The parameter vector ``x`` has one value per ``[[family.parameter]]`` entry, in file
+    order (:attr:`names`); the knobs no parameter sets keep the base table's values.
+    """
+
+    @staticmethod
+    def from_toml(path: str | PathLike[str]) -> Study:
+        """Reads and validates a study file; relative paths in it resolve against its
+        directory.
+
+        Raises:
+            ValueError: ``file:line: field = value: what it must be`` (the allowed range).
+        """
+    @staticmethod
+    def from_toml_str(text: str) -> Study:
+        """Parses and validates study text (file ``<string>``; relative paths resolve
+        against the working directory).
+
+        Raises:
+            ValueError: ``<string>:line: field = value: what it must be``.
+        """
+    @property
+    def name(self) -> str:
+        """The study's name."""
+    @property
+    def names(self) -> list[str]:
+        """Parameter names, in parameter-vector order."""
+    @property
+    def sets(self) -> list[str]:
+        """The family knob each parameter sets (``crank.pivot_out``, ...)."""
+    @property
+    def lower(self) -> _Array:
+        """Lower bounds, shape (k,)."""
+    @property
+    def upper(self) -> _Array:
+        """Upper bounds, shape (k,)."""
+    @property
+    def base_vector(self) -> _Array:
+        """The base table's parameter vector, shape (k,) (it may lie outside the bounds)."""
+    @property
+    def search(self) -> dict[str, str | int]:
+        """``dict(algorithm="nsga2" | "cmaes", population, generations, seed)``."""
+    @property
+    def robustness(self) -> dict[str, str | int | list[float]] | None:
+        """``dict(profile, samples, seed, payload_mass=[lo, hi], bulk_modulus=[lo, hi],
+        valve_gain=[lo, hi], friction=[lo, hi])`` (profile resolved against the study
+        file's directory), or None when the file has no ``[robustness]``."""
+    @property
+    def objectives(self) -> list[str]:
+        """Result columns minimised."""
+    @property
+    def constraints(self) -> list[tuple[str, str, float]]:
+        """``(column, "<=" | ">=", value)`` per ``[[constraint]]``."""
+    @property
+    def required(self) -> dict[str, list[float] | int | float]:
+        """The required box: ``dict(half_widths, offsets, interior, max_scale,
+        scale_tolerance)`` (m and rad)."""
+    @staticmethod
+    def columns() -> list[str]:
+        """The numeric and boolean result columns of :meth:`evaluate`, in order."""
+    def samples(self) -> _Array:
+        """The required box's samples in unit coordinates, shape (m, 6): the 64 corners,
+        the 12 face centres, then the interior Halton points; the pose of sample ``u`` at
+        scale ``s`` is home offset by ``offsets + s * half_widths * u``."""
+    def table_toml(self, x: ArrayLike) -> str:
+        """The table TOML of parameter vector ``x`` (k,), which ``Table.from_toml_str`` and
+        ``shaketable check --table`` accept.
+
+        Raises:
+            ValueError: ``"code: message"`` when ``x`` is not a valid table; codes
+                ``dimension``, ``non_finite``, ``out_of_bounds``, ``invalid_table``,
+                ``home_unreachable``, ``home_infeasible``, ``hydraulics``, ``inertia``.
+        """
+    def evaluate(self, x: ArrayLike, threads: int | None = None) -> dict[str, _Array | list[str]]:
+        """Evaluates the candidates in the rows of ``x`` (n, k) float64 in Rust, on
+        ``threads`` threads (None: rayon's pool, one per core), the GIL released.
+
+        Returns a dict of arrays of length n: ``valid`` (bool), ``reason`` (list of str,
+        ``""`` if valid, else ``"code: message"``), ``reach_<axis>_min`` / ``_max`` for
+        x, y, z, roll, pitch, yaw (m, rad; the sweep ``shaketable workspace --json``
+        runs), ``box_scale``, ``box_feasible`` (bool), ``worst_lambda``, ``peak_force``
+        (N), ``peak_flow`` (m^3/s), ``footprint`` (m^2), ``height`` (m). Invalid rows
+        hold NaN and False. The rules are in docs/design.md and
+        ``crates/design/src/eval.rs``.
+        """
+    def evaluate_reference(self) -> dict[str, _Array | list[str]]:
+        """The same dict for the base table itself (n = 1)."""
 
 
 def frf_h1(

@@ -7,6 +7,7 @@
 #![doc = include_str!("../README.md")]
 
 mod arrays;
+mod design;
 mod dynamics;
 mod errors;
 mod table;
@@ -19,6 +20,7 @@ fn _shaketable(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<table::PyTable>()?;
     m.add_class::<dynamics::PyPayload>()?;
+    m.add_class::<design::PyStudy>()?;
     m.add_function(wrap_pyfunction!(vibration::frf_h1, m)?)?;
     errors::register(m)?;
     Ok(())

@@ -36,6 +36,19 @@ pub fn workspace(
     maps: Option<&Path>,
     grid: usize,
 ) -> Result<(), Error> {
+    workspace_with(cfg, json, maps, grid, None)
+}
+
+/// `shaketable workspace --study FILE`: [`workspace`] plus the study's required-box figures
+/// for this table, computed by the function behind `Study.evaluate`
+/// ([`shaketable_design::evaluate_table`]).
+pub fn workspace_with(
+    cfg: &TableConfig,
+    json: bool,
+    maps: Option<&Path>,
+    grid: usize,
+    study: Option<&shaketable_design::Study>,
+) -> Result<(), Error> {
     let t = &cfg.table;
     // The maps' size comes from the command line: bounded before anything is computed.
     workspace::check_map_grid("grid", grid).map_err(|error| Error::Switch {
@@ -44,6 +57,7 @@ pub fn workspace(
     })?;
     let opts = SweepOptions::default();
     let reach = workspace::table1(t, &opts);
+    let design = study.map(|s| shaketable_design::evaluate_table(s, cfg));
     if json {
         let mut obj = serde_json::Map::new();
         for r in &reach {
@@ -56,6 +70,11 @@ pub fn workspace(
                     "max_limited_by": r.max.limited_by,
                 }),
             );
+        }
+        if let Some(e) = &design {
+            for (k, v) in design_figures(e) {
+                obj.insert(k.to_string(), v);
+            }
         }
         println!("{}", serde_json::to_string_pretty(&obj)?);
     } else {
@@ -78,6 +97,9 @@ pub fn workspace(
                 r.max.limited_by
             );
         }
+    }
+    if let (Some(e), false) = (&design, json) {
+        print_design(e);
     }
     let pos = workspace::position_map(t, 0.25, grid);
     let ori = workspace::orientation_map(t, 5f64.to_radians(), grid);
@@ -106,6 +128,160 @@ pub fn workspace(
         }
     }
     Ok(())
+}
+
+/// A study's figures of one table as JSON members (non-finite values are `null`).
+fn design_figures(e: &shaketable_design::Evaluation) -> Vec<(&'static str, serde_json::Value)> {
+    use shaketable_design::Column;
+    let mut v = vec![
+        ("valid", serde_json::Value::Bool(e.valid)),
+        ("reason", serde_json::Value::String(e.reason.clone())),
+        ("box_feasible", serde_json::Value::Bool(e.box_feasible)),
+    ];
+    for c in [
+        Column::BoxScale,
+        Column::WorstLambda,
+        Column::PeakForce,
+        Column::PeakFlow,
+        Column::Footprint,
+        Column::Height,
+    ] {
+        v.push((c.name(), serde_json::json!(e.column(c))));
+    }
+    v
+}
+
+fn print_design(e: &shaketable_design::Evaluation) {
+    if !e.valid {
+        println!("design study: not a valid table: {}", e.reason);
+        return;
+    }
+    println!(
+        "required box: largest feasible scale {:.4} (required box {}), worst λ {:.3}",
+        e.box_scale,
+        if e.box_feasible {
+            "feasible"
+        } else {
+            "not feasible"
+        },
+        e.worst_lambda
+    );
+    println!(
+        "envelope: peak actuator force {:.1} kN, peak valve flow {:.1} L/min; footprint {:.3} m², height {:.3} m",
+        e.peak_force / 1e3,
+        e.peak_flow * 60_000.0,
+        e.footprint,
+        e.height
+    );
+}
+
+/// `shaketable check --study FILE`: validate a design study (the one validator) and print
+/// its parameters and the base table's figures.
+pub fn check_study(path: &Path) -> Result<(), Error> {
+    let s = shaketable_design::Study::from_path(path).map_err(|e| Error::Study(Box::new(e)))?;
+    println!(
+        "study \"{}\": ok, {} parameters, {} constraints, objectives {}",
+        s.name,
+        s.parameters.len(),
+        s.constraints.len(),
+        s.objectives
+            .iter()
+            .map(|c| c.name())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    for p in &s.parameters {
+        println!(
+            "  {} sets {} in [{}, {}]",
+            p.name,
+            p.knob.name(),
+            p.lower,
+            p.upper
+        );
+    }
+    println!(
+        "search: {} population {} generations {} seed {}",
+        s.search.algorithm, s.search.population, s.search.generations, s.search.seed
+    );
+    print!("base table \"{}\": ", s.base.file.name);
+    print_design(&shaketable_design::evaluate_table(&s, &s.base));
+    Ok(())
+}
+
+/// Options of `shaketable design`.
+#[derive(Clone, Debug)]
+pub struct DesignOptions {
+    /// The study file.
+    pub study: std::path::PathBuf,
+    /// Dask scheduler address.
+    pub scheduler: Option<String>,
+    /// Local worker processes.
+    pub workers: Option<usize>,
+    /// Output directory.
+    pub out: std::path::PathBuf,
+    /// Resume from what `out` holds.
+    pub resume: bool,
+}
+
+/// Most local workers `--workers` starts.
+pub const MAX_WORKERS: usize = 4096;
+
+/// `shaketable design`: validate the study with the one validator, then run the Python
+/// study runner `python3 -m shaketable.design` (interpreter from `SHAKETABLE_PYTHON`) with
+/// the same arguments; its exit status is the command's.
+pub fn design(o: &DesignOptions) -> Result<u8, Error> {
+    shaketable_design::Study::from_path(&o.study).map_err(|e| Error::Study(Box::new(e)))?;
+    if let Some(w) = o.workers {
+        if !(1..=MAX_WORKERS).contains(&w) {
+            return Err(Error::Switch {
+                switch: "--workers",
+                error: workspace::SizeError {
+                    field: "workers",
+                    value: w as f64,
+                    min: 1.0,
+                    max: MAX_WORKERS as f64,
+                },
+            });
+        }
+    }
+    let python = std::env::var("SHAKETABLE_PYTHON").unwrap_or_else(|_| "python3".into());
+    let probe = std::process::Command::new(&python)
+        .args(["-c", "import shaketable.design"])
+        .output()
+        .map_err(|source| Error::DesignRunner {
+            python: python.clone(),
+            source,
+        })?;
+    if !probe.status.success() {
+        let err = String::from_utf8_lossy(&probe.stderr);
+        let detail = err
+            .lines()
+            .rev()
+            .find(|l| !l.trim().is_empty())
+            .unwrap_or("no output")
+            .trim()
+            .to_string();
+        return Err(Error::DesignPackage { python, detail });
+    }
+    let mut cmd = std::process::Command::new(&python);
+    cmd.args(["-m", "shaketable.design", "--study"])
+        .arg(&o.study)
+        .arg("--out")
+        .arg(&o.out);
+    if let Some(s) = &o.scheduler {
+        cmd.args(["--scheduler", s]);
+    }
+    if let Some(w) = o.workers {
+        cmd.args(["--workers", &w.to_string()]);
+    }
+    if o.resume {
+        cmd.arg("--resume");
+    }
+    let status = cmd.status().map_err(|source| Error::DesignRunner {
+        python: python.clone(),
+        source,
+    })?;
+    Ok(status.code().map_or(1, |c| u8::try_from(c).unwrap_or(1)))
 }
 
 /// `shaketable check --profile P`: parse the profile (file, line and field on error) and run

@@ -129,6 +129,22 @@ pub enum Error {
         /// The value and its range.
         error: shaketable_kinematics::workspace::SizeError,
     },
+    /// The design study file is unusable (it names file, line, field, value and range).
+    Study(Box<shaketable_design::StudyError>),
+    /// `shaketable design` could not start the Python study runner.
+    DesignRunner {
+        /// The interpreter tried (`SHAKETABLE_PYTHON` or `python3`).
+        python: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The interpreter lacks the `shaketable` package or its design extras.
+    DesignPackage {
+        /// The interpreter.
+        python: String,
+        /// What the interpreter said.
+        detail: String,
+    },
     /// `shaketable report` names no report.
     UnknownReport {
         /// The name given.
@@ -263,6 +279,18 @@ impl core::fmt::Display for Error {
                 "{switch} {}: must be in [{}, {}]",
                 error.value, error.min, error.max
             ),
+            Error::Study(e) => write!(f, "{e}"),
+            Error::DesignRunner { python, source } => write!(
+                f,
+                "cannot start the study runner `{python} -m shaketable.design` ({source}); set \
+                 SHAKETABLE_PYTHON to an interpreter with the package: pip install ./python[design]"
+            ),
+            Error::DesignPackage { python, detail } => write!(
+                f,
+                "{python} cannot import the study runner shaketable.design ({detail}): install \
+                 the package with its design extras, pip install ./python[design] (or set \
+                 SHAKETABLE_PYTHON to an interpreter that has it)"
+            ),
         }
     }
 }
@@ -291,6 +319,8 @@ impl std::error::Error for Error {
             | Error::Thread { source, .. } => Some(source),
             Error::Runtime(e) => Some(e),
             Error::Json(e) => Some(e),
+            Error::Study(e) => Some(e.as_ref()),
+            Error::DesignRunner { source, .. } => Some(source),
             Error::Plot(e) => Some(e),
             Error::DefaultSpec(e) => Some(e.as_ref()),
             _ => None,

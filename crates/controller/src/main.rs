@@ -74,6 +74,9 @@ enum Command {
         /// the table, per-bus CAN load table); its `[controller.payload]` is the pre-check's.
         #[arg(long = "deployment", visible_alias = "config")]
         deployment: Option<PathBuf>,
+        /// Design study TOML to validate (configs/studies/*.toml, docs/design.md).
+        #[arg(long = "study", id = "study_check", value_name = "FILE")]
+        study: Option<PathBuf>,
     },
     /// Drive the hardware on the buses the deployment names (SocketCAN only; never falls
     /// back to simulation): commissioning, the lifecycle, the profile, the final report.
@@ -145,6 +148,29 @@ enum Command {
         /// Grid points per side of each Fig. 6 map, 2 to 1001.
         #[arg(long, default_value_t = 41)]
         grid: usize,
+        /// Design study TOML: add its required-box and envelope figures for this table
+        /// (box_scale, box_feasible, worst_lambda, peak_force, peak_flow, footprint, height).
+        #[arg(long, value_name = "FILE")]
+        study: Option<PathBuf>,
+    },
+    /// Run a design study (docs/design.md): validate the study file, then hand it to the
+    /// Python study runner `python3 -m shaketable.design` (interpreter: $SHAKETABLE_PYTHON).
+    Design {
+        /// Design study TOML.
+        #[arg(long, value_name = "FILE")]
+        study: PathBuf,
+        /// Dask scheduler address, e.g. tcp://host:8786; default: local processes.
+        #[arg(long, value_name = "ADDR")]
+        scheduler: Option<String>,
+        /// Local worker processes (without --scheduler), 1 to 4096.
+        #[arg(long, value_name = "N")]
+        workers: Option<usize>,
+        /// Output directory (results table, plots, best designs' table TOML).
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Continue from the results already in --out.
+        #[arg(long)]
+        resume: bool,
     },
 }
 
@@ -276,8 +302,12 @@ fn main() -> ExitCode {
             profile,
             test,
             deployment,
+            study,
         } => load_table(table.as_deref()).and_then(|t| {
             cmd::check(&t)?;
+            if let Some(s) = study {
+                cmd::check_study(s)?;
+            }
             if let Some(d) = deployment {
                 cmd::check_deployment(&t, d)?;
             }
@@ -338,9 +368,30 @@ fn main() -> ExitCode {
             json,
             maps,
             grid,
+            study,
         } => load_table(table.as_deref())
-            .and_then(|t| cmd::workspace(&t, *json, maps.as_deref(), *grid))
+            .and_then(|t| match study {
+                None => cmd::workspace(&t, *json, maps.as_deref(), *grid),
+                Some(p) => {
+                    let s = shaketable_design::Study::from_path(p)
+                        .map_err(|e| Error::Study(Box::new(e)))?;
+                    cmd::workspace_with(&t, *json, maps.as_deref(), *grid, Some(&s))
+                }
+            })
             .map(|()| 0),
+        Command::Design {
+            study,
+            scheduler,
+            workers,
+            out,
+            resume,
+        } => cmd::design(&cmd::DesignOptions {
+            study: study.clone(),
+            scheduler: scheduler.clone(),
+            workers: *workers,
+            out: out.clone(),
+            resume: *resume,
+        }),
     };
     match result {
         Ok(code) => ExitCode::from(code),

@@ -248,17 +248,33 @@ pub fn reach_side_with(
     } else {
         1
     };
-    let offsets: Vec<Real> = (1..=n).map(|k| sign * step * k as Real).collect();
-    let feas = feasibility_along(table, axis, &offsets, exec);
-    let first_bad = feas.iter().position(Result::is_err);
-    let Some(k) = first_bad else {
+    let offset = |k: usize| sign * step * (k + 1) as Real;
+    // The first infeasible grid point: a serial march stops there (the design search calls
+    // this once per candidate and side); the parallel one checks every point. Both find the
+    // same index, so the reach is the same.
+    let first_bad = match exec {
+        Exec::Serial => (0..n).find_map(|k| {
+            table
+                .check_pose(&offset_pose(table, axis, offset(k)))
+                .err()
+                .map(|v| (k, v))
+        }),
+        Exec::Parallel => {
+            let offsets: Vec<Real> = (0..n).map(offset).collect();
+            let feas = feasibility_along(table, axis, &offsets, exec);
+            feas.iter()
+                .position(Result::is_err)
+                .and_then(|k| feas[k].err().map(|v| (k, v)))
+        }
+    };
+    let Some((k, first)) = first_bad else {
         return Reach {
             value: sign * step * n as Real,
             limited_by: String::from("none"),
         };
     };
-    let (mut good, mut bad) = (if k == 0 { 0.0 } else { offsets[k - 1] }, offsets[k]);
-    let mut violation = feas[k].err();
+    let (mut good, mut bad) = (if k == 0 { 0.0 } else { offset(k - 1) }, offset(k));
+    let mut violation = Some(first);
     for _ in 0..MAX_BISECTIONS {
         let mid = 0.5 * (good + bad);
         if (bad - good).abs() <= opts.tolerance || mid == good || mid == bad {
