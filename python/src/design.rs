@@ -202,7 +202,7 @@ impl PyStudy {
     /// when it is not a valid table.
     fn table_toml(&self, py: Python<'_>, x: Vec<f64>) -> PyResult<String> {
         let s = &self.study;
-        py.detach(|| shaketable_design::candidate(s, &x))
+        py.detach(|| s.candidate(&x))
             .map(|c| c.toml)
             .map_err(|r| Error::Value(r.to_string()).into())
     }

@@ -29,7 +29,7 @@
 //!   and the 8 corners of the platform box at home (link radii not included), m².
 //! - **height**: the largest z of the same points, m above the pit floor.
 
-use crate::family::{self, Reason};
+use crate::family::Reason;
 use crate::{Study, AXES};
 use shaketable_dynamics::hydraulics::Hydraulics;
 use shaketable_dynamics::motion::PlatformMotion;
@@ -99,49 +99,6 @@ impl Evaluation {
             C::Height => self.height,
         }
     }
-}
-
-fn radical_inverse(mut i: u64, base: u64) -> f64 {
-    let inv = 1.0 / base as f64;
-    let mut f = inv;
-    let mut r = 0.0;
-    while i > 0 {
-        r += f * (i % base) as f64;
-        i /= base;
-        f *= inv;
-    }
-    r
-}
-
-/// The required box's samples in unit coordinates: 64 corners, 12 face centres, then
-/// `interior` Halton points (index 1…).
-pub fn unit_samples(interior: usize) -> Vec<Vector6> {
-    let mut s = Vec::with_capacity(64 + 12 + interior);
-    for c in 0..64u32 {
-        s.push(Vector6::from_fn(
-            |i, _| {
-                if c & (1 << i) != 0 {
-                    1.0
-                } else {
-                    -1.0
-                }
-            },
-        ));
-    }
-    for i in 0..6 {
-        for sign in [-1.0, 1.0] {
-            let mut v = Vector6::zeros();
-            v[i] = sign;
-            s.push(v);
-        }
-    }
-    const BASES: [u64; 6] = [2, 3, 5, 7, 11, 13];
-    for k in 1..=interior as u64 {
-        s.push(Vector6::from_fn(|i, _| {
-            2.0 * radical_inverse(k, BASES[i]) - 1.0
-        }));
-    }
-    s
 }
 
 fn sample_pose(table: &Table, study: &Study, u: &Vector6, s: f64) -> Pose {
@@ -325,7 +282,7 @@ pub fn evaluate_table(study: &Study, cfg: &TableConfig) -> Evaluation {
 
 /// One candidate: its table, then [`evaluate_table`]; or its reason.
 pub fn evaluate(study: &Study, x: &[f64]) -> Evaluation {
-    match family::candidate(study, x) {
+    match study.candidate(x) {
         Ok(c) => evaluate_table(study, &c.config),
         Err(r) => Evaluation::invalid(&r),
     }

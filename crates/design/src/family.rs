@@ -147,7 +147,7 @@ impl Knob {
         }
     }
 
-    fn index(self) -> usize {
+    pub(crate) fn index(self) -> usize {
         KNOBS.iter().position(|k| *k == self).unwrap_or(0)
     }
 }
@@ -168,7 +168,7 @@ impl core::fmt::Display for Reason {
     }
 }
 
-fn reason(code: &'static str, message: impl Into<String>) -> Reason {
+pub(crate) fn reason(code: &'static str, message: impl Into<String>) -> Reason {
     Reason {
         code,
         message: message.into(),
@@ -368,48 +368,4 @@ pub fn validate_text(toml: String) -> Result<Candidate, Reason> {
         .map_err(|e| reason("invalid_table", e.to_string()))?;
     Dynamics::new(&config.table).map_err(|e| reason("inertia", e.to_string()))?;
     Ok(Candidate { toml, config })
-}
-
-/// Knob values of parameter vector `x` on `study`'s base: checks the length, finiteness
-/// and bounds.
-pub fn knobs(study: &crate::Study, x: &[f64]) -> Result<[f64; KNOBS.len()], Reason> {
-    if x.len() != study.parameters.len() {
-        return Err(reason(
-            "dimension",
-            format!(
-                "the parameter vector has {} values, the study {} parameters",
-                x.len(),
-                study.parameters.len()
-            ),
-        ));
-    }
-    let mut k = study.defaults;
-    for (p, v) in study.parameters.iter().zip(x) {
-        if !v.is_finite() {
-            return Err(reason(
-                "non_finite",
-                format!("{} = {v}: must be finite", p.name),
-            ));
-        }
-        if *v < p.lower || *v > p.upper {
-            return Err(reason(
-                "out_of_bounds",
-                format!(
-                    "{} = {v}: must be within its bounds [{}, {}]",
-                    p.name, p.lower, p.upper
-                ),
-            ));
-        }
-        k[p.knob.index()] = *v;
-    }
-    Ok(k)
-}
-
-/// Candidate `x` of `study` → its table (TOML text and validated configuration) or why not.
-pub fn candidate(study: &crate::Study, x: &[f64]) -> Result<Candidate, Reason> {
-    let k = knobs(study, x)?;
-    let mut f = table_file(&study.base.file, &k);
-    f.name = format!("{} candidate", study.name);
-    let toml = toml::to_string_pretty(&f).map_err(|e| reason("invalid_table", e.to_string()))?;
-    validate_text(toml)
 }

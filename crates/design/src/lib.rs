@@ -11,7 +11,7 @@ pub mod family;
 pub mod study;
 
 pub use eval::{evaluate, evaluate_batch, evaluate_table, Evaluation};
-pub use family::{candidate, Candidate, Knob, Reason, KNOBS};
+pub use family::{Candidate, Knob, Reason, KNOBS};
 pub use shaketable_kinematics::workspace::{Exec, AXES};
 pub use study::{
     Constraint, Envelope, Op, Parameter, Required, Robustness, Search, Study, StudyError,

@@ -2,7 +2,7 @@
 //! reads it calls; errors name the file, the line, the dotted field, the value and the
 //! allowed range.
 
-use crate::family::{Knob, KNOBS};
+use crate::family::{self, reason, Candidate, Knob, Reason, KNOBS};
 use crate::{Column, COLUMNS};
 use serde::Deserialize;
 use shaketable_dynamics::hydraulics::config::HydraulicsFile;
@@ -352,8 +352,14 @@ impl Ctx<'_> {
     }
 }
 
+/// A value as the error shows it: strings quoted, arrays as lists.
 fn show<T: fmt::Debug>(v: &T) -> Option<String> {
     Some(format!("{v:?}"))
+}
+
+/// A number as the error shows it (`Display`, as every other file kind's errors).
+fn num(v: f64) -> Option<String> {
+    Some(format!("{v}"))
 }
 
 /// `v` finite and in [lo, hi].
@@ -423,7 +429,7 @@ impl Study {
             .as_ref()
             .map(|r| robustness(&ctx, r, dir))
             .transpose()?;
-        let samples = crate::eval::unit_samples(required.interior);
+        let samples = unit_samples(required.interior);
         Ok(Study {
             name: if f.name.is_empty() {
                 file.to_string()
@@ -628,7 +634,7 @@ fn required(ctx: &Ctx<'_>, r: &RequiredFile) -> Result<Required, StudyError> {
     }
     let max_scale = r.max_scale.unwrap_or(2.0);
     if !within(max_scale, 1.0, 4.0) {
-        return Err(ctx.err(S, None, "max_scale", show(&max_scale), "must be in [1, 4]"));
+        return Err(ctx.err(S, None, "max_scale", num(max_scale), "must be in [1, 4]"));
     }
     let tol = r.scale_tolerance.unwrap_or(1e-3);
     if !within(tol, 1e-6, 0.1) {
@@ -636,7 +642,7 @@ fn required(ctx: &Ctx<'_>, r: &RequiredFile) -> Result<Required, StudyError> {
             S,
             None,
             "scale_tolerance",
-            show(&tol),
+            num(tol),
             "must be in [1e-6, 0.1]",
         ));
     }
@@ -656,7 +662,7 @@ fn envelope(ctx: &Ctx<'_>, e: &EnvelopeFile) -> Result<Envelope, StudyError> {
             S,
             None,
             "payload_mass",
-            show(&e.payload_mass),
+            num(e.payload_mass),
             "must be in [0, 100000] kg",
         ));
     }
@@ -758,7 +764,7 @@ fn constraint(ctx: &Ctx<'_>, i: usize, c: &ConstraintFile) -> Result<Constraint,
             S,
             Some(i),
             "value",
-            show(&c.value),
+            num(c.value),
             "must be finite, in [-1e9, 1e9] (the column's SI unit)",
         ));
     }
@@ -877,4 +883,96 @@ fn robustness(ctx: &Ctx<'_>, r: &RobustnessFile, dir: &Path) -> Result<Robustnes
             " (scale of the table's friction)",
         )?,
     })
+}
+
+impl Study {
+    /// Knob values of parameter vector `x` on `study`'s base: checks the length, finiteness
+    /// and bounds.
+    pub fn knobs(&self, x: &[f64]) -> Result<[f64; KNOBS.len()], Reason> {
+        let study = self;
+        if x.len() != study.parameters.len() {
+            return Err(reason(
+                "dimension",
+                format!(
+                    "the parameter vector has {} values, the study {} parameters",
+                    x.len(),
+                    study.parameters.len()
+                ),
+            ));
+        }
+        let mut k = study.defaults;
+        for (p, v) in study.parameters.iter().zip(x) {
+            if !v.is_finite() {
+                return Err(reason(
+                    "non_finite",
+                    format!("{} = {v}: must be finite", p.name),
+                ));
+            }
+            if *v < p.lower || *v > p.upper {
+                return Err(reason(
+                    "out_of_bounds",
+                    format!(
+                        "{} = {v}: must be within its bounds [{}, {}]",
+                        p.name, p.lower, p.upper
+                    ),
+                ));
+            }
+            k[p.knob.index()] = *v;
+        }
+        Ok(k)
+    }
+
+    /// Candidate `x` of `study` → its table (TOML text and validated configuration) or why not.
+    pub fn candidate(&self, x: &[f64]) -> Result<Candidate, Reason> {
+        let study = self;
+        let k = self.knobs(x)?;
+        let mut f = family::table_file(&study.base.file, &k);
+        f.name = format!("{} candidate", study.name);
+        let toml =
+            toml::to_string_pretty(&f).map_err(|e| reason("invalid_table", e.to_string()))?;
+        family::validate_text(toml)
+    }
+}
+
+fn radical_inverse(mut i: u64, base: u64) -> f64 {
+    let inv = 1.0 / base as f64;
+    let mut f = inv;
+    let mut r = 0.0;
+    while i > 0 {
+        r += f * (i % base) as f64;
+        i /= base;
+        f *= inv;
+    }
+    r
+}
+
+/// The required box's samples in unit coordinates: 64 corners, 12 face centres, then
+/// `interior` Halton points (index 1…).
+pub fn unit_samples(interior: usize) -> Vec<Vector6> {
+    let mut s = Vec::with_capacity(64 + 12 + interior);
+    for c in 0..64u32 {
+        s.push(Vector6::from_fn(
+            |i, _| {
+                if c & (1 << i) != 0 {
+                    1.0
+                } else {
+                    -1.0
+                }
+            },
+        ));
+    }
+    for i in 0..6 {
+        for sign in [-1.0, 1.0] {
+            let mut v = Vector6::zeros();
+            v[i] = sign;
+            s.push(v);
+        }
+    }
+    const BASES: [u64; 6] = [2, 3, 5, 7, 11, 13];
+    for k in 1..=interior as u64 {
+        s.push(Vector6::from_fn(|i, _| {
+            2.0 * radical_inverse(k, BASES[i]) - 1.0
+        }));
+    }
+    s
 }

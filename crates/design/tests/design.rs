@@ -2,8 +2,9 @@
 //! the force and flow rules equal brute force over every sign pattern, reach is the CLI's
 //! sweep, bad vectors and bad study files are named, serial and parallel batches agree.
 
-use shaketable_design::eval::{footprint_height, peak_flow_at, peak_force_at, unit_samples};
+use shaketable_design::eval::{footprint_height, peak_flow_at, peak_force_at};
 use shaketable_design::family::{self, KNOBS};
+use shaketable_design::study::unit_samples;
 use shaketable_design::{evaluate, evaluate_batch, evaluate_table, Exec, Study};
 use shaketable_dynamics::hydraulics::Hydraulics;
 use shaketable_dynamics::motion::PlatformMotion;
@@ -74,7 +75,7 @@ fn the_family_at_the_base_values_is_the_base_table() {
 fn a_candidate_table_round_trips_and_scores_like_the_reference() {
     let s = ci();
     let x = defaults_vector(&s);
-    let c = family::candidate(&s, &x).unwrap();
+    let c = s.candidate(&x).unwrap();
     let again = TableConfig::from_toml_str(&c.toml).unwrap();
     assert_eq!(again.table, c.config.table, "the TOML text is the table");
     let e = evaluate(&s, &x);
@@ -226,4 +227,22 @@ fn study_errors_name_file_line_field_value_and_range() {
     let bad = text.replace("sets = \"crank.rod_arm\"", "sets = \"crank.rod_arms\"");
     let e = Study::from_toml_str(&bad, "ci.toml", dir).unwrap_err();
     assert_eq!(e.field, "family.parameter[2].sets", "{e}");
+}
+
+#[test]
+fn every_shipped_study_validates() {
+    let dir = Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../configs/studies"
+    ));
+    let mut n = 0;
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            let s = Study::from_path(&p).unwrap_or_else(|e| panic!("{e}"));
+            assert!(s.robustness.is_some(), "{}", p.display());
+            n += 1;
+        }
+    }
+    assert!(n >= 2);
 }

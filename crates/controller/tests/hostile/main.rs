@@ -1,5 +1,5 @@
 //! The hostile-input test: several hundred malformed deployments, tables, profiles, test
-//! files and command-line switches, generated from per-field value lists, each given to the
+//! files, design studies and command-line switches, generated from per-field value lists, each given to the
 //! real `shaketable` binary (`SHAKETABLE_BIN` overrides it, for the figures of an older
 //! build) in a fresh temporary directory with a wall-clock time-out. Every case is
 //! classified (accepted, refused with or without a clear error, panic, abort, hang); the
@@ -15,6 +15,7 @@ mod deployment;
 mod gen;
 mod profile;
 mod sizes;
+mod study;
 mod table;
 mod test_file;
 
@@ -164,6 +165,7 @@ fn hostile_inputs_are_refused_clearly_and_never_crash_or_hang() {
     cases.extend(profile::cases());
     cases.extend(cli::cases());
     cases.extend(sizes::cases());
+    cases.extend(study::cases());
     if let Ok(f) = std::env::var("HOSTILE_FILTER") {
         cases.retain(|c| c.name.contains(&f));
     }
