@@ -2,7 +2,7 @@
 //! candidate evaluation of `shaketable-design` over a NumPy matrix (the GIL released).
 
 use crate::errors::Error;
-use numpy::{PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{PyArrayDescrMethods, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use shaketable_design::{Column, Evaluation, Exec, Study, COLUMNS};
@@ -40,6 +40,23 @@ fn results<'py>(py: Python<'py>, ev: &[Evaluation]) -> PyResult<Bound<'py, PyDic
         }
     }
     Ok(d)
+}
+
+/// `obj` as a float64 array: an ndarray must already be float64 (no silent cast, as every
+/// kernel of the package); other sequences go through `numpy.asarray(obj, dtype=float64)`.
+fn float_array<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Bound<'py, PyAny>> {
+    let py = obj.py();
+    if let Ok(a) = obj.cast::<numpy::PyUntypedArray>() {
+        if !a.dtype().is_equiv_to(&numpy::dtype::<f64>(py)) {
+            return Err(Error::Type(format!("{name} must have dtype float64")).into());
+        }
+        return Ok(obj.clone());
+    }
+    let np = py.import("numpy")?;
+    let kwargs = PyDict::new(py);
+    kwargs.set_item("dtype", np.getattr("float64")?)?;
+    np.call_method("asarray", (obj,), Some(&kwargs))
+        .map_err(|_| Error::Type(format!("{name} must be a float64 array")).into())
 }
 
 fn pair(v: [f64; 2]) -> Vec<f64> {
@@ -200,7 +217,11 @@ impl PyStudy {
 
     /// The table TOML of parameter vector `x` (shape (k,)); ValueError("code: message")
     /// when it is not a valid table.
-    fn table_toml(&self, py: Python<'_>, x: Vec<f64>) -> PyResult<String> {
+    fn table_toml(&self, py: Python<'_>, x: &Bound<'_, PyAny>) -> PyResult<String> {
+        let arr: numpy::PyReadonlyArray1<'_, f64> = float_array(x, "x")?
+            .extract()
+            .map_err(|_| Error::Value("x must have shape (k,)".into()))?;
+        let x: Vec<f64> = arr.as_array().iter().copied().collect();
         let s = &self.study;
         py.detach(|| s.candidate(&x))
             .map(|c| c.toml)
@@ -217,9 +238,9 @@ impl PyStudy {
         x: &Bound<'py, PyAny>,
         threads: Option<usize>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let arr: PyReadonlyArray2<'py, f64> = x
+        let arr: PyReadonlyArray2<'py, f64> = float_array(x, "X")?
             .extract()
-            .map_err(|_| Error::Type("X must be a float64 array of shape (n, k)".into()))?;
+            .map_err(|_| Error::Value("X must have shape (n, k)".into()))?;
         let shape = arr.shape();
         let (n, k) = (shape[0], shape[1]);
         if k != self.study.parameters.len() {

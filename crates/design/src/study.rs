@@ -863,7 +863,7 @@ fn robustness(ctx: &Ctx<'_>, r: &RobustnessFile, dir: &Path) -> Result<Robustnes
         }
     };
     Ok(Robustness {
-        profile,
+        profile: std::fs::canonicalize(&profile).unwrap_or(profile),
         samples: count(ctx, S, "samples", r.samples, 1, 100_000)?,
         seed: count(ctx, S, "seed", r.seed, 0, i64::MAX)? as u64,
         payload_mass: range("payload_mass", r.payload_mass, 0.0, 1e5, " kg")?,
