@@ -1,7 +1,8 @@
 //! Design-study candidates per second: one candidate evaluated at a time on one thread (the
 //! serial figure, thread CPU time), then the rayon batch of `Study.evaluate` on pools of 1
-//! and 2 threads (wall time), with the ratio to the serial figure and the parallel
-//! efficiency; and where one candidate's time goes (table build and validation, the Table 1
+//! and 2 threads (wall time, and candidates per CPU-second of the process: on a shared
+//! machine the wall-time ratio also measures the other load), with the ratio to the serial
+//! figure and the parallel efficiency; and where one candidate's time goes (table build and validation, the Table 1
 //! reach sweep, the required-box bisection, the rest). A plain `main`, one run:
 //! `cargo bench -p shaketable-benches --bench design` (docs/design.md, "Speed").
 //!
@@ -82,17 +83,22 @@ fn main() {
             eprintln!("cannot start {threads} threads");
             continue;
         };
+        let mut cpu = f64::INFINITY;
         let wall = best(|| {
+            let c0 = process_cpu_s();
             let t0 = Instant::now();
             pool.install(|| black_box(evaluate_batch(&study, &xs, Exec::Parallel)));
+            cpu = cpu.min(process_cpu_s() - c0);
             t0.elapsed().as_secs_f64()
         });
         let rate = CANDIDATES as f64 / wall;
+        let per_cpu = CANDIDATES as f64 / cpu;
         println!(
-            "rayon batch, {threads} thread(s): {rate:.2} candidates/s ({:.2} per thread), {:.2}× serial, efficiency {:.0} %",
+            "rayon batch, {threads} thread(s): {rate:.2} candidates/s wall ({:.2} per thread), {:.2}× serial, efficiency {:.0} %; {per_cpu:.2} candidates per CPU-second ({:.2}× serial)",
             rate / threads as f64,
             rate / serial,
-            100.0 * rate / serial / threads as f64
+            100.0 * rate / serial / threads as f64,
+            per_cpu / serial
         );
     }
 
@@ -131,10 +137,21 @@ fn main() {
         100.0 * (total - reach - boxs).max(0.0) / all
     );
     println!(
-        "machine: {} logical CPUs ({})",
+        "machine: {} logical CPUs ({}), load average {}",
         std::thread::available_parallelism().map_or(0, |n| n.get()),
-        cpu_model()
+        cpu_model(),
+        std::fs::read_to_string("/proc/loadavg")
+            .map(|l| l.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+            .unwrap_or_default()
     );
+}
+
+/// CPU time of the whole process (every thread), s.
+fn process_cpu_s() -> f64 {
+    use nix::time::{clock_gettime, ClockId};
+    clock_gettime(ClockId::CLOCK_PROCESS_CPUTIME_ID)
+        .map(|t| t.tv_sec() as f64 + t.tv_nsec() as f64 * 1e-9)
+        .unwrap_or(0.0)
 }
 
 fn cpu_model() -> String {

@@ -28,9 +28,15 @@
 //!   joints, the T1–T3 crank pivots, cylinder pins, rod pins (at θ = 0) and cylinder bases,
 //!   and the 8 corners of the platform box at home (link radii not included), m².
 //! - **height**: the largest z of the same points, m above the pit floor.
+//!
+//! Not on kinematics' SoA batch (`ik_jacobian_batch_simd`): nearly every pose of an
+//! evaluation goes through `check_pose` (joint limits and the 25-capsule collision test
+//! after IK), which has no SIMD path, and the last pass needs the leg states the inverse
+//! dynamics takes, which the SoA rows do not carry; the parallelism is across candidates
+//! (`benches/benches/design.rs` gives the split of a candidate's time).
 
 use crate::family::Reason;
-use crate::{Study, AXES};
+use crate::Study;
 use shaketable_dynamics::hydraulics::Hydraulics;
 use shaketable_dynamics::motion::PlatformMotion;
 use shaketable_dynamics::{Dynamics, Vector3, Vector6};
@@ -304,9 +310,4 @@ pub fn evaluate_batch(study: &Study, xs: &[f64], exec: Exec) -> Vec<Evaluation> 
         }
         Exec::Serial => rows.iter().map(|x| evaluate(study, x)).collect(),
     }
-}
-
-/// The axis names, for column names.
-pub fn axis_name(i: usize) -> &'static str {
-    AXES[i]
 }

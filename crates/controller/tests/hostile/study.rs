@@ -43,7 +43,11 @@ pub fn cases() -> Vec<Case> {
     };
     for (section, key, range) in SCALARS {
         let dotted = format!("{section}.{key}");
-        for v in range.values() {
+        let mut values = range.values();
+        // A range's own end may be in the shared list already (0 for a count from 0).
+        let mut seen = std::collections::HashSet::new();
+        values.retain(|v| seen.insert(v.clone()));
+        for v in values {
             out.push(case(
                 "study",
                 &format!("{dotted}={v}"),
