@@ -2,9 +2,9 @@
 //! serial figure, thread CPU time), then the rayon batch of `Study.evaluate` on pools of 1
 //! and 2 threads (wall time, and candidates per CPU-second of the process: on a shared
 //! machine the wall-time ratio also measures the other load), with the ratio to the serial
-//! figure and the parallel efficiency; and where one candidate's time goes (table build and validation, the Table 1
-//! reach sweep, the required-box bisection, the rest). A plain `main`, one run:
-//! `cargo bench -p shaketable-benches --bench design` (docs/design.md, "Speed").
+//! figure and the parallel efficiency; and where one candidate's time goes (table build and
+//! validation, the Table 1 reach sweep, the required-box bisection, the rest). A plain
+//! `main`, one run: `cargo bench -p shaketable-benches --bench design`.
 //!
 //! The study is configs/studies/ci.toml (6 parameters, 140 box samples); the candidates are
 //! 32 points of a fixed low-discrepancy sequence over its bounds. Every figure is the best

@@ -94,8 +94,8 @@ fn a_candidate_table_round_trips_and_scores_like_the_reference() {
     assert!((e.footprint - r.footprint).abs() < 1e-5);
     // Reach is the CLI's Table 1 sweep (parallel there, serial here): identical.
     let t1 = workspace::table1_with(&s.base.table, &SweepOptions::default(), Exec::Parallel);
-    for a in 0..6 {
-        assert_eq!(r.reach[a], [t1[a].min.value, t1[a].max.value]);
+    for (a, t) in t1.iter().enumerate() {
+        assert_eq!(r.reach[a], [t.min.value, t.max.value]);
     }
     // Table 1 of the paper is reached by the reference table.
     assert!(
