@@ -18,6 +18,19 @@ const MAX_THREADS: usize = 1024;
 #[pyclass(name = "Study", module = "shaketable", frozen)]
 pub struct PyStudy {
     study: Study,
+    /// The study text, its name in errors and the directory its relative paths resolve
+    /// against: what a pickled study is rebuilt from (a Dask worker validates it again).
+    source: (String, String, std::path::PathBuf),
+}
+
+impl PyStudy {
+    fn parse(text: String, file: String, dir: std::path::PathBuf) -> PyResult<Self> {
+        let study = Study::from_toml_str(&text, &file, &dir).map_err(study_error)?;
+        Ok(Self {
+            study,
+            source: (text, file, dir),
+        })
+    }
 }
 
 fn study_error(e: shaketable_design::StudyError) -> PyErr {
@@ -68,18 +81,35 @@ impl PyStudy {
     /// Reads and validates a study file (ValueError naming file:line: field = value).
     #[staticmethod]
     fn from_toml(path: std::path::PathBuf) -> PyResult<Self> {
-        Study::from_path(&path)
-            .map(|study| Self { study })
-            .map_err(study_error)
+        let text = std::fs::read_to_string(&path)
+            .map_err(|e| Error::Value(format!("{}: cannot read: {e}", path.display())))?;
+        let dir = path.parent().map_or_else(
+            || std::path::PathBuf::from("."),
+            std::path::Path::to_path_buf,
+        );
+        Self::parse(text, path.display().to_string(), dir)
     }
 
     /// Parses and validates study text; relative paths resolve against the working
     /// directory.
     #[staticmethod]
-    fn from_toml_str(text: &str) -> PyResult<Self> {
-        Study::from_toml_str(text, "<string>", std::path::Path::new("."))
-            .map(|study| Self { study })
-            .map_err(study_error)
+    fn from_toml_str(text: String) -> PyResult<Self> {
+        Self::parse(text, "<string>".into(), std::path::PathBuf::from("."))
+    }
+
+    /// Rebuilds a pickled study (text, file name, directory).
+    #[staticmethod]
+    fn _rebuild(text: String, file: String, dir: std::path::PathBuf) -> PyResult<Self> {
+        Self::parse(text, file, dir)
+    }
+
+    /// Pickling: a study is rebuilt from its text (and validated again).
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, pyo3::types::PyTuple>> {
+        let py = slf.py();
+        let ctor = py.get_type::<Self>().getattr("_rebuild")?;
+        let (text, file, dir) = &slf.get().source;
+        let args = (text.clone(), file.clone(), dir.clone()).into_pyobject(py)?;
+        pyo3::types::PyTuple::new(py, [ctor, args.into_any()])
     }
 
     /// The study's name.

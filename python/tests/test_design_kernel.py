@@ -215,3 +215,14 @@ def test_worst_lambda_and_peak_force_against_the_table_kernels(study: st.Study) 
         assert (s == 0).all()
         full = max(full, float(np.abs(f).max()))
     assert res["peak_force"][0] == pytest.approx(full, rel=1e-9)
+
+
+def test_a_study_pickles_for_the_workers(study: st.Study) -> None:
+    import pickle
+
+    again = pickle.loads(pickle.dumps(study))
+    assert again.names == study.names and again.robustness == study.robustness
+    X = _vectors(study)[:2]
+    a, b = study.evaluate(X), again.evaluate(X)
+    for k in ("worst_lambda", "box_scale", "peak_force", "reach_x_max"):
+        np.testing.assert_array_equal(a[k], b[k])
