@@ -1,4 +1,4 @@
-# The Python package on a fresh machine: a venv of its own, `pip install ./python[test]`
+# The Python package on a fresh machine: a venv of its own, `pip install ./python[test,design]`
 # (maturin builds the extension from source), the pytest suite with its independent
 # cross-checks (NumPy, MuJoCo) and parity against the `shaketable` binary, the examples,
 # and `maturin build --release` making a wheel that carries the stubs and py.typed.
@@ -16,7 +16,7 @@ stage_python() {
   cargo build --locked --profile test -p shaketable-controller
   export SHAKETABLE_BIN="$CARGO_TARGET_DIR/debug/shaketable"
   "$venv/bin/python" -m pip install -q maturin
-  "$venv/bin/python" -m pip install "./python[test]"
+  "$venv/bin/python" -m pip install "./python[test,design]"
   echo "python: venv and package installed in $((SECONDS - t0)) s"
 
   # From the repository root, so `import shaketable` is the installed package, not the

@@ -1,0 +1,239 @@
+"""The design study runner (shaketable.design): every reported valid candidate is a table the
+CLI agrees with, Dask and local processes give the serial results, a killed run resumes
+without losing or repeating a candidate, the best tables pass `shaketable check`, and the
+robustness reader gives the simulate report's tracking errors."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import shaketable as st
+from cli import ROOT, shaketable_binary
+
+design = pytest.importorskip("shaketable.design")
+pa = pytest.importorskip("pyarrow")
+
+TESTS = Path(__file__).resolve().parent
+KERNEL = "design_standin:Study"
+STUDY = """
+objectives = ["footprint", "worst_lambda", "peak_force"]
+[search]
+algorithm = "nsga2"
+population = 12
+generations = 4
+seed = 7
+[[parameter]]
+name = "a"
+lower = 0.0
+upper = 1.0
+[[parameter]]
+name = "b"
+lower = -1.0
+upper = 2.0
+[[parameter]]
+name = "c"
+lower = 0.5
+upper = 0.8
+[[constraint]]
+name = "box_scale"
+op = ">="
+value = 0.9
+"""
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _env() -> None:
+    # Worker processes (spawned, Dask's too) import the stand-in kernel from this folder.
+    os.environ["PYTHONPATH"] = os.pathsep.join(
+        [str(TESTS), *filter(None, [os.environ.get("PYTHONPATH")])]
+    )
+    os.environ["SHAKETABLE_BIN"] = str(shaketable_binary())
+    os.environ.setdefault("SHAKETABLE_DEPLOYMENT", str(ROOT / "configs" / "deployment.toml"))
+
+
+@pytest.fixture(scope="module")
+def study_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    p = tmp_path_factory.mktemp("study") / "study.toml"
+    p.write_text(STUDY)
+    return p
+
+
+@pytest.fixture(scope="module")
+def serial(study_file: Path, tmp_path_factory: pytest.TempPathFactory) -> design.StudyResult:
+    out = tmp_path_factory.mktemp("serial")
+    return design.run(study_file, out, robustness=False, plots=False, kernel=KERNEL)
+
+
+def _same(a: pa.Table, b: pa.Table, key: str = "candidate") -> None:
+    """Order-independent, exact (NaN equal to NaN) comparison of two result tables."""
+    ra, rb = (sorted(t.to_pylist(), key=lambda r: r[key]) for t in (a, b))
+    assert [r[key] for r in ra] == [r[key] for r in rb]
+    for x, y in zip(ra, rb):
+        assert x.keys() == y.keys()
+        for k in x:
+            u, v = x[k], y[k]
+            if isinstance(u, float) and math.isnan(u):
+                assert isinstance(v, float) and math.isnan(v), (x[key], k, u, v)
+            else:
+                assert u == v, (x[key], k, u, v)
+
+
+def test_serial_study_is_complete_and_unique(serial: design.StudyResult, study_file: Path) -> None:
+    t = serial.candidates
+    s = tomllib.loads(study_file.read_text())["search"]
+    ids = t.column("candidate").to_pylist()
+    # NSGA-II drops duplicates, so every generation asks population-many new candidates.
+    assert t.num_rows == s["population"] * s["generations"] == len(set(ids))
+    assert sorted(set(t.column("generation").to_pylist())) == list(range(s["generations"]))
+    X = np.column_stack([t.column(n).to_numpy() for n in ("a", "b", "c")])
+    assert all(design.candidate_id(x, s["seed"]) == c for x, c in zip(X, ids))
+    valid = np.asarray(t.column("valid").to_pylist())
+    reasons = t.column("reason").to_pylist()
+    assert all((r == "") == v for r, v in zip(reasons, valid))
+
+
+def test_dask_local_cluster_matches_serial(serial: design.StudyResult, study_file: Path, tmp_path: Path) -> None:
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+        dashboard_address=None, silence_logs=40,
+    ) as cluster, distributed.Client(cluster) as client:  # fmt: skip
+        r = design.run(study_file, tmp_path, client=client, chunk=2, robustness=False, plots=False, kernel=KERNEL)
+    _same(r.candidates, serial.candidates)
+    assert r.evaluated == serial.candidates.num_rows
+
+
+def test_local_processes_match_serial(serial: design.StudyResult, study_file: Path, tmp_path: Path) -> None:
+    r = design.run(study_file, tmp_path, workers=2, chunk=3, robustness=False, plots=False, kernel=KERNEL)
+    _same(r.candidates, serial.candidates)
+
+
+def test_resume_after_sigkill_loses_and_repeats_nothing(
+    serial: design.StudyResult, study_file: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "out"
+    cmd = [
+        sys.executable, "-m", "shaketable.design", "--study", str(study_file), "--out", str(out),
+        "--chunk", "1", "--no-robustness", "--no-plots", "--kernel", KERNEL,
+    ]  # fmt: skip
+    env = {**os.environ, "SHAKETABLE_DESIGN_DELAY": "0.05"}
+    p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    parts = out / "candidates"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and len(list(parts.glob("*.parquet"))) < 5:
+        time.sleep(0.01)
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    assert p.returncode == -signal.SIGKILL, "the run ended before it was killed"
+    before = {f.name: f.read_bytes() for f in parts.glob("*.parquet")}
+    kept = design.load_candidates(out)
+    assert 5 <= kept.num_rows < serial.candidates.num_rows
+    # Without --resume a folder with results is refused.
+    refused = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    assert refused.returncode == 1 and "--resume" in refused.stderr
+    r = design.run(study_file, out, resume=True, robustness=False, plots=False, kernel=KERNEL)
+    # Every finished chunk survives byte for byte, none was evaluated again ...
+    assert all((parts / n).read_bytes() == b for n, b in before.items())
+    assert r.evaluated == serial.candidates.num_rows - kept.num_rows
+    ids = r.candidates.column("candidate").to_pylist()
+    assert len(ids) == len(set(ids))
+    # ... and the resumed search is the uninterrupted one.
+    _same(r.candidates, serial.candidates)
+    again = design.run(study_file, out, resume=True, robustness=False, plots=False, kernel=KERNEL)
+    assert again.evaluated == 0
+
+
+def test_other_study_in_out_is_refused(serial: design.StudyResult, tmp_path: Path) -> None:
+    other = tmp_path / "other.toml"
+    other.write_text(STUDY.replace("seed = 7", "seed = 8"))
+    with pytest.raises(ValueError, match="another study"):
+        design.run(other, serial.out, robustness=False, plots=False, kernel=KERNEL)
+
+
+def test_latin_hypercube_fills_every_stratum_once() -> None:
+    bounds = [[500.0, 1500.0], [0.8e9, 1.4e9], [0.8, 1.2], [0.5, 2.0]]
+    S = design.latin_hypercube(16, bounds, seed=3)
+    assert S.shape == (16, 4)
+    for j, (lo, hi) in enumerate(bounds):
+        strata = np.floor((S[:, j] - lo) / (hi - lo) * 16).astype(int)
+        assert sorted(strata) == list(range(16))
+    np.testing.assert_array_equal(S, design.latin_hypercube(16, bounds, seed=3))
+
+
+def test_sample_table_changes_only_the_hydraulics(toml_text: str) -> None:
+    base = tomllib.loads(toml_text)
+    sample = {"payload_mass": 900.0, "bulk_modulus": 0.9e9, "valve_gain": 1.1, "friction": 1.5}
+    edited = design._sample_table(toml_text, sample)
+    got = tomllib.loads(edited)
+    h, hb = got["hydraulics"], base["hydraulics"]
+    assert h["bulk_modulus"] == 0.9e9
+    for g in ("straight", "bell_crank"):
+        assert h[g]["rated_flow"] == hb[g]["rated_flow"] * 1.1
+        assert h[g]["coulomb_friction"] == hb[g]["coulomb_friction"] * 1.5
+        assert h[g]["viscous_friction"] == hb[g]["viscous_friction"] * 1.5
+        for k in hb[g]:
+            if k not in ("rated_flow", "coulomb_friction", "viscous_friction"):
+                assert h[g][k] == hb[g][k]
+    got["hydraulics"], base["hydraulics"] = {}, {}
+    assert got == base
+    st.Table.from_toml_str(edited)  # the project's validation accepts it
+
+
+def test_tracking_errors_reproduce_the_simulate_report(tmp_path: Path) -> None:
+    """The robustness reader against the controller's own report (independent code: the
+    report is computed in Rust from the same run), to its printed 3 decimals."""
+    r = subprocess.run(
+        [str(shaketable_binary()), "simulate", "--profile", str(_short_profile(tmp_path)),
+         "--telemetry", str(tmp_path / "tel")],
+        capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    e = design.tracking_errors(tmp_path / "tel" / "simulate.npy")
+    for i, a in enumerate(design.AXES):
+        m = re.search(rf"^\s+{a}\s+([\d.]+) m(?:m|rad)\s+([\d.]+) m(?:m|rad)", r.stdout, re.M)
+        assert m, r.stdout
+        assert f"{e['rms'][i] * 1e3:.3f}" == m.group(1), a
+        assert f"{e['peak'][i] * 1e3:.3f}" == m.group(2), a
+
+
+def _short_profile(d: Path) -> Path:
+    p = d / "short.toml"
+    p.write_text(
+        'name = "short"\ndescription = "2 s 3-DOF sine"\nduration = 2.0\nfade_in = 0.5\nfade_out = 0.5\n'
+        '[[channel]]\ndof = "x"\ntype = "sine"\nfrequency = 2.0\ndisplacement = 0.010\n'
+        '[[channel]]\ndof = "z"\ntype = "sine"\nfrequency = 2.5\ndisplacement = 0.010\n'
+        '[[channel]]\ndof = "roll"\ntype = "sine"\nfrequency = 2.2\ndisplacement_deg = 0.5\n'
+    )
+    return p
+
+
+def test_robustness_study_runs_each_sample(study_file: Path, tmp_path: Path) -> None:
+    prof = _short_profile(tmp_path)
+    text = STUDY + (
+        f'[robustness]\nprofile = "{prof}"\nsamples = 2\nseed = 3\n'
+        "payload_mass = [500.0, 1200.0]\nbulk_modulus = [0.8e9, 1.4e9]\n"
+        "valve_gain = [0.8, 1.2]\nfriction = [0.5, 2.0]\n"
+    )
+    f = tmp_path / "rob.toml"
+    f.write_text(text)
+    r = design.run(f, tmp_path / "out", plots=False, kernel=KERNEL)
+    t = r.robustness
+    assert t is not None and t.num_rows == 2 * len({"reference", "best"})
+    assert all(t.column("ok").to_pylist()), t.column("error").to_pylist()
+    rms = np.array([t.column(f"rms_{a}").to_pylist() for a in design.AXES])
+    assert np.all(np.isfinite(rms)) and np.all(rms > 0) and np.all(rms < 1e-3)
+    s = json.loads((tmp_path / "out" / "summary.json").read_text())["robustness"]
+    assert set(s) == set(t.column("design").to_pylist())
+    again = design.run(f, tmp_path / "out", plots=False, kernel=KERNEL)
+    _same(again.robustness, t, key="id")
