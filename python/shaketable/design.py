@@ -106,13 +106,20 @@ class _StudySource:
     text: str
     kernel: str = _DEFAULT_KERNEL
     threads: int | None = None
+    #: The study file where the runner read it: a worker that has the same file there (a
+    #: local process, a cluster with a shared folder) reads it so its relative paths (a
+    #: ``family.base`` table file) resolve; elsewhere the text is parsed.
+    path: str | None = None
 
     @property
     def key(self) -> str:
-        return hashlib.sha256(f"{self.kernel}\0{self.text}".encode()).hexdigest()
+        return hashlib.sha256(f"{self.kernel}\0{self.path}\0{self.text}".encode()).hexdigest()
 
     def build(self) -> Any:
-        return _kernel_class(self.kernel).from_toml_str(self.text)
+        cls = _kernel_class(self.kernel)
+        if self.path and Path(self.path).is_file() and Path(self.path).read_text() == self.text:
+            return cls.from_toml(self.path)
+        return cls.from_toml_str(self.text)
 
 
 _STUDIES: dict[str, Any] = {}
@@ -375,10 +382,10 @@ class StudyResult:
 
 
 def _read_study(study: Any) -> tuple[str, Path | None]:
-    """(text, folder the study's relative paths are relative to)."""
-    if isinstance(study, (str, os.PathLike)) and Path(study).is_file():
-        p = Path(study)
-        return p.read_text(), p.resolve().parent
+    """(text, the study file: its folder is where relative paths start)."""
+    if isinstance(study, (str, os.PathLike)) and "\n" not in str(study) and Path(study).is_file():
+        p = Path(study).resolve()
+        return p.read_text(), p
     if isinstance(study, str):
         return study, None
     text = getattr(study, "toml_text", None) or getattr(study, "text", None)
@@ -416,9 +423,11 @@ def run(
     """
     t0 = time.perf_counter()
     say = log or (lambda s: None)
-    text, base = _read_study(study)
+    text, path = _read_study(study)
+    base = None if path is None else path.parent
     out = Path(out)
-    local = _kernel_class(kernel).from_toml_str(text)
+    src = _StudySource(text=text, kernel=kernel, path=None if path is None else str(path))
+    local = src.build()
     spec = _spec(local)
     seed = int(spec.search.get("seed", 0))
     pop_size = int(spec.search["population"])
@@ -452,7 +461,7 @@ def run(
     backend = _backend(client, workers, scheduler)
     if threads is None and backend.name != "serial":
         threads = 1
-    src = _StudySource(text=text, kernel=kernel, threads=threads)
+    src = _StudySource(text=text, kernel=kernel, threads=threads, path=src.path)
     if chunk is None:
         chunk = max(1, math.ceil(pop_size / (2 * backend.workers)))
     say(f"design: {backend.name} x{backend.workers}, population {pop_size}, {n_gen} generations, "
@@ -520,16 +529,29 @@ def run(
     if robustness and spec.robustness is not None:
         rb = _backend(client, workers, scheduler)
         try:
-            result.robustness = run_robustness(local, spec, result, out, base, rb, say)
+            result.robustness = run_robustness(local, spec, result, out, base, rb, say, _base_table(text, base))
         finally:
             rb.close()
     if plots:
         _plot_pareto(spec, candidates, result, out / "pareto.png")
-        _plot_maps(local, result, out / "maps.png")
+        _plot_maps(local, result, out / "maps.png", _base_table(text, base))
     result.seconds = time.perf_counter() - t0
     _write_summary(spec, result, out)
     say(f"design: {candidates.num_rows} candidates ({evaluated} evaluated now) in {result.seconds:.1f} s")
     return result
+
+
+def _base_table(text: str, base: Path | None) -> str:
+    """The TOML of the study's base table (``family.base``: ``"reference"`` or a file)."""
+    import tomllib
+
+    import shaketable as st
+
+    name = tomllib.loads(text).get("family", {}).get("base", "reference")
+    if name == "reference":
+        return st.Table.reference().to_toml()
+    p = Path(name)
+    return (p if p.is_absolute() or base is None else base / p).read_text()
 
 
 def _reference_row(study: Any) -> dict[str, Any]:
@@ -760,7 +782,7 @@ def _base_deployment(rob: dict[str, Any], base: Path | None) -> str:
 
 def run_robustness(
     study: Any, spec: _Spec, result: StudyResult, out: Path, base: Path | None,
-    backend: _Backend, say: Callable[[str], None] = lambda s: None,
+    backend: _Backend, say: Callable[[str], None] = lambda s: None, reference: str | None = None,
 ) -> Any:
     """The ``[robustness]`` study for the first best design and the reference table; rows
     stream into ``OUT/robustness/`` like the candidates (resume skips finished samples)."""
@@ -779,7 +801,7 @@ def run_robustness(
     deployment = _base_deployment(rob, base)
     com = rob.get("payload_com", [0.3, 0.0, 0.4])
     size = rob.get("payload_size", [0.8, 0.8, 0.8])
-    designs: list[tuple[str, str]] = [("reference", st.Table.reference().to_toml())]
+    designs: list[tuple[str, str]] = [("reference", reference or st.Table.reference().to_toml())]
     if result.best:
         b = result.best[0]
         x = np.array([b[nm] for nm in spec.names], dtype=np.float64)
@@ -873,14 +895,14 @@ def _plot_pareto(spec: _Spec, candidates: Any, result: StudyResult, path: Path) 
     plt.close(fig)
 
 
-def _plot_maps(study: Any, result: StudyResult, path: Path) -> None:
+def _plot_maps(study: Any, result: StudyResult, path: Path, reference: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import shaketable as st
 
-    tables = [("reference", st.Table.reference())]
+    tables = [("reference", st.Table.from_toml_str(reference))]
     for k, b in enumerate(result.best[:2], 1):
         tables.append((f"best-{k}", st.Table.from_toml(result.out / b["file"])))
     fig, axs = plt.subplots(len(tables), 3, figsize=(15, 4.2 * len(tables)), squeeze=False)

@@ -16,14 +16,14 @@ import time
 import tomllib
 from pathlib import Path
 
+import distributed
 import numpy as np
+import pyarrow as pa
 import pytest
 
 import shaketable as st
 from cli import ROOT, shaketable_binary
-
-design = pytest.importorskip("shaketable.design")
-pa = pytest.importorskip("pyarrow")
+from shaketable import design
 
 TESTS = Path(__file__).resolve().parent
 KERNEL = "design_standin:Study"
@@ -105,7 +105,6 @@ def test_serial_study_is_complete_and_unique(serial: design.StudyResult, study_f
 
 
 def test_dask_local_cluster_matches_serial(serial: design.StudyResult, study_file: Path, tmp_path: Path) -> None:
-    distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
         dashboard_address=None, silence_logs=40,
