@@ -378,6 +378,8 @@ class StudyResult:
     best: list[dict[str, Any]] = field(default_factory=list)
     reference: dict[str, Any] = field(default_factory=dict)
     robustness: Any = None  # pyarrow.Table or None
+    required_half: list[float] | None = None  # the study's required half-widths per axis
+    base_x: dict[str, float] = field(default_factory=dict)  # the base table's parameters
     seconds: float = 0.0
 
 
@@ -524,11 +526,21 @@ def run(
     candidates = load_candidates(out)
     result = StudyResult(out, candidates, evaluated, len(reused_ids))
     result.reference = _reference_row(local)
+    if getattr(local, "base_vector", None) is not None:
+        result.base_x = {n: float(v) for n, v in zip(spec.names, local.base_vector)}
+    req = getattr(local, "required", None)
+    if isinstance(req, dict) and "half_widths" in req:
+        result.required_half = [float(h) for h in req["half_widths"]]
     result.best = _choose_best(spec, candidates, best)
     _write_best(local, spec, result, out)
     if robustness and spec.robustness is not None:
         rb = _backend(client, workers, scheduler)
         try:
+            import tomllib
+
+            env = tomllib.loads(text).get("envelope", {})
+            if "payload_com" in env:
+                spec.robustness = {"payload_com": env["payload_com"], **(spec.robustness or {})}
             result.robustness = run_robustness(local, spec, result, out, base, rb, say, _base_table(text, base))
         finally:
             rb.close()
@@ -799,6 +811,8 @@ def run_robustness(
         prof = base / prof
     profile = prof.read_text()
     deployment = _base_deployment(rob, base)
+    # The payload: the study envelope's centre of mass, a 0.8 m solid cube (the rated
+    # payload's shape, docs/dynamics.md) of the sampled mass.
     com = rob.get("payload_com", [0.3, 0.0, 0.4])
     size = rob.get("payload_size", [0.8, 0.8, 0.8])
     designs: list[tuple[str, str]] = [("reference", reference or st.Table.reference().to_toml())]
@@ -906,28 +920,57 @@ def _plot_maps(study: Any, result: StudyResult, path: Path, reference: str) -> N
     for k, b in enumerate(result.best[:2], 1):
         tables.append((f"best-{k}", st.Table.from_toml(result.out / b["file"])))
     fig, axs = plt.subplots(len(tables), 3, figsize=(15, 4.2 * len(tables)), squeeze=False)
+    maps = {
+        name: {kind: t.condition_map(kind, n=31) for kind in ("position", "orientation")}
+        for name, t in tables
+    }
+    # One colour scale per map kind over every design, so the maps compare.
+    lims = {}
+    for kind in ("position", "orientation"):
+        vals = np.concatenate([maps[n][kind][2].ravel() for n, _ in tables])
+        vals = vals[np.isfinite(vals)]
+        lims[kind] = (float(vals.min()), float(vals.max())) if len(vals) else (None, None)
     for r, (name, t) in enumerate(tables):
         reach, _ = t.workspace_reach()
         ax = axs[r, 0]
-        scale = np.array([1e3, 1e3, 1e3, 180 / np.pi, 180 / np.pi, 180 / np.pi])
-        ax.bar(np.arange(6) - 0.2, reach[:, 0] * scale, 0.4, label="min")
-        ax.bar(np.arange(6) + 0.2, reach[:, 1] * scale, 0.4, label="max")
-        ax.set_xticks(range(6), [f"{a}\n{'mm' if i < 3 else 'deg'}" for i, a in enumerate(AXES)])
+        ax2 = ax.twinx()
+        i3 = np.arange(3)
+        ax.bar(i3 - 0.2, reach[:3, 0] * 1e3, 0.4, color="tab:blue", label="min")
+        ax.bar(i3 + 0.2, reach[:3, 1] * 1e3, 0.4, color="tab:orange", label="max")
+        ax2.bar(i3 + 3 - 0.2, np.degrees(reach[3:, 0]), 0.4, color="tab:blue")
+        ax2.bar(i3 + 3 + 0.2, np.degrees(reach[3:, 1]), 0.4, color="tab:orange")
+        ax.set_ylabel("translation reach, mm")
+        ax2.set_ylabel("rotation reach, deg")
+        ax.set_xticks(range(6), list(AXES))
         ax.set_title(f"{name}: reach from home (Table 1)")
         ax.axhline(0, c="k", lw=0.5)
-        ax.legend(fontsize=8)
+        ax.axvline(2.5, c="0.5", lw=0.5)
+        ax.legend(fontsize=8, loc="lower left")
         for c, kind in enumerate(("position", "orientation"), 1):
-            u, v, lam = t.condition_map(kind, n=31)
+            u, v, lam = maps[name][kind]
             sc = 1e3 if kind == "position" else 180 / np.pi
-            im = axs[r, c].pcolormesh(u * sc, v * sc, lam, shading="nearest", cmap="viridis")
+            im = axs[r, c].pcolormesh(
+                u * sc, v * sc, lam, shading="nearest", cmap="viridis", vmin=lims[kind][0], vmax=lims[kind][1]
+            )
             fig.colorbar(im, ax=axs[r, c], label="λ")
             unit = "mm" if kind == "position" else "deg"
-            axs[r, c].set_title(f"{name}: λ over {'x–y at z +200 mm' if kind == 'position' else 'roll–pitch at yaw 3°'}")
+            where = "x–y at z +200 mm" if kind == "position" else "roll–pitch at yaw 3°"
+            axs[r, c].set_title(f"{name}: λ over {where} (blank: infeasible)")
             axs[r, c].set_xlabel(f"{'x' if kind == 'position' else 'roll'}, {unit}")
             axs[r, c].set_ylabel(f"{'y' if kind == 'position' else 'pitch'}, {unit}")
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def _reaches_required(row: dict[str, Any], half: Sequence[float] | None) -> bool | None:
+    """Whether the per-axis reach covers the required half-widths both ways (Table 1)."""
+    if half is None or row.get("reach_x_min") is None:
+        return None
+    vals = [(row[f"reach_{a}_min"], row[f"reach_{a}_max"]) for a in AXES]
+    if not all(np.isfinite(v) for pair in vals for v in pair):
+        return False
+    return all(lo <= -h and hi >= h for (lo, hi), h in zip(vals, half))
 
 
 def _trades(spec: _Spec, row: dict[str, Any], ref: dict[str, Any]) -> dict[str, list[str]]:
@@ -949,8 +992,12 @@ def _trades(spec: _Spec, row: dict[str, Any], ref: dict[str, Any]) -> dict[str, 
         rlo, rhi = ref.get(f"reach_{ax}_min"), ref.get(f"reach_{ax}_max")
         if None in (lo, hi, rlo, rhi):
             continue
-        if hi - lo < rhi - rlo:
-            worse.append(f"reach {ax} span {hi - lo:.4g} vs {rhi - rlo:.4g}")
+        d = (hi - lo) - (rhi - rlo)
+        unit = "mm" if ax in ("x", "y", "z") else "mrad"
+        if d < 0:
+            worse.append(f"reach {ax} span {d * 1e3:+.3f} {unit}")
+        elif d > 0:
+            better.append(f"reach {ax} span {d * 1e3:+.3f} {unit}")
     return {"better": better, "worse": worse}
 
 
@@ -969,7 +1016,9 @@ def _jsonable(v: Any) -> Any:
 def _write_summary(spec: _Spec, result: StudyResult, out: Path) -> None:
     rows = result.candidates.to_pylist()
     cols = _columns(rows) if rows else {}
+    half = result.required_half
     summary = {
+        "required_half_widths": half,
         "candidates": len(rows),
         "valid": int(np.sum(cols["valid"])) if rows else 0,
         "feasible": int(_feasible(spec, cols).sum()) if rows else 0,
@@ -978,8 +1027,12 @@ def _write_summary(spec: _Spec, result: StudyResult, out: Path) -> None:
         "seconds": result.seconds,
         "objectives": spec.objectives,
         "constraints": [list(c) for c in spec.constraints],
-        "reference": result.reference,
-        "best": [{**b, "trades": _trades(spec, b, result.reference)} for b in result.best],
+        "base_parameters": result.base_x,
+        "reference": {**result.reference, "reaches_required": _reaches_required(result.reference, half)},
+        "best": [
+            {**b, "reaches_required": _reaches_required(b, half), "trades": _trades(spec, b, result.reference)}
+            for b in result.best
+        ],
         "robustness": _robust_summary(result.robustness),
     }
     (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=1) + "\n")
@@ -989,16 +1042,25 @@ def _write_summary(spec: _Spec, result: StudyResult, out: Path) -> None:
               + (", ".join(f"{n} {op} {v:g}" for n, op, v in spec.constraints) or "none") + ".")
     md.append("")
     keys = list(dict.fromkeys([*spec.objectives, "box_scale", "worst_lambda", "peak_force", "peak_flow", "footprint", "height"]))
-    md.append("| design | " + " | ".join(keys) + " |")
-    md.append("|---" * (len(keys) + 1) + "|")
+    md.append("| design | " + " | ".join(keys) + " | reaches the required half-widths per axis |")
+    md.append("|---" * (len(keys) + 2) + "|")
     ref = result.reference
-    md.append("| reference | " + " | ".join(f"{ref.get(k, float('nan')):.4g}" for k in keys) + " |")
+    yes = {True: "yes", False: "no", None: "n/a"}
+    md.append("| reference | " + " | ".join(f"{ref.get(k, float('nan')):.4g}" for k in keys)
+              + f" | {yes[_reaches_required(ref, half)]} |")
     for k, b in enumerate(result.best, 1):
-        md.append(f"| best-{k} ({b['why']}) | " + " | ".join(f"{b[kk]:.4g}" for kk in keys) + " |")
+        md.append(f"| best-{k} ({b['why']}) | " + " | ".join(f"{b[kk]:.4g}" for kk in keys)
+                  + f" | {yes[_reaches_required(b, half)]} |")
     md.append("")
     for k, b in enumerate(summary["best"], 1):
         md.append(f"- best-{k} (`{b['file']}`, candidate {b['candidate']}): better: "
                   f"{'; '.join(b['trades']['better']) or 'nothing'}; trades: {'; '.join(b['trades']['worse']) or 'nothing'}")
+    if result.base_x:
+        md += ["", "Parameters against the base table:", ""]
+        md.append("| parameter | base | " + " | ".join(f"best-{k}" for k in range(1, len(result.best) + 1)) + " |")
+        md.append("|---" * (len(result.best) + 2) + "|")
+        for n in spec.names:
+            md.append(f"| {n} | {result.base_x[n]:.4g} | " + " | ".join(f"{b[n]:.4g}" for b in result.best) + " |")
     if summary["robustness"]:
         md += ["", "Robustness: RMS tracking error per DOF over the samples (p0/p50/p90/p100; mm, mrad)", ""]
         md.append("| design | " + " | ".join(AXES) + " |")

@@ -26,31 +26,24 @@ from cli import ROOT, shaketable_binary
 from shaketable import design
 
 TESTS = Path(__file__).resolve().parent
-KERNEL = "design_standin:Study"
-STUDY = """
-objectives = ["footprint", "worst_lambda", "peak_force"]
-[search]
-algorithm = "nsga2"
-population = 12
-generations = 4
-seed = 7
-[[parameter]]
-name = "a"
-lower = 0.0
-upper = 1.0
-[[parameter]]
-name = "b"
-lower = -1.0
-upper = 2.0
-[[parameter]]
-name = "c"
-lower = 0.5
-upper = 0.8
-[[constraint]]
-name = "box_scale"
-op = ">="
-value = 0.9
-"""
+KERNEL = "shaketable:Study"
+#: The real kernel with a delay per candidate (the resume test kills a run between chunks).
+SLOW_KERNEL = "design_slow:Study"
+CI_STUDY = ROOT / "configs" / "studies" / "ci.toml"
+
+
+def _ci_study(**subs: str) -> str:
+    """configs/studies/ci.toml with some lines replaced (CI-sized: 8 x 2 candidates)."""
+    text = CI_STUDY.read_text()
+    cut = {
+        "population = 16": "population = 8",
+        "generations = 3": "generations = 2",
+        'profile = "../profiles/sine6.toml"': f'profile = "{ROOT / "configs" / "profiles" / "sine6.toml"}"',
+    }
+    for old, new in {**cut, **subs}.items():
+        assert old in text, old
+        text = text.replace(old, new)
+    return text
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -66,7 +59,7 @@ def _env() -> None:
 @pytest.fixture(scope="module")
 def study_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     p = tmp_path_factory.mktemp("study") / "study.toml"
-    p.write_text(STUDY)
+    p.write_text(_ci_study())
     return p
 
 
@@ -97,7 +90,8 @@ def test_serial_study_is_complete_and_unique(serial: design.StudyResult, study_f
     # NSGA-II drops duplicates, so every generation asks population-many new candidates.
     assert t.num_rows == s["population"] * s["generations"] == len(set(ids))
     assert sorted(set(t.column("generation").to_pylist())) == list(range(s["generations"]))
-    X = np.column_stack([t.column(n).to_numpy() for n in ("a", "b", "c")])
+    names = st.Study.from_toml(study_file).names
+    X = np.column_stack([t.column(n).to_numpy() for n in names])
     assert all(design.candidate_id(x, s["seed"]) == c for x, c in zip(X, ids))
     valid = np.asarray(t.column("valid").to_pylist())
     reasons = t.column("reason").to_pylist()
@@ -125,7 +119,7 @@ def test_resume_after_sigkill_loses_and_repeats_nothing(
     out = tmp_path / "out"
     cmd = [
         sys.executable, "-m", "shaketable.design", "--study", str(study_file), "--out", str(out),
-        "--chunk", "1", "--no-robustness", "--no-plots", "--kernel", KERNEL,
+        "--chunk", "1", "--no-robustness", "--no-plots", "--kernel", SLOW_KERNEL,
     ]  # fmt: skip
     env = {**os.environ, "SHAKETABLE_DESIGN_DELAY": "0.05"}
     p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
@@ -156,7 +150,7 @@ def test_resume_after_sigkill_loses_and_repeats_nothing(
 
 def test_other_study_in_out_is_refused(serial: design.StudyResult, tmp_path: Path) -> None:
     other = tmp_path / "other.toml"
-    other.write_text(STUDY.replace("seed = 7", "seed = 8"))
+    other.write_text(_ci_study(**{"seed = 1": "seed = 5"}))
     with pytest.raises(ValueError, match="another study"):
         design.run(other, serial.out, robustness=False, plots=False, kernel=KERNEL)
 
@@ -217,22 +211,103 @@ def _short_profile(d: Path) -> Path:
     return p
 
 
-def test_robustness_study_runs_each_sample(study_file: Path, tmp_path: Path) -> None:
+def test_robustness_study_runs_each_sample(tmp_path: Path) -> None:
     prof = _short_profile(tmp_path)
-    text = STUDY + (
-        f'[robustness]\nprofile = "{prof}"\nsamples = 2\nseed = 3\n'
-        "payload_mass = [500.0, 1200.0]\nbulk_modulus = [0.8e9, 1.4e9]\n"
-        "valve_gain = [0.8, 1.2]\nfriction = [0.5, 2.0]\n"
-    )
     f = tmp_path / "rob.toml"
-    f.write_text(text)
+    f.write_text(_ci_study(**{'profile = "../profiles/sine6.toml"': f'profile = "{prof}"', "samples = 8": "samples = 2"}))
     r = design.run(f, tmp_path / "out", plots=False, kernel=KERNEL)
     t = r.robustness
-    assert t is not None and t.num_rows == 2 * len({"reference", "best"})
+    assert r.best, "the CI study has a feasible design"
+    designs = sorted(set(t.column("design").to_pylist()))
+    assert designs == sorted(["reference", f"best-1:{r.best[0]['candidate']}"])
+    assert t.num_rows == 2 * 2
     assert all(t.column("ok").to_pylist()), t.column("error").to_pylist()
     rms = np.array([t.column(f"rms_{a}").to_pylist() for a in design.AXES])
+    # Closed loop on a 10 mm / 0.5 deg sine: errors finite, non-zero, well under 1 mm.
     assert np.all(np.isfinite(rms)) and np.all(rms > 0) and np.all(rms < 1e-3)
     s = json.loads((tmp_path / "out" / "summary.json").read_text())["robustness"]
-    assert set(s) == set(t.column("design").to_pylist())
+    assert set(s) == set(designs)
     again = design.run(f, tmp_path / "out", plots=False, kernel=KERNEL)
     _same(again.robustness, t, key="id")
+
+
+def _workspace_json(study: Path, table: Path) -> dict:
+    r = subprocess.run(
+        [str(shaketable_binary()), "workspace", "--study", str(study), "--table", str(table), "--json"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout)
+
+
+def test_valid_candidates_reproduce_the_cli_exactly(
+    serial: design.StudyResult, study_file: Path, tmp_path: Path
+) -> None:
+    """Every valid candidate loads with Table.from_toml, and `workspace --study F --table T
+    --json` gives its reported reach, box scale and worst λ exactly (float64 ==)."""
+    study = st.Study.from_toml(study_file)
+    rows = [r for r in serial.candidates.to_pylist() if r["valid"]]
+    assert rows
+    for r in rows:
+        x = np.array([r[n] for n in study.names])
+        path = tmp_path / f"{r['candidate']}.toml"
+        path.write_text(study.table_toml(x))
+        st.Table.from_toml(path)
+        cli = _workspace_json(study_file, path)
+        assert cli["valid"] is True and cli["reason"] == ""
+        for a in design.AXES:
+            assert cli[a]["min"] == r[f"reach_{a}_min"], (r["candidate"], a)
+            assert cli[a]["max"] == r[f"reach_{a}_max"], (r["candidate"], a)
+        for k in ("box_scale", "worst_lambda", "peak_force", "peak_flow", "footprint", "height"):
+            assert cli[k] == r[k], (r["candidate"], k)
+        assert cli["box_feasible"] == r["box_feasible"]
+    # An invalid candidate (the study's and one outside the bounds) has a reason and no table.
+    bad = [np.array([r[n] for n in study.names]) for r in serial.candidates.to_pylist() if not r["valid"]]
+    for x in [*bad[:2], np.asarray(study.upper) + 0.1]:
+        res = study.evaluate(x[None, :])
+        assert not res["valid"][0] and re.match(r"^[a-z_]+: ", res["reason"][0]), res["reason"]
+        with pytest.raises(ValueError, match=re.escape(res["reason"][0].split(":")[0])):
+            study.table_toml(x)
+
+
+def test_best_tables_pass_check_and_the_summary_compares_them(study_file: Path, tmp_path: Path) -> None:
+    """The full outputs of the CI study through `shaketable design` (the Rust entry, two local
+    workers): the best tables pass `shaketable check --table`, the plots and summary exist,
+    and the table is the serial one."""
+    out = tmp_path / "out"
+    env = {**os.environ, "SHAKETABLE_PYTHON": sys.executable}
+    r = subprocess.run(
+        [str(shaketable_binary()), "design", "--study", str(study_file), "--workers", "2", "--out", str(out)],
+        capture_output=True, text=True, env=env,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    best = sorted(out.glob("best-*.toml"))
+    assert best
+    for b in best:
+        c = subprocess.run([str(shaketable_binary()), "check", "--table", str(b)], capture_output=True, text=True)
+        assert c.returncode == 0, (b, c.stdout, c.stderr)
+    for f in ("pareto.png", "maps.png", "summary.md"):
+        assert (out / f).stat().st_size > 0, f
+    s = json.loads((out / "summary.json").read_text())
+    ref = st.Study.from_toml(study_file).evaluate_reference()
+    assert s["reference"]["footprint"] == float(ref["footprint"][0])
+    assert [b["file"] for b in s["best"]] == [b.name for b in best]
+    for b in s["best"]:
+        assert b["valid"] and all(b["trades"].keys() == {"better", "worse"} for _ in [0])
+
+
+def test_design_runner_refuses_bad_arguments(study_file: Path, tmp_path: Path) -> None:
+    for args, msg in [
+        (["--workers", "0"], "--workers 0"),
+        (["--chunk", "0"], "--chunk 0"),
+    ]:
+        r = subprocess.run(
+            [sys.executable, "-m", "shaketable.design", "--study", str(study_file), "--out", str(tmp_path), *args],
+            capture_output=True, text=True,
+        )  # fmt: skip
+        assert r.returncode == 2 and msg in r.stderr, r.stderr
+    r = subprocess.run(
+        [sys.executable, "-m", "shaketable.design", "--study", str(tmp_path / "none.toml"), "--out", str(tmp_path)],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert r.returncode == 2 and "no such file" in r.stderr
