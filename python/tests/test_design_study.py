@@ -270,10 +270,17 @@ def test_valid_candidates_reproduce_the_cli_exactly(
             study.table_toml(x)
 
 
-def test_best_tables_pass_check_and_the_summary_compares_them(study_file: Path, tmp_path: Path) -> None:
+def test_best_tables_pass_check_and_the_summary_compares_them(
+    serial: design.StudyResult, tmp_path: Path
+) -> None:
     """The full outputs of the CI study through `shaketable design` (the Rust entry, two local
-    workers): the best tables pass `shaketable check --table`, the plots and summary exist,
-    and the table is the serial one."""
+    workers, robustness cut to 2 samples of a 2 s profile): the best tables pass `shaketable
+    check --table`, the plots and summary exist, and the candidates are the serial run's."""
+    prof = _short_profile(tmp_path)
+    study_file = tmp_path / "study.toml"
+    study_file.write_text(
+        _ci_study(**{'profile = "../profiles/sine6.toml"': f'profile = "{prof}"', "samples = 8": "samples = 2"})
+    )
     out = tmp_path / "out"
     env = {**os.environ, "SHAKETABLE_PYTHON": sys.executable}
     r = subprocess.run(
@@ -293,7 +300,9 @@ def test_best_tables_pass_check_and_the_summary_compares_them(study_file: Path, 
     assert s["reference"]["footprint"] == float(ref["footprint"][0])
     assert [b["file"] for b in s["best"]] == [b.name for b in best]
     for b in s["best"]:
-        assert b["valid"] and all(b["trades"].keys() == {"better", "worse"} for _ in [0])
+        assert b["valid"] and b["trades"].keys() == {"better", "worse"}
+    assert {d: v["completed"] for d, v in s["robustness"].items()} == {d: 2 for d in s["robustness"]}
+    _same(design.load_candidates(out), serial.candidates)
 
 
 def test_design_runner_refuses_bad_arguments(study_file: Path, tmp_path: Path) -> None:
