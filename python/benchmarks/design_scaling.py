@@ -13,9 +13,10 @@ of candidates = one ``Study.evaluate`` call, rebuilt from the study text in each
 * Dask's scheduling overhead per task: ``--empty`` tasks that do nothing, submitted and
   gathered, wall time / tasks;
 
-and from those the expected time of a ``--target``-candidate study on N workers with the
-model T(N) = C / (N r1 E2) + (C / chunk) o_task (r1 the one-thread rate, E2 the 2-worker
-Dask efficiency taken as held, o_task the per-task overhead, paid serially by the scheduler).
+and from those the expected time of a ``--target``-candidate study (``--population`` per
+generation) on N workers with the model of :func:`projection` (r1 the one-thread rate, E the
+2-worker Dask efficiency taken as held, or 1; o_task the per-task overhead, paid serially by
+the scheduler).
 The candidates are seeded uniform draws over the study's bounds (``--seed``), the same set
 for every row; each figure is the best of ``--repeat`` runs, after a warm-up run that
 starts the workers and builds the study in each.
@@ -48,6 +49,18 @@ def _rate(run, n: int, repeat: int) -> float:
     return n / best
 
 
+def projection(c: int, p: int, n: int, r1: float, e: float, o_task: float) -> float:
+    """Expected wall time, s, of a c-candidate NSGA-II study of population p on n workers:
+    g = c / p generations, each split into chunks of ceil(p / 2n) (the runner's default),
+    run ceil(tasks / n) rounds of one chunk per worker at r1 * e candidates/s, plus the
+    scheduler's o_task per task (serial at the scheduler), generation after generation
+    (NSGA-II's barrier)."""
+    g = math.ceil(c / p)
+    chunk = math.ceil(p / (2 * n))
+    tasks = math.ceil(p / chunk)
+    return g * (math.ceil(tasks / n) * chunk / (r1 * e) + tasks * o_task)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--study", required=True)
@@ -57,17 +70,19 @@ def main() -> None:
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--empty", type=int, default=2000, help="empty Dask tasks")
     p.add_argument("--target", type=int, default=100_000, help="study size of the projection")
+    p.add_argument("--population", type=int, default=1000, help="population of the projected study")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--json", type=Path, help="write the figures here too")
     a = p.parse_args()
 
-    text = Path(a.study).read_text()
-    study = design._kernel_class(a.kernel).from_toml_str(text)
+    path = Path(a.study).resolve()
+    text = path.read_text()
+    study = design._kernel_class(a.kernel).from_toml(path)
     lo, hi = np.asarray(study.lower), np.asarray(study.upper)
     X = lo + np.random.default_rng(a.seed).random((a.n, len(lo))) * (hi - lo)
     chunks = [X[i : i + a.chunk] for i in range(0, a.n, a.chunk)]
-    one = design._StudySource(text, a.kernel, threads=1)
-    alln = design._StudySource(text, a.kernel, threads=None)
+    one = design._StudySource(text, a.kernel, threads=1, path=str(path))
+    alln = design._StudySource(text, a.kernel, threads=None, path=str(path))
     res = study.evaluate(X)
     valid = int(np.sum(res["valid"]))
     fig: dict[str, object] = {
@@ -107,13 +122,15 @@ def main() -> None:
         serial_1_thread=r1, serial_all_threads=rall, processes_2=rp, dask_2=rd,
         efficiency_processes_2=e_p, efficiency_dask_2=e_d, dask_overhead_per_task_s=o_task,
     )  # fmt: skip
-    chunk_big = max(a.chunk, 64)
-    proj = {}
-    for n in (1, 2, 8, 32, 128):
-        t = a.target / (n * r1 * min(1.0, e_d)) + (a.target / chunk_big) * o_task
-        proj[n] = t
-    fig["projection_chunk"] = chunk_big
+    # One worker is the one-thread rate (E = 1 by definition); more run at the measured E.
+    proj = {
+        n: projection(a.target, a.population, n, r1, 1.0 if n == 1 else min(1.0, e_d), o_task)
+        for n in (1, 2, 8, 32, 128)
+    }
+    ideal = {n: projection(a.target, a.population, n, r1, 1.0, o_task) for n in (1, 2, 8, 32, 128)}
+    fig["projection_population"] = a.population
     fig["projection_s"] = proj
+    fig["projection_ideal_s"] = ideal
 
     print(f"machine: {fig['machine']}")
     print(f"{a.n} candidates ({valid} valid tables), chunks of {a.chunk}, best of {a.repeat}")
@@ -122,10 +139,12 @@ def main() -> None:
     print(f"  2 local processes       {rp:9.2f} candidates/s   efficiency {e_p:.2f}")
     print(f"  2-worker LocalCluster   {rd:9.2f} candidates/s   efficiency {e_d:.2f}")
     print(f"  Dask overhead per empty task: {o_task * 1e3:.3f} ms ({a.empty} tasks)")
-    print(f"projection, {a.target} candidates in chunks of {chunk_big}: "
-          "T(N) = C/(N r1 E2) + (C/chunk) o_task")
-    for n, t in proj.items():
-        print(f"  N = {n:4d}: {t:10.0f} s  ({t / 3600:.2f} h)")
+    print(f"projection: {a.target} candidates as {a.target // a.population} generations of {a.population}, "
+          "the runner's chunk ceil(P / 2N):")
+    print("  T(N) = G [ceil(tasks / N) chunk / (r1 E) + tasks o_task], tasks = ceil(P / chunk)")
+    for n in proj:
+        print(f"  N = {n:4d}: {proj[n]:9.0f} s ({proj[n] / 3600:6.2f} h) at E = {min(1.0, e_d):.2f};"
+              f" {ideal[n]:9.0f} s ({ideal[n] / 3600:6.2f} h) at E = 1")
     if a.json:
         a.json.write_text(json.dumps(fig, indent=1) + "\n")
 

@@ -93,6 +93,14 @@ _MANIFEST = "manifest.json"
 # --------------------------------------------------------------------------------------------
 
 
+def _toml_loads(text: str) -> dict[str, Any]:
+    try:
+        import tomllib
+    except ImportError:  # Python 3.10
+        import tomli as tomllib
+    return tomllib.loads(text)
+
+
 def _kernel_class(kernel: str) -> Any:
     module, _, attr = kernel.partition(":")
     return getattr(importlib.import_module(module), attr or "Study")
@@ -536,9 +544,7 @@ def run(
     if robustness and spec.robustness is not None:
         rb = _backend(client, workers, scheduler)
         try:
-            import tomllib
-
-            env = tomllib.loads(text).get("envelope", {})
+            env = _toml_loads(text).get("envelope", {})
             if "payload_com" in env:
                 spec.robustness = {"payload_com": env["payload_com"], **(spec.robustness or {})}
             result.robustness = run_robustness(local, spec, result, out, base, rb, say, _base_table(text, base))
@@ -555,11 +561,9 @@ def run(
 
 def _base_table(text: str, base: Path | None) -> str:
     """The TOML of the study's base table (``family.base``: ``"reference"`` or a file)."""
-    import tomllib
-
     import shaketable as st
 
-    name = tomllib.loads(text).get("family", {}).get("base", "reference")
+    name = _toml_loads(text).get("family", {}).get("base", "reference")
     if name == "reference":
         return st.Table.reference().to_toml()
     p = Path(name)
@@ -676,9 +680,7 @@ def _edit_toml(text: str, edits: dict[tuple[str, str], float]) -> str:
 
 
 def _sample_table(table_toml: str, sample: dict[str, float]) -> str:
-    import tomllib
-
-    t = tomllib.loads(table_toml)
+    t = _toml_loads(table_toml)
     h = t["hydraulics"]
     edits: dict[tuple[str, str], float] = {("hydraulics", "bulk_modulus"): float(sample["bulk_modulus"])}
     for group in ("straight", "bell_crank"):
@@ -687,7 +689,7 @@ def _sample_table(table_toml: str, sample: dict[str, float]) -> str:
         edits[(f"hydraulics.{group}", "coulomb_friction")] = float(g["coulomb_friction"]) * sample["friction"]
         edits[(f"hydraulics.{group}", "viscous_friction")] = float(g["viscous_friction"]) * sample["friction"]
     edited = _edit_toml(table_toml, edits)
-    back = tomllib.loads(edited)
+    back = _toml_loads(edited)
     for (sec, key), v in edits.items():
         node = back
         for s in sec.split("."):
