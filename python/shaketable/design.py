@@ -754,8 +754,12 @@ def _simulate_sample(job: dict[str, Any]) -> dict[str, Any]:
         (dp / "table.toml").write_text(job["table"])
         (dp / "deployment.toml").write_text(job["deployment"])
         (dp / "profile.toml").write_text(job["profile"])
+        # The submitting machine's binary where this worker has it, else this worker's own.
+        binary = job.get("bin")
+        if not binary or not Path(binary).is_file():
+            binary = shaketable_bin()
         cmd = [
-            job.get("bin") or shaketable_bin(), "simulate",
+            binary, "simulate",
             "--table", str(dp / "table.toml"),
             "--config", str(dp / "deployment.toml"),
             "--profile", str(dp / "profile.toml"),
