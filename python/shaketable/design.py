@@ -127,7 +127,25 @@ class _StudySource:
         cls = _kernel_class(self.kernel)
         if self.path and Path(self.path).is_file() and Path(self.path).read_text() == self.text:
             return cls.from_toml(self.path)
-        return cls.from_toml_str(self.text)
+        return cls.from_toml_str(_without_robustness(self.text))
+
+
+def _without_robustness(text: str) -> str:
+    """The study text less its ``[robustness]`` tables: a worker only evaluates candidates,
+    and the profile file that section names (which the validator requires to exist) is on
+    the submitting machine; the runner sends the profile's text with each simulation."""
+    import re
+
+    header = re.compile(r"^\s*\[\[?\s*([A-Za-z0-9_.\"-]+)\s*\]\]?")
+    out, skip = [], False
+    for line in text.splitlines(keepends=True):
+        m = header.match(line)
+        if m:
+            name = m.group(1).strip('"')
+            skip = name == "robustness" or name.startswith("robustness.")
+        if not skip:
+            out.append(line)
+    return "".join(out)
 
 
 _STUDIES: dict[str, Any] = {}

@@ -320,3 +320,24 @@ def test_design_runner_refuses_bad_arguments(study_file: Path, tmp_path: Path) -
         capture_output=True, text=True,
     )  # fmt: skip
     assert r.returncode == 2 and "no such file" in r.stderr
+
+
+def test_worker_builds_the_study_from_its_text_alone(
+    serial: design.StudyResult, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A worker on another machine has neither the study file nor its robustness profile:
+    from the text alone it evaluates every candidate exactly as the file's study does."""
+    monkeypatch.chdir(tmp_path)  # the study's relative profile path resolves to nothing here
+    text = CI_STUDY.read_text()
+    with pytest.raises(ValueError, match="robustness.profile"):
+        st.Study.from_toml_str(text)
+    src = design._StudySource(text=text, kernel=KERNEL, threads=1)
+    study = src.build()
+    assert study.robustness is None
+    rows = serial.candidates.to_pylist()[:4]
+    X = np.array([[r[n] for n in study.names] for r in rows])
+    _, res = design._evaluate_chunk(src, 0, X)
+    for i, r in enumerate(rows):
+        for k in design.METRIC_KEYS:
+            a, b = float(res[k][i]), float(r[k])
+            assert a == b or (math.isnan(a) and math.isnan(b)), (k, a, b)
