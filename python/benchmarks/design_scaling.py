@@ -5,8 +5,9 @@
 Measures, on the runner's own task path (``shaketable.design._evaluate_chunk``: one chunk
 of candidates = one ``Study.evaluate`` call, rebuilt from the study text in each worker):
 
-* candidates/s serially in this process, one evaluation thread (``threads=1``), and with
-  all cores (``threads=None``, rayon);
+* candidates/s serially in this process, one evaluation thread (``threads=1``), also per
+  CPU-second of the process (the per-core rate, which other load disturbs far less), and
+  with all cores (``threads=None``, rayon);
 * candidates/s on 2 local worker processes (``ProcessPoolExecutor``, spawn, 1 thread each);
 * candidates/s on a 2-worker Dask ``LocalCluster`` (processes, 1 thread each, loopback);
 * the parallel efficiency of each, E = rate_N / (N x rate_1);
@@ -94,6 +95,11 @@ def main() -> None:
         return lambda: [design._evaluate_chunk(src, i, c) for i, c in enumerate(chunks)]
 
     r1 = _rate(serial(one), a.n, a.repeat)
+    # The per-core rate: candidates per CPU-second of this process (one evaluation thread),
+    # which the other load on a shared machine disturbs far less than the wall clock.
+    c0 = time.process_time()
+    serial(one)()
+    r1_cpu = a.n / (time.process_time() - c0)
     rall = _rate(serial(alln), a.n, a.repeat)
     with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
         rp = _rate(
@@ -119,7 +125,7 @@ def main() -> None:
         o_task = 1.0 / _rate(empty, a.empty, a.repeat)
     e_p, e_d = rp / (2 * r1), rd / (2 * r1)
     fig.update(
-        serial_1_thread=r1, serial_all_threads=rall, processes_2=rp, dask_2=rd,
+        serial_1_thread=r1, serial_1_thread_per_cpu_s=r1_cpu, serial_all_threads=rall, processes_2=rp, dask_2=rd,
         efficiency_processes_2=e_p, efficiency_dask_2=e_d, dask_overhead_per_task_s=o_task,
     )  # fmt: skip
     # One worker is the one-thread rate (E = 1 by definition); more run at the measured E.
@@ -135,6 +141,7 @@ def main() -> None:
     print(f"machine: {fig['machine']}")
     print(f"{a.n} candidates ({valid} valid tables), chunks of {a.chunk}, best of {a.repeat}")
     print(f"  serial, 1 thread        {r1:9.2f} candidates/s")
+    print(f"  serial, 1 thread, per CPU-second {r1_cpu:9.2f} candidates/CPU-s")
     print(f"  serial, all threads     {rall:9.2f} candidates/s")
     print(f"  2 local processes       {rp:9.2f} candidates/s   efficiency {e_p:.2f}")
     print(f"  2-worker LocalCluster   {rd:9.2f} candidates/s   efficiency {e_d:.2f}")
