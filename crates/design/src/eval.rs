@@ -28,9 +28,15 @@
 //!   joints, the T1–T3 crank pivots, cylinder pins, rod pins (at θ = 0) and cylinder bases,
 //!   and the 8 corners of the platform box at home (link radii not included), m².
 //! - **height**: the largest z of the same points, m above the pit floor.
+//!
+//! Not on kinematics' SoA batch (`ik_jacobian_batch_simd`): nearly every pose of an
+//! evaluation goes through `check_pose` (joint limits and the 25-capsule collision test
+//! after IK), which has no SIMD path, and the last pass needs the leg states the inverse
+//! dynamics takes, which the SoA rows do not carry; the parallelism is across candidates
+//! (`benches/benches/design.rs` gives the split of a candidate's time).
 
-use crate::family::{self, Reason};
-use crate::{Study, AXES};
+use crate::family::Reason;
+use crate::Study;
 use shaketable_dynamics::hydraulics::Hydraulics;
 use shaketable_dynamics::motion::PlatformMotion;
 use shaketable_dynamics::{Dynamics, Vector3, Vector6};
@@ -99,49 +105,6 @@ impl Evaluation {
             C::Height => self.height,
         }
     }
-}
-
-fn radical_inverse(mut i: u64, base: u64) -> f64 {
-    let inv = 1.0 / base as f64;
-    let mut f = inv;
-    let mut r = 0.0;
-    while i > 0 {
-        r += f * (i % base) as f64;
-        i /= base;
-        f *= inv;
-    }
-    r
-}
-
-/// The required box's samples in unit coordinates: 64 corners, 12 face centres, then
-/// `interior` Halton points (index 1…).
-pub fn unit_samples(interior: usize) -> Vec<Vector6> {
-    let mut s = Vec::with_capacity(64 + 12 + interior);
-    for c in 0..64u32 {
-        s.push(Vector6::from_fn(
-            |i, _| {
-                if c & (1 << i) != 0 {
-                    1.0
-                } else {
-                    -1.0
-                }
-            },
-        ));
-    }
-    for i in 0..6 {
-        for sign in [-1.0, 1.0] {
-            let mut v = Vector6::zeros();
-            v[i] = sign;
-            s.push(v);
-        }
-    }
-    const BASES: [u64; 6] = [2, 3, 5, 7, 11, 13];
-    for k in 1..=interior as u64 {
-        s.push(Vector6::from_fn(|i, _| {
-            2.0 * radical_inverse(k, BASES[i]) - 1.0
-        }));
-    }
-    s
 }
 
 fn sample_pose(table: &Table, study: &Study, u: &Vector6, s: f64) -> Pose {
@@ -325,7 +288,7 @@ pub fn evaluate_table(study: &Study, cfg: &TableConfig) -> Evaluation {
 
 /// One candidate: its table, then [`evaluate_table`]; or its reason.
 pub fn evaluate(study: &Study, x: &[f64]) -> Evaluation {
-    match family::candidate(study, x) {
+    match study.candidate(x) {
         Ok(c) => evaluate_table(study, &c.config),
         Err(r) => Evaluation::invalid(&r),
     }
@@ -347,9 +310,4 @@ pub fn evaluate_batch(study: &Study, xs: &[f64], exec: Exec) -> Vec<Evaluation> 
         }
         Exec::Serial => rows.iter().map(|x| evaluate(study, x)).collect(),
     }
-}
-
-/// The axis names, for column names.
-pub fn axis_name(i: usize) -> &'static str {
-    AXES[i]
 }
