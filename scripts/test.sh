@@ -9,7 +9,7 @@ export PROPTEST_CASES="${PROPTEST_CASES:-256}"
 
 stages=(setup fmt structure clippy test nostd)
 # Stages added by later issues are listed here, in the order they run.
-for extra in fuzz canbus python system foreign; do
+for extra in fuzz canbus python browser system foreign; do
   [ -f "scripts/stages/$extra.sh" ] && stages+=("$extra")
 done
 [ "$#" -gt 0 ] && stages=("$@")

@@ -1,0 +1,243 @@
+"""The operator console in a real browser (headless Debian Chromium under Playwright) against
+the real controller: ``shaketable simulate --realtime --console 127.0.0.1:0``.
+
+Assertions read the page's DOM and ``window.console_state`` (chart point counts, the latest
+frame), never pixels, and check the page against what the run itself wrote: the final text
+report simulate prints and the telemetry (.npy) read with python/shaketable/telemetry.py.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import time
+
+import numpy as np
+import pytest
+from conftest import ACT, DOF, ROOT, browser_deployment, parse_report, start_simulate, state
+
+LIFECYCLE = ["unconfigured", "commissioning", "inactive", "pressurising", "homing", "running",
+             "stopping", "depressurised", "finalized", "fault"]
+PAUSED, CLIPPED = 1, 4          # telemetry `flags` bits (docs/runtime.md)
+RANDOM_TEST = ROOT / "tests" / "browser" / "console-random.toml"
+
+
+def wait_for(pg, predicate: str, timeout: float, what: str) -> None:
+    """Waits until the JS expression over `s` (= window.console_state) is true."""
+    try:
+        pg.wait_for_function(f"() => {{ const s = window.console_state; return !!(s && ({predicate})); }}",
+                             timeout=timeout * 1e3, polling=50)
+    except Exception as e:  # playwright's TimeoutError
+        pytest.fail(f"page: {what} not seen within {timeout} s ({e.__class__.__name__}); state {state(pg)}")
+
+
+def open_console(pg, run) -> None:
+    pg.goto(run.url + "/")
+    wait_for(pg, "s.ready && s.frames > 0", 15, "the first frame")
+
+
+def page_t(pg) -> float:
+    return pg.evaluate("() => window.console_state.frame.t")
+
+
+def click(pg, name: str) -> int:
+    """Clicks a command button; returns the HTTP status the page shows."""
+    n = pg.evaluate("() => window.console_state.commands.length")
+    pg.click(f"#cmd-{name}")
+    pg.wait_for_function(f"() => window.console_state.commands.length > {n}", timeout=10e3)
+    status = int(pg.get_attribute("#cmd-result", "data-status"))
+    assert pg.get_attribute("#cmd-result", "data-command") == name
+    return status
+
+
+def runs_of(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, end) index ranges where mask is true."""
+    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
+
+
+def test_default_profile_lifecycle_plots_and_tracking_match_the_report(page, tmp_path):
+    dep = browser_deployment(tmp_path)
+    run = start_simulate(tmp_path / "run", "--config", str(dep))
+    open_console(page, run)
+    wait_for(page, "s.frame.state === 'running' && s.frame.profile_t > 2", 30, "running, profile past 2 s")
+    a = state(page)
+    time.sleep(2.0)
+    b = state(page)
+    # Plots receive data: every live chart gained points; 2 s at >= 20 frames/s.
+    for chart in ["pose-" + d for d in DOF] + ["act-len", "act-force", "act-pa", "act-pb", "act-spool",
+                                               "loop-period", "loop-jitter", "clips", "overruns"]:
+        gained = b["appended"][chart] - a["appended"][chart]
+        assert gained >= 36, f"{chart}: {gained} points in 2 s"
+        assert b["points"][chart] > 0, chart
+    assert b["rate"] >= 20.0, f"update rate {b['rate']:.1f}/s"
+    # What the page shows is the frame: the measured x on the page is the last frame's.
+    shown = float(page.get_attribute("#meas-x", "data-value"))
+    assert np.isfinite(shown)
+    wait_for(page, "s.frame.state === 'stopping' || s.frame.state === 'depressurised' || s.frame.state === 'finalized'"
+             " || s.conn.startsWith('closed')", 40, "the end of the run")
+    text = run.wait()
+    rep = parse_report(text)
+    assert rep["cause"] == "profile_end", text
+    time.sleep(0.5)
+    end = state(page)
+    visited = end["states_visited"]
+    print(f"states seen on the page: {' → '.join(visited)}")
+    # The lifecycle advances on the page, in the lifecycle's order, through running.
+    assert visited == sorted(visited, key=LIFECYCLE.index), visited
+    assert {"homing", "running", "stopping"} <= set(visited), visited
+    # The tracking numbers on the page equal the final report's (both rounded to 0.001).
+    assert end["frame"].get("track"), "the frames carry no running-state accumulators (frame.track)"
+    for d in DOF:
+        rms, peak, rref = rep["dof"][d]
+        for key, want in ((f"#err-{d}-rms", rms), (f"#err-{d}-peak", peak), (f"#ref-{d}-rms", rref)):
+            got = float(page.inner_text(key))
+            assert abs(got - want) <= 0.0011, f"{key}: page {got} vs report {want}"
+    for a_ in ACT:
+        rms, peak = rep["act"][a_]
+        for key, want in ((f"#len-{a_}-rms", rms), (f"#len-{a_}-peak", peak)):
+            got = float(page.inner_text(key))
+            assert abs(got - want) <= 0.0011, f"{key}: page {got} vs report {want}"
+    print("tracking on the page = the final text report (per DOF RMS/peak/ref RMS, per actuator RMS/peak)")
+    assert page.errors == [], page.errors
+
+
+def test_pause_resume_with_the_token_and_refusals_without(page, tmp_path):
+    dep = browser_deployment(tmp_path)
+    run = start_simulate(tmp_path / "run", "--config", str(dep))
+    open_console(page, run)
+    wait_for(page, "s.frame.state === 'running' && s.frame.profile_t > 1.5", 30, "running")
+    origin = run.url
+    # Refused: no token, a wrong token, the right token from a foreign Origin; no start command.
+    t_refused0 = page_t(page)
+    assert run.post("pause")[0] == 401
+    assert run.post("pause", token="0" * 64)[0] == 401
+    assert run.post("pause", token=run.token, origin="http://evil.example")[0] == 403
+    assert run.post("pause", token=run.token, origin=origin.replace("127.0.0.1", "localhost") + "1")[0] == 403
+    assert run.post("start", token=run.token, origin=origin)[0] == 404
+    # ... and from the page without the token: the page shows the refusal and its reason.
+    assert click(page, "pause") == 401
+    assert "refused (HTTP 401)" in page.inner_text("#cmd-result")
+    p0 = page.evaluate("() => window.console_state.frame.profile_t")
+    time.sleep(1.0)
+    p1 = page.evaluate("() => window.console_state.frame.profile_t")
+    assert p1 - p0 > 0.8, f"the profile clock stopped after refused commands ({p0} → {p1})"
+    t_refused1 = page_t(page)
+
+    page.fill("#token", run.token)
+    assert click(page, "pause") == 200
+    t_pause = page_t(page)
+    wait_for(page, "s.frame.paused === true", 5, "paused")
+    time.sleep(2.5)
+    held = page.evaluate("() => window.console_state.frame.profile_t")
+    time.sleep(0.5)
+    assert page.evaluate("() => window.console_state.frame.profile_t") == pytest.approx(held, abs=1e-9)
+    assert click(page, "resume") == 200
+    t_resume = page_t(page)
+    wait_for(page, "s.frame.paused === false", 5, "resumed")
+    text = run.wait()
+    rep = parse_report(text)
+    assert rep["cause"] == "profile_end", text
+
+    tel = run.telemetry()
+    r = tel.records
+    t = r["t"]
+    paused = (r["flags"].astype(np.uint64) & PAUSED) != 0
+    spans = runs_of(paused)
+    print(f"refused at t {t_refused0:.2f}-{t_refused1:.2f} s; pause {t_pause:.2f} s, resume {t_resume:.2f} s; "
+          f"telemetry paused spans {[(round(t[i], 3), round(t[j - 1], 3)) for i, j in spans]}")
+    # Exactly one pause, the page's: none from the refused commands before it.
+    assert len(spans) == 1, spans
+    i, j = spans[0]
+    assert t_refused1 < t[i], "paused before the accepted pause"
+    assert t_pause - 0.1 <= t[i] <= t_pause + 0.3
+    assert t_resume - 0.1 <= t[j - 1] <= t_resume + 0.3
+    # The profile clock ramps to zero (lifecycle.pause_ramp_s = 1 s) and stands still, then runs.
+    held_idx = (t >= t[i] + 1.2) & (t <= t[j - 1]) & paused
+    assert held_idx.sum() > 1000
+    pt = r["profile_t"]
+    assert np.ptp(pt[held_idx]) < 1e-9, np.ptp(pt[held_idx])
+    after = t > t[j - 1] + 1.5
+    assert pt[after].max() > pt[held_idx].max() + 1.0
+    assert pt.max() == pytest.approx(10.0, abs=0.01)   # sine6: the profile still completes
+    assert page.errors == [], page.errors
+
+
+def test_abort_from_the_page_during_a_random_test(page, tmp_path):
+    dep = browser_deployment(tmp_path)
+    run = start_simulate(tmp_path / "run", "--config", str(dep), "--test", str(RANDOM_TEST),
+                         "--out", str(tmp_path / "vib"))
+    open_console(page, run)
+    page.fill("#token", run.token)
+    # Abort once the test is at level: the page has the control PSD against its reference.
+    wait_for(page, "s.vib && s.vib.psd && s.points['psd-x'] > 0", 60, "the running control PSD")
+    v = state(page)
+    assert v["points"]["frf-mag"] > 0 and v["points"]["frf-coh"] > 0, v["points"]
+    assert v["vib"]["psd"]["tol_db"] and v["vib"]["psd"]["abort_db"], v["vib"]["psd"]
+    assert click(page, "abort") == 200
+    text = run.wait(timeout=90)
+    rep = parse_report(text)
+    assert rep["cause"] == "test_abort", text
+    assert rep["clips"] == 0, text
+    tel = run.telemetry()
+    r = tel.records
+    assert tel.meta["cause"] == "test_abort", tel.meta["cause"]
+    assert not ((r["flags"].astype(np.uint64) & CLIPPED) != 0).any(), "a command was clipped by the limiter"
+    names = tel.state_names()
+    home_i = max(k for k, s in enumerate(names) if s == "homing")
+    stop_i = max(k for k, s in enumerate(names) if s == "stopping")
+    home = r["sp_pose"][home_i]
+    off = r["fk_pose"][stop_i] - home
+    print(f"abort: cause test_abort, 0 clipped; pose at the end of stopping minus home "
+          f"{np.round(off[:3] * 1e3, 3)} mm {np.round(off[3:] * 1e3, 3)} mrad")
+    assert np.all(np.abs(off) < 1e-3), off      # settled home within 1 mm / 1 mrad
+    wait_for(page, "s.log > 0", 5, "event log lines")
+    assert page.errors == [], page.errors
+
+
+def never_reading_viewer(url: str) -> socket.socket:
+    """Connects to the stream with a 4 KiB receive buffer and never reads."""
+    host, port = url.removeprefix("http://").split(":")
+    s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    s.connect((host, int(port)))
+    s.sendall(f"GET /api/stream HTTP/1.1\r\nHost: {host}:{port}\r\nAccept: text/event-stream\r\n\r\n".encode())
+    return s
+
+
+def test_ten_viewers_and_a_stalled_one_add_no_overruns(browser, tmp_path):
+    dep = browser_deployment(tmp_path)
+    # The same run twice: no viewer, then ten pages and one socket that never reads.
+    base = start_simulate(tmp_path / "base", "--config", str(dep))
+    rep0 = parse_report(base.wait())
+    assert rep0["cause"] == "profile_end"
+
+    run = start_simulate(tmp_path / "load", "--config", str(dep))
+    stalled = never_reading_viewer(run.url)
+    ctxs = [browser.new_context(viewport={"width": 1200, "height": 900}) for _ in range(10)]
+    pages = [c.new_page() for c in ctxs]
+    for pg in pages:
+        pg.goto(run.url + "/")
+    for pg in pages:
+        wait_for(pg, "s.frame && s.frame.state === 'running' && s.frame.profile_t > 3", 40, "running")
+    rates = [pg.evaluate("() => window.console_state.rate") for pg in pages]
+    f0 = [pg.evaluate("() => [window.console_state.frames, performance.now()]") for pg in pages]
+    time.sleep(4.0)
+    f1 = [pg.evaluate("() => [window.console_state.frames, performance.now()]") for pg in pages]
+    mean_rates = [(b[0] - a[0]) / ((b[1] - a[1]) / 1e3) for a, b in zip(f0, f1)]
+    rep1 = parse_report(run.wait())
+    stalled.close()
+    for c in ctxs:
+        c.close()
+    assert rep1["cause"] == "profile_end"
+    figures = {
+        "no_viewer": {"overruns": rep0["overruns"], "cycles": rep0["cycles"], "jitter_p50_p99_p999_max_us": rep0["jitter_us"]},
+        "ten_viewers_and_a_stalled_one": {"overruns": rep1["overruns"], "cycles": rep1["cycles"],
+                                          "jitter_p50_p99_p999_max_us": rep1["jitter_us"]},
+        "update_rate_per_viewer_min_mean": [round(min(mean_rates), 1), round(float(np.mean(mean_rates)), 1)],
+    }
+    (tmp_path / "viewer-load.json").write_text(json.dumps(figures, indent=1))
+    print("viewer load:", json.dumps(figures))
+    assert min(rates) >= 20.0 and min(mean_rates) >= 20.0, (rates, mean_rates)
+    extra = rep1["overruns"] - rep0["overruns"]
+    assert extra <= 0, f"{extra} extra overruns with ten viewers and a stalled one: {figures}"
