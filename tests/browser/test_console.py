@@ -168,31 +168,56 @@ def test_abort_from_the_page_during_a_random_test(page, tmp_path):
     run = start_simulate(tmp_path / "run", "--config", str(dep), "--test", str(RANDOM_TEST),
                          "--out", str(tmp_path / "vib"))
     open_console(page, run)
+    assert state(page)["info"]["test"]["kind"] == "random"
     page.fill("#token", run.token)
-    # Abort once the test is at level: the page has the control PSD against its reference.
-    wait_for(page, "s.vib && s.vib.psd && s.points['psd-x'] > 0", 60, "the running control PSD")
-    v = state(page)
-    assert v["points"]["frf-mag"] > 0 and v["points"]["frf-coh"] > 0, v["points"]
-    assert v["vib"]["psd"]["tol_db"] and v["vib"]["psd"]["abort_db"], v["vib"]["psd"]
+    # Abort at level: identification (12 frames of 0.512 s) and the first ramp are over by
+    # 12 s of running; the -6 dB step lasts 4 s, then 0 dB for 20 s.
+    wait_for(page, "s.frame.state === 'running' && s.frame.t > 13", 60, "the test at level")
     assert click(page, "abort") == 200
+    t_abort = page_t(page)
     text = run.wait(timeout=90)
     rep = parse_report(text)
-    assert rep["cause"] == "test_abort", text
+    # The operator's abort is the runtime's controlled stop: during a live test it ramps the
+    # drive down (levels.abort_ramp_s) and the run ends with `operator_abort`; `test_abort`
+    # is the test's own abort limits (crates/console/SCHEMA.md, motion::safety::Cause).
+    assert rep["cause"] == "operator_abort", text
+    assert "Completed the schedule" not in text, text
     assert rep["clips"] == 0, text
     tel = run.telemetry()
     r = tel.records
-    assert tel.meta["cause"] == "test_abort", tel.meta["cause"]
+    assert tel.meta["cause"] == "operator_abort", tel.meta["cause"]
     assert not ((r["flags"].astype(np.uint64) & CLIPPED) != 0).any(), "a command was clipped by the limiter"
     names = tel.state_names()
     home_i = max(k for k, s in enumerate(names) if s == "homing")
     stop_i = max(k for k, s in enumerate(names) if s == "stopping")
+    run_end = max(k for k, s in enumerate(names) if s == "running")
     home = r["sp_pose"][home_i]
     off = r["fk_pose"][stop_i] - home
-    print(f"abort: cause test_abort, 0 clipped; pose at the end of stopping minus home "
-          f"{np.round(off[:3] * 1e3, 3)} mm {np.round(off[3:] * 1e3, 3)} mrad")
+    print(f"abort at page t {t_abort:.2f} s: running ended at {r['t'][run_end]:.2f} s, cause operator_abort, "
+          f"0 clipped; pose at the end of stopping minus home {np.round(off[:3] * 1e3, 3)} mm "
+          f"{np.round(off[3:] * 1e3, 3)} mrad")
+    assert t_abort < r["t"][run_end] < t_abort + 3.0   # the abort ramp (1 s) and the rest to home
     assert np.all(np.abs(off) < 1e-3), off      # settled home within 1 mm / 1 mrad
-    wait_for(page, "s.log > 0", 5, "event log lines")
     assert page.errors == [], page.errors
+
+
+def test_vibration_figures_reach_the_page(page, tmp_path):
+    dep = browser_deployment(tmp_path)
+    run = start_simulate(tmp_path / "run", "--config", str(dep), "--test", str(RANDOM_TEST),
+                         "--out", str(tmp_path / "vib"))
+    open_console(page, run)
+    try:
+        wait_for(page, "s.vib && s.vib.psd && s.points['psd-x'] > 0", 40, "the running control PSD")
+        v = state(page)
+        for chart in ["frf-mag", "frf-coh"] + ["psd-" + d for d in DOF]:
+            assert v["points"][chart] > 0, (chart, v["points"])
+        psd = v["vib"]["psd"]
+        assert psd["tol_db"] == [-3.0, 3.0] and psd["abort_db"] == [-6.0, 6.0], psd
+        assert v["vib"]["levels"]["steps"], v["vib"]["levels"]
+        assert page.errors == [], page.errors
+    finally:
+        run.post("abort", token=run.token)
+        run.wait(timeout=90)
 
 
 def never_reading_viewer(url: str) -> socket.socket:

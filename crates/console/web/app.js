@@ -208,7 +208,8 @@ function onNodes(nodes, t) {
       if (!last || last.code !== code) hist.push({ code, t });
     }
     if (hist.length > 20) hist.splice(0, hist.length - 20);
-    const hb = num(n.heartbeat_age) ? `${(n.heartbeat_age * 1e3).toFixed(0)} ms` : (n.heartbeat_age ?? "–");
+    const hb = num(n.heartbeat_age) ? `${(n.heartbeat_age * 1e3).toFixed(0)} ms` +
+      (num(n.stale_cycles) ? ` (${n.stale_cycles} cycles)` : "") : (n.heartbeat_age ?? "–");
     const cells = [name, bus, n.nmt ?? "–", hb, n.drive ?? "–", n.fresh === undefined ? "–" : String(n.fresh),
       codes.length ? codes.map(hex).join(", ") : "none",
       hist.map((h) => `${hex(h.code)}@${num(h.t) ? h.t.toFixed(2) : "?"}s`).join(" ")];
@@ -259,6 +260,9 @@ function onFrame(f) {
   setText("run-t", fmt(f.t, 1, 2), f.t);
   setText("loop-period", num(f.period) ? `${(f.period * 1e6).toFixed(1)} µs` : "–", f.period);
   setText("loop-jitter", num(f.jitter) ? `${(f.jitter * 1e6).toFixed(1)} µs` : "–", f.jitter);
+  setText("loop-jitter-max", num(f.jitter_max) ? `${(f.jitter_max * 1e6).toFixed(1)} µs` : "–", f.jitter_max);
+  setText("tap-dropped", String(f.tap_dropped ?? "–"), f.tap_dropped);
+  setText("events-dropped", String(f.events_dropped ?? "–"), f.events_dropped);
   setText("loop-overruns", String(f.overruns ?? "–"), f.overruns);
   setText("loop-cycles", String(f.cycles ?? "–"), f.cycles);
   setText("clips", String(f.clips ?? "–"), f.clips);
