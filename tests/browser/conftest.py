@@ -106,6 +106,7 @@ def _reader(stream, sink: list[str], banner: threading.Event, run: Run) -> None:
 def start_simulate(out_dir: Path, *args: str, timeout: float = 60.0) -> Run:
     """Starts ``simulate --realtime --console 127.0.0.1:0 --telemetry OUT/telemetry ARGS`` and
     returns once its console line is printed (fails if the process ends first)."""
+    out_dir = out_dir.resolve()
     out_dir.mkdir(parents=True, exist_ok=True)
     cmd = [shaketable_bin(), "simulate", "--realtime", "--console", "127.0.0.1:0",
            "--telemetry", str(out_dir / "telemetry"), *args]
@@ -146,6 +147,16 @@ def parse_report(text: str) -> dict:
     }
 
 
+def long_profile(tmp: Path, seconds: float) -> Path:
+    """The default profile (configs/profiles/sine6.toml) lasting `seconds` instead of 10 s."""
+    src = (ROOT / "configs" / "profiles" / "sine6.toml").read_text()
+    out, n = re.subn(r"^duration = 10\.0", f"duration = {seconds:.1f}", src, flags=re.M)
+    assert n == 1, "configs/profiles/sine6.toml: no `duration = 10.0` line"
+    p = tmp.resolve() / "sine6-long.toml"
+    p.write_text(out)
+    return p
+
+
 def browser_deployment(tmp: Path) -> Path:
     """The default deployment for a shared CI host: the loop on SCHED_FIFO (when the host
     grants it; `require_realtime` stays false) and a 50 ms period watchdog instead of 3 ms, so
@@ -156,7 +167,7 @@ def browser_deployment(tmp: Path) -> Path:
     assert n == 1, "configs/deployment.toml: the commented fifo_priority line moved"
     out, n = re.subn(r"^# max_period_ms = 3.0 .*$", "max_period_ms = 50.0", out, flags=re.M)
     assert n == 1, "configs/deployment.toml: the commented max_period_ms line moved"
-    p = tmp / "deployment-browser.toml"
+    p = tmp.resolve() / "deployment-browser.toml"
     p.write_text(out)
     return p
 
@@ -185,7 +196,14 @@ def page(browser):
     pg.on("pageerror", lambda e: errors.append(f"pageerror: {e}"))
 
     def on_console(m):
-        if m.type == "error" and "favicon" not in (m.location or {}).get("url", ""):
+        url = (m.location or {}).get("url", "")
+        # Chromium logs every 4xx as "Failed to load resource": expected for the favicon the
+        # server does not have and for the commands the tests expect to be refused.
+        # And the stream's reconnect once the run has ended and its server is gone.
+        expected = m.text.startswith("Failed to load resource") and (
+            "favicon" in url or "/api/command/" in url
+            or ("/api/stream" in url and "ERR_CONNECTION_REFUSED" in m.text))
+        if m.type == "error" and not expected:
             errors.append(f"console.{m.type}: {m.text} {m.location}")
 
     pg.on("console", on_console)

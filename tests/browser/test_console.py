@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import ACT, DOF, ROOT, browser_deployment, parse_report, start_simulate, state
+from conftest import ACT, DOF, ROOT, browser_deployment, long_profile, parse_report, start_simulate, state
 
 LIFECYCLE = ["unconfigured", "commissioning", "inactive", "pressurising", "homing", "running",
              "stopping", "depressurised", "finalized", "fault"]
@@ -83,9 +83,12 @@ def test_default_profile_lifecycle_plots_and_tracking_match_the_report(page, tmp
     end = state(page)
     visited = end["states_visited"]
     print(f"states seen on the page: {' → '.join(visited)}")
-    # The lifecycle advances on the page, in the lifecycle's order, through running.
+    # The lifecycle advances on the page, in the lifecycle's order, from running to its end
+    # (the page opens once the console line is printed, about when homing ends; the sine
+    # ends at home, so `stopping` may last less than one frame's 20 ms).
     assert visited == sorted(visited, key=LIFECYCLE.index), visited
-    assert {"homing", "running", "stopping"} <= set(visited), visited
+    assert "running" in visited and {"stopping", "depressurised", "finalized"} & set(visited), visited
+    assert page.inner_text("#cause") == "profile_end"
     # The tracking numbers on the page equal the final report's (both rounded to 0.001).
     assert end["frame"].get("track"), "the frames carry no running-state accumulators (frame.track)"
     for d in DOF:
@@ -104,7 +107,8 @@ def test_default_profile_lifecycle_plots_and_tracking_match_the_report(page, tmp
 
 def test_pause_resume_with_the_token_and_refusals_without(page, tmp_path):
     dep = browser_deployment(tmp_path)
-    run = start_simulate(tmp_path / "run", "--config", str(dep))
+    # sine6 for 25 s: room for the refusals, a 3 s pause and the resume on a busy host.
+    run = start_simulate(tmp_path / "run", "--config", str(dep), "--profile", str(long_profile(tmp_path, 25.0)))
     open_console(page, run)
     wait_for(page, "s.frame.state === 'running' && s.frame.profile_t > 1.5", 30, "running")
     origin = run.url
@@ -159,7 +163,7 @@ def test_pause_resume_with_the_token_and_refusals_without(page, tmp_path):
     assert np.ptp(pt[held_idx]) < 1e-9, np.ptp(pt[held_idx])
     after = t > t[j - 1] + 1.5
     assert pt[after].max() > pt[held_idx].max() + 1.0
-    assert pt.max() == pytest.approx(10.0, abs=0.01)   # sine6: the profile still completes
+    assert pt.max() == pytest.approx(25.0, abs=0.01)   # the profile still completes
     assert page.errors == [], page.errors
 
 

@@ -99,6 +99,24 @@ pub fn frame(f: &Frame, seq: u64, rate_hz: f64, tap_dropped: u64) -> Value {
         },
         "events_dropped": f.events_dropped,
         "tap_dropped": tap_dropped,
+        "track": track(f),
+    })
+}
+
+/// The final report's tracking figures so far, computed from the runtime's own accumulators
+/// exactly as `runtime::report::final_report` does (`sqrt(Σ/n)`, n at least 1), so the page's
+/// numbers are the report's: RMS and peak pose error, RMS reference (m, rad), RMS and peak
+/// actuator length error (m).
+pub fn track(f: &Frame) -> Value {
+    let n = f.track_n.max(1) as f64;
+    let rms = |s: &[f64; 6]| s.map(|x| (x / n).sqrt());
+    json!({
+        "n": f.track_n,
+        "rms": rms(&f.track_sum_sq_pose),
+        "peak": f.track_peak_pose,
+        "ref_rms": rms(&f.track_sum_sq_ref),
+        "len_rms": rms(&f.track_sum_sq_len),
+        "len_peak": f.track_peak_len,
     })
 }
 
@@ -136,5 +154,24 @@ mod tests {
             cause_name(Cause::OperatorAbort.code()),
             Some("operator_abort")
         );
+    }
+
+    #[test]
+    fn track_is_the_final_report_s_rms_and_peak() {
+        let f = Frame {
+            track_n: 4,
+            track_sum_sq_pose: [4.0 * 0.25e-6, 0.0, 0.0, 0.0, 0.0, 16.0],
+            track_peak_pose: [0.0007, 0.0, 0.0, 0.0, 0.0, 3.0],
+            track_sum_sq_len: [0.0, 4.0 * 9e-6, 0.0, 0.0, 0.0, 0.0],
+            ..Frame::default()
+        };
+        let v = track(&f);
+        assert_eq!(v["n"], 4);
+        assert!((v["rms"][0].as_f64().unwrap() - 0.5e-3).abs() < 1e-18);
+        assert!((v["rms"][5].as_f64().unwrap() - 2.0).abs() < 1e-15);
+        assert!((v["len_rms"][1].as_f64().unwrap() - 3e-3).abs() < 1e-18);
+        assert_eq!(v["peak"][0].as_f64(), Some(0.0007));
+        // Before the running state: zeros, not NaN (n counts as 1, as in the report).
+        assert_eq!(track(&Frame::default())["rms"][0].as_f64(), Some(0.0));
     }
 }

@@ -442,7 +442,8 @@ function connect() {
     // The run ended (server gone) or the network dropped: EventSource retries by itself;
     // after a few failures stop and keep the last picture.
     reconnects += 1;
-    if (es.readyState === EventSource.CLOSED || reconnects > 5) {
+    const ended = st.frame && ["depressurised", "finalized"].includes(st.frame.state);
+    if (ended || es.readyState === EventSource.CLOSED || reconnects > 5) {
       es.close();
       setConn("closed (run ended or server gone)");
     } else {
@@ -523,7 +524,7 @@ async function main() {
   } catch (e) { st.errors.push(String(e)); }
   render();
   connect();
-  setInterval(render, 100);
+  setInterval(render, 200);
   window.addEventListener("resize", resize);
   st.ready = true;
 }

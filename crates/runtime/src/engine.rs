@@ -1645,6 +1645,12 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             outputs: self.outputs.0,
             inputs: self.inputs.0,
             events_dropped: self.events_dropped,
+            track_n: self.tracking.n,
+            track_sum_sq_pose: self.tracking.sum_sq_pose,
+            track_peak_pose: self.tracking.peak_pose,
+            track_sum_sq_ref: self.tracking.sum_sq_ref,
+            track_sum_sq_len: self.tracking.sum_sq_len,
+            track_peak_len: self.tracking.peak_len,
             ..Frame::default()
         };
         let mut fresh = 0u8;

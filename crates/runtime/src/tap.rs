@@ -75,6 +75,19 @@ pub struct Frame {
     pub inputs: u8,
     /// Events dropped because the event queue was full.
     pub events_dropped: u64,
+    /// The final report's tracking accumulators so far (`engine::TrackingStats`, running
+    /// state only): cycles counted.
+    pub track_n: u64,
+    /// Σ e² of the platform pose error per coordinate.
+    pub track_sum_sq_pose: [f64; 6],
+    /// Peak |e| of the platform pose error per coordinate.
+    pub track_peak_pose: [f64; 6],
+    /// Σ r² of the set-point about home per coordinate.
+    pub track_sum_sq_ref: [f64; 6],
+    /// Σ e² of the actuator length error per actuator.
+    pub track_sum_sq_len: [f64; 6],
+    /// Peak |e| of the actuator length error per actuator, m.
+    pub track_peak_len: [f64; 6],
 }
 
 impl Default for Frame {
@@ -108,6 +121,12 @@ impl Default for Frame {
             outputs: 0,
             inputs: 0,
             events_dropped: 0,
+            track_n: 0,
+            track_sum_sq_pose: [0.0; 6],
+            track_peak_pose: [0.0; 6],
+            track_sum_sq_ref: [0.0; 6],
+            track_sum_sq_len: [0.0; 6],
+            track_peak_len: [0.0; 6],
         }
     }
 }
