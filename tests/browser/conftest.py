@@ -13,6 +13,7 @@ import importlib.util
 import os
 import re
 import subprocess
+import sys
 import threading
 import time
 import urllib.error
@@ -40,6 +41,7 @@ def load_telemetry_module():
     """python/shaketable/telemetry.py by path (pure Python + NumPy, no extension module)."""
     spec = importlib.util.spec_from_file_location("st_telemetry", ROOT / "python" / "shaketable" / "telemetry.py")
     mod = importlib.util.module_from_spec(spec)
+    sys.modules["st_telemetry"] = mod  # its dataclass looks itself up there
     assert spec.loader is not None
     spec.loader.exec_module(mod)
     return mod

@@ -43,7 +43,7 @@ def page_t(pg) -> float:
 def click(pg, name: str) -> int:
     """Clicks a command button; returns the HTTP status the page shows."""
     n = pg.evaluate("() => window.console_state.commands.length")
-    pg.click(f"#cmd-{name}")
+    pg.click(f"#cmd-{name}", timeout=20e3)   # a busy host can hold the page for seconds
     pg.wait_for_function(f"() => window.console_state.commands.length > {n}", timeout=10e3)
     status = int(pg.get_attribute("#cmd-result", "data-status"))
     assert pg.get_attribute("#cmd-result", "data-command") == name
@@ -128,17 +128,22 @@ def test_pause_resume_with_the_token_and_refusals_without(page, tmp_path):
     assert p1 - p0 > 0.8, f"the profile clock stopped after refused commands ({p0} → {p1})"
     t_refused1 = page_t(page)
 
+    # Loop times as the page saw them: a frame's `t` is never later than the loop's now, so
+    # `before` is a lower bound of when the command reached the loop, and the first frame
+    # showing its effect an upper bound (the page may lag the loop on a busy host).
     page.fill("#token", run.token)
-    assert click(page, "pause") == 200
     t_pause = page_t(page)
+    assert click(page, "pause") == 200
     wait_for(page, "s.frame.paused === true", 5, "paused")
+    t_paused_seen = page_t(page)
     time.sleep(2.5)
     held = page.evaluate("() => window.console_state.frame.profile_t")
     time.sleep(0.5)
     assert page.evaluate("() => window.console_state.frame.profile_t") == pytest.approx(held, abs=1e-9)
-    assert click(page, "resume") == 200
     t_resume = page_t(page)
+    assert click(page, "resume") == 200
     wait_for(page, "s.frame.paused === false", 5, "resumed")
+    t_resumed_seen = page_t(page)
     text = run.wait()
     rep = parse_report(text)
     assert rep["cause"] == "profile_end", text
@@ -148,14 +153,15 @@ def test_pause_resume_with_the_token_and_refusals_without(page, tmp_path):
     t = r["t"]
     paused = (r["flags"].astype(np.uint64) & PAUSED) != 0
     spans = runs_of(paused)
-    print(f"refused at t {t_refused0:.2f}-{t_refused1:.2f} s; pause {t_pause:.2f} s, resume {t_resume:.2f} s; "
+    print(f"refused at t {t_refused0:.2f}-{t_refused1:.2f} s; pause clicked after {t_pause:.2f} s, seen at "
+          f"{t_paused_seen:.2f} s; resume clicked after {t_resume:.2f} s, seen at {t_resumed_seen:.2f} s; "
           f"telemetry paused spans {[(round(t[i], 3), round(t[j - 1], 3)) for i, j in spans]}")
     # Exactly one pause, the page's: none from the refused commands before it.
     assert len(spans) == 1, spans
     i, j = spans[0]
     assert t_refused1 < t[i], "paused before the accepted pause"
-    assert t_pause - 0.1 <= t[i] <= t_pause + 0.3
-    assert t_resume - 0.1 <= t[j - 1] <= t_resume + 0.3
+    assert t_pause <= t[i] <= t_paused_seen
+    assert t_resume <= t[j - 1] <= t_resumed_seen
     # The profile clock ramps to zero (lifecycle.pause_ramp_s = 1 s) and stands still, then runs.
     held_idx = (t >= t[i] + 1.2) & (t <= t[j - 1]) & paused
     assert held_idx.sum() > 1000

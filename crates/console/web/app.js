@@ -15,7 +15,7 @@ const ACT = ["S1", "S2", "S3", "T1", "T2", "T3"];
 const STATES = ["unconfigured", "commissioning", "inactive", "pressurising", "homing",
   "running", "stopping", "depressurised", "finalized", "fault"];
 const COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf"];
-const HISTORY = 600;          // frames kept per time chart (12 s at 50/s)
+const HISTORY = 600;          // frames kept per time chart (12 to 18 s at 50/s)
 const LOG_LINES = 500;        // event log lines kept
 const TOKEN_KEY = "shaketable-operator-token";
 
@@ -33,8 +33,8 @@ const num = (v) => typeof v === "number" && Number.isFinite(v);
 function setText(id, text, value) {
   const el = $(id);
   if (!el) return;
-  el.textContent = text;
-  if (value !== undefined) el.dataset.value = String(value);
+  if (el.textContent !== text) el.textContent = text;
+  if (value !== undefined && el.dataset.value !== String(value)) el.dataset.value = String(value);
 }
 
 function fmt(v, scale, digits) {
@@ -90,7 +90,8 @@ function push(id, x, values) {
     const v = values[i];
     c.data[i + 1].push(num(v) ? v : null);
   }
-  if (c.data[0].length > HISTORY) for (const col of c.data) col.shift();
+  // Trimmed in batches (between HISTORY and 1.5 × HISTORY points kept), not one shift per push.
+  if (c.data[0].length > HISTORY * 1.5) for (const col of c.data) col.splice(0, col.length - HISTORY);
   st.appended[id] += 1;
   c.dirty = true;
 }
@@ -109,6 +110,10 @@ function replace(id, x, columns) {
 }
 
 function render() {
+  if (frameDirty && st.frame) {
+    frameDirty = false;
+    showFrame(st.frame);
+  }
   for (const [id, c] of Object.entries(charts)) {
     if (!c.dirty) continue;
     c.dirty = false;
@@ -191,7 +196,22 @@ function onState(state) {
   el.dataset.state = state;
 }
 
-function onNodes(nodes, t) {
+const emcyCodes = (n) => (Array.isArray(n.emcy) ? n.emcy : (n.emcy ? [n.emcy] : []));
+
+// Every frame: each node's EMCY history (a new code, with the loop time it was first seen).
+function trackEmcy(nodes, t) {
+  if (!Array.isArray(nodes)) return;
+  nodes.forEach((n, i) => {
+    const hist = (st.emcy[n.name ?? String(i)] ||= []);
+    for (const code of emcyCodes(n)) {
+      const last = hist[hist.length - 1];
+      if (!last || last.code !== code) hist.push({ code, t });
+    }
+    if (hist.length > 20) hist.splice(0, hist.length - 20);
+  });
+}
+
+function onNodes(nodes) {
   const tb = $("nodes").tBodies[0];
   if (!Array.isArray(nodes)) return;
   while (tb.rows.length < nodes.length) {
@@ -201,13 +221,8 @@ function onNodes(nodes, t) {
   nodes.forEach((n, i) => {
     const name = n.name ?? String(i);
     const bus = n.bus ?? (st.info && st.info.nodes && st.info.nodes[i] ? st.info.nodes[i].bus : "");
-    const hist = (st.emcy[name] ||= []);
-    const codes = Array.isArray(n.emcy) ? n.emcy : (n.emcy ? [n.emcy] : []);
-    for (const code of codes) {
-      const last = hist[hist.length - 1];
-      if (!last || last.code !== code) hist.push({ code, t });
-    }
-    if (hist.length > 20) hist.splice(0, hist.length - 20);
+    const hist = st.emcy[name] || [];
+    const codes = emcyCodes(n);
     const hb = num(n.heartbeat_age) ? `${(n.heartbeat_age * 1e3).toFixed(0)} ms` +
       (num(n.stale_cycles) ? ` (${n.stale_cycles} cycles)` : "") : (n.heartbeat_age ?? "–");
     const cells = [name, bus, n.nmt ?? "–", hb, n.drive ?? "–", n.fresh === undefined ? "–" : String(n.fresh),
@@ -238,6 +253,8 @@ function onTrack(tr) {
 }
 
 let arrivals = [];
+let lastState = null;
+let frameDirty = false;
 
 function onFrame(f) {
   if (!f || typeof f !== "object") return;
@@ -247,11 +264,34 @@ function onFrame(f) {
   arrivals.push(now);
   while (arrivals.length && now - arrivals[0] > 2000) arrivals.shift();
   if (arrivals.length > 1) st.rate = (arrivals.length - 1) / ((now - arrivals[0]) / 1e3);
+  if (f.state !== lastState) { lastState = f.state; onState(f.state); }
+  trackEmcy(f.nodes, f.t);
+  frameDirty = true;
+  const t = f.t;
+  DOF.forEach((d, i) => {
+    const k = 1e3;
+    const r = f.ref && f.ref[i], m = f.meas && f.meas[i], e = f.err && f.err[i];
+    push("pose-" + d, t, [num(r) ? r * k : null, num(m) ? m * k : null, num(e) ? e * k * 10 : null]);
+  });
+  const col = (a, k) => (Array.isArray(a) ? a.map((v) => (num(v) ? v * k : null)) : []);
+  push("act-len", t, col(f.len, 1e3));
+  push("act-force", t, col(f.force, 1e-3));
+  push("act-pa", t, col(f.pa, 1e-5));
+  push("act-pb", t, col(f.pb, 1e-5));
+  push("act-spool", t, col(f.spool, 1));
+  push("clips", t, [f.clips]);
+  push("loop-period", t, [num(f.period) ? f.period * 1e6 : null]);
+  push("loop-jitter", t, [num(f.jitter) ? f.jitter * 1e6 : null]);
+  push("overruns", t, [f.overruns]);
+}
+
+// The numbers of the latest frame into the DOM: once per render tick, not per frame (at
+// 50 frames/s the DOM writes, not the data, are what a busy host cannot keep up with).
+function showFrame(f) {
   setText("frames", String(st.frames), st.frames);
   setText("update-rate", st.rate.toFixed(1), st.rate);
 
   setText("state", f.state ?? "–");
-  onState(f.state);
   setText("cause", f.cause || "none");
   setText("paused", f.paused ? "yes" : "no", f.paused ? 1 : 0);
   $("paused-box").classList.toggle("on", !!f.paused);
@@ -271,18 +311,14 @@ function onFrame(f) {
     const extra = Object.entries(f.hpu).filter(([k]) => k !== "stage").map(([k, v]) => `${k} ${v}`);
     setText("hpu-extra", extra.join(" · "));
   }
-  onNodes(f.nodes, f.t);
+  onNodes(f.nodes);
 
-  const t = f.t;
   DOF.forEach((d, i) => {
-    const k = 1e3;
     const r = f.ref && f.ref[i], m = f.meas && f.meas[i], e = f.err && f.err[i];
-    setText(`ref-${d}`, fmt(r, k, 3), r);
-    setText(`meas-${d}`, fmt(m, k, 3), m);
-    setText(`err-${d}`, fmt(e, k, 3), e);
-    push("pose-" + d, t, [num(r) ? r * k : null, num(m) ? m * k : null, num(e) ? e * k * 10 : null]);
+    setText(`ref-${d}`, fmt(r, 1e3, 3), r);
+    setText(`meas-${d}`, fmt(m, 1e3, 3), m);
+    setText(`err-${d}`, fmt(e, 1e3, 3), e);
   });
-  const col = (a, k) => (Array.isArray(a) ? a.map((v) => (num(v) ? v * k : null)) : []);
   ACT.forEach((a, i) => {
     setText(`len-${a}`, fmt(f.len && f.len[i], 1e3, 2), f.len && f.len[i]);
     setText(`force-${a}`, fmt(f.force && f.force[i], 1e-3, 2), f.force && f.force[i]);
@@ -290,15 +326,6 @@ function onFrame(f) {
     setText(`pb-${a}`, fmt(f.pb && f.pb[i], 1e-5, 1), f.pb && f.pb[i]);
     setText(`spool-${a}`, fmt(f.spool && f.spool[i], 1, 3), f.spool && f.spool[i]);
   });
-  push("act-len", t, col(f.len, 1e3));
-  push("act-force", t, col(f.force, 1e-3));
-  push("act-pa", t, col(f.pa, 1e-5));
-  push("act-pb", t, col(f.pb, 1e-5));
-  push("act-spool", t, col(f.spool, 1));
-  push("clips", t, [f.clips]);
-  push("loop-period", t, [num(f.period) ? f.period * 1e6 : null]);
-  push("loop-jitter", t, [num(f.jitter) ? f.jitter * 1e6 : null]);
-  push("overruns", t, [f.overruns]);
   onTrack(f.track);
 }
 
