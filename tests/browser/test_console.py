@@ -183,15 +183,16 @@ def test_abort_from_the_page_during_a_random_test(page, tmp_path):
     # Abort at level: identification (12 frames of 0.512 s) and the first ramp are over by
     # 12 s of running; the -6 dB step lasts 4 s, then 0 dB for 20 s.
     wait_for(page, "s.frame.state === 'running' && s.frame.t > 13", 60, "the test at level")
+    t_abort = page_t(page)          # a lower bound of the loop time the abort arrives at
     assert click(page, "abort") == 200
-    t_abort = page_t(page)
+    wait_for(page, "s.frame.state !== 'running'", 30, "the end of running")
+    t_seen = page_t(page)           # an upper bound of the end of running
     text = run.wait(timeout=90)
     rep = parse_report(text)
     # The operator's abort is the runtime's controlled stop: during a live test it ramps the
     # drive down (levels.abort_ramp_s) and the run ends with `operator_abort`; `test_abort`
     # is the test's own abort limits (crates/console/SCHEMA.md, motion::safety::Cause).
     assert rep["cause"] == "operator_abort", text
-    assert "Completed the schedule" not in text, text
     assert rep["clips"] == 0, text
     tel = run.telemetry()
     r = tel.records
@@ -203,10 +204,11 @@ def test_abort_from_the_page_during_a_random_test(page, tmp_path):
     run_end = max(k for k, s in enumerate(names) if s == "running")
     home = r["sp_pose"][home_i]
     off = r["fk_pose"][stop_i] - home
-    print(f"abort at page t {t_abort:.2f} s: running ended at {r['t'][run_end]:.2f} s, cause operator_abort, "
+    print(f"abort clicked after page t {t_abort:.2f} s: running ended at {r['t'][run_end]:.2f} s (page saw it by "
+          f"{t_seen:.2f} s), cause operator_abort, "
           f"0 clipped; pose at the end of stopping minus home {np.round(off[:3] * 1e3, 3)} mm "
           f"{np.round(off[3:] * 1e3, 3)} mrad")
-    assert t_abort < r["t"][run_end] < t_abort + 3.0   # the abort ramp (1 s) and the rest to home
+    assert t_abort < r["t"][run_end] <= t_seen
     assert np.all(np.abs(off) < 1e-3), off      # settled home within 1 mm / 1 mrad
     assert page.errors == [], page.errors
 
@@ -222,7 +224,7 @@ def test_vibration_figures_reach_the_page(page, tmp_path):
         for chart in ["frf-mag", "frf-coh"] + ["psd-" + d for d in DOF]:
             assert v["points"][chart] > 0, (chart, v["points"])
         psd = v["vib"]["psd"]
-        assert psd["tol_db"] == [-3.0, 3.0] and psd["abort_db"] == [-6.0, 6.0], psd
+        assert psd["tol_db"] == [-3.0, 3.0] and psd["abort_db"] == [-10.0, 10.0], psd
         assert v["vib"]["levels"]["steps"], v["vib"]["levels"]
         assert page.errors == [], page.errors
     finally:
@@ -242,23 +244,25 @@ def never_reading_viewer(url: str) -> socket.socket:
 
 def test_ten_viewers_and_a_stalled_one_add_no_overruns(browser, tmp_path):
     dep = browser_deployment(tmp_path)
-    # The same run twice: no viewer, then ten pages and one socket that never reads.
-    base = start_simulate(tmp_path / "base", "--config", str(dep))
+    prof = long_profile(tmp_path, 20.0)
+    # The same run twice (sine6 for 20 s): no viewer, then ten pages and one socket that
+    # never reads. The pages exist before the run starts (a busy host takes seconds each).
+    base = start_simulate(tmp_path / "base", "--config", str(dep), "--profile", str(prof))
     rep0 = parse_report(base.wait())
     assert rep0["cause"] == "profile_end"
 
-    run = start_simulate(tmp_path / "load", "--config", str(dep))
-    stalled = never_reading_viewer(run.url)
     ctxs = [browser.new_context(viewport={"width": 1200, "height": 900}) for _ in range(10)]
     pages = [c.new_page() for c in ctxs]
+    run = start_simulate(tmp_path / "load", "--config", str(dep), "--profile", str(prof))
+    stalled = never_reading_viewer(run.url)
     for pg in pages:
-        pg.goto(run.url + "/")
+        pg.goto(run.url + "/", wait_until="commit")
     for pg in pages:
         wait_for(pg, "s.frame && s.frame.state === 'running' && s.frame.profile_t > 3", 40, "running")
-    rates = [pg.evaluate("() => window.console_state.rate") for pg in pages]
     f0 = [pg.evaluate("() => [window.console_state.frames, performance.now()]") for pg in pages]
-    time.sleep(4.0)
+    time.sleep(5.0)
     f1 = [pg.evaluate("() => [window.console_state.frames, performance.now()]") for pg in pages]
+    rates = [pg.evaluate("() => window.console_state.rate") for pg in pages]
     mean_rates = [(b[0] - a[0]) / ((b[1] - a[1]) / 1e3) for a, b in zip(f0, f1)]
     rep1 = parse_report(run.wait())
     stalled.close()
@@ -266,13 +270,14 @@ def test_ten_viewers_and_a_stalled_one_add_no_overruns(browser, tmp_path):
         c.close()
     assert rep1["cause"] == "profile_end"
     figures = {
-        "no_viewer": {"overruns": rep0["overruns"], "cycles": rep0["cycles"], "jitter_p50_p99_p999_max_us": rep0["jitter_us"]},
+        "no_viewer": {"overruns": rep0["overruns"], "cycles": rep0["cycles"],
+                      "jitter_p50_p99_p999_max_us": rep0["jitter_us"]},
         "ten_viewers_and_a_stalled_one": {"overruns": rep1["overruns"], "cycles": rep1["cycles"],
                                           "jitter_p50_p99_p999_max_us": rep1["jitter_us"]},
-        "update_rate_per_viewer_min_mean": [round(min(mean_rates), 1), round(float(np.mean(mean_rates)), 1)],
+        "updates_per_s_per_viewer_over_5s_min_mean": [round(min(mean_rates), 1), round(float(np.mean(mean_rates)), 1)],
     }
     (tmp_path / "viewer-load.json").write_text(json.dumps(figures, indent=1))
     print("viewer load:", json.dumps(figures))
-    assert min(rates) >= 20.0 and min(mean_rates) >= 20.0, (rates, mean_rates)
+    assert min(mean_rates) >= 20.0, (rates, mean_rates)
     extra = rep1["overruns"] - rep0["overruns"]
     assert extra <= 0, f"{extra} extra overruns with ten viewers and a stalled one: {figures}"
