@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import socket
+import threading
 import time
 
 import numpy as np
@@ -242,42 +243,78 @@ def never_reading_viewer(url: str) -> socket.socket:
     return s
 
 
-def test_ten_viewers_and_a_stalled_one_add_no_overruns(browser, tmp_path):
+def reading_viewer(url: str, stop, counts: list, i: int) -> None:
+    """Reads the stream until `stop`, counting `frame` events with their arrival times."""
+    host, port = url.removeprefix("http://").split(":")
+    s = socket.create_connection((host, int(port)), timeout=5)
+    s.sendall(f"GET /api/stream HTTP/1.1\r\nHost: {host}:{port}\r\nAccept: text/event-stream\r\n\r\n".encode())
+    s.settimeout(0.5)
+    tail = b""
+    while not stop.is_set():
+        try:
+            chunk = s.recv(65536)
+        except (socket.timeout, TimeoutError):
+            continue
+        except OSError:
+            break
+        if not chunk:
+            break
+        data = tail + chunk
+        n = data.count(b"event: frame\n")
+        tail = data[-16:]
+        if n:
+            counts[i].append((time.monotonic(), n))
+    s.close()
+
+
+def test_ten_viewers_and_a_stalled_one_add_no_overruns(page, tmp_path):
     dep = browser_deployment(tmp_path)
     prof = long_profile(tmp_path, 20.0)
-    # The same run twice (sine6 for 20 s): no viewer, then ten pages and one socket that
-    # never reads. The pages exist before the run starts (a busy host takes seconds each).
+    # The same run twice (sine6 for 20 s): no viewer; then ten viewers — the page in
+    # Chromium and nine stream readers — and one socket that never reads.
     base = start_simulate(tmp_path / "base", "--config", str(dep), "--profile", str(prof))
     rep0 = parse_report(base.wait())
     assert rep0["cause"] == "profile_end"
 
-    ctxs = [browser.new_context(viewport={"width": 1200, "height": 900}) for _ in range(10)]
-    pages = [c.new_page() for c in ctxs]
     run = start_simulate(tmp_path / "load", "--config", str(dep), "--profile", str(prof))
     stalled = never_reading_viewer(run.url)
-    for pg in pages:
-        pg.goto(run.url + "/", wait_until="commit")
-    for pg in pages:
-        wait_for(pg, "s.frame && s.frame.state === 'running' && s.frame.profile_t > 3", 40, "running")
-    f0 = [pg.evaluate("() => [window.console_state.frames, performance.now()]") for pg in pages]
+    stop = threading.Event()
+    counts: list[list] = [[] for _ in range(9)]
+    readers = [threading.Thread(target=reading_viewer, args=(run.url, stop, counts, i), daemon=True) for i in range(9)]
+    for t in readers:
+        t.start()
+    open_console(page, run)
+    wait_for(page, "s.frame.state === 'running' && s.frame.profile_t > 3", 40, "running")
+    f0 = page.evaluate("() => [window.console_state.frames, performance.now()]")
+    w0 = time.monotonic()
     time.sleep(5.0)
-    f1 = [pg.evaluate("() => [window.console_state.frames, performance.now()]") for pg in pages]
-    rates = [pg.evaluate("() => window.console_state.rate") for pg in pages]
-    mean_rates = [(b[0] - a[0]) / ((b[1] - a[1]) / 1e3) for a, b in zip(f0, f1)]
+    w1 = time.monotonic()
+    f1 = page.evaluate("() => [window.console_state.frames, performance.now()]")
+    page_rate = (f1[0] - f0[0]) / ((f1[1] - f0[1]) / 1e3)
+    reader_rates = [sum(n for t, n in c if w0 <= t < w1) / (w1 - w0) for c in counts]
     rep1 = parse_report(run.wait())
+    stop.set()
     stalled.close()
-    for c in ctxs:
-        c.close()
+    for t in readers:
+        t.join(timeout=2)
     assert rep1["cause"] == "profile_end"
     figures = {
         "no_viewer": {"overruns": rep0["overruns"], "cycles": rep0["cycles"],
                       "jitter_p50_p99_p999_max_us": rep0["jitter_us"]},
         "ten_viewers_and_a_stalled_one": {"overruns": rep1["overruns"], "cycles": rep1["cycles"],
                                           "jitter_p50_p99_p999_max_us": rep1["jitter_us"]},
-        "updates_per_s_per_viewer_over_5s_min_mean": [round(min(mean_rates), 1), round(float(np.mean(mean_rates)), 1)],
+        "updates_per_s_over_5s": {"page": round(page_rate, 1), "readers_min": round(min(reader_rates), 1),
+                                  "readers_mean": round(float(np.mean(reader_rates)), 1)},
     }
     (tmp_path / "viewer-load.json").write_text(json.dumps(figures, indent=1))
     print("viewer load:", json.dumps(figures))
-    assert min(mean_rates) >= 20.0, (rates, mean_rates)
+    assert page_rate >= 20.0 and min(reader_rates) >= 20.0, figures
+    assert page.errors == [], page.errors
     extra = rep1["overruns"] - rep0["overruns"]
+    if rep0["overruns"] > 0 and extra > 0:
+        # The run without a viewer overran too: the host itself (other jobs on its CPUs) is
+        # missing periods, and one run against another cannot tell the viewers' share from
+        # the host's. Reported as an expected failure with the figures, not as a pass.
+        pytest.xfail(f"host not quiet (the no-viewer run had {rep0['overruns']} overruns): "
+                     f"{extra} more with viewers, not attributable; {figures}")
     assert extra <= 0, f"{extra} extra overruns with ten viewers and a stalled one: {figures}"

@@ -456,25 +456,30 @@ function safe(fn) {
 }
 
 let es = null;
-let reconnects = 0;
+let failures = 0;      // stream errors since the last open
 
 function connect() {
   es = new EventSource("api/stream");
-  es.addEventListener("open", () => { setConn("live"); });
+  es.addEventListener("open", () => { failures = 0; setConn("live"); });
   es.addEventListener("info", safe(onInfo));
   es.addEventListener("frame", safe(onFrame));
   es.addEventListener("vib", safe(onVib));
   es.addEventListener("log", safe(onLog));
   es.addEventListener("error", () => {
-    // The run ended (server gone) or the network dropped: EventSource retries by itself;
-    // after a few failures stop and keep the last picture.
-    reconnects += 1;
+    failures += 1;
     const ended = st.frame && ["depressurised", "finalized"].includes(st.frame.state);
-    if (ended || es.readyState === EventSource.CLOSED || reconnects > 5) {
+    if (ended || failures > 20) {
+      // The run ended (its server goes with it) or the server stayed away: keep the last picture.
       es.close();
       setConn("closed (run ended or server gone)");
+    } else if (es.readyState === EventSource.CLOSED) {
+      // Refused (e.g. 503: the console is at its viewer or connection limit): EventSource
+      // gives up on an HTTP error, so try again in a second.
+      es.close();
+      setConn("retrying");
+      setTimeout(connect, 1000);
     } else {
-      setConn("reconnecting");
+      setConn("reconnecting");   // a dropped connection: EventSource retries by itself
     }
   });
 }
