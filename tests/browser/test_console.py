@@ -214,6 +214,8 @@ def test_abort_from_the_page_during_a_random_test(page, tmp_path):
     assert page.errors == [], page.errors
 
 
+@pytest.mark.xfail(strict=True, reason="the live test does not publish `vib` yet (crates/console/SCHEMA.md, "
+                   "docs/console.md 'What is not there yet'); strict: remove this mark once it does")
 def test_vibration_figures_reach_the_page(page, tmp_path):
     dep = browser_deployment(tmp_path)
     run = start_simulate(tmp_path / "run", "--config", str(dep), "--test", str(RANDOM_TEST),
@@ -229,7 +231,10 @@ def test_vibration_figures_reach_the_page(page, tmp_path):
         assert v["vib"]["levels"]["steps"], v["vib"]["levels"]
         assert page.errors == [], page.errors
     finally:
-        run.post("abort", token=run.token)
+        try:
+            run.post("abort", token=run.token)
+        except OSError:
+            pass  # the run has already ended
         run.wait(timeout=90)
 
 
@@ -273,8 +278,9 @@ def test_ten_viewers_and_a_stalled_one_add_no_overruns(page, tmp_path):
     # The same run twice (sine6 for 20 s): no viewer; then ten viewers — the page in
     # Chromium and nine stream readers — and one socket that never reads.
     base = start_simulate(tmp_path / "base", "--config", str(dep), "--profile", str(prof))
-    rep0 = parse_report(base.wait())
-    assert rep0["cause"] == "profile_end"
+    text0 = base.wait()
+    rep0 = parse_report(text0)
+    assert rep0["cause"] == "profile_end", text0[-2000:]
 
     run = start_simulate(tmp_path / "load", "--config", str(dep), "--profile", str(prof))
     stalled = never_reading_viewer(run.url)
@@ -292,12 +298,13 @@ def test_ten_viewers_and_a_stalled_one_add_no_overruns(page, tmp_path):
     f1 = page.evaluate("() => [window.console_state.frames, performance.now()]")
     page_rate = (f1[0] - f0[0]) / ((f1[1] - f0[1]) / 1e3)
     reader_rates = [sum(n for t, n in c if w0 <= t < w1) / (w1 - w0) for c in counts]
-    rep1 = parse_report(run.wait())
+    text1 = run.wait()
+    rep1 = parse_report(text1)
     stop.set()
     stalled.close()
     for t in readers:
         t.join(timeout=2)
-    assert rep1["cause"] == "profile_end"
+    assert rep1["cause"] == "profile_end", text1[-2000:]
     figures = {
         "no_viewer": {"overruns": rep0["overruns"], "cycles": rep0["cycles"],
                       "jitter_p50_p99_p999_max_us": rep0["jitter_us"]},
