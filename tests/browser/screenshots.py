@@ -1,6 +1,6 @@
 """Takes docs/console.png: the console of a live `simulate --realtime` vibration test
-(tests/browser/console-random.toml) once the running control PSD is on the page, then aborts
-the test from the page's own controls.
+(tests/browser/console-random.toml) at level, then aborts the test from the page's own
+controls.
 
     SHAKETABLE_BIN=target/debug/shaketable .venv-browser/bin/python tests/browser/screenshots.py [--out docs]
 """
@@ -32,8 +32,10 @@ def main() -> None:
         b = p.chromium.launch(executable_path=CHROMIUM, headless=True)
         pg = b.new_page(viewport={"width": 1400, "height": 1000})
         pg.goto(run.url + "/")
-        pg.wait_for_function("() => { const s = window.console_state; return s && s.vib && s.vib.psd"
-                             " && s.points['psd-x'] > 0 && s.points['pose-x'] > 300; }", timeout=90e3)
+        # At level (the running control PSD too, once the live test publishes `vib`).
+        pg.wait_for_function("() => { const s = window.console_state; return s && s.frame"
+                             " && s.frame.state === 'running' && s.frame.t > 14 && s.points['pose-x'] > 300"
+                             " && (!s.vib || s.points['psd-x'] > 0); }", timeout=90e3)
         time.sleep(1.0)
         pg.fill("#token", run.token)
         a.out.mkdir(parents=True, exist_ok=True)

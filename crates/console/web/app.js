@@ -133,7 +133,7 @@ function buildLiveCharts() {
   const pose = $("charts-pose");
   DOF.forEach((d, i) => {
     const u = i < 3 ? "mm" : "mrad";
-    makeChart("pose-" + d, pose, `${d}: reference, measured, error (${u})`, [
+    makeChart("pose-" + d, pose, `${d}: reference, measured (about the first reference), error ×10 (${u})`, [
       { label: "reference", stroke: "#888", dash: [5, 3] },
       { label: "measured", stroke: COLORS[0] },
       { label: "error ×10", stroke: COLORS[1] },
@@ -220,7 +220,7 @@ function onNodes(nodes) {
   }
   nodes.forEach((n, i) => {
     const name = n.name ?? String(i);
-    const bus = n.bus ?? (st.info && st.info.nodes && st.info.nodes[i] ? st.info.nodes[i].bus : "");
+    const bus = n.bus ?? (st.info && st.info.nodes && st.info.nodes[i] && st.info.nodes[i].bus) ?? "–";
     const hist = st.emcy[name] || [];
     const codes = emcyCodes(n);
     const hb = num(n.heartbeat_age) ? `${(n.heartbeat_age * 1e3).toFixed(0)} ms` +
@@ -254,6 +254,7 @@ function onTrack(tr) {
 
 let arrivals = [];
 let lastState = null;
+const poseOrigin = [null, null, null, null, null, null];
 let frameDirty = false;
 
 function onFrame(f) {
@@ -271,7 +272,10 @@ function onFrame(f) {
   DOF.forEach((d, i) => {
     const k = 1e3;
     const r = f.ref && f.ref[i], m = f.meas && f.meas[i], e = f.err && f.err[i];
-    push("pose-" + d, t, [num(r) ? r * k : null, num(m) ? m * k : null, num(e) ? e * k * 10 : null]);
+    // About the first reference the page saw (z sits at the home height, metres up).
+    if (poseOrigin[i] === null && num(r)) poseOrigin[i] = r;
+    const o = poseOrigin[i] ?? 0;
+    push("pose-" + d, t, [num(r) ? (r - o) * k : null, num(m) ? (m - o) * k : null, num(e) ? e * k * 10 : null]);
   });
   const col = (a, k) => (Array.isArray(a) ? a.map((v) => (num(v) ? v * k : null)) : []);
   push("act-len", t, col(f.len, 1e3));
