@@ -264,7 +264,7 @@ where
     )?;
     // The test controller's thread starts before the loop thread takes its real-time
     // settings, so it keeps normal scheduling and runs beside the loop, not on its core.
-    let (source, test) = what.start(&base)?;
+    let (source, test) = what.start(&base, live.as_ref().map(|l| l.vib.clone()))?;
 
     crate::setup::apply_realtime(&dep.loop_)?;
 

@@ -545,11 +545,21 @@ impl Setup {
 
 impl What {
     /// The runtime's source: the profile, or the test with its controller thread started.
-    pub(crate) fn start(self, base: &Base) -> Result<(Source, Option<RunningTest>), Error> {
+    /// `board`: the console's board for a test's live figures (`None`: no console, nothing
+    /// published).
+    pub(crate) fn start(
+        self,
+        base: &Base,
+        board: Option<std::sync::Arc<shaketable_runtime::tap::VibBoard>>,
+    ) -> Result<(Source, Option<RunningTest>), Error> {
         match self {
             What::Profile(traj) => Ok((Source::Profile(traj), None)),
             What::Test(t) => {
-                let (src, run) = t.start(base.rate_hz(), base.specimen_channels(), base.home())?;
+                let (src, run) = t.with_board(board).start(
+                    base.rate_hz(),
+                    base.specimen_channels(),
+                    base.home(),
+                )?;
                 Ok((Source::Test(Box::new(src)), Some(run)))
             }
         }

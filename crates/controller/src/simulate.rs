@@ -212,7 +212,7 @@ where
     )?;
     // On the simulated clock the loop waits for a test's controller (deterministic); paced
     // on the real clock it runs as on hardware.
-    let (source, test) = what.start(&base)?;
+    let (source, test) = what.start(&base, live.as_ref().map(|l| l.vib.clone()))?;
     let mut rt = Runtime::new(cfg, base.table, controller, source).with_events(ev_tx);
     // With a console the events are drained while the loop runs (into its event log);
     // without, once the loop has ended, as before.

@@ -245,3 +245,213 @@ fn simulate_with_a_console_streams_the_run_and_obeys_pause_and_resume_with_the_t
     assert!(err.contains("command resume from 127.0.0.1:"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A CI-sized flat random on all six DOFs at the default 1 kHz loop (the browser stage's
+/// console-random.toml with shorter levels): 3 s at −6 dB, 8 s at 0 dB.
+const RANDOM_TEST: &str = r#"
+schema_version = 1
+name = "console-vib"
+type = "random"
+[identification]
+frame = 512
+band = [1.5, 80.0]
+translation_psd_g2 = 1.25e-4
+rotation_psd = 3.1e-3
+averages = 12
+[levels]
+steps = [[-6.0, 3.0], [0.0, 8.0]]
+ramp_s = 0.5
+abort_ramp_s = 1.0
+[random]
+frame = 512
+band = [4.0, 40.0]
+averaging_frames = 8
+equalisation_gain = 0.5
+smoothing_lines = 2
+settle_frames = 4
+[random.tolerance]
+warning_db = 3.0
+abort_db = 10.0
+abort_lines_fraction = 0.1
+rms_abort_db = 6.0
+[[random.reference]]
+dof = "x"
+psd = [[4.0, 0.002], [40.0, 0.002]]
+[[random.reference]]
+dof = "y"
+psd = [[4.0, 0.002], [40.0, 0.002]]
+[[random.reference]]
+dof = "z"
+psd = [[4.0, 0.002], [40.0, 0.002]]
+[[random.reference]]
+dof = "roll"
+psd = [[4.0, 0.05], [40.0, 0.05]]
+[[random.reference]]
+dof = "pitch"
+psd = [[4.0, 0.05], [40.0, 0.05]]
+[[random.reference]]
+dof = "yaw"
+psd = [[4.0, 0.05], [40.0, 0.05]]
+"#;
+
+fn f64s(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap_or_else(|| panic!("not an array: {v}"))
+        .iter()
+        .map(|x| x.as_f64().unwrap_or(f64::NAN))
+        .collect()
+}
+
+#[test]
+fn a_live_random_test_publishes_its_frf_psd_against_the_bands_and_levels_on_the_console() {
+    let dir = std::env::temp_dir().join(format!("st-console-vib-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let test = dir.join("console-vib.toml");
+    std::fs::write(&test, RANDOM_TEST).unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_shaketable"))
+        .args(["simulate", "--console", "127.0.0.1:0", "--telemetry"])
+        .arg(dir.join("telemetry"))
+        .arg("--test")
+        .arg(&test)
+        .arg("--out")
+        .arg(dir.join("out"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut err = BufReader::new(child.stderr.take().unwrap());
+    let mut banner = String::new();
+    loop {
+        banner.clear();
+        assert!(err.read_line(&mut banner).unwrap() > 0, "no console line");
+        if banner.starts_with("console: ") {
+            break;
+        }
+    }
+    let stderr_rest = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = err.read_to_string(&mut s);
+        s
+    });
+    let rest = banner.trim().strip_prefix("console: http://").unwrap();
+    let addr: SocketAddr = rest.split_once('/').unwrap().0.parse().unwrap();
+    let info: Value = serde_json::from_str(&get(addr, "/api/info")).unwrap();
+    assert_eq!(info["test"]["kind"], "random");
+
+    // Snapshots every 0.25 s until the run ends (the server goes with it).
+    let mut frf = Value::Null;
+    let mut at_level = Value::Null;
+    let mut steps_seen = Vec::<i64>::new();
+    let mut published = 0;
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_secs(180) {
+        let Ok(mut s) = TcpStream::connect(addr) else {
+            break;
+        };
+        let _ = s.set_read_timeout(Some(Duration::from_secs(5)));
+        if s.write_all(format!("GET /api/snapshot HTTP/1.1\r\nHost: {addr}\r\n\r\n").as_bytes())
+            .is_err()
+        {
+            break;
+        }
+        let mut out = String::new();
+        let _ = s.read_to_string(&mut out);
+        let Some(body) = out.split_once("\r\n\r\n").map(|b| b.1) else {
+            break;
+        };
+        let Ok(snap) = serde_json::from_str::<Value>(body) else {
+            break;
+        };
+        let vib = &snap["vib"];
+        if !vib.is_null() {
+            published += 1;
+            assert_eq!(vib["kind"], "random");
+            if !vib["frf"].is_null() {
+                frf = vib["frf"].clone();
+            }
+            if let Some(c) = vib["levels"]["current"].as_i64() {
+                if steps_seen.last() != Some(&c) {
+                    steps_seen.push(c);
+                }
+            }
+            let p = &vib["psd"];
+            if p["level_db"] == 0.0 && p["checked"] == true {
+                at_level = vib.clone();
+            }
+        }
+        std::thread::sleep(Duration::from_millis(250));
+    }
+    let status = child.wait().unwrap();
+    let mut out = String::new();
+    child
+        .stdout
+        .take()
+        .unwrap()
+        .read_to_string(&mut out)
+        .unwrap();
+    let err = stderr_rest.join().unwrap();
+    assert!(status.success(), "{out}\n{err}");
+    println!("{published} snapshots with vib; level steps seen {steps_seen:?}");
+
+    // The identified FRF: 1.95 Hz lines over the identification band 1.5–80 Hz, each
+    // diagonal magnitude finite and positive, coherence within [0, 1].
+    let f = f64s(&frf["f"]);
+    assert_eq!(f.len(), 40, "{frf}");
+    assert!(f[0] >= 1.5 && f[39] <= 80.0);
+    for d in 0..6 {
+        let m = f64s(&frf["mag"][d]);
+        let c = f64s(&frf["coh"][d]);
+        assert_eq!((m.len(), c.len()), (40, 40));
+        assert!(
+            m.iter().all(|v| v.is_finite() && *v > 0.0),
+            "dof {d}: {m:?}"
+        );
+        assert!(
+            c.iter().all(|v| (0.0..=1.0 + 1e-9).contains(v)),
+            "dof {d}: {c:?}"
+        );
+    }
+
+    // The running PSD at full level, checked: the reference as the file gives it (g²/Hz,
+    // (rad/s²)²/Hz), the control finite and inside the file's ±10 dB abort band on every
+    // line of 4–40 Hz.
+    assert!(
+        !at_level.is_null(),
+        "no checked frame at full level was published"
+    );
+    let p = &at_level["psd"];
+    assert_eq!(p["tol_db"], serde_json::json!([-3.0, 3.0]));
+    assert_eq!(p["abort_db"], serde_json::json!([-10.0, 10.0]));
+    let pf = f64s(&p["f"]);
+    assert_eq!(pf.len(), 19);
+    assert!(pf[0] >= 4.0 && pf[18] <= 40.0);
+    let mut worst = 0.0f64;
+    for d in 0..6 {
+        let want = if d < 3 { 0.002 } else { 0.05 };
+        let r = f64s(&p["reference"][d]);
+        let c = f64s(&p["control"][d]);
+        assert_eq!((r.len(), c.len()), (19, 19));
+        for i in 0..19 {
+            assert!(
+                (r[i] / want - 1.0).abs() < 1e-9,
+                "dof {d} line {i}: {}",
+                r[i]
+            );
+            assert!(c[i].is_finite() && c[i] > 0.0, "dof {d} line {i}: {}", c[i]);
+            let db = 10.0 * (c[i] / r[i]).log10();
+            worst = worst.max(db.abs());
+            assert!(db.abs() <= 10.0, "dof {d} at {} Hz: {db:.2} dB", pf[i]);
+        }
+    }
+    println!("worst line deviation at full level: {worst:.2} dB");
+    assert!(p["pairs"].is_null(), "no pairs in this file");
+    let l = &at_level["levels"];
+    assert_eq!(l["steps"], serde_json::json!([[-6.0, 3.0], [0.0, 8.0]]));
+    assert_eq!(l["current"], 1);
+    assert!(
+        steps_seen.contains(&0) && steps_seen.contains(&1),
+        "{steps_seen:?}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

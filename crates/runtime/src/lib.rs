@@ -25,5 +25,6 @@ pub mod standard;
 pub mod tap;
 pub mod telemetry;
 pub mod timing;
+pub mod vibwatch;
 
 pub use error::Error;

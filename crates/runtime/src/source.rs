@@ -16,10 +16,12 @@ use shaketable_motion::safety::Cause;
 use shaketable_vibration::frf::Frf;
 use shaketable_vibration::online::{Link, LiveSource, StreamRig};
 use shaketable_vibration::rig::{RigFault, DRIVE_CORNER_HZ};
-use shaketable_vibration::sequence::{self, Ended, SpecRun, Writer};
+use shaketable_vibration::sequence::{self, Ended, NoObserver, Observer, SpecRun, Writer};
 use shaketable_vibration::spec::{self, TestKind, TestSpec};
 
 use crate::error::Error;
+use crate::tap::VibBoard;
+use crate::vibwatch::VibWatch;
 
 /// A profile or a live vibration test.
 pub enum Source {
@@ -91,6 +93,8 @@ pub struct PreparedTest {
     out: PathBuf,
     /// What writes the report files.
     writer: Writer,
+    /// The console's board for the live figures, if a console runs.
+    board: Option<Arc<VibBoard>>,
 }
 
 impl PreparedTest {
@@ -133,7 +137,15 @@ impl PreparedTest {
             frf,
             out: o.out.clone(),
             writer: o.writer,
+            board: None,
         })
+    }
+
+    /// Publishes the test's figures (FRF, PSD against its bands, levels, sine amplitude,
+    /// replication errors) on `board` as it runs ([`VibWatch`]); without it nothing is.
+    pub fn with_board(mut self, board: Option<Arc<VibBoard>>) -> Self {
+        self.board = board;
+        self
     }
 
     /// A generous estimate of the test's length at `rate`, s (progress and the simulated
@@ -187,7 +199,16 @@ impl PreparedTest {
         let w = link.clone();
         let handle = std::thread::Builder::new()
             .name("vibration-test".into())
-            .spawn(move || worker(&self.spec, self.frf.as_ref(), &self.out, self.writer, &w))
+            .spawn(move || {
+                worker(
+                    &self.spec,
+                    self.frf.as_ref(),
+                    &self.out,
+                    self.writer,
+                    &w,
+                    self.board,
+                )
+            })
             .map_err(|e| Error::thread("vibration test", e))?;
         Ok((src, RunningTest { link, handle }))
     }
@@ -202,6 +223,7 @@ fn worker(
     out: &Path,
     writer: Writer,
     link: &Arc<Link>,
+    board: Option<Arc<VibBoard>>,
 ) -> Result<SpecRun, Error> {
     let mut rig = StreamRig::new(link.clone());
     let l2 = link.clone();
@@ -224,15 +246,25 @@ fn worker(
         };
     let l4 = link.clone();
     let mut done = move |ended: Ended| l4.finish(ended);
-    let r = sequence::run(spec, frf, &mut rig, &mut make, &mut hook, &mut done)
-        .map_err(Error::from)
-        .and_then(|s| {
-            Ok(SpecRun {
-                summary: writer(spec, out, &s)?,
-                abort: s.abort,
-                figure: s.figure,
-            })
-        });
+    let mut watch = board.map(|b| VibWatch::new(spec, b));
+    let mut none = NoObserver;
+    let observer: &mut dyn Observer = match watch.as_mut() {
+        Some(w) => w,
+        None => &mut none,
+    };
+    let r = sequence::run(
+        spec, frf, &mut rig, &mut make, &mut hook, &mut done, observer,
+    );
+    if let Some(w) = watch.as_mut() {
+        w.flush();
+    }
+    let r = r.map_err(Error::from).and_then(|s| {
+        Ok(SpecRun {
+            summary: writer(spec, out, &s)?,
+            abort: s.abort,
+            figure: s.figure,
+        })
+    });
     // A failure after the test itself ended (its report files) leaves the run's outcome as
     // the test left it; the error still reaches the run report.
     if r.is_err() && !link.phase().finished() {

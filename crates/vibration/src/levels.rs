@@ -79,6 +79,21 @@ pub(crate) enum Phase {
     },
 }
 
+/// Where a [`LevelControl`] is ([`LevelControl::view`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LevelView {
+    /// `"running"`, `"paused"`, `"ramping_down"` (abort or end) or `"done"`.
+    pub state: &'static str,
+    /// The current step (index into the schedule; `None` when ramping down or done).
+    pub step: Option<usize>,
+    /// Time on the current step so far, s (the step's clock: it ends the step).
+    pub time_in_step: f64,
+    /// Time the gain has been constant at the step's level, s.
+    pub time_at_level: f64,
+    /// The amplitude gain now.
+    pub gain: f64,
+}
+
 /// The level controller: the test that owns it ticks it every cycle; a hook may pause, resume
 /// or abort it.
 #[derive(Clone, Debug)]
@@ -131,6 +146,23 @@ impl LevelControl {
     /// Time the gain has been constant at the current step's level, s.
     pub(crate) fn stable_for(&self) -> f64 {
         self.stable_for
+    }
+
+    /// Where the controller is, for a live display. Allocation-free.
+    pub fn view(&self) -> LevelView {
+        let (state, step) = match self.phase {
+            Phase::Running { step } => ("running", Some(step)),
+            Phase::Paused { step } => ("paused", Some(step)),
+            Phase::Aborting => ("ramping_down", None),
+            Phase::Done { .. } => ("done", None),
+        };
+        LevelView {
+            state,
+            step,
+            time_in_step: self.t_step,
+            time_at_level: self.stable_for,
+            gain: self.gain,
+        }
     }
 
     /// Pauses (ramps to zero). Ignored unless running.

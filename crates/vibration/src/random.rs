@@ -20,9 +20,10 @@
 
 use super::frames::{line_amplitude, Analyzer, Synth};
 use super::frf::Frf;
-use super::levels::{LevelControl, Phase, Schedule};
+use super::levels::{LevelControl, LevelView, Phase, Schedule};
 use super::rig::{Rig, RigFault};
 use super::sdm::{self, ReferenceMatrix, MAX_PAIRS, MIN_PHASE_COHERENCE};
+use super::sequence::{NoObserver, Observer};
 use super::spectral::{CMatrix6, CVector6, RealFft, C};
 use super::{Tolerance, VibError, DOF_NAMES};
 use core::f64::consts::PI;
@@ -385,6 +386,8 @@ pub struct RandomControl {
     /// Smallest level gain over the samples of the current analysis frame.
     gain_min: f64,
     gain_max: f64,
+    /// The level gain at the end of the last analysis frame (the live view's scale).
+    frame_gain: f64,
     frames_steady: usize,
     time: f64,
     last_gain: f64,
@@ -853,6 +856,7 @@ impl RandomControl {
             level,
             gain_min: f64::INFINITY,
             gain_max: 0.0,
+            frame_gain: 0.0,
             frames_steady: 0,
             time: 0.0,
             last_gain: 0.0,
@@ -999,6 +1003,7 @@ impl RandomControl {
             return None;
         }
         let (gmin, gmax) = (self.gain_min, self.gain_max);
+        self.frame_gain = gmax;
         self.gain_min = f64::INFINITY;
         self.gain_max = 0.0;
         let kurt: [f64; 6] = core::array::from_fn(|d| kurtosis_crest(&self.hop[d]).0);
@@ -1506,6 +1511,18 @@ pub fn run_random<R: Rig>(
     cfg: &RandomConfig,
     hook: &mut dyn FnMut(f64, &mut R, &mut LevelControl),
 ) -> Result<RandomResult, VibError> {
+    run_random_observed(rig, frf, cfg, hook, &mut NoObserver)
+}
+
+/// [`run_random`] telling `observer` of every analysis frame (once per frame, after its
+/// update, with a [`RandomLiveView`]; never per cycle).
+pub fn run_random_observed<R: Rig>(
+    rig: &mut R,
+    frf: &Frf,
+    cfg: &RandomConfig,
+    hook: &mut dyn FnMut(f64, &mut R, &mut LevelControl),
+    observer: &mut dyn Observer,
+) -> Result<RandomResult, VibError> {
     let mut rc = RandomControl::new(cfg.clone(), frf, rig.rate())?;
     let mut frames = Vec::new();
     let limit =
@@ -1520,6 +1537,7 @@ pub fn run_random<R: Rig>(
         match rig.step(&x) {
             Ok(y) => {
                 if let Some(f) = rc.observe(&y.control, &y.channels) {
+                    observer.random(&RandomLiveView::new(&rc, &f));
                     frames.push(f);
                 }
             }
@@ -1532,4 +1550,117 @@ pub fn run_random<R: Rig>(
     }
     let ramp = rc.abort_cause().map(|(t, _)| rc.time() - t);
     Ok(rc.result(frames, ramp))
+}
+
+/// The random controller's figures after one analysis frame, for a live display (the
+/// console's `vib.psd`): the running control PSD (the controller's own average, the one its
+/// tolerance check reads) and the (notched) reference averaged the same way, both scaled to
+/// the frame's level, the tolerance bands, the specified pairs' coherence and phase, and
+/// the level schedule. Every read is allocation-free.
+pub struct RandomLiveView<'a> {
+    rc: &'a RandomControl,
+    record: &'a FrameRecord,
+}
+
+impl<'a> RandomLiveView<'a> {
+    /// The view of `rc` after the frame whose record is `record`.
+    pub fn new(rc: &'a RandomControl, record: &'a FrameRecord) -> Self {
+        Self { rc, record }
+    }
+
+    /// The frame's record (time, level, RMS, deviations, checked/verified).
+    pub fn record(&self) -> &FrameRecord {
+        self.record
+    }
+
+    /// Control lines (the band's).
+    pub fn lines(&self) -> usize {
+        self.rc.g.len()
+    }
+
+    /// Frequency of line `i`, Hz.
+    pub fn frequency(&self, i: usize) -> f64 {
+        (self.rc.k0 + i) as f64 * self.rc.df
+    }
+
+    /// Line spacing, Hz.
+    pub fn df(&self) -> f64 {
+        self.rc.df
+    }
+
+    /// The level gain (amplitude) at the end of the frame.
+    pub fn gain(&self) -> f64 {
+        self.rc.frame_gain
+    }
+
+    /// Frames in the running average so far (linear up to the test's `averaging_frames`,
+    /// exponential over that many after); 0 before the first steady frame.
+    pub fn averages(&self) -> usize {
+        self.rc.avg_count.min(self.rc.cfg.averaging_frames.max(1))
+    }
+
+    /// The running control PSD of line `i` per DOF at the frame's level, SI ((m/s²)²/Hz,
+    /// (rad/s²)²/Hz); 0 before the first steady frame.
+    pub fn control(&self, i: usize) -> [f64; 6] {
+        let l2 = self.rc.frame_gain * self.rc.frame_gain;
+        self.rc.ctl.get(i).map_or([0.0; 6], |c| c.map(|v| v * l2))
+    }
+
+    /// The reference PSD of line `i` per DOF at the frame's level (notched, averaged as the
+    /// control is: what the tolerance compares it with), SI.
+    pub fn reference(&self, i: usize) -> [f64; 6] {
+        let l2 = self.rc.frame_gain * self.rc.frame_gain;
+        self.rc.tavg.get(i).map_or([0.0; 6], |c| c.map(|v| v * l2))
+    }
+
+    /// The reference of line `i` per DOF at the frame's level as specified (no notch, no
+    /// averaging), SI.
+    pub fn specified(&self, i: usize) -> [f64; 6] {
+        let l2 = self.rc.frame_gain * self.rc.frame_gain;
+        self.rc.sref.get(i).map_or([0.0; 6], |c| c.map(|v| v * l2))
+    }
+
+    /// DOFs with a reference.
+    pub fn active(&self) -> [bool; 6] {
+        self.rc.active
+    }
+
+    /// The test's tolerance (warning and abort bands, ±dB about the reference).
+    pub fn tolerance(&self) -> Tolerance {
+        self.rc.cfg.tolerance
+    }
+
+    /// The specified pairs (DOF a, DOF b), in the test file's order.
+    pub fn pairs(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
+        self.rc.cfg.matrix.pairs.iter().map(|p| (p.a, p.b))
+    }
+
+    /// Pair `q` at line `i`: the running ordinary coherence γ² and phase (degrees) of the
+    /// response, and the reference's; `None` without cross equalisation, or while either
+    /// auto-spectrum is still zero.
+    pub fn pair(&self, q: usize, i: usize) -> Option<[f64; 4]> {
+        let p = self.rc.cfg.matrix.pairs.get(q)?;
+        let pa = self.rc.pavg.get(i)?;
+        let &(g2r, phr) = self.rc.pref.get(q)?.get(i)?;
+        let (paa, pbb, pab) = (pa[(p.a, p.a)].re, pa[(p.b, p.b)].re, pa[(p.a, p.b)]);
+        if !(paa > 0.0 && pbb > 0.0) {
+            return None;
+        }
+        Some([
+            pab.norm_sqr() / (paa * pbb),
+            pab.arg().to_degrees(),
+            g2r,
+            phr.to_degrees(),
+        ])
+    }
+
+    /// The level schedule as the test file gives it.
+    pub fn schedule(&self) -> &Schedule {
+        &self.rc.cfg.schedule
+    }
+
+    /// Where the level controller is.
+    pub fn level(&self) -> LevelView {
+        self.rc.level.view()
+    }
 }

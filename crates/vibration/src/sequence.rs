@@ -11,12 +11,34 @@ use std::path::Path;
 
 use crate::frf::{identify, Frf};
 use crate::levels::LevelControl;
-use crate::random::{run_random, RandomResult};
+use crate::levels::LevelView;
+use crate::random::{run_random_observed, RandomLiveView, RandomResult};
 use crate::rig::{Rig, RigStats};
-use crate::sine::{run_sine, SineResult};
+use crate::sine::{run_sine_observed, SinePoint, SineResult};
 use crate::spec::{TestKind, TestSpec};
-use crate::twr::{run_twr, TwrResult};
+use crate::twr::{run_twr_observed, TwrIteration, TwrResult};
 use crate::VibError;
+
+/// Watches a test as it runs (the live console): each method is called at most once per
+/// analysis frame, amplitude-loop update or iteration, on the test controller's thread, and
+/// never per control cycle. The defaults do nothing ([`NoObserver`]); an implementation
+/// must return quickly and never block (it delays the test's next frame, not the loop).
+pub trait Observer {
+    /// The FRF the test will run on (identified, or stored), before the test starts.
+    fn identified(&mut self, _frf: &Frf) {}
+    /// Random: after each analysis frame's update and tolerance check.
+    fn random(&mut self, _view: &RandomLiveView<'_>) {}
+    /// Sine: after each amplitude-loop update.
+    fn sine(&mut self, _point: &SinePoint, _level: &LevelView) {}
+    /// Replication: after each iteration.
+    fn iteration(&mut self, _iteration: &TwrIteration) {}
+}
+
+/// The observer that watches nothing (`shaketable report test`, runs without a console).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct NoObserver;
+
+impl Observer for NoObserver {}
 
 /// The result of the test proper.
 // One per test, built at its end and read by the report: the random result's per-DOF
@@ -104,7 +126,8 @@ pub type Writer = fn(&TestSpec, &Path, &Sequence) -> Result<String, ReportError>
 /// Runs `spec` on `rig`: identification unless `stored` is given, then the test. `make`
 /// gives a rig at rest for each replication pass (or its own error, kept as text);
 /// `hook(t, rig, level)` runs before every random or sine cycle (operator requests);
-/// `done(abort DOF)` runs as soon as the test itself has ended, with how. Not real-time safe (it allocates); on a running table it runs on the
+/// `done(abort DOF)` runs as soon as the test itself has ended, with how; `observer` is
+/// told of the FRF and of every frame, update or iteration ([`Observer`]). Not real-time safe (it allocates); on a running table it runs on the
 /// test controller's own thread.
 pub fn run<R: Rig, E: core::fmt::Display>(
     spec: &TestSpec,
@@ -113,12 +136,14 @@ pub fn run<R: Rig, E: core::fmt::Display>(
     make: &mut dyn FnMut() -> Result<R, E>,
     hook: &mut dyn FnMut(f64, &mut R, &mut LevelControl),
     done: &mut dyn FnMut(Ended),
+    observer: &mut dyn Observer,
 ) -> Result<Sequence, VibError> {
     let t0 = std::time::Instant::now();
     let frf = match stored {
         Some(f) => f.clone(),
         None => identify(rig, &spec.identification)?,
     };
+    observer.identified(&frf);
     // The drive this FRF predicts at the top level, pre-checked before the schedule starts:
     // a table that needs more drive than it can take is refused here, at rest.
     if let Some(c) = &spec.drive_check {
@@ -134,7 +159,7 @@ pub fn run<R: Rig, E: core::fmt::Display>(
     }
     let (result, abort, figure) = match &spec.kind {
         TestKind::Random(rc) => {
-            let r = run_random(rig, &frf, rc, hook)?;
+            let r = run_random_observed(rig, &frf, rc, hook, observer)?;
             let abort = r.abort.as_ref().map(|(_, c)| (c.dof(), c.to_string()));
             done(Ended::of(&abort));
             let figure = if r.verification_frames == 0 {
@@ -145,7 +170,7 @@ pub fn run<R: Rig, E: core::fmt::Display>(
             (TestResult::Random(r), abort, figure)
         }
         TestKind::Sine(sc) => {
-            let r = run_sine(rig, &frf, sc, hook)?;
+            let r = run_sine_observed(rig, &frf, sc, hook, observer)?;
             let abort = r.abort.as_ref().map(|(_, c)| (c.dof(), c.to_string()));
             done(Ended::of(&abort));
             let figure = r.max_amplitude_error().into_iter().fold(0.0, f64::max);
@@ -154,7 +179,7 @@ pub fn run<R: Rig, E: core::fmt::Display>(
         TestKind::Replication {
             config, reference, ..
         } => {
-            let r = run_twr(make, &frf, reference, config)?;
+            let r = run_twr_observed(make, &frf, reference, config, observer)?;
             done(Ended::Completed);
             let figure = r.iterations.last().map_or(f64::NAN, |i| i.worst());
             (TestResult::Replication(r), None, figure)

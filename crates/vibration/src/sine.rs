@@ -23,6 +23,7 @@
 use super::frf::Frf;
 use super::levels::{LevelControl, Phase, Schedule};
 use super::rig::{Rig, RigFault, MAX_CHANNELS};
+use super::sequence::{NoObserver, Observer};
 use super::spectral::{CVector6, C};
 use super::{VibError, DOF_NAMES};
 use core::f64::consts::PI;
@@ -566,6 +567,18 @@ pub fn run_sine<R: Rig>(
     cfg: &SineConfig,
     hook: &mut dyn FnMut(f64, &mut R, &mut LevelControl),
 ) -> Result<SineResult, VibError> {
+    run_sine_observed(rig, frf, cfg, hook, &mut NoObserver)
+}
+
+/// [`run_sine`] telling `observer` of every amplitude-loop update (every `update_s`, with
+/// the update's [`SinePoint`] and the level; never per cycle).
+pub fn run_sine_observed<R: Rig>(
+    rig: &mut R,
+    frf: &Frf,
+    cfg: &SineConfig,
+    hook: &mut dyn FnMut(f64, &mut R, &mut LevelControl),
+    observer: &mut dyn Observer,
+) -> Result<SineResult, VibError> {
     let fs = rig.rate();
     let dt = 1.0 / fs;
     if (frf.fs - fs).abs() > 1e-9 * fs {
@@ -861,6 +874,7 @@ pub fn run_sine<R: Rig>(
                     level.abort();
                 }
             }
+            observer.sine(&rec, &level.view());
             points.push(rec);
         }
     }

@@ -18,6 +18,7 @@
 use super::drive_limits::DriveLimits;
 use super::frf::Frf;
 use super::rig::{Rig, RigStats};
+use super::sequence::{NoObserver, Observer};
 use super::spectral::{CMatrix6, Fft, C};
 use super::VibError;
 
@@ -232,6 +233,17 @@ pub fn run_twr<R: Rig, E: core::fmt::Display>(
     frf: &Frf,
     reference: &[[f64; 6]],
     cfg: &TwrConfig,
+) -> Result<TwrResult, VibError> {
+    run_twr_observed(make_rig, frf, reference, cfg, &mut NoObserver)
+}
+
+/// [`run_twr`] telling `observer` of every iteration as it ends.
+pub fn run_twr_observed<R: Rig, E: core::fmt::Display>(
+    make_rig: &mut dyn FnMut() -> Result<R, E>,
+    frf: &Frf,
+    reference: &[[f64; 6]],
+    cfg: &TwrConfig,
+    observer: &mut dyn Observer,
 ) -> Result<TwrResult, VibError> {
     let unavailable = |pass: usize, e: E| VibError::RigUnavailable {
         pass,
@@ -473,6 +485,7 @@ pub fn run_twr<R: Rig, E: core::fmt::Display>(
             }),
             stats,
         };
+        observer.iteration(&rec);
         iterations.push(rec);
         response = y_win;
         response_full = yf_win;

@@ -5,12 +5,14 @@
 //! clipping; and the planned FFTs (rustfft, realfft) run on the scratch they were planned
 //! with. The sine controller's cycles (tracking filters, amplitude loop, convergence,
 //! harmonic fits) allocate nothing either: a sweep three times as long makes exactly as many
-//! allocations (the set-up's).
+//! allocations (the set-up's). Both run with the no-op `Observer`, and the random frames
+//! read the live view an observer is given (`RandomLiveView`) inside the count.
 
 use shaketable_motion::profile::signal::PsdTable;
 use shaketable_vibration::frf::Frf;
 use shaketable_vibration::levels::{LevelStep, Schedule};
-use shaketable_vibration::random::{RandomConfig, RandomControl, RandomLimit};
+use shaketable_vibration::random::{RandomConfig, RandomControl, RandomLimit, RandomLiveView};
+use shaketable_vibration::sequence::{NoObserver, Observer};
 use shaketable_vibration::spectral::{CMatrix6, Fft, RealFft, C};
 use shaketable_vibration::Tolerance;
 
@@ -116,6 +118,7 @@ fn cycles_and_frames_do_not_allocate(matrix: bool) {
     let mut rc = RandomControl::new(cfg, &frf, fs).unwrap_or_else(|e| panic!("{e}"));
     let mut frames = 0usize;
     let mut checked = 0usize;
+    let mut read = 0.0f64;
     let ((), allocations) = shaketable_testkit::count_allocations(|| {
         for _ in 0..40 * frame / 2 {
             let x = rc.next_drive();
@@ -124,10 +127,17 @@ fn cycles_and_frames_do_not_allocate(matrix: bool) {
             if let Some(f) = rc.observe(&x, &ch) {
                 frames += 1;
                 checked += usize::from(f.checked);
+                // What a live observer reads once per frame: the view allocates nothing.
+                let v = RandomLiveView::new(&rc, &f);
+                let pair = v.pair(0, 3).map_or(0.0, |p| p[0] + p[1]);
+                read += v.control(3)[0] + v.reference(3)[0] + v.frequency(3) + pair;
+                read += v.level().time_at_level + v.tolerance().abort_db;
+                NoObserver.random(&v);
             }
         }
     });
     assert_eq!(allocations, 0, "allocations in {frames} frames");
+    assert!(read.is_finite() && read > 0.0);
     // With the matrix the fed-back plant ends the test early on a tolerance (the abort path
     // runs inside the count too); the update, cross equalisation, shaping and pair checks have
     // run on the checked frames before it.
@@ -180,7 +190,7 @@ impl shaketable_vibration::rig::Rig for Mirror {
 
 #[test]
 fn sine_cycles_and_fits_do_not_allocate() {
-    use shaketable_vibration::sine::{run_sine, HarmonicFit, SineConfig, MAX_HARMONICS};
+    use shaketable_vibration::sine::{run_sine_observed, HarmonicFit, SineConfig, MAX_HARMONICS};
     let frf = Frf::constant(1000.0, 512, (1.0, 250.0), CMatrix6::identity());
     let amp = |a: f64| {
         Some(PsdTable {
@@ -220,8 +230,14 @@ fn sine_cycles_and_fits_do_not_allocate() {
     };
     let count = |f_end: f64| {
         shaketable_testkit::count_allocations(|| {
-            run_sine(&mut Mirror, &frf, &cfg(f_end), &mut |_, _, _| {})
-                .unwrap_or_else(|e| panic!("{e}"))
+            run_sine_observed(
+                &mut Mirror,
+                &frf,
+                &cfg(f_end),
+                &mut |_, _, _| {},
+                &mut NoObserver,
+            )
+            .unwrap_or_else(|e| panic!("{e}"))
         })
     };
     let (short, a_short) = count(20.0);

@@ -199,7 +199,15 @@ fn run_spec_on<R: Rig, E: std::fmt::Display>(
     hook: &mut dyn FnMut(f64, &mut R, &mut LevelControl),
     done: &mut dyn FnMut(Ended),
 ) -> Result<SpecRun, Error> {
-    let s = sequence::run(spec, stored, rig, make, hook, done)?;
+    let s = sequence::run(
+        spec,
+        stored,
+        rig,
+        make,
+        hook,
+        done,
+        &mut sequence::NoObserver,
+    )?;
     let summary = write_files(spec, out, &s)?;
     Ok(SpecRun {
         summary,
