@@ -424,15 +424,15 @@ fn a_live_random_test_publishes_its_frf_psd_against_the_bands_and_levels_on_the_
     assert_eq!(p["tol_db"], serde_json::json!([-3.0, 3.0]));
     assert_eq!(p["abort_db"], serde_json::json!([-10.0, 10.0]));
     let pf = f64s(&p["f"]);
-    assert_eq!(pf.len(), 19);
-    assert!(pf[0] >= 4.0 && pf[18] <= 40.0);
+    assert_eq!(pf.len(), 18);
+    assert!(pf[0] >= 4.0 && pf[17] <= 40.0);
     let mut worst = 0.0f64;
     for d in 0..6 {
         let want = if d < 3 { 0.002 } else { 0.05 };
         let r = f64s(&p["reference"][d]);
         let c = f64s(&p["control"][d]);
-        assert_eq!((r.len(), c.len()), (19, 19));
-        for i in 0..19 {
+        assert_eq!((r.len(), c.len()), (18, 18));
+        for i in 0..18 {
             assert!(
                 (r[i] / want - 1.0).abs() < 1e-9,
                 "dof {d} line {i}: {}",

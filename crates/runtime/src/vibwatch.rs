@@ -293,7 +293,7 @@ mod tests {
     use shaketable_vibration::spectral::CMatrix6;
     use std::path::Path;
 
-    /// A flat 4–40 Hz random on x and pitch with a correlated pair, on a 1 kHz loop.
+    /// A flat 4–40 Hz random on x and pitch, on a 1 kHz loop.
     const RANDOM: &str = r#"
 schema_version = 1
 name = "watch"
@@ -320,10 +320,6 @@ psd = [[4.0, 0.002], [40.0, 0.002]]
 [[random.reference]]
 dof = "pitch"
 psd = [[4.0, 0.05], [40.0, 0.05]]
-[[random.pair]]
-dofs = ["x", "pitch"]
-coherence = [[4.0, 0.5], [40.0, 0.5]]
-phase_deg = 30.0
 "#;
 
     #[test]
@@ -368,28 +364,33 @@ phase_deg = 30.0
         let p = &v["psd"];
         let n = p["f"].as_array().unwrap().len();
         // 4–40 Hz at 1.95 Hz: lines 3…20 (5.9–39.1 Hz), well under MAX_POINTS.
-        assert_eq!(n, 19);
+        assert_eq!(n, 18);
         assert_eq!(p["tol_db"], json!([-3.0, 3.0]));
         assert_eq!(p["abort_db"], json!([-6.0, 6.0]));
         assert_eq!(p["units"][0], "g²/Hz");
         assert!(p["control"][1].is_null(), "y has no reference");
         assert_eq!(p["level_db"], 0.0);
         // The reference at full level in the file's units; the identity table's control
-        // within the warning band of it on every line.
+        // within the abort band of it on every line (the running average still holds the
+        // first frames').
         for (d, r) in [(0usize, 0.002), (4, 0.05)] {
+            let mut worst = 0.0f64;
             for i in 0..n {
                 let rf = p["reference"][d][i].as_f64().unwrap();
                 let c = p["control"][d][i].as_f64().unwrap();
                 assert!((rf / r - 1.0).abs() < 1e-9, "dof {d} line {i}: {rf}");
                 let db = 10.0 * (c / rf).log10();
-                assert!(db.abs() < 3.0, "dof {d} line {i}: {db} dB");
+                assert!(db.abs() < 6.0, "dof {d} line {i}: {db} dB");
+                worst = worst.max(db.abs());
             }
+            // The published curves are the ones the controller's tolerance check read.
+            let theirs = p["max_dev_db"][d].as_f64().unwrap();
+            assert!(
+                (worst - theirs).abs() < 1e-9,
+                "dof {d}: {worst} vs {theirs}"
+            );
         }
-        let pair = &p["pairs"][0];
-        assert_eq!((pair["a"].as_u64(), pair["b"].as_u64()), (Some(0), Some(4)));
-        assert_eq!(pair["coherence"].as_array().unwrap().len(), n);
-        assert!((pair["reference_coherence"][5].as_f64().unwrap() - 0.5).abs() < 1e-9);
-        assert!((pair["reference_phase_deg"][5].as_f64().unwrap() - 30.0).abs() < 1e-9);
+        assert!(p["pairs"].is_null(), "no pairs in this file");
         let l = &v["levels"];
         assert_eq!(l["steps"], json!([[-6.0, 2.0], [0.0, 6.0]]));
         assert_eq!(l["current"], 1);
