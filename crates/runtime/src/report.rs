@@ -192,8 +192,7 @@ impl Ending {
                     Cause::OperatorAbort
                     | Cause::Signal
                     | Cause::TestAbort {
-                        by_operator: true,
-                        ..
+                        by_operator: true, ..
                     },
                 ),
             ) => Ending::Stopped,
