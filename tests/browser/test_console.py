@@ -215,8 +215,6 @@ def test_abort_from_the_page_during_a_random_test(page, tmp_path):
     assert page.errors == [], page.errors
 
 
-@pytest.mark.xfail(strict=True, reason="the live test does not publish `vib` yet (crates/console/SCHEMA.md, "
-                   "docs/console.md 'What is not there yet'); strict: remove this mark once it does")
 def test_vibration_figures_reach_the_page(page, tmp_path):
     dep = browser_deployment(tmp_path)
     run = start_simulate(tmp_path / "run", "--config", str(dep), "--test", str(RANDOM_TEST),
@@ -230,6 +228,16 @@ def test_vibration_figures_reach_the_page(page, tmp_path):
         psd = v["vib"]["psd"]
         assert psd["tol_db"] == [-3.0, 3.0] and psd["abort_db"] == [-10.0, 10.0], psd
         assert v["vib"]["levels"]["steps"], v["vib"]["levels"]
+        # The level schedule on the page: one row per step of the file.
+        rows = page.locator("#levels tbody tr").count()
+        assert rows == len(v["vib"]["levels"]["steps"]), rows
+        # Every DOF's running control PSD lies within the abort band of its reference on
+        # the lines the controller checks (the published curves, as the page plots them).
+        for d in range(6):
+            c, r = psd["control"][d], psd["reference"][d]
+            for cv, rv in zip(c, r):
+                if cv is not None and rv is not None and rv > 0:
+                    assert abs(10 * np.log10(cv / rv)) <= 10.0, (DOF[d], cv, rv)
         assert page.errors == [], page.errors
     finally:
         try:

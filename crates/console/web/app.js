@@ -366,10 +366,12 @@ function onVib(v) {
     const [tlo, thi] = Array.isArray(p.tol_db) ? p.tol_db : [null, null];
     const [alo, ahi] = Array.isArray(p.abort_db) ? p.abort_db : [null, null];
     const band = (r, db) => (num(db) ? r.map((x) => (num(x) ? x * 10 ** (db / 10) : null)) : r.map(() => null));
+    const unit = (i) => (Array.isArray(p.units) && p.units[i] ? `, ${p.units[i]}` : "");
     ctl.forEach((c, i) => {
+      if (!Array.isArray(c)) return;                 // a DOF without reference: null
       const d = DOF[i] ?? String(i);
-      const r = ref[i] ?? ref[0] ?? [];
-      vibChart("psd-" + d, `${d}: control PSD, reference, tolerance, abort`, [
+      const r = Array.isArray(ref[i]) ? ref[i] : [];
+      vibChart("psd-" + d, `${d}: control PSD, reference, tolerance, abort${unit(i)}`, [
         { label: "control", stroke: COLORS[0], width: 1.5 },
         { label: "reference", stroke: "#222" },
         { label: `tol ${tlo} dB`, stroke: "#e6a700", dash: [4, 3] },
@@ -379,23 +381,26 @@ function onVib(v) {
       ], { logx: true, logy: true, xlabel: "f, Hz" });
       replace("psd-" + d, p.f, [c, r, band(r, tlo), band(r, thi), band(r, alo), band(r, ahi)]);
     });
-    if (Array.isArray(p.coherence)) {
-      const c = rows(p.coherence);
-      vibChart("psd-coh", "coherence (test specification)", c.map((_, i) => ({ label: `pair ${i + 1}`, stroke: COLORS[i % 6] })),
+    // The test's [[random.pair]]s: running coherence and phase against the specified.
+    const pairs = Array.isArray(p.pairs) ? p.pairs : [];
+    const pname = (q) => `${DOF[q.a] ?? q.a}–${DOF[q.b] ?? q.b}`;
+    if (pairs.length) {
+      const ser = (what) => pairs.flatMap((q, i) => [
+        { label: `${pname(q)} ${what}`, stroke: COLORS[i % 6], width: 1.5 },
+        { label: `${pname(q)} specified`, stroke: COLORS[i % 6], dash: [5, 3] }]);
+      vibChart("psd-coh", "pair coherence γ² against the specification", ser("γ²"),
         { logx: true, xlabel: "f, Hz", range: [0, 1] });
-      replace("psd-coh", p.f, c);
-    }
-    if (Array.isArray(p.phase)) {
-      const c = rows(p.phase);
-      vibChart("psd-phase", "phase (test specification), deg", c.map((_, i) => ({ label: `pair ${i + 1}`, stroke: COLORS[i % 6] })),
+      replace("psd-coh", p.f, pairs.flatMap((q) => [q.coherence, q.reference_coherence]));
+      vibChart("psd-phase", "pair phase against the specification, deg", ser("phase"),
         { logx: true, xlabel: "f, Hz" });
-      replace("psd-phase", p.f, c);
+      replace("psd-phase", p.f, pairs.flatMap((q) => [q.phase_deg, q.reference_phase_deg]));
     }
   }
   if (v.levels && typeof v.levels === "object") {
     const L = v.levels;
-    setText("vib-levels", `level ${num(L.current) ? L.current + 1 : "–"} of ${Array.isArray(L.steps) ? L.steps.length : "–"}, ` +
-      `time at level ${fmt(L.time_at_level, 1, 1)} s`, L.time_at_level);
+    setText("vib-levels", `step ${num(L.current) ? L.current + 1 : "–"} of ${Array.isArray(L.steps) ? L.steps.length : "–"}` +
+      ` (${L.state ?? "–"}), ${fmt(L.time_in_step, 1, 1)} s on the step, time at level ` +
+      `${fmt(L.time_at_level, 1, 1)} s, gain ${fmt(L.gain_db, 1, 1)} dB`, L.time_at_level);
     const tb = $("levels").tBodies[0];
     const steps = Array.isArray(L.steps) ? L.steps : [];
     while (tb.rows.length > steps.length) tb.deleteRow(-1);
@@ -403,16 +408,21 @@ function onVib(v) {
       const tr = tb.rows[i] || tb.insertRow();
       if (tr.cells.length < 2) { tr.insertCell(); tr.insertCell(); }
       tr.cells[0].textContent = String(i + 1);
-      tr.cells[1].textContent = typeof s === "object" && s !== null
-        ? Object.entries(s).map(([k, x]) => `${k} ${x}`).join(", ") : `${s} dB`;
+      // [dB, s]: the step's level about the reference and its duration.
+      tr.cells[1].textContent = Array.isArray(s) ? `${fmt(s[0], 1, 1)} dB for ${fmt(s[1], 1, 1)} s`
+        : `${s} dB`;
       tr.classList.toggle("current", i === L.current);
     });
   }
   if (v.sine && Array.isArray(v.sine.f)) {
-    const amp = rows(v.sine.amp);
-    vibChart("sine", "sine: amplitude vs frequency per DOF, reference", [...amp.map((_, i) => dofSeries()[i]),
-      { label: "reference", stroke: "#222", dash: [5, 3] }], { logx: true, logy: true, xlabel: "f, Hz" });
-    replace("sine", v.sine.f, [...amp, v.sine.reference || []]);
+    // Per DOF with a reference: the control amplitude (solid) and its reference (dashed).
+    const amp = rows(v.sine.amp), sref = rows(v.sine.reference);
+    const idx = DOF.map((_, i) => i).filter((i) => Array.isArray(amp[i]) && Array.isArray(sref[i]));
+    vibChart("sine", "sine: control amplitude vs frequency per DOF (dashed: reference)",
+      idx.flatMap((i) => [{ label: DOF[i], stroke: COLORS[i] },
+        { label: `${DOF[i]} reference`, stroke: COLORS[i], dash: [5, 3] }]),
+      { logx: true, logy: true, xlabel: "f, Hz" });
+    replace("sine", v.sine.f, idx.flatMap((i) => [amp[i], sref[i]]));
   }
   if (v.replication && Array.isArray(v.replication.iteration)) {
     const err = transpose(rows(v.replication.error));
