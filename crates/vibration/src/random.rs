@@ -1533,6 +1533,10 @@ pub fn run_random_observed<R: Rig>(
             break;
         }
         hook(t, rig, rc.level());
+        // An abort the hook asked for (the operator's) is the result's abort, too.
+        if rc.pending_abort.is_none() && matches!(rc.level.phase(), Phase::Aborting) {
+            rc.pending_abort = Some((t, AbortCause::Operator));
+        }
         let x = rc.next_drive();
         match rig.step(&x) {
             Ok(y) => {

@@ -211,6 +211,8 @@ pub enum SineAbort {
         /// f_start, Hz.
         frequency: f64,
     },
+    /// The operator aborted the test.
+    Operator,
     /// The rig failed.
     Rig(RigFault),
 }
@@ -220,7 +222,7 @@ impl SineAbort {
     pub(crate) fn dof(&self) -> Option<usize> {
         match self {
             SineAbort::Amplitude { dof, .. } | SineAbort::NotConverged { dof, .. } => Some(*dof),
-            SineAbort::Rig(_) => None,
+            SineAbort::Operator | SineAbort::Rig(_) => None,
         }
     }
 }
@@ -245,6 +247,7 @@ impl core::fmt::Display for SineAbort {
                  ±{band_db} dB after {after_s:.1} s at full level; the sweep did not start",
                 DOF_NAMES.get(*dof).copied().unwrap_or("?")
             ),
+            SineAbort::Operator => f.write_str("aborted by the operator"),
             SineAbort::Rig(e) => write!(f, "rig fault: {e}"),
         }
     }
@@ -671,6 +674,10 @@ pub fn run_sine_observed<R: Rig>(
         .ok_or(VibError::FrfNoLine { frequency: f })?;
     while !matches!(level.phase(), Phase::Done { .. }) && t < limit_t {
         hook(t, rig, &mut level);
+        // An abort the hook asked for (the operator's) is the result's abort, too.
+        if abort.is_none() && matches!(level.phase(), Phase::Aborting) {
+            abort = Some((t, SineAbort::Operator));
+        }
         // The sweep runs once the amplitude has converged at f_start at the full level.
         let sweeping = level.at_last_step() && sweep_start.is_some();
         let gain = level.tick(dt);
