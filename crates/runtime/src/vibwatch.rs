@@ -12,7 +12,7 @@ use shaketable_motion::profile::signal::G;
 use shaketable_vibration::frf::Frf;
 use shaketable_vibration::levels::{LevelView, Schedule};
 use shaketable_vibration::random::RandomLiveView;
-use shaketable_vibration::sequence::Observer;
+use shaketable_vibration::sequence::{Observer, RandomObserver, SineObserver, TwrObserver};
 use shaketable_vibration::sine::SinePoint;
 use shaketable_vibration::spec::{TestKind, TestSpec};
 use shaketable_vibration::twr::TwrIteration;
@@ -209,7 +209,9 @@ impl Observer for VibWatch {
                           "df": frf.fs / frf.frame as f64});
         self.publish();
     }
+}
 
+impl RandomObserver for VibWatch {
     fn random(&mut self, v: &RandomLiveView<'_>) {
         if !self.due() {
             return;
@@ -265,7 +267,9 @@ impl Observer for VibWatch {
         self.levels = self.levels_json(&v.level());
         self.publish();
     }
+}
 
+impl SineObserver for VibWatch {
     fn sine(&mut self, p: &SinePoint, level: &LevelView) {
         if self.sine.len() >= SINE_HISTORY {
             let kept: Vec<_> = self.sine.iter().step_by(2).copied().collect();
@@ -279,7 +283,9 @@ impl Observer for VibWatch {
         self.levels = self.levels_json(level);
         self.publish();
     }
+}
 
+impl TwrObserver for VibWatch {
     fn iteration(&mut self, it: &TwrIteration) {
         self.replication.push((it.index, it.rms_error));
         self.publish();

@@ -23,7 +23,6 @@ use super::frf::Frf;
 use super::levels::{LevelControl, LevelView, Phase, Schedule};
 use super::rig::{Rig, RigFault};
 use super::sdm::{self, ReferenceMatrix, MAX_PAIRS, MIN_PHASE_COHERENCE};
-use super::sequence::{NoObserver, Observer};
 use super::spectral::{CMatrix6, CVector6, RealFft, C};
 use super::{Tolerance, VibError, DOF_NAMES};
 use core::f64::consts::PI;
@@ -1511,7 +1510,7 @@ pub fn run_random<R: Rig>(
     cfg: &RandomConfig,
     hook: &mut dyn FnMut(f64, &mut R, &mut LevelControl),
 ) -> Result<RandomResult, VibError> {
-    run_random_observed(rig, frf, cfg, hook, &mut NoObserver)
+    run_random_observed(rig, frf, cfg, hook, &mut ())
 }
 
 /// [`run_random`] telling `observer` of every analysis frame (once per frame, after its
@@ -1521,7 +1520,7 @@ pub fn run_random_observed<R: Rig>(
     frf: &Frf,
     cfg: &RandomConfig,
     hook: &mut dyn FnMut(f64, &mut R, &mut LevelControl),
-    observer: &mut dyn Observer,
+    observer: &mut dyn RandomObserver,
 ) -> Result<RandomResult, VibError> {
     let mut rc = RandomControl::new(cfg.clone(), frf, rig.rate())?;
     let mut frames = Vec::new();
@@ -1555,6 +1554,16 @@ pub fn run_random_observed<R: Rig>(
     let ramp = rc.abort_cause().map(|(t, _)| rc.time() - t);
     Ok(rc.result(frames, ramp))
 }
+
+/// Watches a random test as it runs (the random half of `sequence::Observer`): called once
+/// per analysis frame, after its update and tolerance check, on the test controller's
+/// thread, never per control cycle. The default does nothing; `()` watches nothing.
+pub trait RandomObserver {
+    /// After each analysis frame's update and tolerance check.
+    fn random(&mut self, _view: &RandomLiveView<'_>) {}
+}
+
+impl RandomObserver for () {}
 
 /// The random controller's figures after one analysis frame, for a live display (the
 /// console's `vib.psd`): the running control PSD (the controller's own average, the one its

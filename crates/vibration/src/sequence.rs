@@ -11,27 +11,28 @@ use std::path::Path;
 
 use crate::frf::{identify, Frf};
 use crate::levels::LevelControl;
-use crate::levels::LevelView;
-use crate::random::{run_random_observed, RandomLiveView, RandomResult};
+use crate::random::{run_random_observed, RandomResult};
 use crate::rig::{Rig, RigStats};
-use crate::sine::{run_sine_observed, SinePoint, SineResult};
+use crate::sine::{run_sine_observed, SineResult};
 use crate::spec::{TestKind, TestSpec};
-use crate::twr::{run_twr_observed, TwrIteration, TwrResult};
+use crate::twr::{run_twr_observed, TwrResult};
+
+/// The per-test halves of [`Observer`], each beside its test (so no test module imports
+/// this one): random frames, sine updates, replication iterations.
+pub use crate::random::RandomObserver;
+pub use crate::sine::SineObserver;
+pub use crate::twr::TwrObserver;
 use crate::VibError;
 
 /// Watches a test as it runs (the live console): each method is called at most once per
 /// analysis frame, amplitude-loop update or iteration, on the test controller's thread, and
 /// never per control cycle. The defaults do nothing ([`NoObserver`]); an implementation
 /// must return quickly and never block (it delays the test's next frame, not the loop).
-pub trait Observer {
+/// The random, sine and replication halves are [`RandomObserver`], [`SineObserver`] and
+/// [`TwrObserver`].
+pub trait Observer: RandomObserver + SineObserver + TwrObserver {
     /// The FRF the test will run on (identified, or stored), before the test starts.
     fn identified(&mut self, _frf: &Frf) {}
-    /// Random: after each analysis frame's update and tolerance check.
-    fn random(&mut self, _view: &RandomLiveView<'_>) {}
-    /// Sine: after each amplitude-loop update.
-    fn sine(&mut self, _point: &SinePoint, _level: &LevelView) {}
-    /// Replication: after each iteration.
-    fn iteration(&mut self, _iteration: &TwrIteration) {}
 }
 
 /// The observer that watches nothing (`shaketable report test`, runs without a console).
@@ -39,6 +40,9 @@ pub trait Observer {
 pub struct NoObserver;
 
 impl Observer for NoObserver {}
+impl RandomObserver for NoObserver {}
+impl SineObserver for NoObserver {}
+impl TwrObserver for NoObserver {}
 
 /// The result of the test proper.
 // One per test, built at its end and read by the report: the random result's per-DOF

@@ -21,9 +21,8 @@
 //! distortion and the IEC 60068-2-6 distortion ratio of every DOF.
 
 use super::frf::Frf;
-use super::levels::{LevelControl, Phase, Schedule};
+use super::levels::{LevelControl, LevelView, Phase, Schedule};
 use super::rig::{Rig, RigFault, MAX_CHANNELS};
-use super::sequence::{NoObserver, Observer};
 use super::spectral::{CVector6, C};
 use super::{VibError, DOF_NAMES};
 use core::f64::consts::PI;
@@ -563,6 +562,16 @@ impl Window {
     }
 }
 
+/// Watches a sine test as it runs (the sine half of `sequence::Observer`): called after
+/// each amplitude-loop update on the test controller's thread, never per control cycle.
+/// The default does nothing; `()` watches nothing.
+pub trait SineObserver {
+    /// After each amplitude-loop update.
+    fn sine(&mut self, _point: &SinePoint, _level: &LevelView) {}
+}
+
+impl SineObserver for () {}
+
 /// Runs a sine test on `rig`. `hook(t, rig, level)` runs before every cycle.
 pub fn run_sine<R: Rig>(
     rig: &mut R,
@@ -570,7 +579,7 @@ pub fn run_sine<R: Rig>(
     cfg: &SineConfig,
     hook: &mut dyn FnMut(f64, &mut R, &mut LevelControl),
 ) -> Result<SineResult, VibError> {
-    run_sine_observed(rig, frf, cfg, hook, &mut NoObserver)
+    run_sine_observed(rig, frf, cfg, hook, &mut ())
 }
 
 /// [`run_sine`] telling `observer` of every amplitude-loop update (every `update_s`, with
@@ -580,7 +589,7 @@ pub fn run_sine_observed<R: Rig>(
     frf: &Frf,
     cfg: &SineConfig,
     hook: &mut dyn FnMut(f64, &mut R, &mut LevelControl),
-    observer: &mut dyn Observer,
+    observer: &mut dyn SineObserver,
 ) -> Result<SineResult, VibError> {
     let fs = rig.rate();
     let dt = 1.0 / fs;

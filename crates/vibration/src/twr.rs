@@ -18,7 +18,6 @@
 use super::drive_limits::DriveLimits;
 use super::frf::Frf;
 use super::rig::{Rig, RigStats};
-use super::sequence::{NoObserver, Observer};
 use super::spectral::{CMatrix6, Fft, C};
 use super::VibError;
 
@@ -225,6 +224,16 @@ pub fn requested_motion(
     Ok(out)
 }
 
+/// Watches a replication as it runs (the replication half of `sequence::Observer`): called
+/// as each iteration ends, on the test controller's thread. The default does nothing; `()`
+/// watches nothing.
+pub trait TwrObserver {
+    /// After each iteration.
+    fn iteration(&mut self, _iteration: &TwrIteration) {}
+}
+
+impl TwrObserver for () {}
+
 /// Replicates `reference` (samples at the rig's rate, m/s² and rad/s²) on rigs from
 /// `make_rig` (one fresh rig at rest per run; its error, of the caller's type, is kept as
 /// text in [`VibError::RigUnavailable`]).
@@ -234,7 +243,7 @@ pub fn run_twr<R: Rig, E: core::fmt::Display>(
     reference: &[[f64; 6]],
     cfg: &TwrConfig,
 ) -> Result<TwrResult, VibError> {
-    run_twr_observed(make_rig, frf, reference, cfg, &mut NoObserver)
+    run_twr_observed(make_rig, frf, reference, cfg, &mut ())
 }
 
 /// [`run_twr`] telling `observer` of every iteration as it ends.
@@ -243,7 +252,7 @@ pub fn run_twr_observed<R: Rig, E: core::fmt::Display>(
     frf: &Frf,
     reference: &[[f64; 6]],
     cfg: &TwrConfig,
-    observer: &mut dyn Observer,
+    observer: &mut dyn TwrObserver,
 ) -> Result<TwrResult, VibError> {
     let unavailable = |pass: usize, e: E| VibError::RigUnavailable {
         pass,

@@ -12,7 +12,7 @@ use shaketable_motion::profile::signal::PsdTable;
 use shaketable_vibration::frf::Frf;
 use shaketable_vibration::levels::{LevelStep, Schedule};
 use shaketable_vibration::random::{RandomConfig, RandomControl, RandomLimit, RandomLiveView};
-use shaketable_vibration::sequence::{NoObserver, Observer};
+use shaketable_vibration::sequence::{NoObserver, RandomObserver};
 use shaketable_vibration::spectral::{CMatrix6, Fft, RealFft, C};
 use shaketable_vibration::Tolerance;
 
