@@ -192,6 +192,13 @@ impl LevelControl {
         self.abort_rate = self.gain / t;
     }
 
+    /// True while an abort (the operator's or a limit's) ramps the gain down; false for the
+    /// ramp-down at the schedule's normal end, which also runs as `Aborting` but with no
+    /// abort ramp.
+    pub(crate) fn aborting(&self) -> bool {
+        matches!(self.phase, Phase::Aborting) && self.schedule.abort_ramp_s.is_finite()
+    }
+
     /// Ends the test normally: the gain ramps down at the level ramp's rate, then `Done`
     /// (not aborted). For tests whose end is not a time (a sweep reaching its end frequency).
     pub(crate) fn finish(&mut self) {
@@ -279,6 +286,8 @@ mod tests {
             if (t - 0.9f64).abs() < 0.5e-3 || (t - 4.9f64).abs() < 0.5e-3 {
                 seen.push(g);
             }
+            // The ramp-down at the schedule's end is not an abort.
+            assert!(!l.aborting(), "at {t} s");
         }
         assert!((seen[0] - 10f64.powf(-12.0 / 20.0)).abs() < 1e-12);
         assert!((seen[1] - 1.0).abs() < 1e-12);
@@ -295,7 +304,9 @@ mod tests {
             l.tick(1e-3);
         }
         assert!((l.gain() - 1.0).abs() < 1e-12);
+        assert!(!l.aborting());
         l.abort();
+        assert!(l.aborting());
         let mut n = 0;
         while l.phase() != (Phase::Done { aborted: true }) {
             l.tick(1e-3);

@@ -1533,7 +1533,7 @@ pub fn run_random_observed<R: Rig>(
         }
         hook(t, rig, rc.level());
         // An abort the hook asked for (the operator's) is the result's abort, too.
-        if rc.pending_abort.is_none() && matches!(rc.level.phase(), Phase::Aborting) {
+        if rc.pending_abort.is_none() && rc.level.aborting() {
             rc.pending_abort = Some((t, AbortCause::Operator));
         }
         let x = rc.next_drive();

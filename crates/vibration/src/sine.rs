@@ -684,7 +684,7 @@ pub fn run_sine_observed<R: Rig>(
     while !matches!(level.phase(), Phase::Done { .. }) && t < limit_t {
         hook(t, rig, &mut level);
         // An abort the hook asked for (the operator's) is the result's abort, too.
-        if abort.is_none() && matches!(level.phase(), Phase::Aborting) {
+        if abort.is_none() && level.aborting() {
             abort = Some((t, SineAbort::Operator));
         }
         // The sweep runs once the amplitude has converged at f_start at the full level.
