@@ -17,11 +17,9 @@ import re
 import subprocess
 
 import pytest
-from playwright.sync_api import sync_playwright
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
 SPEC = REPO / "tests" / "browser" / "ci-random.toml"
-CHROMIUM = "/usr/bin/chromium"
 
 
 def shaketable_bin() -> str:
@@ -55,11 +53,10 @@ def report_dir(tmp_path_factory) -> pathlib.Path:
 
 
 @pytest.fixture(scope="module")
-def report_browser():
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, headless=True)
-        yield b
-        b.close()
+def report_browser(browser):
+    """The session's Chromium (conftest.py): one Playwright per process, since a second
+    `sync_playwright()` inside the first one's loop is refused."""
+    return browser
 
 
 def open_report(browser, path: pathlib.Path, offline: bool = False):
