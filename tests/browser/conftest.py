@@ -161,14 +161,20 @@ def long_profile(tmp: Path, seconds: float) -> Path:
 
 def browser_deployment(tmp: Path) -> Path:
     """The default deployment for a shared CI host: the loop on SCHED_FIFO (when the host
-    grants it; `require_realtime` stays false) and a 50 ms period watchdog instead of 3 ms, so
+    grants it; `require_realtime` stays false), a 1 s heartbeat timeout and a 250 ms period
+    watchdog instead of 3 ms (the VM stages' bounds), so
     that a host busy with the browser and the build does not end the run in `period_missed`
     before the console is looked at. Everything else is configs/deployment.toml as shipped."""
     src = (ROOT / "configs" / "deployment.toml").read_text()
     out, n = re.subn(r"^# fifo_priority = 80 .*$", "fifo_priority = 70", src, flags=re.M)
     assert n == 1, "configs/deployment.toml: the commented fifo_priority line moved"
-    out, n = re.subn(r"^# max_period_ms = 3.0 .*$", "max_period_ms = 50.0", out, flags=re.M)
+    # The VM stages' bounds (scripts/system): a 1 s heartbeat consumer time, so the period
+    # watchdog may be 250 ms, the largest the deployment accepts. A 50 ms bound still ended
+    # a pause test in `period_missed` once on the 2-core CI host with Chromium rendering.
+    out, n = re.subn(r"^# max_period_ms = 3.0 .*$", "max_period_ms = 250.0", out, flags=re.M)
     assert n == 1, "configs/deployment.toml: the commented max_period_ms line moved"
+    out, n = re.subn(r"^heartbeat_timeout_ms = 250$", "heartbeat_timeout_ms = 1000", out, flags=re.M)
+    assert n == 1, "configs/deployment.toml: heartbeat_timeout_ms moved"
     p = tmp.resolve() / "deployment-browser.toml"
     p.write_text(out)
     return p
