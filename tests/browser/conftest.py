@@ -161,7 +161,7 @@ def long_profile(tmp: Path, seconds: float) -> Path:
 
 def browser_deployment(tmp: Path) -> Path:
     """The default deployment for a shared CI host: the loop on SCHED_FIFO (when the host
-    grants it; `require_realtime` stays false), a 1 s heartbeat timeout and a 250 ms period
+    grants it; `require_realtime` stays false) on a CPU of its own (LOOP_CPU), a 1 s heartbeat timeout and a 250 ms period
     watchdog instead of 3 ms (the VM stages' bounds), so
     that a host busy with the browser and the build does not end the run in `period_missed`
     before the console is looked at. Everything else is configs/deployment.toml as shipped."""
@@ -175,13 +175,44 @@ def browser_deployment(tmp: Path) -> Path:
     assert n == 1, "configs/deployment.toml: the commented max_period_ms line moved"
     out, n = re.subn(r"^heartbeat_timeout_ms = 250$", "heartbeat_timeout_ms = 1000", out, flags=re.M)
     assert n == 1, "configs/deployment.toml: heartbeat_timeout_ms moved"
+    if LOOP_CPU is not None:
+        out, n = re.subn(r"^# cpu_affinity = \[1\] .*$", f"cpu_affinity = [{LOOP_CPU}]", out, flags=re.M)
+        assert n == 1, "configs/deployment.toml: the commented cpu_affinity line moved"
     p = tmp.resolve() / "deployment-browser.toml"
     p.write_text(out)
     return p
 
 
+def _loop_cpu() -> int | None:
+    """The CPU the tests give the control loop alone (the highest this process may use), or
+    None on a one-CPU host."""
+    cpus = sorted(os.sched_getaffinity(0))
+    return cpus[-1] if len(cpus) > 1 else None
+
+
+#: The loop's CPU: the rack PC's layout (docs/runtime.md: the loop thread pinned to a CPU of
+#: its own, `[loop] cpu_affinity`), so that the browser, the stream readers and the console's
+#: own threads, all on the other CPUs, compete with the loop only through the console's data
+#: path, which is what these tests measure, and not for its CPU.
+LOOP_CPU = _loop_cpu()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def loop_cpu_kept_free():
+    """Moves every thread of this test process to the CPUs other than LOOP_CPU before anything
+    starts (Chromium, Playwright's driver, the simulate processes and their threads inherit
+    it; a simulate's loop thread then moves itself to LOOP_CPU from `[loop] cpu_affinity`)."""
+    if LOOP_CPU is None:
+        yield None
+        return
+    others = set(os.sched_getaffinity(0)) - {LOOP_CPU}
+    for tid in os.listdir("/proc/self/task"):
+        os.sched_setaffinity(int(tid), others)
+    yield LOOP_CPU
+
+
 @pytest.fixture(scope="session")
-def browser():
+def browser(loop_cpu_kept_free):
     from playwright.sync_api import sync_playwright
 
     if not Path(CHROMIUM).exists():

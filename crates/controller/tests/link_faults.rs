@@ -63,6 +63,8 @@ struct Scenario {
     drive: [Option<DriveState>; 6],
     /// Bus time the loop ended, s.
     end_t: f64,
+    /// The loop's overruns.
+    overruns: u64,
 }
 
 /// Runs the 6-DOF test sine with `faults` (bus time, s) through the runtime, the simulated
@@ -134,6 +136,7 @@ fn scenario(faults: &[FaultAt], secs: f64) -> (Rig, Scenario) {
         nmt,
         drive,
         end_t,
+        overruns: rt.timing.overruns,
     };
     let n = check_frames(&r, &s.bus_frames);
     assert!(n > 1000, "only {n} command frames recorded: {:?}", s.stops);
@@ -334,6 +337,47 @@ fn a_late_period_below_the_watchdog_bound_is_not_a_fault() {
     let (_, s) = scenario(&[at(FAULT_AT, switch("stall:0.002"))], 12.0);
     assert_eq!(s.outcome.state, State::Finalized, "{:?}", s.outcome);
     assert_eq!(s.outcome.cause, Some(Cause::ProfileEnd));
+    // One cycle ran long (seen by itself) and the driver skipped the deadlines it covered
+    // (seen by the next cycle): one overrun, not two.
+    assert_eq!(s.overruns, 1, "{:?}", s.outcome);
+}
+
+#[test]
+fn a_skipped_deadline_is_an_overrun_even_on_a_clock_that_stood_still() {
+    // `simulate --realtime`: the bus clock stands still within a cycle, so a cycle that ran
+    // long cannot see it on that clock; the next cycle's deadline, one or more periods past
+    // the last one's, shows it.
+    let r = rig(Deployment::default_deployment().unwrap());
+    let (mut hw, _) = commissioned_hardware(&r, TestPlant::new(r.table), &[]);
+    let cfg = RuntimeConfig::new(&r.deployment, &r.table);
+    let p = cfg.period_ns;
+    let mut rt = Runtime::new(
+        cfg,
+        r.table,
+        TestCtrl::new(r.table),
+        SineRef::new(&r.table, 6.0),
+    );
+    let mut t = r.clock.now();
+    let mut expect = |skip: u64, overruns: u64| {
+        t += (skip + 1) * p;
+        r.clock.advance_to(t);
+        rt.cycle(&mut hw, t, t);
+        assert_eq!(
+            rt.timing.overruns,
+            overruns,
+            "after a step of {} periods",
+            skip + 1
+        );
+    };
+    for _ in 0..20 {
+        expect(0, 0);
+    }
+    expect(1, 1); // one deadline skipped
+    expect(0, 1);
+    expect(3, 2); // three skipped: one cycle (or the time after it) ran long
+    for _ in 0..5 {
+        expect(0, 2);
+    }
 }
 
 #[test]

@@ -456,6 +456,8 @@ pub struct Runtime<C: MotionController, R: Reference> {
     /// Tracking statistics of the running state.
     pub tracking: TrackingStats,
     overran: bool,
+    /// The deadline of the last cycle, ns (a deadline the driver skipped shows against it).
+    last_deadline: Option<Nanos>,
     flags_clipped: bool,
 }
 
@@ -521,6 +523,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             timing: LoopTiming::default(),
             tracking: TrackingStats::default(),
             overran: false,
+            last_deadline: None,
             flags_clipped: false,
             table,
         }
@@ -1435,6 +1438,18 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             .last_wake
             .map_or(self.cfg.period_ns, |w| wake.saturating_sub(w));
         self.last_wake = Some(wake);
+        // A deadline the driver skipped (missed deadlines are skipped, not caught up) means
+        // the last cycle, or the time after it, ran past the next deadline: an overrun, even
+        // when that cycle could not see it on its own clock (a stall after its commands went
+        // out; a simulated bus clock that stands still within a cycle, as under
+        // `simulate --realtime`). Counted once: not again when that cycle counted itself.
+        let skipped = self
+            .last_deadline
+            .is_some_and(|d| deadline > d.saturating_add(self.cfg.period_ns));
+        self.last_deadline = Some(deadline);
+        if skipped && !self.overran {
+            self.timing.overruns += 1;
+        }
         let jitter = wake.saturating_sub(deadline);
         self.timing.jitter.record(jitter);
         self.timing.period.record(period);

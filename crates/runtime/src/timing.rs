@@ -131,7 +131,8 @@ pub struct LoopTiming {
     pub(crate) wall_compute: Histogram,
     /// Measured period between wake-ups, ns.
     pub(crate) period: Histogram,
-    /// Cycles whose work ran past the next deadline.
+    /// Cycles whose work ran past the next deadline: seen by the cycle itself (its commands
+    /// went out after it), or by the next one (the driver skipped a deadline in between).
     pub overruns: u64,
     /// Cycles run.
     pub cycles: u64,
