@@ -13,18 +13,15 @@ use std::process::{Command, Output};
 use shaketable_controller::simulate::{simulate, SimOptions};
 use shaketable_runtime::source::TestOptions;
 
-fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("shaketable-dl-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+mod cli;
+use cli::repo;
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+fn dir(name: &str) -> PathBuf {
+    cli::fresh_dir("dl", name)
 }
 
 fn check(p: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_shaketable"))
+    Command::new(cli::bin())
         .args(["check", "--test"])
         .arg(p)
         .output()
@@ -151,7 +148,7 @@ fn the_shipped_tests_pass_the_drive_pre_check_and_print_their_margins() {
         "sine-6dof",
         "replicate-6dof",
     ] {
-        let out = check(&root().join(format!("configs/tests/{f}.toml")));
+        let out = check(&repo().join(format!("configs/tests/{f}.toml")));
         let stdout = String::from_utf8_lossy(&out.stdout);
         assert!(
             out.status.success(),

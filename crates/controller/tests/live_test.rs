@@ -10,10 +10,10 @@ use shaketable_controller::simulate::{simulate, RunReport, SimOptions};
 use shaketable_runtime::source::{PreparedTest, TestOptions};
 use shaketable_sim::nodes::{FaultAt, FaultKind};
 
+mod cli;
+
 fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("shaketable-live-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    cli::fresh_dir("live", name)
 }
 
 /// The default deployment with the rated payload in the controller's model and on the table.

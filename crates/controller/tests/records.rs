@@ -7,51 +7,23 @@
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
+
+mod cli;
+use cli::{bin, repo, sine_profile as profile};
+
+fn dir(name: &str) -> PathBuf {
+    cli::fresh_dir("records", name)
+}
 
 /// Bytes per telemetry record (82 fields of 8 bytes; docs/runtime.md).
 const RECORD_BYTES: u64 = 656;
 
 /// The default deployment's loop rate, Hz.
 const RATE_HZ: u64 = 1000;
-
-fn bin() -> &'static str {
-    env!("CARGO_BIN_EXE_shaketable")
-}
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-/// A fresh directory per test (they run in parallel).
-fn dir(name: &str) -> PathBuf {
-    static N: AtomicUsize = AtomicUsize::new(0);
-    let d = std::env::temp_dir().join(format!(
-        "st-records-{}-{name}-{}",
-        std::process::id(),
-        N.fetch_add(1, Ordering::Relaxed)
-    ));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-/// The default 6-DOF sine, `seconds` long, in `d`.
-fn profile(d: &Path, seconds: f64) -> PathBuf {
-    let text = std::fs::read_to_string(repo().join("configs/profiles/sine6.toml")).unwrap();
-    assert!(text.contains("duration = 10.0"));
-    let p = d.join("sine.toml");
-    std::fs::write(
-        &p,
-        text.replace("duration = 10.0", &format!("duration = {seconds}")),
-    )
-    .unwrap();
-    p
-}
 
 /// The default deployment with the period watchdog at its widest (62 ms: a quarter of the
 /// default heartbeat time-out): `--realtime` paces the loop on this test machine's clock,

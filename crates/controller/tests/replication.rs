@@ -14,19 +14,16 @@ use std::process::Command;
 use shaketable_controller::simulate::{simulate, SimOptions};
 use shaketable_runtime::source::TestOptions;
 
-fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("shaketable-twr-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+mod cli;
+use cli::repo;
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+fn dir(name: &str) -> PathBuf {
+    cli::fresh_dir("twr", name)
 }
 
 /// The shipped 6-DOF record's data rows, split into columns.
 fn record_rows() -> Vec<Vec<f64>> {
-    let text = std::fs::read_to_string(root().join("configs/profiles/records/synthetic-6dof.csv"))
+    let text = std::fs::read_to_string(repo().join("configs/profiles/records/synthetic-6dof.csv"))
         .unwrap();
     text.lines()
         .filter(|l| !l.starts_with('#') && !l.starts_with("time"))
@@ -116,7 +113,7 @@ fn a_record_beyond_the_table_is_refused_by_check_test_and_by_simulate_before_any
     // The record as shipped passes `check --test`; × 10 it is refused, naming the test file,
     // the field, the breach with its margin and the largest scale that would pass.
     let check = |p: &Path| {
-        Command::new(env!("CARGO_BIN_EXE_shaketable"))
+        Command::new(cli::bin())
             .args(["check", "--test"])
             .arg(p)
             .output()
@@ -171,8 +168,8 @@ fn a_record_beyond_the_table_is_refused_by_check_test_and_by_simulate_before_any
 
 #[test]
 fn vm_random_is_refused_by_check_test_at_1_khz_and_accepted_at_the_vm_rate() {
-    let spec = root().join("configs/tests/vm-random.toml");
-    let out = Command::new(env!("CARGO_BIN_EXE_shaketable"))
+    let spec = repo().join("configs/tests/vm-random.toml");
+    let out = Command::new(cli::bin())
         .args(["check", "--test"])
         .arg(&spec)
         .output()

@@ -6,40 +6,12 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
-fn bin() -> &'static str {
-    env!("CARGO_BIN_EXE_shaketable")
-}
+mod cli;
+use cli::{bin, repo, sine_profile as profile};
 
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-/// A fresh directory per test (they run in parallel).
 fn dir(name: &str) -> PathBuf {
-    static N: AtomicUsize = AtomicUsize::new(0);
-    let d = std::env::temp_dir().join(format!(
-        "st-report-{}-{name}-{}",
-        std::process::id(),
-        N.fetch_add(1, Ordering::Relaxed)
-    ));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-/// The default 6-DOF sine, `seconds` long, in `d`.
-fn profile(d: &Path, seconds: f64) -> PathBuf {
-    let text = std::fs::read_to_string(repo().join("configs/profiles/sine6.toml")).unwrap();
-    assert!(text.contains("duration = 10.0"));
-    let p = d.join("sine.toml");
-    std::fs::write(
-        &p,
-        text.replace("duration = 10.0", &format!("duration = {seconds}")),
-    )
-    .unwrap();
-    p
+    cli::fresh_dir("report", name)
 }
 
 fn shaketable(args: &[&str]) -> Output {
