@@ -495,6 +495,55 @@ pub fn regenerate(dir: &Path, out: Option<&Path>) -> Result<PathBuf, Error> {
     Ok(path)
 }
 
+/// One cell of a report table; every kind is escaped.
+enum Cell {
+    /// Plain text.
+    Text(String),
+    /// A figure, right-aligned (`class="num"`).
+    Num(String),
+    /// A path or hash, in `<code>`.
+    Code(String),
+    /// Text with a class of its own.
+    Class(&'static str, String),
+}
+
+/// Writes a table (`id` if given) with the header row `head` and one row per item of `rows`,
+/// each with its optional row class.
+fn html_table<I>(h: &mut String, id: Option<&str>, head: &[&str], rows: I)
+where
+    I: IntoIterator<Item = (Option<&'static str>, Vec<Cell>)>,
+{
+    match id {
+        Some(id) => {
+            let _ = writeln!(h, "<table id=\"{}\">", esc(id));
+        }
+        None => h.push_str("<table>\n"),
+    }
+    h.push_str("<tr>");
+    for c in head {
+        let _ = write!(h, "<th>{}</th>", esc(c));
+    }
+    h.push_str("</tr>\n");
+    for (class, cells) in rows {
+        match class {
+            Some(c) => {
+                let _ = write!(h, "<tr class=\"{c}\">");
+            }
+            None => h.push_str("<tr>"),
+        }
+        for c in &cells {
+            let _ = match c {
+                Cell::Text(t) => write!(h, "<td>{}</td>", esc(t)),
+                Cell::Num(t) => write!(h, "<td class=\"num\">{}</td>", esc(t)),
+                Cell::Code(t) => write!(h, "<td><code>{}</code></td>", esc(t)),
+                Cell::Class(k, t) => write!(h, "<td class=\"{k}\">{}</td>", esc(t)),
+            };
+        }
+        h.push_str("</tr>\n");
+    }
+    h.push_str("</table>\n");
+}
+
 /// HTML-escapes `s` (text and attribute values).
 pub fn esc(s: &str) -> String {
     let mut o = String::with_capacity(s.len());
@@ -598,17 +647,22 @@ pub fn render(r: &RunRecord) -> Result<String, Error> {
         ))
     );
 
-    h.push_str("<h2 id=\"configuration\">Configuration</h2>\n<table>\n<tr><th>file</th><th>path</th><th>SHA-256</th></tr>\n");
-    for f in &r.files {
-        let _ = writeln!(
-            h,
-            "<tr><td>{}</td><td><code>{}</code></td><td><code>{}</code></td></tr>",
-            esc(&f.role),
-            esc(&f.path),
-            esc(&f.sha256)
-        );
-    }
-    h.push_str("</table>\n");
+    h.push_str("<h2 id=\"configuration\">Configuration</h2>\n");
+    html_table(
+        &mut h,
+        None,
+        &["file", "path", "SHA-256"],
+        r.files.iter().map(|f| {
+            (
+                None,
+                vec![
+                    Cell::Text(f.role.clone()),
+                    Cell::Code(f.path.clone()),
+                    Cell::Code(f.sha256.clone()),
+                ],
+            )
+        }),
+    );
     let _ = writeln!(
         h,
         "<h2 id=\"precheck\">Pre-check</h2>\n<p>{}</p>",
@@ -628,30 +682,38 @@ pub fn render(r: &RunRecord) -> Result<String, Error> {
                 _ => "none".into(),
             })
         );
-        h.push_str("<table id=\"transitions\">\n<tr><th>t (s)</th><th>from</th><th>to</th></tr>\n");
-        for t in &l.transitions {
-            let _ = writeln!(
-                h,
-                "<tr><td class=\"num\">{:.3}</td><td>{}</td><td>{}</td></tr>",
-                t.t,
-                esc(&t.from),
-                esc(&t.to)
-            );
-        }
-        h.push_str("</table>\n");
+        html_table(
+            &mut h,
+            Some("transitions"),
+            &["t (s)", "from", "to"],
+            l.transitions.iter().map(|t| {
+                (
+                    None,
+                    vec![
+                        Cell::Num(format!("{:.3}", t.t)),
+                        Cell::Text(t.from.clone()),
+                        Cell::Text(t.to.clone()),
+                    ],
+                )
+            }),
+        );
         if !l.stops.is_empty() {
-            h.push_str("<table id=\"stops\">\n<tr><th>t (s)</th><th>stop</th><th>cause</th><th>reaction</th></tr>\n");
-            for s in &l.stops {
-                let _ = writeln!(
-                    h,
-                    "<tr><td class=\"num\">{:.3}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
-                    s.t,
-                    esc(&s.cause),
-                    esc(&s.text),
-                    esc(&s.reaction)
-                );
-            }
-            h.push_str("</table>\n");
+            html_table(
+                &mut h,
+                Some("stops"),
+                &["t (s)", "stop", "cause", "reaction"],
+                l.stops.iter().map(|s| {
+                    (
+                        None,
+                        vec![
+                            Cell::Num(format!("{:.3}", s.t)),
+                            Cell::Text(s.cause.clone()),
+                            Cell::Text(s.text.clone()),
+                            Cell::Text(s.reaction.clone()),
+                        ],
+                    )
+                }),
+            );
         }
     }
 
@@ -667,30 +729,50 @@ pub fn render(r: &RunRecord) -> Result<String, Error> {
                     "<p>{} samples in the running state; pose error = forward kinematics of the measured lengths against the set-point; n/a: a reference below 0.010 mm or mrad RMS (a DOF the run holds at rest).</p>",
                     t.samples
                 );
-                h.push_str("<table id=\"tracking-dof\">\n<tr><th>DOF</th><th>RMS error</th><th>peak error</th><th>RMS reference</th><th>RMS error / RMS reference</th><th>unit</th></tr>\n");
-                for d in &t.dof {
-                    let _ = writeln!(
-                        h,
-                        "<tr><td>{}</td><td class=\"num\">{:.3}</td><td class=\"num\">{:.3}</td><td class=\"num\">{:.3}</td><td class=\"num\">{}</td><td>{}</td></tr>",
-                        esc(&d.dof),
-                        d.rms,
-                        d.peak,
-                        d.rms_reference,
-                        d.ratio.map_or("n/a".into(), |x| format!("{x:.3}")),
-                        esc(&d.unit)
-                    );
-                }
-                h.push_str("</table>\n<table id=\"tracking-actuator\">\n<tr><th>actuator</th><th>RMS length error (mm)</th><th>peak length error (mm)</th></tr>\n");
-                for a in &t.actuators {
-                    let _ = writeln!(
-                        h,
-                        "<tr><td>{}</td><td class=\"num\">{:.3}</td><td class=\"num\">{:.3}</td></tr>",
-                        esc(&a.actuator),
-                        a.rms_mm,
-                        a.peak_mm
-                    );
-                }
-                h.push_str("</table>\n");
+                html_table(
+                    &mut h,
+                    Some("tracking-dof"),
+                    &[
+                        "DOF",
+                        "RMS error",
+                        "peak error",
+                        "RMS reference",
+                        "RMS error / RMS reference",
+                        "unit",
+                    ],
+                    t.dof.iter().map(|d| {
+                        (
+                            None,
+                            vec![
+                                Cell::Text(d.dof.clone()),
+                                Cell::Num(format!("{:.3}", d.rms)),
+                                Cell::Num(format!("{:.3}", d.peak)),
+                                Cell::Num(format!("{:.3}", d.rms_reference)),
+                                Cell::Num(d.ratio.map_or("n/a".into(), |x| format!("{x:.3}"))),
+                                Cell::Text(d.unit.clone()),
+                            ],
+                        )
+                    }),
+                );
+                html_table(
+                    &mut h,
+                    Some("tracking-actuator"),
+                    &[
+                        "actuator",
+                        "RMS length error (mm)",
+                        "peak length error (mm)",
+                    ],
+                    t.actuators.iter().map(|a| {
+                        (
+                            None,
+                            vec![
+                                Cell::Text(a.actuator.clone()),
+                                Cell::Num(format!("{:.3}", a.rms_mm)),
+                                Cell::Num(format!("{:.3}", a.peak_mm)),
+                            ],
+                        )
+                    }),
+                );
             }
         }
     }
@@ -707,21 +789,24 @@ pub fn render(r: &RunRecord) -> Result<String, Error> {
             esc(&t.line)
         );
         if !t.histograms.is_empty() {
-            h.push_str("<table id=\"timing-quantiles\">\n<tr><th>histogram</th><th>samples</th><th>p50 (µs)</th><th>p99 (µs)</th><th>p99.9 (µs)</th><th>max (µs)</th></tr>\n");
-            for g in &t.histograms {
-                let q = g.summary_us;
-                let _ = writeln!(
-                    h,
-                    "<tr><td>{}</td><td class=\"num\">{}</td><td class=\"num\">{:.1}</td><td class=\"num\">{:.1}</td><td class=\"num\">{:.1}</td><td class=\"num\">{:.1}</td></tr>",
-                    esc(&g.name),
-                    g.samples,
-                    q[0],
-                    q[1],
-                    q[2],
-                    q[3]
-                );
-            }
-            h.push_str("</table>\n");
+            html_table(
+                &mut h,
+                Some("timing-quantiles"),
+                &[
+                    "histogram",
+                    "samples",
+                    "p50 (µs)",
+                    "p99 (µs)",
+                    "p99.9 (µs)",
+                    "max (µs)",
+                ],
+                t.histograms.iter().map(|g| {
+                    let mut row =
+                        vec![Cell::Text(g.name.clone()), Cell::Num(g.samples.to_string())];
+                    row.extend(g.summary_us.iter().map(|q| Cell::Num(format!("{q:.1}"))));
+                    (None, row)
+                }),
+            );
             let png = timing_figure(&t.histograms)?;
             let _ = writeln!(
                 h,
@@ -753,20 +838,24 @@ pub fn render(r: &RunRecord) -> Result<String, Error> {
                 t.verdict.iter().filter(|v| v.pass).count(),
                 t.verdict.len()
             );
-            h.push_str("<table id=\"verdict\">\n<tr><th>criterion</th><th>DOF</th><th>measured</th><th>tolerance</th><th>result</th></tr>\n");
-            for v in &t.verdict {
-                let _ = writeln!(
-                    h,
-                    "<tr class=\"{}\"><td>{}</td><td>{}</td><td class=\"num\">{}</td><td>{}</td><td class=\"verdict\">{}</td></tr>",
-                    if v.pass { "pass" } else { "fail" },
-                    esc(&v.criterion),
-                    esc(&v.dof),
-                    esc(&v.measured),
-                    esc(&v.tolerance),
-                    if v.pass { "pass" } else { "fail" }
-                );
-            }
-            h.push_str("</table>\n");
+            html_table(
+                &mut h,
+                Some("verdict"),
+                &["criterion", "DOF", "measured", "tolerance", "result"],
+                t.verdict.iter().map(|v| {
+                    let result = if v.pass { "pass" } else { "fail" };
+                    (
+                        Some(result),
+                        vec![
+                            Cell::Text(v.criterion.clone()),
+                            Cell::Text(v.dof.clone()),
+                            Cell::Num(v.measured.clone()),
+                            Cell::Text(v.tolerance.clone()),
+                            Cell::Class("verdict", result.to_string()),
+                        ],
+                    )
+                }),
+            );
         }
         for f in &t.figures {
             let _ = writeln!(
