@@ -132,28 +132,22 @@ pub fn cases() -> Vec<Case> {
             Expect::Refused(vec![FILE.into(), "zero".into(), shown]),
         ));
     }
-    for (section, key, range) in CONTROLLER {
+    // `[console]` (absent from the shipped file: off) is added as a section of its own with
+    // a listen line to be on: the ranges of update_hz and max_viewers; listen itself only as
+    // a socket address IP:PORT (below).
+    let console = [
+        ("console", "update_hz", Range::closed(20.0, 100.0)),
+        ("console", "max_viewers", Range::I(1, 64)),
+    ];
+    for &(section, key, range) in CONTROLLER.iter().chain(console.iter()) {
         let dotted = format!("{section}.{key}");
+        let on = if section == "console" {
+            "listen = \"127.0.0.1:0\"\n"
+        } else {
+            ""
+        };
         for v in range.values() {
-            let text = format!("{BASE}\n[{section}]\n{key} = {v}\n");
-            out.push(case(
-                "deployment",
-                &format!("{dotted}={v}"),
-                &ARGS,
-                file(text),
-                range.expect(FILE, &[&dotted], &v),
-            ));
-        }
-    }
-    // `[console]` (absent from the shipped file: off), added as a section of its own: the
-    // ranges of update_hz and max_viewers, and listen only as a socket address IP:PORT.
-    for (key, range) in [
-        ("update_hz", Range::closed(20.0, 100.0)),
-        ("max_viewers", Range::I(1, 64)),
-    ] {
-        let dotted = format!("console.{key}");
-        for v in range.values() {
-            let text = format!("{BASE}\n[console]\nlisten = \"127.0.0.1:0\"\n{key} = {v}\n");
+            let text = format!("{BASE}\n[{section}]\n{on}{key} = {v}\n");
             out.push(case(
                 "deployment",
                 &format!("{dotted}={v}"),
