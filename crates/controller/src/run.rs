@@ -332,6 +332,8 @@ where
     // The loop has left the drives holding with the power unit off: stop the cyclic
     // traffic before the process goes.
     hw.shutdown();
+    // The reports and their figures are no real-time work: off the loop's priority.
+    shaketable_runtime::rt::leave_realtime();
     bar.finish();
     let wall_s = wall.elapsed().as_secs_f64();
     drop(operator);
@@ -363,7 +365,7 @@ where
         None => true,
     };
     let ending = Ending::of(&outcome, recorded);
-    // report.html, after the loop, on this thread.
+    // report.html, after the loop, on this thread (on normal scheduling by now).
     crate::report::run::finish(
         record_head,
         facts,

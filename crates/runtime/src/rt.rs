@@ -157,9 +157,33 @@ pub fn setup(fifo_priority: Option<u8>, cpus: &[usize], lock_memory: bool) -> Rt
     r
 }
 
+/// Returns the calling thread to normal scheduling (SCHED_OTHER, nice 0) once its loop has
+/// ended, so that what it does after the loop (the reports, their figures) never runs at the
+/// loop's real-time priority. Lowering one's own priority is always permitted; false if the
+/// kernel refused all the same.
+pub fn leave_realtime() -> bool {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: pid 0 is the calling thread; `param` is a valid, initialised sched_param on
+    // the stack that lives for the whole call and is only read.
+    unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) == 0 }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn leaving_realtime_is_normal_scheduling() {
+        // Whether or not this host grants SCHED_FIFO, the thread ends on SCHED_OTHER.
+        std::thread::spawn(|| {
+            let _ = setup(Some(1), &[], false);
+            assert!(leave_realtime());
+            // SAFETY: pid 0 is the calling thread; no pointer is passed.
+            assert_eq!(unsafe { libc::sched_getscheduler(0) }, libc::SCHED_OTHER);
+        })
+        .join()
+        .unwrap();
+    }
 
     #[test]
     fn absolute_sleep_wakes_after_the_deadline() {
