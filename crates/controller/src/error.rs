@@ -118,6 +118,11 @@ pub enum Error {
     DefaultSpec(Box<SpecError>),
     /// `loop.require_realtime` is set and a real-time setting was refused.
     Realtime,
+    /// A `simulate --plant-payload` file has no `[controller.payload]`.
+    PlantPayload {
+        /// The file.
+        file: PathBuf,
+    },
     /// Both `--profile` and `--test` were given to `simulate`.
     ProfileAndTest,
     /// `run` was given neither `--profile` nor `--test`, or both.
@@ -270,6 +275,12 @@ impl core::fmt::Display for Error {
             ),
             Error::Realtime => f.write_str(
                 "loop.require_realtime = true and a real-time setting was refused (see above)",
+            ),
+            Error::PlantPayload { file } => write!(
+                f,
+                "{}: --plant-payload: no [controller.payload] section (mass, com, size: the \
+                 simulated table's payload)",
+                file.display()
             ),
             Error::ProfileAndTest => {
                 f.write_str("--profile and --test exclude each other: run a profile or a test")

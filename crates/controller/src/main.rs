@@ -48,6 +48,15 @@ enum Command {
         /// actuators) or `reduced` (the same actuators on the dynamics linearised at home).
         #[arg(long, default_value = "full", value_name = "MODEL")]
         plant: String,
+        /// The simulated table's own table file: its masses, inertias, hydraulics (bulk
+        /// modulus, valve gains, friction) and flexible modes, while the controller keeps
+        /// --table as its model. Its joint geometry must be --table's (within 1e-9 m, rad).
+        #[arg(long, value_name = "FILE")]
+        plant_table: Option<PathBuf>,
+        /// The simulated table's payload: a TOML file whose `[controller.payload]` (mass,
+        /// com, size) is the plant's, while the controller keeps the deployment's.
+        #[arg(long, value_name = "FILE")]
+        plant_payload: Option<PathBuf>,
         /// Serve the live console on this address (e.g. 127.0.0.1:0 for a free port), over
         /// the deployment's `[console] listen`; a lock-step run is then paced to real time.
         /// Prints `console: http://ADDR/ token file PATH` on stderr.
@@ -284,6 +293,8 @@ fn main() -> ExitCode {
             fault,
             realtime,
             plant,
+            plant_table,
+            plant_payload,
             console,
             test,
         } => signals().and_then(|status| {
@@ -299,6 +310,8 @@ fn main() -> ExitCode {
                 .map_err(|e| Error::PlantSwitch(Box::new(e)))?;
             let o = shaketable_controller::simulate::SimOptions {
                 plant,
+                plant_table: plant_table.clone(),
+                plant_payload: plant_payload.clone(),
                 table: table.clone(),
                 deployment: config.clone(),
                 profile: profile.clone(),

@@ -150,6 +150,11 @@ impl Base {
         })
     }
 
+    /// The controller's model payload (`[controller.payload] mass`), kg.
+    pub(crate) fn model_payload_kg(&self) -> f64 {
+        self.controller.payload.mass
+    }
+
     /// The loop rate, Hz.
     fn rate_hz(&self) -> f64 {
         self.deployment.loop_.rate_hz
@@ -191,16 +196,38 @@ impl Base {
     /// The simulated table of `model`: the table with the deployment's payload on its
     /// hydraulics, at rest below home as a real table starts.
     pub(crate) fn plant(&self, model: PlantModel) -> Result<TablePlant, Error> {
-        let truth = Dynamics::with_payload(&self.table, self.controller.payload.payload())?;
+        self.plant_of(model, None)
+    }
+
+    /// [`Base::plant`] with the simulated table's inertia, hydraulics, friction, flexible
+    /// modes and payload taken from `apart` (`simulate --plant-table`, `--plant-payload`)
+    /// instead of the controller's table and `[controller.payload]`; `None`: the same plant
+    /// as [`Base::plant`]. The geometry is the controller's table's ([`PlantApart::load`]
+    /// refused any other).
+    pub(crate) fn plant_of(
+        &self,
+        model: PlantModel,
+        apart: Option<&PlantApart>,
+    ) -> Result<TablePlant, Error> {
+        let (table, payload, hydraulics, flex) = match apart {
+            Some(a) => (&a.table, a.payload.payload(), a.hydraulics, a.flex),
+            None => (
+                &self.table,
+                self.controller.payload.payload(),
+                self.hydraulics,
+                self.flex,
+            ),
+        };
+        let truth = Dynamics::with_payload(table, payload)?;
         let rest = Pose::from_vector(
             &(self.home() + Vector6::new(0.0, 0.0, -REST_BELOW_HOME_M, 0.0, 0.0, 0.0)),
         );
         let sensors = SensorModel::default();
-        let mut plant = model.build(truth, self.hydraulics, &rest, sensors)?;
+        let mut plant = model.build(truth, hydraulics, &rest, sensors)?;
         // The deployment's accelerometer array on the table's flexible platform.
         plant.set_control_sensor(
             self.deployment.accelerometer_array()?,
-            self.flex,
+            flex,
             &shaketable_sim::ArrayNoise {
                 density: shaketable_sim::CHANNEL_NOISE_DENSITY,
                 misalignment_rad: shaketable_sim::MISALIGNMENT_RAD,
@@ -261,6 +288,272 @@ impl Base {
         }
         text
     }
+}
+
+/// How far the plant table's joint geometry may lie from the controller's table's
+/// (`simulate --plant-table`), in each field's own unit (m, rad, or a unit axis's
+/// component): identical up to the last digits of a decimal rewrite of the same number,
+/// far below any transducer's resolution (a length transducer resolves 1 µm). The
+/// controller's inverse and forward kinematics, the transducers' calibration checked
+/// against the table's strokes and the home pose the sensor decode uses all assume the
+/// controller's geometry; a plant built on other joint positions is a kinematic
+/// calibration error, a different study from the model/plant mismatch of payload,
+/// inertia, hydraulics and friction the plant switches are for.
+pub const PLANT_GEOMETRY_TOLERANCE: f64 = 1e-9;
+
+/// The simulated table apart from the controller's model: `simulate --plant-table` (its
+/// masses and inertias, hydraulics with valve gains and friction, flexible modes; its joint
+/// geometry must be the controller's table's) and `--plant-payload` (a TOML file whose
+/// `[controller.payload]` is the plant's payload, read by the deployment's own
+/// `[controller]` validator). The controller keeps `--table` and the deployment's
+/// `[controller.payload]`.
+pub(crate) struct PlantApart {
+    /// The plant's table (the controller's own when no `--plant-table`).
+    table: Table,
+    /// Its hydraulics.
+    hydraulics: Hydraulics,
+    /// Its flexible modes.
+    flex: shaketable_dynamics::flex::FlexModes,
+    /// The plant's payload (the deployment's when no `--plant-payload`).
+    payload: shaketable_motion::control::PayloadConfig,
+    /// `--plant-table`, for the record.
+    table_file: Option<PathBuf>,
+    /// `--plant-payload`, for the record.
+    payload_file: Option<PathBuf>,
+}
+
+impl PlantApart {
+    /// Loads `--plant-table` (the one table validator, [`load_table`], then its joint
+    /// geometry against `base`'s table within [`PLANT_GEOMETRY_TOLERANCE`]) and
+    /// `--plant-payload`; `None` when neither is given (the plant is the model's).
+    pub(crate) fn load(
+        base: &Base,
+        table: Option<&Path>,
+        payload_file: Option<&Path>,
+    ) -> Result<Option<PlantApart>, Error> {
+        if table.is_none() && payload_file.is_none() {
+            return Ok(None);
+        }
+        let (t, hydraulics, flex) = match table {
+            Some(p) => {
+                let cfg = load_table(Some(p))?;
+                let text = std::fs::read_to_string(p).map_err(|e| Error::io(p, e))?;
+                check_plant_geometry(
+                    &base.table,
+                    base.table_file.as_deref(),
+                    &cfg.table,
+                    p,
+                    &text,
+                )?;
+                let hydraulics = Hydraulics::from_config(&cfg).map_err(Error::Hydraulics)?;
+                let flex = shaketable_dynamics::flex::FlexModes::from_config(&cfg)
+                    .map_err(Error::Table)?;
+                (cfg.table, hydraulics, flex)
+            }
+            None => (base.table, base.hydraulics, base.flex),
+        };
+        let payload = match payload_file {
+            Some(p) => plant_payload(p)?,
+            None => base.controller.payload,
+        };
+        Ok(Some(PlantApart {
+            table: t,
+            hydraulics,
+            flex,
+            payload,
+            table_file: table.map(Path::to_path_buf),
+            payload_file: payload_file.map(Path::to_path_buf),
+        }))
+    }
+}
+
+impl PlantApart {
+    /// The report's line on the plant: what was set apart from the controller's model.
+    pub(crate) fn describe(&self, model_payload_kg: f64) -> String {
+        let table = match &self.table_file {
+            Some(p) => format!(
+                "table {} (sha256 {})",
+                p.display(),
+                file_hash(Some(p), REFERENCE_TABLE_TOML)
+            ),
+            None => "the controller's table".to_string(),
+        };
+        let payload = match &self.payload_file {
+            Some(p) => format!(
+                "payload {} ({} kg, sha256 {})",
+                p.display(),
+                self.payload.mass,
+                file_hash(Some(p), "")
+            ),
+            None => format!("the deployment's payload ({} kg)", self.payload.mass),
+        };
+        format!(
+            "plant apart from the controller's model: {table}, {payload}; the controller's \
+             model: --table and [controller.payload] ({model_payload_kg} kg)\n"
+        )
+    }
+
+    /// The telemetry metadata's and the run record's entries for the plant's files.
+    pub(crate) fn record(
+        &self,
+        meta: &mut serde_json::Value,
+        head: &mut crate::report::run::RecordHead,
+    ) {
+        use crate::report::run::FileHash;
+        for (role, key, file) in [
+            ("plant table", "plant_table_sha256", &self.table_file),
+            ("plant payload", "plant_payload_sha256", &self.payload_file),
+        ] {
+            let Some(p) = file else { continue };
+            let sha = file_hash(Some(p), "");
+            if let Some(m) = meta.as_object_mut() {
+                m.insert(key.into(), sha.clone().into());
+            }
+            head.files.push(FileHash {
+                role: role.into(),
+                path: p.display().to_string(),
+                sha256: sha,
+            });
+        }
+        if let Some(m) = meta.as_object_mut() {
+            m.insert("plant_payload_mass_kg".into(), self.payload.mass.into());
+        }
+    }
+}
+
+/// The payload of a `--plant-payload` file: its `[controller.payload]`, validated by the
+/// deployment's `[controller]` validator ([`shaketable_runtime::deployment::controller_section`]:
+/// mass, centre of mass and size within their ranges, naming file and field). A file
+/// without `[controller.payload]` is refused rather than read as no payload.
+fn plant_payload(p: &Path) -> Result<shaketable_motion::control::PayloadConfig, Error> {
+    let c = shaketable_runtime::deployment::controller_section(p)?;
+    let text = std::fs::read_to_string(p).map_err(|e| Error::io(p, e))?;
+    let has = toml::from_str::<toml::Table>(&text)
+        .ok()
+        .and_then(|d| d.get("controller")?.get("payload").cloned())
+        .is_some();
+    if !has {
+        return Err(Error::PlantPayload {
+            file: p.to_path_buf(),
+        });
+    }
+    Ok(c.payload)
+}
+
+/// Every joint-geometry field of `t` the controller's kinematics use, by its dotted name in
+/// the table file: gravity, the home pose, each straight's joints, axis and stroke, each
+/// bell crank's pivot, axis, pins, base, platform joint, rod, branch, crank-angle range and
+/// stroke.
+fn geometry_fields(t: &Table) -> Vec<(String, f64)> {
+    let mut v: Vec<(String, f64)> = Vec::new();
+    let three = |v: &mut Vec<(String, f64)>, name: String, x: &[f64]| {
+        for (k, c) in x.iter().enumerate() {
+            v.push((format!("{name}[{k}]"), *c));
+        }
+    };
+    three(&mut v, "gravity".into(), t.gravity.as_slice());
+    three(
+        &mut v,
+        "platform.home".into(),
+        t.home().to_vector().as_slice(),
+    );
+    for (i, s) in t.straight.iter().enumerate() {
+        let f = |k: &str| format!("straight[{i}].{k}");
+        three(&mut v, f("base_joint"), s.base_joint.as_slice());
+        three(&mut v, f("u_axis"), s.u_axis.as_slice());
+        three(&mut v, f("platform_joint"), s.platform_joint.as_slice());
+        v.push((f("length_min"), s.length_min));
+        v.push((f("length_max"), s.length_max));
+    }
+    for (i, b) in t.bell_crank.iter().enumerate() {
+        let f = |k: &str| format!("bell_crank[{i}].{k}");
+        three(&mut v, f("crank_pivot"), b.crank_pivot.as_slice());
+        three(&mut v, f("crank_axis"), b.crank_axis.as_slice());
+        three(&mut v, f("cylinder_pin"), b.cylinder_pin.as_slice());
+        three(&mut v, f("rod_pin"), b.rod_pin.as_slice());
+        three(&mut v, f("cylinder_base"), b.cylinder_base.as_slice());
+        three(&mut v, f("platform_joint"), b.platform_joint.as_slice());
+        v.push((f("rod_length"), b.rod_length));
+        v.push((f("branch"), b.branch.sign()));
+        v.push((f("theta_min"), b.theta_min));
+        v.push((f("theta_max"), b.theta_max));
+        v.push((f("length_min"), b.length_min));
+        v.push((f("length_max"), b.length_max));
+    }
+    v
+}
+
+/// The 1-based line of `field` (`bell_crank[2].rod_length[0]`, `gravity[1]`) in the table
+/// text: the `key =` line after the field's `[[section]]` (its index-th) or `[section]`.
+fn table_field_line(text: &str, field: &str) -> Option<usize> {
+    let (section, index, rest) = if let Some((head, rest)) = field.split_once("].") {
+        let (sec, idx) = head.split_once('[')?;
+        (Some(sec), idx.parse::<usize>().ok()?, rest)
+    } else if let Some((sec, rest)) = field.split_once('.') {
+        (Some(sec), 0, rest)
+    } else {
+        (None, 0, field)
+    };
+    let key = rest.split('[').next()?;
+    let mut seen = None::<usize>;
+    let mut inside = section.is_none();
+    for (n, line) in text.lines().enumerate() {
+        let l = line.trim();
+        if l.starts_with('[') {
+            let name = l.trim_matches(|c| c == '[' || c == ']').trim();
+            inside = match &section {
+                Some(s) if name == *s => {
+                    let k = seen.map_or(0, |k| k + 1);
+                    seen = Some(k);
+                    !l.starts_with("[[") || k == index
+                }
+                _ => false,
+            };
+            continue;
+        }
+        if inside {
+            if let Some((k, _)) = l.split_once('=') {
+                if k.trim() == key {
+                    return Some(n + 1);
+                }
+            }
+        }
+    }
+    None
+}
+
+/// Refuses a plant table whose joint geometry differs from the controller's table's by more
+/// than [`PLANT_GEOMETRY_TOLERANCE`]: the error names the plant file, the line, the field,
+/// both values and what may differ.
+fn check_plant_geometry(
+    model: &Table,
+    model_file: Option<&Path>,
+    plant: &Table,
+    plant_file: &Path,
+    plant_text: &str,
+) -> Result<(), Error> {
+    for ((field, m), (_, p)) in geometry_fields(model).iter().zip(geometry_fields(plant)) {
+        if (m - p).abs() <= PLANT_GEOMETRY_TOLERANCE {
+            continue;
+        }
+        let line =
+            table_field_line(plant_text, field).map_or_else(String::new, |l| format!("line {l}: "));
+        let model_name = model_file.map_or_else(
+            || "the embedded reference table".to_string(),
+            |f| f.display().to_string(),
+        );
+        return Err(Error::Table(shaketable_kinematics::config::GeometryError {
+            field: String::new(),
+            message: format!(
+                "{}: {line}{field} = {p}: the plant table's joint geometry must be the \
+                 controller's table's ({model_name}: {m}) within {PLANT_GEOMETRY_TOLERANCE} \
+                 (m, rad); only masses, inertias, hydraulics, friction, limits and flexible \
+                 modes may differ",
+                plant_file.display()
+            ),
+        }));
+    }
+    Ok(())
 }
 
 /// What the final report's headline names besides the deployment.
@@ -789,6 +1082,58 @@ mod tests {
             meta["profile_sha256"],
             file_hash(None, shaketable_motion::profile::SINE6)
         );
+    }
+
+    /// The plant table's joint geometry within 1e-9 of the controller's passes, 2e-9 off is
+    /// refused naming the line of the field in the plant file; masses may differ.
+    #[test]
+    fn a_plant_table_must_keep_the_controllers_joint_geometry() {
+        let model = Table::reference();
+        let text = REFERENCE_TABLE_TOML;
+        let mut plant = model;
+        plant.platform.mass *= 1.3;
+        plant.straight[2].rod.mass *= 2.0;
+        plant.bell_crank[1].platform_joint[2] += 0.9e-9;
+        let f = Path::new("plant.toml");
+        assert!(check_plant_geometry(&model, None, &plant, f, text).is_ok());
+        plant.bell_crank[1].platform_joint[2] += 1.2e-9;
+        let e = check_plant_geometry(&model, None, &plant, f, text)
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        // T2's platform_joint: the second `[[bell_crank]]`'s `platform_joint =` line.
+        let t2 = text.find("name = \"T2\"").unwrap_or(0);
+        let line = text[..t2].matches('\n').count()
+            + 1
+            + text[t2..]
+                .lines()
+                .position(|l| l.starts_with("platform_joint ="))
+                .unwrap_or(0);
+        assert!(
+            e.starts_with(&format!(
+                "plant.toml: line {line}: bell_crank[1].platform_joint[2] = "
+            )) && e.contains("(the embedded reference table: "),
+            "{e}"
+        );
+        // Top-level and plain sections too.
+        assert_eq!(
+            table_field_line(text, "gravity[2]"),
+            text.lines()
+                .position(|l| l.starts_with("gravity ="))
+                .map(|l| l + 1)
+        );
+        let home = text
+            .lines()
+            .position(|l| l.starts_with("home ="))
+            .map(|l| l + 1);
+        assert_eq!(table_field_line(text, "platform.home[2]"), home);
+        let mut flipped = model;
+        flipped.straight[0].length_max += 1e-6;
+        let e = check_plant_geometry(&model, None, &flipped, f, text)
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        assert!(e.contains("straight[0].length_max = 2.505001"), "{e}");
     }
 
     #[test]

@@ -51,6 +51,13 @@ pub struct SimOptions {
     pub progress: bool,
     /// The simulated table (default: the full plant).
     pub plant: PlantModel,
+    /// The simulated table's own table file (`--plant-table`): its masses, inertias,
+    /// hydraulics (valve gains, friction, bulk modulus) and flexible modes, on the
+    /// controller's joint geometry; `None`: the controller's `table`.
+    pub plant_table: Option<PathBuf>,
+    /// The simulated table's payload (`--plant-payload`): a TOML file whose
+    /// `[controller.payload]` is the plant's; `None`: the deployment's.
+    pub plant_payload: Option<PathBuf>,
     /// A vibration test file to run live instead of a profile (its simulated specimens
     /// behind the sensor node's channels).
     pub test: Option<TestOptions>,
@@ -94,8 +101,17 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, Error> {
         deployment: o.deployment.clone(),
         play,
     })?;
-    let meta = setup.metadata("simulate", None);
-    let head = setup.record_head("simulate");
+    let mut meta = setup.metadata("simulate", None);
+    let mut head = setup.record_head("simulate");
+    // The plant apart from the controller's model (`--plant-table`, `--plant-payload`).
+    let apart = crate::setup::PlantApart::load(
+        &setup.base,
+        o.plant_table.as_deref(),
+        o.plant_payload.as_deref(),
+    )?;
+    if let Some(a) = &apart {
+        a.record(&mut meta, &mut head);
+    }
     let Setup {
         base,
         controller,
@@ -104,7 +120,8 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, Error> {
         ..
     } = setup;
     let plan = &base.plan;
-    let mut plant = base.plant(o.plant)?;
+    let mut plant = base.plant_of(o.plant, apart.as_ref())?;
+    let apart_line = apart.as_ref().map(|a| a.describe(base.model_payload_kg()));
     if let What::Test(t) = &what {
         plant.set_specimens(&t.spec.specimens)?;
     }
@@ -132,6 +149,7 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, Error> {
             meta,
             head,
             clock,
+            apart_line,
         };
         return run_on(
             o,
@@ -161,6 +179,7 @@ pub fn simulate(o: &SimOptions) -> Result<RunReport, Error> {
         meta,
         head,
         clock,
+        apart_line,
     };
     run_on(o, played, hw, &|h: &SimHardware<_>| h.nodes().error())
 }
@@ -174,6 +193,8 @@ struct Played {
     meta: serde_json::Value,
     head: crate::report::run::RecordHead,
     clock: ManualClock,
+    /// The report's line on a plant set apart from the controller's model.
+    apart_line: Option<String>,
 }
 
 /// Commissions `hw`, runs the loop on the in-memory bus and reports: the same for the own
@@ -195,6 +216,7 @@ where
         meta,
         head: record_head,
         clock,
+        apart_line,
     } = p;
     let dep = &base.deployment;
     let cfg = base.runtime_config();
@@ -318,6 +340,11 @@ where
         place: format!("{} plant", o.plant.name()),
     };
     let mut text = base.report(&head, &rt, outcome, (sim_s, wall_s), test.as_ref());
+    if let Some(l) = &apart_line {
+        // After the headline: which plant ran.
+        let at = text.find('\n').map_or(text.len(), |i| i + 1);
+        text.insert_str(at, l);
+    }
     if let Some(e) = nodes_error(&hw) {
         text.push_str(&format!("simulated nodes: transport error {e}\n"));
     }
