@@ -15,7 +15,10 @@ search settings and an optional ``[robustness]`` section. This module runs it:
   takes every candidate it already has from the table (none is evaluated twice);
 * **robustness**: closed-loop ``shaketable simulate`` runs of the study's profile over
   Latin-hypercube samples of payload mass, bulk modulus, valve gain and friction, for the
-  chosen design and the reference table, with the tracking-error distribution per DOF;
+  chosen design and the reference table, with the tracking-error distribution per DOF; the
+  controller keeps the design's nominal table and the base deployment's payload as its
+  model, the sample goes to the simulated plant only (``--plant-table``,
+  ``--plant-payload``);
 * **outputs**: ``pareto.png``, ``maps.png`` (reach and Fig. 6 λ maps beside the
   reference's), ``best-<k>.toml``, ``summary.json`` and ``summary.md``.
 
@@ -698,6 +701,10 @@ def _edit_toml(text: str, edits: dict[tuple[str, str], float]) -> str:
 
 
 def _sample_table(table_toml: str, sample: dict[str, float]) -> str:
+    """The plant's table of one sample (``simulate --plant-table``): ``table_toml`` with its
+    bulk modulus set, both valve groups' rated flow times the valve gain and their Coulomb
+    and viscous friction times the friction factor; every other line as it was (the joint
+    geometry must stay the controller's)."""
     t = _toml_loads(table_toml)
     h = t["hydraulics"]
     edits: dict[tuple[str, str], float] = {("hydraulics", "bulk_modulus"): float(sample["bulk_modulus"])}
@@ -717,24 +724,17 @@ def _sample_table(table_toml: str, sample: dict[str, float]) -> str:
     return edited
 
 
-def _sample_deployment(base: str, mass: float, com: Sequence[float], size: Sequence[float]) -> str:
-    """The base deployment with its ``[controller.payload]`` replaced."""
-    out, skip = [], False
-    for line in base.splitlines():
-        s = line.strip()
-        if s.startswith("["):
-            skip = s.split("#")[0].strip() == "[controller.payload]"
-        if not skip:
-            out.append(line)
-    out += [
-        "",
+def _plant_payload(mass: float, com: Sequence[float], size: Sequence[float]) -> str:
+    """The plant's payload of one sample (``simulate --plant-payload``): a
+    ``[controller.payload]`` section, read by the deployment's own validator."""
+    return "\n".join([
+        "# the simulated table's payload of one robustness sample",
         "[controller.payload]",
         f"mass = {float(mass)!r}",
         f"com = [{', '.join(repr(float(c)) for c in com)}]",
         f"size = [{', '.join(repr(float(c)) for c in size)}]",
         "",
-    ]
-    return "\n".join(out)
+    ])  # fmt: skip
 
 
 def shaketable_bin() -> str:
@@ -764,13 +764,20 @@ def tracking_errors(telemetry_npy: str | os.PathLike[str]) -> dict[str, np.ndarr
     }
 
 
+#: The files one robustness simulation records by hash (the telemetry metadata's keys).
+HASH_KEYS = ("table_sha256", "deployment_sha256", "plant_table_sha256", "plant_payload_sha256")
+
+
 def _simulate_sample(job: dict[str, Any]) -> dict[str, Any]:
-    """One robustness task: write the sample's table and deployment, run simulate, read the
-    tracking errors back."""
+    """One robustness task: write the design's nominal table and the base deployment (the
+    controller's model) and the sample's plant table and payload, run simulate with the plant
+    switches, read the tracking errors and the files' hashes back."""
     with tempfile.TemporaryDirectory(prefix="shaketable-robust-") as d:
         dp = Path(d)
         (dp / "table.toml").write_text(job["table"])
         (dp / "deployment.toml").write_text(job["deployment"])
+        (dp / "plant-table.toml").write_text(job["plant_table"])
+        (dp / "plant-payload.toml").write_text(job["plant_payload"])
         (dp / "profile.toml").write_text(job["profile"])
         # The submitting machine's binary where this worker has it, else this worker's own.
         binary = job.get("bin")
@@ -780,17 +787,22 @@ def _simulate_sample(job: dict[str, Any]) -> dict[str, Any]:
             binary, "simulate",
             "--table", str(dp / "table.toml"),
             "--config", str(dp / "deployment.toml"),
+            "--plant-table", str(dp / "plant-table.toml"),
+            "--plant-payload", str(dp / "plant-payload.toml"),
             "--profile", str(dp / "profile.toml"),
             "--telemetry", str(dp / "tel"),
         ]  # fmt: skip
         p = subprocess.run(cmd, capture_output=True, text=True, timeout=job.get("timeout", 600))
         row: dict[str, Any] = {k: job[k] for k in ("id", "design", "sample", *ROBUST_KEYS)}
+        row.update({k: "" for k in HASH_KEYS})
         if p.returncode != 0 or not (dp / "tel" / "simulate.npy").exists():
             row.update(ok=False, error=(p.stderr or p.stdout).strip()[-500:])
             for a in AXES:
                 row[f"rms_{a}"] = row[f"peak_{a}"] = float("nan")
             return row
         e = tracking_errors(dp / "tel" / "simulate.npy")
+        meta = json.loads((dp / "tel" / "simulate.json").read_text())
+        row.update({k: str(meta.get(k, "")) for k in HASH_KEYS})
         row.update(ok=True, error="")
         for i, a in enumerate(AXES):
             row[f"rms_{a}"] = float(e["rms"][i])
@@ -821,7 +833,11 @@ def run_robustness(
     backend: _Backend, say: Callable[[str], None] = lambda s: None, reference: str | None = None,
 ) -> Any:
     """The ``[robustness]`` study for the first best design and the reference table; rows
-    stream into ``OUT/robustness/`` like the candidates (resume skips finished samples)."""
+    stream into ``OUT/robustness/`` like the candidates (resume skips finished samples).
+
+    The controller is the same in every sample of a design: its model is the design's
+    nominal table and the base deployment's ``[controller.payload]``; each sample's payload
+    mass, bulk modulus, valve gain and friction go to the simulated plant only."""
     import pyarrow as pa
     import shaketable as st
 
@@ -835,8 +851,8 @@ def run_robustness(
         prof = base / prof
     profile = prof.read_text()
     deployment = _base_deployment(rob, base)
-    # The payload: the study envelope's centre of mass, a 0.8 m solid cube (the rated
-    # payload's shape, docs/dynamics.md) of the sampled mass.
+    # The plant's payload: the study envelope's centre of mass, a 0.8 m solid cube (the
+    # rated payload's shape, docs/dynamics.md) of the sampled mass.
     com = rob.get("payload_com", [0.3, 0.0, 0.4])
     size = rob.get("payload_size", [0.8, 0.8, 0.8])
     designs: list[tuple[str, str]] = [("reference", reference or st.Table.reference().to_toml())]
@@ -846,25 +862,35 @@ def run_robustness(
         designs.insert(0, (f"best-1:{b['candidate']}", study.table_toml(x)))
     rdir = out / "robustness"
     done = _store_from_table(_read_parts(rdir), key="id")
-    jobs = []
+    jobs, planned = [], set()
     binary = shaketable_bin()
     for design, table in designs:
         for i in range(n):
             sample = dict(zip(ROBUST_KEYS, (float(v) for v in S[i])))
-            rid = hashlib.sha256(f"{design}\0{i}\0{seed}\0{S[i].tobytes().hex()}".encode()).hexdigest()[:16]
+            # "plant-apart": rows of the runner that gave the controller the sample's own
+            # table and payload (before the plant switches) are not resumed.
+            key = f"{design}\0{i}\0{seed}\0{S[i].tobytes().hex()}\0plant-apart"
+            rid = hashlib.sha256(key.encode()).hexdigest()[:16]
+            planned.add(rid)
             if rid in done:
                 continue
             jobs.append({
                 "id": rid, "design": design, "sample": i, **sample, "bin": binary,
-                "table": _sample_table(table, sample),
-                "deployment": _sample_deployment(deployment, sample["payload_mass"], com, size),
+                "table": table, "deployment": deployment,
+                "plant_table": _sample_table(table, sample),
+                "plant_payload": _plant_payload(sample["payload_mass"], com, size),
                 "profile": profile,
             })  # fmt: skip
     say(f"robustness: {len(designs)} designs x {n} samples, {len(jobs)} to simulate")
     for row in backend.map_unordered(_simulate_sample, [(j,) for j in jobs]):
         _write_part(rdir, f"r-{row['id']}", pa.Table.from_pylist([row]))
     t = _read_parts(rdir)
-    return None if t is None else t.sort_by([("design", "ascending"), ("sample", "ascending")])
+    if t is None:
+        return None
+    import pyarrow.compute as pc
+
+    t = t.filter(pc.is_in(t.column("id"), value_set=pa.array(sorted(planned))))
+    return t.sort_by([("design", "ascending"), ("sample", "ascending")])
 
 
 def _robust_summary(t: Any) -> dict[str, Any]:

@@ -5,6 +5,7 @@ robustness reader gives the simulate report's tracking errors."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -182,6 +183,9 @@ def test_sample_table_changes_only_the_hydraulics(toml_text: str) -> None:
     got["hydraulics"], base["hydraulics"] = {}, {}
     assert got == base
     st.Table.from_toml_str(edited)  # the project's validation accepts it
+    # The plant's payload of the sample: a `[controller.payload]` file of its mass.
+    pay = tomllib.loads(design._plant_payload(900.0, [0.3, 0.0, 0.4], [0.8, 0.8, 0.8]))
+    assert pay == {"controller": {"payload": {"mass": 900.0, "com": [0.3, 0.0, 0.4], "size": [0.8, 0.8, 0.8]}}}
 
 
 def test_tracking_errors_reproduce_the_simulate_report(tmp_path: Path) -> None:
@@ -223,8 +227,35 @@ def test_robustness_study_runs_each_sample(tmp_path: Path) -> None:
     assert t.num_rows == 2 * 2
     assert all(t.column("ok").to_pylist()), t.column("error").to_pylist()
     rms = np.array([t.column(f"rms_{a}").to_pylist() for a in design.AXES])
-    # Closed loop on a 10 mm / 0.5 deg sine: errors finite, non-zero, well under 1 mm.
-    assert np.all(np.isfinite(rms)) and np.all(rms > 0) and np.all(rms < 1e-3)
+    # Closed loop on a 10 mm / 0.5 deg sine: errors finite, non-zero and under 3 mm, 3 mrad
+    # (less than half the reference's RMS, 7.07 mm and 6.17 mrad: the fixed controller still
+    # tracks a plant it does not know).
+    assert np.all(np.isfinite(rms)) and np.all(rms > 0) and np.all(rms < 3e-3)
+    # The controller's model has the base deployment's payload (none): the sample with more
+    # payload and less valve gain tracks z worse, by more than 20 %, in each design.
+    for d in designs:
+        sel = sorted((row for row in t.to_pylist() if row["design"] == d), key=lambda row: row["payload_mass"])
+        light, heavy = sel[0], sel[-1]
+        assert heavy["valve_gain"] < light["valve_gain"], (light, heavy)
+        assert heavy["rms_z"] > 1.2 * light["rms_z"], (d, light["rms_z"], heavy["rms_z"])
+    # The controller is fixed per design: its model is the design's nominal table and the
+    # base deployment (their hashes in every run's telemetry), the sample is the plant's.
+    def sha(text: str) -> str:
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    nominal = {
+        "reference": sha(st.Table.reference().to_toml()),
+        f"best-1:{r.best[0]['candidate']}": sha((tmp_path / "out" / r.best[0]["file"]).read_text()),
+    }
+    deployment = sha(Path(os.environ["SHAKETABLE_DEPLOYMENT"]).read_text())
+    rows = t.to_pylist()
+    for d in designs:
+        sel = [row for row in rows if row["design"] == d]
+        assert {row["table_sha256"] for row in sel} == {nominal[d]}, d
+        assert {row["deployment_sha256"] for row in sel} == {deployment}, d
+        for k in ("plant_table_sha256", "plant_payload_sha256"):
+            assert len({row[k] for row in sel}) == len(sel) and "" not in {row[k] for row in sel}, (d, k)
+            assert nominal[d] not in {row[k] for row in sel}
     s = json.loads((tmp_path / "out" / "summary.json").read_text())["robustness"]
     assert set(s) == set(designs)
     again = design.run(f, tmp_path / "out", plots=False, kernel=KERNEL)
