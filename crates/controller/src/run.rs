@@ -356,14 +356,7 @@ where
         Err(_) => Vec::new(),
     };
     drop(live);
-    let recorded = match telemetry {
-        Some(w) => {
-            let (lines, ok) = w.finish(&outcome, &text);
-            text.push_str(&lines);
-            ok
-        }
-        None => true,
-    };
+    let recorded = Telemetry::finish_into(telemetry, &outcome, &mut text);
     let ending = Ending::of(&outcome, recorded);
     // report.html, after the loop, on this thread (on normal scheduling by now).
     crate::report::run::finish(

@@ -988,6 +988,19 @@ impl Telemetry {
         }
         (text, s.recorded())
     }
+
+    /// [`Telemetry::finish`] of the run's recording if it has one, its lines appended to
+    /// the report `text`; whether the record is whole (no recording: nothing lost).
+    pub(crate) fn finish_into(t: Option<Self>, outcome: &Outcome, text: &mut String) -> bool {
+        match t {
+            Some(w) => {
+                let (lines, ok) = w.finish(outcome, text);
+                text.push_str(&lines);
+                ok
+            }
+            None => true,
+        }
+    }
 }
 
 /// Opens one SocketCAN socket per bus of `plan`, each accepting `accept(bus)`; a bus that

@@ -321,6 +321,11 @@ where
     };
     drop(requests);
     hw.shutdown();
+    // The reports and their figures are no real-time work: off the loop's priority (a
+    // no-op after a lock-step run, which never took it).
+    if o.realtime {
+        shaketable_runtime::rt::leave_realtime();
+    }
     bar.finish();
     // A simulation logs its events once the loop has ended (the loop's thread is the only
     // one; `run` logs them as they come from a thread of their own).
@@ -348,14 +353,7 @@ where
     if let Some(e) = nodes_error(&hw) {
         text.push_str(&format!("simulated nodes: transport error {e}\n"));
     }
-    let recorded = match telemetry {
-        Some(w) => {
-            let (lines, ok) = w.finish(&outcome, &text);
-            text.push_str(&lines);
-            ok
-        }
-        None => true,
-    };
+    let recorded = Telemetry::finish_into(telemetry, &outcome, &mut text);
     let clipped = rt.clipped();
     let facts = crate::report::run::Facts::of(&rt, dep.loop_.rate_hz);
     // The events thread ends once the runtime's end of the queue is gone.

@@ -11,15 +11,11 @@ use std::process::Command;
 
 use shaketable_controller::simulate::{simulate, SimOptions};
 
-fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("shaketable-pa-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+mod cli;
+use cli::repo as root;
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+fn dir(name: &str) -> PathBuf {
+    cli::fresh_dir("pa", name)
 }
 
 fn reference_table() -> String {
@@ -364,11 +360,8 @@ fn a_plant_table_with_less_valve_gain_changes_the_tracking_and_equal_files_chang
     let _ = std::fs::remove_dir_all(&d);
 }
 
-fn cli(args: &[&str]) -> (bool, String) {
-    let o = Command::new(env!("CARGO_BIN_EXE_shaketable"))
-        .args(args)
-        .output()
-        .unwrap();
+fn shaketable(args: &[&str]) -> (bool, String) {
+    let o = Command::new(cli::bin()).args(args).output().unwrap();
     (
         o.status.success(),
         String::from_utf8_lossy(&o.stderr).into_owned() + &String::from_utf8_lossy(&o.stdout),
@@ -389,7 +382,7 @@ fn a_plant_of_other_geometry_or_a_bad_payload_file_is_refused_by_name() {
     )
     .unwrap();
     let line = text.lines().position(|l| l == t1).unwrap() + 1;
-    let (ok, out) = cli(&["simulate", "--plant-table", moved.to_str().unwrap()]);
+    let (ok, out) = shaketable(&["simulate", "--plant-table", moved.to_str().unwrap()]);
     assert!(!ok, "{out}");
     assert!(
         out.contains(&format!(
@@ -403,8 +396,8 @@ fn a_plant_of_other_geometry_or_a_bad_payload_file_is_refused_by_name() {
     // A plant table the one table validator refuses is refused as `check` refuses it.
     let bad = d.join("bad.toml");
     std::fs::write(&bad, text.replace("bulk_modulus = ", "bulk_modulus = -")).unwrap();
-    let (ok, out) = cli(&["simulate", "--plant-table", bad.to_str().unwrap()]);
-    let (_, checked) = cli(&["check", "--table", bad.to_str().unwrap()]);
+    let (ok, out) = shaketable(&["simulate", "--plant-table", bad.to_str().unwrap()]);
+    let (_, checked) = shaketable(&["check", "--table", bad.to_str().unwrap()]);
     assert!(
         !ok && out.contains("bulk_modulus") && out.contains(&*bad.to_string_lossy()),
         "{out}"
@@ -413,7 +406,7 @@ fn a_plant_of_other_geometry_or_a_bad_payload_file_is_refused_by_name() {
     // A payload file without `[controller.payload]` is not read as no payload.
     let none = d.join("none.toml");
     std::fs::write(&none, "[controller]\nlaw = \"computed_torque\"\n").unwrap();
-    let (ok, out) = cli(&["simulate", "--plant-payload", none.to_str().unwrap()]);
+    let (ok, out) = shaketable(&["simulate", "--plant-payload", none.to_str().unwrap()]);
     assert!(!ok, "{out}");
     assert!(
         out.contains(&format!(
@@ -424,7 +417,7 @@ fn a_plant_of_other_geometry_or_a_bad_payload_file_is_refused_by_name() {
     );
     // A payload out of range: the deployment's own validator names field, value and range.
     let huge = payload_file(&d, "huge.toml", 1e6);
-    let (ok, out) = cli(&["simulate", "--plant-payload", huge.to_str().unwrap()]);
+    let (ok, out) = shaketable(&["simulate", "--plant-payload", huge.to_str().unwrap()]);
     assert!(!ok, "{out}");
     assert!(
         out.contains(&*huge.to_string_lossy())
