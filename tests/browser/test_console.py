@@ -57,11 +57,41 @@ def runs_of(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
 
 
+NODES = ["S1", "S2", "S3", "T1", "T2", "T3", "IO"]
+NODE_BUS = ["can0", "can0", "can0", "can1", "can1", "can1", "can1"]   # configs/deployment.toml
+
+
+def check_node_table_while_running(pg) -> None:
+    """The node table while running, read from the DOM over ten frames: every node
+    operational, on its deployment bus, its heartbeat age shown in ms and younger than the
+    browser deployment's 1 s consumer timeout (a real-time run on a busy host: not the 100 ms
+    producer period), and the NMT cell the frame's own `nmt`."""
+    seen = 0
+    for _ in range(10):
+        n = pg.evaluate("() => window.console_state.frames")
+        pg.wait_for_function(f"() => window.console_state.frames > {n}", timeout=5e3)
+        rows = pg.evaluate("""() => [...document.querySelectorAll('#nodes tbody tr')].map(
+            (tr) => [...tr.cells].map((c) => c.textContent))""")
+        frame = pg.evaluate("() => window.console_state.frame")
+        if frame["state"] != "running":
+            continue
+        seen += 1
+        assert [r[0] for r in rows] == NODES, rows
+        assert [r[1] for r in rows] == NODE_BUS, rows
+        assert [r[2] for r in rows] == ["operational"] * 7, rows
+        assert [n["nmt"] for n in frame["nodes"]] == ["operational"] * 7, frame["nodes"]
+        for r in rows:
+            ms, unit = r[3].split(" ")
+            assert unit == "ms" and 0 <= int(ms) < 1000, r
+    assert seen >= 5, f"{seen} running frames of 10"
+
+
 def test_default_profile_lifecycle_plots_and_tracking_match_the_report(page, tmp_path):
     dep = browser_deployment(tmp_path)
     run = start_simulate(tmp_path / "run", "--config", str(dep))
     open_console(page, run)
     wait_for(page, "s.frame.state === 'running' && s.frame.profile_t > 2", 30, "running, profile past 2 s")
+    check_node_table_while_running(page)
     a = state(page)
     time.sleep(2.0)
     b = state(page)

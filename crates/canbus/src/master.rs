@@ -356,6 +356,11 @@ impl BusMaster {
         self.slot(role).and_then(|s| s.nmt)
     }
 
+    /// Bus time a node's last heartbeat arrived (`None` before its first), ns.
+    pub fn last_heartbeat(&self, role: NodeRole) -> Option<Nanos> {
+        self.slot(role).and_then(|s| s.last_hb)
+    }
+
     /// Nodes that reset (boot-up seen) or were never configured.
     pub fn needs_commissioning(&self) -> impl Iterator<Item = NodeRole> + '_ {
         self.slots

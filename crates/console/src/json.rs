@@ -4,6 +4,7 @@
 use serde_json::{json, Value};
 use shaketable_canbus::profile::{DriveState, IoOutputs};
 use shaketable_motion::safety::Cause;
+use shaketable_runtime::hardware::Nmt;
 use shaketable_runtime::lifecycle::State;
 use shaketable_runtime::tap::{Frame, NODES, NO_DRIVE_STATE};
 
@@ -39,7 +40,7 @@ pub fn hpu_stage(outputs: u8) -> &'static str {
     }
 }
 
-/// `frame` as the page's JSON; `rate_hz` turns stale cycles into seconds.
+/// `frame` as the page's JSON; `rate_hz` turns stale cycles into seconds (`feedback_age`).
 pub fn frame(f: &Frame, seq: u64, rate_hz: f64, tap_dropped: u64) -> Value {
     let mut err = [0.0; 6];
     for ((e, r), m) in err.iter_mut().zip(&f.reference).zip(&f.measured) {
@@ -55,12 +56,21 @@ pub fn frame(f: &Frame, seq: u64, rate_hz: f64, tap_dropped: u64) -> Value {
                 .and_then(|c| DriveState::from_code(u16::from(c)))
                 .map(DriveState::name);
             let emcy = f.emcy.get(i).copied().filter(|c| *c != 0);
+            let stale = f.stale.get(i).copied().unwrap_or(0);
+            let nmt = Nmt::from_code(f.nmt.get(i).copied().unwrap_or(0));
+            let heartbeat_age = f
+                .heartbeat_age_ns
+                .get(i)
+                .copied()
+                .flatten()
+                .map(|ns| ns as f64 * 1e-9);
             json!({
                 "name": NODE_NAMES.get(i).copied().unwrap_or("?"),
-                "nmt": Value::Null,
+                "nmt": nmt.name(),
                 "fresh": f.fresh & (1 << i) != 0,
-                "stale_cycles": f.stale.get(i).copied().unwrap_or(0),
-                "heartbeat_age": f64::from(f.stale.get(i).copied().unwrap_or(0)) / rate_hz,
+                "stale_cycles": stale,
+                "feedback_age": f64::from(stale) / rate_hz,
+                "heartbeat_age": heartbeat_age,
                 "drive": drive,
                 "emcy": emcy.map(|c| format!("0x{c:04X}")),
             })
@@ -137,6 +147,13 @@ mod tests {
         f.drive[0] = DriveState::Active as u8;
         f.emcy[6] = 0x8110;
         f.stale[2] = 5;
+        f.nmt = [Nmt::Operational.code(); NODES];
+        f.nmt[3] = Nmt::Stopped.code();
+        f.nmt[4] = Nmt::Unknown.code();
+        f.nmt[5] = 0xEE;
+        f.heartbeat_age_ns = [Some(40_000_000); NODES];
+        f.heartbeat_age_ns[1] = Some(312_500_000);
+        f.heartbeat_age_ns[6] = None;
         let v = frame(&f, 7, 1000.0, 3);
         assert_eq!(v["seq"], 7);
         assert_eq!(v["state"], "running");
@@ -148,7 +165,36 @@ mod tests {
         assert_eq!(v["nodes"][1]["drive"], Value::Null);
         assert_eq!(v["nodes"][6]["emcy"], "0x8110");
         assert_eq!(v["nodes"][6]["fresh"], true);
-        assert!((v["nodes"][2]["heartbeat_age"].as_f64().unwrap() - 0.005).abs() < 1e-15);
+        // Feedback staleness and heartbeat age are two figures: 5 stale cycles at 1 kHz are
+        // 5 ms of feedback age; the heartbeats' ages are the frame's, ns → s.
+        assert_eq!(v["nodes"][2]["stale_cycles"], 5);
+        assert!((v["nodes"][2]["feedback_age"].as_f64().unwrap() - 0.005).abs() < 1e-15);
+        assert!((v["nodes"][2]["heartbeat_age"].as_f64().unwrap() - 0.04).abs() < 1e-15);
+        assert!((v["nodes"][1]["heartbeat_age"].as_f64().unwrap() - 0.3125).abs() < 1e-15);
+        assert_eq!(v["nodes"][1]["feedback_age"].as_f64(), Some(0.0));
+        assert_eq!(v["nodes"][6]["heartbeat_age"], Value::Null);
+        assert_eq!(v["nodes"][0]["nmt"], "operational");
+        assert_eq!(v["nodes"][3]["nmt"], "stopped");
+        assert_eq!(v["nodes"][4]["nmt"], "unknown");
+        assert_eq!(
+            v["nodes"][5]["nmt"], "unknown",
+            "a code this build does not know"
+        );
+        // Every state's code goes through the frame and back to its own name.
+        let names: Vec<&str> = Nmt::ALL.iter().map(|n| n.name()).collect();
+        assert_eq!(
+            names,
+            [
+                "unknown",
+                "initialising",
+                "pre_operational",
+                "operational",
+                "stopped"
+            ]
+        );
+        for n in Nmt::ALL {
+            assert_eq!(Nmt::from_code(n.code()), n);
+        }
         assert_eq!(v["tap_dropped"], 3);
         assert_eq!(
             cause_name(Cause::OperatorAbort.code()),

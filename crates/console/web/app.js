@@ -216,21 +216,26 @@ function onNodes(nodes) {
   if (!Array.isArray(nodes)) return;
   while (tb.rows.length < nodes.length) {
     const tr = tb.insertRow();
-    for (let k = 0; k < 8; k++) tr.insertCell();
+    for (let k = 0; k < 9; k++) tr.insertCell();
   }
   nodes.forEach((n, i) => {
     const name = n.name ?? String(i);
     const bus = n.bus ?? (st.info && st.info.nodes && st.info.nodes[i] && st.info.nodes[i].bus) ?? "–";
     const hist = st.emcy[name] || [];
     const codes = emcyCodes(n);
-    const hb = num(n.heartbeat_age) ? `${(n.heartbeat_age * 1e3).toFixed(0)} ms` +
-      (num(n.stale_cycles) ? ` (${n.stale_cycles} cycles)` : "") : (n.heartbeat_age ?? "–");
-    const cells = [name, bus, n.nmt ?? "–", hb, n.drive ?? "–", n.fresh === undefined ? "–" : String(n.fresh),
+    // Heartbeat age: since the node's last heartbeat frame (null: none heard yet). Feedback
+    // age: since its last fresh feedback, with the stale cycles.
+    const hb = num(n.heartbeat_age) ? `${(n.heartbeat_age * 1e3).toFixed(0)} ms` : "none";
+    const fb = num(n.feedback_age) ? `${(n.feedback_age * 1e3).toFixed(0)} ms` +
+      (num(n.stale_cycles) ? ` (${n.stale_cycles} cycles)` : "") : "–";
+    const cells = [name, bus, n.nmt ?? "–", hb, fb, n.drive ?? "–", n.fresh === undefined ? "–" : String(n.fresh),
       codes.length ? codes.map(hex).join(", ") : "none",
       hist.map((h) => `${hex(h.code)}@${num(h.t) ? h.t.toFixed(2) : "?"}s`).join(" ")];
     const tr = tb.rows[i];
     tr.dataset.node = name;
+    tr.dataset.nmt = n.nmt ?? "";
     tr.classList.toggle("stale", n.fresh === false);
+    tr.classList.toggle("nmt-off", typeof n.nmt === "string" && n.nmt !== "operational");
     cells.forEach((c, k) => { if (tr.cells[k].textContent !== String(c)) tr.cells[k].textContent = String(c); });
   });
 }

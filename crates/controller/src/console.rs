@@ -69,9 +69,25 @@ fn info(
             serde_json::json!({"kind": kind, "name": t.spec.name})
         }
     };
+    // Each node's bus (names joined when a standard node's devices sit on two).
+    let buses = dep.plan().ok().map(|p| p.node_buses());
     let nodes: Vec<serde_json::Value> = shaketable_console::json::NODE_NAMES
         .iter()
-        .map(|n| serde_json::json!({"name": n}))
+        .enumerate()
+        .map(|(i, n)| {
+            let on = buses
+                .as_ref()
+                .and_then(|b| b.get(i))
+                .filter(|b| !b.is_empty());
+            let join = |f: fn(&(String, String)) -> &str| {
+                on.map(|b| b.iter().map(f).collect::<Vec<_>>().join(", "))
+            };
+            serde_json::json!({
+                "name": n,
+                "bus": join(|b| b.0.as_str()),
+                "interface": join(|b| b.1.as_str()),
+            })
+        })
         .collect();
     serde_json::json!({
         "version": env!("CARGO_PKG_VERSION"),

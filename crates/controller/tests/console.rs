@@ -2,7 +2,9 @@
 //! stable start line on stderr, the token file (mode 0600), `/api/info`, the stream's rate
 //! (≥ 20 frames/s), the lifecycle advancing on it, pause and resume with the token (the
 //! profile clock stops and moves again, read back from the frames),
-//! refused commands with no effect, and a run that ends as without a console.
+//! refused commands with no effect, and a run that ends as without a console; each node's
+//! bus, NMT state and heartbeat age, and a lost heartbeat growing on the stream until the
+//! master's consumer stops the run.
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{SocketAddr, TcpStream};
@@ -139,6 +141,18 @@ fn simulate_with_a_console_streams_the_run_and_obeys_pause_and_resume_with_the_t
     assert_eq!(info["rate_hz"], 1000.0);
     assert_eq!(info["update_hz"], 50.0);
     assert_eq!(info["mode"], "simulate");
+    // Each node's bus, as the default deployment places them.
+    let buses: Vec<&str> = info["nodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|n| n["bus"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        buses,
+        ["can0", "can0", "can0", "can1", "can1", "can1", "can1"]
+    );
+    assert_eq!(info["nodes"][6]["interface"], "can1");
 
     let rx = stream(addr);
     // The rate: ≥ 20 frames/s over 2 s (50/s served; the lock-step run is paced to real
@@ -162,6 +176,20 @@ fn simulate_with_a_console_streams_the_run_and_obeys_pause_and_resume_with_the_t
     let running = until(&rx, Duration::from_secs(30), &|v| v["state"] == "running")
         .expect("the run reaches the running state");
     assert_eq!(running["paused"], false);
+    // While running every node is operational with a heartbeat younger than the deployment's
+    // producer period (100 ms) plus five loop periods, over 20 frames.
+    for _ in 0..20 {
+        let f = latest(&rx);
+        if f["state"] != "running" {
+            continue;
+        }
+        for n in f["nodes"].as_array().unwrap() {
+            assert_eq!(n["nmt"], "operational", "{n}");
+            let age = n["heartbeat_age"].as_f64().expect("a heartbeat was heard");
+            assert!((0.0..HB_BOUND_S).contains(&age), "{n}");
+            assert!(n["feedback_age"].as_f64().unwrap() < 0.0105, "{n}");
+        }
+    }
     let own = format!("http://{addr}");
     // Refused: no effect.
     assert_eq!(post(addr, "pause", &[]), 401);
@@ -244,6 +272,111 @@ fn simulate_with_a_console_streams_the_run_and_obeys_pause_and_resume_with_the_t
     assert!(err.contains("command pause from 127.0.0.1:"), "{err}");
     assert!(err.contains("command resume from 127.0.0.1:"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The default deployment's heartbeat producer period (100 ms) plus five loop periods, s.
+const HB_BOUND_S: f64 = 0.1 + 5e-3;
+/// Its heartbeat consumer timeout, s.
+const HB_TIMEOUT_S: f64 = 0.25;
+
+/// `simulate --fault 5@heartbeat-loss:S2`: S2's heartbeat stops at 5 s (its feedback goes
+/// on). On the console, while the run is still running, S2's heartbeat age grows past the
+/// producer period, frame after frame, and only S2's (its feedback stays fresh); the first
+/// frame that carries a cause carries `heartbeat_lost` with S2's age past the consumer
+/// timeout, and the run ends with S2's heartbeat lost.
+#[test]
+fn a_lost_heartbeat_grows_on_the_console_until_the_consumer_stops_the_run() {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_shaketable"))
+        .args([
+            "simulate",
+            "--console",
+            "127.0.0.1:0",
+            "--fault",
+            "5@heartbeat-loss:S2",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut err = BufReader::new(child.stderr.take().unwrap());
+    let mut banner = String::new();
+    loop {
+        banner.clear();
+        assert!(err.read_line(&mut banner).unwrap() > 0, "no console line");
+        if banner.starts_with("console: ") {
+            break;
+        }
+    }
+    let stderr_rest = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = err.read_to_string(&mut s);
+        s
+    });
+    let rest = banner.trim().strip_prefix("console: http://").unwrap();
+    let addr: SocketAddr = rest.split_once('/').unwrap().0.parse().unwrap();
+    let rx = stream(addr);
+    // Every frame until the first with a cause.
+    let mut frames = Vec::new();
+    let t0 = Instant::now();
+    let stopped = loop {
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "no stop within 60 s"
+        );
+        let Ok((_, v)) = rx.recv_timeout(Duration::from_secs(5)) else {
+            continue;
+        };
+        if !v["cause"].is_null() {
+            break v;
+        }
+        frames.push(v);
+    };
+    let age = |f: &Value, i: usize| f["nodes"][i]["heartbeat_age"].as_f64();
+    // The running frames after S2's heartbeat stopped: its age beyond the producer period.
+    let late: Vec<&Value> = frames
+        .iter()
+        .filter(|f| f["state"] == "running" && age(f, 1).is_some_and(|a| a > HB_BOUND_S))
+        .collect();
+    let ages: Vec<f64> = late.iter().map(|f| age(f, 1).unwrap()).collect();
+    println!("S2 heartbeat age on the running frames after the loss, s: {ages:.3?}");
+    // 50 frames/s over the 145 ms from 105 ms to 250 ms: about 7 (a busy host skips some).
+    assert!(ages.len() >= 3, "{ages:?}");
+    assert!(
+        ages.windows(2).all(|w| w[1] > w[0]),
+        "not growing: {ages:?}"
+    );
+    assert!(
+        *ages.last().unwrap() <= HB_TIMEOUT_S + 0.005,
+        "still running past the consumer timeout: {ages:?}"
+    );
+    for f in &late {
+        let n = f["nodes"].as_array().unwrap();
+        // S2's feedback goes on: only its heartbeat is late; the master still knows it as
+        // operational (its last word).
+        assert_eq!(n[1]["fresh"], true, "{}", n[1]);
+        assert_eq!(n[1]["nmt"], "operational", "{}", n[1]);
+        for (i, o) in n.iter().enumerate().filter(|(i, _)| *i != 1) {
+            assert_eq!(o["nmt"], "operational", "{i}: {o}");
+            assert!(age(f, i).unwrap() < HB_BOUND_S, "{i}: {o}");
+        }
+    }
+    assert_eq!(stopped["cause"], "heartbeat_lost", "{stopped}");
+    let at_stop = age(&stopped, 1).unwrap();
+    println!("S2 heartbeat age on the first stopped frame: {at_stop:.3} s");
+    assert!(
+        at_stop > HB_TIMEOUT_S && at_stop < HB_TIMEOUT_S + 0.05,
+        "{at_stop}"
+    );
+    let _status = child.wait().unwrap();
+    let mut out = String::new();
+    child
+        .stdout
+        .take()
+        .unwrap()
+        .read_to_string(&mut out)
+        .unwrap();
+    let err = stderr_rest.join().unwrap();
+    assert!(out.contains("S2 heartbeat lost"), "{out}\n{err}");
 }
 
 /// A CI-sized flat random on all six DOFs at the default 1 kHz loop (the browser stage's

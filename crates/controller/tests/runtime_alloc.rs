@@ -4,8 +4,10 @@
 //! and event queues on the in-memory bus, about 11 000 cycles; the control point
 //! reconstructed from the accelerometer array's raw TPDO3 channels each cycle; the live
 //! console's tap enabled at 50 frames/s, read for half of each 5 s and left full for the
-//! other half, so both its send and its drop are counted). The simulated drives, called back
-//! from the cycle, are paused out of the count.
+//! other half, so both its send and its drop are counted; each frame's per-node NMT states
+//! and heartbeat ages, read through `Hardware::node_health` inside the counted cycle, are
+//! checked too). The simulated drives, called back from the cycle, are paused out of the
+//! count.
 
 use shaketable_canbus::clock::{Clock, ManualClock};
 use std::rc::Rc;
@@ -233,6 +235,11 @@ fn counted_run(sensors: SensorModel, make: &mut dyn FnMut(Vector6) -> Source) ->
     let mut allocations = 0usize;
     let mut compared = Compared::default();
     let array = array.unwrap();
+    // Frames of the running state read off the tap, those with every node operational and
+    // a heartbeat younger than the period plus five loop periods, and the oldest heartbeat
+    // seen in them (ns).
+    let hb_bound = u64::from(dep.can.heartbeat_period_ms) * 1_000_000 + 5 * period;
+    let (mut run_frames, mut healthy, mut hb_max) = (0u64, 0u64, 0u64);
     for _ in 0..200_000u64 {
         clock.sleep_until(next);
         let wake = clock.now();
@@ -260,7 +267,23 @@ fn counted_run(sensors: SensorModel, make: &mut dyn FnMut(Vector6) -> Source) ->
         // tap for half of every 5000 cycles (the other half it fills and drops).
         while ev_rx.try_recv().is_some() {}
         if cycles % 5000 < 2500 {
-            while tap_rx.rx.try_recv().is_some() {}
+            while let Some(f) = tap_rx.rx.try_recv() {
+                if f.state != State::Running as u8 {
+                    continue;
+                }
+                run_frames += 1;
+                let op = shaketable_runtime::hardware::Nmt::Operational.code();
+                if f.nmt.iter().all(|n| *n == op)
+                    && f.heartbeat_age_ns
+                        .iter()
+                        .all(|a| a.is_some_and(|a| a < hb_bound))
+                {
+                    healthy += 1;
+                }
+                for a in f.heartbeat_age_ns.iter().flatten() {
+                    hb_max = hb_max.max(*a);
+                }
+            }
         }
         if matches!(rt.state(), State::Finalized | State::Fault) {
             break;
@@ -293,6 +316,16 @@ fn counted_run(sensors: SensorModel, make: &mut dyn FnMut(Vector6) -> Source) ->
         "console frames"
     );
     assert!(dropped > 0 && sent > 0, "sent {sent}, dropped {dropped}");
+    // The node health read inside the counted cycle is the masters' view: every node
+    // operational with a fresh heartbeat in every running frame.
+    println!(
+        "running frames {run_frames}, all nodes operational with a heartbeat < {} ms: \
+         {healthy}; oldest heartbeat {:.1} ms",
+        hb_bound as f64 * 1e-6,
+        hb_max as f64 * 1e-6
+    );
+    assert!(run_frames > 50, "{run_frames} running frames read");
+    assert_eq!(healthy, run_frames, "oldest heartbeat {hb_max} ns");
     (running, compared)
 }
 

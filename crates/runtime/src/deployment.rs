@@ -770,6 +770,44 @@ impl Plan {
             Plan::Standard(p) => p.load_report(),
         }
     }
+    /// Per runtime node (S1…T3, then the sensor/I/O node: `hardware::node_index` order) the
+    /// `(name, interface)` of the buses its devices sit on, in deployment order without
+    /// repeats (one on the own profile; a standard actuator's valve and position sensor, or
+    /// its I/O modules, may sit on two).
+    pub fn node_buses(&self) -> [Vec<(String, String)>; crate::tap::NODES] {
+        let mut out: [Vec<(String, String)>; crate::tap::NODES] = Default::default();
+        let mut add = |k: usize, b: (String, String)| {
+            if let Some(v) = out.get_mut(k) {
+                if !v.contains(&b) {
+                    v.push(b);
+                }
+            }
+        };
+        match self {
+            Plan::Own(p) => {
+                for b in &p.buses {
+                    for n in &b.nodes {
+                        add(
+                            crate::hardware::node_index(n.role),
+                            (b.config.name.clone(), b.config.interface.clone()),
+                        );
+                    }
+                }
+            }
+            Plan::Standard(p) => {
+                for (i, n) in p.nodes.iter().enumerate() {
+                    if let Some(b) = p.buses.get(n.bus) {
+                        add(
+                            crate::hardware::node_index(crate::standard::role_of(p, i)),
+                            (b.name.clone(), b.interface.clone()),
+                        );
+                    }
+                }
+            }
+        }
+        out
+    }
+
     /// `(name, interface)` of every bus, in deployment order.
     pub fn bus_names(&self) -> Vec<(String, String)> {
         match self {

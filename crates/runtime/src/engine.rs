@@ -1509,7 +1509,7 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
         }
         self.account(l);
         self.record(period, jitter, compute);
-        self.tap_frame(period, jitter);
+        self.tap_frame(hw, period, jitter, done);
         self.overran = overran;
         self.cycle_no += 1;
     }
@@ -1612,14 +1612,23 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
 }
 
 impl<C: MotionController, R: Reference> Runtime<C, R> {
-    /// The console's frame, every k-th cycle. Real-time safe: fills a `Copy` frame on the
-    /// stack and `try_send`s it.
-    fn tap_frame(&mut self, period: u64, jitter: u64) {
+    /// The console's frame, every k-th cycle, with each node's NMT state and heartbeat age
+    /// at `now` (bus time) read from `hw` on that cycle only. Real-time safe: fills a `Copy`
+    /// frame on the stack and `try_send`s it.
+    fn tap_frame<H: Hardware>(&mut self, hw: &H, period: u64, jitter: u64, now: Nanos) {
         let Some(tx) = &mut self.tap else {
             return;
         };
         if !tx.due() {
             return;
+        }
+        let mut health = [crate::hardware::NodeHealth::default(); crate::tap::NODES];
+        hw.node_health(&mut health);
+        let mut nmt = [0u8; crate::tap::NODES];
+        let mut heartbeat_age_ns = [None; crate::tap::NODES];
+        for ((n, a), h) in nmt.iter_mut().zip(heartbeat_age_ns.iter_mut()).zip(health) {
+            *n = h.nmt.code();
+            *a = h.last_heartbeat.map(|t| now.saturating_sub(t));
         }
         let reference = arr(&self.setpoint.pose);
         let measured = arr(&self.fk_pose.to_vector());
@@ -1642,6 +1651,8 @@ impl<C: MotionController, R: Reference> Runtime<C, R> {
             cycles: self.timing.cycles,
             stale: self.stale,
             emcy: self.emcy,
+            nmt,
+            heartbeat_age_ns,
             outputs: self.outputs.0,
             inputs: self.inputs.0,
             events_dropped: self.events_dropped,

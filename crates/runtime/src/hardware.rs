@@ -7,6 +7,7 @@
 //! standard CiA 408 / 406 / 401 implementation sits beside it.
 
 use shaketable_canbus::clock::Nanos;
+use shaketable_canbus::codec::NmtState;
 use shaketable_canbus::profile::{DriveState, DriveTarget, IoInputs, IoOutputs};
 use shaketable_canbus::{Actuator, NodeRole};
 use shaketable_kinematics::PerActuator;
@@ -73,6 +74,125 @@ pub enum HardwareEvent {
     DuplicateNode(NodeRole),
 }
 
+/// A node's CiA 301 NMT state as the master last knew it (the console's `nmt`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Nmt {
+    /// Nothing heard and nothing commanded yet, or hardware without NMT.
+    #[default]
+    Unknown,
+    /// Initialising: the node's boot-up message was its last word (it reset).
+    Initialising,
+    /// Pre-operational: SDO and heartbeat, no PDOs.
+    PreOperational,
+    /// Operational: PDOs run.
+    Operational,
+    /// Stopped: heartbeat only.
+    Stopped,
+}
+
+impl Nmt {
+    /// Every state, in code order.
+    pub const ALL: [Nmt; 5] = [
+        Nmt::Unknown,
+        Nmt::Initialising,
+        Nmt::PreOperational,
+        Nmt::Operational,
+        Nmt::Stopped,
+    ];
+
+    /// From the master's view of a node (`None`: unknown). The boot-up byte is the
+    /// initialising state's report.
+    pub const fn from_state(s: Option<NmtState>) -> Nmt {
+        match s {
+            None => Nmt::Unknown,
+            Some(NmtState::BootUp) => Nmt::Initialising,
+            Some(NmtState::PreOperational) => Nmt::PreOperational,
+            Some(NmtState::Operational) => Nmt::Operational,
+            Some(NmtState::Stopped) => Nmt::Stopped,
+        }
+    }
+
+    /// The console frame's code (`tap::Frame::nmt`).
+    pub const fn code(self) -> u8 {
+        self as u8
+    }
+
+    /// From [`Nmt::code`]; an unknown code is [`Nmt::Unknown`].
+    pub const fn from_code(c: u8) -> Nmt {
+        match c {
+            1 => Nmt::Initialising,
+            2 => Nmt::PreOperational,
+            3 => Nmt::Operational,
+            4 => Nmt::Stopped,
+            _ => Nmt::Unknown,
+        }
+    }
+
+    /// The console's name (crates/console/SCHEMA.md).
+    pub const fn name(self) -> &'static str {
+        match self {
+            Nmt::Unknown => "unknown",
+            Nmt::Initialising => "initialising",
+            Nmt::PreOperational => "pre_operational",
+            Nmt::Operational => "operational",
+            Nmt::Stopped => "stopped",
+        }
+    }
+
+    /// How far from operational, for the worst of several devices behind one node: the
+    /// operational state least, unknown most.
+    const fn badness(self) -> u8 {
+        match self {
+            Nmt::Operational => 0,
+            Nmt::PreOperational => 1,
+            Nmt::Initialising => 2,
+            Nmt::Stopped => 3,
+            Nmt::Unknown => 4,
+        }
+    }
+}
+
+/// One node's NMT state and the bus time of its last heartbeat ([`Hardware::node_health`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct NodeHealth {
+    /// Its NMT state.
+    pub nmt: Nmt,
+    /// Bus time ([`Hardware::now`]'s clock) its last heartbeat arrived, ns; `None` before
+    /// the first (or on hardware without heartbeats).
+    pub last_heartbeat: Option<Nanos>,
+}
+
+impl NodeHealth {
+    /// The worse of two devices behind one node (a standard deployment's valve and position
+    /// sensor of one actuator, or its several I/O modules): the state farther from
+    /// operational, the older heartbeat (none if either has none).
+    pub fn worst(self, other: NodeHealth) -> NodeHealth {
+        NodeHealth {
+            nmt: if other.nmt.badness() > self.nmt.badness() {
+                other.nmt
+            } else {
+                self.nmt
+            },
+            last_heartbeat: match (self.last_heartbeat, other.last_heartbeat) {
+                (Some(a), Some(b)) => Some(a.min(b)),
+                _ => None,
+            },
+        }
+    }
+}
+
+/// Index of `role` in [`Hardware::node_health`]'s array: 0–5 the drives S1…T3, 6 the
+/// sensor/I/O node.
+pub const fn node_index(role: NodeRole) -> usize {
+    match role {
+        NodeRole::Drive(a) => a.index(),
+        NodeRole::SensorIo => NODES - 1,
+    }
+}
+
+/// Nodes [`Hardware::node_health`] reports: the drives S1…T3, then the sensor/I/O node.
+pub const NODES: usize = crate::tap::NODES;
+
 /// A transport failure in the cycle: the bus it happened on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct BusFault {
@@ -132,6 +252,13 @@ pub trait Hardware {
     /// not available (docs/safety.md).
     fn platform_sensor(&self) -> bool {
         true
+    }
+    /// Each node's NMT state and the bus time of its last heartbeat, in [`node_index`] order
+    /// (S1…T3, then the sensor/I/O node). Real-time safe (no allocation, no lock): the
+    /// engine calls it on the console tap's k-th cycle. The default, for hardware without
+    /// NMT, reports every node unknown with no heartbeat.
+    fn node_health(&self, out: &mut [NodeHealth; NODES]) {
+        *out = [NodeHealth::default(); NODES];
     }
     /// Time this period spent running simulated peers on the caller's thread, ns, taken and
     /// reset by the call (a simulated bus; hardware: always 0). Lets a simulation time the

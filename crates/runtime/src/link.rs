@@ -28,7 +28,10 @@ use shaketable_vibration::array::{Array, MAX_ARRAY_CHANNELS};
 
 use crate::calib;
 use crate::deployment::Calib;
-use crate::hardware::{BusFault, Commissioning, Hardware, HardwareEvent, ReadStatus};
+use crate::hardware::{
+    node_index, BusFault, Commissioning, Hardware, HardwareEvent, Nmt, NodeHealth, ReadStatus,
+    NODES,
+};
 
 const MS: Nanos = 1_000_000;
 /// Most buses a deployment has (the cycle reports per bus are kept in a fixed array).
@@ -525,5 +528,24 @@ impl<T: Transport> Hardware for OwnProfile<T> {
 
     fn now(&self) -> Nanos {
         self.net.now()
+    }
+
+    /// The master of each node's bus: the state its last heartbeat reported (or the one last
+    /// commanded until then) and that heartbeat's arrival time.
+    fn node_health(&self, out: &mut [NodeHealth; NODES]) {
+        let roles = Actuator::ALL
+            .into_iter()
+            .map(|a| (NodeRole::Drive(a), *self.bus_of_drive.at(a)))
+            .chain(core::iter::once((NodeRole::SensorIo, self.bus_of_io)));
+        *out = [NodeHealth::default(); NODES];
+        for (role, bus) in roles {
+            let (Some(o), Some(m)) = (out.get_mut(node_index(role)), self.net.master(bus)) else {
+                continue;
+            };
+            *o = NodeHealth {
+                nmt: Nmt::from_state(m.nmt_state(role)),
+                last_heartbeat: m.last_heartbeat(role),
+            };
+        }
     }
 }

@@ -37,7 +37,10 @@ use shaketable_canbus::{Actuator, NodeRole};
 use shaketable_kinematics::PerActuator;
 use shaketable_motion::io::{Commands, Measurements};
 
-use crate::hardware::{BusFault, Commissioning, Hardware, HardwareEvent, ReadStatus};
+use crate::hardware::{
+    node_index, BusFault, Commissioning, Hardware, HardwareEvent, Nmt, NodeHealth, ReadStatus,
+    NODES,
+};
 
 const MS: Nanos = 1_000_000;
 const PENDING: usize = 16;
@@ -183,7 +186,9 @@ pub struct StandardProfile<T: Transport> {
     sdo_timeout_ns: Nanos,
 }
 
-fn role_of(plan: &StdPlan, node: usize) -> NodeRole {
+/// The runtime's node behind device `node` (plan index) of a standard deployment: the drive of
+/// the actuator whose valve or position sensor it is, else the sensor/I/O node.
+pub fn role_of(plan: &StdPlan, node: usize) -> NodeRole {
     for (a, s) in Actuator::ALL.into_iter().zip(&plan.actuators) {
         if s.valve == node || s.position.node == node {
             return NodeRole::Drive(a);
@@ -788,6 +793,28 @@ impl<T: Transport> Hardware for StandardProfile<T> {
 
     fn now(&self) -> Nanos {
         self.buses.first().map_or(0, |b| b.transport().now())
+    }
+
+    /// Per runtime node, the worst of the devices behind it ([`NodeHealth::worst`]: an
+    /// actuator's valve and position sensor, every I/O module): NMT state from their
+    /// heartbeats, the oldest last heartbeat.
+    fn node_health(&self, out: &mut [NodeHealth; NODES]) {
+        let mut seen = [false; NODES];
+        *out = [NodeHealth::default(); NODES];
+        for (i, n) in self.plan.nodes.iter().enumerate() {
+            let Some(bus) = self.buses.get(n.bus) else {
+                continue;
+            };
+            let h = NodeHealth {
+                nmt: Nmt::from_state(bus.nmt_state(i)),
+                last_heartbeat: bus.last_heartbeat(i),
+            };
+            let k = node_index(role_of(&self.plan, i));
+            if let (Some(o), Some(s)) = (out.get_mut(k), seen.get_mut(k)) {
+                *o = if *s { o.worst(h) } else { h };
+                *s = true;
+            }
+        }
     }
 
     fn platform_sensor(&self) -> bool {

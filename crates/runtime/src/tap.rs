@@ -1,6 +1,6 @@
 //! The console tap: every k-th cycle the cycle copies a fixed-size [`Frame`] of what it knows
 //! (state, pose reference / measured / error, per actuator feedback and command, timing,
-//! node freshness and drive states) into a fixed-capacity lock-free queue
+//! node freshness, NMT states and heartbeat ages, drive states) into a fixed-capacity lock-free queue
 //! ([`crate::queue`]) that the console's thread drains. `try_send` only: a full queue drops
 //! the frame and counts it; the cycle never waits, never allocates, never locks.
 
@@ -69,6 +69,12 @@ pub struct Frame {
     pub drive: [u8; 6],
     /// Last EMCY error code of each node (0 none seen).
     pub emcy: [u16; NODES],
+    /// Each node's NMT state (`hardware::Nmt::code`; 0 unknown), from
+    /// `Hardware::node_health` on this frame's cycle.
+    pub nmt: [u8; NODES],
+    /// Age of each node's last heartbeat at the end of this frame's cycle (bus time), ns;
+    /// `None` before its first heartbeat (or on hardware without heartbeats).
+    pub heartbeat_age_ns: [Option<u64>; NODES],
     /// The I/O node's output word (power-unit stages, dump valve: `IoOutputs` bits).
     pub outputs: u8,
     /// The I/O node's input word (E-stop chain, power-unit feedback: `IoInputs` bits).
@@ -118,6 +124,8 @@ impl Default for Frame {
             stale: [0; NODES],
             drive: [NO_DRIVE_STATE; 6],
             emcy: [0; NODES],
+            nmt: [0; NODES],
+            heartbeat_age_ns: [None; NODES],
             outputs: 0,
             inputs: 0,
             events_dropped: 0,

@@ -18,7 +18,9 @@ use shaketable_canbus::profile::{DriveTarget, IoOutputs};
 use shaketable_canbus::transport::mem::{AroundPeers, MemPort, WithPeers};
 use shaketable_canbus::transport::TransportError;
 use shaketable_motion::io::{CommandMode, Commands, Measurements, Plant};
-use shaketable_runtime::hardware::{BusFault, Commissioning, Hardware, HardwareEvent, ReadStatus};
+use shaketable_runtime::hardware::{
+    BusFault, Commissioning, Hardware, HardwareEvent, NodeHealth, ReadStatus, NODES,
+};
 use shaketable_runtime::link::{CommissionError, Decode, OwnProfile};
 
 use shaketable_canbus::standard::plan::StdPlan;
@@ -196,6 +198,10 @@ impl<P: Plant> Hardware for SimHardware<P> {
         self.link.now()
     }
 
+    fn node_health(&self, out: &mut [NodeHealth; NODES]) {
+        self.link.node_health(out);
+    }
+
     fn take_peer_time_ns(&mut self) -> u64 {
         self.peer_ns.replace(0)
     }
@@ -318,6 +324,10 @@ impl<P: Plant> Hardware for SimStdHardware<P> {
 
     fn now(&self) -> Nanos {
         self.link.now()
+    }
+
+    fn node_health(&self, out: &mut [NodeHealth; NODES]) {
+        self.link.node_health(out);
     }
 
     fn platform_sensor(&self) -> bool {

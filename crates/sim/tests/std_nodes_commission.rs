@@ -3,7 +3,10 @@
 //! and control modes, hold set-points, PDO maps built from standard objects only), the valves
 //! follow the control word to ACTIVE and the spool set-point moves the plant; a wrong vendor
 //! id and a valve stuck in local mode are refused at commissioning by name; a valve fault
-//! mid-run sends EMCY and ends in FAULT_HOLD through FAULT_REACTION.
+//! mid-run sends EMCY and ends in FAULT_HOLD through FAULT_REACTION; every runtime node
+//! reports operational with a heartbeat younger than the producer period through
+//! `Hardware::node_health`, and a silent position sensor makes its actuator's heartbeat the
+//! oldest of its two devices'.
 
 use std::path::Path;
 
@@ -12,11 +15,13 @@ use shaketable_canbus::profile::{DriveState, DriveTarget, IoOutputs};
 use shaketable_canbus::standard::cia::{self, ValveState};
 use shaketable_canbus::standard::plan::StdPlan;
 use shaketable_canbus::transport::mem::{MemBus, MemPort};
-use shaketable_canbus::Actuator;
+use shaketable_canbus::{Actuator, NodeRole};
 use shaketable_kinematics::PerActuator;
 use shaketable_motion::io::{ActuatorCommand, CommandMode, Commands, Measurements, Plant};
 use shaketable_runtime::deployment::{Deployment, Plan};
-use shaketable_runtime::hardware::{Commissioning, Hardware, HardwareEvent, ReadStatus};
+use shaketable_runtime::hardware::{
+    Commissioning, Hardware, HardwareEvent, Nmt, NodeHealth, ReadStatus, NODES,
+};
 use shaketable_sim::hardware::SimStdHardware;
 use shaketable_sim::std_nodes::{StdFault, StdFaultAt, StdNodes, REACTION_SYNCS};
 
@@ -379,4 +384,85 @@ fn a_persistent_valve_fault_is_not_reset_by_the_r_edge() {
         "the cause stays: R edges every other cycle for 40 cycles leave it in FAULT_HOLD"
     );
     assert_eq!(master_side.last(), Some(&DriveState::FaultHold));
+}
+
+/// Each runtime node's heartbeat age now, s (`None`: none heard), and its NMT state.
+fn health(r: &Rig) -> [(Nmt, Option<f64>); NODES] {
+    let mut h = [NodeHealth::default(); NODES];
+    r.hw.node_health(&mut h);
+    let now = r.clock.now();
+    h.map(|n| {
+        (
+            n.nmt,
+            n.last_heartbeat
+                .map(|t| now.checked_sub(t).expect("a heartbeat from the future") as f64 * 1e-9),
+        )
+    })
+}
+
+#[test]
+fn node_health_is_each_node_s_worst_device_and_a_silent_sensor_ages_its_actuator() {
+    // The bus time commissioning ends at (deterministic on the manual clock).
+    let (dry, ok) = rig(&[]);
+    ok.unwrap();
+    let t_c = dry.clock.now() as f64 * 1e-9;
+    drop(dry);
+    let plan = plan();
+    let s2_pos = plan.actuators[1].position.node;
+    assert_ne!(s2_pos, plan.actuators[1].valve, "S2's sensor is its own device");
+    let (mut r, ok) = rig(&[StdFaultAt {
+        at: t_c + 0.5,
+        kind: StdFault::HeartbeatSilence(s2_pos),
+    }]);
+    ok.unwrap();
+    let period = 1.0 / r.plan.rate_hz;
+    // The producer period (100 ms) plus two loop periods.
+    let bound = 0.1 + 2.0 * period;
+    let mut ev = Vec::new();
+    let mut oldest: f64 = 0.0;
+    // The standard master knows a state from the heartbeats only: the first after NMT start
+    // (within one producer period) says operational.
+    for _ in 0..(0.15 / period) as usize {
+        cycle(&mut r, DriveTarget::Active, 0.0, &mut ev);
+    }
+    for _ in 0..(0.3 / period) as usize {
+        cycle(&mut r, DriveTarget::Active, 0.0, &mut ev);
+        for (i, (nmt, age)) in health(&r).into_iter().enumerate() {
+            assert_eq!(nmt, Nmt::Operational, "node {i}");
+            let age = age.expect("a heartbeat heard");
+            assert!(age < bound, "node {i}: {age} s");
+            oldest = oldest.max(age);
+        }
+    }
+    // Its heartbeats are periodic: the oldest seen is within two loop periods of the period.
+    assert!(oldest > 0.1 - 2.0 * period, "oldest heartbeat {oldest} s");
+    // 0.2 s into S2's sensor's silence (the consumer timeout is 0.25 s): S2's heartbeat is
+    // its sensor's, 0.2 s to 0.3 s old (last sent within one producer period before the
+    // silence), the valve's own is young; the others are untouched.
+    while (r.clock.now() as f64 * 1e-9) < t_c + 0.7 {
+        cycle(&mut r, DriveTarget::Active, 0.0, &mut ev);
+    }
+    let h = health(&r);
+    let s2 = h[1].1.unwrap();
+    assert!((0.2..0.3 + 2.0 * period).contains(&s2), "S2: {s2} s");
+    assert_eq!(h[1].0, Nmt::Operational, "its last word");
+    for (i, (nmt, age)) in h.iter().enumerate().filter(|(i, _)| *i != 1) {
+        assert_eq!(*nmt, Nmt::Operational, "node {i}");
+        assert!(age.unwrap() < bound, "node {i}: {age:?}");
+    }
+    assert!(
+        !ev.iter().any(|e| matches!(e, HardwareEvent::HeartbeatLost(_))),
+        "{ev:?}"
+    );
+    // Past the consumer timeout the master declares S2 lost, and its age keeps growing.
+    while (r.clock.now() as f64 * 1e-9) < t_c + 0.9 {
+        cycle(&mut r, DriveTarget::Active, 0.0, &mut ev);
+    }
+    assert!(
+        ev.iter()
+            .any(|e| *e == HardwareEvent::HeartbeatLost(NodeRole::Drive(Actuator::S2))),
+        "{ev:?}"
+    );
+    let later = health(&r)[1].1.unwrap();
+    assert!(later > s2 + 0.19, "{s2} → {later}");
 }

@@ -74,6 +74,9 @@ struct NodeSlot {
     plan_index: usize,
     node_id: u8,
     last_heartbeat: Option<Nanos>,
+    /// Bus time of the last heartbeat received (`last_heartbeat` also counts the start of
+    /// supervision, this only a frame).
+    heard: Option<Nanos>,
     nmt: Option<NmtState>,
     lost: bool,
 }
@@ -113,6 +116,7 @@ impl<T: Transport> StdBus<T> {
                 plan_index: i,
                 node_id: n.node_id,
                 last_heartbeat: None,
+                heard: None,
                 nmt: None,
                 lost: false,
             });
@@ -308,6 +312,7 @@ impl<T: Transport> StdBus<T> {
                     return;
                 };
                 n.last_heartbeat = Some(at);
+                n.heard = Some(at);
                 n.lost = false;
                 let plan_index = n.plan_index;
                 if state == Some(NmtState::BootUp) {
@@ -464,11 +469,21 @@ impl<T: Transport> StdBus<T> {
             .and_then(|n| n.nmt)
     }
 
+    /// Bus time node `node` (plan index)'s last heartbeat arrived (`None` before its first
+    /// or after [`StdBus::forget`]), ns.
+    pub fn last_heartbeat(&self, node: usize) -> Option<Nanos> {
+        self.nodes
+            .iter()
+            .find(|n| n.plan_index == node)
+            .and_then(|n| n.heard)
+    }
+
     /// Forgets what was heard from node `node` (plan index), before resetting it.
     pub fn forget(&mut self, node: usize) {
         if let Some(n) = self.nodes.iter_mut().find(|n| n.plan_index == node) {
             n.nmt = None;
             n.last_heartbeat = None;
+            n.heard = None;
         }
     }
 }
