@@ -409,7 +409,10 @@ fn node_health_is_each_node_s_worst_device_and_a_silent_sensor_ages_its_actuator
     drop(dry);
     let plan = plan();
     let s2_pos = plan.actuators[1].position.node;
-    assert_ne!(s2_pos, plan.actuators[1].valve, "S2's sensor is its own device");
+    assert_ne!(
+        s2_pos, plan.actuators[1].valve,
+        "S2's sensor is its own device"
+    );
     let (mut r, ok) = rig(&[StdFaultAt {
         at: t_c + 0.5,
         kind: StdFault::HeartbeatSilence(s2_pos),
@@ -451,7 +454,8 @@ fn node_health_is_each_node_s_worst_device_and_a_silent_sensor_ages_its_actuator
         assert!(age.unwrap() < bound, "node {i}: {age:?}");
     }
     assert!(
-        !ev.iter().any(|e| matches!(e, HardwareEvent::HeartbeatLost(_))),
+        !ev.iter()
+            .any(|e| matches!(e, HardwareEvent::HeartbeatLost(_))),
         "{ev:?}"
     );
     // Past the consumer timeout the master declares S2 lost, and its age keeps growing.
@@ -459,10 +463,16 @@ fn node_health_is_each_node_s_worst_device_and_a_silent_sensor_ages_its_actuator
         cycle(&mut r, DriveTarget::Active, 0.0, &mut ev);
     }
     assert!(
-        ev.iter()
-            .any(|e| *e == HardwareEvent::HeartbeatLost(NodeRole::Drive(Actuator::S2))),
+        ev.contains(&HardwareEvent::HeartbeatLost(NodeRole::Drive(Actuator::S2))),
         "{ev:?}"
     );
     let later = health(&r)[1].1.unwrap();
+    println!(
+        "oldest heartbeat before the silence {:.1} ms; S2 0.2 s into it {:.1} ms, 0.4 s \
+         {:.1} ms",
+        oldest * 1e3,
+        s2 * 1e3,
+        later * 1e3
+    );
     assert!(later > s2 + 0.19, "{s2} → {later}");
 }
