@@ -98,8 +98,9 @@ class Run:
                 "clips": 0, "period": 1e-3 + 2e-6 * math.sin(self.last * 7), "jitter": 8e-6 + 4e-6 * abs(math.sin(self.last)),
                 "overruns": 0, "cycles": self.cycles,
                 "nodes": [{"name": a, "bus": "can0", "nmt": "operational", "heartbeat_age": 0.01,
-                           "drive": "operation_enabled", "fresh": True, "emcy": 0} for a in ACT]
-                + [{"name": "IO", "bus": "can1", "nmt": "operational", "heartbeat_age": 0.02, "drive": None,
+                           "stale_cycles": 0, "feedback_age": 0.0, "drive": "operation_enabled", "fresh": True, "emcy": 0} for a in ACT]
+                + [{"name": "IO", "bus": "can1", "nmt": "operational", "heartbeat_age": 0.02,
+                    "stale_cycles": 0, "feedback_age": 0.0, "drive": None,
                     "fresh": True, "emcy": 0x3210 if self.last > 4 else 0}],
                 "hpu": {"stage": "high" if self.state in ("homing", "running") else "off"},
                 "track": {"n": self.n, "rms": [math.sqrt(s / n) for s in self.sum_sq],
