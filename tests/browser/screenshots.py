@@ -32,10 +32,10 @@ def main() -> None:
         b = p.chromium.launch(executable_path=CHROMIUM, headless=True)
         pg = b.new_page(viewport={"width": 1400, "height": 1000})
         pg.goto(run.url + "/")
-        # At level (the running control PSD too, once the live test publishes `vib`).
+        # At level, with the running control PSD the live test publishes (`vib`).
         pg.wait_for_function("() => { const s = window.console_state; return s && s.frame"
                              " && s.frame.state === 'running' && s.frame.t > 14 && s.points['pose-x'] > 300"
-                             " && (!s.vib || s.points['psd-x'] > 0); }", timeout=90e3)
+                             " && s.vib && s.points['psd-x'] > 0; }", timeout=90e3)
         time.sleep(1.0)
         pg.fill("#token", run.token)
         a.out.mkdir(parents=True, exist_ok=True)

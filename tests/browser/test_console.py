@@ -9,6 +9,7 @@ report simulate prints and the telemetry (.npy) read with python/shaketable/tele
 from __future__ import annotations
 
 import json
+import math
 import socket
 import threading
 import time
@@ -311,6 +312,13 @@ def reading_viewer(url: str, stop, counts: list, i: int) -> None:
     s.close()
 
 
+def binomial_sf(k: int, n: int, p: float) -> float:
+    """P(X >= k) for X ~ Binomial(n, p), 0 < p < 1, summed term by term in logs (any n)."""
+    lp, lq, ln = math.log(p), math.log1p(-p), math.lgamma(n + 1)
+    return min(1.0, sum(math.exp(ln - math.lgamma(i + 1) - math.lgamma(n - i + 1) + i * lp + (n - i) * lq)
+                        for i in range(k, n + 1)))
+
+
 def loop_gaps(run) -> str:
     """What the loop's own record says about its periods (telemetry): the longest, and every
     period over 1.5 nominal in the last second before the run left `running`, with its wake-up
@@ -373,15 +381,29 @@ def test_ten_viewers_and_a_stalled_one_add_no_overruns(page, tmp_path, loop_cpu_
     print("viewer load:", json.dumps(figures))
     extra = rep1["overruns"] - rep0["overruns"]
     lost = rep1["cause"] != "profile_end"
-    if (lost or extra > 0) and rep0["overruns"] > 0:
+    if lost and rep0["overruns"] > 0:
         # The run without a viewer overran too, its loop alone on its CPU: the host itself
-        # (its hypervisor, other jobs) is holding the loop off, and one run against another
-        # cannot tell the viewers' share from the host's. Reported as an expected failure
-        # with the figures and the loop's own record of its periods, not as a pass.
-        pytest.xfail(f"host not quiet (the no-viewer run had {rep0['overruns']} overruns): "
-                     f"{extra} more with viewers{', and the run ended in ' + rep1['cause'] if lost else ''}, "
-                     f"not attributable; {figures}{loop_gaps(run)}")
+        # (its hypervisor, other jobs) is holding the loop off, and a lost run cannot be put
+        # on the viewers. Reported as an expected failure with the figures and the loop's own
+        # record of its periods, never as a pass.
+        pytest.xfail(f"host not quiet (the no-viewer run had {rep0['overruns']} overruns) and the run with "
+                     f"viewers ended in {rep1['cause']}: not attributable; {figures}{loop_gaps(run)}")
     assert not lost, text1[-2000:] + loop_gaps(run)
     assert page_rate >= 20.0 and min(reader_rates) >= 20.0, figures
     assert page.errors == [], page.errors
-    assert extra <= 0, f"{extra} extra overruns with ten viewers and a stalled one: {figures}{loop_gaps(run)}"
+    if rep0["overruns"] == 0:
+        # A quiet host: not one overrun more.
+        assert extra <= 0, f"{extra} extra overruns with ten viewers and a stalled one: {figures}{loop_gaps(run)}"
+        return
+    # A host that overruns by itself (this 2-vCPU VM does, tens to hundreds of times in 20 s
+    # with the loop alone on its CPU): the two counts are each the host's rate plus whatever
+    # the viewers add. Under "the viewers add nothing", given n = both counts together, the
+    # loaded run's count is Binomial(n, p0) with p0 its share of the cycles; the viewers
+    # fail the test when that count is improbably high (one-sided, 1 %).
+    k, n = rep1["overruns"], rep0["overruns"] + rep1["overruns"]
+    p0 = rep1["cycles"] / (rep0["cycles"] + rep1["cycles"])
+    p_value = binomial_sf(k, n, p0)
+    print(f"overruns with viewers {k} of {rep1['cycles']}, without {rep0['overruns']} of {rep0['cycles']}: "
+          f"P(≥ {k} | the viewers add nothing) = {p_value:.3g}")
+    assert p_value >= 0.01, (f"ten viewers and a stalled one add overruns: {k} against {rep0['overruns']} "
+                             f"without (p = {p_value:.2g}); {figures}{loop_gaps(run)}")
