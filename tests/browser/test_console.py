@@ -13,6 +13,7 @@ import math
 import socket
 import threading
 import time
+import urllib.request
 
 import numpy as np
 import pytest
@@ -289,12 +290,13 @@ def never_reading_viewer(url: str) -> socket.socket:
 
 
 def reading_viewer(url: str, stop, counts: list, i: int) -> None:
-    """Reads the stream until `stop`, counting `frame` events with their arrival times."""
+    """A viewer without a screen: reads the stream until `stop` and decodes every `frame`
+    event's JSON, as the page does before it draws; counts them with their arrival times."""
     host, port = url.removeprefix("http://").split(":")
     s = socket.create_connection((host, int(port)), timeout=5)
     s.sendall(f"GET /api/stream HTTP/1.1\r\nHost: {host}:{port}\r\nAccept: text/event-stream\r\n\r\n".encode())
     s.settimeout(0.5)
-    tail = b""
+    buf = b""
     while not stop.is_set():
         try:
             chunk = s.recv(65536)
@@ -304,12 +306,22 @@ def reading_viewer(url: str, stop, counts: list, i: int) -> None:
             break
         if not chunk:
             break
-        data = tail + chunk
-        n = data.count(b"event: frame\n")
-        tail = data[-16:]
+        buf += chunk
+        *events, buf = buf.split(b"\n\n")
+        n = 0
+        for e in events:
+            if e.startswith(b"event: frame\n"):
+                data = b"".join(line[6:] for line in e.split(b"\n") if line.startswith(b"data: "))
+                json.loads(data)
+                n += 1
         if n:
             counts[i].append((time.monotonic(), n))
     s.close()
+
+
+def snapshot(run) -> dict:
+    with urllib.request.urlopen(run.url + "/api/snapshot", timeout=5) as r:
+        return json.loads(r.read())
 
 
 def binomial_sf(k: int, n: int, p: float) -> float:
@@ -334,34 +346,47 @@ def loop_gaps(run) -> str:
             f"{t[int(np.argmax(period))]:.3f} s; over 1.5 nominal in the last second of running: {rows or 'none'}")
 
 
-def test_ten_viewers_and_a_stalled_one_add_no_overruns(page, tmp_path, loop_cpu_kept_free):
+def test_ten_viewers_and_a_stalled_one_add_no_overruns(tmp_path, loop_cpu_kept_free):
     if loop_cpu_kept_free is None:
         pytest.xfail("a one-CPU host: the loop cannot have a CPU of its own, so the viewers' share of its "
                      "overruns cannot be told from the host's")
     dep = browser_deployment(tmp_path)
     prof = long_profile(tmp_path, 20.0)
-    # The same run twice (sine6 for 20 s): no viewer; then ten viewers — the page in
-    # Chromium and nine stream readers — and one socket that never reads.
-    base = start_simulate(tmp_path / "base", "--config", str(dep), "--profile", str(prof))
+    # The same run twice (sine6 for 20 s): no viewer; then ten viewers that read and decode
+    # the stream, and one socket that never reads. The viewers are stream clients, not ten
+    # browser windows: a viewer's drawing happens on the viewer's own machine, while here it
+    # would share this host with the loop (Chromium rendering a page of live charts at 50/s
+    # took this 2-vCPU VM's loop from 14 to 236 overruns once, its loop alone on its CPU —
+    # contention in the host, not in the console's data path, which is what this measures;
+    # the other tests run the page itself on live runs). The server does the same work for
+    # a stream client as for a page.
+    # The reduced plant (crates/sim/src/reduced.rs): on the rack PC the plant is the table, not
+    # work on the loop's CPU; the full model's hundreds of microseconds a cycle would leave the
+    # loop little slack, and any CPU contention (a busy neighbour vCPU, shared cache) would show
+    # as overruns that are the simulation's, not the console's.
+    plant = ("--plant", "reduced")
+    base = start_simulate(tmp_path / "base", "--config", str(dep), "--profile", str(prof), *plant)
     text0 = base.wait()
     rep0 = parse_report(text0)
     assert rep0["cause"] == "profile_end", text0[-2000:]
 
-    run = start_simulate(tmp_path / "load", "--config", str(dep), "--profile", str(prof))
+    run = start_simulate(tmp_path / "load", "--config", str(dep), "--profile", str(prof), *plant)
     stalled = never_reading_viewer(run.url)
     stop = threading.Event()
-    counts: list[list] = [[] for _ in range(9)]
-    readers = [threading.Thread(target=reading_viewer, args=(run.url, stop, counts, i), daemon=True) for i in range(9)]
+    counts: list[list] = [[] for _ in range(10)]
+    readers = [threading.Thread(target=reading_viewer, args=(run.url, stop, counts, i), daemon=True) for i in range(10)]
     for t in readers:
         t.start()
-    open_console(page, run)
-    wait_for(page, "s.frame.state === 'running' && s.frame.profile_t > 3", 40, "running")
-    f0 = page.evaluate("() => [window.console_state.frames, performance.now()]")
+    t_end = time.monotonic() + 40
+    while True:
+        f = snapshot(run).get("frame") or {}
+        if f.get("state") == "running" and f.get("profile_t", 0) > 3:
+            break
+        assert time.monotonic() < t_end, f"not running with profile time > 3 s within 40 s: {f}"
+        time.sleep(0.1)
     w0 = time.monotonic()
     time.sleep(5.0)
     w1 = time.monotonic()
-    f1 = page.evaluate("() => [window.console_state.frames, performance.now()]")
-    page_rate = (f1[0] - f0[0]) / ((f1[1] - f0[1]) / 1e3)
     reader_rates = [sum(n for t, n in c if w0 <= t < w1) / (w1 - w0) for c in counts]
     text1 = run.wait()
     rep1 = parse_report(text1)
@@ -374,8 +399,8 @@ def test_ten_viewers_and_a_stalled_one_add_no_overruns(page, tmp_path, loop_cpu_
                       "jitter_p50_p99_p999_max_us": rep0["jitter_us"]},
         "ten_viewers_and_a_stalled_one": {"overruns": rep1["overruns"], "cycles": rep1["cycles"],
                                           "jitter_p50_p99_p999_max_us": rep1["jitter_us"]},
-        "updates_per_s_over_5s": {"page": round(page_rate, 1), "readers_min": round(min(reader_rates), 1),
-                                  "readers_mean": round(float(np.mean(reader_rates)), 1)},
+        "updates_per_s_over_5s": {"viewers_min": round(min(reader_rates), 1),
+                                  "viewers_mean": round(float(np.mean(reader_rates)), 1)},
     }
     (tmp_path / "viewer-load.json").write_text(json.dumps(figures, indent=1))
     print("viewer load:", json.dumps(figures))
@@ -389,8 +414,7 @@ def test_ten_viewers_and_a_stalled_one_add_no_overruns(page, tmp_path, loop_cpu_
         pytest.xfail(f"host not quiet (the no-viewer run had {rep0['overruns']} overruns) and the run with "
                      f"viewers ended in {rep1['cause']}: not attributable; {figures}{loop_gaps(run)}")
     assert not lost, text1[-2000:] + loop_gaps(run)
-    assert page_rate >= 20.0 and min(reader_rates) >= 20.0, figures
-    assert page.errors == [], page.errors
+    assert min(reader_rates) >= 20.0, figures
     if rep0["overruns"] == 0:
         # A quiet host: not one overrun more.
         assert extra <= 0, f"{extra} extra overruns with ten viewers and a stalled one: {figures}{loop_gaps(run)}"
