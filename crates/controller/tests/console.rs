@@ -9,10 +9,52 @@
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{SocketAddr, TcpStream};
 use std::os::unix::fs::PermissionsExt;
-use std::process::{Command, Stdio};
+use std::process::{Child, Command, Stdio};
+use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
+
+/// A `shaketable` child with its console up: the process (stdout piped), the console's
+/// address and token file from its start line on stderr, and the rest of stderr, drained on
+/// a thread (the run must never block on it).
+struct Live {
+    child: Child,
+    addr: SocketAddr,
+    token_file: String,
+    stderr: JoinHandle<String>,
+}
+
+/// Starts `cmd` and waits for its `console: http://ADDR/ token file PATH` line.
+fn start_live(cmd: &mut Command) -> Live {
+    let mut child = cmd
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut err = BufReader::new(child.stderr.take().unwrap());
+    let mut banner = String::new();
+    loop {
+        banner.clear();
+        assert!(err.read_line(&mut banner).unwrap() > 0, "no console line");
+        if banner.starts_with("console: ") {
+            break;
+        }
+    }
+    let stderr = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = err.read_to_string(&mut s);
+        s
+    });
+    let rest = banner.trim().strip_prefix("console: http://").unwrap();
+    let (addr, token_file) = rest.split_once("/ token file ").unwrap();
+    Live {
+        child,
+        addr: addr.parse().unwrap(),
+        token_file: token_file.to_string(),
+        stderr,
+    }
+}
 
 fn post(addr: SocketAddr, name: &str, headers: &[(&str, &str)]) -> u16 {
     let mut s = TcpStream::connect(addr).unwrap();
@@ -99,31 +141,17 @@ fn latest(rx: &std::sync::mpsc::Receiver<(Instant, Value)>) -> Value {
 fn simulate_with_a_console_streams_the_run_and_obeys_pause_and_resume_with_the_token() {
     let dir = std::env::temp_dir().join(format!("st-console-sim-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let mut child = Command::new(env!("CARGO_BIN_EXE_shaketable"))
-        .args(["simulate", "--console", "127.0.0.1:0", "--telemetry"])
-        .arg(&dir)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    // The start line, then stderr drained on a thread (the run must never block on it).
-    let mut err = BufReader::new(child.stderr.take().unwrap());
-    let mut banner = String::new();
-    loop {
-        banner.clear();
-        assert!(err.read_line(&mut banner).unwrap() > 0, "no console line");
-        if banner.starts_with("console: ") {
-            break;
-        }
-    }
-    let stderr_rest = std::thread::spawn(move || {
-        let mut s = String::new();
-        let _ = err.read_to_string(&mut s);
-        s
-    });
-    let rest = banner.trim().strip_prefix("console: http://").unwrap();
-    let (addr, token_file) = rest.split_once("/ token file ").unwrap();
-    let addr: SocketAddr = addr.parse().unwrap();
+    let Live {
+        mut child,
+        addr,
+        token_file,
+        stderr: stderr_rest,
+    } = start_live(
+        Command::new(env!("CARGO_BIN_EXE_shaketable"))
+            .args(["simulate", "--console", "127.0.0.1:0", "--telemetry"])
+            .arg(&dir),
+    );
+    let token_file = token_file.as_str();
     assert!(addr.ip().is_loopback());
     assert_eq!(
         std::path::Path::new(token_file),
@@ -286,34 +314,18 @@ const HB_TIMEOUT_S: f64 = 0.25;
 /// timeout, and the run ends with S2's heartbeat lost.
 #[test]
 fn a_lost_heartbeat_grows_on_the_console_until_the_consumer_stops_the_run() {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_shaketable"))
-        .args([
-            "simulate",
-            "--console",
-            "127.0.0.1:0",
-            "--fault",
-            "5@heartbeat-loss:S2",
-        ])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut err = BufReader::new(child.stderr.take().unwrap());
-    let mut banner = String::new();
-    loop {
-        banner.clear();
-        assert!(err.read_line(&mut banner).unwrap() > 0, "no console line");
-        if banner.starts_with("console: ") {
-            break;
-        }
-    }
-    let stderr_rest = std::thread::spawn(move || {
-        let mut s = String::new();
-        let _ = err.read_to_string(&mut s);
-        s
-    });
-    let rest = banner.trim().strip_prefix("console: http://").unwrap();
-    let addr: SocketAddr = rest.split_once('/').unwrap().0.parse().unwrap();
+    let Live {
+        mut child,
+        addr,
+        stderr: stderr_rest,
+        ..
+    } = start_live(Command::new(env!("CARGO_BIN_EXE_shaketable")).args([
+        "simulate",
+        "--console",
+        "127.0.0.1:0",
+        "--fault",
+        "5@heartbeat-loss:S2",
+    ]));
     let rx = stream(addr);
     // Every frame until the first with a cause.
     let mut frames = Vec::new();
@@ -442,33 +454,20 @@ fn a_live_random_test_publishes_its_frf_psd_against_the_bands_and_levels_on_the_
     std::fs::create_dir_all(&dir).unwrap();
     let test = dir.join("console-vib.toml");
     std::fs::write(&test, RANDOM_TEST).unwrap();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_shaketable"))
-        .args(["simulate", "--console", "127.0.0.1:0", "--telemetry"])
-        .arg(dir.join("telemetry"))
-        .arg("--test")
-        .arg(&test)
-        .arg("--out")
-        .arg(dir.join("out"))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut err = BufReader::new(child.stderr.take().unwrap());
-    let mut banner = String::new();
-    loop {
-        banner.clear();
-        assert!(err.read_line(&mut banner).unwrap() > 0, "no console line");
-        if banner.starts_with("console: ") {
-            break;
-        }
-    }
-    let stderr_rest = std::thread::spawn(move || {
-        let mut s = String::new();
-        let _ = err.read_to_string(&mut s);
-        s
-    });
-    let rest = banner.trim().strip_prefix("console: http://").unwrap();
-    let addr: SocketAddr = rest.split_once('/').unwrap().0.parse().unwrap();
+    let Live {
+        mut child,
+        addr,
+        stderr: stderr_rest,
+        ..
+    } = start_live(
+        Command::new(env!("CARGO_BIN_EXE_shaketable"))
+            .args(["simulate", "--console", "127.0.0.1:0", "--telemetry"])
+            .arg(dir.join("telemetry"))
+            .arg("--test")
+            .arg(&test)
+            .arg("--out")
+            .arg(dir.join("out")),
+    );
     let info: Value = serde_json::from_str(&get(addr, "/api/info")).unwrap();
     assert_eq!(info["test"]["kind"], "random");
 
