@@ -351,6 +351,20 @@ def skipped_deadlines(r) -> np.ndarray:
     return np.concatenate([[False], np.diff(deadline) > 1.5 * nominal])
 
 
+#: Overruns closer than this are one stall episode of the host, s.
+EPISODE_S = 0.05
+
+
+def episodes(t: np.ndarray, events: np.ndarray, gap: float) -> np.ndarray:
+    """The events that start an episode: each event more than `gap` after the one before."""
+    idx = np.flatnonzero(events)
+    first = np.zeros(len(t), dtype=bool)
+    if len(idx):
+        starts = idx[np.concatenate([[True], np.diff(t[idx]) > gap])]
+        first[starts] = True
+    return first
+
+
 def test_ten_viewers_and_a_stalled_one_add_no_overruns(tmp_path, loop_cpu_kept_free):
     if loop_cpu_kept_free is None:
         pytest.xfail("a one-CPU host: the loop cannot have a CPU of its own, so the viewers' share of its "
@@ -417,12 +431,19 @@ def test_ten_viewers_and_a_stalled_one_add_no_overruns(tmp_path, loop_cpu_kept_f
     for a, b in on:
         with_viewers |= (t >= a) & (t < b)
     without = window & ~with_viewers
-    k, c1 = int(skip[with_viewers].sum()), int(with_viewers.sum())
-    m, c0 = int(skip[without].sum()), int(without.sum())
+    # The host's stalls come in episodes (a vCPU taken away for a while: a run of skipped
+    # deadlines within milliseconds), so single overruns are not independent events and a
+    # test on them would see a significance in one episode. The events tested are episodes:
+    # overruns less than EPISODE_S apart are one.
+    ep = episodes(t, skip, EPISODE_S)
+    k, c1 = int(ep[with_viewers].sum()), int(with_viewers.sum())
+    m, c0 = int(ep[without].sum()), int(without.sum())
+    ko, mo = int(skip[with_viewers].sum()), int(skip[without].sum())
     jit = lambda sel: [round(float(np.percentile(r["jitter"][sel], q)) * 1e6, 1) for q in (50, 99, 99.9, 100)]
     figures = {
-        "without_viewers": {"overruns": m, "cycles": c0, "jitter_p50_p99_p999_max_us": jit(without)},
-        "ten_viewers_and_a_stalled_one": {"overruns": k, "cycles": c1, "jitter_p50_p99_p999_max_us": jit(with_viewers)},
+        "without_viewers": {"overruns": mo, "episodes": m, "cycles": c0, "jitter_p50_p99_p999_max_us": jit(without)},
+        "ten_viewers_and_a_stalled_one": {"overruns": ko, "episodes": k, "cycles": c1,
+                                          "jitter_p50_p99_p999_max_us": jit(with_viewers)},
         "blocks": f"{blocks} of {block} s from t = {first} s, alternating, without viewers first",
         "updates_per_s": {"viewers_min": round(min(rates), 1), "viewers_mean": round(float(np.mean(rates)), 1)},
         "whole_run": {"overruns": rep["overruns"], "cycles": rep["cycles"]},
@@ -430,16 +451,17 @@ def test_ten_viewers_and_a_stalled_one_add_no_overruns(tmp_path, loop_cpu_kept_f
     (tmp_path / "viewer-load.json").write_text(json.dumps(figures, indent=1))
     print("viewer load:", json.dumps(figures))
     assert min(rates) >= 20.0, figures
-    if m == 0:
-        # A quiet host: not one overrun more with viewers.
-        assert k == 0, f"{k} overruns with ten viewers and a stalled one, none without: {figures}{loop_gaps(run)}"
+    if mo == 0:
+        # A quiet host: not one overrun with viewers.
+        assert ko == 0, f"{ko} overruns with ten viewers and a stalled one, none without: {figures}{loop_gaps(run)}"
         return
-    # A host that overruns by itself: each block's count is the host's rate plus whatever the
-    # viewers add. Under "the viewers add nothing", given n = both counts together, the count
-    # with viewers is Binomial(n, p0), p0 their share of the cycles (one-sided, 1 %).
+    # A host that overruns by itself: each block's count of episodes is the host's rate plus
+    # whatever the viewers add. Under "the viewers add nothing", given n = both counts
+    # together, the count with viewers is Binomial(n, p0), p0 their share of the cycles
+    # (one-sided, 1 %).
     p_value = binomial_sf(k, k + m, c1 / (c0 + c1))
-    print(f"overruns with viewers {k} of {c1} cycles, without {m} of {c0}: "
-          f"P(≥ {k} | the viewers add nothing) = {p_value:.3g}")
+    print(f"overruns with viewers {ko} ({k} episodes) of {c1} cycles, without {mo} ({m} episodes) of {c0}: "
+          f"P(≥ {k} episodes | the viewers add nothing) = {p_value:.3g}")
     if p_value < 0.01:
         # More with viewers, on a host whose loop misses deadlines without any (its CPU its
         # own, SCHED_FIFO): on this virtual machine any CPU work in the guest (here the
@@ -447,5 +469,5 @@ def test_ten_viewers_and_a_stalled_one_add_no_overruns(tmp_path, loop_cpu_kept_f
         # stalls through the host; the console's data path never waits (a `try_send` every
         # k-th cycle), and the two cannot be told apart here. An expected failure with the
         # figures, never a pass; on a host without stalls of its own the test asserts 0.
-        pytest.xfail(f"host not quiet ({m} overruns in {c0} cycles without viewers): {k} in {c1} with them "
+        pytest.xfail(f"host not quiet ({m} stall episodes in {c0} cycles without viewers): {k} in {c1} with them "
                      f"(p = {p_value:.2g}), not attributable to the data path here; {figures}")

@@ -70,6 +70,12 @@ impl Reference for Source {
 /// longest per-frame update with a wide margin).
 const TEST_LAG_S: f64 = 0.032;
 
+/// And at least this many loop periods: at a low loop rate 32 ms are few samples, and the
+/// test thread of a 100 Hz loop on an emulated host (the VM stages, TCG) has been held off
+/// for more than 40 ms, which ended the test with the controller behind the loop. 10
+/// periods: 100 ms at 100 Hz; no change from 312.5 Hz up (1 kHz: 32 samples).
+const TEST_LAG_MIN_PERIODS: f64 = 10.0;
+
 /// A vibration test to run live.
 #[derive(Debug, Clone)]
 pub struct TestOptions {
@@ -188,7 +194,11 @@ impl PreparedTest {
         channels: u8,
         home: Vector6,
     ) -> Result<(LiveSource, RunningTest), Error> {
-        let link = Link::new(rate, usize::from(channels), TEST_LAG_S);
+        let link = Link::new(
+            rate,
+            usize::from(channels),
+            TEST_LAG_S.max(TEST_LAG_MIN_PERIODS / rate),
+        );
         let src = LiveSource::new(
             link.clone(),
             home,
