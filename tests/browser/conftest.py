@@ -106,12 +106,18 @@ def _reader(stream, sink: list[str], banner: threading.Event, run: Run) -> None:
 
 
 def start_simulate(out_dir: Path, *args: str, timeout: float = 60.0) -> Run:
-    """Starts ``simulate --realtime --console 127.0.0.1:0 --telemetry OUT/telemetry ARGS`` and
-    returns once its console line is printed (fails if the process ends first)."""
+    """Starts ``simulate --realtime --console 127.0.0.1:0 --telemetry OUT/telemetry [--plant
+    reduced] ARGS`` and returns once its console line is printed (fails if the process ends
+    first)."""
     out_dir = out_dir.resolve()
     out_dir.mkdir(parents=True, exist_ok=True)
+    # The reduced plant unless the caller names one: on the rack PC the plant is the table,
+    # not work on the loop's CPU, and on a shared 2-vCPU host the full model's hundreds of
+    # microseconds a cycle leave the loop too little slack for the host's own stalls (a live
+    # random test on it once tripped `valve_model_mismatch` after 81 overruns in 6 s).
+    plant = [] if "--plant" in args else ["--plant", "reduced"]
     cmd = [shaketable_bin(), "simulate", "--realtime", "--console", "127.0.0.1:0",
-           "--telemetry", str(out_dir / "telemetry"), *args]
+           "--telemetry", str(out_dir / "telemetry"), *plant, *args]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, bufsize=1)
     run = Run(proc, out_dir)
     banner = threading.Event()
