@@ -13,6 +13,7 @@ import math
 import socket
 import threading
 import time
+import tomllib
 import urllib.request
 
 import numpy as np
@@ -253,7 +254,11 @@ def test_vibration_figures_reach_the_page(page, tmp_path):
                          "--out", str(tmp_path / "vib"))
     open_console(page, run)
     try:
-        wait_for(page, "s.vib && s.vib.psd && s.points['psd-x'] > 0", 40, "the running control PSD")
+        # A frame the controller has checked against its tolerances (the level steady for the
+        # file's settle_frames): an earlier running PSD averages too few frames to be held to
+        # the bands, and the controller does not hold it to them either.
+        wait_for(page, "s.vib && s.vib.psd && s.vib.psd.checked && s.points['psd-x'] > 0", 60,
+                 "a running control PSD the controller checked")
         v = state(page)
         for chart in ["frf-mag", "frf-coh"] + ["psd-" + d for d in DOF]:
             assert v["points"][chart] > 0, (chart, v["points"])
@@ -263,13 +268,18 @@ def test_vibration_figures_reach_the_page(page, tmp_path):
         # The level schedule on the page: one row per step of the file.
         rows = page.locator("#levels tbody tr").count()
         assert rows == len(v["vib"]["levels"]["steps"]), rows
-        # Every DOF's running control PSD lies within the abort band of its reference on
-        # the lines the controller checks (the published curves, as the page plots them).
+        # Every DOF's checked control PSD keeps within the abort band of its reference by the
+        # controller's own rule (IEC 60068-2-64 style): no more than the file's
+        # abort_lines_fraction of its lines beyond ±abort_db (the published curves, as the
+        # page plots them); the run is still going, so the controller found the same.
+        tol = tomllib.loads(RANDOM_TEST.read_text())["random"]["tolerance"]
         for d in range(6):
             c, r = psd["control"][d], psd["reference"][d]
-            for cv, rv in zip(c, r):
-                if cv is not None and rv is not None and rv > 0:
-                    assert abs(10 * np.log10(cv / rv)) <= 10.0, (DOF[d], cv, rv)
+            dev = [abs(10 * np.log10(cv / rv)) for cv, rv in zip(c, r)
+                   if cv is not None and rv is not None and rv > 0 and cv > 0]
+            beyond = sum(x > tol["abort_db"] for x in dev)
+            assert dev and beyond <= tol["abort_lines_fraction"] * len(dev), (DOF[d], beyond, len(dev), max(dev))
+        assert v["frame"]["state"] == "running", v["frame"]
         assert page.errors == [], page.errors
     finally:
         try:
