@@ -47,7 +47,10 @@ fn realtime_deployment() -> &'static str {
 fn spawn(args: &[&str]) -> Child {
     let mut args = args.to_vec();
     if args.contains(&"--realtime") {
-        args.extend(["--config", realtime_deployment()]);
+        // And the reduced plant: these tests are about signals and records, and the full
+        // model's CPU, with the suite's other real-time runs beside it on a 2-core machine,
+        // once held the loop to 0.7x real time until a tracking stop pre-empted the signal's.
+        args.extend(["--config", realtime_deployment(), "--plant", "reduced"]);
     }
     Command::new(bin())
         .args(args)
