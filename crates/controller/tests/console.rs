@@ -56,6 +56,22 @@ fn start_live(cmd: &mut Command) -> Live {
     }
 }
 
+/// Waits for the child's end: its exit status, its stdout and the rest of its stderr.
+fn finish(
+    mut child: Child,
+    stderr: JoinHandle<String>,
+) -> (std::process::ExitStatus, String, String) {
+    let status = child.wait().unwrap();
+    let mut out = String::new();
+    child
+        .stdout
+        .take()
+        .unwrap()
+        .read_to_string(&mut out)
+        .unwrap();
+    (status, out, stderr.join().unwrap())
+}
+
 fn post(addr: SocketAddr, name: &str, headers: &[(&str, &str)]) -> u16 {
     let mut s = TcpStream::connect(addr).unwrap();
     s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
@@ -142,7 +158,7 @@ fn simulate_with_a_console_streams_the_run_and_obeys_pause_and_resume_with_the_t
     let dir = std::env::temp_dir().join(format!("st-console-sim-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let Live {
-        mut child,
+        child,
         addr,
         token_file,
         stderr: stderr_rest,
@@ -282,15 +298,7 @@ fn simulate_with_a_console_streams_the_run_and_obeys_pause_and_resume_with_the_t
         c["profile_t"]
     );
 
-    let status = child.wait().unwrap();
-    let mut out = String::new();
-    child
-        .stdout
-        .take()
-        .unwrap()
-        .read_to_string(&mut out)
-        .unwrap();
-    let err = stderr_rest.join().unwrap();
+    let (status, out, err) = finish(child, stderr_rest);
     assert!(status.success(), "{out}\n{err}");
     assert!(
         out.contains("final state: finalized; cause: profile completed"),
@@ -315,7 +323,7 @@ const HB_TIMEOUT_S: f64 = 0.25;
 #[test]
 fn a_lost_heartbeat_grows_on_the_console_until_the_consumer_stops_the_run() {
     let Live {
-        mut child,
+        child,
         addr,
         stderr: stderr_rest,
         ..
@@ -379,15 +387,7 @@ fn a_lost_heartbeat_grows_on_the_console_until_the_consumer_stops_the_run() {
         at_stop > HB_TIMEOUT_S && at_stop < HB_TIMEOUT_S + 0.05,
         "{at_stop}"
     );
-    let _status = child.wait().unwrap();
-    let mut out = String::new();
-    child
-        .stdout
-        .take()
-        .unwrap()
-        .read_to_string(&mut out)
-        .unwrap();
-    let err = stderr_rest.join().unwrap();
+    let (_status, out, err) = finish(child, stderr_rest);
     assert!(out.contains("S2 heartbeat lost"), "{out}\n{err}");
 }
 
@@ -455,7 +455,7 @@ fn a_live_random_test_publishes_its_frf_psd_against_the_bands_and_levels_on_the_
     let test = dir.join("console-vib.toml");
     std::fs::write(&test, RANDOM_TEST).unwrap();
     let Live {
-        mut child,
+        child,
         addr,
         stderr: stderr_rest,
         ..
@@ -514,15 +514,7 @@ fn a_live_random_test_publishes_its_frf_psd_against_the_bands_and_levels_on_the_
         }
         std::thread::sleep(Duration::from_millis(250));
     }
-    let status = child.wait().unwrap();
-    let mut out = String::new();
-    child
-        .stdout
-        .take()
-        .unwrap()
-        .read_to_string(&mut out)
-        .unwrap();
-    let err = stderr_rest.join().unwrap();
+    let (status, out, err) = finish(child, stderr_rest);
     assert!(status.success(), "{out}\n{err}");
     println!("{published} snapshots with vib; level steps seen {steps_seen:?}");
 
